@@ -1,0 +1,144 @@
+"""The slave computer's per-axis servo controller (the paper's Figure 2).
+
+Cascade: P position loop on the grating scale, PI velocity loop on the motor encoder,
+the current loop inside the amplifier as a torque constant; velocity and acceleration
+feedforward; current limit with anti-windup; optional disturbance observer subtracting
+its estimate from the current command. The compensation pulse enters as an addition
+to the velocity command (trapezoidal pulse) or to the position command (rectangular
+pulse, the earlier method).
+
+All signals are table-side and SI: m, m/s, m/s^2, A.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .observer import DisturbanceObserver
+from .params import param
+from .plant import AxisPlantParams, WorktableParams
+
+# Gains follow from the nominal model by these rules (written in docs/method.md):
+# velocity P = 2 pi f_v m_n / K_F (crossover f_v on the rigid axis), I = P * corner.
+DEFAULT_VELOCITY_BANDWIDTH_HZ = 40.0
+DEFAULT_INTEGRAL_CORNER_RAD_S = 150.0
+
+
+def velocity_gains_for(axis: AxisPlantParams, bandwidth_hz: float = DEFAULT_VELOCITY_BANDWIDTH_HZ,
+                       corner_rad_s: float = DEFAULT_INTEGRAL_CORNER_RAD_S) -> tuple[float, float]:
+    """(P in A/(m/s), I in A/m) that put the velocity loop crossover at ``bandwidth_hz``."""
+    p = 2.0 * math.pi * bandwidth_hz * axis.total_mass_kg / axis.force_constant_N_A
+    return p, p * corner_rad_s
+
+
+@dataclass
+class PositionGains:
+    p: float = param(60.0, "position loop gain Kp (1/s)", 1.0, 500.0)
+
+
+@dataclass
+class VelocityGains:
+    p: float = param(0.0, "velocity loop proportional gain (A per m/s)", 0.0, 1.0e5)
+    i: float = param(0.0, "velocity loop integral gain (A per m)", 0.0, 1.0e7)
+    i_clamp_max: float = param(10.0, "integral term limit (A)", 0.0, 500.0)
+    antiwindup_strategy: str = param("back_calculation", "anti-windup at the current limit",
+                                     choices=("back_calculation", "conditional_integration"))
+    tracking_time_constant_s: float = param(0.01, "back-calculation tracking time constant",
+                                            1.0e-4, 10.0)
+
+
+@dataclass
+class AxisGains:
+    position: PositionGains = field(default_factory=PositionGains)
+    velocity: VelocityGains = field(default_factory=VelocityGains)
+    ff_velocity_scale: float = param(1.0, "velocity feedforward scale", 0.0, 2.0)
+    ff_acceleration_scale: float = param(1.0, "acceleration feedforward scale", 0.0, 2.0)
+    current_limit_A: float = param(15.0, "current command limit (A)", 0.01, 500.0)
+    nominal_mass_kg: float = param(0.0, "nominal moving mass, motor side included (kg)",
+                                   0.0, 1.0e4)
+    force_constant_N_A: float = param(0.0, "nominal force constant at the table (N/A)",
+                                      0.0, 1.0e5)
+
+
+@dataclass
+class ObserverParams:
+    bandwidth_rad_s: float = param(0.0, "disturbance observer Q-filter bandwidth g; "
+                                   "0 = chosen by the stated tuning rule", 0.0, 5000.0)
+
+
+def _axis_gains(axis: AxisPlantParams) -> AxisGains:
+    vp, vi = velocity_gains_for(axis)
+    return AxisGains(velocity=VelocityGains(p=vp, i=vi),
+                     nominal_mass_kg=axis.total_mass_kg,
+                     force_constant_N_A=axis.force_constant_N_A)
+
+
+_PLANT_DEFAULTS = WorktableParams()
+
+
+@dataclass
+class ControllerParams:
+    """Both axes' gains; defaults derived from the default worktable's nominal model."""
+
+    sample_period_s: float = param(1.0e-3, "servo period Ts", 1.0e-4, 1.0e-2, read_only=True)
+    x: AxisGains = field(default_factory=lambda: _axis_gains(_PLANT_DEFAULTS.x))
+    y: AxisGains = field(default_factory=lambda: _axis_gains(_PLANT_DEFAULTS.y))
+    observer: ObserverParams = field(default_factory=ObserverParams)
+
+    def axis(self, name: str) -> AxisGains:
+        return self.x if name == "x" else self.y
+
+
+class AxisController:
+    """One axis of the cascade controller; ``step`` runs once per servo period."""
+
+    def __init__(self, gains: AxisGains, sample_period_s: float,
+                 observer_bandwidth_rad_s: float = 0.0):
+        self.g = gains
+        self.ts = sample_period_s
+        self.kp = gains.position.p
+        self.kv = gains.velocity.p
+        self.ki_ts = gains.velocity.i * sample_period_s
+        self.i_clamp = gains.velocity.i_clamp_max
+        self.back_calc = gains.velocity.antiwindup_strategy == "back_calculation"
+        # Back-calculation: the integral term relaxes towards the limit with time constant Tt.
+        self.kb_ts = sample_period_s / gains.velocity.tracking_time_constant_s
+        self.kvff = gains.ff_velocity_scale
+        self.kaff = gains.ff_acceleration_scale * gains.nominal_mass_kg / gains.force_constant_N_A
+        self.imax = gains.current_limit_A
+        self.dob = (DisturbanceObserver(observer_bandwidth_rad_s, gains.nominal_mass_kg,
+                                        gains.force_constant_N_A, sample_period_s)
+                    if observer_bandwidth_rad_s > 0.0 else None)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral_A = 0.0
+        self.current_A = 0.0
+        self.disturbance_A = 0.0
+        if self.dob is not None:
+            self.dob.reset()
+
+    def step(self, position_command_m: float, velocity_command_m_s: float,
+             acceleration_command_m_s2: float, position_feedback_m: float,
+             velocity_feedback_m_s: float, velocity_pulse_m_s: float = 0.0,
+             position_pulse_m: float = 0.0) -> float:
+        """Current command for this servo period."""
+        e_p = position_command_m + position_pulse_m - position_feedback_m
+        v_ref = self.kp * e_p + self.kvff * velocity_command_m_s + velocity_pulse_m_s
+        e_v = v_ref - velocity_feedback_m_s
+        u = self.kv * e_v + self.integral_A + self.kaff * acceleration_command_m_s2
+        if self.dob is not None:
+            self.disturbance_A = self.dob.update(self.current_A, velocity_feedback_m_s)
+            u += self.disturbance_A  # cancels m_n dv/dt = K_F (i - d)
+        imax = self.imax
+        sat = u if -imax <= u <= imax else math.copysign(imax, u)
+        if self.back_calc:
+            integ = self.integral_A + self.ki_ts * e_v + self.kb_ts * (sat - u)
+        elif sat == u or (u > 0.0) != (e_v > 0.0):
+            integ = self.integral_A + self.ki_ts * e_v
+        else:
+            integ = self.integral_A
+        c = self.i_clamp
+        self.integral_A = integ if -c <= integ <= c else math.copysign(c, integ)
+        self.current_A = sat
+        return sat

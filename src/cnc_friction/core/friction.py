@@ -1,0 +1,87 @@
+"""LuGre friction with an exact bristle update, and its slow drift with time.
+
+The bristle equation dz/dt = v - sigma0 |v| z / g(v) is stiffest at high speed, where
+explicit Euler at a millisecond step diverges. Holding v over a substep it is linear in z
+with the exact solution z(h) = z_ss + (z0 - z_ss) exp(-sigma0 |v| h / g(v)), which is
+stable for any step and is what the plant integrates.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .params import param
+
+
+@dataclass
+class LuGreParams:
+    """Table-side (guideway) friction, LuGre model (Canudas de Wit et al., 1995)."""
+
+    coulomb_N: float = param(33.0, "Coulomb friction force Fc", 0.0, 1000.0)
+    static_N: float = param(43.0, "static (break-away) friction force Fs, >= Fc", 0.0, 1500.0)
+    stribeck_velocity_m_s: float = param(1.0e-3, "Stribeck velocity vs", 1.0e-5, 0.1)
+    stribeck_exponent: float = param(2.0, "Stribeck curve exponent delta", 0.5, 4.0)
+    sigma0_N_m: float = param(1.0e7, "bristle (presliding) stiffness sigma0", 1.0e4, 1.0e9)
+    sigma1_Ns_m: float = param(2.4e4, "bristle damping sigma1 at rest; fades as "
+                               "exp(-(v/vs)^2) with speed to keep the model passive",
+                               0.0, 1.0e6)
+    sigma2_Ns_m: float = param(100.0, "viscous friction coefficient sigma2", 0.0, 1.0e4)
+
+
+@dataclass
+class FrictionDriftParams:
+    """Slow, deterministic change of friction with time: warm-up, wear, explicit steps.
+
+    Multipliers act on (Fc, Fs) and on sigma2; a user changes ``step_*`` on the running
+    plant to make the friction jump, which is the case the paper's relearning is for.
+    """
+
+    warmup_coulomb_reduction: float = param(
+        0.0, "fraction by which Fc and Fs fall from cold to warm (0 = no warm-up)", 0.0, 0.9)
+    warmup_viscous_reduction: float = param(
+        0.0, "fraction by which sigma2 falls from cold to warm", 0.0, 0.9)
+    warmup_time_constant_s: float = param(1800.0, "warm-up time constant", 1.0, 1.0e6)
+    wear_per_m: float = param(
+        0.0, "relative change of Fc and Fs per metre travelled (negative: wear-in)",
+        -0.5, 0.5)
+    step_coulomb_scale: float = param(1.0, "explicit multiplier on Fc and Fs", 0.0, 5.0)
+    step_viscous_scale: float = param(1.0, "explicit multiplier on sigma2", 0.0, 5.0)
+
+    def coulomb_multiplier(self, time_s: float, travel_m: float) -> float:
+        warm = 1.0 - self.warmup_coulomb_reduction * (
+            1.0 - math.exp(-time_s / self.warmup_time_constant_s))
+        return max(0.0, self.step_coulomb_scale * warm * (1.0 + self.wear_per_m * travel_m))
+
+    def viscous_multiplier(self, time_s: float) -> float:
+        warm = 1.0 - self.warmup_viscous_reduction * (
+            1.0 - math.exp(-time_s / self.warmup_time_constant_s))
+        return max(0.0, self.step_viscous_scale * warm)
+
+
+def stribeck_force_N(v_m_s: float, p: LuGreParams, coulomb_scale: float = 1.0,
+                     viscous_scale: float = 1.0) -> float:
+    """Steady-state LuGre friction: sign(v) g(v) + sigma2 v (the Stribeck curve)."""
+    g = coulomb_scale * (p.coulomb_N + (p.static_N - p.coulomb_N) * math.exp(
+        -abs(v_m_s / p.stribeck_velocity_m_s) ** p.stribeck_exponent))
+    return math.copysign(g, v_m_s) * (v_m_s != 0.0) + viscous_scale * p.sigma2_Ns_m * v_m_s
+
+
+def lugre_substep(z: float, v: float, h: float, fc: float, fs: float, vs: float,
+                  sigma0: float, sigma1: float, sigma2: float) -> tuple[float, float]:
+    """One exact bristle update with v held over h (Stribeck exponent 2).
+
+    Returns (z_new, friction force). Used by the tests as the reference; the plant
+    inlines the same arithmetic for speed.
+    """
+    r = v / vs
+    s = math.exp(-r * r)
+    g = fc + (fs - fc) * s
+    av = abs(v)
+    ah = sigma0 * av * h / g if g > 0.0 else 0.0
+    if ah < 1e-12:
+        z_new = z + v * h
+    else:
+        z_ss = g / sigma0 if v > 0.0 else -g / sigma0
+        z_new = z_ss + (z - z_ss) * math.exp(-ah)
+    force = sigma0 * z_new + sigma1 * s * (z_new - z) / h + sigma2 * v
+    return z_new, force

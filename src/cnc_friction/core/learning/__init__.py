@@ -1,0 +1,23 @@
+"""Pulse characteristic parameter learning (paper Sections 3 and 4, Figure 6).
+
+Pure algorithms in ask/tell form: a Learner asks for a Trial (one learning motion at one
+reverse acceleration, a pulse or none per channel), is told its TrialResult, and at the end
+hands back LearnedFunctions (per channel an optimal pulse duration function and a GRNN optimal
+pulse amplitude function, with the learning points). Reconstruction of the lost equations:
+docs/fragments/learning.md.
+"""
+from .learner import Learner
+from .monitor import OnlineMonitor
+from .search import SearchOutcome, bracket_search, pattern_search, window_sweep
+from .settings import LEARNERS, LearningSettings, expand_accelerations, trial_count_estimate
+from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
+                    LearningError, LearningProgress, PulseSetting, Trial, TrialResult,
+                    channel_key, default_channels, parse_channel_key)
+
+__all__ = [
+    "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search", "pattern_search",
+    "window_sweep", "LEARNERS", "LearningSettings", "expand_accelerations",
+    "trial_count_estimate", "STAGES", "Channel", "ChannelFunctions", "ChannelResult",
+    "LearnedFunctions", "LearningError", "LearningProgress", "PulseSetting", "Trial",
+    "TrialResult", "channel_key", "default_channels", "parse_channel_key",
+]

@@ -1,0 +1,200 @@
+"""A learner with the paper's outputs and far fewer trials (docs/fragments/learning.md).
+
+- Interval measurement: as in the paper (four trials); the transition times bound the
+  duration search and predict how the optimal duration moves between anchors.
+- Pulse duration learning: the paper takes the Td of the smallest J_D over its (Td, A) grid;
+  here a compass search on that same grid finds it, started where the neighbouring anchor's
+  optimum predicts it (Td scaled with the transition time).
+- Coarse learning stage: at every coarse acceleration a bracketed 1-D search on A (parabolic
+  steps, golden-section fallback) to the fine stage's resolution, warm-started from the
+  neighbouring acceleration's optimum moved along the trend of the anchors' amplitudes.
+- Fine learning stage: an inserted acceleration is searched only where a quadratic through the
+  neighbouring optima departs from the linear interpolation by more than half the fine
+  amplitude increment; elsewhere the coarse optima already are the fine result.
+- Relearning (initial functions given): every search starts at the current functions' value,
+  scaled by how far the optimum moved at the neighbouring point already relearned, with the
+  smallest steps.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .search import bracket_search, pattern_search
+from .types import PulseSetting
+
+# Trials per search used for the progress estimate only.
+_EXPECTED = {"anchor": 14, "anchor_warm": 7, "amplitude": 5, "amplitude_warm": 4,
+             "inserted": 1}
+
+
+def _nearest(grid: np.ndarray, value: float) -> int:
+    return int(np.argmin(np.abs(np.asarray(grid) - value)))
+
+
+def efficient_program(L):
+    s = L.settings
+    rise_s = s.rise_time_s
+    anchors = s.anchor_accelerations_m_s2
+    amplitudes = s.duration_amplitudes_m_s()
+    a_max_pulse = s.max_amplitude_m_s
+    fine_step = s.fine_amplitude_increment_m_s
+    tolerance = 0.5 * fine_step  # the best point within half a fine step of the optimum
+    coarse_a = s.coarse_accelerations_m_s2()
+    warm = L.initial is not None
+
+    def pulse(duration_s, amplitude_m_s):
+        return PulseSetting(float(amplitude_m_s), float(duration_s), rise_s)
+
+    def expect(remaining_anchors, remaining_amplitude, remaining_inserted):
+        suffix = "_warm" if warm else ""
+        L.expected_total_trials = L.trial_count + (
+            remaining_anchors * _EXPECTED["anchor" + suffix]
+            + remaining_amplitude * _EXPECTED["amplitude" + suffix]
+            + remaining_inserted * _EXPECTED["inserted"])
+
+    n_inserted = s.expanded_accelerations_m_s2().size - coarse_a.size
+    L.expected_total_trials = 4 + len(anchors) * _EXPECTED["anchor" + ("_warm" if warm else "")]
+    times = yield from L.interval_measurement()
+
+    # -- pulse duration learning: compass search on the paper's (Td, A) grid, criterion J_D
+    previous: dict = {}   # ch -> (Td*, A at the J_D optimum, T) at the previous anchor
+    for i, a in enumerate(anchors):
+        expect(len(anchors) - i, coarse_a.size, n_inserted)
+        searches = {}
+        for ch in L.active:
+            t_s = float(times[ch][i])
+            durations = s.durations_s(t_s)
+            old = L.initial_functions(ch)
+            step = 1
+            if old is not None:
+                # current functions, moved as the transition time moved (when both known)
+                ratio = _ratio(t_s, _old_transition(old, a))
+                duration_s = float(old.duration_function(a)) * ratio
+                amplitude = float(old.amplitude_function(a)) * _amplitude_ratio(ch, L, old)
+            elif ch in previous:
+                d_prev, a_prev, t_prev = previous[ch]
+                duration_s, amplitude = d_prev * _ratio(t_s, t_prev), a_prev
+            else:
+                # first anchor: a pulse about as long as the transition it has to shorten,
+                # mid-range amplitude, and steps of a quarter of the grid to cover it quickly
+                duration_s = t_s
+                amplitude = 0.5 * (amplitudes[0] + amplitudes[-1])
+                step = max(1, min(len(durations), len(amplitudes)) // 4)
+            start = (_nearest(durations, duration_s), _nearest(amplitudes, amplitude))
+            searches[ch] = pattern_search([durations, amplitudes], start, step, pulse)
+        outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m")
+        L.add_points("duration", a, outcomes)
+        for ch, outcome in outcomes.items():
+            if outcome.best is not None:
+                previous[ch] = (outcome.best.duration_s, outcome.best.amplitude_m_s,
+                                float(times[ch][i]))
+    L.build_duration_functions()
+
+    # -- coarse learning stage: bracketed 1-D search on A at Td = f_D(a), criterion J
+    anchor_amplitude = {ch: ([p[0] for p in sorted(L.points[ch].duration)],
+                             [p[3] for p in sorted(L.points[ch].duration)]) for ch in L.active}
+    last: dict = {}   # ch -> (a, A*) of the previous coarse acceleration
+    for j, a in enumerate(coarse_a):
+        a = float(a)
+        expect(0, coarse_a.size - j, n_inserted)
+        searches = {}
+        for ch in L.active:
+            old = L.initial_functions(ch)
+            trend_a, trend_amplitude = anchor_amplitude[ch]
+            if old is not None:
+                centre = float(old.amplitude_function(a)) * _last_ratio(last.get(ch), old)
+                step = fine_step
+            elif ch in last:
+                a_prev, amplitude_prev = last[ch]
+                centre = amplitude_prev + (np.interp(a, trend_a, trend_amplitude)
+                                           - np.interp(a_prev, trend_a, trend_amplitude))
+                step = s.coarse_amplitude_increment_m_s
+            else:
+                centre = float(np.interp(a, trend_a, trend_amplitude))
+                step = s.coarse_amplitude_increment_m_s
+            duration_s = L.duration_functions[ch](a)
+            searches[ch] = bracket_search(lambda A, d=duration_s: pulse(d, A),
+                                          min(max(centre, 0.0), a_max_pulse), step, 0.0,
+                                          a_max_pulse, tolerance)
+        outcomes = yield from L.lockstep(a, "coarse_learning_stage", searches, "J_m")
+        L.add_points("coarse", a, outcomes)
+        for ch, outcome in outcomes.items():
+            if outcome.best is not None:
+                last[ch] = (a, outcome.best.amplitude_m_s)
+    L.require_points("coarse")
+    for ch in L.active:
+        L.points[ch].fine.extend(L.points[ch].coarse)
+
+    # -- fine learning stage: only where linear interpolation is not good enough
+    expanded = s.expanded_accelerations_m_s2()
+    inserted = [float(a) for a in expanded if not np.any(np.isclose(a, coarse_a, rtol=1e-12,
+                                                                    atol=0.0))]
+    for k, a in enumerate(inserted):
+        expect(0, 0, len(inserted) - k)
+        searches = {}
+        for ch in L.active:
+            pts = sorted(L.points[ch].coarse)
+            linear, curved = _interpolations(a, pts)
+            if abs(curved - linear) <= tolerance:
+                continue
+            duration_s = L.duration_functions[ch](a)
+            searches[ch] = bracket_search(lambda A, d=duration_s: pulse(d, A),
+                                          min(max(curved, 0.0), a_max_pulse),
+                                          max(abs(curved - linear), fine_step), 0.0,
+                                          a_max_pulse, tolerance)
+        if searches:
+            outcomes = yield from L.lockstep(a, "fine_learning_stage", searches, "J_m")
+            L.add_points("fine", a, outcomes)
+    return L.finish("efficient")
+
+
+def _ratio(new: float, old: float | None) -> float:
+    if old is None or not (math.isfinite(new) and math.isfinite(old)) or old <= 0.0:
+        return 1.0
+    return new / old
+
+
+def _old_transition(old, a: float) -> float | None:
+    """The transition time the current functions were learned with, at a (if recorded)."""
+    xs = np.asarray(old.interval_accelerations_m_s2, dtype=float)
+    ts = np.asarray(old.transition_times_s, dtype=float)
+    keep = np.isfinite(ts)
+    if xs.size != ts.size or not np.any(keep):
+        return None
+    return float(np.interp(a, xs[keep], ts[keep]))
+
+
+def _amplitude_ratio(ch, L, old) -> float:
+    """How far the amplitude moved at the anchors relearned so far (1 before the first)."""
+    pts = L.points[ch].duration
+    if not pts:
+        return 1.0
+    a, _, _, amplitude = pts[-1]
+    return _ratio(amplitude, float(old.amplitude_function(a)))
+
+
+def _last_ratio(last, old) -> float:
+    if last is None:
+        return 1.0
+    a, amplitude = last
+    return _ratio(amplitude, float(old.amplitude_function(a)))
+
+
+def _interpolations(a: float, pts) -> tuple[float, float]:
+    """Linear interpolation of the coarse optima at a, and the mean of the quadratics
+    through the three-point neighbourhoods on either side (the curvature check)."""
+    xs = np.array([p[0] for p in pts])
+    ys = np.array([p[1] for p in pts])
+    linear = float(np.interp(a, xs, ys))
+    if xs.size < 3:
+        return linear, linear
+    j = int(np.searchsorted(xs, a)) - 1          # xs[j] < a < xs[j + 1]
+    j = min(max(j, 0), xs.size - 2)
+    fits = []
+    for lo in (j - 1, j):
+        if 0 <= lo and lo + 3 <= xs.size:
+            coefficients = np.polyfit(xs[lo:lo + 3], ys[lo:lo + 3], 2)
+            fits.append(float(np.polyval(coefficients, a)))
+    return linear, (float(np.mean(fits)) if fits else linear)

@@ -1,0 +1,45 @@
+"""Evaluate and monitor online (Figure 6): is pulse characteristic parameter learning
+necessary?"""
+from __future__ import annotations
+
+import math
+from collections import deque
+
+
+class OnlineMonitor:
+    """Fed the evaluation function J of each reversal; learning is necessary when J > J_r
+    at `window` consecutive reversals, so that one outlier (a chip, a bump) does not trigger
+    relearning. Invalid values (nan) are ignored rather than counted either way.
+    """
+
+    def __init__(self, required_J_m: float, window: int = 3):
+        if not (math.isfinite(required_J_m) and required_J_m > 0.0):
+            raise ValueError(f"required_J_m must be finite and > 0, got {required_J_m!r}")
+        if int(window) != window or window < 1:
+            raise ValueError(f"window must be a whole number >= 1, got {window!r}")
+        self.required_J_m = float(required_J_m)
+        self.window = int(window)
+        self._recent: deque = deque(maxlen=self.window)
+        self.reversal_count = 0
+
+    def update(self, J_m: float) -> bool:
+        """Add one reversal's J; returns learning_necessary after it."""
+        if J_m is None or not math.isfinite(J_m):
+            return self.learning_necessary
+        self.reversal_count += 1
+        self._recent.append(float(J_m))
+        return self.learning_necessary
+
+    @property
+    def learning_necessary(self) -> bool:
+        return (len(self._recent) == self.window
+                and all(j > self.required_J_m for j in self._recent))
+
+    @property
+    def recent_J_m(self) -> tuple[float, ...]:
+        return tuple(self._recent)
+
+    def reset(self) -> None:
+        """Forget the history, e.g. after new functions were learned."""
+        self._recent.clear()
+        self.reversal_count = 0
