@@ -33,28 +33,31 @@ class MachineConfig:
 
 
 class ServoLoop:
-    """A plant and a servo controller that persist across motions (friction state, drift)."""
+    """A plant and a servo controller that persist across motions (friction state, drift,
+    integrators), as the machine does between programs."""
 
     def __init__(self, config: MachineConfig | None = None):
         self.config = config or MachineConfig()
         self.plant = Worktable(copy.deepcopy(self.config.plant))
+        self.servo = ServoController(self.config.controller, self.config.compensation,
+                                     None, observer_bandwidth_rad_s(self.config))
         self._started = False
 
     def run(self, program: MotionProgram, mode: str | None = None,
             functions: PulseFunctions | None = None, reset_plant: bool | None = None) -> ServoRecord:
-        """Execute ``program``; by default the plant starts at rest at the program's start
-        the first time and continues from where it is afterwards."""
+        """Execute ``program``; by default the machine starts at rest at the program's
+        start the first time and continues from where it is afterwards."""
         comp = copy.deepcopy(self.config.compensation)
         if mode is not None:
             comp.mode = mode
-        g = observer_bandwidth_rad_s(self.config) if comp.mode == "dob" else (0.0, 0.0)
-        servo = ServoController(self.config.controller, comp, functions, g)
-        if reset_plant or (reset_plant is None and not self._started):
+        self.servo.configure(comp, functions)
+        reset = bool(reset_plant or (reset_plant is None and not self._started))
+        if reset:
             self.plant.reset(program.start_position_m)
         self._started = True
-        servo.load(program)
-        plant = self.plant
-        measure, step, sstep = plant.measure, plant.step, servo.step
+        servo = self.servo
+        servo.load(program, reset=reset)
+        measure, step, sstep = self.plant.measure, self.plant.step, servo.step
         for _ in range(len(program)):
             px, vx, py, vy = measure()
             ix, iy = sstep(px, vx, py, vy)

@@ -19,22 +19,44 @@ class ServoController:
                  functions: PulseFunctions | None = None,
                  observer_bandwidth_rad_s: tuple[float, float] = (0.0, 0.0)):
         self.params = controller
-        self.compensation = compensation
-        ts = controller.sample_period_s
-        self.ts = ts
-        # The observer runs only in its own mode; the pulse modes are compared without it.
-        dob = observer_bandwidth_rad_s if compensation.mode == "dob" else (0.0, 0.0)
-        self.axes = [AxisController(controller.axis(a), ts, g) for a, g in zip(AXES, dob)]
-        self.comp = [AxisCompensator(a, compensation, ts, functions) for a in AXES]
+        self.ts = controller.sample_period_s
+        self.observer_bandwidth_rad_s = tuple(observer_bandwidth_rad_s)
+        self.axes = []
+        self.comp = []
+        self.configure(compensation, functions)
         self.program: MotionProgram | None = None
         self.k = 0
+        self._loaded_once = False
+
+    def configure(self, compensation: CompensationParams,
+                  functions: PulseFunctions | None = None) -> None:
+        """Select the compensation (and its pulse functions) between motions.
+
+        The velocity-loop integrators carry over, as on a machine whose servo never stops;
+        the observer exists only in its own mode, so the pulse modes run without it.
+        """
+        self.compensation = compensation
+        dob = self.observer_bandwidth_rad_s if compensation.mode == "dob" else (0.0, 0.0)
+        old = self.axes
+        self.axes = [AxisController(self.params.axis(a), self.ts, g) for a, g in zip(AXES, dob)]
+        for new, prev in zip(self.axes, old):
+            new.integral_A = prev.integral_A
+            new.current_A = prev.current_A
+        if functions is None and self.comp:
+            functions = self.comp[0].functions
+        prev = self.comp
+        self.comp = [AxisCompensator(a, compensation, self.ts, functions) for a in AXES]
+        for new, old_c in zip(self.comp, prev):
+            new.detector = old_c.detector
 
     @property
     def functions(self) -> PulseFunctions:
         return self.comp[0].functions
 
-    def load(self, program: MotionProgram) -> None:
-        """Start executing ``program`` from its first sample; clears the record."""
+    def load(self, program: MotionProgram, reset: bool = False) -> None:
+        """Start executing ``program`` from its first sample; clears the record.
+
+        ``reset`` clears the controller states too (with a plant put at rest)."""
         if abs(program.sample_period_s - self.ts) > 1e-12:
             raise ValueError(f"program sampled at {program.sample_period_s} s, servo period is {self.ts} s")
         self.program = program
@@ -44,10 +66,15 @@ class ServoController:
         self._vel = (program.velocity_m_s[:, 0].tolist(), program.velocity_m_s[:, 1].tolist())
         self._acc = (program.acceleration_m_s2[:, 0].tolist(),
                      program.acceleration_m_s2[:, 1].tolist())
-        for ax in self.axes:
-            ax.reset()
-        for i, c in enumerate(self.comp):
-            c.reset(self._pos[i][0])
+        if reset:
+            for ax in self.axes:
+                ax.reset()
+        # The detectors remember the last direction across programs: a program that starts
+        # against the previous motion starts with a reversal, as the friction sees it.
+        if reset or not self._loaded_once:
+            for i, c in enumerate(self.comp):
+                c.reset(self._pos[i][0])
+        self._loaded_once = True
         self._log = {f"{a}.{c}": [] for a in AXES for c in AXIS_COLUMNS}
         self._reversals: list[Reversal] = []
 

@@ -104,8 +104,8 @@ def efficient_program(L):
             old = L.initial_functions(ch)
             trend_a, trend_amplitude = anchor_amplitude[ch]
             if old is not None:
-                centre = float(old.amplitude_function(a)) * _last_ratio(last.get(ch), old)
-                step = fine_step
+                centre = _old_amplitude(old, a) * _moved(ch, L, old, a, last.get(ch))
+                step = tolerance
             elif ch in last:
                 a_prev, amplitude_prev = last[ch]
                 centre = amplitude_prev + (np.interp(a, trend_a, trend_amplitude)
@@ -138,6 +138,9 @@ def efficient_program(L):
             pts = sorted(L.points[ch].coarse)
             linear, curved = _interpolations(a, pts)
             if abs(curved - linear) <= tolerance:
+                # the fine stage would not move the expanded amplitude A_e by more than its
+                # resolution: A_e is the fine result here (J not measured: nan)
+                L.points[ch].fine.append((a, linear, math.nan))
                 continue
             duration_s = L.duration_functions[ch](a)
             searches[ch] = bracket_search(lambda A, d=duration_s: pulse(d, A),
@@ -167,19 +170,39 @@ def _old_transition(old, a: float) -> float | None:
 
 
 def _amplitude_ratio(ch, L, old) -> float:
-    """How far the amplitude moved at the anchors relearned so far (1 before the first)."""
+    """How far the amplitude of the smallest J_D moved at the last anchor relearned
+    (1 before the first, or when the current functions do not record it)."""
     pts = L.points[ch].duration
-    if not pts:
+    if not pts or len(old.duration_amplitudes_m_s) != len(old.duration_accelerations_m_s2):
         return 1.0
     a, _, _, amplitude = pts[-1]
-    return _ratio(amplitude, float(old.amplitude_function(a)))
+    return _ratio(amplitude, _interp(a, old.duration_accelerations_m_s2,
+                                     old.duration_amplitudes_m_s))
 
 
-def _last_ratio(last, old) -> float:
-    if last is None:
+def _moved(ch, L, old, a, last) -> float:
+    """Factor by which the optimal amplitude is expected to have moved at a: as at the
+    previous coarse acceleration (relearned on J itself), or for the first one as at the
+    nearest relearned anchor (on J_D, a coarser grid, hence only the first guess)."""
+    if last is not None:
+        a_prev, amplitude_prev = last
+        return _ratio(amplitude_prev, _old_amplitude(old, a_prev))
+    pts = L.points[ch].duration
+    if not pts or len(old.duration_amplitudes_m_s) != len(old.duration_accelerations_m_s2):
         return 1.0
-    a, amplitude = last
-    return _ratio(amplitude, float(old.amplitude_function(a)))
+    a_near, _, _, amplitude = min(pts, key=lambda p: abs(p[0] - a))
+    return _ratio(amplitude, _interp(a_near, old.duration_accelerations_m_s2,
+                                     old.duration_amplitudes_m_s))
+
+
+def _old_amplitude(old, a: float) -> float:
+    """The current optimal amplitude at a: the learned points themselves (interpolated),
+    not the GRNN, whose smoothing departs from them by up to a fine step."""
+    return _interp(a, old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s)
+
+
+def _interp(a, xs, ys) -> float:
+    return float(np.interp(a, np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)))
 
 
 def _interpolations(a: float, pts) -> tuple[float, float]:

@@ -293,6 +293,7 @@ class Learner:
                 duration_accelerations_m_s2=tuple(p[0] for p in duration),
                 optimal_durations_s=tuple(p[1] for p in duration),
                 duration_J_D_m=tuple(p[2] for p in duration),
+                duration_amplitudes_m_s=tuple(p[3] for p in duration),
                 coarse_accelerations_m_s2=tuple(p[0] for p in coarse),
                 coarse_amplitudes_m_s=tuple(p[1] for p in coarse),
                 coarse_J_m=tuple(p[2] for p in coarse),

@@ -98,10 +98,12 @@ def pattern_search(grids: Sequence[np.ndarray], start: Sequence[int], step: int,
                    make: Callable[..., PulseSetting]) -> SearchGen:
     """Compass search on an index grid: poll +-step along each grid, move on the first
     improvement (trying the last successful direction first), halve the step when no
-    neighbour improves; ends at a point none of whose axis or diagonal neighbours is better.
+    neighbour improves; ends at a point none of whose polled neighbours is better.
 
-    The diagonal poll at the end matters where J_D has a tilted valley in (Td, A): a longer
-    pulse needs a smaller amplitude, and an axis-only poll can stall on such a valley's side.
+    For two grids, the finest poll adds the two anti-diagonal neighbours (+1, -1), (-1, +1):
+    J_D has a valley along A * Td ~ constant (a longer pulse needs a smaller amplitude), and an
+    axis-only poll can stall on the side of such a valley. The other diagonals would cost two
+    more trials per poll for a direction the physics does not suggest.
     """
     book = _Book()
     sizes = [len(g) for g in grids]
@@ -118,13 +120,12 @@ def pattern_search(grids: Sequence[np.ndarray], start: Sequence[int], step: int,
     step = max(1, int(step))
     axis_moves = [tuple(s if k == d else 0 for k in range(dims)) for d in range(dims)
                   for s in (+1, -1)]
-    diagonal_moves = [m for m in itertools.product((-1, 0, 1), repeat=dims)
-                      if sum(map(abs, m)) > 1]
+    diagonal_moves = [(+1, -1), (-1, +1)] if dims == 2 else []
     last = None
     while True:
         moves = [last] + [m for m in axis_moves if m != last] if last else list(axis_moves)
         if step == 1:
-            moves += diagonal_moves  # only at the finest step: cheap insurance, see above
+            moves += diagonal_moves  # only at the finest step, see above
         for move in moves:
             y = clip(tuple(xi + step * mi for xi, mi in zip(x, move)))
             if y == x:

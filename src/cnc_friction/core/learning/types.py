@@ -123,12 +123,13 @@ class ChannelFunctions:
     duration_accelerations_m_s2: tuple[float, ...]
     optimal_durations_s: tuple[float, ...]     # Td*(a_i)
     duration_J_D_m: tuple[float, ...]
+    duration_amplitudes_m_s: tuple[float, ...]  # amplitude of the smallest J_D at a_i
     coarse_accelerations_m_s2: tuple[float, ...]
     coarse_amplitudes_m_s: tuple[float, ...]   # coarse pulse amplitude array
     coarse_J_m: tuple[float, ...]
     optimal_accelerations_m_s2: tuple[float, ...]
     optimal_amplitudes_m_s: tuple[float, ...]  # optimal pulse amplitude array
-    optimal_J_m: tuple[float, ...]
+    optimal_J_m: tuple[float, ...]             # nan: not searched (efficient learner)
 
     def to_dict(self) -> dict:
         out = {name: list(getattr(self, name)) for name in _POINT_FIELDS}
@@ -146,6 +147,7 @@ class ChannelFunctions:
 
 _POINT_FIELDS = ("interval_accelerations_m_s2", "transition_times_s",
                  "duration_accelerations_m_s2", "optimal_durations_s", "duration_J_D_m",
+                 "duration_amplitudes_m_s",
                  "coarse_accelerations_m_s2", "coarse_amplitudes_m_s", "coarse_J_m",
                  "optimal_accelerations_m_s2", "optimal_amplitudes_m_s", "optimal_J_m")
 

@@ -1,0 +1,1 @@
+"""Experiments built on the numerical core (no ROS): calibration against the paper."""

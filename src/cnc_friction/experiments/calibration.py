@@ -1,0 +1,348 @@
+"""The calibration experiment: does the default machine reproduce the paper's Table 3 WTFC row?
+
+Circles R = 25 mm at F = 500, 1000, 2000, 3000 mm/min, each run four ways on a fresh
+machine (core runner, no ROS):
+
+* ``none``          - no compensation (the paper's WTFC);
+* ``friction_free`` - no compensation, all friction removed from the plant: the floor that
+  no compensation can beat;
+* ``hand_pulse``    - a hand-set trapezoidal velocity pulse, the same at every feed (for
+  reference only, not learned);
+* ``dob``           - the disturbance observer, bandwidth g from the stated tuning rule
+  (core/observer_tuning.py), the paper's WDOB.
+
+The pass criterion (the calibration issue): the peak contour error at the X reversals
+without compensation lies within +/-35 % of Table 3's WTFC value at every feed and rises
+with the feed. The result is a plain dict, JSON-serialisable, with no wall-clock times in
+it so that two runs give identical output.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import multiprocessing
+import platform
+import sys
+import threading
+
+from ..core import indicators as ind
+from ..core import params as core_params
+from ..core import runner, trajectory
+from ..core.compensation import PulseFunctions
+from ..core.observer_tuning import observer_bandwidth_rad_s, tune_bandwidth
+
+SCHEMA = "cnc_friction.calibration/1"
+
+FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
+RADIUS_M = 0.025
+MONITORING_TIME_S = 0.2
+BAND = 0.35
+MODES = ("none", "friction_free", "hand_pulse", "dob")
+
+# Chosen by the small scan in scan_hand_pulse() at F = 1000 mm/min (amplitudes 1..5 mm/s,
+# durations 10..60 ms): 1 mm/s for 40 ms gave the smallest peak contour error over both
+# axes (3.3 um at X, 2.8 um at Y against 12.5 um uncompensated). Hand-set, not learned.
+HAND_PULSE = (1.0e-3, 0.040)   # (amplitude m/s, duration s)
+HAND_PULSE_SCAN_AMPLITUDES_M_S = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3, 4.0e-3, 5.0e-3)
+HAND_PULSE_SCAN_DURATIONS_S = (0.010, 0.020, 0.030, 0.040, 0.060)
+
+# Table 3 of the paper (reverse motion of one axis, R = 25 mm), micrometres, numbers in the
+# table's order. The headers were lost in the text extraction; the order below is inferred.
+PAPER_TABLE3_ORDER = ("contour_error_peak_um", "tracking_error_abs_mean_um",
+                      "tracking_error_abs_peak_um", "tracking_error_rms_um")
+PAPER_TABLE3_HEADER_INFERENCE = (
+    "Table 3's column headers were lost; the four numbers per cell are taken, in the "
+    "table's order, as peak contour error, absolute mean tracking error, absolute peak "
+    "tracking error, RMS tracking error (the pattern 1st ~ 3rd and 2nd <= 4th fits this; "
+    "an inference, not a recovered fact). The reverse acceleration is computed, a = F^2/R.")
+PAPER_TABLE3 = {
+    500.0: {"WTFC": (6.89, 3.33, 6.93, 3.84), "WFC": (2.50, 1.54, 2.53, 1.61),
+            "WDOB": (4.96, 2.24, 4.73, 2.62)},
+    1000.0: {"WTFC": (13.37, 4.70, 13.36, 6.25), "WFC": (2.06, 0.81, 2.07, 0.97),
+             "WDOB": (10.56, 3.19, 10.01, 2.92)},
+    2000.0: {"WTFC": (18.99, 6.26, 19.11, 8.56), "WFC": (4.15, 1.36, 4.09, 1.72),
+             "WDOB": (17.09, 4.63, 16.79, 5.70)},
+    3000.0: {"WTFC": (20.09, 7.46, 20.21, 9.66), "WFC": (5.30, 2.09, 5.29, 2.46),
+             "WDOB": (18.95, 5.84, 17.95, 8.15)},
+}
+
+# Indicator keys kept per run: the eight indicators, J per axis, reversal counts.
+RUN_KEYS = tuple(f"{a}_{k}" for a in ("x", "y") for k in ind.INDICATOR_KEYS) + (
+    "J_x_um", "J_y_um", "x_reversal_count", "y_reversal_count")
+
+
+def paper_row(feed_mm_min: float) -> dict | None:
+    """Table 3 at ``feed_mm_min`` as {column: {indicator key: um}}, or None if not a paper feed."""
+    cells = PAPER_TABLE3.get(float(feed_mm_min))
+    if cells is None:
+        return None
+    return {col: dict(zip(PAPER_TABLE3_ORDER, vals)) for col, vals in cells.items()}
+
+
+def _clean(value):
+    """NaN/inf -> None (strict JSON), tuples -> lists, numpy scalars -> Python numbers."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return value
+    if isinstance(value, int):
+        return value
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not math.isfinite(f):
+        return None
+    if float(f).is_integer() and type(value).__name__.startswith("int"):
+        return int(f)
+    return f
+
+
+def circle_program(feed_mm_min: float, radius_m: float = RADIUS_M,
+                   sample_period_s: float = trajectory.DEFAULT_SAMPLE_PERIOD_S):
+    """The calibration circle: centred at the origin, counter-clockwise, trajectory defaults."""
+    return trajectory.circle(radius_m, trajectory.mm_min_to_m_s(feed_mm_min),
+                             sample_period_s=sample_period_s)
+
+
+def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, mode: str,
+             hand_pulse=HAND_PULSE, monitoring_time_s: float = MONITORING_TIME_S) -> dict:
+    """One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``."""
+    program = circle_program(feed_mm_min, radius_m, config.controller.sample_period_s)
+    if mode == "none":
+        record = runner.run_motion(program, config, "none")
+    elif mode == "friction_free":
+        record = runner.run_motion(program, config, "none", friction_free=True)
+    elif mode == "hand_pulse":
+        record = runner.run_motion(program, config, "pulse",
+                                   PulseFunctions.constant(hand_pulse[0], hand_pulse[1]))
+    elif mode == "dob":
+        record = runner.run_motion(program, config, "dob")
+    else:
+        raise ValueError(f"unknown calibration mode {mode!r}; expected one of {MODES}")
+    values = ind.motion_indicators(record, monitoring_time_s, contour="circle",
+                                   center_m=program.metadata["center_m"], radius_m=radius_m)
+    return {k: values[k] for k in RUN_KEYS}
+
+
+def _job(args):
+    # Module-level so a worker process can unpickle it.
+    return run_case(*args)
+
+
+def _pool_context():
+    # fork is quick and inherits the observer-rule cache; it is unsafe once other threads
+    # run (e.g. a ROS executor), so fall back to spawn then.
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
+
+
+def _map(jobs: list, processes: int, progress):
+    """Results of ``jobs`` in order; progress(i, job, result) after each one, in order."""
+    results = []
+    if processes <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            results.append(_job(job))
+            if progress:
+                progress(i, job, results[-1])
+        return results
+    with _pool_context().Pool(min(processes, len(jobs))) as pool:
+        # imap keeps the job order, so results and progress lines are deterministic.
+        for i, result in enumerate(pool.imap(_job, jobs, chunksize=1)):
+            results.append(result)
+            if progress:
+                progress(i, jobs[i], result)
+    return results
+
+
+def _versions() -> dict:
+    import numpy
+    import scipy
+
+    from .. import __version__
+    return {"cnc_friction": __version__, "python": platform.python_version(),
+            "numpy": numpy.__version__, "scipy": scipy.__version__,
+            "platform": sys.platform}
+
+
+def _observer_report(config: runner.MachineConfig) -> dict:
+    g = observer_bandwidth_rad_s(config)
+    fixed = config.controller.observer.bandwidth_rad_s > 0.0
+    out = {"source": "configured" if fixed else "stated tuning rule (core/observer_tuning.py)"}
+    for axis, gi in zip(("x", "y"), g):
+        row = {"g_rad_s": float(gi), "g_hz": float(gi) / (2.0 * math.pi)}
+        if not fixed:
+            _, why = tune_bandwidth(config.plant.axis(axis), config.controller.axis(axis),
+                                    config.controller.sample_period_s)
+            row["bounded_by"] = why
+        out[axis] = row
+    return out
+
+
+def _ratio(a, b):
+    if a is None or b is None or not (isinstance(a, (int, float)) and math.isfinite(a)) or b == 0:
+        return None
+    return a / b
+
+
+def run_calibration(config: runner.MachineConfig | None = None,
+                    feeds_mm_min=FEEDS_MM_MIN, radius_m: float = RADIUS_M,
+                    hand_pulse=HAND_PULSE, monitoring_time_s: float = MONITORING_TIME_S,
+                    progress=None, modes=MODES, processes: int = 2, band: float = BAND) -> dict:
+    """Run the calibration experiment and return its result dict (see module docstring).
+
+    hand_pulse: (amplitude m/s, duration s) of the reference pulse.
+    progress: called as progress(dict) after each run, in a fixed order, with keys
+    index, total, feed_mm_min, mode, x_contour_error_peak_um.
+    processes: worker processes (runs are independent and seeded, so the numbers do not
+    depend on it).
+    """
+    config = copy.deepcopy(config or runner.MachineConfig())
+    feeds = [float(f) for f in feeds_mm_min]
+    if not feeds:
+        raise ValueError("no feeds given")
+    for f in feeds:
+        if not (math.isfinite(f) and f > 0.0):
+            raise ValueError(f"feed must be finite and > 0 mm/min, got {f!r}")
+    if not (math.isfinite(radius_m) and radius_m > 0.0):
+        raise ValueError(f"radius must be finite and > 0 m, got {radius_m!r}")
+    amp, dur = (float(hand_pulse[0]), float(hand_pulse[1]))
+    if not (amp >= 0.0 and dur >= 0.0 and math.isfinite(amp) and math.isfinite(dur)):
+        raise ValueError(f"hand pulse must be (amplitude >= 0 m/s, duration >= 0 s), got {hand_pulse!r}")
+    modes = tuple(modes)
+    for m in modes:
+        if m not in MODES:
+            raise ValueError(f"unknown calibration mode {m!r}; expected one of {MODES}")
+    if "none" not in modes:
+        raise ValueError("the calibration needs mode 'none' (the uncompensated runs)")
+    # Fail early on a circle too short for its speed ramps, before any worker starts.
+    for f in feeds:
+        circle_program(f, radius_m, config.controller.sample_period_s)
+
+    # Computed here (once) so forked workers inherit the rule's cache.
+    observer = _observer_report(config) if "dob" in modes else None
+
+    jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
+
+    def report(i, job, result):
+        if progress:
+            progress({"index": i + 1, "total": len(jobs), "feed_mm_min": job[1],
+                      "mode": job[3],
+                      "x_contour_error_peak_um": result["x_contour_error_peak_um"]})
+
+    results = _map(jobs, processes, report)
+    by_case = {(j[1], j[3]): r for j, r in zip(jobs, results)}
+
+    rows = []
+    for f in feeds:
+        paper = paper_row(f)
+        runs = {m: by_case[(f, m)] for m in modes}
+        none_x = {k: runs["none"][f"x_{k}"] for k in ind.INDICATOR_KEYS}
+        row = {
+            "feed_mm_min": f,
+            "reverse_acceleration_mm_s2": trajectory.mm_min_to_m_s(f) ** 2 / radius_m * 1e3,
+            "paper": paper,
+            "runs": runs,
+        }
+        peak = none_x["contour_error_peak_um"]
+        if paper is not None and math.isclose(radius_m, RADIUS_M):
+            wtfc = paper["WTFC"]
+            ratios = {k: _ratio(none_x[k], wtfc[k]) for k in PAPER_TABLE3_ORDER}
+            r = ratios["contour_error_peak_um"]
+            row["paper_wtfc_peak_contour_error_um"] = wtfc["contour_error_peak_um"]
+            row["ratio_to_paper_wtfc"] = ratios
+            row["within_band"] = bool(r is not None and abs(r - 1.0) <= band)
+            if "dob" in modes:
+                dob_x = {k: runs["dob"][f"x_{k}"] for k in ind.INDICATOR_KEYS}
+                row["ratio_dob_to_paper_wdob"] = {
+                    k: _ratio(dob_x[k], paper["WDOB"][k]) for k in PAPER_TABLE3_ORDER}
+        else:
+            # Not a Table 3 case (other feed or radius): nothing to compare with.
+            row["paper_wtfc_peak_contour_error_um"] = None
+            row["ratio_to_paper_wtfc"] = None
+            row["within_band"] = None
+        if "friction_free" in modes:
+            floor = runs["friction_free"]["x_contour_error_peak_um"]
+            row["friction_free_floor_x_contour_error_peak_um"] = floor
+        if "dob" in modes and peak:
+            row["dob_reduction_x_peak"] = 1.0 - runs["dob"]["x_contour_error_peak_um"] / peak
+        if "hand_pulse" in modes and peak:
+            row["hand_pulse_reduction_x_peak"] = (
+                1.0 - runs["hand_pulse"]["x_contour_error_peak_um"] / peak)
+        rows.append(row)
+
+    order = sorted(rows, key=lambda r: r["feed_mm_min"])
+    peaks = [r["runs"]["none"]["x_contour_error_peak_um"] for r in order]
+    rising = bool(len(peaks) >= 2 and all(b > a for a, b in zip(peaks, peaks[1:])))
+    bands = [r["within_band"] for r in rows if r["within_band"] is not None]
+    summary = {
+        "criterion": (f"uncompensated peak contour error at the X reversals within +/-"
+                      f"{band:.0%} of Table 3's WTFC value at each feed, rising with feed"),
+        "all_within_band": bool(bands) and all(bands) if bands else None,
+        "rising_with_feed": rising if len(peaks) >= 2 else None,
+    }
+    summary["passed"] = (summary["all_within_band"] is not False
+                         and summary["rising_with_feed"] is not False
+                         and summary["all_within_band"] is not None)
+
+    settings = {
+        "radius_m": radius_m,
+        "feeds_mm_min": feeds,
+        "monitoring_time_s": monitoring_time_s,
+        "band": band,
+        "modes": list(modes),
+        "circle": {"center_m": [0.0, 0.0], "ccw": True,
+                   "defaults": "trajectory.circle defaults (start angle -45 deg, "
+                               "sine-squared speed ramps, 0.1 s dwell)"},
+        "contour": "circle (radial error of the grating feedback against the nominal circle)",
+        "compared_axis": "x",
+        "hand_pulse": {"amplitude_m_s": amp, "duration_s": dur,
+                       "rise_time_s": config.compensation.rise_time_s,
+                       "chosen_by": "manual scan at F = 1000 mm/min (scan_hand_pulse)"},
+        "observer": observer,
+        "machine": _clean(core_params.flatten(config)) if dataclasses.is_dataclass(config)
+        else None,
+    }
+    return _clean({
+        "schema": SCHEMA,
+        "experiment": "calibration",
+        "paper": {"table": "Table 3", "header_inference": PAPER_TABLE3_HEADER_INFERENCE,
+                  "order": list(PAPER_TABLE3_ORDER)},
+        "settings": settings,
+        "versions": _versions(),
+        "feeds": rows,
+        "summary": summary,
+    })
+
+
+def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: float = 1000.0,
+                    radius_m: float = RADIUS_M, amplitudes_m_s=HAND_PULSE_SCAN_AMPLITUDES_M_S,
+                    durations_s=HAND_PULSE_SCAN_DURATIONS_S,
+                    monitoring_time_s: float = MONITORING_TIME_S, processes: int = 2,
+                    progress=None) -> dict:
+    """The small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
+
+    ``best`` minimises the larger of the X and Y peak contour errors.
+    """
+    config = copy.deepcopy(config or runner.MachineConfig())
+    pulses = [(float(a), float(d)) for a in amplitudes_m_s for d in durations_s]
+    jobs = [(config, float(feed_mm_min), radius_m, "hand_pulse", p, monitoring_time_s)
+            for p in pulses]
+
+    def report(i, job, result):
+        if progress:
+            progress({"index": i + 1, "total": len(jobs), "pulse": job[4],
+                      "x_contour_error_peak_um": result["x_contour_error_peak_um"]})
+
+    results = _map(jobs, processes, report)
+    grid = [{"amplitude_m_s": p[0], "duration_s": p[1], **r} for p, r in zip(pulses, results)]
+    best = min(grid, key=lambda g: (max(g["x_contour_error_peak_um"],
+                                        g["y_contour_error_peak_um"]),
+                                    g["amplitude_m_s"], g["duration_s"]))
+    return _clean({"feed_mm_min": float(feed_mm_min), "radius_m": radius_m,
+                   "monitoring_time_s": monitoring_time_s, "grid": grid, "best": best})

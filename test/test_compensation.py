@@ -1,0 +1,78 @@
+"""The trapezoidal pulse sample by sample, and the compensator at a reversal."""
+import pytest
+
+from cnc_friction.core.compensation import (AxisCompensator, CompensationParams,
+                                            PulseFunctions, rectangle_value, trapezoid_value)
+
+
+def test_trapezoid_sample_by_sample():
+    ts, a, td, tr = 1e-3, 2.0, 0.008, 0.002
+    values = [trapezoid_value(k * ts, a, td, tr) for k in range(0, 10)]
+    assert values == pytest.approx([0.0, 1.0, 2.0, 2.0, 2.0, 2.0, 2.0, 1.0, 0.0, 0.0])
+
+
+def test_trapezoid_triangle_when_shorter_than_two_rises():
+    ts, a, td, tr = 1e-3, 3.0, 0.003, 0.002
+    values = [trapezoid_value(k * ts, a, td, tr) for k in range(0, 5)]
+    assert values == pytest.approx([0.0, 1.5, 1.5, 0.0, 0.0])
+    assert max(values) <= a * td / (2 * tr) + 1e-12
+
+
+def test_rectangle():
+    assert [rectangle_value(k * 1e-3, 1e-6, 0.003) for k in range(5)] == [0, 1e-6, 1e-6, 1e-6, 0]
+
+
+def _reversal_commands(n=30, k_rev=10, ts=1e-3, a=0.1):
+    # x = -a/2 (t - t_r)^2 + c: moving +, reversing at t_r (between samples 9 and 10).
+    tr = (k_rev - 0.7) * ts   # apex between samples 9 and 10, nearer 9
+    return [-0.5 * a * (k * ts - tr) ** 2 for k in range(n)]
+
+
+def test_compensator_starts_pulse_at_reversal_in_new_direction():
+    ts = 1e-3
+    p = CompensationParams(mode="pulse", rise_time_s=0.002)
+    f = PulseFunctions.constant(0.003, 0.006)
+    c = AxisCompensator("x", p, ts, f)
+    cmds = _reversal_commands()
+    c.reset(cmds[0])
+    out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
+    k0 = c.last_reversal[0]
+    assert k0 == 10 and c.last_reversal[1] == -1
+    assert c.last_reversal[2] == pytest.approx(0.1, rel=1e-9)
+    expected = [-0.003 * min(1, j / 2, (6 - j) / 2) for j in range(1, 7)]
+    assert out[k0:k0 + 6] == pytest.approx(expected)
+    assert all(v == 0.0 for v in out[:k0]) and all(v == 0.0 for v in out[k0 + 6:])
+
+
+def test_compensator_per_direction_and_none_mode():
+    ts = 1e-3
+    f = PulseFunctions.constant(0.003, 0.006)
+    f.amplitude[("x", -1)] = PulseFunctions.constant(0.001, 0.006).amplitude[("x", 0)]
+    f.duration[("x", -1)] = PulseFunctions.constant(0.001, 0.004).duration[("x", 0)]
+    c = AxisCompensator("x", CompensationParams(mode="pulse"), ts, f)
+    cmds = _reversal_commands()
+    c.reset(cmds[0])
+    out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
+    assert min(out) == pytest.approx(-0.001)
+    assert c.last_reversal[4] == pytest.approx(0.004)
+    off = AxisCompensator("x", CompensationParams(mode="none"), ts, f)
+    off.reset(cmds[0])
+    assert all(off.update(k, x) == (0.0, 0.0) for k, x in enumerate(cmds))
+
+
+def test_position_pulse_mode():
+    f = PulseFunctions.constant(2e-6, 0.003)
+    c = AxisCompensator("x", CompensationParams(mode="position_pulse"), 1e-3, f)
+    cmds = _reversal_commands()
+    c.reset(cmds[0])
+    out = [c.update(k, x) for k, x in enumerate(cmds)]
+    assert [o[1] for o in out[10:14]] == pytest.approx([-2e-6, -2e-6, -2e-6, 0.0])
+    assert all(o[0] == 0.0 for o in out)
+
+
+def test_amplitude_limited():
+    f = PulseFunctions.constant(1.0, 0.006)
+    c = AxisCompensator("x", CompensationParams(mode="pulse", max_amplitude_m_s=0.01), 1e-3, f)
+    cmds = _reversal_commands()
+    c.reset(cmds[0])
+    assert min(c.update(k, x)[0] for k, x in enumerate(cmds)) == pytest.approx(-0.01)
