@@ -53,6 +53,9 @@ class AxisGains:
     velocity: VelocityGains = field(default_factory=VelocityGains)
     ff_velocity_scale: float = param(1.0, "velocity feedforward scale", 0.0, 2.0)
     ff_acceleration_scale: float = param(1.0, "acceleration feedforward scale", 0.0, 2.0)
+    ff_velocity_half_sample_delay: bool = param(
+        True, "delay the velocity feedforward by Ts/2 to match the encoder's backward "
+        "difference (without it an acceleration a leaves a lag a Ts / (2 Kp))")
     current_limit_A: float = param(15.0, "current command limit (A)", 0.01, 500.0)
     nominal_mass_kg: float = param(0.0, "nominal moving mass, motor side included (kg)",
                                    0.0, 1.0e4)
@@ -104,6 +107,9 @@ class AxisController:
         # Back-calculation: the integral term relaxes towards the limit with time constant Tt.
         self.kb_ts = sample_period_s / gains.velocity.tracking_time_constant_s
         self.kvff = gains.ff_velocity_scale
+        # v(t - Ts/2) ~ v - a Ts/2: the instant the backward-difference velocity describes.
+        self.kvff_half = (0.5 * sample_period_s * gains.ff_velocity_scale
+                          if gains.ff_velocity_half_sample_delay else 0.0)
         self.kaff = gains.ff_acceleration_scale * gains.nominal_mass_kg / gains.force_constant_N_A
         self.imax = gains.current_limit_A
         self.dob = (DisturbanceObserver(observer_bandwidth_rad_s, gains.nominal_mass_kg,
@@ -124,7 +130,8 @@ class AxisController:
              position_pulse_m: float = 0.0) -> float:
         """Current command for this servo period."""
         e_p = position_command_m + position_pulse_m - position_feedback_m
-        v_ref = self.kp * e_p + self.kvff * velocity_command_m_s + velocity_pulse_m_s
+        v_ref = (self.kp * e_p + self.kvff * velocity_command_m_s
+                 - self.kvff_half * acceleration_command_m_s2 + velocity_pulse_m_s)
         e_v = v_ref - velocity_feedback_m_s
         u = self.kv * e_v + self.integral_A + self.kaff * acceleration_command_m_s2
         if self.dob is not None:

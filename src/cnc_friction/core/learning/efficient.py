@@ -105,7 +105,7 @@ def efficient_program(L):
             trend_a, trend_amplitude = anchor_amplitude[ch]
             if old is not None:
                 centre = _old_amplitude(old, a) * _moved(ch, L, old, a, last.get(ch))
-                step = tolerance
+                step = fine_step
             elif ch in last:
                 a_prev, amplitude_prev = last[ch]
                 centre = amplitude_prev + (np.interp(a, trend_a, trend_amplitude)

@@ -204,8 +204,8 @@ def bracket_search(make: Callable[[float], PulseSetting], center: float, step: f
     while max(b - a, c - b) > tolerance and len(book.evaluations) < max_evaluations:
         vertex = _parabola_vertex(a, f_a, b, f_b, c, f_c)
         if vertex is not None and a < vertex < c:
-            if previous_vertex is not None and abs(vertex - previous_vertex) <= tolerance \
-                    and abs(vertex - b) <= tolerance:
+            if previous_vertex is not None and abs(vertex - previous_vertex) <= 0.5 * tolerance \
+                    and abs(vertex - b) <= 0.5 * tolerance:
                 break
             previous_vertex = vertex
             u = vertex

@@ -148,7 +148,7 @@ class LearningSettings:
     def validate(self) -> list[str]:
         """Reasons this set cannot be used; empty when it is consistent."""
         reasons = []
-        for spec in specs(self):
+        for spec in specs(LearningSettings):  # the class: its defaults tell each field's type
             value = getattr(self, spec.name)
             reason = check_value(spec, value)
             if reason:
@@ -170,9 +170,9 @@ class LearningSettings:
             reasons.append(f"amplitude_increment_m_s = {self.amplitude_increment_m_s} m/s "
                            f"leaves a single amplitude in [A0, A_max] = [{a0:.6g}, "
                            f"{a_max_pulse:.6g}] m/s; pulse duration learning needs two or more")
-        if self.monitoring_time_s <= self.duration_search_factor * self.initial_duration_s:
+        if self.monitoring_time_s <= self.initial_duration_s:
             reasons.append(f"monitoring_time_s = {self.monitoring_time_s} s does not cover "
-                           f"even the shortest pulse search ({self.initial_duration_s} s)")
+                           f"even the shortest pulse (Td0 = 2 T_r = {self.initial_duration_s} s)")
         return reasons
 
 

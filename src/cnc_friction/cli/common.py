@@ -1,0 +1,136 @@
+"""Helpers shared by the subcommands: unit conversion at the edge, tables, JSON, errors."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+
+PROG = "cnc-friction"
+
+# People read micrometres, mm/min, mm/s and ms; the code underneath is SI.
+MM = 1e-3
+MS = 1e-3
+UM = 1e-6
+
+
+class CliError(Exception):
+    """A user-facing failure: printed as one line, exit code ``code``, no traceback."""
+
+    def __init__(self, message: str, code: int = 1):
+        super().__init__(message)
+        self.code = code
+
+
+def usage_error(message: str) -> CliError:
+    # Same exit code as argparse for arguments it cannot check itself.
+    return CliError(message, 2)
+
+
+def jsonable(value):
+    """Strict-JSON form: NaN/inf -> None, tuples -> lists, numpy scalars/arrays -> Python."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, int):
+        return value
+    tolist = getattr(value, "tolist", None)
+    if tolist is not None and not isinstance(value, float):
+        return jsonable(tolist())
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return f if math.isfinite(f) else None
+
+
+def dumps(obj) -> str:
+    return json.dumps(jsonable(obj), indent=2, allow_nan=False)
+
+
+def write_json(path: str, obj) -> str:
+    """Write ``obj`` as JSON to ``path`` (directories created); returns the path."""
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(directory, exist_ok=True)
+        tmp = path + ".tmp"
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(dumps(obj) + "\n")
+        os.replace(tmp, path)   # no half-written file if interrupted
+    except OSError as exc:
+        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def fmt(value, digits: int = 2, width: int = 0) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        s = "-"
+    elif isinstance(value, bool):
+        s = "yes" if value else "no"
+    elif isinstance(value, int):
+        s = str(value)
+    else:
+        s = f"{value:.{digits}f}"
+    return s.rjust(width) if width else s
+
+
+def table(headers: list, rows: list, aligns: str | None = None) -> str:
+    """A plain text table; ``aligns`` one of 'l'/'r' per column (default: first left)."""
+    cols = len(headers)
+    aligns = aligns or ("l" + "r" * (cols - 1))
+    cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(cols)]
+
+    def line(r):
+        return "  ".join(c.ljust(w) if a == "l" else c.rjust(w)
+                         for c, w, a in zip(r, widths, aligns)).rstrip()
+
+    out = [line(cells[0]), "  ".join("-" * w for w in widths)]
+    out += [line(r) for r in cells[1:]]
+    return "\n".join(out)
+
+
+def eprint(*args) -> None:
+    print(*args, file=sys.stderr, flush=True)
+
+
+def parse_value(text: str):
+    """A --set value: bool, int, float, or the string itself."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def machine_config(settings: list | None = None, seed: int | None = None):
+    """The default MachineConfig with ``--set name=value`` overrides (dotted names).
+
+    Names are those of the config dataclasses, e.g. plant.x.friction.coulomb_N=40 or
+    controller.observer.bandwidth_rad_s=300; each is range-checked before anything changes.
+    """
+    from ..core import params
+    from ..core.runner import MachineConfig
+
+    config = MachineConfig()
+    updates = {}
+    for item in settings or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise usage_error(f"--set expects NAME=VALUE, got {item!r}")
+        updates[name.strip()] = parse_value(value.strip())
+    if seed is not None:
+        updates["plant.seed"] = seed
+    if not updates:
+        return config
+    try:
+        return params.replace(config, updates)
+    except ValueError as exc:
+        raise usage_error(f"--set: {exc}") from None
