@@ -30,7 +30,12 @@ def test_cascade_proportional_path():
 def test_feedforward_terms():
     c = AxisController(_gains(vp=50.0), 1e-3)
     i = c.step(0.0, 0.01, 2.0, 0.0, 0.0)
-    assert i == pytest.approx(50.0 * 0.01 + 90.0 * 2.0 / 300.0)
+    # Velocity feedforward taken at t - Ts/2 (v - a Ts/2), acceleration feedforward m a / Kf.
+    assert i == pytest.approx(50.0 * (0.01 - 0.5e-3 * 2.0) + 90.0 * 2.0 / 300.0)
+    g = _gains(vp=50.0)
+    g.ff_velocity_half_sample_delay = False
+    assert AxisController(g, 1e-3).step(0.0, 0.01, 2.0, 0.0, 0.0) == pytest.approx(
+        50.0 * 0.01 + 90.0 * 2.0 / 300.0)
 
 
 def test_velocity_pulse_adds_to_the_velocity_command():

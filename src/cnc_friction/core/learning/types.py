@@ -109,7 +109,12 @@ class LearningProgress:
 
 
 def _floats(values) -> tuple[float, ...]:
-    return tuple(float(v) for v in values)
+    return tuple(math.nan if v is None else float(v) for v in values)
+
+
+def _plain(values) -> list:
+    """Floats for JSON: nan (not measured) becomes None, which strict JSON can hold."""
+    return [float(v) if math.isfinite(v) else None for v in values]
 
 
 @dataclass(frozen=True)
@@ -132,7 +137,7 @@ class ChannelFunctions:
     optimal_J_m: tuple[float, ...]             # nan: not searched (efficient learner)
 
     def to_dict(self) -> dict:
-        out = {name: list(getattr(self, name)) for name in _POINT_FIELDS}
+        out = {name: _plain(getattr(self, name)) for name in _POINT_FIELDS}
         out["duration_function"] = self.duration_function.to_parameters()
         out["amplitude_function"] = self.amplitude_function.to_parameters()
         return out

@@ -1,0 +1,500 @@
+"""Speed figures: ``python -m cnc_friction.cli.benchmark [--quick] [--out FILE]``.
+
+(a) core servo period cost: wall time per servo period of plant + servo controller for both
+    axes over a 10 s circle, with the recording of every sample (what the runner does) and
+    without it, mean and p99 per step;
+(b) middleware and graph figures: bare rclpy ping-pong (JointState publish -> callback ->
+    publish back), graph lock-step rate in one process and across processes, real-time
+    period jitter. The graph ones need cnc_friction.nodes.graph; without it they are
+    reported as not available.
+
+Speed goals are checked here, not in timed tests (timing tests flake on shared machines).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+from .common import MM, CliError, dumps, eprint, write_json
+
+SCHEMA = "cnc_friction.benchmark/1"
+SERVO_GOAL_US = 40.0
+CIRCLE_RADIUS_M = 0.025
+CIRCLE_FEED_MM_MIN = 1000.0
+
+
+def _figure(value, unit: str, what: str, **extra) -> dict:
+    out = {"value": value, "unit": unit, "what": what}
+    out.update(extra)
+    return out
+
+
+def _unavailable(what: str, reason: str) -> dict:
+    return {"value": None, "unit": None, "what": what, "status": "not available",
+            "reason": reason}
+
+
+# ------------------------------------------------------------------------- (a) core cost
+
+def circle_of_duration(duration_s: float):
+    """R = 25 mm at F = 1000 mm/min, revolutions stretched so the program lasts duration_s."""
+    from ..core import trajectory
+
+    feed = trajectory.mm_min_to_m_s(CIRCLE_FEED_MM_MIN)
+    rev_s = 2.0 * math.pi * CIRCLE_RADIUS_M / feed
+    rev = 1.0
+    for _ in range(3):   # the ramps and dwells are fixed, so two corrections suffice
+        prog = trajectory.circle(CIRCLE_RADIUS_M, feed, revolutions=rev)
+        rev = max(rev + (duration_s - prog.duration_s) / rev_s, 0.2)
+    return trajectory.circle(CIRCLE_RADIUS_M, feed, revolutions=rev)
+
+
+def _servo_parts(config, mode: str):
+    """A fresh plant and servo controller for ``mode`` (construction is not timed)."""
+    from ..core.compensation import PulseFunctions
+    from ..core.observer_tuning import observer_bandwidth_rad_s
+    from ..core.plant import Worktable
+    from ..core.servo import ServoController
+    from ..experiments.calibration import HAND_PULSE
+    import copy
+
+    comp = copy.deepcopy(config.compensation)
+    comp.mode = mode
+    functions = PulseFunctions.constant(*HAND_PULSE) if mode == "pulse" else None
+    g = observer_bandwidth_rad_s(config) if mode == "dob" else (0.0, 0.0)
+    return Worktable(copy.deepcopy(config.plant)), ServoController(config.controller, comp,
+                                                                   functions, g)
+
+
+def _time_runner(config, program, mode: str) -> float:
+    """Seconds for one motion the way the runner runs it: load, loop with recording, record."""
+    plant, servo = _servo_parts(config, mode)
+    plant.reset(program.start_position_m)
+    t0 = time.perf_counter()
+    servo.load(program)
+    measure, step, sstep = plant.measure, plant.step, servo.step
+    for _ in range(len(program)):
+        px, vx, py, vy = measure()
+        ix, iy = sstep(px, vx, py, vy)
+        step(ix, iy)
+    servo.record()
+    return time.perf_counter() - t0
+
+
+def _time_bare(config, program, mode: str) -> float:
+    """Seconds for the same loop without the servo record: plant, pulse generator and
+    cascade controller per axis only (what a servo period costs at the least)."""
+    from ..core.compensation import AxisCompensator
+    from ..core.controller import AxisController
+    from ..core.observer_tuning import observer_bandwidth_rad_s
+    from ..core.plant import Worktable
+    from ..core.compensation import PulseFunctions
+    from ..experiments.calibration import HAND_PULSE
+    import copy
+
+    comp = copy.deepcopy(config.compensation)
+    comp.mode = mode
+    functions = PulseFunctions.constant(*HAND_PULSE) if mode == "pulse" else None
+    g = observer_bandwidth_rad_s(config) if mode == "dob" else (0.0, 0.0)
+    ts = config.controller.sample_period_s
+    cx, cy = (AxisController(config.controller.axis(a), ts, gi) for a, gi in zip("xy", g))
+    kx, ky = (AxisCompensator(a, comp, ts, functions) for a in "xy")
+    plant = Worktable(copy.deepcopy(config.plant))
+    plant.reset(program.start_position_m)
+    pos, vel, acc = (program.position_m.tolist(), program.velocity_m_s.tolist(),
+                     program.acceleration_m_s2.tolist())
+    kx.reset(pos[0][0])
+    ky.reset(pos[0][1])
+    measure, step = plant.measure, plant.step
+    sx, sy, ux, uy = cx.step, cy.step, kx.update, ky.update
+    t0 = time.perf_counter()
+    for k in range(len(pos)):
+        px, vx, py, vy = measure()
+        p, v, a = pos[k], vel[k], acc[k]
+        vpx, ppx = ux(k, p[0])
+        vpy, ppy = uy(k, p[1])
+        step(sx(p[0], v[0], a[0], px, vx, vpx, ppx), sy(p[1], v[1], a[1], py, vy, vpy, ppy))
+    return time.perf_counter() - t0
+
+
+def _per_step(config, program, mode: str) -> dict:
+    """Per-step times (runner loop with recording), split into plant and controller, in us."""
+    plant, servo = _servo_parts(config, mode)
+    plant.reset(program.start_position_m)
+    servo.load(program)
+    clock = time.perf_counter_ns
+    measure, step, sstep = plant.measure, plant.step, servo.step
+    n = len(program)
+    total, ctrl = [0] * n, [0] * n
+    for k in range(n):
+        t0 = clock()
+        px, vx, py, vy = measure()
+        t1 = clock()
+        ix, iy = sstep(px, vx, py, vy)
+        t2 = clock()
+        step(ix, iy)
+        t3 = clock()
+        total[k] = t3 - t0
+        ctrl[k] = t2 - t1
+    # Cost of one clock() call: the split adds two of them to every step.
+    probe = [0] * 10000
+    for i in range(len(probe)):
+        a = clock()
+        probe[i] = clock() - a
+    total.sort()
+    overhead_ns = statistics.median(probe)
+    return {
+        "mean_us": statistics.fmean(total) / 1e3,
+        "p50_us": total[n // 2] / 1e3,
+        "p99_us": total[min(n - 1, int(math.ceil(0.99 * n)) - 1)] / 1e3,
+        "max_us": total[-1] / 1e3,
+        "controller_mean_us": statistics.fmean(ctrl) / 1e3,
+        "plant_mean_us": (statistics.fmean(total) - statistics.fmean(ctrl)) / 1e3,
+        "timer_overhead_us_per_call": overhead_ns / 1e3,
+    }
+
+
+def servo_period_cost(duration_s: float = 10.0, repeats: int = 3, modes=("none", "dob", "pulse"),
+                      progress=None) -> dict:
+    """Figure (a): microseconds per servo period, both axes, median over ``repeats``."""
+    from ..core.runner import MachineConfig
+
+    config = MachineConfig()
+    program = circle_of_duration(duration_s)
+    n = len(program)
+    out = {"program": {"name": program.name, "samples": n, "duration_s": program.duration_s,
+                       "radius_mm": CIRCLE_RADIUS_M / MM, "feed_mm_min": CIRCLE_FEED_MM_MIN},
+           "repeats": repeats, "modes": {}}
+    for mode in modes:
+        if progress:
+            progress(f"servo period cost, mode {mode}")
+        with_rec = statistics.median(_time_runner(config, program, mode) for _ in range(repeats))
+        bare = statistics.median(_time_bare(config, program, mode) for _ in range(repeats))
+        steps = _per_step(config, program, mode)
+        out["modes"][mode] = {
+            "with_recording_mean_us": with_rec / n * 1e6,
+            "without_recording_mean_us": bare / n * 1e6,
+            "recording_overhead_mean_us": (with_rec - bare) / n * 1e6,
+            "per_step": steps,
+        }
+    return out
+
+
+# ------------------------------------------------------------------- (b) middleware/graph
+
+def _ros_env(domain_id: int | None) -> None:
+    # Keep benchmark traffic on this host so it neither leaves the machine nor meets other
+    # graphs on the network; an explicit domain separates it from graphs on this host.
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+
+
+def _make_executor(name: str, context):
+    if name == "events":
+        from rclpy.experimental.events_executor import EventsExecutor
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
+def _graph_executor_name() -> str | None:
+    """The executor the graph uses, if nodes/graph.py says so."""
+    from . import graph_link
+    mod = graph_link.graph_module()
+    if mod is None:
+        return None
+    name = getattr(mod, "EXECUTOR", None) or getattr(mod, "DEFAULT_EXECUTOR", None)
+    if isinstance(name, str):
+        return "events" if "event" in name.lower() else "single"
+    return None
+
+
+def _qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      history=HistoryPolicy.KEEP_LAST)
+
+
+def _topics(tag: str) -> tuple[str, str]:
+    base = f"/cnc_friction_benchmark_{os.getpid()}_{tag}"
+    return base + "/ping", base + "/pong"
+
+
+def _echo_node(context, ping_topic: str, pong_topic: str):
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    node = Node("benchmark_pong", context=context)
+    pub = node.create_publisher(JointState, pong_topic, _qos())
+    node.create_subscription(JointState, ping_topic, pub.publish, _qos())
+    return node
+
+
+def _ping(context, executor, ping_topic: str, pong_topic: str, duration_s: float,
+          warmup: int = 200, discovery_timeout_s: float = 10.0) -> dict:
+    """Round trips per second from this side; the echo side runs elsewhere."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    node = Node("benchmark_ping", context=context)
+    pub = node.create_publisher(JointState, ping_topic, _qos())
+    state = {"n": 0, "t_start": None, "t_end": None, "stop": False, "last": time.monotonic()}
+    msg = JointState()
+    msg.name = ["x", "y"]
+    msg.position = [0.0, 0.0]
+    msg.velocity = [0.0, 0.0]
+    msg.effort = [0.0, 0.0]
+
+    def on_pong(m):
+        state["n"] += 1
+        state["last"] = time.monotonic()
+        if state["n"] == warmup:
+            state["t_start"] = time.perf_counter()
+        if state["t_start"] is not None and time.perf_counter() - state["t_start"] >= duration_s:
+            state["t_end"] = time.perf_counter()
+            state["stop"] = True
+            return
+        pub.publish(m)
+
+    node.create_subscription(JointState, pong_topic, on_pong, _qos())
+    executor.add_node(node)
+    deadline = time.monotonic() + discovery_timeout_s
+    # Both directions must be matched before the first message, or it may be dropped.
+    while pub.get_subscription_count() < 1 or node.count_publishers(pong_topic) < 1:
+        executor.spin_once(timeout_sec=0.05)
+        if time.monotonic() > deadline:
+            executor.remove_node(node)
+            node.destroy_node()
+            raise RuntimeError("ping-pong peers did not discover each other")
+    time.sleep(0.2)  # let the reverse match settle too
+    pub.publish(msg)
+    state["last"] = time.monotonic()
+    while not state["stop"]:
+        executor.spin_once(timeout_sec=0.1)
+        if time.monotonic() - state["last"] > 1.0:   # a lost message: start the ball again
+            state["last"] = time.monotonic()
+            pub.publish(msg)
+    executor.remove_node(node)
+    node.destroy_node()
+    trips = state["n"] - warmup
+    elapsed = state["t_end"] - state["t_start"]
+    return {"round_trips_per_s": trips / elapsed, "round_trips": trips, "elapsed_s": elapsed}
+
+
+def ping_pong_same_process(executor_name: str, duration_s: float, domain_id=None) -> dict:
+    import rclpy
+    from rclpy.context import Context
+
+    _ros_env(domain_id)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        ex = _make_executor(executor_name, ctx)
+        ping_topic, pong_topic = _topics(f"same_{executor_name}")
+        echo = _echo_node(ctx, ping_topic, pong_topic)
+        ex.add_node(echo)
+        res = _ping(ctx, ex, ping_topic, pong_topic, duration_s)
+        ex.remove_node(echo)
+        echo.destroy_node()
+        ex.shutdown()
+        return res
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def ping_pong_two_processes(executor_name: str, duration_s: float, domain_id=None) -> dict:
+    import rclpy
+    from rclpy.context import Context
+
+    _ros_env(domain_id)
+    ping_topic, pong_topic = _topics(f"two_{executor_name}")
+    child = subprocess.Popen([sys.executable, "-m", "cnc_friction.cli.benchmark", "--echo-server",
+                              ping_topic, pong_topic, executor_name],
+                             stdin=subprocess.PIPE, env=dict(os.environ))
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        ex = _make_executor(executor_name, ctx)
+        res = _ping(ctx, ex, ping_topic, pong_topic, duration_s, discovery_timeout_s=20.0)
+        ex.shutdown()
+        return res
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        try:
+            child.stdin.close()   # the echo server exits when its stdin closes
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
+def _echo_server(ping_topic: str, pong_topic: str, executor_name: str) -> int:
+    """Child side of the two-process ping-pong; runs until stdin closes."""
+    import threading
+
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = _make_executor(executor_name, ctx)
+    node = _echo_node(ctx, ping_topic, pong_topic)
+    ex.add_node(node)
+    done = threading.Event()
+
+    def watch_stdin():
+        sys.stdin.read()
+        done.set()
+
+    threading.Thread(target=watch_stdin, daemon=True).start()
+    try:
+        while not done.is_set() and ctx.ok():
+            ex.spin_once(timeout_sec=0.1)
+    finally:
+        ex.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return 0
+
+
+def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
+    """Lock-step rates and real-time jitter through nodes/graph.py, when it exists."""
+    from . import graph_link
+
+    mod = graph_link.graph_module()
+    what = {
+        "graph_lockstep_one_process": "servo samples per second through the graph, one "
+                                      "process, circle R = 25 mm F = 1000 mm/min",
+        "graph_lockstep_processes": "the same with one process per node",
+        "graph_realtime": "real-time mode: servo period jitter p99 and share of missed periods",
+    }
+    if mod is None:
+        return {k: _unavailable(w, "cnc_friction.nodes.graph not available yet")
+                for k, w in what.items()}
+    return graph_link.benchmark_graph(mod, what, quick=quick, realtime_s=realtime_s,
+                                      progress=progress)
+
+
+# ----------------------------------------------------------------------------- output
+
+def _print_report(res: dict) -> None:
+    a = res["figures"]["servo_period_cost"]
+    prog = a["program"]
+    print(f"(a) core servo period cost: plant + controller, both axes, "
+          f"{prog['samples']} periods of a circle R = {prog['radius_mm']:g} mm at "
+          f"F = {prog['feed_mm_min']:g} mm/min (median of {a['repeats']} runs)")
+    for mode, m in a["modes"].items():
+        s = m["per_step"]
+        ok = "ok" if m["with_recording_mean_us"] <= SERVO_GOAL_US else "ABOVE GOAL"
+        print(f"    mode {mode:<6s} with recording {m['with_recording_mean_us']:6.2f} us/period"
+              f" (goal <= {SERVO_GOAL_US:g} us: {ok}), without {m['without_recording_mean_us']:6.2f}"
+              f" us/period, recording {m['recording_overhead_mean_us']:5.2f} us/period")
+        print(f"                per step: mean {s['mean_us']:.2f} us, p50 {s['p50_us']:.2f} us, "
+              f"p99 {s['p99_us']:.2f} us, max {s['max_us']:.1f} us (plant "
+              f"{s['plant_mean_us']:.2f} us, controller {s['controller_mean_us']:.2f} us; "
+              f"timer {s['timer_overhead_us_per_call'] * 1e3:.0f} ns/call included)")
+    print("(b) middleware and graph")
+    for key, f in res["figures"].items():
+        if key == "servo_period_cost":
+            continue
+        if f.get("value") is None:
+            print(f"    {key}: {f.get('status', 'failed')} ({f.get('reason', '')})")
+        else:
+            extra = f.get("detail_text", "")
+            print(f"    {key}: {f['value']:.4g} {f['unit']}{extra}  - {f['what']}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="benchmark", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=os.path.join("out", "benchmark.json"), metavar="FILE",
+                   help="JSON output (default out/benchmark.json)")
+    p.add_argument("--quick", action="store_true",
+                   help="shorter runs: 1 repeat, 2 s ping-pong, 5 s real-time")
+    p.add_argument("--duration-s", type=float, default=10.0,
+                   help="simulated length of the servo cost circle (default 10 s)")
+    p.add_argument("--ping-pong-s", type=float, default=None,
+                   help="length of each ping-pong measurement (default 5 s, --quick 2 s)")
+    p.add_argument("--realtime-s", type=float, default=None,
+                   help="length of the real-time jitter run (default 60 s, --quick 5 s)")
+    p.add_argument("--core-only", action="store_true", help="only figure (a)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS domain for the ROS figures (default: ROS_DOMAIN_ID or 0)")
+    p.add_argument("--json", action="store_true", help="print the JSON instead of the report")
+    p.add_argument("--echo-server", nargs=3, help=argparse.SUPPRESS)
+    return p
+
+
+def run(args) -> dict:
+    if args.duration_s <= 0:
+        raise CliError("--duration-s must be > 0", 2)
+    pp_s = args.ping_pong_s or (2.0 if args.quick else 5.0)
+    rt_s = args.realtime_s or (5.0 if args.quick else 60.0)
+    log = (lambda s: None) if args.json else (lambda s: eprint(f"benchmark: {s}"))
+    figures = {"servo_period_cost": servo_period_cost(
+        args.duration_s, repeats=1 if args.quick else 3, progress=log)}
+    figures["servo_period_cost"].update(
+        {"value": figures["servo_period_cost"]["modes"]["none"]["with_recording_mean_us"],
+         "unit": "us/period", "goal": f"<= {SERVO_GOAL_US:g} us",
+         "what": "mean wall time per servo period, plant + controller, both axes, "
+                 "with recording, mode none"})
+    if not args.core_only:
+        graph_exec = _graph_executor_name()
+        for ex_name in ("single", "events"):
+            label = {"single": "SingleThreadedExecutor", "events": "EventsExecutor"}[ex_name]
+            tag = " (the graph's executor)" if ex_name == graph_exec else ""
+            for where, fn in (("same_process", ping_pong_same_process),
+                              ("two_processes", ping_pong_two_processes)):
+                key = f"ping_pong_{ex_name}_{where}"
+                what = (f"bare rclpy ping-pong, JointState, {label}{tag}, "
+                        f"{where.replace('_', ' ')}")
+                log(f"{what} ({pp_s:g} s)")
+                try:
+                    r = fn(ex_name, pp_s, args.domain_id)
+                    figures[key] = _figure(r["round_trips_per_s"], "round trips/s", what,
+                                           detail=r)
+                except Exception as exc:   # a figure that cannot be measured is reported
+                    figures[key] = {"value": None, "unit": "round trips/s", "what": what,
+                                    "status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
+        figures.update(graph_figures(args.quick, rt_s, progress=log))
+    from .. import __version__
+    return {"schema": SCHEMA, "quick": bool(args.quick),
+            "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
+                        "platform": platform.platform(), "cnc_friction": __version__},
+            "figures": figures}
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if args.echo_server:
+        return _echo_server(*args.echo_server)
+    try:
+        res = run(args)
+        write_json(args.out, res)
+    except CliError as exc:
+        eprint(f"benchmark: error: {exc}")
+        return exc.code
+    except KeyboardInterrupt:
+        eprint("benchmark: interrupted")
+        return 130
+    if args.json:
+        print(dumps(res))
+    else:
+        _print_report(res)
+        print(f"written: {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
