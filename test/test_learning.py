@@ -7,6 +7,7 @@ quadratic (or, for robustness, a rounded V) in the distance to the optimum plus 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -14,12 +15,14 @@ import pytest
 
 from cnc_friction.core.learning import (
     ChannelResult, LearnedFunctions, Learner, LearningError, LearningSettings, OnlineMonitor,
-    PulseSetting, Trial, TrialResult, bracket_search, pattern_search, trial_count_estimate,
+    PulseSetting, Trial, TrialResult, bracket_search, profile_search, trial_count_estimate,
     window_sweep)
 
 J0_M = 0.3e-6
 UNCOMPENSATED_J_M = 5e-6
-W_DURATION_J = 0.03125      # (m / s^2)^... weights: 4 ms off costs 0.5 um in J
+# Synthetic weights (not physical units): in J, 4 ms off the optimal duration costs as much as
+# 0.7 mm/s off the optimal amplitude; J_D weighs the duration a little more.
+W_DURATION_J = 0.03125
 W_DURATION_JD = 0.05
 
 
@@ -86,8 +89,15 @@ def run(learner: Learner, machine) -> Learner:
     return learner
 
 
+# The synthetic machines below were written for this amplitude scale; pinned here so the
+# hand-written expectations do not move with the plant-tuned defaults.
+SYNTHETIC_SCALE = dict(max_allowed_acceleration_m_s2=5.0,
+                       friction_compensation_coefficient_k=0.12,
+                       amplitude_increment_m_s=0.001)
+
+
 def settings(**changes) -> LearningSettings:
-    return dataclasses.replace(LearningSettings(), **changes)
+    return dataclasses.replace(LearningSettings(), **{**SYNTHETIC_SCALE, **changes})
 
 
 def pulse_at(s, amplitude_m_s, duration_s):
@@ -105,7 +115,7 @@ def mean_indicator(functions: LearnedFunctions, machine, s) -> dict:
 def default_runs():
     """Paper and efficient learning on the default settings, then relearning after the
     synthetic optimum moved by +40 % (amplitude, transition time and duration)."""
-    s = LearningSettings()
+    s = settings()
     machine = Synthetic(s)
     paper = run(Learner(s), machine)
     efficient_settings = dataclasses.replace(s, learner="efficient")
@@ -422,8 +432,8 @@ def test_learning_fails_cleanly_when_every_trial_faults():
 def test_default_settings_are_consistent():
     s = LearningSettings()
     assert s.validate() == []
-    assert s.max_amplitude_m_s == pytest.approx(5.0 * 0.002)
-    assert s.initial_amplitude_m_s == pytest.approx(0.12 * 0.01)
+    assert s.max_amplitude_m_s == pytest.approx(2.5 * 0.002)
+    assert s.initial_amplitude_m_s == pytest.approx(0.10 * 0.005)
     assert s.coarse_accelerations_m_s2().size == 4 + 3 + 2 + 1
     assert s.coarse_accelerations_m_s2()[[0, 4, 7, 9]] == pytest.approx([0.002, 0.01, 0.04,
                                                                          0.12])
@@ -506,10 +516,23 @@ def test_channels_are_generic_and_learned_side_by_side():
     idle = [t for t, _ in learner.history if t.stage == "pulse_duration_learning"
             and t.pulses[("x", 1)] is None and t.pulses[("y", 1)] is not None]
     assert idle                                     # y's transition time is longer than x's
-    restored = LearnedFunctions.from_dict(learner.result().to_dict())
+    text = json.dumps(learner.result().to_dict(), allow_nan=False)  # strict JSON
+    restored = LearnedFunctions.from_dict(json.loads(text))
     for ch in channels:
         for a in (0.002, 0.007, 0.05, 0.2):
             assert restored.pulse(ch, a) == learner.result().pulse(ch, a)
+    amplitude, duration = restored.pulse_function_maps()
+    assert sorted(amplitude) == sorted(duration) == [("x", -1), ("x", 1), ("y", -1), ("y", 1)]
+    per_axis = run(Learner(settings(learner="efficient")), Synthetic(s)).result()
+    amplitude, _ = per_axis.pulse_function_maps()
+    assert sorted(amplitude) == [("x", 0), ("y", 0)]
+    assert amplitude[("x", 0)](0.01) == per_axis.pulse("x", 0.01).amplitude_m_s
+    # the efficient learner's unmeasured fine points (J = nan) survive strict JSON as nan
+    back = LearnedFunctions.from_dict(json.loads(json.dumps(per_axis.to_dict(),
+                                                            allow_nan=False)))
+    assert np.isnan(per_axis.channels["x"].optimal_J_m).any()
+    np.testing.assert_array_equal(back.channels["x"].optimal_J_m,
+                                  per_axis.channels["x"].optimal_J_m)
 
 
 # -- the search strategies on their own ------------------------------------------------------
@@ -537,13 +560,28 @@ def test_bracket_search_finds_minima_at_the_bounds_and_inside():
             assert len(out.evaluations) <= 16
 
 
-def test_pattern_search_follows_a_tilted_valley():
-    grids = [np.arange(10.0), np.arange(12.0)]
-    make = lambda d, A: PulseSetting(A, d, 0.0)  # noqa: E731
-    f = lambda p: (p.duration_s + p.amplitude_m_s - 11) ** 2 + 0.05 * (p.duration_s - 7) ** 2  # noqa: E731
-    out = _drive(pattern_search(grids, (0, 0), 3, make), f)
-    brute = min((f(make(d, A)), d, A) for d in grids[0] for A in grids[1])
-    assert (out.best.duration_s, out.best.amplitude_m_s) == (brute[1], brute[2])
+def test_profile_search_follows_the_valley_and_avoids_the_edge_minimum():
+    """Like the simulated plant's J_D: a narrow valley along A * Td = const and a second,
+    poorer minimum at the shortest pulse with the largest amplitude."""
+    durations = 0.004 + 0.004 * np.arange(38)
+    amplitudes = 0.0012 + 0.001 * np.arange(9)
+    make = lambda d, A: PulseSetting(A, d, 0.002)  # noqa: E731
+
+    def j_d(p):
+        if p.duration_s < 0.006:
+            return 8.0 - 100.0 * p.amplitude_m_s
+        return (20.0 * math.log(p.amplitude_m_s * p.duration_s / 3.2e-5) ** 2
+                + ((p.amplitude_m_s - 0.0025) / 0.001) ** 2)
+
+    brute = min((j_d(make(d, A)), d, A) for d in durations for A in amplitudes)
+    for start, columns in (((0, 0), (0, 4, 8)), ((5, 2), ())):
+        out = _drive(profile_search([durations, amplitudes], start, make, columns), j_d)
+        assert (out.best.duration_s, out.best.amplitude_m_s) == pytest.approx(brute[1:])
+        assert len(out.evaluations) < 0.15 * durations.size * amplitudes.size
+    # started in the edge minimum's basin, a local search stays there: which is why the
+    # first anchor surveys three columns over the whole duration range
+    out = _drive(profile_search([durations, amplitudes], (3, 6), make), j_d)
+    assert out.best.duration_s == pytest.approx(0.004)
 
 
 def test_window_sweep_grows_while_the_optimum_is_on_its_edge():

@@ -21,7 +21,7 @@ import subprocess
 import sys
 import time
 
-from .common import MM, CliError, dumps, eprint, write_json
+from .common import MM, CliError, dumps, eprint, short_metavars, write_json
 
 SCHEMA = "cnc_friction.benchmark/1"
 SERVO_GOAL_US = 40.0
@@ -160,9 +160,9 @@ def _per_step(config, program, mode: str) -> dict:
     }
 
 
-def servo_period_cost(duration_s: float = 10.0, repeats: int = 3, modes=("none", "dob", "pulse"),
+def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none", "dob", "pulse"),
                       progress=None) -> dict:
-    """Figure (a): microseconds per servo period, both axes, median over ``repeats``."""
+    """Figure (a): microseconds per servo period, both axes, best of ``repeats``."""
     from ..core.runner import MachineConfig
 
     config = MachineConfig()
@@ -174,13 +174,19 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 3, modes=("none",
     for mode in modes:
         if progress:
             progress(f"servo period cost, mode {mode}")
-        with_rec = statistics.median(_time_runner(config, program, mode) for _ in range(repeats))
-        bare = statistics.median(_time_bare(config, program, mode) for _ in range(repeats))
+        # Interleaved, and the best of the repeats: on a shared machine other processes
+        # only ever add time, so the minimum is the closest to the loop's own cost.
+        with_rec, bare = [], []
+        for _ in range(repeats):
+            with_rec.append(_time_runner(config, program, mode))
+            bare.append(_time_bare(config, program, mode))
         steps = _per_step(config, program, mode)
         out["modes"][mode] = {
-            "with_recording_mean_us": with_rec / n * 1e6,
-            "without_recording_mean_us": bare / n * 1e6,
-            "recording_overhead_mean_us": (with_rec - bare) / n * 1e6,
+            "with_recording_mean_us": min(with_rec) / n * 1e6,
+            "without_recording_mean_us": min(bare) / n * 1e6,
+            "recording_overhead_mean_us": (min(with_rec) - min(bare)) / n * 1e6,
+            "with_recording_mean_us_median_of_repeats": statistics.median(with_rec) / n * 1e6,
+            "without_recording_mean_us_median_of_repeats": statistics.median(bare) / n * 1e6,
             "per_step": steps,
         }
     return out
@@ -389,7 +395,7 @@ def _print_report(res: dict) -> None:
     prog = a["program"]
     print(f"(a) core servo period cost: plant + controller, both axes, "
           f"{prog['samples']} periods of a circle R = {prog['radius_mm']:g} mm at "
-          f"F = {prog['feed_mm_min']:g} mm/min (median of {a['repeats']} runs)")
+          f"F = {prog['feed_mm_min']:g} mm/min (best of {a['repeats']} runs)")
     for mode, m in a["modes"].items():
         s = m["per_step"]
         ok = "ok" if m["with_recording_mean_us"] <= SERVO_GOAL_US else "ABOVE GOAL"
@@ -408,16 +414,20 @@ def _print_report(res: dict) -> None:
             print(f"    {key}: {f.get('status', 'failed')} ({f.get('reason', '')})")
         else:
             extra = f.get("detail_text", "")
-            print(f"    {key}: {f['value']:.4g} {f['unit']}{extra}  - {f['what']}")
+            v = f["value"]
+            text = f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+            print(f"    {key}: {text} {f['unit']}{extra}  - {f['what']}")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="benchmark", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="benchmark",
+        description="Speed figures of the core servo loop, the middleware and the graph; "
+                    "each printed with its unit and written as JSON.")
     p.add_argument("--out", default=os.path.join("out", "benchmark.json"), metavar="FILE",
                    help="JSON output (default out/benchmark.json)")
     p.add_argument("--quick", action="store_true",
-                   help="shorter runs: 1 repeat, 2 s ping-pong, 5 s real-time")
+                   help="shorter runs: 2 repeats, 2 s ping-pong, 5 s real-time")
     p.add_argument("--duration-s", type=float, default=10.0,
                    help="simulated length of the servo cost circle (default 10 s)")
     p.add_argument("--ping-pong-s", type=float, default=None,
@@ -429,6 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ROS domain for the ROS figures (default: ROS_DOMAIN_ID or 0)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the report")
     p.add_argument("--echo-server", nargs=3, help=argparse.SUPPRESS)
+    short_metavars(p)
     return p
 
 
@@ -439,7 +450,7 @@ def run(args) -> dict:
     rt_s = args.realtime_s or (5.0 if args.quick else 60.0)
     log = (lambda s: None) if args.json else (lambda s: eprint(f"benchmark: {s}"))
     figures = {"servo_period_cost": servo_period_cost(
-        args.duration_s, repeats=1 if args.quick else 3, progress=log)}
+        args.duration_s, repeats=2 if args.quick else 5, progress=log)}
     figures["servo_period_cost"].update(
         {"value": figures["servo_period_cost"]["modes"]["none"]["with_recording_mean_us"],
          "unit": "us/period", "goal": f"<= {SERVO_GOAL_US:g} us",

@@ -102,10 +102,11 @@ def format_calibration(result: dict) -> str:
                      "hand-set reference, not learned")
     obs = s.get("observer")
     if obs:
-        lines.append("DOB bandwidth g: " + ", ".join(
-            f"{a.upper()} {obs[a]['g_rad_s']:.0f} rad/s ({obs[a]['g_hz']:.1f} Hz"
-            + (f", bounded by {obs[a]['bounded_by']}" if obs[a].get("bounded_by") else "") + ")"
-            for a in ("x", "y")) + f" [{obs['source']}]")
+        lines.append(f"DOB bandwidth g ({obs['source']}):")
+        for a in ("x", "y"):
+            why = f", bounded by {obs[a]['bounded_by']}" if obs[a].get("bounded_by") else ""
+            lines.append(f"    {a.upper()} {obs[a]['g_rad_s']:.0f} rad/s "
+                         f"({obs[a]['g_hz']:.1f} Hz{why})")
     if "friction_free" in modes:
         lines.append("friction-free: same runs with all friction removed, the floor no "
                      "compensation can beat")

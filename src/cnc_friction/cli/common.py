@@ -93,6 +93,14 @@ def table(headers: list, rows: list, aligns: str | None = None) -> str:
     return "\n".join(out)
 
 
+def short_metavars(parser) -> None:
+    """NUM / N instead of the upper-cased option name, so usage lines stay readable
+    (the unit is already in the option's name)."""
+    for action in parser._actions:
+        if action.metavar is None and action.option_strings and action.type in (float, int):
+            action.metavar = "NUM" if action.type is float else "N"
+
+
 def eprint(*args) -> None:
     print(*args, file=sys.stderr, flush=True)
 

@@ -42,7 +42,8 @@ MODES = ("none", "friction_free", "hand_pulse", "dob")
 
 # Chosen by the small scan in scan_hand_pulse() at F = 1000 mm/min (amplitudes 1..5 mm/s,
 # durations 10..60 ms): 1 mm/s for 40 ms gave the smallest peak contour error over both
-# axes (3.3 um at X, 2.8 um at Y against 12.5 um uncompensated). Hand-set, not learned.
+# axes (about 3 um at X and Y against 12.5 um uncompensated). Hand-set, not learned;
+# `cnc-friction calibrate --scan-pulse` repeats the scan.
 HAND_PULSE = (1.0e-3, 0.040)   # (amplitude m/s, duration s)
 HAND_PULSE_SCAN_AMPLITUDES_M_S = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3, 4.0e-3, 5.0e-3)
 HAND_PULSE_SCAN_DURATIONS_S = (0.010, 0.020, 0.030, 0.040, 0.060)

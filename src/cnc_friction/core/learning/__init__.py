@@ -8,14 +8,14 @@ docs/fragments/learning.md.
 """
 from .learner import Learner
 from .monitor import OnlineMonitor
-from .search import SearchOutcome, bracket_search, pattern_search, window_sweep
+from .search import SearchOutcome, bracket_search, profile_search, window_sweep
 from .settings import LEARNERS, LearningSettings, expand_accelerations, trial_count_estimate
 from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
                     LearningError, LearningProgress, PulseSetting, Trial, TrialResult,
                     channel_key, default_channels, parse_channel_key)
 
 __all__ = [
-    "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search", "pattern_search",
+    "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search", "profile_search",
     "window_sweep", "LEARNERS", "LearningSettings", "expand_accelerations",
     "trial_count_estimate", "STAGES", "Channel", "ChannelFunctions", "ChannelResult",
     "LearnedFunctions", "LearningError", "LearningProgress", "PulseSetting", "Trial",

@@ -3,8 +3,9 @@
 - Interval measurement: as in the paper (four trials); the transition times bound the
   duration search and predict how the optimal duration moves between anchors.
 - Pulse duration learning: the paper takes the Td of the smallest J_D over its (Td, A) grid;
-  here a compass search on that same grid finds it, started where the neighbouring anchor's
-  optimum predicts it (Td scaled with the transition time).
+  here a search along J_D's valley on that same grid finds it (profile_search), at the first
+  anchor after locating the valley at three amplitudes, later started where the neighbouring
+  anchor's optimum predicts it (Td scaled with the transition time).
 - Coarse learning stage: at every coarse acceleration a bracketed 1-D search on A (parabolic
   steps, golden-section fallback) to the fine stage's resolution, warm-started from the
   neighbouring acceleration's optimum moved along the trend of the anchors' amplitudes.
@@ -21,11 +22,11 @@ import math
 
 import numpy as np
 
-from .search import bracket_search, pattern_search
+from .search import bracket_search, profile_search
 from .types import PulseSetting
 
 # Trials per search used for the progress estimate only.
-_EXPECTED = {"anchor": 14, "anchor_warm": 7, "amplitude": 5, "amplitude_warm": 4,
+_EXPECTED = {"anchor": 17, "anchor_warm": 10, "amplitude": 5, "amplitude_warm": 4,
              "inserted": 1}
 
 
@@ -58,7 +59,7 @@ def efficient_program(L):
     L.expected_total_trials = 4 + len(anchors) * _EXPECTED["anchor" + ("_warm" if warm else "")]
     times = yield from L.interval_measurement()
 
-    # -- pulse duration learning: compass search on the paper's (Td, A) grid, criterion J_D
+    # -- pulse duration learning: valley search on the paper's (Td, A) grid, criterion J_D
     previous: dict = {}   # ch -> (Td*, A at the J_D optimum, T) at the previous anchor
     for i, a in enumerate(anchors):
         expect(len(anchors) - i, coarse_a.size, n_inserted)
@@ -67,23 +68,22 @@ def efficient_program(L):
             t_s = float(times[ch][i])
             durations = s.durations_s(t_s)
             old = L.initial_functions(ch)
-            step = 1
+            columns = ()
             if old is not None:
                 # current functions, moved as the transition time moved (when both known)
                 ratio = _ratio(t_s, _old_transition(old, a))
                 duration_s = float(old.duration_function(a)) * ratio
-                amplitude = float(old.amplitude_function(a)) * _amplitude_ratio(ch, L, old)
+                amplitude = _old_duration_amplitude(old, a) * _amplitude_ratio(ch, L, old)
             elif ch in previous:
                 d_prev, a_prev, t_prev = previous[ch]
                 duration_s, amplitude = d_prev * _ratio(t_s, t_prev), a_prev
             else:
-                # first anchor: a pulse about as long as the transition it has to shorten,
-                # mid-range amplitude, and steps of a quarter of the grid to cover it quickly
-                duration_s = t_s
-                amplitude = 0.5 * (amplitudes[0] + amplitudes[-1])
-                step = max(1, min(len(durations), len(amplitudes)) // 4)
+                # first anchor: find where the lowest, middle and highest amplitude cross the
+                # J_D valley (it has more than one basin), then search from the best crossing
+                columns = tuple(sorted({0, (len(amplitudes) - 1) // 2, len(amplitudes) - 1}))
+                duration_s, amplitude = t_s, amplitudes[columns[0]]
             start = (_nearest(durations, duration_s), _nearest(amplitudes, amplitude))
-            searches[ch] = pattern_search([durations, amplitudes], start, step, pulse)
+            searches[ch] = profile_search([durations, amplitudes], start, pulse, columns)
         outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m")
         L.add_points("duration", a, outcomes)
         for ch, outcome in outcomes.items():
@@ -167,6 +167,14 @@ def _old_transition(old, a: float) -> float | None:
     if xs.size != ts.size or not np.any(keep):
         return None
     return float(np.interp(a, xs[keep], ts[keep]))
+
+
+def _old_duration_amplitude(old, a: float) -> float:
+    """Amplitude of the smallest J_D the current functions were learned with (the GRNN
+    value where that was not recorded)."""
+    if len(old.duration_amplitudes_m_s) == len(old.duration_accelerations_m_s2) > 0:
+        return _interp(a, old.duration_accelerations_m_s2, old.duration_amplitudes_m_s)
+    return float(old.amplitude_function(a))
 
 
 def _amplitude_ratio(ch, L, old) -> float:

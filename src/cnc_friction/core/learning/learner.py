@@ -18,6 +18,8 @@ import numpy as np
 
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
+from .efficient import efficient_program
+from .paper import paper_program
 from .search import SearchOutcome
 from .settings import LearningSettings
 from .types import (Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
@@ -85,8 +87,6 @@ class Learner:
         self._pending: Trial | None = None
         self._result: LearnedFunctions | None = None
         self._failure: str | None = None
-        from .efficient import efficient_program
-        from .paper import paper_program
         program = paper_program if settings.learner == "paper" else efficient_program
         self._program = program(self)
         self._step(None)
@@ -133,7 +133,7 @@ class Learner:
         else:
             fraction = min(self.trial_count / max(self.expected_total_trials, 1), 0.99)
         return LearningProgress(
-            stage=self._stage, reverse_acceleration_m_s2=(
+            stage=trial.stage if trial else self._stage, reverse_acceleration_m_s2=(
                 trial.reverse_acceleration_m_s2 if trial else math.nan),
             trial_count=self.trial_count, machine_time_s=self.machine_time_s,
             best_J_m=dict(self._best), fraction_done=fraction, notes=tuple(self.notes))

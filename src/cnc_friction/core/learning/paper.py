@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .search import window_sweep
+from .settings import trial_count_estimate
 from .types import PulseSetting
 
 
@@ -38,10 +39,17 @@ def paper_program(L):
         return PulseSetting(float(amplitude_m_s), float(duration_s), rise_s)
 
     def old(ch, kind, a):
+        """The current functions' value at a: duration, amplitude (J), or the amplitude of
+        the smallest J_D (recorded by duration learning; the GRNN value if missing)."""
         f = L.initial_functions(ch)
         if f is None:
             return None
-        return float((f.duration_function if kind == "duration" else f.amplitude_function)(a))
+        if kind == "duration":
+            return float(f.duration_function(a))
+        if kind == "duration_amplitude" and \
+                len(f.duration_amplitudes_m_s) == len(f.duration_accelerations_m_s2) > 0:
+            return float(np.interp(a, f.duration_accelerations_m_s2, f.duration_amplitudes_m_s))
+        return float(f.amplitude_function(a))
 
     # (b) interval measurement, no compensation: T(a_i)
     L.expected_total_trials = _estimate(L, None)
@@ -54,7 +62,7 @@ def paper_program(L):
         for ch in L.active:
             durations = s.durations_s(times[ch][i])
             window = [_window(durations, old(ch, "duration", a), w),
-                      _window(amplitudes, old(ch, "amplitude", a), w)]
+                      _window(amplitudes, old(ch, "duration_amplitude", a), w)]
             searches[ch] = window_sweep([durations, amplitudes], window, pulse)
         outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m")
         L.add_points("duration", a, outcomes)
@@ -92,7 +100,6 @@ def paper_program(L):
 
 def _estimate(L, times) -> int:
     """Trials of the whole run (progress), exact once the transition times are known."""
-    from .settings import trial_count_estimate
     s = L.settings
     if L.initial is None:
         if times is None:

@@ -94,52 +94,114 @@ def window_sweep(grids: Sequence[np.ndarray], window: Sequence[tuple[int, int]],
     return book.outcome()
 
 
-def pattern_search(grids: Sequence[np.ndarray], start: Sequence[int], step: int,
-                   make: Callable[..., PulseSetting]) -> SearchGen:
-    """Compass search on an index grid: poll +-step along each grid, move on the first
-    improvement (trying the last successful direction first), halve the step when no
-    neighbour improves; ends at a point none of whose polled neighbours is better.
+def profile_search(grids: Sequence[np.ndarray], start: Sequence[int],
+                   make: Callable[..., PulseSetting],
+                   survey_columns: Sequence[int] = ()) -> SearchGen:
+    """Minimum of J_D on a (duration, amplitude) index grid, following its valley.
 
-    For two grids, the finest poll adds the two anti-diagonal neighbours (+1, -1), (-1, +1):
-    J_D has a valley along A * Td ~ constant (a longer pulse needs a smaller amplitude), and an
-    axis-only poll can stall on the side of such a valley. The other diagonals would cost two
-    more trials per poll for a direction the physics does not suggest.
+    J_D has a narrow valley along A * Td ~ constant (a longer pulse needs a smaller amplitude)
+    that runs diagonally through the grid, at a slope that depends on how the grid is scaled;
+    a compass search stalls on its side. So the search works on the profile
+    g(column) = min over rows of J_D: at one amplitude column it finds where that column
+    crosses the valley (a 1-D search along the durations), then moves to the neighbouring
+    column that crosses it lower, starting there from the row found, until neither
+    neighbour is lower.
+
+    start: (row, column) guess. survey_columns: instead of the guess, columns whose
+    crossings are found over the whole duration range first (golden section). A search
+    started in one basin stays there, and J_D has more than one: the shortest pulse at a large
+    amplitude is a second, poorer minimum on the grid's edge.
     """
     book = _Book()
-    sizes = [len(g) for g in grids]
-    dims = len(grids)
+    n_rows, n_columns = len(grids[0]), len(grids[1])
 
-    def clip(index):
-        return tuple(min(max(int(i), 0), n - 1) for i, n in zip(index, sizes))
+    def value(row, column):
+        row = min(max(int(row), 0), n_rows - 1)
+        return (yield from book.evaluate((row, column),
+                                         make(grids[0][row], grids[1][column])))
 
-    def value(index):
-        return (yield from book.evaluate(index, make(*(g[i] for g, i in zip(grids, index)))))
+    def crossing(column, row_guess):
+        """(row, J_D) where this amplitude column crosses the valley."""
+        f = lambda r: value(r, column)  # noqa: E731
+        if row_guess is None:
+            row = yield from _golden_indices(f, 0, n_rows - 1)
+        else:
+            row = yield from _descend_indices(f, row_guess, 0, n_rows - 1)
+        return row, book.cache[(row, column)]
 
-    x = clip(start)
-    fx = yield from value(x)
-    step = max(1, int(step))
-    axis_moves = [tuple(s if k == d else 0 for k in range(dims)) for d in range(dims)
-                  for s in (+1, -1)]
-    diagonal_moves = [(+1, -1), (-1, +1)] if dims == 2 else []
-    last = None
+    profile = {}
+    if survey_columns:
+        for column in survey_columns:
+            profile[int(column)] = yield from crossing(int(column), None)
+    else:
+        row0 = min(max(int(start[0]), 0), n_rows - 1)
+        column0 = min(max(int(start[1]), 0), n_columns - 1)
+        profile[column0] = yield from crossing(column0, row0)
+    best = min(profile, key=lambda c: (profile[c][1], c))
+    direction = +1
     while True:
-        moves = [last] + [m for m in axis_moves if m != last] if last else list(axis_moves)
-        if step == 1:
-            moves += diagonal_moves  # only at the finest step, see above
-        for move in moves:
-            y = clip(tuple(xi + step * mi for xi, mi in zip(x, move)))
-            if y == x:
+        for column in (best + direction, best - direction):
+            if not 0 <= column < n_columns:
                 continue
-            fy = yield from value(y)
-            if fy < fx:
-                x, fx, last = y, fy, move
+            if column not in profile:
+                profile[column] = yield from crossing(column, profile[best][0])
+            if profile[column][1] < profile[best][1]:
+                direction = column - best
+                best = column
                 break
         else:
-            if step == 1:
-                break
-            step = max(1, step // 2)
-            last = None
+            break
     return book.outcome()
+
+
+def _descend_indices(value, start: int, lo: int, hi: int):
+    """Generator: index of a minimum on lo..hi near start: walk downhill with doubling steps
+    until the criterion rises, then golden section inside that bracket."""
+    x = min(max(int(start), lo), hi)
+    f_x = yield from value(x)
+    direction = 0
+    for d in (+1, -1):
+        if lo <= x + d <= hi:
+            f_n = yield from value(x + d)
+            if f_n < f_x:
+                direction = d
+                break
+    if direction == 0:
+        return x
+    step, previous = 1, x
+    while True:
+        n = min(max(x + direction * step, lo), hi)
+        if n == x:
+            return x  # downhill up to the grid's end
+        f_n = yield from value(n)
+        if f_n >= f_x:
+            a, b = sorted((previous, n))
+            return (yield from _golden_indices(value, a, b))
+        previous, x, f_x = x, n, f_n
+        step *= 2
+
+
+def _golden_indices(value, lo: int, hi: int):
+    """Generator: index of the minimum of a unimodal function on lo..hi (golden section on
+    integers; value(i) is a generator returning the criterion, cached by the caller)."""
+    a, b = lo, hi
+    while b - a > 2:
+        c = a + int(round(_GOLDEN * (b - a)))
+        d = a + int(round((1.0 - _GOLDEN) * (b - a)))
+        if d <= c:
+            d = c + 1
+        f_c = yield from value(c)
+        f_d = yield from value(d)
+        if f_c <= f_d:
+            b = d
+        else:
+            a = c
+    best, best_value = a, math.inf
+    for i in range(a, b + 1):
+        f_i = yield from value(i)
+        if f_i < best_value:
+            best, best_value = i, f_i
+    return best
 
 
 def bracket_search(make: Callable[[float], PulseSetting], center: float, step: float,
@@ -149,9 +211,12 @@ def bracket_search(make: Callable[[float], PulseSetting], center: float, step: f
 
     Brackets the minimum with center +- step (expanding, doubling, downhill up to the
     bounds), then refines by parabolic interpolation with golden-section fallback (Brent's
-    idea). Ends when the bracket around the best point is within tolerance on both sides, or
-    when two successive parabolic vertices agree with the best point to within tolerance
-    (for a smooth criterion the model has then converged; this saves the last shrinking steps).
+    idea). Ends when the bracket around the best point is within tolerance on both sides
+    (then, for a unimodal criterion, the best point is within tolerance of the minimum), or
+    when two successive parabolic vertices agree with the best point to half the tolerance:
+    for a smooth criterion the model has converged, and this saves the last shrinking steps
+    (on a cusp such as |x|^1.5 it can end up to about 1.2 tolerances off).
+    max_evaluations only guards against criteria that are far from unimodal.
     """
     book = _Book()
     lower, upper = float(lower), float(upper)

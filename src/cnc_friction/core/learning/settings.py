@@ -33,13 +33,13 @@ class LearningSettings:
     rise_time_s: float = param(0.002, "pulse rise time T_r of the trapezoidal pulse",
                                1e-4, 0.05)
     max_allowed_acceleration_m_s2: float = param(
-        5.0, "maximum allowed acceleration a_allow; sets A_max = a_allow * T_r", 0.01, 100.0)
+        2.5, "maximum allowed acceleration a_allow; sets A_max = a_allow * T_r", 0.01, 100.0)
     friction_compensation_coefficient_k: float = param(
-        0.12, "friction compensation coefficient k; initial amplitude A0 = k * A_max",
+        0.10, "friction compensation coefficient k; initial amplitude A0 = k * A_max",
         0.1, 0.15)
     duration_increment_s: float = param(0.004, "pulse duration increment dTd of pulse "
                                         "duration learning", 1e-4, 0.1)
-    amplitude_increment_m_s: float = param(0.001, "pulse amplitude increment dA of pulse "
+    amplitude_increment_m_s: float = param(0.0005, "pulse amplitude increment dA of pulse "
                                            "duration learning", 1e-6, 0.1)
     coarse_iterations: int = param(8, "iteration number of coarse learning N_c "
                                    "(dA_c = (A_max - A0) / N_c)", 1, 100)

@@ -103,7 +103,7 @@ class LearningProgress:
     reverse_acceleration_m_s2: float    # of the trial asked for (nan when none)
     trial_count: int                    # trials told so far, retries included
     machine_time_s: float
-    best_J_m: Mapping[Channel, float]   # best value at this acceleration (J_D in duration learning)
+    best_J_m: Mapping[Channel, float]   # best at this acceleration (J_D in duration learning)
     fraction_done: float                # estimate in [0, 1]
     notes: tuple[str, ...] = ()
 
@@ -174,6 +174,16 @@ class LearnedFunctions:
         return PulseSetting(float(functions.amplitude_function(reverse_acceleration_m_s2)),
                             float(functions.duration_function(reverse_acceleration_m_s2)),
                             self.rise_time_s)
+
+    def pulse_function_maps(self) -> tuple[dict, dict]:
+        """(amplitude functions, duration functions) keyed (axis, direction), direction 0
+        for a per-axis channel: the keys compensation.PulseFunctions looks up."""
+        amplitude, duration = {}, {}
+        for ch, functions in self.channels.items():
+            key = (ch, 0) if isinstance(ch, str) else (ch[0], int(ch[1]))
+            amplitude[key] = functions.amplitude_function
+            duration[key] = functions.duration_function
+        return amplitude, duration
 
     def to_dict(self) -> dict:
         """Plain data (JSON-safe): kept so that learned functions survive a restart."""

@@ -1,0 +1,103 @@
+"""Entry point of the ``cnc-friction`` console script."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .common import PROG, CliError, eprint, short_metavars
+
+DESCRIPTION = """\
+Open-CNC emulation with learned friction compensation (Feng et al. 2015).
+
+People read micrometres, mm/min, mm/s and ms; JSON output keeps the core's key names
+(lengths in um where the key ends in _um, SI elsewhere)."""
+
+EPILOG = """\
+examples:
+  cnc-friction demo --quick                 calibration table in a few seconds
+  cnc-friction calibrate --out out          the full calibration (4 feeds x 4 modes)
+  cnc-friction run circle --radius-mm 25 --feed-mm-min 2000 --mode dob
+  cnc-friction run s-curve --name S3 --axis y --json
+  cnc-friction up                           the node graph in one process
+  cnc-friction watch                        live indicators from /diagnostics
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import calibrate, graph_cmds, run
+
+    parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    from .. import __version__
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    demo = sub.add_parser("demo", help="the calibration experiment: table + calibration.json",
+                          description="Circles R = 25 mm at F = 500..3000 mm/min without "
+                                      "compensation, friction-free, with a hand-set pulse and "
+                                      "with the disturbance observer, against Table 3 of the "
+                                      "paper. Prints a table, writes <out>/calibration.json.")
+    calibrate.add_arguments(demo, demo=True)
+    demo.set_defaults(func=calibrate.cmd_demo)
+
+    cal = sub.add_parser("calibrate", help="the calibration experiment (same table as demo)",
+                         description=demo.description)
+    calibrate.add_arguments(cal, demo=False)
+    cal.set_defaults(func=calibrate.cmd_calibrate)
+
+    run.add_arguments(sub)
+    sub.choices["run"].set_defaults(func=run.cmd_run)
+
+    graph_cmds.add_arguments(sub)
+    for name, fn in (("up", graph_cmds.cmd_up), ("mode", graph_cmds.cmd_mode),
+                     ("watch", graph_cmds.cmd_watch), ("state", graph_cmds.cmd_state)):
+        sub.choices[name].set_defaults(func=fn)
+
+    # Each (sub)parser remembers itself so a late usage error can print its usage line.
+    for p in list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"])):
+        p.set_defaults(_parser=p)
+        short_metavars(p)
+
+    bench = sub.add_parser("benchmark", help="speed figures (same as scripts/benchmark)",
+                           add_help=False)
+    bench.add_argument("rest", nargs=argparse.REMAINDER)
+    bench.set_defaults(func=None)
+    return parser
+
+
+def _motion_parsers(run_parser):
+    for action in run_parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.values()
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["benchmark"]:
+        # The benchmark has its own parser (it is also run as python -m ...benchmark).
+        from .benchmark import main as bench_main
+        return bench_main(argv[1:])
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # --help, --version, or a usage error (code 2)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    try:
+        return int(args.func(args) or 0)
+    except CliError as exc:
+        failing = getattr(args, "_parser", parser)
+        if exc.code == 2:
+            # Same form as argparse's own usage errors: usage line, then the reason.
+            failing.print_usage(sys.stderr)
+        eprint(f"{failing.prog}: error: {exc}")
+        return exc.code
+    except KeyboardInterrupt:
+        eprint(f"{PROG}: interrupted")
+        return 130
+    except BrokenPipeError:
+        # e.g. `cnc-friction run ... | head`: not an error of ours.
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

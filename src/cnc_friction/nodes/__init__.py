@@ -1,0 +1,98 @@
+"""ROS 2 nodes of the emulated open CNC: thin wrappers around the core.
+
+* ``worktable_plant``      - the amplifiers and the X-Y worktable (core ``Worktable``);
+* ``slave_controller``     - the slave computer's servo loop (core ``ServoController``);
+* ``learning_supervisor``  - the host computer's test runs (learning is added later);
+* ``performance_monitor``  - the friction compensation performance indicators (core
+  ``indicators``) on ``/diagnostics``.
+
+This module holds what the nodes share: node names, QoS profiles, the executor and the
+Jazzy ``main`` pattern. Message layouts live in ``messages.py`` only; parameter handling in
+``ros_params.py``; bring-up and a synchronous client in ``graph.py``.
+"""
+from __future__ import annotations
+
+import os
+import threading
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+PLANT = "worktable_plant"
+SLAVE = "slave_controller"
+SUPERVISOR = "learning_supervisor"
+MONITOR = "performance_monitor"
+NODE_NAMES = (PLANT, SLAVE, SUPERVISOR, MONITOR)
+
+# Lock step exchanges one sample and one command per servo period; a lost message would
+# stall it, so RELIABLE (not sensor data's best effort). Depth covers heartbeat repeats.
+LOCK_STEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+# Sample blocks and reversals: every one is needed to rebuild the record; a reader may fall
+# this many messages behind (100 samples a block: 100k samples) before losing data.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Latched state: a late joiner gets the last state at once.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Readers of latched topics keep a few so that quick successive states are all seen.
+LATCHED_READER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A program is one large message; it must arrive, and only the newest matters.
+PROGRAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+# /clock as rclpy's TimeSource subscribes it (best effort, depth 1).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                       reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+# spin_once timeout: how quickly a spin loop notices a stop request.
+SPIN_PERIOD_S = 0.1
+
+
+def make_executor(context=None):
+    """The executor every node and the graph client use.
+
+    rclpy 7.1.6's EventsExecutor (C++) runs lock step about 5x faster than the
+    SingleThreadedExecutor here. Checked in this rclpy: subscriptions, services, clients,
+    the parameter services, timers and future done-callbacks all work when it is driven by
+    ``spin_once`` in a loop; its ``spin()`` does not (timers never fire, and in a
+    background thread it starves the other Python threads), so :func:`spin_until` loops
+    over ``spin_once``. Set CNC_FRICTION_EXECUTOR=single_threaded to fall back.
+    """
+    if os.environ.get("CNC_FRICTION_EXECUTOR", "events") == "single_threaded":
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental.events_executor import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def spin_until(executor, context, stop: threading.Event | None = None) -> None:
+    """Spin until the context shuts down or ``stop`` is set."""
+    while context.ok() and not (stop is not None and stop.is_set()):
+        executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+
+
+def run_node(node_class, args=None) -> None:
+    """Jazzy main(): init, spin, stop on Ctrl-C or external shutdown, destroy, shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        executor = make_executor(node.context)
+        executor.add_node(node)
+        spin_until(executor, node.context)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,572 @@
+"""Conversions between core objects and ROS messages: the only module that knows the layouts.
+
+Layouts (SI units; architecture in docs/fragments/architecture.md):
+
+* feedback ``joint_states`` (sensor_msgs/JointState): names ["x", "y"], position = grating
+  scale (m), velocity = motor encoder as table velocity (m/s), header.stamp = simulated time
+  of the sample;
+* command ``current_command`` (sensor_msgs/JointState): names ["x", "y"], effort = current
+  (A), header.stamp = the stamp of the feedback sample it answers;
+* program (trajectory_msgs/JointTrajectory): joint_names a permutation of ["x", "y"], one
+  point per servo sample or sparse points (resampled by the core), header.stamp = stamp of
+  the feedback sample to start at (0 = the next unanswered sample), header.frame_id = a JSON
+  object describing the program (name, motion_id, circle centre and radius, ...);
+* servo samples / reversals (std_msgs/Float64MultiArray): a table, dim[0].label = what a row
+  is, dim[1].label = the comma-joined column names;
+* states and indicators (std_msgs/String): a JSON object; NaN is written as null.
+"""
+from __future__ import annotations
+
+import array
+import json
+import math
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..core import trajectory as core_trajectory
+from ..core.record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
+
+JOINT_NAMES = list(AXES)
+NS_PER_S = 1_000_000_000
+
+# Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
+# pattern: a Trigger starts, a latched state reports).
+IDLE, EXECUTING, SUCCEEDED, ABORTED = "IDLE", "EXECUTING", "SUCCEEDED", "ABORTED"
+FINAL_STATES = (SUCCEEDED, ABORTED)
+
+
+# ------------------------------------------------------------------------------ time stamps
+
+def seconds_to_ns(seconds: float) -> int:
+    return int(round(seconds * NS_PER_S))
+
+
+def ns_to_time(ns: int) -> Time:
+    return Time(sec=int(ns // NS_PER_S), nanosec=int(ns % NS_PER_S))
+
+
+def time_to_ns(stamp) -> int:
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_duration(ns: int) -> Duration:
+    return Duration(sec=int(ns // NS_PER_S), nanosec=int(ns % NS_PER_S))
+
+
+# ------------------------------------------------------------------ feedback and commands
+
+def _axis_order(names) -> tuple[int, int] | None:
+    """Indices of x and y in ``names``; None when they are not exactly x and y."""
+    if len(names) != 2:
+        return None
+    if names[0] == "x" and names[1] == "y":
+        return 0, 1
+    if names[0] == "y" and names[1] == "x":
+        return 1, 0
+    return None
+
+
+def joint_state_sample(stamp_ns: int, px: float, vx: float, py: float, vy: float,
+                       msg: JointState | None = None) -> JointState:
+    """Feedback sample; pass ``msg`` to refill one message object (saves time in lock step)."""
+    if msg is None:
+        msg = JointState()
+        msg.name = JOINT_NAMES
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.position = array.array("d", (px, py))
+    msg.velocity = array.array("d", (vx, vy))
+    return msg
+
+
+def read_joint_state_sample(msg: JointState) -> tuple[int, tuple[float, float, float, float]]:
+    """(stamp ns, (x position, x velocity, y position, y velocity)); ValueError if malformed."""
+    order = _axis_order(msg.name)
+    if order is None:
+        raise ValueError(f"joint_states names must be x and y, got {list(msg.name)}")
+    if len(msg.position) != 2 or len(msg.velocity) != 2:
+        raise ValueError("joint_states needs 2 positions and 2 velocities")
+    ix, iy = order
+    p, v = msg.position, msg.velocity
+    return time_to_ns(msg.header.stamp), (p[ix], v[ix], p[iy], v[iy])
+
+
+def current_command(stamp_ns: int, ix: float, iy: float,
+                    msg: JointState | None = None) -> JointState:
+    if msg is None:
+        msg = JointState()
+        msg.name = JOINT_NAMES
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.effort = array.array("d", (ix, iy))
+    return msg
+
+
+def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
+    """(stamp ns, (x current A, y current A)); ValueError if malformed."""
+    order = _axis_order(msg.name)
+    if order is None or len(msg.effort) != 2:
+        raise ValueError("current_command needs names x, y and 2 efforts")
+    e = msg.effort
+    return time_to_ns(msg.header.stamp), (e[order[0]], e[order[1]])
+
+
+# ---------------------------------------------------------------------------- programs
+
+def _json_safe_value(value: Any):
+    if isinstance(value, (bool, str)) or value is None:
+        return value
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        v = float(value) if isinstance(value, (float, np.floating)) else int(value)
+        return v if not isinstance(v, float) or math.isfinite(v) else None
+    if isinstance(value, (list, tuple, np.ndarray)):
+        items = [_json_safe_value(v) for v in value]
+        if all(not isinstance(v, (dict, list)) for v in items):
+            return items
+    return _SKIP
+
+
+_SKIP = object()
+
+
+def program_info(program: core_trajectory.MotionProgram, motion_id: str | None = None) -> dict:
+    """What travels with a program: its name, optional motion id and the flat metadata
+    (circle centre and radius, feed, axis, ...); nested entries are left out."""
+    info: dict[str, Any] = {"name": program.name}
+    if motion_id is not None:
+        info["motion_id"] = str(motion_id)
+    for key, value in program.metadata.items():
+        v = _json_safe_value(value)
+        if v is not _SKIP and key not in info:
+            info[key] = v
+    return info
+
+
+def program_to_trajectory(program: core_trajectory.MotionProgram, info: Mapping | None = None,
+                          start_stamp_ns: int = 0) -> JointTrajectory:
+    """One point per servo sample with positions, velocities and accelerations."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_time(start_stamp_ns)
+    msg.header.frame_id = json.dumps(dict(info if info is not None else program_info(program)),
+                                     separators=(",", ":"))
+    msg.joint_names = JOINT_NAMES
+    pos, vel, acc = program.position_m, program.velocity_m_s, program.acceleration_m_s2
+    t0 = float(program.time_s[0])
+    points = []
+    for k in range(len(program)):
+        pt = JointTrajectoryPoint()
+        pt.positions = array.array("d", pos[k].tobytes())
+        pt.velocities = array.array("d", vel[k].tobytes())
+        pt.accelerations = array.array("d", acc[k].tobytes())
+        pt.time_from_start = ns_to_duration(seconds_to_ns(float(program.time_s[k]) - t0))
+        points.append(pt)
+    msg.points = points
+    return msg
+
+
+def read_program_info(msg: JointTrajectory) -> dict:
+    """The JSON descriptor in header.frame_id; a plain string is taken as the name."""
+    text = msg.header.frame_id
+    info: dict[str, Any] = {}
+    if text.startswith("{"):
+        try:
+            parsed = json.loads(text)
+        except ValueError:
+            parsed = None
+        if isinstance(parsed, dict):
+            info = parsed
+    elif text:
+        info = {"name": text}
+    info.setdefault("name", "program")
+    return info
+
+
+def trajectory_to_program(msg: JointTrajectory, sample_period_s: float
+                          ) -> tuple[core_trajectory.MotionProgram, dict]:
+    """(MotionProgram at the servo period, descriptor); ValueError saying what is wrong."""
+    info = read_program_info(msg)
+    order = _axis_order(msg.joint_names)
+    if order is None:
+        raise ValueError(f"joint_names must be x and y (any order), got {list(msg.joint_names)}")
+    if not msg.points:
+        raise ValueError("empty program (no points)")
+    ix, iy = order
+    n = len(msg.points)
+    t = np.empty(n)
+    pos = np.empty((n, 2))
+    has_vel = len(msg.points[0].velocities) > 0
+    has_acc = len(msg.points[0].accelerations) > 0
+    vel = np.empty((n, 2)) if has_vel else None
+    acc = np.empty((n, 2)) if has_acc else None
+    for k, pt in enumerate(msg.points):
+        if len(pt.positions) != 2:
+            raise ValueError(f"point {k} has {len(pt.positions)} positions for 2 joints")
+        if (len(pt.velocities) > 0) != has_vel or (has_vel and len(pt.velocities) != 2):
+            raise ValueError(f"point {k}: velocities must be given for every point or none, "
+                             "2 per point")
+        if (len(pt.accelerations) > 0) != has_acc or (has_acc and len(pt.accelerations) != 2):
+            raise ValueError(f"point {k}: accelerations must be given for every point or "
+                             "none, 2 per point")
+        d = pt.time_from_start
+        t[k] = d.sec + d.nanosec * 1e-9
+        p = pt.positions
+        pos[k, 0], pos[k, 1] = p[ix], p[iy]
+        if has_vel:
+            v = pt.velocities
+            vel[k, 0], vel[k, 1] = v[ix], v[iy]
+        if has_acc:
+            a = pt.accelerations
+            acc[k, 0], acc[k, 1] = a[ix], a[iy]
+    program = core_trajectory.from_points(t, pos, vel, acc, sample_period_s=sample_period_s,
+                                          name=str(info.get("name", "program")))
+    return program, info
+
+
+# --------------------------------------------------------------------- tables of numbers
+
+SAMPLE_ROW_LABEL = "samples"
+SAMPLE_COLUMNS = ("k",) + tuple(f"{a}.{c}" for a in AXES for c in AXIS_COLUMNS)
+REVERSAL_ROW_LABEL = "reversals"
+REVERSAL_COLUMNS = ("k", "axis_index", "direction", "reverse_acceleration_m_s2", "amplitude",
+                    "duration_s")
+
+
+def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str]) -> Float64MultiArray:
+    """A 2-D table: dim[0] = rows (labelled ``row_label``), dim[1] = the column names."""
+    columns = tuple(columns)
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] != len(columns):
+        raise ValueError(f"table of shape {rows.shape} for {len(columns)} columns")
+    n, m = rows.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=row_label, size=n, stride=n * m),
+                      MultiArrayDimension(label=",".join(columns), size=m, stride=m)]
+    msg.layout.data_offset = 0
+    data = array.array("d")
+    data.frombytes(rows.tobytes())
+    msg.data = data
+    return msg
+
+
+def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -> np.ndarray:
+    """Rows with ``columns`` in that order, found by name; ValueError if something is off."""
+    columns = tuple(columns)
+    dims = msg.layout.dim
+    if len(dims) != 2 or dims[0].label != row_label:
+        raise ValueError(f"expected a 2-D table of {row_label}")
+    names = dims[1].label.split(",")
+    n, m = int(dims[0].size), int(dims[1].size)
+    if len(names) != m:
+        raise ValueError("column labels do not match the column count")
+    missing = [c for c in columns if c not in names]
+    if missing:
+        raise ValueError(f"table lacks columns {missing}")
+    data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
+    offset = int(msg.layout.data_offset)
+    if data.size < offset + n * m:
+        raise ValueError("table data shorter than its layout")
+    table = data[offset:offset + n * m].reshape(n, m)
+    index = [names.index(c) for c in columns]
+    return table[:, index] if index != list(range(m)) else table.copy()
+
+
+def samples_block(rows: np.ndarray) -> Float64MultiArray:
+    return table_message(rows, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS)
+
+
+def read_samples_block(msg: Float64MultiArray) -> np.ndarray:
+    return read_table(msg, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS)
+
+
+def reversals_block(rows: np.ndarray) -> Float64MultiArray:
+    return table_message(rows, REVERSAL_ROW_LABEL, REVERSAL_COLUMNS)
+
+
+def read_reversals_block(msg: Float64MultiArray) -> np.ndarray:
+    return read_table(msg, REVERSAL_ROW_LABEL, REVERSAL_COLUMNS)
+
+
+# ---------------------------------------------------------------------------------- JSON
+
+def _nan_to_null(obj):
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, (np.floating,)):
+        return _nan_to_null(float(obj))
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return [_nan_to_null(v) for v in obj.tolist()]
+    if isinstance(obj, Mapping):
+        return {str(k): _nan_to_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_nan_to_null(v) for v in obj]
+    return obj
+
+
+def to_json(obj) -> str:
+    """Strict JSON (NaN and inf become null); floats keep every digit (repr)."""
+    return json.dumps(_nan_to_null(obj), separators=(",", ":"), allow_nan=False)
+
+
+def json_message(obj) -> String:
+    return String(data=to_json(obj))
+
+
+def read_json(msg_or_text) -> dict:
+    text = msg_or_text.data if isinstance(msg_or_text, String) else msg_or_text
+    obj = json.loads(text)
+    if not isinstance(obj, dict):
+        raise ValueError("expected a JSON object")
+    return obj
+
+
+def null_to_nan(obj):
+    """Inverse of the NaN -> null of to_json, for numbers read back (indicators)."""
+    if obj is None:
+        return math.nan
+    if isinstance(obj, dict):
+        return {k: null_to_nan(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [null_to_nan(v) for v in obj]
+    return obj
+
+
+# --------------------------------------------------------------------------- diagnostics
+
+# Core indicator key -> diagnostics key (units in the key, as PlotJuggler shows them).
+DIAGNOSTIC_KEYS = (
+    ("contour_error_peak_um", "peak contour error (um)"),
+    ("tracking_error_abs_peak_um", "absolute peak tracking error (um)"),
+    ("tracking_error_rms_um", "RMS tracking error (um)"),
+    ("tracking_error_abs_mean_um", "absolute mean tracking error (um)"),
+    ("J_um", "J (um)"),
+)
+LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+          "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+
+
+def _number(value) -> str:
+    v = float(value)
+    return "nan" if math.isnan(v) else format(v, ".6g")
+
+
+def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, message: str,
+                extra: Mapping[str, float] | None = None) -> DiagnosticStatus:
+    """One axis: the indicator values (core keys) as KeyValues with units in the keys."""
+    status = DiagnosticStatus()
+    status.level = LEVELS[level]
+    status.name = name
+    status.hardware_id = axis
+    status.message = message
+    kv = [KeyValue(key=label, value=_number(values.get(key, math.nan)))
+          for key, label in DIAGNOSTIC_KEYS]
+    for key, value in (extra or {}).items():
+        kv.append(KeyValue(key=key, value=_number(value)))
+    status.values = kv
+    return status
+
+
+def diagnostic_array(statuses: Iterable[DiagnosticStatus], stamp) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = list(statuses)
+    return msg
+
+
+def read_axis_status(status: DiagnosticStatus) -> dict[str, float]:
+    """Diagnostics key -> number, for readers of /diagnostics (tests, tools)."""
+    out = {}
+    for kv in status.values:
+        try:
+            out[kv.key] = float(kv.value)
+        except ValueError:
+            pass
+    return out
+
+
+# --------------------------------------------------------------- record from the streams
+
+class MotionAssembly:
+    """The servo record of one motion as its blocks arrive (rows indexed by k)."""
+
+    def __init__(self, motion_id: str, name: str, info: dict, total: int,
+                 sample_period_s: float):
+        self.motion_id = motion_id
+        self.name = name
+        self.info = dict(info)
+        self.sample_period_s = float(sample_period_s)
+        self.total = int(total)                 # samples expected (final: samples done)
+        self.data = np.full((self.total, len(SAMPLE_COLUMNS) - 1), np.nan)
+        self.filled = np.zeros(self.total, dtype=bool)
+        self.count = 0
+        self.prefix = 0                         # rows 0..prefix-1 all present
+        self.reversal_rows: dict[tuple[int, int], np.ndarray] = {}
+        self.final: dict | None = None          # the SUCCEEDED / ABORTED state
+
+    def _grow(self, total: int) -> None:
+        if total > self.data.shape[0]:
+            extra = total - self.data.shape[0]
+            self.data = np.vstack([self.data, np.full((extra, self.data.shape[1]), np.nan)])
+            self.filled = np.concatenate([self.filled, np.zeros(extra, dtype=bool)])
+        self.total = total
+
+    def accepts(self, rows: np.ndarray) -> np.ndarray:
+        k = rows[:, 0].astype(np.int64)
+        ok = (k >= 0) & (k < self.total)
+        ok[ok] = ~self.filled[k[ok]]
+        return ok
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        k = rows[:, 0].astype(np.int64)
+        self.data[k] = rows[:, 1:]
+        self.filled[k] = True
+        self.count = int(self.filled[:self.total].sum())
+        while self.prefix < self.total and self.filled[self.prefix]:
+            self.prefix += 1
+
+    def accepts_reversal(self, row: np.ndarray) -> bool:
+        key = (int(row[0]), int(row[1]))
+        return 0 <= key[0] < self.total and key not in self.reversal_rows
+
+    def add_reversal(self, row: np.ndarray) -> None:
+        self.reversal_rows[(int(row[0]), int(row[1]))] = np.array(row, dtype=float)
+
+    @property
+    def complete(self) -> bool:
+        if self.final is None:
+            return False
+        return (self.count == self.total
+                and len(self.reversal_rows) >= int(self.final.get("reversals", 0)))
+
+    def reversals(self) -> list[Reversal]:
+        ts = self.sample_period_s
+        out = [Reversal(AXES[int(r[1])], int(r[0]), int(r[0]) * ts, int(r[2]), float(r[3]))
+               for r in self.reversal_rows.values()]
+        return sorted(out, key=lambda r: (r.index, r.axis))
+
+    def reversal_pulses(self) -> list[dict]:
+        """Per reversal the pulse the slave applied (amplitude, duration)."""
+        return [{"index": int(r[0]), "axis": AXES[int(r[1])], "direction": int(r[2]),
+                 "reverse_acceleration_m_s2": float(r[3]), "amplitude": float(r[4]),
+                 "duration_s": float(r[5])}
+                for r in sorted(self.reversal_rows.values(), key=lambda r: (r[0], r[1]))]
+
+    def record(self, lo: int = 0, hi: int | None = None,
+               reversals: list[Reversal] | None = None) -> ServoRecord:
+        """Samples lo..hi-1 as a ServoRecord (indices shifted to start at 0)."""
+        hi = self.total if hi is None else hi
+        ts = self.sample_period_s
+        cols = {}
+        j = 0
+        for a in AXES:
+            for c in AXIS_COLUMNS:
+                cols[f"{a}.{c}"] = np.ascontiguousarray(self.data[lo:hi, j])
+                j += 1
+        if reversals is None:
+            reversals = [r for r in self.reversals() if lo <= r.index < hi]
+        if lo:
+            reversals = [Reversal(r.axis, r.index - lo, (r.index - lo) * ts, r.direction,
+                                  r.reverse_acceleration_m_s2) for r in reversals]
+        return ServoRecord(ts, np.arange(hi - lo) * ts, cols, reversals)
+
+
+class RecordAssembler:
+    """Rebuilds the slave's ServoRecords from ``~/servo_samples``, ``~/reversals`` and
+    ``~/motion_state``.
+
+    Motions run one after another, and the slave publishes a motion's blocks after its
+    EXECUTING state and before its final state; a block that does not fit the open motion
+    (its rows are already there) is kept for the next one, so messages of different topics
+    may arrive in any order. ``add_*`` return the assembly when it became complete.
+    """
+
+    MAX_PENDING = 10000
+
+    def __init__(self):
+        self.current: MotionAssembly | None = None
+        self.completed: MotionAssembly | None = None
+        self._pending_rows: list[np.ndarray] = []
+        self._pending_reversals: list[np.ndarray] = []
+
+    def _start(self, state: dict, total: int) -> None:
+        info = state.get("program_info") or {}
+        self.current = MotionAssembly(str(state.get("motion_id")),
+                                      str(state.get("program", info.get("name", ""))), info,
+                                      total, float(state.get("sample_period_s", 1e-3)))
+        rows, self._pending_rows = self._pending_rows, []
+        revs, self._pending_reversals = self._pending_reversals, []
+        for r in rows:
+            self._add_rows(r)
+        for r in revs:
+            self._add_reversal(r)
+
+    def add_state(self, state: dict) -> MotionAssembly | None:
+        kind = state.get("state")
+        motion_id = str(state.get("motion_id"))
+        same = self.current is not None and self.current.motion_id == motion_id
+        if kind == EXECUTING:
+            if not same and not (self.completed is not None
+                                 and self.completed.motion_id == motion_id):
+                self._start(state, int(state.get("samples_total", 0)))
+            return None
+        if kind not in FINAL_STATES:
+            return None
+        done = int(state.get("samples_done", 0))
+        if not same:
+            if done == 0 or (self.completed is not None
+                             and self.completed.motion_id == motion_id):
+                return None   # refused before it started, or already complete
+            self._start(state, done)
+        cur = self.current
+        if done < cur.total:
+            # Aborted early: the record ends at the last sample done.
+            cur.total = done
+            cur.count = int(cur.filled[:done].sum())
+            cur.prefix = min(cur.prefix, done)
+        elif done > cur.total:
+            cur._grow(done)
+        cur.final = dict(state)
+        return self._check_complete()
+
+    def _add_rows(self, rows: np.ndarray) -> None:
+        cur = self.current
+        if cur is None:
+            self._pending_rows.append(rows)
+            del self._pending_rows[:-self.MAX_PENDING]
+            return
+        ok = cur.accepts(rows)
+        if ok.any():
+            cur.add_rows(rows[ok])
+        if not ok.all():
+            self._pending_rows.append(rows[~ok])
+            del self._pending_rows[:-self.MAX_PENDING]
+
+    def _add_reversal(self, row: np.ndarray) -> None:
+        cur = self.current
+        if cur is not None and cur.accepts_reversal(row):
+            cur.add_reversal(row)
+        else:
+            self._pending_reversals.append(row)
+            del self._pending_reversals[:-self.MAX_PENDING]
+
+    def add_samples(self, rows: np.ndarray) -> MotionAssembly | None:
+        self._add_rows(rows)
+        return self._check_complete()
+
+    def add_reversals(self, rows: np.ndarray) -> MotionAssembly | None:
+        for row in rows:
+            self._add_reversal(row)
+        return self._check_complete()
+
+    def _check_complete(self) -> MotionAssembly | None:
+        cur = self.current
+        if cur is not None and cur.complete:
+            self.completed, self.current = cur, None
+            return cur
+        return None
