@@ -93,7 +93,7 @@ def run(learner: Learner, machine) -> Learner:
 # hand-written expectations do not move with the plant-tuned defaults.
 SYNTHETIC_SCALE = dict(max_allowed_acceleration_m_s2=5.0,
                        friction_compensation_coefficient_k=0.12,
-                       amplitude_increment_m_s=0.001)
+                       amplitude_increment_m_s=0.001, coarse_iterations=8, fine_iterations=6)
 
 
 def settings(**changes) -> LearningSettings:
@@ -432,14 +432,14 @@ def test_learning_fails_cleanly_when_every_trial_faults():
 def test_default_settings_are_consistent():
     s = LearningSettings()
     assert s.validate() == []
-    assert s.max_amplitude_m_s == pytest.approx(2.5 * 0.002)
-    assert s.initial_amplitude_m_s == pytest.approx(0.10 * 0.005)
+    assert s.max_amplitude_m_s == pytest.approx(2.2 * 0.002)
+    assert s.initial_amplitude_m_s == pytest.approx(0.10 * 0.0044)
     assert s.coarse_accelerations_m_s2().size == 4 + 3 + 2 + 1
     assert s.coarse_accelerations_m_s2()[[0, 4, 7, 9]] == pytest.approx([0.002, 0.01, 0.04,
                                                                          0.12])
     assert s.expanded_accelerations_m_s2().size == 19
     assert s.fine_amplitude_increment_m_s == pytest.approx(2 * s.coarse_amplitude_increment_m_s
-                                                           / 6)
+                                                           / 8)
 
 
 @pytest.mark.parametrize("changes, words", [

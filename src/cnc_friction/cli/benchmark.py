@@ -211,15 +211,27 @@ def _make_executor(name: str, context):
 
 
 def _graph_executor_name() -> str | None:
-    """The executor the graph uses, if nodes/graph.py says so."""
-    from . import graph_link
-    mod = graph_link.graph_module()
-    if mod is None:
+    """"single" or "events": the executor the nodes use (nodes.make_executor), if any."""
+    try:
+        import rclpy
+        from rclpy.context import Context
+
+        from .. import nodes
+    except ImportError:
         return None
-    name = getattr(mod, "EXECUTOR", None) or getattr(mod, "DEFAULT_EXECUTOR", None)
-    if isinstance(name, str):
-        return "events" if "event" in name.lower() else "single"
-    return None
+    make = getattr(nodes, "make_executor", None)
+    if make is None:
+        return None
+    # Built once on a throwaway context: the choice may depend on the environment.
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        ex = make(ctx)
+        name = type(ex).__name__
+        ex.shutdown()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    return "events" if "Events" in name else "single"
 
 
 def _qos():

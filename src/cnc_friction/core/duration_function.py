@@ -2,7 +2,7 @@
 
 Pulse duration learning yields one optimal pulse duration at each of a few reverse
 accelerations (the paper uses four: a_min, a_1, a_2, a_max). The reconstruction used here
-(docs/fragments/grnn.md): piecewise linear in the reverse acceleration through those points,
+(docs/method-grnn.md): piecewise linear in the reverse acceleration through those points,
 held constant (clamped) outside [a_min, a_max], because nothing was learned there and a pulse
 duration must stay positive and bounded.
 """

@@ -2,7 +2,7 @@
 
 Maps a reverse acceleration (m/s^2) to the optimal pulse amplitude (m/s) learned at the
 accelerations of the fine learning stage (paper Section 4.3, whose equation was lost in the
-text; reconstructed in docs/fragments/grnn.md):
+text; reconstructed in docs/method-grnn.md):
 
     y(a) = sum_i y_i exp(-(u(a) - u_i)^2 / (2 s^2)) / sum_i exp(-(u(a) - u_i)^2 / (2 s^2))
 

@@ -1,7 +1,7 @@
 """Friction compensation performance indicators, evaluation functions and circular tests.
 
 Reconstructions of the paper's lost equations (Feng et al. 2015, Sections 2, 3 and 5); the
-formulas and conventions are written out in docs/fragments/indicators.md.
+formulas and conventions are written out in docs/method-indicators.md.
 
 - Monitoring window of a reversal: N = round(Tm / Ts) samples from the reversal's sample
   index, clipped at the record's end.

@@ -439,13 +439,15 @@ def paper_s_curve(name: str, axis: str = "x", **kwargs) -> MotionProgram:
 
 def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
              axes=("x", "y"), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
-             sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> MotionProgram:
+             sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S, periods: int = 1) -> MotionProgram:
     """The learning motion: one sinusoidal period per listed axis, one reversal at T_h.
 
     q(t) = q0 + direction * A (1 - cos(pi t / T_h)), 0 <= t <= 2 T_h, A = a T_h^2 / pi^2:
     starts and ends at rest at q0, and at t = T_h the axis reverses (direction +1: from
     positive to negative motion) with acceleration magnitude exactly a. It is one axis of a
-    circle of radius A at omega = pi / T_h. Unlisted axes stand still.
+    circle of radius A at omega = pi / T_h. Unlisted axes stand still. With ``periods`` > 1
+    the motion repeats: every reversal after the first alternates direction and is smooth,
+    so per-direction learning sees both directions in one motion.
     """
     a = _check_positive(reverse_acceleration_m_s2, "reverse_acceleration_m_s2")
     half_s = _check_positive(half_period_s, "half_period_s")
@@ -457,12 +459,15 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
         raise ValueError(f"axes must be distinct names from {AXES}, got {axes!r}")
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
+    if isinstance(periods, bool) or int(periods) != periods or periods < 1:
+        raise ValueError(f"periods must be an integer >= 1, got {periods!r}")
+    span_s = 2.0 * half_s * int(periods)
 
     omega_rad_s = math.pi / half_s
     amplitude_m = a / omega_rad_s ** 2
-    t = _sample_times_s(2.0 * dwell_s + 2.0 * half_s, ts)
+    t = _sample_times_s(2.0 * dwell_s + span_s, ts)
     tau = t - dwell_s
-    moving = (tau >= 0.0) & (tau <= 2.0 * half_s)
+    moving = (tau >= 0.0) & (tau <= span_s)
     phase = omega_rad_s * tau[moving]
     q = np.zeros_like(t)
     dq = np.zeros_like(t)
@@ -492,9 +497,77 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
         "direction": int(direction),
         "dwell_s": dwell_s,
         "reversal_time_s": dwell_s + half_s,
-        "motion_end_time_s": dwell_s + 2.0 * half_s,
+        # (time, new direction) of every reversal: at T_h, 2 T_h, ... within the motion.
+        "reversal_times_s": [(dwell_s + j * half_s, -int(direction) if j % 2 else int(direction))
+                             for j in range(1, 2 * int(periods))],
+        "periods": int(periods),
+        "motion_end_time_s": dwell_s + span_s,
     }
     name = f"sinusoid_a{a * 1e3:g}mm_s2_Th{half_s:g}s"
+    return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
+
+
+def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
+                    axes=("x", "y"), start_m=(0.0, 0.0), reversals: int = 1,
+                    dwell_s: float = 0.05,
+                    sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> MotionProgram:
+    """The short learning motion: reversals under a constant reverse acceleration.
+
+    Near an axis reversal a circle of radius R at angular velocity omega moves with the
+    constant acceleration R omega^2 (to cos(omega t)); the paper learns on R = 50 mm circles,
+    whose reversals at the learned accelerations take seconds to reach. This motion keeps
+    only what the friction sees: from rest it accelerates at +a for the approach time t1,
+    then the acceleration -a (then +a, ...) holds for 2 t1 across each reversal, and it comes
+    to rest after the last one at its start point. Velocity profile for one reversal:
+    0 -> a t1 -> -a t1 -> 0; reversal at 2 t1 with new direction -1, the next into +1.
+    """
+    a = _check_positive(reverse_acceleration_m_s2, "reverse_acceleration_m_s2")
+    t1 = _check_positive(approach_s, "approach_s")
+    dwell_s = _check_non_negative(dwell_s, "dwell_s")
+    ts = _check_positive(sample_period_s, "sample_period_s")
+    start = _check_point(start_m, "start_m")
+    axes = tuple(axes)
+    if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
+        raise ValueError(f"axes must be distinct names from {AXES}, got {axes!r}")
+    if isinstance(reversals, bool) or int(reversals) != reversals or reversals < 1 \
+            or reversals % 2 == 0:
+        # An odd count brings the axis back to its start, so trials do not walk the table.
+        raise ValueError(f"reversals must be an odd integer >= 1, got {reversals!r}")
+    n = int(reversals)
+    # Segments of constant acceleration: +a for t1, then n of 2 t1 alternating, then the
+    # last t1 that brings the axis to rest (sign opposite to the last long segment).
+    accel = [a] + [(-a if j % 2 == 0 else a) for j in range(n)] + [a]
+    durations = [t1] + [2.0 * t1] * n + [t1]
+    segments = [(0.0, 0.0, 0.0, 0.0)]
+    t0, p0, v0 = dwell_s, 0.0, 0.0
+    for acc, d in zip(accel, durations):
+        segments.append((t0, p0, v0, acc))
+        p0, v0, t0 = p0 + v0 * d + 0.5 * acc * d * d, v0 + acc * d, t0 + d
+    # At rest at the start again (p0 = 0 up to rounding); hold exactly there.
+    segments.append((t0, 0.0, 0.0, 0.0))
+    t = _sample_times_s(t0 + dwell_s, ts)
+    q, dq, ddq = _evaluate_segments(t, segments)
+    position = np.tile(start, (t.shape[0], 1))
+    velocity = np.zeros_like(position)
+    acceleration = np.zeros_like(position)
+    for ax in axes:
+        j = AXES.index(ax)
+        position[:, j] += q
+        velocity[:, j] = dq
+        acceleration[:, j] = ddq
+    metadata = {
+        "motion": "reversal",
+        "reverse_acceleration_m_s2": a,
+        "approach_s": t1,
+        "axes": axes,
+        "start_m": (float(start[0]), float(start[1])),
+        "dwell_s": dwell_s,
+        "peak_velocity_m_s": a * t1,
+        "reversal_times_s": [(dwell_s + (2 * j + 2) * t1, -1 if j % 2 == 0 else 1)
+                             for j in range(n)],
+        "motion_end_time_s": t0,
+    }
+    name = f"reversal_a{a * 1e3:g}mm_s2"
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
 
 

@@ -118,6 +118,9 @@ def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
 
 # ---------------------------------------------------------------------------- programs
 
+_SKIP = object()   # marks metadata that does not travel (nested structures)
+
+
 def _json_safe_value(value: Any):
     if isinstance(value, (bool, str)) or value is None:
         return value
@@ -126,12 +129,9 @@ def _json_safe_value(value: Any):
         return v if not isinstance(v, float) or math.isfinite(v) else None
     if isinstance(value, (list, tuple, np.ndarray)):
         items = [_json_safe_value(v) for v in value]
-        if all(not isinstance(v, (dict, list)) for v in items):
+        if all(v is not _SKIP and not isinstance(v, list) for v in items):
             return items
     return _SKIP
-
-
-_SKIP = object()
 
 
 def program_info(program: core_trajectory.MotionProgram, motion_id: str | None = None) -> dict:

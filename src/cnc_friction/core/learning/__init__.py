@@ -4,7 +4,7 @@ Pure algorithms in ask/tell form: a Learner asks for a Trial (one learning motio
 reverse acceleration, a pulse or none per channel), is told its TrialResult, and at the end
 hands back LearnedFunctions (per channel an optimal pulse duration function and a GRNN optimal
 pulse amplitude function, with the learning points). Reconstruction of the lost equations:
-docs/fragments/learning.md.
+docs/method-learning.md.
 """
 from .learner import Learner
 from .monitor import OnlineMonitor

@@ -1,4 +1,4 @@
-"""A learner with the paper's outputs and far fewer trials (docs/fragments/learning.md).
+"""A learner with the paper's outputs and far fewer trials (docs/method-learning.md).
 
 - Interval measurement: as in the paper (four trials); the transition times bound the
   duration search and predict how the optimal duration moves between anchors.

@@ -19,6 +19,7 @@ import numpy as np
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
 from .efficient import efficient_program
+from .relearning import rescale_program
 from .paper import paper_program
 from .search import SearchOutcome
 from .settings import LearningSettings
@@ -87,7 +88,12 @@ class Learner:
         self._pending: Trial | None = None
         self._result: LearnedFunctions | None = None
         self._failure: str | None = None
-        program = paper_program if settings.learner == "paper" else efficient_program
+        if settings.learner == "paper":
+            program = paper_program
+        elif initial is not None and settings.relearning == "rescale":
+            program = rescale_program
+        else:
+            program = efficient_program
         self._program = program(self)
         self._step(None)
 

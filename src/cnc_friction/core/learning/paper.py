@@ -1,5 +1,5 @@
 """The paper's learning procedure (Sections 3 and 4; reconstruction in
-docs/fragments/learning.md): exhaustive sweeps on the paper's grids.
+docs/method-learning.md): exhaustive sweeps on the paper's grids.
 
 Relearning (initial functions given): the same grids, but each sweep starts as a window of
 warm_start_bracket_steps increments either side of the current functions' value and grows

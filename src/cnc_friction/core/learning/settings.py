@@ -1,7 +1,7 @@
 """Settings of the pulse characteristic parameter learning (the paper's Table 2 quantities).
 
 The paper's Table 2 was lost in extraction; the defaults here are chosen for the simulated
-worktable (SI units) and the reconstruction in docs/fragments/learning.md.
+worktable (SI units) and the reconstruction in docs/method-learning.md.
 """
 from __future__ import annotations
 
@@ -33,17 +33,17 @@ class LearningSettings:
     rise_time_s: float = param(0.002, "pulse rise time T_r of the trapezoidal pulse",
                                1e-4, 0.05)
     max_allowed_acceleration_m_s2: float = param(
-        2.5, "maximum allowed acceleration a_allow; sets A_max = a_allow * T_r", 0.01, 100.0)
+        2.2, "maximum allowed acceleration a_allow; sets A_max = a_allow * T_r", 0.01, 100.0)
     friction_compensation_coefficient_k: float = param(
         0.10, "friction compensation coefficient k; initial amplitude A0 = k * A_max",
         0.1, 0.15)
     duration_increment_s: float = param(0.004, "pulse duration increment dTd of pulse "
                                         "duration learning", 1e-4, 0.1)
-    amplitude_increment_m_s: float = param(0.0005, "pulse amplitude increment dA of pulse "
+    amplitude_increment_m_s: float = param(0.00025, "pulse amplitude increment dA of pulse "
                                            "duration learning", 1e-6, 0.1)
-    coarse_iterations: int = param(8, "iteration number of coarse learning N_c "
+    coarse_iterations: int = param(16, "iteration number of coarse learning N_c "
                                    "(dA_c = (A_max - A0) / N_c)", 1, 100)
-    fine_iterations: int = param(6, "iteration number of fine learning N_f "
+    fine_iterations: int = param(8, "iteration number of fine learning N_f "
                                  "(dA_f = 2 dA_c / N_f)", 1, 100)
     fine_subdivisions: int = param(2, "fine acceleration steps per coarse step "
                                    "(da_f = da_c / fine_subdivisions)", 1, 10)
@@ -60,8 +60,21 @@ class LearningSettings:
     learner: str = param("paper", "paper: the paper's grid sweeps; efficient: bracketed "
                          "searches with the same outputs and far fewer trials",
                          choices=LEARNERS)
+    relearning: str = param(
+        "rescale", "efficient learner with current functions: 'rescale' searches duration "
+        "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
+        "point warm-started", choices=("rescale", "full"))
     per_direction: bool = param(False, "learn separate functions for each new direction "
                                 "of motion after the reversal")
+    learning_motion: str = param(
+        "reversal", "learning motion: 'reversal' (constant reverse acceleration across the "
+        "reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, "
+        "amplitude a T_h^2 / pi^2)", choices=("reversal", "sinusoid"))
+    learning_approach_s: float = param(
+        0.25, "reversal motion: time at constant acceleration before and after the reversal "
+        "(must cover the monitoring time)", 0.02, 10.0)
+    learning_half_period_s: float = param(
+        0.6, "sinusoid motion: half period T_h (one reversal at T_h)", 0.1, 10.0)
 
     # -- derived quantities (names follow the paper) ------------------------------------
     @property
@@ -173,6 +186,11 @@ class LearningSettings:
         if self.monitoring_time_s <= self.initial_duration_s:
             reasons.append(f"monitoring_time_s = {self.monitoring_time_s} s does not cover "
                            f"even the shortest pulse (Td0 = 2 T_r = {self.initial_duration_s} s)")
+        after = (self.learning_approach_s if self.learning_motion == "reversal"
+                 else self.learning_half_period_s)
+        if self.monitoring_time_s > after:
+            reasons.append(f"monitoring_time_s = {self.monitoring_time_s} s is longer than the "
+                           f"learning motion lasts after its reversal ({after} s)")
         return reasons
 
 

@@ -1,0 +1,124 @@
+# The slave controller: core ControllerParams (axis gains under gains.),
+# CompensationParams (compensation.), the nominal plant model (nominal., read-only)
+# and the pulse functions (pulse.<channel>.amplitude.* / .duration.*; empty arrays:
+# no function for that channel; channels x, y for both directions, x_pos / x_neg /
+# y_pos / y_neg for one new direction of motion).
+# Generated: python -m cnc_friction.nodes.graph --write-config config
+# '/**/' matches the node in any namespace (-r __ns:=/cnc1).
+/**/slave_controller:
+  ros__parameters:
+    sample_period_s: 0.001  # servo period Ts [read-only]
+    gains.x.position.p: 60.0  # position loop gain Kp (1/s)
+    gains.x.velocity.p: 71.3741011252289  # velocity loop proportional gain (A per m/s)
+    gains.x.velocity.i: 10706.115168784336  # velocity loop integral gain (A per m)
+    gains.x.velocity.i_clamp_max: 10.0  # integral term limit (A)
+    gains.x.velocity.antiwindup_strategy: "back_calculation"  # anti-windup at the current limit
+    gains.x.velocity.tracking_time_constant_s: 0.01  # back-calculation tracking time constant
+    gains.x.ff_velocity_scale: 1.0  # velocity feedforward scale
+    gains.x.ff_acceleration_scale: 1.0  # acceleration feedforward scale
+    gains.x.ff_velocity_half_sample_delay: true  # delay the velocity feedforward by Ts/2 to match the encoder's backward difference (without it an acceleration a leaves a lag a Ts / (2 Kp))
+    gains.x.current_limit_A: 15.0  # current command limit (A)
+    gains.x.nominal_mass_kg: 89.21762640653614  # nominal moving mass, motor side included (kg)
+    gains.x.force_constant_N_A: 314.1592653589793  # nominal force constant at the table (N/A)
+    gains.y.position.p: 60.0  # position loop gain Kp (1/s)
+    gains.y.velocity.p: 95.3741011252289  # velocity loop proportional gain (A per m/s)
+    gains.y.velocity.i: 14306.115168784336  # velocity loop integral gain (A per m)
+    gains.y.velocity.i_clamp_max: 10.0  # integral term limit (A)
+    gains.y.velocity.antiwindup_strategy: "back_calculation"  # anti-windup at the current limit
+    gains.y.velocity.tracking_time_constant_s: 0.01  # back-calculation tracking time constant
+    gains.y.ff_velocity_scale: 1.0  # velocity feedforward scale
+    gains.y.ff_acceleration_scale: 1.0  # acceleration feedforward scale
+    gains.y.ff_velocity_half_sample_delay: true  # delay the velocity feedforward by Ts/2 to match the encoder's backward difference (without it an acceleration a leaves a lag a Ts / (2 Kp))
+    gains.y.current_limit_A: 15.0  # current command limit (A)
+    gains.y.nominal_mass_kg: 119.21762640653614  # nominal moving mass, motor side included (kg)
+    gains.y.force_constant_N_A: 314.1592653589793  # nominal force constant at the table (N/A)
+    observer.bandwidth_rad_s: 0.0  # disturbance observer Q-filter bandwidth g; 0 = chosen by the stated tuning rule
+    compensation.mode: "none"  # friction compensation in use
+    compensation.rise_time_s: 0.002  # trapezoidal pulse rise time Tr (a constant)
+    compensation.max_amplitude_m_s: 0.05  # velocity pulse amplitude never exceeds this
+    compensation.max_position_amplitude_m: 0.0001  # position pulse amplitude limit
+    compensation.reversal_deadband_m: 1.0e-12  # position-command differences within this count as standstill
+    nominal.x.table_mass_kg: 30.0  # moving mass on the table side (nominal plant model) [read-only]
+    nominal.x.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia (nominal plant model) [read-only]
+    nominal.x.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) (nominal plant model) [read-only]
+    nominal.x.torque_constant_Nm_A: 0.5  # motor torque constant (nominal plant model) [read-only]
+    nominal.x.peak_current_A: 20.0  # amplifier peak current (hard limit) (nominal plant model) [read-only]
+    nominal.x.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings (nominal plant model) [read-only]
+    nominal.x.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) (nominal plant model) [read-only]
+    nominal.x.backlash_m: 1.0e-06  # total backlash between nut and table (nominal plant model) [read-only]
+    nominal.x.friction.coulomb_N: 33.0  # Coulomb friction force Fc (nominal plant model) [read-only]
+    nominal.x.friction.static_N: 43.0  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
+    nominal.x.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs (nominal plant model) [read-only]
+    nominal.x.friction.stribeck_exponent: 2.0  # Stribeck curve exponent delta (nominal plant model) [read-only]
+    nominal.x.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
+    nominal.x.friction.sigma1_Ns_m: 24000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive (nominal plant model) [read-only]
+    nominal.x.friction.sigma2_Ns_m: 100.0  # viscous friction coefficient sigma2 (nominal plant model) [read-only]
+    nominal.x.motor_coulomb_torque_Nm: 0.03  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
+    nominal.x.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient (nominal plant model) [read-only]
+    nominal.x.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel (nominal plant model) [read-only]
+    nominal.x.scale_resolution_m: 1.0e-07  # grating scale resolution (nominal plant model) [read-only]
+    nominal.x.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation) (nominal plant model) [read-only]
+    nominal.x.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution (nominal plant model) [read-only]
+    nominal.x.stroke_min_m: -0.15  # negative end of the stroke (nominal plant model) [read-only]
+    nominal.x.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
+    nominal.y.table_mass_kg: 60.0  # moving mass on the table side (nominal plant model) [read-only]
+    nominal.y.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia (nominal plant model) [read-only]
+    nominal.y.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) (nominal plant model) [read-only]
+    nominal.y.torque_constant_Nm_A: 0.5  # motor torque constant (nominal plant model) [read-only]
+    nominal.y.peak_current_A: 20.0  # amplifier peak current (hard limit) (nominal plant model) [read-only]
+    nominal.y.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings (nominal plant model) [read-only]
+    nominal.y.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) (nominal plant model) [read-only]
+    nominal.y.backlash_m: 1.0e-06  # total backlash between nut and table (nominal plant model) [read-only]
+    nominal.y.friction.coulomb_N: 50.0  # Coulomb friction force Fc (nominal plant model) [read-only]
+    nominal.y.friction.static_N: 65.0  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
+    nominal.y.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs (nominal plant model) [read-only]
+    nominal.y.friction.stribeck_exponent: 2.0  # Stribeck curve exponent delta (nominal plant model) [read-only]
+    nominal.y.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
+    nominal.y.friction.sigma1_Ns_m: 34000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive (nominal plant model) [read-only]
+    nominal.y.friction.sigma2_Ns_m: 150.0  # viscous friction coefficient sigma2 (nominal plant model) [read-only]
+    nominal.y.motor_coulomb_torque_Nm: 0.04  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
+    nominal.y.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient (nominal plant model) [read-only]
+    nominal.y.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel (nominal plant model) [read-only]
+    nominal.y.scale_resolution_m: 1.0e-07  # grating scale resolution (nominal plant model) [read-only]
+    nominal.y.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation) (nominal plant model) [read-only]
+    nominal.y.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution (nominal plant model) [read-only]
+    nominal.y.stroke_min_m: -0.15  # negative end of the stroke (nominal plant model) [read-only]
+    nominal.y.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
+    block_size: 100  # servo samples per ~/servo_samples message
+    start_tolerance_m: 1.0e-05  # largest distance between a program's start and the measured position (per axis, m)
+    pulse.x.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.x.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.x.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.x.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.x.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.y.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.y.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.y.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.y.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.x_pos.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.x_pos.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x_pos.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.x_pos.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.x_pos.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.x_pos.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.x_neg.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.x_neg.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x_neg.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.x_neg.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.x_neg.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.x_neg.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y_pos.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.y_pos.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y_pos.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.y_pos.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.y_pos.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.y_pos.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y_neg.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
+    pulse.y_neg.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y_neg.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
+    pulse.y_neg.amplitude.input_scale: "log"  # GRNN input scale
+    pulse.y_neg.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
+    pulse.y_neg.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations

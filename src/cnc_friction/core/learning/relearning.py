@@ -1,0 +1,87 @@
+"""Relearning after friction changed: rescale the current functions instead of learning
+them again (the efficient learner's warm start, settings.relearning = "rescale").
+
+On the simulated worktable a change of the friction level moves mostly the optimal pulse
+durations (A Td tracks the charge the velocity integral needs) and the amplitudes only by a
+few per cent, smoothly in the reverse acceleration. So relearning searches, at the four
+anchors a_min, a_1, a_2, a_max only:
+  1. the duration, with the current amplitude, criterion J_D (as pulse duration learning),
+     warm-started at the current duration function: the new optimal duration function;
+  2. the amplitude at that duration, criterion J, warm-started at the current amplitude;
+and scales the whole optimal pulse amplitude array by the anchors' amplitude ratios
+(interpolated in log a) before the GRNN is fitted again. About 8-10 trials per anchor.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .search import bracket_search
+from .types import PulseSetting
+
+
+def rescale_program(L):
+    s = L.settings
+    rise_s = s.rise_time_s
+    anchors = s.anchor_accelerations_m_s2
+    fine_step = s.fine_amplitude_increment_m_s
+    a_max_pulse = s.max_amplitude_m_s
+    L.expected_total_trials = len(anchors) * 9
+    for ch in list(L.active):
+        old = L.initial_functions(ch)
+        if old is None:
+            L.drop(ch, "no current functions to rescale")
+            continue
+        L.points[ch].transition_times_s = list(old.transition_times_s)
+
+    def current_amplitude(ch, a):
+        old = L.initial_functions(ch)
+        return float(np.interp(a, old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s))
+
+    # 1. the optimal durations at the anchors, with the current amplitudes
+    for i, a in enumerate(anchors):
+        L.expected_total_trials = L.trial_count + (len(anchors) - i) * 5 + len(anchors) * 4
+        searches = {}
+        for ch in L.active:
+            old = L.initial_functions(ch)
+            amplitude = current_amplitude(ch, a)
+            duration_s = float(old.duration_function(a))
+            searches[ch] = bracket_search(
+                lambda t, A=amplitude: PulseSetting(A, t, rise_s), duration_s,
+                s.duration_increment_s, s.initial_duration_s,
+                max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s),
+                0.5 * s.duration_increment_s)
+        outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m",
+                                         "relearning: duration at the current amplitude")
+        L.add_points("duration", a, outcomes)
+    L.build_duration_functions()
+
+    # 2. the amplitudes at the anchors, at the new durations
+    ratios: dict = {ch: [] for ch in L.active}
+    for i, a in enumerate(anchors):
+        L.expected_total_trials = L.trial_count + (len(anchors) - i) * 4
+        searches = {}
+        for ch in L.active:
+            d = L.duration_functions[ch](a)
+            searches[ch] = bracket_search(lambda A, d=d: PulseSetting(A, d, rise_s),
+                                          min(current_amplitude(ch, a), a_max_pulse),
+                                          fine_step, 0.0, a_max_pulse, 0.5 * fine_step)
+        outcomes = yield from L.lockstep(a, "coarse_learning_stage", searches, "J_m",
+                                         "relearning: amplitude at the new duration")
+        L.add_points("coarse", a, outcomes)
+        for ch, outcome in outcomes.items():
+            base = current_amplitude(ch, a)
+            if outcome.best is not None and base > 0.0:
+                ratios[ch].append((math.log(a), outcome.best.amplitude_m_s / base))
+    L.require_points("coarse")
+
+    # 3. the optimal pulse amplitude array, rescaled; the GRNN is fitted in finish()
+    for ch in L.active:
+        old = L.initial_functions(ch)
+        xs = np.array([r[0] for r in ratios[ch]])
+        rs = np.array([r[1] for r in ratios[ch]])
+        for a, amplitude in zip(old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s):
+            scale = float(np.interp(math.log(a), xs, rs)) if xs.size else 1.0
+            L.points[ch].fine.append((a, min(amplitude * scale, a_max_pulse), math.nan))
+    return L.finish("efficient")

@@ -1,0 +1,219 @@
+"""The performance monitor node: friction compensation performance indicators of every motion
+(core ``indicators``), online per reversal and pooled per motion.
+
+It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
+monitoring window (Tm after the reversal) has arrived it evaluates that window - J and the
+other indicators - and publishes it on ``/diagnostics`` (level WARN when J > J_r) and
+``~/reversal_indicators``; when the motion has SUCCEEDED it computes the eight indicators of
+the motion (``core.indicators.motion_indicators``) and publishes them on ``~/indicators``
+(latched JSON, the core's key names) and ``/diagnostics``.
+
+Contour error: the nominal circle for circle programs (centre and radius from the program
+descriptor), the other axis' deviation for single-axis motions (S-curves, one-axis
+sinusoids: the core's convention), the distance to the commanded path otherwise; a
+descriptor may name one explicitly with ``"contour": "circle" | "path" | "axis"``.
+"""
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from ..core import indicators as core_indicators
+from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, SLAVE, STREAM_QOS,
+               run_node)
+from . import messages
+from .messages import SUCCEEDED
+from .ros_params import NodeParameters
+
+AXIS_CONTOUR = "axis"
+
+
+def contour_of(info: dict) -> tuple[str | None, tuple | None, float | None]:
+    """(core contour mode, centre, radius) for a program descriptor."""
+    wanted = info.get("contour")
+    center, radius = info.get("center_m"), info.get("radius_m")
+    has_circle = center is not None and radius is not None
+    if wanted == AXIS_CONTOUR:
+        return None, None, None
+    if wanted == "path":
+        return "path", None, None
+    if (wanted == "circle" or info.get("motion") == "circle") and has_circle:
+        return "circle", (float(center[0]), float(center[1])), float(radius)
+    if info.get("motion") == "s_curve" or (info.get("motion") == "sinusoid"
+                                          and len(info.get("axes", ())) == 1):
+        return None, None, None
+    return "path", None, None
+
+
+def contour_label(contour: str | None) -> str:
+    return AXIS_CONTOUR if contour is None else contour
+
+
+class PerformanceMonitor(Node):
+    def __init__(self, **kwargs):
+        super().__init__(MONITOR, **kwargs)
+        p = NodeParameters(self)
+        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s)",
+              0.001, 10.0)
+        # Default J_r = core LearningSettings.required_J_m (1e-6 m).
+        p.add("required_J_um", 1.0, "required performance J_r: a reversal with J above it "
+              "is reported as WARN (um)", 0.0, 1.0e6)
+        p.add("path_window_samples", 200, "contour error on a general path: command samples "
+              "searched on each side", 1, 100000)
+        p.start()
+        self.params = p
+
+        self.assembler = messages.RecordAssembler()
+        self._evaluated: set = set()
+        self._last: dict | None = None
+        self._modes: dict[str, str] = {}
+        ns = self.get_namespace()
+        self._label = "cnc_friction" + ("" if ns == "/" else f" {ns}")
+
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._pub_indicators = self.create_publisher(String, "~/indicators", LATCHED_QOS)
+        self._pub_reversal = self.create_publisher(String, "~/reversal_indicators", STREAM_QOS)
+        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples", self._on_samples,
+                                 STREAM_QOS)
+        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals", self._on_reversals,
+                                 STREAM_QOS)
+        self.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
+                                 LATCHED_READER_QOS)
+        self.create_service(Trigger, "~/get_indicators", self._on_get_indicators)
+
+    # -- streams ---------------------------------------------------------------------------------
+    def _on_samples(self, msg: Float64MultiArray) -> None:
+        try:
+            rows = messages.read_samples_block(msg)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignored a sample block: {exc}", throttle_duration_sec=5.0)
+            return
+        self._after(self.assembler.add_samples(rows))
+
+    def _on_reversals(self, msg: Float64MultiArray) -> None:
+        try:
+            rows = messages.read_reversals_block(msg)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignored a reversal block: {exc}", throttle_duration_sec=5.0)
+            return
+        self._after(self.assembler.add_reversals(rows))
+
+    def _on_state(self, msg: String) -> None:
+        try:
+            state = messages.read_json(msg)
+        except ValueError:
+            return
+        if state.get("motion_mode"):
+            self._modes[str(state.get("motion_id"))] = state["motion_mode"]
+        self._after(self.assembler.add_state(state))
+
+    def _after(self, completed) -> None:
+        asm = completed if completed is not None else self.assembler.current
+        if asm is not None:
+            self._evaluate_windows(asm)
+        if completed is not None:
+            self._complete(completed)
+
+    # -- online, per reversal ----------------------------------------------------------------
+    def _evaluate_windows(self, asm: messages.MotionAssembly) -> None:
+        tm = self.params["monitoring_time_s"]
+        w = self.params["path_window_samples"]
+        n = core_indicators.monitoring_samples(tm, asm.sample_period_s)
+        contour, center, radius = contour_of(asm.info)
+        for rev in asm.reversals():
+            key = (asm.motion_id, rev.index, rev.axis)
+            if key in self._evaluated:
+                continue
+            end = min(rev.index + n, asm.total)
+            # The path contour at a sample looks w command segments each side: a sub-record
+            # with that margin gives exactly the numbers of the whole record.
+            lo = max(0, rev.index - w) if contour == "path" else rev.index
+            hi = min(asm.total, rev.index + n + w + 1) if contour == "path" else end
+            if asm.prefix < hi:
+                continue
+            self._evaluated.add(key)
+            try:
+                res = core_indicators.motion_indicators(asm.record(lo, hi, [rev]), tm, contour,
+                                                        center, radius, w)
+            except ValueError as exc:
+                self.get_logger().warn(f"reversal at sample {rev.index}: {exc}")
+                continue
+            row = res[f"{rev.axis}_per_reversal"][0]
+            self._publish_reversal(asm, rev, row)
+
+    def _level(self, j_um: float) -> str:
+        return "WARN" if (not math.isnan(j_um) and j_um > self.params["required_J_um"]) else "OK"
+
+    def _publish_reversal(self, asm, rev, row: dict) -> None:
+        j = row["J_um"]
+        level = self._level(j)
+        required = self.params["required_J_um"]
+        message = (f"motion {asm.motion_id} ({asm.name}): reversal at {rev.time_s:.3f} s, "
+                   f"J = {j:.3f} um" + (f" > J_r = {required:g} um: learning is necessary"
+                                        if level == "WARN" else ""))
+        extra = {"reverse acceleration (mm/s^2)": rev.reverse_acceleration_m_s2 * 1e3,
+                 "time (s)": rev.time_s, "direction": rev.direction}
+        status = messages.axis_status(f"{self._label}: {rev.axis} axis reversal", rev.axis, row,
+                                      level, message, extra)
+        self._pub_diag.publish(messages.diagnostic_array([status],
+                                                         self.get_clock().now().to_msg()))
+        self._pub_reversal.publish(messages.json_message(
+            dict(row, motion_id=asm.motion_id, program=asm.name, axis=rev.axis, level=level)))
+
+    # -- per motion --------------------------------------------------------------------------------
+    def _complete(self, asm: messages.MotionAssembly) -> None:
+        self._evaluated = set()   # every window of this motion is done
+        if asm.final.get("state") != SUCCEEDED or asm.total == 0:
+            self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
+                                   "no indicators")
+            return
+        tm = self.params["monitoring_time_s"]
+        w = self.params["path_window_samples"]
+        contour, center, radius = contour_of(asm.info)
+        try:
+            res = core_indicators.motion_indicators(asm.record(), tm, contour, center, radius, w)
+        except ValueError as exc:
+            self.get_logger().error(f"motion {asm.motion_id}: no indicators: {exc}")
+            return
+        out = {"motion_id": asm.motion_id, "program": asm.name,
+               "motion_mode": self._modes.pop(asm.motion_id, asm.final.get("motion_mode", "")),
+               "monitoring_time_s": tm, "contour": contour_label(contour),
+               "samples": asm.total}
+        out.update(res)
+        self._last = out
+        self._pub_indicators.publish(messages.json_message(out))
+        statuses = []
+        for axis in ("x", "y"):
+            values = {key: res[f"{axis}_{key}"] for key in core_indicators.INDICATOR_KEYS}
+            values["J_um"] = res[f"J_{axis}_um"]
+            count = res[f"{axis}_reversal_count"]
+            level = self._level(values["J_um"])
+            message = (f"motion {asm.motion_id} ({asm.name}): {count} reversals, "
+                       f"J = {values['J_um']:.3f} um" if count else
+                       f"motion {asm.motion_id} ({asm.name}): no reversal of {axis}")
+            statuses.append(messages.axis_status(
+                f"{self._label}: {axis} axis motion", axis, values, level, message,
+                {"reversals": count}))
+        self._pub_diag.publish(messages.diagnostic_array(statuses,
+                                                         self.get_clock().now().to_msg()))
+
+    def _on_get_indicators(self, request, response):
+        if self._last is None:
+            response.success = False
+            response.message = "no motion has completed yet"
+        else:
+            response.success = True
+            response.message = messages.to_json(self._last)
+        return response
+
+
+def main(args=None):
+    run_node(PerformanceMonitor, args)
+
+
+if __name__ == "__main__":
+    main()

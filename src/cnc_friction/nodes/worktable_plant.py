@@ -1,0 +1,194 @@
+"""The worktable plant node: the core ``Worktable`` (amplifiers, ball screws, table, LuGre
+friction, sensors) behind ``joint_states`` / ``current_command``.
+
+Lock step (``clock_mode: lock_step``): the plant holds feedback sample n (stamp n Ts) until
+the command with that stamp arrives, then integrates one servo period with it, measures
+sample n + 1 and publishes it at once - as fast as the computer allows, and exactly the
+order of the core runner. Idle costs nothing but a heartbeat that republishes the current
+sample (unchanged, not re-measured) so late joiners see where the machine is.
+
+Real time (``clock_mode: real_time``): a wall timer at Ts steps the plant with the last
+command held (zero once it is older than ``command_timeout_s``: the amplifier's watchdog).
+
+Simulated time is the sample counter times Ts; a reset counts as one period, so every
+sample has its own stamp and a slave can tell the sample after a reset from the one before.
+"""
+from __future__ import annotations
+
+import copy
+import time
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from ..core.plant import Worktable, WorktableParams
+from . import CLOCK_QOS, LOCK_STEP_QOS, PLANT, run_node
+from . import messages
+from .ros_params import NodeParameters
+
+CLOCK_MODES = ("lock_step", "real_time")
+
+# Fields the core Worktable reads from its parameters at every step or sample, so a change
+# applies at once; every other field is copied into the integrator when it is built, and is
+# read-only here.
+_LIVE_AXIS_FIELDS = ("scale_noise_m", "scale_resolution_m")
+
+
+def _live(name: str) -> bool:
+    if name == "seed" or name.startswith("drift."):
+        return True
+    axis, _, rest = name.partition(".")
+    return axis in ("x", "y") and (rest.startswith("friction.") or rest in _LIVE_AXIS_FIELDS)
+
+
+class WorktablePlant(Node):
+    def __init__(self, **kwargs):
+        super().__init__(PLANT, **kwargs)
+        p = NodeParameters(self)
+        p.add_dataclass("plant", WorktableParams(), read_only=lambda n: not _live(n))
+        p.add("clock_mode", "lock_step", "lock_step: one period per command, as fast as "
+              "possible; real_time: a wall timer at Ts", choices=CLOCK_MODES, read_only=True)
+        p.add("initial_position_m", [0.0, 0.0], "where ~/reset puts the axes at rest [x, y] (m)")
+        p.add("heartbeat_period_s", 0.2, "idle republish period of the current sample "
+              "(wall time)", 0.01, 10.0, read_only=True)
+        p.add("command_timeout_s", 0.01, "real_time: a command older than this is dropped "
+              "to zero current (amplifier watchdog)", 1.0e-4, 10.0)
+        p.add("publish_clock", True, "publish the simulated time on /clock (disable, or "
+              "remap, when several plants share a graph)", read_only=True)
+        p.add_check(self._check_position)
+        p.add_listener(self._on_parameters)
+        p.start()
+        self.params = p
+        self._plant_names = set(p.ros_names("plant").values())
+
+        # A copy: the Worktable writes into its parameters (set_drift).
+        self.worktable = Worktable(copy.deepcopy(p["plant"]))
+        self._ts_ns = messages.seconds_to_ns(p["plant"].sample_period_s)
+        self._sample_index = 0
+        self._feedback = (0.0, 0.0, 0.0, 0.0)
+        self._last_publish = 0.0
+        self._held = (0.0, 0.0)
+        self._held_at = -1.0
+        self.stale_commands = 0
+
+        self._state_msg = JointState()
+        self._state_msg.name = messages.JOINT_NAMES
+        self._clock_msg = Clock()
+        self._pub_state = self.create_publisher(JointState, "joint_states", LOCK_STEP_QOS)
+        self._pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
+                           if p["publish_clock"] else None)
+        self.create_subscription(JointState, "current_command", self._on_command,
+                                 LOCK_STEP_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._lock_step = p["clock_mode"] == "lock_step"
+        self.create_timer(p["heartbeat_period_s"], self._on_heartbeat)
+        if not self._lock_step:
+            self.create_timer(p["plant"].sample_period_s, self._on_tick)
+
+        self.worktable.reset(tuple(p["initial_position_m"]))
+        self._measure_and_publish()
+        self.get_logger().info(f"worktable ready ({p['clock_mode']}, Ts = "
+                               f"{p['plant'].sample_period_s} s)")
+
+    # -- parameters --------------------------------------------------------------------------
+    @staticmethod
+    def _check_position(proposed) -> str | None:
+        pos = proposed.value("initial_position_m")
+        if len(pos) != 2:
+            return f"initial_position_m: needs 2 values [x, y], got {len(pos)}"
+        plant = proposed.group("plant")
+        for value, axis in zip(pos, ("x", "y")):
+            ap = plant.axis(axis)
+            if not ap.stroke_min_m <= value <= ap.stroke_max_m:
+                return (f"initial_position_m: {axis} = {value} m is outside the stroke "
+                        f"[{ap.stroke_min_m}, {ap.stroke_max_m}] m")
+        return None
+
+    def _on_parameters(self, changed: set) -> None:
+        if not any(n in self._plant_names for n in changed):
+            return
+        new = copy.deepcopy(self.params["plant"])
+        wt = self.worktable
+        # Friction, sensor noise and drift are read by the core at every step; give the
+        # integrator the new objects (structural fields cannot differ: they are read-only).
+        wt.params = new
+        for axis_plant, axis in zip(wt.axes, wt.AXES):
+            axis_plant.p = new.axis(axis)
+        wt.set_drift(new.drift)
+
+    # -- the servo period ------------------------------------------------------------------
+    def _measure_and_publish(self) -> None:
+        self._feedback = self.worktable.measure()
+        self._publish()
+
+    def _publish(self) -> None:
+        stamp_ns = self._sample_index * self._ts_ns
+        px, vx, py, vy = self._feedback
+        self._pub_state.publish(messages.joint_state_sample(stamp_ns, px, vx, py, vy,
+                                                            self._state_msg))
+        if self._pub_clock is not None:
+            self._clock_msg.clock = self._state_msg.header.stamp
+            self._pub_clock.publish(self._clock_msg)
+        self._last_publish = time.monotonic()
+
+    def _step(self, ix: float, iy: float) -> None:
+        self.worktable.step(ix, iy)
+        self._sample_index += 1
+        self._measure_and_publish()
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            stamp_ns, (ix, iy) = messages.read_current_command(msg)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignored a current command: {exc}",
+                                   throttle_duration_sec=5.0)
+            return
+        if not self._lock_step:
+            self._held = (ix, iy)
+            self._held_at = time.monotonic()
+            return
+        if stamp_ns != self._sample_index * self._ts_ns:
+            # A repeat (heartbeat recovery) or an answer to an older sample: not for us.
+            self.stale_commands += 1
+            return
+        self._step(ix, iy)
+
+    def _on_tick(self) -> None:
+        age = time.monotonic() - self._held_at
+        ix, iy = self._held if age <= self.params["command_timeout_s"] else (0.0, 0.0)
+        self._step(ix, iy)
+
+    def _on_heartbeat(self) -> None:
+        if time.monotonic() - self._last_publish >= 0.99 * self.params["heartbeat_period_s"]:
+            self._publish()   # the same sample again: no new noise drawn
+
+    # -- services ----------------------------------------------------------------------------
+    def _on_reset(self, request, response):
+        try:
+            pos = tuple(float(v) for v in self.params["initial_position_m"])
+            self.worktable.reset(pos)   # at rest, noise re-seeded: repeats the core runner
+            self._sample_index += 1     # the reset takes one period: a new, unique stamp
+            self._measure_and_publish()
+            stamp_ns = self._sample_index * self._ts_ns
+            response.success = True
+            response.message = messages.to_json({"stamp_ns": stamp_ns, "position_m": list(pos),
+                                                 "feedback": list(self._feedback)})
+        except Exception as exc:   # a service callback reports, it never raises
+            response.success = False
+            response.message = f"reset failed: {exc}"
+        return response
+
+    @property
+    def stamp_ns(self) -> int:
+        """Stamp of the current (last published) sample."""
+        return self._sample_index * self._ts_ns
+
+
+def main(args=None):
+    run_node(WorktablePlant, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,399 @@
+"""The node graph in one process: the same numbers as the core, parameters and services that
+refuse with reasons, two machines side by side, and the configuration files.
+
+Every test has its own rclpy Context on its own ROS domain and namespace, so tests cannot
+hear each other (nor other programs on this machine: discovery stays on localhost).
+"""
+import itertools
+import math
+import os
+import time
+import uuid
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+import yaml  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from cnc_friction.core import indicators as core_indicators  # noqa: E402
+from cnc_friction.core import params as core_params  # noqa: E402
+from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.compensation import CompensationParams, PulseFunctions  # noqa: E402
+from cnc_friction.core.controller import ControllerParams  # noqa: E402
+from cnc_friction.core.plant import WorktableParams  # noqa: E402
+from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
+from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
+from cnc_friction.nodes import messages  # noqa: E402
+from cnc_friction.nodes.graph import (NODE_CLASSES, GraphClient, bring_up,  # noqa: E402
+                                      config_yaml, default_parameters)
+from cnc_friction.nodes.slave_controller import (NOMINAL_PREFIX,  # noqa: E402
+                                                 controller_parameter_name, nominal_field)
+
+REPO = Path(__file__).resolve().parents[1]
+MONITORING_TIME_S = 0.2
+# A short circle keeps the suite fast: R = 5 mm at 1000 mm/min, about 2150 servo samples.
+CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
+PULSE = PulseFunctions.constant(0.002, 0.02)
+_domains = itertools.count(150 + os.getpid() % 40)
+
+
+def core_result(program, mode="none", functions=None, config=None):
+    record = run_motion(program, config or MachineConfig(), mode, functions)
+    meta = program.metadata
+    ind = core_indicators.motion_indicators(record, MONITORING_TIME_S, "circle",
+                                            meta["center_m"], meta["radius_m"])
+    return record, ind
+
+
+def assert_same_record(graph_record, core_record):
+    assert len(graph_record) == len(core_record)
+    assert graph_record.sample_period_s == core_record.sample_period_s
+    for name, column in core_record.columns.items():
+        assert np.array_equal(graph_record.columns[name], column), name
+    assert graph_record.reversals == core_record.reversals
+
+
+def assert_same_indicators(graph_ind, core_ind):
+    for key, value in core_ind.items():
+        if key.endswith("per_reversal"):
+            assert len(graph_ind[key]) == len(value)
+            for g, c in zip(graph_ind[key], value):
+                for k, v in c.items():
+                    assert g[k] == pytest.approx(v, abs=1e-9, nan_ok=True), (key, k)
+        else:
+            assert graph_ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next(_domains) % 200 + 20)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def namespace():
+    return "/t" + uuid.uuid4().hex[:10]
+
+
+@pytest.fixture
+def machine(context):
+    """(graph, client) under a fresh namespace."""
+    ns = namespace()
+    graph = bring_up(ns, context)
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(15.0), "graph did not come up"
+        yield graph, client
+    finally:
+        client.close()
+        graph.shutdown()
+    assert graph.error is None
+
+
+# ---------------------------------------------------------------------------- same numbers
+
+def test_graph_gives_the_core_numbers_in_lock_step(machine):
+    graph, client = machine
+    diagnostics = []
+    client.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append,
+                                    DIAGNOSTICS_QOS)
+    rates = {}
+    for mode, functions in (("none", None), ("pulse", PULSE), ("dob", None)):
+        record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
+        core_record, core_ind = core_result(CIRCLE, mode, functions)
+        assert_same_record(record, core_record)
+        assert_same_indicators(ind, core_ind)
+        assert ind["motion_mode"] == mode and ind["contour"] == "circle"
+        rates[mode] = client.state()["slave_controller"]["samples_per_s"]
+    print(f"\nlock-step servo rate in one process: {rates}")
+    assert graph.alive
+
+    # Online diagnostics: one status per reversal, then per axis for the motion.
+    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 3 * 6, 5.0)
+    statuses = [s for d in diagnostics for s in d.status]
+    reversal = [s for s in statuses if s.name.endswith("x axis reversal")]
+    motion = [s for s in statuses if s.name.endswith("x axis motion")]
+    assert len(reversal) == 3 * 2 and len(motion) == 3
+    values = messages.read_axis_status(reversal[0])
+    first_none = core_result(CIRCLE)[1]["x_per_reversal"][0]
+    assert reversal[0].hardware_id == "x"
+    assert values["J (um)"] == pytest.approx(first_none["J_um"], rel=1e-5)
+    assert set(values) >= {"peak contour error (um)", "absolute peak tracking error (um)",
+                           "RMS tracking error (um)", "absolute mean tracking error (um)",
+                           "J (um)"}
+    # J above the default J_r = 1 um without compensation: WARN.
+    assert first_none["J_um"] > 1.0 and reversal[0].level == DiagnosticStatus.WARN
+
+    ok, text = client.trigger("get_indicators")
+    assert ok and messages.read_json(text)["motion_mode"] == "dob"
+
+
+def test_supervisor_runs_a_test_with_the_core_numbers(machine):
+    graph, client = machine
+    client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
+                                                  "test.feed_mm_min": 1000})
+    ok, text = client.trigger("run_test")
+    assert ok, text
+    # A second start while the first runs is refused with the reason.
+    ok2, text2 = client.trigger("run_test")
+    assert not ok2 and "is running" in text2
+    done = client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
+                             .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
+    assert done
+    state = client.state()["learning_supervisor"]
+    assert state["state"] == "SUCCEEDED", state
+    _, core_ind = core_result(CIRCLE)
+    for key, value in state["indicators"].items():
+        assert value == pytest.approx(core_ind[key], abs=1e-9), key
+
+
+# ------------------------------------------------------------------------------- refusals
+
+def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
+    graph, client = machine
+    slave = "slave_controller"
+    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude_m_s"]
+    before = client.get_parameters(slave, names)
+
+    cases = [
+        ({"gains.x.position.p": 1.0e6}, "gains.x.position.p"),
+        ({"compensation.mode": "magic"}, "compensation.mode"),
+        ({"gains.x.position.p": 80.0, "compensation.mode": "magic"}, "compensation.mode"),
+        ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01, 0.1],
+          "pulse.x.amplitude.points_amplitude_m_s": [0.002],
+          "pulse.x.duration.points_acceleration_m_s2": [0.01],
+          "pulse.x.duration.points_duration_s": [0.02]}, "pulse.x.amplitude"),
+        ({"pulse.y.amplitude.points_acceleration_m_s2": [0.01],
+          "pulse.y.amplitude.points_amplitude_m_s": [math.nan],
+          "pulse.y.duration.points_acceleration_m_s2": [0.01],
+          "pulse.y.duration.points_duration_s": [0.02]}, "finite"),
+        ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01],
+          "pulse.x.amplitude.points_amplitude_m_s": [0.002]}, "pulse.x"),
+        ({"sample_period_s": 0.002}, "read-only"),
+    ]
+    for values, expected in cases:
+        with pytest.raises(ValueError, match=expected.replace(".", r"\.")) as info:
+            client.set_parameters(slave, values)
+        print(f"refused {sorted(values)}: {info.value}")
+    assert client.get_parameters(slave, names) == before
+    assert graph.slave.params["controller"].x.position.p == ControllerParams().x.position.p
+    assert graph.slave._functions.channels() == []
+
+    with pytest.raises(ValueError, match="stroke"):
+        client.set_plant_parameters({"initial_position_m": [0.5, 0.0]})
+    with pytest.raises(ValueError, match="read-only"):
+        client.set_plant_parameters({"substeps": 8})
+
+    # A consistent set is taken at once, and the functions are the core's.
+    client.set_compensation("pulse", PULSE)
+    assert graph.slave.params["compensation"].mode == "pulse"
+    assert graph.slave._functions.channels() == [("x", 0), ("y", 0)]
+    assert client.state()["slave_controller"]["pulse_channels"] == ["x", "y"]
+
+
+def test_services_refuse_bad_requests(machine):
+    graph, client = machine
+    sup = "learning_supervisor"
+    with pytest.raises(ValueError, match="one of"):
+        client.set_parameters(sup, {"test.motion": "spiral"})
+    # Pulse without functions on the slave: refused, and the slave keeps its mode.
+    client.set_parameters(sup, {"compensation.mode": "pulse"})
+    ok, text = client.trigger("set_compensation")
+    assert not ok and "no pulse functions" in text
+    assert graph.slave.params["compensation"].mode == "none"
+    # A circle too small for its speed ramps: the core's reason comes back.
+    client.set_parameters(sup, {"test.radius_m": 1.0e-4, "test.feed_mm_min": 20000.0})
+    ok, text = client.trigger("run_test")
+    assert not ok and "shorter than the two speed ramps" in text
+    assert client.state()["learning_supervisor"]["state"] == "IDLE"
+    # Accepted: dob needs no functions; the slave takes it.
+    client.set_parameters(sup, {"compensation.mode": "dob"})
+    ok, text = client.trigger("set_compensation")
+    assert ok, text
+    assert client.spin_until(lambda: graph.slave.params["compensation"].mode == "dob", 5.0)
+    ok, text = client.trigger("get_indicators")
+    assert not ok and "no motion" in text
+
+
+def test_slave_refuses_bad_programs(machine):
+    graph, client = machine
+    pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+                                       PROGRAM_QOS)
+    states = {}
+
+    def on_state(msg):
+        s = messages.read_json(msg)
+        states[s["motion_id"]] = s
+
+    client.node.create_subscription(String, "slave_controller/motion_state", on_state,
+                                    LATCHED_READER_QOS)
+    client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    client.reset_plant(CIRCLE.start_position_m)
+
+    def program(motion_id, **changes):
+        msg = messages.program_to_trajectory(CIRCLE, {"name": "bad", "motion_id": motion_id})
+        for key, value in changes.items():
+            value(msg)
+        return msg
+
+    def nan(msg):
+        msg.points[5].positions[0] = math.nan
+
+    def backwards(msg):
+        msg.points[3].time_from_start = msg.points[1].time_from_start
+
+    def names(msg):
+        msg.joint_names = ["x", "z"]
+
+    def empty(msg):
+        msg.points = []
+
+    far = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0), center_m=(0.02, 0.0))
+    outside = trajectory.circle(0.1, trajectory.mm_min_to_m_s(1000.0), center_m=(0.1, 0.0))
+    cases = {
+        "nan": (program("nan", a=nan), "non-finite"),
+        "backwards": (program("backwards", a=backwards), "increasing"),
+        "names": (program("names", a=names), "joint_names"),
+        "empty": (program("empty", a=empty), "empty program"),
+        "far": (messages.program_to_trajectory(far, {"name": "far", "motion_id": "far"}),
+                "the machine is at"),
+        "outside": (messages.program_to_trajectory(outside, {"name": "o", "motion_id": "outside"}),
+                    "stroke"),
+    }
+    for motion_id, (msg, reason) in cases.items():
+        pub.publish(msg)
+        assert client.spin_until(lambda: states.get(motion_id, {}).get("state") in
+                                 ("SUCCEEDED", "ABORTED"), 5.0), motion_id
+        assert states[motion_id]["state"] == "ABORTED"
+        assert reason in states[motion_id]["reason"], (motion_id, states[motion_id]["reason"])
+        print(f"{motion_id}: {states[motion_id]['reason']}")
+    # The machine still works afterwards, with the core's numbers.
+    record, ind = client.run_motion(CIRCLE, mode="none")
+    assert_same_indicators(ind, core_result(CIRCLE)[1])
+
+
+# ---------------------------------------------------------------------- two machines
+
+def test_two_worktables_side_by_side_without_crosstalk(context):
+    import threading
+    heavy = {"x.friction.coulomb_N": 50.0, "x.friction.static_N": 65.0}
+    graphs = {"/cnc1": bring_up("/cnc1" + namespace(), context),
+              "/cnc2": bring_up("/cnc2" + namespace(), context,
+                                {"worktable_plant": {"publish_clock": False}})}
+    clients = {k: GraphClient(g.plant.get_namespace(), context) for k, g in graphs.items()}
+    try:
+        for c in clients.values():
+            assert c.wait_for_graph(15.0)
+        # Friction changed on the running plant: applies at once.
+        clients["/cnc2"].set_plant_parameters(heavy)
+        results = {}
+
+        def run(key):
+            results[key] = clients[key].run_motion(CIRCLE, mode="pulse", functions=PULSE)
+
+        threads = [threading.Thread(target=run, args=(k,)) for k in clients]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(60.0)
+        assert set(results) == {"/cnc1", "/cnc2"}
+        config2 = MachineConfig()
+        config2.plant = core_params.replace(config2.plant, heavy)
+        core1 = core_result(CIRCLE, "pulse", PULSE)
+        core2 = core_result(CIRCLE, "pulse", PULSE, config2)
+        assert_same_record(results["/cnc1"][0], core1[0])
+        assert_same_record(results["/cnc2"][0], core2[0])
+        assert_same_indicators(results["/cnc1"][1], core1[1])
+        assert_same_indicators(results["/cnc2"][1], core2[1])
+        assert results["/cnc1"][1]["J_x_um"] != results["/cnc2"][1]["J_x_um"]
+    finally:
+        for c in clients.values():
+            c.close()
+        for g in graphs.values():
+            g.shutdown()
+
+
+def test_real_time_mode_runs_at_the_servo_period(context):
+    ns = namespace()
+    graph = bring_up(ns, context, clock_mode="real_time")
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(15.0)
+        program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=("x",), dwell_s=0.05)
+        t0 = time.monotonic()
+        record, ind = client.run_motion(program, mode="none")
+        wall = time.monotonic() - t0
+        assert len(record) == len(program)
+        # Not faster than real time; the wall timer in Python keeps roughly to Ts.
+        assert wall >= 0.9 * program.duration_s
+        assert ind["contour"] == "axis" and ind["x_reversal_count"] == 1
+        assert 0.0 < ind["J_x_um"] < 100.0
+    finally:
+        client.close()
+        graph.shutdown()
+
+
+# ------------------------------------------------------------------------ configuration
+
+def _yaml_parameters(name):
+    text = (REPO / "config" / f"{name}.yaml").read_text()
+    data = yaml.safe_load(text)
+    assert list(data) == [f"/**/{name}"]
+    return data[f"/**/{name}"]["ros__parameters"]
+
+
+def _same(a, b):
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)) or a is None or b is None:
+        return list(a or []) == list(b or [])
+    return type(a) is type(b) and a == b
+
+
+@pytest.mark.parametrize("name", list(NODE_CLASSES))
+def test_config_files_hold_the_defaults(name, context):
+    from_file = _yaml_parameters(name)
+    declared = {k: v for k, (v, _) in default_parameters(name, context).items()}
+    assert list(from_file) == list(declared), "regenerate: python -m cnc_friction.nodes.graph " \
+                                              "--write-config config"
+    for key, value in declared.items():
+        assert _same(from_file[key], value), (key, from_file[key], value)
+    assert (REPO / "config" / f"{name}.yaml").read_text() == config_yaml(name)
+    # The file loads into the node with the same values and types.
+    node = NODE_CLASSES[name](context=context, namespace=namespace(), cli_args=[
+        "--ros-args", "--params-file", str(REPO / "config" / f"{name}.yaml")])
+    try:
+        for key, value in declared.items():
+            assert _same(messages_value(node.get_parameter(key).value), value), key
+    finally:
+        node.destroy_node()
+
+
+def messages_value(value):
+    return list(value) if hasattr(value, "typecode") or isinstance(value, (list, tuple)) \
+        else value
+
+
+def test_config_defaults_are_the_core_dataclass_defaults():
+    plant = _yaml_parameters("worktable_plant")
+    for key, value in core_params.flatten(WorktableParams()).items():
+        assert _same(plant[key], value), key
+    slave = _yaml_parameters("slave_controller")
+    for key, value in core_params.flatten(ControllerParams()).items():
+        assert _same(slave[controller_parameter_name(key)], value), key
+    for key, value in core_params.flatten(CompensationParams()).items():
+        assert _same(slave["compensation." + key], value), key
+    for key, value in core_params.flatten(WorktableParams()).items():
+        if nominal_field(key):
+            assert _same(slave[NOMINAL_PREFIX + key], value), key
+    monitor = _yaml_parameters("performance_monitor")
+    from cnc_friction.core.learning import LearningSettings
+    settings = LearningSettings()
+    assert monitor["monitoring_time_s"] == settings.monitoring_time_s
+    assert monitor["required_J_um"] == pytest.approx(settings.required_J_m * 1e6)
