@@ -285,9 +285,9 @@ def test_slave_refuses_bad_programs(machine):
 def test_two_worktables_side_by_side_without_crosstalk(context):
     import threading
     heavy = {"x.friction.coulomb_N": 50.0, "x.friction.static_N": 65.0}
-    graphs = {"/cnc1": bring_up("/cnc1" + namespace(), context),
-              "/cnc2": bring_up("/cnc2" + namespace(), context,
-                                {"worktable_plant": {"publish_clock": False}})}
+    # The test's own domain keeps these names private; cnc2 leaves /clock to cnc1.
+    graphs = {"/cnc1": bring_up("/cnc1", context),
+              "/cnc2": bring_up("/cnc2", context, {"worktable_plant": {"publish_clock": False}})}
     clients = {k: GraphClient(g.plant.get_namespace(), context) for k, g in graphs.items()}
     try:
         for c in clients.values():

@@ -118,14 +118,16 @@ def default_runs():
     s = settings()
     machine = Synthetic(s)
     paper = run(Learner(s), machine)
-    efficient_settings = dataclasses.replace(s, learner="efficient")
+    efficient_settings = dataclasses.replace(s, learner="efficient", relearning="full")
     efficient = run(Learner(efficient_settings), machine)
     moved = Synthetic(s, scale=1.4)
     relearn = run(Learner(efficient_settings, initial=efficient.result()), moved)
+    rescale = run(Learner(dataclasses.replace(efficient_settings, relearning="rescale"),
+                          initial=efficient.result()), moved)
     paper_relearn = run(Learner(s, initial=paper.result()), moved)
     paper_fresh_moved = run(Learner(s), moved)
     return dict(s=s, machine=machine, paper=paper, efficient=efficient, moved=moved,
-                relearn=relearn, paper_relearn=paper_relearn,
+                relearn=relearn, rescale=rescale, paper_relearn=paper_relearn,
                 paper_fresh_moved=paper_fresh_moved)
 
 
@@ -319,6 +321,23 @@ def test_warm_started_relearning_finds_the_moved_optimum(default_runs):
     _check_optimum(s, moved, relearn.result())
     got = mean_indicator(relearn.result(), moved, s)
     stale = mean_indicator(default_runs["efficient"].result(), moved, s)
+    for ch in got:
+        assert got[ch] < stale[ch]
+
+
+def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs):
+    s, moved = default_runs["s"], default_runs["moved"]
+    rescale, first = default_runs["rescale"], default_runs["efficient"]
+    # Here the synthetic optimum moves by 40 % in amplitude and duration alike, the hardest
+    # case for a rescale; on the worktable it is about a quarter (test_learning_plant.py).
+    assert rescale.trial_count <= 0.40 * first.trial_count
+    assert rescale.trial_count <= 0.10 * default_runs["paper"].trial_count
+    assert {t.stage for t, _ in rescale.history} == {"pulse_duration_learning",
+                                                     "coarse_learning_stage"}
+    assert {t.reverse_acceleration_m_s2 for t, _ in rescale.history} == set(
+        s.anchor_accelerations_m_s2)
+    got = mean_indicator(rescale.result(), moved, s)
+    stale = mean_indicator(first.result(), moved, s)
     for ch in got:
         assert got[ch] < stale[ch]
 

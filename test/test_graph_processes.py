@@ -1,0 +1,110 @@
+"""The four nodes as separate processes (scripts/* launchers, as `ros2 run` would start
+them), driven from this process by a GraphClient: the same numbers as the core.
+
+The processes run on their own ROS domain with discovery kept on localhost, under a unique
+namespace, and are always stopped at the end.
+"""
+import os
+import signal
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+
+from cnc_friction.core import indicators as core_indicators  # noqa: E402
+from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.compensation import PulseFunctions  # noqa: E402
+from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
+from cnc_friction.nodes import NODE_NAMES  # noqa: E402
+from cnc_friction.nodes.graph import GraphClient  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
+START_TIMEOUT_S = 45.0
+
+
+def core_indicators_of(mode, functions=None):
+    record = run_motion(CIRCLE, MachineConfig(), mode, functions)
+    return record, core_indicators.motion_indicators(
+        record, 0.2, "circle", CIRCLE.metadata["center_m"], CIRCLE.metadata["radius_m"])
+
+
+@pytest.fixture
+def processes(tmp_path):
+    domain = 60 + os.getpid() % 100
+    namespace = "/p" + uuid.uuid4().hex[:10]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    procs = {}
+    try:
+        for name in NODE_NAMES:
+            log = open(tmp_path / f"{name}.log", "w")
+            procs[name] = (subprocess.Popen(
+                [str(REPO / "scripts" / name), "--ros-args", "-r", f"__ns:={namespace}"],
+                cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
+                start_new_session=True), log)
+        yield domain, namespace, procs, tmp_path
+    finally:
+        for proc, _ in procs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+        deadline = time.monotonic() + 5.0
+        for proc, log in procs.values():
+            try:
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=5.0)
+            log.close()
+
+
+def test_nodes_as_processes_give_the_core_numbers(processes):
+    domain, namespace, procs, logs = processes
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    client = GraphClient(namespace, ctx)
+    try:
+        if not client.wait_for_graph(START_TIMEOUT_S,
+                                     nodes=("worktable_plant", "slave_controller",
+                                            "performance_monitor", "learning_supervisor")):
+            dead = {n: p.poll() for n, (p, _) in procs.items() if p.poll() is not None}
+            text = {n: (logs / f"{n}.log").read_text()[-2000:] for n in NODE_NAMES}
+            pytest.fail(f"graph did not come up (exited: {dead}); logs: {text}")
+        functions = PulseFunctions.constant(0.002, 0.02)
+        rates = {}
+        for mode, fns in (("none", None), ("pulse", functions)):
+            record, ind = client.run_motion(CIRCLE, mode=mode, functions=fns)
+            core_record, core_ind = core_indicators_of(mode, fns)
+            for name, column in core_record.columns.items():
+                assert (record.columns[name] == column).all(), name
+            assert record.reversals == core_record.reversals
+            for key, value in core_ind.items():
+                if not key.endswith("per_reversal"):
+                    assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
+            rates[mode] = client.state()["slave_controller"]["samples_per_s"]
+        print(f"\nlock-step servo rate across processes: {rates}")
+
+        # The supervisor's chain (parameters, reset, program, monitor) across processes.
+        client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
+                                                      "test.feed_mm_min": 1000.0})
+        client.set_compensation("none")
+        ok, text = client.trigger("run_test")
+        assert ok, text
+        assert client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
+                                 .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
+        state = client.state()["learning_supervisor"]
+        assert state["state"] == "SUCCEEDED", state
+        _, core_none = core_indicators_of("none")
+        for key, value in state["indicators"].items():
+            assert value == pytest.approx(core_none[key], abs=1e-9), key
+        for name, (proc, _) in procs.items():
+            assert proc.poll() is None, f"{name} exited"
+    finally:
+        client.close()
+        rclpy.try_shutdown(context=ctx)
