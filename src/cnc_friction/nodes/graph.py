@@ -12,10 +12,12 @@ thread that owns it; every call has a timeout and raises TimeoutError when it pa
 """
 from __future__ import annotations
 
+import atexit
 import itertools
 import threading
 import time
 import uuid
+import weakref
 from collections.abc import Iterable, Mapping
 
 import rclpy
@@ -55,6 +57,16 @@ def _context(context: Context | None) -> tuple[Context, bool]:
     return context, True
 
 
+_LIVE_GRAPHS: "weakref.WeakSet[Graph]" = weakref.WeakSet()
+
+
+@atexit.register
+def _shutdown_live_graphs() -> None:
+    # A graph thread still inside the C++ executor at interpreter exit aborts the process.
+    for graph in list(_LIVE_GRAPHS):
+        graph.shutdown()
+
+
 class Graph:
     """The four nodes on one executor, spun by a background thread."""
 
@@ -68,6 +80,7 @@ class Graph:
                                         daemon=True)
         self.error: BaseException | None = None
         self._thread.start()
+        _LIVE_GRAPHS.add(self)
 
     def _spin(self) -> None:
         try:
@@ -99,6 +112,9 @@ class Graph:
 
     def shutdown(self) -> None:
         """Stop spinning, destroy the nodes; shut the context down if bring_up made it."""
+        if not self.nodes:
+            return
+        _LIVE_GRAPHS.discard(self)
         self._stop.set()
         self._thread.join(timeout=5.0)
         for node in self.nodes.values():
@@ -338,14 +354,17 @@ class GraphClient:
 
     # -- the machine ---------------------------------------------------------------------------
     def reset_plant(self, position_m=None, timeout_s: float = 5.0) -> int:
-        """Axes at rest (at ``position_m`` if given), noise re-seeded; the new sample's stamp."""
+        """Axes at rest (at ``position_m`` if given), noise re-seeded.
+
+        Returns the stamp a program should start at: the new sample's in lock step, 0 (the
+        next sample) in real time, where the plant does not wait for the program."""
         if position_m is not None:
             self.set_plant_parameters({"initial_position_m": [float(v) for v in position_m]},
                                       timeout_s)
         response = self._call(self._reset, Trigger.Request(), timeout_s)
         if not response.success:
             raise RuntimeError(response.message)
-        return int(messages.read_json(response.message)["stamp_ns"])
+        return messages.start_stamp_after_reset(response.message)
 
     def run_motion(self, program: MotionProgram, mode: str | None = None,
                    functions: PulseFunctions | None = None, reset: bool = True,

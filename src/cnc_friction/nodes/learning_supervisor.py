@@ -170,7 +170,7 @@ class LearningSupervisor(Node):
         if not response.success:
             self._end(ABORTED, None, f"{PLANT} reset failed: {response.message}")
             return
-        stamp_ns = int(messages.read_json(response.message)["stamp_ns"])
+        stamp_ns = messages.start_stamp_after_reset(response.message)
         run = self._run
         run.phase = "executing"
         run.deadline = float("inf")   # a motion takes as long as it takes

@@ -116,6 +116,21 @@ def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
     return time_to_ns(msg.header.stamp), (e[order[0]], e[order[1]])
 
 
+def reset_answer(stamp_ns: int, clock_mode: str, position_m, feedback) -> str:
+    """The message of the plant's ~/reset (Trigger) answer: a JSON object."""
+    return to_json({"stamp_ns": int(stamp_ns), "clock_mode": clock_mode,
+                    "position_m": [float(v) for v in position_m],
+                    "feedback": [float(v) for v in feedback]})
+
+
+def start_stamp_after_reset(answer: str) -> int:
+    """The stamp a program should start at after a reset: the reset sample's in lock step
+    (so the motion repeats the core runner), 0 = the next sample in real time, where the
+    plant moves on while the program travels."""
+    obj = read_json(answer)
+    return int(obj["stamp_ns"]) if obj.get("clock_mode", "lock_step") == "lock_step" else 0
+
+
 # ---------------------------------------------------------------------------- programs
 
 _SKIP = object()   # marks metadata that does not travel (nested structures)

@@ -173,8 +173,8 @@ class WorktablePlant(Node):
             self._measure_and_publish()
             stamp_ns = self._sample_index * self._ts_ns
             response.success = True
-            response.message = messages.to_json({"stamp_ns": stamp_ns, "position_m": list(pos),
-                                                 "feedback": list(self._feedback)})
+            response.message = messages.reset_answer(stamp_ns, self.params["clock_mode"], pos,
+                                                     self._feedback)
         except Exception as exc:   # a service callback reports, it never raises
             response.success = False
             response.message = f"reset failed: {exc}"

@@ -23,6 +23,12 @@ from .types import ChannelResult, LearnedFunctions, Trial, TrialResult, default_
 # A reversal is matched to the one the program expects within this many samples.
 MATCH_SAMPLES = 5
 
+# The earlier method's rectangular position pulse is tuned by the same learner: its
+# amplitude in metres is the learner's amplitude (m/s) times this time, which maps the
+# learner's sweep (0.44..4.4 mm/s by default) onto 9..88 um, the range where the
+# position pulse's optimum lies on the simulated worktable.
+POSITION_PULSE_SCALE_S = 0.02
+
 
 def channel_axis_direction(channel) -> tuple[str, int]:
     """(axis, direction key): direction 0 for a per-axis channel."""
@@ -47,21 +53,31 @@ def trial_program(trial: Trial, settings: LearningSettings,
                            reversals=3 if both else 1)
 
 
-def trial_functions(trial: Trial) -> PulseFunctions:
+def trial_functions(trial: Trial, mode: str = "pulse") -> PulseFunctions:
     """Constant pulse functions carrying each channel's trial pulse (none where None)."""
+    scale = POSITION_PULSE_SCALE_S if mode == "position_pulse" else 1.0
     f = PulseFunctions()
     for ch, pulse in trial.pulses.items():
         if pulse is None:
             continue
         key = channel_axis_direction(ch)
-        f.amplitude[key] = GRNN([1.0], [pulse.amplitude_m_s], smoothing=1.0)
+        f.amplitude[key] = GRNN([1.0], [pulse.amplitude_m_s * scale], smoothing=1.0)
         f.duration[key] = DurationFunction([1.0], [pulse.duration_s])
     return f
 
 
-def learned_pulse_functions(learned: LearnedFunctions) -> PulseFunctions:
+def learned_pulse_functions(learned: LearnedFunctions, mode: str = "pulse") -> PulseFunctions:
+    """The learned functions as the compensation uses them (position pulse: in metres)."""
     amplitude, duration = learned.pulse_function_maps()
+    if mode == "position_pulse":
+        amplitude = {k: _scaled(g, POSITION_PULSE_SCALE_S) for k, g in amplitude.items()}
     return PulseFunctions(amplitude=dict(amplitude), duration=dict(duration))
+
+
+def _scaled(grnn: GRNN, factor: float) -> GRNN:
+    p = grnn.to_parameters()
+    p["points_amplitude_m_s"] = [v * factor for v in p["points_amplitude_m_s"]]
+    return GRNN.from_parameters(p)
 
 
 def _expected_reversal(program: MotionProgram, channel) -> tuple[float, int]:
@@ -101,7 +117,8 @@ def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
 
 
 def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | None = None,
-                  progress: Callable | None = None) -> tuple[LearnedFunctions, Learner]:
+                  progress: Callable | None = None,
+                  mode: str = "pulse") -> tuple[LearnedFunctions, Learner]:
     """Run a whole learning on a core ``ServoLoop`` (no ROS): the reference the graph's
     learning supervisor must agree with, and a quick way to study settings."""
     learner = Learner(settings, channels=default_channels(settings.per_direction),
@@ -109,7 +126,7 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
     loop.config.compensation.rise_time_s = settings.rise_time_s
     while (trial := learner.ask()) is not None:
         program = trial_program(trial, settings)
-        record = loop.run(program, mode="pulse", functions=trial_functions(trial))
+        record = loop.run(program, mode=mode, functions=trial_functions(trial, mode))
         learner.tell(evaluate_trial(record, trial, program))
         if progress is not None:
             progress(learner.progress)
