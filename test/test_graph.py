@@ -87,7 +87,8 @@ def namespace():
 def machine(context):
     """(graph, client) under a fresh namespace."""
     ns = namespace()
-    graph = bring_up(ns, context)
+    # The shipped configuration (equal to the defaults) goes in through params_files.
+    graph = bring_up(ns, context, params_files=sorted((REPO / "config").glob("*.yaml")))
     client = GraphClient(ns, context)
     try:
         assert client.wait_for_graph(15.0), "graph did not come up"
@@ -278,13 +279,59 @@ def test_slave_refuses_bad_programs(machine):
     # The machine still works afterwards, with the core's numbers.
     record, ind = client.run_motion(CIRCLE, mode="none")
     assert_same_indicators(ind, core_result(CIRCLE)[1])
+    # An empty trajectory cancels a running motion; the samples so far still arrive.
+    client.reset_plant(CIRCLE.start_position_m)
+    pub.publish(messages.program_to_trajectory(CIRCLE, {"name": "c", "motion_id": "cancel"}))
+    assert client.spin_until(lambda: states.get("cancel", {}).get("samples_done", 0) > 0 or
+                             states.get("cancel", {}).get("state") == "EXECUTING", 5.0)
+    client.cancel_motion()
+    assert client.spin_until(lambda: states["cancel"]["state"] == "ABORTED", 5.0)
+    assert "canceled" in states["cancel"]["reason"]
+
+
+def test_messages_round_trip():
+    # Joints in either order, every sample bit for bit.
+    msg = messages.program_to_trajectory(CIRCLE, messages.program_info(CIRCLE, "m1"), 12345)
+    program, info = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
+    assert info["motion_id"] == "m1" and info["radius_m"] == CIRCLE.metadata["radius_m"]
+    assert tuple(info["center_m"]) == CIRCLE.metadata["center_m"]
+    for name in ("position_m", "velocity_m_s", "acceleration_m_s2"):
+        assert np.array_equal(getattr(program, name), getattr(CIRCLE, name)), name
+    msg.joint_names = ["y", "x"]
+    for pt in msg.points:
+        pt.positions = [pt.positions[1], pt.positions[0]]
+        pt.velocities = [pt.velocities[1], pt.velocities[0]]
+        pt.accelerations = [pt.accelerations[1], pt.accelerations[0]]
+    swapped, _ = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
+    assert np.array_equal(swapped.position_m, CIRCLE.position_m)
+    # Sparse points are resampled by the core.
+    sparse = messages.program_to_trajectory(CIRCLE, {"name": "s"})
+    sparse.points = sparse.points[::50] + [sparse.points[-1]]
+    resampled, info = messages.trajectory_to_program(sparse, CIRCLE.sample_period_s)
+    assert info["name"] == "s" and abs(len(resampled) - len(CIRCLE)) <= 1
+    # Tables are read by column name, whatever the order.
+    rows = np.arange(2 * len(messages.SAMPLE_COLUMNS), dtype=float).reshape(2, -1)
+    block = messages.samples_block(rows)
+    assert block.layout.dim[0].label == "samples"
+    assert block.layout.dim[1].label.split(",") == list(messages.SAMPLE_COLUMNS)
+    names = block.layout.dim[1].label.split(",")
+    order = list(reversed(range(len(names))))
+    block.layout.dim[1].label = ",".join(names[i] for i in order)
+    block.data = rows[:, order].ravel().tolist()
+    assert np.array_equal(messages.read_samples_block(block), rows)
+    # JSON: strict (NaN as null) and back.
+    text = messages.to_json({"a": math.nan, "b": [1.0, math.inf], "c": 0.1})
+    assert "NaN" not in text
+    back = messages.null_to_nan(messages.read_json(text))
+    assert math.isnan(back["a"]) and back["c"] == 0.1
 
 
 # ---------------------------------------------------------------------- two machines
 
 def test_two_worktables_side_by_side_without_crosstalk(context):
     import threading
-    heavy = {"x.friction.coulomb_N": 50.0, "x.friction.static_N": 65.0}
+    heavy = {"x.friction.coulomb_N": 50.0, "x.friction.static_N": 65.0,
+             "drift.step_coulomb_scale": 1.2}
     # The test's own domain keeps these names private; cnc2 leaves /clock to cnc1.
     graphs = {"/cnc1": bring_up("/cnc1", context),
               "/cnc2": bring_up("/cnc2", context, {"worktable_plant": {"publish_clock": False}})}
@@ -292,7 +339,7 @@ def test_two_worktables_side_by_side_without_crosstalk(context):
     try:
         for c in clients.values():
             assert c.wait_for_graph(15.0)
-        # Friction changed on the running plant: applies at once.
+        # Friction and drift changed on the running plant: they apply at once.
         clients["/cnc2"].set_plant_parameters(heavy)
         results = {}
 

@@ -282,8 +282,13 @@ class GraphClient:
         """True once the named nodes are up and connected (services, topics, latched state)."""
         nodes = set(nodes)
         samples_topic = self._fq(f"{SLAVE}/servo_samples")
+        namespace = self.node.get_namespace()
 
         def ready() -> bool:
+            present = {n for n, ns in self.node.get_node_names_and_namespaces()
+                       if ns == namespace}
+            if not nodes <= present:
+                return False
             if PLANT in nodes and not (self._reset.service_is_ready()
                                        and self._set[PLANT].service_is_ready()):
                 return False
@@ -412,7 +417,13 @@ class GraphClient:
                 "the monitor's indicators"
             raise TimeoutError(f"motion {motion_id}: {missing} did not arrive")
         record = self._records.pop(motion_id).record()
-        return record, self._indicators[motion_id]
+        self._slave_states.pop(motion_id, None)
+        return record, self._indicators.pop(motion_id)
+
+    def cancel_motion(self) -> None:
+        """Stop the running motion (an empty trajectory: the slave aborts it)."""
+        self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
+        self.spin_until(lambda: False, 0.05)
 
     # -- supervisor --------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:

@@ -260,6 +260,17 @@ class LearningSupervisor(Node):
         return response
 
     def _on_set_compensation(self, request, response):
+        try:
+            reason = self._set_compensation()
+        except Exception as exc:   # never raise from a service callback
+            reason = f"internal error: {exc}"
+        mode = self.params["compensation.mode"]
+        response.success = reason is None
+        response.message = (f"compensation.mode = {mode!r} sent to {SLAVE}" if reason is None
+                            else reason)
+        return response
+
+    def _set_compensation(self) -> str | None:
         mode = self.params["compensation.mode"]
         reason = None
         if self.busy:
@@ -276,10 +287,7 @@ class LearningSupervisor(Node):
                 parameters=[parameter("compensation.mode", mode).to_parameter_msg()])
             future = self._slave_params.call_async(request_msg)
             future.add_done_callback(lambda f: self._after_set_compensation(mode, f))
-        response.success = reason is None
-        response.message = (f"compensation.mode = {mode!r} sent to {SLAVE}" if reason is None
-                            else reason)
-        return response
+        return reason
 
     def _after_set_compensation(self, mode: str, future) -> None:
         try:
