@@ -97,7 +97,8 @@ def test_run_table_output(capsys):
     (["run", "circle", "--mode", "magic"], "invalid choice"),
     (["run", "circle", "--radius-mm", "1", "--feed-mm-min", "30000"], "shorter than"),
     (["run", "circle", "--mode", "dob", "--pulse-duration-ms", "10"], "need --mode pulse"),
-    (["run", "circle", "--mode", "position_pulse"], "needs --pulse-amplitude-um"),
+    (["run", "circle", "--mode", "position_pulse", "--embedded"],
+     "needs --pulse-amplitude-um"),
     (["run", "circle", "--set", "nonsense=1"], "unknown parameter"),
     (["run", "circle", "--set", "plant.x.friction.coulomb_N=-1"], "below the minimum"),
     (["run", "circle", "--embedded", "--graph"], "not allowed with"),
@@ -170,3 +171,44 @@ def test_benchmark_core_figure_layout(tmp_path, capsys):
         assert m["with_recording_mean_us"] > 0 and m["without_recording_mean_us"] > 0
         assert m["per_step"]["p99_us"] >= m["per_step"]["p50_us"]
     assert "us/period" in capsys.readouterr().out
+
+
+@pytest.fixture
+def running_graph(monkeypatch):
+    """The node graph in this process under a namespace of its own."""
+    mod = graph_link.graph_module()
+    if mod is None:
+        pytest.skip("no graph module")
+    # Keep the test's traffic on this host; a private namespace and no /clock keep it
+    # apart from any other graph there.
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                       os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    ns = f"/test_cli_{os.getpid()}"
+    graph = mod.bring_up(namespace=ns,
+                         parameter_overrides_by_node={"worktable_plant": {"publish_clock": False}})
+    try:
+        yield ns
+    finally:
+        graph.shutdown()
+
+
+def test_graph_run_equals_embedded_and_mode_state(running_graph, capfd):
+    # capfd, not capsys: rclpy's EventsExecutor needs a real stderr file descriptor.
+    capsys = capfd
+    ns = running_graph
+    argv = ["run", "circle", "--radius-mm", "5", "--json"]
+    on_graph = _json_out(capsys, argv + ["--graph", "--namespace", ns])
+    embedded = _json_out(capsys, argv + ["--embedded"])
+    assert on_graph["source"] == "graph" and embedded["source"] == "embedded"
+    assert on_graph["indicators"] == embedded["indicators"]
+    monitor = on_graph["graph_monitor_indicators"]
+    assert monitor["x_contour_error_peak_um"] == embedded["indicators"]["x_contour_error_peak_um"]
+
+    assert main(["mode", "dob", "--namespace", ns]) == 0
+    assert "dob" in capsys.readouterr().out
+    state = _json_out(capsys, ["state", "--namespace", ns, "--json"])
+    assert state["parameters"]["slave_controller"]["compensation.mode"] == "dob"
+    assert {"worktable_plant", "slave_controller"} <= set(state["nodes"])
+    # Options only the embedded machine has are refused on a graph.
+    assert main(argv + ["--graph", "--namespace", ns, "--friction-free"]) == 2
+    assert "--embedded runs only" in capsys.readouterr().err

@@ -64,47 +64,57 @@ def processes(tmp_path):
             log.close()
 
 
+def _logs(procs, logs) -> str:
+    out = []
+    for name, (proc, log) in procs.items():
+        log.flush()
+        status = "running" if proc.poll() is None else f"exited {proc.poll()}"
+        out.append(f"--- {name} ({status})\n{(logs / f'{name}.log').read_text()[-3000:]}")
+    return "\n".join(out)
+
+
 def test_nodes_as_processes_give_the_core_numbers(processes):
     domain, namespace, procs, logs = processes
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     client = GraphClient(namespace, ctx)
     try:
-        if not client.wait_for_graph(START_TIMEOUT_S,
-                                     nodes=("worktable_plant", "slave_controller",
-                                            "performance_monitor", "learning_supervisor")):
-            dead = {n: p.poll() for n, (p, _) in procs.items() if p.poll() is not None}
-            text = {n: (logs / f"{n}.log").read_text()[-2000:] for n in NODE_NAMES}
-            pytest.fail(f"graph did not come up (exited: {dead}); logs: {text}")
-        functions = PulseFunctions.constant(0.002, 0.02)
-        rates = {}
-        for mode, fns in (("none", None), ("pulse", functions)):
-            record, ind = client.run_motion(CIRCLE, mode=mode, functions=fns)
-            core_record, core_ind = core_indicators_of(mode, fns)
-            for name, column in core_record.columns.items():
-                assert (record.columns[name] == column).all(), name
-            assert record.reversals == core_record.reversals
-            for key, value in core_ind.items():
-                if not key.endswith("per_reversal"):
-                    assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
-            rates[mode] = client.state()["slave_controller"]["samples_per_s"]
-        print(f"\nlock-step servo rate across processes: {rates}")
-
-        # The supervisor's chain (parameters, reset, program, monitor) across processes.
-        client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
-                                                      "test.feed_mm_min": 1000.0})
-        client.set_compensation("none")
-        ok, text = client.trigger("run_test")
-        assert ok, text
-        assert client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
-                                 .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
-        state = client.state()["learning_supervisor"]
-        assert state["state"] == "SUCCEEDED", state
-        _, core_none = core_indicators_of("none")
-        for key, value in state["indicators"].items():
-            assert value == pytest.approx(core_none[key], abs=1e-9), key
-        for name, (proc, _) in procs.items():
-            assert proc.poll() is None, f"{name} exited"
+        _run(client, procs)
+    except Exception as exc:
+        raise AssertionError(f"{exc}\nnode logs:\n{_logs(procs, logs)}") from exc
     finally:
         client.close()
         rclpy.try_shutdown(context=ctx)
+
+
+def _run(client, procs):
+    assert client.wait_for_graph(START_TIMEOUT_S), "graph did not come up"
+    functions = PulseFunctions.constant(0.002, 0.02)
+    rates = {}
+    for mode, fns in (("none", None), ("pulse", functions)):
+        record, ind = client.run_motion(CIRCLE, mode=mode, functions=fns)
+        core_record, core_ind = core_indicators_of(mode, fns)
+        for name, column in core_record.columns.items():
+            assert (record.columns[name] == column).all(), name
+        assert record.reversals == core_record.reversals
+        for key, value in core_ind.items():
+            if not key.endswith("per_reversal"):
+                assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
+        rates[mode] = client.state()["slave_controller"]["samples_per_s"]
+    print(f"\nlock-step servo rate across processes: {rates}")
+
+    # The supervisor's chain (parameters, reset, program, monitor) across processes.
+    client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
+                                                  "test.feed_mm_min": 1000.0})
+    client.set_compensation("none")
+    ok, text = client.trigger("run_test")
+    assert ok, text
+    assert client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
+                             .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
+    state = client.state()["learning_supervisor"]
+    assert state["state"] == "SUCCEEDED", state
+    _, core_none = core_indicators_of("none")
+    for key, value in state["indicators"].items():
+        assert value == pytest.approx(core_none[key], abs=1e-9), key
+    for name, (proc, _) in procs.items():
+        assert proc.poll() is None, f"{name} exited"

@@ -194,12 +194,16 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none",
 
 # ------------------------------------------------------------------- (b) middleware/graph
 
-def _ros_env(domain_id: int | None) -> None:
-    # Keep benchmark traffic on this host so it neither leaves the machine nor meets other
-    # graphs on the network; an explicit domain separates it from graphs on this host.
+def _ros_env(domain_id: int | None) -> int:
+    """Keep the benchmark's ROS traffic on this host and in a domain of its own, so it
+    neither meets other graphs (their /clock, /diagnostics) nor disturbs them. Set in the
+    environment, so every context and every child process gets it. Returns the domain."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    if domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    if domain_id is None:
+        # 1..100: valid for every RMW's port mapping; the pid spreads parallel runs.
+        domain_id = 1 + os.getpid() % 100
+    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    return domain_id
 
 
 def _make_executor(name: str, context):
@@ -306,11 +310,10 @@ def _ping(context, executor, ping_topic: str, pong_topic: str, duration_s: float
     return {"round_trips_per_s": trips / elapsed, "round_trips": trips, "elapsed_s": elapsed}
 
 
-def ping_pong_same_process(executor_name: str, duration_s: float, domain_id=None) -> dict:
+def ping_pong_same_process(executor_name: str, duration_s: float) -> dict:
     import rclpy
     from rclpy.context import Context
 
-    _ros_env(domain_id)
     ctx = Context()
     rclpy.init(context=ctx)
     try:
@@ -327,11 +330,10 @@ def ping_pong_same_process(executor_name: str, duration_s: float, domain_id=None
         rclpy.try_shutdown(context=ctx)
 
 
-def ping_pong_two_processes(executor_name: str, duration_s: float, domain_id=None) -> dict:
+def ping_pong_two_processes(executor_name: str, duration_s: float) -> dict:
     import rclpy
     from rclpy.context import Context
 
-    _ros_env(domain_id)
     ping_topic, pong_topic = _topics(f"two_{executor_name}")
     child = subprocess.Popen([sys.executable, "-m", "cnc_friction.cli.benchmark", "--echo-server",
                               ping_topic, pong_topic, executor_name],
@@ -388,8 +390,8 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
 
     mod = graph_link.graph_module()
     what = {
-        "graph_lockstep_one_process": "servo samples per second through the graph, one "
-                                      "process, circle R = 25 mm F = 1000 mm/min",
+        "graph_lockstep_one_process": "servo samples per second through the graph in lock "
+                                      "step, all nodes in one process (circle, mode none)",
         "graph_lockstep_processes": "the same with one process per node",
         "graph_realtime": "real-time mode: servo period jitter p99 and share of missed periods",
     }
@@ -448,7 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="length of the real-time jitter run (default 60 s, --quick 5 s)")
     p.add_argument("--core-only", action="store_true", help="only figure (a)")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS domain for the ROS figures (default: ROS_DOMAIN_ID or 0)")
+                   help="ROS domain for the ROS figures (default: 1 + pid %% 100, away "
+                        "from other graphs)")
     p.add_argument("--json", action="store_true", help="print the JSON instead of the report")
     p.add_argument("--echo-server", nargs=3, help=argparse.SUPPRESS)
     short_metavars(p)
@@ -468,7 +471,10 @@ def run(args) -> dict:
          "unit": "us/period", "goal": f"<= {SERVO_GOAL_US:g} us",
          "what": "mean wall time per servo period, plant + controller, both axes, "
                  "with recording, mode none"})
+    domain = None
     if not args.core_only:
+        domain = _ros_env(args.domain_id)
+        log(f"ROS figures in domain {domain}, discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
         graph_exec = _graph_executor_name()
         for ex_name in ("single", "events"):
             label = {"single": "SingleThreadedExecutor", "events": "EventsExecutor"}[ex_name]
@@ -480,7 +486,7 @@ def run(args) -> dict:
                         f"{where.replace('_', ' ')}")
                 log(f"{what} ({pp_s:g} s)")
                 try:
-                    r = fn(ex_name, pp_s, args.domain_id)
+                    r = fn(ex_name, pp_s)
                     figures[key] = _figure(r["round_trips_per_s"], "round trips/s", what,
                                            detail=r)
                 except Exception as exc:   # a figure that cannot be measured is reported
@@ -488,7 +494,7 @@ def run(args) -> dict:
                                     "status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
         figures.update(graph_figures(args.quick, rt_s, progress=log))
     from .. import __version__
-    return {"schema": SCHEMA, "quick": bool(args.quick),
+    return {"schema": SCHEMA, "quick": bool(args.quick), "ros_domain_id": domain,
             "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
                         "platform": platform.platform(), "cnc_friction": __version__},
             "figures": figures}

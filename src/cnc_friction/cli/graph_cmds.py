@@ -2,18 +2,11 @@
 inside the command functions, so the rest of the CLI starts without it."""
 from __future__ import annotations
 
-import os
-import shutil
-import signal
-import subprocess
-import sys
 import time
 
 from .common import CliError, dumps, eprint, usage_error
 from . import graph_link
 
-NODE_EXECUTABLES = ("worktable_plant", "slave_controller", "learning_supervisor",
-                    "performance_monitor")
 MODES = ("none", "dob", "pulse", "position_pulse")
 
 
@@ -34,6 +27,7 @@ def add_arguments(sub) -> None:
     m.add_argument("mode", choices=MODES)
     m.add_argument("--timeout-s", type=float, default=5.0,
                    help="how long to wait for the graph (default 5 s)")
+    m.add_argument("--namespace", default="", help="the graph's namespace")
 
     w = sub.add_parser("watch", help="print live indicators from /diagnostics",
                        description="Print each DiagnosticArray on /diagnostics (the "
@@ -48,66 +42,15 @@ def add_arguments(sub) -> None:
     s = sub.add_parser("state", help="print the state of a running graph")
     s.add_argument("--timeout-s", type=float, default=5.0,
                    help="how long to wait for the graph (default 5 s)")
+    s.add_argument("--namespace", default="", help="the graph's namespace")
     s.add_argument("--json", action="store_true", help="print JSON")
 
 
 # --------------------------------------------------------------------------------- up
 
-def _node_command(name: str) -> list:
-    """How to start node ``name`` in its own process: the console script installed next to
-    this Python (pip: bin/, colcon: lib/cnc_friction/), else ``python -m``."""
-    bindir = os.path.dirname(sys.executable)
-    for d in (bindir, os.path.join(os.path.dirname(bindir), "lib", "cnc_friction")):
-        exe = os.path.join(d, name)
-        if os.access(exe, os.X_OK):
-            return [exe]
-    found = shutil.which(name)
-    return [found] if found else [sys.executable, "-m", f"cnc_friction.nodes.{name}"]
-
-
-def _up_processes(args) -> int:
-    ros_args = []
-    if args.params_file:
-        ros_args += ["--params-file", args.params_file]
-    if args.namespace:
-        ros_args += ["-r", f"__ns:={args.namespace}"]
-    if args.realtime:
-        ros_args += ["-p", "realtime:=true"]
-    procs = []
-    try:
-        for name in NODE_EXECUTABLES:
-            cmd = _node_command(name) + (["--ros-args"] + ros_args if ros_args else [])
-            eprint(f"up: starting {' '.join(cmd)}")
-            try:
-                procs.append((name, subprocess.Popen(cmd)))
-            except OSError as exc:
-                raise CliError(f"cannot start {name}: {exc}") from None
-        eprint("up: graph running in separate processes; Ctrl-C stops it")
-        while True:
-            for name, p in procs:
-                rc = p.poll()
-                if rc is not None:
-                    raise CliError(f"node {name} exited with code {rc}")
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        eprint("up: stopping")
-        return 0
-    finally:
-        for _, p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 5.0
-        for _, p in procs:
-            try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-
-
 def cmd_up(args) -> int:
     if args.processes:
-        return _up_processes(args)
+        return graph_link.up_processes(args)
     mod = graph_link.require_graph_module()
     return graph_link.up_in_process(mod, args)
 
@@ -115,7 +58,7 @@ def cmd_up(args) -> int:
 # ------------------------------------------------------------------------------- mode
 
 def cmd_mode(args) -> int:
-    client = graph_link.find_graph(args.timeout_s, required=True)
+    client = graph_link.find_graph(args.timeout_s, required=True, namespace=args.namespace)
     try:
         message = graph_link.set_mode(client, args.mode)
     finally:
@@ -127,18 +70,36 @@ def cmd_mode(args) -> int:
 # ------------------------------------------------------------------------------ state
 
 def cmd_state(args) -> int:
-    client = graph_link.find_graph(args.timeout_s, required=True)
+    client = graph_link.find_graph(args.timeout_s, required=True, namespace=args.namespace)
     try:
         state = graph_link.state(client)
     finally:
         graph_link.close(client)
-    if args.json:
-        print(dumps(state))
-    else:
-        width = max((len(str(k)) for k in state), default=0)
-        for k, v in state.items():
-            print(f"{str(k).ljust(width)}  {v}")
+    print(dumps(state) if args.json else format_state(state))
     return 0
+
+
+# Long or bulky entries of the latched states that the text view leaves to --json.
+_STATE_SKIP = ("program_info", "x_per_reversal", "y_per_reversal", "pulse_channels")
+
+
+def format_state(state: dict) -> str:
+    lines = [f"namespace  {state['namespace']}",
+             "nodes      " + ", ".join(state["nodes"])]
+    for node, values in state["parameters"].items():
+        lines.append(f"{node} parameters: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
+    for node, st in (state.get("states") or {}).items():
+        if not isinstance(st, dict):
+            lines.append(f"{node}: {st}")
+            continue
+        lines.append(f"{node}:")
+        for k, v in st.items():
+            if k in _STATE_SKIP or v in ("", None):
+                continue
+            if isinstance(v, float):
+                v = f"{v:.6g}"
+            lines.append(f"    {k}: {v}")
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------------------ watch

@@ -79,8 +79,10 @@ def add_arguments(sub) -> None:
                            help="run on the core runner in this process")
         where.add_argument("--graph", dest="where", action="store_const", const="graph",
                            help="run on a running node graph (cnc-friction up)")
-        g.add_argument("--graph-timeout-s", type=float, default=2.0,
-                       help="how long to look for a running graph (default 2 s)")
+        g.add_argument("--graph-timeout-s", type=float, default=10.0,
+                       help="how long a found graph may take to be ready (default 10 s); "
+                            "without --graph a graph is looked for only briefly")
+        g.add_argument("--namespace", default="", help="namespace of the graph to use")
         o = p.add_argument_group("output")
         o.add_argument("--json", action="store_true", help="print JSON instead of the table")
         o.add_argument("--per-reversal", action="store_true",
@@ -235,20 +237,38 @@ def cmd_run(args) -> int:
 
     _need_positive(monitoring_time_ms=args.monitoring_time_ms)
     program, opts = build_program(args)
+    # Every argument check before a graph is looked for, so a typo fails at once.
+    if args.mode in ("pulse", "position_pulse"):
+        pulse_functions(args, on_graph=True)
+    else:
+        pulse_functions(args, on_graph=False)
+    if args.set or args.seed is not None:
+        machine_config(args.set, args.seed)
     where = args.where
     client = None
     if where in (None, "graph"):
-        client = graph_link.find_graph(args.graph_timeout_s, required=where == "graph")
-        where = "graph" if client is not None else "embedded"
+        if where is None and (args.friction_free or args.set or args.seed is not None):
+            where = "embedded"   # options only the embedded machine has
+        else:
+            client = graph_link.find_graph(args.graph_timeout_s, required=where == "graph",
+                                           namespace=args.namespace)
+            where = "graph" if client is not None else "embedded"
     if where == "graph" and (args.friction_free or args.set or args.seed is not None):
+        graph_link.close(client)
         raise usage_error("--friction-free, --set and --seed apply to --embedded runs only; "
                           "set parameters on the graph's nodes instead")
-    functions, pulse = pulse_functions(args, on_graph=where == "graph")
     tm_s = args.monitoring_time_ms * MS
-    if where == "graph":
-        record = graph_link.run_motion(client, program, args.mode, functions)
-    else:
-        record = run_embedded(program, args, functions)
+    graph_indicators = None
+    try:
+        functions, pulse = pulse_functions(args, on_graph=where == "graph")
+        if where == "graph":
+            record, graph_indicators = graph_link.run_motion(client, program, args.mode,
+                                                             functions)
+        else:
+            record = run_embedded(program, args, functions)
+    finally:
+        graph_link.close(client)
+    # The same function of the record in both places, so graph and embedded compare 1:1.
     indicators = compute_indicators(record, tm_s, opts)
     result = {
         "schema": SCHEMA,
@@ -264,6 +284,9 @@ def cmd_run(args) -> int:
         "contour": opts["contour"],
         "indicators": indicators,
     }
+    if graph_indicators is not None:
+        # What the graph's performance monitor published for the same motion.
+        result["graph_monitor_indicators"] = graph_indicators
     if args.save_record:
         _save_record(args.save_record, record)
     print(dumps(result) if args.json else format_result(result, args.per_reversal))

@@ -114,7 +114,7 @@ def monitoring_time_s(results: Mapping) -> float:
 def required_J_um(results: Mapping) -> tuple[float, bool]:
     """(J_r in um, whether it came from the results rather than the core default)."""
     tv = results.get("time_varying") or {}
-    for source in (tv, results.get("settings") or {}):
+    for source in (results.get("flow") or {}, tv, results.get("settings") or {}):
         v = number(find_setting(source, ("required_J_um", "J_r_um")))
         if math.isfinite(v) and v > 0.0:
             return v, True
@@ -210,6 +210,17 @@ def circle_polar(path: str, feed_mm_min: float, radius_mm: float | None,
     for mode, theta, err_um, _ in traces:
         ax.plot(theta, ref + err_um / um_per_div, color=MODE_COLOR[mode],
                 linestyle=MODE_LINESTYLE[mode], linewidth=1.1, label=MODE_LABEL[mode])
+    # The circle starts and stops at rest at one angle; the speed ramps leave a feature there
+    # that is no reversal glitch, so say where it is.
+    rec0 = mode_records[0][1]
+    cx0, cy0 = fit_circle_lsq(rec0.get("x", "position_command_m"),
+                              rec0.get("y", "position_command_m"))[0]
+    start = math.atan2(float(rec0.get("y", "position_command_m")[0]) - cy0,
+                       float(rec0.get("x", "position_command_m")[0]) - cx0)
+    ax.annotate("start/stop", xy=(start, ref + POLAR_HALF_RANGE_DIVISIONS),
+                xytext=(start, ref + POLAR_HALF_RANGE_DIVISIONS + 0.35), ha="center",
+                va="center", fontsize=7, color="#555555",
+                arrowprops={"arrowstyle": "->", "color": "#555555", "linewidth": 0.8})
     ticks = np.arange(ref - POLAR_HALF_RANGE_DIVISIONS, ref + POLAR_HALF_RANGE_DIVISIONS + 0.5)
     ax.set_rlim(0.0, ref + POLAR_HALF_RANGE_DIVISIONS + 0.6)
     ax.set_rticks(ticks)
@@ -242,8 +253,8 @@ def _tracking_panel(ax, mode_records, axis: str, tm_s: float) -> str:
                 label=MODE_LABEL[mode])
         if not info:
             sign = "+" if rev.direction > 0 else "-"
-            info = (f"a = {rev.reverse_acceleration_m_s2 * 1e3:.3g} mm/s², new direction "
-                    f"{sign}" + (f", first of {count} reversals" if count > 1 else ""))
+            info = (f"estimated a = {rev.reverse_acceleration_m_s2 * 1e3:.3g} mm/s², new "
+                    f"direction {sign}" + (f", first of {count}" if count > 1 else ""))
     ax.axvspan(0.0, tm_s * 1e3, color="#ffd54f", alpha=0.25, linewidth=0,
                label=f"monitoring time T_m = {tm_s * 1e3:g} ms")
     ax.axhline(0.0, color="black", linewidth=0.6)
@@ -284,10 +295,15 @@ def s_curve_tracking(path: str, entry: Mapping, mode_records: list, tm_s: float)
 
 # ---------------------------------------------------------------------------- 4. functions
 
-def learned_functions(path: str, functions: Mapping) -> str:
-    """The paper's Figure 7: (a) optimal pulse duration function, (b) amplitude array + GRNN."""
+def learned_functions(path: str, functions: Mapping, relearned: Mapping | None = None) -> str:
+    """The paper's Figure 7: (a) optimal pulse duration function, (b) amplitude array + GRNN.
+
+    relearned: functions after the time-varying case's relearning, drawn dashed (curves
+    only) so the change the friction step caused can be seen against the first learning.
+    """
     channels = functions.get("channels") or {}
-    fig = _figure(10.0, 4.3)
+    again = (relearned or {}).get("channels") or {}
+    fig = _figure(10.0, 5.6)
     ax_d, ax_a = fig.subplots(1, 2)
     all_a = []
     for ch in sorted(channels):
@@ -327,10 +343,21 @@ def learned_functions(path: str, functions: Mapping) -> str:
         if a.size:
             ax_a.plot(a * 1e3, amp * 1e3, "x", color=color, alpha=0.7,
                       label=f"{name}: coarse amplitude array")
+        r = again.get(ch) or {}
+        if r.get("duration_function"):
+            df = DurationFunction.from_parameters(dict(r["duration_function"]))
+            ax_d.plot(grid * 1e3, np.asarray(df(grid)) * 1e3, color=color, linestyle="--",
+                      label=f"{name}: after relearning")
+        if r.get("amplitude_function"):
+            g = GRNN.from_parameters(dict(r["amplitude_function"]))
+            ax_a.plot(grid * 1e3, np.asarray(g(grid)) * 1e3, color=color, linestyle="--",
+                      label=f"{name}: after relearning")
     for ax in (ax_d, ax_a):
         ax.set_xscale("log")
         ax.set_xlabel("reverse acceleration (mm/s², log scale)")
-        ax.legend(loc="best", fontsize=7)
+        # Below the axes: the curves span the whole panel, any inside spot hides some.
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=7,
+                  frameon=False)
     ax_d.set_ylabel("pulse duration (ms)")
     ax_a.set_ylabel("pulse amplitude (mm/s)")
     ax_d.set_title("(a) optimal pulse duration function")
@@ -360,7 +387,8 @@ def indicator_bars(path: str, circles: list) -> str:
         x = np.arange(len(keys))
         for j, mode in enumerate(modes):
             vals = [number(entry["modes"][mode].get(k)) for k in keys]
-            bars = ax.bar(x - 0.4 + (j + 0.5) * width, np.nan_to_num(vals, nan=0.0), width,
+            # A missing value draws no bar (NaN height) rather than a misleading zero.
+            bars = ax.bar(x - 0.4 + (j + 0.5) * width, vals, width,
                           color=MODE_COLOR[mode], label=MODE_LABEL[mode])
             handles.setdefault(mode, bars)
         ax.set_xticks(x)
@@ -393,8 +421,10 @@ def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> s
     for key, color, label in (("J_x_um", "#1f77b4", "J at X reversals"),
                               ("J_y_um", "#ff7f0e", "J at Y reversals")):
         vals = np.array([number(r.get(key)) for r in rows], dtype=float)
-        if np.any(np.isfinite(vals)):
-            ax.plot(idx, vals, marker=".", color=color, label=label)
+        # Each row carries J of one axis only (null for the other): join an axis' own points.
+        keep = np.isfinite(vals) & np.isfinite(idx)
+        if np.any(keep):
+            ax.plot(idx[keep], vals[keep], marker=".", color=color, label=label)
     ax.axhline(jr_um, color="black", linewidth=1.0,
                label=f"J_r = {jr_um:g} µm" + ("" if jr_given else " (core default)"))
     seen = set()
@@ -469,7 +499,8 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
                          "not drawn")
     functions = (results.get("learning") or {}).get("functions")
     if functions and functions.get("channels"):
-        attempt("learned_functions.png", learned_functions, functions)
+        attempt("learned_functions.png", learned_functions, functions,
+                (results.get("time_varying") or {}).get("functions_after_relearning"))
     else:
         notes.append("no learned functions in results: learned_functions.png not drawn")
     if circles:

@@ -43,6 +43,8 @@ from .ros_params import parameter, pulse_function_values
 from .slave_controller import SlaveController
 from .worktable_plant import WorktablePlant
 
+PROGRAM_RESEND_S = 1.0   # wait this long for the slave to report a program before resending
+
 NODE_CLASSES = {PLANT: WorktablePlant, SLAVE: SlaveController, SUPERVISOR: LearningSupervisor,
                 MONITOR: PerformanceMonitor}
 
@@ -277,9 +279,9 @@ class GraphClient:
         return self.node.resolve_topic_name(topic)
 
     # -- graph ---------------------------------------------------------------------------------
-    def wait_for_graph(self, timeout_s: float = 10.0,
-                       nodes: Iterable[str] = (PLANT, SLAVE, MONITOR)) -> bool:
-        """True once the named nodes are up and connected (services, topics, latched state)."""
+    def wait_for_graph(self, timeout_s: float = 10.0, nodes: Iterable[str] = NODE_NAMES) -> bool:
+        """True once the named nodes are up and connected (services, topics, latched states;
+        the supervisor has seen the slave)."""
         nodes = set(nodes)
         samples_topic = self._fq(f"{SLAVE}/servo_samples")
         namespace = self.node.get_namespace()
@@ -292,16 +294,24 @@ class GraphClient:
             if PLANT in nodes and not (self._reset.service_is_ready()
                                        and self._set[PLANT].service_is_ready()):
                 return False
-            if SLAVE in nodes and not (self._set[SLAVE].service_is_ready()
-                                       and self._pub_program.get_subscription_count() > 0
-                                       and SLAVE in self._states
-                                       and self.node.count_publishers(samples_topic) > 0):
-                return False
+            if SLAVE in nodes:
+                state = self._states.get(SLAVE, {})
+                seen = state.get("connections", {})
+                readers = 1 + (MONITOR in nodes)   # the slave sees us (and the monitor)
+                writers = 1 + (SUPERVISOR in nodes)
+                if not (self._set[SLAVE].service_is_ready()
+                        and self._pub_program.get_subscription_count() > 0
+                        and self.node.count_publishers(samples_topic) > 0
+                        and seen.get("servo_samples_readers", 0) >= readers
+                        and seen.get("reversals_readers", 0) >= readers
+                        and seen.get("program_writers", 0) >= writers):
+                    return False
             # The monitor listens to the slave's samples beside us.
             if MONITOR in nodes and not (self._triggers["get_indicators"].service_is_ready()
                                          and self.node.count_subscribers(samples_topic) >= 2):
                 return False
-            if SUPERVISOR in nodes and not self._triggers["run_test"].service_is_ready():
+            if SUPERVISOR in nodes and not (self._triggers["run_test"].service_is_ready() and
+                                            self._states.get(SUPERVISOR, {}).get("slave_seen")):
                 return False
             return True
 
@@ -399,7 +409,8 @@ class GraphClient:
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
                                min(10.0, left())):
             raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
-        self._pub_program.publish(messages.program_to_trajectory(program, info, stamp_ns))
+        self._send_program(messages.program_to_trajectory(program, info, stamp_ns), motion_id,
+                           min(10.0, left()))
 
         def final() -> bool:
             s = self._slave_states.get(motion_id)
@@ -419,6 +430,19 @@ class GraphClient:
         record = self._records.pop(motion_id).record()
         self._slave_states.pop(motion_id, None)
         return record, self._indicators.pop(motion_id)
+
+    def _send_program(self, msg: JointTrajectory, motion_id: str, timeout_s: float) -> None:
+        """Publish until the slave reports the motion: a program sent before the slave has
+        discovered this publisher is lost (volatile QoS), and a repeat is harmless (the slave
+        recognises the motion id)."""
+        end = time.monotonic() + timeout_s
+        while True:
+            self._pub_program.publish(msg)
+            if self.spin_until(lambda: motion_id in self._slave_states,
+                               min(PROGRAM_RESEND_S, max(0.0, end - time.monotonic()))):
+                return
+            if time.monotonic() >= end:
+                raise TimeoutError(f"{SLAVE} did not take program {motion_id}")
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""

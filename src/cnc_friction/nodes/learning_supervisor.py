@@ -15,6 +15,7 @@ asynchronous) and never raise: they refuse with a reason.
 from __future__ import annotations
 
 import time
+import uuid
 from collections.abc import Callable
 
 from rcl_interfaces.srv import SetParameters
@@ -36,6 +37,8 @@ from .ros_params import NodeParameters, parameter
 TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
 PULSE_MODES = ("pulse", "position_pulse")
 WATCHDOG_PERIOD_S = 0.25
+PROGRAM_RESEND_S = 1.0
+PROGRAM_SENDS = 10
 
 
 def summary(indicators: dict) -> dict:
@@ -54,6 +57,8 @@ class _Run:
         self.program = program
         self.on_done = on_done
         self.info: dict = {}
+        self.message = None
+        self.sends = 0
         self.phase = "positioning"
         self.deadline = 0.0
         self.slave_state: dict | None = None
@@ -84,8 +89,10 @@ class LearningSupervisor(Node):
 
         self._run: _Run | None = None
         self._counter = 0
+        self._session = uuid.uuid4().hex[:6]
         self._slave_state: dict | None = None
-        self._state = {"state": IDLE, "test": "", "motion_id": "", "program": "", "reason": ""}
+        self._state = {"state": IDLE, "test": "", "motion_id": "", "program": "", "reason": "",
+                       "slave_seen": False}
 
         self._pub_state = self.create_publisher(String, "~/state", LATCHED_QOS)
         self._pub_program = self.create_publisher(JointTrajectory, f"{SLAVE}/joint_trajectory",
@@ -132,7 +139,8 @@ class LearningSupervisor(Node):
         if self._pub_program.get_subscription_count() == 0:
             return f"{SLAVE} is not listening on joint_trajectory"
         self._counter += 1
-        motion_id = f"{self.get_name()}-{self._counter}"
+        # Unique across restarts: the slave ignores a motion id it already has.
+        motion_id = f"{self.get_name()}-{self._session}-{self._counter}"
         run = _Run(motion_id, label, program, on_done)
         run.info = messages.program_info(program, motion_id)
         run.info.update(info or {})
@@ -172,21 +180,34 @@ class LearningSupervisor(Node):
             return
         stamp_ns = messages.start_stamp_after_reset(response.message)
         run = self._run
-        run.phase = "executing"
-        run.deadline = float("inf")   # a motion takes as long as it takes
-        self._pub_program.publish(messages.program_to_trajectory(run.program, run.info,
-                                                                 stamp_ns))
+        run.phase = "sending"
+        run.message = messages.program_to_trajectory(run.program, run.info, stamp_ns)
+        self._send_program()
+
+    def _send_program(self) -> None:
+        # Repeated until the slave reports the motion: a program sent before the slave has
+        # discovered our publisher is lost; the slave ignores a repeat of a motion id it has.
+        run = self._run
+        run.sends += 1
+        run.deadline = time.monotonic() + PROGRAM_RESEND_S
+        self._pub_program.publish(run.message)
 
     def _on_slave_state(self, msg: String) -> None:
         try:
             state = messages.read_json(msg)
         except ValueError:
             return
+        first = self._slave_state is None
         self._slave_state = state
+        if first:
+            self._publish_state(slave_seen=True)   # wait_for_graph waits for this
         run = self._run
         if run is None or state.get("motion_id") != run.motion_id:
             return
         run.slave_state = state
+        if run.phase == "sending":
+            run.phase = "executing"
+            run.deadline = float("inf")   # a motion takes as long as it takes
         if state.get("state") == ABORTED:
             self._end(ABORTED, None, f"{SLAVE}: {state.get('reason', '')}")
         elif state.get("state") == SUCCEEDED:
@@ -224,8 +245,13 @@ class LearningSupervisor(Node):
 
     def _on_watchdog(self) -> None:
         run = self._run
+        if run is not None and run.phase == "sending" and time.monotonic() > run.deadline \
+                and run.sends < PROGRAM_SENDS:
+            self._send_program()
+            return
         if run is not None and time.monotonic() > run.deadline:
             what = {"positioning": f"{PLANT}/set_parameters", "resetting": f"{PLANT}/reset",
+                    "sending": f"{SLAVE} to take the program",
                     "evaluating": f"{MONITOR} indicators"}.get(run.phase, run.phase)
             self._end(ABORTED, None, f"timed out waiting for {what}")
 

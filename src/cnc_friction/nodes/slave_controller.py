@@ -35,6 +35,7 @@ from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel
                          pulse_functions_from_values)
 
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
+CONNECTION_CHECK_PERIOD_S = 0.1
 
 
 def controller_parameter_name(core_name: str) -> str:
@@ -93,8 +94,12 @@ class SlaveController(Node):
                                                     STREAM_QOS)
         self._pub_state = self.create_publisher(String, "~/motion_state", LATCHED_QOS)
         self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS)
-        self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
-                                 PROGRAM_QOS)
+        self._sub_program = self.create_subscription(JointTrajectory, "~/joint_trajectory",
+                                                     self._on_trajectory, PROGRAM_QOS)
+        self._connections = self._count_connections()
+        # Discovery is not symmetric in time: a host that sees us may not be seen yet. The
+        # state reports what this side sees, so a host can wait until the slave hears it.
+        self.create_timer(CONNECTION_CHECK_PERIOD_S, self._on_connection_check)
         self._publish_state()
 
     # -- state ---------------------------------------------------------------------------------
@@ -102,12 +107,25 @@ class SlaveController(Node):
     def running(self) -> bool:
         return self._servo is not None
 
+    def _count_connections(self) -> dict:
+        return {"servo_samples_readers": self._pub_samples.get_subscription_count(),
+                "reversals_readers": self._pub_reversals.get_subscription_count(),
+                "program_writers": self._sub_program.get_publisher_count()}
+
+    def _on_connection_check(self) -> None:
+        counts = self._count_connections()
+        if counts != self._connections:
+            self._connections = counts
+            if not self.running:
+                self._publish_state()
+
     def _state_fields(self) -> dict:
         comp = self.params["compensation"]
         return {"compensation_mode": comp.mode,
                 "pulse_channels": pulse_channel_names(self._functions),
                 "sample_period_s": self._ts,
-                "stamp_ns": self._sample[0] if self._sample else None}
+                "stamp_ns": self._sample[0] if self._sample else None,
+                "connections": dict(self._connections)}
 
     def _publish_state(self, state: dict | None = None) -> None:
         msg = dict(state if state is not None else self._motion)
@@ -151,6 +169,10 @@ class SlaveController(Node):
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         info = messages.read_program_info(msg)
         self._counter += 1
+        if info.get("motion_id") and str(info["motion_id"]) == self._motion["motion_id"]:
+            # A host's repeat of a program we have (it did not see our state yet).
+            self._publish_state()
+            return
         motion_id = str(info.get("motion_id") or f"{self.get_name()}-{self._counter}")
         if not msg.points and self.running:
             # The joint_trajectory_controller convention: an empty trajectory stops.

@@ -1,0 +1,536 @@
+"""The experiment report: report.json, report.md and the figures, from the runner's results.
+
+``write_report(out_dir, results, records)`` renders whatever sections ``results`` holds (a
+quick run may leave some out; the report says which) beside the paper's numbers
+(paper_tables.py). Nothing in the output depends on the clock or on dict insertion order,
+so two renderings of the same results are identical.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable, Mapping
+
+from . import figures as fig
+from . import paper_tables as paper
+
+REPORT_JSON = "report.json"
+REPORT_MD = "report.md"
+
+SECTIONS = ("settings", "versions", "circle", "s_curve", "learning", "time_varying",
+            "reconstructions")
+MODES = fig.MODE_ORDER
+INDICATORS = paper.TABLE3_ORDER   # the paper's order, so the run's rows line up with Table 3
+INDICATOR_NAME = {
+    "contour_error_peak_um": "peak contour error",
+    "tracking_error_abs_mean_um": "abs. mean tracking error",
+    "tracking_error_abs_peak_um": "abs. peak tracking error",
+    "tracking_error_rms_um": "RMS tracking error",
+}
+PEAK_INDICATORS = ("contour_error_peak_um", "tracking_error_abs_peak_um")
+
+# The project's goals for the learned velocity pulse (the "what falls short" section).
+GOAL_MIN_REDUCTION_PCT = 80.0   # pulse against none, every indicator
+GOAL_FLOOR_MARGIN_UM = 1.0      # pulse peaks at most this far above the friction-free plant
+
+DASH = "—"
+
+
+# ---------------------------------------------------------------------------- JSON
+
+def json_safe(value):
+    """Strict-JSON data: NaN/inf -> None, tuples -> lists, numpy scalars -> Python numbers."""
+    if isinstance(value, Mapping):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, int):
+        return int(value)
+    if hasattr(value, "tolist"):                 # numpy scalar or array
+        return json_safe(value.tolist())
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else None
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return f if math.isfinite(f) else None
+
+
+# ---------------------------------------------------------------------------- formatting
+
+def _um(value) -> str:
+    v = fig.number(value)
+    return f"{v:.2f}" if math.isfinite(v) else DASH
+
+
+def _pct(value) -> str:
+    v = fig.number(value)
+    return f"{v:.1f} %" if math.isfinite(v) else DASH
+
+
+def _num(value, digits: int = 3) -> str:
+    v = fig.number(value)
+    return f"{v:.{digits}g}" if math.isfinite(v) else DASH
+
+
+def _duration(seconds) -> str:
+    s = fig.number(seconds)
+    if not math.isfinite(s):
+        return DASH
+    return f"{s:.1f} s ({s / 60.0:.1f} min)" if s >= 60.0 else f"{s:.2f} s"
+
+
+def _plain(value) -> str:
+    """A settings value as text: scalars as they are, containers as sorted JSON."""
+    if isinstance(value, (Mapping, list, tuple)):
+        return "`" + json.dumps(json_safe(value), sort_keys=True) + "`"
+    if isinstance(value, float):
+        return f"{value:g}" if math.isfinite(value) else DASH
+    return str(value)
+
+
+def _table(header: list, rows: list) -> list:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return out
+
+
+def _modes_of(entry: Mapping) -> dict:
+    return entry.get("modes") or {}
+
+
+def _value(entry: Mapping, mode: str, key: str) -> float:
+    return fig.number((_modes_of(entry).get(mode) or {}).get(key))
+
+
+def _reduction(entry: Mapping, mode: str, key: str) -> float:
+    return paper.reduction_pct(_value(entry, "none", key), _value(entry, mode, key))
+
+
+def _feed_case(entry: Mapping) -> tuple[str, str]:
+    label = fig.feed_label(entry.get("feed_mm_min", math.nan))
+    return f"F{label}", f"F = {label} mm/min"
+
+
+def _s_axis(entry: Mapping) -> str:
+    return str(entry.get("axis", "x"))
+
+
+# ---------------------------------------------------------------------------- shortfalls
+
+def _cases(results: Mapping):
+    """(section, case id, case text, axis, entry) for every cell family the goals apply to."""
+    for entry in results.get("circle") or []:
+        cid, text = _feed_case(entry)
+        yield "x_circle", cid, f"X circle {text}", "x", entry
+    for entry in results.get("circle") or []:
+        cid, text = _feed_case(entry)
+        yield "y_circle", cid, f"Y circle {text}", "y", entry
+    for entry in results.get("s_curve") or []:
+        name = str(entry.get("name", "?"))
+        yield "s_curve", name, f"S-curve {name} ({_s_axis(entry).upper()})", _s_axis(entry), entry
+
+
+def shortfalls(results: Mapping) -> tuple[list, list]:
+    """Every cell where a goal is missed, and every cell the goals could not be checked on.
+
+    Goals per indicator of the moving/reversing axis: the velocity pulse reduces it by at
+    least GOAL_MIN_REDUCTION_PCT against no compensation; the pulse is better (smaller) than
+    the disturbance observer; and for the two peaks the pulse is within GOAL_FLOOR_MARGIN_UM
+    of the friction-free plant. Returns (missed, not_checked), lists of dicts with keys
+    section, case, axis, indicator, goal, text.
+    """
+    missed, unchecked = [], []
+    for section, cid, text, axis, entry in _cases(results):
+        for key in INDICATORS:
+            full = f"{axis}_{key}"
+            none, dob, pulse = (_value(entry, m, full) for m in ("none", "dob", "pulse"))
+            free = _value(entry, "friction_free", full)
+            base = {"section": section, "case": cid, "axis": axis, "indicator": key}
+            where = f"{text}, {INDICATOR_NAME[key]}"
+            red = paper.reduction_pct(none, pulse)
+            if math.isfinite(red):
+                if red < GOAL_MIN_REDUCTION_PCT:
+                    missed.append(dict(base, goal="reduction", text=(
+                        f"{where}: pulse reduces it by {red:.1f} % "
+                        f"(< {GOAL_MIN_REDUCTION_PCT:g} %; none {none:.2f} µm, "
+                        f"pulse {pulse:.2f} µm)")))
+            else:
+                unchecked.append(dict(base, goal="reduction", text=f"{where}: reduction "
+                                      "(pulse or none missing)"))
+            if math.isfinite(pulse) and math.isfinite(dob):
+                if not pulse < dob:
+                    missed.append(dict(base, goal="better_than_dob", text=(
+                        f"{where}: pulse {pulse:.2f} µm is not better than dob {dob:.2f} µm")))
+            else:
+                unchecked.append(dict(base, goal="better_than_dob", text=f"{where}: pulse "
+                                      "against dob (a value missing)"))
+            if key in PEAK_INDICATORS:
+                if math.isfinite(pulse) and math.isfinite(free):
+                    if pulse - free > GOAL_FLOOR_MARGIN_UM:
+                        missed.append(dict(base, goal="near_floor", text=(
+                            f"{where}: pulse {pulse:.2f} µm is {pulse - free:.2f} µm above "
+                            f"the friction-free {free:.2f} µm (> {GOAL_FLOOR_MARGIN_UM:g} µm)")))
+                else:
+                    unchecked.append(dict(base, goal="near_floor", text=f"{where}: pulse "
+                                          "against the friction-free floor (a value missing)"))
+    return missed, unchecked
+
+
+# ---------------------------------------------------------------------------- sections
+
+def _header(results: Mapping, missing: list) -> list:
+    out = ["# Friction compensation report", "",
+           "Emulation of Feng et al. 2015 (time-varying friction compensation with a learned "
+           "trapezoidal velocity pulse). Values in µm unless stated; feeds in mm/min; "
+           "reductions are 100 (none - method) / none. Generated from `report.json` (same "
+           "directory); no timestamps are written.", ""]
+    for name, title in (("settings", "Settings"), ("versions", "Versions")):
+        out += [f"## {title}", ""]
+        data = results.get(name)
+        if isinstance(data, Mapping) and data:
+            out += _table(["key", "value"], [[f"`{k}`", _plain(data[k])]
+                                             for k in sorted(data, key=str)])
+        else:
+            out.append(f"_Not in this run (section `{name}` missing)._")
+        out.append("")
+    flow = results.get("flow")
+    if isinstance(flow, Mapping) and flow:
+        necessary = flow.get("learning_necessary")
+        out += [f"Figure 6 flow: J on the test circle without compensation = "
+                f"{_um(flow.get('J_before_um'))} µm against J_r = {_um(flow.get('J_r_um'))} µm"
+                + ("" if necessary is None else
+                   f": learning {'is' if necessary else 'is not'} necessary") + ".", ""]
+    if missing:
+        out += ["Sections missing from this run: " + ", ".join(f"`{m}`" for m in missing)
+                + ".", ""]
+    return out
+
+
+def _mode_cells(entry: Mapping, full_key: str) -> list:
+    return [_um(_value(entry, m, full_key)) for m in MODES]
+
+
+def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
+                 paper_min: Mapping | None = None) -> list:
+    """Smallest reduction over the cases per indicator, beside the paper's claim."""
+    header = ["indicator", "paper claim (min)"]
+    if paper_min is not None:
+        header.append("paper Table 3 WFC (min)")
+    header += ["pulse (min)", "dob (min)", "position_pulse (min)"]
+    rows = []
+    for key in INDICATORS:
+        row = [INDICATOR_NAME[key], f"> {claims[key]:g} %"]
+        if paper_min is not None:
+            row.append(_pct(paper_min[key]))
+        for mode in ("pulse", "dob", "position_pulse"):
+            reds = [_reduction(e, mode, f"{axis_of(e)}_{key}") for e in entries]
+            reds = [r for r in reds if math.isfinite(r)]
+            row.append(_pct(min(reds)) if reds else DASH)
+        rows.append(row)
+    return _table(header, rows)
+
+
+def _x_circle(results: Mapping) -> list:
+    out = ["## Circles, X-axis reversal, beside the paper's Table 3", ""]
+    circles = list(results.get("circle") or [])
+    if not circles:
+        return out + ["_Not in this run (section `circle` missing)._", ""]
+    out += [paper.TABLE3_HEADER_INFERENCE, "",
+            "Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with "
+            "the disturbance observer (Table 3, R = 25 mm). This run: none, dob, pulse "
+            "(learned velocity pulse), position_pulse (Mei et al.'s position pulse), "
+            "friction_free (the plant without friction: the floor).", ""]
+    header = ["F (mm/min)", "a (mm/s²)", "indicator", "paper WTFC", "paper WFC", "paper WDOB",
+              "paper WFC red.", "paper WDOB red."] + list(MODES) + ["pulse red.", "dob red."]
+    rows = []
+    for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
+        feed = fig.number(entry.get("feed_mm_min"))
+        accel = fig.number(entry.get("reverse_acceleration_mm_s2"))
+        cells = {m: paper.table3_cell(feed, m) if math.isfinite(feed) else None
+                 for m in paper.TABLE3_METHODS}
+        for i, key in enumerate(INDICATORS):
+            full = f"x_{key}"
+            if cells["WTFC"] is not None:
+                pv = [_um(cells[m][key]) for m in paper.TABLE3_METHODS]
+                pr = [_pct(paper.reduction_pct(cells["WTFC"][key], cells[m][key]))
+                      for m in ("WFC", "WDOB")]
+            else:
+                pv, pr = [DASH] * 3, [DASH] * 2
+            rows.append([fig.feed_label(feed) if i == 0 else "",
+                         _num(accel, 4) if i == 0 else "", INDICATOR_NAME[key]] + pv + pr
+                        + _mode_cells(entry, full)
+                        + [_pct(_reduction(entry, "pulse", full)),
+                           _pct(_reduction(entry, "dob", full))])
+    out += _table(header, rows) + [""]
+    out += ["Smallest reduction over the feeds (paper claim: Section 5 text):", ""]
+    out += _min_summary(circles, lambda e: "x", paper.CLAIMED_MIN_REDUCTION_PCT["x_circle"],
+                        paper.table3_min_reduction_pct("WFC")) + [""]
+    return out + [paper.CLAIM_ORDER_NOTE, ""]
+
+
+def _y_circle(results: Mapping) -> list:
+    out = ["## Circles, Y-axis reversal (the paper's Table 4 was lost)", ""]
+    circles = list(results.get("circle") or [])
+    if not circles:
+        return out + ["_Not in this run (section `circle` missing)._", ""]
+    claims = paper.CLAIMED_MIN_REDUCTION_PCT["y_circle"]
+    out += ["Table 4 itself was lost in the text extraction; the text's claimed minimum "
+            "reductions with the pulse are shown instead.", ""]
+    header = (["F (mm/min)", "a (mm/s²)", "indicator"] + list(MODES)
+              + ["pulse red.", "dob red.", "paper claim (min red.)"])
+    rows = []
+    for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
+        for i, key in enumerate(INDICATORS):
+            full = f"y_{key}"
+            rows.append([fig.feed_label(entry.get("feed_mm_min", math.nan)) if i == 0 else "",
+                         _num(entry.get("reverse_acceleration_mm_s2"), 4) if i == 0 else "",
+                         INDICATOR_NAME[key]] + _mode_cells(entry, full)
+                        + [_pct(_reduction(entry, "pulse", full)),
+                           _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
+    out += _table(header, rows) + ["", "Smallest reduction over the feeds:", ""]
+    out += _min_summary(circles, lambda e: "y", claims) + [""]
+    return out
+
+
+def _s_curves(results: Mapping) -> list:
+    out = ["## S-curves S1-S4 (the paper's Table 5 was lost)", ""]
+    entries = list(results.get("s_curve") or [])
+    if not entries:
+        return out + ["_Not in this run (section `s_curve` missing)._", ""]
+    claims = paper.CLAIMED_MIN_REDUCTION_PCT["s_curve"]
+    out += ["One-axis trapezoidal-velocity motions; only the moving axis' indicators are "
+            "shown. Table 5 was lost; the text's claimed minimum reductions are shown.", ""]
+    header = (["motion", "axis", "a (mm/s²)", "v (mm/s)", "d (mm)", "indicator"] + list(MODES)
+              + ["pulse red.", "dob red.", "paper claim (min red.)"])
+    rows = []
+    for entry in sorted(entries, key=lambda e: str(e.get("name", ""))):
+        axis = _s_axis(entry)
+        for i, key in enumerate(INDICATORS):
+            full = f"{axis}_{key}"
+            lead = ([str(entry.get("name", "?")), axis.upper(),
+                     _num(entry.get("acceleration_mm_s2")), _num(entry.get("velocity_mm_s")),
+                     _num(entry.get("distance_mm"))] if i == 0 else [""] * 5)
+            rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
+                        + [_pct(_reduction(entry, "pulse", full)),
+                           _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
+    out += _table(header, rows) + ["", "Smallest reduction over S1-S4:", ""]
+    out += _min_summary(entries, lambda e: _s_axis(e), claims) + [""]
+    return out
+
+
+def _learning(results: Mapping) -> list:
+    out = ["## Pulse characteristic parameter learning", ""]
+    learning = results.get("learning")
+    if not isinstance(learning, Mapping) or not learning:
+        return out + ["_Not in this run (section `learning` missing)._", ""]
+    # One row per learning run: the pulse, the position pulse, the relearning after the
+    # friction step, and any other learner the run compared.
+    tv = results.get("time_varying") if isinstance(results.get("time_varying"), Mapping) else {}
+    runs = [("velocity pulse (first learning)", learning)]
+    if isinstance(learning.get("position_pulse"), Mapping):
+        runs.append(("position pulse", learning["position_pulse"]))
+    if tv.get("relearn_trials") is not None:
+        runs.append(("relearning after the friction step",
+                     {"learner": learning.get("learner"), "trials": tv.get("relearn_trials"),
+                      "machine_time_s": tv.get("relearn_machine_time_s"),
+                      "wall_time_s": tv.get("relearn_wall_time_s")}))
+    comparison = learning.get("comparison")
+    comparison = comparison if isinstance(comparison, Mapping) else {}
+    for name in sorted(comparison, key=str):
+        if isinstance(comparison[name], Mapping):
+            runs.append((f"comparison: {name} learner", dict(comparison[name],
+                                                               learner=name)))
+    # Indicators a comparison may carry (keys ending in _um), as extra columns.
+    extra = sorted({k for _, r in runs for k, v in r.items() if str(k).endswith("_um")
+                    and isinstance(v, (int, float)) and not isinstance(v, bool)})
+    rows = [[what, str(r.get("learner", DASH)), _num(r.get("trials"), 6),
+             _duration(r.get("machine_time_s")), _duration(r.get("wall_time_s"))]
+            + [_um(r.get(k)) for k in extra] for what, r in runs]
+    out += _table(["learning run", "learner", "trials", "machine time", "wall time"]
+                  + [f"`{k}`" for k in extra], rows) + [""]
+    out += ["Machine time is the emulated worktable's motion time (what the learning would "
+            "cost on the real machine); wall time is this computer's.", ""]
+    notes = [n for n in learning.get("notes") or [] if isinstance(n, str)]
+    if notes:
+        out += [f"- {n}" for n in notes] + [""]
+    functions = learning.get("functions")
+    if isinstance(functions, Mapping) and functions.get("channels"):
+        rows = []
+        for ch in sorted(functions["channels"], key=str):
+            c = functions["channels"][ch] or {}
+            amp = c.get("amplitude_function") or {}
+            durs = [fig.number(v) * 1e3 for v in c.get("optimal_durations_s") or []]
+            amps = [fig.number(v) * 1e3 for v in c.get("optimal_amplitudes_m_s") or []]
+            durs = [d for d in durs if math.isfinite(d)]
+            amps = [a for a in amps if math.isfinite(a)]
+            rows.append([f"`{ch}`", str(len(durs)),
+                         f"{min(durs):.1f} - {max(durs):.1f}" if durs else DASH,
+                         str(len(amps)),
+                         f"{min(amps):.3f} - {max(amps):.3f}" if amps else DASH,
+                         _num(amp.get("smoothing")), str(amp.get("input_scale", DASH))])
+        out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
+                f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
+                "`learned_functions.png`:", ""]
+        out += _table(["channel", "duration points", "durations (ms)", "amplitude points",
+                       "amplitudes (mm/s)", "GRNN smoothing", "GRNN input"], rows) + [""]
+        more = [n for n in functions.get("notes") or [] if n not in notes]   # no repeats
+        if more:
+            out += [f"- {n}" for n in more] + [""]
+    else:
+        out += ["_No learned functions in this run._", ""]
+    return out
+
+
+def _key_name(key: str) -> str:
+    """"J_x_um" -> "J at X reversals", "y_tracking_error_rms_um" -> "Y RMS tracking error"."""
+    if key.startswith("J_"):
+        return f"J at {key[2].upper()} reversals"
+    return f"{key[0].upper()} {INDICATOR_NAME.get(key[2:], key[2:])}"
+
+
+def _time_varying(results: Mapping) -> list:
+    out = ["## Time-varying friction: detection and relearning", ""]
+    tv = results.get("time_varying")
+    if not isinstance(tv, Mapping) or not tv:
+        return out + ["_Not in this run (section `time_varying` missing)._", ""]
+    phases = (("before", "before the step"), ("after_step", "after the step, old functions"),
+              ("after_step_none", "after the step, no compensation"),
+              ("after_relearning", "after relearning"))
+    phases = tuple(p for p in phases if p[0] != "after_step_none" or p[0] in tv)
+    keys = ["J_x_um", "J_y_um"] + [f"{a}_{k}" for a in ("x", "y") for k in INDICATORS]
+    present = [k for k in keys if any(isinstance(tv.get(p), Mapping) and k in tv[p]
+                                      for p, _ in phases)]
+    if present:
+        rows = [[_key_name(k)] + [_um((tv.get(p) or {}).get(k)) for p, _ in phases]
+                for k in present]
+        out += _table(["value (µm)"] + [t for _, t in phases], rows) + [""]
+    step = tv.get("step") or {}
+    jr, given = fig.required_J_um(results)
+    lines = []
+    if step:
+        lines.append("friction step: " + ", ".join(f"`{k}` = {_plain(step[k])}"
+                                                   for k in sorted(step, key=str)))
+    lines.append(f"required performance J_r = {jr:g} µm"
+                 + ("" if given else " (not in the results: the core default)"))
+    det = tv.get("detected_after_reversals")
+    lines.append("learning necessary detected after "
+                 + (f"{_num(det, 6)} reversals after the step" if det is not None
+                    else "— (not detected or not recorded)"))
+    relearn, first = fig.number(tv.get("relearn_trials")), fig.number(tv.get("first_trials"))
+    share = 100.0 * relearn / first if math.isfinite(relearn) and first > 0 else math.nan
+    lines.append(f"relearning: {_num(relearn, 6)} trials against {_num(first, 6)} in the first "
+                 f"learning ({_pct(share)})")
+    lines.append(f"relearning machine time {_duration(tv.get('relearn_machine_time_s'))}, "
+                 f"wall time {_duration(tv.get('relearn_wall_time_s'))}")
+    if tv.get("functions_after_relearning"):
+        lines.append("the relearned functions are drawn dashed in `learned_functions.png`")
+    known = {"before", "after_step", "after_step_none", "after_relearning", "relearn_trials",
+             "first_trials", "detected_after_reversals", "step", "j_trace",
+             "relearn_machine_time_s", "relearn_wall_time_s", "functions_after_relearning"}
+    for k in sorted((k for k in tv if k not in known), key=str):
+        if not isinstance(tv[k], (Mapping, list, tuple)):   # big containers stay in the JSON
+            lines.append(f"`{k}` = {_plain(tv[k])}")
+    out += [f"- {line}" for line in lines] + [""]
+    return out
+
+
+def _shortfall_section(results: Mapping) -> list:
+    missed, unchecked = shortfalls(results)
+    out = ["## What falls short", "",
+           f"Goals, per indicator of the reversing (or moving) axis: the velocity pulse "
+           f"reduces it by at least {GOAL_MIN_REDUCTION_PCT:g} % against no compensation; the "
+           f"pulse is better than the disturbance observer; the pulse's peak contour and peak "
+           f"tracking errors are within {GOAL_FLOOR_MARGIN_UM:g} µm of the friction-free plant. "
+           "Computed from the values above.", ""]
+    if not any(results.get(s) for s in ("circle", "s_curve")):
+        return out + ["_Nothing to check: no circle or S-curve results._", ""]
+    if missed:
+        out += [f"{len(missed)} cells miss a goal:", ""] + [f"- {m['text']}" for m in missed]
+    else:
+        out.append("Every checked cell meets every goal.")
+    out.append("")
+    if unchecked:
+        out += [f"{len(unchecked)} checks could not be made (values missing):", ""]
+        out += [f"- {u['text']}" for u in unchecked] + [""]
+    return out
+
+
+FIGURE_CAPTIONS = (
+    ("circle_polar_F", "circular test screen: radial error of none, dob and pulse, magnified"),
+    ("reversal_tracking_F", "tracking error around the X and the Y reversal (paper Figures "
+                            "9-10)"),
+    ("s_curve_tracking_", "tracking error around an S-curve's reversal (paper Figure 11)"),
+    ("learned_functions", "learned pulse duration and amplitude functions (paper Figure 7)"),
+    ("indicator_bars", "the eight indicators per method and feed"),
+    ("j_trace", "J per reversal through the friction step, detection and relearning"),
+)
+
+
+def _figure_section(files: Mapping, notes: list) -> list:
+    out = ["## Figures", ""]
+    for name in files:   # drawing order: per feed, then S-curves, then the summaries
+        caption = next((c for p, c in FIGURE_CAPTIONS if name.startswith(p)), "")
+        out.append(f"- `{name}`: {caption}")
+    if not files:
+        out.append("_No figures were drawn._")
+    out.append("")
+    if notes:
+        out += ["Not drawn:", ""] + [f"- {n}" for n in notes] + [""]
+    return out
+
+
+def _reconstructions(results: Mapping) -> list:
+    out = ["## Reconstruction choices", ""]
+    items = results.get("reconstructions")
+    if not items:
+        return out + ["_Not in this run (section `reconstructions` missing)._", ""]
+    return out + [f"- {item}" for item in items] + [""]
+
+
+def render_markdown(results: Mapping, files: Mapping | None = None,
+                    notes: list | None = None) -> str:
+    missing = [s for s in SECTIONS if not results.get(s)]
+    lines = (_header(results, missing) + _x_circle(results) + _y_circle(results)
+             + _s_curves(results) + _learning(results) + _time_varying(results)
+             + _shortfall_section(results) + _figure_section(files or {}, notes or [])
+             + _reconstructions(results))
+    return "\n".join(lines).rstrip() + "\n"
+
+
+# ---------------------------------------------------------------------------- entry point
+
+def write_report(out_dir, results: Mapping, records: Mapping | None = None,
+                 progress: Callable | None = None) -> dict:
+    """Write report.json, report.md and the figures into out_dir.
+
+    results: the runner's JSON-safe dict (sections may be missing); records: name ->
+    ServoRecord (``circle_F500_pulse``, ``s_curve_S1_dob``, ...). progress(text) is called
+    once per file written. Returns {file name: path} for every file written.
+    """
+    out_dir = os.fspath(out_dir)
+    os.makedirs(out_dir, exist_ok=True)
+    results = dict(results or {})
+    files, notes = fig.write_figures(out_dir, results, records or {}, progress)
+
+    md_path = os.path.join(out_dir, REPORT_MD)
+    with open(md_path, "w", encoding="utf-8") as fh:
+        fh.write(render_markdown(results, files, notes))
+    files[REPORT_MD] = md_path
+    if progress is not None:
+        progress(f"wrote {md_path}")
+
+    json_path = os.path.join(out_dir, REPORT_JSON)
+    files[REPORT_JSON] = json_path
+    data = json_safe(results)
+    data["report_files"] = sorted(files)
+    with open(json_path, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write("\n")
+    if progress is not None:
+        progress(f"wrote {json_path}")
+    return dict(sorted(files.items()))
