@@ -84,8 +84,17 @@
     nominal.y.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution (nominal plant model) [read-only]
     nominal.y.stroke_min_m: -0.15  # negative end of the stroke (nominal plant model) [read-only]
     nominal.y.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
+    limits.max_velocity_m_s: 0.5  # largest commanded axis velocity (0.5 m/s = 30 m/min)
+    limits.max_acceleration_m_s2: 5.0  # largest commanded axis acceleration
+    limits.start_tolerance_m: 1.0e-06  # largest distance per axis between a program's first point and where the machine is
+    limits.max_duration_s: 600.0  # longest program accepted (the servo record grows with it)
+    safety.following_error_limit_m: 0.001  # largest |position command - grating scale| per axis; far above a friction glitch (tens of um), well below a crash
+    safety.current_saturation_limit_s: 0.05  # a current command at its limit for longer than this is a fault
+    safety.feedback_stale_periods: 5  # feedback older than this many servo periods is a fault (the node measures the age)
+    safety.stop_deceleration_m_s2: 2.0  # deceleration of the controlled stop (the fastest axis; the others in proportion, so all stop together)
+    safety.stop_hold_s: 0.05  # time at standstill with amplifiers on after the controlled stop, before they switch off
     block_size: 100  # servo samples per ~/servo_samples message
-    start_tolerance_m: 1.0e-05  # largest distance between a program's start and the measured position (per axis, m)
+    clock_mode: "lock_step"  # the plant's clock: real_time adds the stale feedback check (in lock step the plant waits, feedback is never stale) [read-only]
     pulse.x.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
     pulse.x.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
     pulse.x.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out

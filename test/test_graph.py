@@ -33,8 +33,11 @@ from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS 
 from cnc_friction.nodes import messages  # noqa: E402
 from cnc_friction.nodes.graph import (NODE_CLASSES, GraphClient, bring_up,  # noqa: E402
                                       config_yaml, default_parameters)
+from cnc_friction.core.safety import SafetyParams  # noqa: E402
+from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes.slave_controller import (NOMINAL_PREFIX,  # noqa: E402
-                                                 controller_parameter_name, nominal_field)
+                                                 controller_parameter_name, limits_field,
+                                                 nominal_field)
 
 REPO = Path(__file__).resolve().parents[1]
 MONITORING_TIME_S = 0.2
@@ -222,6 +225,13 @@ def test_services_refuse_bad_requests(machine):
     assert client.spin_until(lambda: graph.slave.params["compensation"].mode == "dob", 5.0)
     ok, text = client.trigger("get_indicators")
     assert not ok and "no motion" in text
+    # The extension hook for learning: an atomic slave parameter set with a callback, run on
+    # the graph's executor thread.
+    results = []
+    graph.executor.create_task(lambda: graph.supervisor.set_slave_parameters(
+        {"compensation.mode": "magic"}, lambda ok, reason: results.append((ok, reason))))
+    assert client.spin_until(lambda: results, 5.0)
+    assert results[0][0] is False and "one of" in results[0][1]
 
 
 def test_slave_refuses_bad_programs(machine):
@@ -261,9 +271,9 @@ def test_slave_refuses_bad_programs(machine):
     outside = trajectory.circle(0.1, trajectory.mm_min_to_m_s(1000.0), center_m=(0.1, 0.0))
     cases = {
         "nan": (program("nan", a=nan), "non-finite"),
-        "backwards": (program("backwards", a=backwards), "increasing"),
-        "names": (program("names", a=names), "joint_names"),
-        "empty": (program("empty", a=empty), "empty program"),
+        "backwards": (program("backwards", a=backwards), "increase strictly"),
+        "names": (program("names", a=names), "joint names"),
+        "empty": (program("empty", a=empty), "no points"),
         "far": (messages.program_to_trajectory(far, {"name": "far", "motion_id": "far"}),
                 "the machine is at"),
         "outside": (messages.program_to_trajectory(outside, {"name": "o", "motion_id": "outside"}),
@@ -287,6 +297,97 @@ def test_slave_refuses_bad_programs(machine):
     client.cancel_motion()
     assert client.spin_until(lambda: states["cancel"]["state"] == "ABORTED", 5.0)
     assert "canceled" in states["cancel"]["reason"]
+
+
+def test_emergency_stop_aborts_and_the_fault_resets(machine):
+    graph, client = machine
+    long_circle = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))
+    pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+                                       PROGRAM_QOS)
+    client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    stamp = client.reset_plant(long_circle.start_position_m)
+    pub.publish(messages.program_to_trajectory(
+        long_circle, {"name": "long", "motion_id": "estop", "reset": True}, stamp))
+    slave = lambda: client.state(0.0).get("slave_controller", {})  # noqa: E731
+    assert client.spin_until(lambda: slave().get("motion_id") == "estop", 5.0)
+    ok, text = client.trigger("emergency_stop")
+    assert ok, text
+    assert client.spin_until(lambda: slave().get("state") == "ABORTED", 10.0)
+    state = slave()
+    assert "emergency_stop" in state["reason"]
+    assert 0 < state["samples_done"] < len(long_circle)
+    assert state["fault"]["code"] == "emergency_stop"
+    # Latched: programs are refused until the fault is reset.
+    with pytest.raises(RuntimeError, match="fault latched"):
+        client.run_motion(CIRCLE, mode="none", timeout_s=10.0)
+    ok, text = client.trigger("reset_fault")
+    assert ok, text
+    record, ind = client.run_motion(CIRCLE, mode="none")
+    assert_same_record(record, core_result(CIRCLE)[0])
+
+
+def test_real_time_stale_feedback_is_a_fault(context):
+    ns = namespace()
+    graph = bring_up(ns, context, clock_mode="real_time")
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(15.0)
+        program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=("x",), dwell_s=0.05)
+        pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+                                           PROGRAM_QOS)
+        client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        client.reset_plant(program.start_position_m)
+        pub.publish(messages.program_to_trajectory(program, {"name": "s", "motion_id": "stale"}))
+        slave = lambda: client.state(0.0).get("slave_controller", {})  # noqa: E731
+        assert client.spin_until(lambda: slave().get("motion_id") == "stale", 5.0)
+        client.spin_until(lambda: False, 0.2)
+        step = graph.plant._step
+        graph.plant._step = lambda ix, iy: None      # the plant stops reporting
+        assert client.spin_until(lambda: slave().get("state") == "ABORTED", 5.0)
+        assert "stale_feedback" in slave()["reason"]
+        ok, text = client.trigger("reset_fault")
+        assert not ok and "stale" in text             # refused while the cause holds
+        graph.plant._step = step
+        assert client.spin_until(lambda: client.trigger("reset_fault")[0], 5.0)
+    finally:
+        client.close()
+        graph.shutdown()
+
+
+def test_record_assembler_takes_messages_in_any_order():
+    ncol = len(messages.SAMPLE_COLUMNS)
+
+    def rows(lo, hi, motion=0.0):
+        out = np.zeros((hi - lo, ncol))
+        out[:, 0] = np.arange(lo, hi)
+        out[:, 1] = motion
+        return out
+
+    def state(kind, mid, done, total=10, reversals=1):
+        return {"state": kind, "motion_id": mid, "program": mid, "samples_done": done,
+                "samples_total": total, "reversals": reversals, "sample_period_s": 1e-3}
+
+    asm = messages.RecordAssembler()
+    assert asm.add_state(state("EXECUTING", "a", 0)) is None
+    assert asm.add_samples(rows(0, 6)) is None
+    rev = np.array([[3, 0, 1, 0.05, 0.0, 0.0]])
+    # The final state overtakes the last block and the reversal; a controlled stop ran two
+    # samples past the program's 10.
+    assert asm.add_samples(rows(6, 12)) is None
+    assert asm.add_state(state("ABORTED", "a", 12)) is None
+    done = asm.add_reversals(rev)
+    assert done is not None and done.motion_id == "a"
+    record = done.record()
+    assert len(record) == 12 and record.reversals[0].index == 3
+    # The next motion's first block arrives before its EXECUTING state.
+    assert asm.add_samples(rows(0, 10, motion=2.0)) is None
+    asm.add_state(state("EXECUTING", "b", 0))
+    asm.add_reversals(rev)
+    done = asm.add_state(state("SUCCEEDED", "b", 10))
+    assert done is not None and done.motion_id == "b"
+    assert np.all(done.record().get("x", "position_command_m") == 2.0)
+    # A refusal (nothing done) of another id does not disturb anything.
+    assert asm.add_state(state("ABORTED", "c", 0)) is None
 
 
 def test_messages_round_trip():
@@ -381,7 +482,7 @@ def test_real_time_mode_runs_at_the_servo_period(context):
         assert len(record) == len(program)
         # Not faster than real time; the wall timer in Python keeps roughly to Ts.
         assert wall >= 0.9 * program.duration_s
-        assert ind["contour"] == "axis" and ind["x_reversal_count"] == 1
+        assert ind["contour"] == "path" and ind["x_reversal_count"] == 1
         assert 0.0 < ind["J_x_um"] < 100.0
     finally:
         client.close()
@@ -439,6 +540,11 @@ def test_config_defaults_are_the_core_dataclass_defaults():
     for key, value in core_params.flatten(WorktableParams()).items():
         if nominal_field(key):
             assert _same(slave[NOMINAL_PREFIX + key], value), key
+    for key, value in core_params.flatten(SafetyParams()).items():
+        assert _same(slave["safety." + key], value), key
+    for key, value in core_params.flatten(MotionLimits()).items():
+        if limits_field(key):
+            assert _same(slave["limits." + key], value), key
     monitor = _yaml_parameters("performance_monitor")
     from cnc_friction.core.learning import LearningSettings
     settings = LearningSettings()

@@ -135,10 +135,11 @@ def _job(args):
 
 
 def _pool_context():
-    # fork is quick and inherits the observer-rule cache; it is unsafe once other threads
-    # run (e.g. a ROS executor), so fall back to spawn then.
+    # fork is quick and inherits the observer-rule cache, but a forked child can deadlock on
+    # a lock another thread held at the fork: Python threads, or the C++ threads of a ROS
+    # middleware (invisible to threading), so once rclpy is loaded use spawn.
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
+    if "fork" in methods and threading.active_count() == 1 and "rclpy" not in sys.modules:
         return multiprocessing.get_context("fork")
     return multiprocessing.get_context("spawn")
 

@@ -65,9 +65,9 @@ def make_executor(context=None):
     rclpy 7.1.6's EventsExecutor (C++) runs lock step about 5x faster than the
     SingleThreadedExecutor here. Checked in this rclpy: subscriptions, services, clients,
     the parameter services, timers and future done-callbacks all work when it is driven by
-    ``spin_once`` in a loop; its ``spin()`` does not (timers never fire, and in a
-    background thread it starves the other Python threads), so :func:`spin_until` loops
-    over ``spin_once``. Set CNC_FRICTION_EXECUTOR=single_threaded to fall back.
+    ``spin_once`` in a loop; its ``spin()`` did not (its timers never fired, and a spin()
+    in a background thread hung a ping-pong test), so :func:`spin_until` loops over
+    ``spin_once``. Set CNC_FRICTION_EXECUTOR=single_threaded to fall back.
     """
     if os.environ.get("CNC_FRICTION_EXECUTOR", "events") == "single_threaded":
         return SingleThreadedExecutor(context=context)

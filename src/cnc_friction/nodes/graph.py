@@ -126,14 +126,30 @@ class Graph:
                 pass
             node.destroy_node()
         self.nodes = {}
+        self._shutdown_executor(self.executor)
         if self._owns_context:
             rclpy.try_shutdown(context=self.context)
+
+    @staticmethod
+    def _shutdown_executor(executor) -> None:
+        # Releases the executor's hold on the node handles, so a node of the same name can
+        # be created again in this context.
+        try:
+            executor.shutdown()
+        except Exception:
+            pass
 
     def __enter__(self):
         return self
 
     def __exit__(self, *exc):
         self.shutdown()
+
+
+def _keep_last(table: dict, n: int = 50) -> None:
+    # The client also sees other hosts' motions; keep only the recent ones.
+    while len(table) > n:
+        del table[next(iter(table))]
 
 
 def _overrides(values: Mapping | None) -> list:
@@ -148,7 +164,8 @@ def bring_up(namespace: str = "", context: Context | None = None,
 
     parameter_overrides_by_node: node name -> {parameter: value} (doubles as floats);
     params_files: ROS parameter YAML files given to every node (config/*.yaml);
-    clock_mode: the plant's, unless the overrides set it.
+    clock_mode: the plant's (and the slave's, for its stale-feedback check), unless the
+    overrides set it.
     """
     context, owns = _context(context)
     overrides = {name: dict(v) for name, v in (parameter_overrides_by_node or {}).items()}
@@ -156,6 +173,7 @@ def bring_up(namespace: str = "", context: Context | None = None,
     if unknown:
         raise ValueError(f"unknown nodes {sorted(unknown)}; expected {list(NODE_CLASSES)}")
     overrides.setdefault(PLANT, {}).setdefault("clock_mode", clock_mode)
+    overrides.setdefault(SLAVE, {}).setdefault("clock_mode", overrides[PLANT]["clock_mode"])
     cli_args = None
     files = list(params_files or [])
     if files:
@@ -219,6 +237,8 @@ class GraphClient:
             "run_test": node.create_client(Trigger, f"{SUPERVISOR}/run_test"),
             "set_compensation": node.create_client(Trigger, f"{SUPERVISOR}/set_compensation"),
             "get_indicators": node.create_client(Trigger, f"{MONITOR}/get_indicators"),
+            "emergency_stop": node.create_client(Trigger, f"{SLAVE}/emergency_stop"),
+            "reset_fault": node.create_client(Trigger, f"{SLAVE}/reset_fault"),
         }
         self._types: dict[tuple[str, str], int] = {}
 
@@ -236,17 +256,28 @@ class GraphClient:
             return
         self._states[SLAVE] = state
         self._slave_states[str(state.get("motion_id"))] = state
+        _keep_last(self._slave_states)
         self._collect(self._assembler.add_state(state))
 
     def _on_samples(self, msg: Float64MultiArray) -> None:
-        self._collect(self._assembler.add_samples(messages.read_samples_block(msg)))
+        try:
+            rows = messages.read_samples_block(msg)
+        except ValueError:
+            return   # not a table we know; the record then stays incomplete and says so
+        self._collect(self._assembler.add_samples(rows))
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
-        self._collect(self._assembler.add_reversals(messages.read_reversals_block(msg)))
+        try:
+            rows = messages.read_reversals_block(msg)
+        except ValueError:
+            return
+        self._collect(self._assembler.add_reversals(rows))
 
     def _collect(self, assembly) -> None:
         if assembly is not None:
             self._records[assembly.motion_id] = assembly
+            _keep_last(self._records)
+
 
     def _on_indicators(self, msg: String) -> None:
         try:
@@ -255,6 +286,7 @@ class GraphClient:
             return
         self._states[MONITOR] = ind
         self._indicators[str(ind.get("motion_id"))] = ind
+        _keep_last(self._indicators)
 
     # -- spinning ------------------------------------------------------------------------------
     def spin_until(self, predicate, timeout_s: float) -> bool:
@@ -404,6 +436,8 @@ class GraphClient:
             stamp_ns = self.reset_plant(program.start_position_m, min(10.0, left()))
         motion_id = f"{self.node.get_name()}-{next(self._ids)}"
         info = messages.program_info(program, motion_id)
+        # The slave clears its controller states too, as the core runner does after a reset.
+        info["reset"] = bool(reset)
         if contour is not None:
             info["contour"] = contour
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
@@ -451,7 +485,8 @@ class GraphClient:
 
     # -- supervisor --------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:
-        """Call a Trigger service: "run_test", "set_compensation" or "get_indicators"."""
+        """Call a Trigger service: "run_test", "set_compensation" (supervisor),
+        "get_indicators" (monitor), "emergency_stop", "reset_fault" (slave)."""
         response = self._call(self._triggers[service], Trigger.Request(), timeout_s)
         return response.success, response.message
 
@@ -461,6 +496,7 @@ class GraphClient:
         except Exception:
             pass
         self.node.destroy_node()
+        Graph._shutdown_executor(self.executor)
         if self._owns_context:
             rclpy.try_shutdown(context=self.context)
 

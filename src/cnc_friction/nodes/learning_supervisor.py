@@ -18,7 +18,7 @@ import time
 import uuid
 from collections.abc import Callable
 
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -100,6 +100,8 @@ class LearningSupervisor(Node):
         self._plant_reset = self.create_client(Trigger, f"{PLANT}/reset")
         self._plant_params = self.create_client(SetParameters, f"{PLANT}/set_parameters")
         self._slave_params = self.create_client(SetParameters, f"{SLAVE}/set_parameters")
+        self._slave_atomic = self.create_client(SetParametersAtomically,
+                                                f"{SLAVE}/set_parameters_atomically")
         self.create_subscription(String, f"{SLAVE}/motion_state", self._on_slave_state,
                                  LATCHED_READER_QOS)
         self.create_subscription(String, f"{MONITOR}/indicators", self._on_indicators,
@@ -143,6 +145,7 @@ class LearningSupervisor(Node):
         motion_id = f"{self.get_name()}-{self._session}-{self._counter}"
         run = _Run(motion_id, label, program, on_done)
         run.info = messages.program_info(program, motion_id)
+        run.info["reset"] = True   # the plant is reset below: the slave starts afresh too
         run.info.update(info or {})
         self._run = run
         self._publish_state(state=EXECUTING, test=label, motion_id=motion_id,
@@ -254,6 +257,28 @@ class LearningSupervisor(Node):
                     "sending": f"{SLAVE} to take the program",
                     "evaluating": f"{MONITOR} indicators"}.get(run.phase, run.phase)
             self._end(ABORTED, None, f"timed out waiting for {what}")
+
+    def set_slave_parameters(self, values: dict,
+                             on_done: Callable[[bool, str], None] | None = None) -> str | None:
+        """Set parameters of the slave in one atomic set (e.g. a trial's pulse functions,
+        from ros_params.pulse_function_values, and compensation.mode), asynchronously;
+        ``on_done(successful, reason)``. None when sent, else the reason not."""
+        if not self._slave_atomic.service_is_ready():
+            return f"service {SLAVE}/set_parameters_atomically is not available"
+        request = SetParametersAtomically.Request(
+            parameters=[parameter(n, v).to_parameter_msg() for n, v in values.items()])
+
+        def done(future):
+            try:
+                result = future.result().result
+                ok, reason = bool(result.successful), result.reason
+            except Exception as exc:   # the answer could not be read
+                ok, reason = False, str(exc)
+            if on_done is not None:
+                on_done(ok, reason)
+
+        self._slave_atomic.call_async(request).add_done_callback(done)
+        return None
 
     # -- services ----------------------------------------------------------------------------------
     def test_program(self):

@@ -31,6 +31,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core import trajectory as core_trajectory
+from ..core import validation as core_validation
 from ..core.record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
 
 JOINT_NAMES = list(AXES)
@@ -201,43 +202,36 @@ def read_program_info(msg: JointTrajectory) -> dict:
     return info
 
 
+def read_trajectory_points(msg: JointTrajectory):
+    """(joint names, times s, position rows, velocity rows or None, acceleration rows or
+    None), rows in the message's joint order, as core ``validation.validate_points`` takes
+    them."""
+    points = msg.points
+    t = [pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in points]
+    pos = [pt.positions.tolist() for pt in points]
+    vel = [pt.velocities.tolist() for pt in points]
+    acc = [pt.accelerations.tolist() for pt in points]
+    return (list(msg.joint_names), t, pos, vel if any(vel) else None,
+            acc if any(acc) else None)
+
+
 def trajectory_to_program(msg: JointTrajectory, sample_period_s: float
                           ) -> tuple[core_trajectory.MotionProgram, dict]:
-    """(MotionProgram at the servo period, descriptor); ValueError saying what is wrong."""
+    """(MotionProgram at the servo period, descriptor); ValueError with the reasons.
+
+    The points pass the core's ``validate_points`` (names, counts, NaN, times), then the
+    columns are put in x, y order and ``trajectory.from_points`` resamples them."""
     info = read_program_info(msg)
-    order = _axis_order(msg.joint_names)
-    if order is None:
-        raise ValueError(f"joint_names must be x and y (any order), got {list(msg.joint_names)}")
-    if not msg.points:
-        raise ValueError("empty program (no points)")
-    ix, iy = order
-    n = len(msg.points)
-    t = np.empty(n)
-    pos = np.empty((n, 2))
-    has_vel = len(msg.points[0].velocities) > 0
-    has_acc = len(msg.points[0].accelerations) > 0
-    vel = np.empty((n, 2)) if has_vel else None
-    acc = np.empty((n, 2)) if has_acc else None
-    for k, pt in enumerate(msg.points):
-        if len(pt.positions) != 2:
-            raise ValueError(f"point {k} has {len(pt.positions)} positions for 2 joints")
-        if (len(pt.velocities) > 0) != has_vel or (has_vel and len(pt.velocities) != 2):
-            raise ValueError(f"point {k}: velocities must be given for every point or none, "
-                             "2 per point")
-        if (len(pt.accelerations) > 0) != has_acc or (has_acc and len(pt.accelerations) != 2):
-            raise ValueError(f"point {k}: accelerations must be given for every point or "
-                             "none, 2 per point")
-        d = pt.time_from_start
-        t[k] = d.sec + d.nanosec * 1e-9
-        p = pt.positions
-        pos[k, 0], pos[k, 1] = p[ix], p[iy]
-        if has_vel:
-            v = pt.velocities
-            vel[k, 0], vel[k, 1] = v[ix], v[iy]
-        if has_acc:
-            a = pt.accelerations
-            acc[k, 0], acc[k, 1] = a[ix], a[iy]
-    program = core_trajectory.from_points(t, pos, vel, acc, sample_period_s=sample_period_s,
+    names, t, pos, vel, acc = read_trajectory_points(msg)
+    reasons = core_validation.validate_points(names, t, pos, vel, acc)
+    if reasons:
+        raise ValueError("; ".join(reasons))
+    order = [names.index(a) for a in AXES]
+    pos = np.asarray(pos, dtype=float)[:, order]
+    vel = None if vel is None else np.asarray(vel, dtype=float)[:, order]
+    acc = None if acc is None else np.asarray(acc, dtype=float)[:, order]
+    program = core_trajectory.from_points(np.asarray(t), pos, vel, acc,
+                                          sample_period_s=sample_period_s,
                                           name=str(info.get("name", "program")))
     return program, info
 
@@ -514,6 +508,9 @@ class RecordAssembler:
         self.current = MotionAssembly(str(state.get("motion_id")),
                                       str(state.get("program", info.get("name", ""))), info,
                                       total, float(state.get("sample_period_s", 1e-3)))
+        self._adopt_pending()
+
+    def _adopt_pending(self) -> None:
         rows, self._pending_rows = self._pending_rows, []
         revs, self._pending_reversals = self._pending_reversals, []
         for r in rows:
@@ -545,7 +542,10 @@ class RecordAssembler:
             cur.count = int(cur.filled[:done].sum())
             cur.prefix = min(cur.prefix, done)
         elif done > cur.total:
+            # A controlled stop ran past the program's end: rows beyond the expected count
+            # were kept aside until now.
             cur._grow(done)
+            self._adopt_pending()
         cur.final = dict(state)
         return self._check_complete()
 

@@ -9,9 +9,10 @@ the motion (``core.indicators.motion_indicators``) and publishes them on ``~/ind
 (latched JSON, the core's key names) and ``/diagnostics``.
 
 Contour error: the nominal circle for circle programs (centre and radius from the program
-descriptor), the other axis' deviation for single-axis motions (S-curves, one-axis
-sinusoids: the core's convention), the distance to the commanded path otherwise; a
-descriptor may name one explicitly with ``"contour": "circle" | "path" | "axis"``.
+descriptor), the other axis' deviation for S-curves (single-axis: the core's contour=None),
+the distance to the commanded path otherwise - the choice of
+``experiments.machine.indicators_for``; a descriptor may name one explicitly with
+``"contour": "circle" | "path" | "axis"``.
 """
 from __future__ import annotations
 
@@ -36,15 +37,16 @@ def contour_of(info: dict) -> tuple[str | None, tuple | None, float | None]:
     """(core contour mode, centre, radius) for a program descriptor."""
     wanted = info.get("contour")
     center, radius = info.get("center_m"), info.get("radius_m")
-    has_circle = center is not None and radius is not None
     if wanted == AXIS_CONTOUR:
         return None, None, None
     if wanted == "path":
         return "path", None, None
-    if (wanted == "circle" or info.get("motion") == "circle") and has_circle:
-        return "circle", (float(center[0]), float(center[1])), float(radius)
-    if info.get("motion") == "s_curve" or (info.get("motion") == "sinusoid"
-                                          and len(info.get("axes", ())) == 1):
+    # The same choice as experiments.machine.indicators_for, so graph and core agree.
+    if wanted == "circle" or info.get("motion") == "circle" or radius is not None:
+        if radius is not None:
+            c = center if center is not None else (0.0, 0.0)
+            return "circle", (float(c[0]), float(c[1])), float(radius)
+    if info.get("motion") == "s_curve":
         return None, None, None
     return "path", None, None
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -61,10 +61,9 @@ def descriptor(spec: ParamSpec, read_only: bool | None = None, dynamic_typing: b
         d.type = _ros_type(spec.default)
     if spec.choices:
         d.additional_constraints = "one of: " + ", ".join(spec.choices)
-    if not dynamic_typing and (spec.lo is not None or spec.hi is not None):
-        if isinstance(spec.default, bool):
-            pass
-        elif isinstance(spec.default, int):
+    ranged = spec.lo is not None or spec.hi is not None
+    if ranged and not dynamic_typing and not isinstance(spec.default, bool):
+        if isinstance(spec.default, int):
             lo = int(spec.lo) if spec.lo is not None else -(2 ** 63)
             hi = int(spec.hi) if spec.hi is not None else 2 ** 63 - 1
             d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
@@ -438,18 +437,3 @@ def pulse_function_values(functions: PulseFunctions | None) -> dict[str, Any]:
 def pulse_channel_names(functions: PulseFunctions) -> list[str]:
     """ROS channel names that have a complete pair of functions."""
     return sorted(_CHANNEL_OF_KEY[k] for k in functions.channels() if k in _CHANNEL_OF_KEY)
-
-
-def parameter_values(params: Iterable[Parameter]) -> dict[str, Any]:
-    return {p.name: python_value(p.value) for p in params}
-
-
-def flat_defaults(value, rename: Callable[[str], str] | None = None, prefix: str = "",
-                  include: Callable[[str], bool] | None = None) -> Mapping[str, Any]:
-    """ROS name -> core default of a dataclass, named as add_dataclass names it."""
-    out = {}
-    for spec in core_params.specs(value):
-        if include is not None and not include(spec.name):
-            continue
-        out[rename(spec.name) if rename else prefix + spec.name] = spec.default
-    return out

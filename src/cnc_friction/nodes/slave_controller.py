@@ -1,24 +1,32 @@
 """The slave controller node: the slave computer's servo loop (core ``ServoController``).
 
-A program arrives on ``~/joint_trajectory``; it is checked (joint names, times, NaN, stroke,
-start point), turned into a core MotionProgram and loaded into a new ServoController built
-from the current parameters - as the core runner builds one per motion. Then every feedback
-sample on ``joint_states`` is one ``ServoController.step``; its currents go out on
+One ServoController lives as long as the node, as the core runner's ``ServoLoop`` keeps one
+across motions (integrators and reversal detectors carry over unless the host says it put
+the machine at rest). A program arrives on ``~/joint_trajectory`` and is checked by the core
+(``validation.validate_points``, then ``validate_program`` against the nominal stroke and
+the motion limits, and the start point once the start sample is there). Then every
+feedback sample on ``joint_states`` is one ``ServoController.step``; its currents go out on
 ``current_command`` with the sample's stamp. The record streams to the host in blocks on
 ``~/servo_samples``, each reversal on ``~/reversals``, and the motion's state is latched on
 ``~/motion_state``; the last block always goes out before the final state.
 
-Parameter changes take effect with the next program (a running motion keeps the controller
-it started with, as the core runner does).
+Faults (core ``safety``: following error, current saturation, non-finite or - in real time -
+stale feedback, emergency stop) end the motion with the core's controlled stop; the motion
+then ends ABORTED with the fault's reason. ``~/emergency_stop`` and ``~/reset_fault``
+(Trigger) are the operator's buttons.
+
+Parameter changes take effect with the next program.
 """
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.compensation import CompensationParams
@@ -27,7 +35,9 @@ from ..core.observer_tuning import observer_bandwidth_rad_s
 from ..core.plant import WorktableParams
 from ..core.record import AXES, AXIS_COLUMNS
 from ..core.runner import MachineConfig
+from ..core.safety import STALE_FEEDBACK, SafetyParams
 from ..core.servo import ServoController
+from ..core.validation import MotionLimits, validate_program
 from . import LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE, STREAM_QOS, run_node
 from . import messages
 from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
@@ -36,6 +46,7 @@ from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel
 
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
 CONNECTION_CHECK_PERIOD_S = 0.1
+CLOCK_MODES = ("lock_step", "real_time")
 
 
 def controller_parameter_name(core_name: str) -> str:
@@ -48,7 +59,14 @@ def nominal_field(core_name: str) -> bool:
     return core_name.startswith(("x.", "y."))
 
 
+def limits_field(core_name: str) -> bool:
+    """MotionLimits fields exposed; the stroke comes from the nominal plant model."""
+    return not core_name.startswith(("x.", "y."))
+
+
 NOMINAL_PREFIX = "nominal."
+# Groups whose change needs a new ServoController (the rest is set per program).
+_SERVO_GROUPS = ("gains.", "observer.", "safety.", "sample_period_s")
 
 
 class SlaveController(Node):
@@ -61,21 +79,29 @@ class SlaveController(Node):
         # controller knows the nominal model only, fixed at start-up.
         p.add_dataclass("nominal", WorktableParams(), prefix=NOMINAL_PREFIX,
                         include=nominal_field, read_only=True, note="nominal plant model")
+        p.add_dataclass("limits", MotionLimits(), prefix="limits.", include=limits_field)
+        p.add_dataclass("safety", SafetyParams(), prefix="safety.")
         p.add("block_size", 100, "servo samples per ~/servo_samples message", 1, 100000)
-        p.add("start_tolerance_m", 1.0e-5, "largest distance between a program's start and "
-              "the measured position (per axis, m)", 0.0, 1.0)
+        p.add("clock_mode", "lock_step", "the plant's clock: real_time adds the stale "
+              "feedback check (in lock step the plant waits, feedback is never stale)",
+              choices=CLOCK_MODES, read_only=True)
         declare_pulse_parameters(p)
         p.add_listener(self._on_parameters)
         p.start()
         self.params = p
         self._functions = pulse_functions_from_values(lambda n: p[n])
         self._ts = p["controller"].sample_period_s
+        self.servo = self._new_servo()
+        self._rebuild_servo = False
 
         self._sample = None            # (stamp ns, feedback) of the newest sample
+        self._sample_wall = 0.0        # when it arrived (wall time)
         self._last_answered_ns = -1
         self._last_command = (0.0, 0.0)
-        self._servo: ServoController | None = None
+        self._running = False
         self._waiting_start = False
+        self._program = None
+        self._program_reset = False
         self._start_ns = 0
         self._rows_sent = 0
         self._reversal_count = 0
@@ -96,16 +122,36 @@ class SlaveController(Node):
         self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS)
         self._sub_program = self.create_subscription(JointTrajectory, "~/joint_trajectory",
                                                      self._on_trajectory, PROGRAM_QOS)
+        self.create_service(Trigger, "~/emergency_stop", self._on_emergency_stop)
+        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._connections = self._count_connections()
         # Discovery is not symmetric in time: a host that sees us may not be seen yet. The
         # state reports what this side sees, so a host can wait until the slave hears it.
         self.create_timer(CONNECTION_CHECK_PERIOD_S, self._on_connection_check)
+        self._last_check = time.monotonic()
+        if p["clock_mode"] == "real_time":
+            self.create_timer(self._ts, self._on_staleness_check)
         self._publish_state()
 
-    # -- state ---------------------------------------------------------------------------------
+    # -- the servo -------------------------------------------------------------------------------
+    def _new_servo(self) -> ServoController:
+        controller = self.params["controller"]
+        # Computed for every mode, as the core runner does; used in mode dob only.
+        dob = observer_bandwidth_rad_s(MachineConfig(plant=self.params["nominal"],
+                                                     controller=controller))
+        return ServoController(controller, self.params["compensation"], self._functions, dob,
+                               safety=self.params["safety"])
+
+    def _limits(self) -> MotionLimits:
+        return MotionLimits.from_worktable(self.params["nominal"], **{
+            k: getattr(self.params["limits"], k) for k in
+            ("max_velocity_m_s", "max_acceleration_m_s2", "start_tolerance_m",
+             "max_duration_s")})
+
+    # -- state -----------------------------------------------------------------------------------
     @property
     def running(self) -> bool:
-        return self._servo is not None
+        return self._running
 
     def _count_connections(self) -> dict:
         return {"servo_samples_readers": self._pub_samples.get_subscription_count(),
@@ -120,11 +166,14 @@ class SlaveController(Node):
                 self._publish_state()
 
     def _state_fields(self) -> dict:
-        comp = self.params["compensation"]
-        return {"compensation_mode": comp.mode,
+        fault = self.servo.fault
+        return {"compensation_mode": self.params["compensation"].mode,
                 "pulse_channels": pulse_channel_names(self._functions),
                 "sample_period_s": self._ts,
                 "stamp_ns": self._sample[0] if self._sample else None,
+                "fault": None if fault is None else {"code": fault.code, "reason": fault.reason,
+                                                     "sample_index": fault.sample_index,
+                                                     "axis": fault.axis},
                 "connections": dict(self._connections)}
 
     def _publish_state(self, state: dict | None = None) -> None:
@@ -136,8 +185,18 @@ class SlaveController(Node):
     def _on_parameters(self, changed: set) -> None:
         if any(n.startswith("pulse.") for n in changed):
             self._functions = pulse_functions_from_values(lambda n: self.params[n])
+        if any(n.startswith(_SERVO_GROUPS) for n in changed):
+            self._rebuild_servo = True
+            if not self.running:
+                self._replace_servo()
         if not self.running:
             self._publish_state()   # the host sees the new mode and pulse channels
+
+    def _replace_servo(self) -> None:
+        if self.servo.fault is not None:
+            return   # a latched fault stays until ~/reset_fault; rebuilt after that
+        self.servo = self._new_servo()
+        self._rebuild_servo = False
 
     # -- programs ------------------------------------------------------------------------------
     def _refuse(self, motion_id: str, info: dict, reason: str) -> None:
@@ -146,25 +205,6 @@ class SlaveController(Node):
                              "program": info.get("name", ""), "program_info": info,
                              "samples_done": 0, "samples_total": 0, "reversals": 0,
                              "reason": reason})
-
-    def _check_stroke(self, program) -> str | None:
-        nominal = self.params["nominal"]
-        for j, axis in enumerate(AXES):
-            ap = nominal.axis(axis)
-            lo, hi = float(program.position_m[:, j].min()), float(program.position_m[:, j].max())
-            if lo < ap.stroke_min_m or hi > ap.stroke_max_m:
-                return (f"{axis} leaves the stroke [{ap.stroke_min_m}, {ap.stroke_max_m}] m "
-                        f"(program spans [{lo:.6g}, {hi:.6g}] m)")
-        return None
-
-    def _new_servo(self) -> ServoController:
-        controller = self.params["controller"]
-        compensation = self.params["compensation"]
-        dob = (0.0, 0.0)
-        if compensation.mode == "dob":
-            dob = observer_bandwidth_rad_s(MachineConfig(plant=self.params["nominal"],
-                                                         controller=controller))
-        return ServoController(controller, compensation, self._functions, dob)
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         info = messages.read_program_info(msg)
@@ -181,23 +221,24 @@ class SlaveController(Node):
         if self.running:
             self._refuse(motion_id, info, f"motion {self._motion['motion_id']} is running")
             return
+        if self.servo.fault is not None:
+            self._refuse(motion_id, info, f"fault latched ({self.servo.fault.code}: "
+                                          f"{self.servo.fault.reason}); call ~/reset_fault")
+            return
         try:
             program, info = messages.trajectory_to_program(msg, self._ts)
         except ValueError as exc:
             self._refuse(motion_id, info, str(exc))
             return
-        reason = self._check_stroke(program)
-        if reason:
-            self._refuse(motion_id, info, reason)
+        reasons = validate_program(program, self._limits(), sample_period_s=self._ts)
+        if reasons:
+            self._refuse(motion_id, info, "; ".join(reasons))
             return
-        try:
-            servo = self._new_servo()
-            servo.load(program)
-        except ValueError as exc:
-            self._refuse(motion_id, info, str(exc))
-            return
-        self._servo = servo
+        self._running = True
         self._program = program
+        # The host put the machine at rest at the program's start: the controller starts
+        # afresh too (core ServoLoop.run with reset_plant).
+        self._program_reset = bool(info.get("reset", False))
         self._rows_sent = 0
         self._reversal_count = 0
         self._start_ns = messages.time_to_ns(msg.header.stamp)
@@ -223,13 +264,19 @@ class SlaveController(Node):
             self._finish(ABORTED, f"the start sample (stamp {self._start_ns} ns) has passed; "
                                   f"the machine is at stamp {stamp} ns")
             return
-        start = self._program.position_m[0]
-        tol = self.params["start_tolerance_m"]
-        for j, (axis, measured) in enumerate(zip(AXES, (fb[0], fb[2]))):
-            if abs(measured - start[j]) > tol:
-                self._finish(ABORTED, f"the program starts at {axis} = {start[j]:.9g} m but "
-                                      f"the machine is at {measured:.9g} m (tolerance {tol} m)")
-                return
+        reasons = validate_program(self._program, self._limits(),
+                                   start_position_m=(fb[0], fb[2]), sample_period_s=self._ts)
+        if reasons:
+            self._finish(ABORTED, "; ".join(reasons))
+            return
+        if self._rebuild_servo:
+            self._replace_servo()
+        try:
+            self.servo.configure(self.params["compensation"], self._functions)
+            self.servo.load(self._program, reset=self._program_reset)
+        except ValueError as exc:
+            self._finish(ABORTED, str(exc))
+            return
         self._waiting_start = False
         self._motion["start_stamp_ns"] = stamp
         self._started_at = time.monotonic()
@@ -244,7 +291,7 @@ class SlaveController(Node):
             return
         last = self._sample
         if last is not None and stamp <= last[0]:
-            if stamp == self._last_answered_ns and self.running:
+            if stamp == self._last_answered_ns and self.running and not self._waiting_start:
                 # The plant repeated a sample (heartbeat): the command may have been lost.
                 self._pub_cmd.publish(messages.current_command(stamp, *self._last_command,
                                                                self._cmd_msg))
@@ -254,7 +301,11 @@ class SlaveController(Node):
             # Time went backwards while idle: the plant was restarted.
             self._last_answered_ns = -1
         self._sample = (stamp, fb)
-        if self._servo is None:
+        self._sample_wall = time.monotonic()
+        if not self.running:
+            fault = self.servo.fault
+            if fault is not None and fault.code == STALE_FEEDBACK:
+                self.servo.report_stale_feedback(0)   # fresh again: the fault may be reset
             return
         if self._waiting_start:
             self._try_start()
@@ -262,30 +313,62 @@ class SlaveController(Node):
             self._step(stamp, fb)
 
     def _step(self, stamp: int, fb) -> None:
-        servo = self._servo
+        servo = self.servo
         k = servo.k
         ix, iy = servo.step(fb[0], fb[1], fb[2], fb[3])
-        self._pub_cmd.publish(messages.current_command(stamp, ix, iy, self._cmd_msg))
-        self._last_answered_ns = stamp
-        self._last_command = (ix, iy)
-        for i, comp in enumerate(servo.comp):
-            rev = comp.last_reversal
-            if rev is not None and rev[0] == k:
-                # rev = (index, new direction, reverse acceleration, amplitude, duration)
-                row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
-                self._pub_reversals.publish(messages.reversals_block(row))
-                self._reversal_count += 1
+        self._send_command(stamp, ix, iy)
+        if servo.k > k:   # a logged sample (the servo logs nothing once the power is off)
+            for i, comp in enumerate(servo.comp):
+                rev = comp.last_reversal
+                if rev is not None and rev[0] == k:
+                    # rev = (index, new direction, reverse acceleration, amplitude, duration)
+                    row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
+                    self._pub_reversals.publish(messages.reversals_block(row))
+                    self._reversal_count += 1
         if servo.k - self._rows_sent >= self.params["block_size"]:
             self._flush()
         if servo.finished:
-            self._finish(SUCCEEDED, "")
+            self._end_of_program()
         elif time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
             self._motion["samples_done"] = servo.k
             self._motion["reversals"] = self._reversal_count
             self._publish_state()
 
+    def _send_command(self, stamp: int, ix: float, iy: float) -> None:
+        self._pub_cmd.publish(messages.current_command(stamp, ix, iy, self._cmd_msg))
+        self._last_answered_ns = stamp
+        self._last_command = (ix, iy)
+
+    def _end_of_program(self) -> None:
+        servo = self.servo
+        if servo.aborted:
+            fault = servo.fault
+            self._finish(ABORTED, f"fault {fault.code}: {fault.reason}" if fault is not None
+                         else "aborted by the safety layer")
+        else:
+            self._finish(SUCCEEDED, "")
+
+    def _on_staleness_check(self) -> None:
+        """Real time: tell the servo how old the feedback is (the plant does not wait)."""
+        now = time.monotonic()
+        late = now - self._last_check
+        self._last_check = now
+        if not self.running or self._waiting_start or self._sample is None:
+            return
+        if late > 2.0 * self._ts:
+            # This check itself ran late: our executor was busy, and a sample may be waiting
+            # in its queue. The age would measure our own stall, not the feedback's.
+            return
+        periods = int(math.floor((now - self._sample_wall) / self._ts))
+        if periods < 1:
+            return
+        fault = self.servo.report_stale_feedback(periods)
+        if fault is not None and not self.servo.amplifiers_enabled:
+            self._send_command(self._sample[0], 0.0, 0.0)   # amplifiers off: no current
+            self._end_of_program()
+
     def _rows(self, start: int, stop: int) -> np.ndarray:
-        servo = self._servo
+        servo = self.servo
         out = np.empty((stop - start, len(messages.SAMPLE_COLUMNS)))
         out[:, 0] = np.arange(start, stop)
         # The servo's running log (plain lists) gives a block without rebuilding the whole
@@ -306,7 +389,7 @@ class SlaveController(Node):
         return out
 
     def _flush(self) -> None:
-        stop = self._servo.k
+        stop = self.servo.k if not self._waiting_start else 0
         size = self.params["block_size"]
         while self._rows_sent < stop:
             end = min(stop, self._rows_sent + size)
@@ -316,7 +399,7 @@ class SlaveController(Node):
     def _finish(self, state: str, reason: str) -> None:
         """Every block out first, then the final state: a host waiting for it has it all."""
         self._flush()
-        done = self._servo.k
+        done = self.servo.k if not self._waiting_start else 0
         self._motion.update(state=state, reason=reason, samples_done=done,
                             reversals=self._reversal_count)
         if done and self._started_at is not None:
@@ -326,10 +409,49 @@ class SlaveController(Node):
         self._started_at = None
         if reason:
             self.get_logger().warn(f"motion {self._motion['motion_id']} {state}: {reason}")
-        self._servo = None
+        self._running = False
         self._program = None
         self._waiting_start = False
+        if self._rebuild_servo:
+            self._replace_servo()
         self._publish_state()
+
+    # -- the operator's buttons ------------------------------------------------------------------
+    def _on_emergency_stop(self, request, response):
+        try:
+            fault = self.servo.emergency_stop("emergency stop requested on ~/emergency_stop")
+            response.success = True
+            response.message = (f"emergency stop latched ({fault.code}); the controlled "
+                                "stop runs with the next samples" if self.running and
+                                not self._waiting_start else
+                                f"emergency stop latched ({fault.code})")
+            if self.running and self._waiting_start:
+                self._finish(ABORTED, "emergency stop before the start")
+            elif not self.running:
+                self._publish_state()
+        except Exception as exc:   # a service callback reports, it never raises
+            response.success = False
+            response.message = f"emergency stop failed: {exc}"
+        return response
+
+    def _on_reset_fault(self, request, response):
+        try:
+            if self.servo.fault is None:
+                response.success = True
+                response.message = "no fault latched"
+                return response
+            reason = self.servo.reset_fault()
+            response.success = reason is None
+            response.message = "fault reset" if reason is None else reason
+            if reason is None:
+                if self._rebuild_servo:
+                    self._replace_servo()
+                if not self.running:
+                    self._publish_state()
+        except Exception as exc:
+            response.success = False
+            response.message = f"reset failed: {exc}"
+        return response
 
 
 def main(args=None):
