@@ -116,14 +116,20 @@ class AxisPlant:
 
     def __init__(self, p: AxisPlantParams, sample_period_s: float, substeps: int,
                  friction_free: bool, rng: np.random.Generator):
-        self.p = p
         self.ts = sample_period_s
         self.n = substeps
         self.h = sample_period_s / substeps
         self.friction_free = friction_free
         self.rng = rng
-        kf = p.force_constant_N_A
-        self.kf = kf
+        self.set_params(p)
+        self.coulomb_scale = 1.0
+        self.viscous_scale = 1.0
+        self.reset(0.0)
+
+    def set_params(self, p: AxisPlantParams) -> None:
+        """Take new parameters (friction, sensors) while running; the state is kept."""
+        self.p = p
+        self.kf = p.force_constant_N_A
         self.imax = p.peak_current_A
         self.inv_mm = 1.0 / p.motor_mass_kg
         self.inv_mt = 1.0 / p.table_mass_kg
@@ -135,9 +141,6 @@ class AxisPlant:
         self.motor_b_Ns_m = p.motor_viscous_Nms_rad * (TWO_PI / p.screw_lead_m) ** 2
         self.motor_sigma0 = (self.motor_fc_N / p.motor_presliding_m
                              if self.motor_fc_N > 0 else 0.0)
-        self.coulomb_scale = 1.0
-        self.viscous_scale = 1.0
-        self.reset(0.0)
 
     def reset(self, position_m: float) -> None:
         """Put the axis at rest at ``position_m`` with relaxed bristles and screw."""
@@ -267,6 +270,15 @@ class Worktable:
                 ax.rng = np.random.default_rng(int(s))
         for ax, x in zip(self.axes, positions_m):
             ax.reset(float(x))
+        self._apply_drift()
+
+    def set_params(self, params: WorktableParams) -> None:
+        """New parameters while running (friction, sensors, drift, friction_free); the
+        mechanical state, time and travelled distance are kept."""
+        self.params = params
+        for ax, name in zip(self.axes, self.AXES):
+            ax.set_params(params.axis(name))
+            ax.friction_free = params.friction_free
         self._apply_drift()
 
     def set_drift(self, drift: FrictionDriftParams) -> None:

@@ -133,6 +133,18 @@ class ServoController:
         self.k = k + 1
         return out[0], out[1]
 
+    def rows(self, start: int, stop: int) -> np.ndarray:
+        """Samples start..stop-1 as rows [k, then AXIS_COLUMNS for x, then for y]: the
+        blocks the slave streams to the host, without rebuilding the whole record."""
+        out = np.empty((stop - start, 1 + len(AXES) * len(AXIS_COLUMNS)))
+        out[:, 0] = np.arange(start, stop)
+        j = 1
+        for a in AXES:
+            for c in AXIS_COLUMNS:
+                out[:, j] = self._log[f"{a}.{c}"][start:stop]
+                j += 1
+        return out
+
     def record(self) -> ServoRecord:
         n = self.k
         cols = {name: np.asarray(v, dtype=float) for name, v in self._log.items()}

@@ -368,25 +368,7 @@ class SlaveController(Node):
             self._end_of_program()
 
     def _rows(self, start: int, stop: int) -> np.ndarray:
-        servo = self.servo
-        out = np.empty((stop - start, len(messages.SAMPLE_COLUMNS)))
-        out[:, 0] = np.arange(start, stop)
-        # The servo's running log (plain lists) gives a block without rebuilding the whole
-        # record; the public record() is the fallback should the log change shape.
-        log = getattr(servo, "_log", None)
-        j = 1
-        if isinstance(log, dict):
-            for a in AXES:
-                for c in AXIS_COLUMNS:
-                    out[:, j] = log[f"{a}.{c}"][start:stop]
-                    j += 1
-        else:
-            record = servo.record()
-            for a in AXES:
-                for c in AXIS_COLUMNS:
-                    out[:, j] = record.get(a, c)[start:stop]
-                    j += 1
-        return out
+        return self.servo.rows(start, stop)
 
     def _flush(self) -> None:
         stop = self.servo.k if not self._waiting_start else 0

@@ -109,14 +109,9 @@ class WorktablePlant(Node):
     def _on_parameters(self, changed: set) -> None:
         if not any(n in self._plant_names for n in changed):
             return
-        new = copy.deepcopy(self.params["plant"])
-        wt = self.worktable
-        # Friction, sensor noise and drift are read by the core at every step; give the
-        # integrator the new objects (structural fields cannot differ: they are read-only).
-        wt.params = new
-        for axis_plant, axis in zip(wt.axes, wt.AXES):
-            axis_plant.p = new.axis(axis)
-        wt.set_drift(new.drift)
+        # Friction, sensor noise and drift change on the running plant; the structural
+        # fields cannot differ (they are read-only).
+        self.worktable.set_params(copy.deepcopy(self.params["plant"]))
 
     # -- the servo period ------------------------------------------------------------------
     def _measure_and_publish(self) -> None:
