@@ -7,15 +7,15 @@
     sample_period_s: 0.001  # servo period Ts [read-only]
     substeps: 4  # integration substeps per servo period [read-only]
     seed: 1  # seed of the measurement noise
-    friction_free: false  # remove all friction (the floor no compensation can beat) [read-only]
-    x.table_mass_kg: 30.0  # moving mass on the table side [read-only]
-    x.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia [read-only]
-    x.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) [read-only]
-    x.torque_constant_Nm_A: 0.5  # motor torque constant [read-only]
-    x.peak_current_A: 20.0  # amplifier peak current (hard limit) [read-only]
-    x.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings [read-only]
-    x.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) [read-only]
-    x.backlash_m: 1.0e-06  # total backlash between nut and table [read-only]
+    friction_free: false  # remove all friction (the floor no compensation can beat)
+    x.table_mass_kg: 30.0  # moving mass on the table side
+    x.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia
+    x.screw_lead_m: 0.01  # ball-screw lead (travel per revolution)
+    x.torque_constant_Nm_A: 0.5  # motor torque constant
+    x.peak_current_A: 20.0  # amplifier peak current (hard limit)
+    x.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings
+    x.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical)
+    x.backlash_m: 1.0e-06  # total backlash between nut and table
     x.friction.coulomb_N: 33.0  # Coulomb friction force Fc
     x.friction.static_N: 43.0  # static (break-away) friction force Fs, >= Fc
     x.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs
@@ -23,22 +23,22 @@
     x.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0
     x.friction.sigma1_Ns_m: 24000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive
     x.friction.sigma2_Ns_m: 100.0  # viscous friction coefficient sigma2
-    x.motor_coulomb_torque_Nm: 0.03  # motor-side Coulomb torque (bearings, seals) [read-only]
-    x.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient [read-only]
-    x.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel [read-only]
+    x.motor_coulomb_torque_Nm: 0.03  # motor-side Coulomb torque (bearings, seals)
+    x.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient
+    x.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel
     x.scale_resolution_m: 1.0e-07  # grating scale resolution
     x.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation)
-    x.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution [read-only]
-    x.stroke_min_m: -0.15  # negative end of the stroke [read-only]
-    x.stroke_max_m: 0.15  # positive end of the stroke [read-only]
-    y.table_mass_kg: 60.0  # moving mass on the table side [read-only]
-    y.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia [read-only]
-    y.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) [read-only]
-    y.torque_constant_Nm_A: 0.5  # motor torque constant [read-only]
-    y.peak_current_A: 20.0  # amplifier peak current (hard limit) [read-only]
-    y.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings [read-only]
-    y.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) [read-only]
-    y.backlash_m: 1.0e-06  # total backlash between nut and table [read-only]
+    x.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution
+    x.stroke_min_m: -0.15  # negative end of the stroke
+    x.stroke_max_m: 0.15  # positive end of the stroke
+    y.table_mass_kg: 60.0  # moving mass on the table side
+    y.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia
+    y.screw_lead_m: 0.01  # ball-screw lead (travel per revolution)
+    y.torque_constant_Nm_A: 0.5  # motor torque constant
+    y.peak_current_A: 20.0  # amplifier peak current (hard limit)
+    y.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings
+    y.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical)
+    y.backlash_m: 1.0e-06  # total backlash between nut and table
     y.friction.coulomb_N: 50.0  # Coulomb friction force Fc
     y.friction.static_N: 65.0  # static (break-away) friction force Fs, >= Fc
     y.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs
@@ -46,14 +46,14 @@
     y.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0
     y.friction.sigma1_Ns_m: 34000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive
     y.friction.sigma2_Ns_m: 150.0  # viscous friction coefficient sigma2
-    y.motor_coulomb_torque_Nm: 0.04  # motor-side Coulomb torque (bearings, seals) [read-only]
-    y.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient [read-only]
-    y.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel [read-only]
+    y.motor_coulomb_torque_Nm: 0.04  # motor-side Coulomb torque (bearings, seals)
+    y.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient
+    y.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel
     y.scale_resolution_m: 1.0e-07  # grating scale resolution
     y.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation)
-    y.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution [read-only]
-    y.stroke_min_m: -0.15  # negative end of the stroke [read-only]
-    y.stroke_max_m: 0.15  # positive end of the stroke [read-only]
+    y.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution
+    y.stroke_min_m: -0.15  # negative end of the stroke
+    y.stroke_max_m: 0.15  # positive end of the stroke
     drift.warmup_coulomb_reduction: 0.0  # fraction by which Fc and Fs fall from cold to warm (0 = no warm-up)
     drift.warmup_viscous_reduction: 0.0  # fraction by which sigma2 falls from cold to warm
     drift.warmup_time_constant_s: 1800.0  # warm-up time constant

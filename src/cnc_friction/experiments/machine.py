@@ -64,3 +64,74 @@ class CoreMachine:
 
 
 __all__ = ["CoreMachine", "indicators_for", "MONITORING_TIME_S", "OnlineMonitor"]
+
+
+class GraphMachine:
+    """The node graph as the machine: motions through GraphClient.run_motion, learning by
+    the learning supervisor (its ~/start_learning), friction changes as plant parameters.
+
+    ``bring_up=True`` starts the embedded one-process graph (lock step) and owns it.
+    """
+
+    name = "graph"
+
+    def __init__(self, namespace: str = "", bring_up: bool = True, timeout_s: float = 20.0):
+        from ..nodes import graph as graph_mod
+        self._graph = graph_mod.bring_up(namespace=namespace) if bring_up else None
+        self.client = graph_mod.GraphClient(namespace)
+        self.client.wait_for_graph(timeout_s)
+
+    def run(self, program, mode="none", functions=None, friction_free=False):
+        if friction_free:
+            self.client.set_plant_parameters({"friction_free": True})
+        try:
+            record, _ = self.client.run_motion(program, mode, functions, reset=True)
+        finally:
+            if friction_free:
+                self.client.set_plant_parameters({"friction_free": False})
+        # The indicators from the same core function as CoreMachine, from the record the
+        # slave streamed (the monitor computed the same; the graph tests compare both).
+        return record, indicators_for(record, program)
+
+    def learn(self, settings: LearningSettings, initial=None, mode="pulse", progress=None):
+        """Learning on the supervisor: settings and mode as its parameters, warm start from
+        the functions it has in use when ``initial`` is given."""
+        import dataclasses as _dc
+        values = {f"learning.{k}": v for k, v in _dc.asdict(settings).items()}
+        values["learning.mode"] = mode
+        values["learning.warm_start"] = initial is not None
+        self.client.set_parameters("learning_supervisor", values)
+        t0 = time.perf_counter()
+        ok, why = self.client.start_learning()
+        if not ok:
+            raise RuntimeError(f"learning refused: {why}")
+        state = self.client.wait_learning(timeout_s=3600.0, on_progress=(
+            None if progress is None else lambda s: progress(_Progress.from_state(s))))
+        if state.get("state") != "SUCCEEDED":
+            raise RuntimeError(f"learning ended {state.get('state')}: {state.get('reason')}")
+        learned = self.client.learned_functions()
+        return learned, {"learner": settings.learner, "trials": learned.trial_count,
+                         "machine_time_s": learned.machine_time_s,
+                         "wall_time_s": time.perf_counter() - t0, "notes": list(learned.notes)}
+
+    def set_friction_scale(self, coulomb_scale: float) -> None:
+        self.client.set_plant_parameters({"drift.step_coulomb_scale": float(coulomb_scale)})
+
+    def close(self) -> None:
+        self.client.close()
+        if self._graph is not None:
+            self._graph.shutdown()
+
+
+class _Progress:
+    """The learner's progress fields as the supervisor's state reports them."""
+
+    def __init__(self, stage, a, trials, fraction):
+        self.stage, self.reverse_acceleration_m_s2 = stage, a
+        self.trial_count, self.fraction_done = trials, fraction
+
+    @classmethod
+    def from_state(cls, s: dict):
+        a = s.get("reverse_acceleration_m_s2")
+        return cls(s.get("stage", ""), float("nan") if a is None else a,
+                   s.get("trial_count", 0), s.get("fraction_done", 0.0) or 0.0)

@@ -30,17 +30,13 @@ from .ros_params import NodeParameters
 
 CLOCK_MODES = ("lock_step", "real_time")
 
-# Fields the core Worktable reads from its parameters at every step or sample, so a change
-# applies at once; every other field is copied into the integrator when it is built, and is
-# read-only here.
-_LIVE_AXIS_FIELDS = ("scale_noise_m", "scale_resolution_m")
+# Worktable.set_params takes every physical parameter on the running plant (friction, drift,
+# masses, sensors, friction_free); only the integration grid is fixed when it is built.
+_STRUCTURAL = ("sample_period_s", "substeps")
 
 
 def _live(name: str) -> bool:
-    if name == "seed" or name.startswith("drift."):
-        return True
-    axis, _, rest = name.partition(".")
-    return axis in ("x", "y") and (rest.startswith("friction.") or rest in _LIVE_AXIS_FIELDS)
+    return name not in _STRUCTURAL
 
 
 class WorktablePlant(Node):
