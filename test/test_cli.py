@@ -39,10 +39,11 @@ def test_run_circle_json_equals_core(capsys):
         mm_min_to_m_s(1000) ** 2 / 0.005)
 
 
-def test_run_default_is_embedded_without_a_graph(capsys):
-    if graph_link.graph_module() is not None:
-        pytest.skip("a graph module exists; the default may pick a running graph")
-    out = _json_out(capsys, ["run", "circle", "--radius-mm", "5", "--json"])
+def test_run_default_is_embedded_without_a_graph(capfd):
+    # capfd: a graph lookup starts rclpy's EventsExecutor, which needs a real stderr fd.
+    empty_ns = f"/no_graph_here_{os.getpid()}"
+    out = _json_out(capfd, ["run", "circle", "--radius-mm", "5", "--json",
+                            "--namespace", empty_ns])
     assert out["source"] == "embedded"
 
 
@@ -123,11 +124,13 @@ def test_help_exits_0(capsys):
         assert cmd in out
 
 
-def test_graph_required_but_missing_is_a_clear_error(capsys):
-    if graph_link.graph_module() is not None:
-        pytest.skip("the graph module exists")
-    assert main(["run", "circle", "--graph"]) == 1
-    assert "not available" in capsys.readouterr().err
+def test_graph_required_but_missing_is_a_clear_error(capfd):
+    empty_ns = f"/no_graph_here_{os.getpid()}"
+    assert main(["run", "circle", "--graph", "--namespace", empty_ns,
+                 "--graph-timeout-s", "0.5"]) == 1
+    err = capfd.readouterr().err
+    assert "not available" in err or "no running graph" in err
+    assert "Traceback" not in err
 
 
 def test_demo_quick_writes_calibration_json(tmp_path, capsys):
@@ -183,13 +186,21 @@ def running_graph(monkeypatch):
     # apart from any other graph there.
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE",
                        os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    import rclpy
+    from rclpy.context import Context
+
     ns = f"/test_cli_{os.getpid()}"
-    graph = mod.bring_up(namespace=ns,
-                         parameter_overrides_by_node={"worktable_plant": {"publish_clock": False}})
+    ctx = Context()   # our own: the default one cannot be re-initialised once shut down
+    rclpy.init(context=ctx)
     try:
-        yield ns
+        graph = mod.bring_up(namespace=ns, context=ctx, parameter_overrides_by_node={
+            "worktable_plant": {"publish_clock": False}})
+        try:
+            yield ns
+        finally:
+            graph.shutdown()
     finally:
-        graph.shutdown()
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_graph_run_equals_embedded_and_mode_state(running_graph, capfd):

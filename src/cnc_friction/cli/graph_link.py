@@ -61,7 +61,15 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ""):
                            "use --embedded")
         return None
     ns = _namespace(namespace)
-    client = mod.GraphClient(ns)
+    # A context of our own, shut down in close(): rclpy's default context cannot be
+    # initialised again once shut down, so repeated calls in one process need fresh ones.
+    ctx = _context(None)
+    try:
+        client = mod.GraphClient(ns, context=ctx)
+    except BaseException:
+        _shutdown(ctx)
+        raise
+    client._cli_context = ctx
     try:
         if not required:
             slave = getattr(mod, "SLAVE", "slave_controller")
@@ -71,17 +79,17 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ""):
                 for n, s in client.node.get_node_names_and_namespaces()),
                 min(PRESENCE_CHECK_S, timeout_s))
             if not seen:
-                client.close()
+                close(client)
                 return None
         if not client.wait_for_graph(timeout_s):
-            client.close()
+            close(client)
             if required:
                 raise CliError(f"no running graph found in namespace '{ns or '/'}' within "
                                f"{timeout_s:g} s (start one with `cnc-friction up`)")
             return None
     except BaseException:
         try:
-            client.close()
+            close(client)
         except Exception:
             pass
         raise
@@ -89,8 +97,19 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ""):
 
 
 def close(client) -> None:
-    if client is not None:
+    """Close a client from find_graph, and its context."""
+    if client is None:
+        return
+    try:
         client.close()
+    finally:
+        _shutdown(getattr(client, "_cli_context", None))
+
+
+def _shutdown(ctx) -> None:
+    if ctx is not None:
+        import rclpy
+        rclpy.try_shutdown(context=ctx)
 
 
 def run_motion(client, program, mode: str, functions):

@@ -1,1 +1,1 @@
-"""Experiments built on the numerical core (no ROS): calibration against the paper."""
+"""Experiments on the emulated machine: the calibration against Table 3 and the paper's runs."""

@@ -31,6 +31,7 @@ from ..core import params as core_params
 from ..core import runner, trajectory
 from ..core.compensation import PulseFunctions
 from ..core.observer_tuning import observer_bandwidth_rad_s, tune_bandwidth
+from . import paper_tables
 
 SCHEMA = "cnc_friction.calibration/1"
 
@@ -49,24 +50,10 @@ HAND_PULSE_SCAN_AMPLITUDES_M_S = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3, 4.0e-3, 5.0e-3
 HAND_PULSE_SCAN_DURATIONS_S = (0.010, 0.020, 0.030, 0.040, 0.060)
 
 # Table 3 of the paper (reverse motion of one axis, R = 25 mm), micrometres, numbers in the
-# table's order. The headers were lost in the text extraction; the order below is inferred.
-PAPER_TABLE3_ORDER = ("contour_error_peak_um", "tracking_error_abs_mean_um",
-                      "tracking_error_abs_peak_um", "tracking_error_rms_um")
-PAPER_TABLE3_HEADER_INFERENCE = (
-    "Table 3's column headers were lost; the four numbers per cell are taken, in the "
-    "table's order, as peak contour error, absolute mean tracking error, absolute peak "
-    "tracking error, RMS tracking error (the pattern 1st ~ 3rd and 2nd <= 4th fits this; "
-    "an inference, not a recovered fact). The reverse acceleration is computed, a = F^2/R.")
-PAPER_TABLE3 = {
-    500.0: {"WTFC": (6.89, 3.33, 6.93, 3.84), "WFC": (2.50, 1.54, 2.53, 1.61),
-            "WDOB": (4.96, 2.24, 4.73, 2.62)},
-    1000.0: {"WTFC": (13.37, 4.70, 13.36, 6.25), "WFC": (2.06, 0.81, 2.07, 0.97),
-             "WDOB": (10.56, 3.19, 10.01, 2.92)},
-    2000.0: {"WTFC": (18.99, 6.26, 19.11, 8.56), "WFC": (4.15, 1.36, 4.09, 1.72),
-             "WDOB": (17.09, 4.63, 16.79, 5.70)},
-    3000.0: {"WTFC": (20.09, 7.46, 20.21, 9.66), "WFC": (5.30, 2.09, 5.29, 2.46),
-             "WDOB": (18.95, 5.84, 17.95, 8.15)},
-}
+# table's order; the headers were lost, so the order is inferred. One copy: paper_tables.
+PAPER_TABLE3_ORDER = paper_tables.TABLE3_ORDER
+PAPER_TABLE3_HEADER_INFERENCE = paper_tables.TABLE3_HEADER_INFERENCE
+PAPER_TABLE3 = paper_tables.TABLE3
 
 # Indicator keys kept per run: the eight indicators, J per axis, reversal counts.
 RUN_KEYS = tuple(f"{a}_{k}" for a in ("x", "y") for k in ind.INDICATOR_KEYS) + (
@@ -175,7 +162,7 @@ def _versions() -> dict:
 def _observer_report(config: runner.MachineConfig) -> dict:
     g = observer_bandwidth_rad_s(config)
     fixed = config.controller.observer.bandwidth_rad_s > 0.0
-    out = {"source": "configured" if fixed else "stated tuning rule (core/observer_tuning.py)"}
+    out = {"source": "configured" if fixed else "stated tuning rule, core/observer_tuning.py"}
     for axis, gi in zip(("x", "y"), g):
         row = {"g_rad_s": float(gi), "g_hz": float(gi) / (2.0 * math.pi)}
         if not fixed:
