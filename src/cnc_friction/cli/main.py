@@ -14,7 +14,8 @@ People read micrometres, mm/min, mm/s and ms; JSON output keeps the core's key n
 
 EPILOG = """\
 examples:
-  cnc-friction demo --quick                 calibration table in a few seconds
+  cnc-friction demo --quick                 a first look: two feeds, S2, the report
+  cnc-friction demo --machine core          the same experiments without ROS
   cnc-friction calibrate --out out          the full calibration (4 feeds x 4 modes)
   cnc-friction run circle --radius-mm 25 --feed-mm-min 2000 --mode dob
   cnc-friction run s-curve --name S3 --axis y --json
@@ -24,7 +25,7 @@ examples:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, graph_cmds, run
+    from . import calibrate, demo as demo_cmd, graph_cmds, run
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -32,16 +33,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    demo = sub.add_parser("demo", help="the calibration experiment: table + calibration.json",
-                          description="Circles R = 25 mm at F = 500..3000 mm/min without "
-                                      "compensation, friction-free, with a hand-set pulse and "
-                                      "with the disturbance observer, against Table 3 of the "
-                                      "paper. Prints a table, writes <out>/calibration.json.")
-    calibrate.add_arguments(demo, demo=True)
-    demo.set_defaults(func=calibrate.cmd_demo)
+    demo = sub.add_parser("demo", help="the paper's experiments through the node graph, "
+                                       "with the report",
+                          description="The calibration table (Table 3 against the "
+                                      "uncompensated plant), then on the embedded node graph: "
+                                      "evaluate J, learn, enable compensation, circles R = 25 mm "
+                                      "at four feeds and S1-S4 for every method, the "
+                                      "time-varying case; writes report.json, report.md and "
+                                      "figures to --out.")
+    demo_cmd.add_arguments(demo)
+    demo.set_defaults(func=demo_cmd.cmd_demo)
 
-    cal = sub.add_parser("calibrate", help="the calibration experiment (same table as demo)",
-                         description=demo.description)
+    cal = sub.add_parser("calibrate", help="the calibration experiment: table + calibration.json",
+                         description="Circles R = 25 mm at F = 500..3000 mm/min without "
+                                     "compensation, friction-free, with a hand-set pulse and "
+                                     "with the disturbance observer, against Table 3 of the "
+                                     "paper. Prints a table, writes <out>/calibration.json.")
     calibrate.add_arguments(cal, demo=False)
     cal.set_defaults(func=calibrate.cmd_calibrate)
 

@@ -1,0 +1,151 @@
+"""``demo``: the job a user of this project comes for.
+
+1. The calibration table (core runner, seconds): the uncompensated plant against Table 3.
+2. The embedded node graph (one process, lock step) comes up; the Figure 6 flow runs from
+   the start on it (evaluate J, learn, enable compensation), then the paper's experiments
+   (circles R = 25 mm at four feeds, S1-S4, for none / dob / pulse / position_pulse /
+   friction-free) and the time-varying case (friction step, detection, relearning).
+3. The report: report.json, report.md and the figures in --out; the table on the terminal.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from .common import CliError, eprint, fmt, table, usage_error
+from .calibrate import cmd_calibrate
+
+BAR_WIDTH = 30
+
+
+def add_arguments(p) -> None:
+    from .calibrate import add_arguments as add_calibration
+    add_calibration(p, demo=True)
+    p.add_argument("--machine", choices=("graph", "core"), default="graph",
+                   help="where the experiments run: the embedded one-process node graph "
+                        "(default) or the core runner alone (same numbers, faster)")
+    p.add_argument("--learner", choices=("efficient", "paper"), default="efficient",
+                   help="learner for the experiments (default efficient)")
+    p.add_argument("--compare-paper-learner", action="store_true",
+                   help="also run the paper's learner and report both (slow: ~1700 trials)")
+    p.add_argument("--bag", action="store_true",
+                   help="record every run as a rosbag2 in <out>/bag (rosbags package)")
+    p.add_argument("--skip-calibration", action="store_true",
+                   help="go straight to the experiments")
+
+
+class ProgressBar:
+    """One line per stage when stderr is not a terminal, a live bar when it is."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self._last_len = 0
+
+    def __call__(self, done, total, text, elapsed_s):
+        if self.quiet:
+            return
+        frac = done / total if total else 1.0
+        filled = int(round(BAR_WIDTH * frac))
+        line = (f"[{'#' * filled}{'.' * (BAR_WIDTH - filled)}] {done:2d}/{total} "
+                f"{elapsed_s:6.1f} s  {text}")
+        if self.tty:
+            pad = max(0, self._last_len - len(line))
+            sys.stderr.write("\r" + line + " " * pad)
+            sys.stderr.flush()
+            self._last_len = len(line)
+        elif not text.startswith("learning:"):
+            eprint(line)
+
+    def close(self):
+        if self.tty and not self.quiet:
+            sys.stderr.write("\n")
+
+
+def summary_tables(results: dict) -> str:
+    keys = (("contour_error_peak_um", "peak contour"), ("tracking_error_abs_peak_um", "abs peak"),
+            ("tracking_error_rms_um", "RMS"), ("tracking_error_abs_mean_um", "abs mean"))
+    out = []
+    for axis in ("x", "y"):
+        rows = []
+        for c in results.get("circle", []):
+            m = c["modes"]
+            for k, label in keys:
+                none = m["none"][f"{axis}_{k}"]
+                row = [f"{c['feed_mm_min']:g}", label]
+                for mode in ("none", "dob", "pulse", "position_pulse", "friction_free"):
+                    row.append(fmt(m[mode][f"{axis}_{k}"]))
+                p = m["pulse"][f"{axis}_{k}"]
+                row.append(fmt(100.0 * (1.0 - p / none), 0) if none else "-")
+                rows.append(row)
+        out.append(f"Circles R = 25 mm, reversals of {axis.upper()} (um); red. = pulse vs none (%)")
+        out.append(table(["F mm/min", "indicator", "none", "DOB", "pulse", "pos. pulse",
+                          "friction-free", "red. %"], rows))
+        out.append("")
+    rows = []
+    for s in results.get("s_curve", []):
+        m, a = s["modes"], s["axis"]
+        for k, label in keys[1:]:
+            none = m["none"][f"{a}_{k}"]
+            rows.append([s["name"], label] + [fmt(m[mode][f"{a}_{k}"]) for mode in (
+                "none", "dob", "pulse", "position_pulse", "friction_free")] +
+                [fmt(100.0 * (1.0 - m["pulse"][f"{a}_{k}"] / none), 0) if none else "-"])
+    if rows:
+        out.append("S-curves on X (um)")
+        out.append(table(["motion", "indicator", "none", "DOB", "pulse", "pos. pulse",
+                          "friction-free", "red. %"], rows))
+        out.append("")
+    learn = results.get("learning", {})
+    if learn:
+        out.append(f"Learning ({learn.get('learner')}): {learn.get('trials')} trials, "
+                   f"{fmt(learn.get('machine_time_s'), 1)} s machine time, "
+                   f"{fmt(learn.get('wall_time_s'), 1)} s wall time")
+        for name, st in learn.get("comparison", {}).items():
+            out.append(f"  {name} learner: {st['trials']} trials, "
+                       f"{fmt(st['machine_time_s'], 1)} s machine, {fmt(st['wall_time_s'], 1)} s wall")
+    tv = results.get("time_varying")
+    if tv:
+        out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
+                   f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um with the "
+                   f"old functions, learning necessary after {tv['detected_after_reversals']} "
+                   f"reversals, relearned in {tv['relearn_trials']} trials "
+                   f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
+                   f"{tv['first_trials']}) -> J_x {fmt(tv['after_relearning']['J_x_um'])} um")
+    return "\n".join(out)
+
+
+def cmd_demo(args) -> int:
+    from ..experiments.paper import run_paper_experiments
+    from ..experiments.report import write_report
+
+    t0 = time.monotonic()
+    if not args.skip_calibration:
+        cmd_calibrate(args, demo=True)
+        print()
+    bar = ProgressBar(args.quiet)
+    if not args.quiet:
+        eprint(f"experiments on the {'embedded node graph (one process, lock step)' if args.machine == 'graph' else 'core runner'}")
+    if args.machine == "graph":
+        from ..experiments.machine import GraphMachine
+        machine = GraphMachine()
+    else:
+        from ..experiments.machine import CoreMachine
+        machine = CoreMachine()
+    try:
+        results, records = run_paper_experiments(
+            machine, quick=args.quick, learner=args.learner, progress_sink=bar,
+            compare_paper_learner=args.compare_paper_learner)
+    finally:
+        bar.close()
+        machine.close()
+    results["settings"]["wall_time_s"] = time.monotonic() - t0
+    files = write_report(args.out, results, records,
+                         progress=None if args.quiet else lambda t: eprint(t))
+    if args.bag:
+        from ..experiments.bag import write_bag
+        write_bag(os.path.join(args.out, "bag"), records,
+                  progress=None if args.quiet else lambda t: eprint(t))
+    print(summary_tables(results))
+    print(f"\nreport: {os.path.join(args.out, 'report.md')}  ({time.monotonic() - t0:.0f} s)")
+    return 0
