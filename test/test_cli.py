@@ -2,6 +2,7 @@
 import json
 import os
 import subprocess
+import tempfile
 import sys
 
 import pytest
@@ -133,9 +134,9 @@ def test_graph_required_but_missing_is_a_clear_error(capfd):
     assert "Traceback" not in err
 
 
-def test_demo_quick_writes_calibration_json(tmp_path, capsys):
+def test_calibrate_quick_writes_calibration_json(tmp_path, capsys):
     out_dir = tmp_path / "out"
-    assert main(["demo", "--quick", "--out", str(out_dir)]) == 0
+    assert main(["calibrate", "--quick", "--out", str(out_dir)]) == 0
     captured = capsys.readouterr()
     assert "paper WTFC" in captured.out and "friction-free" in captured.out
     assert "[ 1/8]" in captured.err                 # one progress line per run
@@ -154,10 +155,12 @@ def test_demo_and_run_start_without_rclpy():
             "with contextlib.redirect_stdout(io.StringIO()):\n"
             "    assert main(['run', 'circle', '--radius-mm', '5', '--json', '--embedded']) == 0\n"
             "    assert main(['--help']) == 0\n"
+            "    assert main(['calibrate', '--quick', '--feeds-mm-min', '3000', '--out', "
+            "sys.argv[1], '--quiet']) == 0\n"
             "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
     env = dict(os.environ, PYTHONPATH=SRC + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=60)
+    res = subprocess.run([sys.executable, "-c", code, tempfile.mkdtemp()], env=env,
+                         capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
 
 

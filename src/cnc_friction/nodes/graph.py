@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import atexit
 import itertools
+import re
 import threading
 import time
 import uuid
@@ -31,6 +32,8 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.compensation import PulseFunctions
+from ..core.learning import LearnedFunctions
+from ..core.persistence import PersistenceError, load_learned
 from ..core.record import ServoRecord
 from ..core.trajectory import MotionProgram
 from . import (LATCHED_READER_QOS, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS, SLAVE, STREAM_QOS,
@@ -44,6 +47,9 @@ from .slave_controller import SlaveController
 from .worktable_plant import WorktablePlant
 
 PROGRAM_RESEND_S = 1.0   # wait this long for the slave to report a program before resending
+SUPERVISOR_TRIGGERS = ("run_test", "set_compensation", "evaluate", "start_learning",
+                       "cancel_learning", "enable_compensation")
+LEARNING_FINAL_STATES = (SUCCEEDED, ABORTED, "CANCELED")
 
 NODE_CLASSES = {PLANT: WorktablePlant, SLAVE: SlaveController, SUPERVISOR: LearningSupervisor,
                 MONITOR: PerformanceMonitor}
@@ -72,17 +78,22 @@ def _shutdown_live_graphs() -> None:
 class Graph:
     """The four nodes on one executor, spun by a background thread."""
 
-    def __init__(self, nodes: dict, executor, context: Context, owns_context: bool):
+    def __init__(self, nodes: dict, executor, context: Context, owns_context: bool,
+                 node_kwargs: dict | None = None):
         self.nodes = nodes
         self.executor = executor
         self.context = context
         self._owns_context = owns_context
+        self._node_kwargs = dict(node_kwargs or {})
+        self.error: BaseException | None = None
+        self._start_thread()
+        _LIVE_GRAPHS.add(self)
+
+    def _start_thread(self) -> None:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="cnc_friction_graph",
                                         daemon=True)
-        self.error: BaseException | None = None
         self._thread.start()
-        _LIVE_GRAPHS.add(self)
 
     def _spin(self) -> None:
         try:
@@ -129,6 +140,33 @@ class Graph:
         self._shutdown_executor(self.executor)
         if self._owns_context:
             rclpy.try_shutdown(context=self.context)
+
+    def restart_node(self, name: str, parameter_overrides: Mapping | None = None):
+        """Destroy one node and start a new one of the same class and arguments (a node
+        restart, e.g. of the supervisor in the middle of a learning); returns the new node.
+
+        The graph stops spinning meanwhile, and gets a new executor: the old one keeps a
+        hold on the destroyed node's handles."""
+        if name not in self.nodes:
+            raise ValueError(f"unknown node {name!r}; the graph has {sorted(self.nodes)}")
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        for node in self.nodes.values():
+            try:
+                self.executor.remove_node(node)
+            except Exception:
+                pass
+        self._shutdown_executor(self.executor)
+        self.nodes[name].destroy_node()
+        kwargs = dict(self._node_kwargs.get(name, {"context": self.context}))
+        if parameter_overrides is not None:
+            kwargs["parameter_overrides"] = _overrides(parameter_overrides)
+        self.nodes[name] = NODE_CLASSES[name](**kwargs)
+        self.executor = make_executor(self.context)
+        for node in self.nodes.values():
+            self.executor.add_node(node)
+        self._start_thread()
+        return self.nodes[name]
 
     @staticmethod
     def _shutdown_executor(executor) -> None:
@@ -180,10 +218,13 @@ def bring_up(namespace: str = "", context: Context | None = None,
         cli_args = ["--ros-args"] + [a for f in files for a in ("--params-file", str(f))]
     executor = make_executor(context)
     nodes = {}
+    kwargs = {}
     try:
         for name, cls in NODE_CLASSES.items():
-            node = cls(context=context, namespace=namespace,
-                       parameter_overrides=_overrides(overrides.get(name)), cli_args=cli_args)
+            kwargs[name] = dict(context=context, namespace=namespace,
+                                parameter_overrides=_overrides(overrides.get(name)),
+                                cli_args=cli_args)
+            node = cls(**kwargs[name])
             nodes[name] = node
             executor.add_node(node)
     except BaseException:
@@ -192,7 +233,7 @@ def bring_up(namespace: str = "", context: Context | None = None,
         if owns:
             rclpy.try_shutdown(context=context)
         raise
-    return Graph(nodes, executor, context, owns)
+    return Graph(nodes, executor, context, owns, kwargs)
 
 
 class GraphClient:
@@ -234,20 +275,24 @@ class GraphClient:
         self._get = {n: node.create_client(GetParameters, f"{n}/get_parameters")
                      for n in NODE_NAMES}
         self._triggers = {
-            "run_test": node.create_client(Trigger, f"{SUPERVISOR}/run_test"),
-            "set_compensation": node.create_client(Trigger, f"{SUPERVISOR}/set_compensation"),
             "get_indicators": node.create_client(Trigger, f"{MONITOR}/get_indicators"),
             "emergency_stop": node.create_client(Trigger, f"{SLAVE}/emergency_stop"),
             "reset_fault": node.create_client(Trigger, f"{SLAVE}/reset_fault"),
         }
+        for service in SUPERVISOR_TRIGGERS:
+            self._triggers[service] = node.create_client(Trigger, f"{SUPERVISOR}/{service}")
         self._types: dict[tuple[str, str], int] = {}
+        self._supervisor_seq = 0      # counts supervisor states, for wait_learning's progress
+        self._learning_id: str | None = None
 
     # -- subscriptions -------------------------------------------------------------------------
     def _on_latched(self, key: str, msg: String) -> None:
         try:
             self._states[key] = messages.read_json(msg)
         except ValueError:
-            pass
+            return
+        if key == SUPERVISOR:
+            self._supervisor_seq += 1
 
     def _on_slave_state(self, msg: String) -> None:
         try:
@@ -485,10 +530,93 @@ class GraphClient:
 
     # -- supervisor --------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:
-        """Call a Trigger service: "run_test", "set_compensation" (supervisor),
+        """Call a Trigger service: "run_test", "set_compensation", "evaluate",
+        "start_learning", "cancel_learning", "enable_compensation" (supervisor),
         "get_indicators" (monitor), "emergency_stop", "reset_fault" (slave)."""
         response = self._call(self._triggers[service], Trigger.Request(), timeout_s)
         return response.success, response.message
+
+    def supervisor_state(self, settle_s: float = 0.0) -> dict:
+        self.spin_until(lambda: False, settle_s)
+        return dict(self._states.get(SUPERVISOR, {}))
+
+    def start_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
+        """~/start_learning: (started, message); the message names the learning id
+        wait_learning waits for. Settings: the supervisor's learning.* parameters."""
+        ok, text = self.trigger("start_learning", timeout_s)
+        if ok:
+            match = re.match(r"(?:started|resumed) learning (\S+?):", text)
+            self._learning_id = match.group(1) if match else None
+        return ok, text
+
+    def cancel_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
+        """~/cancel_learning: the learning stops after its current trial (CANCELED)."""
+        return self.trigger("cancel_learning", timeout_s)
+
+    def enable_compensation(self, timeout_s: float = 5.0) -> tuple[bool, str]:
+        """~/enable_compensation: the learned functions and the learning mode to the slave."""
+        return self.trigger("enable_compensation", timeout_s)
+
+    def wait_learning(self, timeout_s: float = 3600.0, on_progress=None,
+                      learning_id: str | None = None) -> dict:
+        """Wait until a learning ends; its final supervisor state (SUCCEEDED, ABORTED or
+        CANCELED). learning_id: default the one this client started last, else the one
+        the state shows. on_progress(state) is called with every new state meanwhile.
+        TimeoutError when timeout_s passes."""
+        wanted = learning_id or self._learning_id
+        seen = -1
+
+        def finished() -> bool:
+            nonlocal seen, wanted
+            state = self._states.get(SUPERVISOR, {})
+            if wanted is None and state.get("task") == "learning":
+                wanted = state.get("learning_id")
+            if on_progress is not None and self._supervisor_seq != seen:
+                seen = self._supervisor_seq
+                if state:
+                    on_progress(dict(state))
+            return (wanted is not None and state.get("learning_id") == wanted
+                    and state.get("task") == "learning"
+                    and state.get("state") in LEARNING_FINAL_STATES)
+
+        if not self.spin_until(finished, timeout_s):
+            raise TimeoutError(f"learning {wanted or '(none seen)'} did not end within "
+                               f"{timeout_s} s")
+        return dict(self._states[SUPERVISOR])
+
+    def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
+        """The functions the supervisor has in use (None: none), read from the file its
+        state names; a file that changed since (another learned_at) is an error."""
+        if not self.spin_until(lambda: SUPERVISOR in self._states, timeout_s):
+            raise TimeoutError(f"no state from {SUPERVISOR}")
+        state = self._states[SUPERVISOR]
+        if not state.get("functions_learned_at"):
+            return None
+        kept = load_learned(state["functions_file"])
+        if kept.learned_at != state["functions_learned_at"]:
+            raise PersistenceError(f"{state['functions_file']} was learned at "
+                                   f"{kept.learned_at}, the supervisor uses functions learned "
+                                   f"at {state['functions_learned_at']}")
+        return kept.learned
+
+    def evaluate(self, wait: bool = True, timeout_s: float = 300.0) -> dict:
+        """~/evaluate: the test motion, J against J_r. With wait, the final state
+        (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused."""
+        ok, text = self.trigger("evaluate")
+        if not ok:
+            raise RuntimeError(f"evaluate refused: {text}")
+        motion_id = text.split(":")[0].replace("started ", "")
+        if not wait:
+            return self.supervisor_state()
+
+        def done() -> bool:
+            s = self._states.get(SUPERVISOR, {})
+            return (s.get("motion_id") == motion_id and s.get("task") == "evaluate"
+                    and s.get("state") in FINAL_STATES)
+
+        if not self.spin_until(done, timeout_s):
+            raise TimeoutError(f"evaluate {motion_id} did not end within {timeout_s} s")
+        return dict(self._states[SUPERVISOR])
 
     def close(self) -> None:
         try:
@@ -518,8 +646,11 @@ _CONFIG_HEADERS = {
             "and the pulse functions (pulse.<channel>.amplitude.* / .duration.*; empty arrays:",
             "no function for that channel; channels x, y for both directions, x_pos / x_neg /",
             "y_pos / y_neg for one new direction of motion)."],
-    SUPERVISOR: ["The learning supervisor: the test motion ~/run_test runs and the mode",
-                 "~/set_compensation pushes to the slave."],
+    SUPERVISOR: ["The learning supervisor: the test motion ~/run_test and ~/evaluate run, the",
+                 "mode ~/set_compensation pushes to the slave, the learning settings (core",
+                 "LearningSettings under learning.) and the learning's own switches, and",
+                 "functions_file (empty: $CNC_FRICTION_HOME or ~/.cnc_friction, then",
+                 "<namespace or default>/learned_<learning.mode>.json)."],
     MONITOR: ["The performance monitor: monitoring time and required performance J_r."],
 }
 
