@@ -13,22 +13,9 @@ from typing import Any
 
 import numpy as np
 
+from .grnn import _as_points  # one validator for the learned points of both functions
+
 _PARAMETER_KEYS = ("points_acceleration_m_s2", "points_duration_s")
-
-
-def _as_points(values: Any, name: str) -> np.ndarray:
-    """A finite 1-D float array copy, or ValueError saying what is wrong."""
-    try:
-        arr = np.array(values, dtype=float)  # copy: the caller keeps its own data
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a 1-D sequence of numbers ({exc})") from None
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
-    if arr.size == 0:
-        raise ValueError(f"{name} needs at least 1 point")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
-    return arr
 
 
 class DurationFunction:

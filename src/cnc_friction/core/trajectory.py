@@ -437,6 +437,20 @@ def paper_s_curve(name: str, axis: str = "x", **kwargs) -> MotionProgram:
 
 # --------------------------------------------------------------------------- sinusoid
 
+def _on_axes(start, axes, q, dq, ddq):
+    """(position, velocity, acceleration) arrays: the 1-D motion q on the listed axes,
+    the other axes standing at the start."""
+    position = np.tile(start, (q.shape[0], 1))
+    velocity = np.zeros_like(position)
+    acceleration = np.zeros_like(position)
+    for ax in axes:
+        j = AXES.index(ax)
+        position[:, j] += q
+        velocity[:, j] = dq
+        acceleration[:, j] = ddq
+    return position, velocity, acceleration
+
+
 def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
              axes=("x", "y"), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S, periods: int = 1) -> MotionProgram:
@@ -477,14 +491,7 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
     dq[moving] = direction * amplitude_m * omega_rad_s * np.sin(phase)
     ddq[moving] = direction * a * np.cos(phase)
 
-    position = np.tile(start, (t.shape[0], 1))
-    velocity = np.zeros_like(position)
-    acceleration = np.zeros_like(position)
-    for ax in axes:
-        j = AXES.index(ax)
-        position[:, j] += q
-        velocity[:, j] = dq
-        acceleration[:, j] = ddq
+    position, velocity, acceleration = _on_axes(start, axes, q, dq, ddq)
     metadata = {
         "motion": "sinusoid",
         "reverse_acceleration_m_s2": a,
@@ -547,14 +554,7 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
     segments.append((t0, 0.0, 0.0, 0.0))
     t = _sample_times_s(t0 + dwell_s, ts)
     q, dq, ddq = _evaluate_segments(t, segments)
-    position = np.tile(start, (t.shape[0], 1))
-    velocity = np.zeros_like(position)
-    acceleration = np.zeros_like(position)
-    for ax in axes:
-        j = AXES.index(ax)
-        position[:, j] += q
-        velocity[:, j] = dq
-        acceleration[:, j] = ddq
+    position, velocity, acceleration = _on_axes(start, axes, q, dq, ddq)
     metadata = {
         "motion": "reversal",
         "reverse_acceleration_m_s2": a,
