@@ -9,7 +9,6 @@ duration must stay positive and bounded.
 from __future__ import annotations
 
 import bisect
-from typing import Any
 
 import numpy as np
 
