@@ -20,12 +20,13 @@ examples:
   cnc-friction run circle --radius-mm 25 --feed-mm-min 2000 --mode dob
   cnc-friction run s-curve --name S3 --axis y --json
   cnc-friction up                           the node graph in one process
+  cnc-friction learn --wait                 learn on a running graph, with progress
   cnc-friction watch                        live indicators from /diagnostics
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, demo as demo_cmd, graph_cmds, run
+    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, run
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -59,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name, fn in (("up", graph_cmds.cmd_up), ("mode", graph_cmds.cmd_mode),
                      ("watch", graph_cmds.cmd_watch), ("state", graph_cmds.cmd_state)):
         sub.choices[name].set_defaults(func=fn)
+
+    learn_cmd.add_arguments(sub)
+    sub.choices["learn"].set_defaults(func=learn_cmd.cmd_learn)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
     for p in list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"])):
