@@ -86,7 +86,7 @@
     nominal.y.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
     limits.max_velocity_m_s: 0.5  # largest commanded axis velocity (0.5 m/s = 30 m/min)
     limits.max_acceleration_m_s2: 5.0  # largest commanded axis acceleration
-    limits.start_tolerance_m: 1.0e-06  # largest distance per axis between a program's first point and where the machine is
+    limits.start_tolerance_m: 1.0e-05  # largest distance per axis between a program's first point and where the machine is
     limits.max_duration_s: 600.0  # longest program accepted (the servo record grows with it)
     safety.following_error_limit_m: 0.001  # largest |position command - grating scale| per axis; far above a friction glitch (tens of um), well below a crash
     safety.current_saturation_limit_s: 0.05  # a current command at its limit for longer than this is a fault

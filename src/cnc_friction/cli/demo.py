@@ -128,7 +128,7 @@ def cmd_demo(args) -> int:
         eprint(f"experiments on the {'embedded node graph (one process, lock step)' if args.machine == 'graph' else 'core runner'}")
     if args.machine == "graph":
         from ..experiments.machine import GraphMachine
-        machine = GraphMachine()
+        machine = GraphMachine(functions_dir=os.path.join(args.out, "learned"))
     else:
         from ..experiments.machine import CoreMachine
         machine = CoreMachine()

@@ -52,7 +52,7 @@ class MotionLimits:
                                     "30 m/min)", 1.0e-6, 10.0)
     max_acceleration_m_s2: float = param(5.0, "largest commanded axis acceleration",
                                          1.0e-6, 1000.0)
-    start_tolerance_m: float = param(1.0e-6, "largest distance per axis between a program's "
+    start_tolerance_m: float = param(1.0e-5, "largest distance per axis between a program's "
                                      "first point and where the machine is", 0.0, 1.0)
     max_duration_s: float = param(DEFAULT_MAX_DURATION_S, "longest program accepted (the "
                                   "servo record grows with it)", 0.0, 86400.0)
@@ -230,6 +230,22 @@ def _as_float_rows(value, name: str, m: int, n: int, reasons: list[str],
         if not optional:
             reasons.append(f"{name}: missing")
         return None
+    if isinstance(value, np.ndarray) and value.ndim == 2 and value.dtype.kind == "f":
+        # A float table (the slave reads serialized programs into arrays): every row has
+        # shape[1] values, so the row checks below reduce to the shape - the same reasons
+        # without a Python loop over 10^4 points.
+        count, width = value.shape
+        if optional and (count == 0 or width == 0):
+            return None
+        if count != m:
+            reasons.append(f"{name}: {count} points for {m} times")
+            return None
+        if width != n:
+            what = "given for every point or none, " if optional else ""
+            reasons.append(f"{name}: must be {what}{n} per point; point 0 has {width} "
+                           f"({count} such points)")
+            return None
+        return _finite_or_reason(np.array(value, dtype=float), name, reasons)
     try:
         rows = list(value)
     except TypeError:
@@ -251,6 +267,10 @@ def _as_float_rows(value, name: str, m: int, n: int, reasons: list[str],
     except (TypeError, ValueError):
         reasons.append(f"{name}: not numbers")
         return None
+    return _finite_or_reason(arr, name, reasons)
+
+
+def _finite_or_reason(arr: np.ndarray, name: str, reasons: list[str]) -> np.ndarray | None:
     loc = _first_non_finite(arr)
     if loc is not None:
         count = int((~np.isfinite(arr)).sum())

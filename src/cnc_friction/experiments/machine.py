@@ -6,6 +6,7 @@ Both offer the same few operations, so the paper's experiments are written once
 from __future__ import annotations
 
 import copy
+import os
 import time
 
 from ..core.indicators import motion_indicators
@@ -75,8 +76,14 @@ class GraphMachine:
 
     name = "graph"
 
-    def __init__(self, namespace: str = "", bring_up: bool = True, timeout_s: float = 20.0):
+    def __init__(self, namespace: str = "", bring_up: bool = True, timeout_s: float = 20.0,
+                 functions_dir: str | None = None):
+        import tempfile
+
         from ..nodes import graph as graph_mod
+        # Learned functions go to functions_dir (one file per pulse kind), not the user's
+        # home: an experiment should not change what a machine keeps.
+        self.functions_dir = functions_dir or tempfile.mkdtemp(prefix="cnc_friction-")
         self._graph = graph_mod.bring_up(namespace=namespace) if bring_up else None
         self.client = graph_mod.GraphClient(namespace)
         self.client.wait_for_graph(timeout_s)
@@ -100,6 +107,7 @@ class GraphMachine:
         values = {f"learning.{k}": v for k, v in _dc.asdict(settings).items()}
         values["learning.mode"] = mode
         values["learning.warm_start"] = initial is not None
+        values["functions_file"] = os.path.join(self.functions_dir, f"learned_{mode}.json")
         self.client.set_parameters("learning_supervisor", values)
         t0 = time.perf_counter()
         ok, why = self.client.start_learning()

@@ -124,9 +124,14 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
     learner = Learner(settings, channels=default_channels(settings.per_direction),
                       initial=initial)
     loop.config.compensation.rise_time_s = settings.rise_time_s
+    first = True
     while (trial := learner.ask()) is not None:
         program = trial_program(trial, settings)
-        record = loop.run(program, mode=mode, functions=trial_functions(trial, mode))
+        # The first trial starts from a machine put at rest at the trial's start (as the
+        # learning supervisor resets the plant); the others go on from where it is.
+        record = loop.run(program, mode=mode, functions=trial_functions(trial, mode),
+                          reset_plant=True if first else None)
+        first = False
         learner.tell(evaluate_trial(record, trial, program))
         if progress is not None:
             progress(learner.progress)
