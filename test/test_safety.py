@@ -70,7 +70,7 @@ def test_parameters_carry_descriptions_ranges_and_defaults():
     lim = MotionLimits()
     plant = WorktableParams()
     assert (lim.x.stroke_min_m, lim.x.stroke_max_m) == (plant.x.stroke_min_m, plant.x.stroke_max_m)
-    assert (lim.max_velocity_m_s, lim.max_acceleration_m_s2, lim.start_tolerance_m) == (0.5, 5.0, 1e-6)
+    assert (lim.max_velocity_m_s, lim.max_acceleration_m_s2, lim.start_tolerance_m) == (0.5, 5.0, 1e-5)
     plant.y.stroke_max_m = 0.05
     lim = MotionLimits.from_worktable(plant, max_velocity_m_s=0.2)
     assert lim.y.stroke_max_m == 0.05 and lim.max_velocity_m_s == 0.2
@@ -410,10 +410,10 @@ def test_each_bad_program_is_refused_with_a_reason():
                          [[0.1, 0], [0.1, 0], [0.1, 0]])
     refused(moving, "x does not start at rest")
     refused(moving, "x does not end at rest")
-    refused(good, "the program starts at x", start_position_m=good.start_position_m + [2e-6, 0])
-    assert validate_program(good, LIMITS, good.start_position_m + [0.9e-6, -0.9e-6]) == []
-    refused(good, "tolerance 1e-05", start_position_m=good.start_position_m + [2e-5, 0],
-            start_tolerance_m=1e-5)
+    refused(good, "the program starts at x", start_position_m=good.start_position_m + [2e-5, 0])
+    assert validate_program(good, LIMITS, good.start_position_m + [0.9e-5, -0.9e-5]) == []
+    refused(good, "tolerance 1e-06", start_position_m=good.start_position_m + [2e-6, 0],
+            start_tolerance_m=1e-6)
     refused(good, "machine position of y", start_position_m=(0.0, math.nan))
     refused(good, "servo period", sample_period_s=0.5e-3)
     assert validate_program(good, MotionLimits(max_duration_s=1.0))[0].startswith("program lasts")
