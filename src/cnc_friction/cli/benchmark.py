@@ -402,6 +402,57 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
                                       progress=progress)
 
 
+# --------------------------------------------------------------------------- learning
+
+LEARNING_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
+
+
+def learning_figures(learners, progress) -> dict:
+    """Both learners on the one-process graph in lock step: trials, simulated machine time,
+    wall time, and the final indicators on the circles R = 25 mm (Tables 3 and 4)."""
+    from ..core.learning import LearningSettings
+    from ..core.learning.trials import learned_pulse_functions
+    from ..core.trajectory import circle, mm_min_to_m_s
+    from ..experiments.machine import GraphMachine
+
+    out = {}
+    machine = GraphMachine()
+    try:
+        base = {}
+        for f in LEARNING_FEEDS_MM_MIN:
+            _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), "none")
+            base[f] = ind
+        for name in learners:
+            progress(f"learning on the graph, learner {name}")
+            learned, stats = machine.learn(LearningSettings(learner=name))
+            fns = learned_pulse_functions(learned)
+            cells = {}
+            for f in LEARNING_FEEDS_MM_MIN:
+                _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), "pulse", fns)
+                cells[f"{f:g}"] = {k: ind[k] for k in ind if k.endswith("_um")
+                                   and not k.endswith("per_reversal")}
+                cells[f"{f:g}"]["min_reduction_pct"] = min(
+                    100.0 * (1.0 - ind[k] / base[f][k]) for k in cells[f"{f:g}"]
+                    if k[0] in "xy" and k[1] == "_" and base[f][k])
+            out[f"learning_{name}"] = {
+                "value": stats["trials"], "unit": "trials",
+                "what": f"{name} learner, default settings, one-process graph in lock step",
+                "trials": stats["trials"], "machine_time_s": stats["machine_time_s"],
+                "wall_time_s": stats["wall_time_s"], "circles": cells,
+                "detail_text": f" ({stats['machine_time_s']:.0f} s machine time, "
+                               f"{stats['wall_time_s']:.0f} s wall time, smallest reduction "
+                               f"over the circles' eight indicators "
+                               f"{min(c['min_reduction_pct'] for c in cells.values()):.0f} %)"}
+    finally:
+        machine.close()
+    if "learning_efficient" in out and "learning_paper" in out:
+        e, p = out["learning_efficient"], out["learning_paper"]
+        out["learning_trial_ratio"] = {
+            "value": e["trials"] / p["trials"], "unit": "efficient / paper trials",
+            "what": "goal <= 0.25 with indicators no worse"}
+    return out
+
+
 # ----------------------------------------------------------------------------- output
 
 def _print_report(res: dict) -> None:
@@ -449,6 +500,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime-s", type=float, default=None,
                    help="length of the real-time jitter run (default 60 s, --quick 5 s)")
     p.add_argument("--core-only", action="store_true", help="only figure (a)")
+    p.add_argument("--learning", choices=("none", "efficient", "both"), default="both",
+                   help="learning figures on the graph: both learners (default; the paper's "
+                        "takes several minutes), the efficient one, or none")
     p.add_argument("--domain-id", type=int, default=None,
                    help="ROS domain for the ROS figures (default: 1 + pid %% 100, away "
                         "from other graphs)")
@@ -493,6 +547,15 @@ def run(args) -> dict:
                     figures[key] = {"value": None, "unit": "round trips/s", "what": what,
                                     "status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
         figures.update(graph_figures(args.quick, rt_s, progress=log))
+        if args.learning != "none":
+            learners = ("efficient", "paper") if args.learning == "both" else ("efficient",)
+            try:
+                figures.update(learning_figures(learners, log))
+            except Exception as exc:   # reported, not raised: the other figures stand
+                figures["learning_efficient"] = {"value": None, "unit": "trials",
+                                                 "what": "learning on the graph",
+                                                 "status": "failed",
+                                                 "reason": f"{type(exc).__name__}: {exc}"}
     from .. import __version__
     return {"schema": SCHEMA, "quick": bool(args.quick), "ros_domain_id": domain,
             "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
