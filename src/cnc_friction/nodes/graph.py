@@ -145,26 +145,24 @@ class Graph:
         """Destroy one node and start a new one of the same class and arguments (a node
         restart, e.g. of the supervisor in the middle of a learning); returns the new node.
 
-        The graph stops spinning meanwhile, and gets a new executor: the old one keeps a
-        hold on the destroyed node's handles."""
+        The graph stops spinning meanwhile. The executor stays: the EventsExecutor queues
+        the events of messages that arrive while it does not spin, a new one would never
+        hear of them (lock step would then lag one sample behind for good)."""
         if name not in self.nodes:
             raise ValueError(f"unknown node {name!r}; the graph has {sorted(self.nodes)}")
         self._stop.set()
         self._thread.join(timeout=5.0)
-        for node in self.nodes.values():
-            try:
-                self.executor.remove_node(node)
-            except Exception:
-                pass
-        self._shutdown_executor(self.executor)
-        self.nodes[name].destroy_node()
+        old = self.nodes[name]
+        try:
+            self.executor.remove_node(old)
+        except Exception:
+            pass
+        old.destroy_node()
         kwargs = dict(self._node_kwargs.get(name, {"context": self.context}))
         if parameter_overrides is not None:
             kwargs["parameter_overrides"] = _overrides(parameter_overrides)
         self.nodes[name] = NODE_CLASSES[name](**kwargs)
-        self.executor = make_executor(self.context)
-        for node in self.nodes.values():
-            self.executor.add_node(node)
+        self.executor.add_node(self.nodes[name])
         self._start_thread()
         return self.nodes[name]
 
@@ -488,8 +486,9 @@ class GraphClient:
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
                                min(10.0, left())):
             raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
-        self._send_program(messages.program_to_trajectory(program, info, stamp_ns), motion_id,
-                           min(10.0, left()))
+        # Serialized: as a message object the program costs more than the motion.
+        self._send_program(messages.program_to_trajectory_cdr(program, info, stamp_ns),
+                           motion_id, min(10.0, left()))
 
         def final() -> bool:
             s = self._slave_states.get(motion_id)
@@ -510,7 +509,8 @@ class GraphClient:
         self._slave_states.pop(motion_id, None)
         return record, self._indicators.pop(motion_id)
 
-    def _send_program(self, msg: JointTrajectory, motion_id: str, timeout_s: float) -> None:
+    def _send_program(self, msg: JointTrajectory | bytes, motion_id: str,
+                      timeout_s: float) -> None:
         """Publish until the slave reports the motion: a program sent before the slave has
         discovered this publisher is lost (volatile QoS), and a repeat is harmless (the slave
         recognises the motion id)."""

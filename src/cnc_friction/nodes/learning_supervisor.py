@@ -121,6 +121,57 @@ class _Run:
         self.last_progress = 0.0
 
 
+class _Call:
+    """One asynchronous service call of another node, with a deadline per attempt.
+
+    Retried when no answer comes: the first answers to a client that was just created can be
+    lost while the server has not yet discovered its response reader ("failed to send
+    response"). Every call made this way may be repeated (parameter sets and gets, a reset);
+    only the answer to the latest attempt counts: a late one to an earlier reset names a
+    sample that has passed.
+    """
+
+    ATTEMPTS = 3
+
+    def __init__(self, client, request, then, fail, timeout_s: float):
+        self.client = client
+        self.request = request
+        self.then = then
+        self.fail = fail
+        self.timeout_s = timeout_s / self.ATTEMPTS
+        self.attempts = 0
+        self.done = False
+        self.deadline = math.inf
+
+    def send(self) -> None:
+        self.attempts += 1
+        self.deadline = time.monotonic() + self.timeout_s
+        attempt = self.attempts
+        self.client.call_async(self.request).add_done_callback(
+            lambda f: self._answered(f, attempt))
+
+    def _answered(self, future, attempt: int) -> None:
+        if self.done or attempt != self.attempts:
+            return   # an earlier attempt's late answer, or after giving up
+        self.done = True
+        try:
+            response = future.result()
+        except Exception as exc:   # the answer could not be read
+            self.fail(f"{self.client.srv_name}: {exc}")
+            return
+        self.then(response)
+
+    def check(self, now: float) -> None:
+        if self.done or now < self.deadline:
+            return
+        if self.attempts < self.ATTEMPTS:
+            self.send()
+            return
+        self.done = True
+        self.fail(f"no answer from {self.client.srv_name} ({self.attempts} attempts in "
+                  f"{self.timeout_s * self.attempts:.3g} s)")
+
+
 class _Learning:
     """One learning session (a learner and what the node needs to run its trials)."""
 
@@ -143,13 +194,15 @@ class _Learning:
         self.trial = None
         self.program = None
         self.resumed = 0
+        self.reset_trials = 0            # trials that began with a plant reset
         self.stage = "preparing"
-        self.deadline = math.inf         # while waiting on a service of another node
         self.started = time.monotonic()
 
 
 class LearningSupervisor(Node):
     def __init__(self, **kwargs):
+        self._destroyed = False
+        self._learning = None
         super().__init__(SUPERVISOR, **kwargs)
         p = NodeParameters(self)
         p.add("test.motion", "circle", "the motion ~/run_test and ~/evaluate run",
@@ -176,6 +229,7 @@ class LearningSupervisor(Node):
         p.add_listener(self._on_parameters)
 
         self._run: _Run | None = None
+        self._calls: list[_Call] = []
         self._learning: _Learning | None = None
         self._task: str | None = None
         self._counter = 0
@@ -214,28 +268,45 @@ class LearningSupervisor(Node):
         self._slave_atomic = self.create_client(SetParametersAtomically,
                                                 f"{SLAVE}/set_parameters_atomically")
         self._slave_get = self.create_client(GetParameters, f"{SLAVE}/get_parameters")
-        self.create_subscription(String, f"{SLAVE}/motion_state", self._on_slave_state,
+        live = self._live
+        self.create_subscription(String, f"{SLAVE}/motion_state", live(self._on_slave_state),
                                  LATCHED_READER_QOS)
         # The record of a learning trial is rebuilt here from the slave's streams.
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples", self._on_samples,
-                                 STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals", self._on_reversals,
-                                 STREAM_QOS)
-        self.create_subscription(String, f"{MONITOR}/indicators", self._on_indicators,
+        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
+                                 live(self._on_samples), STREAM_QOS)
+        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
+                                 live(self._on_reversals), STREAM_QOS)
+        self.create_subscription(String, f"{MONITOR}/indicators", live(self._on_indicators),
                                  LATCHED_READER_QOS)
         self.create_subscription(String, f"{MONITOR}/reversal_indicators",
-                                 self._on_reversal_indicators, STREAM_QOS)
-        self.create_service(Trigger, "~/run_test", self._on_run_test)
-        self.create_service(Trigger, "~/set_compensation", self._on_set_compensation)
-        self.create_service(Trigger, "~/evaluate", self._on_evaluate)
-        self.create_service(Trigger, "~/start_learning", self._on_start_learning)
-        self.create_service(Trigger, "~/cancel_learning", self._on_cancel_learning)
-        self.create_service(Trigger, "~/enable_compensation", self._on_enable_compensation)
-        self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+                                 live(self._on_reversal_indicators), STREAM_QOS)
+        for name, callback in (("run_test", self._on_run_test),
+                               ("set_compensation", self._on_set_compensation),
+                               ("evaluate", self._on_evaluate),
+                               ("start_learning", self._on_start_learning),
+                               ("cancel_learning", self._on_cancel_learning),
+                               ("enable_compensation", self._on_enable_compensation)):
+            self.create_service(Trigger, f"~/{name}", live(callback, service=True))
+        self.create_timer(WATCHDOG_PERIOD_S, live(self._on_watchdog))
+        self.create_timer(DIAGNOSTICS_PERIOD_S, live(self._publish_diagnostics))
         self._new_monitors()
         self._load_kept(startup=True)
         self._publish_state()
+
+    # -- life ------------------------------------------------------------------------------------
+    def _live(self, callback, service: bool = False):
+        """The callback, or nothing once the node is destroyed: an executor shared with
+        other nodes may still deliver events queued for this one (a restart in-process)."""
+        if service:
+            return lambda request, response: (response if self._destroyed
+                                              else callback(request, response))
+        return lambda *args: None if self._destroyed else callback(*args)
+
+    def destroy_node(self):
+        self._destroyed = True
+        if self._learning is not None:
+            self._learning.checkpoint.close()   # kept on disk: a new supervisor resumes it
+        return super().destroy_node()
 
     # -- parameters --------------------------------------------------------------------------
     def _declare_learning_parameters(self, p: NodeParameters) -> None:
@@ -286,7 +357,7 @@ class LearningSupervisor(Node):
             self._read_kept(self._functions_path(new_file, new_mode), new_mode)
         except FileNotFoundError:
             return None   # the next learning writes it
-        except PersistenceError as exc:
+        except Exception as exc:   # PersistenceError, or a file the core did not foresee
             return f"functions_file refused, the functions in use stay: {exc}"
         return None
 
@@ -318,8 +389,9 @@ class LearningSupervisor(Node):
             kept = self._read_kept(path, self.params["learning.mode"])
         except FileNotFoundError:
             pass
-        except PersistenceError as exc:
-            refused = str(exc)
+        except Exception as exc:   # PersistenceError, or a file the core did not foresee
+            refused = str(exc) if isinstance(exc, PersistenceError) else \
+                f"{path}: unusable ({exc!r})"
             self.get_logger().error(f"learned functions refused, none in use: {refused}")
         self._kept = kept
         self._push_pending = kept is not None
@@ -404,6 +476,7 @@ class LearningSupervisor(Node):
                 "fraction_done": progress.fraction_done,
                 "best_J_um": {channel_key(ch): _um(v) for ch, v in progress.best_J_m.items()},
                 "machine_time_s": progress.machine_time_s,
+                "reset_trials": L.reset_trials,
                 "notes": list(progress.notes[-5:])}
 
     def _publish_diagnostics(self) -> None:
@@ -489,7 +562,7 @@ class LearningSupervisor(Node):
             start = [float(v) for v in program.start_position_m]
             request = SetParameters.Request(
                 parameters=[parameter("initial_position_m", start).to_parameter_msg()])
-            self._await(self._plant_params.call_async(request), self._after_positioning)
+            self._await(self._plant_params, request, self._after_positioning)
         else:
             run.phase = "sending"
             # Stamp 0: the next sample the slave has not answered, where the last motion left
@@ -498,18 +571,23 @@ class LearningSupervisor(Node):
             self._send_program()
         return None
 
-    def _await(self, future, then) -> None:
-        self._run.deadline = time.monotonic() + self.params["service_timeout_s"]
+    def _await(self, client, request, then) -> None:
         run = self._run
-        future.add_done_callback(lambda f: self._resume(run, f, then))
+        run.deadline = math.inf   # the call has its own deadline
 
-    def _resume(self, run: _Run, future, then) -> None:
-        if self._run is not run:
-            return   # the run ended (timeout) before the answer came
-        try:
-            then(future.result())
-        except Exception as exc:   # an answer we cannot use ends the run, not the node
-            self._end(ABORTED, None, f"{run.phase}: {exc}")
+        def answered(response):
+            if self._run is not run:
+                return   # the run ended before the answer came
+            try:
+                then(response)
+            except Exception as exc:   # an answer we cannot use ends the run, not the node
+                self._end(ABORTED, None, f"{run.phase}: {exc}")
+
+        def failed(reason):
+            if self._run is run:
+                self._end(ABORTED, None, f"{run.phase}: {reason}")
+
+        self._call(client, request, answered, failed)
 
     def _after_positioning(self, response) -> None:
         result = response.results[0]
@@ -517,7 +595,7 @@ class LearningSupervisor(Node):
             self._end(ABORTED, None, f"{PLANT} refused the start position: {result.reason}")
             return
         self._run.phase = "resetting"
-        self._await(self._plant_reset.call_async(Trigger.Request()), self._after_reset)
+        self._await(self._plant_reset, Trigger.Request(), self._after_reset)
 
     def _after_reset(self, response) -> None:
         if not response.success:
@@ -646,19 +724,17 @@ class LearningSupervisor(Node):
     def _on_watchdog(self) -> None:
         self._maybe_push_kept()
         self._maybe_auto_start()
-        L = self._learning
-        if L is not None and self._run is None and time.monotonic() > L.deadline:
-            self._finish_learning(ABORTED, f"timed out in {L.stage}: no answer from "
-                                           "another node")
-            return
+        now = time.monotonic()
+        for call in list(self._calls):
+            call.check(now)
+        self._calls = [c for c in self._calls if not c.done]
         run = self._run
         if run is not None and run.phase == "sending" and time.monotonic() > run.deadline \
                 and run.sends < PROGRAM_SENDS:
             self._send_program()
             return
         if run is not None and time.monotonic() > run.deadline:
-            what = {"positioning": f"{PLANT}/set_parameters", "resetting": f"{PLANT}/reset",
-                    "sending": f"{SLAVE} to take the program",
+            what = {"sending": f"{SLAVE} to take the program",
                     "executing": f"{SLAVE} to finish the motion",
                     "evaluating": "the record" if run.want_record
                     else f"{MONITOR} indicators"}.get(run.phase, run.phase)
@@ -666,6 +742,13 @@ class LearningSupervisor(Node):
                 # The motion may still run: stop it, so the next program is not refused.
                 self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
             self._end(ABORTED, None, f"timed out waiting for {what}")
+
+    def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
+        """client.call_async(request) with retries; then(response) or fail(reason), once."""
+        call = _Call(client, request, self._live(then), self._live(fail),
+                     self.params["service_timeout_s"])
+        self._calls.append(call)
+        call.send()
 
     def set_slave_parameters(self, values: dict,
                              on_done: Callable[[bool, str], None] | None = None) -> str | None:
@@ -676,17 +759,10 @@ class LearningSupervisor(Node):
             return f"service {SLAVE}/set_parameters_atomically is not available"
         request = SetParametersAtomically.Request(
             parameters=[parameter(n, v).to_parameter_msg() for n, v in values.items()])
-
-        def done(future):
-            try:
-                result = future.result().result
-                ok, reason = bool(result.successful), result.reason
-            except Exception as exc:   # the answer could not be read
-                ok, reason = False, str(exc)
-            if on_done is not None:
-                on_done(ok, reason)
-
-        self._slave_atomic.call_async(request).add_done_callback(done)
+        report = on_done if on_done is not None else (lambda ok, reason: None)
+        self._call(self._slave_atomic, request,
+                   lambda r: report(bool(r.result.successful), r.result.reason),
+                   lambda reason: report(False, reason))
         return None
 
     def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):
@@ -695,18 +771,18 @@ class LearningSupervisor(Node):
             return f"service {client.srv_name} is not available"
         names = list(names)
 
-        def done(future):
+        def got(response):
             try:
-                values = future.result().values
                 out = {n: (None if v.type == ParameterType.PARAMETER_NOT_SET
                            else python_value(parameter_value_to_python(v)))
-                       for n, v in zip(names, values)}
-            except Exception as exc:
+                       for n, v in zip(names, response.values)}
+            except Exception as exc:   # not values we can read
                 on_done(None, f"{client.srv_name}: {exc}")
                 return
             on_done(out, "")
 
-        client.call_async(GetParameters.Request(names=names)).add_done_callback(done)
+        self._call(client, GetParameters.Request(names=names), got,
+                   lambda reason: on_done(None, reason))
         return None
 
     # -- test motions ------------------------------------------------------------------------------
@@ -801,16 +877,13 @@ class LearningSupervisor(Node):
         if reason is None:
             request_msg = SetParameters.Request(
                 parameters=[parameter("compensation.mode", mode).to_parameter_msg()])
-            future = self._slave_params.call_async(request_msg)
-            future.add_done_callback(lambda f: self._after_set_compensation(mode, f))
+            self._call(self._slave_params, request_msg,
+                       lambda r: self._after_set_compensation(mode, r.results[0]),
+                       lambda why: self.get_logger().error(
+                           f"setting compensation.mode failed: {why}"))
         return reason
 
-    def _after_set_compensation(self, mode: str, future) -> None:
-        try:
-            result = future.result().results[0]
-        except Exception as exc:
-            self.get_logger().error(f"setting compensation.mode failed: {exc}")
-            return
+    def _after_set_compensation(self, mode: str, result) -> None:
         if result.successful:
             self.get_logger().info(f"{SLAVE} compensation.mode = {mode!r}")
         else:
@@ -1004,7 +1077,6 @@ class LearningSupervisor(Node):
     def _prepare(self, L: _Learning) -> None:
         """Read what the learning changes on the slave (put back on cancel or failure) and
         where the plant starts (its initial_position_m), then run the first trial."""
-        L.deadline = time.monotonic() + self.params["service_timeout_s"]
         names = list(_RESTORED) + ["limits.start_tolerance_m"]
 
         def got_slave(values, reason):
@@ -1014,7 +1086,7 @@ class LearningSupervisor(Node):
                 self._finish_learning(ABORTED, f"reading {SLAVE} parameters: {reason}")
                 return
             L.start_tolerance_m = float(values.pop("limits.start_tolerance_m") or 1.0e-6)
-            L.restore = values
+            L.restore = {n: v for n, v in values.items() if v is not None}
             why = self._get_parameters(self._plant_get, ["initial_position_m"], got_plant)
             if why:
                 self._finish_learning(ABORTED, why)
@@ -1026,7 +1098,6 @@ class LearningSupervisor(Node):
                 self._finish_learning(ABORTED, f"reading {PLANT} initial_position_m: {reason}")
                 return
             L.home_m = tuple(float(v) for v in values["initial_position_m"])
-            L.deadline = math.inf
             L.stage = "trials"
             self._next_trial(L)
 
@@ -1050,6 +1121,15 @@ class LearningSupervisor(Node):
         # learn_offline on a ServoLoop.
         start_m = L.next_start_m if L.next_start_m is not None else L.home_m
         reset = L.next_start_m is None
+        if reset:
+            L.reset_trials += 1
+            if L.reset_trials > 1:
+                # learn_offline would go on from where the machine is; the slave would refuse
+                # that start, so here the numbers part from the core's.
+                self.get_logger().warn(
+                    f"learning {L.id}: trial {L.learner.trial_count + 1} starts from a reset "
+                    "machine (the last one did not end within limits.start_tolerance_m of its "
+                    "end point, or failed)")
         try:
             program = trial_program(trial, L.settings, start_m)
             values = pulse_function_values(trial_functions(trial, L.mode))
@@ -1065,7 +1145,6 @@ class LearningSupervisor(Node):
         def configured(ok: bool, why: str) -> None:
             if self._learning is not L:
                 return
-            L.deadline = math.inf   # the motion has its own watchdog
             if L.cancel:
                 self._finish_learning(CANCELED, "canceled on ~/cancel_learning")
                 return
@@ -1088,7 +1167,6 @@ class LearningSupervisor(Node):
             if len(self._learning_motions) > 200:
                 self._learning_motions.pop()
 
-        L.deadline = time.monotonic() + self.params["service_timeout_s"]
         why = self.set_slave_parameters(values, configured)
         if why is not None:
             self._finish_learning(ABORTED, why)
@@ -1133,7 +1211,6 @@ class LearningSupervisor(Node):
             self._finish_learning(ABORTED, f"learning failed: {exc}")
             return
         L.stage = "saving"
-        L.deadline = time.monotonic() + self.params["service_timeout_s"]
         self._publish_state(**self._progress_fields(L))
 
         def got(values, reason):
@@ -1171,7 +1248,6 @@ class LearningSupervisor(Node):
         self._kept = kept
         self._publish_state(functions_refused="", **self._kept_fields(L.path))
         L.stage = "enabling"
-        L.deadline = time.monotonic() + self.params["service_timeout_s"]
 
         def enabled(ok: bool, why: str) -> None:
             if self._learning is not L:
@@ -1204,8 +1280,10 @@ class LearningSupervisor(Node):
                 L.checkpoint.close()
         fields = self._progress_fields(L)
         fields["stage"] = {SUCCEEDED: "finished", CANCELED: "canceled"}.get(state, "failed")
+        # Monitoring starts over: after a failed relearning, auto_relearn waits for a full
+        # window of bad reversals again rather than retrying after every motion.
+        self._reset_monitors()
         if state == SUCCEEDED:
-            self._reset_monitors()
             fields.update(learning_necessary=False, last_J_um={a: None for a in AXES})
         log = self.get_logger().info if state != ABORTED else self.get_logger().error
         log(f"learning {L.id} {state} after {L.learner.trial_count} trials "

@@ -1,0 +1,444 @@
+"""Learning through the node graph (the learning supervisor's Figure 6): the same functions as
+the core's learn_offline, refusals, cancel, kept functions across restarts and bad files,
+online monitoring with relearning, and resuming from the checkpoint.
+
+Every test has its own Context, ROS domain, namespace and $CNC_FRICTION_HOME. The learning
+settings are small so that the whole file stays near a minute and a half.
+"""
+import dataclasses
+import itertools
+import json
+import os
+import uuid
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from cnc_friction.core.learning import LearningSettings, Learner  # noqa: E402
+from cnc_friction.core.learning.checkpoint import (LearningCheckpoint,  # noqa: E402
+                                                   checkpoint_path, result_from_dict,
+                                                   result_to_dict, trial_from_dict,
+                                                   trial_to_dict)
+from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,  # noqa: E402
+                                               learned_pulse_functions, trial_functions,
+                                               trial_program)
+from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
+from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
+from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
+from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+from cnc_friction.nodes.learning_supervisor import default_functions_file  # noqa: E402
+from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
+
+SUP = "learning_supervisor"
+SLAVE = "slave_controller"
+# A small setting with coarse duration learning and short trial motions: 71 trials of 0.7 s.
+# Every motion ends within 0.1 um of its end point, far inside the slave's start tolerance,
+# so the graph chains the trials as learn_offline does.
+TINY = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
+                        learner="efficient", amplitude_increment_m_s=0.001,
+                        duration_increment_s=0.012, monitoring_time_s=0.1,
+                        learning_approach_s=0.15)
+# Learned with the monitor's 0.2 s monitoring time, so that its functions hold J on circles.
+SMALL = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
+                         learner="efficient")
+_domains = itertools.count(60 + os.getpid() % 40)
+
+
+def learning_parameters(settings: LearningSettings) -> dict:
+    return {f"learning.{k}": v for k, v in dataclasses.asdict(settings).items()}
+
+
+@pytest.fixture(scope="module")
+def tiny_reference():
+    """learn_offline on a fresh core ServoLoop: what the graph must reproduce."""
+    return learn_offline(TINY, ServoLoop(MachineConfig()))
+
+
+@pytest.fixture(scope="module")
+def small_learned():
+    learned, _ = learn_offline(SMALL, ServoLoop(MachineConfig()))
+    return learned
+
+
+@pytest.fixture
+def context(monkeypatch, tmp_path):
+    monkeypatch.setenv("CNC_FRICTION_HOME", str(tmp_path / "home"))
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=next(_domains) % 200 + 20)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+class Machine:
+    """One machine's graph and a client; ``prepare(machine)`` runs before the bring-up (to
+    put files where the supervisor looks for them)."""
+
+    def __init__(self, context, overrides=None, prepare=None):
+        self.ns = "/t" + uuid.uuid4().hex[:10]
+        if prepare is not None:
+            prepare(self)
+        self.graph = bring_up(self.ns, context, parameter_overrides_by_node=overrides)
+        self.client = GraphClient(self.ns, context)
+        self.diagnostics = []
+        self.client.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                             self._on_diagnostics, DIAGNOSTICS_QOS)
+        assert self.client.wait_for_graph(15.0), "graph did not come up"
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == f"cnc_friction {self.ns}: learning":
+                self.diagnostics.append(status)
+
+    def functions_file(self, mode="pulse"):
+        return default_functions_file(self.ns, mode)
+
+    def state(self, settle_s=0.05):
+        return self.client.supervisor_state(settle_s)
+
+    def wait_state(self, predicate, timeout_s=30.0):
+        assert self.client.spin_until(lambda: predicate(self.client.supervisor_state()),
+                                      timeout_s), self.state()
+        return self.state(0.0)
+
+    def wait_slave_idle(self, timeout_s=30.0):
+        assert self.client.spin_until(
+            lambda: self.client.state(0.0).get(SLAVE, {}).get("state") != "EXECUTING",
+            timeout_s)
+
+    def slave_functions_values(self):
+        return self.client.get_parameters(SLAVE, list(pulse_function_values(None)))
+
+    def close(self):
+        self.client.close()
+        self.graph.shutdown()
+        assert self.graph.error is None
+
+
+@pytest.fixture
+def machine(context):
+    """machine(overrides=None, prepare=None) -> Machine; closed after the test."""
+    made = []
+
+    def make(overrides=None, prepare=None):
+        made.append(Machine(context, overrides, prepare))
+        return made[-1]
+
+    yield make
+    for m in made:
+        m.close()
+
+
+def assert_same_functions(a, b, rel=None):
+    """Equal LearnedFunctions; with rel, the learned points equal to that relative
+    tolerance (the functions are built from them)."""
+    if rel is None:
+        assert a.to_dict() == b.to_dict()
+        return
+    da, db = a.to_dict()["channels"], b.to_dict()["channels"]
+    assert da.keys() == db.keys()
+    for ch in da:
+        for key in ("duration_accelerations_m_s2", "optimal_durations_s",
+                    "coarse_accelerations_m_s2", "coarse_amplitudes_m_s",
+                    "optimal_accelerations_m_s2", "optimal_amplitudes_m_s"):
+            assert da[ch][key] == pytest.approx(db[ch][key], rel=rel), (ch, key)
+
+
+# ------------------------------------------------------------------------- same functions
+
+def test_graph_learning_gives_learn_offline_functions_and_survives_a_restart(
+        machine, tiny_reference):
+    m = machine()
+    c = m.client
+    c.set_parameters(SUP, learning_parameters(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    assert text.startswith("started learning")
+    # Refused while learning: a second learning, a test, an evaluation, compensation changes.
+    for service in ("start_learning", "run_test", "evaluate", "enable_compensation",
+                    "set_compensation"):
+        ok2, why = c.trigger(service)
+        assert not ok2 and "learning" in why and "is running" in why, (service, why)
+    with pytest.raises(ValueError, match="is running"):
+        c.set_parameters(SUP, {"learning.mode": "position_pulse"})
+    progress = []
+    final = c.wait_learning(120.0, progress.append)
+    assert final["state"] == "SUCCEEDED", final
+    learned = c.learned_functions()
+    reference, ref_learner = tiny_reference
+    # Same trials in the same order with the same results: the same LearnedFunctions.
+    assert_same_functions(learned, reference)
+    assert learned.trial_count == final["trial_count"] == ref_learner.trial_count
+    assert final["machine_time_s"] == pytest.approx(reference.machine_time_s, abs=1e-12)
+    assert final["reset_trials"] == 1   # only the first trial: then each starts where it is
+    # Progress on ~/state: stages in the flowchart's order, counts rising, an expectation.
+    stages = [s["stage"] for s in progress if s.get("task") == "learning"]
+    order = ["interval_measurement", "pulse_duration_learning", "coarse_learning_stage"]
+    assert [st for st in dict.fromkeys(stages) if st in order] == order
+    counts = [s["trial_count"] for s in progress if s.get("state") == "EXECUTING"]
+    assert counts == sorted(counts) and max(counts) >= 0.9 * learned.trial_count
+    assert all(s["expected_trials"] >= 1 for s in progress if s.get("state") == "EXECUTING")
+    assert any(s["best_J_um"] for s in progress)
+    assert final["learned"] == {"trial_count": learned.trial_count,
+                                "machine_time_s": learned.machine_time_s,
+                                "learner": "efficient", "channels": ["x", "y"]}
+    # Kept on disk with the settings and the plant's friction state; no checkpoint left.
+    path = m.functions_file()
+    assert final["functions_file"] == path
+    kept = load_learned(path)
+    assert kept.mode == "pulse" and kept.settings["n1"] == 1
+    assert kept.friction_state["x.friction.coulomb_N"] == 33.0
+    assert kept.friction_state["drift.step_coulomb_scale"] == 1.0
+    assert not os.path.exists(checkpoint_path(path))
+    # Figure 6 "enable friction compensation": the functions are on the slave and on.
+    slave = c.state()[SLAVE]
+    assert slave["compensation_mode"] == "pulse" and slave["pulse_channels"] == ["x", "y"]
+    assert m.slave_functions_values() == pulse_function_values(
+        learned_pulse_functions(learned))
+    # The progress entry on /diagnostics.
+    assert c.spin_until(lambda: any(d.message.startswith("learning") for d in m.diagnostics),
+                        3.0)
+    keys = {kv.key for kv in m.diagnostics[-1].values}
+    assert {"trials", "machine time (s)", "J_r (um)", "learning necessary"} <= keys
+
+    # A supervisor restart loses nothing: the new one reports the same functions and can
+    # enable them.
+    c.set_slave_parameters({"compensation.mode": "none"})
+    m.graph.restart_node(SUP)
+    state = m.wait_state(lambda s: s["state"] == "IDLE", 15.0)   # the new supervisor
+    assert state["functions_learned_at"] == kept.learned_at
+    assert state["learned"] == final["learned"]
+    assert c.learned_functions().to_dict() == learned.to_dict()
+    assert c.spin_until(lambda: c.state(0.0).get(SUP, {}).get("slave_seen"), 10.0)
+    ok, text = c.enable_compensation()
+    assert ok, text
+    assert c.spin_until(lambda: m.graph.slave.params["compensation"].mode == "pulse", 5.0)
+
+
+# ---------------------------------------------------------------------- refusals and cancel
+
+def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
+    def prepare(m):
+        # Functions kept from an earlier learning, in this machine's default file.
+        save_learned(m.functions_file(), tiny_reference[0], TINY, {}, "pulse",
+                     learned_at="earlier")
+
+    m = machine(prepare=prepare)
+    c = m.client
+    assert c.wait_for_graph(15.0)
+    path = m.functions_file()
+    original = open(path, "rb").read()
+    state = m.wait_state(lambda s: s.get("functions_learned_at") == "earlier")
+    # Loaded into the slave, compensation not switched on (learning.enable_on_start).
+    assert c.spin_until(lambda: c.state(0.0)[SLAVE]["pulse_channels"] == ["x", "y"], 5.0)
+    assert c.state()[SLAVE]["compensation_mode"] == "none"
+    kept_values = m.slave_functions_values()
+
+    # Inconsistent settings are refused as parameters, with the core's reasons.
+    with pytest.raises(ValueError, match="a_min < a_1 < a_2 < a_max"):
+        c.set_parameters(SUP, {"learning.a_1_m_s2": 0.05})
+    # A corrupt file named at run time is refused; the good one stays in use.
+    bad = os.path.join(os.path.dirname(path), "bad.json")
+    open(bad, "w").write(original.decode().replace('"learner": "efficient"',
+                                                   '"learner": "edited"'))
+    with pytest.raises(ValueError, match="checksum"):
+        c.set_parameters(SUP, {"functions_file": bad})
+    assert m.state()["functions_learned_at"] == "earlier"
+
+    # During a test motion learning is refused.
+    ok, text = c.trigger("run_test")
+    assert ok, text
+    ok, why = c.start_learning()
+    assert not ok and "is running" in why, why
+    # With a slave fault (an emergency stop ends the test) it is refused too.
+    assert c.trigger("emergency_stop")[0]
+    m.wait_state(lambda s: s["task"] == "test" and s["state"] == "ABORTED")
+    assert c.spin_until(lambda: c.state(0.0)[SLAVE].get("fault"), 5.0)
+    ok, why = c.start_learning()
+    assert not ok and "fault" in why, why
+    assert c.spin_until(lambda: c.trigger("reset_fault")[0], 5.0)
+    assert c.spin_until(lambda: not c.state(0.0)[SLAVE].get("fault"), 5.0)
+    ok, why = c.cancel_learning()
+    assert not ok and "no learning" in why
+
+    # Cancel: stops after the current trial, the functions in use stay (file and slave).
+    c.set_parameters(SUP, dict(learning_parameters(TINY), **{"learning.warm_start": False}))
+    ok, text = c.start_learning()
+    assert ok, text
+    m.wait_state(lambda s: s.get("trial_count", 0) >= 2)
+    ok, text = c.cancel_learning()
+    assert ok and "after the current trial" in text
+    final = c.wait_learning(30.0)
+    assert final["state"] == "CANCELED", final
+    assert final["trial_count"] <= 4
+    assert final["functions_learned_at"] == "earlier"
+    assert open(path, "rb").read() == original
+    assert not os.path.exists(checkpoint_path(path))
+    # The trials' pulses and mode on the slave were put back.
+    assert c.spin_until(lambda: m.slave_functions_values() == kept_values, 5.0)
+    assert c.state()[SLAVE]["compensation_mode"] == "none"
+
+
+def test_a_corrupt_functions_file_is_refused_and_left_for_inspection(machine,
+                                                                     tiny_reference):
+    def prepare(m):
+        path = m.functions_file()
+        save_learned(path, tiny_reference[0], TINY, {}, "pulse")
+        doc = json.load(open(path))
+        doc["payload"]["functions"]["channels"]["x"]["optimal_amplitudes_m_s"][0] *= 2.0
+        json.dump(doc, open(path, "w"))
+        m.bad_bytes = open(path, "rb").read()
+
+    m = machine(prepare=prepare)
+    c = m.client
+    assert c.wait_for_graph(15.0)
+    state = m.state()
+    assert "checksum mismatch" in state["functions_refused"]
+    assert "refused" in state["reason"] and state["functions_learned_at"] is None
+    assert c.learned_functions() is None
+    ok, why = c.enable_compensation()
+    assert not ok and "no learned functions" in why and "checksum" in why
+    assert c.state()[SLAVE]["pulse_channels"] == []
+    assert open(m.functions_file(), "rb").read() == m.bad_bytes
+
+
+# ---------------------------------------------------------------------- online monitoring
+
+def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_learned):
+    def prepare(m):
+        save_learned(m.functions_file(), small_learned, SMALL, {}, "pulse",
+                     learned_at="offline")
+
+    # J_r between the learned compensation on R = 5 mm circles (0.7-0.9 um) and the same
+    # after a friction step of 1.4 (1.8-1.9 um); the relearned one comes back near 1.1 um.
+    m = machine(overrides={
+        SUP: dict(learning_parameters(SMALL), **{"learning.required_J_m": 1.4e-6,
+                                                 "test.radius_m": 0.005}),
+        "performance_monitor": {"required_J_um": 1.4}}, prepare=prepare)
+    c = m.client
+    assert c.wait_for_graph(15.0)
+    m.wait_state(lambda s: s.get("functions_learned_at") == "offline")
+    ok, text = c.enable_compensation()
+    assert ok, text
+    assert c.spin_until(lambda: c.state(0.0)[SLAVE]["compensation_mode"] == "pulse", 5.0)
+    state = c.evaluate()
+    assert state["state"] == "SUCCEEDED" and state["learning_necessary"] is False, state
+    assert max(state["last_J_um"].values()) < 1.4
+
+    c.set_plant_parameters({"drift.step_coulomb_scale": 1.4})
+    for _ in range(2):
+        ok, text = c.trigger("run_test")
+        assert ok, text
+        m.wait_state(lambda s: s["task"] == "test" and s["state"] == "SUCCEEDED")
+    state = m.state(0.2)
+    # Per axis 4 reversals with J > J_r: more than the window of 3.
+    assert state["learning_necessary"] is True, state
+    assert all(v > 1.4 for v in state["last_J_um"].values())
+    assert c.spin_until(lambda: m.diagnostics and m.diagnostics[-1].level ==
+                        DiagnosticStatus.WARN, 3.0)
+    assert "learning is necessary" in m.diagnostics[-1].message
+
+    # auto_relearn: relearning warm-started from the functions in use, at once (idle).
+    c.set_parameters(SUP, {"learning.auto_relearn": True})
+    state = m.wait_state(lambda s: s["task"] == "learning", 5.0)
+    assert state["learning_kind"] == "relearning"
+    final = c.wait_learning(120.0)
+    assert final["state"] == "SUCCEEDED", final
+    assert final["learning_necessary"] is False
+    assert final["functions_learned_at"] != "offline"
+    relearned = c.learned_functions()
+    assert relearned.trial_count < 0.5 * small_learned.trial_count
+    assert c.state()[SLAVE]["compensation_mode"] == "pulse"
+    ok, text = c.trigger("run_test")
+    assert ok, text
+    state = m.wait_state(lambda s: s["task"] == "test" and s["state"] == "SUCCEEDED")
+    j = [state["indicators"]["J_x_um"], state["indicators"]["J_y_um"]]
+    assert max(j) < 1.4, j
+    assert state["learning_necessary"] is False
+
+
+# ------------------------------------------------------------------------------- resume
+
+def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine,
+                                                                         tiny_reference):
+    m = machine()
+    c = m.client
+    trials = []   # (learning id, trial number) of every learning motion the slave ran
+    def on_slave_state(msg):
+        info = json.loads(msg.data).get("program_info") or {}
+        if info.get("learning_id"):
+            trials.append((info["learning_id"], info["trial"]))
+
+    c.node.create_subscription(String, f"{SLAVE}/motion_state", on_slave_state,
+                               LATCHED_READER_QOS)
+    c.set_parameters(SUP, learning_parameters(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    m.wait_state(lambda s: s.get("trial_count", 0) >= 12, 60.0)
+    path = checkpoint_path(m.functions_file())
+    m.graph.restart_node(SUP, learning_parameters(TINY))
+    lines = open(path).read().splitlines()
+    told = len(lines) - 1
+    assert told >= 12
+    # The new supervisor: IDLE once it has seen the slave (the client still holds the old
+    # one's EXECUTING state until then); the trial cut off runs to its end on the slave.
+    m.wait_state(lambda s: s["state"] == "IDLE" and s["slave_seen"], 10.0)
+    m.wait_slave_idle()
+    answers = []
+    assert c.spin_until(lambda: answers.append(c.start_learning()) or answers[-1][0], 10.0), \
+        answers[-1]
+    text = answers[-1][1]
+    assert text.startswith("resumed learning") and f"{told} trials replayed" in text, text
+    state = m.state()
+    assert state["resumed_trials"] == told and state["trial_count"] == told
+    final = c.wait_learning(120.0)
+    assert final["state"] == "SUCCEEDED", final
+    learned = c.learned_functions()
+    # No completed trial is repeated: the resumed learning's motions are trials told + 1 on.
+    resumed_id = final["learning_id"]
+    numbers = sorted({n for lid, n in trials if lid == resumed_id})
+    assert numbers == list(range(told + 1, final["trial_count"] + 1))
+    # The same functions as without the restart, up to the first trial after it: that one
+    # starts from a reset machine (the cut-off trial had run once on it), so its Js, and the
+    # amplitudes the parabolic steps find from them, differ a little.
+    reference, ref_learner = tiny_reference
+    assert abs(learned.trial_count - ref_learner.trial_count) <= 3
+    assert_same_functions(learned, reference, rel=0.02)
+    assert not os.path.exists(path)
+
+
+def test_checkpoint_replay_is_exact_and_checked(tmp_path, tiny_reference):
+    _, ref = tiny_reference
+    path = str(tmp_path / "learned_pulse.checkpoint.jsonl")
+    cp = LearningCheckpoint(path, TINY, "pulse", ref.channels)
+    cp.start()
+    for trial, result in ref.history[:20]:
+        assert trial_from_dict(json.loads(json.dumps(trial_to_dict(trial)))) == trial
+        assert result_from_dict(json.loads(json.dumps(result_to_dict(result)))) == result
+        cp.append(trial, result)
+    cp.close()
+    with open(path, "a") as f:
+        f.write('{"trial": {"a": 0.1')   # a torn line: a crash mid-write
+    fresh = Learner(TINY, ref.channels)
+    n, _ = LearningCheckpoint(path, TINY, "pulse", ref.channels).resume(fresh)
+    assert n == 20 and fresh.trial_count == 20 and fresh.ask() == ref.history[20][0]
+    # Other settings: nothing replayed, a new checkpoint.
+    other = dataclasses.replace(TINY, coarse_iterations=5)
+    n, why = LearningCheckpoint(path, other, "pulse", ref.channels).resume(
+        Learner(other, ref.channels))
+    assert n == 0 and "other settings" in why
+
+
+def test_trial_through_core_pieces_matches_offline_first_trial(tiny_reference):
+    # The supervisor's trial = the core's trial_program / trial_functions / evaluate_trial.
+    _, ref = tiny_reference
+    trial, result = ref.history[0]
+    program = trial_program(trial, TINY, (0.0, 0.0))
+    loop = ServoLoop(MachineConfig())
+    loop.config.compensation.rise_time_s = TINY.rise_time_s
+    record = loop.run(program, "pulse", trial_functions(trial, "pulse"))
+    assert evaluate_trial(record, trial, program) == result
