@@ -10,7 +10,7 @@
 Faults whose cause leaves the loop without a usable feedback (non-finite or stale feedback)
 cannot be stopped under control: they take stop category 0, amplifiers off at once.
 The servo loop (servo.py) calls these; the slave controller node measures staleness and
-exposes e-stop and reset. Rules and numbers: docs/fragments/safety.md. SI units.
+exposes e-stop and reset. Rules and numbers: docs/safety.md. SI units.
 """
 from __future__ import annotations
 

@@ -8,7 +8,7 @@ data, so a node can answer a refusal instead of crashing:
 * :func:`validate_program` - an interpolated :class:`MotionProgram` against the machine's
   :class:`MotionLimits` (stroke, velocity, acceleration, start point, rest at both ends).
 
-Pure Python and numpy; SI units. The rules are written in docs/fragments/safety.md.
+Pure Python and numpy; SI units. The rules are written in docs/safety.md.
 """
 from __future__ import annotations
 
