@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -76,9 +77,16 @@ def make_executor(context=None):
 
 
 def spin_until(executor, context, stop: threading.Event | None = None) -> None:
-    """Spin until the context shuts down or ``stop`` is set."""
+    """Spin until the context shuts down or ``stop`` is set (noticed within about
+    SPIN_PERIOD_S)."""
+    spin_once, monotonic = executor.spin_once, time.monotonic
+    timeout = SPIN_PERIOD_S / 2
     while context.ok() and not (stop is not None and stop.is_set()):
-        executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        # spin_once runs one callback; context.ok() takes a lock and costs as much as a
+        # lock-step callback's dispatch, so it is checked by time, not per callback.
+        until = monotonic() + timeout
+        while monotonic() < until:
+            spin_once(timeout_sec=timeout)
 
 
 def run_node(node_class, args=None) -> None:

@@ -111,17 +111,19 @@ class SlaveController(Node):
         self._motion = {"state": IDLE, "motion_id": "", "program": "", "samples_done": 0,
                         "samples_total": 0, "reversals": 0, "reason": ""}
 
-        self._cmd_msg = JointState()
-        self._cmd_msg.name = messages.JOINT_NAMES
+        # Lock step publishes and takes serialized messages (messages.command_cdr, ...):
+        # message objects cost more than the servo step.
         self._pub_cmd = self.create_publisher(JointState, "current_command", LOCK_STEP_QOS)
         self._pub_samples = self.create_publisher(Float64MultiArray, "~/servo_samples",
                                                   STREAM_QOS)
         self._pub_reversals = self.create_publisher(Float64MultiArray, "~/reversals",
                                                     STREAM_QOS)
         self._pub_state = self.create_publisher(String, "~/motion_state", LATCHED_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS,
+                                 raw=True)
+        # Serialized too: a program of 10^4 points takes ~10x longer as a message object.
         self._sub_program = self.create_subscription(JointTrajectory, "~/joint_trajectory",
-                                                     self._on_trajectory, PROGRAM_QOS)
+                                                     self._on_trajectory, PROGRAM_QOS, raw=True)
         self.create_service(Trigger, "~/emergency_stop", self._on_emergency_stop)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._connections = self._count_connections()
@@ -206,7 +208,12 @@ class SlaveController(Node):
                              "samples_done": 0, "samples_total": 0, "reversals": 0,
                              "reason": reason})
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
+    def _on_trajectory(self, data: bytes) -> None:
+        try:
+            msg = messages.read_trajectory_cdr(data)
+        except ValueError as exc:
+            self.get_logger().warn(f"ignored a program: {exc}", throttle_duration_sec=5.0)
+            return
         info = messages.read_program_info(msg)
         self._counter += 1
         if info.get("motion_id") and str(info["motion_id"]) == self._motion["motion_id"]:
@@ -214,7 +221,7 @@ class SlaveController(Node):
             self._publish_state()
             return
         motion_id = str(info.get("motion_id") or f"{self.get_name()}-{self._counter}")
-        if not msg.points and self.running:
+        if not msg.point_count and self.running:
             # The joint_trajectory_controller convention: an empty trajectory stops.
             self._finish(ABORTED, "canceled by an empty trajectory")
             return
@@ -241,7 +248,7 @@ class SlaveController(Node):
         self._program_reset = bool(info.get("reset", False))
         self._rows_sent = 0
         self._reversal_count = 0
-        self._start_ns = messages.time_to_ns(msg.header.stamp)
+        self._start_ns = msg.stamp_ns
         self._waiting_start = True
         self._motion = {"state": EXECUTING, "motion_id": motion_id, "program": program.name,
                         "program_info": info, "motion_mode": self.params["compensation"].mode,
@@ -283,9 +290,9 @@ class SlaveController(Node):
         self._step(stamp, fb)
 
     # -- the servo loop ------------------------------------------------------------------------
-    def _on_feedback(self, msg: JointState) -> None:
+    def _on_feedback(self, data: bytes) -> None:
         try:
-            stamp, fb = messages.read_joint_state_sample(msg)
+            stamp, fb = messages.read_feedback_cdr(data)
         except ValueError as exc:
             self.get_logger().warn(f"ignored feedback: {exc}", throttle_duration_sec=5.0)
             return
@@ -293,8 +300,7 @@ class SlaveController(Node):
         if last is not None and stamp <= last[0]:
             if stamp == self._last_answered_ns and self.running and not self._waiting_start:
                 # The plant repeated a sample (heartbeat): the command may have been lost.
-                self._pub_cmd.publish(messages.current_command(stamp, *self._last_command,
-                                                               self._cmd_msg))
+                self._pub_cmd.publish(messages.command_cdr(stamp, *self._last_command))
                 return
             if stamp == last[0] or self.running:
                 return
@@ -335,7 +341,7 @@ class SlaveController(Node):
             self._publish_state()
 
     def _send_command(self, stamp: int, ix: float, iy: float) -> None:
-        self._pub_cmd.publish(messages.current_command(stamp, ix, iy, self._cmd_msg))
+        self._pub_cmd.publish(messages.command_cdr(stamp, ix, iy))
         self._last_answered_ns = stamp
         self._last_command = (ix, iy)
 

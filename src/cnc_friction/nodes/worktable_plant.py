@@ -69,14 +69,13 @@ class WorktablePlant(Node):
         self._held_at = -1.0
         self.stale_commands = 0
 
-        self._state_msg = JointState()
-        self._state_msg.name = messages.JOINT_NAMES
-        self._clock_msg = Clock()
+        # Lock step publishes and takes serialized messages (messages.feedback_cdr, ...):
+        # message objects cost more than the servo step.
         self._pub_state = self.create_publisher(JointState, "joint_states", LOCK_STEP_QOS)
         self._pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
                            if p["publish_clock"] else None)
         self.create_subscription(JointState, "current_command", self._on_command,
-                                 LOCK_STEP_QOS)
+                                 LOCK_STEP_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._lock_step = p["clock_mode"] == "lock_step"
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat)
@@ -117,11 +116,9 @@ class WorktablePlant(Node):
     def _publish(self) -> None:
         stamp_ns = self._sample_index * self._ts_ns
         px, vx, py, vy = self._feedback
-        self._pub_state.publish(messages.joint_state_sample(stamp_ns, px, vx, py, vy,
-                                                            self._state_msg))
+        self._pub_state.publish(messages.feedback_cdr(stamp_ns, px, vx, py, vy))
         if self._pub_clock is not None:
-            self._clock_msg.clock = self._state_msg.header.stamp
-            self._pub_clock.publish(self._clock_msg)
+            self._pub_clock.publish(messages.clock_cdr(stamp_ns))
         self._last_publish = time.monotonic()
 
     def _step(self, ix: float, iy: float) -> None:
@@ -129,9 +126,9 @@ class WorktablePlant(Node):
         self._sample_index += 1
         self._measure_and_publish()
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, (ix, iy) = messages.read_current_command(msg)
+            stamp_ns, (ix, iy) = messages.read_command_cdr(data)
         except ValueError as exc:
             self.get_logger().warn(f"ignored a current command: {exc}",
                                    throttle_duration_sec=5.0)
