@@ -158,8 +158,11 @@ class AxisPlant:
 
     def step(self, current_A: float) -> None:
         """Advance one servo period with the current held (zero-order hold)."""
-        i = current_A if -self.imax <= current_A <= self.imax else math.copysign(
-            self.imax, current_A)
+        if current_A != current_A:
+            i = 0.0   # a non-finite command: the amplifier gives no current
+        else:
+            i = current_A if -self.imax <= current_A <= self.imax else math.copysign(
+                self.imax, current_A)
         fm = self.kf * i
         h, k, c, hb = self.h, self.k, self.c, self.hb
         inv_mm, inv_mt = self.inv_mm, self.inv_mt

@@ -1,0 +1,556 @@
+"""Fault injection through the node graph: the machine fails safe, and keeps its numbers.
+
+* lock step, one process: an emergency stop during a motion (the next sample is already a
+  stop sample, the core's controlled stop at the set deceleration, ABORTED, latched until
+  ~/reset_fault); following-error faults from a friction jump and from an amplifier that
+  loses its current, both injected as live plant parameters mid-motion; a plant reset
+  during a motion; a burst of 1,000 service calls and parameter sets from a second client
+  during a motion (the record stays bit for bit the core runner's);
+* real time: the plant process killed mid-motion (stale feedback, zero current), the slave
+  process killed (the plant's command watchdog switches the current off), and the slave
+  silenced in-process (the current is zero from command_timeout_s on).
+
+Every test has its own rclpy Context, ROS domain and namespace; processes are always
+stopped at the end.
+"""
+import os
+import signal
+import threading
+import time
+import types
+import uuid
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
+from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
+from cnc_friction.experiments.machine import indicators_for  # noqa: E402
+from cnc_friction.experiments.reliability import (MotionTap, plant_state,  # noqa: E402
+                                                  process_log, records_equal,
+                                                  start_node_process, stop_process)
+from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
+from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+
+SLAVE, PLANT, SUPERVISOR, MONITOR = NODE_NAMES[1], NODE_NAMES[0], NODE_NAMES[2], NODE_NAMES[3]
+TS = 1e-3
+CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
+LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
+_domains = iter(range(120 + os.getpid() % 60, 10**6))
+
+
+def _domain() -> int:
+    return next(_domains) % 100 + 120
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=_domain())
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _namespace() -> str:
+    return "/r" + uuid.uuid4().hex[:10]
+
+
+@pytest.fixture
+def machine(context, tmp_path, monkeypatch):
+    """(graph, client, tap) in lock step, in this process."""
+    monkeypatch.setenv("CNC_FRICTION_HOME", str(tmp_path))
+    ns = _namespace()
+    graph = bring_up(ns, context)
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0), "graph did not come up"
+        yield graph, client, MotionTap(client)
+    finally:
+        client.close()
+        graph.shutdown()
+    assert graph.error is None
+
+
+def _reset_fault(client, timeout_s=5.0):
+    """Retry ~/reset_fault until it is taken (the stop may still be running)."""
+    result = []
+
+    def taken():
+        result[:] = client.trigger("reset_fault")
+        return result[0]
+
+    assert client.spin_until(taken, timeout_s), result
+    return result[1]
+
+
+def _assert_program_refused_and_still(graph, client, tap, reason_part):
+    stamp = client.reset_plant(CIRCLE.start_position_m)
+    assert client.spin_until(lambda: graph.slave._sample is not None
+                             and graph.slave._sample[0] == stamp, 5.0)
+    before = plant_state(graph.plant)
+    motion_id = f"refused-{uuid.uuid4().hex[:6]}"
+    tap.send(tap.trajectory(CIRCLE, motion_id, stamp), motion_id)
+    final = tap.wait_final(motion_id, 5.0)
+    client.spin_until(lambda: False, 0.02)
+    assert final["state"] == "ABORTED" and reason_part in final["reason"], final
+    assert plant_state(graph.plant) == before
+
+
+def _commanded(record, k0=0, k1=None):
+    cols = [record.get(a, c)[k0:k1] for c in ("position_command_m", "velocity_command_m_s",
+                                               "acceleration_command_m_s2") for a in "xy"]
+    return np.column_stack(cols)
+
+
+def _stop_rows(stop: ControlledStop, count: int):
+    rows = []
+    for j in range(count):
+        s = stop.sample(j)
+        rows.append(list(s.position_m) + list(s.velocity_m_s) + list(s.acceleration_m_s2))
+    return np.array(rows)
+
+
+# --------------------------------------------------------------------------- emergency stop
+
+def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(machine):
+    graph, client, tap = machine
+    decel, hold = 1.0, 2.0     # not the defaults: the record must show these
+    client.set_slave_parameters({"safety.stop_deceleration_m_s2": decel,
+                                 "safety.stop_hold_s": hold})
+    safety = SafetyParams(stop_deceleration_m_s2=decel, stop_hold_s=hold)
+    motion_id = tap.start(LONG_CIRCLE, "estop")
+    assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
+    k_before = graph.slave.servo.k
+    ok, text = client.trigger("emergency_stop")
+    k_after = graph.slave.servo.k
+    assert ok, text
+    # The stop holds for 2 s of machine time: a reset now is refused with the reason.
+    ok, text = client.trigger("reset_fault")
+    assert not ok and "still running" in text, text
+
+    final = tap.wait_final(motion_id, 60.0)
+    assert final["state"] == "ABORTED" and "emergency stop" in final["reason"], final
+    assert final["fault"]["code"] == "emergency_stop"
+    k_stop = final["fault"]["sample_index"]
+    # Latched while the call was in flight; the servo had reached k_before..k_after.
+    assert k_before <= k_stop <= k_after
+    record = tap.wait_record(motion_id)
+    assert final["samples_done"] == len(record)
+
+    # Up to the stop the commands are the program's, bit for bit ...
+    program_rows = np.column_stack([LONG_CIRCLE.position_m, LONG_CIRCLE.velocity_m_s,
+                                    LONG_CIRCLE.acceleration_m_s2])
+    assert np.array_equal(_commanded(record, 0, k_stop), program_rows[:k_stop])
+    # ... and from the very next sample on the core's controlled stop from the last command
+    # (stop category 1), at the set deceleration, then the hold, then power off.
+    stop = ControlledStop(LONG_CIRCLE.position_m[k_stop - 1],
+                          LONG_CIRCLE.velocity_m_s[k_stop - 1], safety, TS, offset=1)
+    assert len(record) == k_stop + len(stop) + 1
+    assert np.array_equal(_commanded(record, k_stop, k_stop + len(stop)),
+                          _stop_rows(stop, len(stop)))
+    assert not np.array_equal(_commanded(record, k_stop, k_stop + 1),
+                              program_rows[k_stop:k_stop + 1])
+    v = np.column_stack([record.get(a, "velocity_command_m_s") for a in "xy"])
+    fastest = int(np.argmax(np.abs(v[k_stop - 1])))
+    braking = np.abs(v[k_stop - 1:k_stop + stop.standstill_index, fastest])
+    assert np.allclose(np.diff(braking) / TS, -decel, rtol=1e-6)
+    assert np.all(v[k_stop + stop.standstill_index:] == 0.0)
+    last = [record.get(a, "current_command_A")[-1] for a in "xy"]
+    assert last == [0.0, 0.0]
+
+    # Latched: programs are refused (and the machine stays put) until the reset.
+    _assert_program_refused_and_still(graph, client, tap, "fault latched")
+    _reset_fault(client)
+    record, _ = client.run_motion(CIRCLE, mode="none")
+    same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
+    assert same, why
+
+
+@pytest.mark.xfail(reason="an emergency stop while the slave is idle after a motion can never "
+                          "be reset: ServoController._abort powers off at once only when no "
+                          "program was ever loaded (self.program is None); after a finished "
+                          "program it waits for a step to run the controlled stop, but an idle "
+                          "slave_controller does not step, so the amplifiers stay 'on' and "
+                          "~/reset_fault refuses ('the controlled stop is still running') "
+                          "for ever; every program is then refused until the node restarts",
+                   strict=False)
+def test_emergency_stop_while_idle_can_be_reset(machine):
+    graph, client, tap = machine
+    client.run_motion(CIRCLE, mode="none")
+    ok, text = client.trigger("emergency_stop")
+    assert ok, text
+    _reset_fault(client, 3.0)
+
+
+# ------------------------------------------------------------------- following-error faults
+
+INJECTIONS = {
+    # A friction jump on the running plant the loop cannot absorb within a tight limit
+    # (the default 1 mm is out of reach of friction within its range: 1000 N needs ~3 A).
+    "friction jump": ({"safety.following_error_limit_m": 25e-6},
+                      {"x.friction.coulomb_N": 300.0, "x.friction.static_N": 300.0},
+                      {"x.friction.coulomb_N": 33.0, "x.friction.static_N": 43.0}),
+    # The amplifier delivers 0.1 A at most: the command outruns the axis (default limit).
+    "amplifier current drop": ({}, {"x.peak_current_A": 0.1}, {"x.peak_current_A": 20.0}),
+}
+
+
+@pytest.mark.parametrize("injection", list(INJECTIONS))
+def test_following_error_fault_stops_from_the_measured_state_and_latches(machine, injection):
+    graph, client, tap = machine
+    slave_values, fault_values, restore = INJECTIONS[injection]
+    defaults = client.get_parameters(SLAVE, list(slave_values))
+    if slave_values:
+        client.set_slave_parameters(slave_values)
+    motion_id = tap.start(LONG_CIRCLE, injection.replace(" ", "_"))
+    assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
+    client.set_plant_parameters(fault_values)
+    k_injected = graph.slave.servo.k
+    final = tap.wait_final(motion_id, 60.0)
+    assert final["state"] == "ABORTED" and "following_error" in final["reason"], final
+    fault = final["fault"]
+    assert fault["code"] == "following_error" and fault["axis"] == "x"
+    k = fault["sample_index"]
+    assert k >= k_injected - 1
+    record = tap.wait_record(motion_id)
+    # The axis is not where the command is: the stop brakes from the measured position and
+    # velocity of the fault's sample (offset 0), the core's ControlledStop exactly.
+    fb_p = [record.get(a, "position_feedback_m")[k] for a in "xy"]
+    fb_v = [record.get(a, "velocity_feedback_m_s")[k] for a in "xy"]
+    stop = ControlledStop(fb_p, fb_v, SafetyParams(), TS, offset=0)
+    assert len(record) == k + len(stop) + 1
+    assert np.array_equal(_commanded(record, k, k + len(stop)), _stop_rows(stop, len(stop)))
+    assert [record.get(a, "current_command_A")[-1] for a in "xy"] == [0.0, 0.0]
+    # Latched until the reset; the motion state says why.
+    assert client.state()[SLAVE]["fault"]["code"] == "following_error"
+    _assert_program_refused_and_still(graph, client, tap, "fault latched")
+    client.set_plant_parameters(restore)
+    if slave_values:
+        client.set_slave_parameters(defaults)
+    _reset_fault(client)
+    record, _ = client.run_motion(CIRCLE, mode="none")
+    same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
+    assert same, why
+
+
+def test_a_plant_reset_mid_motion_is_caught_as_a_following_error(machine):
+    graph, client, tap = machine
+    motion_id = tap.start(LONG_CIRCLE, "teleport")
+    assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
+    # The plant puts the axes back at initial_position_m (the circle's start, 8 mm away).
+    response = client._call(client._reset, Trigger.Request(), 5.0)
+    final = tap.wait_final(motion_id, 30.0)
+    assert final["state"] == "ABORTED" and "following_error" in final["reason"], \
+        (response.message, final)
+    _reset_fault(client)
+    client.run_motion(CIRCLE, mode="none")
+
+
+@pytest.mark.xfail(reason="worktable_plant's ~/reset is taken while a lock-step motion runs: "
+                          "the axes jump to initial_position_m under a running servo (the slave "
+                          "then faults on the following error and stops safely, but the motion "
+                          "is lost); a reset in the wrong state should be refused with a "
+                          "reason, e.g. while commands arrive within heartbeat_period_s",
+                   strict=False)
+def test_the_plant_refuses_a_reset_during_a_motion(machine):
+    graph, client, tap = machine
+    motion_id = tap.start(LONG_CIRCLE, "reset-refused")
+    assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
+    response = client._call(client._reset, Trigger.Request(), 5.0)
+    tap.wait_final(motion_id, 30.0)
+    assert not response.success and response.message
+
+
+# ------------------------------------------------------------------------ a burst of calls
+
+def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine, context):
+    graph, client, tap = machine
+    program = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0), revolutions=3.0)
+    core = run_motion(program, MachineConfig())
+    result = {}
+
+    def run():
+        try:
+            result["out"] = client.run_motion(program, mode="none", timeout_s=600.0)
+        except BaseException as exc:   # reported by the main thread
+            result["error"] = exc
+
+    # The second client: its own node and executor, driven from this thread.
+    other = GraphClient(client.node.get_namespace(), context)
+    watch = MotionTap(other)
+    try:
+        other.spin_until(lambda: other._get[SLAVE].service_is_ready(), 5.0)
+        motion = threading.Thread(target=run)
+        motion.start()
+        mine = f"{client.node.get_name()}-"
+        assert other.spin_until(lambda: watch.latest.get("state") == "EXECUTING" and
+                                str(watch.latest.get("motion_id")).startswith(mine), 30.0)
+        motion_id = watch.latest["motion_id"]
+        set_same = other.node.create_client(SetParameters, f"{PLANT}/set_parameters")
+        indicators = other._triggers["get_indicators"]
+        names = {n: [p for p in graph.nodes[n].get_parameters_by_prefix("")][:20]
+                 for n in NODE_NAMES}
+        friction = graph.plant.params["plant"].x.friction.coulomb_N
+        calls = []
+        for i in range(1000):
+            kind = i % 6
+            if kind < 4:
+                node = NODE_NAMES[kind]
+                calls.append((other._get[node], GetParameters.Request(names=names[node])))
+            elif kind == 4:
+                calls.append((indicators, Trigger.Request()))
+            else:   # a live plant parameter set to the value it has
+                calls.append((set_same, SetParameters.Request(parameters=[
+                    Parameter("x.friction.coulomb_N", value=friction).to_parameter_msg()])))
+        t0 = time.monotonic()
+        in_flight, answered, refused_sets = [], 0, 0
+        pending = iter(calls)
+        for srv_client, request in pending:
+            in_flight.append((srv_client, srv_client.call_async(request)))
+            while len(in_flight) >= 16:
+                other.executor.spin_once(timeout_sec=0.05)
+                done = [(c, f) for c, f in in_flight if f.done()]
+                for c, f in done:
+                    answered += 1
+                    if c is set_same and not f.result().results[0].successful:
+                        refused_sets += 1
+                in_flight = [(c, f) for c, f in in_flight if not f.done()]
+            assert time.monotonic() - t0 < 120.0, "the burst stalled"
+        assert other.spin_until(lambda: all(f.done() for _, f in in_flight), 30.0)
+        answered += len(in_flight)
+        burst_s = time.monotonic() - t0
+        still_running = watch.state(motion_id).get("state") == "EXECUTING"
+        motion.join(600.0)
+    finally:
+        other.close()
+    assert "error" not in result, result.get("error")
+    assert answered == 1000 and refused_sets == 0
+    print(f"\n1000 calls in {burst_s:.2f} s during the motion "
+          f"({len(program)} samples, {client.state()[SLAVE].get('samples_per_s', 0):.0f} "
+          f"samples/s)")
+    assert still_running, "the motion ended before the burst did; use a longer one"
+    record, ind = result["out"]
+    same, why = records_equal(record, core)
+    assert same, why
+    for key, value in indicators_for(core, program).items():
+        if not key.endswith("per_reversal"):
+            assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
+
+
+# --------------------------------------------------------------------------------- real time
+
+def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
+    """Real time, in this process: the slave's commands stop reaching the plant; the plant
+    holds the last one for command_timeout_s, then applies zero current (its watchdog); the
+    axis comes to rest and the slave sees it no longer follows."""
+    ns = _namespace()
+    graph = bring_up(ns, context, clock_mode="real_time")
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0)
+        tap = MotionTap(client)
+        timeout_s = graph.plant.params["command_timeout_s"]
+        applied = []
+        step = graph.plant.worktable.step
+
+        def logged(ix, iy):
+            applied.append((time.monotonic(), ix, iy))
+            step(ix, iy)
+
+        graph.plant.worktable.step = logged
+        motion_id = tap.start(CIRCLE, "silenced")
+        assert tap.wait(lambda: graph.slave.servo.k > 500, 10.0)
+        publisher = graph.slave._pub_cmd
+        graph.slave._pub_cmd = types.SimpleNamespace(publish=lambda msg: None)
+        silent_at = time.monotonic()
+        final = tap.wait_final(motion_id, 10.0)
+        client.spin_until(lambda: False, 0.2)
+        graph.slave._pub_cmd = publisher
+        graph.plant.worktable.step = step
+    finally:
+        client.close()
+        graph.shutdown()
+    before = [(ix, iy) for t, ix, iy in applied if t < silent_at]
+    late = [(ix, iy) for t, ix, iy in applied if t > silent_at + timeout_s + 3 * TS]
+    assert any(ix != 0.0 for ix, _ in before[-50:])
+    assert len(late) > 100 and all(c == (0.0, 0.0) for c in late)
+    # Without current the table stops; the slave's command runs on and it faults.
+    assert final["state"] == "ABORTED" and "following_error" in final["reason"], final
+    print(f"\nsilent slave: {len(late)} steps at zero current, {final['reason']}")
+
+
+@pytest.mark.xfail(reason="worktable_plant's ~/reset does not drop the held command in real "
+                          "time: _on_reset leaves _held/_held_at as they were, so a command sent "
+                          "just before the reset (the end of the previous motion) keeps driving "
+                          "the freshly reset axes for up to command_timeout_s; they leave the "
+                          "start point (by ~10 um at the default 10 ms) and the slave then "
+                          "refuses the next program ('the program starts at ... but the machine "
+                          "is at ...')", strict=False)
+def test_a_reset_drops_the_held_command(context):
+    ns = _namespace()
+    graph = bring_up(ns, context, clock_mode="real_time")
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0)
+        # A long timeout makes the effect deterministic; at 10 ms it depends on timing.
+        client.set_plant_parameters({"command_timeout_s": 0.5})
+        client.reset_plant(CIRCLE.start_position_m)
+        pub = client.node.create_publisher(JointState, "current_command", LOCK_STEP_QOS)
+        assert client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+        pub.publish(messages.current_command(graph.plant.stamp_ns, 0.3, 0.3))
+        client.spin_until(lambda: False, 0.05)
+        client.reset_plant(CIRCLE.start_position_m)
+        client.spin_until(lambda: False, 0.1)
+        x = graph.plant.worktable.axes[0].xt
+    finally:
+        client.close()
+        graph.shutdown()
+    moved = x - CIRCLE.start_position_m[0]
+    assert abs(moved) < 1e-7, f"moved {moved * 1e6:.1f} um"
+
+
+@pytest.mark.xfail(reason="slave_controller's stale-feedback watchdog can be switched off by "
+                          "load: _on_staleness_check skips every check that itself ran more than "
+                          "2 Ts late, so a slave whose executor is steadily late (here a 2.5 ms "
+                          "job every period; on a loaded 2-core machine across processes the "
+                          "fault once took 1.0 s against a 50-period limit) never reports the "
+                          "dead plant; a skipped check should not be able to defer the fault "
+                          "for ever (e.g. fault anyway once the age exceeds the limit by a "
+                          "margin, or skip only while a sample is waiting)", strict=False)
+def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
+    ns = _namespace()
+    graph = bring_up(ns, context, clock_mode="real_time",
+                     parameter_overrides_by_node={SLAVE: {"safety.feedback_stale_periods": 20}})
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0)
+        tap = MotionTap(client)
+        program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=("x",), dwell_s=0.05)
+        motion_id = tap.start(program, "late-slave")
+        assert tap.wait(lambda: graph.slave.servo.k > 200, 10.0)
+        # Another job on the slave's executor: each period it takes 2.5 ms.
+        graph.slave.create_timer(TS, lambda: time.sleep(0.0025))
+        client.spin_until(lambda: False, 0.3)
+        graph.plant._step = lambda ix, iy: None          # the plant stops reporting
+        final = tap.wait(lambda: tap.state(motion_id).get("state") == "ABORTED", 3.0)
+        state = tap.state(motion_id)
+    finally:
+        client.close()
+        graph.shutdown()
+    assert final and "stale_feedback" in state["reason"], state.get("reason")
+
+
+@pytest.fixture
+def real_time_processes(tmp_path):
+    """Plant and slave as processes in real time (scripts/*), on a domain of their own."""
+    domain = _domain()
+    ns = _namespace()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=str(tmp_path))
+    procs = {}
+    # Across processes a Python loop can miss tens of ms on two loaded cores: the slave
+    # takes 50 periods of silence as stale and 10 mm of following error as a fault (the
+    # motion after the restart must not trip on a stall; the plant's 10 ms watchdog
+    # lets the table stop meanwhile).
+    params = {PLANT: {"clock_mode": "real_time"},
+              SLAVE: {"clock_mode": "real_time", "safety.feedback_stale_periods": 50,
+                      "safety.following_error_limit_m": 0.01}}
+
+    def start(name):
+        procs[name] = start_node_process(name, ns, env, str(tmp_path / f"{name}.log"),
+                                         params[name])
+        return procs[name]
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    client = GraphClient(ns, ctx)
+    try:
+        start(PLANT)
+        start(SLAVE)
+        yield client, start, procs
+    except Exception:
+        for proc in procs.values():
+            print(f"--- {proc.args}\n{process_log(proc)}")
+        raise
+    finally:
+        client.close()
+        rclpy.try_shutdown(context=ctx)
+        for proc in procs.values():
+            stop_process(proc)
+
+
+def _answers(client, node) -> bool:
+    try:
+        client.get_parameters(node, ["clock_mode"], timeout_s=1.0)
+        client.reset_plant(timeout_s=1.0) if node == PLANT else None
+        return True
+    except TimeoutError:
+        return False
+
+
+def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
+    client, start, procs = real_time_processes
+    tap = MotionTap(client)
+    commands, feedback = [], []
+    client.node.create_subscription(
+        JointState, "current_command",
+        lambda m: commands.append((time.monotonic(), tuple(m.effort))), LOCK_STEP_QOS)
+    client.node.create_subscription(
+        JointState, "joint_states",
+        lambda m: feedback.append((time.monotonic(), m.position[0], m.velocity[0])),
+        LOCK_STEP_QOS)
+    assert client.wait_for_graph(60.0, nodes=(PLANT, SLAVE)), "processes did not come up"
+
+    # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
+    motion_id = tap.start(CIRCLE, "plant-killed")
+    assert tap.wait(lambda: tap.state(motion_id).get("state") == "EXECUTING", 10.0)
+    client.spin_until(lambda: False, 0.5)
+    killed_at = time.monotonic()
+    procs[PLANT].send_signal(signal.SIGKILL)
+    procs[PLANT].wait(5.0)
+    final = tap.wait_final(motion_id, 10.0)
+    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
+    client.spin_until(lambda: False, 0.2)
+    # The slave's last word is zero current (sent when the fault latched), after the kill.
+    assert commands[-1][1] == (0.0, 0.0) and commands[-1][0] > killed_at, commands[-3:]
+    ok, text = client.trigger("reset_fault")
+    assert not ok and "stale" in text, text            # the cause holds: no plant
+    # A new plant: fresh feedback clears the cause; the fault resets and a motion runs.
+    start(PLANT)
+    assert client.spin_until(lambda: client.trigger("reset_fault")[0], 60.0)
+    # The dead plant's services stay matched until its DDS lease runs out, so
+    # service_is_ready() is no proof: a request may go to it alone and be lost. Retry
+    # until the new plant answers.
+    assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
+    motion_id = tap.start(CIRCLE, "after-restart")   # no monitor here: the tap's record
+    assert tap.wait_final(motion_id, 30.0)["state"] == "SUCCEEDED"
+    assert len(tap.wait_record(motion_id)) == len(CIRCLE)
+
+    # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
+    # comes to rest (with the last current held it would run on).
+    # Past the plant's command timeout first: a reset does not drop the held command (see
+    # test_a_reset_drops_the_held_command).
+    client.spin_until(lambda: False, 0.1)
+    motion_id = tap.start(CIRCLE, "slave-killed")
+    assert tap.wait(lambda: tap.state(motion_id).get("state") == "EXECUTING", 10.0)
+    client.spin_until(lambda: False, 0.5)
+    moving = [abs(v) for t, _, v in feedback[-50:]]
+    killed_at = time.monotonic()
+    procs[SLAVE].send_signal(signal.SIGKILL)
+    procs[SLAVE].wait(5.0)
+    client.spin_until(lambda: False, 1.5)
+    rest = [(p, v) for t, p, v in feedback if t > killed_at + 0.5]
+    assert max(moving) > 1e-3, tap.state(motion_id)["reason"]   # it was moving
+    assert len(rest) > 200
+    positions = [p for p, _ in rest]
+    assert max(positions) - min(positions) < 1e-6       # still, to the scale's resolution
+    assert all(abs(v) <= 2e-5 for _, v in rest)         # an encoder count at most
