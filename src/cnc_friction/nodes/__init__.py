@@ -2,7 +2,7 @@
 
 * ``worktable_plant``      - the amplifiers and the X-Y worktable (core ``Worktable``);
 * ``slave_controller``     - the slave computer's servo loop (core ``ServoController``);
-* ``learning_supervisor``  - the host computer's test runs (learning is added later);
+* ``learning_supervisor``  - the host computer: test runs, learning (Figure 6), monitoring;
 * ``performance_monitor``  - the friction compensation performance indicators (core
   ``indicators``) on ``/diagnostics``.
 
@@ -10,7 +10,14 @@ This module holds what the nodes share: node names, QoS profiles, the executor a
 Jazzy ``main`` pattern. Message layouts live in ``messages.py`` only; parameter handling in
 ``ros_params.py``; bring-up and a synchronous client in ``graph.py``.
 """
+
 from __future__ import annotations
+
+import os as _os
+
+# Discovery stays on this computer by default (two computers: README); read by the
+# middleware when rclpy initialises, so it must be set before any node starts.
+_os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import os
 import threading
