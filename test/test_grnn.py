@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import json
 import math
-import timeit
 
 import numpy as np
 import pytest
@@ -377,10 +376,9 @@ def test_from_parameters_refusals():
     assert GRNN.from_parameters({**good, "smoothing": None}).smoothing > 0.0
 
 
-def test_scalar_call_is_fast_enough_for_the_servo_loop():
+def test_scalar_path_equals_array_path():
+    # The servo loop uses the scalar path (its speed is a benchmark figure, not a test).
     accelerations_m_s2, amplitudes_m_s = noisy_samples(seed=0, n_points=50)
     grnn = GRNN(accelerations_m_s2, amplitudes_m_s)
-    n_calls = 2000
-    best_s = min(timeit.repeat(lambda: grnn(0.0371), number=n_calls, repeat=5)) / n_calls
-    # Budget 30 us; asserted with margin so a slow CI machine does not fail spuriously.
-    assert best_s < 100e-6
+    queries = np.geomspace(0.001, 0.2, 17)
+    assert [grnn(float(q)) for q in queries] == pytest.approx(list(grnn(queries)), rel=1e-12)
