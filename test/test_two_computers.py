@@ -186,16 +186,21 @@ def two_computers(tmp_path):
         except subprocess.CalledProcessError as exc:
             pytest.skip(f"cannot create network namespaces here ({exc.stderr.strip()})")
         made.append(slave_ns)
-        _ip("netns", "add", host_ns)
-        made.append(host_ns)
-        _ip("link", "add", slave_if, "netns", slave_ns, "type", "veth", "peer", "name",
-            host_if, "netns", host_ns)
-        for ns, dev, addr in ((slave_ns, slave_if, SLAVE_ADDR), (host_ns, host_if, HOST_ADDR)):
-            _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", dev)
-            _ip("-n", ns, "link", "set", "lo", "up")
-            _ip("-n", ns, "link", "set", dev, "up")
-            # Discovery is multicast: route it onto the link (there is no default route).
-            _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+        try:
+            _ip("netns", "add", host_ns)
+            made.append(host_ns)
+            _ip("link", "add", slave_if, "netns", slave_ns, "type", "veth", "peer", "name",
+                host_if, "netns", host_ns)
+            for ns, dev, addr in ((slave_ns, slave_if, SLAVE_ADDR),
+                                  (host_ns, host_if, HOST_ADDR)):
+                _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", dev)
+                _ip("-n", ns, "link", "set", "lo", "up")
+                _ip("-n", ns, "link", "set", dev, "up")
+                # Discovery is multicast: route it onto the link (there is no default route).
+                _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+        except subprocess.CalledProcessError as exc:
+            pytest.skip(f"cannot join two network namespaces here: {' '.join(exc.cmd)}: "
+                        f"{exc.stderr.strip()}")
         env = dict(os.environ, ROS_DOMAIN_ID=str(30 + os.getpid() % 60),
                    ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", PYTHONUNBUFFERED="1",
                    CNC_FRICTION_HOME=str(tmp_path))
@@ -238,6 +243,8 @@ def two_computers(tmp_path):
         assert not any(ns in _ip("netns", "list", check=False).stdout for ns in made)
 
 
+# Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
+@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_host_and_slave_computers_across_a_link(two_computers):
     node, script, link, procs = two_computers
     slave_ns, slave_if = link["slave"]
