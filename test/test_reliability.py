@@ -213,8 +213,9 @@ def test_following_error_fault_stops_from_the_measured_state_and_latches(machine
         client.set_slave_parameters(slave_values)
     motion_id = tap.start(LONG_CIRCLE, injection.replace(" ", "_"))
     assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
-    client.set_plant_parameters(fault_values)
+    # Read before the change: the servo keeps stepping while the parameter call is answered.
     k_injected = graph.slave.servo.k
+    client.set_plant_parameters(fault_values)
     final = tap.wait_final(motion_id, 60.0)
     assert final["state"] == "ABORTED" and "following_error" in final["reason"], final
     fault = final["fault"]

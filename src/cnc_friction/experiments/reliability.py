@@ -970,7 +970,7 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
             _step(ix, iy)
         plant._step = timed   # one timestamp per servo period: the wall time of each step
     out = {"hours_requested": hours, "motions": 0, "errors": [], "identical": [],
-           "rss_mb": [], "by_kind": {}}
+           "rss_mb": [], "by_kind": {}, "modes": [(label, mode) for label, _, mode, _ in mix]}
     gc.collect()
     out["rss_start_mb"] = rss_mb()
     out["objects_start"] = len(gc.get_objects())
@@ -1151,8 +1151,9 @@ def render(results: dict) -> str:
             lines += _table(["simulated (min)", "wall (s)", "RSS (MB)"],
                             [[f"{series[i][0] / 60:.1f}", f"{series[i][1]:.0f}",
                               f"{series[i][2]:.1f}"] for i in pick])
-        lines += ["Motion mix (one cycle): " + "; ".join(
-            f"{label} x{n}" for label, n in soak["by_kind"].items()) + ".", ""]
+        lines += ["Motions run, by kind (one cycle has one of each, with its mode): " +
+                  "; ".join(f"{label} ({mode}) x{soak['by_kind'].get(label, 0)}"
+                            for label, mode in soak["modes"]) + ".", ""]
         if soak["errors"]:
             lines += ["Errors:", ""] + [f"- {e}" for e in soak["errors"][:20]] + [""]
         bad = [f"{label} (cycle {c}): {why}" for c, label, same, why in soak["identical"]
@@ -1196,6 +1197,7 @@ def main(argv=None) -> int:
         say(f"reliability: soak of {hours:g} h simulated")
         results["soak"] = run_soak(hours, say)
     results["wall_s"] = time.monotonic() - t0
+    results["machine"] += f", {os.getloadavg()[0]:.1f} at the end"
     text = render(results)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
