@@ -14,6 +14,10 @@ Layouts (SI units; architecture in docs/architecture.md):
 * servo samples / reversals (std_msgs/Float64MultiArray): a table, dim[0].label = what a row
   is, dim[1].label = the comma-joined column names;
 * states and indicators (std_msgs/String): a JSON object; NaN is written as null.
+
+Feedback, commands, /clock and programs also have serialized forms (``*_cdr``): the plant,
+the slave and the graph client publish and take the CDR bytes of these same messages
+(rclpy's message objects cost more than a servo step); other readers see the usual types.
 """
 from __future__ import annotations
 
