@@ -51,6 +51,26 @@ def _plain(value):
     return value
 
 
+def write_atomically(path: str, text: str, prefix: str = ".tmp-") -> None:
+    """Write ``text`` to ``path`` via a flushed temporary file renamed over it: a crash
+    leaves the old file or the new one, never half of one."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
 def save_learned(path: str, learned: LearnedFunctions, settings, friction_state: dict,
                  mode: str = "pulse", learned_at: str | None = None) -> str:
     """Write atomically; returns the path written."""
@@ -68,22 +88,8 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
     body = _canonical(payload)
     document = {"format": FORMAT, "version": VERSION,
                 "sha256": hashlib.sha256(body.encode()).hexdigest(), "payload": payload}
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".learned-", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(document, f, indent=1, sort_keys=True, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_atomically(path, json.dumps(document, indent=1, sort_keys=True, allow_nan=False)
+                     + "\n", prefix=".learned-")
     return path
 
 

@@ -70,22 +70,8 @@ def result_from_dict(data: dict) -> TrialResult:
 
 
 def _write_atomically(path: str, lines: Iterable[str]) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".checkpoint-", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            for line in lines:
-                f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    from ..persistence import write_atomically  # one atomic writer for what is kept on disk
+    write_atomically(path, "".join(line + "\n" for line in lines), prefix=".checkpoint-")
 
 
 class LearningCheckpoint:
