@@ -17,6 +17,8 @@
     compensation.mode: "none"  # the mode ~/set_compensation pushes to the slave
     service_timeout_s: 5.0  # wait for an answer of another node (s)
     result_timeout_s: 30.0  # wait for the monitor's indicators (or the record) after the slave finished (s)
+    slave_timeout_s: 5.0  # a motion of which slave_controller says nothing for this long ends ABORTED (it reports at least every 0.5 s while executing) (s)
+    trial_fault_reset: true  # a learning trial that ends in a following_error or current_saturation fault: reset it (slave_controller/reset_fault) and go on, the trial invalid (retried once, then skipped); false: such a fault stops the learning as every other fault does (the checkpoint keeps what was done)
     learning.a_min_m_s2: 0.002  # minimum reverse acceleration a_min
     learning.a_1_m_s2: 0.01  # reverse acceleration 1 (end of interval 1)
     learning.a_2_m_s2: 0.04  # reverse acceleration 2 (end of interval 2)

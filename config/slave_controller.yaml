@@ -95,6 +95,7 @@
     safety.stop_hold_s: 0.05  # time at standstill with amplifiers on after the controlled stop, before they switch off
     block_size: 100  # servo samples per ~/servo_samples message
     clock_mode: "lock_step"  # the plant's clock: real_time adds the stale feedback check (in lock step the plant waits, feedback is never stale) [read-only]
+    lock_step_feedback_timeout_s: 5.0  # lock_step: a motion that gets no new feedback for this long (wall time; the plant answers in microseconds) ends with a stale_feedback fault: the plant is gone
     pulse.x.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
     pulse.x.amplitude.points_amplitude_m_s: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
     pulse.x.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out

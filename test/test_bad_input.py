@@ -261,11 +261,6 @@ def test_malformed_feedback_and_commands_are_ignored(machine):
     _good_run_gives_the_core_numbers(client)
 
 
-@pytest.mark.xfail(reason="worktable_plant takes a non-finite current_command: "
-                          "messages.read_current_command does not check finiteness and the "
-                          "core AxisPlant.step clamps with copysign(imax, NaN), so NaN drives "
-                          "the axis at +peak current (inf at the peak current) instead of "
-                          "being refused", strict=False)
 @pytest.mark.parametrize("value", [math.nan, math.inf])
 def test_a_non_finite_current_command_does_not_move_the_plant(machine, value):
     graph, client, tap = machine

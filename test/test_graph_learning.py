@@ -29,6 +29,7 @@ from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,  #
                                                trial_program)
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
+from cnc_friction.experiments.reliability import watch_learning_trials  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import default_functions_file  # noqa: E402
@@ -408,6 +409,90 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     reference, ref_learner = tiny_reference
     assert abs(learned.trial_count - ref_learner.trial_count) <= 3
     assert_same_functions(learned, reference, rel=0.02)
+    assert not os.path.exists(path)
+
+
+# -------------------------------------------------------------------------- faults in trials
+
+def test_a_trial_that_ends_in_a_following_error_is_reset_retried_and_never_a_valid_j(
+        machine, tiny_reference):
+    m = machine()
+    c = m.client
+    ended = watch_learning_trials(c)
+    slave = m.graph.slave
+    step = slave._step
+    injected = []
+
+    def step_with_a_fault(stamp, fb):
+        # Trial 6, its first run: 2 mm of position error at sample 100 (beyond the 1 mm
+        # following-error limit), as a stalled axis would show.
+        info = slave._motion.get("program_info") or {}
+        if info.get("trial") == 6 and slave.servo.k == 100 and not injected:
+            injected.append(info["learning_id"])
+            fb = (fb[0] + 2e-3,) + tuple(fb[1:])
+        step(stamp, fb)
+
+    slave._step = step_with_a_fault
+    c.set_parameters(SUP, learning_parameters(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    final = c.wait_learning(120.0)
+    assert final["state"] == "SUCCEEDED", final
+    assert injected
+    # Trial 6 ended ABORTED, the only one; trial 7 (its retry) and the rest ran.
+    aborted = sorted(n for lid, n, st, _ in ended.values() if st == "ABORTED")
+    assert aborted == [6], aborted
+    assert sorted(e[1] for e in ended.values()) == list(range(1, final["trial_count"] + 1))
+    assert m.graph.slave.servo.fault is None
+    notes = " ".join(final["notes"])
+    assert "trial 6 ended in a fault, reset" in notes and "following_error" in notes, notes
+    # The faulted run gave no J: the functions are learn_offline's with trial 6 told invalid
+    # and trial 7 started on a machine put at rest, as the supervisor did.
+    learned = c.learned_functions()
+    reference = learn_offline(TINY, ServoLoop(MachineConfig()), invalid={6})[0]
+    got, want = learned.to_dict(), reference.to_dict()
+    assert got.pop("notes") == [notes] and want.pop("notes") == []
+    assert got == want   # bit for bit
+
+
+def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine,
+                                                                        tiny_reference):
+    m = machine()
+    c = m.client
+    ended = watch_learning_trials(c)
+    c.set_parameters(SUP, learning_parameters(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    m.wait_state(lambda s: s.get("trial_count", 0) >= 10, 60.0)
+    ok, text = c.trigger("emergency_stop")
+    assert ok, text
+    final = c.wait_learning(30.0)
+    told = final["trial_count"]
+    assert final["state"] == "ABORTED" and "emergency_stop" in final["reason"], final
+    assert "resumes" in final["reason"] and f"after {told} trials" in final["reason"], final
+    path = checkpoint_path(m.functions_file())
+    assert len(open(path).read().splitlines()) == told + 1   # the header, then each trial
+    # The functions in use stay; learning is refused until the fault is reset.
+    ok, why = c.start_learning()
+    assert not ok and "fault latched" in why, why
+    _, reset_text = c.trigger("reset_fault")
+    assert reset_text == "fault reset", reset_text
+    answers = []
+    assert c.spin_until(lambda: answers.append(c.start_learning()) or answers[-1][0], 10.0), \
+        answers[-1]
+    assert f"{told} trials replayed" in answers[-1][1], answers[-1]
+    final = c.wait_learning(120.0)
+    assert final["state"] == "SUCCEEDED", final
+    # The stopped trial runs again; no completed one does.
+    numbers = sorted(n for lid, n, st, _ in ended.values() if lid == final["learning_id"])
+    assert numbers == list(range(told + 1, final["trial_count"] + 1))
+    # The trial cut off starts again on a machine put at rest: the core's learning with
+    # the same resets gives the same functions, bit for bit.
+    resets = {n for lid, n, st, reset in ended.values()
+              if reset and lid == final["learning_id"]}
+    assert resets == {told + 1}, resets
+    got = c.learned_functions().to_dict()
+    assert got == learn_offline(TINY, ServoLoop(MachineConfig()), resets=resets)[0].to_dict()
     assert not os.path.exists(path)
 
 

@@ -4,7 +4,7 @@
   stop sample, the core's controlled stop at the set deceleration, ABORTED, latched until
   ~/reset_fault); following-error faults from a friction jump and from an amplifier that
   loses its current, both injected as live plant parameters mid-motion; a plant reset
-  during a motion; a burst of 1,000 service calls and parameter sets from a second client
+  during a motion (refused); a plant that stops answering in lock step; a burst of 1,000 service calls and parameter sets from a second client
   during a motion (the record stays bit for bit the core runner's);
 * real time: the plant process killed mid-motion (stale feedback, zero current), the slave
   process killed (the plant's command watchdog switches the current off), and the slave
@@ -25,6 +25,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -38,7 +39,7 @@ from cnc_friction.experiments.machine import indicators_for  # noqa: E402
 from cnc_friction.experiments.reliability import (MotionTap, plant_state,  # noqa: E402
                                                   process_log, records_equal,
                                                   start_node_process, stop_process)
-from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
+from cnc_friction.nodes import DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR, MONITOR = NODE_NAMES[1], NODE_NAMES[0], NODE_NAMES[2], NODE_NAMES[3]
@@ -175,20 +176,33 @@ def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(mach
     assert same, why
 
 
-@pytest.mark.xfail(reason="an emergency stop while the slave is idle after a motion can never "
-                          "be reset: ServoController._abort powers off at once only when no "
-                          "program was ever loaded (self.program is None); after a finished "
-                          "program it waits for a step to run the controlled stop, but an idle "
-                          "slave_controller does not step, so the amplifiers stay 'on' and "
-                          "~/reset_fault refuses ('the controlled stop is still running') "
-                          "for ever; every program is then refused until the node restarts",
-                   strict=False)
-def test_emergency_stop_while_idle_can_be_reset(machine):
+def test_emergency_stop_while_idle_powers_off_at_once_and_can_be_reset(machine):
+    """Idle, nothing steps the servo: the stop has nothing to brake, the amplifiers go off
+    at the call, the fault is on /diagnostics (ERROR) until the reset (OK again)."""
     graph, client, tap = machine
-    client.run_motion(CIRCLE, mode="none")
+    statuses = []
+    name = f"cnc_friction {client.node.get_namespace()}: servo"
+    client.node.create_subscription(
+        DiagnosticArray, "/diagnostics",
+        lambda m: statuses.extend(s for s in m.status if s.name == name), DIAGNOSTICS_QOS)
+    record, _ = client.run_motion(CIRCLE, mode="none")
     ok, text = client.trigger("emergency_stop")
     assert ok, text
-    _reset_fault(client, 3.0)
+    assert not graph.slave.servo.amplifiers_enabled
+    assert client.spin_until(lambda: statuses and statuses[-1].level == DiagnosticStatus.ERROR,
+                             5.0)
+    values = {kv.key: kv.value for kv in statuses[-1].values}
+    assert values["fault code"] == "emergency_stop" and values["amplifiers enabled"] == "false"
+    assert "emergency stop requested" in statuses[-1].message
+    assert client.state()[SLAVE]["fault"]["code"] == "emergency_stop"
+    _assert_program_refused_and_still(graph, client, tap, "fault latched")
+    assert _reset_fault(client, 1.0) == "fault reset"
+    assert client.spin_until(lambda: statuses[-1].level == DiagnosticStatus.OK, 5.0)
+    # The finished motion's record is untouched, and the next motion is the core's.
+    assert len(graph.slave.servo.record()) == len(CIRCLE)
+    record, _ = client.run_motion(CIRCLE, mode="none")
+    same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
+    assert same, why
 
 
 # ------------------------------------------------------------------- following-error faults
@@ -243,32 +257,51 @@ def test_following_error_fault_stops_from_the_measured_state_and_latches(machine
     assert same, why
 
 
-def test_a_plant_reset_mid_motion_is_caught_as_a_following_error(machine):
-    graph, client, tap = machine
-    motion_id = tap.start(LONG_CIRCLE, "teleport")
-    assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
-    # The plant puts the axes back at initial_position_m (the circle's start, 8 mm away).
-    response = client._call(client._reset, Trigger.Request(), 5.0)
-    final = tap.wait_final(motion_id, 30.0)
-    assert final["state"] == "ABORTED" and "following_error" in final["reason"], \
-        (response.message, final)
-    _reset_fault(client)
-    client.run_motion(CIRCLE, mode="none")
-
-
-@pytest.mark.xfail(reason="worktable_plant's ~/reset is taken while a lock-step motion runs: "
-                          "the axes jump to initial_position_m under a running servo (the slave "
-                          "then faults on the following error and stops safely, but the motion "
-                          "is lost); a reset in the wrong state should be refused with a "
-                          "reason, e.g. while commands arrive within heartbeat_period_s",
-                   strict=False)
-def test_the_plant_refuses_a_reset_during_a_motion(machine):
+def test_the_plant_refuses_a_reset_during_a_motion_and_the_motion_runs_on(machine):
     graph, client, tap = machine
     motion_id = tap.start(LONG_CIRCLE, "reset-refused")
     assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
     response = client._call(client._reset, Trigger.Request(), 5.0)
-    tap.wait_final(motion_id, 30.0)
-    assert not response.success and response.message
+    final = tap.wait_final(motion_id, 30.0)
+    assert not response.success and "is executing" in response.message, response.message
+    assert motion_id in response.message
+    # Refused means nothing changed: the motion is the core runner's, bit for bit.
+    assert final["state"] == "SUCCEEDED", final
+    same, why = records_equal(tap.wait_record(motion_id), run_motion(LONG_CIRCLE,
+                                                                     MachineConfig()))
+    assert same, why
+    # Idle again: the reset is taken.
+    client.reset_plant(CIRCLE.start_position_m)
+
+
+def test_a_lock_step_plant_that_stops_answering_ends_the_motion(context):
+    """Lock step never goes stale (the plant waits for the slave), so a plant that dies is
+    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED."""
+    ns = _namespace()
+    graph = bring_up(ns, context, parameter_overrides_by_node={
+        SLAVE: {"lock_step_feedback_timeout_s": 0.5}})
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0)
+        tap = MotionTap(client)
+        motion_id = tap.start(LONG_CIRCLE, "plant-gone")
+        assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
+        graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
+        silent_at = time.monotonic()
+        final = tap.wait_final(motion_id, 5.0)
+        took_s = time.monotonic() - silent_at
+        fault = client.state()[SLAVE]["fault"]
+        ok, text = client.trigger("reset_fault")
+        powered = graph.slave.servo.amplifiers_enabled
+        last_command = graph.slave._last_command
+    finally:
+        client.close()
+        graph.shutdown()
+    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
+    assert 0.5 <= took_s < 2.0, took_s
+    assert fault["code"] == "stale_feedback"
+    assert not powered and last_command == (0.0, 0.0)
+    assert not ok and "stale" in text, text    # still no feedback: the cause holds
 
 
 # ------------------------------------------------------------------------ a burst of calls
@@ -389,13 +422,6 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     print(f"\nsilent slave: {len(late)} steps at zero current, {final['reason']}")
 
 
-@pytest.mark.xfail(reason="worktable_plant's ~/reset does not drop the held command in real "
-                          "time: _on_reset leaves _held/_held_at as they were, so a command sent "
-                          "just before the reset (the end of the previous motion) keeps driving "
-                          "the freshly reset axes for up to command_timeout_s; they leave the "
-                          "start point (by ~10 um at the default 10 ms) and the slave then "
-                          "refuses the next program ('the program starts at ... but the machine "
-                          "is at ...')", strict=False)
 def test_a_reset_drops_the_held_command(context):
     ns = _namespace()
     graph = bring_up(ns, context, clock_mode="real_time")
@@ -419,14 +445,6 @@ def test_a_reset_drops_the_held_command(context):
     assert abs(moved) < 1e-7, f"moved {moved * 1e6:.1f} um"
 
 
-@pytest.mark.xfail(reason="slave_controller's stale-feedback watchdog can be switched off by "
-                          "load: _on_staleness_check skips every check that itself ran more than "
-                          "2 Ts late, so a slave whose executor is steadily late (here a 2.5 ms "
-                          "job every period; on a loaded 2-core machine across processes the "
-                          "fault once took 1.0 s against a 50-period limit) never reports the "
-                          "dead plant; a skipped check should not be able to defer the fault "
-                          "for ever (e.g. fault anyway once the age exceeds the limit by a "
-                          "margin, or skip only while a sample is waiting)", strict=False)
 def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
     ns = _namespace()
     graph = bring_up(ns, context, clock_mode="real_time",
@@ -540,9 +558,6 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).
-    # Past the plant's command timeout first: a reset does not drop the held command (see
-    # test_a_reset_drops_the_held_command).
-    client.spin_until(lambda: False, 0.1)
     motion_id = tap.start(CIRCLE, "slave-killed")
     assert tap.wait(lambda: tap.state(motion_id).get("state") == "EXECUTING", 10.0)
     client.spin_until(lambda: False, 0.5)

@@ -224,9 +224,11 @@ class ServoController:
             return
         self._aborted = True
         self._abort_fault = self.monitor.fault
-        if self.program is None:
-            # Nothing was ever commanded: nothing to stop, nothing to log.
-            self._amplifiers_enabled = False
+        if self.program is None or self.k >= len(self.program):
+            # Idle: nothing was ever commanded, or the program ended at rest and nothing
+            # steps the servo until the next one. Nothing to brake: amplifiers off now,
+            # and the finished program's record stays as it was.
+            self._power_off()
             self._off_logged = True
         elif self._abort_fault.stop_category == 0:
             self._power_off()

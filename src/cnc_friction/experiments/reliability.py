@@ -19,8 +19,10 @@ module also holds the helpers they share (MotionTap, the program corruptions).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import gc
+import json
 import math
 import os
 import platform
@@ -34,8 +36,10 @@ import numpy as np
 
 from ..core import trajectory
 from ..core.compensation import PulseFunctions
+from ..core.learning import LearningSettings
+from ..core.learning.trials import learn_offline
 from ..core.record import ServoRecord
-from ..core.runner import MachineConfig, run_motion
+from ..core.runner import MachineConfig, ServoLoop, run_motion
 from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
 
@@ -530,13 +534,40 @@ def fault_plant_reset(m: Machine) -> dict:
     m.tap.wait(lambda: m.graph.slave.servo.k > 3000, 30.0)
     answer = m.client._call(m.client._reset, Trigger.Request(), 5.0)
     final = m.tap.wait_final(mid, 30.0)
-    reset, _ = m.reset_fault()
-    m.client.run_motion(_circle(), "none")
-    ok = final["state"] == "ABORTED" and "following_error" in final["reason"] and reset
+    same = (final["state"] == "SUCCEEDED"
+            and records_equal(m.tap.wait_record(mid), _core(program))[0])
+    ok = not answer.success and same
     return _row("plant reset during a motion", "worktable_plant/reset at sample ~3000",
-                "refused, or caught by the slave", f"reset taken: {answer.success}; slave: "
-                f"{final['state']}: {final['reason']}", ok,
-                "the slave stops safely; the plant should refuse the reset (open)")
+                "refused with a reason; the motion runs on unchanged",
+                f"reset refused: {not answer.success} ({answer.message}); motion "
+                f"{final['state']}, record = core bit for bit: {same}", ok)
+
+
+def fault_lock_step_plant_silent(m: Machine) -> dict:
+    """Lock step: the plant stops answering (a dead process): the slave's wall-time watch."""
+    timeout_s = 0.5
+    m.client.set_slave_parameters({"lock_step_feedback_timeout_s": timeout_s})
+    mid = m.tap.start(_circle(25.0), f"silent-{uuid.uuid4().hex[:6]}")
+    m.tap.wait(lambda: m.graph.slave.servo.k > 2000, 30.0)
+    step = m.graph.plant._step
+    m.graph.plant._step = lambda ix, iy: None
+    t0 = time.monotonic()
+    try:
+        final = m.tap.wait_final(mid, 10.0)
+        took = time.monotonic() - t0
+        off = not m.graph.slave.servo.amplifiers_enabled
+        refused, why = m.client.trigger("reset_fault")
+    finally:
+        m.graph.plant._step = step
+        m.client.set_slave_parameters({"lock_step_feedback_timeout_s": 5.0})
+    m.client.reset_plant((0.0, 0.0))      # fresh feedback: the cause is gone
+    reset, _ = m.reset_fault(5.0)
+    ok = "stale_feedback" in final["reason"] and off and not refused and reset
+    return _row("plant stops answering (lock step)", "the plant's steps stopped mid-motion",
+                f"stale_feedback after lock_step_feedback_timeout_s = {timeout_s:g} s, "
+                "amplifiers off, reset refused while the cause holds",
+                f"{final['state']} after {took:.2f} s: {final['reason']}; amplifiers off: "
+                f"{off}; reset while silent: {why}; reset after: {reset}", ok)
 
 
 def fault_service_burst(m: Machine, calls: int = 1000) -> dict:
@@ -669,8 +700,38 @@ def fault_real_time_slave_silent(m: Machine) -> dict:
                 f"{final['state']}: {final['reason']}", zero)
 
 
-def fault_known_gaps(m_ls: Machine, m_rt: Machine) -> list[dict]:
-    """The open bugs found (the xfail tests), tried again: the table says if still open."""
+def fault_real_time_late_slave(m: Machine) -> dict:
+    """Real time: the slave's executor runs late every period (another 2.5 ms job per 1 ms
+    period), then the plant stops: the stale-feedback watch must still fire."""
+    m.client.set_slave_parameters({"safety.feedback_stale_periods": 20})
+    program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=("x",), dwell_s=0.05)
+    mid = m.tap.start(program, f"late-{uuid.uuid4().hex[:6]}")
+    m.tap.wait(lambda: m.graph.slave.servo.k > 200, 10.0)
+    timer = m.graph.slave.create_timer(1e-3, lambda: time.sleep(0.0025))
+    step = m.graph.plant._step
+    try:
+        m.client.spin_until(lambda: False, 0.3)
+        m.graph.plant._step = lambda ix, iy: None
+        t0 = time.monotonic()
+        m.tap.wait(lambda: m.tap.state(mid).get("state") == "ABORTED", 5.0)
+        took = time.monotonic() - t0
+        final = m.tap.state(mid)
+    finally:
+        m.graph.slave.destroy_timer(timer)
+        m.graph.plant._step = step
+    m.client.spin_until(lambda: False, 0.1)
+    reset, _ = m.reset_fault(5.0)
+    m.client.set_slave_parameters({"safety.feedback_stale_periods": 5})
+    ok = "stale_feedback" in final.get("reason", "") and reset
+    return _row("plant stops reporting to a late slave (real time)",
+                "a 2.5 ms job on the slave's executor every 1 ms, then the plant's steps "
+                "stopped", "stale_feedback all the same (feedback_stale_periods 20)",
+                f"{final.get('state')} after {took:.2f} s: {final.get('reason')}; reset: "
+                f"{reset}", ok)
+
+
+def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
+    """A non-finite current, an emergency stop while idle, a command held across a reset."""
     import math as _m
 
     from sensor_msgs.msg import JointState
@@ -685,21 +746,26 @@ def fault_known_gaps(m_ls: Machine, m_rt: Machine) -> list[dict]:
     c.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     c.spin_until(lambda: False, 0.05)
     before = plant_state(m_ls.graph.plant)
+    refused0 = m_ls.graph.plant.refused_commands
     pub.publish(messages.current_command(m_ls.graph.plant.stamp_ns, _m.nan, 0.0))
     c.spin_until(lambda: False, 0.2)
     after = plant_state(m_ls.graph.plant)
     c.node.destroy_publisher(pub)
     rows.append(_row("NaN current command", "current_command (NaN, 0) with the plant's stamp",
-                     "ignored", f"x velocity after one period: {after[2][0][3]:.3g} m/s",
-                     after == before, "open: the plant drives +peak current"))
+                     "ignored (no step, the state unchanged)",
+                     f"commands refused: {m_ls.graph.plant.refused_commands - refused0}; "
+                     f"state unchanged: {after == before}", after == before))
     c.reset_plant((0.0, 0.0))
     # An emergency stop while idle after a motion.
     c.run_motion(_circle(), "none")
     c.trigger("emergency_stop")
+    off = not m_ls.graph.slave.servo.amplifiers_enabled
     reset, why = m_ls.reset_fault(2.0)
+    same = records_equal(c.run_motion(_circle(), "none")[0], _core(_circle()))[0]
     rows.append(_row("emergency stop while idle", "~/emergency_stop after a motion ended",
-                     "latched, then reset", f"reset: {reset} ({why})", reset,
-                     "open: the stop never runs on an idle slave" if not reset else ""))
+                     "amplifiers off at once (nothing to brake), latched, then reset",
+                     f"amplifiers off at the call: {off}; reset: {reset} ({why}); next motion "
+                     f"= core: {same}", off and reset and same))
     # A reset in real time right after a command.
     rc = m_rt.client
     rc.set_plant_parameters({"command_timeout_s": 0.5})
@@ -715,9 +781,264 @@ def fault_known_gaps(m_ls: Machine, m_rt: Machine) -> list[dict]:
     rc.set_plant_parameters({"command_timeout_s": 0.01})
     rows.append(_row("command held across a reset (real time)",
                      "a 0.3 A command, then worktable_plant/reset (command_timeout_s 0.5 s)",
-                     "the reset axes stay at rest", f"moved {moved * 1e6:.1f} um in 0.1 s",
-                     moved < 1e-7, "open: _on_reset keeps the held command"))
+                     "the reset drops it: the axes stay at rest",
+                     f"moved {moved * 1e6:.3g} um in 0.1 s", moved < 1e-7))
     return rows
+
+
+# ------------------------------------------------------------------- faults during learning
+
+# A small learning (71 trials of 0.7 s): coarse duration steps, short trial motions.
+SMALL_LEARNING = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
+                                  learner="efficient", amplitude_increment_m_s=0.001,
+                                  duration_increment_s=0.012, monitoring_time_s=0.1,
+                                  learning_approach_s=0.15)
+
+
+def learning_parameters(settings: LearningSettings) -> dict:
+    """The supervisor's learning.* parameters for ``settings``."""
+    return {f"learning.{k}": v for k, v in dataclasses.asdict(settings).items()}
+
+
+def watch_learning_trials(client) -> dict:
+    """motion id -> (learning id, trial, final state, started from a reset), filled as the
+    slave ends learning motions."""
+    from std_msgs.msg import String
+
+    from ..nodes import LATCHED_READER_QOS, SLAVE
+    ended = {}
+
+    def on_state(msg):
+        state = json.loads(msg.data)
+        info = state.get("program_info") or {}
+        if info.get("learning_id") and state.get("state") in ("SUCCEEDED", "ABORTED"):
+            ended[state["motion_id"]] = (info["learning_id"], info["trial"], state["state"],
+                                         bool(info.get("reset")))
+
+    client.node.create_subscription(String, f"{SLAVE}/motion_state", on_state,
+                                    LATCHED_READER_QOS)
+    return ended
+
+
+def _reference_learning(**interruptions):
+    return learn_offline(SMALL_LEARNING, ServoLoop(MachineConfig()), **interruptions)[0]
+
+
+def _start_learning(client, timeout_s: float = 30.0) -> str:
+    answers = [(False, "not called")]
+    client.spin_until(lambda: answers.append(client.start_learning()) or answers[-1][0],
+                      timeout_s)
+    if not answers[-1][0]:
+        raise RuntimeError(f"start_learning refused: {answers[-1][1]}")
+    return answers[-1][1]
+
+
+def learning_fault_in_a_trial() -> dict:
+    m = Machine(domain_id=110 + os.getpid() % 10)
+    try:
+        ended = watch_learning_trials(m.client)
+        slave = m.graph.slave
+        step, injected = slave._step, []
+
+        def faulty(stamp, fb):
+            info = slave._motion.get("program_info") or {}
+            if info.get("trial") == 6 and slave.servo.k == 100 and not injected:
+                injected.append(True)
+                fb = (fb[0] + 2e-3,) + tuple(fb[1:])
+            step(stamp, fb)
+
+        slave._step = faulty
+        m.client.set_parameters("learning_supervisor", learning_parameters(SMALL_LEARNING))
+        _start_learning(m.client)
+        final = m.client.wait_learning(300.0)
+        aborted = sorted(n for _, n, st, _ in ended.values() if st == "ABORTED")
+        same = (final["state"] == "SUCCEEDED" and {**m.client.learned_functions().to_dict(),
+                                                   "notes": []}
+                == {**_reference_learning(invalid={6}).to_dict(), "notes": []})
+    finally:
+        m.close()
+    return _row("following error in a learning trial",
+                "2 mm of position feedback error at sample 100 of trial 6",
+                "the trial's fault stops the axes, is reset by the supervisor, the trial is "
+                "invalid (retried), the learning goes on",
+                f"trials ABORTED: {aborted}; learning {final['state']} after "
+                f"{final['trial_count']} trials; functions = the core's learning with trial 6 "
+                f"invalid, bit for bit: {same}", aborted == [6] and same)
+
+
+def learning_emergency_stop() -> dict:
+    m = Machine(domain_id=112 + os.getpid() % 10)
+    try:
+        ended = watch_learning_trials(m.client)
+        m.client.set_parameters("learning_supervisor", learning_parameters(SMALL_LEARNING))
+        _start_learning(m.client)
+        m.client.spin_until(lambda: m.client.supervisor_state().get("trial_count", 0) >= 10,
+                            60.0)
+        m.client.trigger("emergency_stop")
+        stopped = m.client.wait_learning(30.0)
+        told = stopped["trial_count"]
+        refused, why = m.client.start_learning()
+        m.reset_fault()
+        text = _start_learning(m.client)
+        final = m.client.wait_learning(300.0)
+        resets = {n for lid, n, st, r in ended.values() if r and lid == final["learning_id"]}
+        again = sorted(n for lid, n, st, _ in ended.values() if lid == final["learning_id"])
+        same = (final["state"] == "SUCCEEDED" and m.client.learned_functions().to_dict()
+                == _reference_learning(resets=resets).to_dict())
+    finally:
+        m.close()
+    ok = (stopped["state"] == "ABORTED" and not refused and f"{told} trials replayed" in text
+          and again[0] == told + 1 and same)
+    return _row("emergency stop during learning", "~/emergency_stop after 10 trials",
+                "the learning stops (ABORTED, checkpoint kept); refused while latched; after "
+                "~/reset_fault it resumes without repeating a completed trial",
+                f"{stopped['state']}: {stopped['reason'][:160]}...; start while latched: {why}; "
+                f"resumed: {text[:60]}...; first trial run again: {again[0]}; functions = the "
+                f"core's learning with the same resets, bit for bit: {same}", ok)
+
+
+def _checkpoint_trials(path: str) -> int:
+    """Trials in a checkpoint (after its header line; a line cut by a kill is not one)."""
+    with open(path, encoding="utf-8") as f:
+        lines = [ln for ln in f.read().split("\n")[1:] if ln.strip()]
+    try:
+        json.loads(lines[-1])
+    except (ValueError, IndexError):
+        lines = lines[:-1]
+    return len(lines)
+
+
+def learning_through_killed_processes(work_dir: str, domain_id: int | None = None) -> dict:
+    """The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
+    new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
+    new plant, ~/reset_fault, and it resumes again. What happened, for the caller to judge:
+    the trials kept at each kill, the answers, which trials ran in which learning, and
+    whether the functions equal the core's learning with the same resets."""
+    import signal
+
+    import rclpy
+    from rclpy.context import Context
+
+    from ..core.learning.checkpoint import checkpoint_path
+    from ..nodes import NODE_NAMES, PLANT, SLAVE, SUPERVISOR
+    from ..nodes.graph import GraphClient
+    from ..nodes.learning_supervisor import default_functions_file
+    domain = domain_id if domain_id is not None else 20 + os.getpid() % 40
+    ns = "/k" + uuid.uuid4().hex[:10]
+    home = os.path.join(work_dir, "home")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=home)
+    parameters = {SLAVE: {"lock_step_feedback_timeout_s": 1.0}}
+    procs, runs, out = {}, {}, {}
+
+    def start(name):
+        runs[name] = runs.get(name, 0) + 1
+        procs[name] = start_node_process(name, ns, env, os.path.join(
+            work_dir, f"{name}.{runs[name]}.log"), parameters.get(name))
+
+    def kill(name):
+        os.killpg(procs[name].pid, signal.SIGKILL)
+        procs[name].wait(5.0)
+
+    def plant_answers() -> bool:
+        try:
+            client.get_parameters(PLANT, ["clock_mode"], timeout_s=1.0)
+            return True
+        except TimeoutError:
+            return False
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    client = GraphClient(ns, ctx)
+    old_home = os.environ.get("CNC_FRICTION_HOME")
+    os.environ["CNC_FRICTION_HOME"] = home   # this process reads the same files
+    try:
+        ended = watch_learning_trials(client)
+        for name in NODE_NAMES:
+            start(name)
+        if not client.wait_for_graph(90.0):
+            raise RuntimeError("the processes did not come up")
+        path = checkpoint_path(default_functions_file(ns, "pulse"))
+
+        def state():
+            return client.supervisor_state(0.0)
+
+        def wait(predicate, timeout_s, what):
+            if not client.spin_until(predicate, timeout_s):
+                raise TimeoutError(f"waited {timeout_s:g} s for {what}; the supervisor: "
+                                   f"{json.dumps(state())[:1500]}")
+
+        # The supervisor is killed mid-learning; a new one resumes from the checkpoint.
+        client.set_parameters(SUPERVISOR, learning_parameters(SMALL_LEARNING))
+        _start_learning(client, 10.0)
+        ids = [client._learning_id]
+        wait(lambda: state().get("trial_count", 0) >= 12, 120.0, "12 trials")
+        kill(SUPERVISOR)
+        out["kept_at_supervisor_kill"] = told1 = _checkpoint_trials(path)
+        start(SUPERVISOR)
+        wait(lambda: state().get("learning_id") != ids[0] and state().get("slave_seen")
+             and state().get("state") == "IDLE", 60.0, "the new supervisor")
+        client.set_parameters(SUPERVISOR, learning_parameters(SMALL_LEARNING), timeout_s=30.0)
+        out["resume_after_supervisor"] = _start_learning(client)
+        ids.append(client._learning_id)
+        # The plant is killed mid-learning: stale feedback on the slave, the learning stops.
+        wait(lambda: state().get("trial_count", 0) >= told1 + 12, 120.0, "12 more trials")
+        kill(PLANT)
+        stopped = client.wait_learning(60.0, learning_id=ids[1])
+        out["after_plant_kill"] = {k: stopped.get(k) for k in ("state", "reason",
+                                                                "trial_count")}
+        out["kept_at_plant_kill"] = _checkpoint_trials(path)
+        start(PLANT)
+        out["reset_fault"] = client.spin_until(lambda: client.trigger("reset_fault", 2.0)[0],
+                                               60.0)
+        # The dead plant's services stay matched until its DDS lease runs out.
+        client.spin_until(plant_answers, 60.0)
+        out["resume_after_plant"] = _start_learning(client, 60.0)
+        final = client.wait_learning(300.0)
+        ids.append(final["learning_id"])
+        out["final"] = {k: final.get(k) for k in ("state", "reason", "trial_count")}
+        out["checkpoint_left"] = os.path.exists(path)
+        out["trials"] = {lid: sorted({(n, st, r) for i, n, st, r in ended.values() if i == lid})
+                         for lid in ids}
+        out["learning_ids"] = ids
+        resets = {n for i, n, st, r in ended.values() if r}
+        out["resets"] = sorted(resets)
+        out["same_as_core"] = (final["state"] == "SUCCEEDED" and
+                               client.learned_functions().to_dict()
+                               == _reference_learning(resets=resets).to_dict())
+    finally:
+        if old_home is None:
+            os.environ.pop("CNC_FRICTION_HOME", None)
+        else:
+            os.environ["CNC_FRICTION_HOME"] = old_home
+        client.close()
+        rclpy.try_shutdown(context=ctx)
+        for proc in procs.values():
+            stop_process(proc)
+    return out
+
+
+def learning_processes_killed() -> dict:
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="cnc_friction_kill_") as work:
+        o = learning_through_killed_processes(work)
+    t1, t2 = o["kept_at_supervisor_kill"], o["kept_at_plant_kill"]
+    ok = (f"{t1} trials replayed" in o["resume_after_supervisor"]
+          and o["after_plant_kill"]["state"] == "ABORTED"
+          and "stale_feedback" in o["after_plant_kill"]["reason"]
+          and f"{t2} trials replayed" in o["resume_after_plant"]
+          and o["final"]["state"] == "SUCCEEDED" and o["same_as_core"]
+          and o["resets"] == [1, t1 + 1, t2 + 1])
+    return _row("processes killed during learning", "SIGKILL to the learning_supervisor "
+                "process after 12 trials, a new one; then SIGKILL to the worktable_plant "
+                "process, a new one", "resume from the checkpoint each time, no completed "
+                "trial repeated, nothing accepted lost",
+                f"supervisor killed with {t1} trials kept: {o['resume_after_supervisor'][:70]}"
+                f"...; plant killed: learning {o['after_plant_kill']['state']} "
+                f"({o['after_plant_kill']['reason'][:90]}...), {t2} trials kept; resumed; "
+                f"{o['final']['state']} after {o['final']['trial_count']} trials; resets at "
+                f"trials {o['resets']}; functions = the core's learning with those resets, bit "
+                f"for bit: {o['same_as_core']}", ok)
 
 
 def run_faults() -> list[dict]:
@@ -738,14 +1059,19 @@ def run_faults() -> list[dict]:
         try:
             rows.append(_guard("plant stops reporting", fault_real_time_plant_silent, rt))
             rows.append(_guard("slave stops commanding", fault_real_time_slave_silent, rt))
+            rows.append(_guard("late slave", fault_real_time_late_slave, rt))
             try:
-                rows += fault_known_gaps(m, rt)
+                rows += fault_input_cases(m, rt)
             except Exception as exc:   # noqa: BLE001
-                rows.append(_row("known gaps", "", "", f"{type(exc).__name__}: {exc}", False))
+                rows.append(_row("input cases", "", "", f"{type(exc).__name__}: {exc}", False))
         finally:
             rt.close()
+        rows.append(_guard("plant stops answering", fault_lock_step_plant_silent, m))
     finally:
         m.close()
+    rows.append(_guard("learning: fault in a trial", learning_fault_in_a_trial))
+    rows.append(_guard("learning: emergency stop", learning_emergency_stop))
+    rows.append(_guard("learning: processes killed", learning_processes_killed))
     return rows
 
 

@@ -31,7 +31,7 @@ import time
 import uuid
 from collections.abc import Callable
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.node import Node
@@ -52,6 +52,7 @@ from ..core.learning.trials import (evaluate_trial, learned_pulse_functions, tri
 from ..core.persistence import KeptFunctions, PersistenceError, load_learned, save_learned
 from ..core.plant import WorktableParams
 from ..core.record import AXES
+from ..core.safety import CURRENT_SATURATION, FOLLOWING_ERROR
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
                SLAVE, STREAM_QOS, SUPERVISOR, run_node)
 from . import messages
@@ -63,6 +64,9 @@ TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
 PULSE_MODES = ("pulse", "position_pulse")
 WATCHDOG_PERIOD_S = 0.25
 DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
+# Faults a learning trial itself may cause: reset and the trial taken as invalid (see the
+# trial_fault_reset parameter). An emergency stop, lost or bad feedback stop the learning.
+TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
 PROGRAM_RESEND_S = 1.0
 PROGRAM_SENDS = 10
 HOME_ENV = "CNC_FRICTION_HOME"
@@ -119,6 +123,7 @@ class _Run:
         self.indicators: dict | None = None
         self.record = None
         self.last_progress = 0.0
+        self.last_heard = 0.0            # when the slave last reported this motion
 
 
 class _Call:
@@ -193,6 +198,7 @@ class _Learning:
         self.cancel = False
         self.trial = None
         self.program = None
+        self.run: _Run | None = None     # the current trial's motion
         self.resumed = 0
         self.reset_trials = 0            # trials that began with a plant reset
         self.stage = "preparing"
@@ -220,6 +226,12 @@ class LearningSupervisor(Node):
         p.add("service_timeout_s", 5.0, "wait for an answer of another node (s)", 0.1, 600.0)
         p.add("result_timeout_s", 30.0, "wait for the monitor's indicators (or the record) "
               "after the slave finished (s)", 0.1, 600.0)
+        p.add("slave_timeout_s", 5.0, f"a motion of which {SLAVE} says nothing for this long "
+              "ends ABORTED (it reports at least every 0.5 s while executing) (s)", 1.0, 600.0)
+        p.add("trial_fault_reset", True, "a learning trial that ends in a following_error or "
+              f"current_saturation fault: reset it ({SLAVE}/reset_fault) and go on, the trial "
+              "invalid (retried once, then skipped); false: such a fault stops the learning "
+              "as every other fault does (the checkpoint keeps what was done)")
         self._declare_learning_parameters(p)
         self.params = p
         self.extend_parameters(p)
@@ -268,6 +280,7 @@ class LearningSupervisor(Node):
         self._slave_atomic = self.create_client(SetParametersAtomically,
                                                 f"{SLAVE}/set_parameters_atomically")
         self._slave_get = self.create_client(GetParameters, f"{SLAVE}/get_parameters")
+        self._slave_reset_fault = self.create_client(Trigger, f"{SLAVE}/reset_fault")
         live = self._live
         self.create_subscription(String, f"{SLAVE}/motion_state", live(self._on_slave_state),
                                  LATCHED_READER_QOS)
@@ -508,9 +521,8 @@ class LearningSupervisor(Node):
         values += [(f"last J {a} (um)", v) for a, v in sorted(s["last_J_um"].items())]
         values += [("functions file", s["functions_file"]),
                    ("functions learned at", s["functions_learned_at"] or "")]
-        status = DiagnosticStatus(level=level, name=f"{self._label}: learning",
-                                  hardware_id=self.get_fully_qualified_name(), message=message)
-        status.values = [KeyValue(key=k, value=_text(v)) for k, v in values]
+        status = messages.node_status(f"{self._label}: learning",
+                                      self.get_fully_qualified_name(), level, message, values)
         self._pub_diag.publish(messages.diagnostic_array([status],
                                                          self.get_clock().now().to_msg()))
 
@@ -646,6 +658,7 @@ class LearningSupervisor(Node):
 
     def _run_state(self, run: _Run, state: dict) -> None:
         run.slave_state = state
+        run.last_heard = time.monotonic()
         if run.phase == "sending":
             run.phase = "executing"
             run.deadline = (math.inf if run.timeout_s is None
@@ -732,6 +745,12 @@ class LearningSupervisor(Node):
         if run is not None and run.phase == "sending" and time.monotonic() > run.deadline \
                 and run.sends < PROGRAM_SENDS:
             self._send_program()
+            return
+        if run is not None and run.phase == "executing" \
+                and now - run.last_heard > self.params["slave_timeout_s"]:
+            self._end(ABORTED, None, f"no word from {SLAVE} for "
+                                     f"{now - run.last_heard:.1f} s during the motion (it "
+                                     "reports every 0.5 s while executing): is it running?")
             return
         if run is not None and time.monotonic() > run.deadline:
             what = {"sending": f"{SLAVE} to take the program",
@@ -1163,6 +1182,7 @@ class LearningSupervisor(Node):
             if why is not None:
                 self._finish_learning(ABORTED, f"trial {n} could not start: {why}")
                 return
+            L.run = self._run
             self._learning_motions.add(self._run.motion_id)
             if len(self._learning_motions) > 200:
                 self._learning_motions.pop()
@@ -1183,11 +1203,63 @@ class LearningSupervisor(Node):
             # machine is there (the slave checks the start against the measured position).
             near = all(abs(f - e) <= L.start_tolerance_m for f, e in zip(fb, end))
             L.next_start_m = tuple(end) if near else None
+            self._tell(L, result)
+            return
+        # An aborted or timed-out motion never gives a valid J. What follows depends on why.
+        n = L.learner.trial_count + 1
+        run = L.run
+        L.next_start_m = None
+        fault = (run.slave_state or {}).get("fault") if run is not None else None
+        if fault:
+            code = fault.get("code")
+            if code in TRIAL_FAULTS and self.params["trial_fault_reset"]:
+                # The trial (its pulses, its motion) may be the cause: the machine is
+                # stopped and powered off; re-arm it and count the trial as invalid.
+                self._reset_trial_fault(L, trial, program, reason)
+                return
+            self._stop_resumable(L, f"trial {n} ended in a fault ({code}: {fault.get('reason')})"
+                                    f"; call {SLAVE}/reset_fault")
+            return
+        if run is None or run.phase not in ("executing", "evaluating") \
+                or reason.startswith("no word from"):
+            # The machine did not answer (a node gone, a service down): no trial can run
+            # until it does, so stop, keeping the trials done, rather than skip them all.
+            self._stop_resumable(L, f"trial {n} could not run: {reason}")
+            return
+        # The slave refused or ended the motion without a fault (e.g. its start check).
+        self._tell(L, evaluate_trial(record, trial, program, valid=False, reason=reason))
+
+    def _reset_trial_fault(self, L: _Learning, trial, program, reason: str) -> None:
+        def answered(response):
+            if self._learning is not L:
+                return
+            if not response.success:
+                self._stop_resumable(L, f"the fault of trial {L.learner.trial_count + 1} was "
+                                        f"not reset: {response.message}")
+                return
+            text = (f"trial {L.learner.trial_count + 1} ended in a fault, reset by "
+                    f"{SUPERVISOR}; the trial is invalid (a retry follows): {reason}")
+            self.get_logger().warn(f"learning {L.id}: {text}")
+            L.learner.note(text)
+            self._tell(L, evaluate_trial(None, trial, program, valid=False,
+                                         reason=f"{reason} (fault reset by {SUPERVISOR})"))
+
+        def failed(why: str):
+            if self._learning is L:
+                self._stop_resumable(L, f"{SLAVE}/reset_fault: {why}")
+
+        self._call(self._slave_reset_fault, Trigger.Request(), answered, failed)
+
+    def _stop_resumable(self, L: _Learning, reason: str) -> None:
+        """Stop the learning, keeping its checkpoint: what was done is not done again."""
+        told = L.learner.trial_count
+        if L.checkpoint_ok:
+            L.keep_checkpoint = True
+            reason += (f"; learning stopped after {told} trials, kept in {L.checkpoint.path}: "
+                       "~/start_learning resumes from there")
         else:
-            # An aborted or timed-out motion never gives a valid J.
-            result = evaluate_trial(record, trial, program, valid=False, reason=reason)
-            L.next_start_m = None
-        self._tell(L, result)
+            reason += "; learning stopped (no checkpoint: it cannot be resumed)"
+        self._finish_learning(ABORTED, reason)
 
     def _tell(self, L: _Learning, result) -> None:
         trial = L.learner.ask()
@@ -1285,9 +1357,13 @@ class LearningSupervisor(Node):
         self._reset_monitors()
         if state == SUCCEEDED:
             fields.update(learning_necessary=False, last_J_um={a: None for a in AXES})
-        log = self.get_logger().info if state != ABORTED else self.get_logger().error
-        log(f"learning {L.id} {state} after {L.learner.trial_count} trials "
-            f"({time.monotonic() - L.started:.1f} s)" + (f": {reason}" if reason else ""))
+        text = (f"learning {L.id} {state} after {L.learner.trial_count} trials "
+                f"({time.monotonic() - L.started:.1f} s)" + (f": {reason}" if reason else ""))
+        # One call site per severity: rclpy refuses a site whose severity changes.
+        if state == ABORTED:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
         self._publish_state(state=state, task="learning", reason=reason, **fields)
         self._publish_diagnostics()
 
@@ -1298,17 +1374,6 @@ def _finite(value) -> float | None:
     except (TypeError, ValueError):
         return None
     return v if math.isfinite(v) else None
-
-
-def _text(value) -> str:
-    """KeyValue values: numbers as numeric strings, the rest as text."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return "nan" if isinstance(value, float) and math.isnan(value) else format(value, ".6g")
-    return str(value)
 
 
 def main(args=None):

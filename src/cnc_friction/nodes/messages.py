@@ -120,7 +120,14 @@ def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
     if order is None or len(msg.effort) != 2:
         raise ValueError("current_command needs names x, y and 2 efforts")
     e = msg.effort
-    return time_to_ns(msg.header.stamp), (e[order[0]], e[order[1]])
+    return time_to_ns(msg.header.stamp), _finite_currents(e[order[0]], e[order[1]])
+
+
+def _finite_currents(ix: float, iy: float) -> tuple[float, float]:
+    # A non-finite current is no command an amplifier can apply: refused, not clamped.
+    if not (math.isfinite(ix) and math.isfinite(iy)):
+        raise ValueError(f"non-finite current command ({ix}, {iy}) A")
+    return ix, iy
 
 
 # Lock step in serialized form. Building and parsing message objects costs more than the
@@ -178,7 +185,7 @@ def read_command_cdr(data: bytes) -> tuple[int, tuple[float, float]]:
     """read_current_command of serialized bytes; ValueError if malformed."""
     if len(data) >= 68 and data.startswith(_CDR_LE) and data.startswith(_COMMAND_MIDDLE, 12):
         sec, nsec = _STAMP.unpack_from(data, 4)
-        return sec * NS_PER_S + nsec, _TWO_DOUBLES.unpack_from(data, 52)
+        return sec * NS_PER_S + nsec, _finite_currents(*_TWO_DOUBLES.unpack_from(data, 52))
     return read_current_command(_deserialize(data))
 
 
@@ -668,6 +675,26 @@ def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, m
     for key, value in (extra or {}).items():
         kv.append(KeyValue(key=key, value=_number(value)))
     status.values = kv
+    return status
+
+
+def diagnostic_value(value) -> str:
+    """A KeyValue value: numbers as numeric strings, the rest as text."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return "nan" if isinstance(value, float) and math.isnan(value) else format(value, ".6g")
+    return str(value)
+
+
+def node_status(name: str, hardware_id: str, level: int, message: str,
+                values: Iterable[tuple[str, Any]]) -> DiagnosticStatus:
+    """A node's status: (key, value) pairs, units in the keys."""
+    status = DiagnosticStatus(level=level, name=name, hardware_id=hardware_id,
+                              message=message)
+    status.values = [KeyValue(key=k, value=diagnostic_value(v)) for k, v in values]
     return status
 
 

@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
@@ -38,7 +39,8 @@ from ..core.runner import MachineConfig
 from ..core.safety import STALE_FEEDBACK, SafetyParams
 from ..core.servo import ServoController
 from ..core.validation import MotionLimits, validate_program
-from . import LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE, STREAM_QOS, run_node
+from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE, STREAM_QOS,
+               run_node)
 from . import messages
 from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
 from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel_names,
@@ -46,6 +48,7 @@ from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel
 
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
 CONNECTION_CHECK_PERIOD_S = 0.1
+DIAGNOSTICS_PERIOD_S = 1.0   # diagnostic_updater's default rate
 CLOCK_MODES = ("lock_step", "real_time")
 
 
@@ -85,6 +88,9 @@ class SlaveController(Node):
         p.add("clock_mode", "lock_step", "the plant's clock: real_time adds the stale "
               "feedback check (in lock step the plant waits, feedback is never stale)",
               choices=CLOCK_MODES, read_only=True)
+        p.add("lock_step_feedback_timeout_s", 5.0, "lock_step: a motion that gets no new "
+              "feedback for this long (wall time; the plant answers in microseconds) ends "
+              "with a stale_feedback fault: the plant is gone", 0.1, 600.0)
         declare_pulse_parameters(p)
         p.add_listener(self._on_parameters)
         p.start()
@@ -119,6 +125,10 @@ class SlaveController(Node):
         self._pub_reversals = self.create_publisher(Float64MultiArray, "~/reversals",
                                                     STREAM_QOS)
         self._pub_state = self.create_publisher(String, "~/motion_state", LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        ns = self.get_namespace()
+        self._diag_name = "cnc_friction" + ("" if ns == "/" else f" {ns}") + ": servo"
+        self._diag_fault = None
         self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS,
                                  raw=True)
         # Serialized too: a program of 10^4 points takes ~10x longer as a message object.
@@ -130,9 +140,12 @@ class SlaveController(Node):
         # Discovery is not symmetric in time: a host that sees us may not be seen yet. The
         # state reports what this side sees, so a host can wait until the slave hears it.
         self.create_timer(CONNECTION_CHECK_PERIOD_S, self._on_connection_check)
-        self._last_check = time.monotonic()
-        if p["clock_mode"] == "real_time":
+        self._checked_stamp = -1       # the staleness check: the newest stamp it saw,
+        self._unchanged_checks = 0     # and at how many checks in a row since
+        self._lock_step = p["clock_mode"] == "lock_step"
+        if not self._lock_step:
             self.create_timer(self._ts, self._on_staleness_check)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._publish_state()
 
     # -- the servo -------------------------------------------------------------------------------
@@ -161,6 +174,20 @@ class SlaveController(Node):
                 "program_writers": self._sub_program.get_publisher_count()}
 
     def _on_connection_check(self) -> None:
+        if (self._lock_step and self.running and not self._waiting_start
+                and self._sample is not None and self.servo.amplifiers_enabled):
+            silent_s = time.monotonic() - self._sample_wall
+            if silent_s > self.params["lock_step_feedback_timeout_s"]:
+                # No feedback, no controlled stop: amplifiers off at once.
+                self.servo.report_stale_feedback(int(silent_s / self._ts))
+                self._send_command(self._sample[0], 0.0, 0.0)
+                self._end_of_program()
+        if self.running and time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
+            # Progress even without samples (waiting for the start, a silent plant): a host
+            # takes silence for a slave that is gone.
+            self._motion["samples_done"] = self.servo.k if not self._waiting_start else 0
+            self._motion["reversals"] = self._reversal_count
+            self._publish_state()
         counts = self._count_connections()
         if counts != self._connections:
             self._connections = counts
@@ -169,7 +196,10 @@ class SlaveController(Node):
 
     def _state_fields(self) -> dict:
         fault = self.servo.fault
-        return {"compensation_mode": self.params["compensation"].mode,
+        return {# The motion the servo executes now, whatever motion this state is about (a
+                # refusal's state names the refused one): the plant's reset interlock.
+                "executing_motion_id": self._motion["motion_id"] if self._running else "",
+                "compensation_mode": self.params["compensation"].mode,
                 "pulse_channels": pulse_channel_names(self._functions),
                 "sample_period_s": self._ts,
                 "stamp_ns": self._sample[0] if self._sample else None,
@@ -183,6 +213,37 @@ class SlaveController(Node):
         msg.update(self._state_fields())
         self._pub_state.publish(messages.json_message(msg))
         self._last_state_pub = time.monotonic()
+        if self.servo.fault != self._diag_fault:
+            self._publish_diagnostics()   # a fault latched or reset: at once, not next second
+
+    def _publish_diagnostics(self) -> None:
+        """The servo's health on /diagnostics: ERROR while a fault is latched."""
+        servo, fault, m = self.servo, self.servo.fault, self._motion
+        self._diag_fault = fault
+        if fault is not None:
+            level = DiagnosticStatus.ERROR
+            message = (f"fault {fault.code} latched: {fault.reason}"
+                       + ("; controlled stop running" if servo.stopping else
+                          "; amplifiers off, call ~/reset_fault"))
+        elif self.running:
+            level, message = DiagnosticStatus.OK, f"executing {m['motion_id']}"
+        else:
+            level, message = DiagnosticStatus.OK, f"idle, last motion {m['state']}"
+        values = [("motion state", m["state"]), ("motion id", m["motion_id"]),
+                  ("samples done", servo.k if self.running else m.get("samples_done", 0)),
+                  ("samples total", m.get("samples_total", 0)),
+                  ("compensation mode", self.params["compensation"].mode),
+                  ("amplifiers enabled", servo.amplifiers_enabled),
+                  ("fault code", fault.code if fault else ""),
+                  ("fault reason", fault.reason if fault else ""),
+                  ("fault axis", (fault.axis or "") if fault else ""),
+                  ("fault sample index", fault.sample_index if fault else None),
+                  ("clock mode", self.params["clock_mode"]),
+                  ("servo period (s)", self._ts)]
+        status = messages.node_status(self._diag_name, self.get_fully_qualified_name(), level,
+                                      message, values)
+        self._pub_diag.publish(messages.diagnostic_array([status],
+                                                         self.get_clock().now().to_msg()))
 
     def _on_parameters(self, changed: set) -> None:
         if any(n.startswith("pulse.") for n in changed):
@@ -355,18 +416,24 @@ class SlaveController(Node):
             self._finish(SUCCEEDED, "")
 
     def _on_staleness_check(self) -> None:
-        """Real time: tell the servo how old the feedback is (the plant does not wait)."""
+        """Real time: tell the servo how old the feedback is (the plant does not wait).
+
+        The age is wall time since the newest sample arrived. A check that runs late (our
+        executor was busy) may come before a sample waiting in the queue, so the age alone
+        would measure our own stall: the fault also needs the same sample to have been the
+        newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
+        the fault by at most that many checks; it can never put it off for ever."""
         now = time.monotonic()
-        late = now - self._last_check
-        self._last_check = now
         if not self.running or self._waiting_start or self._sample is None:
+            self._unchanged_checks = 0
             return
-        if late > 2.0 * self._ts:
-            # This check itself ran late: our executor was busy, and a sample may be waiting
-            # in its queue. The age would measure our own stall, not the feedback's.
+        stamp = self._sample[0]
+        if stamp != self._checked_stamp:
+            self._checked_stamp, self._unchanged_checks = stamp, 0
             return
+        self._unchanged_checks += 1
         periods = int(math.floor((now - self._sample_wall) / self._ts))
-        if periods < 1:
+        if periods < 1 or self._unchanged_checks < self.params["safety"].feedback_stale_periods:
             return
         fault = self.servo.report_stale_feedback(periods)
         if fault is not None and not self.servo.amplifiers_enabled:

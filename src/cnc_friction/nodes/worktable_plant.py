@@ -12,6 +12,11 @@ command held (zero once it is older than ``command_timeout_s``: the amplifier's 
 
 Simulated time is the sample counter times Ts; a reset counts as one period, so every
 sample has its own stamp and a slave can tell the sample after a reset from the one before.
+
+``~/reset`` is the simulator's hand on the table, not a machine function: it is refused while
+the slave controller reports a motion executing (its latched ``motion_state``), as a real
+table cannot be moved under a running servo. A reset drops the held command, so nothing of
+the last motion drives the axes afterwards. A non-finite current command is ignored.
 """
 from __future__ import annotations
 
@@ -21,10 +26,11 @@ import time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core.plant import Worktable, WorktableParams
-from . import CLOCK_QOS, LOCK_STEP_QOS, PLANT, run_node
+from . import CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, SLAVE, run_node
 from . import messages
 from .ros_params import NodeParameters
 
@@ -68,6 +74,8 @@ class WorktablePlant(Node):
         self._held = (0.0, 0.0)
         self._held_at = -1.0
         self.stale_commands = 0
+        self.refused_commands = 0
+        self._slave_executing = ""   # the motion id the slave last reported executing
 
         # Lock step publishes and takes serialized messages (messages.feedback_cdr, ...):
         # message objects cost more than the servo step.
@@ -77,6 +85,9 @@ class WorktablePlant(Node):
         self.create_subscription(JointState, "current_command", self._on_command,
                                  LOCK_STEP_QOS, raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        # The interlock of ~/reset: is the slave executing a motion?
+        self._sub_slave = self.create_subscription(String, f"{SLAVE}/motion_state",
+                                                   self._on_slave_state, LATCHED_READER_QOS)
         self._lock_step = p["clock_mode"] == "lock_step"
         self.create_timer(p["heartbeat_period_s"], self._on_heartbeat)
         if not self._lock_step:
@@ -130,6 +141,7 @@ class WorktablePlant(Node):
         try:
             stamp_ns, (ix, iy) = messages.read_command_cdr(data)
         except ValueError as exc:
+            self.refused_commands += 1
             self.get_logger().warn(f"ignored a current command: {exc}",
                                    throttle_duration_sec=5.0)
             return
@@ -153,9 +165,31 @@ class WorktablePlant(Node):
             self._publish()   # the same sample again: no new noise drawn
 
     # -- services ----------------------------------------------------------------------------
+    def _on_slave_state(self, msg: String) -> None:
+        try:
+            state = messages.read_json(msg)
+        except ValueError:
+            return
+        self._slave_executing = str(state.get("executing_motion_id") or "")
+
+    def motion_running(self) -> str | None:
+        """The slave's running motion id, or None (also when the slave is gone: its latched
+        state then speaks for nobody)."""
+        if self._slave_executing and self._sub_slave.get_publisher_count() > 0:
+            return self._slave_executing
+        return None
+
     def _on_reset(self, request, response):
         try:
+            running = self.motion_running()
+            if running is not None:
+                response.success = False
+                response.message = (f"reset refused: {SLAVE} is executing {running}; stop it "
+                                    "first (an empty trajectory, or ~/emergency_stop)")
+                return response
             pos = tuple(float(v) for v in self.params["initial_position_m"])
+            # Nothing of the last motion drives the reset axes (real time holds commands).
+            self._held, self._held_at = (0.0, 0.0), -1.0
             self.worktable.reset(pos)   # at rest, noise re-seeded: repeats the core runner
             self._sample_index += 1     # the reset takes one period: a new, unique stamp
             self._measure_and_publish()

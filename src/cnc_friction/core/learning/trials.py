@@ -7,7 +7,7 @@ core runner) both use these functions, so a trial means the same thing in both.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 
 from ..compensation import PulseFunctions
 from ..duration_function import DurationFunction
@@ -117,22 +117,34 @@ def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
 
 
 def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | None = None,
-                  progress: Callable | None = None,
-                  mode: str = "pulse") -> tuple[LearnedFunctions, Learner]:
+                  progress: Callable | None = None, mode: str = "pulse", *,
+                  resets: Collection[int] = (),
+                  invalid: Collection[int] = ()) -> tuple[LearnedFunctions, Learner]:
     """Run a whole learning on a core ``ServoLoop`` (no ROS): the reference the graph's
-    learning supervisor must agree with, and a quick way to study settings."""
+    learning supervisor must agree with, and a quick way to study settings.
+
+    resets / invalid replay what interrupted a learning on the machine: trials (numbered
+    from 1, retries included) that started from a machine put at rest, and trials that gave
+    an invalid result (a fault; the next trial then starts from rest, as the supervisor
+    does)."""
     learner = Learner(settings, channels=default_channels(settings.per_direction),
                       initial=initial)
     loop.config.compensation.rise_time_s = settings.rise_time_s
-    first = True
+    # The first trial starts from a machine put at rest at the trial's start (as the
+    # learning supervisor resets the plant); the others go on from where it is.
+    reset = True
     while (trial := learner.ask()) is not None:
+        n = learner.trial_count + 1
         program = trial_program(trial, settings)
-        # The first trial starts from a machine put at rest at the trial's start (as the
-        # learning supervisor resets the plant); the others go on from where it is.
-        record = loop.run(program, mode=mode, functions=trial_functions(trial, mode),
-                          reset_plant=True if first else None)
-        first = False
-        learner.tell(evaluate_trial(record, trial, program))
+        if n in invalid:
+            learner.tell(evaluate_trial(None, trial, program, valid=False,
+                                        reason=f"trial {n} replayed as invalid"))
+            reset = True
+        else:
+            record = loop.run(program, mode=mode, functions=trial_functions(trial, mode),
+                              reset_plant=True if reset or n in resets else None)
+            reset = False
+            learner.tell(evaluate_trial(record, trial, program))
         if progress is not None:
             progress(learner.progress)
     return learner.result(), learner
