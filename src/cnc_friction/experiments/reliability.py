@@ -1409,7 +1409,8 @@ def render(results: dict) -> str:
              f"({results['machine']}; commit {results['revision']}; {results['wall_s']:.0f} s "
              "of wall time). The tests check the same things precisely: "
              "`test/test_reliability.py`, `test/test_bad_input.py`, "
-             "`test/test_two_computers.py`. Rules: `docs/safety.md`.", ""]
+             "`test/test_two_computers.py`, `test/test_graph_learning.py`, "
+             "`test/test_learning_processes.py`. Rules: `docs/safety.md`.", ""]
     faults = results.get("faults")
     if faults is not None:
         survived = sum(r["survived"] for r in faults)
@@ -1528,16 +1529,14 @@ def main(argv=None) -> int:
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w", encoding="utf-8") as f:
         f.write(text)
-    faults_ok = all(r["survived"] for r in results["faults"])
     refusals_ok = all(r["refused"] is not False and r["unchanged"] is not False
                       for v in results["refusals"].values() for r in v)
     soak_ok = results.get("soak", {}).get("passed", True)
     say(f"reliability: wrote {args.out}: faults survived "
         f"{sum(r['survived'] for r in results['faults'])}/{len(results['faults'])}, "
         f"refusals ok: {refusals_ok}, soak: {'pass' if soak_ok else 'FAIL'}")
-    # Known open bugs make "faults survived" incomplete; the exit status reports the soak
-    # and the refusals, which must hold.
-    return 0 if (soak_ok and refusals_ok) else 1
+    faults_ok = all(r["survived"] for r in results["faults"])
+    return 0 if (soak_ok and refusals_ok and faults_ok) else 1
 
 
 if __name__ == "__main__":
