@@ -770,10 +770,12 @@ class LearningSupervisor(Node):
         call.send()
 
     def set_slave_parameters(self, values: dict,
-                             on_done: Callable[[bool, str], None] | None = None) -> str | None:
+                             on_done: Callable[[bool, str], None] | None = None,
+                             on_lost: Callable[[str], None] | None = None) -> str | None:
         """Set parameters of the slave in one atomic set (e.g. a trial's pulse functions,
         from ros_params.pulse_function_values, and compensation.mode), asynchronously;
-        ``on_done(successful, reason)``. None when sent, else the reason not."""
+        ``on_done(successful, reason)``; with ``on_lost``, a set the slave never answered
+        goes there instead. None when sent, else the reason not."""
         if not self._slave_atomic.service_is_ready():
             return f"service {SLAVE}/set_parameters_atomically is not available"
         request = SetParametersAtomically.Request(
@@ -781,7 +783,7 @@ class LearningSupervisor(Node):
         report = on_done if on_done is not None else (lambda ok, reason: None)
         self._call(self._slave_atomic, request,
                    lambda r: report(bool(r.result.successful), r.result.reason),
-                   lambda reason: report(False, reason))
+                   on_lost if on_lost is not None else (lambda reason: report(False, reason)))
         return None
 
     def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):
@@ -1102,19 +1104,19 @@ class LearningSupervisor(Node):
             if self._learning is not L:
                 return
             if values is None:
-                self._finish_learning(ABORTED, f"reading {SLAVE} parameters: {reason}")
+                self._stop_resumable(L, f"reading {SLAVE} parameters: {reason}")
                 return
             L.start_tolerance_m = float(values.pop("limits.start_tolerance_m") or 1.0e-6)
             L.restore = {n: v for n, v in values.items() if v is not None}
             why = self._get_parameters(self._plant_get, ["initial_position_m"], got_plant)
             if why:
-                self._finish_learning(ABORTED, why)
+                self._stop_resumable(L, why)
 
         def got_plant(values, reason):
             if self._learning is not L:
                 return
             if values is None or values.get("initial_position_m") is None:
-                self._finish_learning(ABORTED, f"reading {PLANT} initial_position_m: {reason}")
+                self._stop_resumable(L, f"reading {PLANT} initial_position_m: {reason}")
                 return
             L.home_m = tuple(float(v) for v in values["initial_position_m"])
             L.stage = "trials"
@@ -1122,7 +1124,7 @@ class LearningSupervisor(Node):
 
         why = self._get_parameters(self._slave_get, names, got_slave)
         if why:
-            self._finish_learning(ABORTED, why)
+            self._stop_resumable(L, why)
 
     def _next_trial(self, L: _Learning) -> None:
         """Ask the learner; set the trial's pulses on the slave; then run its motion."""
@@ -1180,16 +1182,22 @@ class LearningSupervisor(Node):
                                      timeout_s=60.0 + 20.0 * program.duration_s,
                                      task="learning")
             if why is not None:
-                self._finish_learning(ABORTED, f"trial {n} could not start: {why}")
+                self._stop_resumable(L, f"trial {n} could not start: {why}")
                 return
             L.run = self._run
             self._learning_motions.add(self._run.motion_id)
             if len(self._learning_motions) > 200:
                 self._learning_motions.pop()
 
-        why = self.set_slave_parameters(values, configured)
+        def lost(why: str) -> None:
+            # No answer is no refusal: the slave is gone, so no trial can run.
+            if self._learning is L:
+                self._stop_resumable(L, f"trial {n}: {SLAVE} did not answer the trial's "
+                                        f"parameters: {why}")
+
+        why = self.set_slave_parameters(values, configured, lost)
         if why is not None:
-            self._finish_learning(ABORTED, why)
+            self._stop_resumable(L, why)
 
     def _trial_done(self, L: _Learning, state: str, record, reason: str) -> None:
         if self._learning is not L:
