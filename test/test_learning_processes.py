@@ -1,6 +1,6 @@
 """Learning survives killed processes: the four nodes as separate processes (scripts/*, as
 `ros2 run` starts them); the supervisor is killed with SIGKILL mid-learning and restarted,
-then the plant is; each time the learning resumes from its checkpoint, repeats no completed
+then the plant, then the slave controller; each time the learning resumes from its checkpoint, repeats no completed
 trial, and ends with the functions the core's learning with the same resets gives.
 
 The scenario is experiments.reliability.learning_through_killed_processes (scripts/reliability
@@ -14,7 +14,7 @@ from cnc_friction.experiments.reliability import (  # noqa: E402
     learning_through_killed_processes)
 
 
-def test_learning_resumes_after_the_supervisor_and_then_the_plant_are_killed(tmp_path):
+def test_learning_resumes_after_the_supervisor_the_plant_and_the_slave_are_killed(tmp_path):
     o = learning_through_killed_processes(str(tmp_path))
     t1, t2 = o["kept_at_supervisor_kill"], o["kept_at_plant_kill"]
     assert t1 >= 12 and t2 >= t1 + 12, (t1, t2)
@@ -27,15 +27,27 @@ def test_learning_resumes_after_the_supervisor_and_then_the_plant_are_killed(tmp
     assert "stale_feedback" in stopped["reason"] and "resumes" in stopped["reason"], stopped
     assert o["reset_fault"]
     assert f"{t2} trials replayed" in o["resume_after_plant"], o
+    # The slave's death: no answer from it, the learning stopped, resumable.
+    t3 = o["kept_at_slave_kill"]
+    stopped = o["after_slave_kill"]
+    assert stopped["state"] == "ABORTED" and stopped["trial_count"] == t3 >= t2 + 12, stopped
+    assert "slave_controller" in stopped["reason"] and "resumes" in stopped["reason"], stopped
+    assert f"{t3} trials replayed" in o["resume_after_slave"], o
     assert o["final"]["state"] == "SUCCEEDED", o["final"]
     assert not o["checkpoint_left"]
     # No completed trial ran twice: each learning takes up where the last one stopped (the
-    # trial cut off runs again, from a reset machine), and ran every trial from there.
-    first, second, third = o["learning_ids"]
-    starts = {first: 1, second: t1 + 1, third: t2 + 1}
-    ends = {first: t1 + 1, second: t2 + 1, third: o["final"]["trial_count"] + 1}
-    for lid in o["learning_ids"]:
-        done = [n for n, state, _ in o["trials"][lid] if state == "SUCCEEDED"]
-        assert min(done) == starts[lid] and set(range(starts[lid], ends[lid])) <= set(done)
-    assert o["resets"] == [1, t1 + 1, t2 + 1]
-    assert o["same_as_core"]
+    # trial cut off runs again, from a reset machine) and runs nothing beyond the trial cut
+    # off. (The slave states of the last trials before a kill may not all reach this
+    # client - a reader keeps the last 10 - so the checkpoint counts them.)
+    ids = o["learning_ids"]
+    starts = [1, t1 + 1, t2 + 1, t3 + 1]
+    ends = starts[1:] + [o["final"]["trial_count"] + 1]
+    for lid, start, end in zip(ids, starts, ends):
+        ran = [n for n, _, _ in o["trials"][lid]]
+        assert min(ran) == start and max(ran) <= end, (lid, start, end, min(ran), max(ran))
+    done = {n for n, state, _ in o["trials"][ids[-1]] if state == "SUCCEEDED"}
+    assert set(range(starts[-1], ends[-1])) <= done
+    assert o["resets"] == [1, t1 + 1, t2 + 1, t3 + 1]
+    # Invalid trials are possible only where a kill cut a record (the trial before one).
+    assert set(o["invalid"]) <= {t1, t2, t3}, o["invalid"]
+    assert o["same_as_core"], o["final"]

@@ -897,21 +897,24 @@ def learning_emergency_stop() -> dict:
                 f"core's learning with the same resets, bit for bit: {same}", ok)
 
 
-def _checkpoint_trials(path: str) -> int:
-    """Trials in a checkpoint (after its header line; a line cut by a kill is not one)."""
+def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
+    """(trials in a checkpoint, the numbers of those with an invalid result), after its
+    header line; a line cut by a kill is not one."""
     with open(path, encoding="utf-8") as f:
         lines = [ln for ln in f.read().split("\n")[1:] if ln.strip()]
-    try:
-        json.loads(lines[-1])
-    except (ValueError, IndexError):
-        lines = lines[:-1]
-    return len(lines)
+    trials = []
+    for line in lines:
+        try:
+            trials.append(json.loads(line))
+        except ValueError:
+            break
+    return len(trials), {i + 1 for i, t in enumerate(trials) if not t["result"]["valid"]}
 
 
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None) -> dict:
     """The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
-    new plant, ~/reset_fault, and it resumes again. What happened, for the caller to judge:
+    new plant, ~/reset_fault, and it resumes again; then the same with the slave. What happened, for the caller to judge:
     the trials kept at each kill, the answers, which trials ran in which learning, and
     whether the functions equal the core's learning with the same resets."""
     import signal
@@ -974,26 +977,41 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         ids = [client._learning_id]
         wait(lambda: state().get("trial_count", 0) >= 12, 120.0, "12 trials")
         kill(SUPERVISOR)
-        out["kept_at_supervisor_kill"] = told1 = _checkpoint_trials(path)
+        told1, _ = _checkpoint_trials(path)
+        out["kept_at_supervisor_kill"] = told1
         start(SUPERVISOR)
         wait(lambda: state().get("learning_id") != ids[0] and state().get("slave_seen")
              and state().get("state") == "IDLE", 60.0, "the new supervisor")
         client.set_parameters(SUPERVISOR, learning_parameters(SMALL_LEARNING), timeout_s=30.0)
         out["resume_after_supervisor"] = _start_learning(client)
         ids.append(client._learning_id)
+        def kill_mid_learning(name: str, after: int, key: str) -> set[int]:
+            """12 more trials, SIGKILL to ``name``: the learning must stop by itself."""
+            wait(lambda: state().get("trial_count", 0) >= after + 12, 120.0, "12 more trials")
+            kill(name)
+            stopped = client.wait_learning(60.0, learning_id=ids[-1])
+            out[f"after_{key}_kill"] = {k: stopped.get(k)
+                                        for k in ("state", "reason", "trial_count")}
+            out[f"kept_at_{key}_kill"], invalid = _checkpoint_trials(path)
+            return invalid
+
         # The plant is killed mid-learning: stale feedback on the slave, the learning stops.
-        wait(lambda: state().get("trial_count", 0) >= told1 + 12, 120.0, "12 more trials")
-        kill(PLANT)
-        stopped = client.wait_learning(60.0, learning_id=ids[1])
-        out["after_plant_kill"] = {k: stopped.get(k) for k in ("state", "reason",
-                                                                "trial_count")}
-        out["kept_at_plant_kill"] = _checkpoint_trials(path)
+        kill_mid_learning(PLANT, told1, "plant")
         start(PLANT)
         out["reset_fault"] = client.spin_until(lambda: client.trigger("reset_fault", 2.0)[0],
                                                60.0)
         # The dead plant's services stay matched until its DDS lease runs out.
         client.spin_until(plant_answers, 60.0)
         out["resume_after_plant"] = _start_learning(client, 60.0)
+        ids.append(client._learning_id)
+        # The slave is killed mid-learning: no answer from it, the learning stops. Invalid
+        # trials (a record cut off by the dying slave is one) are replayed as such below.
+        invalid = kill_mid_learning(SLAVE, out["kept_at_plant_kill"], "slave")
+        out["invalid"] = sorted(invalid)
+        start(SLAVE)
+        wait(lambda: client.state(0.0).get(SLAVE, {}).get("state") == "IDLE", 60.0,
+             "the new slave")
+        out["resume_after_slave"] = _start_learning(client, 60.0)
         final = client.wait_learning(300.0)
         ids.append(final["learning_id"])
         out["final"] = {k: final.get(k) for k in ("state", "reason", "trial_count")}
@@ -1005,7 +1023,8 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         out["resets"] = sorted(resets)
         out["same_as_core"] = (final["state"] == "SUCCEEDED" and
                                client.learned_functions().to_dict()
-                               == _reference_learning(resets=resets).to_dict())
+                               == _reference_learning(resets=resets,
+                                                      invalid=invalid).to_dict())
     finally:
         if old_home is None:
             os.environ.pop("CNC_FRICTION_HOME", None)
@@ -1022,23 +1041,27 @@ def learning_processes_killed() -> dict:
     import tempfile
     with tempfile.TemporaryDirectory(prefix="cnc_friction_kill_") as work:
         o = learning_through_killed_processes(work)
-    t1, t2 = o["kept_at_supervisor_kill"], o["kept_at_plant_kill"]
+    t1, t2, t3 = o["kept_at_supervisor_kill"], o["kept_at_plant_kill"], o["kept_at_slave_kill"]
     ok = (f"{t1} trials replayed" in o["resume_after_supervisor"]
           and o["after_plant_kill"]["state"] == "ABORTED"
           and "stale_feedback" in o["after_plant_kill"]["reason"]
           and f"{t2} trials replayed" in o["resume_after_plant"]
+          and o["after_slave_kill"]["state"] == "ABORTED"
+          and f"{t3} trials replayed" in o["resume_after_slave"]
           and o["final"]["state"] == "SUCCEEDED" and o["same_as_core"]
-          and o["resets"] == [1, t1 + 1, t2 + 1])
+          and o["resets"] == [1, t1 + 1, t2 + 1, t3 + 1])
     return _row("processes killed during learning", "SIGKILL to the learning_supervisor "
-                "process after 12 trials, a new one; then SIGKILL to the worktable_plant "
-                "process, a new one", "resume from the checkpoint each time, no completed "
-                "trial repeated, nothing accepted lost",
-                f"supervisor killed with {t1} trials kept: {o['resume_after_supervisor'][:70]}"
-                f"...; plant killed: learning {o['after_plant_kill']['state']} "
-                f"({o['after_plant_kill']['reason'][:90]}...), {t2} trials kept; resumed; "
+                "process after 12 trials, a new one; then to the worktable_plant process, a "
+                "new one; then to the slave_controller process, a new one", "resume from the "
+                "checkpoint each time, no completed trial repeated, nothing accepted lost",
+                f"supervisor killed with {t1} trials kept, a new one resumed; plant killed: "
+                f"learning {o['after_plant_kill']['state']} "
+                f"({o['after_plant_kill']['reason'][:70]}...), {t2} trials kept; slave killed: "
+                f"learning {o['after_slave_kill']['state']} "
+                f"({o['after_slave_kill']['reason'][:70]}...), {t3} trials kept; each resumed; "
                 f"{o['final']['state']} after {o['final']['trial_count']} trials; resets at "
-                f"trials {o['resets']}; functions = the core's learning with those resets, bit "
-                f"for bit: {o['same_as_core']}", ok)
+                f"trials {o['resets']}, invalid {o['invalid']}; functions = the core's learning "
+                f"with those, bit for bit: {o['same_as_core']}", ok)
 
 
 def run_faults() -> list[dict]:
