@@ -51,6 +51,10 @@ MONITOR = "performance_monitor"
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
 # imports, caches and the first programs of each kind are in by then) to the end.
 MEMORY_BOUND_MB = 20.0
+# The step latency bound: the last cycle's mean wall time per servo step at most this many
+# times the first cycle's. A leak or a growing structure shows as a trend; a shared machine's
+# load moves the mean by tens of percent from run to run, so the bound leaves room for that.
+LATENCY_BOUND_RATIO = 2.0
 
 
 # ------------------------------------------------------------- programs out, records back
@@ -1391,8 +1395,12 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
     out["memory_bound_mb"] = MEMORY_BOUND_MB
     out["memory_ok"] = out["rss_growth_mb"] < out["memory_bound_mb"]
     out["identical_ok"] = all(s for _, _, s, _ in out["identical"])
-    out["passed"] = (out["memory_ok"] and out["identical_ok"] and not out["errors"]
-                     and out["graph_alive"])
+    out["latency_bound_ratio"] = LATENCY_BOUND_RATIO
+    out["latency_ratio"] = (out["timing_end"]["mean_us"]
+                            / max(out["timing_start"]["mean_us"], 1e-9))
+    out["latency_ok"] = out["latency_ratio"] <= LATENCY_BOUND_RATIO
+    out["passed"] = (out["memory_ok"] and out["latency_ok"] and out["identical_ok"]
+                     and not out["errors"] and out["graph_alive"])
     return out
 
 
@@ -1477,7 +1485,10 @@ def render(results: dict) -> str:
                   f"Memory bound: RSS growth from the end of the first cycle to the end "
                   f"< {soak['memory_bound_mb']:g} MB: growth {soak['rss_growth_mb']:+.1f} MB "
                   f"({soak['rss_growth_mb'] / max(soak.get('rss_warm_mb', 1.0), 1e-9) * 100:+.1f} "
-                  f"%) - {'pass' if soak['memory_ok'] else 'FAIL'}. Records bit for bit the "
+                  f"%) - {'pass' if soak['memory_ok'] else 'FAIL'}. Latency bound: the last "
+                  f"cycle's mean wall time per servo step <= {soak['latency_bound_ratio']:g} x "
+                  f"the first cycle's: {soak['latency_ratio']:.2f} x - "
+                  f"{'pass' if soak['latency_ok'] else 'FAIL'}. Records bit for bit the "
                   f"core runner's (first and last cycle, {len(soak['identical'])} motions): "
                   f"{'pass' if soak['identical_ok'] else 'FAIL'}. Errors: "
                   f"{len(soak['errors'])}. Graph alive at the end: {soak['graph_alive']}.", ""]
