@@ -304,6 +304,40 @@ def test_a_lock_step_plant_that_stops_answering_ends_the_motion(context):
     assert not ok and "stale" in text, text    # still no feedback: the cause holds
 
 
+def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(context):
+    """Lock step: a program for a sample the plant will never publish (here a future stamp;
+    after a plant's death any stamp) ends after lock_step_feedback_timeout_s, so a host is
+    not left with a motion that never starts."""
+    ns = _namespace()
+    graph = bring_up(ns, context, parameter_overrides_by_node={
+        SLAVE: {"lock_step_feedback_timeout_s": 0.5}})
+    client = GraphClient(ns, context)
+    try:
+        assert client.wait_for_graph(20.0)
+        tap = MotionTap(client)
+        stamp = client.reset_plant(CIRCLE.start_position_m)
+        motion_id = f"never-{uuid.uuid4().hex[:6]}"
+        t0 = time.monotonic()
+        tap.send(tap.trajectory(CIRCLE, motion_id, stamp + 10**9), motion_id)
+        final = tap.wait_final(motion_id, 5.0)
+        took_s = time.monotonic() - t0
+        before = plant_state(graph.plant)
+        client.spin_until(lambda: False, 0.1)
+        moved = plant_state(graph.plant) != before
+        fault = client.state()[SLAVE]["fault"]
+        client.reset_plant(CIRCLE.start_position_m)   # fresh feedback: the cause is gone
+        _reset_fault(client)
+        record, _ = client.run_motion(CIRCLE, mode="none")
+    finally:
+        client.close()
+        graph.shutdown()
+    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
+    assert final["samples_done"] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
+    assert fault["code"] == "stale_feedback" and not moved
+    same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
+    assert same, why
+
+
 # ------------------------------------------------------------------------ a burst of calls
 
 def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine, context):

@@ -102,6 +102,7 @@ class SlaveController(Node):
 
         self._sample = None            # (stamp ns, feedback) of the newest sample
         self._sample_wall = 0.0        # when it arrived (wall time)
+        self._program_wall = 0.0       # when the running program arrived
         self._last_answered_ns = -1
         self._last_command = (0.0, 0.0)
         self._running = False
@@ -173,15 +174,30 @@ class SlaveController(Node):
                 "reversals_readers": self._pub_reversals.get_subscription_count(),
                 "program_writers": self._sub_program.get_publisher_count()}
 
+    def _silent_since(self) -> float:
+        """Wall time since feedback last moved on - for a program waiting for its start
+        sample, since the program came if that is later."""
+        if self._waiting_start:
+            return max(self._sample_wall, self._program_wall)
+        return self._sample_wall
+
+    def _feedback_lost(self, periods: int) -> None:
+        """Stale feedback ends the motion: amplifiers off at once (no feedback, no controlled
+        stop); a motion that was running gets zero current."""
+        fault = self.servo.report_stale_feedback(periods)
+        if fault is None or self.servo.amplifiers_enabled:
+            return
+        if not self._waiting_start:
+            self._send_command(self._sample[0], 0.0, 0.0)
+        self._end_of_program()
+
     def _on_connection_check(self) -> None:
-        if (self._lock_step and self.running and not self._waiting_start
-                and self._sample is not None and self.servo.amplifiers_enabled):
-            silent_s = time.monotonic() - self._sample_wall
+        if (self._lock_step and self.running and self._sample is not None
+                and self.servo.amplifiers_enabled):
+            silent_s = time.monotonic() - self._silent_since()
             if silent_s > self.params["lock_step_feedback_timeout_s"]:
-                # No feedback, no controlled stop: amplifiers off at once.
-                self.servo.report_stale_feedback(int(silent_s / self._ts))
-                self._send_command(self._sample[0], 0.0, 0.0)
-                self._end_of_program()
+                # Lock step never goes stale while the plant lives: it is gone.
+                self._feedback_lost(int(silent_s / self._ts))
         if self.running and time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
             # Progress even without samples (waiting for the start, a silent plant): a host
             # takes silence for a slave that is gone.
@@ -311,6 +327,7 @@ class SlaveController(Node):
         self._reversal_count = 0
         self._start_ns = msg.stamp_ns
         self._waiting_start = True
+        self._program_wall = time.monotonic()
         self._motion = {"state": EXECUTING, "motion_id": motion_id, "program": program.name,
                         "program_info": info, "motion_mode": self.params["compensation"].mode,
                         "start_stamp_ns": self._start_ns, "samples_done": 0,
@@ -424,7 +441,7 @@ class SlaveController(Node):
         newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
         the fault by at most that many checks; it can never put it off for ever."""
         now = time.monotonic()
-        if not self.running or self._waiting_start or self._sample is None:
+        if not self.running or self._sample is None:
             self._unchanged_checks = 0
             return
         stamp = self._sample[0]
@@ -432,13 +449,10 @@ class SlaveController(Node):
             self._checked_stamp, self._unchanged_checks = stamp, 0
             return
         self._unchanged_checks += 1
-        periods = int(math.floor((now - self._sample_wall) / self._ts))
+        periods = int(math.floor((now - self._silent_since()) / self._ts))
         if periods < 1 or self._unchanged_checks < self.params["safety"].feedback_stale_periods:
             return
-        fault = self.servo.report_stale_feedback(periods)
-        if fault is not None and not self.servo.amplifiers_enabled:
-            self._send_command(self._sample[0], 0.0, 0.0)   # amplifiers off: no current
-            self._end_of_program()
+        self._feedback_lost(periods)
 
     def _rows(self, start: int, stop: int) -> np.ndarray:
         return self.servo.rows(start, stop)
