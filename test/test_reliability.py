@@ -274,29 +274,35 @@ def test_the_plant_refuses_a_reset_during_a_motion_and_the_motion_runs_on(machin
     client.reset_plant(CIRCLE.start_position_m)
 
 
-def test_a_lock_step_plant_that_stops_answering_ends_the_motion(context):
-    """Lock step never goes stale (the plant waits for the slave), so a plant that dies is
-    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED."""
+@pytest.fixture
+def impatient(context):
+    """(graph, client, tap) in lock step whose slave waits 0.5 s for feedback."""
     ns = _namespace()
     graph = bring_up(ns, context, parameter_overrides_by_node={
         SLAVE: {"lock_step_feedback_timeout_s": 0.5}})
     client = GraphClient(ns, context)
     try:
         assert client.wait_for_graph(20.0)
-        tap = MotionTap(client)
-        motion_id = tap.start(LONG_CIRCLE, "plant-gone")
-        assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
-        graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
-        silent_at = time.monotonic()
-        final = tap.wait_final(motion_id, 5.0)
-        took_s = time.monotonic() - silent_at
-        fault = client.state()[SLAVE]["fault"]
-        ok, text = client.trigger("reset_fault")
-        powered = graph.slave.servo.amplifiers_enabled
-        last_command = graph.slave._last_command
+        yield graph, client, MotionTap(client)
     finally:
         client.close()
         graph.shutdown()
+
+
+def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
+    """Lock step never goes stale (the plant waits for the slave), so a plant that dies is
+    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED."""
+    graph, client, tap = impatient
+    motion_id = tap.start(LONG_CIRCLE, "plant-gone")
+    assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
+    graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
+    silent_at = time.monotonic()
+    final = tap.wait_final(motion_id, 5.0)
+    took_s = time.monotonic() - silent_at
+    fault = client.state()[SLAVE]["fault"]
+    ok, text = client.trigger("reset_fault")
+    powered = graph.slave.servo.amplifiers_enabled
+    last_command = graph.slave._last_command
     assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
     assert 0.5 <= took_s < 2.0, took_s
     assert fault["code"] == "stale_feedback"
@@ -304,33 +310,24 @@ def test_a_lock_step_plant_that_stops_answering_ends_the_motion(context):
     assert not ok and "stale" in text, text    # still no feedback: the cause holds
 
 
-def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(context):
+def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
     """Lock step: a program for a sample the plant will never publish (here a future stamp;
     after a plant's death any stamp) ends after lock_step_feedback_timeout_s, so a host is
     not left with a motion that never starts."""
-    ns = _namespace()
-    graph = bring_up(ns, context, parameter_overrides_by_node={
-        SLAVE: {"lock_step_feedback_timeout_s": 0.5}})
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0)
-        tap = MotionTap(client)
-        stamp = client.reset_plant(CIRCLE.start_position_m)
-        motion_id = f"never-{uuid.uuid4().hex[:6]}"
-        t0 = time.monotonic()
-        tap.send(tap.trajectory(CIRCLE, motion_id, stamp + 10**9), motion_id)
-        final = tap.wait_final(motion_id, 5.0)
-        took_s = time.monotonic() - t0
-        before = plant_state(graph.plant)
-        client.spin_until(lambda: False, 0.1)
-        moved = plant_state(graph.plant) != before
-        fault = client.state()[SLAVE]["fault"]
-        client.reset_plant(CIRCLE.start_position_m)   # fresh feedback: the cause is gone
-        _reset_fault(client)
-        record, _ = client.run_motion(CIRCLE, mode="none")
-    finally:
-        client.close()
-        graph.shutdown()
+    graph, client, tap = impatient
+    stamp = client.reset_plant(CIRCLE.start_position_m)
+    motion_id = f"never-{uuid.uuid4().hex[:6]}"
+    t0 = time.monotonic()
+    tap.send(tap.trajectory(CIRCLE, motion_id, stamp + 10**9), motion_id)
+    final = tap.wait_final(motion_id, 5.0)
+    took_s = time.monotonic() - t0
+    before = plant_state(graph.plant)
+    client.spin_until(lambda: False, 0.1)
+    moved = plant_state(graph.plant) != before
+    fault = client.state()[SLAVE]["fault"]
+    client.reset_plant(CIRCLE.start_position_m)   # fresh feedback: the cause is gone
+    _reset_fault(client)
+    record, _ = client.run_motion(CIRCLE, mode="none")
     assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
     assert final["samples_done"] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
     assert fault["code"] == "stale_feedback" and not moved
