@@ -34,7 +34,7 @@ from cnc_friction.experiments.reliability import (PROGRAM_CORRUPTIONS, STROKE_M,
                                                   corrupt_trajectory, plant_state,
                                                   records_equal)
 from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+from cnc_friction.nodes.graph import running_graph  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR = "slave_controller", "worktable_plant", "learning_supervisor"
 CASES = settings(max_examples=30, deadline=None, derandomize=True, database=None,
@@ -53,15 +53,10 @@ def machine(tmp_path_factory):
     os.environ["CNC_FRICTION_HOME"] = str(tmp_path_factory.mktemp("home"))
     ctx = Context()
     rclpy.init(context=ctx, domain_id=100 + os.getpid() % 50)
-    ns = "/bad" + uuid.uuid4().hex[:8]
-    graph = bring_up(ns, ctx)
-    client = GraphClient(ns, ctx)
     try:
-        assert client.wait_for_graph(20.0), "graph did not come up"
-        yield graph, client, MotionTap(client)
+        with running_graph("/bad" + uuid.uuid4().hex[:8], ctx) as (graph, client):
+            yield graph, client, MotionTap(client)
     finally:
-        client.close()
-        graph.shutdown()
         rclpy.try_shutdown(context=ctx)
         if old_home is None:
             os.environ.pop("CNC_FRICTION_HOME", None)

@@ -32,7 +32,7 @@ from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
 from cnc_friction.nodes import messages  # noqa: E402
 from cnc_friction.nodes.graph import (NODE_CLASSES, GraphClient, bring_up,  # noqa: E402
-                                      config_yaml, default_parameters)
+                                      config_yaml, default_parameters, running_graph)
 from cnc_friction.core.safety import SafetyParams  # noqa: E402
 from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes.slave_controller import (NOMINAL_PREFIX,  # noqa: E402
@@ -89,17 +89,11 @@ def namespace():
 @pytest.fixture
 def machine(context):
     """(graph, client) under a fresh namespace."""
-    ns = namespace()
     # The shipped configuration (equal to the defaults) goes in through params_files.
-    graph = bring_up(ns, context, params_files=sorted((REPO / "config").glob("*.yaml")))
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(15.0), "graph did not come up"
-        yield graph, client
-    finally:
-        client.close()
-        graph.shutdown()
-    assert graph.error is None
+    with running_graph(namespace(), context, 15.0,
+                       params_files=sorted((REPO / "config").glob("*.yaml"))) as pair:
+        yield pair
+    assert pair[0].error is None
 
 
 # ---------------------------------------------------------------------------- same numbers
@@ -327,11 +321,8 @@ def test_emergency_stop_aborts_and_the_fault_resets(machine):
 
 
 def test_real_time_stale_feedback_is_a_fault(context):
-    ns = namespace()
-    graph = bring_up(ns, context, clock_mode="real_time")
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(15.0)
+    with running_graph(namespace(), context, 15.0, clock_mode="real_time") as (graph,
+                                                                                client):
         program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=("x",), dwell_s=0.05)
         pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
                                            PROGRAM_QOS)
@@ -349,9 +340,6 @@ def test_real_time_stale_feedback_is_a_fault(context):
         assert not ok and "stale" in text             # refused while the cause holds
         graph.plant._step = step
         assert client.spin_until(lambda: client.trigger("reset_fault")[0], 5.0)
-    finally:
-        client.close()
-        graph.shutdown()
 
 
 def test_record_assembler_takes_messages_in_any_order():
@@ -470,11 +458,8 @@ def test_two_worktables_side_by_side_without_crosstalk(context):
 
 
 def test_real_time_mode_runs_at_the_servo_period(context):
-    ns = namespace()
-    graph = bring_up(ns, context, clock_mode="real_time")
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(15.0)
+    with running_graph(namespace(), context, 15.0, clock_mode="real_time") as (graph,
+                                                                                client):
         program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=("x",), dwell_s=0.05)
         t0 = time.monotonic()
         record, ind = client.run_motion(program, mode="none")
@@ -484,9 +469,6 @@ def test_real_time_mode_runs_at_the_servo_period(context):
         assert wall >= 0.9 * program.duration_s
         assert ind["contour"] == "path" and ind["x_reversal_count"] == 1
         assert 0.0 < ind["J_x_um"] < 100.0
-    finally:
-        client.close()
-        graph.shutdown()
 
 
 # ------------------------------------------------------------------------ configuration

@@ -29,10 +29,12 @@ from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,  #
                                                trial_program)
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
-from cnc_friction.experiments.reliability import watch_learning_trials  # noqa: E402
+from cnc_friction.experiments.reliability import (SMALL_LEARNING,  # noqa: E402
+                                                  watch_learning_trials)
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
-from cnc_friction.nodes.learning_supervisor import default_functions_file  # noqa: E402
+from cnc_friction.nodes.learning_supervisor import (default_functions_file,  # noqa: E402
+                                                    learning_parameter_values)
 from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
 
 SUP = "learning_supervisor"
@@ -40,18 +42,11 @@ SLAVE = "slave_controller"
 # A small setting with coarse duration learning and short trial motions: 71 trials of 0.7 s.
 # Every motion ends within 0.1 um of its end point, far inside the slave's start tolerance,
 # so the graph chains the trials as learn_offline does.
-TINY = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
-                        learner="efficient", amplitude_increment_m_s=0.001,
-                        duration_increment_s=0.012, monitoring_time_s=0.1,
-                        learning_approach_s=0.15)
+TINY = SMALL_LEARNING
 # Learned with the monitor's 0.2 s monitoring time, so that its functions hold J on circles.
 SMALL = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
                          learner="efficient")
 _domains = itertools.count(60 + os.getpid() % 40)
-
-
-def learning_parameters(settings: LearningSettings) -> dict:
-    return {f"learning.{k}": v for k, v in dataclasses.asdict(settings).items()}
 
 
 @pytest.fixture(scope="module")
@@ -155,7 +150,7 @@ def test_graph_learning_gives_learn_offline_functions_and_survives_a_restart(
         machine, tiny_reference):
     m = machine()
     c = m.client
-    c.set_parameters(SUP, learning_parameters(TINY))
+    c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
     assert text.startswith("started learning")
@@ -267,7 +262,7 @@ def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
     assert not ok and "no learning" in why
 
     # Cancel: stops after the current trial, the functions in use stay (file and slave).
-    c.set_parameters(SUP, dict(learning_parameters(TINY), **{"learning.warm_start": False}))
+    c.set_parameters(SUP, dict(learning_parameter_values(TINY), **{"learning.warm_start": False}))
     ok, text = c.start_learning()
     assert ok, text
     m.wait_state(lambda s: s.get("trial_count", 0) >= 2)
@@ -317,7 +312,7 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     # J_r between the learned compensation on R = 5 mm circles (0.7-0.9 um) and the same
     # after a friction step of 1.4 (1.8-1.9 um); the relearned one comes back near 1.1 um.
     m = machine(overrides={
-        SUP: dict(learning_parameters(SMALL), **{"learning.required_J_m": 1.4e-6,
+        SUP: dict(learning_parameter_values(SMALL), **{"learning.required_J_m": 1.4e-6,
                                                  "test.radius_m": 0.005}),
         "performance_monitor": {"required_J_um": 1.4}}, prepare=prepare)
     c = m.client
@@ -376,12 +371,12 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
 
     c.node.create_subscription(String, f"{SLAVE}/motion_state", on_slave_state,
                                LATCHED_READER_QOS)
-    c.set_parameters(SUP, learning_parameters(TINY))
+    c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
     m.wait_state(lambda s: s.get("trial_count", 0) >= 12, 60.0)
     path = checkpoint_path(m.functions_file())
-    m.graph.restart_node(SUP, learning_parameters(TINY))
+    m.graph.restart_node(SUP, learning_parameter_values(TINY))
     lines = open(path).read().splitlines()
     told = len(lines) - 1
     assert told >= 12
@@ -433,7 +428,7 @@ def test_a_trial_that_ends_in_a_following_error_is_reset_retried_and_never_a_val
         step(stamp, fb)
 
     slave._step = step_with_a_fault
-    c.set_parameters(SUP, learning_parameters(TINY))
+    c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
     final = c.wait_learning(120.0)
@@ -460,7 +455,7 @@ def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine
     m = machine()
     c = m.client
     ended = watch_learning_trials(c)
-    c.set_parameters(SUP, learning_parameters(TINY))
+    c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
     m.wait_state(lambda s: s.get("trial_count", 0) >= 10, 60.0)

@@ -22,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from cnc_friction.core import trajectory, validation  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.nodes import LOCK_STEP_QOS, PROGRAM_QOS, messages  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+from cnc_friction.nodes.graph import running_graph  # noqa: E402
 
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 VALUES = [0.0, -0.0, 1.5e-9, -0.0123456789, 3.0e3, math.pi, -1.0e-300, 5e-324]
@@ -176,11 +176,9 @@ def context():
 
 
 def test_nodes_ignore_bytes_they_cannot_read_and_keep_the_core_numbers(context):
-    ns = "/t" + uuid.uuid4().hex[:10]
-    graph = bring_up(ns, context, {"worktable_plant": {"publish_clock": False}})
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(15.0)
+    with running_graph("/t" + uuid.uuid4().hex[:10], context, 15.0,
+                       parameter_overrides_by_node={"worktable_plant": {"publish_clock": False}}
+                       ) as (graph, client):
         node = client.node
         junk = b"\x00\x01\x00\x00" + b"\x07" * 40
         pubs = [node.create_publisher(JointState, "joint_states", LOCK_STEP_QOS),
@@ -198,7 +196,4 @@ def test_nodes_ignore_bytes_they_cannot_read_and_keep_the_core_numbers(context):
         core = run_motion(CIRCLE, MachineConfig(), "none")
         for name, column in core.columns.items():
             assert np.array_equal(record.columns[name], column), name
-    finally:
-        client.close()
-        graph.shutdown()
     assert graph.error is None

@@ -40,7 +40,7 @@ from cnc_friction.experiments.reliability import (MotionTap, plant_state,  # noq
                                                   process_log, records_equal,
                                                   start_node_process, stop_process)
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR, MONITOR = NODE_NAMES[1], NODE_NAMES[0], NODE_NAMES[2], NODE_NAMES[3]
 TS = 1e-3
@@ -69,15 +69,8 @@ def _namespace() -> str:
 def machine(context, tmp_path, monkeypatch):
     """(graph, client, tap) in lock step, in this process."""
     monkeypatch.setenv("CNC_FRICTION_HOME", str(tmp_path))
-    ns = _namespace()
-    graph = bring_up(ns, context)
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0), "graph did not come up"
+    with running_graph(_namespace(), context) as (graph, client):
         yield graph, client, MotionTap(client)
-    finally:
-        client.close()
-        graph.shutdown()
     assert graph.error is None
 
 
@@ -277,16 +270,9 @@ def test_the_plant_refuses_a_reset_during_a_motion_and_the_motion_runs_on(machin
 @pytest.fixture
 def impatient(context):
     """(graph, client, tap) in lock step whose slave waits 0.5 s for feedback."""
-    ns = _namespace()
-    graph = bring_up(ns, context, parameter_overrides_by_node={
-        SLAVE: {"lock_step_feedback_timeout_s": 0.5}})
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0)
+    with running_graph(_namespace(), context, parameter_overrides_by_node={
+            SLAVE: {"lock_step_feedback_timeout_s": 0.5}}) as (graph, client):
         yield graph, client, MotionTap(client)
-    finally:
-        client.close()
-        graph.shutdown()
 
 
 def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
@@ -417,11 +403,7 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     """Real time, in this process: the slave's commands stop reaching the plant; the plant
     holds the last one for command_timeout_s, then applies zero current (its watchdog); the
     axis comes to rest and the slave sees it no longer follows."""
-    ns = _namespace()
-    graph = bring_up(ns, context, clock_mode="real_time")
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0)
+    with running_graph(_namespace(), context, clock_mode="real_time") as (graph, client):
         tap = MotionTap(client)
         timeout_s = graph.plant.params["command_timeout_s"]
         applied = []
@@ -441,9 +423,6 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
         client.spin_until(lambda: False, 0.2)
         graph.slave._pub_cmd = publisher
         graph.plant.worktable.step = step
-    finally:
-        client.close()
-        graph.shutdown()
     before = [(ix, iy) for t, ix, iy in applied if t < silent_at]
     late = [(ix, iy) for t, ix, iy in applied if t > silent_at + timeout_s + 3 * TS]
     assert any(ix != 0.0 for ix, _ in before[-50:])
@@ -454,11 +433,7 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
 
 
 def test_a_reset_drops_the_held_command(context):
-    ns = _namespace()
-    graph = bring_up(ns, context, clock_mode="real_time")
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0)
+    with running_graph(_namespace(), context, clock_mode="real_time") as (graph, client):
         # A long timeout makes the effect deterministic; at 10 ms it depends on timing.
         client.set_plant_parameters({"command_timeout_s": 0.5})
         client.reset_plant(CIRCLE.start_position_m)
@@ -469,20 +444,14 @@ def test_a_reset_drops_the_held_command(context):
         client.reset_plant(CIRCLE.start_position_m)
         client.spin_until(lambda: False, 0.1)
         x = graph.plant.worktable.axes[0].xt
-    finally:
-        client.close()
-        graph.shutdown()
     moved = x - CIRCLE.start_position_m[0]
     assert abs(moved) < 1e-7, f"moved {moved * 1e6:.1f} um"
 
 
 def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
-    ns = _namespace()
-    graph = bring_up(ns, context, clock_mode="real_time",
-                     parameter_overrides_by_node={SLAVE: {"safety.feedback_stale_periods": 20}})
-    client = GraphClient(ns, context)
-    try:
-        assert client.wait_for_graph(20.0)
+    late = {SLAVE: {"safety.feedback_stale_periods": 20}}
+    with running_graph(_namespace(), context, clock_mode="real_time",
+                       parameter_overrides_by_node=late) as (graph, client):
         tap = MotionTap(client)
         program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=("x",), dwell_s=0.05)
         motion_id = tap.start(program, "late-slave")
@@ -493,9 +462,6 @@ def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
         graph.plant._step = lambda ix, iy: None          # the plant stops reporting
         final = tap.wait(lambda: tap.state(motion_id).get("state") == "ABORTED", 3.0)
         state = tap.state(motion_id)
-    finally:
-        client.close()
-        graph.shutdown()
     assert final and "stale_feedback" in state["reason"], state.get("reason")
 
 

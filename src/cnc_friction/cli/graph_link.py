@@ -306,18 +306,8 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     log(what[key])
     ctx = _context(domain_id)
     try:
-        graph = mod.bring_up(namespace=ns + "_a", context=ctx)
-        client = mod.GraphClient(ns + "_a", context=ctx)
-        try:
-            if not client.wait_for_graph(20.0):
-                raise TimeoutError("graph not ready within 20 s")
-            r = _lockstep_rate(client, program)
-            out[key] = {"value": r["samples_per_s"], "unit": "samples/s", "what": what[key],
-                        "detail": dict(r, program=desc),
-                        "detail_text": f" ({r['real_time_factor']:.1f}x real time; {desc})"}
-        finally:
-            client.close()
-            graph.shutdown()
+        with mod.running_graph(ns + "_a", ctx, 20.0) as (_, client):
+            out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
     except Exception as exc:
         out[key] = _failed(what[key], "samples/s", exc)
     finally:
@@ -337,10 +327,7 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
         try:
             if not client.wait_for_graph(30.0):
                 raise TimeoutError("graph processes not ready within 30 s")
-            r = _lockstep_rate(client, program)
-            out[key] = {"value": r["samples_per_s"], "unit": "samples/s", "what": what[key],
-                        "detail": dict(r, program=desc),
-                        "detail_text": f" ({r['real_time_factor']:.1f}x real time; {desc})"}
+            out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
         finally:
             client.close()
     except Exception as exc:
@@ -354,20 +341,21 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     log(f"{what[key]} ({realtime_s:g} s)")
     ctx = _context(domain_id)
     try:
-        graph = mod.bring_up(namespace=ns + "_c", context=ctx, clock_mode="real_time")
-        client = mod.GraphClient(ns + "_c", context=ctx)
-        try:
-            if not client.wait_for_graph(20.0):
-                raise TimeoutError("graph not ready within 20 s")
+        with mod.running_graph(ns + "_c", ctx, 20.0, clock_mode="real_time") as (graph,
+                                                                                  client):
             out[key] = _realtime(graph, client, circle_of_duration(realtime_s), what[key])
-        finally:
-            client.close()
-            graph.shutdown()
     except Exception as exc:
         out[key] = _failed(what[key], "us", exc)
     finally:
         rclpy.try_shutdown(context=ctx)
     return out
+
+
+def _rate_figure(r: dict, what: str, desc: str) -> dict:
+    """A lock-step rate (``_lockstep_rate``) as a benchmark figure."""
+    return {"value": r["samples_per_s"], "unit": "samples/s", "what": what,
+            "detail": dict(r, program=desc),
+            "detail_text": f" ({r['real_time_factor']:.1f}x real time; {desc})"}
 
 
 def _failed(what: str, unit: str, exc: BaseException) -> dict:

@@ -103,8 +103,8 @@ class GraphMachine:
     def learn(self, settings: LearningSettings, initial=None, mode="pulse", progress=None):
         """Learning on the supervisor: settings and mode as its parameters, warm start from
         the functions it has in use when ``initial`` is given."""
-        import dataclasses as _dc
-        values = {f"learning.{k}": v for k, v in _dc.asdict(settings).items()}
+        from ..nodes.learning_supervisor import learning_parameter_values
+        values = learning_parameter_values(settings)
         values["learning.mode"] = mode
         values["learning.warm_start"] = initial is not None
         values["functions_file"] = os.path.join(self.functions_dir, f"learned_{mode}.json")

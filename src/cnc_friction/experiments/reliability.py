@@ -19,7 +19,7 @@ module also holds the helpers they share (MotionTap, the program corruptions).
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import contextlib
 import datetime
 import gc
 import json
@@ -377,17 +377,20 @@ class Machine:
         import rclpy
         from rclpy.context import Context
 
-        from ..nodes.graph import GraphClient, bring_up
+        from ..nodes.graph import running_graph
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.context = Context()
         rclpy.init(context=self.context,
                    domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
         self.namespace = "/rel" + uuid.uuid4().hex[:8]
-        self.graph = bring_up(self.namespace, self.context, overrides, clock_mode=clock_mode)
-        self.client = GraphClient(self.namespace, self.context)
-        if not self.client.wait_for_graph(30.0):
+        self._stack = contextlib.ExitStack()
+        try:
+            self.graph, self.client = self._stack.enter_context(running_graph(
+                self.namespace, self.context, 30.0, parameter_overrides_by_node=overrides,
+                clock_mode=clock_mode))
+        except BaseException:
             self.close()
-            raise RuntimeError("the graph did not come up")
+            raise
         self.tap = MotionTap(self.client)
 
     def reset_fault(self, timeout_s: float = 5.0) -> tuple[bool, str]:
@@ -403,9 +406,8 @@ class Machine:
     def close(self) -> None:
         import rclpy
         try:
-            self.client.close()
+            self._stack.close()
         finally:
-            self.graph.shutdown()
             rclpy.try_shutdown(context=self.context)
 
 
@@ -792,16 +794,17 @@ def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
 
 # ------------------------------------------------------------------- faults during learning
 
-# A small learning (71 trials of 0.7 s): coarse duration steps, short trial motions.
+# A small learning (71 trials of 0.7 s): coarse duration steps, short trial motions (the
+# graph learning tests' TINY too).
 SMALL_LEARNING = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
                                   learner="efficient", amplitude_increment_m_s=0.001,
                                   duration_increment_s=0.012, monitoring_time_s=0.1,
                                   learning_approach_s=0.15)
 
 
-def learning_parameters(settings: LearningSettings) -> dict:
-    """The supervisor's learning.* parameters for ``settings``."""
-    return {f"learning.{k}": v for k, v in dataclasses.asdict(settings).items()}
+def _small_learning_values() -> dict:
+    from ..nodes.learning_supervisor import learning_parameter_values
+    return learning_parameter_values(SMALL_LEARNING)
 
 
 def watch_learning_trials(client) -> dict:
@@ -852,7 +855,7 @@ def learning_fault_in_a_trial() -> dict:
             step(stamp, fb)
 
         slave._step = faulty
-        m.client.set_parameters("learning_supervisor", learning_parameters(SMALL_LEARNING))
+        m.client.set_parameters("learning_supervisor", _small_learning_values())
         _start_learning(m.client)
         final = m.client.wait_learning(300.0)
         aborted = sorted(n for _, n, st, _ in ended.values() if st == "ABORTED")
@@ -874,7 +877,7 @@ def learning_emergency_stop() -> dict:
     m = Machine(domain_id=112 + os.getpid() % 10)
     try:
         ended = watch_learning_trials(m.client)
-        m.client.set_parameters("learning_supervisor", learning_parameters(SMALL_LEARNING))
+        m.client.set_parameters("learning_supervisor", _small_learning_values())
         _start_learning(m.client)
         m.client.spin_until(lambda: m.client.supervisor_state().get("trial_count", 0) >= 10,
                             60.0)
@@ -918,7 +921,8 @@ def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None) -> dict:
     """The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
-    new plant, ~/reset_fault, and it resumes again; then the same with the slave. What happened, for the caller to judge:
+    new plant, ~/reset_fault, and it resumes again; then the same with the slave. What
+    happened, for the caller to judge:
     the trials kept at each kill, the answers, which trials ran in which learning, and
     whether the functions equal the core's learning with the same resets."""
     import signal
@@ -976,7 +980,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
                                    f"{json.dumps(state())[:1500]}")
 
         # The supervisor is killed mid-learning; a new one resumes from the checkpoint.
-        client.set_parameters(SUPERVISOR, learning_parameters(SMALL_LEARNING))
+        client.set_parameters(SUPERVISOR, _small_learning_values())
         _start_learning(client, 10.0)
         ids = [client._learning_id]
         wait(lambda: state().get("trial_count", 0) >= 12, 120.0, "12 trials")
@@ -986,7 +990,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         start(SUPERVISOR)
         wait(lambda: state().get("learning_id") != ids[0] and state().get("slave_seen")
              and state().get("state") == "IDLE", 60.0, "the new supervisor")
-        client.set_parameters(SUPERVISOR, learning_parameters(SMALL_LEARNING), timeout_s=30.0)
+        client.set_parameters(SUPERVISOR, _small_learning_values(), timeout_s=30.0)
         out["resume_after_supervisor"] = _start_learning(client)
         ids.append(client._learning_id)
         def kill_mid_learning(name: str, after: int, key: str) -> set[int]:

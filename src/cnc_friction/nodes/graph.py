@@ -6,6 +6,9 @@
         record, ind = client.run_motion(circle(0.005, mm_min_to_m_s(1000)), mode="none")
     graph.shutdown()
 
+    with running_graph("/cnc1") as (graph, client):   # the same, ready, closed on exit
+        ...
+
 The client works the same against nodes started as separate processes (scripts/*). It has
 its own node and executor and spins only inside its calls, so it can be used from any
 thread that owns it; every call has a timeout and raises TimeoutError when it passes.
@@ -13,6 +16,7 @@ thread that owns it; every call has a timeout and raises TimeoutError when it pa
 from __future__ import annotations
 
 import atexit
+import contextlib
 import itertools
 import re
 import threading
@@ -232,6 +236,25 @@ def bring_up(namespace: str = "", context: Context | None = None,
             rclpy.try_shutdown(context=context)
         raise
     return Graph(nodes, executor, context, owns, kwargs)
+
+
+@contextlib.contextmanager
+def running_graph(namespace: str = "", context: Context | None = None,
+                  timeout_s: float = 20.0, **bring_up_kwargs):
+    """``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``); both closed on
+    exit. Yields (graph, client); TimeoutError when the graph does not come up in time."""
+    graph = bring_up(namespace, context, **bring_up_kwargs)
+    try:
+        client = GraphClient(namespace, context)
+        try:
+            if not client.wait_for_graph(timeout_s):
+                raise TimeoutError(f"the graph in {namespace or '/'} did not come up within "
+                                   f"{timeout_s:g} s")
+            yield graph, client
+        finally:
+            client.close()
+    finally:
+        graph.shutdown()
 
 
 class GraphClient:

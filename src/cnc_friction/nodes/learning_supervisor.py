@@ -78,6 +78,14 @@ _FRICTION_NAMES = tuple(n for n in core_params.flatten(WorktableParams())
                         if n.startswith(("x.friction.", "y.friction.", "drift.")))
 
 
+LEARNING_PREFIX = "learning."
+
+
+def learning_parameter_values(settings: LearningSettings) -> dict:
+    """The supervisor's ``learning.*`` parameter values that give ``settings``."""
+    return {LEARNING_PREFIX + k: v for k, v in dataclasses.asdict(settings).items()}
+
+
 def summary(indicators: dict) -> dict:
     """The pooled numbers of a motion's indicators (no per-reversal lists)."""
     keys = [f"{a}_{k}" for a in AXES for k in INDICATOR_KEYS]
@@ -323,7 +331,7 @@ class LearningSupervisor(Node):
 
     # -- parameters --------------------------------------------------------------------------
     def _declare_learning_parameters(self, p: NodeParameters) -> None:
-        p.add_dataclass("learning", LearningSettings(), prefix="learning.")
+        p.add_dataclass("learning", LearningSettings(), prefix=LEARNING_PREFIX)
         p.add("learning.mode", "pulse", "compensation the learning tunes: pulse (velocity "
               "pulse) or position_pulse", choices=PULSE_MODES)
         p.add("learning.warm_start", True, "~/start_learning relearns from the functions in "
@@ -748,6 +756,7 @@ class LearningSupervisor(Node):
             return
         if run is not None and run.phase == "executing" \
                 and now - run.last_heard > self.params["slave_timeout_s"]:
+            run.phase = "silent"   # the machine is not answering: no verdict on the trial
             self._end(ABORTED, None, f"no word from {SLAVE} for "
                                      f"{now - run.last_heard:.1f} s during the motion (it "
                                      "reports every 0.5 s while executing): is it running?")
@@ -1228,8 +1237,7 @@ class LearningSupervisor(Node):
             self._stop_resumable(L, f"trial {n} ended in a fault ({code}: {fault.get('reason')})"
                                     f"; call {SLAVE}/reset_fault")
             return
-        if run is None or run.phase not in ("executing", "evaluating") \
-                or reason.startswith("no word from"):
+        if run is None or run.phase not in ("executing", "evaluating"):
             # The machine did not answer (a node gone, a service down): no trial can run
             # until it does, so stop, keeping the trials done, rather than skip them all.
             self._stop_resumable(L, f"trial {n} could not run: {reason}")
