@@ -918,10 +918,15 @@ def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
     return len(trials), {i + 1 for i, t in enumerate(trials) if not t["result"]["valid"]}
 
 
+PAUSED_PLANT_S = 7.0   # > the supervisor's service_timeout_s (5 s): its first read fails
+
+
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None) -> dict:
     """The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
-    new plant, ~/reset_fault, and it resumes again; then the same with the slave. What
+    new plant, ~/reset_fault; the new plant stopped (SIGSTOP) for PAUSED_PLANT_S: a learning
+    started then stops in its preparation, and started again it resumes; then the same kill
+    with the slave. What
     happened, for the caller to judge:
     the trials kept at each kill, the answers, which trials ran in which learning, and
     whether the functions equal the core's learning with the same resets."""
@@ -974,16 +979,55 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         def state():
             return client.supervisor_state(0.0)
 
-        def wait(predicate, timeout_s, what):
-            if not client.spin_until(predicate, timeout_s):
+        def logs() -> str:
+            """The last lines of every node's log, for a failure to explain itself."""
+            tails = []
+            for name in sorted(os.listdir(work_dir)):
+                if name.endswith(".log"):
+                    with open(os.path.join(work_dir, name), encoding="utf-8",
+                              errors="replace") as f:
+                        tails.append(f"--- {name}\n" + "".join(f.readlines()[-6:]))
+            return "\n".join(tails)
+
+        def wait(predicate, timeout_s, what, learning_id=None):
+            """Until predicate(); a learning (learning_id) that ends meanwhile fails at once."""
+            def done():
+                s = state()
+                if (learning_id is not None and s.get("learning_id") == learning_id
+                        and s.get("state") in ("ABORTED", "CANCELED", "SUCCEEDED")):
+                    return True
+                return predicate()
+            if not client.spin_until(done, timeout_s) or not predicate():
                 raise TimeoutError(f"waited {timeout_s:g} s for {what}; the supervisor: "
-                                   f"{json.dumps(state())[:1500]}")
+                                   f"{json.dumps(state())[:1500]}\nnode logs:\n{logs()}")
+
+        def resume(timeout_s: float) -> str:
+            """~/start_learning until a learning gets past its preparation; the answer.
+
+            A node just restarted may not answer the supervisor for some seconds (DDS
+            discovery; the dead node's endpoints stay matched until its lease ends), and a
+            learning started then stops in its preparation ("no answer from ..."), nothing
+            run, the checkpoint kept: the user's remedy, starting it again, is applied here.
+            """
+            deadline = time.monotonic() + timeout_s
+            while True:
+                text = _start_learning(client, max(1.0, deadline - time.monotonic()))
+                lid = client._learning_id
+                wait(lambda: state().get("learning_id") == lid
+                     and state().get("stage") not in ("preparing", ""),
+                     max(1.0, deadline - time.monotonic()), f"learning {lid} to start")
+                s = state()
+                if not (s.get("state") == "ABORTED" and s.get("stage") == "failed"
+                        and "no answer from" in s.get("reason", "")
+                        and time.monotonic() < deadline):
+                    return text
+                out.setdefault("restarted_preparations", []).append(s["reason"])
 
         # The supervisor is killed mid-learning; a new one resumes from the checkpoint.
         client.set_parameters(SUPERVISOR, _small_learning_values())
-        _start_learning(client, 10.0)
+        resume(60.0)
         ids = [client._learning_id]
-        wait(lambda: state().get("trial_count", 0) >= 12, 120.0, "12 trials")
+        wait(lambda: state().get("trial_count", 0) >= 12, 120.0, "12 trials", ids[0])
         kill(SUPERVISOR)
         told1, _ = _checkpoint_trials(path)
         out["kept_at_supervisor_kill"] = told1
@@ -991,11 +1035,12 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         wait(lambda: state().get("learning_id") != ids[0] and state().get("slave_seen")
              and state().get("state") == "IDLE", 60.0, "the new supervisor")
         client.set_parameters(SUPERVISOR, _small_learning_values(), timeout_s=30.0)
-        out["resume_after_supervisor"] = _start_learning(client)
+        out["resume_after_supervisor"] = resume(60.0)
         ids.append(client._learning_id)
         def kill_mid_learning(name: str, after: int, key: str) -> set[int]:
             """12 more trials, SIGKILL to ``name``: the learning must stop by itself."""
-            wait(lambda: state().get("trial_count", 0) >= after + 12, 120.0, "12 more trials")
+            wait(lambda: state().get("trial_count", 0) >= after + 12, 120.0, "12 more trials",
+                 ids[-1])
             kill(name)
             stopped = client.wait_learning(60.0, learning_id=ids[-1])
             out[f"after_{key}_kill"] = {k: stopped.get(k)
@@ -1010,7 +1055,12 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
                                                60.0)
         # The dead plant's services stay matched until its DDS lease runs out.
         client.spin_until(plant_answers, 60.0)
-        out["resume_after_plant"] = _start_learning(client, 60.0)
+        # A plant that does not answer yet, as a restarted one may not for some seconds: the
+        # learning started then stops in its preparation, nothing run; started again once
+        # the plant answers, it resumes.
+        os.killpg(procs[PLANT].pid, signal.SIGSTOP)
+        threading.Timer(PAUSED_PLANT_S, os.killpg, (procs[PLANT].pid, signal.SIGCONT)).start()
+        out["resume_after_plant"] = resume(60.0)
         ids.append(client._learning_id)
         # The slave is killed mid-learning: no answer from it, the learning stops. Invalid
         # trials (a record cut off by the dying slave is one) are replayed as such below.
@@ -1019,7 +1069,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         start(SLAVE)
         wait(lambda: client.state(0.0).get(SLAVE, {}).get("state") == "IDLE", 60.0,
              "the new slave")
-        out["resume_after_slave"] = _start_learning(client, 60.0)
+        out["resume_after_slave"] = resume(60.0)
         final = client.wait_learning(300.0)
         ids.append(final["learning_id"])
         out["final"] = {k: final.get(k) for k in ("state", "reason", "trial_count")}
@@ -1054,17 +1104,23 @@ def learning_processes_killed() -> dict:
           and o["after_plant_kill"]["state"] == "ABORTED"
           and "stale_feedback" in o["after_plant_kill"]["reason"]
           and f"{t2} trials replayed" in o["resume_after_plant"]
+          and any(f"no answer from {PLANT}" in r for r in o.get("restarted_preparations", []))
           and o["after_slave_kill"]["state"] == "ABORTED"
           and f"{t3} trials replayed" in o["resume_after_slave"]
           and o["final"]["state"] == "SUCCEEDED" and o["same_as_core"]
           and o["resets"] == [1, t1 + 1, t2 + 1, t3 + 1])
     return _row("processes killed during learning", "SIGKILL to the learning_supervisor "
                 "process after 12 trials, a new one; then to the worktable_plant process, a "
-                "new one; then to the slave_controller process, a new one", "resume from the "
-                "checkpoint each time, no completed trial repeated, nothing accepted lost",
+                f"new one, not answering for its first {PAUSED_PLANT_S:g} s (SIGSTOP); then to "
+                "the slave_controller process, a new one", "resume from the checkpoint each "
+                "time (a start while a node does not answer stops in its preparation, nothing "
+                "run, and the next start resumes), no completed trial repeated, nothing "
+                "accepted lost",
                 f"supervisor killed with {t1} trials kept, a new one resumed; plant killed: "
                 f"learning {o['after_plant_kill']['state']} "
-                f"({o['after_plant_kill']['reason'][:70]}...), {t2} trials kept; slave killed: "
+                f"({o['after_plant_kill']['reason'][:70]}...), {t2} trials kept; starts "
+                f"stopped in preparation: {len(o.get('restarted_preparations', []))}; "
+                "slave killed: "
                 f"learning {o['after_slave_kill']['state']} "
                 f"({o['after_slave_kill']['reason'][:70]}...), {t3} trials kept; each resumed; "
                 f"{o['final']['state']} after {o['final']['trial_count']} trials; resets at "
