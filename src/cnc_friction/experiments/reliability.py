@@ -926,10 +926,9 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
     new plant, ~/reset_fault; the new plant stopped (SIGSTOP) for PAUSED_PLANT_S: a learning
     started then stops in its preparation, and started again it resumes; then the same kill
-    with the slave. What
-    happened, for the caller to judge:
-    the trials kept at each kill, the answers, which trials ran in which learning, and
-    whether the functions equal the core's learning with the same resets."""
+    with the slave. What happened, for the caller to judge: the trials kept at each kill,
+    the answers, which trials ran in which learning, and whether the functions equal the
+    core's learning with the same resets."""
     import signal
 
     import rclpy
@@ -1058,8 +1057,12 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         # A plant that does not answer yet, as a restarted one may not for some seconds: the
         # learning started then stops in its preparation, nothing run; started again once
         # the plant answers, it resumes.
-        os.killpg(procs[PLANT].pid, signal.SIGSTOP)
-        threading.Timer(PAUSED_PLANT_S, os.killpg, (procs[PLANT].pid, signal.SIGCONT)).start()
+        paused = procs[PLANT]
+        os.killpg(paused.pid, signal.SIGSTOP)
+        timer = threading.Timer(PAUSED_PLANT_S, lambda: paused.poll() is None
+                                and os.killpg(paused.pid, signal.SIGCONT))
+        timer.daemon = True
+        timer.start()
         out["resume_after_plant"] = resume(60.0)
         ids.append(client._learning_id)
         # The slave is killed mid-learning: no answer from it, the learning stops. Invalid
