@@ -4,7 +4,6 @@ refuse with reasons, two machines side by side, and the configuration files.
 Every test has its own rclpy Context on its own ROS domain and namespace, so tests cannot
 hear each other (nor other programs on this machine: discovery stays on localhost).
 """
-import itertools
 import math
 import os
 import time
@@ -15,10 +14,8 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
 import yaml  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
@@ -44,7 +41,6 @@ MONITORING_TIME_S = 0.2
 # A short circle keeps the suite fast: R = 5 mm at 1000 mm/min, about 2150 servo samples.
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 PULSE = PulseFunctions.constant(0.002, 0.02)
-_domains = itertools.count(150 + os.getpid() % 40)
 
 
 def core_result(program, mode="none", functions=None, config=None):
@@ -72,14 +68,6 @@ def assert_same_indicators(graph_ind, core_ind):
                     assert g[k] == pytest.approx(v, abs=1e-9, nan_ok=True), (key, k)
         else:
             assert graph_ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
-
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=next(_domains) % 200 + 20)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def namespace():

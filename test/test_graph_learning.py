@@ -6,7 +6,6 @@ Every test has its own Context, ROS domain, namespace and $CNC_FRICTION_HOME. Th
 settings are small so that the whole file stays near a minute and a half.
 """
 import dataclasses
-import itertools
 import json
 import os
 import uuid
@@ -14,9 +13,7 @@ import uuid
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from cnc_friction.core.learning import LearningSettings, Learner  # noqa: E402
@@ -46,7 +43,6 @@ TINY = SMALL_LEARNING
 # Learned with the monitor's 0.2 s monitoring time, so that its functions hold J on circles.
 SMALL = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=2,
                          learner="efficient")
-_domains = itertools.count(60 + os.getpid() % 40)
 
 
 @pytest.fixture(scope="module")
@@ -62,12 +58,10 @@ def small_learned():
 
 
 @pytest.fixture
-def context(monkeypatch, tmp_path):
+def context(context, monkeypatch, tmp_path):
+    """conftest's context, with $CNC_FRICTION_HOME in the test's own directory."""
     monkeypatch.setenv("CNC_FRICTION_HOME", str(tmp_path / "home"))
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=next(_domains) % 200 + 20)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+    return context
 
 
 class Machine:

@@ -1,6 +1,5 @@
 """Learning on the simulated worktable through the core runner (the same trial functions
 the learning supervisor uses through the graph)."""
-import math
 
 import numpy as np
 import pytest

@@ -12,8 +12,6 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -27,7 +25,6 @@ from cnc_friction.nodes.graph import running_graph  # noqa: E402
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 VALUES = [0.0, -0.0, 1.5e-9, -0.0123456789, 3.0e3, math.pi, -1.0e-300, 5e-324]
 STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234, (2 ** 31 - 1) * 10 ** 9]
-_domains = itertools.count(60 + os.getpid() % 40)
 
 
 # ------------------------------------------------------------------- feedback and commands
@@ -166,14 +163,6 @@ def test_point_arrays_are_validated_as_point_lists():
 
 
 # ------------------------------------------------------------------------------ on the graph
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=next(_domains) % 200 + 20)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
 
 def test_nodes_ignore_bytes_they_cannot_read_and_keep_the_core_numbers(context):
     with running_graph("/t" + uuid.uuid4().hex[:10], context, 15.0,

@@ -1,5 +1,4 @@
 """Learned functions survive on disk and a damaged file is refused."""
-import json
 import os
 
 import pytest

@@ -4,8 +4,9 @@
   stop sample, the core's controlled stop at the set deceleration, ABORTED, latched until
   ~/reset_fault); following-error faults from a friction jump and from an amplifier that
   loses its current, both injected as live plant parameters mid-motion; a plant reset
-  during a motion (refused); a plant that stops answering in lock step; a burst of 1,000 service calls and parameter sets from a second client
-  during a motion (the record stays bit for bit the core runner's);
+  during a motion (refused); a plant that stops answering in lock step; a burst of 1,000
+  service calls and parameter sets from a second client during a motion (the record stays
+  bit for bit the core runner's);
 * real time: the plant process killed mid-motion (stale feedback, zero current), the slave
   process killed (the plant's command watchdog switches the current off), and the slave
   silenced in-process (the current is zero from command_timeout_s on).
@@ -36,29 +37,16 @@ from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
-from cnc_friction.experiments.reliability import (MotionTap, plant_state,  # noqa: E402
-                                                  process_log, records_equal,
-                                                  start_node_process, stop_process)
-from cnc_friction.nodes import DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
+from cnc_friction.experiments.reliability import (  # noqa: E402
+    MotionTap, commanded_rows, plant_state, process_log, records_equal, start_node_process,
+    stop_process, stop_rows, until_accepted)
+from cnc_friction.nodes import (  # noqa: E402
+    DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, PLANT, SLAVE, messages)
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 
-SLAVE, PLANT, SUPERVISOR, MONITOR = NODE_NAMES[1], NODE_NAMES[0], NODE_NAMES[2], NODE_NAMES[3]
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
 LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
-_domains = iter(range(120 + os.getpid() % 60, 10**6))
-
-
-def _domain() -> int:
-    return next(_domains) % 100 + 120
-
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=_domain())
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def _namespace() -> str:
@@ -76,14 +64,9 @@ def machine(context, tmp_path, monkeypatch):
 
 def _reset_fault(client, timeout_s=5.0):
     """Retry ~/reset_fault until it is taken (the stop may still be running)."""
-    result = []
-
-    def taken():
-        result[:] = client.trigger("reset_fault")
-        return result[0]
-
-    assert client.spin_until(taken, timeout_s), result
-    return result[1]
+    ok, text = until_accepted(client, lambda: client.trigger("reset_fault"), timeout_s)
+    assert ok, text
+    return text
 
 
 def _assert_program_refused_and_still(graph, client, tap, reason_part):
@@ -97,20 +80,6 @@ def _assert_program_refused_and_still(graph, client, tap, reason_part):
     client.spin_until(lambda: False, 0.02)
     assert final["state"] == "ABORTED" and reason_part in final["reason"], final
     assert plant_state(graph.plant) == before
-
-
-def _commanded(record, k0=0, k1=None):
-    cols = [record.get(a, c)[k0:k1] for c in ("position_command_m", "velocity_command_m_s",
-                                               "acceleration_command_m_s2") for a in "xy"]
-    return np.column_stack(cols)
-
-
-def _stop_rows(stop: ControlledStop, count: int):
-    rows = []
-    for j in range(count):
-        s = stop.sample(j)
-        rows.append(list(s.position_m) + list(s.velocity_m_s) + list(s.acceleration_m_s2))
-    return np.array(rows)
 
 
 # --------------------------------------------------------------------------- emergency stop
@@ -143,15 +112,15 @@ def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(mach
     # Up to the stop the commands are the program's, bit for bit ...
     program_rows = np.column_stack([LONG_CIRCLE.position_m, LONG_CIRCLE.velocity_m_s,
                                     LONG_CIRCLE.acceleration_m_s2])
-    assert np.array_equal(_commanded(record, 0, k_stop), program_rows[:k_stop])
+    assert np.array_equal(commanded_rows(record, 0, k_stop), program_rows[:k_stop])
     # ... and from the very next sample on the core's controlled stop from the last command
     # (stop category 1), at the set deceleration, then the hold, then power off.
     stop = ControlledStop(LONG_CIRCLE.position_m[k_stop - 1],
                           LONG_CIRCLE.velocity_m_s[k_stop - 1], safety, TS, offset=1)
     assert len(record) == k_stop + len(stop) + 1
-    assert np.array_equal(_commanded(record, k_stop, k_stop + len(stop)),
-                          _stop_rows(stop, len(stop)))
-    assert not np.array_equal(_commanded(record, k_stop, k_stop + 1),
+    assert np.array_equal(commanded_rows(record, k_stop, k_stop + len(stop)),
+                          stop_rows(stop))
+    assert not np.array_equal(commanded_rows(record, k_stop, k_stop + 1),
                               program_rows[k_stop:k_stop + 1])
     v = np.column_stack([record.get(a, "velocity_command_m_s") for a in "xy"])
     fastest = int(np.argmax(np.abs(v[k_stop - 1])))
@@ -236,7 +205,7 @@ def test_following_error_fault_stops_from_the_measured_state_and_latches(machine
     fb_v = [record.get(a, "velocity_feedback_m_s")[k] for a in "xy"]
     stop = ControlledStop(fb_p, fb_v, SafetyParams(), TS, offset=0)
     assert len(record) == k + len(stop) + 1
-    assert np.array_equal(_commanded(record, k, k + len(stop)), _stop_rows(stop, len(stop)))
+    assert np.array_equal(commanded_rows(record, k, k + len(stop)), stop_rows(stop))
     assert [record.get(a, "current_command_A")[-1] for a in "xy"] == [0.0, 0.0]
     # Latched until the reset; the motion state says why.
     assert client.state()[SLAVE]["fault"]["code"] == "following_error"
@@ -466,9 +435,9 @@ def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
 
 
 @pytest.fixture
-def real_time_processes(tmp_path):
+def real_time_processes(tmp_path, domain_id):
     """Plant and slave as processes in real time (scripts/*), on a domain of their own."""
-    domain = _domain()
+    domain = domain_id
     ns = _namespace()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=str(tmp_path))

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cnc_friction.core.compensation import CompensationParams, PulseFunctions
+from cnc_friction.core.compensation import PulseFunctions
 from cnc_friction.core.params import check_value, specs
 from cnc_friction.core.plant import Worktable, WorktableParams
 from cnc_friction.core.runner import MachineConfig

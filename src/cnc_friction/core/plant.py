@@ -159,7 +159,7 @@ class AxisPlant:
     def step(self, current_A: float) -> None:
         """Advance one servo period with the current held (zero-order hold)."""
         if current_A != current_A:
-            i = 0.0   # a non-finite command: the amplifier gives no current
+            i = 0.0   # NaN: the amplifier gives no current (+-inf saturates below)
         else:
             i = current_A if -self.imax <= current_A <= self.imax else math.copysign(
                 self.imax, current_A)

@@ -10,7 +10,7 @@ import os
 import time
 
 from ..core.indicators import motion_indicators
-from ..core.learning import LearningSettings, OnlineMonitor
+from ..core.learning import LearningSettings
 from ..core.learning.trials import learn_offline
 from ..core.runner import MachineConfig, ServoLoop
 from ..core.trajectory import MotionProgram

@@ -14,8 +14,6 @@ import platform
 import sys
 import time
 
-import numpy as np
-
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES

@@ -42,11 +42,8 @@ from ..core.record import ServoRecord
 from ..core.runner import MachineConfig, ServoLoop, run_motion
 from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
-
-SLAVE = "slave_controller"
-PLANT = "worktable_plant"
-SUPERVISOR = "learning_supervisor"
-MONITOR = "performance_monitor"
+from ..core.validation import MotionLimits
+from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR
 
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
 # imports, caches and the first programs of each kind are in by then) to the end.
@@ -70,9 +67,8 @@ class MotionTap:
 
     def __init__(self, client):
         from std_msgs.msg import Float64MultiArray, String
-        from trajectory_msgs.msg import JointTrajectory
 
-        from ..nodes import LATCHED_READER_QOS, PROGRAM_QOS, STREAM_QOS
+        from ..nodes import LATCHED_READER_QOS, STREAM_QOS
         from ..nodes import messages
         self.client = client
         self.messages = messages
@@ -81,8 +77,6 @@ class MotionTap:
         self.records: dict[str, ServoRecord] = {}
         self.latest: dict = {}
         self._assembler = messages.RecordAssembler()
-        self.pub = node.create_publisher(JointTrajectory, f"{SLAVE}/joint_trajectory",
-                                         PROGRAM_QOS)
         node.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
                                  LATCHED_READER_QOS)
         node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
@@ -129,20 +123,12 @@ class MotionTap:
         return self.messages.program_to_trajectory(program, info, stamp_ns)
 
     def send(self, msg, motion_id: str, timeout_s: float = 10.0) -> dict:
-        """Publish ``msg`` (a JointTrajectory whose descriptor names ``motion_id``) until
-        the slave reports that id (a program sent before discovery is lost, a repeat is
-        recognised); the first state of it."""
-        client = self.client
-        if not client.spin_until(lambda: self.pub.get_subscription_count() > 0, timeout_s):
-            raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
-        end = time.monotonic() + timeout_s
-        while True:
-            self.pub.publish(msg)
-            if client.spin_until(lambda: motion_id in self.states,
-                                 min(1.0, max(0.0, end - time.monotonic()))):
-                return self.states[motion_id][0]
-            if time.monotonic() >= end:
-                raise TimeoutError(f"{SLAVE} did not report program {motion_id}")
+        """GraphClient.send_program, then the first state of ``motion_id`` this tap saw."""
+        self.client.send_program(msg, motion_id, timeout_s)
+        # The client's own reader of the same state may have run first.
+        if not self.wait(lambda: motion_id in self.states, timeout_s):
+            raise TimeoutError(f"{SLAVE} did not report program {motion_id}")
+        return self.states[motion_id][0]
 
     def start(self, program: MotionProgram, motion_id: str | None = None,
               reset: bool = True, timeout_s: float = 10.0) -> str:
@@ -225,11 +211,9 @@ PROGRAM_CORRUPTIONS = {
     "not_at_rest": "at rest",
     "start_elsewhere": "the machine is at",
 }
-# The nominal stroke, the slave's limits (core MotionLimits defaults) and the start tolerance.
-STROKE_M = 0.15
-MAX_VELOCITY_M_S = 0.5
-MAX_ACCELERATION_M_S2 = 5.0
-START_TOLERANCE_M = 1.0e-6
+# The slave's default limits: the corruptions go beyond them.
+LIMITS = MotionLimits()
+STROKE_M = LIMITS.x.stroke_max_m   # the nominal stroke is +-STROKE_M on both axes
 
 
 def _duration(ns: int):
@@ -287,9 +271,10 @@ def corrupt_trajectory(msg, kind: str, **a):
         for pt in pts:
             pt.positions[j] += shift
     elif kind == "beyond_velocity":
-        pts[i].velocities[j] = float(a.get("velocity_m_s", 2.0 * MAX_VELOCITY_M_S))
+        pts[i].velocities[j] = float(a.get("velocity_m_s", 2.0 * LIMITS.max_velocity_m_s))
     elif kind == "beyond_acceleration":
-        pts[i].accelerations[j] = float(a.get("acceleration_m_s2", 2.0 * MAX_ACCELERATION_M_S2))
+        pts[i].accelerations[j] = float(a.get("acceleration_m_s2",
+                                              2.0 * LIMITS.max_acceleration_m_s2))
     elif kind == "position_step":
         step = float(a.get("step_m", 2e-3))
         for pt in pts[max(i, 1):]:
@@ -362,7 +347,9 @@ def stop_process(proc, sig=None, timeout_s: float = 5.0) -> None:
 
 
 def process_log(proc, tail: int = 3000) -> str:
-    proc.log.flush()
+    """The last ``tail`` characters of a start_node_process process's log."""
+    if not proc.log.closed:
+        proc.log.flush()
     with open(proc.log_path, encoding="utf-8", errors="replace") as f:
         return f.read()[-tail:]
 
@@ -378,7 +365,6 @@ class Machine:
         from rclpy.context import Context
 
         from ..nodes.graph import running_graph
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.context = Context()
         rclpy.init(context=self.context,
                    domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
@@ -394,14 +380,8 @@ class Machine:
         self.tap = MotionTap(self.client)
 
     def reset_fault(self, timeout_s: float = 5.0) -> tuple[bool, str]:
-        out = [False, ""]
-
-        def taken():
-            out[:] = self.client.trigger("reset_fault")
-            return out[0]
-
-        self.client.spin_until(taken, timeout_s)
-        return tuple(out)
+        return until_accepted(self.client, lambda: self.client.trigger("reset_fault"),
+                              timeout_s)
 
     def close(self) -> None:
         import rclpy
@@ -409,6 +389,20 @@ class Machine:
             self._stack.close()
         finally:
             rclpy.try_shutdown(context=self.context)
+
+
+def until_accepted(client, call: Callable[[], tuple[bool, str]],
+                   timeout_s: float) -> tuple[bool, str]:
+    """``call()`` (a service's (accepted, message)) again and again, spinning the client,
+    until accepted or ``timeout_s`` passes; the last answer."""
+    last = [(False, "not called")]
+
+    def accepted() -> bool:
+        last[0] = call()
+        return last[0][0]
+
+    client.spin_until(accepted, timeout_s)
+    return last[0]
 
 
 def _circle(radius_mm: float = 5.0, feed_mm_min: float = 1000.0, **kw) -> MotionProgram:
@@ -419,13 +413,16 @@ def _core(program: MotionProgram, mode: str = "none", functions=None) -> ServoRe
     return run_motion(program, MachineConfig(), mode, functions)
 
 
-def _commanded(record: ServoRecord, k0: int, k1: int) -> np.ndarray:
+def commanded_rows(record: ServoRecord, k0: int = 0, k1: int | None = None) -> np.ndarray:
+    """Samples k0..k1 of a record's commands: rows of position, velocity, acceleration
+    (x, y each), as ``stop_rows`` gives them."""
     return np.column_stack([record.get(a, c)[k0:k1] for c in
                             ("position_command_m", "velocity_command_m_s",
                              "acceleration_command_m_s2") for a in "xy"])
 
 
-def _stop_rows(stop: ControlledStop) -> np.ndarray:
+def stop_rows(stop: ControlledStop) -> np.ndarray:
+    """A controlled stop's commands, as rows of ``commanded_rows``."""
     return np.array([list(s.position_m) + list(s.velocity_m_s) + list(s.acceleration_m_s2)
                      for s in (stop.sample(j) for j in range(len(stop)))])
 
@@ -466,9 +463,9 @@ def fault_emergency_stop(m: Machine) -> dict:
         k = final["fault"]["sample_index"]
         stop = ControlledStop(program.position_m[k - 1], program.velocity_m_s[k - 1], safety,
                               program.sample_period_s, offset=1)
-        followed = np.array_equal(_commanded(rec, 0, k), np.column_stack(
+        followed = np.array_equal(commanded_rows(rec, 0, k), np.column_stack(
             [program.position_m, program.velocity_m_s, program.acceleration_m_s2])[:k])
-        braked = np.array_equal(_commanded(rec, k, k + len(stop)), _stop_rows(stop))
+        braked = np.array_equal(commanded_rows(rec, k, k + len(stop)), stop_rows(stop))
         refused = _refused_while_latched(m)
     finally:
         m.client.set_slave_parameters({"safety.stop_deceleration_m_s2": 2.0,
@@ -515,7 +512,7 @@ def fault_following_error(m: Machine, name: str, slave_values: dict, plant_value
         stop = ControlledStop([rec.get(a, "position_feedback_m")[k] for a in "xy"],
                               [rec.get(a, "velocity_feedback_m_s")[k] for a in "xy"],
                               SafetyParams(), program.sample_period_s, offset=0)
-        braked = np.array_equal(_commanded(rec, k, k + len(stop)), _stop_rows(stop))
+        braked = np.array_equal(commanded_rows(rec, k, k + len(stop)), stop_rows(stop))
         refused = _refused_while_latched(m)
     finally:
         m.client.set_plant_parameters(restore)
@@ -738,8 +735,6 @@ def fault_real_time_late_slave(m: Machine) -> dict:
 
 def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
     """A non-finite current, an emergency stop while idle, a command held across a reset."""
-    import math as _m
-
     from sensor_msgs.msg import JointState
 
     from ..nodes import LOCK_STEP_QOS
@@ -753,7 +748,7 @@ def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
     c.spin_until(lambda: False, 0.05)
     before = plant_state(m_ls.graph.plant)
     refused0 = m_ls.graph.plant.refused_commands
-    pub.publish(messages.current_command(m_ls.graph.plant.stamp_ns, _m.nan, 0.0))
+    pub.publish(messages.current_command(m_ls.graph.plant.stamp_ns, math.nan, 0.0))
     c.spin_until(lambda: False, 0.2)
     after = plant_state(m_ls.graph.plant)
     c.node.destroy_publisher(pub)
@@ -812,11 +807,11 @@ def watch_learning_trials(client) -> dict:
     slave ends learning motions."""
     from std_msgs.msg import String
 
-    from ..nodes import LATCHED_READER_QOS, SLAVE
+    from ..nodes import LATCHED_READER_QOS, messages
     ended = {}
 
     def on_state(msg):
-        state = json.loads(msg.data)
+        state = messages.read_json(msg)
         info = state.get("program_info") or {}
         if info.get("learning_id") and state.get("state") in ("SUCCEEDED", "ABORTED"):
             ended[state["motion_id"]] = (info["learning_id"], info["trial"], state["state"],
@@ -832,12 +827,10 @@ def _reference_learning(**interruptions):
 
 
 def _start_learning(client, timeout_s: float = 30.0) -> str:
-    answers = [(False, "not called")]
-    client.spin_until(lambda: answers.append(client.start_learning()) or answers[-1][0],
-                      timeout_s)
-    if not answers[-1][0]:
-        raise RuntimeError(f"start_learning refused: {answers[-1][1]}")
-    return answers[-1][1]
+    ok, text = until_accepted(client, client.start_learning, timeout_s)
+    if not ok:
+        raise RuntimeError(f"start_learning refused: {text}")
+    return text
 
 
 def learning_fault_in_a_trial() -> dict:
@@ -935,7 +928,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     from rclpy.context import Context
 
     from ..core.learning.checkpoint import checkpoint_path
-    from ..nodes import NODE_NAMES, PLANT, SLAVE, SUPERVISOR
+    from ..nodes import NODE_NAMES
     from ..nodes.graph import GraphClient
     from ..nodes.learning_supervisor import default_functions_file
     domain = domain_id if domain_id is not None else 20 + os.getpid() % 40
@@ -952,8 +945,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
             work_dir, f"{name}.{runs[name]}.log"), parameters.get(name))
 
     def kill(name):
-        os.killpg(procs[name].pid, signal.SIGKILL)
-        procs[name].wait(5.0)
+        stop_process(procs[name], signal.SIGKILL)
 
     def plant_answers() -> bool:
         try:
@@ -978,16 +970,6 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         def state():
             return client.supervisor_state(0.0)
 
-        def logs() -> str:
-            """The last lines of every node's log, for a failure to explain itself."""
-            tails = []
-            for name in sorted(os.listdir(work_dir)):
-                if name.endswith(".log"):
-                    with open(os.path.join(work_dir, name), encoding="utf-8",
-                              errors="replace") as f:
-                        tails.append(f"--- {name}\n" + "".join(f.readlines()[-6:]))
-            return "\n".join(tails)
-
         def wait(predicate, timeout_s, what, learning_id=None):
             """Until predicate(); a learning (learning_id) that ends meanwhile fails at once."""
             def done():
@@ -998,7 +980,9 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
                 return predicate()
             if not client.spin_until(done, timeout_s) or not predicate():
                 raise TimeoutError(f"waited {timeout_s:g} s for {what}; the supervisor: "
-                                   f"{json.dumps(state())[:1500]}\nnode logs:\n{logs()}")
+                                   f"{json.dumps(state())[:1500]}\nnode logs:\n"
+                                   + "\n".join(f"--- {p.log_path}\n{process_log(p, 600)}"
+                                               for p in procs.values()))
 
         def resume(timeout_s: float) -> str:
             """~/start_learning until a learning gets past its preparation; the answer.
@@ -1050,8 +1034,8 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         # The plant is killed mid-learning: stale feedback on the slave, the learning stops.
         kill_mid_learning(PLANT, told1, "plant")
         start(PLANT)
-        out["reset_fault"] = client.spin_until(lambda: client.trigger("reset_fault", 2.0)[0],
-                                               60.0)
+        out["reset_fault"] = until_accepted(client, lambda: client.trigger("reset_fault", 2.0),
+                                            60.0)[0]
         # The dead plant's services stay matched until its DDS lease runs out.
         client.spin_until(plant_answers, 60.0)
         # A plant that does not answer yet, as a restarted one may not for some seconds: the
@@ -1375,6 +1359,7 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
     lock step; memory and servo-step timing at the start and the end."""
     say = progress or (lambda text: None)
     mix = soak_mix()
+    cycle_s = sum(len(p) * p.sample_period_s for _, p, _, _ in mix)   # machine time
     target_s = hours * 3600.0
     m = Machine()
     steps: list[float] = []
@@ -1397,7 +1382,7 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
     last_report = 0.0
     try:
         while simulated < target_s:
-            last_cycle = simulated + sum(len(p) for _, p, _, _ in mix) * 1e-3 >= target_s
+            last_cycle = simulated + cycle_s >= target_s
             cycle_intervals, cycle_rates = [], []
             for label, program, mode, functions in mix:
                 steps.clear()
@@ -1441,7 +1426,7 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
     out["simulated_s"] = simulated
     out["wall_s"] = time.monotonic() - t0
     out["cycles"] = cycle
-    out["cycle_s"] = sum(len(p) for _, p, _, _ in mix) * 1e-3
+    out["cycle_s"] = cycle_s
 
     def timing(intervals, rate_list):
         x = np.concatenate(intervals) if intervals else np.array([])
@@ -1469,19 +1454,13 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
 
 # --------------------------------------------------------------------------------- report
 
-def _cell(value) -> str:
-    text = "" if value is None else str(value)
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
 def _yes(value) -> str:
     return "—" if value is None else ("yes" if value else "**NO**")
 
 
 def _table(header: list[str], rows: list[list]) -> list[str]:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
-    return out + [""]
+    from .report import markdown_table
+    return markdown_table(header, rows) + [""]
 
 
 def _git_revision() -> str:

@@ -93,9 +93,13 @@ def _plain(value) -> str:
     return str(value)
 
 
-def _table(header: list, rows: list) -> list:
+def markdown_table(header: list, rows: list) -> list:
+    """The lines of a Markdown table; in a cell, "|" is escaped and a line break is a space."""
+    def cell(value) -> str:
+        return str(value).replace("|", "\\|").replace("\n", " ")
+
     out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    out += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
     return out
 
 
@@ -193,7 +197,7 @@ def _header(results: Mapping, missing: list) -> list:
         out += [f"## {title}", ""]
         data = results.get(name)
         if isinstance(data, Mapping) and data:
-            out += _table(["key", "value"], [[f"`{k}`", _plain(data[k])]
+            out += markdown_table(["key", "value"], [[f"`{k}`", _plain(data[k])]
                                              for k in sorted(data, key=str)])
         else:
             out.append(f"_Not in this run (section `{name}` missing)._")
@@ -232,7 +236,7 @@ def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
             reds = [r for r in reds if math.isfinite(r)]
             row.append(_pct(min(reds)) if reds else DASH)
         rows.append(row)
-    return _table(header, rows)
+    return markdown_table(header, rows)
 
 
 def _x_circle(results: Mapping) -> list:
@@ -266,7 +270,7 @@ def _x_circle(results: Mapping) -> list:
                         + _mode_cells(entry, full)
                         + [_pct(_reduction(entry, "pulse", full)),
                            _pct(_reduction(entry, "dob", full))])
-    out += _table(header, rows) + [""]
+    out += markdown_table(header, rows) + [""]
     out += ["Smallest reduction over the feeds (paper claim: Section 5 text):", ""]
     out += _min_summary(circles, lambda e: "x", paper.CLAIMED_MIN_REDUCTION_PCT["x_circle"],
                         paper.table3_min_reduction_pct("WFC")) + [""]
@@ -292,7 +296,7 @@ def _y_circle(results: Mapping) -> list:
                          INDICATOR_NAME[key]] + _mode_cells(entry, full)
                         + [_pct(_reduction(entry, "pulse", full)),
                            _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
-    out += _table(header, rows) + ["", "Smallest reduction over the feeds:", ""]
+    out += markdown_table(header, rows) + ["", "Smallest reduction over the feeds:", ""]
     out += _min_summary(circles, lambda e: "y", claims) + [""]
     return out
 
@@ -318,7 +322,7 @@ def _s_curves(results: Mapping) -> list:
             rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
                         + [_pct(_reduction(entry, "pulse", full)),
                            _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
-    out += _table(header, rows) + ["", "Smallest reduction over S1-S4:", ""]
+    out += markdown_table(header, rows) + ["", "Smallest reduction over S1-S4:", ""]
     out += _min_summary(entries, lambda e: _s_axis(e), claims) + [""]
     return out
 
@@ -351,8 +355,8 @@ def _learning(results: Mapping) -> list:
     rows = [[what, str(r.get("learner", DASH)), _num(r.get("trials"), 6),
              _duration(r.get("machine_time_s")), _duration(r.get("wall_time_s"))]
             + [_um(r.get(k)) for k in extra] for what, r in runs]
-    out += _table(["learning run", "learner", "trials", "machine time", "wall time"]
-                  + [f"`{k}`" for k in extra], rows) + [""]
+    out += markdown_table(["learning run", "learner", "trials", "machine time", "wall time"]
+                          + [f"`{k}`" for k in extra], rows) + [""]
     out += ["Machine time is the emulated worktable's motion time (what the learning would "
             "cost on the real machine); wall time is this computer's.", ""]
     notes = [n for n in learning.get("notes") or [] if isinstance(n, str)]
@@ -376,8 +380,9 @@ def _learning(results: Mapping) -> list:
         out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
                 f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
                 "`learned_functions.png`:", ""]
-        out += _table(["channel", "duration points", "durations (ms)", "amplitude points",
-                       "amplitudes (mm/s)", "GRNN smoothing", "GRNN input"], rows) + [""]
+        out += markdown_table(["channel", "duration points", "durations (ms)",
+                               "amplitude points", "amplitudes (mm/s)", "GRNN smoothing",
+                               "GRNN input"], rows) + [""]
         more = [n for n in functions.get("notes") or [] if n not in notes]   # no repeats
         if more:
             out += [f"- {n}" for n in more] + [""]
@@ -408,7 +413,7 @@ def _time_varying(results: Mapping) -> list:
     if present:
         rows = [[_key_name(k)] + [_um((tv.get(p) or {}).get(k)) for p, _ in phases]
                 for k in present]
-        out += _table(["value (µm)"] + [t for _, t in phases], rows) + [""]
+        out += markdown_table(["value (µm)"] + [t for _, t in phases], rows) + [""]
     step = tv.get("step") or {}
     jr, given = fig.required_J_um(results)
     lines = []

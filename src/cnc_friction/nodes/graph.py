@@ -506,12 +506,9 @@ class GraphClient:
         info["reset"] = bool(reset)
         if contour is not None:
             info["contour"] = contour
-        if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
-                               min(10.0, left())):
-            raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
         # Serialized: as a message object the program costs more than the motion.
-        self._send_program(messages.program_to_trajectory_cdr(program, info, stamp_ns),
-                           motion_id, min(10.0, left()))
+        self.send_program(messages.program_to_trajectory_cdr(program, info, stamp_ns),
+                          motion_id, min(10.0, left()))
 
         def final() -> bool:
             s = self._slave_states.get(motion_id)
@@ -532,12 +529,17 @@ class GraphClient:
         self._slave_states.pop(motion_id, None)
         return record, self._indicators.pop(motion_id)
 
-    def _send_program(self, msg: JointTrajectory | bytes, motion_id: str,
-                      timeout_s: float) -> None:
-        """Publish until the slave reports the motion: a program sent before the slave has
-        discovered this publisher is lost (volatile QoS), and a repeat is harmless (the slave
-        recognises the motion id)."""
+    def send_program(self, msg: JointTrajectory | bytes, motion_id: str,
+                     timeout_s: float = 10.0) -> None:
+        """Publish a program (a JointTrajectory, or its serialized bytes, whose descriptor
+        names ``motion_id``) until the slave reports the motion, without waiting for its end:
+        a program sent before the slave has discovered this publisher is lost (volatile QoS),
+        and a repeat is harmless (the slave recognises the motion id). TimeoutError when the
+        slave does not listen or take it within ``timeout_s``."""
         end = time.monotonic() + timeout_s
+        if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
+                               timeout_s):
+            raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
         while True:
             self._pub_program.publish(msg)
             if self.spin_until(lambda: motion_id in self._slave_states,

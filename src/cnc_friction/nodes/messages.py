@@ -685,7 +685,7 @@ def diagnostic_value(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, float)):
-        return "nan" if isinstance(value, float) and math.isnan(value) else format(value, ".6g")
+        return _number(value)
     return str(value)
 
 

@@ -34,7 +34,6 @@ from ..core.compensation import CompensationParams
 from ..core.controller import ControllerParams
 from ..core.observer_tuning import observer_bandwidth_rad_s
 from ..core.plant import WorktableParams
-from ..core.record import AXES, AXIS_COLUMNS
 from ..core.runner import MachineConfig
 from ..core.safety import STALE_FEEDBACK, SafetyParams
 from ..core.servo import ServoController
