@@ -366,6 +366,38 @@ def test_record_assembler_takes_messages_in_any_order():
     assert asm.add_state(state("ABORTED", "c", 0)) is None
 
 
+def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next():
+    # A slave killed just after it started motion "a": its first blocks reached the reader
+    # before (or without) the EXECUTING state; a new slave then runs "b" from sample 0.
+    ncol = len(messages.SAMPLE_COLUMNS)
+
+    def rows(lo, hi, value):
+        out = np.full((hi - lo, ncol), value)
+        out[:, 0] = np.arange(lo, hi)
+        return out
+
+    def state(kind, mid, done):
+        return {"state": kind, "motion_id": mid, "program": mid, "samples_done": done,
+                "samples_total": 10, "reversals": 1, "sample_period_s": 1e-3}
+
+    asm = messages.RecordAssembler()
+    assert asm.add_samples(rows(0, 4, 1.0), "a") is None
+    assert asm.add_reversals(np.array([[2, 0, 1, 0.05, 0.0, 0.0]]), "a") is None
+    # b's first block overtakes b's EXECUTING state, as blocks may.
+    assert asm.add_samples(rows(0, 5, 2.0), "b") is None
+    asm.add_state(state("EXECUTING", "b", 0))
+    asm.add_samples(rows(5, 10, 2.0), "b")
+    asm.add_reversals(np.array([[7, 1, -1, 0.05, 0.0, 0.0]]), "b")
+    done = asm.add_state(state("SUCCEEDED", "b", 10))
+    assert done is not None and done.motion_id == "b"
+    record = done.record()
+    assert np.all(record.get("x", "position_command_m") == 2.0)
+    assert [(r.index, r.axis) for r in record.reversals] == [(7, "y")]
+    # A late block of b, after b is complete, is dropped, not kept for the next motion.
+    asm.add_samples(rows(0, 2, 2.0), "b")
+    assert all(mid != "b" for mid, _ in asm._pending_rows)
+
+
 def test_messages_round_trip():
     # Joints in either order, every sample bit for bit.
     msg = messages.program_to_trajectory(CIRCLE, messages.program_info(CIRCLE, "m1"), 12345)
@@ -389,7 +421,11 @@ def test_messages_round_trip():
     # Tables are read by column name, whatever the order.
     rows = np.arange(2 * len(messages.SAMPLE_COLUMNS), dtype=float).reshape(2, -1)
     block = messages.samples_block(rows)
-    assert block.layout.dim[0].label == "samples"
+    assert block.layout.dim[0].label == "samples" and messages.block_motion_id(block) == ""
+    named = messages.samples_block(rows, "host-1/x")
+    assert named.layout.dim[0].label == "samples/host-1/x"
+    assert messages.block_motion_id(named) == "host-1/x"
+    assert np.array_equal(messages.read_samples_block(named), rows)
     assert block.layout.dim[1].label.split(",") == list(messages.SAMPLE_COLUMNS)
     names = block.layout.dim[1].label.split(",")
     order = list(reversed(range(len(names))))

@@ -378,6 +378,17 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     # one's EXECUTING state until then); the trial cut off runs to its end on the slave.
     m.wait_state(lambda s: s["state"] == "IDLE" and s["slave_seen"], 10.0)
     m.wait_slave_idle()
+    # A plant that does not answer (as a node just restarted may not, for some seconds): the
+    # learning stops in its preparation, nothing run, the checkpoint kept as it was.
+    m.graph.executor.remove_node(m.graph.plant)
+    ok, text = c.start_learning()
+    assert ok, text
+    stopped = c.wait_learning(30.0, learning_id=c._learning_id)
+    assert stopped["state"] == "ABORTED" and stopped["stage"] == "failed", stopped
+    assert "no answer from worktable_plant/get_parameters" in stopped["reason"], stopped
+    assert "resumes from there" in stopped["reason"] and stopped["trial_count"] == told
+    assert open(path).read().splitlines() == lines
+    m.graph.executor.add_node(m.graph.plant)
     answers = []
     assert c.spin_until(lambda: answers.append(c.start_learning()) or answers[-1][0], 10.0), \
         answers[-1]
@@ -516,3 +527,64 @@ def test_trial_through_core_pieces_matches_offline_first_trial(tiny_reference):
     loop.config.compensation.rise_time_s = TINY.rise_time_s
     record = loop.run(program, "pulse", trial_functions(trial, "pulse"))
     assert evaluate_trial(record, trial, program) == result
+
+
+class _Answer:
+    """What call_async returns: answered later by the test."""
+
+    def __init__(self):
+        self.callbacks, self.value = [], None
+
+    def add_done_callback(self, callback):
+        self.callbacks.append(callback)
+
+    def answer(self, value):
+        self.value = value
+        for callback in self.callbacks:
+            callback(self)
+
+    def result(self):
+        return self.value
+
+
+class _Server:
+    """A service client whose requests are kept, in the order sent, to answer by hand."""
+
+    srv_name = "/slave_controller/set_parameters_atomically"
+
+    def __init__(self):
+        self.sent = []
+
+    def call_async(self, request):
+        self.sent.append((request, _Answer()))
+        return self.sent[-1][1]
+
+
+def test_a_later_parameter_set_supersedes_one_still_retried():
+    # The learning that lost its slave restores the slave's parameters; nothing answers, so
+    # the restore is retried. A new learning sets its trial's parameters (on the restarted
+    # slave): the restore is not sent again, so it cannot land after the trial's set.
+    from cnc_friction.nodes.learning_supervisor import ServiceCall, ServiceCalls
+    server, calls, told = _Server(), ServiceCalls(), []
+    restore = ServiceCall(server, "restore", lambda r: told.append(("restore", r)),
+                          lambda why: told.append(("restore failed", why)), timeout_s=3.0)
+    calls.start(restore, supersede=True)
+    calls.check(restore.deadline + 0.01)          # no answer: attempt 2
+    assert [r for r, _ in server.sent] == ["restore", "restore"]
+    trial = ServiceCall(server, "trial", lambda r: told.append(("trial", r)),
+                        lambda why: told.append(("trial failed", why)), timeout_s=3.0)
+    calls.start(trial, supersede=True)
+    assert told == [("restore failed", f"superseded by a later call of {server.srv_name}")]
+    for _ in range(2):                            # the restore is never sent again
+        calls.check(trial.deadline + 0.01)
+    assert [r for r, _ in server.sent] == ["restore", "restore", "trial", "trial", "trial"]
+    server.sent[1][1].answer("late")             # a late answer to the restore: ignored
+    server.sent[-1][1].answer("ok")
+    calls.check(0.0)
+    assert told[1:] == [("trial", "ok")] and len(calls) == 0
+    # Without supersede (a reset, a get), calls to the same server go on side by side.
+    a = ServiceCall(server, "get a", told.append, told.append, timeout_s=3.0)
+    b = ServiceCall(server, "get b", told.append, told.append, timeout_s=3.0)
+    calls.start(a)
+    calls.start(b)
+    assert len(calls) == 2 and not a.done

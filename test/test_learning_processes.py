@@ -1,6 +1,6 @@
 """Learning survives killed processes: the four nodes as separate processes (scripts/*, as
 `ros2 run` starts them); the supervisor is killed with SIGKILL mid-learning and restarted,
-then the plant (the new one does not answer at first), then the slave controller; each time the learning resumes from its
+then the plant, then the slave controller; each time the learning resumes from its
 checkpoint, repeats no completed trial, and ends with the functions the core's learning with
 the same resets gives.
 
@@ -27,11 +27,11 @@ def test_learning_resumes_after_the_supervisor_the_plant_and_the_slave_are_kille
     assert stopped["state"] == "ABORTED" and stopped["trial_count"] == t2, stopped
     assert "stale_feedback" in stopped["reason"] and "resumes" in stopped["reason"], stopped
     assert o["reset_fault"]
-    # The new plant stopped (SIGSTOP) for longer than the supervisor's service timeout: the
-    # learning started then stopped in its preparation with the reason; the next start,
-    # once the plant answered, resumed with every trial kept.
-    assert any("no answer from worktable_plant" in r and "resumes" in r
-               for r in o["restarted_preparations"]), o.get("restarted_preparations")
+    # (A start while the new plant does not answer the supervisor yet stops in its
+    # preparation and is made again: restarted_preparations. test_graph_learning makes a
+    # plant deaf on purpose.)
+    assert all("no answer from" in r and "resumes" in r
+               for r in o.get("restarted_preparations", [])), o["restarted_preparations"]
     assert f"{t2} trials replayed" in o["resume_after_plant"], o
     # The slave's death: no answer from it, the learning stopped, resumable.
     t3 = o["kept_at_slave_kill"]
@@ -56,4 +56,5 @@ def test_learning_resumes_after_the_supervisor_the_plant_and_the_slave_are_kille
     assert o["resets"] == [1, t1 + 1, t2 + 1, t3 + 1]
     # Invalid trials are possible only where a kill cut a record (the trial before one).
     assert set(o["invalid"]) <= {t1, t2, t3}, o["invalid"]
-    assert o["same_as_core"], o["final"]
+    assert o["same_as_core"], {k: o.get(k) for k in (
+        "final", "resets", "invalid", "told_trials", "core_trials", "first_difference")}

@@ -41,7 +41,7 @@ from cnc_friction.experiments.reliability import (  # noqa: E402
     MotionTap, commanded_rows, plant_state, process_log, records_equal, start_node_process,
     stop_process, stop_rows, until_accepted)
 from cnc_friction.nodes import (  # noqa: E402
-    DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, PLANT, SLAVE, messages)
+    DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, PLANT, SLAVE, SUPERVISOR, messages)
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 
 TS = 1e-3
@@ -234,6 +234,48 @@ def test_the_plant_refuses_a_reset_during_a_motion_and_the_motion_runs_on(machin
     assert same, why
     # Idle again: the reset is taken.
     client.reset_plant(CIRCLE.start_position_m)
+
+
+def test_a_reset_refused_on_a_dead_slaves_word_is_asked_again(machine):
+    # A slave restarted mid-motion: the plant may still go by the dead one's last state (a
+    # motion executing) when the supervisor, which has the new slave's word already, resets
+    # it for a motion. The supervisor asks again until the plant hears the new slave; for
+    # longer than service_timeout_s it gives up with the plant's reason.
+    graph, client, _ = machine
+    client.set_parameters(SUPERVISOR, {"test.radius_m": 0.005, "test.feed_mm_min": 1000.0,
+                                       "service_timeout_s": 2.0})
+    plant, refusals, held = graph.plant, [], [True]
+    plant_view = plant.motion_running
+
+    def dead_slaves_word():
+        if held[0]:
+            refusals.append(time.monotonic())
+            if len(refusals) == 3:
+                held[0] = False   # the new slave's state reaches the plant
+            return "ghost-1"
+        return plant_view()
+
+    plant.motion_running = dead_slaves_word
+
+    def run_test() -> dict:
+        ok, text = client.trigger("run_test")
+        assert ok, text
+        assert client.spin_until(lambda: client.state(0.0).get(SUPERVISOR, {}).get("state")
+                                 in ("SUCCEEDED", "ABORTED"), 30.0)
+        return client.state()[SUPERVISOR]
+
+    final = run_test()
+    assert final["state"] == "SUCCEEDED" and len(refusals) == 3, (final, refusals)
+    # Asked again after RESET_RETRY_S each time, not at once.
+    assert all(b - a >= 0.2 for a, b in zip(refusals, refusals[1:])), refusals
+    # A plant that keeps saying so: ABORTED with its reason, once service_timeout_s is over.
+    held[0], refusals[:] = True, []
+    plant.motion_running = lambda: refusals.append(time.monotonic()) or "ghost-2"
+    final = run_test()
+    assert final["state"] == "ABORTED", final
+    assert messages.running_in_reset_refusal(SLAVE, final["reason"].split(": ", 1)[1]) \
+        == "ghost-2", final["reason"]
+    assert refusals[-1] - refusals[0] >= 2.0 - 0.25 - 1e-3 and len(refusals) >= 5, refusals
 
 
 @pytest.fixture

@@ -105,13 +105,15 @@ class MotionTap:
 
     def _on_samples(self, msg) -> None:
         try:
-            self._done(self._assembler.add_samples(self.messages.read_samples_block(msg)))
+            self._done(self._assembler.add_samples(self.messages.read_samples_block(msg),
+                                                   self.messages.block_motion_id(msg)))
         except ValueError:
             pass
 
     def _on_reversals(self, msg) -> None:
         try:
-            self._done(self._assembler.add_reversals(self.messages.read_reversals_block(msg)))
+            self._done(self._assembler.add_reversals(self.messages.read_reversals_block(msg),
+                                                     self.messages.block_motion_id(msg)))
         except ValueError:
             pass
 
@@ -394,11 +396,15 @@ class Machine:
 def until_accepted(client, call: Callable[[], tuple[bool, str]],
                    timeout_s: float) -> tuple[bool, str]:
     """``call()`` (a service's (accepted, message)) again and again, spinning the client,
-    until accepted or ``timeout_s`` passes; the last answer."""
+    until accepted or ``timeout_s`` passes; the last answer. A call not answered in its own
+    time counts as not accepted (a node just restarted may not answer at first)."""
     last = [(False, "not called")]
 
     def accepted() -> bool:
-        last[0] = call()
+        try:
+            last[0] = call()
+        except TimeoutError as exc:
+            last[0] = (False, str(exc))
         return last[0][0]
 
     client.spin_until(accepted, timeout_s)
@@ -897,9 +903,9 @@ def learning_emergency_stop() -> dict:
                 f"core's learning with the same resets, bit for bit: {same}", ok)
 
 
-def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
-    """(trials in a checkpoint, the numbers of those with an invalid result), after its
-    header line; a line cut by a kill is not one."""
+def _checkpoint_lines(path: str) -> list[dict]:
+    """The told trials in a checkpoint, after its header line; a line cut by a kill is not
+    one."""
     with open(path, encoding="utf-8") as f:
         lines = [ln for ln in f.read().split("\n")[1:] if ln.strip()]
     trials = []
@@ -908,20 +914,50 @@ def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
             trials.append(json.loads(line))
         except ValueError:
             break
+    return trials
+
+
+def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
+    """(trials in a checkpoint, the numbers of those with an invalid result)."""
+    trials = _checkpoint_lines(path)
     return len(trials), {i + 1 for i, t in enumerate(trials) if not t["result"]["valid"]}
 
 
-PAUSED_PLANT_S = 7.0   # > the supervisor's service_timeout_s (5 s): its first read fails
+def first_difference(told: list[dict], history: list) -> dict | None:
+    """The first trial where the graph's told trials (checkpoint lines) and the core's
+    (trial, result) history differ, both sides as checkpoint lines; None when one is a
+    prefix of the other."""
+    from ..core.learning.checkpoint import result_to_dict, trial_to_dict
+    for n, (line, (trial, result)) in enumerate(zip(told, history), start=1):
+        core = json.loads(json.dumps({"trial": trial_to_dict(trial),
+                                      "result": result_to_dict(result)}))
+        if line != core:
+            return {"trial": n, "graph": line, "core": core}
+    return None
 
 
-def learning_through_killed_processes(work_dir: str, domain_id: int | None = None) -> dict:
+def _follow_checkpoint(path: str, told: list, stop: threading.Event) -> None:
+    """Keep in ``told`` the longest run of trials the checkpoint at ``path`` has held."""
+    while not stop.wait(0.05):
+        try:
+            lines = _checkpoint_lines(path)
+        except (OSError, ValueError, KeyError):
+            continue
+        if len(lines) > len(told):
+            told[:] = lines
+
+
+def learning_through_killed_processes(work_dir: str, domain_id: int | None = None,
+                                     kill_delays_s: tuple = (0.0, 0.0, 0.0)) -> dict:
     """The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
-    new plant, ~/reset_fault; the new plant stopped (SIGSTOP) for PAUSED_PLANT_S: a learning
-    started then stops in its preparation, and started again it resumes; then the same kill
-    with the slave. What happened, for the caller to judge: the trials kept at each kill,
-    the answers, which trials ran in which learning, and whether the functions equal the
-    core's learning with the same resets."""
+    new plant, ~/reset_fault, and it resumes; then the same kill with the slave. A start
+    while a restarted node does not answer the supervisor yet stops in its preparation and
+    is made again (``restarted_preparations``). What happened, for the caller to judge: the
+    trials kept at each kill, the answers, which trials ran in which learning, and whether
+    the functions equal the core's learning with the same resets (if not, the first trial
+    that differs). kill_delays_s: waits (supervisor, plant, slave) after the 12 trials
+    before each kill, to land the kills in other phases of a trial."""
     import signal
 
     import rclpy
@@ -936,7 +972,9 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     home = os.path.join(work_dir, "home")
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=home)
-    parameters = {SLAVE: {"lock_step_feedback_timeout_s": 1.0}}
+    # A dead plant is seen within 3 s (5 s by default); a loaded machine can stall a live
+    # one for a second.
+    parameters = {SLAVE: {"lock_step_feedback_timeout_s": 3.0}}
     procs, runs, out = {}, {}, {}
 
     def start(name):
@@ -945,6 +983,9 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
             work_dir, f"{name}.{runs[name]}.log"), parameters.get(name))
 
     def kill(name):
+        delay = dict(zip((SUPERVISOR, PLANT, SLAVE), kill_delays_s))[name]
+        if delay > 0:
+            client.spin_until(lambda: False, delay)   # states keep coming in meanwhile
         stop_process(procs[name], signal.SIGKILL)
 
     def plant_answers() -> bool:
@@ -957,6 +998,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     client = GraphClient(ns, ctx)
+    stop_tail = threading.Event()
     old_home = os.environ.get("CNC_FRICTION_HOME")
     os.environ["CNC_FRICTION_HOME"] = home   # this process reads the same files
     try:
@@ -966,6 +1008,12 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         if not client.wait_for_graph(90.0):
             raise RuntimeError("the processes did not come up")
         path = checkpoint_path(default_functions_file(ns, "pulse"))
+        # Every told trial, for a learning that does not end as the core's: the checkpoint
+        # only grows (a resume rewrites the same lines) until the learning's end removes it.
+        told: list[dict] = []
+        tail = threading.Thread(target=_follow_checkpoint, args=(path, told, stop_tail),
+                                daemon=True)
+        tail.start()
 
         def state():
             return client.supervisor_state(0.0)
@@ -1038,15 +1086,6 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
                                             60.0)[0]
         # The dead plant's services stay matched until its DDS lease runs out.
         client.spin_until(plant_answers, 60.0)
-        # A plant that does not answer yet, as a restarted one may not for some seconds: the
-        # learning started then stops in its preparation, nothing run; started again once
-        # the plant answers, it resumes.
-        paused = procs[PLANT]
-        os.killpg(paused.pid, signal.SIGSTOP)
-        timer = threading.Timer(PAUSED_PLANT_S, lambda: paused.poll() is None
-                                and os.killpg(paused.pid, signal.SIGCONT))
-        timer.daemon = True
-        timer.start()
         out["resume_after_plant"] = resume(60.0)
         ids.append(client._learning_id)
         # The slave is killed mid-learning: no answer from it, the learning stops. Invalid
@@ -1066,11 +1105,16 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         out["learning_ids"] = ids
         resets = {n for i, n, st, r in ended.values() if r}
         out["resets"] = sorted(resets)
+        history: list = []
+        reference = _reference_learning(resets=resets, invalid=invalid, history=history)
         out["same_as_core"] = (final["state"] == "SUCCEEDED" and
-                               client.learned_functions().to_dict()
-                               == _reference_learning(resets=resets,
-                                                      invalid=invalid).to_dict())
+                               client.learned_functions().to_dict() == reference.to_dict())
+        if not out["same_as_core"]:
+            stop_tail.set()
+            out["told_trials"], out["core_trials"] = len(told), len(history)
+            out["first_difference"] = first_difference(told, history)
     finally:
+        stop_tail.set()
         if old_home is None:
             os.environ.pop("CNC_FRICTION_HOME", None)
         else:
@@ -1091,15 +1135,14 @@ def learning_processes_killed() -> dict:
           and o["after_plant_kill"]["state"] == "ABORTED"
           and "stale_feedback" in o["after_plant_kill"]["reason"]
           and f"{t2} trials replayed" in o["resume_after_plant"]
-          and any(f"no answer from {PLANT}" in r for r in o.get("restarted_preparations", []))
           and o["after_slave_kill"]["state"] == "ABORTED"
           and f"{t3} trials replayed" in o["resume_after_slave"]
           and o["final"]["state"] == "SUCCEEDED" and o["same_as_core"]
           and o["resets"] == [1, t1 + 1, t2 + 1, t3 + 1])
     return _row("processes killed during learning", "SIGKILL to the learning_supervisor "
                 "process after 12 trials, a new one; then to the worktable_plant process, a "
-                f"new one, not answering for its first {PAUSED_PLANT_S:g} s (SIGSTOP); then to "
-                "the slave_controller process, a new one", "resume from the checkpoint each "
+                "new one; then to the slave_controller process, a new one",
+                "resume from the checkpoint each "
                 "time (a start while a node does not answer stops in its preparation, nothing "
                 "run, and the next start resumes), no completed trial repeated, nothing "
                 "accepted lost",

@@ -330,14 +330,14 @@ class GraphClient:
             rows = messages.read_samples_block(msg)
         except ValueError:
             return   # not a table we know; the record then stays incomplete and says so
-        self._collect(self._assembler.add_samples(rows))
+        self._collect(self._assembler.add_samples(rows, messages.block_motion_id(msg)))
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
         try:
             rows = messages.read_reversals_block(msg)
         except ValueError:
             return
-        self._collect(self._assembler.add_reversals(rows))
+        self._collect(self._assembler.add_reversals(rows, messages.block_motion_id(msg)))
 
     def _collect(self, assembly) -> None:
         if assembly is not None:

@@ -68,6 +68,7 @@ DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 # trial_fault_reset parameter). An emergency stop, lost or bad feedback stop the learning.
 TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
 PROGRAM_RESEND_S = 1.0
+RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
 PROGRAM_SENDS = 10
 HOME_ENV = "CNC_FRICTION_HOME"
 # Slave parameters a learning changes and puts back when it is canceled or fails.
@@ -132,9 +133,11 @@ class _Run:
         self.record = None
         self.last_progress = 0.0
         self.last_heard = 0.0            # when the slave last reported this motion
+        self.reset_retry_until = None    # resets refused on a gone slave's word: retried
+        self.retry_at = 0.0              # until then, every RESET_RETRY_S
 
 
-class _Call:
+class ServiceCall:
     """One asynchronous service call of another node, with a deadline per attempt.
 
     Retried when no answer comes: the first answers to a client that was just created can be
@@ -174,6 +177,13 @@ class _Call:
             return
         self.then(response)
 
+    def supersede(self, reason: str) -> None:
+        """No more attempts: a later call makes this one moot (its attempts already sent
+        reach the server before the later call's, in the order they were sent)."""
+        if not self.done:
+            self.done = True
+            self.fail(reason)
+
     def check(self, now: float) -> None:
         if self.done or now < self.deadline:
             return
@@ -183,6 +193,32 @@ class _Call:
         self.done = True
         self.fail(f"no answer from {self.client.srv_name} ({self.attempts} attempts in "
                   f"{self.timeout_s * self.attempts:.3g} s)")
+
+
+class ServiceCalls:
+    """The node's service calls in flight (``ServiceCall``), checked by its watchdog."""
+
+    def __init__(self):
+        self._calls: list[ServiceCall] = []
+
+    def start(self, call: ServiceCall, supersede: bool = False) -> None:
+        """Send ``call``. supersede (parameter sets): the newest call to a server wins; an
+        earlier one still retried (a restore after a learning that lost its slave, say)
+        would otherwise land on a restarted node after this one."""
+        if supersede:
+            for other in self._calls:
+                if other.client is call.client:
+                    other.supersede(f"superseded by a later call of {call.client.srv_name}")
+        self._calls.append(call)
+        call.send()
+
+    def check(self, now: float) -> None:
+        for call in list(self._calls):
+            call.check(now)
+        self._calls = [c for c in self._calls if not c.done]
+
+    def __len__(self) -> int:
+        return len(self._calls)
 
 
 class _Learning:
@@ -249,7 +285,7 @@ class LearningSupervisor(Node):
         p.add_listener(self._on_parameters)
 
         self._run: _Run | None = None
-        self._calls: list[_Call] = []
+        self._calls = ServiceCalls()
         self._learning: _Learning | None = None
         self._task: str | None = None
         self._counter = 0
@@ -463,8 +499,8 @@ class LearningSupervisor(Node):
             if ok:
                 self.get_logger().info(f"kept functions loaded into {SLAVE}")
             else:
-                self.get_logger().error(f"{SLAVE} refused the kept functions: {reason}")
-                self._publish_state(reason=f"{SLAVE} refused the kept functions: {reason}")
+                self.get_logger().error(f"kept functions not loaded into {SLAVE}: {reason}")
+                self._publish_state(reason=f"kept functions not loaded into {SLAVE}: {reason}")
 
         reason = self.set_slave_parameters(values, done)
         if reason:
@@ -582,7 +618,7 @@ class LearningSupervisor(Node):
             start = [float(v) for v in program.start_position_m]
             request = SetParameters.Request(
                 parameters=[parameter("initial_position_m", start).to_parameter_msg()])
-            self._await(self._plant_params, request, self._after_positioning)
+            self._await(self._plant_params, request, self._after_positioning, supersede=True)
         else:
             run.phase = "sending"
             # Stamp 0: the next sample the slave has not answered, where the last motion left
@@ -591,7 +627,7 @@ class LearningSupervisor(Node):
             self._send_program()
         return None
 
-    def _await(self, client, request, then) -> None:
+    def _await(self, client, request, then, supersede: bool = False) -> None:
         run = self._run
         run.deadline = math.inf   # the call has its own deadline
 
@@ -607,7 +643,7 @@ class LearningSupervisor(Node):
             if self._run is run:
                 self._end(ABORTED, None, f"{run.phase}: {reason}")
 
-        self._call(client, request, answered, failed)
+        self._call(client, request, answered, failed, supersede)
 
     def _after_positioning(self, response) -> None:
         result = response.results[0]
@@ -618,11 +654,28 @@ class LearningSupervisor(Node):
         self._await(self._plant_reset, Trigger.Request(), self._after_reset)
 
     def _after_reset(self, response) -> None:
+        run = self._run
         if not response.success:
+            running = messages.running_in_reset_refusal(SLAVE, response.message)
+            now = time.monotonic()
+            first = run.reset_retry_until is None
+            if first:
+                run.reset_retry_until = now + self.params["service_timeout_s"]
+            if (running is not None and now < run.reset_retry_until
+                    and running != (self._slave_state or {}).get("executing_motion_id")):
+                # The plant goes by the last state it has of the slave; that of a slave just
+                # restarted may not have reached it yet, so it speaks for the dead one, whose
+                # motion we know has ended: ask again shortly.
+                if first:
+                    self.get_logger().info(
+                        f"{PLANT} refused the reset: it still has {SLAVE} executing {running} "
+                        f"(a slave restarted?); asking again for up to "
+                        f"{self.params['service_timeout_s']:g} s")
+                run.phase, run.retry_at = "reset_wait", now + RESET_RETRY_S
+                return
             self._end(ABORTED, None, f"{PLANT} reset failed: {response.message}")
             return
         stamp_ns = messages.start_stamp_after_reset(response.message)
-        run = self._run
         run.phase = "sending"
         run.message = messages.program_to_trajectory(run.program, run.info, stamp_ns)
         self._send_program()
@@ -687,14 +740,16 @@ class LearningSupervisor(Node):
             rows = messages.read_samples_block(msg)
         except ValueError:
             return   # not a table we know; the record then stays incomplete
-        self._record_complete(self._assembler.add_samples(rows))
+        self._record_complete(self._assembler.add_samples(rows,
+                                                          messages.block_motion_id(msg)))
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
         try:
             rows = messages.read_reversals_block(msg)
         except ValueError:
             return
-        self._record_complete(self._assembler.add_reversals(rows))
+        self._record_complete(self._assembler.add_reversals(rows,
+                                                            messages.block_motion_id(msg)))
 
     def _record_complete(self, assembly) -> None:
         run = self._run
@@ -746,10 +801,12 @@ class LearningSupervisor(Node):
         self._maybe_push_kept()
         self._maybe_auto_start()
         now = time.monotonic()
-        for call in list(self._calls):
-            call.check(now)
-        self._calls = [c for c in self._calls if not c.done]
+        self._calls.check(now)
         run = self._run
+        if run is not None and run.phase == "reset_wait" and now >= run.retry_at:
+            run.phase = "resetting"
+            self._await(self._plant_reset, Trigger.Request(), self._after_reset)
+            return
         if run is not None and run.phase == "sending" and time.monotonic() > run.deadline \
                 and run.sends < PROGRAM_SENDS:
             self._send_program()
@@ -771,12 +828,12 @@ class LearningSupervisor(Node):
                 self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
             self._end(ABORTED, None, f"timed out waiting for {what}")
 
-    def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
-        """client.call_async(request) with retries; then(response) or fail(reason), once."""
-        call = _Call(client, request, self._live(then), self._live(fail),
-                     self.params["service_timeout_s"])
-        self._calls.append(call)
-        call.send()
+    def _call(self, client, request, then: Callable, fail: Callable[[str], None],
+              supersede: bool = False) -> None:
+        """client.call_async(request) with retries; then(response) or fail(reason), once
+        (supersede: see ServiceCalls.start)."""
+        self._calls.start(ServiceCall(client, request, self._live(then), self._live(fail),
+                                      self.params["service_timeout_s"]), supersede)
 
     def set_slave_parameters(self, values: dict,
                              on_done: Callable[[bool, str], None] | None = None,
@@ -792,7 +849,8 @@ class LearningSupervisor(Node):
         report = on_done if on_done is not None else (lambda ok, reason: None)
         self._call(self._slave_atomic, request,
                    lambda r: report(bool(r.result.successful), r.result.reason),
-                   on_lost if on_lost is not None else (lambda reason: report(False, reason)))
+                   on_lost if on_lost is not None else (lambda reason: report(False, reason)),
+                   supersede=True)
         return None
 
     def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):
@@ -1179,7 +1237,9 @@ class LearningSupervisor(Node):
                 self._finish_learning(CANCELED, "canceled on ~/cancel_learning")
                 return
             if not ok:
-                # A trial the slave cannot take is an invalid trial: retried once, then skipped.
+                # A trial the slave cannot take is an invalid trial: retried once, then skipped;
+                # the next starts from a reset machine, as after any invalid trial.
+                L.next_start_m = None
                 self._tell(L, evaluate_trial(None, trial, program, valid=False,
                                              reason=f"{SLAVE} refused the trial's pulse "
                                                     f"parameters: {why}"))

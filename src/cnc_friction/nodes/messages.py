@@ -203,6 +203,23 @@ def reset_answer(stamp_ns: int, clock_mode: str, position_m, feedback) -> str:
                     "feedback": [float(v) for v in feedback]})
 
 
+_RUNNING_REFUSAL = "reset refused: {slave} is executing {motion_id}; stop it first (an empty " \
+                   "trajectory, or ~/emergency_stop)"
+
+
+def reset_refusal_running(slave: str, motion_id: str) -> str:
+    """The message of the plant's ~/reset refusal while the slave reports a motion running."""
+    return _RUNNING_REFUSAL.format(slave=slave, motion_id=motion_id)
+
+
+def running_in_reset_refusal(slave: str, message: str) -> str | None:
+    """The motion id a ~/reset refusal says runs on ``slave``; None for another refusal."""
+    head, tail = _RUNNING_REFUSAL.format(slave=slave, motion_id="\0").split("\0")
+    if message.startswith(head) and message.endswith(tail) and len(message) > len(head + tail):
+        return message[len(head):len(message) - len(tail)]
+    return None
+
+
 def start_stamp_after_reset(answer: str) -> int:
     """The stamp a program should start at after a reset: the reset sample's in lock step
     (so the motion repeats the core runner), 0 = the next sample in real time, where the
@@ -542,15 +559,18 @@ REVERSAL_COLUMNS = ("k", "axis_index", "direction", "reverse_acceleration_m_s2",
                     "duration_s")
 
 
-def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str]) -> Float64MultiArray:
-    """A 2-D table: dim[0] = rows (labelled ``row_label``), dim[1] = the column names."""
+def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str],
+                  motion_id: str = "") -> Float64MultiArray:
+    """A 2-D table: dim[0] = rows (labelled ``row_label``, or ``row_label/motion_id`` for
+    the rows of one motion), dim[1] = the column names."""
     columns = tuple(columns)
     rows = np.ascontiguousarray(rows, dtype=np.float64)
     if rows.ndim != 2 or rows.shape[1] != len(columns):
         raise ValueError(f"table of shape {rows.shape} for {len(columns)} columns")
     n, m = rows.shape
     msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=row_label, size=n, stride=n * m),
+    label = f"{row_label}/{motion_id}" if motion_id else row_label
+    msg.layout.dim = [MultiArrayDimension(label=label, size=n, stride=n * m),
                       MultiArrayDimension(label=",".join(columns), size=m, stride=m)]
     msg.layout.data_offset = 0
     data = array.array("d")
@@ -563,7 +583,7 @@ def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -
     """Rows with ``columns`` in that order, found by name; ValueError if something is off."""
     columns = tuple(columns)
     dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].label != row_label:
+    if len(dims) != 2 or dims[0].label.partition("/")[0] != row_label:
         raise ValueError(f"expected a 2-D table of {row_label}")
     names = dims[1].label.split(",")
     n, m = int(dims[0].size), int(dims[1].size)
@@ -581,16 +601,21 @@ def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -
     return table[:, index] if index != list(range(m)) else table.copy()
 
 
-def samples_block(rows: np.ndarray) -> Float64MultiArray:
-    return table_message(rows, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS)
+def block_motion_id(msg: Float64MultiArray) -> str:
+    """The motion a table's rows belong to ("" when the table does not say)."""
+    return msg.layout.dim[0].label.partition("/")[2] if msg.layout.dim else ""
+
+
+def samples_block(rows: np.ndarray, motion_id: str = "") -> Float64MultiArray:
+    return table_message(rows, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS, motion_id)
 
 
 def read_samples_block(msg: Float64MultiArray) -> np.ndarray:
     return read_table(msg, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS)
 
 
-def reversals_block(rows: np.ndarray) -> Float64MultiArray:
-    return table_message(rows, REVERSAL_ROW_LABEL, REVERSAL_COLUMNS)
+def reversals_block(rows: np.ndarray, motion_id: str = "") -> Float64MultiArray:
+    return table_message(rows, REVERSAL_ROW_LABEL, REVERSAL_COLUMNS, motion_id)
 
 
 def read_reversals_block(msg: Float64MultiArray) -> np.ndarray:
@@ -808,8 +833,10 @@ class RecordAssembler:
 
     Motions run one after another, and the slave publishes a motion's blocks after its
     EXECUTING state and before its final state; a block that does not fit the open motion
-    (its rows are already there) is kept for the next one, so messages of different topics
-    may arrive in any order. ``add_*`` return the assembly when it became complete.
+    is kept for the next one, so messages of different topics may arrive in any order.
+    Blocks that name their motion (``motion_id``) go to that motion only: those of a motion
+    cut short (a slave killed before its final state) never fill the next one's rows.
+    ``add_*`` return the assembly when it became complete.
     """
 
     MAX_PENDING = 10000
@@ -830,10 +857,17 @@ class RecordAssembler:
     def _adopt_pending(self) -> None:
         rows, self._pending_rows = self._pending_rows, []
         revs, self._pending_reversals = self._pending_reversals, []
-        for r in rows:
-            self._add_rows(r)
-        for r in revs:
-            self._add_reversal(r)
+        for motion_id, r in rows:
+            self._add_rows(r, motion_id)
+        for motion_id, r in revs:
+            self._add_reversal(r, motion_id)
+
+    def _for_current(self, motion_id: str) -> MotionAssembly | None:
+        """The open motion, if rows of ``motion_id`` ("": unnamed) may belong to it."""
+        cur = self.current
+        if cur is not None and (not motion_id or motion_id == cur.motion_id):
+            return cur
+        return None
 
     def add_state(self, state: dict) -> MotionAssembly | None:
         kind = state.get("state")
@@ -866,34 +900,36 @@ class RecordAssembler:
         cur.final = dict(state)
         return self._check_complete()
 
-    def _add_rows(self, rows: np.ndarray) -> None:
-        cur = self.current
+    def _add_rows(self, rows: np.ndarray, motion_id: str = "") -> None:
+        cur = self._for_current(motion_id)
         if cur is None:
-            self._pending_rows.append(rows)
-            del self._pending_rows[:-self.MAX_PENDING]
+            if not (self.completed is not None and motion_id == self.completed.motion_id):
+                self._pending_rows.append((motion_id, rows))
+                del self._pending_rows[:-self.MAX_PENDING]
             return
         ok = cur.accepts(rows)
         if ok.any():
             cur.add_rows(rows[ok])
         if not ok.all():
-            self._pending_rows.append(rows[~ok])
+            self._pending_rows.append((motion_id, rows[~ok]))
             del self._pending_rows[:-self.MAX_PENDING]
 
-    def _add_reversal(self, row: np.ndarray) -> None:
-        cur = self.current
+    def _add_reversal(self, row: np.ndarray, motion_id: str = "") -> None:
+        cur = self._for_current(motion_id)
         if cur is not None and cur.accepts_reversal(row):
             cur.add_reversal(row)
-        else:
-            self._pending_reversals.append(row)
+        elif not (self.completed is not None and motion_id == self.completed.motion_id):
+            self._pending_reversals.append((motion_id, row))
             del self._pending_reversals[:-self.MAX_PENDING]
 
-    def add_samples(self, rows: np.ndarray) -> MotionAssembly | None:
-        self._add_rows(rows)
+    def add_samples(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
+        """Rows of the servo record; ``motion_id``: the motion they belong to, if known."""
+        self._add_rows(rows, motion_id)
         return self._check_complete()
 
-    def add_reversals(self, rows: np.ndarray) -> MotionAssembly | None:
+    def add_reversals(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
         for row in rows:
-            self._add_reversal(row)
+            self._add_reversal(row, motion_id)
         return self._check_complete()
 
     def _check_complete(self) -> MotionAssembly | None:

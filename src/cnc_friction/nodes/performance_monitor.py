@@ -94,7 +94,7 @@ class PerformanceMonitor(Node):
         except ValueError as exc:
             self.get_logger().warn(f"ignored a sample block: {exc}", throttle_duration_sec=5.0)
             return
-        self._after(self.assembler.add_samples(rows))
+        self._after(self.assembler.add_samples(rows, messages.block_motion_id(msg)))
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
         try:
@@ -102,7 +102,7 @@ class PerformanceMonitor(Node):
         except ValueError as exc:
             self.get_logger().warn(f"ignored a reversal block: {exc}", throttle_duration_sec=5.0)
             return
-        self._after(self.assembler.add_reversals(rows))
+        self._after(self.assembler.add_reversals(rows, messages.block_motion_id(msg)))
 
     def _on_state(self, msg: String) -> None:
         try:

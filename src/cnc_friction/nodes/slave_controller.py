@@ -406,7 +406,8 @@ class SlaveController(Node):
                 if rev is not None and rev[0] == k:
                     # rev = (index, new direction, reverse acceleration, amplitude, duration)
                     row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
-                    self._pub_reversals.publish(messages.reversals_block(row))
+                    self._pub_reversals.publish(
+                        messages.reversals_block(row, self._motion["motion_id"]))
                     self._reversal_count += 1
         if servo.k - self._rows_sent >= self.params["block_size"]:
             self._flush()
@@ -461,7 +462,8 @@ class SlaveController(Node):
         size = self.params["block_size"]
         while self._rows_sent < stop:
             end = min(stop, self._rows_sent + size)
-            self._pub_samples.publish(messages.samples_block(self._rows(self._rows_sent, end)))
+            self._pub_samples.publish(messages.samples_block(self._rows(self._rows_sent, end),
+                                                             self._motion["motion_id"]))
             self._rows_sent = end
 
     def _finish(self, state: str, reason: str) -> None:

@@ -184,8 +184,7 @@ class WorktablePlant(Node):
             running = self.motion_running()
             if running is not None:
                 response.success = False
-                response.message = (f"reset refused: {SLAVE} is executing {running}; stop it "
-                                    "first (an empty trajectory, or ~/emergency_stop)")
+                response.message = messages.reset_refusal_running(SLAVE, running)
                 return response
             pos = tuple(float(v) for v in self.params["initial_position_m"])
             # Nothing of the last motion drives the reset axes (real time holds commands).

@@ -118,15 +118,15 @@ def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
 
 def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | None = None,
                   progress: Callable | None = None, mode: str = "pulse", *,
-                  resets: Collection[int] = (),
-                  invalid: Collection[int] = ()) -> tuple[LearnedFunctions, Learner]:
+                  resets: Collection[int] = (), invalid: Collection[int] = (),
+                  history: list | None = None) -> tuple[LearnedFunctions, Learner]:
     """Run a whole learning on a core ``ServoLoop`` (no ROS): the reference the graph's
     learning supervisor must agree with, and a quick way to study settings.
 
     resets / invalid replay what interrupted a learning on the machine: trials (numbered
     from 1, retries included) that started from a machine put at rest, and trials that gave
     an invalid result (a fault; the next trial then starts from rest, as the supervisor
-    does)."""
+    does). history: a list to which each (trial, result) told is appended."""
     learner = Learner(settings, channels=default_channels(settings.per_direction),
                       initial=initial)
     loop.config.compensation.rise_time_s = settings.rise_time_s
@@ -137,14 +137,17 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
         n = learner.trial_count + 1
         program = trial_program(trial, settings)
         if n in invalid:
-            learner.tell(evaluate_trial(None, trial, program, valid=False,
-                                        reason=f"trial {n} replayed as invalid"))
+            result = evaluate_trial(None, trial, program, valid=False,
+                                    reason=f"trial {n} replayed as invalid")
             reset = True
         else:
             record = loop.run(program, mode=mode, functions=trial_functions(trial, mode),
                               reset_plant=True if reset or n in resets else None)
             reset = False
-            learner.tell(evaluate_trial(record, trial, program))
+            result = evaluate_trial(record, trial, program)
+        learner.tell(result)
+        if history is not None:
+            history.append((trial, result))
         if progress is not None:
             progress(learner.progress)
     return learner.result(), learner
