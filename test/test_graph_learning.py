@@ -580,11 +580,24 @@ def test_a_later_parameter_set_supersedes_one_still_retried():
     assert [r for r, _ in server.sent] == ["restore", "restore", "trial", "trial", "trial"]
     server.sent[1][1].answer("late")             # a late answer to the restore: ignored
     server.sent[-1][1].answer("ok")
-    calls.check(0.0)
-    assert told[1:] == [("trial", "ok")] and len(calls) == 0
-    # Without supersede (a reset, a get), calls to the same server go on side by side.
+    assert calls.check(0.0) == [] and len(calls) == 0   # answered: nothing to renew
+    assert told[1:] == [("trial", "ok")]
+    # Without supersede (a reset, a get), calls to the same server go on side by side. A
+    # client is to be renewed when its last call that ended got no answer at all, once no
+    # call uses it: not after a, since b (answered) ended later; after c.
     a = ServiceCall(server, "get a", told.append, told.append, timeout_s=3.0)
-    b = ServiceCall(server, "get b", told.append, told.append, timeout_s=3.0)
+    b = ServiceCall(server, "get b", told.append, told.append, timeout_s=30.0)
     calls.start(a)
     calls.start(b)
     assert len(calls) == 2 and not a.done
+    for _ in range(2):
+        assert calls.check(a.deadline + 0.01) == []   # a retried; b not due yet
+    assert calls.check(a.deadline + 0.01) == [] and a.silent   # a gave up; b still uses it
+    c = ServiceCall(server, "get c", told.append, told.append, timeout_s=3.0)
+    calls.start(c)
+    next(f for r, f in server.sent if r == "get b").answer("b")   # b's one attempt
+    assert calls.check(0.0) == [] and len(calls) == 1   # c still in flight
+    for _ in range(2):
+        assert calls.check(c.deadline + 0.01) == []   # c retried
+    # c gets no answer at all, and no call uses the client any more: renew it.
+    assert calls.check(c.deadline + 0.01) == [server] and c.silent and len(calls) == 0

@@ -157,6 +157,7 @@ class ServiceCall:
         self.timeout_s = timeout_s / self.ATTEMPTS
         self.attempts = 0
         self.done = False
+        self.silent = False              # gave up: no attempt was answered
         self.deadline = math.inf
 
     def send(self) -> None:
@@ -190,7 +191,7 @@ class ServiceCall:
         if self.attempts < self.ATTEMPTS:
             self.send()
             return
-        self.done = True
+        self.done = self.silent = True
         self.fail(f"no answer from {self.client.srv_name} ({self.attempts} attempts in "
                   f"{self.timeout_s * self.attempts:.3g} s)")
 
@@ -200,6 +201,7 @@ class ServiceCalls:
 
     def __init__(self):
         self._calls: list[ServiceCall] = []
+        self._deaf: dict = {}            # id -> client whose last call got no answer
 
     def start(self, call: ServiceCall, supersede: bool = False) -> None:
         """Send ``call``. supersede (parameter sets): the newest call to a server wins; an
@@ -212,10 +214,22 @@ class ServiceCalls:
         self._calls.append(call)
         call.send()
 
-    def check(self, now: float) -> None:
+    def check(self, now: float) -> list:
+        """Retry or give up what is due; the clients to renew: those whose last call that
+        ended got no answer at all, once no call in flight uses them."""
         for call in list(self._calls):
             call.check(now)
+        for call in self._calls:
+            if call.done:
+                if call.silent:
+                    self._deaf[id(call.client)] = call.client
+                else:
+                    self._deaf.pop(id(call.client), None)
         self._calls = [c for c in self._calls if not c.done]
+        renew = [c for c in self._deaf.values() if not any(k.client is c for k in self._calls)]
+        for client in renew:
+            del self._deaf[id(client)]
+        return renew
 
     def __len__(self) -> int:
         return len(self._calls)
@@ -317,14 +331,17 @@ class LearningSupervisor(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._pub_program = self.create_publisher(JointTrajectory, f"{SLAVE}/joint_trajectory",
                                                   PROGRAM_QOS)
-        self._plant_reset = self.create_client(Trigger, f"{PLANT}/reset")
-        self._plant_params = self.create_client(SetParameters, f"{PLANT}/set_parameters")
-        self._plant_get = self.create_client(GetParameters, f"{PLANT}/get_parameters")
-        self._slave_params = self.create_client(SetParameters, f"{SLAVE}/set_parameters")
-        self._slave_atomic = self.create_client(SetParametersAtomically,
-                                                f"{SLAVE}/set_parameters_atomically")
-        self._slave_get = self.create_client(GetParameters, f"{SLAVE}/get_parameters")
-        self._slave_reset_fault = self.create_client(Trigger, f"{SLAVE}/reset_fault")
+        # Service clients by attribute: (type, service), so that one can be renewed.
+        self._client_specs = {
+            "_plant_reset": (Trigger, f"{PLANT}/reset"),
+            "_plant_params": (SetParameters, f"{PLANT}/set_parameters"),
+            "_plant_get": (GetParameters, f"{PLANT}/get_parameters"),
+            "_slave_params": (SetParameters, f"{SLAVE}/set_parameters"),
+            "_slave_atomic": (SetParametersAtomically, f"{SLAVE}/set_parameters_atomically"),
+            "_slave_get": (GetParameters, f"{SLAVE}/get_parameters"),
+            "_slave_reset_fault": (Trigger, f"{SLAVE}/reset_fault")}
+        for attr, (srv_type, service) in self._client_specs.items():
+            setattr(self, attr, self.create_client(srv_type, service))
         live = self._live
         self.create_subscription(String, f"{SLAVE}/motion_state", live(self._on_slave_state),
                                  LATCHED_READER_QOS)
@@ -801,7 +818,8 @@ class LearningSupervisor(Node):
         self._maybe_push_kept()
         self._maybe_auto_start()
         now = time.monotonic()
-        self._calls.check(now)
+        for client in self._calls.check(now):
+            self._renew_client(client)
         run = self._run
         if run is not None and run.phase == "reset_wait" and now >= run.retry_at:
             run.phase = "resetting"
@@ -827,6 +845,17 @@ class LearningSupervisor(Node):
                 # The motion may still run: stop it, so the next program is not refused.
                 self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
             self._end(ABORTED, None, f"timed out waiting for {what}")
+
+    def _renew_client(self, client) -> None:
+        """A new client for a service whose last call got no answer. A restarted node has
+        been seen to stay deaf to a client for over a minute (about once in a hundred runs
+        of SIGKILL and restart); a new client goes through discovery afresh."""
+        for attr, (srv_type, service) in self._client_specs.items():
+            if getattr(self, attr) is client:
+                self.destroy_client(client)
+                setattr(self, attr, self.create_client(srv_type, service))
+                self.get_logger().info(f"no answer from {client.srv_name}: client renewed")
+                return
 
     def _call(self, client, request, then: Callable, fail: Callable[[str], None],
               supersede: bool = False) -> None:
