@@ -14,6 +14,7 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import pytest  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.task import Future  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from cnc_friction.core.learning import LearningSettings, Learner  # noqa: E402
@@ -529,24 +530,6 @@ def test_trial_through_core_pieces_matches_offline_first_trial(tiny_reference):
     assert evaluate_trial(record, trial, program) == result
 
 
-class _Answer:
-    """What call_async returns: answered later by the test."""
-
-    def __init__(self):
-        self.callbacks, self.value = [], None
-
-    def add_done_callback(self, callback):
-        self.callbacks.append(callback)
-
-    def answer(self, value):
-        self.value = value
-        for callback in self.callbacks:
-            callback(self)
-
-    def result(self):
-        return self.value
-
-
 class _Server:
     """A service client whose requests are kept, in the order sent, to answer by hand."""
 
@@ -556,7 +539,7 @@ class _Server:
         self.sent = []
 
     def call_async(self, request):
-        self.sent.append((request, _Answer()))
+        self.sent.append((request, Future()))   # answered by the test (set_result)
         return self.sent[-1][1]
 
 
@@ -578,8 +561,8 @@ def test_a_later_parameter_set_supersedes_one_still_retried():
     for _ in range(2):                            # the restore is never sent again
         calls.check(trial.deadline + 0.01)
     assert [r for r, _ in server.sent] == ["restore", "restore", "trial", "trial", "trial"]
-    server.sent[1][1].answer("late")             # a late answer to the restore: ignored
-    server.sent[-1][1].answer("ok")
+    server.sent[1][1].set_result("late")          # a late answer to the restore: ignored
+    server.sent[-1][1].set_result("ok")
     assert calls.check(0.0) == [] and len(calls) == 0   # answered: nothing to renew
     assert told[1:] == [("trial", "ok")]
     # Without supersede (a reset, a get), calls to the same server go on side by side. A
@@ -595,7 +578,7 @@ def test_a_later_parameter_set_supersedes_one_still_retried():
     assert calls.check(a.deadline + 0.01) == [] and a.silent   # a gave up; b still uses it
     c = ServiceCall(server, "get c", told.append, told.append, timeout_s=3.0)
     calls.start(c)
-    next(f for r, f in server.sent if r == "get b").answer("b")   # b's one attempt
+    next(f for r, f in server.sent if r == "get b").set_result("b")   # b's one attempt
     assert calls.check(0.0) == [] and len(calls) == 1   # c still in flight
     for _ in range(2):
         assert calls.check(c.deadline + 0.01) == []   # c retried

@@ -1110,7 +1110,6 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         out["same_as_core"] = (final["state"] == "SUCCEEDED" and
                                client.learned_functions().to_dict() == reference.to_dict())
         if not out["same_as_core"]:
-            stop_tail.set()
             out["told_trials"], out["core_trials"] = len(told), len(history)
             out["first_difference"] = first_difference(told, history)
     finally:

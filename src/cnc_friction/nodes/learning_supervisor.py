@@ -68,6 +68,7 @@ DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 # trial_fault_reset parameter). An emergency stop, lost or bad feedback stop the learning.
 TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
 PROGRAM_RESEND_S = 1.0
+_PARAMETER_SETS = (SetParameters.Request, SetParametersAtomically.Request)
 RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
 PROGRAM_SENDS = 10
 HOME_ENV = "CNC_FRICTION_HOME"
@@ -201,7 +202,7 @@ class ServiceCalls:
 
     def __init__(self):
         self._calls: list[ServiceCall] = []
-        self._deaf: dict = {}            # id -> client whose last call got no answer
+        self._deaf: set = set()          # clients whose last ended call got no answer
 
     def start(self, call: ServiceCall, supersede: bool = False) -> None:
         """Send ``call``. supersede (parameter sets): the newest call to a server wins; an
@@ -220,16 +221,14 @@ class ServiceCalls:
         for call in list(self._calls):
             call.check(now)
         for call in self._calls:
-            if call.done:
-                if call.silent:
-                    self._deaf[id(call.client)] = call.client
-                else:
-                    self._deaf.pop(id(call.client), None)
+            if call.done and call.silent:
+                self._deaf.add(call.client)
+            elif call.done:
+                self._deaf.discard(call.client)
         self._calls = [c for c in self._calls if not c.done]
-        renew = [c for c in self._deaf.values() if not any(k.client is c for k in self._calls)]
-        for client in renew:
-            del self._deaf[id(client)]
-        return renew
+        renew = self._deaf - {c.client for c in self._calls}
+        self._deaf -= renew
+        return list(renew)
 
     def __len__(self) -> int:
         return len(self._calls)
@@ -635,7 +634,7 @@ class LearningSupervisor(Node):
             start = [float(v) for v in program.start_position_m]
             request = SetParameters.Request(
                 parameters=[parameter("initial_position_m", start).to_parameter_msg()])
-            self._await(self._plant_params, request, self._after_positioning, supersede=True)
+            self._await(self._plant_params, request, self._after_positioning)
         else:
             run.phase = "sending"
             # Stamp 0: the next sample the slave has not answered, where the last motion left
@@ -644,7 +643,7 @@ class LearningSupervisor(Node):
             self._send_program()
         return None
 
-    def _await(self, client, request, then, supersede: bool = False) -> None:
+    def _await(self, client, request, then) -> None:
         run = self._run
         run.deadline = math.inf   # the call has its own deadline
 
@@ -660,7 +659,7 @@ class LearningSupervisor(Node):
             if self._run is run:
                 self._end(ABORTED, None, f"{run.phase}: {reason}")
 
-        self._call(client, request, answered, failed, supersede)
+        self._call(client, request, answered, failed)
 
     def _after_positioning(self, response) -> None:
         result = response.results[0]
@@ -857,12 +856,12 @@ class LearningSupervisor(Node):
                 self.get_logger().info(f"no answer from {client.srv_name}: client renewed")
                 return
 
-    def _call(self, client, request, then: Callable, fail: Callable[[str], None],
-              supersede: bool = False) -> None:
-        """client.call_async(request) with retries; then(response) or fail(reason), once
-        (supersede: see ServiceCalls.start)."""
+    def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
+        """client.call_async(request) with retries; then(response) or fail(reason), once. A
+        parameter set supersedes one still retried (ServiceCalls.start)."""
         self._calls.start(ServiceCall(client, request, self._live(then), self._live(fail),
-                                      self.params["service_timeout_s"]), supersede)
+                                      self.params["service_timeout_s"]),
+                          supersede=isinstance(request, _PARAMETER_SETS))
 
     def set_slave_parameters(self, values: dict,
                              on_done: Callable[[bool, str], None] | None = None,
@@ -878,8 +877,7 @@ class LearningSupervisor(Node):
         report = on_done if on_done is not None else (lambda ok, reason: None)
         self._call(self._slave_atomic, request,
                    lambda r: report(bool(r.result.successful), r.result.reason),
-                   on_lost if on_lost is not None else (lambda reason: report(False, reason)),
-                   supersede=True)
+                   on_lost if on_lost is not None else (lambda reason: report(False, reason)))
         return None
 
     def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):

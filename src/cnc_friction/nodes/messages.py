@@ -862,6 +862,10 @@ class RecordAssembler:
         for motion_id, r in revs:
             self._add_reversal(r, motion_id)
 
+    def _finished(self, motion_id: str) -> bool:
+        """Rows named for the motion completed last: late repeats, for nobody."""
+        return self.completed is not None and motion_id == self.completed.motion_id
+
     def _for_current(self, motion_id: str) -> MotionAssembly | None:
         """The open motion, if rows of ``motion_id`` ("": unnamed) may belong to it."""
         cur = self.current
@@ -903,7 +907,7 @@ class RecordAssembler:
     def _add_rows(self, rows: np.ndarray, motion_id: str = "") -> None:
         cur = self._for_current(motion_id)
         if cur is None:
-            if not (self.completed is not None and motion_id == self.completed.motion_id):
+            if not self._finished(motion_id):
                 self._pending_rows.append((motion_id, rows))
                 del self._pending_rows[:-self.MAX_PENDING]
             return
@@ -918,7 +922,7 @@ class RecordAssembler:
         cur = self._for_current(motion_id)
         if cur is not None and cur.accepts_reversal(row):
             cur.add_reversal(row)
-        elif not (self.completed is not None and motion_id == self.completed.motion_id):
+        elif not self._finished(motion_id):
             self._pending_reversals.append((motion_id, row))
             del self._pending_reversals[:-self.MAX_PENDING]
 
