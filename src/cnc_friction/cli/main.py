@@ -22,11 +22,13 @@ examples:
   cnc-friction up                           the node graph in one process
   cnc-friction learn --wait                 learn on a running graph, with progress
   cnc-friction watch                        live indicators from /diagnostics
+  cnc-friction param set worktable_plant drift.step_coulomb_scale 1.4
+  cnc-friction call slave_controller/reset_fault
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, run
+    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -63,9 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     learn_cmd.add_arguments(sub)
     sub.choices["learn"].set_defaults(func=learn_cmd.cmd_learn)
+    nested = param_cmd.add_arguments(sub)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
-    for p in list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"])):
+    for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"]))
+              + nested):
         p.set_defaults(_parser=p)
         short_metavars(p)
 
