@@ -38,7 +38,7 @@
     learning.required_J_m: 1.0e-06  # required friction compensation performance J_r
     learning.duration_search_factor: 1.5  # pulse duration learning sweeps Td up to this factor times the measured transition time
     learning.warm_start_bracket_steps: 2  # relearning: initial half-width, in increments, of the sweeps around the current functions' values (widened while the optimum sits on the edge)
-    learning.learner: "paper"  # paper: the paper's grid sweeps; efficient: bracketed searches with the same outputs and far fewer trials
+    learning.learner: "efficient"  # paper: the paper's grid sweeps; efficient: bracketed searches with the same outputs and far fewer trials
     learning.relearning: "rescale"  # efficient learner with current functions: 'rescale' searches duration and amplitude at the four anchors and rescales the functions; 'full' relearns every point warm-started
     learning.per_direction: false  # learn separate functions for each new direction of motion after the reversal
     learning.learning_motion: "reversal"  # learning motion: 'reversal' (constant reverse acceleration across the reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, amplitude a T_h^2 / pi^2)

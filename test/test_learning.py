@@ -97,7 +97,9 @@ SYNTHETIC_SCALE = dict(max_allowed_acceleration_m_s2=5.0,
 
 
 def settings(**changes) -> LearningSettings:
-    return dataclasses.replace(LearningSettings(), **{**SYNTHETIC_SCALE, **changes})
+    # The hand-written sequences are the paper learner's (the default is the efficient one).
+    return dataclasses.replace(LearningSettings(),
+                               **{"learner": "paper", **SYNTHETIC_SCALE, **changes})
 
 
 def pulse_at(s, amplitude_m_s, duration_s):
@@ -383,7 +385,7 @@ def _target(a_m_s2, amplitude_m_s):
 
 @pytest.mark.parametrize("failures", [1, 2])
 def test_invalid_result_is_retried_once_then_skipped(failures):
-    s = LearningSettings()
+    s = LearningSettings(learner="paper")
     machine = Synthetic(s)
     a = float(s.coarse_accelerations_m_s2()[3])
     bad = float(s.coarse_amplitudes_m_s()[0])       # far from the optimum
@@ -438,7 +440,7 @@ def test_missing_channel_value_is_retried_for_that_channel_only():
 
 
 def test_learning_fails_cleanly_when_every_trial_faults():
-    learner = Learner(LearningSettings())
+    learner = Learner(LearningSettings(learner="paper"))
     run(learner, lambda trial: TrialResult({}, 1.0, valid=False, reason="estop"))
     assert learner.finished and learner.progress.stage == "failed"
     assert learner.trial_count == 8                 # four interval trials, each retried once

@@ -32,7 +32,7 @@ def test_round_trip(tmp_path):
     kept = load_learned(p)
     assert kept.mode == "pulse" and kept.learned_at.startswith("2026-12-13")
     assert kept.friction_state == {"x.friction.coulomb_N": 33.0}
-    assert kept.settings["learner"] == "paper"
+    assert kept.settings["learner"] == "efficient"   # the default learner
     a = kept.learned.channels["x"].amplitude_function
     assert a(0.01) == pytest.approx(_learned().channels["x"].amplitude_function(0.01))
     assert kept.learned.trial_count == 159

@@ -18,7 +18,8 @@ def add_arguments(sub) -> None:
                                    "compensation is enabled. Returns once started unless "
                                    "--wait.")
     p.add_argument("--learner", choices=("efficient", "paper"),
-                   help="learner (default: the supervisor's learning.learner)")
+                   help="learner (default: the supervisor's learning.learner, efficient "
+                        "unless changed; paper: the paper's grid, ~10x the trials)")
     p.add_argument("--mode", choices=("pulse", "position_pulse"),
                    help="pulse to learn (default: the supervisor's learning.mode)")
     p.add_argument("--fresh", action="store_true",

@@ -57,7 +57,7 @@ class LearningSettings:
     warm_start_bracket_steps: int = param(
         2, "relearning: initial half-width, in increments, of the sweeps around the current "
         "functions' values (widened while the optimum sits on the edge)", 1, 20)
-    learner: str = param("paper", "paper: the paper's grid sweeps; efficient: bracketed "
+    learner: str = param("efficient", "paper: the paper's grid sweeps; efficient: bracketed "
                          "searches with the same outputs and far fewer trials",
                          choices=LEARNERS)
     relearning: str = param(
