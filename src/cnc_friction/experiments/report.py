@@ -12,6 +12,7 @@ import math
 import os
 from collections.abc import Callable, Mapping
 
+from . import circular_test
 from . import figures as fig
 from . import paper_tables as paper
 
@@ -504,6 +505,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
              + _s_curves(results) + _learning(results) + _time_varying(results)
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
+    lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -520,6 +522,7 @@ def write_report(out_dir, results: Mapping, records: Mapping | None = None,
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
     results = dict(results or {})
+    results = circular_test.with_circular_test(results, records)   # report.json and .md
     files, notes = fig.write_figures(out_dir, results, records or {}, progress)
 
     md_path = os.path.join(out_dir, REPORT_MD)
