@@ -22,8 +22,13 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- cnc-friction view: foxglove-sdk from PyPI (requirements.txt), no rosdep key. -->
 
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-websocket</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -10,13 +10,11 @@
 from __future__ import annotations
 
 import os
-import sys
 import time
 
 from .common import CliError, eprint, fmt, table, usage_error
 from .calibrate import cmd_calibrate
-
-BAR_WIDTH = 30
+from .progress import StageProgress
 
 
 def add_arguments(p) -> None:
@@ -36,31 +34,19 @@ def add_arguments(p) -> None:
 
 
 class ProgressBar:
-    """One line per stage when stderr is not a terminal, a live bar when it is."""
+    """One line per stage when stderr is not a terminal, a live bar when it is (tqdm)."""
 
     def __init__(self, quiet: bool):
-        self.quiet = quiet
-        self.tty = sys.stderr.isatty()
-        self._last_len = 0
+        self._progress = StageProgress(quiet)
 
     def __call__(self, done, total, text, elapsed_s):
-        if self.quiet:
+        # Off a terminal the learner's every trial would be a line: its stages are enough.
+        if not self._progress.tty and text.startswith("learning:"):
             return
-        frac = done / total if total else 1.0
-        filled = int(round(BAR_WIDTH * frac))
-        line = (f"[{'#' * filled}{'.' * (BAR_WIDTH - filled)}] {done:2d}/{total} "
-                f"{elapsed_s:6.1f} s  {text}")
-        if self.tty:
-            pad = max(0, self._last_len - len(line))
-            sys.stderr.write("\r" + line + " " * pad)
-            sys.stderr.flush()
-            self._last_len = len(line)
-        elif not text.startswith("learning:"):
-            eprint(line)
+        self._progress.update(done, total, text, elapsed_s=elapsed_s)
 
     def close(self):
-        if self.tty and not self.quiet:
-            sys.stderr.write("\n")
+        self._progress.close()
 
 
 def summary_tables(results: dict) -> str:

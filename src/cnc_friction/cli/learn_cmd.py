@@ -2,12 +2,9 @@
 graph (the learning supervisor's ~/start_learning, ~/cancel_learning, latched ~/state)."""
 from __future__ import annotations
 
-import sys
-
 from . import graph_link
 from .common import CliError, dumps, eprint, parse_value
-
-BAR = 30
+from .progress import PERCENT, StageProgress
 
 
 def add_arguments(sub) -> None:
@@ -34,21 +31,17 @@ def add_arguments(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the final state as JSON")
 
 
-_shown = {"text": None}
-
-
-def _bar(state: dict) -> None:
-    frac = state.get("fraction_done") or 0.0
-    filled = int(round(BAR * frac))
-    a = state.get("reverse_acceleration_m_s2")
-    text = (f"\r[{'#' * filled}{'.' * (BAR - filled)}] {100 * frac:3.0f} %  "
-            f"{state.get('stage', '')} a = {'-' if a is None else f'{a * 1e3:.3g}'} mm/s^2  "
-            f"trial {state.get('trial_count', 0)}")
-    if text == _shown["text"]:
-        return   # the state is republished; draw only what changed
-    _shown["text"] = text
-    sys.stderr.write(text + " " * 8)
-    sys.stderr.flush()
+def _progress_sink(progress: StageProgress):
+    """on_progress for wait_learning: the supervisor's state as a bar (a line per stage)."""
+    def show(state: dict) -> None:
+        frac = state.get("fraction_done") or 0.0
+        a = state.get("reverse_acceleration_m_s2")
+        stage = state.get("stage", "")
+        text = (f"{stage} a = {'-' if a is None else f'{a * 1e3:.3g}'} mm/s^2  "
+                f"trial {state.get('trial_count', 0)}")
+        # The state is republished after every trial; off a terminal a line per stage.
+        progress.update(frac, 1, text, stage=stage)
+    return show
 
 
 def cmd_learn(args) -> int:
@@ -81,8 +74,11 @@ def cmd_learn(args) -> int:
         eprint(why)
         if not args.wait:
             return 0
-        state = client.wait_learning(on_progress=_bar)
-        sys.stderr.write("\n")
+        progress = StageProgress(bar_format=PERCENT)
+        try:
+            state = client.wait_learning(on_progress=_progress_sink(progress))
+        finally:
+            progress.close()
         if args.json:
             print(dumps(state))
         else:
