@@ -24,11 +24,12 @@ examples:
   cnc-friction watch                        live indicators from /diagnostics
   cnc-friction param set worktable_plant drift.step_coulomb_scale 1.4
   cnc-friction call slave_controller/reset_fault
+  cnc-friction view                         live in Foxglove on ws://127.0.0.1:8765
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run
+    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run, view
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -65,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     learn_cmd.add_arguments(sub)
     sub.choices["learn"].set_defaults(func=learn_cmd.cmd_learn)
-    nested = param_cmd.add_arguments(sub)
+    nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
     for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"]))
