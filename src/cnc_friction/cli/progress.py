@@ -6,6 +6,7 @@ format, so a captured run still shows what happened and when.
 """
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 
@@ -41,8 +42,12 @@ class StageProgress:
             return
         if self.tty:
             if self._bar is None:
+                # A terminal that reports no size (0 x 0, e.g. script(1) without one) would
+                # get an empty bar, and tqdm hides a bar below the last row.
+                size = shutil.get_terminal_size((100, 24))
                 self._bar = tqdm(total=total, file=self.stream, bar_format=self.bar_format,
-                                 ascii=ASCII, dynamic_ncols=True, leave=True)
+                                 ascii=ASCII, ncols=size.columns, nrows=size.lines,
+                                 leave=True)
             self._bar.total = total
             self._bar.n = done
             self._bar.set_description_str(text, refresh=False)
