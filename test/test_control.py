@@ -1,10 +1,12 @@
 """Known answers for the controller, the disturbance observer and its tuning rule."""
 import math
 
+import numpy as np
 import pytest
 
 from cnc_friction.core.controller import (AxisController, AxisGains, ControllerParams,
-                                          PositionGains, VelocityGains, velocity_gains_for)
+                                          PositionGains, VelocityGains, velocity_gains_for,
+                                          velocity_crossover_rad_s, VELOCITY_PHASE_MARGIN_DEG)
 from cnc_friction.core.observer import DisturbanceObserver
 from cnc_friction.core.observer_tuning import (GRID_POINTS, quantisation_ripple_A,
                                                robustly_stable, spectral_radius,
@@ -62,12 +64,23 @@ def test_integral_clamp():
     assert c.integral_A == pytest.approx(0.5)
 
 
-def test_default_velocity_gains_rule():
+def test_default_gains_follow_the_phase_margin_rule():
+    # Independent check of the rule: the rigid-axis velocity loop with its dead time and
+    # current lag has unit gain and the stated phase margin at the crossover; Kp = wc / 4.
     w = WorktableParams()
-    p, i = velocity_gains_for(w.x, 40.0, 150.0)
-    assert p * w.x.force_constant_N_A / w.x.total_mass_kg == pytest.approx(2 * math.pi * 40.0)
-    assert i == pytest.approx(150.0 * p)
+    ax = w.x
+    wc = velocity_crossover_rad_s(ax)
+    p, i = velocity_gains_for(ax)
+    s = 1j * wc
+    tau = (ax.command_delay_periods + 1.0) * w.sample_period_s
+    loop = ((p + i / s) * ax.force_constant_N_A / (ax.total_mass_kg * s) * np.exp(-s * tau)
+            / (1.0 + s / (2 * math.pi * ax.current_loop_bandwidth_hz)))
+    assert abs(loop) == pytest.approx(1.0, rel=1e-9)
+    assert 180.0 + math.degrees(np.angle(loop)) == pytest.approx(VELOCITY_PHASE_MARGIN_DEG,
+                                                                  abs=1e-6)
+    assert i / p == pytest.approx(wc / 4.0)
     assert ControllerParams().x.velocity.p == pytest.approx(p)
+    assert ControllerParams().x.position.p == pytest.approx(wc / 4.0)
 
 
 def test_observer_estimates_a_constant_disturbance():

@@ -66,7 +66,9 @@ def _free_axis(**over):
 
 
 def test_frictionless_axis_accelerates_as_one_rigid_mass():
-    wp = _free_axis(backlash_m=0.0)
+    # The mechanics alone: an ideal drive (no delay, current lag or DAC steps).
+    wp = _free_axis(backlash_m=0.0, command_delay_periods=0, current_loop_bandwidth_hz=0.0,
+                    dac_bits=0)
     ax = AxisPlant(wp.x, 1e-3, wp.substeps, True, np.random.default_rng(0))
     ax.reset(0.0)
     i = 0.5

@@ -1,7 +1,7 @@
 """The slave computer's per-axis servo controller (the paper's Figure 2).
 
 Cascade: P position loop on the grating scale, PI velocity loop on the motor encoder,
-the current loop inside the amplifier as a torque constant; velocity and acceleration
+the current loop inside the amplifier (core/plant.py models its lag and delay); velocity and acceleration
 feedforward; current limit with anti-windup; optional disturbance observer subtracting
 its estimate from the current command. The compensation pulse enters as an addition
 to the velocity command (trapezoidal pulse) or to the position command (rectangular
@@ -18,17 +18,56 @@ from .observer import DisturbanceObserver
 from .params import param
 from .plant import AxisPlantParams, WorktableParams
 
-# Gains follow from the nominal model by these rules (written in docs/method.md):
-# velocity P = 2 pi f_v m_n / K_F (crossover f_v on the rigid axis), I = P * corner.
-DEFAULT_VELOCITY_BANDWIDTH_HZ = 40.0
-DEFAULT_INTEGRAL_CORNER_RAD_S = 150.0
+# Gains follow from the nominal model and the drive by this rule (docs/method.md, "Servo
+# gains"): the velocity loop crosses over where its phase margin is VELOCITY_PHASE_MARGIN_DEG
+# with the delays and the current lag in the loop, the PI corner at 1/PI_CORNER_RATIO of
+# that crossover, the position loop gain at 1/POSITION_RATIO of it.
+VELOCITY_PHASE_MARGIN_DEG = 45.0
+PI_CORNER_RATIO = 4.0
+POSITION_RATIO = 4.0
+DEFAULT_SAMPLE_PERIOD_S = 1.0e-3
 
 
-def velocity_gains_for(axis: AxisPlantParams, bandwidth_hz: float = DEFAULT_VELOCITY_BANDWIDTH_HZ,
-                       corner_rad_s: float = DEFAULT_INTEGRAL_CORNER_RAD_S) -> tuple[float, float]:
-    """(P in A/(m/s), I in A/m) that put the velocity loop crossover at ``bandwidth_hz``."""
-    p = 2.0 * math.pi * bandwidth_hz * axis.total_mass_kg / axis.force_constant_N_A
-    return p, p * corner_rad_s
+def loop_delay_s(axis: AxisPlantParams, sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> float:
+    """Dead time of the velocity loop: the command delay, half a period of zero-order hold
+    and half a period for the backward-difference velocity."""
+    return (axis.command_delay_periods + 1.0) * sample_period_s
+
+
+def velocity_crossover_rad_s(axis: AxisPlantParams,
+                             sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
+                             phase_margin_deg: float = VELOCITY_PHASE_MARGIN_DEG) -> float:
+    """The crossover wc where the rigid-axis velocity loop (integrator, PI with its corner at
+    wc / PI_CORNER_RATIO, dead time, current lag) has the stated phase margin."""
+    tau = loop_delay_s(axis, sample_period_s)
+    wcl = 2.0 * math.pi * axis.current_loop_bandwidth_hz
+    budget = math.radians(90.0 - phase_margin_deg) - math.atan(1.0 / PI_CORNER_RATIO)
+
+    def excess(w):   # phase lag of delay and current loop beyond the budget
+        return w * tau + (math.atan(w / wcl) if wcl > 0.0 else 0.0) - budget
+
+    lo, hi = 0.0, budget / tau
+    for _ in range(100):   # bisection: the lag grows monotonically with w
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) < 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def velocity_gains_for(axis: AxisPlantParams,
+                       sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> tuple[float, float]:
+    """(P in A/(m/s), I in A/m): unit loop gain at the crossover of the phase-margin rule."""
+    wc = velocity_crossover_rad_s(axis, sample_period_s)
+    wcl = 2.0 * math.pi * axis.current_loop_bandwidth_hz
+    lag = math.hypot(1.0, wc / wcl) if wcl > 0.0 else 1.0
+    p = (axis.total_mass_kg * wc * lag
+         / (axis.force_constant_N_A * math.hypot(1.0, 1.0 / PI_CORNER_RATIO)))
+    return p, p * wc / PI_CORNER_RATIO
+
+
+def position_gain_for(axis: AxisPlantParams,
+                      sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> float:
+    """Kp in 1/s: the position loop crosses over at 1/POSITION_RATIO of the velocity loop."""
+    return velocity_crossover_rad_s(axis, sample_period_s) / POSITION_RATIO
 
 
 @dataclass
@@ -71,7 +110,8 @@ class ObserverParams:
 
 def _axis_gains(axis: AxisPlantParams) -> AxisGains:
     vp, vi = velocity_gains_for(axis)
-    return AxisGains(velocity=VelocityGains(p=vp, i=vi),
+    return AxisGains(position=PositionGains(p=position_gain_for(axis)),
+                     velocity=VelocityGains(p=vp, i=vi),
                      nominal_mass_kg=axis.total_mass_kg,
                      force_constant_N_A=axis.force_constant_N_A)
 

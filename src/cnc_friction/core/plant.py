@@ -8,9 +8,16 @@ acts on the table (guideways), a Dahl-like LuGre term (Fs = Fc) on the motor sid
 loop), the motor an encoder (velocity feedback). The Y axis carries X, so its moving
 mass is larger.
 
+The drive between the slave's current command and the motor force (docs/method.md, "The
+drive"): the command is written to a DAC (quantised over +-peak current), reaches the
+amplifier ``command_delay_periods`` servo periods later (the slave computes from the feedback
+of sample k and its output applies from k+1), and the amplifier's current loop follows it as
+a first-order lag of ``current_loop_bandwidth_hz``. The motor encoder is counted at the
+resolution the slave's motion card sees.
+
 Integration: semi-implicit Euler over ``substeps`` per servo period with the current
-held (the amplifier's current loop is a torque constant); the bristle states use the
-exact exponential update, so only the linear springs set the substep size.
+command held; the current lag and the bristle states use exact exponential updates, so
+only the linear springs set the substep size.
 """
 from __future__ import annotations
 
@@ -58,8 +65,16 @@ class AxisPlantParams:
     scale_resolution_m: float = param(1.0e-7, "grating scale resolution", 1.0e-9, 1.0e-5)
     scale_noise_m: float = param(2.0e-8, "grating scale noise (standard deviation)",
                                  0.0, 1.0e-5)
-    encoder_counts_per_rev: int = param(1 << 20, "motor encoder counts per revolution",
+    encoder_counts_per_rev: int = param(10000, "motor encoder counts per revolution as the "
+                                        "slave reads them (2500-line A/B output, x4)",
                                         1 << 10, 1 << 26)
+    command_delay_periods: int = param(1, "servo periods from the feedback sample to the "
+                                       "current reaching the amplifier (slave computation)",
+                                       0, 4)
+    current_loop_bandwidth_hz: float = param(1000.0, "amplifier current loop bandwidth, "
+                                             "first-order lag (0 = ideal)", 0.0, 1.0e5)
+    dac_bits: int = param(16, "current command DAC resolution over +-peak current "
+                          "(0 = unquantised)", 0, 32)
     stroke_min_m: float = param(-0.15, "negative end of the stroke", -10.0, 0.0)
     stroke_max_m: float = param(0.15, "positive end of the stroke", 0.0, 10.0)
 
@@ -141,6 +156,14 @@ class AxisPlant:
         self.motor_b_Ns_m = p.motor_viscous_Nms_rad * (TWO_PI / p.screw_lead_m) ** 2
         self.motor_sigma0 = (self.motor_fc_N / p.motor_presliding_m
                              if self.motor_fc_N > 0 else 0.0)
+        self.dac_step_A = (2.0 * p.peak_current_A / (1 << p.dac_bits) if p.dac_bits > 0
+                           else 0.0)
+        wc = TWO_PI * p.current_loop_bandwidth_hz
+        # Exact first-order step over one substep: i += (1 - e^{-wc h}) (i_cmd - i).
+        self.lag_beta = 1.0 - math.exp(-wc * self.h) if wc > 0.0 else 1.0
+        delay = p.command_delay_periods
+        if getattr(self, "_delay_line", None) is None or len(self._delay_line) != delay:
+            self._delay_line = [0.0] * delay
 
     def reset(self, position_m: float) -> None:
         """Put the axis at rest at ``position_m`` with relaxed bristles and screw."""
@@ -152,18 +175,28 @@ class AxisPlant:
         self._noise_i = 0
         self.enc_prev = self._encoder_position()
         self.enc_now = self.enc_prev
+        self._delay_line = [0.0] * self.p.command_delay_periods
+        self.current_A = 0.0   # the current the amplifier drives now
 
     def _encoder_position(self) -> float:
         return math.floor(self.xm / self.enc_step_m) * self.enc_step_m
 
     def step(self, current_A: float) -> None:
-        """Advance one servo period with the current held (zero-order hold)."""
+        """Advance one servo period; ``current_A`` is the slave's command of this period."""
         if current_A != current_A:
             i = 0.0   # NaN: the amplifier gives no current (+-inf saturates below)
         else:
             i = current_A if -self.imax <= current_A <= self.imax else math.copysign(
                 self.imax, current_A)
-        fm = self.kf * i
+        q = self.dac_step_A
+        if q > 0.0:
+            i = round(i / q) * q
+        line = self._delay_line
+        if line:
+            # The command written now reaches the amplifier after the delay line.
+            line.append(i)
+            i = line.pop(0)
+        beta, kf, ia = self.lag_beta, self.kf, self.current_A
         h, k, c, hb = self.h, self.k, self.c, self.hb
         inv_mm, inv_mt = self.inv_mm, self.inv_mt
         xm, vm, xt, vt, zt, zm = self.xm, self.vm, self.xt, self.vt, self.zt, self.zm
@@ -180,6 +213,8 @@ class AxisPlant:
             inv_h = 1.0 / h
         travel = 0.0
         for _ in range(self.n):
+            ia += beta * (i - ia)
+            fm = kf * ia
             if ff:
                 ft = 0.0
                 ffm = 0.0
@@ -226,6 +261,7 @@ class AxisPlant:
             xt += h * vt
             travel += vt * h if vt >= 0.0 else -vt * h
         self.xm, self.vm, self.xt, self.vt, self.zt, self.zm = xm, vm, xt, vt, zt, zm
+        self.current_A = ia
         self.travel_m += travel
         self.enc_prev = self.enc_now
         self.enc_now = self._encoder_position()
