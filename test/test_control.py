@@ -8,7 +8,9 @@ from cnc_friction.core.controller import (AxisController, AxisGains, ControllerP
                                           PositionGains, VelocityGains, velocity_gains_for,
                                           velocity_crossover_rad_s, VELOCITY_PHASE_MARGIN_DEG)
 from cnc_friction.core.observer import DisturbanceObserver
-from cnc_friction.core.observer_tuning import (GRID_POINTS, quantisation_ripple_A,
+from cnc_friction.core.observer_tuning import (G_MIN_RAD_S, GRID_POINTS, LIMIT_NOISE,
+                                               NOISE_FRACTION, margin_failure,
+                                               quantisation_force_noise_N,
                                                robustly_stable, spectral_radius,
                                                tune_bandwidth)
 from cnc_friction.core.plant import WorktableParams
@@ -106,19 +108,30 @@ def test_observer_first_order_response():
         assert d == pytest.approx(0.3 * (1 - (1 - alpha) ** k), rel=1e-9)
 
 
-def test_tuning_rule_is_the_largest_robust_grid_value():
+def test_tuning_rule_is_the_largest_grid_value_within_its_limits():
     w, c = WorktableParams(), ControllerParams()
     for a in ("x", "y"):
-        g, why = tune_bandwidth(w.axis(a), c.axis(a), 1e-3)
-        grid = np.geomspace(10.0, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
+        p, gains = w.axis(a), c.axis(a)
+        g, why = tune_bandwidth(p, gains, 1e-3)
+        grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
         assert g > 0.0
-        assert robustly_stable(w.axis(a), c.axis(a), 1e-3, g)
-        assert quantisation_ripple_A(w.axis(a), c.axis(a), 1e-3, g) < 0.01 * c.axis(a).current_limit_A
+        assert robustly_stable(p, gains, 1e-3, g)
+        assert quantisation_force_noise_N(p, gains, 1e-3, g) <= NOISE_FRACTION * p.friction.coulomb_N
         nxt = grid[grid > g * (1 + 1e-9)]
-        if nxt.size:
-            assert not robustly_stable(w.axis(a), c.axis(a), 1e-3, float(nxt[0]))
-        else:
-            assert "sampling rate" in why
+        assert nxt.size   # on this drive a limit binds below the sampling-rate cap
+        g1 = float(nxt[0])
+        over_noise = quantisation_force_noise_N(p, gains, 1e-3, g1) > NOISE_FRACTION * p.friction.coulomb_N
+        assert over_noise or not robustly_stable(p, gains, 1e-3, g1)
+        assert why == (LIMIT_NOISE if over_noise else margin_failure(p, gains, 1e-3, g1))
+
+
+def test_noise_limit_is_the_stated_formula():
+    # 10,000 counts on a 10 mm lead: q = 1 um; sigma_v = q / (Ts sqrt 6).
+    w, c = WorktableParams(), ControllerParams()
+    p, gains = w.x, c.x
+    sigma_v = 1e-6 / (1e-3 * math.sqrt(6.0))
+    assert quantisation_force_noise_N(p, gains, 1e-3, 50.0) == pytest.approx(
+        gains.nominal_mass_kg * 50.0 * sigma_v)
 
 
 def test_baseline_loop_is_robust_without_observer():
@@ -126,3 +139,56 @@ def test_baseline_loop_is_robust_without_observer():
     for a in ("x", "y"):
         assert robustly_stable(w.axis(a), c.axis(a), 1e-3, 0.0)
         assert spectral_radius(w.axis(a), c.axis(a), 1e-3, 0.0) < 1.0
+
+
+def _poles_by_transfer_functions(p, gains, ts, g, kappa, delay):
+    """Closed-loop poles from scipy.signal transfer functions and polynomial algebra, built
+    independently of observer_tuning's state matrix (derivation in docs/method.md)."""
+    from numpy.polynomial import polynomial as P
+    from scipy import signal
+    mm, mt = p.motor_mass_kg, p.table_mass_kg
+    k, c = p.axial_stiffness_N_m, p.axial_damping_Ns_m
+    bm = p.motor_viscous_Nms_rad * (2 * math.pi / p.screw_lead_m) ** 2
+    bt = p.friction.sigma2_Ns_m
+    wcl = 2 * math.pi * p.current_loop_bandwidth_hz
+    a = [[0, 1, 0, 0, 0], [-k / mm, -(c + bm) / mm, k / mm, c / mm, p.force_constant_N_A / mm],
+         [0, 0, 0, 1, 0], [k / mt, c / mt, -k / mt, -(c + bt) / mt, 0], [0, 0, 0, 0, -wcl]]
+    b = [[0], [0], [0], [0], [wcl]]
+    cm = [[1, 0, 0, 0, 0], [0, 0, 1, 0, 0]]
+    ad, bd, cd, dd, _ = signal.cont2discrete((np.array(a), np.array(b), np.array(cm),
+                                              np.zeros((2, 1))), ts, method="zoh")
+    num, den = signal.ss2tf(ad, bd, cd, dd)
+    # Polynomials in z, lowest power first.
+    z = np.array([0.0, 1.0])
+    zm1 = np.array([-1.0, 1.0])
+    Den, Nm, Nt = den[::-1], num[0][::-1], num[1][::-1]
+    alpha = g * ts / (1 + g * ts)
+    cobs = gains.nominal_mass_kg * g / gains.force_constant_N_A
+    beta = np.array([-(1 - alpha), 1.0])
+    kp, kv, ki = gains.position.p, gains.velocity.p, gains.velocity.i
+    pi = P.polyadd(kv * zm1, [ki * ts])
+    err = P.polysub(-kp * ts * P.polymul(z, Nt), P.polymul(zm1, Nm))
+    rhs = P.polysub(P.polymul(P.polymul(beta, pi), err),
+                    cobs * (1 - alpha) * P.polymul(P.polypow(zm1, 3), Nm))
+    lhs = P.polymul(P.polymul(P.polypow(z, delay + 1), P.polypow(zm1, 2)), ts * Den)
+    return P.polyroots(P.polysub(lhs, kappa * rhs))
+
+
+def test_rule_margins_agree_with_scipy_transfer_functions():
+    w, c = WorktableParams(), ControllerParams()
+    for a in ("x", "y"):
+        p, gains = w.axis(a), c.axis(a)
+        g, why = tune_bandwidth(p, gains, 1e-3)
+        grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
+        for gg in (float(grid[0]), g, float(grid[-1])):
+            for kap in (0.5, 1.0, 2.0):
+                for extra in (0, 1):
+                    poles = _poles_by_transfer_functions(p, gains, 1e-3, gg, kap,
+                                                         p.command_delay_periods + extra)
+                    rho = spectral_radius(p, gains, 1e-3, gg, kap, bool(extra))
+                    assert np.max(np.abs(poles)) == pytest.approx(rho, rel=1e-5)
+        # At the chosen g both margins hold by the independent computation too.
+        for kap, extra in ((0.5, 0), (2.0, 0), (1.0, 1)):
+            poles = _poles_by_transfer_functions(p, gains, 1e-3, g, kap,
+                                                 p.command_delay_periods + extra)
+            assert np.max(np.abs(poles)) < 1.0
