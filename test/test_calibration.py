@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from cnc_friction.core.indicators import INDICATOR_KEYS, motion_indicators
+from cnc_friction.core.indicators import (INDICATOR_KEYS, motion_indicators,
+                                         reconstructed_monitoring_times_s)
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
 from cnc_friction.experiments import calibration as cal
@@ -67,10 +68,15 @@ def test_strict_json_serialisable(one_feed):
 def test_runs_equal_the_core_runner(one_feed):
     prog = circle(0.025, mm_min_to_m_s(3000))
     rec = run_motion(prog, MachineConfig(), "none")
-    ind = motion_indicators(rec, 0.2, contour="circle", center_m=(0.0, 0.0), radius_m=0.025)
+    # The reconstructed Tm: t3 - t0 of this uncompensated circle, per axis.
+    tm = reconstructed_monitoring_times_s(rec)
+    ind = motion_indicators(rec, tm, contour="circle", center_m=(0.0, 0.0), radius_m=0.025)
     none = one_feed["feeds"][0]["runs"]["none"]
-    for key in EIGHT + ["J_x_um", "J_y_um"]:
+    for key in EIGHT + ["J_x_um", "J_y_um", "x_monitoring_time_s", "y_monitoring_time_s"]:
         assert none[key] == ind[key], key
+    # Every mode at that feed is judged over the same Tm.
+    for mode, values in one_feed["feeds"][0]["runs"].items():
+        assert values["x_monitoring_time_s"] == tm["x"], mode
 
 
 def test_deterministic_across_process_counts():

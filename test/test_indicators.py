@@ -403,3 +403,19 @@ def test_bidirectional_G_about_common_centre():
     cw = (c[0] + r_cw * np.cos(-t), c[1] + r_cw * np.sin(-t))
     assert iso230_4_circular(*ccw, 25e-3)["G_um"] == pytest.approx(0.0, abs=1e-6)
     assert bidirectional_G_um(ccw, cw) == pytest.approx(4.0, abs=1e-6)
+
+
+def test_reconstructed_monitoring_time_is_t3_minus_t0():
+    # A synthetic record: one X reversal at sample 10, error peaking at 5 um and last above
+    # 10 % of the peak (0.5 um) 37 samples after the reversal, then below it.
+    from cnc_friction.core.indicators import reconstructed_monitoring_time_s
+    from cnc_friction.core.record import AXIS_COLUMNS, Reversal, ServoRecord
+    n, ts = 600, 1e-3
+    e = np.zeros(n)
+    e[10:48] = np.linspace(5e-6, 0.6e-6, 38)
+    e[48:60] = 0.4e-6
+    cols = {f"{a}.{c}": np.zeros(n) for a in ("x", "y") for c in AXIS_COLUMNS}
+    cols["x.position_command_m"] = e.copy()
+    rec = ServoRecord(ts, np.arange(n) * ts, cols, [Reversal("x", 10, 10 * ts, 1, 0.01)])
+    assert reconstructed_monitoring_time_s(rec, "x") == pytest.approx(37 * ts)
+    assert math.isnan(reconstructed_monitoring_time_s(rec, "y"))

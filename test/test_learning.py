@@ -514,7 +514,12 @@ def test_ask_tell_protocol_and_progress():
     fractions = []
     while (trial := learner.ask()) is not None:
         assert set(trial.pulses) == {"x", "y"}
-        assert trial.monitoring_time_s == s.monitoring_time_s
+        if trial.stage == "interval_measurement":
+            # The measurement window; Tm itself comes from these uncompensated trials.
+            assert trial.monitoring_time_s == s.monitoring_time_s
+        else:
+            assert trial.monitoring_time_s == learner.monitoring_time_at(
+                trial.reverse_acceleration_m_s2)
         learner.tell(machine(trial))
         p = learner.progress
         fractions.append(p.fraction_done)
@@ -522,6 +527,12 @@ def test_ask_tell_protocol_and_progress():
     assert fractions[-1] == 1.0 and learner.progress.stage == "finished"
     with pytest.raises(RuntimeError):
         learner.tell(TrialResult({}, 0.0))
+    # Tm at the anchors: t3 - t0 of the interval trials (the longest over the channels).
+    measured = [max(r.decay_time_s for r in res.per_channel.values())
+                for t, res in learner.history if t.stage == "interval_measurement"
+                and not t.note]
+    expected = [min(max(t, 2 * s.initial_duration_s), s.monitoring_time_s) for t in measured]
+    assert learner.monitoring_anchors_s == pytest.approx(expected)
 
 
 def test_channels_are_generic_and_learned_side_by_side():

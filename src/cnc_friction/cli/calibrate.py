@@ -21,8 +21,9 @@ def add_arguments(p, demo: bool) -> None:
     p.add_argument("--radius-mm", type=float, default=25.0,
                    help="circle radius (default 25 mm, Table 3's; other radii are not "
                         "compared with the paper)")
-    p.add_argument("--monitoring-time-ms", type=float, default=200.0,
-                   help="monitoring time Tm after each reversal (default 200 ms)")
+    p.add_argument("--monitoring-time-ms", type=float, default=None,
+                   help="a fixed monitoring time Tm after each reversal (default: the "
+                        "reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)")
     p.add_argument("--pulse-amplitude-mm-s", type=float, default=None,
                    help="hand-set reference pulse amplitude (default 1.0 mm/s)")
     p.add_argument("--pulse-duration-ms", type=float, default=None,
@@ -45,7 +46,8 @@ def add_arguments(p, demo: bool) -> None:
 def _settings(args):
     from ..experiments import calibration as cal
 
-    if args.radius_mm <= 0 or args.monitoring_time_ms <= 0:
+    tm = args.monitoring_time_ms
+    if args.radius_mm <= 0 or (tm is not None and tm <= 0):
         raise usage_error("--radius-mm and --monitoring-time-ms must be > 0")
     if args.processes < 1:
         raise usage_error("--processes must be >= 1")
@@ -56,7 +58,7 @@ def _settings(args):
     dur = cal.HAND_PULSE[1] if args.pulse_duration_ms is None else args.pulse_duration_ms * MS
     if amp < 0 or dur < 0:
         raise usage_error("--pulse-amplitude-mm-s and --pulse-duration-ms must be >= 0")
-    return feeds, args.radius_mm * MM, (amp, dur), args.monitoring_time_ms * MS
+    return feeds, args.radius_mm * MM, (amp, dur), None if tm is None else tm * MS
 
 
 def _progress_printer(quiet: bool):
@@ -77,7 +79,7 @@ def format_calibration(result: dict) -> str:
     modes = s["modes"]
     names = {"none": "none", "friction_free": "friction-free", "hand_pulse": "hand pulse",
              "dob": "DOB"}
-    headers = ["F mm/min", "a mm/s^2", "paper WTFC", "none", "ratio", "+/-35%"]
+    headers = ["F mm/min", "a mm/s^2", "Tm ms", "paper WTFC", "none", "ratio", "+/-35%"]
     headers += [names[m] for m in modes if m != "none"]
     rows = []
     for r in result["feeds"]:
@@ -85,12 +87,15 @@ def format_calibration(result: dict) -> str:
         ratio = (r["ratio_to_paper_wtfc"] or {}).get("contour_error_peak_um")
         mark = {True: "ok", False: "OUT", None: "-"}[r["within_band"]]
         row = [fmt(r["feed_mm_min"], 0), fmt(r["reverse_acceleration_mm_s2"]),
+               fmt(r["runs"]["none"]["x_monitoring_time_s"] / MS, 0),
                fmt(r["paper_wtfc_peak_contour_error_um"]), fmt(none), fmt(ratio), mark]
         row += [fmt(r["runs"][m]["x_contour_error_peak_um"]) for m in modes if m != "none"]
         rows.append(row)
+    tm = ("reconstructed per feed" if s["monitoring_time_s"] is None
+          else f"{s['monitoring_time_s'] / MS:g} ms")
     lines = [
         f"Calibration: circles R = {s['radius_m'] / MM:g} mm, peak contour error at the X "
-        f"reversals in um (Tm = {s['monitoring_time_s'] / MS:g} ms)",
+        f"reversals in um (Tm {tm})",
         "",
         table(headers, rows, "r" * len(headers)),
         "",

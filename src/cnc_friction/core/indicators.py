@@ -5,6 +5,9 @@ formulas and conventions are written out in docs/method-indicators.md.
 
 - Monitoring window of a reversal: N = round(Tm / Ts) samples from the reversal's sample
   index, clipped at the record's end.
+- Monitoring time Tm (Section 4.1, reconstructed): t3 - t0, from the reversal to the moment
+  the uncompensated friction error has disappeared (last sample above a tenth of its peak),
+  measured on the uncompensated motion; every method is then judged over that same Tm.
 - Evaluation function J = sqrt(mean(e^2)) over the window (equal to the RMS indicator).
 - Pulse duration learning evaluation function J_D = max|e| + mean|e| over the window.
 - The eight indicators: per reversing axis, peak |contour error|, peak |e|, RMS e, mean |e|.
@@ -39,6 +42,10 @@ INDICATOR_KEYS = (
     "tracking_error_abs_mean_um",
 )
 CONTOUR_MODES = ("circle", "path", None)
+# Where the reconstructed Tm is looked for (longer than any friction episode of the
+# paper's motions) and the fraction of the peak below which the error has disappeared.
+TM_SEARCH_WINDOW_S = 0.4
+TM_DECAY_FRACTION = 0.1
 
 
 # --------------------------------------------------------------------------------------------
@@ -53,6 +60,26 @@ def monitoring_samples(monitoring_time_s: float, sample_period_s: float) -> int:
     if n < 1:
         raise ValueError(f"monitoring time {monitoring_time_s} s is shorter than half a sample")
     return n
+
+
+def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
+                                    search_window_s: float = TM_SEARCH_WINDOW_S,
+                                    fraction: float = TM_DECAY_FRACTION) -> float:
+    """Tm = t3 - t0 of the uncompensated ``record`` (docs/method-indicators.md): from a
+    reversal of ``axis`` to the last sample where |e| exceeds ``fraction`` of its peak, the
+    longest over the axis' reversals; NaN without reversals."""
+    ts = record.sample_period_s
+    n = monitoring_samples(search_window_s, ts)
+    e_all = record.tracking_error_m(axis)
+    times = [decay_time_s(e_all[r.index:r.index + n], ts, fraction)
+             for r in record.reversals_of(axis)]
+    # At least one sample: a window must hold the reversal itself.
+    return max(max(times), ts) if times else math.nan
+
+
+def reconstructed_monitoring_times_s(record: ServoRecord) -> dict:
+    """{axis: Tm} of an uncompensated record, for the indicators of every method on it."""
+    return {a: reconstructed_monitoring_time_s(record, a) for a in AXES}
 
 
 def _as_window(e_m) -> np.ndarray:
@@ -294,11 +321,14 @@ def _single_axis_contour_m(record: ServoRecord, axis: str) -> np.ndarray:
     return -record.tracking_error_m(other)
 
 
-def motion_indicators(record: ServoRecord, monitoring_time_s: float, contour="circle",
+def motion_indicators(record: ServoRecord, monitoring_time_s, contour="circle",
                       center_m=None, radius_m=None, window_samples: int = 200,
                       decay_fraction: float = 0.1) -> dict:
     """The eight friction compensation performance indicators of one motion, in micrometres.
 
+    monitoring_time_s: Tm in s, one for both axes or {axis: Tm}; None: the reconstructed Tm
+    measured on ``record`` itself (meaningful for an uncompensated record only). The Tm used
+    is reported as x_monitoring_time_s, y_monitoring_time_s.
     contour: "circle" (radial error of the grating feedback against the nominal circle
     center_m, radius_m), "path" (signed distance of the feedback to the position-command
     polyline) or None (single-axis move: the other axis' deviation, see
@@ -322,10 +352,17 @@ def motion_indicators(record: ServoRecord, monitoring_time_s: float, contour="ci
     else:
         contour_by_axis = {a: _single_axis_contour_m(record, a) for a in AXES}
 
+    if monitoring_time_s is None:
+        monitoring_time_s = reconstructed_monitoring_times_s(record)
     out = {}
     for axis in AXES:
-        res = axis_indicators(record, axis, monitoring_time_s, contour_by_axis[axis],
-                              decay_fraction)
+        tm = (monitoring_time_s[axis] if isinstance(monitoring_time_s, dict)
+              else monitoring_time_s)
+        if not math.isfinite(tm):
+            # An axis that never reversed in the reference motion: any window, no reversal.
+            tm = TM_SEARCH_WINDOW_S
+        res = axis_indicators(record, axis, tm, contour_by_axis[axis], decay_fraction)
+        out[f"{axis}_monitoring_time_s"] = tm
         for key in INDICATOR_KEYS:
             out[f"{axis}_{key}"] = res[key]
         out[f"J_{axis}_um"] = res["J_um"]

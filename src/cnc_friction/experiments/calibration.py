@@ -37,7 +37,9 @@ SCHEMA = "cnc_friction.calibration/1"
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
-MONITORING_TIME_S = 0.2
+# None: the reconstructed monitoring time (core/indicators.py), t3 - t0 of the
+# uncompensated circle at the same feed, used for every mode at that feed.
+MONITORING_TIME_S = None
 BAND = 0.35
 MODES = ("none", "friction_free", "hand_pulse", "dob")
 
@@ -57,7 +59,8 @@ PAPER_TABLE3 = paper_tables.TABLE3
 
 # Indicator keys kept per run: the eight indicators, J per axis, reversal counts.
 RUN_KEYS = tuple(f"{a}_{k}" for a in ("x", "y") for k in ind.INDICATOR_KEYS) + (
-    "J_x_um", "J_y_um", "x_reversal_count", "y_reversal_count")
+    "J_x_um", "J_y_um", "x_reversal_count", "y_reversal_count", "x_monitoring_time_s",
+    "y_monitoring_time_s")
 
 
 def paper_row(feed_mm_min: float) -> dict | None:
@@ -97,21 +100,25 @@ def circle_program(feed_mm_min: float, radius_m: float = RADIUS_M,
 
 
 def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, mode: str,
-             hand_pulse=HAND_PULSE, monitoring_time_s: float = MONITORING_TIME_S) -> dict:
-    """One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``."""
+             hand_pulse=HAND_PULSE, monitoring_time_s: float | None = MONITORING_TIME_S) -> dict:
+    """One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``, over
+    ``monitoring_time_s`` or (None) the reconstructed Tm of the uncompensated circle."""
     program = circle_program(feed_mm_min, radius_m, config.controller.sample_period_s)
+    none = runner.run_motion(program, config, "none")
+    tm = (ind.reconstructed_monitoring_times_s(none) if monitoring_time_s is None
+          else monitoring_time_s)
     if mode == "none":
-        record = runner.run_motion(program, config, "none")
+        record = none
     elif mode == "friction_free":
         record = runner.run_motion(program, config, "none", friction_free=True)
     elif mode == "hand_pulse":
         record = runner.run_motion(program, config, "pulse",
                                    PulseFunctions.constant(hand_pulse[0], hand_pulse[1]))
-    elif mode == "dob":
-        record = runner.run_motion(program, config, "dob")
+    elif mode in ("dob", "dob_paper"):
+        record = runner.run_motion(program, config, mode)
     else:
         raise ValueError(f"unknown calibration mode {mode!r}; expected one of {MODES}")
-    values = ind.motion_indicators(record, monitoring_time_s, contour="circle",
+    values = ind.motion_indicators(record, tm, contour="circle",
                                    center_m=program.metadata["center_m"], radius_m=radius_m)
     return {k: values[k] for k in RUN_KEYS}
 

@@ -111,6 +111,13 @@ def monitoring_time_s(results: Mapping) -> float:
     return value if math.isfinite(value) and value > 0.0 else DEFAULT_MONITORING_TIME_S
 
 
+def entry_monitoring_time_s(entry: Mapping, default_s: float) -> float:
+    """The Tm an entry's indicators used (the reconstructed one, from its uncompensated run)."""
+    none = (entry.get("modes") or {}).get("none") or {}
+    value = number(none.get("x_monitoring_time_s"))
+    return value if math.isfinite(value) and value > 0.0 else default_s
+
+
 def required_J_um(results: Mapping) -> tuple[float, bool]:
     """(J_r in um, whether it came from the results rather than the core default)."""
     tv = results.get("time_varying") or {}
@@ -485,7 +492,7 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         recs = _modes_present(records, prefix)
         if recs:
             attempt(f"reversal_tracking_F{feed_label(feed)}.png", reversal_tracking, feed,
-                    recs, tm_s)
+                    recs, entry_monitoring_time_s(entry, tm_s))
         else:
             notes.append(f"no records {prefix}_<mode>: reversal_tracking_F{feed_label(feed)}"
                          ".png not drawn")
@@ -493,7 +500,8 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         name = str(entry.get("name", "?"))
         recs = _modes_present(records, f"s_curve_{name}")
         if recs:
-            attempt(f"s_curve_tracking_{name}.png", s_curve_tracking, entry, recs, tm_s)
+            attempt(f"s_curve_tracking_{name}.png", s_curve_tracking, entry, recs,
+                    entry_monitoring_time_s(entry, tm_s))
         else:
             notes.append(f"no records s_curve_{name}_<mode>: s_curve_tracking_{name}.png "
                          "not drawn")

@@ -14,9 +14,11 @@ import platform
 import sys
 import time
 
+from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
+from .machine import indicators_for
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
@@ -30,8 +32,12 @@ RECONSTRUCTIONS = [
     "Reversal at the sample k where dP(k) dP(k-1) < 0 (last non-zero sign after a dwell); the "
     "pulse starts there in the new direction.",
     "Trapezoidal pulse V = s A min(1, t/Tr, (Td - t)/Tr) on the velocity command, Tr = 2 ms.",
-    "Evaluation function J = RMS tracking error over the monitoring time Tm = 0.2 s after a "
+    "Evaluation function J = RMS tracking error over the monitoring time Tm after a "
     "reversal; pulse duration learning evaluation J_D = peak + mean absolute error.",
+    "Monitoring time Tm = t3 - t0: from the reversal to the disappearance (last sample above "
+    "10 % of the peak) of the uncompensated friction error at the same motion; every method "
+    "judged over that Tm; in learning, Tm(a) piecewise linear through the interval "
+    "measurement's four anchors.",
     "A_max = a_allow Tr, A0 = k A_max; duration sweep from 2 Tr to 1.5 T(a) in dTd; coarse "
     "stage dA_c = (A_max - A0)/N_c; fine stage dA_f = 2 dA_c / N_f around interpolated A_e.",
     "Optimal pulse duration function piecewise linear through the four learned points; "
@@ -97,7 +103,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = "efficien
     prog = Progress(total, progress_sink)
     records: dict = {}
     results: dict = {"settings": {"learning": dataclasses.asdict(settings),
-                                  "monitoring_time_s": 0.2, "machine": machine.name,
+                                  "monitoring_time": "reconstructed: t3 - t0 of the uncompensated motion",
+                                  "machine": machine.name,
                                   "quick": quick, "friction_step_coulomb_scale": friction_step},
                      "versions": _versions(), "reconstructions": list(RECONSTRUCTIONS)}
 
@@ -131,12 +138,15 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = "efficien
 
     def run_modes(program, name):
         modes = {}
-        for mode in MODES:
+        tm = None
+        for mode in MODES:   # "none" first: its record gives every mode's Tm
             if mode == "friction_free":
-                rec, ind = machine.run(program, "none", friction_free=True)
+                rec, _ = machine.run(program, "none", friction_free=True)
             else:
-                rec, ind = machine.run(program, mode, functions.get(mode))
-            modes[mode] = _clean(ind)
+                rec, _ = machine.run(program, mode, functions.get(mode))
+            if tm is None:
+                tm = reconstructed_monitoring_times_s(rec)
+            modes[mode] = _clean(indicators_for(rec, program, tm))
             if keep_records:
                 records[f"{name}_{mode}"] = rec
             prog.step(f"{name} {mode}")
@@ -165,6 +175,8 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     """Compensated circles while the friction steps up; J monitored after every reversal
     (the Figure 6 box "evaluate and monitor online"), relearning when it says so."""
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
+    rec, _ = machine.run(program, "none")
+    tm = reconstructed_monitoring_times_s(rec)
     monitor = OnlineMonitor(settings.required_J_m, window=3)
     trace: list = []
     clock = {"t": 0.0}
@@ -174,7 +186,8 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
         necessary or None)."""
         last, necessary_at = None, None
         for _ in range(n):
-            _, ind = machine.run(program, "pulse", fns)
+            rec, _ = machine.run(program, "pulse", fns)
+            ind = indicators_for(rec, program, tm)
             last = ind
             events = [(r["time_s"], "x", r["J_um"]) for r in ind["x_per_reversal"]]
             events += [(r["time_s"], "y", r["J_um"]) for r in ind["y_per_reversal"]]
@@ -192,7 +205,8 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     machine.set_friction_scale(friction_step)
     step_index = len(trace)
     after, necessary_at = circles(functions, 2)
-    _, after_none = machine.run(program, "none")   # the reference the reductions need
+    rec, _ = machine.run(program, "none")   # the reference the reductions need
+    after_none = indicators_for(rec, program, tm)
     detected = None if necessary_at is None else necessary_at - step_index + 1
     trace[step_index]["event"] = "friction step"
     if necessary_at is not None and necessary_at != step_index:

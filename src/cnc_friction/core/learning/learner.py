@@ -84,6 +84,9 @@ class Learner:
         self.machine_time_s = 0.0
         self.expected_total_trials = 1
         self._stage = "start"
+        # Reconstructed Tm at the anchors (docs/method-learning.md), set by the interval
+        # measurement; until then (and in relearning without one) the settings' Tm.
+        self.monitoring_anchors_s: list | None = None
         self._best: dict = {}
         self._pending: Trial | None = None
         self._result: LearnedFunctions | None = None
@@ -198,8 +201,8 @@ class Learner:
                 outcomes[ch] = stop.value
         while current:
             pulses = {ch: current.get(ch) for ch in self.channels}
-            trial = Trial(float(acceleration_m_s2), pulses, self.settings.monitoring_time_s,
-                          stage, note)
+            trial = Trial(float(acceleration_m_s2), pulses,
+                          self.monitoring_time_at(acceleration_m_s2), stage, note)
             values = yield from self.run_trial(trial, criterion, current)
             for ch in list(current):
                 value = values[ch]
@@ -212,6 +215,14 @@ class Learner:
                     del current[ch]
         return outcomes
 
+    def monitoring_time_at(self, acceleration_m_s2: float) -> float:
+        """Tm at a reverse acceleration: piecewise linear through the anchors' measured
+        t3 - t0, held outside them, as the duration function is."""
+        if self.monitoring_anchors_s is None:
+            return self.settings.monitoring_time_s
+        return float(np.interp(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
+                               self.monitoring_anchors_s))
+
     def interval_measurement(self):
         """One uncompensated trial at each of a_min, a_1, a_2, a_max: T(a_i) per channel.
 
@@ -222,12 +233,22 @@ class Learner:
         self._stage = "interval_measurement"
         anchors = self.settings.anchor_accelerations_m_s2
         measured = {ch: [] for ch in self.active}
+        tm = []
         for a in anchors:
             trial = Trial(a, {ch: None for ch in self.channels},
                           self.settings.monitoring_time_s, "interval_measurement")
             values = yield from self.run_trial(trial, "transition_time_s", self.active)
             for ch in self.active:
                 measured[ch].append(math.nan if values[ch] is None else values[ch])
+            # Tm = t3 - t0 of this uncompensated reversal, the longest over the channels,
+            # to the last sample above a tenth of the peak.
+            decays = [r.decay_time_s for r in self.history[-1][1].per_channel.values()
+                      if math.isfinite(r.decay_time_s)]
+            tm.append(max(decays) if decays
+                      else self.settings.monitoring_time_s)
+        # Within the measurement window, and long enough for the shortest pulse.
+        self.monitoring_anchors_s = [min(max(t, 2.0 * self.settings.initial_duration_s),
+                                         self.settings.monitoring_time_s) for t in tm]
         times = {}
         for ch in list(self.active):
             t = np.array(measured[ch], dtype=float)
