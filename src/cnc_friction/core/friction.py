@@ -17,11 +17,11 @@ from .params import param
 class LuGreParams:
     """Table-side (guideway) friction, LuGre model (Canudas de Wit et al., 1995)."""
 
-    coulomb_N: float = param(33.0, "Coulomb friction force Fc", 0.0, 1000.0)
-    static_N: float = param(43.0, "static (break-away) friction force Fs, >= Fc", 0.0, 1500.0)
+    coulomb_N: float = param(16.5, "Coulomb friction force Fc", 0.0, 1000.0)
+    static_N: float = param(21.5, "static (break-away) friction force Fs, >= Fc", 0.0, 1500.0)
     stribeck_velocity_m_s: float = param(1.0e-3, "Stribeck velocity vs", 1.0e-5, 0.1)
     stribeck_exponent: float = param(2.0, "Stribeck curve exponent delta", 0.5, 4.0)
-    sigma0_N_m: float = param(1.0e7, "bristle (presliding) stiffness sigma0", 1.0e4, 1.0e9)
+    sigma0_N_m: float = param(5.0e6, "bristle (presliding) stiffness sigma0", 1.0e4, 1.0e9)
     sigma1_Ns_m: float = param(2.4e4, "bristle damping sigma1 at rest; fades as "
                                "exp(-(v/vs)^2) with speed to keep the model passive",
                                0.0, 1.0e6)

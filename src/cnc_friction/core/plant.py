@@ -38,7 +38,7 @@ def _x_friction() -> LuGreParams:
 
 def _y_friction() -> LuGreParams:
     # Y carries X: heavier, so a larger normal load on its guideways.
-    return LuGreParams(coulomb_N=50.0, static_N=65.0, sigma1_Ns_m=3.4e4, sigma2_Ns_m=150.0)
+    return LuGreParams(coulomb_N=25.0, static_N=32.5, sigma1_Ns_m=3.4e4, sigma2_Ns_m=150.0)
 
 
 @dataclass
@@ -56,7 +56,7 @@ class AxisPlantParams:
     axial_damping_Ns_m: float = param(1.0e4, "axial damping of the screw mode (about 10 % of critical)", 0.0, 1.0e6)
     backlash_m: float = param(1.0e-6, "total backlash between nut and table", 0.0, 1.0e-4)
     friction: LuGreParams = field(default_factory=_x_friction)
-    motor_coulomb_torque_Nm: float = param(0.03, "motor-side Coulomb torque (bearings, seals)",
+    motor_coulomb_torque_Nm: float = param(0.015, "motor-side Coulomb torque (bearings, seals)",
                                            0.0, 10.0)
     motor_viscous_Nms_rad: float = param(1.0e-4, "motor-side viscous torque coefficient",
                                          0.0, 1.0)
@@ -103,7 +103,7 @@ def _x_axis() -> AxisPlantParams:
 
 def _y_axis() -> AxisPlantParams:
     return AxisPlantParams(table_mass_kg=60.0, friction=_y_friction(),
-                           motor_coulomb_torque_Nm=0.04)
+                           motor_coulomb_torque_Nm=0.02)
 
 
 @dataclass
