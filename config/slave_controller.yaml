@@ -8,9 +8,9 @@
 /**/slave_controller:
   ros__parameters:
     sample_period_s: 0.001  # servo period Ts [read-only]
-    gains.x.position.p: 60.0  # position loop gain Kp (1/s)
-    gains.x.velocity.p: 71.3741011252289  # velocity loop proportional gain (A per m/s)
-    gains.x.velocity.i: 10706.115168784336  # velocity loop integral gain (A per m)
+    gains.x.position.p: 62.57547139056672  # position loop gain Kp (1/s)
+    gains.x.velocity.p: 69.01520413134607  # velocity loop proportional gain (A per m/s)
+    gains.x.velocity.i: 4318.658931635167  # velocity loop integral gain (A per m)
     gains.x.velocity.i_clamp_max: 10.0  # integral term limit (A)
     gains.x.velocity.antiwindup_strategy: "back_calculation"  # anti-windup at the current limit
     gains.x.velocity.tracking_time_constant_s: 0.01  # back-calculation tracking time constant
@@ -20,9 +20,9 @@
     gains.x.current_limit_A: 15.0  # current command limit (A)
     gains.x.nominal_mass_kg: 89.21762640653614  # nominal moving mass, motor side included (kg)
     gains.x.force_constant_N_A: 314.1592653589793  # nominal force constant at the table (N/A)
-    gains.y.position.p: 60.0  # position loop gain Kp (1/s)
-    gains.y.velocity.p: 95.3741011252289  # velocity loop proportional gain (A per m/s)
-    gains.y.velocity.i: 14306.115168784336  # velocity loop integral gain (A per m)
+    gains.y.position.p: 62.57547139056672  # position loop gain Kp (1/s)
+    gains.y.velocity.p: 92.22200986394847  # velocity loop proportional gain (A per m/s)
+    gains.y.velocity.i: 5770.83573982207  # velocity loop integral gain (A per m)
     gains.y.velocity.i_clamp_max: 10.0  # integral term limit (A)
     gains.y.velocity.antiwindup_strategy: "back_calculation"  # anti-windup at the current limit
     gains.y.velocity.tracking_time_constant_s: 0.01  # back-calculation tracking time constant
@@ -32,7 +32,8 @@
     gains.y.current_limit_A: 15.0  # current command limit (A)
     gains.y.nominal_mass_kg: 119.21762640653614  # nominal moving mass, motor side included (kg)
     gains.y.force_constant_N_A: 314.1592653589793  # nominal force constant at the table (N/A)
-    observer.bandwidth_rad_s: 0.0  # disturbance observer Q-filter bandwidth g; 0 = chosen by the stated tuning rule
+    observer.bandwidth_rad_s: 0.0  # disturbance observer Q-filter bandwidth g of mode dob; 0 = chosen by the stated tuning rule
+    observer.paper_bandwidth_rad_s: 14.0  # bandwidth g of mode dob_paper, the paper's observer: calibrated so that its X peak contour errors lie within +-35 % of Table 3's WDOB (docs/method.md)
     compensation.mode: "none"  # friction compensation in use
     compensation.rise_time_s: 0.002  # trapezoidal pulse rise time Tr (a constant)
     compensation.max_amplitude_m_s: 0.05  # velocity pulse amplitude never exceeds this
@@ -46,19 +47,22 @@
     nominal.x.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings (nominal plant model) [read-only]
     nominal.x.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) (nominal plant model) [read-only]
     nominal.x.backlash_m: 1.0e-06  # total backlash between nut and table (nominal plant model) [read-only]
-    nominal.x.friction.coulomb_N: 33.0  # Coulomb friction force Fc (nominal plant model) [read-only]
-    nominal.x.friction.static_N: 43.0  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
+    nominal.x.friction.coulomb_N: 16.5  # Coulomb friction force Fc (nominal plant model) [read-only]
+    nominal.x.friction.static_N: 21.5  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
     nominal.x.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs (nominal plant model) [read-only]
     nominal.x.friction.stribeck_exponent: 2.0  # Stribeck curve exponent delta (nominal plant model) [read-only]
-    nominal.x.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
+    nominal.x.friction.sigma0_N_m: 5000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
     nominal.x.friction.sigma1_Ns_m: 24000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive (nominal plant model) [read-only]
     nominal.x.friction.sigma2_Ns_m: 100.0  # viscous friction coefficient sigma2 (nominal plant model) [read-only]
-    nominal.x.motor_coulomb_torque_Nm: 0.03  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
+    nominal.x.motor_coulomb_torque_Nm: 0.015  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
     nominal.x.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient (nominal plant model) [read-only]
     nominal.x.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel (nominal plant model) [read-only]
     nominal.x.scale_resolution_m: 1.0e-07  # grating scale resolution (nominal plant model) [read-only]
     nominal.x.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation) (nominal plant model) [read-only]
-    nominal.x.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution (nominal plant model) [read-only]
+    nominal.x.encoder_counts_per_rev: 10000  # motor encoder counts per revolution as the slave reads them (2500-line A/B output, x4) (nominal plant model) [read-only]
+    nominal.x.command_delay_periods: 1  # servo periods from the feedback sample to the current reaching the amplifier (slave computation) (nominal plant model) [read-only]
+    nominal.x.current_loop_bandwidth_hz: 1000.0  # amplifier current loop bandwidth, first-order lag (0 = ideal) (nominal plant model) [read-only]
+    nominal.x.dac_bits: 16  # current command DAC resolution over +-peak current (0 = unquantised) (nominal plant model) [read-only]
     nominal.x.stroke_min_m: -0.15  # negative end of the stroke (nominal plant model) [read-only]
     nominal.x.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
     nominal.y.table_mass_kg: 60.0  # moving mass on the table side (nominal plant model) [read-only]
@@ -69,19 +73,22 @@
     nominal.y.axial_stiffness_N_m: 100000000.0  # axial stiffness of screw, nut and bearings (nominal plant model) [read-only]
     nominal.y.axial_damping_Ns_m: 10000.0  # axial damping of the screw mode (about 10 % of critical) (nominal plant model) [read-only]
     nominal.y.backlash_m: 1.0e-06  # total backlash between nut and table (nominal plant model) [read-only]
-    nominal.y.friction.coulomb_N: 50.0  # Coulomb friction force Fc (nominal plant model) [read-only]
-    nominal.y.friction.static_N: 65.0  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
+    nominal.y.friction.coulomb_N: 25.0  # Coulomb friction force Fc (nominal plant model) [read-only]
+    nominal.y.friction.static_N: 32.5  # static (break-away) friction force Fs, >= Fc (nominal plant model) [read-only]
     nominal.y.friction.stribeck_velocity_m_s: 0.001  # Stribeck velocity vs (nominal plant model) [read-only]
     nominal.y.friction.stribeck_exponent: 2.0  # Stribeck curve exponent delta (nominal plant model) [read-only]
-    nominal.y.friction.sigma0_N_m: 10000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
+    nominal.y.friction.sigma0_N_m: 5000000.0  # bristle (presliding) stiffness sigma0 (nominal plant model) [read-only]
     nominal.y.friction.sigma1_Ns_m: 34000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive (nominal plant model) [read-only]
     nominal.y.friction.sigma2_Ns_m: 150.0  # viscous friction coefficient sigma2 (nominal plant model) [read-only]
-    nominal.y.motor_coulomb_torque_Nm: 0.04  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
+    nominal.y.motor_coulomb_torque_Nm: 0.02  # motor-side Coulomb torque (bearings, seals) (nominal plant model) [read-only]
     nominal.y.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient (nominal plant model) [read-only]
     nominal.y.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel (nominal plant model) [read-only]
     nominal.y.scale_resolution_m: 1.0e-07  # grating scale resolution (nominal plant model) [read-only]
     nominal.y.scale_noise_m: 2.0e-08  # grating scale noise (standard deviation) (nominal plant model) [read-only]
-    nominal.y.encoder_counts_per_rev: 1048576  # motor encoder counts per revolution (nominal plant model) [read-only]
+    nominal.y.encoder_counts_per_rev: 10000  # motor encoder counts per revolution as the slave reads them (2500-line A/B output, x4) (nominal plant model) [read-only]
+    nominal.y.command_delay_periods: 1  # servo periods from the feedback sample to the current reaching the amplifier (slave computation) (nominal plant model) [read-only]
+    nominal.y.current_loop_bandwidth_hz: 1000.0  # amplifier current loop bandwidth, first-order lag (0 = ideal) (nominal plant model) [read-only]
+    nominal.y.dac_bits: 16  # current command DAC resolution over +-peak current (0 = unquantised) (nominal plant model) [read-only]
     nominal.y.stroke_min_m: -0.15  # negative end of the stroke (nominal plant model) [read-only]
     nominal.y.stroke_max_m: 0.15  # positive end of the stroke (nominal plant model) [read-only]
     limits.max_velocity_m_s: 0.5  # largest commanded axis velocity (0.5 m/s = 30 m/min)

@@ -20,9 +20,9 @@ from cnc_friction.experiments import paper_tables as paper
 from cnc_friction.experiments import report
 
 FEEDS = (500.0, 1000.0, 2000.0, 3000.0)
-MODES = ("none", "dob", "pulse", "position_pulse", "friction_free")
+MODES = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
 # Fraction of the uncompensated value per mode: every goal met with margin.
-MODE_FACTOR = {"none": 1.0, "dob": 0.5, "pulse": 0.08, "position_pulse": 0.3,
+MODE_FACTOR = {"none": 1.0, "dob_paper": 0.8, "dob": 0.5, "pulse": 0.08, "position_pulse": 0.3,
                "friction_free": 0.06}
 NONE_UM = {"contour_error_peak_um": 12.0, "tracking_error_abs_mean_um": 4.0,
            "tracking_error_abs_peak_um": 12.5, "tracking_error_rms_um": 6.0}
@@ -261,8 +261,10 @@ def test_shortfalls_exactly_the_failing_cells(tmp_path):
     s2 = results["s_curve"][1]["modes"]
     # X F500 RMS: pulse 30 % of none -> reduction 70 % < 80 %.
     c500["pulse"]["x_tracking_error_rms_um"] = 0.3 * c500["none"]["x_tracking_error_rms_um"]
-    # Y F3000 abs mean: dob better than pulse (pulse still reduces > 80 %).
-    c3000["dob"]["y_tracking_error_abs_mean_um"] = 0.5 * c3000["pulse"]["y_tracking_error_abs_mean_um"]
+    # Y F3000 abs mean: dob_paper better than pulse (pulse still reduces > 80 %).
+    c3000["dob_paper"]["y_tracking_error_abs_mean_um"] = 0.5 * c3000["pulse"]["y_tracking_error_abs_mean_um"]
+    # The well-designed dob winning a cell is reported in its own section, not a shortfall.
+    c3000["dob"]["x_tracking_error_rms_um"] = 0.5 * c3000["pulse"]["x_tracking_error_rms_um"]
     # S2 X peak contour: pulse 1.1 um above the floor, reduction still >= 80 %.
     s2["pulse"]["x_contour_error_peak_um"] = s2["friction_free"]["x_contour_error_peak_um"] + 1.1
     # The Y axis of an X-only S-curve does not count: a bad value there is no shortfall.
@@ -274,7 +276,7 @@ def test_shortfalls_exactly_the_failing_cells(tmp_path):
     got = {(m["section"], m["case"], m["axis"], m["indicator"], m["goal"]) for m in missed}
     assert got == {
         ("x_circle", "F500", "x", "tracking_error_rms_um", "reduction"),
-        ("y_circle", "F3000", "y", "tracking_error_abs_mean_um", "better_than_dob"),
+        ("y_circle", "F3000", "y", "tracking_error_abs_mean_um", "better_than_dob_paper"),
         ("s_curve", "S2", "x", "contour_error_peak_um", "near_floor"),
     }
     assert len(missed) == 3
@@ -288,7 +290,13 @@ def test_shortfalls_exactly_the_failing_cells(tmp_path):
     bullets = [line for line in section.splitlines() if line.startswith("- ")]
     assert len(bullets) == 3 + 2
     assert "X circle F = 500 mm/min, RMS tracking error: pulse reduces it by 70.0 %" in section
-    assert "not better than dob" in section and "above the friction-free" in section
+    assert "not better than dob_paper" in section and "above the friction-free" in section
+    comp = md.split("## Two comparisons", 1)[1].split("\n## ", 1)[0]
+    assert "better in 47 of 48 cells" in comp    # paper: the one dob_paper cell
+    assert "better in 47 of 48 cells" in comp.split("honest comparison", 1)[1]
+    assert "X circle F = 3000 mm/min | RMS tracking error" in comp
+    data = json.loads((tmp_path / "report.json").read_text(encoding="utf-8"))
+    assert data["comparisons"]["honest"]["losses"][0]["indicator"] == "tracking_error_rms_um"
 
 
 def test_missing_sections(tmp_path):

@@ -6,33 +6,53 @@ import pytest
 from cnc_friction.core.indicators import motion_indicators
 from cnc_friction.core.runner import MachineConfig, ServoLoop, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, sinusoid
+from cnc_friction.experiments.paper_tables import TABLE3, TABLE3_ORDER
 
-# Table 3, WTFC, peak contour error at the X reversal (um), R = 25 mm.
-TABLE3_WTFC_PEAK_UM = {500: 6.89, 1000: 13.37, 2000: 18.99, 3000: 20.09}
+
+def _run(feed, friction_free=False, mode="none", tm=None):
+    prog = circle(0.025, mm_min_to_m_s(feed))
+    rec = run_motion(prog, MachineConfig(), mode, friction_free=friction_free)
+    # tm None: the reconstructed Tm of this (uncompensated) record.
+    return motion_indicators(rec, tm, contour="circle", center_m=(0.0, 0.0), radius_m=0.025)
+
+
+def _tm(ind):
+    return {a: ind[f"{a}_monitoring_time_s"] for a in ("x", "y")}
 
 
 def _peak(feed, friction_free=False):
-    prog = circle(0.025, mm_min_to_m_s(feed))
-    rec = run_motion(prog, MachineConfig(), "none", friction_free=friction_free)
-    ind = motion_indicators(rec, 0.2, contour="circle", center_m=(0.0, 0.0), radius_m=0.025)
+    # Every run judged over the Tm of the uncompensated circle at that feed.
+    tm = _tm(_run(feed))
+    ind = _run(feed, friction_free, tm=tm)
     return ind["x_contour_error_peak_um"], ind
 
 
-def test_uncompensated_glitch_within_35_percent_of_table3_and_rising():
-    peaks = []
-    for feed, paper in TABLE3_WTFC_PEAK_UM.items():
-        peak, ind = _peak(feed)
+def test_all_16_uncompensated_numbers_within_35_percent_of_table3_and_rising():
+    seen = {k: [] for k in TABLE3_ORDER}
+    for feed in (500.0, 1000.0, 2000.0, 3000.0):
+        ind = _run(feed)
         assert ind["x_reversal_count"] == 2
-        assert 0.65 * paper <= peak <= 1.35 * paper, (feed, peak, paper)
-        peaks.append(peak)
-    assert all(b > a for a, b in zip(peaks, peaks[1:]))
+        for key, paper in zip(TABLE3_ORDER, TABLE3[feed]["WTFC"]):
+            value = ind[f"x_{key}"]
+            assert 0.65 * paper <= value <= 1.35 * paper, (feed, key, value, paper)
+            seen[key].append(value)
+    for key, values in seen.items():
+        assert all(b > a for a, b in zip(values, values[1:])), key
+
+
+def test_dob_paper_x_peaks_within_35_percent_of_wdob():
+    for feed in (500.0, 1000.0, 2000.0, 3000.0):
+        ind = _run(feed, mode="dob_paper", tm=_tm(_run(feed)))
+        paper = dict(zip(TABLE3_ORDER, TABLE3[feed]["WDOB"]))["contour_error_peak_um"]
+        assert 0.65 * paper <= ind["x_contour_error_peak_um"] <= 1.35 * paper, (feed, paper)
 
 
 def test_friction_free_floor_is_far_below():
     for feed in (500, 3000):
         floor, _ = _peak(feed, friction_free=True)
         peak, _ = _peak(feed)
-        assert floor < 1.0 and floor < 0.1 * peak
+        # The 10,000-count encoder's velocity noise sets a floor of about 0.8 um.
+        assert floor < 1.0 and floor < 0.15 * peak
 
 
 def test_deterministic_and_seed_dependent():

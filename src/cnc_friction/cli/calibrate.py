@@ -78,7 +78,7 @@ def format_calibration(result: dict) -> str:
     s = result["settings"]
     modes = s["modes"]
     names = {"none": "none", "friction_free": "friction-free", "hand_pulse": "hand pulse",
-             "dob": "DOB"}
+             "dob": "DOB", "dob_paper": "DOB paper"}
     headers = ["F mm/min", "a mm/s^2", "Tm ms", "paper WTFC", "none", "ratio", "+/-35%"]
     headers += [names[m] for m in modes if m != "none"]
     rows = []
@@ -112,6 +112,8 @@ def format_calibration(result: dict) -> str:
             why = f", bounded by {obs[a]['bounded_by']}" if obs[a].get("bounded_by") else ""
             lines.append(f"    {a.upper()} {obs[a]['g_rad_s']:.0f} rad/s "
                          f"({obs[a]['g_hz']:.1f} Hz{why})")
+        lines.append(f"DOB paper bandwidth g: {obs['dob_paper_g_rad_s']:g} rad/s on both axes "
+                     "(calibrated to Table 3's WDOB X peaks)")
     if "friction_free" in modes:
         lines.append("friction-free: same runs with all friction removed, the floor no "
                      "compensation can beat")

@@ -63,6 +63,10 @@ class ProgressBar:
             sys.stderr.write("\n")
 
 
+SUMMARY_MODES = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
+SUMMARY_HEADERS = ["none", "DOB paper", "DOB", "pulse", "pos. pulse", "friction-free", "red. %"]
+
+
 def summary_tables(results: dict) -> str:
     keys = (("contour_error_peak_um", "peak contour"), ("tracking_error_abs_peak_um", "abs peak"),
             ("tracking_error_rms_um", "RMS"), ("tracking_error_abs_mean_um", "abs mean"))
@@ -74,27 +78,37 @@ def summary_tables(results: dict) -> str:
             for k, label in keys:
                 none = m["none"][f"{axis}_{k}"]
                 row = [f"{c['feed_mm_min']:g}", label]
-                for mode in ("none", "dob", "pulse", "position_pulse", "friction_free"):
+                for mode in SUMMARY_MODES:
                     row.append(fmt(m[mode][f"{axis}_{k}"]))
                 p = m["pulse"][f"{axis}_{k}"]
                 row.append(fmt(100.0 * (1.0 - p / none), 0) if none else "-")
                 rows.append(row)
         out.append(f"Circles R = 25 mm, reversals of {axis.upper()} (um); red. = pulse vs none (%)")
-        out.append(table(["F mm/min", "indicator", "none", "DOB", "pulse", "pos. pulse",
-                          "friction-free", "red. %"], rows))
+        out.append(table(["F mm/min", "indicator"] + SUMMARY_HEADERS, rows))
         out.append("")
     rows = []
     for s in results.get("s_curve", []):
         m, a = s["modes"], s["axis"]
         for k, label in keys[1:]:
             none = m["none"][f"{a}_{k}"]
-            rows.append([s["name"], label] + [fmt(m[mode][f"{a}_{k}"]) for mode in (
-                "none", "dob", "pulse", "position_pulse", "friction_free")] +
+            rows.append([s["name"], label] + [fmt(m[mode][f"{a}_{k}"]) for mode in
+                                              SUMMARY_MODES] +
                 [fmt(100.0 * (1.0 - m["pulse"][f"{a}_{k}"] / none), 0) if none else "-"])
     if rows:
         out.append("S-curves on X (um)")
-        out.append(table(["motion", "indicator", "none", "DOB", "pulse", "pos. pulse",
-                          "friction-free", "red. %"], rows))
+        out.append(table(["motion", "indicator"] + SUMMARY_HEADERS, rows))
+        out.append("")
+    from ..experiments.report import comparisons
+    comp = comparisons(results)
+    if comp["paper"]["cells"]:
+        p, h = comp["paper"], comp["honest"]
+        out.append(f"The paper's comparison (pulse vs dob_paper, Tables 3/4 reproduced): pulse "
+                   f"better in {p['pulse_wins']} of {p['cells']} cells")
+        out.append(f"The honest comparison (pulse vs the well-designed dob): pulse better in "
+                   f"{h['pulse_wins']} of {h['cells']} cells")
+        for r in h["losses"]:
+            out.append(f"  dob wins {r['text']} {r['indicator']}: dob {fmt(r['dob_um'])} um, "
+                       f"pulse {fmt(r['pulse_um'])} um ({r['reason']})")
         out.append("")
     learn = results.get("learning", {})
     if learn:

@@ -7,7 +7,7 @@ from .common import MM, MS, UM, CliError, dumps, eprint, fmt, machine_config, ta
     usage_error
 
 SCHEMA = "cnc_friction.run/1"
-MODES = ("none", "dob", "pulse", "position_pulse")
+MODES = ("none", "dob", "dob_paper", "pulse", "position_pulse")
 ROWS = (("contour_error_peak_um", "peak contour error"),
         ("tracking_error_abs_peak_um", "abs peak tracking error"),
         ("tracking_error_rms_um", "RMS tracking error"),

@@ -15,7 +15,7 @@ from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ("none", "dob", "pulse", "position_pulse")
+MODES = ("none", "dob", "dob_paper", "pulse", "position_pulse")
 DIRECTIONS = (1, -1)
 
 

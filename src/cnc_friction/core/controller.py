@@ -104,8 +104,12 @@ class AxisGains:
 
 @dataclass
 class ObserverParams:
-    bandwidth_rad_s: float = param(0.0, "disturbance observer Q-filter bandwidth g; "
-                                   "0 = chosen by the stated tuning rule", 0.0, 5000.0)
+    bandwidth_rad_s: float = param(0.0, "disturbance observer Q-filter bandwidth g of mode "
+                                   "dob; 0 = chosen by the stated tuning rule", 0.0, 5000.0)
+    paper_bandwidth_rad_s: float = param(
+        14.0, "bandwidth g of mode dob_paper, the paper's observer: calibrated so that its X "
+        "peak contour errors lie within +-35 % of Table 3's WDOB (docs/method.md)",
+        0.1, 5000.0)
 
 
 def _axis_gains(axis: AxisPlantParams) -> AxisGains:

@@ -47,7 +47,13 @@ class ServoController:
         the observer exists only in its own mode, so the pulse modes run without it.
         """
         self.compensation = compensation
-        dob = self.observer_bandwidth_rad_s if compensation.mode == "dob" else (0.0, 0.0)
+        if compensation.mode == "dob":
+            dob = self.observer_bandwidth_rad_s
+        elif compensation.mode == "dob_paper":
+            # The paper's observer: one calibrated bandwidth, from the controller's params.
+            dob = (self.params.observer.paper_bandwidth_rad_s,) * 2
+        else:
+            dob = (0.0, 0.0)
         old = self.axes
         self.axes = [AxisController(self.params.axis(a), self.ts, g) for a, g in zip(AXES, dob)]
         for new, prev in zip(self.axes, old):

@@ -41,7 +41,7 @@ RADIUS_M = 0.025
 # uncompensated circle at the same feed, used for every mode at that feed.
 MONITORING_TIME_S = None
 BAND = 0.35
-MODES = ("none", "friction_free", "hand_pulse", "dob")
+MODES = ("none", "friction_free", "hand_pulse", "dob", "dob_paper")
 
 # Chosen by the small scan in scan_hand_pulse() at F = 1000 mm/min (amplitudes 1..5 mm/s,
 # durations 10..60 ms): 1 mm/s for 40 ms gave the smallest peak contour error over both
@@ -169,7 +169,8 @@ def _versions() -> dict:
 def _observer_report(config: runner.MachineConfig) -> dict:
     g = observer_bandwidth_rad_s(config)
     fixed = config.controller.observer.bandwidth_rad_s > 0.0
-    out = {"source": "configured" if fixed else "stated tuning rule, core/observer_tuning.py"}
+    out = {"source": "configured" if fixed else "stated tuning rule, core/observer_tuning.py",
+           "dob_paper_g_rad_s": config.controller.observer.paper_bandwidth_rad_s}
     for axis, gi in zip(("x", "y"), g):
         row = {"g_rad_s": float(gi), "g_hz": float(gi) / (2.0 * math.pi)}
         if not fixed:
@@ -221,7 +222,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
         circle_program(f, radius_m, config.controller.sample_period_s)
 
     # Computed here (once) so forked workers inherit the rule's cache.
-    observer = _observer_report(config) if "dob" in modes else None
+    observer = _observer_report(config) if ("dob" in modes or "dob_paper" in modes) else None
 
     jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
 
@@ -249,14 +250,18 @@ def run_calibration(config: runner.MachineConfig | None = None,
         if paper is not None and math.isclose(radius_m, RADIUS_M):
             wtfc = paper["WTFC"]
             ratios = {k: _ratio(none_x[k], wtfc[k]) for k in PAPER_TABLE3_ORDER}
-            r = ratios["contour_error_peak_um"]
             row["paper_wtfc_peak_contour_error_um"] = wtfc["contour_error_peak_um"]
             row["ratio_to_paper_wtfc"] = ratios
-            row["within_band"] = bool(r is not None and abs(r - 1.0) <= band)
-            if "dob" in modes:
-                dob_x = {k: runs["dob"][f"x_{k}"] for k in ind.INDICATOR_KEYS}
-                row["ratio_dob_to_paper_wdob"] = {
-                    k: _ratio(dob_x[k], paper["WDOB"][k]) for k in PAPER_TABLE3_ORDER}
+            # All four uncompensated X numbers of Table 3 at this feed.
+            row["within_band"] = all(r is not None and abs(r - 1.0) <= band
+                                     for r in ratios.values())
+            for m in ("dob", "dob_paper"):
+                if m in modes:
+                    row[f"ratio_{m}_to_paper_wdob"] = {
+                        k: _ratio(runs[m][f"x_{k}"], paper["WDOB"][k]) for k in PAPER_TABLE3_ORDER}
+            if "dob_paper" in modes:
+                r = row["ratio_dob_paper_to_paper_wdob"]["contour_error_peak_um"]
+                row["dob_paper_within_band"] = bool(r is not None and abs(r - 1.0) <= band)
         else:
             # Not a Table 3 case (other feed or radius): nothing to compare with.
             row["paper_wtfc_peak_contour_error_um"] = None
@@ -265,23 +270,27 @@ def run_calibration(config: runner.MachineConfig | None = None,
         if "friction_free" in modes:
             floor = runs["friction_free"]["x_contour_error_peak_um"]
             row["friction_free_floor_x_contour_error_peak_um"] = floor
-        if "dob" in modes and peak:
-            row["dob_reduction_x_peak"] = 1.0 - runs["dob"]["x_contour_error_peak_um"] / peak
+        for m in ("dob", "dob_paper"):
+            if m in modes and peak:
+                row[f"{m}_reduction_x_peak"] = 1.0 - runs[m]["x_contour_error_peak_um"] / peak
         if "hand_pulse" in modes and peak:
             row["hand_pulse_reduction_x_peak"] = (
                 1.0 - runs["hand_pulse"]["x_contour_error_peak_um"] / peak)
         rows.append(row)
 
     order = sorted(rows, key=lambda r: r["feed_mm_min"])
-    peaks = [r["runs"]["none"]["x_contour_error_peak_um"] for r in order]
-    rising = bool(len(peaks) >= 2 and all(b > a for a, b in zip(peaks, peaks[1:])))
+    series = [[r["runs"]["none"][f"x_{k}"] for r in order] for k in PAPER_TABLE3_ORDER]
+    rising = bool(len(order) >= 2 and all(b > a for v in series for a, b in zip(v, v[1:])))
     bands = [r["within_band"] for r in rows if r["within_band"] is not None]
     summary = {
-        "criterion": (f"uncompensated peak contour error at the X reversals within +/-"
-                      f"{band:.0%} of Table 3's WTFC value at each feed, rising with feed"),
+        "criterion": (f"the four uncompensated X indicators within +/-{band:.0%} of Table 3's "
+                      "WTFC values at each feed (16 numbers), each rising with feed"),
         "all_within_band": bool(bands) and all(bands) if bands else None,
-        "rising_with_feed": rising if len(peaks) >= 2 else None,
+        "rising_with_feed": rising if len(order) >= 2 else None,
     }
+    dob_bands = [r["dob_paper_within_band"] for r in rows if "dob_paper_within_band" in r]
+    if dob_bands:
+        summary["dob_paper_x_peaks_within_band"] = f"{sum(dob_bands)}/{len(dob_bands)}"
     summary["passed"] = (summary["all_within_band"] is not False
                          and summary["rising_with_feed"] is not False
                          and summary["all_within_band"] is not None)
@@ -314,6 +323,37 @@ def run_calibration(config: runner.MachineConfig | None = None,
         "feeds": rows,
         "summary": summary,
     })
+
+
+# The grid on which dob_paper's bandwidth is calibrated (rad/s).
+DOB_PAPER_GRID_RAD_S = (6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 30.0)
+
+
+def calibrate_dob_paper(config: runner.MachineConfig | None = None,
+                        grid_rad_s=DOB_PAPER_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
+                        processes: int = 2) -> dict:
+    """The bandwidth of ``dob_paper``: on ``grid_rad_s``, the g whose X peak contour errors
+    on the Table 3 circles are closest to the paper's WDOB in the worst of the four feeds
+    (smallest max |ratio - 1|). Only the WDOB peaks are fitted; the other 12 numbers are
+    reported against the paper, not fitted."""
+    config = copy.deepcopy(config or runner.MachineConfig())
+    configs = []
+    for g in grid_rad_s:
+        c = copy.deepcopy(config)
+        c.controller.observer.paper_bandwidth_rad_s = float(g)
+        configs.append(c)
+    feeds = [float(f) for f in feeds_mm_min]
+    jobs = [(c, f, RADIUS_M, "dob_paper") for c in configs for f in feeds]
+    results = _map(jobs, processes, None)
+    rows = []
+    for i, g in enumerate(grid_rad_s):
+        peaks = [results[i * len(feeds) + j]["x_contour_error_peak_um"] for j in range(len(feeds))]
+        ratios = [p / paper_row(f)["WDOB"]["contour_error_peak_um"] for p, f in zip(peaks, feeds)]
+        rows.append({"g_rad_s": float(g), "x_contour_error_peak_um": peaks,
+                     "ratio_to_paper_wdob": ratios,
+                     "worst_deviation": max(abs(r - 1.0) for r in ratios)})
+    best = min(rows, key=lambda r: (r["worst_deviation"], r["g_rad_s"]))
+    return _clean({"feeds_mm_min": feeds, "grid": rows, "best": best})
 
 
 def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: float = 1000.0,

@@ -28,20 +28,21 @@ from .paper_tables import TABLE3_ORDER  # noqa: E402
 DPI = 150
 M_TO_UM = 1e6
 
-MODE_ORDER = ("none", "dob", "pulse", "position_pulse", "friction_free")
+MODE_ORDER = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
 MODE_LABEL = {
     "none": "none (WTFC)",
-    "dob": "disturbance observer (WDOB)",
+    "dob_paper": "paper's disturbance observer (WDOB)",
+    "dob": "well-designed disturbance observer",
     "pulse": "velocity pulse (WFC)",
     "position_pulse": "position pulse (Mei et al.)",
     "friction_free": "friction-free plant (floor)",
 }
 # Fixed colours per mode so that a mode looks the same in every figure.
-MODE_COLOR = {"none": "#d62728", "dob": "#1f77b4", "pulse": "#2ca02c",
+MODE_COLOR = {"none": "#d62728", "dob_paper": "#ff7f0e", "dob": "#1f77b4", "pulse": "#2ca02c",
               "position_pulse": "#9467bd", "friction_free": "#7f7f7f"}
-MODE_LINESTYLE = {"none": "-", "dob": "-", "pulse": "-", "position_pulse": "--",
+MODE_LINESTYLE = {"none": "-", "dob_paper": "-.", "dob": "-", "pulse": "-", "position_pulse": "--",
                   "friction_free": ":"}
-POLAR_MODES = ("none", "dob", "pulse")   # a circularity-test screen shows few traces
+POLAR_MODES = ("none", "dob_paper", "dob", "pulse")   # a circularity-test screen shows few traces
 
 INDICATOR_SHORT = {
     "contour_error_peak_um": "contour peak",

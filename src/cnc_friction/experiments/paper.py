@@ -22,7 +22,7 @@ from .machine import indicators_for
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
-MODES = ("none", "dob", "pulse", "position_pulse", "friction_free")
+MODES = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
 INDICATOR_KEYS = ("contour_error_peak_um", "tracking_error_abs_peak_um",
                   "tracking_error_rms_um", "tracking_error_abs_mean_um")
 
@@ -44,8 +44,11 @@ RECONSTRUCTIONS = [
     "optimal pulse amplitude function a GRNN on log a with leave-one-out smoothing.",
     "Learning motion: a reversal under constant reverse acceleration (as on the paper's "
     "R = 50 mm learning circles near their reversals), 0.25 s before and after.",
-    "Disturbance observer bandwidth by a stated rule: largest g <= 2 pi / (10 Ts) keeping "
-    "6 dB gain margin both ways and one extra period of delay, ripple < 1 % of the limit.",
+    "Disturbance observer dob: bandwidth by a stated rule, the largest g <= 2 pi / (10 Ts) "
+    "keeping 6 dB gain margin both ways and one extra period of delay with the drive's delay "
+    "and current lag, and encoder-quantisation force noise <= 10 % of Coulomb friction.",
+    "Disturbance observer dob_paper (the paper's WDOB): one bandwidth for both axes, "
+    "calibrated so its X peak contour errors lie within +-35 % of Table 3's WDOB.",
     "Relearning after a friction change (efficient learner): duration and amplitude searched "
     "again at the four anchors only, the amplitude array rescaled.",
     "Table 3 headers inferred as peak contour, abs mean, abs peak, RMS (see NOTES.md).",

@@ -144,7 +144,8 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
 
     Goals per indicator of the moving/reversing axis: the velocity pulse reduces it by at
     least GOAL_MIN_REDUCTION_PCT against no compensation; the pulse is better (smaller) than
-    the disturbance observer; and for the two peaks the pulse is within GOAL_FLOOR_MARGIN_UM
+    the paper's disturbance observer (dob_paper, the paper's claim; the well-designed dob is
+    compared in its own section, whatever it shows); and for the two peaks the pulse is within GOAL_FLOOR_MARGIN_UM
     of the friction-free plant. Returns (missed, not_checked), lists of dicts with keys
     section, case, axis, indicator, goal, text.
     """
@@ -152,7 +153,7 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
     for section, cid, text, axis, entry in _cases(results):
         for key in INDICATORS:
             full = f"{axis}_{key}"
-            none, dob, pulse = (_value(entry, m, full) for m in ("none", "dob", "pulse"))
+            none, dob, pulse = (_value(entry, m, full) for m in ("none", "dob_paper", "pulse"))
             free = _value(entry, "friction_free", full)
             base = {"section": section, "case": cid, "axis": axis, "indicator": key}
             where = f"{text}, {INDICATOR_NAME[key]}"
@@ -168,11 +169,12 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
                                       "(pulse or none missing)"))
             if math.isfinite(pulse) and math.isfinite(dob):
                 if not pulse < dob:
-                    missed.append(dict(base, goal="better_than_dob", text=(
-                        f"{where}: pulse {pulse:.2f} µm is not better than dob {dob:.2f} µm")))
+                    missed.append(dict(base, goal="better_than_dob_paper", text=(
+                        f"{where}: pulse {pulse:.2f} µm is not better than dob_paper "
+                        f"{dob:.2f} µm")))
             else:
-                unchecked.append(dict(base, goal="better_than_dob", text=f"{where}: pulse "
-                                      "against dob (a value missing)"))
+                unchecked.append(dict(base, goal="better_than_dob_paper", text=f"{where}: "
+                                      "pulse against dob_paper (a value missing)"))
             if key in PEAK_INDICATORS:
                 if math.isfinite(pulse) and math.isfinite(free):
                     if pulse - free > GOAL_FLOOR_MARGIN_UM:
@@ -183,6 +185,72 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
                     unchecked.append(dict(base, goal="near_floor", text=f"{where}: pulse "
                                           "against the friction-free floor (a value missing)"))
     return missed, unchecked
+
+
+def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: float) -> str:
+    """Why the well-designed observer wins a cell, from the cell's own numbers."""
+    free = _value(entry, "friction_free", f"{axis}_{key}")
+    if math.isfinite(free) and max(pulse, dob) - free < 0.5:
+        return (f"both within 0.5 µm of the friction-free plant ({free:.2f} µm): the "
+                "encoder-noise floor, the difference is not friction")
+    if key in PEAK_INDICATORS:
+        return ("the observer counters the friction step as it builds, at every reversal "
+                "acceleration; the learned pulse's amplitude and duration are a compromise "
+                "of its function of a")
+    return ("the pulse acts only for its duration Td; the observer keeps cancelling "
+            "friction over the whole monitoring time, so the tail after the pulse is smaller")
+
+
+def comparisons(results: Mapping) -> dict:
+    """Both comparisons, cell by cell: the paper's (pulse against dob_paper) and the honest
+    one (pulse against the well-designed dob). {name: {"cells", "pulse_wins", "losses"}}."""
+    out = {}
+    for name, other in (("paper", "dob_paper"), ("honest", "dob")):
+        cells, losses = 0, []
+        for section, cid, text, axis, entry in _cases(results):
+            for key in INDICATORS:
+                full = f"{axis}_{key}"
+                pulse, obs = _value(entry, "pulse", full), _value(entry, other, full)
+                if not (math.isfinite(pulse) and math.isfinite(obs)):
+                    continue
+                cells += 1
+                if not pulse < obs:
+                    row = {"section": section, "case": cid, "text": text, "axis": axis,
+                           "indicator": key, "pulse_um": pulse, f"{other}_um": obs}
+                    if other == "dob":
+                        row["reason"] = _dob_win_reason(entry, axis, key, pulse, obs)
+                    losses.append(row)
+        out[name] = {"against": other, "cells": cells, "pulse_wins": cells - len(losses),
+                     "losses": losses}
+    return out
+
+
+def _comparison_section(results: Mapping) -> list:
+    out = ["## Two comparisons: the paper's observer and a well-designed one", ""]
+    comp = comparisons(results)
+    paper_c, honest = comp["paper"], comp["honest"]
+    if not paper_c["cells"] and not honest["cells"]:
+        return out + ["_No cells to compare in this run._", ""]
+    out += ["**The paper's comparison** (Tables 3 and 4 reproduced): the learned pulse against "
+            "`dob_paper`, an observer whose single bandwidth was calibrated so that its X "
+            "peak contour errors match Table 3's WDOB (docs/method.md). The pulse is better "
+            f"in {paper_c['pulse_wins']} of {paper_c['cells']} cells."]
+    if paper_c["losses"]:
+        out += ["", "Cells where it is not:", ""]
+        out += markdown_table(["case", "indicator", "pulse", "dob_paper"], [
+            [r["text"], INDICATOR_NAME[r["indicator"]], _um(r["pulse_um"]),
+             _um(r["dob_paper_um"])] for r in paper_c["losses"]])
+    out += ["", "**The honest comparison**: the learned pulse against `dob`, the observer a "
+            "designer would set on this drive by the stated rule (gain and delay margins "
+            "with the drive's delay and current loop, encoder noise at most 10 % of the "
+            f"Coulomb friction). The pulse is better in {honest['pulse_wins']} of "
+            f"{honest['cells']} cells."]
+    if honest["losses"]:
+        out += ["", "Cells where the observer wins or ties, and why:", ""]
+        out += markdown_table(["case", "indicator", "pulse", "dob", "why"], [
+            [r["text"], INDICATOR_NAME[r["indicator"]], _um(r["pulse_um"]), _um(r["dob_um"]),
+             r["reason"]] for r in honest["losses"]])
+    return out + [""]
 
 
 # ---------------------------------------------------------------------------- sections
@@ -219,19 +287,23 @@ def _mode_cells(entry: Mapping, full_key: str) -> list:
     return [_um(_value(entry, m, full_key)) for m in MODES]
 
 
+def _reductions(entry: Mapping, full_key: str) -> list:
+    return [_pct(_reduction(entry, m, full_key)) for m in ("pulse", "dob_paper", "dob")]
+
+
 def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
                  paper_min: Mapping | None = None) -> list:
     """Smallest reduction over the cases per indicator, beside the paper's claim."""
     header = ["indicator", "paper claim (min)"]
     if paper_min is not None:
         header.append("paper Table 3 WFC (min)")
-    header += ["pulse (min)", "dob (min)", "position_pulse (min)"]
+    header += ["pulse (min)", "dob_paper (min)", "dob (min)", "position_pulse (min)"]
     rows = []
     for key in INDICATORS:
         row = [INDICATOR_NAME[key], f"> {claims[key]:g} %"]
         if paper_min is not None:
             row.append(_pct(paper_min[key]))
-        for mode in ("pulse", "dob", "position_pulse"):
+        for mode in ("pulse", "dob_paper", "dob", "position_pulse"):
             reds = [_reduction(e, mode, f"{axis_of(e)}_{key}") for e in entries]
             reds = [r for r in reds if math.isfinite(r)]
             row.append(_pct(min(reds)) if reds else DASH)
@@ -246,11 +318,16 @@ def _x_circle(results: Mapping) -> list:
         return out + ["_Not in this run (section `circle` missing)._", ""]
     out += [paper.TABLE3_HEADER_INFERENCE, "",
             "Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with "
-            "the disturbance observer (Table 3, R = 25 mm). This run: none, dob, pulse "
-            "(learned velocity pulse), position_pulse (Mei et al.'s position pulse), "
-            "friction_free (the plant without friction: the floor).", ""]
+            "the disturbance observer (Table 3, R = 25 mm). This run: none, dob_paper (the "
+            "paper's observer: bandwidth calibrated to WDOB's X peaks), dob (a well-designed "
+            "observer by the stated rule), pulse (learned velocity pulse), position_pulse "
+            "(Mei et al.'s position pulse), friction_free (the plant without friction: the "
+            "floor). Every method is judged over the monitoring time Tm of the uncompensated "
+            "run at that feed.", ""]
     header = ["F (mm/min)", "a (mm/s²)", "indicator", "paper WTFC", "paper WFC", "paper WDOB",
-              "paper WFC red.", "paper WDOB red."] + list(MODES) + ["pulse red.", "dob red."]
+              "paper WFC red.", "paper WDOB red."] + list(MODES) + [
+              "none / WTFC", "dob_paper / WDOB", "pulse / WFC", "pulse red.", "dob_paper red.",
+              "dob red."]
     rows = []
     for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
         feed = fig.number(entry.get("feed_mm_min"))
@@ -263,13 +340,15 @@ def _x_circle(results: Mapping) -> list:
                 pv = [_um(cells[m][key]) for m in paper.TABLE3_METHODS]
                 pr = [_pct(paper.reduction_pct(cells["WTFC"][key], cells[m][key]))
                       for m in ("WFC", "WDOB")]
+                ratios = [_num(_value(entry, m, full) / cells[c][key])
+                          for m, c in (("none", "WTFC"), ("dob_paper", "WDOB"), ("pulse", "WFC"))]
             else:
-                pv, pr = [DASH] * 3, [DASH] * 2
+                pv, pr, ratios = [DASH] * 3, [DASH] * 2, [DASH] * 3
             rows.append([fig.feed_label(feed) if i == 0 else "",
                          _num(accel, 4) if i == 0 else "", INDICATOR_NAME[key]] + pv + pr
-                        + _mode_cells(entry, full)
-                        + [_pct(_reduction(entry, "pulse", full)),
-                           _pct(_reduction(entry, "dob", full))])
+                        + _mode_cells(entry, full) + ratios
+                        + [_pct(_reduction(entry, m, full))
+                           for m in ("pulse", "dob_paper", "dob")])
     out += markdown_table(header, rows) + [""]
     out += ["Smallest reduction over the feeds (paper claim: Section 5 text):", ""]
     out += _min_summary(circles, lambda e: "x", paper.CLAIMED_MIN_REDUCTION_PCT["x_circle"],
@@ -286,7 +365,7 @@ def _y_circle(results: Mapping) -> list:
     out += ["Table 4 itself was lost in the text extraction; the text's claimed minimum "
             "reductions with the pulse are shown instead.", ""]
     header = (["F (mm/min)", "a (mm/s²)", "indicator"] + list(MODES)
-              + ["pulse red.", "dob red.", "paper claim (min red.)"])
+              + ["pulse red.", "dob_paper red.", "dob red.", "paper claim (min red.)"])
     rows = []
     for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
         for i, key in enumerate(INDICATORS):
@@ -294,8 +373,7 @@ def _y_circle(results: Mapping) -> list:
             rows.append([fig.feed_label(entry.get("feed_mm_min", math.nan)) if i == 0 else "",
                          _num(entry.get("reverse_acceleration_mm_s2"), 4) if i == 0 else "",
                          INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + [_pct(_reduction(entry, "pulse", full)),
-                           _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
+                        + _reductions(entry, full) + [f"> {claims[key]:g} %"])
     out += markdown_table(header, rows) + ["", "Smallest reduction over the feeds:", ""]
     out += _min_summary(circles, lambda e: "y", claims) + [""]
     return out
@@ -310,7 +388,7 @@ def _s_curves(results: Mapping) -> list:
     out += ["One-axis trapezoidal-velocity motions; only the moving axis' indicators are "
             "shown. Table 5 was lost; the text's claimed minimum reductions are shown.", ""]
     header = (["motion", "axis", "a (mm/s²)", "v (mm/s)", "d (mm)", "indicator"] + list(MODES)
-              + ["pulse red.", "dob red.", "paper claim (min red.)"])
+              + ["pulse red.", "dob_paper red.", "dob red.", "paper claim (min red.)"])
     rows = []
     for entry in sorted(entries, key=lambda e: str(e.get("name", ""))):
         axis = _s_axis(entry)
@@ -320,8 +398,7 @@ def _s_curves(results: Mapping) -> list:
                      _num(entry.get("acceleration_mm_s2")), _num(entry.get("velocity_mm_s")),
                      _num(entry.get("distance_mm"))] if i == 0 else [""] * 5)
             rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + [_pct(_reduction(entry, "pulse", full)),
-                           _pct(_reduction(entry, "dob", full)), f"> {claims[key]:g} %"])
+                        + _reductions(entry, full) + [f"> {claims[key]:g} %"])
     out += markdown_table(header, rows) + ["", "Smallest reduction over S1-S4:", ""]
     out += _min_summary(entries, lambda e: _s_axis(e), claims) + [""]
     return out
@@ -501,7 +578,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
                     notes: list | None = None) -> str:
     missing = [s for s in SECTIONS if not results.get(s)]
     lines = (_header(results, missing) + _x_circle(results) + _y_circle(results)
-             + _s_curves(results) + _learning(results) + _time_varying(results)
+             + _s_curves(results) + _comparison_section(results) + _learning(results) + _time_varying(results)
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     return "\n".join(lines).rstrip() + "\n"
@@ -532,6 +609,7 @@ def write_report(out_dir, results: Mapping, records: Mapping | None = None,
     json_path = os.path.join(out_dir, REPORT_JSON)
     files[REPORT_JSON] = json_path
     data = json_safe(results)
+    data["comparisons"] = json_safe(comparisons(results))
     data["report_files"] = sorted(files)
     with open(json_path, "w", encoding="utf-8") as fh:
         json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False)
