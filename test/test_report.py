@@ -381,3 +381,14 @@ def test_required_J_and_monitoring_time_lookup():
                                   "settings": {"required_J_m": 2e-6}}) == (0.5, True)
     assert figures.monitoring_time_s({"settings": {"a": {"monitoring_time_s": 0.1}}}) == 0.1
     assert figures.monitoring_time_s({}) == 0.2
+
+
+def test_dob_bandwidth_sweep_figure(tmp_path):
+    sweep = {"g_rad_s": [5.0, 14.0, 40.0, 100.0], "dob_g_rad_s": 40.0, "dob_paper_g_rad_s": 14.0,
+             "by_feed": {f"{f:g}": {"reduction_pct": [5.0, 20.0, 40.0, 60.0 - f / 1e3]}
+                         for f in FEEDS}}
+    import matplotlib.image as mpimg
+    paths = report.write_report(tmp_path, {"dob_bandwidth_sweep": sweep}, {})
+    assert "dob_bandwidth_sweep.png" in paths
+    img = mpimg.imread(paths["dob_bandwidth_sweep.png"])
+    assert img.shape[0] > 300 and float(np.var(img[..., :3])) > 1e-3

@@ -153,6 +153,11 @@ def cmd_demo(args) -> int:
     finally:
         bar.close()
         machine.close()
+    if not args.quick:
+        from ..experiments.calibration import dob_bandwidth_sweep
+        if not args.quiet:
+            eprint("observer bandwidth sweep (core runner, four feeds)")
+        results["dob_bandwidth_sweep"] = dob_bandwidth_sweep()
     results["settings"]["wall_time_s"] = time.monotonic() - t0
     files = write_report(args.out, results, records,
                          progress=None if args.quiet else lambda t: eprint(t))

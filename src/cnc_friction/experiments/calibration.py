@@ -356,6 +356,55 @@ def calibrate_dob_paper(config: runner.MachineConfig | None = None,
     return _clean({"feeds_mm_min": feeds, "grid": rows, "best": best})
 
 
+SWEEP_GRID_RAD_S = (2.0, 4.0, 7.0, 10.0, 14.0, 20.0, 30.0, 45.0, 70.0, 100.0, 150.0, 250.0)
+
+
+def _sweep_job(args):
+    config, feed, g, tm = args
+    c = copy.deepcopy(config)
+    c.controller.observer.bandwidth_rad_s = float(g)
+    program = circle_program(feed, RADIUS_M, c.controller.sample_period_s)
+    record = runner.run_motion(program, c, "dob")
+    values = ind.motion_indicators(record, tm, contour="circle",
+                                   center_m=program.metadata["center_m"], radius_m=RADIUS_M)
+    return values["x_contour_error_peak_um"]
+
+
+def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
+                        grid_rad_s=SWEEP_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
+                        processes: int = 2) -> dict:
+    """Glitch reduction (X peak contour error, against none) of an observer with one g on
+    both axes, per feed, over ``grid_rad_s``; the rule's g (dob) and the paper's (dob_paper)
+    for marking. Every run judged over the Tm of the uncompensated circle at its feed."""
+    config = copy.deepcopy(config or runner.MachineConfig())
+    feeds = [float(f) for f in feeds_mm_min]
+    none, tms = {}, {}
+    for f in feeds:
+        rec = runner.run_motion(circle_program(f, RADIUS_M, config.controller.sample_period_s),
+                                config, "none")
+        tms[f] = ind.reconstructed_monitoring_times_s(rec)
+        none[f] = ind.motion_indicators(rec, tms[f], contour="circle", center_m=(0.0, 0.0),
+                                        radius_m=RADIUS_M)["x_contour_error_peak_um"]
+    rule_g = observer_bandwidth_rad_s(config)[0]
+    paper_g = config.controller.observer.paper_bandwidth_rad_s
+    grid = sorted(set(float(g) for g in grid_rad_s) | {float(rule_g), float(paper_g)})
+    jobs = [(config, f, g, tms[f]) for f in feeds for g in grid]
+    if processes <= 1:
+        peaks = [_sweep_job(j) for j in jobs]
+    else:
+        with _pool_context().Pool(processes) as pool:
+            peaks = pool.map(_sweep_job, jobs, chunksize=1)
+    rows = {}
+    for i, f in enumerate(feeds):
+        p = peaks[i * len(grid):(i + 1) * len(grid)]
+        rows[f"{f:g}"] = {"none_x_contour_error_peak_um": none[f],
+                          "x_contour_error_peak_um": p,
+                          "reduction_pct": [100.0 * (1.0 - v / none[f]) for v in p]}
+    return _clean({"g_rad_s": grid, "feeds_mm_min": feeds, "by_feed": rows,
+                   "dob_g_rad_s": rule_g, "dob_paper_g_rad_s": paper_g,
+                   "axis": "x", "indicator": "contour_error_peak_um"})
+
+
 def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: float = 1000.0,
                     radius_m: float = RADIUS_M, amplitudes_m_s=HAND_PULSE_SCAN_AMPLITUDES_M_S,
                     durations_s=HAND_PULSE_SCAN_DURATIONS_S,

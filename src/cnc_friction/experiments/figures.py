@@ -456,6 +456,27 @@ def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> s
     return _save(fig, path)
 
 
+def dob_bandwidth_sweep(path: str, sweep: Mapping) -> str:
+    """Glitch reduction against the observer's bandwidth at each feed, dob and dob_paper marked."""
+    g = [number(v) for v in sweep.get("g_rad_s") or []]
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot(1, 1, 1)
+    for label, row in (sweep.get("by_feed") or {}).items():
+        ax.semilogx(g, [number(v) for v in row["reduction_pct"]], marker="o", markersize=3,
+                    label=f"F = {label} mm/min")
+    for key, name, style in (("dob_g_rad_s", "dob (stated rule)", "-"),
+                             ("dob_paper_g_rad_s", "dob_paper (calibrated to WDOB)", "--")):
+        v = number(sweep.get(key))
+        if math.isfinite(v):
+            ax.axvline(v, color="#333333", linestyle=style, linewidth=1.0,
+                       label=f"{name}: {v:.0f} rad/s")
+    ax.set_xlabel("observer bandwidth g (rad/s)")
+    ax.set_ylabel("X peak contour error reduction vs none (%)")
+    ax.set_title("Disturbance observer: glitch reduction against bandwidth (R = 25 mm)")
+    ax.legend(loc="upper left")
+    return _save(fig, path)
+
+
 # ---------------------------------------------------------------------------- all
 
 def write_figures(out_dir: str, results: Mapping, records: Mapping,
@@ -506,6 +527,8 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         else:
             notes.append(f"no records s_curve_{name}_<mode>: s_curve_tracking_{name}.png "
                          "not drawn")
+    if results.get("dob_bandwidth_sweep"):
+        attempt("dob_bandwidth_sweep.png", dob_bandwidth_sweep, results["dob_bandwidth_sweep"])
     functions = (results.get("learning") or {}).get("functions")
     if functions and functions.get("channels"):
         attempt("learned_functions.png", learned_functions, functions,
