@@ -92,7 +92,8 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     client.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append,
                                     DIAGNOSTICS_QOS)
     rates = {}
-    for mode, functions in (("none", None), ("pulse", PULSE), ("dob", None)):
+    for mode, functions in (("none", None), ("pulse", PULSE), ("dob", None),
+                            ("dob_paper", None)):
         record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
         core_record, core_ind = core_result(CIRCLE, mode, functions)
         assert_same_record(record, core_record)
@@ -103,11 +104,11 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert graph.alive
 
     # Online diagnostics: one status per reversal, then per axis for the motion.
-    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 3 * 6, 5.0)
+    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 4 * 6, 5.0)
     statuses = [s for d in diagnostics for s in d.status]
     reversal = [s for s in statuses if s.name.endswith("x axis reversal")]
     motion = [s for s in statuses if s.name.endswith("x axis motion")]
-    assert len(reversal) == 3 * 2 and len(motion) == 3
+    assert len(reversal) == 4 * 2 and len(motion) == 4
     values = messages.read_axis_status(reversal[0])
     first_none = core_result(CIRCLE)[1]["x_per_reversal"][0]
     assert reversal[0].hardware_id == "x"
@@ -119,7 +120,7 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert first_none["J_um"] > 1.0 and reversal[0].level == DiagnosticStatus.WARN
 
     ok, text = client.trigger("get_indicators")
-    assert ok and messages.read_json(text)["motion_mode"] == "dob"
+    assert ok and messages.read_json(text)["motion_mode"] == "dob_paper"   # the last motion
 
 
 def test_supervisor_runs_a_test_with_the_core_numbers(machine):
