@@ -206,12 +206,17 @@ def comparisons(results: Mapping) -> dict:
     one (pulse against the well-designed dob). {name: {"cells", "pulse_wins", "losses"}}."""
     out = {}
     for name, other in (("paper", "dob_paper"), ("honest", "dob")):
-        cells, losses = 0, []
+        cells, losses, same = 0, [], []
         for section, cid, text, axis, entry in _cases(results):
             for key in INDICATORS:
                 full = f"{axis}_{key}"
                 pulse, obs = _value(entry, "pulse", full), _value(entry, other, full)
                 if not (math.isfinite(pulse) and math.isfinite(obs)):
+                    continue
+                if pulse == obs == _value(entry, "none", full):
+                    # Untouched by any compensation (the resting axis' deviation in a
+                    # single-axis move): no friction to compare on.
+                    same.append(f"{text}, {INDICATOR_NAME[key]}")
                     continue
                 cells += 1
                 if not pulse < obs:
@@ -221,7 +226,7 @@ def comparisons(results: Mapping) -> dict:
                         row["reason"] = _dob_win_reason(entry, axis, key, pulse, obs)
                     losses.append(row)
         out[name] = {"against": other, "cells": cells, "pulse_wins": cells - len(losses),
-                     "losses": losses}
+                     "losses": losses, "same_for_every_method": same}
     return out
 
 
@@ -245,6 +250,10 @@ def _comparison_section(results: Mapping) -> list:
             "with the drive's delay and current loop, encoder noise at most 10 % of the "
             f"Coulomb friction). The pulse is better in {honest['pulse_wins']} of "
             f"{honest['cells']} cells."]
+    if paper_c["same_for_every_method"]:
+        out += ["", f"Not counted: {len(paper_c['same_for_every_method'])} cells where no "
+                "method changes anything (none, both observers and the pulse give the same "
+                "value): " + "; ".join(paper_c["same_for_every_method"]) + "."]
     if honest["losses"]:
         out += ["", "Cells where the observer wins or ties, and why:", ""]
         out += markdown_table(["case", "indicator", "pulse", "dob", "why"], [
