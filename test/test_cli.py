@@ -18,7 +18,8 @@ from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
 CORE_KEYS = ([f"{a}_{k}" for a in ("x", "y") for k in INDICATOR_KEYS]
              + ["J_x_um", "J_y_um", "x_reversal_count", "y_reversal_count",
-                "x_per_reversal", "y_per_reversal"])
+                "x_per_reversal", "y_per_reversal", "x_monitoring_time_s",
+                "y_monitoring_time_s"])
 
 
 def _json_out(capsys, argv):
@@ -139,12 +140,12 @@ def test_calibrate_quick_writes_calibration_json(tmp_path, capsys):
     assert main(["calibrate", "--quick", "--out", str(out_dir)]) == 0
     captured = capsys.readouterr()
     assert "paper WTFC" in captured.out and "friction-free" in captured.out
-    assert "[ 1/8]" in captured.err                 # one progress line per run
+    assert "[ 1/10]" in captured.err                # one progress line per run
     data = json.loads((out_dir / "calibration.json").read_text())
     assert data["experiment"] == "calibration"
     assert [r["feed_mm_min"] for r in data["feeds"]] == [1000.0, 3000.0]
     for row in data["feeds"]:
-        assert set(row["runs"]) == {"none", "friction_free", "hand_pulse", "dob"}
+        assert set(row["runs"]) == {"none", "friction_free", "hand_pulse", "dob", "dob_paper"}
         assert row["paper_wtfc_peak_contour_error_um"] in (13.37, 20.09)
         assert isinstance(row["within_band"], bool)
 

@@ -15,7 +15,7 @@ INDICATORS = ["x_contour_error_peak_um", "x_tracking_error_abs_peak_um",
               "x_tracking_error_rms_um", "x_tracking_error_abs_mean_um",
               "y_contour_error_peak_um", "y_tracking_error_abs_peak_um",
               "y_tracking_error_rms_um", "y_tracking_error_abs_mean_um", "J_x_um", "J_y_um"]
-MODES = ["none", "dob", "pulse", "position_pulse", "friction_free"]
+MODES = ["none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free"]
 
 
 def test_demo_quick_report_end_to_end(tmp_path, capfd):

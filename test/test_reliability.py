@@ -34,6 +34,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.friction import LuGreParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
@@ -174,9 +175,11 @@ INJECTIONS = {
     # (the default 1 mm is out of reach of friction within its range: 1000 N needs ~3 A).
     "friction jump": ({"safety.following_error_limit_m": 25e-6},
                       {"x.friction.coulomb_N": 300.0, "x.friction.static_N": 300.0},
-                      {"x.friction.coulomb_N": 33.0, "x.friction.static_N": 43.0}),
-    # The amplifier delivers 0.1 A at most: the command outruns the axis (default limit).
-    "amplifier current drop": ({}, {"x.peak_current_A": 0.1}, {"x.peak_current_A": 20.0}),
+                      {"x.friction.coulomb_N": LuGreParams().coulomb_N,
+                       "x.friction.static_N": LuGreParams().static_N}),
+    # The amplifier delivers 0.05 A at most (16 N, below the 16.5 N Coulomb friction): the
+    # command outruns the axis (default limit).
+    "amplifier current drop": ({}, {"x.peak_current_A": 0.05}, {"x.peak_current_A": 20.0}),
 }
 
 

@@ -273,8 +273,12 @@ def test_following_error_on_a_5_mm_step_trips_and_the_plant_comes_to_rest():
     for _ in range(1000):
         plant.step(*servo.step(*plant.measure()))
     ax = plant.axes[0]
-    # The table at rest where it was; the motor only rings (nm) inside the backlash.
-    assert abs(ax.vt) < 1e-9 and abs(ax.xt) < 1e-6 and abs(ax.xm - ax.xt) < 1e-8
+    # The table at rest near where it was, the motor inside the backlash.
+    # The current written in the sample before the trip still reaches the amplifier one
+    # period later (the drive's command delay): about 1.5 um of travel, not more; the
+    # motor then rests within the backlash (plus the screw's spring under the friction).
+    assert abs(ax.vt) < 1e-9 and abs(ax.xt) < 2e-6
+    assert abs(ax.xm - ax.xt) < 0.5 * ax.p.backlash_m + 1e-8
 
 
 def test_a_failing_stop_escalates_to_power_off():

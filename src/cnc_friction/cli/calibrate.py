@@ -127,6 +127,9 @@ def format_calibration(result: dict) -> str:
                     f"with feed: {fmt(summ['rising_with_feed'])}")
     lines.append(f"criterion: {summ['criterion']}")
     lines.append(f"result: {verdict}")
+    if "dob_paper_x_peaks_within_band" in summ:
+        lines.append(f"dob_paper X peak contour errors within +/-35 % of Table 3's WDOB: "
+                     f"{summ['dob_paper_x_peaks_within_band']} feeds")
     return "\n".join(lines)
 
 

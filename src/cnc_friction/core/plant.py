@@ -50,7 +50,7 @@ class AxisPlantParams:
     screw_lead_m: float = param(0.010, "ball-screw lead (travel per revolution)",
                                 1.0e-3, 0.05)
     torque_constant_Nm_A: float = param(0.5, "motor torque constant", 0.01, 10.0)
-    peak_current_A: float = param(20.0, "amplifier peak current (hard limit)", 0.1, 500.0)
+    peak_current_A: float = param(20.0, "amplifier peak current (hard limit)", 0.01, 500.0)
     axial_stiffness_N_m: float = param(1.0e8, "axial stiffness of screw, nut and bearings",
                                        1.0e6, 1.0e10)
     axial_damping_Ns_m: float = param(1.0e4, "axial damping of the screw mode (about 10 % of critical)", 0.0, 1.0e6)
