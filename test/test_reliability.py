@@ -173,7 +173,9 @@ def test_emergency_stop_while_idle_powers_off_at_once_and_can_be_reset(machine):
 INJECTIONS = {
     # A friction jump on the running plant the loop cannot absorb within a tight limit
     # (the default 1 mm is out of reach of friction within its range: 1000 N needs ~3 A).
-    "friction jump": ({"safety.following_error_limit_m": 25e-6},
+    # 50 um, not tighter: at 25 um the controlled stop itself, braking against 300 N with
+    # the drive's delay, trips the limit again and the amplifiers go off at once.
+    "friction jump": ({"safety.following_error_limit_m": 50e-6},
                       {"x.friction.coulomb_N": 300.0, "x.friction.static_N": 300.0},
                       {"x.friction.coulomb_N": LuGreParams().coulomb_N,
                        "x.friction.static_N": LuGreParams().static_N}),
