@@ -108,12 +108,17 @@ def test_observer_first_order_response():
         assert d == pytest.approx(0.3 * (1 - (1 - alpha) ** k), rel=1e-9)
 
 
-def test_tuning_rule_is_the_largest_grid_value_within_its_limits():
+def _rule_cases():
+    """(plant axis, gains, rule's g, its reason, the rule's grid) for X and Y."""
     w, c = WorktableParams(), ControllerParams()
+    grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
     for a in ("x", "y"):
         p, gains = w.axis(a), c.axis(a)
-        g, why = tune_bandwidth(p, gains, 1e-3)
-        grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
+        yield (p, gains, *tune_bandwidth(p, gains, 1e-3), grid)
+
+
+def test_tuning_rule_is_the_largest_grid_value_within_its_limits():
+    for p, gains, g, why, grid in _rule_cases():
         assert g > 0.0
         assert robustly_stable(p, gains, 1e-3, g)
         assert quantisation_force_noise_N(p, gains, 1e-3, g) <= NOISE_FRACTION * p.friction.coulomb_N
@@ -175,11 +180,7 @@ def _poles_by_transfer_functions(p, gains, ts, g, kappa, delay):
 
 
 def test_rule_margins_agree_with_scipy_transfer_functions():
-    w, c = WorktableParams(), ControllerParams()
-    for a in ("x", "y"):
-        p, gains = w.axis(a), c.axis(a)
-        g, why = tune_bandwidth(p, gains, 1e-3)
-        grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
+    for p, gains, g, why, grid in _rule_cases():
         for gg in (float(grid[0]), g, float(grid[-1])):
             for kap in (0.5, 1.0, 2.0):
                 for extra in (0, 1):
