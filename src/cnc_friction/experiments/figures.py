@@ -28,20 +28,21 @@ from .paper_tables import TABLE3_ORDER  # noqa: E402
 DPI = 150
 M_TO_UM = 1e6
 
-MODE_ORDER = ("none", "dob", "pulse", "position_pulse", "friction_free")
+MODE_ORDER = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
 MODE_LABEL = {
     "none": "none (WTFC)",
-    "dob": "disturbance observer (WDOB)",
+    "dob_paper": "paper's disturbance observer (WDOB)",
+    "dob": "well-designed disturbance observer",
     "pulse": "velocity pulse (WFC)",
     "position_pulse": "position pulse (Mei et al.)",
     "friction_free": "friction-free plant (floor)",
 }
 # Fixed colours per mode so that a mode looks the same in every figure.
-MODE_COLOR = {"none": "#d62728", "dob": "#1f77b4", "pulse": "#2ca02c",
+MODE_COLOR = {"none": "#d62728", "dob_paper": "#ff7f0e", "dob": "#1f77b4", "pulse": "#2ca02c",
               "position_pulse": "#9467bd", "friction_free": "#7f7f7f"}
-MODE_LINESTYLE = {"none": "-", "dob": "-", "pulse": "-", "position_pulse": "--",
+MODE_LINESTYLE = {"none": "-", "dob_paper": "-.", "dob": "-", "pulse": "-", "position_pulse": "--",
                   "friction_free": ":"}
-POLAR_MODES = ("none", "dob", "pulse")   # a circularity-test screen shows few traces
+POLAR_MODES = ("none", "dob_paper", "dob", "pulse")   # a circularity-test screen shows few traces
 
 INDICATOR_SHORT = {
     "contour_error_peak_um": "contour peak",
@@ -109,6 +110,13 @@ def find_setting(tree, keys: tuple, default=None):
 def monitoring_time_s(results: Mapping) -> float:
     value = number(find_setting(results.get("settings") or {}, ("monitoring_time_s",)))
     return value if math.isfinite(value) and value > 0.0 else DEFAULT_MONITORING_TIME_S
+
+
+def entry_monitoring_time_s(entry: Mapping, default_s: float) -> float:
+    """The Tm an entry's indicators used (the reconstructed one, from its uncompensated run)."""
+    none = (entry.get("modes") or {}).get("none") or {}
+    value = number(none.get("x_monitoring_time_s"))
+    return value if math.isfinite(value) and value > 0.0 else default_s
 
 
 def required_J_um(results: Mapping) -> tuple[float, bool]:
@@ -448,6 +456,27 @@ def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> s
     return _save(fig, path)
 
 
+def dob_bandwidth_sweep(path: str, sweep: Mapping) -> str:
+    """Glitch reduction against the observer's bandwidth at each feed, dob and dob_paper marked."""
+    g = [number(v) for v in sweep.get("g_rad_s") or []]
+    fig = _figure(6.4, 4.0)
+    ax = fig.add_subplot(1, 1, 1)
+    for label, row in (sweep.get("by_feed") or {}).items():
+        ax.semilogx(g, [number(v) for v in row["reduction_pct"]], marker="o", markersize=3,
+                    label=f"F = {label} mm/min")
+    for key, name, style in (("dob_g_rad_s", "dob (stated rule)", "-"),
+                             ("dob_paper_g_rad_s", "dob_paper (calibrated to WDOB)", "--")):
+        v = number(sweep.get(key))
+        if math.isfinite(v):
+            ax.axvline(v, color="#333333", linestyle=style, linewidth=1.0,
+                       label=f"{name}: {v:.0f} rad/s")
+    ax.set_xlabel("observer bandwidth g (rad/s)")
+    ax.set_ylabel("X peak contour error reduction vs none (%)")
+    ax.set_title("Disturbance observer: glitch reduction against bandwidth (R = 25 mm)")
+    ax.legend(loc="upper left")
+    return _save(fig, path)
+
+
 # ---------------------------------------------------------------------------- all
 
 def write_figures(out_dir: str, results: Mapping, records: Mapping,
@@ -485,7 +514,7 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         recs = _modes_present(records, prefix)
         if recs:
             attempt(f"reversal_tracking_F{feed_label(feed)}.png", reversal_tracking, feed,
-                    recs, tm_s)
+                    recs, entry_monitoring_time_s(entry, tm_s))
         else:
             notes.append(f"no records {prefix}_<mode>: reversal_tracking_F{feed_label(feed)}"
                          ".png not drawn")
@@ -493,10 +522,13 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         name = str(entry.get("name", "?"))
         recs = _modes_present(records, f"s_curve_{name}")
         if recs:
-            attempt(f"s_curve_tracking_{name}.png", s_curve_tracking, entry, recs, tm_s)
+            attempt(f"s_curve_tracking_{name}.png", s_curve_tracking, entry, recs,
+                    entry_monitoring_time_s(entry, tm_s))
         else:
             notes.append(f"no records s_curve_{name}_<mode>: s_curve_tracking_{name}.png "
                          "not drawn")
+    if results.get("dob_bandwidth_sweep"):
+        attempt("dob_bandwidth_sweep.png", dob_bandwidth_sweep, results["dob_bandwidth_sweep"])
     functions = (results.get("learning") or {}).get("functions")
     if functions and functions.get("channels"):
         attempt("learned_functions.png", learned_functions, functions,
