@@ -30,9 +30,9 @@ def _reversal_commands(n=30, k_rev=10, ts=1e-3, a=0.1):
 
 def test_compensator_starts_pulse_at_reversal_in_new_direction():
     ts = 1e-3
-    p = CompensationParams(mode="pulse", rise_time_s=0.002)
+    p = CompensationParams(mode='pulse', rise_time_s=0.002)
     f = PulseFunctions.constant(0.003, 0.006)
-    c = AxisCompensator("x", p, ts, f)
+    c = AxisCompensator('x', p, ts, f)
     cmds = _reversal_commands()
     c.reset(cmds[0])
     out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
@@ -47,22 +47,22 @@ def test_compensator_starts_pulse_at_reversal_in_new_direction():
 def test_compensator_per_direction_and_none_mode():
     ts = 1e-3
     f = PulseFunctions.constant(0.003, 0.006)
-    f.amplitude[("x", -1)] = PulseFunctions.constant(0.001, 0.006).amplitude[("x", 0)]
-    f.duration[("x", -1)] = PulseFunctions.constant(0.001, 0.004).duration[("x", 0)]
-    c = AxisCompensator("x", CompensationParams(mode="pulse"), ts, f)
+    f.amplitude[('x', -1)] = PulseFunctions.constant(0.001, 0.006).amplitude[('x', 0)]
+    f.duration[('x', -1)] = PulseFunctions.constant(0.001, 0.004).duration[('x', 0)]
+    c = AxisCompensator('x', CompensationParams(mode='pulse'), ts, f)
     cmds = _reversal_commands()
     c.reset(cmds[0])
     out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
     assert min(out) == pytest.approx(-0.001)
     assert c.last_reversal[4] == pytest.approx(0.004)
-    off = AxisCompensator("x", CompensationParams(mode="none"), ts, f)
+    off = AxisCompensator('x', CompensationParams(mode='none'), ts, f)
     off.reset(cmds[0])
     assert all(off.update(k, x) == (0.0, 0.0) for k, x in enumerate(cmds))
 
 
 def test_position_pulse_mode():
     f = PulseFunctions.constant(2e-6, 0.003)
-    c = AxisCompensator("x", CompensationParams(mode="position_pulse"), 1e-3, f)
+    c = AxisCompensator('x', CompensationParams(mode='position_pulse'), 1e-3, f)
     cmds = _reversal_commands()
     c.reset(cmds[0])
     out = [c.update(k, x) for k, x in enumerate(cmds)]
@@ -72,7 +72,7 @@ def test_position_pulse_mode():
 
 def test_amplitude_limited():
     f = PulseFunctions.constant(1.0, 0.006)
-    c = AxisCompensator("x", CompensationParams(mode="pulse", max_amplitude_m_s=0.01), 1e-3, f)
+    c = AxisCompensator('x', CompensationParams(mode='pulse', max_amplitude_m_s=0.01), 1e-3, f)
     cmds = _reversal_commands()
     c.reset(cmds[0])
     assert min(c.update(k, x)[0] for k, x in enumerate(cmds)) == pytest.approx(-0.01)

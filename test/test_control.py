@@ -18,7 +18,7 @@ from cnc_friction.core.plant import WorktableParams
 import numpy as np
 
 
-def _gains(p=60.0, vp=50.0, vi=0.0, limit=15.0, strategy="back_calculation"):
+def _gains(p=60.0, vp=50.0, vi=0.0, limit=15.0, strategy='back_calculation'):
     return AxisGains(position=PositionGains(p=p),
                      velocity=VelocityGains(p=vp, i=vi, antiwindup_strategy=strategy),
                      current_limit_A=limit, nominal_mass_kg=90.0, force_constant_N_A=300.0)
@@ -48,7 +48,7 @@ def test_velocity_pulse_adds_to_the_velocity_command():
 
 
 def test_integral_and_antiwindup():
-    for strategy in ("back_calculation", "conditional_integration"):
+    for strategy in ('back_calculation', 'conditional_integration'):
         c = AxisController(_gains(vp=10.0, vi=1000.0, limit=1.0, strategy=strategy), 1e-3)
         for _ in range(5000):
             i = c.step(0.0, 0.0, 0.0, 0.0, -0.05)   # large velocity error: saturates
@@ -112,7 +112,7 @@ def _rule_cases():
     """(plant axis, gains, rule's g, its reason, the rule's grid) for X and Y."""
     w, c = WorktableParams(), ControllerParams()
     grid = np.geomspace(G_MIN_RAD_S, 2 * math.pi / (10 * 1e-3), GRID_POINTS)
-    for a in ("x", "y"):
+    for a in ('x', 'y'):
         p, gains = w.axis(a), c.axis(a)
         yield (p, gains, *tune_bandwidth(p, gains, 1e-3), grid)
 
@@ -141,14 +141,16 @@ def test_noise_limit_is_the_stated_formula():
 
 def test_baseline_loop_is_robust_without_observer():
     w, c = WorktableParams(), ControllerParams()
-    for a in ("x", "y"):
+    for a in ('x', 'y'):
         assert robustly_stable(w.axis(a), c.axis(a), 1e-3, 0.0)
         assert spectral_radius(w.axis(a), c.axis(a), 1e-3, 0.0) < 1.0
 
 
 def _poles_by_transfer_functions(p, gains, ts, g, kappa, delay):
-    """Closed-loop poles from scipy.signal transfer functions and polynomial algebra, built
-    independently of observer_tuning's state matrix (derivation in docs/method.md)."""
+    """
+    Closed-loop poles from scipy.signal transfer functions and polynomial algebra, built
+    independently of observer_tuning's state matrix (derivation in docs/method.md).
+    """
     from numpy.polynomial import polynomial as P
     from scipy import signal
     mm, mt = p.motor_mass_kg, p.table_mass_kg
@@ -161,7 +163,7 @@ def _poles_by_transfer_functions(p, gains, ts, g, kappa, delay):
     b = [[0], [0], [0], [0], [wcl]]
     cm = [[1, 0, 0, 0, 0], [0, 0, 1, 0, 0]]
     ad, bd, cd, dd, _ = signal.cont2discrete((np.array(a), np.array(b), np.array(cm),
-                                              np.zeros((2, 1))), ts, method="zoh")
+                                              np.zeros((2, 1))), ts, method='zoh')
     num, den = signal.ss2tf(ad, bd, cd, dd)
     # Polynomials in z, lowest power first.
     z = np.array([0.0, 1.0])

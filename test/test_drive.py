@@ -1,5 +1,7 @@
-"""Known answers for the drive idealisations modelled in core/plant.py: the slave's
-computation delay, the amplifier's current-loop lag, DAC and encoder quantisation."""
+"""
+Known answers for the drive idealisations modelled in core/plant.py: the slave's
+computation delay, the amplifier's current-loop lag, DAC and encoder quantisation.
+"""
 import math
 
 import pytest
@@ -14,7 +16,7 @@ def _free_table(**axis) -> Worktable:
     return Worktable(p)
 
 
-@pytest.mark.parametrize("delay", [0, 1, 2])
+@pytest.mark.parametrize('delay', [0, 1, 2])
 def test_impulse_shows_exactly_the_stated_delay(delay):
     wt = _free_table(command_delay_periods=delay, current_loop_bandwidth_hz=0.0, dac_bits=0)
     ax = wt.axes[0]

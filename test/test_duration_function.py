@@ -85,9 +85,9 @@ def test_linear_interpolation_property(points, fraction):
 
 def test_parameters_round_trip(duration_function):
     parameters = duration_function.to_parameters()
-    assert parameters == {"points_acceleration_m_s2": POINTS_ACCELERATION_M_S2,
-                          "points_duration_s": POINTS_DURATION_S}
-    assert all(type(v) is float for v in parameters["points_duration_s"])
+    assert parameters == {'points_acceleration_m_s2': POINTS_ACCELERATION_M_S2,
+                          'points_duration_s': POINTS_DURATION_S}
+    assert all(type(v) is float for v in parameters['points_duration_s'])
     rebuilt = DurationFunction.from_parameters(json.loads(json.dumps(parameters)))
     queries_m_s2 = np.linspace(0.0, 0.2, 101)
     np.testing.assert_array_equal(rebuilt(queries_m_s2), duration_function(queries_m_s2))
@@ -104,17 +104,17 @@ def test_inputs_are_copied_and_views_are_read_only():
         duration_function.points_duration_s[0] = 1.0
 
 
-@pytest.mark.parametrize("accelerations, durations, reason", [
-    ([0.01, 0.02], [0.01], "2 points but durations_s has 1"),
-    ([], [], "at least 1 point"),
-    ([0.02, 0.01], [0.01, 0.02], "strictly increasing"),
-    ([0.01, 0.01], [0.01, 0.02], "strictly increasing"),
-    ([0.01, 0.02], [0.01, 0.0], "> 0"),
-    ([0.01, 0.02], [-0.01, 0.02], "> 0"),
-    ([0.01, math.nan], [0.01, 0.02], "NaN or inf"),
-    ([0.01, 0.02], [0.01, math.inf], "NaN or inf"),
-    ([[0.01, 0.02]], [[0.01, 0.02]], "1-D"),
-    (["slow"], [0.01], "sequence of numbers"),
+@pytest.mark.parametrize('accelerations, durations, reason', [
+    ([0.01, 0.02], [0.01], '2 points but durations_s has 1'),
+    ([], [], 'at least 1 point'),
+    ([0.02, 0.01], [0.01, 0.02], 'strictly increasing'),
+    ([0.01, 0.01], [0.01, 0.02], 'strictly increasing'),
+    ([0.01, 0.02], [0.01, 0.0], '> 0'),
+    ([0.01, 0.02], [-0.01, 0.02], '> 0'),
+    ([0.01, math.nan], [0.01, 0.02], 'NaN or inf'),
+    ([0.01, 0.02], [0.01, math.inf], 'NaN or inf'),
+    ([[0.01, 0.02]], [[0.01, 0.02]], '1-D'),
+    (['slow'], [0.01], 'sequence of numbers'),
 ])
 def test_constructor_refusals(accelerations, durations, reason):
     with pytest.raises(ValueError, match=reason):
@@ -124,12 +124,12 @@ def test_constructor_refusals(accelerations, durations, reason):
 def test_from_parameters_refusals(duration_function):
     good = duration_function.to_parameters()
     cases = [
-        ("not a dict", "must be a dict"),
-        ({"points_acceleration_m_s2": good["points_acceleration_m_s2"]}, "miss keys"),
-        ({**good, "extra": 1}, "unknown keys"),
-        ({**good, "points_duration_s": [0.03, 0.02, 0.01]}, "4 points but"),
-        ({**good, "points_duration_s": [0.03, 0.0, 0.01, 0.01]}, "> 0"),
-        ({**good, "points_acceleration_m_s2": [0.002, 0.04, 0.01, 0.1]}, "strictly"),
+        ('not a dict', 'must be a dict'),
+        ({'points_acceleration_m_s2': good['points_acceleration_m_s2']}, 'miss keys'),
+        ({**good, 'extra': 1}, 'unknown keys'),
+        ({**good, 'points_duration_s': [0.03, 0.02, 0.01]}, '4 points but'),
+        ({**good, 'points_duration_s': [0.03, 0.0, 0.01, 0.01]}, '> 0'),
+        ({**good, 'points_acceleration_m_s2': [0.002, 0.04, 0.01, 0.1]}, 'strictly'),
     ]
     for parameters, reason in cases:
         with pytest.raises(ValueError, match=reason):
@@ -137,7 +137,7 @@ def test_from_parameters_refusals(duration_function):
 
 
 def test_nan_query_is_refused(duration_function):
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match='NaN'):
         duration_function(math.nan)
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match='NaN'):
         duration_function(np.array([0.01, math.nan]))

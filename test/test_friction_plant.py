@@ -9,7 +9,7 @@ from cnc_friction.core.friction import (FrictionDriftParams, LuGreParams, lugre_
 from cnc_friction.core.plant import AxisPlant, Worktable, WorktableParams
 
 
-@pytest.mark.parametrize("v", [-0.05, -3e-3, -1e-3, -2e-4, 2e-4, 1e-3, 3e-3, 0.05])
+@pytest.mark.parametrize('v', [-0.05, -3e-3, -1e-3, -2e-4, 2e-4, 1e-3, 3e-3, 0.05])
 def test_lugre_steady_state_is_the_stribeck_curve(v):
     p = LuGreParams()
     z, f = 0.0, 0.0

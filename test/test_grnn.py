@@ -55,7 +55,7 @@ def test_two_points_follow_the_closed_form_logistic_blend():
 
 def test_three_points_hand_computed():
     s = 0.5
-    grnn = GRNN([1.0, 2.0, 5.0], [1.0, 3.0, 2.0], smoothing=s, input_scale="linear")
+    grnn = GRNN([1.0, 2.0, 5.0], [1.0, 3.0, 2.0], smoothing=s, input_scale='linear')
     # Query a = 3 -> u = 0.5; training u = 0, 0.25, 1.
     w = [math.exp(-(0.5 - ui) ** 2 / (2 * s * s)) for ui in (0.0, 0.25, 1.0)]
     expected = (w[0] * 1.0 + w[1] * 3.0 + w[2] * 2.0) / sum(w)
@@ -118,7 +118,7 @@ def test_far_away_queries_return_the_nearest_point_and_never_nan():
 
 
 def test_far_away_on_linear_scale():
-    grnn = GRNN([-1.0, 0.0, 2.0], [3.0, 1.0, 2.0], smoothing=0.01, input_scale="linear")
+    grnn = GRNN([-1.0, 0.0, 2.0], [3.0, 1.0, 2.0], smoothing=0.01, input_scale='linear')
     cases = ((-1e300, 3.0), (-math.inf, 3.0), (1e300, 2.0), (1.7e308, 2.0), (-1.7e308, 3.0),
              (math.inf, 2.0), (-50.0, 3.0), (50.0, 2.0))
     for a, expected in cases:
@@ -126,16 +126,16 @@ def test_far_away_on_linear_scale():
     out = grnn(np.array([a for a, _ in cases]))
     np.testing.assert_allclose(out, [e for _, e in cases], rtol=1e-12)
     # A tiny input span makes the normalised query overflow: still the end point, no NaN.
-    narrow = GRNN([1.0, 1.0 + 1e-9], [1.0, 2.0], smoothing=0.1, input_scale="linear")
+    narrow = GRNN([1.0, 1.0 + 1e-9], [1.0, 2.0], smoothing=0.1, input_scale='linear')
     assert narrow(1e308) == 2.0 and narrow(-1e308) == 1.0
     np.testing.assert_array_equal(narrow(np.array([-1e308, 1e308])), [1.0, 2.0])
 
 
 def test_nan_query_is_refused():
     grnn = GRNN([0.01, 0.1], [0.001, 0.002])
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match='NaN'):
         grnn(math.nan)
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match='NaN'):
         grnn(np.array([0.05, np.nan]))
 
 
@@ -192,12 +192,12 @@ def test_mirror_symmetry_linear_scale():
     # Training set symmetric about a = 4: the GRNN is symmetric about 4 as well.
     accelerations_m_s2 = [1.0, 2.0, 4.0, 6.0, 7.0]
     amplitudes_m_s = [0.5, 0.2, 0.9, 0.2, 0.5]
-    grnn = GRNN(accelerations_m_s2, amplitudes_m_s, smoothing=0.15, input_scale="linear")
+    grnn = GRNN(accelerations_m_s2, amplitudes_m_s, smoothing=0.15, input_scale='linear')
     for t in (0.1, 0.7, 1.5, 2.9, 3.0, 10.0):
         assert grnn(4.0 + t) == pytest.approx(grnn(4.0 - t), rel=1e-12)
     # Antisymmetric amplitudes around their mean give the mean at the centre.
     grnn = GRNN(accelerations_m_s2, [0.1, 0.2, 0.3, 0.4, 0.5], smoothing=0.15,
-                input_scale="linear")
+                input_scale='linear')
     assert grnn(4.0) == pytest.approx(0.3, rel=1e-12)
 
 
@@ -216,7 +216,7 @@ def test_invariant_to_acceleration_units_and_affine_in_amplitude():
 
 # -- leave-one-out smoothing ----------------------------------------------------------------
 
-@pytest.mark.parametrize("seed", [0, 2, 7, 11, 12345])
+@pytest.mark.parametrize('seed', [0, 2, 7, 11, 12345])
 def test_loo_smoothing_beats_tiny_and_huge_on_held_out_points(seed):
     accelerations_m_s2, amplitudes_m_s = noisy_samples(seed)
     grnn = GRNN(accelerations_m_s2, amplitudes_m_s)
@@ -238,7 +238,7 @@ def test_loo_smoothing_beats_tiny_and_huge_on_held_out_points(seed):
         1 + 1e-9)
 
 
-@pytest.mark.parametrize("smoothing", [1e-3, 0.02, 0.08, 0.4, 1.0])
+@pytest.mark.parametrize('smoothing', [1e-3, 0.02, 0.08, 0.4, 1.0])
 def test_loo_error_equals_brute_force_refits(smoothing):
     accelerations_m_s2, amplitudes_m_s = noisy_samples(seed=1, n_points=15)
     grnn = GRNN(accelerations_m_s2, amplitudes_m_s, smoothing=0.1)
@@ -280,13 +280,13 @@ def test_choose_smoothing_matches_the_constructor_and_is_deterministic():
 
 
 def test_loo_error_refusals():
-    with pytest.raises(ValueError, match="at least 2"):
+    with pytest.raises(ValueError, match='at least 2'):
         GRNN([0.1], [0.001]).loo_error(0.1)
     grnn = GRNN([0.1, 0.2, 0.3], [0.001, 0.002, 0.001])
     for bad in (0.0, -0.1, math.nan, math.inf):
-        with pytest.raises(ValueError, match="smoothing"):
+        with pytest.raises(ValueError, match='smoothing'):
             grnn.loo_error(bad)
-    with pytest.raises(ValueError, match="bounds"):
+    with pytest.raises(ValueError, match='bounds'):
         GRNN.choose_smoothing([0.1, 0.2, 0.3], [1, 2, 3], bounds=(1.0, 0.1))
 
 
@@ -294,14 +294,14 @@ def test_loo_error_refusals():
 
 def test_parameters_round_trip():
     accelerations_m_s2, amplitudes_m_s = noisy_samples(seed=9, n_points=20)
-    for input_scale in ("log", "linear"):
+    for input_scale in ('log', 'linear'):
         grnn = GRNN(accelerations_m_s2, amplitudes_m_s, input_scale=input_scale)
         parameters = grnn.to_parameters()
-        assert set(parameters) == {"points_acceleration_m_s2", "points_amplitude_m_s",
-                                   "smoothing", "input_scale"}
-        assert all(type(v) is float for v in parameters["points_acceleration_m_s2"])
-        assert type(parameters["smoothing"]) is float
-        assert parameters["input_scale"] == input_scale
+        assert set(parameters) == {'points_acceleration_m_s2', 'points_amplitude_m_s',
+                                   'smoothing', 'input_scale'}
+        assert all(type(v) is float for v in parameters['points_acceleration_m_s2'])
+        assert type(parameters['smoothing']) is float
+        assert parameters['input_scale'] == input_scale
         rebuilt = GRNN.from_parameters(json.loads(json.dumps(parameters)))
         assert rebuilt.smoothing == grnn.smoothing
         queries_m_s2 = np.logspace(-3, 1, 77)
@@ -321,59 +321,59 @@ def test_inputs_are_copied_and_views_are_read_only():
     with pytest.raises(ValueError):
         grnn.points_amplitude_m_s[0] = 1.0
     parameters = grnn.to_parameters()
-    parameters["points_amplitude_m_s"][0] = 5.0
+    parameters['points_amplitude_m_s'][0] = 5.0
     assert grnn.points_amplitude_m_s[0] == 0.001
     with pytest.raises(AttributeError):
         grnn.smoothing = 0.2
 
 
-@pytest.mark.parametrize("accelerations, amplitudes, kwargs, reason", [
-    ([0.1, 0.2], [0.001], {}, "2 points but amplitudes_m_s has 1"),
-    ([], [], {}, "at least 1 point"),
-    ([[0.1, 0.2]], [[0.001, 0.002]], {}, "1-D"),
-    ([0.1, math.nan], [0.001, 0.002], {}, "NaN or inf"),
-    ([0.1, 0.2], [0.001, math.inf], {}, "NaN or inf"),
+@pytest.mark.parametrize('accelerations, amplitudes, kwargs, reason', [
+    ([0.1, 0.2], [0.001], {}, '2 points but amplitudes_m_s has 1'),
+    ([], [], {}, 'at least 1 point'),
+    ([[0.1, 0.2]], [[0.001, 0.002]], {}, '1-D'),
+    ([0.1, math.nan], [0.001, 0.002], {}, 'NaN or inf'),
+    ([0.1, 0.2], [0.001, math.inf], {}, 'NaN or inf'),
     ([0.0, 0.2], [0.001, 0.002], {}, "> 0 for input_scale='log'"),
     ([-0.1, 0.2], [0.001, 0.002], {}, "> 0 for input_scale='log'"),
-    ([0.1, 0.2], [0.001, 0.002], {"smoothing": 0.0}, "smoothing"),
-    ([0.1, 0.2], [0.001, 0.002], {"smoothing": -1.0}, "smoothing"),
-    ([0.1, 0.2], [0.001, 0.002], {"smoothing": math.nan}, "smoothing"),
-    ([0.1, 0.2], [0.001, 0.002], {"smoothing": True}, "smoothing"),
-    ([0.1, 0.2], [0.001, 0.002], {"smoothing": "0.1"}, "smoothing"),
-    ([0.1, 0.2], [0.001, 0.002], {"input_scale": "ln"}, "input_scale"),
-    (["fast", 0.2], [0.001, 0.002], {}, "sequence of numbers"),
+    ([0.1, 0.2], [0.001, 0.002], {'smoothing': 0.0}, 'smoothing'),
+    ([0.1, 0.2], [0.001, 0.002], {'smoothing': -1.0}, 'smoothing'),
+    ([0.1, 0.2], [0.001, 0.002], {'smoothing': math.nan}, 'smoothing'),
+    ([0.1, 0.2], [0.001, 0.002], {'smoothing': True}, 'smoothing'),
+    ([0.1, 0.2], [0.001, 0.002], {'smoothing': '0.1'}, 'smoothing'),
+    ([0.1, 0.2], [0.001, 0.002], {'input_scale': 'ln'}, 'input_scale'),
+    (['fast', 0.2], [0.001, 0.002], {}, 'sequence of numbers'),
 ])
 def test_constructor_refusals(accelerations, amplitudes, kwargs, reason):
-    with pytest.raises(ValueError, match=reason.replace("(", r"\(").replace(")", r"\)")):
+    with pytest.raises(ValueError, match=reason.replace('(', r'\(').replace(')', r'\)')):
         GRNN(accelerations, amplitudes, **kwargs)
 
 
 def test_linear_scale_accepts_zero_and_negative_accelerations():
-    grnn = GRNN([-1.0, 0.0, 1.0], [0.0, 1.0, 2.0], smoothing=1e-3, input_scale="linear")
+    grnn = GRNN([-1.0, 0.0, 1.0], [0.0, 1.0, 2.0], smoothing=1e-3, input_scale='linear')
     assert grnn(0.0) == pytest.approx(1.0, rel=1e-12)
 
 
 def test_from_parameters_refusals():
     good = GRNN([0.01, 0.1, 1.0], [0.001, 0.002, 0.003], smoothing=0.1).to_parameters()
     cases = [
-        ([1, 2], "must be a dict"),
-        ({k: v for k, v in good.items() if k != "smoothing"}, "miss keys"),
-        ({**good, "smoothnig": 0.1}, "unknown keys"),
-        ({**good, "points_amplitude_m_s": [0.001, 0.002]}, "3 points but"),
-        ({**good, "points_acceleration_m_s2": [0.01, math.nan, 1.0]}, "NaN or inf"),
-        ({**good, "points_amplitude_m_s": [0.001, math.inf, 0.003]}, "NaN or inf"),
-        ({**good, "points_acceleration_m_s2": [0.0, 0.1, 1.0]}, "> 0"),
-        ({**good, "smoothing": 0.0}, "smoothing"),
-        ({**good, "smoothing": -0.5}, "smoothing"),
-        ({**good, "smoothing": "wide"}, "smoothing"),
-        ({**good, "input_scale": "LOG"}, "input_scale"),
-        ({**good, "points_acceleration_m_s2": "0.01, 0.1"}, "1-D"),
+        ([1, 2], 'must be a dict'),
+        ({k: v for k, v in good.items() if k != 'smoothing'}, 'miss keys'),
+        ({**good, 'smoothnig': 0.1}, 'unknown keys'),
+        ({**good, 'points_amplitude_m_s': [0.001, 0.002]}, '3 points but'),
+        ({**good, 'points_acceleration_m_s2': [0.01, math.nan, 1.0]}, 'NaN or inf'),
+        ({**good, 'points_amplitude_m_s': [0.001, math.inf, 0.003]}, 'NaN or inf'),
+        ({**good, 'points_acceleration_m_s2': [0.0, 0.1, 1.0]}, '> 0'),
+        ({**good, 'smoothing': 0.0}, 'smoothing'),
+        ({**good, 'smoothing': -0.5}, 'smoothing'),
+        ({**good, 'smoothing': 'wide'}, 'smoothing'),
+        ({**good, 'input_scale': 'LOG'}, 'input_scale'),
+        ({**good, 'points_acceleration_m_s2': '0.01, 0.1'}, '1-D'),
     ]
     for parameters, reason in cases:
         with pytest.raises(ValueError, match=reason):
             GRNN.from_parameters(parameters)
     # smoothing None means: choose it again by LOO.
-    assert GRNN.from_parameters({**good, "smoothing": None}).smoothing > 0.0
+    assert GRNN.from_parameters({**good, 'smoothing': None}).smoothing > 0.0
 
 
 def test_scalar_path_equals_array_path():

@@ -37,10 +37,10 @@ def make_record(n, e_x_m=None, e_y_m=None, reversals=()):
     """Record with a smooth command and feedback = command - e (so tracking error = e)."""
     rec = ServoRecord.empty(n, TS_S)
     t = rec.time_s
-    for axis, e in (("x", e_x_m), ("y", e_y_m)):
-        cmd = 0.01 * np.sin(2 * np.pi * 0.5 * t + (0.0 if axis == "x" else 1.0))
-        rec.columns[f"{axis}.position_command_m"] = cmd
-        rec.columns[f"{axis}.position_feedback_m"] = cmd - (np.zeros(n) if e is None else e)
+    for axis, e in (('x', e_x_m), ('y', e_y_m)):
+        cmd = 0.01 * np.sin(2 * np.pi * 0.5 * t + (0.0 if axis == 'x' else 1.0))
+        rec.columns[f'{axis}.position_command_m'] = cmd
+        rec.columns[f'{axis}.position_feedback_m'] = cmd - (np.zeros(n) if e is None else e)
     rec.reversals = list(reversals)
     return rec
 
@@ -64,19 +64,19 @@ def test_triangle_window_known_values():
     contour = np.zeros_like(e)
     contour[3] = -4.0 * UM                    # peak contour error is of the magnitude
     w = window_indicators(e, contour)
-    assert w["tracking_error_abs_peak_um"] == pytest.approx(10.0, abs=1e-12)
-    assert w["tracking_error_abs_mean_um"] == pytest.approx(TRIANGLE_MEAN_UM, abs=1e-12)
-    assert w["tracking_error_rms_um"] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-12)
-    assert w["J_um"] == w["tracking_error_rms_um"]
-    assert w["JD_um"] == pytest.approx(13.0, abs=1e-12)
-    assert w["contour_error_peak_um"] == pytest.approx(4.0, abs=1e-12)
+    assert w['tracking_error_abs_peak_um'] == pytest.approx(10.0, abs=1e-12)
+    assert w['tracking_error_abs_mean_um'] == pytest.approx(TRIANGLE_MEAN_UM, abs=1e-12)
+    assert w['tracking_error_rms_um'] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-12)
+    assert w['J_um'] == w['tracking_error_rms_um']
+    assert w['JD_um'] == pytest.approx(13.0, abs=1e-12)
+    assert w['contour_error_peak_um'] == pytest.approx(4.0, abs=1e-12)
     assert evaluation_function_J_m(e) == pytest.approx(TRIANGLE_RMS_UM * UM, rel=1e-14)
     assert duration_learning_evaluation_JD_m(-e) == pytest.approx(13.0 * UM, rel=1e-14)
     assert transition_time_s(e, TS_S) == pytest.approx(2 * TS_S)
     assert decay_time_s(e, TS_S) == pytest.approx(5 * TS_S)          # 2.5 > 1.0 um
     assert decay_time_s(e, TS_S, fraction=0.3) == pytest.approx(4 * TS_S)  # 5.0 > 3.0 um
     assert decay_time_s(np.zeros(5), TS_S) == 0.0
-    assert math.isnan(window_indicators(e)["contour_error_peak_um"])
+    assert math.isnan(window_indicators(e)['contour_error_peak_um'])
 
 
 def test_JD_punishes_a_long_tail_that_J_peak_alone_misses():
@@ -97,22 +97,22 @@ def test_axis_triangle_after_reversal_ignores_errors_outside_window():
     n, i0 = 100, 40
     e = np.full(n, 50.0 * UM)                 # large error outside the monitoring window
     e[i0:i0 + 10] = TRIANGLE_UM * UM
-    rec = make_record(n, e_x_m=e, reversals=[rev("x", i0, -1, 0.25)])
-    res = axis_indicators(rec, "x", 10 * TS_S)
-    assert res["reversal_count"] == 1
-    assert res["tracking_error_abs_peak_um"] == pytest.approx(10.0, abs=1e-9)
-    assert res["tracking_error_rms_um"] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-9)
-    assert res["tracking_error_abs_mean_um"] == pytest.approx(TRIANGLE_MEAN_UM, abs=1e-9)
-    assert res["J_um"] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-9)
-    assert math.isnan(res["contour_error_peak_um"])
-    row = res["per_reversal"][0]
-    assert row["time_s"] == pytest.approx(i0 * TS_S)
-    assert row["direction"] == -1
-    assert row["reverse_acceleration_m_s2"] == 0.25
-    assert row["window_samples"] == 10
-    assert row["transition_time_s"] == pytest.approx(2 * TS_S)
-    assert row["decay_time_s"] == pytest.approx(5 * TS_S)
-    assert row["JD_um"] == pytest.approx(13.0, abs=1e-9)
+    rec = make_record(n, e_x_m=e, reversals=[rev('x', i0, -1, 0.25)])
+    res = axis_indicators(rec, 'x', 10 * TS_S)
+    assert res['reversal_count'] == 1
+    assert res['tracking_error_abs_peak_um'] == pytest.approx(10.0, abs=1e-9)
+    assert res['tracking_error_rms_um'] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-9)
+    assert res['tracking_error_abs_mean_um'] == pytest.approx(TRIANGLE_MEAN_UM, abs=1e-9)
+    assert res['J_um'] == pytest.approx(TRIANGLE_RMS_UM, abs=1e-9)
+    assert math.isnan(res['contour_error_peak_um'])
+    row = res['per_reversal'][0]
+    assert row['time_s'] == pytest.approx(i0 * TS_S)
+    assert row['direction'] == -1
+    assert row['reverse_acceleration_m_s2'] == 0.25
+    assert row['window_samples'] == 10
+    assert row['transition_time_s'] == pytest.approx(2 * TS_S)
+    assert row['decay_time_s'] == pytest.approx(5 * TS_S)
+    assert row['JD_um'] == pytest.approx(13.0, abs=1e-9)
 
 
 def test_pooling_over_two_reversals():
@@ -122,50 +122,50 @@ def test_pooling_over_two_reversals():
     e[120:130] = 2.0 * TRIANGLE_UM * UM       # second reversal: twice the triangle
     contour = np.zeros(n)
     contour[22], contour[125] = 3.0 * UM, -7.0 * UM
-    rec = make_record(n, e_x_m=e, reversals=[rev("x", 20), rev("x", 120, -1)])
-    res = axis_indicators(rec, "x", 10 * TS_S, contour)
+    rec = make_record(n, e_x_m=e, reversals=[rev('x', 20), rev('x', 120, -1)])
+    res = axis_indicators(rec, 'x', 10 * TS_S, contour)
     # sums: |e| 30 + 60 over 20 samples; e^2 212.5 + 850 over 20 samples
-    assert res["tracking_error_abs_peak_um"] == pytest.approx(20.0, abs=1e-9)
-    assert res["tracking_error_abs_mean_um"] == pytest.approx(90.0 / 20.0, abs=1e-9)
-    assert res["tracking_error_rms_um"] == pytest.approx(math.sqrt(1062.5 / 20.0), abs=1e-9)
-    assert res["J_um"] == res["tracking_error_rms_um"]
-    assert res["contour_error_peak_um"] == pytest.approx(7.0, abs=1e-9)
-    per = res["per_reversal"]
-    assert [r["contour_error_peak_um"] for r in per] == pytest.approx([3.0, 7.0], abs=1e-9)
-    assert [r["tracking_error_abs_peak_um"] for r in per] == pytest.approx([10.0, 20.0])
-    assert per[1]["tracking_error_rms_um"] == pytest.approx(2.0 * TRIANGLE_RMS_UM, abs=1e-9)
+    assert res['tracking_error_abs_peak_um'] == pytest.approx(20.0, abs=1e-9)
+    assert res['tracking_error_abs_mean_um'] == pytest.approx(90.0 / 20.0, abs=1e-9)
+    assert res['tracking_error_rms_um'] == pytest.approx(math.sqrt(1062.5 / 20.0), abs=1e-9)
+    assert res['J_um'] == res['tracking_error_rms_um']
+    assert res['contour_error_peak_um'] == pytest.approx(7.0, abs=1e-9)
+    per = res['per_reversal']
+    assert [r['contour_error_peak_um'] for r in per] == pytest.approx([3.0, 7.0], abs=1e-9)
+    assert [r['tracking_error_abs_peak_um'] for r in per] == pytest.approx([10.0, 20.0])
+    assert per[1]['tracking_error_rms_um'] == pytest.approx(2.0 * TRIANGLE_RMS_UM, abs=1e-9)
 
 
 def test_window_clipped_at_record_end():
     n = 50
     e = np.zeros(n)
     e[46:] = np.array([1.0, 4.0, 2.0, 2.0]) * UM
-    rec = make_record(n, e_x_m=e, reversals=[rev("x", 46)])
-    (r, sl), = reversal_windows(rec, "x", 10 * TS_S)
+    rec = make_record(n, e_x_m=e, reversals=[rev('x', 46)])
+    (r, sl), = reversal_windows(rec, 'x', 10 * TS_S)
     assert (sl.start, sl.stop) == (46, 50)
-    res = axis_indicators(rec, "x", 10 * TS_S)
-    row = res["per_reversal"][0]
-    assert row["window_samples"] == 4
-    assert row["tracking_error_abs_mean_um"] == pytest.approx(9.0 / 4.0, abs=1e-9)
-    assert row["tracking_error_rms_um"] == pytest.approx(math.sqrt(25.0 / 4.0), abs=1e-9)
-    assert row["transition_time_s"] == pytest.approx(TS_S)
+    res = axis_indicators(rec, 'x', 10 * TS_S)
+    row = res['per_reversal'][0]
+    assert row['window_samples'] == 4
+    assert row['tracking_error_abs_mean_um'] == pytest.approx(9.0 / 4.0, abs=1e-9)
+    assert row['tracking_error_rms_um'] == pytest.approx(math.sqrt(25.0 / 4.0), abs=1e-9)
+    assert row['transition_time_s'] == pytest.approx(TS_S)
 
 
 def test_reversal_outside_record_is_rejected():
-    rec = make_record(10, reversals=[rev("x", 10)])
+    rec = make_record(10, reversals=[rev('x', 10)])
     with pytest.raises(ValueError):
-        reversal_windows(rec, "x", 5 * TS_S)
+        reversal_windows(rec, 'x', 5 * TS_S)
 
 
 def test_axis_without_reversals_gives_nan_and_zero_count():
-    rec = make_record(100, reversals=[rev("x", 10)])
-    res = axis_indicators(rec, "y", 10 * TS_S)
-    assert res["reversal_count"] == 0 and res["per_reversal"] == []
-    for key in INDICATOR_KEYS + ("J_um", "JD_um"):
+    rec = make_record(100, reversals=[rev('x', 10)])
+    res = axis_indicators(rec, 'y', 10 * TS_S)
+    assert res['reversal_count'] == 0 and res['per_reversal'] == []
+    for key in INDICATOR_KEYS + ('J_um', 'JD_um'):
         assert math.isnan(res[key])
     flat = motion_indicators(rec, 10 * TS_S, contour=None)
-    assert flat["y_reversal_count"] == 0 and math.isnan(flat["J_y_um"])
-    assert flat["x_reversal_count"] == 1
+    assert flat['y_reversal_count'] == 0 and math.isnan(flat['J_y_um'])
+    assert flat['x_reversal_count'] == 1
 
 
 # ------------------------------------------------------------------ contour error
@@ -273,36 +273,36 @@ def _circle_record(bump_um=5.0):
     revs = []
     # dx/dt = -R w sin(theta), dy/dt = R w cos(theta): y reverses at pi/2 (new direction -1)
     # and 3pi/2 (+1), x at pi (+1); x's reversal at 0 / 2pi lies at the record's ends.
-    for angle, axis, direction in ((np.pi / 2, "y", -1), (np.pi, "x", +1),
-                                   (3 * np.pi / 2, "y", +1)):
+    for angle, axis, direction in ((np.pi / 2, 'y', -1), (np.pi, 'x', +1),
+                                   (3 * np.pi / 2, 'y', +1)):
         i = int(np.ceil(angle / omega / TS_S))
         revs.append(Reversal(axis, i, i * TS_S, direction, radius * omega ** 2))
         width = 61                            # odd: the sine peak falls on a sample
         radial[i:i + width] += bump_um * UM * np.sin(np.pi * np.arange(width) / (width - 1))
-    rec.columns["x.position_command_m"] = radius * np.cos(theta)
-    rec.columns["y.position_command_m"] = radius * np.sin(theta)
-    rec.columns["x.position_feedback_m"] = (radius + radial) * np.cos(theta)
-    rec.columns["y.position_feedback_m"] = (radius + radial) * np.sin(theta)
+    rec.columns['x.position_command_m'] = radius * np.cos(theta)
+    rec.columns['y.position_command_m'] = radius * np.sin(theta)
+    rec.columns['x.position_feedback_m'] = (radius + radial) * np.cos(theta)
+    rec.columns['y.position_feedback_m'] = (radius + radial) * np.sin(theta)
     rec.reversals = sorted(revs, key=lambda r: r.index)
     return rec, radius
 
 
 def test_motion_indicators_circle_keys_and_bump():
     rec, radius = _circle_record(5.0)
-    out = motion_indicators(rec, 0.1, contour="circle", center_m=(0.0, 0.0), radius_m=radius)
-    names = [f"{a}_{k}" for a in "xy" for k in INDICATOR_KEYS] + ["J_x_um", "J_y_um"]
+    out = motion_indicators(rec, 0.1, contour='circle', center_m=(0.0, 0.0), radius_m=radius)
+    names = [f'{a}_{k}' for a in 'xy' for k in INDICATOR_KEYS] + ['J_x_um', 'J_y_um']
     for name in names:
         assert isinstance(out[name], float) and math.isfinite(out[name])
-    assert out["x_reversal_count"] == 1 and out["y_reversal_count"] == 2
-    assert len(out["x_per_reversal"]) == 1 and len(out["y_per_reversal"]) == 2
-    assert [r["direction"] for r in out["y_per_reversal"]] == [-1, +1]
-    assert out["x_contour_error_peak_um"] == pytest.approx(5.0, abs=1e-9)
-    assert out["y_contour_error_peak_um"] == pytest.approx(5.0, abs=1e-9)
+    assert out['x_reversal_count'] == 1 and out['y_reversal_count'] == 2
+    assert len(out['x_per_reversal']) == 1 and len(out['y_per_reversal']) == 2
+    assert [r['direction'] for r in out['y_per_reversal']] == [-1, +1]
+    assert out['x_contour_error_peak_um'] == pytest.approx(5.0, abs=1e-9)
+    assert out['y_contour_error_peak_um'] == pytest.approx(5.0, abs=1e-9)
     # at an X reversal the X direction is radial, so |e_x| peaks close to the bump too
-    assert out["x_tracking_error_abs_peak_um"] == pytest.approx(5.0, abs=0.05)
-    assert out["J_x_um"] == out["x_tracking_error_rms_um"]
-    path = motion_indicators(rec, 0.1, contour="path")
-    assert path["x_contour_error_peak_um"] == pytest.approx(out["x_contour_error_peak_um"],
+    assert out['x_tracking_error_abs_peak_um'] == pytest.approx(5.0, abs=0.05)
+    assert out['J_x_um'] == out['x_tracking_error_rms_um']
+    path = motion_indicators(rec, 0.1, contour='path')
+    assert path['x_contour_error_peak_um'] == pytest.approx(out['x_contour_error_peak_um'],
                                                            abs=2e-3)
 
 
@@ -312,14 +312,14 @@ def test_motion_indicators_single_axis_contour_is_other_axis_deviation():
     e_x[100:110] = TRIANGLE_UM * UM
     e_y = np.zeros(n)
     e_y[103] = -0.7 * UM                      # small deviation perpendicular to the move
-    rec = make_record(n, e_x_m=e_x, e_y_m=e_y, reversals=[rev("x", 100)])
+    rec = make_record(n, e_x_m=e_x, e_y_m=e_y, reversals=[rev('x', 100)])
     out = motion_indicators(rec, 10 * TS_S, contour=None)
-    assert out["x_contour_error_peak_um"] == pytest.approx(0.7, abs=1e-9)
-    assert out["x_tracking_error_abs_peak_um"] == pytest.approx(10.0, abs=1e-9)
+    assert out['x_contour_error_peak_um'] == pytest.approx(0.7, abs=1e-9)
+    assert out['x_tracking_error_abs_peak_um'] == pytest.approx(10.0, abs=1e-9)
     with pytest.raises(ValueError):
-        motion_indicators(rec, 10 * TS_S, contour="circle")
+        motion_indicators(rec, 10 * TS_S, contour='circle')
     with pytest.raises(ValueError):
-        motion_indicators(rec, 10 * TS_S, contour="ellipse")
+        motion_indicators(rec, 10 * TS_S, contour='ellipse')
 
 
 # ------------------------------------------------------------------ ISO 230-4
@@ -332,12 +332,12 @@ def test_iso230_4_shifted_ellipse_analytic():
     x, y = cx + a_m * np.cos(t), cy + b_m * np.sin(t)
     for refine in (True, False):
         res = iso230_4_circular(x, y, nominal_m, refine=refine)
-        assert res["center_m"][0] == pytest.approx(cx, abs=1e-9)
-        assert res["center_m"][1] == pytest.approx(cy, abs=1e-9)
-        assert res["G_um"] == pytest.approx(5.0, abs=1e-6)
-        assert res["F_max_um"] == pytest.approx(3.0, abs=1e-6)
-        assert res["F_min_um"] == pytest.approx(-2.0, abs=1e-6)
-        assert res["sample_count"] == n
+        assert res['center_m'][0] == pytest.approx(cx, abs=1e-9)
+        assert res['center_m'][1] == pytest.approx(cy, abs=1e-9)
+        assert res['G_um'] == pytest.approx(5.0, abs=1e-6)
+        assert res['F_max_um'] == pytest.approx(3.0, abs=1e-6)
+        assert res['F_min_um'] == pytest.approx(-2.0, abs=1e-6)
+        assert res['sample_count'] == n
 
 
 def test_iso230_4_two_lobe_radius_recovered():
@@ -346,11 +346,11 @@ def test_iso230_4_two_lobe_radius_recovered():
     r0, amp = 25.001e-3, 2.0 * UM
     r = r0 + amp * np.cos(2 * t)
     res = iso230_4_circular(0.05 + r * np.cos(t), 0.02 + r * np.sin(t), 25e-3)
-    assert res["radius_lsq_m"] == pytest.approx(r0, abs=1e-12)
-    assert res["center_m"] == pytest.approx((0.05, 0.02), abs=1e-12)
-    assert res["G_um"] == pytest.approx(4.0, abs=1e-6)
-    assert res["F_max_um"] == pytest.approx(3.0, abs=1e-6)
-    assert res["F_min_um"] == pytest.approx(-1.0, abs=1e-6)
+    assert res['radius_lsq_m'] == pytest.approx(r0, abs=1e-12)
+    assert res['center_m'] == pytest.approx((0.05, 0.02), abs=1e-12)
+    assert res['G_um'] == pytest.approx(4.0, abs=1e-6)
+    assert res['F_max_um'] == pytest.approx(3.0, abs=1e-6)
+    assert res['F_min_um'] == pytest.approx(-1.0, abs=1e-6)
 
 
 def test_iso230_4_skip_fraction_drops_startup_transient():
@@ -359,10 +359,10 @@ def test_iso230_4_skip_fraction_drops_startup_transient():
     r = np.full(n, 25e-3)
     r[:200] += 30 * UM                          # start-up transient
     x, y = r * np.cos(t), r * np.sin(t)
-    assert iso230_4_circular(x, y, 25e-3)["G_um"] > 25.0
+    assert iso230_4_circular(x, y, 25e-3)['G_um'] > 25.0
     res = iso230_4_circular(x, y, 25e-3, skip_fraction=0.1)
-    assert res["G_um"] == pytest.approx(0.0, abs=1e-6)
-    assert res["sample_count"] == 3600
+    assert res['G_um'] == pytest.approx(0.0, abs=1e-6)
+    assert res['sample_count'] == 3600
 
 
 def test_gauss_newton_beats_kasa_on_partial_noisy_arc():
@@ -389,9 +389,9 @@ def test_iso230_4_noisy_reproducible_with_seed():
     first = iso230_4_circular(*trace(1234), 25e-3)
     second = iso230_4_circular(*trace(1234), 25e-3)
     assert first == second                     # bit-for-bit deterministic
-    assert first["center_m"] == pytest.approx((0.01, -0.02), abs=0.1 * UM)
-    assert 2.0 < first["G_um"] < 6.0          # about 7 sigma for 3600 samples
-    assert first["G_um"] == pytest.approx(first["F_max_um"] - first["F_min_um"], abs=1e-9)
+    assert first['center_m'] == pytest.approx((0.01, -0.02), abs=0.1 * UM)
+    assert 2.0 < first['G_um'] < 6.0          # about 7 sigma for 3600 samples
+    assert first['G_um'] == pytest.approx(first['F_max_um'] - first['F_min_um'], abs=1e-9)
 
 
 def test_bidirectional_G_about_common_centre():
@@ -401,7 +401,7 @@ def test_bidirectional_G_about_common_centre():
     r_ccw, r_cw = 25e-3 + 1.5 * UM, 25e-3 - 2.5 * UM
     ccw = (c[0] + r_ccw * np.cos(t), c[1] + r_ccw * np.sin(t))
     cw = (c[0] + r_cw * np.cos(-t), c[1] + r_cw * np.sin(-t))
-    assert iso230_4_circular(*ccw, 25e-3)["G_um"] == pytest.approx(0.0, abs=1e-6)
+    assert iso230_4_circular(*ccw, 25e-3)['G_um'] == pytest.approx(0.0, abs=1e-6)
     assert bidirectional_G_um(ccw, cw) == pytest.approx(4.0, abs=1e-6)
 
 
@@ -414,8 +414,8 @@ def test_reconstructed_monitoring_time_is_t3_minus_t0():
     e = np.zeros(n)
     e[10:48] = np.linspace(5e-6, 0.6e-6, 38)
     e[48:60] = 0.4e-6
-    cols = {f"{a}.{c}": np.zeros(n) for a in ("x", "y") for c in AXIS_COLUMNS}
-    cols["x.position_command_m"] = e.copy()
-    rec = ServoRecord(ts, np.arange(n) * ts, cols, [Reversal("x", 10, 10 * ts, 1, 0.01)])
-    assert reconstructed_monitoring_time_s(rec, "x") == pytest.approx(37 * ts)
-    assert math.isnan(reconstructed_monitoring_time_s(rec, "y"))
+    cols = {f'{a}.{c}': np.zeros(n) for a in ('x', 'y') for c in AXIS_COLUMNS}
+    cols['x.position_command_m'] = e.copy()
+    rec = ServoRecord(ts, np.arange(n) * ts, cols, [Reversal('x', 10, 10 * ts, 1, 0.01)])
+    assert reconstructed_monitoring_time_s(rec, 'x') == pytest.approx(37 * ts)
+    assert math.isnan(reconstructed_monitoring_time_s(rec, 'y'))

@@ -23,7 +23,8 @@ def _from_rest(a_m_s2, onset_s, t_s, p_rest=0.0, sign=1.0):
 
 
 def _decel_dwell_accel(a_m_s2, dwell_n, onset_frac=0.0, p_top=0.01):
-    """Rise to p_top, decelerating at a onto a sample, dwell, then fall at a from rest.
+    """
+    Rise to p_top, decelerating at a onto a sample, dwell, then fall at a from rest.
 
     The new motion starts onset_frac * Ts after the last rest sample.
     """
@@ -118,8 +119,8 @@ def test_smooth_reversal_with_apex_mid_sample():
 
 # ----------------------------------------------------------------- dwell estimate
 
-@pytest.mark.parametrize("a", (0.00278, 0.01, 0.1))
-@pytest.mark.parametrize("dwell_n", (2, 5, 100))
+@pytest.mark.parametrize('a', (0.00278, 0.01, 0.1))
+@pytest.mark.parametrize('dwell_n', (2, 5, 100))
 def test_reversal_after_dwell_onset_on_sample(a, dwell_n):
     positions, k_new = _decel_dwell_accel(a, dwell_n)
     det = ReversalDetector(TS)
@@ -140,7 +141,7 @@ def test_reversal_after_dwell_onset_on_sample(a, dwell_n):
     assert hits == [(k_new, -1)]
 
 
-@pytest.mark.parametrize("onset_frac", (0.1, 0.37, 0.5, 0.9))
+@pytest.mark.parametrize('onset_frac', (0.1, 0.37, 0.5, 0.9))
 def test_reversal_after_dwell_onset_between_samples(onset_frac):
     a = 0.02
     positions, k_new = _decel_dwell_accel(a, 10, onset_frac=onset_frac)
@@ -189,9 +190,9 @@ def test_refinement_skipped_when_motion_stops_again():
 
 
 def test_constructor_refusals():
-    for kwargs in (dict(sample_period_s=0.0), dict(sample_period_s=float("nan")),
-                   dict(sample_period_s=TS, deadband_m=-1.0),
-                   dict(sample_period_s=TS, min_dwell_steps=0)):
+    for kwargs in ({'sample_period_s': 0.0}, {'sample_period_s': float('nan')},
+                   {'sample_period_s': TS, 'deadband_m': -1.0},
+                   {'sample_period_s': TS, 'min_dwell_steps': 0}):
         with pytest.raises(ValueError):
             ReversalDetector(**kwargs)
 
@@ -205,13 +206,13 @@ def test_update_returns_plain_int_and_accepts_numpy_scalars():
 
 # ----------------------------------------------------------------- on the paper's motions
 
-@pytest.mark.parametrize("feed_mm_min", (500.0, 1000.0, 2000.0, 3000.0))
+@pytest.mark.parametrize('feed_mm_min', (500.0, 1000.0, 2000.0, 3000.0))
 def test_circle_reverse_acceleration_equals_centripetal(feed_mm_min):
     feed = tr.mm_min_to_m_s(feed_mm_min)
     r_m = 0.025
     prog = tr.circle(r_m, feed)
     revs = find_reversals(prog)
-    assert [r.axis for r in revs] == ["x", "y", "x", "y"]
+    assert [r.axis for r in revs] == ['x', 'y', 'x', 'y']
     assert [r.direction for r in revs] == [-1, -1, 1, 1]
     omega = feed / r_m
     for r in revs:
@@ -232,7 +233,7 @@ def test_find_reversals_time_order_and_fields():
     det = ReversalDetector(TS)
     online = [(k, det.reverse_acceleration_m_s2) for k, p in enumerate(prog.position_m[:, 1])
               if det.update(p)]
-    assert online == [(r.index, r.reverse_acceleration_m_s2) for r in revs if r.axis == "y"]
+    assert online == [(r.index, r.reverse_acceleration_m_s2) for r in revs if r.axis == 'y']
 
 
 def test_find_reversals_after_dwell_refined_option():
@@ -251,9 +252,9 @@ def test_find_reversals_after_dwell_refined_option():
 
 def test_sinusoid_single_reversal_at_half_period():
     for a in (0.002, 0.02, 0.1):
-        prog = tr.sinusoid(a, axes=("x",))
+        prog = tr.sinusoid(a, axes=('x',))
         revs = find_reversals(prog)
         assert len(revs) == 1
-        assert abs(prog.time_s[revs[0].index - 1] - prog.metadata["reversal_time_s"]) <= TS / 2
+        assert abs(prog.time_s[revs[0].index - 1] - prog.metadata['reversal_time_s']) <= TS / 2
         assert revs[0].reverse_acceleration_m_s2 == pytest.approx(a, rel=1e-2)
         assert revs[0].reverse_acceleration_m_s2 == pytest.approx(a, rel=1e-4)

@@ -1,5 +1,7 @@
-"""The closed-loop runner: calibration to the paper's Table 3, the friction-free floor,
-determinism."""
+"""
+The closed-loop runner: calibration to the paper's Table 3, the friction-free floor,
+determinism.
+"""
 import numpy as np
 import pytest
 
@@ -9,31 +11,31 @@ from cnc_friction.core.trajectory import circle, mm_min_to_m_s, sinusoid
 from cnc_friction.experiments.paper_tables import TABLE3, TABLE3_ORDER
 
 
-def _run(feed, friction_free=False, mode="none", tm=None):
+def _run(feed, friction_free=False, mode='none', tm=None):
     prog = circle(0.025, mm_min_to_m_s(feed))
     rec = run_motion(prog, MachineConfig(), mode, friction_free=friction_free)
     # tm None: the reconstructed Tm of this (uncompensated) record.
-    return motion_indicators(rec, tm, contour="circle", center_m=(0.0, 0.0), radius_m=0.025)
+    return motion_indicators(rec, tm, contour='circle', center_m=(0.0, 0.0), radius_m=0.025)
 
 
 def _tm(ind):
-    return {a: ind[f"{a}_monitoring_time_s"] for a in ("x", "y")}
+    return {a: ind[f'{a}_monitoring_time_s'] for a in ('x', 'y')}
 
 
 def _peak(feed, friction_free=False):
     # Every run judged over the Tm of the uncompensated circle at that feed.
     tm = _tm(_run(feed))
     ind = _run(feed, friction_free, tm=tm)
-    return ind["x_contour_error_peak_um"], ind
+    return ind['x_contour_error_peak_um'], ind
 
 
 def test_all_16_uncompensated_numbers_within_35_percent_of_table3_and_rising():
     seen = {k: [] for k in TABLE3_ORDER}
     for feed in (500.0, 1000.0, 2000.0, 3000.0):
         ind = _run(feed)
-        assert ind["x_reversal_count"] == 2
-        for key, paper in zip(TABLE3_ORDER, TABLE3[feed]["WTFC"]):
-            value = ind[f"x_{key}"]
+        assert ind['x_reversal_count'] == 2
+        for key, paper in zip(TABLE3_ORDER, TABLE3[feed]['WTFC']):
+            value = ind[f'x_{key}']
             assert 0.65 * paper <= value <= 1.35 * paper, (feed, key, value, paper)
             seen[key].append(value)
     for key, values in seen.items():
@@ -42,9 +44,9 @@ def test_all_16_uncompensated_numbers_within_35_percent_of_table3_and_rising():
 
 def test_dob_paper_x_peaks_within_35_percent_of_wdob():
     for feed in (500.0, 1000.0, 2000.0, 3000.0):
-        ind = _run(feed, mode="dob_paper", tm=_tm(_run(feed)))
-        paper = dict(zip(TABLE3_ORDER, TABLE3[feed]["WDOB"]))["contour_error_peak_um"]
-        assert 0.65 * paper <= ind["x_contour_error_peak_um"] <= 1.35 * paper, (feed, paper)
+        ind = _run(feed, mode='dob_paper', tm=_tm(_run(feed)))
+        paper = dict(zip(TABLE3_ORDER, TABLE3[feed]['WDOB']))['contour_error_peak_um']
+        assert 0.65 * paper <= ind['x_contour_error_peak_um'] <= 1.35 * paper, (feed, paper)
 
 
 def test_friction_free_floor_is_far_below():
@@ -57,14 +59,14 @@ def test_friction_free_floor_is_far_below():
 
 def test_deterministic_and_seed_dependent():
     prog = sinusoid(0.02, half_period_s=0.3)
-    a = run_motion(prog, MachineConfig(), "none")
-    b = run_motion(prog, MachineConfig(), "none")
+    a = run_motion(prog, MachineConfig(), 'none')
+    b = run_motion(prog, MachineConfig(), 'none')
     for name in a.columns:
         assert np.array_equal(a.columns[name], b.columns[name])
     cfg = MachineConfig()
     cfg.plant.seed = 99
-    c = run_motion(prog, cfg, "none")
-    assert not np.array_equal(a.columns["x.position_feedback_m"], c.columns["x.position_feedback_m"])
+    c = run_motion(prog, cfg, 'none')
+    assert not np.array_equal(a.columns['x.position_feedback_m'], c.columns['x.position_feedback_m'])
 
 
 def test_servo_loop_continues_from_where_the_machine_is():
@@ -74,12 +76,12 @@ def test_servo_loop_continues_from_where_the_machine_is():
     second = loop.run(prog)
     # On a fresh machine the first motion from rest is no reversal; on the persisting
     # machine the second program starts against the last direction: a reversal at its start.
-    assert [r.direction for r in first.reversals_of("x")] == [-1]
-    assert [r.direction for r in second.reversals_of("x")] == [1, -1]
-    start = second.reversals_of("x")[0]
+    assert [r.direction for r in first.reversals_of('x')] == [-1]
+    assert [r.direction for r in second.reversals_of('x')] == [1, -1]
+    start = second.reversals_of('x')[0]
     assert start.index == 101   # after the 0.1 s dwell
     assert start.reverse_acceleration_m_s2 == pytest.approx(0.02, rel=1e-3)
     # The reversal in the middle looks the same on both runs.
-    k = first.reversals_of("x")[0].index
-    e1, e2 = first.tracking_error_m("x")[k:k + 200], second.tracking_error_m("x")[k:k + 200]
+    k = first.reversals_of('x')[0].index
+    e1, e2 = first.tracking_error_m('x')[k:k + 200], second.tracking_error_m('x')[k:k + 200]
     assert np.max(np.abs(e1 - e2)) < 1e-6

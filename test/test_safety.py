@@ -1,5 +1,7 @@
-"""Fail-safe servo and program refusals: fault rules with known answers, the controlled
-stop (category 1), the latch and its reset, bit-identical fault-free runs, validation."""
+"""
+Fail-safe servo and program refusals: fault rules with known answers, the controlled
+stop (category 1), the latch and its reset, bit-identical fault-free runs, validation.
+"""
 import copy
 import math
 
@@ -24,7 +26,7 @@ TS = 1e-3
 CFG = MachineConfig()
 
 
-def _servo(program, safety=None, mode="none", functions=None, observer=(0.0, 0.0)):
+def _servo(program, safety=None, mode='none', functions=None, observer=(0.0, 0.0)):
     comp = copy.deepcopy(CFG.compensation)
     comp.mode = mode
     servo = ServoController(CFG.controller, comp, functions, observer, safety=safety)
@@ -41,14 +43,14 @@ def _machine(program, safety=None, **kw):
 def _hold_program(n=400, x=0.0, y=0.0):
     """At rest at (x, y) for n samples."""
     pos = np.tile([x, y], (n, 1))
-    return MotionProgram("hold", TS, np.arange(n) * TS, pos, np.zeros((n, 2)), np.zeros((n, 2)))
+    return MotionProgram('hold', TS, np.arange(n) * TS, pos, np.zeros((n, 2)), np.zeros((n, 2)))
 
 
 def _step_program(n=1000, at=100, step_m=5e-3):
     """A 5 mm position step on x at sample ``at``: far beyond what the loop can follow."""
     pos = np.zeros((n, 2))
     pos[at:, 0] = step_m
-    return MotionProgram("step", TS, np.arange(n) * TS, pos, np.zeros((n, 2)), np.zeros((n, 2)))
+    return MotionProgram('step', TS, np.arange(n) * TS, pos, np.zeros((n, 2)), np.zeros((n, 2)))
 
 
 def _perfect(servo, k):
@@ -82,7 +84,7 @@ def test_following_error_fault_at_the_exact_sample_the_limit_is_crossed():
     mon = FaultMonitor(SafetyParams(), TS)
     # Exactly at the limit is allowed; the next float above is not.
     assert mon.check_feedback(0, (1e-3, 0.0), (0.0, 0.0), (0.0, 0.0)) is None
-    assert mon.check_feedback(1, (0.0, 0.0), (0.0, np.nextafter(1e-3, 1.0)), (0.0, 0.0)).axis == "y"
+    assert mon.check_feedback(1, (0.0, 0.0), (0.0, np.nextafter(1e-3, 1.0)), (0.0, 0.0)).axis == 'y'
 
     prog = _hold_program()
     servo = _servo(prog, SafetyParams())
@@ -94,7 +96,7 @@ def test_following_error_fault_at_the_exact_sample_the_limit_is_crossed():
             assert servo.fault is None
         else:
             f = servo.fault
-            assert (f.code, f.sample_index, f.axis) == (FOLLOWING_ERROR, 100, "x")
+            assert (f.code, f.sample_index, f.axis) == (FOLLOWING_ERROR, 100, 'x')
     # Latched: the first cause stays, the servo stopped the program.
     assert servo.aborted and servo.fault.sample_index == 100
 
@@ -109,7 +111,7 @@ def test_current_saturation_timing():
         assert mon.check_current(k, (0.0, -15.0), lim) is None
     f = mon.check_current(101, (-15.0, -15.0), lim)
     # y saturated from sample 51: its 51st saturated sample (51 ms > 50 ms) is sample 101.
-    assert (f.code, f.sample_index, f.axis) == (CURRENT_SATURATION, 101, "y")
+    assert (f.code, f.sample_index, f.axis) == (CURRENT_SATURATION, 101, 'y')
 
     # In the servo: a velocity feedback 1 m/s below the command saturates x from sample 20.
     servo = _servo(_hold_program(), SafetyParams())
@@ -126,9 +128,9 @@ def test_current_saturation_timing():
     assert servo.aborted
 
 
-@pytest.mark.parametrize("bad, axis", [((math.nan, 0.0, 0.0, 0.0), "x"),
-                                       ((0.0, 0.0, 0.0, math.inf), "y"),
-                                       ((0.0, -math.inf, math.nan, 0.0), "x")])
+@pytest.mark.parametrize('bad, axis', [((math.nan, 0.0, 0.0, 0.0), 'x'),
+                                       ((0.0, 0.0, 0.0, math.inf), 'y'),
+                                       ((0.0, -math.inf, math.nan, 0.0), 'x')])
 def test_non_finite_feedback_is_a_category_0_fault(bad, axis):
     servo = _servo(_hold_program(), SafetyParams())
     for k in range(30):
@@ -140,9 +142,9 @@ def test_non_finite_feedback_is_a_category_0_fault(bad, axis):
     assert out == (0.0, 0.0) and not servo.amplifiers_enabled and servo.finished
     rec = servo.record()
     assert len(rec) == 31
-    assert rec.get("x", "current_command_A")[30] == 0.0 == rec.get("y", "current_command_A")[30]
-    assert not np.isfinite([rec.get("x", "position_feedback_m")[30], rec.get("x", "velocity_feedback_m_s")[30],
-                            rec.get("y", "position_feedback_m")[30], rec.get("y", "velocity_feedback_m_s")[30]]).all()
+    assert rec.get('x', 'current_command_A')[30] == 0.0 == rec.get('y', 'current_command_A')[30]
+    assert not np.isfinite([rec.get('x', 'position_feedback_m')[30], rec.get('x', 'velocity_feedback_m_s')[30],
+                            rec.get('y', 'position_feedback_m')[30], rec.get('y', 'velocity_feedback_m_s')[30]]).all()
     # Further samples: zero currents, nothing more logged.
     assert servo.step(0.0, 0.0, 0.0, 0.0) == (0.0, 0.0) and len(servo.record()) == 31
 
@@ -188,39 +190,39 @@ def test_controlled_stop_known_answers():
 
 def test_emergency_stop_next_step_ramp_at_the_set_deceleration_then_power_off():
     d = 0.5
-    prog = s_curve("x", acceleration_m_s2=0.5, velocity_m_s=0.1, distance_m=0.05)
+    prog = s_curve('x', acceleration_m_s2=0.5, velocity_m_s=0.1, distance_m=0.05)
     plant, servo = _machine(prog, SafetyParams(stop_deceleration_m_s2=d))
     k_stop = 350                                          # cruising at 0.1 m/s
     for k in range(len(prog)):
         if k == k_stop:
-            servo.emergency_stop("operator")
+            servo.emergency_stop('operator')
         plant.step(*servo.step(*plant.measure()))
         if servo.finished:
             break
     f = servo.fault
     assert (f.code, f.sample_index, f.stop_category) == (EMERGENCY_STOP, k_stop, 1)
     rec = servo.record()
-    v = rec.get("x", "velocity_command_m_s")
+    v = rec.get('x', 'velocity_command_m_s')
     v0 = v[k_stop - 1]
     assert v0 == pytest.approx(0.1)
     n_ramp = 199                                          # T = 0.2 s: samples with v > 0
     ramp = v[k_stop - 1:k_stop + n_ramp + 1]
     assert np.allclose(np.diff(ramp), -d * TS, rtol=0, atol=1e-12)   # slope = deceleration
     assert v[k_stop + n_ramp] == 0.0 and np.all(v[k_stop + n_ramp:] == 0.0)
-    assert np.all(rec.get("x", "acceleration_command_m_s2")[k_stop:k_stop + n_ramp] == -d)
-    p_stop = rec.get("x", "position_command_m")[k_stop - 1] + v0 ** 2 / (2 * d)
-    assert rec.get("x", "position_command_m")[-1] == pytest.approx(p_stop, abs=1e-12)
+    assert np.all(rec.get('x', 'acceleration_command_m_s2')[k_stop:k_stop + n_ramp] == -d)
+    p_stop = rec.get('x', 'position_command_m')[k_stop - 1] + v0 ** 2 / (2 * d)
+    assert rec.get('x', 'position_command_m')[-1] == pytest.approx(p_stop, abs=1e-12)
     # Hold 50 samples with amplifiers on, then one logged sample with zero currents.
     off = k_stop + n_ramp + 50
     assert len(rec) == off + 1 and servo.finished and not servo.amplifiers_enabled
-    cur = rec.get("x", "current_command_A")
-    assert cur[off] == 0.0 and rec.get("y", "current_command_A")[off] == 0.0
+    cur = rec.get('x', 'current_command_A')
+    assert cur[off] == 0.0 and rec.get('y', 'current_command_A')[off] == 0.0
     assert np.all(cur[off - 50:off] != 0.0)
     # Under control: the table follows the stop closely; y never moves; no pulses.
-    err = rec.tracking_error_m("x")[k_stop:off]
+    err = rec.tracking_error_m('x')[k_stop:off]
     assert np.max(np.abs(err)) < 20e-6
-    assert np.all(rec.get("y", "velocity_command_m_s")[k_stop:] == 0.0)
-    assert np.all(rec.get("x", "velocity_pulse_m_s")[k_stop:] == 0.0)
+    assert np.all(rec.get('y', 'velocity_command_m_s')[k_stop:] == 0.0)
+    assert np.all(rec.get('x', 'velocity_pulse_m_s')[k_stop:] == 0.0)
     for _ in range(300):
         plant.step(*servo.step(*plant.measure()))
     assert abs(plant.axes[0].vt) < 1e-9 and abs(plant.axes[0].xt - p_stop) < 10e-6
@@ -229,17 +231,17 @@ def test_emergency_stop_next_step_ramp_at_the_set_deceleration_then_power_off():
 def test_two_axis_stop_stays_on_the_line_of_motion():
     prog = circle(0.005, mm_min_to_m_s(3000))
     d = 1.0
-    plant, servo = _machine(prog, SafetyParams(stop_deceleration_m_s2=d), mode="dob",
+    plant, servo = _machine(prog, SafetyParams(stop_deceleration_m_s2=d), mode='dob',
                             observer=(300.0, 300.0))
     k_stop = 400
     for k in range(len(prog)):
         if k == k_stop:
-            servo.emergency_stop("test")
+            servo.emergency_stop('test')
         plant.step(*servo.step(*plant.measure()))
         if servo.finished:
             break
     rec = servo.record()
-    vx, vy = rec.get("x", "velocity_command_m_s"), rec.get("y", "velocity_command_m_s")
+    vx, vy = rec.get('x', 'velocity_command_m_s'), rec.get('y', 'velocity_command_m_s')
     v0 = np.array([vx[k_stop - 1], vy[k_stop - 1]])
     stop = servo.controlled_stop
     n = stop.standstill_index
@@ -256,20 +258,20 @@ def test_two_axis_stop_stays_on_the_line_of_motion():
 def test_following_error_on_a_5_mm_step_trips_and_the_plant_comes_to_rest():
     prog = _step_program()
     # The validator would refuse this program; run it anyway to test the servo's rules.
-    assert any("position steps" in r for r in validate_program(prog, MotionLimits()))
+    assert any('position steps' in r for r in validate_program(prog, MotionLimits()))
     plant, servo = _machine(prog, SafetyParams())
     for k in range(len(prog)):
         plant.step(*servo.step(*plant.measure()))
         if servo.finished:
             break
     f = servo.fault
-    assert (f.code, f.sample_index, f.axis) == (FOLLOWING_ERROR, 100, "x")
+    assert (f.code, f.sample_index, f.axis) == (FOLLOWING_ERROR, 100, 'x')
     assert servo.aborted and servo.finished and not servo.amplifiers_enabled
     rec = servo.record()
-    cur = rec.get("x", "current_command_A")
+    cur = rec.get('x', 'current_command_A')
     assert cur[-1] == 0.0 and np.max(np.abs(cur)) < 1.0    # braked from where it was: gently
     # The stop starts where the table is, not at the 5 mm command.
-    assert np.all(np.abs(rec.get("x", "position_command_m")[100:]) < 1e-5)
+    assert np.all(np.abs(rec.get('x', 'position_command_m')[100:]) < 1e-5)
     for _ in range(1000):
         plant.step(*servo.step(*plant.measure()))
     ax = plant.axes[0]
@@ -285,7 +287,7 @@ def test_a_failing_stop_escalates_to_power_off():
     servo = _servo(_hold_program(), SafetyParams())
     for k in range(20):
         servo.step(*_perfect(servo, k))
-    servo.emergency_stop("test")
+    servo.emergency_stop('test')
     for k in range(20, 25):
         servo.step(*_perfect(servo, k))
     assert servo.stopping
@@ -302,14 +304,14 @@ def test_latched_until_reset_and_reset_refused_while_the_cause_persists():
     servo = _servo(prog, SafetyParams())
     for k in range(10):
         servo.step(*_perfect(servo, k))
-    servo.emergency_stop("button")
+    servo.emergency_stop('button')
     assert servo.reset_fault() is not None          # not yet executed: still to stop
     servo.step(*_perfect(servo, 10))
-    assert servo.stopping and "still running" in servo.reset_fault()
+    assert servo.stopping and 'still running' in servo.reset_fault()
     for _ in range(60):
         servo.step(0.0, 0.0, 0.0, 0.0)
     assert servo.finished and servo.fault.code == EMERGENCY_STOP     # latched
-    with pytest.raises(ValueError, match="reset it"):
+    with pytest.raises(ValueError, match='reset it'):
         servo.load(prog)
     assert servo.reset_fault() is None and servo.fault is None
     servo.load(prog)
@@ -319,7 +321,7 @@ def test_latched_until_reset_and_reset_refused_while_the_cause_persists():
     servo.step(math.nan, 0.0, 0.0, 0.0)
     for _ in range(5):
         assert servo.step(math.nan, 0.0, 0.0, 0.0) == (0.0, 0.0)
-        assert "not finite" in servo.reset_fault()
+        assert 'not finite' in servo.reset_fault()
         assert servo.fault.code == FEEDBACK_NOT_FINITE
     servo.step(0.0, 0.0, 0.0, 0.0)
     assert servo.reset_fault() is None and servo.fault is None
@@ -329,7 +331,7 @@ def test_emergency_stop_works_with_the_safety_layer_off():
     servo = _servo(_hold_program(), safety=None)
     assert servo.fault is None and servo.monitor is None
     servo.step(*_perfect(servo, 0))
-    servo.emergency_stop("button")
+    servo.emergency_stop('button')
     for _ in range(100):
         servo.step(0.0, 0.0, 0.0, 0.0)
     assert servo.finished and not servo.amplifiers_enabled
@@ -338,11 +340,11 @@ def test_emergency_stop_works_with_the_safety_layer_off():
 
 # ---------------------------------------------------------------------------- no fault
 
-@pytest.mark.parametrize("mode", ["none", "dob", "pulse"])
+@pytest.mark.parametrize('mode', ['none', 'dob', 'pulse'])
 def test_fault_free_run_is_bit_identical_with_and_without_safety(mode):
     prog = circle(0.005, mm_min_to_m_s(1000))
-    fns = PulseFunctions.constant(0.002, 0.01) if mode == "pulse" else None
-    obs = (300.0, 300.0) if mode == "dob" else (0.0, 0.0)
+    fns = PulseFunctions.constant(0.002, 0.01) if mode == 'pulse' else None
+    obs = (300.0, 300.0) if mode == 'dob' else (0.0, 0.0)
     recs = []
     for safety in (None, SafetyParams()):
         plant, servo = _machine(prog, safety, mode=mode, functions=fns, observer=obs)
@@ -372,7 +374,7 @@ def _with(program, **arrays):
 
 def test_valid_programs_are_accepted():
     for prog in (circle(0.025, mm_min_to_m_s(3000)), sinusoid(0.02),
-                 s_curve("y", acceleration_m_s2=0.03, velocity_m_s=0.03, distance_m=0.08)):
+                 s_curve('y', acceleration_m_s2=0.03, velocity_m_s=0.03, distance_m=0.08)):
         assert validate_program(prog, LIMITS, prog.start_position_m, sample_period_s=TS) == []
 
 
@@ -386,41 +388,41 @@ def test_each_bad_program_is_refused_with_a_reason():
 
     pos = good.position_m.copy()
     pos[7, 1] = math.nan
-    refused(_with(good, position_m=pos), "position_m at sample 7, axis y")
+    refused(_with(good, position_m=pos), 'position_m at sample 7, axis y')
     t = good.time_s.copy()
     t[5] = t[4]
-    refused(_with(good, time_s=t), "strictly increasing")
+    refused(_with(good, time_s=t), 'strictly increasing')
     t = good.time_s.copy()
     t[5] += 0.3e-3
-    refused(_with(good, time_s=t), "not uniform")
-    refused(_with(good, velocity_m_s=good.velocity_m_s[:-1]), "shape")
-    refused(None, "not a motion program")
-    refused(circle(0.025, 0.01, center_m=(0.14, 0.0)), "x leaves the stroke")
-    refused(circle(0.025, 0.01, center_m=(0.0, -0.14)), "y leaves the stroke")
+    refused(_with(good, time_s=t), 'not uniform')
+    refused(_with(good, velocity_m_s=good.velocity_m_s[:-1]), 'shape')
+    refused(None, 'not a motion program')
+    refused(circle(0.025, 0.01, center_m=(0.14, 0.0)), 'x leaves the stroke')
+    refused(circle(0.025, 0.01, center_m=(0.0, -0.14)), 'y leaves the stroke')
     vel = good.velocity_m_s.copy()
     vel[100, 0] = 0.6
-    refused(MotionProgram("v", TS, good.time_s, good.position_m, vel, good.acceleration_m_s2),
-            "x velocity command 0.6 m/s at sample 100")
+    refused(MotionProgram('v', TS, good.time_s, good.position_m, vel, good.acceleration_m_s2),
+            'x velocity command 0.6 m/s at sample 100')
     acc = good.acceleration_m_s2.copy()
     acc[100, 1] = -6.0
-    refused(MotionProgram("a", TS, good.time_s, good.position_m, good.velocity_m_s, acc),
-            "y acceleration command")
-    refused(_step_program(), "x position steps by 0.005 m between samples 99 and 100")
+    refused(MotionProgram('a', TS, good.time_s, good.position_m, good.velocity_m_s, acc),
+            'y acceleration command')
+    refused(_step_program(), 'x position steps by 0.005 m between samples 99 and 100')
     pos = good.position_m.copy()
     pos[200:, 0] += 1e-5        # a 10 um jump: 10 mm/s is slow enough, 10 m/s^2 is not
-    refused(MotionProgram("jerk", TS, good.time_s, pos, good.velocity_m_s, good.acceleration_m_s2),
-            "second difference")
+    refused(MotionProgram('jerk', TS, good.time_s, pos, good.velocity_m_s, good.acceleration_m_s2),
+            'second difference')
     moving = from_points([0.0, 0.001, 0.002], [[0, 0], [1e-4, 0], [2e-4, 0]],
                          [[0.1, 0], [0.1, 0], [0.1, 0]])
-    refused(moving, "x does not start at rest")
-    refused(moving, "x does not end at rest")
-    refused(good, "the program starts at x", start_position_m=good.start_position_m + [2e-5, 0])
+    refused(moving, 'x does not start at rest')
+    refused(moving, 'x does not end at rest')
+    refused(good, 'the program starts at x', start_position_m=good.start_position_m + [2e-5, 0])
     assert validate_program(good, LIMITS, good.start_position_m + [0.9e-5, -0.9e-5]) == []
-    refused(good, "tolerance 1e-06", start_position_m=good.start_position_m + [2e-6, 0],
+    refused(good, 'tolerance 1e-06', start_position_m=good.start_position_m + [2e-6, 0],
             start_tolerance_m=1e-6)
-    refused(good, "machine position of y", start_position_m=(0.0, math.nan))
-    refused(good, "servo period", sample_period_s=0.5e-3)
-    assert validate_program(good, MotionLimits(max_duration_s=1.0))[0].startswith("program lasts")
+    refused(good, 'machine position of y', start_position_m=(0.0, math.nan))
+    refused(good, 'servo period', sample_period_s=0.5e-3)
+    assert validate_program(good, MotionLimits(max_duration_s=1.0))[0].startswith('program lasts')
     assert n > 0
 
 
@@ -441,8 +443,8 @@ def test_random_valid_programs_inside_the_limits_are_accepted(prog):
 
 
 @settings(max_examples=80, deadline=None, derandomize=True)
-@given(prog=programs, which=st.sampled_from(["time_s", "position_m", "velocity_m_s",
-                                             "acceleration_m_s2"]),
+@given(prog=programs, which=st.sampled_from(['time_s', 'position_m', 'velocity_m_s',
+                                             'acceleration_m_s2']),
        where=st.floats(0.0, 1.0), axis=st.integers(0, 1),
        value=st.sampled_from([math.nan, math.inf, -math.inf]))
 def test_non_finite_anywhere_is_refused(prog, which, where, axis, value):
@@ -453,15 +455,15 @@ def test_non_finite_anywhere_is_refused(prog, which, where, axis, value):
     else:
         arr[i, axis] = value
     reasons = validate_program(_with(prog, **{which: arr}), LIMITS)
-    assert len(reasons) == 1 and "non-finite" in reasons[0], reasons
-    assert f"{which} at sample {i}" in reasons[0]
+    assert len(reasons) == 1 and 'non-finite' in reasons[0], reasons
+    assert f'{which} at sample {i}' in reasons[0]
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(prog=programs, axis=st.integers(0, 1), upper=st.booleans(),
        excess=st.floats(1e-7, 1.0))
 def test_positions_beyond_the_stroke_are_refused(prog, axis, upper, excess):
-    name = "xy"[axis]
+    name = 'xy'[axis]
     stroke = LIMITS.axis(name)
     pos = prog.position_m.copy()
     col = pos[:, axis]
@@ -471,7 +473,7 @@ def test_positions_beyond_the_stroke_are_refused(prog, axis, upper, excess):
     shifted = MotionProgram(prog.name, TS, prog.time_s, pos, prog.velocity_m_s,
                             prog.acceleration_m_s2)
     reasons = validate_program(shifted, LIMITS)
-    assert any(r.startswith(f"{name} leaves the stroke") for r in reasons), reasons
+    assert any(r.startswith(f'{name} leaves the stroke') for r in reasons), reasons
 
 
 # ---------------------------------------------------------------------------- points
@@ -485,40 +487,40 @@ def _points(n=5, dt=0.01):
 def test_valid_points_are_accepted_in_either_joint_order():
     t, pos = _points()
     vel = [[0.0, 0.0]] * len(t)
-    assert validate_points(["x", "y"], t, pos) == []
-    assert validate_points(("y", "x"), t, pos, vel, vel) == []
-    assert validate_points(["x", "y"], t, pos, [[]] * len(t), []) == []   # ROS: empty = none
+    assert validate_points(['x', 'y'], t, pos) == []
+    assert validate_points(('y', 'x'), t, pos, vel, vel) == []
+    assert validate_points(['x', 'y'], t, pos, [[]] * len(t), []) == []   # ROS: empty = none
 
 
 def test_each_bad_point_list_is_refused_with_a_reason():
     t, pos = _points()
     n = len(t)
 
-    def refused(text, names=("x", "y"), times=t, positions=pos, vel=None, acc=None, **kw):
+    def refused(text, names=('x', 'y'), times=t, positions=pos, vel=None, acc=None, **kw):
         reasons = validate_points(names, times, positions, vel, acc, **kw)
         assert any(text in r for r in reasons), reasons
 
-    refused("no joint names", names=[])
-    refused("duplicate joint names: x", names=["x", "x"])
-    refused("unknown joint names: z", names=["x", "z"])
-    refused("missing joints: y", names=["x"], positions=[[p[0]] for p in pos])
-    refused("joint names must be strings", names=[1, 2])
-    refused("no points", times=[], positions=[])
-    refused("at least 2 points", times=[0.0], positions=[[0.0, 0.0]])
-    refused("positions: 4 points for 5 times", positions=pos[:4])
-    refused("point 2 has 1", positions=pos[:2] + [[0.0]] + pos[3:])
-    refused("first at point 3", positions=pos[:3] + [[0.0, math.nan]] + pos[4:])
-    refused("velocities: 1 non-finite", vel=[[0.0, 0.0]] * 4 + [[math.inf, 0.0]])
-    refused("every point or none", vel=[[0.0, 0.0]] * 4 + [[]])
-    refused("accelerations given without velocities", acc=[[0.0, 0.0]] * n)
-    refused("times: non-finite value at point 2", times=[0.0, 0.01, math.nan, 0.03, 0.04])
-    refused("increase strictly: point 3", times=[0.0, 0.01, 0.02, 0.02, 0.04])
-    refused("increase strictly: point 2", times=[0.0, 0.02, 0.01, 0.03, 0.04])
-    refused("first point must be at time 0", times=[0.01 + x for x in t])
-    refused("longer than 1.0 s", times=[x * 100 for x in t], max_duration_s=1.0)
-    refused("times: not numbers", times=["a"] * n)
-    refused("positions: not numbers", positions=[["a", "b"]] * n)
-    refused("positions: missing", positions=None)
+    refused('no joint names', names=[])
+    refused('duplicate joint names: x', names=['x', 'x'])
+    refused('unknown joint names: z', names=['x', 'z'])
+    refused('missing joints: y', names=['x'], positions=[[p[0]] for p in pos])
+    refused('joint names must be strings', names=[1, 2])
+    refused('no points', times=[], positions=[])
+    refused('at least 2 points', times=[0.0], positions=[[0.0, 0.0]])
+    refused('positions: 4 points for 5 times', positions=pos[:4])
+    refused('point 2 has 1', positions=pos[:2] + [[0.0]] + pos[3:])
+    refused('first at point 3', positions=pos[:3] + [[0.0, math.nan]] + pos[4:])
+    refused('velocities: 1 non-finite', vel=[[0.0, 0.0]] * 4 + [[math.inf, 0.0]])
+    refused('every point or none', vel=[[0.0, 0.0]] * 4 + [[]])
+    refused('accelerations given without velocities', acc=[[0.0, 0.0]] * n)
+    refused('times: non-finite value at point 2', times=[0.0, 0.01, math.nan, 0.03, 0.04])
+    refused('increase strictly: point 3', times=[0.0, 0.01, 0.02, 0.02, 0.04])
+    refused('increase strictly: point 2', times=[0.0, 0.02, 0.01, 0.03, 0.04])
+    refused('first point must be at time 0', times=[0.01 + x for x in t])
+    refused('longer than 1.0 s', times=[x * 100 for x in t], max_duration_s=1.0)
+    refused('times: not numbers', times=['a'] * n)
+    refused('positions: not numbers', positions=[['a', 'b']] * n)
+    refused('positions: missing', positions=None)
 
 
 junk = st.one_of(st.none(), st.integers(-3, 3), st.text(max_size=3),
@@ -526,7 +528,7 @@ junk = st.one_of(st.none(), st.integers(-3, 3), st.text(max_size=3),
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
-@given(names=st.one_of(junk, st.lists(st.sampled_from(["x", "y", "z"]), max_size=3)),
+@given(names=st.one_of(junk, st.lists(st.sampled_from(['x', 'y', 'z']), max_size=3)),
        times=st.one_of(junk, st.lists(st.floats(allow_nan=True), max_size=4)),
        positions=st.one_of(junk, st.lists(st.lists(st.floats(allow_nan=True), max_size=3),
                                           max_size=4)),
@@ -541,28 +543,28 @@ def test_points_check_never_raises_and_agrees_with_interpolation(names, times, p
 
 
 @settings(max_examples=100, deadline=None, derandomize=True)
-@given(n=st.integers(2, 6), which=st.sampled_from(["times", "positions", "velocities"]),
+@given(n=st.integers(2, 6), which=st.sampled_from(['times', 'positions', 'velocities']),
        i=st.integers(0, 5), j=st.integers(0, 1),
        value=st.sampled_from([math.nan, math.inf, -math.inf]))
 def test_non_finite_points_anywhere_are_refused(n, which, i, j, value):
     t, pos = _points(n)
     vel = [[0.0, 0.0] for _ in range(n)]
     i = i % n
-    if which == "times":
+    if which == 'times':
         t[i] = value
-    elif which == "positions":
+    elif which == 'positions':
         pos[i][j] = value
     else:
         vel[i][j] = value
-    reasons = validate_points(["x", "y"], t, pos, vel)
-    assert any("non-finite" in r for r in reasons), reasons
+    reasons = validate_points(['x', 'y'], t, pos, vel)
+    assert any('non-finite' in r for r in reasons), reasons
 
 
 def test_stale_feedback_during_a_controlled_stop_powers_off_at_once():
     servo = _servo(_hold_program(), SafetyParams())
     for k in range(10):
         servo.step(*_perfect(servo, k))
-    servo.emergency_stop("button")
+    servo.emergency_stop('button')
     servo.step(*_perfect(servo, 10))
     assert servo.stopping
     servo.report_stale_feedback(6)

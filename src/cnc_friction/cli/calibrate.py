@@ -11,36 +11,36 @@ QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
 
 
 def add_arguments(p, demo: bool) -> None:
-    p.add_argument("--out", default="out", metavar="DIR",
-                   help="directory for calibration.json (default: ./out)")
-    p.add_argument("--quick", action="store_true",
+    p.add_argument('--out', default='out', metavar='DIR',
+                   help='directory for calibration.json (default: ./out)')
+    p.add_argument('--quick', action='store_true',
                    help=f"two feeds only ({', '.join(f'{f:g}' for f in QUICK_FEEDS_MM_MIN)}"
                         " mm/min), for a first look in a few seconds")
-    p.add_argument("--feeds-mm-min", type=float, nargs="+", metavar="F",
+    p.add_argument('--feeds-mm-min', type=float, nargs='+', metavar='F',
                    help="feeds to run (default: the paper's 500 1000 2000 3000)")
-    p.add_argument("--radius-mm", type=float, default=25.0,
+    p.add_argument('--radius-mm', type=float, default=25.0,
                    help="circle radius (default 25 mm, Table 3's; other radii are not "
                         "compared with the paper)")
-    p.add_argument("--monitoring-time-ms", type=float, default=None,
-                   help="a fixed monitoring time Tm after each reversal (default: the "
-                        "reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)")
-    p.add_argument("--pulse-amplitude-mm-s", type=float, default=None,
-                   help="hand-set reference pulse amplitude (default 1.0 mm/s)")
-    p.add_argument("--pulse-duration-ms", type=float, default=None,
-                   help="hand-set reference pulse duration (default 40 ms)")
-    p.add_argument("--processes", type=int, default=2,
-                   help="worker processes (default 2; results do not depend on it)")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override a machine parameter, e.g. plant.x.friction.coulomb_N=40")
-    p.add_argument("--json", action="store_true",
-                   help="print the result JSON to stdout instead of the table")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress lines on stderr")
+    p.add_argument('--monitoring-time-ms', type=float, default=None,
+                   help='a fixed monitoring time Tm after each reversal (default: the '
+                        'reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)')
+    p.add_argument('--pulse-amplitude-mm-s', type=float, default=None,
+                   help='hand-set reference pulse amplitude (default 1.0 mm/s)')
+    p.add_argument('--pulse-duration-ms', type=float, default=None,
+                   help='hand-set reference pulse duration (default 40 ms)')
+    p.add_argument('--processes', type=int, default=2,
+                   help='worker processes (default 2; results do not depend on it)')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
+    p.add_argument('--json', action='store_true',
+                   help='print the result JSON to stdout instead of the table')
+    p.add_argument('--quiet', '-q', action='store_true', help='no progress lines on stderr')
     if not demo:
-        p.add_argument("--strict", action="store_true",
-                       help="exit 1 when the calibration criterion fails")
-        p.add_argument("--scan-pulse", action="store_true",
-                       help="instead: the small scan of hand pulses at F = 1000 mm/min "
-                            "behind the default reference pulse")
+        p.add_argument('--strict', action='store_true',
+                       help='exit 1 when the calibration criterion fails')
+        p.add_argument('--scan-pulse', action='store_true',
+                       help='instead: the small scan of hand pulses at F = 1000 mm/min '
+                            'behind the default reference pulse')
 
 
 def _settings(args):
@@ -48,16 +48,16 @@ def _settings(args):
 
     tm = args.monitoring_time_ms
     if args.radius_mm <= 0 or (tm is not None and tm <= 0):
-        raise usage_error("--radius-mm and --monitoring-time-ms must be > 0")
+        raise usage_error('--radius-mm and --monitoring-time-ms must be > 0')
     if args.processes < 1:
-        raise usage_error("--processes must be >= 1")
+        raise usage_error('--processes must be >= 1')
     feeds = args.feeds_mm_min or (QUICK_FEEDS_MM_MIN if args.quick else cal.FEEDS_MM_MIN)
     if any(not f > 0 for f in feeds):
-        raise usage_error("--feeds-mm-min: feeds must be > 0")
+        raise usage_error('--feeds-mm-min: feeds must be > 0')
     amp = cal.HAND_PULSE[0] if args.pulse_amplitude_mm_s is None else args.pulse_amplitude_mm_s * MM
     dur = cal.HAND_PULSE[1] if args.pulse_duration_ms is None else args.pulse_duration_ms * MS
     if amp < 0 or dur < 0:
-        raise usage_error("--pulse-amplitude-mm-s and --pulse-duration-ms must be >= 0")
+        raise usage_error('--pulse-amplitude-mm-s and --pulse-duration-ms must be >= 0')
     return feeds, args.radius_mm * MM, (amp, dur), None if tm is None else tm * MS
 
 
@@ -75,75 +75,75 @@ def _progress_printer(quiet: bool):
 
 def format_calibration(result: dict) -> str:
     """The terminal table of a run_calibration result."""
-    s = result["settings"]
-    modes = s["modes"]
-    names = {"none": "none", "friction_free": "friction-free", "hand_pulse": "hand pulse",
-             "dob": "DOB", "dob_paper": "DOB paper"}
-    headers = ["F mm/min", "a mm/s^2", "Tm ms", "paper WTFC", "none", "ratio", "+/-35%"]
-    headers += [names[m] for m in modes if m != "none"]
+    s = result['settings']
+    modes = s['modes']
+    names = {'none': 'none', 'friction_free': 'friction-free', 'hand_pulse': 'hand pulse',
+             'dob': 'DOB', 'dob_paper': 'DOB paper'}
+    headers = ['F mm/min', 'a mm/s^2', 'Tm ms', 'paper WTFC', 'none', 'ratio', '+/-35%']
+    headers += [names[m] for m in modes if m != 'none']
     rows = []
-    for r in result["feeds"]:
-        none = r["runs"]["none"]["x_contour_error_peak_um"]
-        ratio = (r["ratio_to_paper_wtfc"] or {}).get("contour_error_peak_um")
-        mark = {True: "ok", False: "OUT", None: "-"}[r["within_band"]]
-        row = [fmt(r["feed_mm_min"], 0), fmt(r["reverse_acceleration_mm_s2"]),
-               fmt(r["runs"]["none"]["x_monitoring_time_s"] / MS, 0),
-               fmt(r["paper_wtfc_peak_contour_error_um"]), fmt(none), fmt(ratio), mark]
-        row += [fmt(r["runs"][m]["x_contour_error_peak_um"]) for m in modes if m != "none"]
+    for r in result['feeds']:
+        none = r['runs']['none']['x_contour_error_peak_um']
+        ratio = (r['ratio_to_paper_wtfc'] or {}).get('contour_error_peak_um')
+        mark = {True: 'ok', False: 'OUT', None: '-'}[r['within_band']]
+        row = [fmt(r['feed_mm_min'], 0), fmt(r['reverse_acceleration_mm_s2']),
+               fmt(r['runs']['none']['x_monitoring_time_s'] / MS, 0),
+               fmt(r['paper_wtfc_peak_contour_error_um']), fmt(none), fmt(ratio), mark]
+        row += [fmt(r['runs'][m]['x_contour_error_peak_um']) for m in modes if m != 'none']
         rows.append(row)
-    tm = ("reconstructed per feed" if s["monitoring_time_s"] is None
+    tm = ('reconstructed per feed' if s['monitoring_time_s'] is None
           else f"{s['monitoring_time_s'] / MS:g} ms")
     lines = [
         f"Calibration: circles R = {s['radius_m'] / MM:g} mm, peak contour error at the X "
         f"reversals in um (Tm {tm})",
-        "",
-        table(headers, rows, "r" * len(headers)),
-        "",
+        '',
+        table(headers, rows, 'r' * len(headers)),
+        '',
     ]
-    hp = s["hand_pulse"]
-    if "hand_pulse" in modes:
+    hp = s['hand_pulse']
+    if 'hand_pulse' in modes:
         lines.append(f"hand pulse: {hp['amplitude_m_s'] / MM:g} mm/s for "
                      f"{hp['duration_s'] / MS:g} ms (rise {hp['rise_time_s'] / MS:g} ms), "
                      "hand-set reference, not learned")
-    obs = s.get("observer")
+    obs = s.get('observer')
     if obs:
         lines.append(f"DOB bandwidth g ({obs['source']}):")
-        for a in ("x", "y"):
-            why = f", bounded by {obs[a]['bounded_by']}" if obs[a].get("bounded_by") else ""
+        for a in ('x', 'y'):
+            why = f", bounded by {obs[a]['bounded_by']}" if obs[a].get('bounded_by') else ''
             lines.append(f"    {a.upper()} {obs[a]['g_rad_s']:.0f} rad/s "
                          f"({obs[a]['g_hz']:.1f} Hz{why})")
         lines.append(f"DOB paper bandwidth g: {obs['dob_paper_g_rad_s']:g} rad/s on both axes "
                      "(calibrated to Table 3's WDOB X peaks)")
-    if "friction_free" in modes:
-        lines.append("friction-free: same runs with all friction removed, the floor no "
-                     "compensation can beat")
-    lines.append("paper WTFC: Table 3, no compensation (column order inferred, see JSON)")
-    summ = result["summary"]
-    if summ["all_within_band"] is None:
-        verdict = "not compared (no Table 3 case among the runs)"
+    if 'friction_free' in modes:
+        lines.append('friction-free: same runs with all friction removed, the floor no '
+                     'compensation can beat')
+    lines.append('paper WTFC: Table 3, no compensation (column order inferred, see JSON)')
+    summ = result['summary']
+    if summ['all_within_band'] is None:
+        verdict = 'not compared (no Table 3 case among the runs)'
     else:
-        verdict = "PASS" if summ["passed"] else "FAIL"
+        verdict = 'PASS' if summ['passed'] else 'FAIL'
         verdict += (f" - within band at every feed: {fmt(summ['all_within_band'])}, rising "
                     f"with feed: {fmt(summ['rising_with_feed'])}")
     lines.append(f"criterion: {summ['criterion']}")
-    lines.append(f"result: {verdict}")
-    if "dob_paper_x_peaks_within_band" in summ:
+    lines.append(f'result: {verdict}')
+    if 'dob_paper_x_peaks_within_band' in summ:
         lines.append(f"dob_paper X peak contour errors within +/-35 % of Table 3's WDOB: "
                      f"{summ['dob_paper_x_peaks_within_band']} feeds")
-    return "\n".join(lines)
+    return '\n'.join(lines)
 
 
 def format_scan(scan: dict) -> str:
-    rows = [[fmt(g["amplitude_m_s"] / MM), fmt(g["duration_s"] / MS, 0),
-             fmt(g["x_contour_error_peak_um"]), fmt(g["y_contour_error_peak_um"]),
-             fmt(g["J_x_um"]), fmt(g["J_y_um"])] for g in scan["grid"]]
-    b = scan["best"]
-    return "\n".join([
+    rows = [[fmt(g['amplitude_m_s'] / MM), fmt(g['duration_s'] / MS, 0),
+             fmt(g['x_contour_error_peak_um']), fmt(g['y_contour_error_peak_um']),
+             fmt(g['J_x_um']), fmt(g['J_y_um'])] for g in scan['grid']]
+    b = scan['best']
+    return '\n'.join([
         f"Hand pulse scan: circle R = {scan['radius_m'] / MM:g} mm at F = "
         f"{scan['feed_mm_min']:g} mm/min, peak contour error and J in um",
-        "",
-        table(["A mm/s", "Td ms", "X peak", "Y peak", "J_x", "J_y"], rows, "rrrrrr"),
-        "",
+        '',
+        table(['A mm/s', 'Td ms', 'X peak', 'Y peak', 'J_x', 'J_y'], rows, 'rrrrrr'),
+        '',
         f"best (smallest larger-axis peak): {b['amplitude_m_s'] / MM:g} mm/s for "
         f"{b['duration_s'] / MS:g} ms",
     ])
@@ -157,31 +157,31 @@ def cmd_calibrate(args, demo: bool = False) -> int:
     progress = _progress_printer(args.quiet)
     t0 = time.monotonic()
     try:
-        if getattr(args, "scan_pulse", False):
+        if getattr(args, 'scan_pulse', False):
             scan = cal.scan_hand_pulse(config, radius_m=radius_m, monitoring_time_s=tm_s,
                                        processes=args.processes,
                                        progress=None if args.quiet else lambda p: eprint(
                                            f"[{p['index']:2d}/{p['total']}] A = "
                                            f"{p['pulse'][0] / MM:g} mm/s, Td = "
                                            f"{p['pulse'][1] / MS:g} ms"))
-            path = write_json(os.path.join(args.out, "hand_pulse_scan.json"), scan)
+            path = write_json(os.path.join(args.out, 'hand_pulse_scan.json'), scan)
             print(dumps(scan) if args.json else format_scan(scan))
             if not args.json:
-                print(f"written: {path}")
+                print(f'written: {path}')
             return 0
         result = cal.run_calibration(config, feeds, radius_m, hand_pulse, tm_s, progress,
                                      processes=args.processes)
     except ValueError as exc:
         # Bad combinations the parser cannot see (e.g. a circle too short for its ramps).
         raise usage_error(str(exc)) from None
-    path = write_json(os.path.join(args.out, "calibration.json"), result)
+    path = write_json(os.path.join(args.out, 'calibration.json'), result)
     if args.json:
         print(dumps(result))
     else:
         print(format_calibration(result))
-        print(f"written: {path}  ({time.monotonic() - t0:.1f} s)")
-    if getattr(args, "strict", False) and not result["summary"]["passed"]:
-        raise CliError("calibration criterion not met", 1)
+        print(f'written: {path}  ({time.monotonic() - t0:.1f} s)')
+    if getattr(args, 'strict', False) and not result['summary']['passed']:
+        raise CliError('calibration criterion not met', 1)
     return 0
 
 

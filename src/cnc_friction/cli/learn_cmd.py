@@ -1,5 +1,7 @@
-"""``learn``: start, follow and cancel pulse characteristic parameter learning on a running
-graph (the learning supervisor's ~/start_learning, ~/cancel_learning, latched ~/state)."""
+"""
+``learn``: start, follow and cancel pulse characteristic parameter learning on a running
+graph (the learning supervisor's ~/start_learning, ~/cancel_learning, latched ~/state).
+"""
 from __future__ import annotations
 
 from . import graph_link
@@ -8,35 +10,35 @@ from .progress import PERCENT, StageProgress
 
 
 def add_arguments(sub) -> None:
-    p = sub.add_parser("learn", help="start, follow or cancel learning on a running graph",
-                       description="Figure 6 of the paper on the learning supervisor: pulse "
-                                   "duration learning, coarse and fine amplitude learning, "
-                                   "the GRNN; then the functions go to the slave and "
-                                   "compensation is enabled. Returns once started unless "
-                                   "--wait.")
-    p.add_argument("--learner", choices=("efficient", "paper"),
+    p = sub.add_parser('learn', help='start, follow or cancel learning on a running graph',
+                       description='Figure 6 of the paper on the learning supervisor: pulse '
+                                   'duration learning, coarse and fine amplitude learning, '
+                                   'the GRNN; then the functions go to the slave and '
+                                   'compensation is enabled. Returns once started unless '
+                                   '--wait.')
+    p.add_argument('--learner', choices=('efficient', 'paper'),
                    help="learner (default: the supervisor's learning.learner, efficient "
                         "unless changed; paper: the paper's grid, ~10x the trials)")
-    p.add_argument("--mode", choices=("pulse", "position_pulse"),
+    p.add_argument('--mode', choices=('pulse', 'position_pulse'),
                    help="pulse to learn (default: the supervisor's learning.mode)")
-    p.add_argument("--fresh", action="store_true",
-                   help="learn from scratch instead of warm-starting from the functions in use")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="a learning setting, e.g. --set coarse_iterations=8")
-    p.add_argument("--wait", action="store_true", help="follow the progress until it ends")
-    p.add_argument("--cancel", action="store_true", help="cancel the learning that runs")
-    p.add_argument("--namespace", default="", help="the graph's namespace")
-    p.add_argument("--timeout-s", type=float, default=10.0,
-                   help="how long to wait for the graph (default 10 s)")
-    p.add_argument("--json", action="store_true", help="print the final state as JSON")
+    p.add_argument('--fresh', action='store_true',
+                   help='learn from scratch instead of warm-starting from the functions in use')
+    p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='a learning setting, e.g. --set coarse_iterations=8')
+    p.add_argument('--wait', action='store_true', help='follow the progress until it ends')
+    p.add_argument('--cancel', action='store_true', help='cancel the learning that runs')
+    p.add_argument('--namespace', default='', help="the graph's namespace")
+    p.add_argument('--timeout-s', type=float, default=10.0,
+                   help='how long to wait for the graph (default 10 s)')
+    p.add_argument('--json', action='store_true', help='print the final state as JSON')
 
 
 def _progress_sink(progress: StageProgress):
     """on_progress for wait_learning: the supervisor's state as a bar (a line per stage)."""
     def show(state: dict) -> None:
-        frac = state.get("fraction_done") or 0.0
-        a = state.get("reverse_acceleration_m_s2")
-        stage = state.get("stage", "")
+        frac = state.get('fraction_done') or 0.0
+        a = state.get('reverse_acceleration_m_s2')
+        stage = state.get('stage', '')
         text = (f"{stage} a = {'-' if a is None else f'{a * 1e3:.3g}'} mm/s^2  "
                 f"trial {state.get('trial_count', 0)}")
         # The state is republished after every trial; off a terminal a line per stage.
@@ -50,27 +52,27 @@ def cmd_learn(args) -> int:
         if args.cancel:
             ok, why = client.cancel_learning()
             if not ok:
-                raise CliError(f"cancel refused: {why}")
+                raise CliError(f'cancel refused: {why}')
             print(why)
             return 0
         values = {}
         for item in args.set:
-            name, sep, text = item.partition("=")
+            name, sep, text = item.partition('=')
             if not sep:
-                raise CliError(f"--set needs NAME=VALUE, got {item!r}", 2)
-            values[f"learning.{name.strip()}"] = parse_value(text)
+                raise CliError(f'--set needs NAME=VALUE, got {item!r}', 2)
+            values[f'learning.{name.strip()}'] = parse_value(text)
         if args.learner:
-            values["learning.learner"] = args.learner
+            values['learning.learner'] = args.learner
         if args.mode:
-            values["learning.mode"] = args.mode
-        values["learning.warm_start"] = not args.fresh
+            values['learning.mode'] = args.mode
+        values['learning.warm_start'] = not args.fresh
         try:
-            client.set_parameters("learning_supervisor", values)
+            client.set_parameters('learning_supervisor', values)
         except Exception as exc:   # the supervisor's refusal carries the reason
-            raise CliError(f"settings refused: {exc}", 2) from None
+            raise CliError(f'settings refused: {exc}', 2) from None
         ok, why = client.start_learning()
         if not ok:
-            raise CliError(f"learning refused: {why}")
+            raise CliError(f'learning refused: {why}')
         eprint(why)
         if not args.wait:
             return 0
@@ -82,12 +84,12 @@ def cmd_learn(args) -> int:
         if args.json:
             print(dumps(state))
         else:
-            print(f"learning {state.get('state')}: {state.get('reason') or ''}".rstrip(": "))
-            learned = state.get("learned") or {}
+            print(f"learning {state.get('state')}: {state.get('reason') or ''}".rstrip(': '))
+            learned = state.get('learned') or {}
             if learned:
                 print(f"{learned.get('learner')} learner: {learned.get('trial_count')} trials, "
                       f"{learned.get('machine_time_s', 0):.1f} s machine time; functions in "
                       f"{state.get('functions_file')}")
-        return 0 if state.get("state") == "SUCCEEDED" else 1
+        return 0 if state.get('state') == 'SUCCEEDED' else 1
     finally:
         graph_link.close(client)

@@ -34,49 +34,49 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     from .. import __version__
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
-    demo = sub.add_parser("demo", help="the paper's experiments through the node graph, "
+    demo = sub.add_parser('demo', help="the paper's experiments through the node graph, "
                                        "with the report",
-                          description="The calibration table (Table 3 against the "
-                                      "uncompensated plant), then on the embedded node graph: "
-                                      "evaluate J, learn, enable compensation, circles R = 25 mm "
-                                      "at four feeds and S1-S4 for every method, the "
-                                      "time-varying case; writes report.json, report.md and "
-                                      "figures to --out.")
+                          description='The calibration table (Table 3 against the '
+                                      'uncompensated plant), then on the embedded node graph: '
+                                      'evaluate J, learn, enable compensation, circles R = 25 mm '
+                                      'at four feeds and S1-S4 for every method, the '
+                                      'time-varying case; writes report.json, report.md and '
+                                      'figures to --out.')
     demo_cmd.add_arguments(demo)
     demo.set_defaults(func=demo_cmd.cmd_demo)
 
-    cal = sub.add_parser("calibrate", help="the calibration experiment: table + calibration.json",
-                         description="Circles R = 25 mm at F = 500..3000 mm/min without "
-                                     "compensation, friction-free, with a hand-set pulse and "
-                                     "with the disturbance observer, against Table 3 of the "
-                                     "paper. Prints a table, writes <out>/calibration.json.")
+    cal = sub.add_parser('calibrate', help='the calibration experiment: table + calibration.json',
+                         description='Circles R = 25 mm at F = 500..3000 mm/min without '
+                                     'compensation, friction-free, with a hand-set pulse and '
+                                     'with the disturbance observer, against Table 3 of the '
+                                     'paper. Prints a table, writes <out>/calibration.json.')
     calibrate.add_arguments(cal, demo=False)
     cal.set_defaults(func=calibrate.cmd_calibrate)
 
     run.add_arguments(sub)
-    sub.choices["run"].set_defaults(func=run.cmd_run)
+    sub.choices['run'].set_defaults(func=run.cmd_run)
 
     graph_cmds.add_arguments(sub)
-    for name, fn in (("up", graph_cmds.cmd_up), ("mode", graph_cmds.cmd_mode),
-                     ("watch", graph_cmds.cmd_watch), ("state", graph_cmds.cmd_state)):
+    for name, fn in (('up', graph_cmds.cmd_up), ('mode', graph_cmds.cmd_mode),
+                     ('watch', graph_cmds.cmd_watch), ('state', graph_cmds.cmd_state)):
         sub.choices[name].set_defaults(func=fn)
 
     learn_cmd.add_arguments(sub)
-    sub.choices["learn"].set_defaults(func=learn_cmd.cmd_learn)
+    sub.choices['learn'].set_defaults(func=learn_cmd.cmd_learn)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
-    for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices["run"]))
+    for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices['run']))
               + nested):
         p.set_defaults(_parser=p)
         short_metavars(p)
 
-    bench = sub.add_parser("benchmark", help="speed figures (same as scripts/benchmark)",
+    bench = sub.add_parser('benchmark', help='speed figures (same as scripts/benchmark)',
                            add_help=False)
-    bench.add_argument("rest", nargs=argparse.REMAINDER)
+    bench.add_argument('rest', nargs=argparse.REMAINDER)
     bench.set_defaults(func=None)
     return parser
 
@@ -89,7 +89,7 @@ def _motion_parsers(run_parser):
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["benchmark"]:
+    if argv[:1] == ['benchmark']:
         # The benchmark has its own parser (it is also run as python -m ...benchmark).
         from .benchmark import main as bench_main
         return bench_main(argv[1:])
@@ -101,19 +101,19 @@ def main(argv=None) -> int:
     try:
         return int(args.func(args) or 0)
     except CliError as exc:
-        failing = getattr(args, "_parser", parser)
+        failing = getattr(args, '_parser', parser)
         if exc.code == 2:
             # Same form as argparse's own usage errors: usage line, then the reason.
             failing.print_usage(sys.stderr)
-        eprint(f"{failing.prog}: error: {exc}")
+        eprint(f'{failing.prog}: error: {exc}')
         return exc.code
     except KeyboardInterrupt:
-        eprint(f"{PROG}: interrupted")
+        eprint(f'{PROG}: interrupted')
         return 130
     except BrokenPipeError:
         # e.g. `cnc-friction run ... | head`: not an error of ours.
         return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

@@ -1,4 +1,5 @@
-"""Numerical core: plant, controller, compensation pulse, learning, GRNN, indicators.
+"""
+Numerical core: plant, controller, compensation pulse, learning, GRNN, indicators.
 
 Nothing in this package imports rclpy or message types; the nodes wrap it.
 Units are SI throughout (m, m/s, m/s^2, s, A, N); names carry their unit.

@@ -1,4 +1,5 @@
-"""Friction compensation at axis reversals: the trapezoidal velocity pulse of the paper
+"""
+Friction compensation at axis reversals: the trapezoidal velocity pulse of the paper
 and, for comparison, the rectangular position pulse of the earlier method (Mei et al.).
 
 At the sample where the position command reverses (dP(k) dP(k-1) < 0), the pulse starts
@@ -15,12 +16,13 @@ from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ("none", "dob", "dob_paper", "pulse", "position_pulse")
+MODES = ('none', 'dob', 'dob_paper', 'pulse', 'position_pulse')
 DIRECTIONS = (1, -1)
 
 
 def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s: float) -> float:
-    """The trapezoidal compensation pulse (reconstructed equation, docs/method.md).
+    """
+    The trapezoidal compensation pulse (reconstructed equation, docs/method.md).
 
     Rises linearly over the rise time Tr, holds the amplitude A, falls over Tr to zero at
     the duration Td; when Td < 2 Tr it is a triangle of height A Td / (2 Tr).
@@ -44,20 +46,21 @@ def rectangle_value(t_s: float, amplitude: float, duration_s: float) -> float:
 
 @dataclass
 class CompensationParams:
-    mode: str = param("none", "friction compensation in use", choices=MODES)
-    rise_time_s: float = param(0.002, "trapezoidal pulse rise time Tr (a constant)",
+    mode: str = param('none', 'friction compensation in use', choices=MODES)
+    rise_time_s: float = param(0.002, 'trapezoidal pulse rise time Tr (a constant)',
                                0.0, 0.1)
-    max_amplitude_m_s: float = param(0.05, "velocity pulse amplitude never exceeds this",
+    max_amplitude_m_s: float = param(0.05, 'velocity pulse amplitude never exceeds this',
                                      0.0, 1.0)
-    max_position_amplitude_m: float = param(1.0e-4, "position pulse amplitude limit",
+    max_position_amplitude_m: float = param(1.0e-4, 'position pulse amplitude limit',
                                             0.0, 1.0e-2)
-    reversal_deadband_m: float = param(1.0e-12, "position-command differences within "
-                                       "this count as standstill", 0.0, 1.0e-6)
+    reversal_deadband_m: float = param(1.0e-12, 'position-command differences within '
+                                       'this count as standstill', 0.0, 1.0e-6)
 
 
 @dataclass
 class PulseFunctions:
-    """Amplitude and duration functions per channel: (axis, direction), direction 0 = both.
+    """
+    Amplitude and duration functions per channel: (axis, direction), direction 0 = both.
 
     The velocity pulse's amplitude is in m/s, the position pulse's in m: one container
     serves both methods, the mode says how the amplitude is used.
@@ -67,7 +70,7 @@ class PulseFunctions:
     duration: dict = field(default_factory=dict)    # channel -> DurationFunction
 
     @staticmethod
-    def constant(amplitude: float, duration_s: float, axes=("x", "y")) -> "PulseFunctions":
+    def constant(amplitude: float, duration_s: float, axes=('x', 'y')) -> "PulseFunctions":
         """A hand-set pulse: the same amplitude and duration at every reverse acceleration."""
         f = PulseFunctions()
         for a in axes:
@@ -96,8 +99,8 @@ class AxisCompensator:
         self.ts = sample_period_s
         self.detector = ReversalDetector(sample_period_s, params.reversal_deadband_m)
         self.functions = functions or PulseFunctions()
-        self.velocity = params.mode == "pulse"
-        self.position = params.mode == "position_pulse"
+        self.velocity = params.mode == 'pulse'
+        self.position = params.mode == 'position_pulse'
         self.reset()
 
     def reset(self, position_m: float | None = None) -> None:

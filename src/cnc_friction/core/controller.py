@@ -1,4 +1,5 @@
-"""The slave computer's per-axis servo controller (the paper's Figure 2).
+"""
+The slave computer's per-axis servo controller (the paper's Figure 2).
 
 Cascade: P position loop on the grating scale, PI velocity loop on the motor encoder,
 the current loop inside the amplifier (core/plant.py models its lag and delay); velocity and acceleration
@@ -29,16 +30,20 @@ DEFAULT_SAMPLE_PERIOD_S = 1.0e-3
 
 
 def loop_delay_s(axis: AxisPlantParams, sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> float:
-    """Dead time of the velocity loop: the command delay, half a period of zero-order hold
-    and half a period for the backward-difference velocity."""
+    """
+    Dead time of the velocity loop: the command delay, half a period of zero-order hold
+    and half a period for the backward-difference velocity.
+    """
     return (axis.command_delay_periods + 1.0) * sample_period_s
 
 
 def velocity_crossover_rad_s(axis: AxisPlantParams,
                              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
                              phase_margin_deg: float = VELOCITY_PHASE_MARGIN_DEG) -> float:
-    """The crossover wc where the rigid-axis velocity loop (integrator, PI with its corner at
-    wc / PI_CORNER_RATIO, dead time, current lag) has the stated phase margin."""
+    """
+    The crossover wc where the rigid-axis velocity loop (integrator, PI with its corner at
+    wc / PI_CORNER_RATIO, dead time, current lag) has the stated phase margin.
+    """
     tau = loop_delay_s(axis, sample_period_s)
     wcl = 2.0 * math.pi * axis.current_loop_bandwidth_hz
     budget = math.radians(90.0 - phase_margin_deg) - math.atan(1.0 / PI_CORNER_RATIO)
@@ -72,17 +77,17 @@ def position_gain_for(axis: AxisPlantParams,
 
 @dataclass
 class PositionGains:
-    p: float = param(60.0, "position loop gain Kp (1/s)", 1.0, 500.0)
+    p: float = param(60.0, 'position loop gain Kp (1/s)', 1.0, 500.0)
 
 
 @dataclass
 class VelocityGains:
-    p: float = param(0.0, "velocity loop proportional gain (A per m/s)", 0.0, 1.0e5)
-    i: float = param(0.0, "velocity loop integral gain (A per m)", 0.0, 1.0e7)
-    i_clamp_max: float = param(10.0, "integral term limit (A)", 0.0, 500.0)
-    antiwindup_strategy: str = param("back_calculation", "anti-windup at the current limit",
-                                     choices=("back_calculation", "conditional_integration"))
-    tracking_time_constant_s: float = param(0.01, "back-calculation tracking time constant",
+    p: float = param(0.0, 'velocity loop proportional gain (A per m/s)', 0.0, 1.0e5)
+    i: float = param(0.0, 'velocity loop integral gain (A per m)', 0.0, 1.0e7)
+    i_clamp_max: float = param(10.0, 'integral term limit (A)', 0.0, 500.0)
+    antiwindup_strategy: str = param('back_calculation', 'anti-windup at the current limit',
+                                     choices=('back_calculation', 'conditional_integration'))
+    tracking_time_constant_s: float = param(0.01, 'back-calculation tracking time constant',
                                             1.0e-4, 10.0)
 
 
@@ -90,22 +95,22 @@ class VelocityGains:
 class AxisGains:
     position: PositionGains = field(default_factory=PositionGains)
     velocity: VelocityGains = field(default_factory=VelocityGains)
-    ff_velocity_scale: float = param(1.0, "velocity feedforward scale", 0.0, 2.0)
-    ff_acceleration_scale: float = param(1.0, "acceleration feedforward scale", 0.0, 2.0)
+    ff_velocity_scale: float = param(1.0, 'velocity feedforward scale', 0.0, 2.0)
+    ff_acceleration_scale: float = param(1.0, 'acceleration feedforward scale', 0.0, 2.0)
     ff_velocity_half_sample_delay: bool = param(
         True, "delay the velocity feedforward by Ts/2 to match the encoder's backward "
         "difference (without it an acceleration a leaves a lag a Ts / (2 Kp))")
-    current_limit_A: float = param(15.0, "current command limit (A)", 0.01, 500.0)
-    nominal_mass_kg: float = param(0.0, "nominal moving mass, motor side included (kg)",
+    current_limit_A: float = param(15.0, 'current command limit (A)', 0.01, 500.0)
+    nominal_mass_kg: float = param(0.0, 'nominal moving mass, motor side included (kg)',
                                    0.0, 1.0e4)
-    force_constant_N_A: float = param(0.0, "nominal force constant at the table (N/A)",
+    force_constant_N_A: float = param(0.0, 'nominal force constant at the table (N/A)',
                                       0.0, 1.0e5)
 
 
 @dataclass
 class ObserverParams:
-    bandwidth_rad_s: float = param(0.0, "disturbance observer Q-filter bandwidth g of mode "
-                                   "dob; 0 = chosen by the stated tuning rule", 0.0, 5000.0)
+    bandwidth_rad_s: float = param(0.0, 'disturbance observer Q-filter bandwidth g of mode '
+                                   'dob; 0 = chosen by the stated tuning rule', 0.0, 5000.0)
     paper_bandwidth_rad_s: float = param(
         14.0, "bandwidth g of mode dob_paper, the paper's observer: calibrated so that its X "
         "peak contour errors lie within +-35 % of Table 3's WDOB (docs/method.md)",
@@ -127,13 +132,13 @@ _PLANT_DEFAULTS = WorktableParams()
 class ControllerParams:
     """Both axes' gains; defaults derived from the default worktable's nominal model."""
 
-    sample_period_s: float = param(1.0e-3, "servo period Ts", 1.0e-4, 1.0e-2, read_only=True)
+    sample_period_s: float = param(1.0e-3, 'servo period Ts', 1.0e-4, 1.0e-2, read_only=True)
     x: AxisGains = field(default_factory=lambda: _axis_gains(_PLANT_DEFAULTS.x))
     y: AxisGains = field(default_factory=lambda: _axis_gains(_PLANT_DEFAULTS.y))
     observer: ObserverParams = field(default_factory=ObserverParams)
 
     def axis(self, name: str) -> AxisGains:
-        return self.x if name == "x" else self.y
+        return self.x if name == 'x' else self.y
 
 
 class AxisController:
@@ -147,7 +152,7 @@ class AxisController:
         self.kv = gains.velocity.p
         self.ki_ts = gains.velocity.i * sample_period_s
         self.i_clamp = gains.velocity.i_clamp_max
-        self.back_calc = gains.velocity.antiwindup_strategy == "back_calculation"
+        self.back_calc = gains.velocity.antiwindup_strategy == 'back_calculation'
         # Back-calculation: the integral term relaxes towards the limit with time constant Tt.
         self.kb_ts = sample_period_s / gains.velocity.tracking_time_constant_s
         self.kvff = gains.ff_velocity_scale

@@ -1,4 +1,5 @@
-"""The optimal pulse duration function (paper Section 3; its equation was lost in the text).
+"""
+The optimal pulse duration function (paper Section 3; its equation was lost in the text).
 
 Pulse duration learning yields one optimal pulse duration at each of a few reverse
 accelerations (the paper uses four: a_min, a_1, a_2, a_max). The reconstruction used here
@@ -14,28 +15,29 @@ import numpy as np
 
 from .grnn import _as_points  # one validator for the learned points of both functions
 
-_PARAMETER_KEYS = ("points_acceleration_m_s2", "points_duration_s")
+_PARAMETER_KEYS = ('points_acceleration_m_s2', 'points_duration_s')
 
 
 class DurationFunction:
-    """Optimal pulse duration (s) as a function of the reverse acceleration (m/s^2).
+    """
+    Optimal pulse duration (s) as a function of the reverse acceleration (m/s^2).
 
     Immutable; the points are copied. A single point gives a constant. NaN queries raise
     ValueError; +-inf clamp to the end durations like any other query outside the points.
     """
 
-    __slots__ = ("_a", "_t", "_a_list", "_t_list")
+    __slots__ = ('_a', '_t', '_a_list', '_t_list')
 
     def __init__(self, accelerations_m_s2, durations_s):
-        a = _as_points(accelerations_m_s2, "accelerations_m_s2")
-        t = _as_points(durations_s, "durations_s")
+        a = _as_points(accelerations_m_s2, 'accelerations_m_s2')
+        t = _as_points(durations_s, 'durations_s')
         if a.shape != t.shape:
-            raise ValueError(f"accelerations_m_s2 has {a.size} points but durations_s has "
-                             f"{t.size}")
+            raise ValueError(f'accelerations_m_s2 has {a.size} points but durations_s has '
+                             f'{t.size}')
         if np.any(np.diff(a) <= 0.0):
-            raise ValueError("accelerations_m_s2 must be strictly increasing")
+            raise ValueError('accelerations_m_s2 must be strictly increasing')
         if np.any(t <= 0.0):
-            raise ValueError("durations_s must be > 0")
+            raise ValueError('durations_s must be > 0')
         a.flags.writeable = False
         t.flags.writeable = False
         self._a, self._t = a, t
@@ -55,7 +57,7 @@ class DurationFunction:
         return int(self._a.size)
 
     def __repr__(self) -> str:
-        return f"DurationFunction(n_points={self._a.size})"
+        return f'DurationFunction(n_points={self._a.size})'
 
     def __call__(self, acceleration_m_s2):
         """Optimal pulse duration (s): float for a scalar query, array (same shape) else."""
@@ -67,7 +69,7 @@ class DurationFunction:
 
     def _scalar(self, a: float) -> float:
         if a != a:
-            raise ValueError("reverse acceleration query is NaN")
+            raise ValueError('reverse acceleration query is NaN')
         xs = self._a_list
         ts = self._t_list
         if a <= xs[0]:
@@ -82,34 +84,34 @@ class DurationFunction:
 
     def _array(self, a: np.ndarray) -> np.ndarray:
         if np.any(np.isnan(a)):
-            raise ValueError("reverse acceleration query contains NaN")
+            raise ValueError('reverse acceleration query contains NaN')
         xs, ts = self._a, self._t
         # Clamp first: outside the points the duration is held at the end values.
         clamped = np.clip(a, xs[0], xs[-1])
         if xs.size == 1:
             return np.full(a.shape, ts[0])
-        k = np.clip(np.searchsorted(xs, clamped, side="right") - 1, 0, xs.size - 2)
+        k = np.clip(np.searchsorted(xs, clamped, side='right') - 1, 0, xs.size - 2)
         fraction = (clamped - xs[k]) / (xs[k + 1] - xs[k])
         inside = ts[k] + (ts[k + 1] - ts[k]) * fraction
         return np.where(clamped >= xs[-1], ts[-1], inside)  # exact end value, as the scalar
 
     def to_parameters(self) -> dict:
         return {
-            "points_acceleration_m_s2": [float(v) for v in self._a],
-            "points_duration_s": [float(v) for v in self._t],
+            'points_acceleration_m_s2': [float(v) for v in self._a],
+            'points_duration_s': [float(v) for v in self._t],
         }
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> "DurationFunction":
         """Rebuild from to_parameters() output; ValueError with the reason on bad input."""
         if not isinstance(parameters, dict):
-            raise ValueError("DurationFunction parameters must be a dict, got "
-                             f"{type(parameters).__name__}")
+            raise ValueError('DurationFunction parameters must be a dict, got '
+                             f'{type(parameters).__name__}')
         missing = [k for k in _PARAMETER_KEYS if k not in parameters]
         if missing:
-            raise ValueError(f"DurationFunction parameters miss keys {missing}")
+            raise ValueError(f'DurationFunction parameters miss keys {missing}')
         unknown = sorted(str(k) for k in parameters if k not in _PARAMETER_KEYS)
         if unknown:
-            raise ValueError(f"DurationFunction parameters have unknown keys {unknown}")
-        return cls(parameters["points_acceleration_m_s2"], parameters["points_duration_s"])
+            raise ValueError(f'DurationFunction parameters have unknown keys {unknown}')
+        return cls(parameters['points_acceleration_m_s2'], parameters['points_duration_s'])
 

@@ -1,4 +1,5 @@
-"""LuGre friction with an exact bristle update, and its slow drift with time.
+"""
+LuGre friction with an exact bristle update, and its slow drift with time.
 
 The bristle equation dz/dt = v - sigma0 |v| z / g(v) is stiffest at high speed, where
 explicit Euler at a millisecond step diverges. Holding v over a substep it is linear in z
@@ -17,35 +18,36 @@ from .params import param
 class LuGreParams:
     """Table-side (guideway) friction, LuGre model (Canudas de Wit et al., 1995)."""
 
-    coulomb_N: float = param(16.5, "Coulomb friction force Fc", 0.0, 1000.0)
-    static_N: float = param(21.5, "static (break-away) friction force Fs, >= Fc", 0.0, 1500.0)
-    stribeck_velocity_m_s: float = param(1.0e-3, "Stribeck velocity vs", 1.0e-5, 0.1)
-    stribeck_exponent: float = param(2.0, "Stribeck curve exponent delta", 0.5, 4.0)
-    sigma0_N_m: float = param(5.0e6, "bristle (presliding) stiffness sigma0", 1.0e4, 1.0e9)
-    sigma1_Ns_m: float = param(2.4e4, "bristle damping sigma1 at rest; fades as "
-                               "exp(-(v/vs)^2) with speed to keep the model passive",
+    coulomb_N: float = param(16.5, 'Coulomb friction force Fc', 0.0, 1000.0)
+    static_N: float = param(21.5, 'static (break-away) friction force Fs, >= Fc', 0.0, 1500.0)
+    stribeck_velocity_m_s: float = param(1.0e-3, 'Stribeck velocity vs', 1.0e-5, 0.1)
+    stribeck_exponent: float = param(2.0, 'Stribeck curve exponent delta', 0.5, 4.0)
+    sigma0_N_m: float = param(5.0e6, 'bristle (presliding) stiffness sigma0', 1.0e4, 1.0e9)
+    sigma1_Ns_m: float = param(2.4e4, 'bristle damping sigma1 at rest; fades as '
+                               'exp(-(v/vs)^2) with speed to keep the model passive',
                                0.0, 1.0e6)
-    sigma2_Ns_m: float = param(100.0, "viscous friction coefficient sigma2", 0.0, 1.0e4)
+    sigma2_Ns_m: float = param(100.0, 'viscous friction coefficient sigma2', 0.0, 1.0e4)
 
 
 @dataclass
 class FrictionDriftParams:
-    """Slow, deterministic change of friction with time: warm-up, wear, explicit steps.
+    """
+    Slow, deterministic change of friction with time: warm-up, wear, explicit steps.
 
     Multipliers act on (Fc, Fs) and on sigma2; a user changes ``step_*`` on the running
     plant to make the friction jump, which is the case the paper's relearning is for.
     """
 
     warmup_coulomb_reduction: float = param(
-        0.0, "fraction by which Fc and Fs fall from cold to warm (0 = no warm-up)", 0.0, 0.9)
+        0.0, 'fraction by which Fc and Fs fall from cold to warm (0 = no warm-up)', 0.0, 0.9)
     warmup_viscous_reduction: float = param(
-        0.0, "fraction by which sigma2 falls from cold to warm", 0.0, 0.9)
-    warmup_time_constant_s: float = param(1800.0, "warm-up time constant", 1.0, 1.0e6)
+        0.0, 'fraction by which sigma2 falls from cold to warm', 0.0, 0.9)
+    warmup_time_constant_s: float = param(1800.0, 'warm-up time constant', 1.0, 1.0e6)
     wear_per_m: float = param(
-        0.0, "relative change of Fc and Fs per metre travelled (negative: wear-in)",
+        0.0, 'relative change of Fc and Fs per metre travelled (negative: wear-in)',
         -0.5, 0.5)
-    step_coulomb_scale: float = param(1.0, "explicit multiplier on Fc and Fs", 0.0, 5.0)
-    step_viscous_scale: float = param(1.0, "explicit multiplier on sigma2", 0.0, 5.0)
+    step_coulomb_scale: float = param(1.0, 'explicit multiplier on Fc and Fs', 0.0, 5.0)
+    step_viscous_scale: float = param(1.0, 'explicit multiplier on sigma2', 0.0, 5.0)
 
     def coulomb_multiplier(self, time_s: float, travel_m: float) -> float:
         warm = 1.0 - self.warmup_coulomb_reduction * (
@@ -68,7 +70,8 @@ def stribeck_force_N(v_m_s: float, p: LuGreParams, coulomb_scale: float = 1.0,
 
 def lugre_substep(z: float, v: float, h: float, fc: float, fs: float, vs: float,
                   sigma0: float, sigma1: float, sigma2: float) -> tuple[float, float]:
-    """One exact bristle update with v held over h (Stribeck exponent 2).
+    """
+    One exact bristle update with v held over h (Stribeck exponent 2).
 
     Returns (z_new, friction force). Used by the tests as the reference; the plant
     inlines the same arithmetic for speed.

@@ -1,4 +1,5 @@
-"""GRNN (Specht 1991) used as the optimal pulse amplitude function.
+"""
+GRNN (Specht 1991) used as the optimal pulse amplitude function.
 
 Maps a reverse acceleration (m/s^2) to the optimal pulse amplitude (m/s) learned at the
 accelerations of the fine learning stage (paper Section 4.3, whose equation was lost in the
@@ -20,7 +21,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-INPUT_SCALES = ("log", "linear")
+INPUT_SCALES = ('log', 'linear')
 
 # Search bounds for the LOO choice of smoothing, in normalised input units: below ~1e-3 the
 # GRNN is already a nearest-neighbour step for any practical point spacing; above ~1 it is
@@ -37,7 +38,7 @@ TWO_POINT_SMOOTHING = 1.0 / math.sqrt(2.0 * math.log(99.0))
 # Rows per block in the array path, so the (queries x points) kernel stays small.
 _BLOCK_ELEMENTS = 1 << 16
 
-_PARAMETER_KEYS = ("points_acceleration_m_s2", "points_amplitude_m_s", "smoothing", "input_scale")
+_PARAMETER_KEYS = ('points_acceleration_m_s2', 'points_amplitude_m_s', 'smoothing', 'input_scale')
 
 
 def _as_points(values: Any, name: str) -> np.ndarray:
@@ -45,45 +46,45 @@ def _as_points(values: Any, name: str) -> np.ndarray:
     try:
         arr = np.array(values, dtype=float)  # np.array copies: callers keep their own data
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a 1-D sequence of numbers ({exc})") from None
+        raise ValueError(f'{name} must be a 1-D sequence of numbers ({exc})') from None
     if arr.ndim != 1:
-        raise ValueError(f"{name} must be 1-D, got shape {arr.shape}")
+        raise ValueError(f'{name} must be 1-D, got shape {arr.shape}')
     if arr.size == 0:
-        raise ValueError(f"{name} needs at least 1 point")
+        raise ValueError(f'{name} needs at least 1 point')
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or inf")
+        raise ValueError(f'{name} contains NaN or inf')
     return arr
 
 
 def _check_input_scale(input_scale: Any) -> str:
     if not isinstance(input_scale, str) or input_scale not in INPUT_SCALES:
-        raise ValueError(f"input_scale must be one of {INPUT_SCALES}, got {input_scale!r}")
+        raise ValueError(f'input_scale must be one of {INPUT_SCALES}, got {input_scale!r}')
     return input_scale
 
 
 def _check_smoothing(smoothing: Any) -> float:
     if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float, np.floating,
                                                                  np.integer)):
-        raise ValueError(f"smoothing must be a number or None, got {smoothing!r}")
+        raise ValueError(f'smoothing must be a number or None, got {smoothing!r}')
     s = float(smoothing)
     if not math.isfinite(s) or s <= 0.0:
-        raise ValueError(f"smoothing must be finite and > 0, got {s!r}")
+        raise ValueError(f'smoothing must be finite and > 0, got {s!r}')
     return s
 
 
 def _validated_points(accelerations_m_s2, amplitudes_m_s, input_scale):
-    a = _as_points(accelerations_m_s2, "accelerations_m_s2")
-    y = _as_points(amplitudes_m_s, "amplitudes_m_s")
+    a = _as_points(accelerations_m_s2, 'accelerations_m_s2')
+    y = _as_points(amplitudes_m_s, 'amplitudes_m_s')
     if a.shape != y.shape:
-        raise ValueError(f"accelerations_m_s2 has {a.size} points but amplitudes_m_s has "
-                         f"{y.size}")
-    if _check_input_scale(input_scale) == "log" and np.any(a <= 0.0):
+        raise ValueError(f'accelerations_m_s2 has {a.size} points but amplitudes_m_s has '
+                         f'{y.size}')
+    if _check_input_scale(input_scale) == 'log' and np.any(a <= 0.0):
         raise ValueError("accelerations_m_s2 must be > 0 for input_scale='log'")
     return a, y
 
 
 def _raw_inputs(a: np.ndarray, input_scale: str) -> np.ndarray:
-    return np.log10(a) if input_scale == "log" else a.copy()
+    return np.log10(a) if input_scale == 'log' else a.copy()
 
 
 def _normalise(raw: np.ndarray) -> tuple[np.ndarray, float, float]:
@@ -96,7 +97,8 @@ def _normalise(raw: np.ndarray) -> tuple[np.ndarray, float, float]:
 
 
 def _loo_error_normalised(u: np.ndarray, y: np.ndarray, smoothing: float) -> float:
-    """CV(s) = mean_i (y_i - y_{-i}(u_i))^2, all i at once with the kernel diagonal zeroed.
+    """
+    CV(s) = mean_i (y_i - y_{-i}(u_i))^2, all i at once with the kernel diagonal zeroed.
 
     Zeroing the diagonal is done in the exponent (-inf), then each row is shifted by its largest
     remaining exponent so the nearest other point has weight 1 (no 0/0 at tiny smoothing).
@@ -124,15 +126,16 @@ def _choose_smoothing_normalised(u: np.ndarray, y: np.ndarray,
     right = float(log_grid[min(k + 1, grid_size - 1)])
     if right > left:
         res = minimize_scalar(lambda t: _loo_error_normalised(u, y, math.exp(t)),
-                              bounds=(left, right), method="bounded",
-                              options={"xatol": 1e-4})
+                              bounds=(left, right), method='bounded',
+                              options={'xatol': 1e-4})
         if res.success and float(res.fun) < best_cv:
             best_log_s = float(res.x)
     return float(math.exp(best_log_s))
 
 
 class GRNN:
-    """The optimal pulse amplitude function: reverse acceleration (m/s^2) -> amplitude (m/s).
+    """
+    The optimal pulse amplitude function: reverse acceleration (m/s^2) -> amplitude (m/s).
 
     Training points are copied; the instance is immutable. Queries outside the training range
     tend to the nearest end point's amplitude; on the log scale a query a <= 0 is the limit
@@ -141,11 +144,11 @@ class GRNN:
     result is clamped to that interval so rounding cannot leave it).
     """
 
-    __slots__ = ("_a", "_y", "_smoothing", "_input_scale", "_lo", "_span", "_u_sorted",
-                 "_y_sorted", "_u_arr", "_y_min", "_y_max", "_left_limit", "_right_limit",
-                 "_inv_two_s2", "_inv_span", "_log")
+    __slots__ = ('_a', '_y', '_smoothing', '_input_scale', '_lo', '_span', '_u_sorted',
+                 '_y_sorted', '_u_arr', '_y_min', '_y_max', '_left_limit', '_right_limit',
+                 '_inv_two_s2', '_inv_span', '_log')
 
-    def __init__(self, accelerations_m_s2, amplitudes_m_s, smoothing=None, input_scale="log"):
+    def __init__(self, accelerations_m_s2, amplitudes_m_s, smoothing=None, input_scale='log'):
         a, y = _validated_points(accelerations_m_s2, amplitudes_m_s, input_scale)
         u, lo, span = _normalise(_raw_inputs(a, input_scale))
         if smoothing is None:
@@ -157,13 +160,13 @@ class GRNN:
         self._a, self._y = a, y
         self._smoothing = s
         self._input_scale = input_scale
-        self._log = input_scale == "log"
+        self._log = input_scale == 'log'
         self._lo, self._span = lo, span
         self._inv_span = 1.0 / span if span > 0.0 else 0.0
         self._inv_two_s2 = 1.0 / (2.0 * s * s)
         # Sorted copies: a stable sort keeps duplicates deterministic; sorted u lets the scalar
         # path find the nearest point (the log-sum-exp shift) by bisection.
-        order = np.argsort(u, kind="stable")
+        order = np.argsort(u, kind='stable')
         self._u_arr = u[order]
         self._u_arr.flags.writeable = False
         self._u_sorted = tuple(float(v) for v in self._u_arr)
@@ -195,8 +198,8 @@ class GRNN:
         return int(self._a.size)
 
     def __repr__(self) -> str:
-        return (f"GRNN(n_points={self._a.size}, smoothing={self._smoothing!r}, "
-                f"input_scale={self._input_scale!r})")
+        return (f'GRNN(n_points={self._a.size}, smoothing={self._smoothing!r}, '
+                f'input_scale={self._input_scale!r})')
 
     # -- evaluation -----------------------------------------------------------------------
     def __call__(self, acceleration_m_s2):
@@ -211,7 +214,7 @@ class GRNN:
         # Plain Python: called once per axis reversal in the 1 kHz servo loop, where numpy's
         # per-call overhead would dominate for tens of points.
         if a != a:
-            raise ValueError("reverse acceleration query is NaN")
+            raise ValueError('reverse acceleration query is NaN')
         if self._span == 0.0:
             return self._left_limit
         if self._log:
@@ -255,13 +258,13 @@ class GRNN:
 
     def _array(self, a: np.ndarray) -> np.ndarray:
         if np.any(np.isnan(a)):
-            raise ValueError("reverse acceleration query contains NaN")
+            raise ValueError('reverse acceleration query contains NaN')
         flat = a.ravel()
         out = np.empty(flat.shape, dtype=float)
         if self._span == 0.0:
             out.fill(self._left_limit)
             return out.reshape(a.shape)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
             if self._log:
                 # a <= 0 maps to log10 = -inf: the limit a -> 0+.
                 x = np.log10(np.where(flat > 0.0, flat, 0.0))
@@ -282,7 +285,7 @@ class GRNN:
         nearest = np.where((u - us[k - 1]) <= (us[k] - u), us[k - 1], us[k])
         result = np.empty(u.shape, dtype=float)
         rows = max(1, _BLOCK_ELEMENTS // us.size)
-        with np.errstate(over="ignore"):
+        with np.errstate(over='ignore'):
             for start in range(0, u.size, rows):
                 stop = start + rows
                 n_b = nearest[start:stop, None]
@@ -294,20 +297,22 @@ class GRNN:
 
     # -- smoothing ------------------------------------------------------------------------
     def loo_error(self, smoothing: float) -> float:
-        """Leave-one-out CV(s) = mean_i (y_i - y_{-i}(a_i))^2 (m^2/s^2) of these points at s.
+        """
+        Leave-one-out CV(s) = mean_i (y_i - y_{-i}(a_i))^2 (m^2/s^2) of these points at s.
 
         s is in normalised input units; the normalisation stays that of the full training set.
         """
         s = _check_smoothing(smoothing)
         if self._a.size < 2:
-            raise ValueError("leave-one-out needs at least 2 points")
+            raise ValueError('leave-one-out needs at least 2 points')
         u = (_raw_inputs(self._a, self._input_scale) - self._lo) * self._inv_span
         return _loo_error_normalised(u, self._y, s)
 
     @staticmethod
-    def choose_smoothing(accelerations_m_s2, amplitudes_m_s, input_scale="log",
+    def choose_smoothing(accelerations_m_s2, amplitudes_m_s, input_scale='log',
                          bounds=SMOOTHING_BOUNDS, grid_size=SMOOTHING_GRID_SIZE) -> float:
-        """Smoothing (normalised units) minimising the LOO error over bounds.
+        """
+        Smoothing (normalised units) minimising the LOO error over bounds.
 
         A log-spaced grid of grid_size values finds the basin of CV(log s); a bounded Brent
         search refines it between the grid neighbours of the best grid value. Two points (LOO
@@ -316,9 +321,9 @@ class GRNN:
         a, y = _validated_points(accelerations_m_s2, amplitudes_m_s, input_scale)
         lo, hi = (float(bounds[0]), float(bounds[1]))
         if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-            raise ValueError(f"bounds must satisfy 0 < lo < hi, got {bounds!r}")
+            raise ValueError(f'bounds must satisfy 0 < lo < hi, got {bounds!r}')
         if int(grid_size) < 2:
-            raise ValueError(f"grid_size must be >= 2, got {grid_size!r}")
+            raise ValueError(f'grid_size must be >= 2, got {grid_size!r}')
         u, _, _ = _normalise(_raw_inputs(a, input_scale))
         return _choose_smoothing_normalised(u, y, (lo, hi), int(grid_size))
 
@@ -326,29 +331,30 @@ class GRNN:
     def to_parameters(self) -> dict:
         """Plain lists/floats/str, enough to rebuild the same function with from_parameters."""
         return {
-            "points_acceleration_m_s2": [float(v) for v in self._a],
-            "points_amplitude_m_s": [float(v) for v in self._y],
-            "smoothing": float(self._smoothing),
-            "input_scale": str(self._input_scale),
+            'points_acceleration_m_s2': [float(v) for v in self._a],
+            'points_amplitude_m_s': [float(v) for v in self._y],
+            'smoothing': float(self._smoothing),
+            'input_scale': str(self._input_scale),
         }
 
     @classmethod
     def from_parameters(cls, parameters: dict) -> "GRNN":
-        """Rebuild from to_parameters() output; ValueError with the reason on bad input.
+        """
+        Rebuild from to_parameters() output; ValueError with the reason on bad input.
 
         smoothing may be None (choose by LOO again); unknown keys are refused so that a
         misspelt key in a parameter file is not silently ignored.
         """
         if not isinstance(parameters, dict):
-            raise ValueError(f"GRNN parameters must be a dict, got {type(parameters).__name__}")
+            raise ValueError(f'GRNN parameters must be a dict, got {type(parameters).__name__}')
         missing = [k for k in _PARAMETER_KEYS if k not in parameters]
         if missing:
-            raise ValueError(f"GRNN parameters miss keys {missing}")
+            raise ValueError(f'GRNN parameters miss keys {missing}')
         unknown = sorted(str(k) for k in parameters if k not in _PARAMETER_KEYS)
         if unknown:
-            raise ValueError(f"GRNN parameters have unknown keys {unknown}")
-        smoothing = parameters["smoothing"]
+            raise ValueError(f'GRNN parameters have unknown keys {unknown}')
+        smoothing = parameters['smoothing']
         if smoothing is not None:
             smoothing = _check_smoothing(smoothing)
-        return cls(parameters["points_acceleration_m_s2"], parameters["points_amplitude_m_s"],
-                   smoothing=smoothing, input_scale=parameters["input_scale"])
+        return cls(parameters['points_acceleration_m_s2'], parameters['points_amplitude_m_s'],
+                   smoothing=smoothing, input_scale=parameters['input_scale'])

@@ -1,4 +1,5 @@
-"""Friction compensation performance indicators, evaluation functions and circular tests.
+"""
+Friction compensation performance indicators, evaluation functions and circular tests.
 
 Reconstructions of the paper's lost equations (Feng et al. 2015, Sections 2, 3 and 5); the
 formulas and conventions are written out in docs/method-indicators.md.
@@ -27,21 +28,21 @@ M_TO_UM = 1e6
 
 # Keys of one window's indicators (and of the pooled per-axis values).
 WINDOW_KEYS = (
-    "contour_error_peak_um",
-    "tracking_error_abs_peak_um",
-    "tracking_error_rms_um",
-    "tracking_error_abs_mean_um",
-    "J_um",
-    "JD_um",
+    'contour_error_peak_um',
+    'tracking_error_abs_peak_um',
+    'tracking_error_rms_um',
+    'tracking_error_abs_mean_um',
+    'J_um',
+    'JD_um',
 )
 # The four indicators per axis that other programs read from motion_indicators().
 INDICATOR_KEYS = (
-    "contour_error_peak_um",
-    "tracking_error_abs_peak_um",
-    "tracking_error_rms_um",
-    "tracking_error_abs_mean_um",
+    'contour_error_peak_um',
+    'tracking_error_abs_peak_um',
+    'tracking_error_rms_um',
+    'tracking_error_abs_mean_um',
 )
-CONTOUR_MODES = ("circle", "path", None)
+CONTOUR_MODES = ('circle', 'path', None)
 # Where the reconstructed Tm is looked for (longer than any friction episode of the
 # paper's motions) and the fraction of the peak below which the error has disappeared.
 TM_SEARCH_WINDOW_S = 0.4
@@ -55,19 +56,21 @@ TM_DECAY_FRACTION = 0.1
 def monitoring_samples(monitoring_time_s: float, sample_period_s: float) -> int:
     """N = round(Tm / Ts), rounding halves up so the result does not depend on parity."""
     if not (monitoring_time_s > 0.0 and sample_period_s > 0.0):
-        raise ValueError("monitoring time and sample period must be positive")
+        raise ValueError('monitoring time and sample period must be positive')
     n = int(math.floor(monitoring_time_s / sample_period_s + 0.5))
     if n < 1:
-        raise ValueError(f"monitoring time {monitoring_time_s} s is shorter than half a sample")
+        raise ValueError(f'monitoring time {monitoring_time_s} s is shorter than half a sample')
     return n
 
 
 def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
                                     search_window_s: float = TM_SEARCH_WINDOW_S,
                                     fraction: float = TM_DECAY_FRACTION) -> float:
-    """Tm = t3 - t0 of the uncompensated ``record`` (docs/method-indicators.md): from a
+    """
+    Tm = t3 - t0 of the uncompensated ``record`` (docs/method-indicators.md): from a
     reversal of ``axis`` to the last sample where |e| exceeds ``fraction`` of its peak, the
-    longest over the axis' reversals; NaN without reversals."""
+    longest over the axis' reversals; NaN without reversals.
+    """
     ts = record.sample_period_s
     n = monitoring_samples(search_window_s, ts)
     e_all = record.tracking_error_m(axis)
@@ -85,7 +88,7 @@ def reconstructed_monitoring_times_s(record: ServoRecord) -> dict:
 def _as_window(e_m) -> np.ndarray:
     e = np.asarray(e_m, dtype=float).ravel()
     if e.size == 0:
-        raise ValueError("empty monitoring window")
+        raise ValueError('empty monitoring window')
     return e
 
 
@@ -96,7 +99,8 @@ def evaluation_function_J_m(e_m) -> float:
 
 
 def duration_learning_evaluation_JD_m(e_m) -> float:
-    """Pulse duration learning evaluation function J_D = max|e_k| + (1/N) sum |e_k|, m.
+    """
+    Pulse duration learning evaluation function J_D = max|e_k| + (1/N) sum |e_k|, m.
 
     The peak term punishes a pulse that is too short (the friction peak survives), the mean
     term a pulse that is too long (over-drive leaves a long tail of the opposite sign).
@@ -112,12 +116,13 @@ def transition_time_s(e_m, sample_period_s: float) -> float:
 
 
 def decay_time_s(e_m, sample_period_s: float, fraction: float = 0.1) -> float:
-    """Time from the reversal sample to the last sample where |e| > fraction * max|e|.
+    """
+    Time from the reversal sample to the last sample where |e| > fraction * max|e|.
 
     Zero when the window holds no error at all (nothing to decay).
     """
     if not 0.0 <= fraction < 1.0:
-        raise ValueError("fraction must lie in [0, 1)")
+        raise ValueError('fraction must lie in [0, 1)')
     a = np.abs(_as_window(e_m))
     peak = a.max()
     if peak == 0.0:
@@ -127,14 +132,15 @@ def decay_time_s(e_m, sample_period_s: float, fraction: float = 0.1) -> float:
 
 
 def _abs_peak(values: np.ndarray) -> float:
-    """max |v| ignoring NaN (samples where the contour error is undefined); NaN if none."""
+    """Max |v| ignoring NaN (samples where the contour error is undefined); NaN if none."""
     a = np.abs(values)
     a = a[~np.isnan(a)]
     return float(a.max()) if a.size else math.nan
 
 
 def window_indicators(e_m, contour_m=None) -> dict:
-    """Indicators of one monitoring window, in micrometres.
+    """
+    Indicators of one monitoring window, in micrometres.
 
     e_m: tracking error of the reversing axis over the window (command - feedback).
     contour_m: contour error over the same samples, or None (peak reported as NaN).
@@ -146,16 +152,16 @@ def window_indicators(e_m, contour_m=None) -> dict:
     else:
         c = np.asarray(contour_m, dtype=float).ravel()
         if c.shape != e.shape:
-            raise ValueError("contour and tracking error windows differ in length")
+            raise ValueError('contour and tracking error windows differ in length')
         contour_peak_m = _abs_peak(c)
     rms_m = evaluation_function_J_m(e)
     return {
-        "contour_error_peak_um": contour_peak_m * M_TO_UM,
-        "tracking_error_abs_peak_um": float(a.max()) * M_TO_UM,
-        "tracking_error_rms_um": rms_m * M_TO_UM,
-        "tracking_error_abs_mean_um": float(a.mean()) * M_TO_UM,
-        "J_um": rms_m * M_TO_UM,  # J is the RMS by construction; kept under its own name
-        "JD_um": duration_learning_evaluation_JD_m(e) * M_TO_UM,
+        'contour_error_peak_um': contour_peak_m * M_TO_UM,
+        'tracking_error_abs_peak_um': float(a.max()) * M_TO_UM,
+        'tracking_error_rms_um': rms_m * M_TO_UM,
+        'tracking_error_abs_mean_um': float(a.mean()) * M_TO_UM,
+        'J_um': rms_m * M_TO_UM,  # J is the RMS by construction; kept under its own name
+        'JD_um': duration_learning_evaluation_JD_m(e) * M_TO_UM,
     }
 
 
@@ -166,21 +172,22 @@ def reversal_windows(record: ServoRecord, axis: str, monitoring_time_s: float) -
     out = []
     for rev in record.reversals_of(axis):
         if not 0 <= rev.index < n_record:
-            raise ValueError(f"reversal index {rev.index} outside the record (0..{n_record - 1})")
+            raise ValueError(f'reversal index {rev.index} outside the record (0..{n_record - 1})')
         out.append((rev, slice(rev.index, min(rev.index + n_window, n_record))))
     return out
 
 
 def _nan_axis_result() -> dict:
-    out = {k: math.nan for k in WINDOW_KEYS}
-    out["reversal_count"] = 0
-    out["per_reversal"] = []
+    out = dict.fromkeys(WINDOW_KEYS, math.nan)
+    out['reversal_count'] = 0
+    out['per_reversal'] = []
     return out
 
 
 def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
                     contour_error_m=None, decay_fraction: float = 0.1) -> dict:
-    """Indicators of the reversals of one axis, pooled and per reversal, in micrometres.
+    """
+    Indicators of the reversals of one axis, pooled and per reversal, in micrometres.
 
     contour_error_m: contour error of the whole record (one value per sample) or None.
     Pooling over reversals: peaks are the max over the windows; RMS, mean |e| and J use all
@@ -195,7 +202,7 @@ def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
     if contour_error_m is not None:
         contour_all = np.asarray(contour_error_m, dtype=float)
         if contour_all.shape != e_all.shape:
-            raise ValueError("contour error must have one value per record sample")
+            raise ValueError('contour error must have one value per record sample')
     else:
         contour_all = None
     ts = record.sample_period_s
@@ -206,15 +213,15 @@ def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
         e = e_all[sl]
         c = None if contour_all is None else contour_all[sl]
         row = {
-            "time_s": float(rev.time_s),
-            "index": int(rev.index),
-            "direction": int(rev.direction),
-            "reverse_acceleration_m_s2": float(rev.reverse_acceleration_m_s2),
-            "window_samples": int(e.size),
+            'time_s': float(rev.time_s),
+            'index': int(rev.index),
+            'direction': int(rev.direction),
+            'reverse_acceleration_m_s2': float(rev.reverse_acceleration_m_s2),
+            'window_samples': int(e.size),
         }
         row.update(window_indicators(e, c))
-        row["transition_time_s"] = transition_time_s(e, ts)
-        row["decay_time_s"] = decay_time_s(e, ts, decay_fraction)
+        row['transition_time_s'] = transition_time_s(e, ts)
+        row['decay_time_s'] = decay_time_s(e, ts, decay_fraction)
         per_reversal.append(row)
         e_pooled.append(e)
         if c is not None:
@@ -222,8 +229,8 @@ def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
 
     out = window_indicators(np.concatenate(e_pooled),
                             np.concatenate(c_pooled) if c_pooled else None)
-    out["reversal_count"] = len(per_reversal)
-    out["per_reversal"] = per_reversal
+    out['reversal_count'] = len(per_reversal)
+    out['per_reversal'] = per_reversal
     return out
 
 
@@ -247,7 +254,8 @@ def _unit_rows(d: np.ndarray) -> np.ndarray:
 
 def contour_error_path_m(x_ref_m, y_ref_m, x_m, y_m, window_samples: int = 200,
                          chunk_samples: int = 2048) -> np.ndarray:
-    """Signed distance from each actual point to the reference polyline, m.
+    """
+    Signed distance from each actual point to the reference polyline, m.
 
     Sign convention: positive to the RIGHT of the reference direction of travel, so that on a
     counter-clockwise circle the result equals r - R (outside positive); on a clockwise circle
@@ -260,17 +268,17 @@ def contour_error_path_m(x_ref_m, y_ref_m, x_m, y_m, window_samples: int = 200,
     ref = np.column_stack([np.asarray(x_ref_m, dtype=float), np.asarray(y_ref_m, dtype=float)])
     act = np.column_stack([np.asarray(x_m, dtype=float), np.asarray(y_m, dtype=float)])
     if ref.shape != act.shape:
-        raise ValueError("reference and actual paths must be sampled synchronously")
+        raise ValueError('reference and actual paths must be sampled synchronously')
     n = ref.shape[0]
     if n < 2:
-        raise ValueError("the reference polyline needs at least two points")
+        raise ValueError('the reference polyline needs at least two points')
     w = int(window_samples)
     if w < 0:
-        raise ValueError("window_samples must be >= 0")
+        raise ValueError('window_samples must be >= 0')
 
     seg_start = ref[:-1]                       # segment j runs from ref[j] to ref[j+1]
     seg_dir = ref[1:] - ref[:-1]
-    seg_len2 = np.einsum("ij,ij->i", seg_dir, seg_dir)
+    seg_len2 = np.einsum('ij,ij->i', seg_dir, seg_dir)
     unit = _unit_rows(seg_dir)
     # Tangent at vertex v: sum of the unit directions of the segments meeting there.
     unit_padded = np.vstack([np.zeros((1, 2)), unit, np.zeros((1, 2))])
@@ -286,10 +294,10 @@ def contour_error_path_m(x_ref_m, y_ref_m, x_m, y_m, window_samples: int = 200,
         d = seg_dir[j]
         l2 = seg_len2[j]
         valid = l2 > 0.0
-        t = np.einsum("ckx,ckx->ck", p - a, d) / np.where(valid, l2, 1.0)
+        t = np.einsum('ckx,ckx->ck', p - a, d) / np.where(valid, l2, 1.0)
         t = np.clip(t, 0.0, 1.0)
         diff = p - (a + t[..., None] * d)                            # actual - nearest point
-        dist2 = np.einsum("ckx,ckx->ck", diff, diff)
+        dist2 = np.einsum('ckx,ckx->ck', diff, diff)
         dist2 = np.where(valid, dist2, np.inf)
 
         best = np.argmin(dist2, axis=1)
@@ -312,7 +320,8 @@ def contour_error_path_m(x_ref_m, y_ref_m, x_m, y_m, window_samples: int = 200,
 
 
 def _single_axis_contour_m(record: ServoRecord, axis: str) -> np.ndarray:
-    """Contour error for reversals of `axis` in a single-axis move: the other axis' deviation.
+    """
+    Contour error for reversals of `axis` in a single-axis move: the other axis' deviation.
 
     A one-axis move runs along a straight line, so the contour error is the deviation
     perpendicular to it: feedback - command of the other axis. Only its magnitude is used.
@@ -321,10 +330,11 @@ def _single_axis_contour_m(record: ServoRecord, axis: str) -> np.ndarray:
     return -record.tracking_error_m(other)
 
 
-def motion_indicators(record: ServoRecord, monitoring_time_s, contour="circle",
+def motion_indicators(record: ServoRecord, monitoring_time_s, contour='circle',
                       center_m=None, radius_m=None, window_samples: int = 200,
                       decay_fraction: float = 0.1) -> dict:
-    """The eight friction compensation performance indicators of one motion, in micrometres.
+    """
+    The eight friction compensation performance indicators of one motion, in micrometres.
 
     monitoring_time_s: Tm in s, one for both axes or {axis: Tm}; None: the reconstructed Tm
     measured on ``record`` itself (meaningful for an uncompensated record only). The Tm used
@@ -336,19 +346,19 @@ def motion_indicators(record: ServoRecord, monitoring_time_s, contour="circle",
     x_reversal_count, y_reversal_count, x_per_reversal, y_per_reversal.
     """
     if contour not in CONTOUR_MODES:
-        raise ValueError(f"contour must be one of {CONTOUR_MODES}, not {contour!r}")
-    if contour == "circle":
+        raise ValueError(f'contour must be one of {CONTOUR_MODES}, not {contour!r}')
+    if contour == 'circle':
         if center_m is None or radius_m is None:
             raise ValueError("contour='circle' needs center_m and radius_m")
-        c = contour_error_circle_m(record.get("x", "position_feedback_m"),
-                                   record.get("y", "position_feedback_m"), center_m, radius_m)
-        contour_by_axis = {"x": c, "y": c}
-    elif contour == "path":
-        c = contour_error_path_m(record.get("x", "position_command_m"),
-                                 record.get("y", "position_command_m"),
-                                 record.get("x", "position_feedback_m"),
-                                 record.get("y", "position_feedback_m"), window_samples)
-        contour_by_axis = {"x": c, "y": c}
+        c = contour_error_circle_m(record.get('x', 'position_feedback_m'),
+                                   record.get('y', 'position_feedback_m'), center_m, radius_m)
+        contour_by_axis = {'x': c, 'y': c}
+    elif contour == 'path':
+        c = contour_error_path_m(record.get('x', 'position_command_m'),
+                                 record.get('y', 'position_command_m'),
+                                 record.get('x', 'position_feedback_m'),
+                                 record.get('y', 'position_feedback_m'), window_samples)
+        contour_by_axis = {'x': c, 'y': c}
     else:
         contour_by_axis = {a: _single_axis_contour_m(record, a) for a in AXES}
 
@@ -362,12 +372,12 @@ def motion_indicators(record: ServoRecord, monitoring_time_s, contour="circle",
             # An axis that never reversed in the reference motion: any window, no reversal.
             tm = TM_SEARCH_WINDOW_S
         res = axis_indicators(record, axis, tm, contour_by_axis[axis], decay_fraction)
-        out[f"{axis}_monitoring_time_s"] = tm
+        out[f'{axis}_monitoring_time_s'] = tm
         for key in INDICATOR_KEYS:
-            out[f"{axis}_{key}"] = res[key]
-        out[f"J_{axis}_um"] = res["J_um"]
-        out[f"{axis}_reversal_count"] = res["reversal_count"]
-        out[f"{axis}_per_reversal"] = res["per_reversal"]
+            out[f'{axis}_{key}'] = res[key]
+        out[f'J_{axis}_um'] = res['J_um']
+        out[f'{axis}_reversal_count'] = res['reversal_count']
+        out[f'{axis}_per_reversal'] = res['per_reversal']
     return out
 
 
@@ -379,18 +389,19 @@ def _xy(x_m, y_m, skip_fraction: float) -> tuple:
     x = np.asarray(x_m, dtype=float).ravel()
     y = np.asarray(y_m, dtype=float).ravel()
     if x.shape != y.shape:
-        raise ValueError("x and y differ in length")
+        raise ValueError('x and y differ in length')
     if not 0.0 <= skip_fraction < 1.0:
-        raise ValueError("skip_fraction must lie in [0, 1)")
+        raise ValueError('skip_fraction must lie in [0, 1)')
     start = int(math.floor(skip_fraction * x.size))   # drop the start-up transient
     x, y = x[start:], y[start:]
     if x.size < 3:
-        raise ValueError("a circle fit needs at least three points")
+        raise ValueError('a circle fit needs at least three points')
     return x, y
 
 
 def fit_circle_lsq(x_m, y_m, refine: bool = True, max_iterations: int = 50) -> tuple:
-    """Least-squares circle: ((xc, yc), R) in metres.
+    """
+    Least-squares circle: ((xc, yc), R) in metres.
 
     Algebraic Kasa fit (linear, on mean-centred data for conditioning), then, if refine,
     Gauss-Newton on the geometric residuals r_i - R (the ISO 230-4 least-squares circle).
@@ -404,7 +415,7 @@ def fit_circle_lsq(x_m, y_m, refine: bool = True, max_iterations: int = 50) -> t
     cu, cv = -dd / 2.0, -ee / 2.0
     r2 = cu * cu + cv * cv - ff
     if not r2 > 0.0:
-        raise ValueError("points do not determine a circle")
+        raise ValueError('points do not determine a circle')
     params = np.array([cu, cv, math.sqrt(r2)])
     if refine:
         for _ in range(max_iterations):
@@ -421,7 +432,8 @@ def fit_circle_lsq(x_m, y_m, refine: bool = True, max_iterations: int = 50) -> t
 
 def iso230_4_circular(x_m, y_m, nominal_radius_m: float, skip_fraction: float = 0.0,
                       refine: bool = True) -> dict:
-    """ISO 230-4 circular test values of one trace, about the least-squares circle centre.
+    """
+    ISO 230-4 circular test values of one trace, about the least-squares circle centre.
 
     G_um: circular deviation, max r - min r (radial band); F_max_um / F_min_um: max / min of
     r - nominal radius (so G = F_max - F_min). skip_fraction of the samples at the start are
@@ -432,17 +444,18 @@ def iso230_4_circular(x_m, y_m, nominal_radius_m: float, skip_fraction: float = 
     center, radius = fit_circle_lsq(x, y, refine)
     r = np.hypot(x - center[0], y - center[1])
     return {
-        "G_um": float(r.max() - r.min()) * M_TO_UM,
-        "F_max_um": float(r.max() - nominal_radius_m) * M_TO_UM,
-        "F_min_um": float(r.min() - nominal_radius_m) * M_TO_UM,
-        "center_m": center,
-        "radius_lsq_m": radius,
-        "sample_count": int(x.size),
+        'G_um': float(r.max() - r.min()) * M_TO_UM,
+        'F_max_um': float(r.max() - nominal_radius_m) * M_TO_UM,
+        'F_min_um': float(r.min() - nominal_radius_m) * M_TO_UM,
+        'center_m': center,
+        'radius_lsq_m': radius,
+        'sample_count': int(x.size),
     }
 
 
 def bidirectional_G_um(ccw_xy, cw_xy, skip_fraction: float = 0.0, refine: bool = True) -> float:
-    """Bidirectional circular deviation G(b), um: radial band of both traces about one centre.
+    """
+    Bidirectional circular deviation G(b), um: radial band of both traces about one centre.
 
     ccw_xy, cw_xy: (x_m, y_m) pairs of arrays. The common centre is the least-squares circle
     of both traces together; skip_fraction applies to each trace.

@@ -1,4 +1,5 @@
-"""Disturbance observer on the velocity loop, and the rule that sets its bandwidth.
+"""
+Disturbance observer on the velocity loop, and the rule that sets its bandwidth.
 
 Nominal model m_n dv/dt = K_F (i - d): the disturbance current d (friction, load) is the
 difference between the current command and what the nominal model needs for the measured

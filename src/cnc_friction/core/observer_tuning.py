@@ -1,4 +1,5 @@
-"""The stated tuning rule for the disturbance observer's Q-filter bandwidth g (``dob``).
+"""
+The stated tuning rule for the disturbance observer's Q-filter bandwidth g (``dob``).
 
 Rule (docs/method.md): g is the largest value on a logarithmic grid up to one tenth of
 the sampling rate (2 pi / (10 Ts)) for which
@@ -30,15 +31,17 @@ GRID_POINTS = 48
 GAIN_CASES = (0.5, 1.0, 2.0)
 EXTRA_DELAY_PERIODS = 1
 G_MIN_RAD_S = 1.0
-LIMIT_NOISE = "encoder quantisation force noise <= 10 % of Coulomb friction"
+LIMIT_NOISE = 'encoder quantisation force noise <= 10 % of Coulomb friction'
 LIMIT_MARGIN = "gain margin (x0.5 / x2) with the drive's delay and current loop"
-LIMIT_DELAY = "delay margin (one more servo period)"
-LIMIT_CAP = "one tenth of the sampling rate"
+LIMIT_DELAY = 'delay margin (one more servo period)'
+LIMIT_CAP = 'one tenth of the sampling rate'
 
 
 def _plant_matrices(p: AxisPlantParams, ts: float):
-    """Zero-order-hold discretisation of the two-mass axis, with the current-loop lag as a
-    fifth state when it has a bandwidth; input: the current command reaching the amplifier."""
+    """
+    Zero-order-hold discretisation of the two-mass axis, with the current-loop lag as a
+    fifth state when it has a bandwidth; input: the current command reaching the amplifier.
+    """
     mm, mt = p.motor_mass_kg, p.table_mass_kg
     k, c = p.axial_stiffness_N_m, p.axial_damping_Ns_m
     bm = p.motor_viscous_Nms_rad * (2 * math.pi / p.screw_lead_m) ** 2
@@ -130,8 +133,10 @@ def robustly_stable(p: AxisPlantParams, gains: AxisGains, ts: float, g: float) -
 
 def quantisation_force_noise_N(p: AxisPlantParams, gains: AxisGains, ts: float,
                                g: float) -> float:
-    """RMS force the observer adds from encoder quantisation: m_n g q / (Ts sqrt 6) (the
-    backward difference of two uniform quantisation errors has variance q^2 / 6)."""
+    """
+    RMS force the observer adds from encoder quantisation: m_n g q / (Ts sqrt 6) (the
+    backward difference of two uniform quantisation errors has variance q^2 / 6).
+    """
     q = p.screw_lead_m / p.encoder_counts_per_rev
     return gains.nominal_mass_kg * g * q / (ts * math.sqrt(6.0))
 
@@ -143,7 +148,7 @@ def noise_limit_N(p: AxisPlantParams) -> float:
 def tune_bandwidth(p: AxisPlantParams, gains: AxisGains, ts: float) -> tuple[float, str]:
     """(g in rad/s, the limit that bounded it) by the rule above."""
     g_max = 2.0 * math.pi / (10.0 * ts)
-    best, why = 0.0, "no bandwidth passed the stability test"
+    best, why = 0.0, 'no bandwidth passed the stability test'
     for g in np.geomspace(G_MIN_RAD_S, g_max, GRID_POINTS):
         g = float(g)
         if quantisation_force_noise_N(p, gains, ts, g) > noise_limit_N(p):
@@ -165,7 +170,7 @@ def observer_bandwidth_rad_s(config) -> tuple[float, float]:
         return fixed, fixed
     ts = config.controller.sample_period_s
     out = []
-    for a in ("x", "y"):
+    for a in ('x', 'y'):
         p, gains = config.plant.axis(a), config.controller.axis(a)
         key = (repr(p), repr(gains), ts)
         if key not in _RULE_CACHE:

@@ -1,4 +1,5 @@
-"""The simulated amplifier and worktable: per axis a motor and ball screw driving a table.
+"""
+The simulated amplifier and worktable: per axis a motor and ball screw driving a table.
 
 Each axis is two masses referred to the table in linear coordinates: the motor side
 (rotor + screw inertia J seen through the lead, m_m = J (2 pi / lead)^2) and the table,
@@ -45,38 +46,38 @@ def _y_friction() -> LuGreParams:
 class AxisPlantParams:
     """One axis of the worktable; defaults follow a precision ball-screw table."""
 
-    table_mass_kg: float = param(30.0, "moving mass on the table side", 1.0, 1000.0)
-    rotor_inertia_kg_m2: float = param(1.5e-4, "rotor plus screw inertia", 1.0e-6, 1.0e-1)
-    screw_lead_m: float = param(0.010, "ball-screw lead (travel per revolution)",
+    table_mass_kg: float = param(30.0, 'moving mass on the table side', 1.0, 1000.0)
+    rotor_inertia_kg_m2: float = param(1.5e-4, 'rotor plus screw inertia', 1.0e-6, 1.0e-1)
+    screw_lead_m: float = param(0.010, 'ball-screw lead (travel per revolution)',
                                 1.0e-3, 0.05)
-    torque_constant_Nm_A: float = param(0.5, "motor torque constant", 0.01, 10.0)
-    peak_current_A: float = param(20.0, "amplifier peak current (hard limit)", 0.01, 500.0)
-    axial_stiffness_N_m: float = param(1.0e8, "axial stiffness of screw, nut and bearings",
+    torque_constant_Nm_A: float = param(0.5, 'motor torque constant', 0.01, 10.0)
+    peak_current_A: float = param(20.0, 'amplifier peak current (hard limit)', 0.01, 500.0)
+    axial_stiffness_N_m: float = param(1.0e8, 'axial stiffness of screw, nut and bearings',
                                        1.0e6, 1.0e10)
-    axial_damping_Ns_m: float = param(1.0e4, "axial damping of the screw mode (about 10 % of critical)", 0.0, 1.0e6)
-    backlash_m: float = param(1.0e-6, "total backlash between nut and table", 0.0, 1.0e-4)
+    axial_damping_Ns_m: float = param(1.0e4, 'axial damping of the screw mode (about 10 % of critical)', 0.0, 1.0e6)
+    backlash_m: float = param(1.0e-6, 'total backlash between nut and table', 0.0, 1.0e-4)
     friction: LuGreParams = field(default_factory=_x_friction)
-    motor_coulomb_torque_Nm: float = param(0.015, "motor-side Coulomb torque (bearings, seals)",
+    motor_coulomb_torque_Nm: float = param(0.015, 'motor-side Coulomb torque (bearings, seals)',
                                            0.0, 10.0)
-    motor_viscous_Nms_rad: float = param(1.0e-4, "motor-side viscous torque coefficient",
+    motor_viscous_Nms_rad: float = param(1.0e-4, 'motor-side viscous torque coefficient',
                                          0.0, 1.0)
-    motor_presliding_m: float = param(1.0e-6, "presliding range of the motor-side friction, "
-                                      "in table travel", 1.0e-8, 1.0e-4)
-    scale_resolution_m: float = param(1.0e-7, "grating scale resolution", 1.0e-9, 1.0e-5)
-    scale_noise_m: float = param(2.0e-8, "grating scale noise (standard deviation)",
+    motor_presliding_m: float = param(1.0e-6, 'presliding range of the motor-side friction, '
+                                      'in table travel', 1.0e-8, 1.0e-4)
+    scale_resolution_m: float = param(1.0e-7, 'grating scale resolution', 1.0e-9, 1.0e-5)
+    scale_noise_m: float = param(2.0e-8, 'grating scale noise (standard deviation)',
                                  0.0, 1.0e-5)
-    encoder_counts_per_rev: int = param(10000, "motor encoder counts per revolution as the "
-                                        "slave reads them (2500-line A/B output, x4)",
+    encoder_counts_per_rev: int = param(10000, 'motor encoder counts per revolution as the '
+                                        'slave reads them (2500-line A/B output, x4)',
                                         1 << 10, 1 << 26)
-    command_delay_periods: int = param(1, "servo periods from the feedback sample to the "
-                                       "current reaching the amplifier (slave computation)",
+    command_delay_periods: int = param(1, 'servo periods from the feedback sample to the '
+                                       'current reaching the amplifier (slave computation)',
                                        0, 4)
-    current_loop_bandwidth_hz: float = param(1000.0, "amplifier current loop bandwidth, "
-                                             "first-order lag (0 = ideal)", 0.0, 1.0e5)
-    dac_bits: int = param(16, "current command DAC resolution over +-peak current "
-                          "(0 = unquantised)", 0, 32)
-    stroke_min_m: float = param(-0.15, "negative end of the stroke", -10.0, 0.0)
-    stroke_max_m: float = param(0.15, "positive end of the stroke", 0.0, 10.0)
+    current_loop_bandwidth_hz: float = param(1000.0, 'amplifier current loop bandwidth, '
+                                             'first-order lag (0 = ideal)', 0.0, 1.0e5)
+    dac_bits: int = param(16, 'current command DAC resolution over +-peak current '
+                          '(0 = unquantised)', 0, 32)
+    stroke_min_m: float = param(-0.15, 'negative end of the stroke', -10.0, 0.0)
+    stroke_max_m: float = param(0.15, 'positive end of the stroke', 0.0, 10.0)
 
     # Derived quantities, in table-side linear units.
     @property
@@ -110,17 +111,17 @@ def _y_axis() -> AxisPlantParams:
 class WorktableParams:
     """The X-Y worktable: two axes, the servo period's substeps, the friction drift."""
 
-    sample_period_s: float = param(1.0e-3, "servo period Ts", 1.0e-4, 1.0e-2, read_only=True)
-    substeps: int = param(4, "integration substeps per servo period", 1, 100)
-    seed: int = param(1, "seed of the measurement noise", 0, 2**31 - 1)
-    friction_free: bool = param(False, "remove all friction (the floor no compensation "
-                                "can beat)")
+    sample_period_s: float = param(1.0e-3, 'servo period Ts', 1.0e-4, 1.0e-2, read_only=True)
+    substeps: int = param(4, 'integration substeps per servo period', 1, 100)
+    seed: int = param(1, 'seed of the measurement noise', 0, 2**31 - 1)
+    friction_free: bool = param(False, 'remove all friction (the floor no compensation '
+                                'can beat)')
     x: AxisPlantParams = field(default_factory=_x_axis)
     y: AxisPlantParams = field(default_factory=_y_axis)
     drift: FrictionDriftParams = nested(FrictionDriftParams)
 
     def axis(self, name: str) -> AxisPlantParams:
-        return self.x if name == "x" else self.y
+        return self.x if name == 'x' else self.y
 
 
 _NOISE_BLOCK = 4096
@@ -162,7 +163,7 @@ class AxisPlant:
         # Exact first-order step over one substep: i += (1 - e^{-wc h}) (i_cmd - i).
         self.lag_beta = 1.0 - math.exp(-wc * self.h) if wc > 0.0 else 1.0
         delay = p.command_delay_periods
-        if getattr(self, "_delay_line", None) is None or len(self._delay_line) != delay:
+        if getattr(self, '_delay_line', None) is None or len(self._delay_line) != delay:
             self._delay_line = [0.0] * delay
 
     def reset(self, position_m: float) -> None:
@@ -288,7 +289,7 @@ class AxisPlant:
 class Worktable:
     """The X-Y worktable: steps both axes and owns simulated time and friction drift."""
 
-    AXES = ("x", "y")
+    AXES = ('x', 'y')
 
     def __init__(self, params: WorktableParams | None = None):
         self.params = params or WorktableParams()
@@ -300,8 +301,10 @@ class Worktable:
         self.reset((0.0, 0.0))
 
     def reset(self, positions_m=(0.0, 0.0), reseed: bool = True) -> None:
-        """Axes at rest at ``positions_m``; with ``reseed`` the noise restarts from the
-        seed, so a reset machine repeats itself sample for sample."""
+        """
+        Axes at rest at ``positions_m``; with ``reseed`` the noise restarts from the
+        seed, so a reset machine repeats itself sample for sample.
+        """
         if reseed:
             # Independent, reproducible noise streams per axis.
             seeds = np.random.default_rng(self.params.seed).integers(0, 2**31 - 1, size=2)
@@ -312,8 +315,10 @@ class Worktable:
         self._apply_drift()
 
     def set_params(self, params: WorktableParams) -> None:
-        """New parameters while running (friction, sensors, drift, friction_free); the
-        mechanical state, time and travelled distance are kept."""
+        """
+        New parameters while running (friction, sensors, drift, friction_free); the
+        mechanical state, time and travelled distance are kept.
+        """
         self.params = params
         for ax, name in zip(self.axes, self.AXES):
             ax.set_params(params.axis(name))

@@ -1,4 +1,5 @@
-"""Reversal detection and the reverse acceleration, from the position command alone.
+"""
+Reversal detection and the reverse acceleration, from the position command alone.
 
 The paper detects a reversal from the sign change of the difference of consecutive position
 commands, dP(k) = P(k) - P(k-1): the compensation pulse starts at the sample k where
@@ -31,7 +32,8 @@ from .record import AXES, Reversal
 
 
 class ReversalDetector:
-    """Online reversal detector for one axis, fed one position command per servo sample.
+    """
+    Online reversal detector for one axis, fed one position command per servo sample.
 
     After ``update`` returns a non-zero direction, ``direction``, ``index`` and
     ``reverse_acceleration_m_s2`` describe that reversal, and ``after_dwell`` tells whether a
@@ -39,21 +41,21 @@ class ReversalDetector:
     sample (``refined`` becomes True, ``reverse_acceleration_m_s2`` is overwritten).
     """
 
-    __slots__ = ("sample_period_s", "deadband_m", "min_dwell_steps", "_inv_ts2", "_k",
-                 "_p1", "_p2", "_sign", "_zero_steps", "_pending", "_rest_m",
-                 "direction", "index", "reverse_acceleration_m_s2", "after_dwell", "refined")
+    __slots__ = ('sample_period_s', 'deadband_m', 'min_dwell_steps', '_inv_ts2', '_k',
+                 '_p1', '_p2', '_sign', '_zero_steps', '_pending', '_rest_m',
+                 'direction', 'index', 'reverse_acceleration_m_s2', 'after_dwell', 'refined')
 
     def __init__(self, sample_period_s: float, deadband_m: float = 1e-12,
                  min_dwell_steps: int = 2):
         ts = float(sample_period_s)
         if not math.isfinite(ts) or ts <= 0.0:
-            raise ValueError(f"sample_period_s must be finite and > 0, got {sample_period_s!r}")
+            raise ValueError(f'sample_period_s must be finite and > 0, got {sample_period_s!r}')
         db = float(deadband_m)
         if not math.isfinite(db) or db < 0.0:
-            raise ValueError(f"deadband_m must be finite and >= 0, got {deadband_m!r}")
+            raise ValueError(f'deadband_m must be finite and >= 0, got {deadband_m!r}')
         if isinstance(min_dwell_steps, bool) or int(min_dwell_steps) != min_dwell_steps \
                 or min_dwell_steps < 1:
-            raise ValueError(f"min_dwell_steps must be an integer >= 1, got {min_dwell_steps!r}")
+            raise ValueError(f'min_dwell_steps must be an integer >= 1, got {min_dwell_steps!r}')
         self.sample_period_s = ts
         self.deadband_m = db
         # One zero step can be a smooth reversal whose apex lies mid-sample (its dP falls in
@@ -123,7 +125,8 @@ class ReversalDetector:
 
 def find_reversals(program, deadband_m: float = 1e-12, refine_after_dwell: bool = False,
                    min_dwell_steps: int = 2) -> list:
-    """All reversals of a MotionProgram, per axis with the online detector, in time order.
+    """
+    All reversals of a MotionProgram, per axis with the online detector, in time order.
 
     By default each Reversal carries the estimate the online loop has at the detection
     sample (what sizes the pulse); ``refine_after_dwell`` takes the two-step estimate for

@@ -1,4 +1,5 @@
-"""Closed-loop runner: the worktable plant and the slave's servo loop stepped together
+"""
+Closed-loop runner: the worktable plant and the slave's servo loop stepped together
 in one process, in the same order as the node graph in lock step.
 
 Order within servo period k: the plant reports its sensors at t = k Ts, the servo loop
@@ -33,8 +34,10 @@ class MachineConfig:
 
 
 class ServoLoop:
-    """A plant and a servo controller that persist across motions (friction state, drift,
-    integrators), as the machine does between programs."""
+    """
+    A plant and a servo controller that persist across motions (friction state, drift,
+    integrators), as the machine does between programs.
+    """
 
     def __init__(self, config: MachineConfig | None = None):
         self.config = config or MachineConfig()
@@ -45,8 +48,10 @@ class ServoLoop:
 
     def run(self, program: MotionProgram, mode: str | None = None,
             functions: PulseFunctions | None = None, reset_plant: bool | None = None) -> ServoRecord:
-        """Execute ``program``; by default the machine starts at rest at the program's
-        start the first time and continues from where it is afterwards."""
+        """
+        Execute ``program``; by default the machine starts at rest at the program's
+        start the first time and continues from where it is afterwards.
+        """
         comp = copy.deepcopy(self.config.compensation)
         if mode is not None:
             comp.mode = mode
@@ -66,7 +71,7 @@ class ServoLoop:
 
 
 def run_motion(program: MotionProgram, config: MachineConfig | None = None,
-               mode: str = "none", functions: PulseFunctions | None = None,
+               mode: str = 'none', functions: PulseFunctions | None = None,
                friction_free: bool = False) -> ServoRecord:
     """One motion on a fresh machine starting at rest at the program's start point."""
     config = copy.deepcopy(config or MachineConfig())

@@ -1,4 +1,5 @@
-"""Fail-safe servo: fault rules, their latch, and the stop that follows a fault.
+"""
+Fail-safe servo: fault rules, their latch, and the stop that follows a fault.
 
 * :class:`FaultMonitor` - pure rules fed one servo sample at a time; the first fault
   latches (first-out) until :meth:`FaultMonitor.reset`, which is refused while a cause
@@ -23,11 +24,11 @@ import numpy as np
 from .params import param
 from .record import AXES
 
-FOLLOWING_ERROR = "following_error"
-CURRENT_SATURATION = "current_saturation"
-FEEDBACK_NOT_FINITE = "feedback_not_finite"
-STALE_FEEDBACK = "stale_feedback"
-EMERGENCY_STOP = "emergency_stop"
+FOLLOWING_ERROR = 'following_error'
+CURRENT_SATURATION = 'current_saturation'
+FEEDBACK_NOT_FINITE = 'feedback_not_finite'
+STALE_FEEDBACK = 'stale_feedback'
+EMERGENCY_STOP = 'emergency_stop'
 FAULT_CODES = (FOLLOWING_ERROR, CURRENT_SATURATION, FEEDBACK_NOT_FINITE, STALE_FEEDBACK,
                EMERGENCY_STOP)
 
@@ -40,19 +41,19 @@ _NONE_BAD = (False,) * len(AXES)
 @dataclass
 class SafetyParams:
     following_error_limit_m: float = param(
-        1.0e-3, "largest |position command - grating scale| per axis; far above a friction "
-        "glitch (tens of um), well below a crash", 1.0e-6, 0.1)
+        1.0e-3, 'largest |position command - grating scale| per axis; far above a friction '
+        'glitch (tens of um), well below a crash', 1.0e-6, 0.1)
     current_saturation_limit_s: float = param(
-        0.05, "a current command at its limit for longer than this is a fault", 0.0, 10.0)
+        0.05, 'a current command at its limit for longer than this is a fault', 0.0, 10.0)
     feedback_stale_periods: int = param(
-        5, "feedback older than this many servo periods is a fault (the node measures "
-        "the age)", 1, 10000)
+        5, 'feedback older than this many servo periods is a fault (the node measures '
+        'the age)', 1, 10000)
     stop_deceleration_m_s2: float = param(
-        2.0, "deceleration of the controlled stop (the fastest axis; the others in "
-        "proportion, so all stop together)", 1.0e-3, 100.0)
+        2.0, 'deceleration of the controlled stop (the fastest axis; the others in '
+        'proportion, so all stop together)', 1.0e-3, 100.0)
     stop_hold_s: float = param(
-        0.05, "time at standstill with amplifiers on after the controlled stop, before "
-        "they switch off", 0.0, 10.0)
+        0.05, 'time at standstill with amplifiers on after the controlled stop, before '
+        'they switch off', 0.0, 10.0)
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,8 @@ def _periods(duration_s: float, sample_period_s: float) -> int:
 
 
 class FaultMonitor:
-    """The fault rules of both axes; pure: state only from what it is fed.
+    """
+    The fault rules of both axes; pure: state only from what it is fed.
 
     Per sample the servo calls :meth:`check_feedback` before it computes the currents (a bad
     sample must not produce currents) and :meth:`check_current` after; :meth:`update` does
@@ -105,8 +107,10 @@ class FaultMonitor:
         return self._fault
 
     def _raise(self, fault: Fault) -> Fault | None:
-        """Latch ``fault`` unless one is latched already (the first cause is the one to
-        see); later ones go to the history once per code."""
+        """
+        Latch ``fault`` unless one is latched already (the first cause is the one to
+        see); later ones go to the history once per code.
+        """
         if self._fault is None:
             self._fault = fault
             self.history.append(fault)
@@ -118,7 +122,8 @@ class FaultMonitor:
     def check_feedback(self, k: int, position_command_m: Sequence[float] | None,
                        position_feedback_m: Sequence[float],
                        velocity_feedback_m_s: Sequence[float]) -> Fault | None:
-        """Finite feedback, then |command - feedback| <= limit per axis, at sample ``k``.
+        """
+        Finite feedback, then |command - feedback| <= limit per axis, at sample ``k``.
 
         ``position_command_m`` None: no command (amplifiers off), no following error.
         """
@@ -152,8 +157,8 @@ class FaultMonitor:
             if not (math.isfinite(p) and math.isfinite(v)):
                 self._feedback_bad = True
                 self._following_bad = _NONE_BAD
-                self.sample_fault = Fault(FEEDBACK_NOT_FINITE, f"{axis} feedback not finite "
-                                          f"(position {p}, velocity {v})", k, axis)
+                self.sample_fault = Fault(FEEDBACK_NOT_FINITE, f'{axis} feedback not finite '
+                                          f'(position {p}, velocity {v})', k, axis)
                 return self._raise(self.sample_fault)
         self._feedback_bad = False
         if command is None:
@@ -168,8 +173,8 @@ class FaultMonitor:
             bad = not (-limit <= e <= limit)
             bad_axes.append(bad)
             if bad and fault is None:
-                fault = Fault(FOLLOWING_ERROR, f"{axis} following error {e * 1e3:.6g} mm exceeds "
-                              f"{limit * 1e3:g} mm", k, axis)
+                fault = Fault(FOLLOWING_ERROR, f'{axis} following error {e * 1e3:.6g} mm exceeds '
+                              f'{limit * 1e3:g} mm', k, axis)
         self._following_bad = tuple(bad_axes)
         self.sample_fault = fault
         if fault is not None:
@@ -178,8 +183,10 @@ class FaultMonitor:
 
     def check_current(self, k: int, current_A: Sequence[float],
                       current_limit_A: Sequence[float]) -> Fault | None:
-        """A current at its limit for more than ``current_saturation_limit_s``: the
-        fault latches at the first saturated sample past the limit."""
+        """
+        A current at its limit for more than ``current_saturation_limit_s``: the
+        fault latches at the first saturated sample past the limit.
+        """
         ix, iy = current_A
         lx, ly = current_limit_A
         return self.check_current_xy(k, ix, iy, lx, ly)
@@ -198,9 +205,9 @@ class FaultMonitor:
                 runs[j] = run
                 if run > self.saturation_samples and fault is None:
                     fault = Fault(CURRENT_SATURATION,
-                                  f"{axis} current at its limit {lim:g} A for {run} samples "
-                                  f"({run * self.ts:.6g} s > "
-                                  f"{self.params.current_saturation_limit_s:g} s)", k, axis)
+                                  f'{axis} current at its limit {lim:g} A for {run} samples '
+                                  f'({run * self.ts:.6g} s > '
+                                  f'{self.params.current_saturation_limit_s:g} s)', k, axis)
             else:
                 runs[j] = 0
         self._any_run = any(runs)
@@ -217,18 +224,20 @@ class FaultMonitor:
 
     # -- events from outside the sample stream --------------------------------------------
     def report_stale_feedback(self, periods: int, k: int | None = None) -> Fault | None:
-        """The node reports how many servo periods the newest feedback is old (0 = fresh,
-        every period); more than ``feedback_stale_periods`` is a fault."""
+        """
+        The node reports how many servo periods the newest feedback is old (0 = fresh,
+        every period); more than ``feedback_stale_periods`` is a fault.
+        """
         self._stale_periods = int(periods)
         if periods > self.stale_limit:
-            self.sample_fault = Fault(STALE_FEEDBACK, f"no new feedback for {periods} servo "
-                                      f"periods (limit {self.stale_limit})", k, None)
+            self.sample_fault = Fault(STALE_FEEDBACK, f'no new feedback for {periods} servo '
+                                      f'periods (limit {self.stale_limit})', k, None)
             return self._raise(self.sample_fault)
         self.sample_fault = None
         return self._fault
 
     def emergency_stop(self, reason: str, k: int | None = None) -> Fault:
-        return self._raise(Fault(EMERGENCY_STOP, f"emergency stop: {reason}", k, None))
+        return self._raise(Fault(EMERGENCY_STOP, f'emergency stop: {reason}', k, None))
 
     def clear_current_runs(self) -> None:
         """Amplifiers off: no current, so no saturation in progress."""
@@ -240,14 +249,14 @@ class FaultMonitor:
         """The fault causes that hold now (from the last samples fed)."""
         out = []
         if self._feedback_bad:
-            out.append("feedback still not finite")
+            out.append('feedback still not finite')
         if self._stale_periods > self.stale_limit:
-            out.append(f"feedback still stale ({self._stale_periods} periods)")
+            out.append(f'feedback still stale ({self._stale_periods} periods)')
         for j, axis in enumerate(AXES):
             if self._following_bad[j]:
-                out.append(f"{axis} following error still above the limit")
+                out.append(f'{axis} following error still above the limit')
             if self._saturated_run[j] > self.saturation_samples:
-                out.append(f"{axis} current still at its limit")
+                out.append(f'{axis} current still at its limit')
         return out
 
     def reset(self) -> str | None:
@@ -256,7 +265,7 @@ class FaultMonitor:
             return None
         holding = self.active_conditions()
         if holding:
-            return f"reset refused ({self._fault.code} latched): " + "; ".join(holding)
+            return f'reset refused ({self._fault.code} latched): ' + '; '.join(holding)
         self._fault = None
         self.history = []
         return None
@@ -272,7 +281,8 @@ class StopSample(NamedTuple):
 
 
 class ControlledStop:
-    """Stop category 1: decelerate to standstill, hold, then amplifiers off.
+    """
+    Stop category 1: decelerate to standstill, hold, then amplifiers off.
 
     From the state (position, velocity per axis) at time 0 the axes brake along the line
     they move on (the tangent of the path), all reaching standstill together at
@@ -325,8 +335,10 @@ class ControlledStop:
             yield self.sample(j)
 
     def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(position (N, 2), velocity, acceleration, amplifiers_enabled (N,)) of the stop,
-        the first off sample included; for inspection and plots."""
+        """
+        (position (N, 2), velocity, acceleration, amplifiers_enabled (N,)) of the stop,
+        the first off sample included; for inspection and plots.
+        """
         samples = list(self)
         return (np.array([s.position_m for s in samples]),
                 np.array([s.velocity_m_s for s in samples]),

@@ -1,4 +1,5 @@
-"""The slave computer's servo loop for both axes: program interpolation output in,
+"""
+The slave computer's servo loop for both axes: program interpolation output in,
 current commands out, every sample recorded for the host.
 
 The slave controller node and the core runner both drive this class, one call of
@@ -41,15 +42,16 @@ class ServoController:
 
     def configure(self, compensation: CompensationParams,
                   functions: PulseFunctions | None = None) -> None:
-        """Select the compensation (and its pulse functions) between motions.
+        """
+        Select the compensation (and its pulse functions) between motions.
 
         The velocity-loop integrators carry over, as on a machine whose servo never stops;
         the observer exists only in its own mode, so the pulse modes run without it.
         """
         self.compensation = compensation
-        if compensation.mode == "dob":
+        if compensation.mode == 'dob':
             dob = self.observer_bandwidth_rad_s
-        elif compensation.mode == "dob_paper":
+        elif compensation.mode == 'dob_paper':
             # The paper's observer: one calibrated bandwidth, from the controller's params.
             dob = (self.params.observer.paper_bandwidth_rad_s,) * 2
         else:
@@ -72,14 +74,16 @@ class ServoController:
         return self.comp[0].functions
 
     def load(self, program: MotionProgram, reset: bool = False) -> None:
-        """Start executing ``program`` from its first sample; clears the record.
+        """
+        Start executing ``program`` from its first sample; clears the record.
 
-        ``reset`` clears the controller states too (with a plant put at rest)."""
+        ``reset`` clears the controller states too (with a plant put at rest).
+        """
         if self.fault is not None:
-            raise ValueError(f"fault latched ({self.fault.code}: {self.fault.reason}); "
-                             "reset it before loading a program")
+            raise ValueError(f'fault latched ({self.fault.code}: {self.fault.reason}); '
+                             'reset it before loading a program')
         if abs(program.sample_period_s - self.ts) > 1e-12:
-            raise ValueError(f"program sampled at {program.sample_period_s} s, servo period is {self.ts} s")
+            raise ValueError(f'program sampled at {program.sample_period_s} s, servo period is {self.ts} s')
         self.program = program
         self.k = 0
         p = program.position_m
@@ -96,7 +100,7 @@ class ServoController:
             for i, c in enumerate(self.comp):
                 c.reset(self._pos[i][0])
         self._loaded_once = True
-        self._log = {f"{a}.{c}": [] for a in AXES for c in AXIS_COLUMNS}
+        self._log = {f'{a}.{c}': [] for a in AXES for c in AXIS_COLUMNS}
         self._reversals: list[Reversal] = []
         self._clear_abort()
 
@@ -127,27 +131,29 @@ class ServoController:
             cur = self.axes[i].step(pc, vc, ac, fb_p, fb_v, vp, pp)
             a = AXES[i]
             log = self._log
-            log[a + ".position_command_m"].append(pc)
-            log[a + ".velocity_command_m_s"].append(vc)
-            log[a + ".acceleration_command_m_s2"].append(ac)
-            log[a + ".position_feedback_m"].append(fb_p)
-            log[a + ".velocity_feedback_m_s"].append(fb_v)
-            log[a + ".velocity_pulse_m_s"].append(vp)
-            log[a + ".position_pulse_m"].append(pp)
-            log[a + ".current_command_A"].append(cur)
+            log[a + '.position_command_m'].append(pc)
+            log[a + '.velocity_command_m_s'].append(vc)
+            log[a + '.acceleration_command_m_s2'].append(ac)
+            log[a + '.position_feedback_m'].append(fb_p)
+            log[a + '.velocity_feedback_m_s'].append(fb_v)
+            log[a + '.velocity_pulse_m_s'].append(vp)
+            log[a + '.position_pulse_m'].append(pp)
+            log[a + '.current_command_A'].append(cur)
             out.append(cur)
         self.k = k + 1
         return out[0], out[1]
 
     def rows(self, start: int, stop: int) -> np.ndarray:
-        """Samples start..stop-1 as rows [k, then AXIS_COLUMNS for x, then for y]: the
-        blocks the slave streams to the host, without rebuilding the whole record."""
+        """
+        Samples start..stop-1 as rows [k, then AXIS_COLUMNS for x, then for y]: the
+        blocks the slave streams to the host, without rebuilding the whole record.
+        """
         out = np.empty((stop - start, 1 + len(AXES) * len(AXIS_COLUMNS)))
         out[:, 0] = np.arange(start, stop)
         j = 1
         for a in AXES:
             for c in AXIS_COLUMNS:
-                out[:, j] = self._log[f"{a}.{c}"][start:stop]
+                out[:, j] = self._log[f'{a}.{c}'][start:stop]
                 j += 1
         return out
 
@@ -192,9 +198,11 @@ class ServoController:
         return fault
 
     def report_stale_feedback(self, periods: int) -> Fault | None:
-        """The node's measure of the feedback's age in servo periods (0 = fresh); past the
+        """
+        The node's measure of the feedback's age in servo periods (0 = fresh); past the
         limit the amplifiers are off at once (``amplifiers_enabled`` turns False now, so the
-        node can send zero currents without waiting for a sample)."""
+        node can send zero currents without waiting for a sample).
+        """
         if self.monitor is None:
             return None
         fault = self.monitor.report_stale_feedback(periods, self.k)
@@ -206,13 +214,15 @@ class ServoController:
         return fault
 
     def reset_fault(self) -> str | None:
-        """Clear the latched fault; the reason when refused. Only a machine at rest with
-        the amplifiers off is re-armed, and only once the cause is gone."""
+        """
+        Clear the latched fault; the reason when refused. Only a machine at rest with
+        the amplifiers off is re-armed, and only once the cause is gone.
+        """
         if self.fault is None:
             return None
         if self._amplifiers_enabled:
-            return (f"reset refused ({self.fault.code} latched): the controlled stop is still "
-                    "running (amplifiers on)")
+            return (f'reset refused ({self.fault.code} latched): the controlled stop is still '
+                    'running (amplifiers on)')
         return self.monitor.reset()
 
     def _clear_abort(self) -> None:
@@ -254,8 +264,8 @@ class ServoController:
         log = self._log
         if self.k == 0:
             return (self._pos[0][0], self._pos[1][0]), (0.0, 0.0)
-        return ((log["x.position_command_m"][-1], log["y.position_command_m"][-1]),
-                (log["x.velocity_command_m_s"][-1], log["y.velocity_command_m_s"][-1]))
+        return ((log['x.position_command_m'][-1], log['y.position_command_m'][-1]),
+                (log['x.velocity_command_m_s'][-1], log['y.velocity_command_m_s'][-1]))
 
     def _make_stop(self, px: float, vx: float, py: float, vy: float) -> ControlledStop:
         if self._abort_fault.code in (FOLLOWING_ERROR, CURRENT_SATURATION):
@@ -284,8 +294,10 @@ class ServoController:
         return self._step_stop(px, vx, py, vy)
 
     def _step_stop(self, px: float, vx: float, py: float, vy: float) -> tuple[float, float]:
-        """A sample of the stop: brake and hold under control, then amplifiers off (one
-        logged sample with zero currents); after that only the fault conditions update."""
+        """
+        A sample of the stop: brake and hold under control, then amplifiers off (one
+        logged sample with zero currents); after that only the fault conditions update.
+        """
         mon = self.monitor
         k = self.k
         if self._off_logged:
@@ -331,11 +343,11 @@ class ServoController:
                          feedback_m_s, current_A) -> None:
         log = self._log
         for i, a in enumerate(AXES):
-            log[a + ".position_command_m"].append(position_m[i])
-            log[a + ".velocity_command_m_s"].append(velocity_m_s[i])
-            log[a + ".acceleration_command_m_s2"].append(acceleration_m_s2[i])
-            log[a + ".position_feedback_m"].append(feedback_m[i])
-            log[a + ".velocity_feedback_m_s"].append(feedback_m_s[i])
-            log[a + ".velocity_pulse_m_s"].append(0.0)
-            log[a + ".position_pulse_m"].append(0.0)
-            log[a + ".current_command_A"].append(current_A[i])
+            log[a + '.position_command_m'].append(position_m[i])
+            log[a + '.velocity_command_m_s'].append(velocity_m_s[i])
+            log[a + '.acceleration_command_m_s2'].append(acceleration_m_s2[i])
+            log[a + '.position_feedback_m'].append(feedback_m[i])
+            log[a + '.velocity_feedback_m_s'].append(feedback_m_s[i])
+            log[a + '.velocity_pulse_m_s'].append(0.0)
+            log[a + '.position_pulse_m'].append(0.0)
+            log[a + '.current_command_A'].append(current_A[i])

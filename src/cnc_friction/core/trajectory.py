@@ -1,4 +1,5 @@
-"""Motion programs: the interpolated position command, sampled at the servo period.
+"""
+Motion programs: the interpolated position command, sampled at the servo period.
 
 A :class:`MotionProgram` is what the interpolator of the open CNC hands to the servo loop:
 position, velocity (feedforward) and acceleration (feedforward) per axis at t = k * Ts.
@@ -59,14 +60,15 @@ def _frozen_array(value, name: str) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float, copy=True)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: not a numeric array ({exc})") from None
+        raise ValueError(f'{name}: not a numeric array ({exc})') from None
     arr.setflags(write=False)  # the program is immutable; a copy protects the caller's array
     return arr
 
 
 @dataclass(frozen=True, eq=False)
 class MotionProgram:
-    """A motion sampled at the servo period: sample k is the command for t = time_s[k].
+    """
+    A motion sampled at the servo period: sample k is the command for t = time_s[k].
 
     eq=False: programs compare by identity (element-wise array equality is not a bool).
     Arrays are copied on construction and made read-only.
@@ -82,36 +84,36 @@ class MotionProgram:
 
     def __post_init__(self):
         if not isinstance(self.name, str):
-            raise ValueError(f"name must be a str, got {type(self.name).__name__}")
+            raise ValueError(f'name must be a str, got {type(self.name).__name__}')
         ts = self.sample_period_s
         if isinstance(ts, bool) or not isinstance(ts, (int, float, np.floating)) \
                 or not math.isfinite(ts) or ts <= 0.0:
-            raise ValueError(f"sample_period_s must be a finite number > 0, got {ts!r}")
-        object.__setattr__(self, "sample_period_s", float(ts))
-        t = _frozen_array(self.time_s, "time_s")
+            raise ValueError(f'sample_period_s must be a finite number > 0, got {ts!r}')
+        object.__setattr__(self, 'sample_period_s', float(ts))
+        t = _frozen_array(self.time_s, 'time_s')
         if t.ndim != 1:
-            raise ValueError(f"time_s must be 1-D, got shape {t.shape}")
+            raise ValueError(f'time_s must be 1-D, got shape {t.shape}')
         n = t.shape[0]
         if n < 2:
-            raise ValueError(f"a program needs at least 2 samples, got {n}")
-        object.__setattr__(self, "time_s", t)
-        for name in ("position_m", "velocity_m_s", "acceleration_m_s2"):
+            raise ValueError(f'a program needs at least 2 samples, got {n}')
+        object.__setattr__(self, 'time_s', t)
+        for name in ('position_m', 'velocity_m_s', 'acceleration_m_s2'):
             arr = _frozen_array(getattr(self, name), name)
             if arr.shape != (n, len(AXES)):
-                raise ValueError(f"{name} must have shape ({n}, {len(AXES)}), got {arr.shape}")
+                raise ValueError(f'{name} must have shape ({n}, {len(AXES)}), got {arr.shape}')
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} contains non-finite values")
+                raise ValueError(f'{name} contains non-finite values')
             object.__setattr__(self, name, arr)
         if not np.all(np.isfinite(t)):
-            raise ValueError("time_s contains non-finite values")
+            raise ValueError('time_s contains non-finite values')
         if not np.all(np.diff(t) > 0.0):
-            raise ValueError("time_s must be strictly increasing")
+            raise ValueError('time_s must be strictly increasing')
         grid_error_s = np.max(np.abs(t - t[0] - np.arange(n) * self.sample_period_s))
         if grid_error_s > _time_tolerance_s(self.sample_period_s):
-            raise ValueError(f"time_s is not uniform at sample_period_s = {self.sample_period_s} s"
-                             f" (largest deviation from the grid {grid_error_s:.3g} s)")
+            raise ValueError(f'time_s is not uniform at sample_period_s = {self.sample_period_s} s'
+                             f' (largest deviation from the grid {grid_error_s:.3g} s)')
         if not isinstance(self.metadata, dict):
-            raise ValueError("metadata must be a dict")
+            raise ValueError('metadata must be a dict')
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
@@ -127,7 +129,7 @@ class MotionProgram:
     def axis(self, name: str) -> AxisSamples:
         """Position, velocity and acceleration columns of axis ``name`` ("x" or "y")."""
         if name not in AXES:
-            raise ValueError(f"unknown axis {name!r}; expected one of {AXES}")
+            raise ValueError(f'unknown axis {name!r}; expected one of {AXES}')
         j = AXES.index(name)
         return AxisSamples(self.position_m[:, j], self.velocity_m_s[:, j],
                            self.acceleration_m_s2[:, j])
@@ -137,26 +139,26 @@ class MotionProgram:
 
 def _check_positive(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
+        raise ValueError(f'{name} must be a number, got {value!r}')
     value = float(value)
     if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        raise ValueError(f'{name} must be finite and > 0, got {value!r}')
     return value
 
 
 def _check_non_negative(value, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
+        raise ValueError(f'{name} must be a number, got {value!r}')
     value = float(value)
     if not math.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
+        raise ValueError(f'{name} must be finite and >= 0, got {value!r}')
     return value
 
 
 def _check_point(value, name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.shape != (len(AXES),) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be {len(AXES)} finite numbers (x, y), got {value!r}")
+        raise ValueError(f'{name} must be {len(AXES)} finite numbers (x, y), got {value!r}')
     return arr
 
 
@@ -170,7 +172,8 @@ def _sample_times_s(duration_s: float, sample_period_s: float) -> np.ndarray:
 # --------------------------------------------------------------------------- circle
 
 def _sine_squared_ramp(tau_s, peak_m_s2: float, ramp_s: float):
-    """Arc length, speed and tangential acceleration of a rest-to-feed ramp.
+    """
+    Arc length, speed and tangential acceleration of a rest-to-feed ramp.
 
     Acceleration A sin^2(pi tau / T): zero at both ends, so the jerk stays finite
     (jerk-limited) and the speed reaches A T / 2 with zero acceleration.
@@ -187,7 +190,8 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
            start_angle_rad: float = -math.pi / 4, revolutions: float = 1.0,
            tangential_acceleration_m_s2: float = 0.5, dwell_s: float = 0.1,
            sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> MotionProgram:
-    """Circular interpolation x = cx + R cos(theta), y = cy + R sin(theta).
+    """
+    Circular interpolation x = cx + R cos(theta), y = cy + R sin(theta).
 
     The path speed ramps from rest to the feed F and back to rest with a sine-squared
     tangential acceleration of peak ``tangential_acceleration_m_s2`` (ramp time 2 F / A);
@@ -195,15 +199,15 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
     servo settles. Reversals of X (theta = m pi) and Y (theta = pi/2 + m pi) that fall in
     the constant-feed part have the reverse acceleration F^2 / R.
     """
-    radius_m = _check_positive(radius_m, "radius_m")
-    feed_m_s = _check_positive(feed_m_s, "feed_m_s")
-    revolutions = _check_positive(revolutions, "revolutions")
-    peak_m_s2 = _check_positive(tangential_acceleration_m_s2, "tangential_acceleration_m_s2")
-    dwell_s = _check_non_negative(dwell_s, "dwell_s")
-    ts = _check_positive(sample_period_s, "sample_period_s")
-    center = _check_point(center_m, "center_m")
+    radius_m = _check_positive(radius_m, 'radius_m')
+    feed_m_s = _check_positive(feed_m_s, 'feed_m_s')
+    revolutions = _check_positive(revolutions, 'revolutions')
+    peak_m_s2 = _check_positive(tangential_acceleration_m_s2, 'tangential_acceleration_m_s2')
+    dwell_s = _check_non_negative(dwell_s, 'dwell_s')
+    ts = _check_positive(sample_period_s, 'sample_period_s')
+    center = _check_point(center_m, 'center_m')
     if not math.isfinite(start_angle_rad):
-        raise ValueError(f"start_angle_rad must be finite, got {start_angle_rad!r}")
+        raise ValueError(f'start_angle_rad must be finite, got {start_angle_rad!r}')
     sense = 1.0 if ccw else -1.0
 
     ramp_s = 2.0 * feed_m_s / peak_m_s2
@@ -211,9 +215,9 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
     arc_total_m = 2.0 * math.pi * radius_m * revolutions
     cruise_s = (arc_total_m - 2.0 * ramp_arc_m) / feed_m_s
     if cruise_s < 0.0:
-        raise ValueError(f"arc of {arc_total_m:.6g} m is shorter than the two speed ramps "
-                         f"({2 * ramp_arc_m:.6g} m); raise tangential_acceleration_m_s2 or "
-                         "revolutions, or lower the feed")
+        raise ValueError(f'arc of {arc_total_m:.6g} m is shorter than the two speed ramps '
+                         f'({2 * ramp_arc_m:.6g} m); raise tangential_acceleration_m_s2 or '
+                         'revolutions, or lower the feed')
     t_ramp_up_s = dwell_s
     t_cruise_s = t_ramp_up_s + ramp_s
     t_ramp_down_s = t_cruise_s + cruise_s
@@ -269,35 +273,35 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
         s_m = abs(angle - start_angle_rad) * radius_m
         after = angle + sense * 1e-6
         if m % 2 == 0:
-            axis, direction = "x", int(np.sign(-sense * math.sin(after)))
+            axis, direction = 'x', int(np.sign(-sense * math.sin(after)))
         else:
-            axis, direction = "y", int(np.sign(sense * math.cos(after)))
+            axis, direction = 'y', int(np.sign(sense * math.cos(after)))
         t_rev = time_at_arc_s(s_m)
-        expected.append({"axis": axis, "angle_rad": angle, "time_s": t_rev,
-                         "direction": direction,
-                         "at_feed": bool(t_cruise_s <= t_rev <= t_ramp_down_s)})
-    expected.sort(key=lambda r: r["time_s"])
+        expected.append({'axis': axis, 'angle_rad': angle, 'time_s': t_rev,
+                         'direction': direction,
+                         'at_feed': bool(t_cruise_s <= t_rev <= t_ramp_down_s)})
+    expected.sort(key=lambda r: r['time_s'])
 
     metadata = {
-        "motion": "circle",
-        "radius_m": radius_m,
-        "feed_m_s": feed_m_s,
-        "feed_mm_min": m_s_to_mm_min(feed_m_s),
-        "center_m": (float(center[0]), float(center[1])),
-        "ccw": bool(ccw),
-        "start_angle_rad": float(start_angle_rad),
-        "revolutions": revolutions,
-        "angular_velocity_rad_s": feed_m_s / radius_m,
-        "reverse_acceleration_m_s2": feed_m_s ** 2 / radius_m,
-        "tangential_acceleration_m_s2": peak_m_s2,
-        "ramp_s": ramp_s,
-        "dwell_s": dwell_s,
-        "feed_start_time_s": t_cruise_s,
-        "feed_end_time_s": t_ramp_down_s,
-        "motion_end_time_s": t_rest_s,
-        "expected_reversals": expected,
+        'motion': 'circle',
+        'radius_m': radius_m,
+        'feed_m_s': feed_m_s,
+        'feed_mm_min': m_s_to_mm_min(feed_m_s),
+        'center_m': (float(center[0]), float(center[1])),
+        'ccw': bool(ccw),
+        'start_angle_rad': float(start_angle_rad),
+        'revolutions': revolutions,
+        'angular_velocity_rad_s': feed_m_s / radius_m,
+        'reverse_acceleration_m_s2': feed_m_s ** 2 / radius_m,
+        'tangential_acceleration_m_s2': peak_m_s2,
+        'ramp_s': ramp_s,
+        'dwell_s': dwell_s,
+        'feed_start_time_s': t_cruise_s,
+        'feed_end_time_s': t_ramp_down_s,
+        'motion_end_time_s': t_rest_s,
+        'expected_reversals': expected,
     }
-    name = f"circle_R{radius_m * 1e3:g}mm_F{m_s_to_mm_min(feed_m_s):g}mm_min"
+    name = f'circle_R{radius_m * 1e3:g}mm_F{m_s_to_mm_min(feed_m_s):g}mm_min'
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
 
 
@@ -305,21 +309,22 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
 
 # The paper's S-shaped motions (Section 4): acceleration, cruise velocity, distance.
 PAPER_S_CURVES = {
-    "S1": {"acceleration_mm_s2": 10.0, "velocity_mm_s": 10.0, "distance_mm": 30.0},
-    "S2": {"acceleration_mm_s2": 20.0, "velocity_mm_s": 20.0, "distance_mm": 30.0},
-    "S3": {"acceleration_mm_s2": 20.0, "velocity_mm_s": 30.0, "distance_mm": 50.0},
-    "S4": {"acceleration_mm_s2": 30.0, "velocity_mm_s": 30.0, "distance_mm": 80.0},
+    'S1': {'acceleration_mm_s2': 10.0, 'velocity_mm_s': 10.0, 'distance_mm': 30.0},
+    'S2': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 20.0, 'distance_mm': 30.0},
+    'S3': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 30.0, 'distance_mm': 50.0},
+    'S4': {'acceleration_mm_s2': 30.0, 'velocity_mm_s': 30.0, 'distance_mm': 80.0},
 }
 
 
 def _evaluate_segments(t, segments):
-    """Samples of a piecewise-constant-acceleration motion.
+    """
+    Samples of a piecewise-constant-acceleration motion.
 
     ``segments``: (start_s, position_m, velocity_m_s, acceleration_m_s2) in time order; the
     last segment lasts forever. A sample on a boundary belongs to the later segment.
     """
     starts = np.array([s[0] for s in segments])
-    j = np.searchsorted(starts, t, side="right") - 1
+    j = np.searchsorted(starts, t, side='right') - 1
     j = np.clip(j, 0, len(segments) - 1)
     p0 = np.array([s[1] for s in segments])[j]
     v0 = np.array([s[2] for s in segments])[j]
@@ -328,11 +333,12 @@ def _evaluate_segments(t, segments):
     return p0 + v0 * tau + 0.5 * a0 * tau ** 2, v0 + a0 * tau, a0.copy()
 
 
-def s_curve(axis: str = "x", *, acceleration_m_s2: float, velocity_m_s: float,
+def s_curve(axis: str = 'x', *, acceleration_m_s2: float, velocity_m_s: float,
             distance_m: float, cycles: int = 1, dwell_s: float = 0.0, start_m=(0.0, 0.0),
             sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
             settle_s: float = 0.1) -> MotionProgram:
-    """One-axis back-and-forth motion with a trapezoidal velocity profile (the paper's S1..S4).
+    """
+    One-axis back-and-forth motion with a trapezoidal velocity profile (the paper's S1..S4).
 
     From rest: accelerate at a to v, cruise, decelerate to rest at start + d; after
     ``dwell_s`` return the same way; ``cycles`` such back-and-forth moves. With no dwell the
@@ -341,27 +347,27 @@ def s_curve(axis: str = "x", *, acceleration_m_s2: float, velocity_m_s: float,
     A negative d moves towards negative positions first. The other axis stands still.
     """
     if axis not in AXES:
-        raise ValueError(f"unknown axis {axis!r}; expected one of {AXES}")
-    a = _check_positive(acceleration_m_s2, "acceleration_m_s2")
-    v = _check_positive(velocity_m_s, "velocity_m_s")
+        raise ValueError(f'unknown axis {axis!r}; expected one of {AXES}')
+    a = _check_positive(acceleration_m_s2, 'acceleration_m_s2')
+    v = _check_positive(velocity_m_s, 'velocity_m_s')
     if isinstance(distance_m, bool) or not math.isfinite(float(distance_m)) or distance_m == 0:
-        raise ValueError(f"distance_m must be finite and non-zero, got {distance_m!r}")
+        raise ValueError(f'distance_m must be finite and non-zero, got {distance_m!r}')
     distance_m = float(distance_m)
     if isinstance(cycles, bool) or int(cycles) != cycles or cycles < 1:
-        raise ValueError(f"cycles must be an integer >= 1, got {cycles!r}")
+        raise ValueError(f'cycles must be an integer >= 1, got {cycles!r}')
     cycles = int(cycles)
-    dwell_s = _check_non_negative(dwell_s, "dwell_s")
-    settle_s = _check_non_negative(settle_s, "settle_s")
-    ts = _check_positive(sample_period_s, "sample_period_s")
-    start = _check_point(start_m, "start_m")
+    dwell_s = _check_non_negative(dwell_s, 'dwell_s')
+    settle_s = _check_non_negative(settle_s, 'settle_s')
+    ts = _check_positive(sample_period_s, 'sample_period_s')
+    start = _check_point(start_m, 'start_m')
 
     length_m = abs(distance_m)
     if v * v / a <= length_m:
-        profile, peak_m_s = "trapezoidal", v
+        profile, peak_m_s = 'trapezoidal', v
         accel_s = v / a
         cruise_s = (length_m - v * v / a) / v
     else:
-        profile, peak_m_s = "triangular", math.sqrt(a * length_m)
+        profile, peak_m_s = 'triangular', math.sqrt(a * length_m)
         accel_s = peak_m_s / a
         cruise_s = 0.0
     leg_s = 2.0 * accel_s + cruise_s
@@ -402,34 +408,34 @@ def s_curve(axis: str = "x", *, acceleration_m_s2: float, velocity_m_s: float,
     acceleration = np.zeros_like(position)
     position[:, j], velocity[:, j], acceleration[:, j] = q, dq, ddq
     metadata = {
-        "motion": "s_curve",
-        "axis": axis,
-        "acceleration_m_s2": a,
-        "velocity_m_s": v,
-        "distance_m": distance_m,
-        "cycles": cycles,
-        "dwell_s": dwell_s,
-        "settle_s": settle_s,
-        "start_m": (float(start[0]), float(start[1])),
-        "profile": profile,
-        "peak_velocity_m_s": peak_m_s,
-        "leg_s": leg_s,
-        "reverse_acceleration_m_s2": a,
-        "turnaround_times_s": turnaround_times_s,
-        "motion_end_time_s": motion_end_s,
+        'motion': 's_curve',
+        'axis': axis,
+        'acceleration_m_s2': a,
+        'velocity_m_s': v,
+        'distance_m': distance_m,
+        'cycles': cycles,
+        'dwell_s': dwell_s,
+        'settle_s': settle_s,
+        'start_m': (float(start[0]), float(start[1])),
+        'profile': profile,
+        'peak_velocity_m_s': peak_m_s,
+        'leg_s': leg_s,
+        'reverse_acceleration_m_s2': a,
+        'turnaround_times_s': turnaround_times_s,
+        'motion_end_time_s': motion_end_s,
     }
-    name = (f"s_curve_{axis}_a{a * 1e3:g}mm_s2_v{v * 1e3:g}mm_s_d{distance_m * 1e3:g}mm")
+    name = (f's_curve_{axis}_a{a * 1e3:g}mm_s2_v{v * 1e3:g}mm_s_d{distance_m * 1e3:g}mm')
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
 
 
-def paper_s_curve(name: str, axis: str = "x", **kwargs) -> MotionProgram:
+def paper_s_curve(name: str, axis: str = 'x', **kwargs) -> MotionProgram:
     """The paper's S-shaped motion ``name`` (S1..S4) on ``axis``; kwargs go to s_curve."""
     if name not in PAPER_S_CURVES:
-        raise ValueError(f"unknown S-curve {name!r}; expected one of {sorted(PAPER_S_CURVES)}")
+        raise ValueError(f'unknown S-curve {name!r}; expected one of {sorted(PAPER_S_CURVES)}')
     p = PAPER_S_CURVES[name]
-    prog = s_curve(axis, acceleration_m_s2=p["acceleration_mm_s2"] * 1e-3,
-                   velocity_m_s=p["velocity_mm_s"] * 1e-3,
-                   distance_m=p["distance_mm"] * 1e-3, **kwargs)
+    prog = s_curve(axis, acceleration_m_s2=p['acceleration_mm_s2'] * 1e-3,
+                   velocity_m_s=p['velocity_mm_s'] * 1e-3,
+                   distance_m=p['distance_mm'] * 1e-3, **kwargs)
     meta = dict(prog.metadata, paper_name=name)
     return MotionProgram(name, prog.sample_period_s, prog.time_s, prog.position_m,
                          prog.velocity_m_s, prog.acceleration_m_s2, meta)
@@ -438,8 +444,10 @@ def paper_s_curve(name: str, axis: str = "x", **kwargs) -> MotionProgram:
 # --------------------------------------------------------------------------- sinusoid
 
 def _on_axes(start, axes, q, dq, ddq):
-    """(position, velocity, acceleration) arrays: the 1-D motion q on the listed axes,
-    the other axes standing at the start."""
+    """
+    (position, velocity, acceleration) arrays: the 1-D motion q on the listed axes,
+    the other axes standing at the start.
+    """
     position = np.tile(start, (q.shape[0], 1))
     velocity = np.zeros_like(position)
     acceleration = np.zeros_like(position)
@@ -452,9 +460,10 @@ def _on_axes(start, axes, q, dq, ddq):
 
 
 def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
-             axes=("x", "y"), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
+             axes=('x', 'y'), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S, periods: int = 1) -> MotionProgram:
-    """The learning motion: one sinusoidal period per listed axis, one reversal at T_h.
+    """
+    The learning motion: one sinusoidal period per listed axis, one reversal at T_h.
 
     q(t) = q0 + direction * A (1 - cos(pi t / T_h)), 0 <= t <= 2 T_h, A = a T_h^2 / pi^2:
     starts and ends at rest at q0, and at t = T_h the axis reverses (direction +1: from
@@ -463,18 +472,18 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
     the motion repeats: every reversal after the first alternates direction and is smooth,
     so per-direction learning sees both directions in one motion.
     """
-    a = _check_positive(reverse_acceleration_m_s2, "reverse_acceleration_m_s2")
-    half_s = _check_positive(half_period_s, "half_period_s")
-    dwell_s = _check_non_negative(dwell_s, "dwell_s")
-    ts = _check_positive(sample_period_s, "sample_period_s")
-    start = _check_point(start_m, "start_m")
+    a = _check_positive(reverse_acceleration_m_s2, 'reverse_acceleration_m_s2')
+    half_s = _check_positive(half_period_s, 'half_period_s')
+    dwell_s = _check_non_negative(dwell_s, 'dwell_s')
+    ts = _check_positive(sample_period_s, 'sample_period_s')
+    start = _check_point(start_m, 'start_m')
     axes = tuple(axes)
     if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
-        raise ValueError(f"axes must be distinct names from {AXES}, got {axes!r}")
+        raise ValueError(f'axes must be distinct names from {AXES}, got {axes!r}')
     if direction not in (1, -1):
-        raise ValueError(f"direction must be +1 or -1, got {direction!r}")
+        raise ValueError(f'direction must be +1 or -1, got {direction!r}')
     if isinstance(periods, bool) or int(periods) != periods or periods < 1:
-        raise ValueError(f"periods must be an integer >= 1, got {periods!r}")
+        raise ValueError(f'periods must be an integer >= 1, got {periods!r}')
     span_s = 2.0 * half_s * int(periods)
 
     omega_rad_s = math.pi / half_s
@@ -493,32 +502,33 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
 
     position, velocity, acceleration = _on_axes(start, axes, q, dq, ddq)
     metadata = {
-        "motion": "sinusoid",
-        "reverse_acceleration_m_s2": a,
-        "half_period_s": half_s,
-        "amplitude_m": amplitude_m,
-        "angular_velocity_rad_s": omega_rad_s,
-        "peak_velocity_m_s": amplitude_m * omega_rad_s,
-        "axes": axes,
-        "start_m": (float(start[0]), float(start[1])),
-        "direction": int(direction),
-        "dwell_s": dwell_s,
-        "reversal_time_s": dwell_s + half_s,
+        'motion': 'sinusoid',
+        'reverse_acceleration_m_s2': a,
+        'half_period_s': half_s,
+        'amplitude_m': amplitude_m,
+        'angular_velocity_rad_s': omega_rad_s,
+        'peak_velocity_m_s': amplitude_m * omega_rad_s,
+        'axes': axes,
+        'start_m': (float(start[0]), float(start[1])),
+        'direction': int(direction),
+        'dwell_s': dwell_s,
+        'reversal_time_s': dwell_s + half_s,
         # (time, new direction) of every reversal: at T_h, 2 T_h, ... within the motion.
-        "reversal_times_s": [(dwell_s + j * half_s, -int(direction) if j % 2 else int(direction))
+        'reversal_times_s': [(dwell_s + j * half_s, -int(direction) if j % 2 else int(direction))
                              for j in range(1, 2 * int(periods))],
-        "periods": int(periods),
-        "motion_end_time_s": dwell_s + span_s,
+        'periods': int(periods),
+        'motion_end_time_s': dwell_s + span_s,
     }
-    name = f"sinusoid_a{a * 1e3:g}mm_s2_Th{half_s:g}s"
+    name = f'sinusoid_a{a * 1e3:g}mm_s2_Th{half_s:g}s'
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
 
 
 def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
-                    axes=("x", "y"), start_m=(0.0, 0.0), reversals: int = 1,
+                    axes=('x', 'y'), start_m=(0.0, 0.0), reversals: int = 1,
                     dwell_s: float = 0.05,
                     sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> MotionProgram:
-    """The short learning motion: reversals under a constant reverse acceleration.
+    """
+    The short learning motion: reversals under a constant reverse acceleration.
 
     Near an axis reversal a circle of radius R at angular velocity omega moves with the
     constant acceleration R omega^2 (to cos(omega t)); the paper learns on R = 50 mm circles,
@@ -528,18 +538,18 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
     to rest after the last one at its start point. Velocity profile for one reversal:
     0 -> a t1 -> -a t1 -> 0; reversal at 2 t1 with new direction -1, the next into +1.
     """
-    a = _check_positive(reverse_acceleration_m_s2, "reverse_acceleration_m_s2")
-    t1 = _check_positive(approach_s, "approach_s")
-    dwell_s = _check_non_negative(dwell_s, "dwell_s")
-    ts = _check_positive(sample_period_s, "sample_period_s")
-    start = _check_point(start_m, "start_m")
+    a = _check_positive(reverse_acceleration_m_s2, 'reverse_acceleration_m_s2')
+    t1 = _check_positive(approach_s, 'approach_s')
+    dwell_s = _check_non_negative(dwell_s, 'dwell_s')
+    ts = _check_positive(sample_period_s, 'sample_period_s')
+    start = _check_point(start_m, 'start_m')
     axes = tuple(axes)
     if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
-        raise ValueError(f"axes must be distinct names from {AXES}, got {axes!r}")
+        raise ValueError(f'axes must be distinct names from {AXES}, got {axes!r}')
     if isinstance(reversals, bool) or int(reversals) != reversals or reversals < 1 \
             or reversals % 2 == 0:
         # An odd count brings the axis back to its start, so trials do not walk the table.
-        raise ValueError(f"reversals must be an odd integer >= 1, got {reversals!r}")
+        raise ValueError(f'reversals must be an odd integer >= 1, got {reversals!r}')
     n = int(reversals)
     # Segments of constant acceleration: +a for t1, then n of 2 t1 alternating, then the
     # last t1 that brings the axis to rest (sign opposite to the last long segment).
@@ -556,18 +566,18 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
     q, dq, ddq = _evaluate_segments(t, segments)
     position, velocity, acceleration = _on_axes(start, axes, q, dq, ddq)
     metadata = {
-        "motion": "reversal",
-        "reverse_acceleration_m_s2": a,
-        "approach_s": t1,
-        "axes": axes,
-        "start_m": (float(start[0]), float(start[1])),
-        "dwell_s": dwell_s,
-        "peak_velocity_m_s": a * t1,
-        "reversal_times_s": [(dwell_s + (2 * j + 2) * t1, -1 if j % 2 == 0 else 1)
+        'motion': 'reversal',
+        'reverse_acceleration_m_s2': a,
+        'approach_s': t1,
+        'axes': axes,
+        'start_m': (float(start[0]), float(start[1])),
+        'dwell_s': dwell_s,
+        'peak_velocity_m_s': a * t1,
+        'reversal_times_s': [(dwell_s + (2 * j + 2) * t1, -1 if j % 2 == 0 else 1)
                              for j in range(n)],
-        "motion_end_time_s": t0,
+        'motion_end_time_s': t0,
     }
-    name = f"reversal_a{a * 1e3:g}mm_s2"
+    name = f'reversal_a{a * 1e3:g}mm_s2'
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
 
 
@@ -577,11 +587,11 @@ def _points_array(value, name: str, m: int) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: not a numeric array") from None
+        raise ValueError(f'{name}: not a numeric array') from None
     if arr.shape != (m, len(AXES)):
-        raise ValueError(f"{name} must have shape ({m}, {len(AXES)}), got {arr.shape}")
+        raise ValueError(f'{name} must have shape ({m}, {len(AXES)}), got {arr.shape}')
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains non-finite values")
+        raise ValueError(f'{name} contains non-finite values')
     return arr
 
 
@@ -628,8 +638,9 @@ def _central_differences(position_m: np.ndarray, ts: float):
 
 def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=None,
                 sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
-                name: str = "program") -> MotionProgram:
-    """A sparse point list (JointTrajectory style) resampled at the servo period.
+                name: str = 'program') -> MotionProgram:
+    """
+    A sparse point list (JointTrajectory style) resampled at the servo period.
 
     ``time_s`` (M,) from the start (first time 0, strictly increasing), ``positions_m``
     (M, 2), optional ``velocities_m_s`` and ``accelerations_m_s2`` (M, 2), columns x, y.
@@ -643,32 +654,32 @@ def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=Non
     the first servo instant at or after the last point; past the last point the
     interpolant is held at its end value.
     """
-    ts = _check_positive(sample_period_s, "sample_period_s")
+    ts = _check_positive(sample_period_s, 'sample_period_s')
     try:
         t_pts = np.asarray(time_s, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError("time_s: not a numeric array") from None
+        raise ValueError('time_s: not a numeric array') from None
     if t_pts.ndim != 1:
-        raise ValueError(f"time_s must be 1-D, got shape {t_pts.shape}")
+        raise ValueError(f'time_s must be 1-D, got shape {t_pts.shape}')
     m = t_pts.shape[0]
     if m == 0:
-        raise ValueError("no points")
+        raise ValueError('no points')
     if m < 2:
-        raise ValueError("need at least 2 points")
+        raise ValueError('need at least 2 points')
     if not np.all(np.isfinite(t_pts)):
-        raise ValueError("time_s contains non-finite values")
+        raise ValueError('time_s contains non-finite values')
     if t_pts[0] != 0.0:
-        raise ValueError(f"the first point must be at time 0, got {t_pts[0]!r} s")
+        raise ValueError(f'the first point must be at time 0, got {t_pts[0]!r} s')
     if not np.all(np.diff(t_pts) > 0.0):
-        raise ValueError("time_s must be strictly increasing")
-    pos = _points_array(positions_m, "positions_m", m)
-    vel = None if velocities_m_s is None else _points_array(velocities_m_s, "velocities_m_s", m)
+        raise ValueError('time_s must be strictly increasing')
+    pos = _points_array(positions_m, 'positions_m', m)
+    vel = None if velocities_m_s is None else _points_array(velocities_m_s, 'velocities_m_s', m)
     acc = None if accelerations_m_s2 is None else _points_array(
-        accelerations_m_s2, "accelerations_m_s2", m)
+        accelerations_m_s2, 'accelerations_m_s2', m)
     if acc is not None and vel is None:
-        raise ValueError("accelerations_m_s2 given without velocities_m_s")
-    interpolation = ("quintic_hermite" if acc is not None else
-                     "cubic_hermite" if vel is not None else "cubic_spline")
+        raise ValueError('accelerations_m_s2 given without velocities_m_s')
+    interpolation = ('quintic_hermite' if acc is not None else
+                     'cubic_hermite' if vel is not None else 'cubic_spline')
 
     tol_s = _time_tolerance_s(ts)
     if np.max(np.abs(t_pts - np.arange(m) * ts)) <= tol_s:
@@ -677,19 +688,19 @@ def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=Non
             vel_fd, acc_fd = _central_differences(pos, ts)
             vel = vel_fd if vel is None else vel
             acc = acc_fd if acc is None else acc
-        meta = {"source": "points", "interpolation": "servo_grid", "point_count": m}
+        meta = {'source': 'points', 'interpolation': 'servo_grid', 'point_count': m}
         return MotionProgram(name, ts, t_pts, pos, vel, acc, meta)
 
     t = _sample_times_s(float(t_pts[-1]), ts)
     t_eval = np.minimum(t, t_pts[-1])
-    if interpolation == "cubic_spline":
-        spline = CubicSpline(t_pts, pos, axis=0, bc_type="clamped")
+    if interpolation == 'cubic_spline':
+        spline = CubicSpline(t_pts, pos, axis=0, bc_type='clamped')
         position, velocity, acceleration = spline(t_eval), spline(t_eval, 1), spline(t_eval, 2)
     else:
-        i = np.clip(np.searchsorted(t_pts, t_eval, side="right") - 1, 0, m - 2)
+        i = np.clip(np.searchsorted(t_pts, t_eval, side='right') - 1, 0, m - 2)
         h = (t_pts[i + 1] - t_pts[i])[:, None]
         s = ((t_eval - t_pts[i])[:, None]) / h
-        if interpolation == "quintic_hermite":
+        if interpolation == 'quintic_hermite':
             position, velocity, acceleration = _hermite_quintic(
                 s, h, pos[i], vel[i], acc[i], pos[i + 1], vel[i + 1], acc[i + 1])
         else:
@@ -703,5 +714,5 @@ def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=Non
         velocity[k[on_grid]] = vel[on_grid]
     if acc is not None:
         acceleration[k[on_grid]] = acc[on_grid]
-    meta = {"source": "points", "interpolation": interpolation, "point_count": m}
+    meta = {'source': 'points', 'interpolation': interpolation, 'point_count': m}
     return MotionProgram(name, ts, t, position, velocity, acceleration, meta)

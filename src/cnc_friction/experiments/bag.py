@@ -1,4 +1,5 @@
-"""Recording runs as a rosbag2 (with the rosbags package), for ros2 bag, PlotJuggler or
+"""
+Recording runs as a rosbag2 (with the rosbags package), for ros2 bag, PlotJuggler or
 Foxglove to replay.
 
 Each run of the experiments becomes three topics under its name, one message per servo
@@ -26,9 +27,9 @@ def write_bag(path: str, records: dict, progress=None) -> str:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    JointState = store.types["sensor_msgs/msg/JointState"]
-    Header = store.types["std_msgs/msg/Header"]
-    Time = store.types["builtin_interfaces/msg/Time"]
+    JointState = store.types['sensor_msgs/msg/JointState']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
     import numpy as np
 
     out = Path(path)
@@ -38,13 +39,13 @@ def write_bag(path: str, records: dict, progress=None) -> str:
     t0_ns = 0
     with Writer(out, version=BAG_VERSION) as writer:
         for i, (run, rec) in enumerate(records.items()):
-            topic = "/" + run.replace(".", "_")
-            conns = {kind: writer.add_connection(f"{topic}/{kind}", JointState.__msgtype__,
+            topic = '/' + run.replace('.', '_')
+            conns = {kind: writer.add_connection(f'{topic}/{kind}', JointState.__msgtype__,
                                                  typestore=store)
-                     for kind in ("joint_states", "joint_command", "tracking_error")}
+                     for kind in ('joint_states', 'joint_command', 'tracking_error')}
             cols = {(a, c): rec.get(a, c) for a in AXES for c in (
-                "position_feedback_m", "velocity_feedback_m_s", "current_command_A",
-                "position_command_m", "velocity_command_m_s", "velocity_pulse_m_s")}
+                'position_feedback_m', 'velocity_feedback_m_s', 'current_command_A',
+                'position_command_m', 'velocity_command_m_s', 'velocity_pulse_m_s')}
             ts_ns = int(round(rec.sample_period_s * 1e9))
             for k in range(len(rec)):
                 stamp_ns = t0_ns + k * ts_ns
@@ -56,19 +57,19 @@ def write_bag(path: str, records: dict, progress=None) -> str:
                                       position=np.array(p, dtype=np.float64),
                                       velocity=np.array(v, dtype=np.float64),
                                       effort=np.array(e, dtype=np.float64))
-                fb = msg([cols[a, "position_feedback_m"][k] for a in AXES],
-                         [cols[a, "velocity_feedback_m_s"][k] for a in AXES],
-                         [cols[a, "current_command_A"][k] for a in AXES])
-                cmd = msg([cols[a, "position_command_m"][k] for a in AXES],
-                          [cols[a, "velocity_command_m_s"][k] for a in AXES],
-                          [cols[a, "velocity_pulse_m_s"][k] for a in AXES])
-                err = msg([cols[a, "position_command_m"][k] - cols[a, "position_feedback_m"][k]
+                fb = msg([cols[a, 'position_feedback_m'][k] for a in AXES],
+                         [cols[a, 'velocity_feedback_m_s'][k] for a in AXES],
+                         [cols[a, 'current_command_A'][k] for a in AXES])
+                cmd = msg([cols[a, 'position_command_m'][k] for a in AXES],
+                          [cols[a, 'velocity_command_m_s'][k] for a in AXES],
+                          [cols[a, 'velocity_pulse_m_s'][k] for a in AXES])
+                err = msg([cols[a, 'position_command_m'][k] - cols[a, 'position_feedback_m'][k]
                            for a in AXES], [], [])
-                for kind, m in (("joint_states", fb), ("joint_command", cmd),
-                                ("tracking_error", err)):
+                for kind, m in (('joint_states', fb), ('joint_command', cmd),
+                                ('tracking_error', err)):
                     writer.write(conns[kind], stamp_ns,
                                  store.serialize_cdr(m, JointState.__msgtype__))
             t0_ns += len(rec) * ts_ns + int(GAP_S * 1e9)
             if progress is not None:
-                progress(f"bag: {run} ({i + 1}/{len(records)})")
+                progress(f'bag: {run} ({i + 1}/{len(records)})')
     return str(out)

@@ -1,4 +1,5 @@
-"""The calibration experiment: does the default machine reproduce the paper's Table 3 WTFC row?
+"""
+The calibration experiment: does the default machine reproduce the paper's Table 3 WTFC row?
 
 Circles R = 25 mm at F = 500, 1000, 2000, 3000 mm/min, each run four ways on a fresh
 machine (core runner, no ROS):
@@ -33,7 +34,7 @@ from ..core.compensation import PulseFunctions
 from ..core.observer_tuning import observer_bandwidth_rad_s, tune_bandwidth
 from . import paper_tables
 
-SCHEMA = "cnc_friction.calibration/1"
+SCHEMA = 'cnc_friction.calibration/1'
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
@@ -41,7 +42,7 @@ RADIUS_M = 0.025
 # uncompensated circle at the same feed, used for every mode at that feed.
 MONITORING_TIME_S = None
 BAND = 0.35
-MODES = ("none", "friction_free", "hand_pulse", "dob", "dob_paper")
+MODES = ('none', 'friction_free', 'hand_pulse', 'dob', 'dob_paper')
 
 # Chosen by the small scan in scan_hand_pulse() at F = 1000 mm/min (amplitudes 1..5 mm/s,
 # durations 10..60 ms): 1 mm/s for 40 ms gave the smallest peak contour error over both
@@ -58,9 +59,9 @@ PAPER_TABLE3_HEADER_INFERENCE = paper_tables.TABLE3_HEADER_INFERENCE
 PAPER_TABLE3 = paper_tables.TABLE3
 
 # Indicator keys kept per run: the eight indicators, J per axis, reversal counts.
-RUN_KEYS = tuple(f"{a}_{k}" for a in ("x", "y") for k in ind.INDICATOR_KEYS) + (
-    "J_x_um", "J_y_um", "x_reversal_count", "y_reversal_count", "x_monitoring_time_s",
-    "y_monitoring_time_s")
+RUN_KEYS = tuple(f'{a}_{k}' for a in ('x', 'y') for k in ind.INDICATOR_KEYS) + (
+    'J_x_um', 'J_y_um', 'x_reversal_count', 'y_reversal_count', 'x_monitoring_time_s',
+    'y_monitoring_time_s')
 
 
 def paper_row(feed_mm_min: float) -> dict | None:
@@ -87,7 +88,7 @@ def _clean(value):
         return str(value)
     if not math.isfinite(f):
         return None
-    if float(f).is_integer() and type(value).__name__.startswith("int"):
+    if float(f).is_integer() and type(value).__name__.startswith('int'):
         return int(f)
     return f
 
@@ -101,25 +102,27 @@ def circle_program(feed_mm_min: float, radius_m: float = RADIUS_M,
 
 def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, mode: str,
              hand_pulse=HAND_PULSE, monitoring_time_s: float | None = MONITORING_TIME_S) -> dict:
-    """One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``, over
-    ``monitoring_time_s`` or (None) the reconstructed Tm of the uncompensated circle."""
+    """
+    One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``, over
+    ``monitoring_time_s`` or (None) the reconstructed Tm of the uncompensated circle.
+    """
     program = circle_program(feed_mm_min, radius_m, config.controller.sample_period_s)
-    none = runner.run_motion(program, config, "none")
+    none = runner.run_motion(program, config, 'none')
     tm = (ind.reconstructed_monitoring_times_s(none) if monitoring_time_s is None
           else monitoring_time_s)
-    if mode == "none":
+    if mode == 'none':
         record = none
-    elif mode == "friction_free":
-        record = runner.run_motion(program, config, "none", friction_free=True)
-    elif mode == "hand_pulse":
-        record = runner.run_motion(program, config, "pulse",
+    elif mode == 'friction_free':
+        record = runner.run_motion(program, config, 'none', friction_free=True)
+    elif mode == 'hand_pulse':
+        record = runner.run_motion(program, config, 'pulse',
                                    PulseFunctions.constant(hand_pulse[0], hand_pulse[1]))
-    elif mode in ("dob", "dob_paper"):
+    elif mode in ('dob', 'dob_paper'):
         record = runner.run_motion(program, config, mode)
     else:
-        raise ValueError(f"unknown calibration mode {mode!r}; expected one of {MODES}")
-    values = ind.motion_indicators(record, tm, contour="circle",
-                                   center_m=program.metadata["center_m"], radius_m=radius_m)
+        raise ValueError(f'unknown calibration mode {mode!r}; expected one of {MODES}')
+    values = ind.motion_indicators(record, tm, contour='circle',
+                                   center_m=program.metadata['center_m'], radius_m=radius_m)
     return {k: values[k] for k in RUN_KEYS}
 
 
@@ -133,9 +136,9 @@ def _pool_context():
     # a lock another thread held at the fork: Python threads, or the C++ threads of a ROS
     # middleware (invisible to threading), so once rclpy is loaded use spawn.
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1 and "rclpy" not in sys.modules:
-        return multiprocessing.get_context("fork")
-    return multiprocessing.get_context("spawn")
+    if 'fork' in methods and threading.active_count() == 1 and 'rclpy' not in sys.modules:
+        return multiprocessing.get_context('fork')
+    return multiprocessing.get_context('spawn')
 
 
 def _map(jobs: list, processes: int, progress):
@@ -161,22 +164,22 @@ def _versions() -> dict:
     import scipy
 
     from .. import __version__
-    return {"cnc_friction": __version__, "python": platform.python_version(),
-            "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "platform": sys.platform}
+    return {'cnc_friction': __version__, 'python': platform.python_version(),
+            'numpy': numpy.__version__, 'scipy': scipy.__version__,
+            'platform': sys.platform}
 
 
 def _observer_report(config: runner.MachineConfig) -> dict:
     g = observer_bandwidth_rad_s(config)
     fixed = config.controller.observer.bandwidth_rad_s > 0.0
-    out = {"source": "configured" if fixed else "stated tuning rule, core/observer_tuning.py",
-           "dob_paper_g_rad_s": config.controller.observer.paper_bandwidth_rad_s}
-    for axis, gi in zip(("x", "y"), g):
-        row = {"g_rad_s": float(gi), "g_hz": float(gi) / (2.0 * math.pi)}
+    out = {'source': 'configured' if fixed else 'stated tuning rule, core/observer_tuning.py',
+           'dob_paper_g_rad_s': config.controller.observer.paper_bandwidth_rad_s}
+    for axis, gi in zip(('x', 'y'), g):
+        row = {'g_rad_s': float(gi), 'g_hz': float(gi) / (2.0 * math.pi)}
         if not fixed:
             _, why = tune_bandwidth(config.plant.axis(axis), config.controller.axis(axis),
                                     config.controller.sample_period_s)
-            row["bounded_by"] = why
+            row['bounded_by'] = why
         out[axis] = row
     return out
 
@@ -191,7 +194,8 @@ def run_calibration(config: runner.MachineConfig | None = None,
                     feeds_mm_min=FEEDS_MM_MIN, radius_m: float = RADIUS_M,
                     hand_pulse=HAND_PULSE, monitoring_time_s: float = MONITORING_TIME_S,
                     progress=None, modes=MODES, processes: int = 2, band: float = BAND) -> dict:
-    """Run the calibration experiment and return its result dict (see module docstring).
+    """
+    Run the calibration experiment and return its result dict (see module docstring).
 
     hand_pulse: (amplitude m/s, duration s) of the reference pulse.
     progress: called as progress(dict) after each run, in a fixed order, with keys
@@ -202,35 +206,35 @@ def run_calibration(config: runner.MachineConfig | None = None,
     config = copy.deepcopy(config or runner.MachineConfig())
     feeds = [float(f) for f in feeds_mm_min]
     if not feeds:
-        raise ValueError("no feeds given")
+        raise ValueError('no feeds given')
     for f in feeds:
         if not (math.isfinite(f) and f > 0.0):
-            raise ValueError(f"feed must be finite and > 0 mm/min, got {f!r}")
+            raise ValueError(f'feed must be finite and > 0 mm/min, got {f!r}')
     if not (math.isfinite(radius_m) and radius_m > 0.0):
-        raise ValueError(f"radius must be finite and > 0 m, got {radius_m!r}")
+        raise ValueError(f'radius must be finite and > 0 m, got {radius_m!r}')
     amp, dur = (float(hand_pulse[0]), float(hand_pulse[1]))
     if not (amp >= 0.0 and dur >= 0.0 and math.isfinite(amp) and math.isfinite(dur)):
-        raise ValueError(f"hand pulse must be (amplitude >= 0 m/s, duration >= 0 s), got {hand_pulse!r}")
+        raise ValueError(f'hand pulse must be (amplitude >= 0 m/s, duration >= 0 s), got {hand_pulse!r}')
     modes = tuple(modes)
     for m in modes:
         if m not in MODES:
-            raise ValueError(f"unknown calibration mode {m!r}; expected one of {MODES}")
-    if "none" not in modes:
+            raise ValueError(f'unknown calibration mode {m!r}; expected one of {MODES}')
+    if 'none' not in modes:
         raise ValueError("the calibration needs mode 'none' (the uncompensated runs)")
     # Fail early on a circle too short for its speed ramps, before any worker starts.
     for f in feeds:
         circle_program(f, radius_m, config.controller.sample_period_s)
 
     # Computed here (once) so forked workers inherit the rule's cache.
-    observer = _observer_report(config) if ("dob" in modes or "dob_paper" in modes) else None
+    observer = _observer_report(config) if ('dob' in modes or 'dob_paper' in modes) else None
 
     jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
 
     def report(i, job, result):
         if progress:
-            progress({"index": i + 1, "total": len(jobs), "feed_mm_min": job[1],
-                      "mode": job[3],
-                      "x_contour_error_peak_um": result["x_contour_error_peak_um"]})
+            progress({'index': i + 1, 'total': len(jobs), 'feed_mm_min': job[1],
+                      'mode': job[3],
+                      'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
     results = _map(jobs, processes, report)
     by_case = {(j[1], j[3]): r for j, r in zip(jobs, results)}
@@ -239,89 +243,89 @@ def run_calibration(config: runner.MachineConfig | None = None,
     for f in feeds:
         paper = paper_row(f)
         runs = {m: by_case[(f, m)] for m in modes}
-        none_x = {k: runs["none"][f"x_{k}"] for k in ind.INDICATOR_KEYS}
+        none_x = {k: runs['none'][f'x_{k}'] for k in ind.INDICATOR_KEYS}
         row = {
-            "feed_mm_min": f,
-            "reverse_acceleration_mm_s2": trajectory.mm_min_to_m_s(f) ** 2 / radius_m * 1e3,
-            "paper": paper,
-            "runs": runs,
+            'feed_mm_min': f,
+            'reverse_acceleration_mm_s2': trajectory.mm_min_to_m_s(f) ** 2 / radius_m * 1e3,
+            'paper': paper,
+            'runs': runs,
         }
-        peak = none_x["contour_error_peak_um"]
+        peak = none_x['contour_error_peak_um']
         if paper is not None and math.isclose(radius_m, RADIUS_M):
-            wtfc = paper["WTFC"]
+            wtfc = paper['WTFC']
             ratios = {k: _ratio(none_x[k], wtfc[k]) for k in PAPER_TABLE3_ORDER}
-            row["paper_wtfc_peak_contour_error_um"] = wtfc["contour_error_peak_um"]
-            row["ratio_to_paper_wtfc"] = ratios
+            row['paper_wtfc_peak_contour_error_um'] = wtfc['contour_error_peak_um']
+            row['ratio_to_paper_wtfc'] = ratios
             # All four uncompensated X numbers of Table 3 at this feed.
-            row["within_band"] = all(r is not None and abs(r - 1.0) <= band
+            row['within_band'] = all(r is not None and abs(r - 1.0) <= band
                                      for r in ratios.values())
-            for m in ("dob", "dob_paper"):
+            for m in ('dob', 'dob_paper'):
                 if m in modes:
-                    row[f"ratio_{m}_to_paper_wdob"] = {
-                        k: _ratio(runs[m][f"x_{k}"], paper["WDOB"][k]) for k in PAPER_TABLE3_ORDER}
-            if "dob_paper" in modes:
-                r = row["ratio_dob_paper_to_paper_wdob"]["contour_error_peak_um"]
-                row["dob_paper_within_band"] = bool(r is not None and abs(r - 1.0) <= band)
+                    row[f'ratio_{m}_to_paper_wdob'] = {
+                        k: _ratio(runs[m][f'x_{k}'], paper['WDOB'][k]) for k in PAPER_TABLE3_ORDER}
+            if 'dob_paper' in modes:
+                r = row['ratio_dob_paper_to_paper_wdob']['contour_error_peak_um']
+                row['dob_paper_within_band'] = bool(r is not None and abs(r - 1.0) <= band)
         else:
             # Not a Table 3 case (other feed or radius): nothing to compare with.
-            row["paper_wtfc_peak_contour_error_um"] = None
-            row["ratio_to_paper_wtfc"] = None
-            row["within_band"] = None
-        if "friction_free" in modes:
-            floor = runs["friction_free"]["x_contour_error_peak_um"]
-            row["friction_free_floor_x_contour_error_peak_um"] = floor
-        for m in ("dob", "dob_paper"):
+            row['paper_wtfc_peak_contour_error_um'] = None
+            row['ratio_to_paper_wtfc'] = None
+            row['within_band'] = None
+        if 'friction_free' in modes:
+            floor = runs['friction_free']['x_contour_error_peak_um']
+            row['friction_free_floor_x_contour_error_peak_um'] = floor
+        for m in ('dob', 'dob_paper'):
             if m in modes and peak:
-                row[f"{m}_reduction_x_peak"] = 1.0 - runs[m]["x_contour_error_peak_um"] / peak
-        if "hand_pulse" in modes and peak:
-            row["hand_pulse_reduction_x_peak"] = (
-                1.0 - runs["hand_pulse"]["x_contour_error_peak_um"] / peak)
+                row[f'{m}_reduction_x_peak'] = 1.0 - runs[m]['x_contour_error_peak_um'] / peak
+        if 'hand_pulse' in modes and peak:
+            row['hand_pulse_reduction_x_peak'] = (
+                1.0 - runs['hand_pulse']['x_contour_error_peak_um'] / peak)
         rows.append(row)
 
-    order = sorted(rows, key=lambda r: r["feed_mm_min"])
-    series = [[r["runs"]["none"][f"x_{k}"] for r in order] for k in PAPER_TABLE3_ORDER]
+    order = sorted(rows, key=lambda r: r['feed_mm_min'])
+    series = [[r['runs']['none'][f'x_{k}'] for r in order] for k in PAPER_TABLE3_ORDER]
     rising = bool(len(order) >= 2 and all(b > a for v in series for a, b in zip(v, v[1:])))
-    bands = [r["within_band"] for r in rows if r["within_band"] is not None]
+    bands = [r['within_band'] for r in rows if r['within_band'] is not None]
     summary = {
-        "criterion": (f"the four uncompensated X indicators within +/-{band:.0%} of Table 3's "
+        'criterion': (f"the four uncompensated X indicators within +/-{band:.0%} of Table 3's "
                       "WTFC values at each feed (16 numbers), each rising with feed"),
-        "all_within_band": bool(bands) and all(bands) if bands else None,
-        "rising_with_feed": rising if len(order) >= 2 else None,
+        'all_within_band': bool(bands) and all(bands) if bands else None,
+        'rising_with_feed': rising if len(order) >= 2 else None,
     }
-    dob_bands = [r["dob_paper_within_band"] for r in rows if "dob_paper_within_band" in r]
+    dob_bands = [r['dob_paper_within_band'] for r in rows if 'dob_paper_within_band' in r]
     if dob_bands:
-        summary["dob_paper_x_peaks_within_band"] = f"{sum(dob_bands)}/{len(dob_bands)}"
-    summary["passed"] = (summary["all_within_band"] is not False
-                         and summary["rising_with_feed"] is not False
-                         and summary["all_within_band"] is not None)
+        summary['dob_paper_x_peaks_within_band'] = f'{sum(dob_bands)}/{len(dob_bands)}'
+    summary['passed'] = (summary['all_within_band'] is not False
+                         and summary['rising_with_feed'] is not False
+                         and summary['all_within_band'] is not None)
 
     settings = {
-        "radius_m": radius_m,
-        "feeds_mm_min": feeds,
-        "monitoring_time_s": monitoring_time_s,
-        "band": band,
-        "modes": list(modes),
-        "circle": {"center_m": [0.0, 0.0], "ccw": True,
-                   "defaults": "trajectory.circle defaults (start angle -45 deg, "
-                               "sine-squared speed ramps, 0.1 s dwell)"},
-        "contour": "circle (radial error of the grating feedback against the nominal circle)",
-        "compared_axis": "x",
-        "hand_pulse": {"amplitude_m_s": amp, "duration_s": dur,
-                       "rise_time_s": config.compensation.rise_time_s,
-                       "chosen_by": "manual scan at F = 1000 mm/min (scan_hand_pulse)"},
-        "observer": observer,
-        "machine": _clean(core_params.flatten(config)) if dataclasses.is_dataclass(config)
+        'radius_m': radius_m,
+        'feeds_mm_min': feeds,
+        'monitoring_time_s': monitoring_time_s,
+        'band': band,
+        'modes': list(modes),
+        'circle': {'center_m': [0.0, 0.0], 'ccw': True,
+                   'defaults': 'trajectory.circle defaults (start angle -45 deg, '
+                               'sine-squared speed ramps, 0.1 s dwell)'},
+        'contour': 'circle (radial error of the grating feedback against the nominal circle)',
+        'compared_axis': 'x',
+        'hand_pulse': {'amplitude_m_s': amp, 'duration_s': dur,
+                       'rise_time_s': config.compensation.rise_time_s,
+                       'chosen_by': 'manual scan at F = 1000 mm/min (scan_hand_pulse)'},
+        'observer': observer,
+        'machine': _clean(core_params.flatten(config)) if dataclasses.is_dataclass(config)
         else None,
     }
     return _clean({
-        "schema": SCHEMA,
-        "experiment": "calibration",
-        "paper": {"table": "Table 3", "header_inference": PAPER_TABLE3_HEADER_INFERENCE,
-                  "order": list(PAPER_TABLE3_ORDER)},
-        "settings": settings,
-        "versions": _versions(),
-        "feeds": rows,
-        "summary": summary,
+        'schema': SCHEMA,
+        'experiment': 'calibration',
+        'paper': {'table': 'Table 3', 'header_inference': PAPER_TABLE3_HEADER_INFERENCE,
+                  'order': list(PAPER_TABLE3_ORDER)},
+        'settings': settings,
+        'versions': _versions(),
+        'feeds': rows,
+        'summary': summary,
     })
 
 
@@ -332,10 +336,12 @@ DOB_PAPER_GRID_RAD_S = (6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 30.0
 def calibrate_dob_paper(config: runner.MachineConfig | None = None,
                         grid_rad_s=DOB_PAPER_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
                         processes: int = 2) -> dict:
-    """The bandwidth of ``dob_paper``: on ``grid_rad_s``, the g whose X peak contour errors
+    """
+    The bandwidth of ``dob_paper``: on ``grid_rad_s``, the g whose X peak contour errors
     on the Table 3 circles are closest to the paper's WDOB in the worst of the four feeds
     (smallest max |ratio - 1|). Only the WDOB peaks are fitted; the other 12 numbers are
-    reported against the paper, not fitted."""
+    reported against the paper, not fitted.
+    """
     config = copy.deepcopy(config or runner.MachineConfig())
     configs = []
     for g in grid_rad_s:
@@ -343,17 +349,17 @@ def calibrate_dob_paper(config: runner.MachineConfig | None = None,
         c.controller.observer.paper_bandwidth_rad_s = float(g)
         configs.append(c)
     feeds = [float(f) for f in feeds_mm_min]
-    jobs = [(c, f, RADIUS_M, "dob_paper") for c in configs for f in feeds]
+    jobs = [(c, f, RADIUS_M, 'dob_paper') for c in configs for f in feeds]
     results = _map(jobs, processes, None)
     rows = []
     for i, g in enumerate(grid_rad_s):
-        peaks = [results[i * len(feeds) + j]["x_contour_error_peak_um"] for j in range(len(feeds))]
-        ratios = [p / paper_row(f)["WDOB"]["contour_error_peak_um"] for p, f in zip(peaks, feeds)]
-        rows.append({"g_rad_s": float(g), "x_contour_error_peak_um": peaks,
-                     "ratio_to_paper_wdob": ratios,
-                     "worst_deviation": max(abs(r - 1.0) for r in ratios)})
-    best = min(rows, key=lambda r: (r["worst_deviation"], r["g_rad_s"]))
-    return _clean({"feeds_mm_min": feeds, "grid": rows, "best": best})
+        peaks = [results[i * len(feeds) + j]['x_contour_error_peak_um'] for j in range(len(feeds))]
+        ratios = [p / paper_row(f)['WDOB']['contour_error_peak_um'] for p, f in zip(peaks, feeds)]
+        rows.append({'g_rad_s': float(g), 'x_contour_error_peak_um': peaks,
+                     'ratio_to_paper_wdob': ratios,
+                     'worst_deviation': max(abs(r - 1.0) for r in ratios)})
+    best = min(rows, key=lambda r: (r['worst_deviation'], r['g_rad_s']))
+    return _clean({'feeds_mm_min': feeds, 'grid': rows, 'best': best})
 
 
 SWEEP_GRID_RAD_S = (2.0, 4.0, 7.0, 10.0, 14.0, 20.0, 30.0, 45.0, 70.0, 100.0, 150.0, 250.0)
@@ -364,30 +370,32 @@ def _sweep_job(args):
     c = copy.deepcopy(config)
     c.controller.observer.bandwidth_rad_s = float(g)
     program = circle_program(feed, RADIUS_M, c.controller.sample_period_s)
-    record = runner.run_motion(program, c, "dob")
-    values = ind.motion_indicators(record, tm, contour="circle",
-                                   center_m=program.metadata["center_m"], radius_m=RADIUS_M)
-    return values["x_contour_error_peak_um"]
+    record = runner.run_motion(program, c, 'dob')
+    values = ind.motion_indicators(record, tm, contour='circle',
+                                   center_m=program.metadata['center_m'], radius_m=RADIUS_M)
+    return values['x_contour_error_peak_um']
 
 
 def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
                         grid_rad_s=SWEEP_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
                         processes: int = 2) -> dict:
-    """Glitch reduction (X peak contour error, against none) of an observer with one g on
+    """
+    Glitch reduction (X peak contour error, against none) of an observer with one g on
     both axes, per feed, over ``grid_rad_s``; the rule's g (dob) and the paper's (dob_paper)
-    for marking. Every run judged over the Tm of the uncompensated circle at its feed."""
+    for marking. Every run judged over the Tm of the uncompensated circle at its feed.
+    """
     config = copy.deepcopy(config or runner.MachineConfig())
     feeds = [float(f) for f in feeds_mm_min]
     none, tms = {}, {}
     for f in feeds:
         rec = runner.run_motion(circle_program(f, RADIUS_M, config.controller.sample_period_s),
-                                config, "none")
+                                config, 'none')
         tms[f] = ind.reconstructed_monitoring_times_s(rec)
-        none[f] = ind.motion_indicators(rec, tms[f], contour="circle", center_m=(0.0, 0.0),
-                                        radius_m=RADIUS_M)["x_contour_error_peak_um"]
+        none[f] = ind.motion_indicators(rec, tms[f], contour='circle', center_m=(0.0, 0.0),
+                                        radius_m=RADIUS_M)['x_contour_error_peak_um']
     rule_g = observer_bandwidth_rad_s(config)[0]
     paper_g = config.controller.observer.paper_bandwidth_rad_s
-    grid = sorted(set(float(g) for g in grid_rad_s) | {float(rule_g), float(paper_g)})
+    grid = sorted({float(g) for g in grid_rad_s} | {float(rule_g), float(paper_g)})
     jobs = [(config, f, g, tms[f]) for f in feeds for g in grid]
     if processes <= 1:
         peaks = [_sweep_job(j) for j in jobs]
@@ -397,12 +405,12 @@ def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
     rows = {}
     for i, f in enumerate(feeds):
         p = peaks[i * len(grid):(i + 1) * len(grid)]
-        rows[f"{f:g}"] = {"none_x_contour_error_peak_um": none[f],
-                          "x_contour_error_peak_um": p,
-                          "reduction_pct": [100.0 * (1.0 - v / none[f]) for v in p]}
-    return _clean({"g_rad_s": grid, "feeds_mm_min": feeds, "by_feed": rows,
-                   "dob_g_rad_s": rule_g, "dob_paper_g_rad_s": paper_g,
-                   "axis": "x", "indicator": "contour_error_peak_um"})
+        rows[f'{f:g}'] = {'none_x_contour_error_peak_um': none[f],
+                          'x_contour_error_peak_um': p,
+                          'reduction_pct': [100.0 * (1.0 - v / none[f]) for v in p]}
+    return _clean({'g_rad_s': grid, 'feeds_mm_min': feeds, 'by_feed': rows,
+                   'dob_g_rad_s': rule_g, 'dob_paper_g_rad_s': paper_g,
+                   'axis': 'x', 'indicator': 'contour_error_peak_um'})
 
 
 def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: float = 1000.0,
@@ -410,24 +418,25 @@ def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: flo
                     durations_s=HAND_PULSE_SCAN_DURATIONS_S,
                     monitoring_time_s: float = MONITORING_TIME_S, processes: int = 2,
                     progress=None) -> dict:
-    """The small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
+    """
+    The small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
 
     ``best`` minimises the larger of the X and Y peak contour errors.
     """
     config = copy.deepcopy(config or runner.MachineConfig())
     pulses = [(float(a), float(d)) for a in amplitudes_m_s for d in durations_s]
-    jobs = [(config, float(feed_mm_min), radius_m, "hand_pulse", p, monitoring_time_s)
+    jobs = [(config, float(feed_mm_min), radius_m, 'hand_pulse', p, monitoring_time_s)
             for p in pulses]
 
     def report(i, job, result):
         if progress:
-            progress({"index": i + 1, "total": len(jobs), "pulse": job[4],
-                      "x_contour_error_peak_um": result["x_contour_error_peak_um"]})
+            progress({'index': i + 1, 'total': len(jobs), 'pulse': job[4],
+                      'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
     results = _map(jobs, processes, report)
-    grid = [{"amplitude_m_s": p[0], "duration_s": p[1], **r} for p, r in zip(pulses, results)]
-    best = min(grid, key=lambda g: (max(g["x_contour_error_peak_um"],
-                                        g["y_contour_error_peak_um"]),
-                                    g["amplitude_m_s"], g["duration_s"]))
-    return _clean({"feed_mm_min": float(feed_mm_min), "radius_m": radius_m,
-                   "monitoring_time_s": monitoring_time_s, "grid": grid, "best": best})
+    grid = [{'amplitude_m_s': p[0], 'duration_s': p[1], **r} for p, r in zip(pulses, results)]
+    best = min(grid, key=lambda g: (max(g['x_contour_error_peak_um'],
+                                        g['y_contour_error_peak_um']),
+                                    g['amplitude_m_s'], g['duration_s']))
+    return _clean({'feed_mm_min': float(feed_mm_min), 'radius_m': radius_m,
+                   'monitoring_time_s': monitoring_time_s, 'grid': grid, 'best': best})

@@ -1,4 +1,5 @@
-"""The paper's published numbers, for the report to set beside this emulation's results.
+"""
+The paper's published numbers, for the report to set beside this emulation's results.
 
 Feng et al. 2015 kept only Table 3 through the text extraction (see
 /work/shared/paper/NOTES.md); Tables 4 (Y axis) and 5 (S-curves) were lost, and only the
@@ -13,10 +14,10 @@ import math
 # The four numbers of each Table 3 cell, in the table's order. The headers were lost: the
 # mapping below is an inference (see TABLE3_HEADER_INFERENCE), not a recovered fact.
 TABLE3_ORDER = (
-    "contour_error_peak_um",
-    "tracking_error_abs_mean_um",
-    "tracking_error_abs_peak_um",
-    "tracking_error_rms_um",
+    'contour_error_peak_um',
+    'tracking_error_abs_mean_um',
+    'tracking_error_abs_peak_um',
+    'tracking_error_rms_um',
 )
 
 TABLE3_HEADER_INFERENCE = (
@@ -28,22 +29,22 @@ TABLE3_HEADER_INFERENCE = (
     "computed as a = F^2 / R, not recovered.")
 
 TABLE3_RADIUS_MM = 25.0
-TABLE3_METHODS = ("WTFC", "WFC", "WDOB")   # without compensation, with it, with the observer
+TABLE3_METHODS = ('WTFC', 'WFC', 'WDOB')   # without compensation, with it, with the observer
 
 # Feed (mm/min) -> method -> four values in TABLE3_ORDER, micrometres (X-axis reversal).
 TABLE3 = {
-    500.0: {"WTFC": (6.89, 3.33, 6.93, 3.84), "WFC": (2.50, 1.54, 2.53, 1.61),
-            "WDOB": (4.96, 2.24, 4.73, 2.62)},
-    1000.0: {"WTFC": (13.37, 4.70, 13.36, 6.25), "WFC": (2.06, 0.81, 2.07, 0.97),
-             "WDOB": (10.56, 3.19, 10.01, 2.92)},
-    2000.0: {"WTFC": (18.99, 6.26, 19.11, 8.56), "WFC": (4.15, 1.36, 4.09, 1.72),
-             "WDOB": (17.09, 4.63, 16.79, 5.70)},
-    3000.0: {"WTFC": (20.09, 7.46, 20.21, 9.66), "WFC": (5.30, 2.09, 5.29, 2.46),
-             "WDOB": (18.95, 5.84, 17.95, 8.15)},
+    500.0: {'WTFC': (6.89, 3.33, 6.93, 3.84), 'WFC': (2.50, 1.54, 2.53, 1.61),
+            'WDOB': (4.96, 2.24, 4.73, 2.62)},
+    1000.0: {'WTFC': (13.37, 4.70, 13.36, 6.25), 'WFC': (2.06, 0.81, 2.07, 0.97),
+             'WDOB': (10.56, 3.19, 10.01, 2.92)},
+    2000.0: {'WTFC': (18.99, 6.26, 19.11, 8.56), 'WFC': (4.15, 1.36, 4.09, 1.72),
+             'WDOB': (17.09, 4.63, 16.79, 5.70)},
+    3000.0: {'WTFC': (20.09, 7.46, 20.21, 9.66), 'WFC': (5.30, 2.09, 5.29, 2.46),
+             'WDOB': (18.95, 5.84, 17.95, 8.15)},
 }
 
 # Which run mode stands for which column of the paper.
-METHOD_OF_MODE = {"none": "WTFC", "pulse": "WFC", "dob": "WDOB"}
+METHOD_OF_MODE = {'none': 'WTFC', 'pulse': 'WFC', 'dob': 'WDOB'}
 
 # The text's claimed minimum reductions (with compensation against without), percent. The
 # sentence lists four indicator symbols that were lost. For Table 3 the claims equal the
@@ -58,18 +59,18 @@ CLAIM_ORDER_NOTE = (
     "same way (an assumption, as those tables were lost).")
 
 CLAIMED_MIN_REDUCTION_PCT = {
-    "x_circle": dict(zip(TABLE3_ORDER, (63.0, 54.0, 63.0, 58.0))),   # Table 3
-    "y_circle": dict(zip(TABLE3_ORDER, (71.0, 62.0, 71.0, 69.0))),   # Table 4 (lost)
-    "s_curve": dict(zip(TABLE3_ORDER, (76.0, 71.0, 76.0, 75.0))),    # Table 5 (lost)
+    'x_circle': dict(zip(TABLE3_ORDER, (63.0, 54.0, 63.0, 58.0))),   # Table 3
+    'y_circle': dict(zip(TABLE3_ORDER, (71.0, 62.0, 71.0, 69.0))),   # Table 4 (lost)
+    's_curve': dict(zip(TABLE3_ORDER, (76.0, 71.0, 76.0, 75.0))),    # Table 5 (lost)
 }
 CLAIMED_OVERALL_MIN_REDUCTION_PCT = 54.0   # abstract and conclusions: "more than 54%"
 
 # The S-shaped trapezoidal-velocity motions of Section 5 (one axis).
 S_CURVES = {
-    "S1": {"acceleration_mm_s2": 10.0, "velocity_mm_s": 10.0, "distance_mm": 30.0},
-    "S2": {"acceleration_mm_s2": 20.0, "velocity_mm_s": 20.0, "distance_mm": 30.0},
-    "S3": {"acceleration_mm_s2": 20.0, "velocity_mm_s": 30.0, "distance_mm": 50.0},
-    "S4": {"acceleration_mm_s2": 30.0, "velocity_mm_s": 30.0, "distance_mm": 80.0},
+    'S1': {'acceleration_mm_s2': 10.0, 'velocity_mm_s': 10.0, 'distance_mm': 30.0},
+    'S2': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 20.0, 'distance_mm': 30.0},
+    'S3': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 30.0, 'distance_mm': 50.0},
+    'S4': {'acceleration_mm_s2': 30.0, 'velocity_mm_s': 30.0, 'distance_mm': 80.0},
 }
 
 
@@ -103,16 +104,16 @@ def table3_rows() -> list[dict]:
     for feed in sorted(TABLE3):
         cells = {m: table3_cell(feed, m) for m in TABLE3_METHODS}
         rows.append({
-            "feed_mm_min": feed,
-            "reverse_acceleration_mm_s2": reverse_acceleration_mm_s2(feed),
-            "values_um": cells,
-            "reduction_pct": {m: {k: reduction_pct(cells["WTFC"][k], cells[m][k])
-                                  for k in TABLE3_ORDER} for m in ("WFC", "WDOB")},
+            'feed_mm_min': feed,
+            'reverse_acceleration_mm_s2': reverse_acceleration_mm_s2(feed),
+            'values_um': cells,
+            'reduction_pct': {m: {k: reduction_pct(cells['WTFC'][k], cells[m][k])
+                                  for k in TABLE3_ORDER} for m in ('WFC', 'WDOB')},
         })
     return rows
 
 
-def table3_min_reduction_pct(method: str = "WFC") -> dict:
+def table3_min_reduction_pct(method: str = 'WFC') -> dict:
     """Smallest reduction over the feeds per indicator, from Table 3 itself (checks the claim)."""
     rows = table3_rows()
-    return {k: min(r["reduction_pct"][method][k] for r in rows) for k in TABLE3_ORDER}
+    return {k: min(r['reduction_pct'][method][k] for r in rows) for k in TABLE3_ORDER}
