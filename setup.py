@@ -1,7 +1,7 @@
 """ament_python build of cnc_friction (colcon build, pip install -e .)."""
-import re
 from glob import glob
 from pathlib import Path
+import re
 
 from setuptools import find_packages, setup
 

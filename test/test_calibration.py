@@ -2,13 +2,12 @@
 import json
 import math
 
-import pytest
-
 from cnc_friction.core.indicators import (INDICATOR_KEYS, motion_indicators,
-                                         reconstructed_monitoring_times_s)
+                                          reconstructed_monitoring_times_s)
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
 from cnc_friction.experiments import calibration as cal
+import pytest
 
 EIGHT = [f'{a}_{k}' for a in ('x', 'y') for k in INDICATOR_KEYS]
 

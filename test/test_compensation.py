@@ -1,8 +1,7 @@
 """The trapezoidal pulse sample by sample, and the compensator at a reversal."""
+from cnc_friction.core.compensation import (AxisCompensator, CompensationParams, PulseFunctions,
+                                            rectangle_value, trapezoid_value)
 import pytest
-
-from cnc_friction.core.compensation import (AxisCompensator, CompensationParams,
-                                            PulseFunctions, rectangle_value, trapezoid_value)
 
 
 def test_trapezoid_sample_by_sample():

@@ -1,21 +1,18 @@
 """Known answers for the controller, the disturbance observer and its tuning rule."""
 import math
 
-import numpy as np
-import pytest
-
 from cnc_friction.core.controller import (AxisController, AxisGains, ControllerParams,
-                                          PositionGains, VelocityGains, velocity_gains_for,
-                                          velocity_crossover_rad_s, VELOCITY_PHASE_MARGIN_DEG)
+                                          PositionGains, velocity_crossover_rad_s,
+                                          velocity_gains_for, VELOCITY_PHASE_MARGIN_DEG,
+                                          VelocityGains)
 from cnc_friction.core.observer import DisturbanceObserver
 from cnc_friction.core.observer_tuning import (G_MIN_RAD_S, GRID_POINTS, LIMIT_NOISE,
-                                               NOISE_FRACTION, margin_failure,
-                                               quantisation_force_noise_N,
-                                               robustly_stable, spectral_radius,
-                                               tune_bandwidth)
+                                               margin_failure, NOISE_FRACTION,
+                                               quantisation_force_noise_N, robustly_stable,
+                                               spectral_radius, tune_bandwidth)
 from cnc_friction.core.plant import WorktableParams
-
 import numpy as np
+import pytest
 
 
 def _gains(p=60.0, vp=50.0, vi=0.0, limit=15.0, strategy='back_calculation'):
@@ -79,7 +76,7 @@ def test_default_gains_follow_the_phase_margin_rule():
             / (1.0 + s / (2 * math.pi * ax.current_loop_bandwidth_hz)))
     assert abs(loop) == pytest.approx(1.0, rel=1e-9)
     assert 180.0 + math.degrees(np.angle(loop)) == pytest.approx(VELOCITY_PHASE_MARGIN_DEG,
-                                                                  abs=1e-6)
+                                                                 abs=1e-6)
     assert i / p == pytest.approx(wc / 4.0)
     assert ControllerParams().x.velocity.p == pytest.approx(p)
     assert ControllerParams().x.position.p == pytest.approx(wc / 4.0)
@@ -121,11 +118,12 @@ def test_tuning_rule_is_the_largest_grid_value_within_its_limits():
     for p, gains, g, why, grid in _rule_cases():
         assert g > 0.0
         assert robustly_stable(p, gains, 1e-3, g)
-        assert quantisation_force_noise_N(p, gains, 1e-3, g) <= NOISE_FRACTION * p.friction.coulomb_N
+        noise_limit_N = NOISE_FRACTION * p.friction.coulomb_N
+        assert quantisation_force_noise_N(p, gains, 1e-3, g) <= noise_limit_N
         nxt = grid[grid > g * (1 + 1e-9)]
         assert nxt.size   # on this drive a limit binds below the sampling-rate cap
         g1 = float(nxt[0])
-        over_noise = quantisation_force_noise_N(p, gains, 1e-3, g1) > NOISE_FRACTION * p.friction.coulomb_N
+        over_noise = quantisation_force_noise_N(p, gains, 1e-3, g1) > noise_limit_N
         assert over_noise or not robustly_stable(p, gains, 1e-3, g1)
         assert why == (LIMIT_NOISE if over_noise else margin_failure(p, gains, 1e-3, g1))
 

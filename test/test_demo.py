@@ -7,10 +7,9 @@ as the core is tested motion by motion (test_graph.py) and for learning
 """
 import json
 
+from cnc_friction.cli.main import main
 import matplotlib.image as mpimg
 import numpy as np
-
-from cnc_friction.cli.main import main
 
 INDICATORS = ['x_contour_error_peak_um', 'x_tracking_error_abs_peak_um',
               'x_tracking_error_rms_um', 'x_tracking_error_abs_mean_um',

@@ -4,9 +4,8 @@ computation delay, the amplifier's current-loop lag, DAC and encoder quantisatio
 """
 import math
 
-import pytest
-
 from cnc_friction.core.plant import AxisPlantParams, Worktable, WorktableParams
+import pytest
 
 
 def _free_table(**axis) -> Worktable:

@@ -4,12 +4,11 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
-import pytest
+from cnc_friction.core.duration_function import DurationFunction
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from cnc_friction.core.duration_function import DurationFunction
+import numpy as np
+import pytest
 
 # Four learned points (a_min, a_1, a_2, a_max); durations fall with acceleration as in Fig. 7(a).
 POINTS_ACCELERATION_M_S2 = [0.002, 0.01, 0.04, 0.1]

@@ -1,12 +1,11 @@
 """Known answers for the friction model and the worktable plant."""
 import math
 
-import numpy as np
-import pytest
-
-from cnc_friction.core.friction import (FrictionDriftParams, LuGreParams, lugre_substep,
+from cnc_friction.core.friction import (FrictionDriftParams, lugre_substep, LuGreParams,
                                         stribeck_force_N)
 from cnc_friction.core.plant import AxisPlant, Worktable, WorktableParams
+import numpy as np
+import pytest
 
 
 @pytest.mark.parametrize('v', [-0.05, -3e-3, -1e-3, -2e-4, 2e-4, 1e-3, 3e-3, 0.05])

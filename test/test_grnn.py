@@ -4,12 +4,11 @@ from __future__ import annotations
 import json
 import math
 
-import numpy as np
-import pytest
+from cnc_friction.core.grnn import GRNN, SMOOTHING_BOUNDS, TWO_POINT_SMOOTHING
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from cnc_friction.core.grnn import GRNN, SMOOTHING_BOUNDS, TWO_POINT_SMOOTHING
+import numpy as np
+import pytest
 
 
 def smooth_amplitude_m_s(accelerations_m_s2):
@@ -21,7 +20,7 @@ def noisy_samples(seed, n_points=40, noise_m_s=1e-4):
     accelerations_m_s2 = np.logspace(-2.0, 0.0, n_points)
     rng = np.random.default_rng(seed)
     amplitudes_m_s = smooth_amplitude_m_s(accelerations_m_s2) + rng.normal(0.0, noise_m_s,
-                                                                            n_points)
+                                                                           n_points)
     return accelerations_m_s2, amplitudes_m_s
 
 

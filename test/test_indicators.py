@@ -1,11 +1,7 @@
 """Known-answer tests of the friction compensation performance indicators (core/indicators.py)."""
 import math
 
-import numpy as np
-import pytest
-
 from cnc_friction.core.indicators import (
-    INDICATOR_KEYS,
     axis_indicators,
     bidirectional_G_um,
     contour_error_circle_m,
@@ -14,6 +10,7 @@ from cnc_friction.core.indicators import (
     duration_learning_evaluation_JD_m,
     evaluation_function_J_m,
     fit_circle_lsq,
+    INDICATOR_KEYS,
     iso230_4_circular,
     monitoring_samples,
     motion_indicators,
@@ -22,6 +19,8 @@ from cnc_friction.core.indicators import (
     window_indicators,
 )
 from cnc_friction.core.record import Reversal, ServoRecord
+import numpy as np
+import pytest
 
 TS_S = 1e-3
 UM = 1e-6
@@ -251,7 +250,8 @@ def test_path_contour_window_cannot_jump_to_other_leg():
 def test_path_contour_standstill_segments():
     # Reference dwells (repeated points) between moves: moving segments inside the window
     # still give the distance; a window of pure standstill gives NaN.
-    xr = np.concatenate([np.linspace(0, 1e-3, 50), np.full(300, 1e-3), np.linspace(1e-3, 2e-3, 50)])
+    xr = np.concatenate([np.linspace(0, 1e-3, 50), np.full(300, 1e-3),
+                         np.linspace(1e-3, 2e-3, 50)])
     yr = np.zeros_like(xr)
     ya = np.full_like(xr, -1 * UM)
     c = contour_error_path_m(xr, yr, xr, ya, window_samples=20)
@@ -303,7 +303,7 @@ def test_motion_indicators_circle_keys_and_bump():
     assert out['J_x_um'] == out['x_tracking_error_rms_um']
     path = motion_indicators(rec, 0.1, contour='path')
     assert path['x_contour_error_peak_um'] == pytest.approx(out['x_contour_error_peak_um'],
-                                                           abs=2e-3)
+                                                            abs=2e-3)
 
 
 def test_motion_indicators_single_axis_contour_is_other_axis_deviation():

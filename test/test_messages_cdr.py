@@ -11,17 +11,16 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.core import trajectory, validation  # noqa: E402
+from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
+from cnc_friction.nodes import LOCK_STEP_QOS, messages, PROGRAM_QOS  # noqa: E402
+from cnc_friction.nodes.graph import running_graph  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
-from cnc_friction.core import trajectory, validation  # noqa: E402
-from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import LOCK_STEP_QOS, PROGRAM_QOS, messages  # noqa: E402
-from cnc_friction.nodes.graph import running_graph  # noqa: E402
 
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 VALUES = [0.0, -0.0, 1.5e-9, -0.0123456789, 3.0e3, math.pi, -1.0e-300, 5e-324]

@@ -1,13 +1,12 @@
 """Learned functions survive on disk and a damaged file is refused."""
 import os
 
-import pytest
-
-from cnc_friction.core.learning import LearningSettings
-from cnc_friction.core.learning.types import ChannelFunctions, LearnedFunctions
 from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
-from cnc_friction.core.persistence import PersistenceError, load_learned, save_learned
+from cnc_friction.core.learning import LearningSettings
+from cnc_friction.core.learning.types import ChannelFunctions, LearnedFunctions
+from cnc_friction.core.persistence import load_learned, PersistenceError, save_learned
+import pytest
 
 
 def _learned(axes=('x', 'y')):
@@ -44,7 +43,8 @@ def test_round_trip(tmp_path):
     (lambda t: t[: len(t) // 2], 'not valid JSON'),
     (lambda t: t.replace('"trial_count": 159', '"trial_count": 160'), 'checksum mismatch'),
     (lambda t: t.replace('"version": 1', '"version": 7'), 'file version'),
-    (lambda t: t.replace('cnc_friction.learned_functions', 'something.else'), 'not a cnc_friction'),
+    (lambda t: t.replace('cnc_friction.learned_functions', 'something.else'),
+     'not a cnc_friction'),
 ])
 def test_damaged_files_refused_with_reason(tmp_path, damage, reason):
     p = tmp_path / 'learned.json'

@@ -11,14 +11,12 @@ import copy
 import json
 import math
 
-import numpy as np
-import pytest
-
 from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
 from cnc_friction.core.record import Reversal, ServoRecord
-from cnc_friction.experiments import paper_tables as paper
-from cnc_friction.experiments import report
+from cnc_friction.experiments import paper_tables as paper, report
+import numpy as np
+import pytest
 
 FEEDS = (500.0, 1000.0, 2000.0, 3000.0)
 MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
@@ -155,7 +153,8 @@ def fake_s_curve_record(mode: str, seed=0) -> ServoRecord:
     k = 800
     rec.columns['x.position_command_m'] = x
     rng = np.random.default_rng(seed)
-    rec.columns['x.position_feedback_m'] = (x - _glitch_m(t, [(t[k], -1)], 8e-6 * MODE_FACTOR[mode])
+    rec.columns['x.position_feedback_m'] = (x
+                                            - _glitch_m(t, [(t[k], -1)], 8e-6 * MODE_FACTOR[mode])
                                             + rng.normal(0.0, 0.02e-6, n))
     rec.reversals.append(Reversal('x', k, float(t[k]), -1, 0.01))
     return rec
@@ -263,7 +262,8 @@ def test_shortfalls_exactly_the_failing_cells(tmp_path):
     # X F500 RMS: pulse 30 % of none -> reduction 70 % < 80 %.
     c500['pulse']['x_tracking_error_rms_um'] = 0.3 * c500['none']['x_tracking_error_rms_um']
     # Y F3000 abs mean: dob_paper better than pulse (pulse still reduces > 80 %).
-    c3000['dob_paper']['y_tracking_error_abs_mean_um'] = 0.5 * c3000['pulse']['y_tracking_error_abs_mean_um']
+    c3000['dob_paper']['y_tracking_error_abs_mean_um'] = (
+        0.5 * c3000['pulse']['y_tracking_error_abs_mean_um'])
     # The well-designed dob winning a cell is reported in its own section, not a shortfall.
     c3000['dob']['x_tracking_error_rms_um'] = 0.5 * c3000['pulse']['x_tracking_error_rms_um']
     # S2 X peak contour: pulse 1.1 um above the floor, reduction still >= 80 %.

@@ -1,12 +1,11 @@
 """Known-answer tests for reversal detection and the reverse acceleration (core/reversal.py)."""
 import math
 
-import numpy as np
-import pytest
-
 from cnc_friction.core import trajectory as tr
 from cnc_friction.core.record import Reversal
-from cnc_friction.core.reversal import ReversalDetector, find_reversals
+from cnc_friction.core.reversal import find_reversals, ReversalDetector
+import numpy as np
+import pytest
 
 TS = 1e-3
 

@@ -2,13 +2,12 @@
 The closed-loop runner: calibration to the paper's Table 3, the friction-free floor,
 determinism.
 """
-import numpy as np
-import pytest
-
 from cnc_friction.core.indicators import motion_indicators
-from cnc_friction.core.runner import MachineConfig, ServoLoop, run_motion
+from cnc_friction.core.runner import MachineConfig, run_motion, ServoLoop
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, sinusoid
 from cnc_friction.experiments.paper_tables import TABLE3, TABLE3_ORDER
+import numpy as np
+import pytest
 
 
 def _run(feed, friction_free=False, mode='none', tm=None):
@@ -66,7 +65,8 @@ def test_deterministic_and_seed_dependent():
     cfg = MachineConfig()
     cfg.plant.seed = 99
     c = run_motion(prog, cfg, 'none')
-    assert not np.array_equal(a.columns['x.position_feedback_m'], c.columns['x.position_feedback_m'])
+    assert not np.array_equal(a.columns['x.position_feedback_m'],
+                              c.columns['x.position_feedback_m'])
 
 
 def test_servo_loop_continues_from_where_the_machine_is():

@@ -5,22 +5,21 @@ stop (category 1), the latch and its reset, bit-identical fault-free runs, valid
 import copy
 import math
 
-import numpy as np
-import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
 from cnc_friction.core.compensation import PulseFunctions
 from cnc_friction.core.params import check_value, specs
 from cnc_friction.core.plant import Worktable, WorktableParams
 from cnc_friction.core.runner import MachineConfig
-from cnc_friction.core.safety import (CURRENT_SATURATION, EMERGENCY_STOP, FEEDBACK_NOT_FINITE,
-                                      FOLLOWING_ERROR, STALE_FEEDBACK, ControlledStop,
-                                      FaultMonitor, SafetyParams)
+from cnc_friction.core.safety import (ControlledStop, CURRENT_SATURATION, EMERGENCY_STOP,
+                                      FaultMonitor, FEEDBACK_NOT_FINITE, FOLLOWING_ERROR,
+                                      SafetyParams, STALE_FEEDBACK)
 from cnc_friction.core.servo import ServoController
-from cnc_friction.core.trajectory import (MotionProgram, circle, from_points, mm_min_to_m_s,
+from cnc_friction.core.trajectory import (circle, from_points, mm_min_to_m_s, MotionProgram,
                                           s_curve, sinusoid)
 from cnc_friction.core.validation import MotionLimits, validate_points, validate_program
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
 
 TS = 1e-3
 CFG = MachineConfig()
@@ -72,7 +71,8 @@ def test_parameters_carry_descriptions_ranges_and_defaults():
     lim = MotionLimits()
     plant = WorktableParams()
     assert (lim.x.stroke_min_m, lim.x.stroke_max_m) == (plant.x.stroke_min_m, plant.x.stroke_max_m)
-    assert (lim.max_velocity_m_s, lim.max_acceleration_m_s2, lim.start_tolerance_m) == (0.5, 5.0, 1e-5)
+    assert ((lim.max_velocity_m_s, lim.max_acceleration_m_s2, lim.start_tolerance_m)
+            == (0.5, 5.0, 1e-5))
     plant.y.stroke_max_m = 0.05
     lim = MotionLimits.from_worktable(plant, max_velocity_m_s=0.2)
     assert lim.y.stroke_max_m == 0.05 and lim.max_velocity_m_s == 0.2
@@ -84,7 +84,8 @@ def test_following_error_fault_at_the_exact_sample_the_limit_is_crossed():
     mon = FaultMonitor(SafetyParams(), TS)
     # Exactly at the limit is allowed; the next float above is not.
     assert mon.check_feedback(0, (1e-3, 0.0), (0.0, 0.0), (0.0, 0.0)) is None
-    assert mon.check_feedback(1, (0.0, 0.0), (0.0, np.nextafter(1e-3, 1.0)), (0.0, 0.0)).axis == 'y'
+    fault = mon.check_feedback(1, (0.0, 0.0), (0.0, np.nextafter(1e-3, 1.0)), (0.0, 0.0))
+    assert fault.axis == 'y'
 
     prog = _hold_program()
     servo = _servo(prog, SafetyParams())
@@ -143,8 +144,10 @@ def test_non_finite_feedback_is_a_category_0_fault(bad, axis):
     rec = servo.record()
     assert len(rec) == 31
     assert rec.get('x', 'current_command_A')[30] == 0.0 == rec.get('y', 'current_command_A')[30]
-    assert not np.isfinite([rec.get('x', 'position_feedback_m')[30], rec.get('x', 'velocity_feedback_m_s')[30],
-                            rec.get('y', 'position_feedback_m')[30], rec.get('y', 'velocity_feedback_m_s')[30]]).all()
+    assert not np.isfinite([rec.get('x', 'position_feedback_m')[30],
+                            rec.get('x', 'velocity_feedback_m_s')[30],
+                            rec.get('y', 'position_feedback_m')[30],
+                            rec.get('y', 'velocity_feedback_m_s')[30]]).all()
     # Further samples: zero currents, nothing more logged.
     assert servo.step(0.0, 0.0, 0.0, 0.0) == (0.0, 0.0) and len(servo.record()) == 31
 

@@ -1,12 +1,11 @@
 """Known-answer tests for the motion programs (core/trajectory.py)."""
 import math
 
-import numpy as np
-import pytest
-
 from cnc_friction.core import trajectory as tr
 from cnc_friction.core.record import AXES
 from cnc_friction.core.reversal import find_reversals
+import numpy as np
+import pytest
 
 TS = 1e-3
 R_M = 0.025
@@ -63,7 +62,7 @@ def test_program_helpers_and_read_only():
 def test_program_validation(change, reason):
     t, z = _arrays()
     kwargs = {'name': 'p', 'sample_period_s': TS, 'time_s': t, 'position_m': z, 'velocity_m_s': z,
-                  'acceleration_m_s2': z, 'metadata': {}}
+              'acceleration_m_s2': z, 'metadata': {}}
     kwargs.update(change)
     with pytest.raises(ValueError, match=reason):
         tr.MotionProgram(**kwargs)
@@ -214,7 +213,8 @@ def test_circle_refuses_too_short_arc_and_bad_values():
     for kwargs in ({'radius_m': 0.0, 'feed_m_s': 0.01}, {'radius_m': R_M, 'feed_m_s': -1.0},
                    {'radius_m': R_M, 'feed_m_s': 0.01, 'dwell_s': -1.0},
                    {'radius_m': R_M, 'feed_m_s': 0.01, 'center_m': (0.0,)},
-                   {'radius_m': R_M, 'feed_m_s': 0.01, 'tangential_acceleration_m_s2': float('inf')}):
+                   {'radius_m': R_M, 'feed_m_s': 0.01,
+                    'tangential_acceleration_m_s2': float('inf')}):
         with pytest.raises(ValueError):
             tr.circle(**kwargs)
 

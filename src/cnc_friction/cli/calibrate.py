@@ -4,8 +4,8 @@ from __future__ import annotations
 import os
 import time
 
-from .common import MM, MS, CliError, dumps, eprint, fmt, machine_config, table, \
-    usage_error, write_json
+from .common import (CliError, dumps, eprint, fmt, machine_config, MM, MS, table, usage_error,
+                     write_json)
 
 QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
 
@@ -15,12 +15,12 @@ def add_arguments(p, demo: bool) -> None:
                    help='directory for calibration.json (default: ./out)')
     p.add_argument('--quick', action='store_true',
                    help=f"two feeds only ({', '.join(f'{f:g}' for f in QUICK_FEEDS_MM_MIN)}"
-                        " mm/min), for a first look in a few seconds")
+                        ' mm/min), for a first look in a few seconds')
     p.add_argument('--feeds-mm-min', type=float, nargs='+', metavar='F',
                    help="feeds to run (default: the paper's 500 1000 2000 3000)")
     p.add_argument('--radius-mm', type=float, default=25.0,
                    help="circle radius (default 25 mm, Table 3's; other radii are not "
-                        "compared with the paper)")
+                        'compared with the paper)')
     p.add_argument('--monitoring-time-ms', type=float, default=None,
                    help='a fixed monitoring time Tm after each reversal (default: the '
                         'reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)')
@@ -54,7 +54,8 @@ def _settings(args):
     feeds = args.feeds_mm_min or (QUICK_FEEDS_MM_MIN if args.quick else cal.FEEDS_MM_MIN)
     if any(not f > 0 for f in feeds):
         raise usage_error('--feeds-mm-min: feeds must be > 0')
-    amp = cal.HAND_PULSE[0] if args.pulse_amplitude_mm_s is None else args.pulse_amplitude_mm_s * MM
+    amp = (cal.HAND_PULSE[0] if args.pulse_amplitude_mm_s is None
+           else args.pulse_amplitude_mm_s * MM)
     dur = cal.HAND_PULSE[1] if args.pulse_duration_ms is None else args.pulse_duration_ms * MS
     if amp < 0 or dur < 0:
         raise usage_error('--pulse-amplitude-mm-s and --pulse-duration-ms must be >= 0')
@@ -69,7 +70,7 @@ def _progress_printer(quiet: bool):
     def show(p):
         eprint(f"[{p['index']:2d}/{p['total']}] F = {p['feed_mm_min']:6g} mm/min  "
                f"{p['mode']:<13s} X peak contour error {p['x_contour_error_peak_um']:7.2f} um"
-               f"  ({time.monotonic() - t0:5.1f} s)")
+               f'  ({time.monotonic() - t0:5.1f} s)')
     return show
 
 
@@ -95,7 +96,7 @@ def format_calibration(result: dict) -> str:
           else f"{s['monitoring_time_s'] / MS:g} ms")
     lines = [
         f"Calibration: circles R = {s['radius_m'] / MM:g} mm, peak contour error at the X "
-        f"reversals in um (Tm {tm})",
+        f'reversals in um (Tm {tm})',
         '',
         table(headers, rows, 'r' * len(headers)),
         '',
@@ -104,7 +105,7 @@ def format_calibration(result: dict) -> str:
     if 'hand_pulse' in modes:
         lines.append(f"hand pulse: {hp['amplitude_m_s'] / MM:g} mm/s for "
                      f"{hp['duration_s'] / MS:g} ms (rise {hp['rise_time_s'] / MS:g} ms), "
-                     "hand-set reference, not learned")
+                     'hand-set reference, not learned')
     obs = s.get('observer')
     if obs:
         lines.append(f"DOB bandwidth g ({obs['source']}):")

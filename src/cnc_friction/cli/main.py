@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .common import PROG, CliError, eprint, short_metavars
+from .common import CliError, eprint, PROG, short_metavars
 
 DESCRIPTION = """\
 Open-CNC emulation with learned friction compensation (Feng et al. 2015).
@@ -38,7 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', required=True)
 
     demo = sub.add_parser('demo', help="the paper's experiments through the node graph, "
-                                       "with the report",
+                                       'with the report',
                           description='The calibration table (Table 3 against the '
                                       'uncompensated plant), then on the embedded node graph: '
                                       'evaluate J, learn, enable compensation, circles R = 25 mm '

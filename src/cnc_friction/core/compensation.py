@@ -70,7 +70,7 @@ class PulseFunctions:
     duration: dict = field(default_factory=dict)    # channel -> DurationFunction
 
     @staticmethod
-    def constant(amplitude: float, duration_s: float, axes=('x', 'y')) -> "PulseFunctions":
+    def constant(amplitude: float, duration_s: float, axes=('x', 'y')) -> 'PulseFunctions':
         """A hand-set pulse: the same amplitude and duration at every reverse acceleration."""
         f = PulseFunctions()
         for a in axes:
@@ -120,7 +120,8 @@ class AxisCompensator:
             fns = self.functions.lookup(self.axis, direction) if (
                 self.velocity or self.position) else None
             if fns is not None:
-                limit = self.p.max_amplitude_m_s if self.velocity else self.p.max_position_amplitude_m
+                limit = (self.p.max_amplitude_m_s if self.velocity
+                         else self.p.max_position_amplitude_m)
                 amp = min(max(float(fns[0](a)), 0.0), limit)
                 dur = max(float(fns[1](a)), 0.0)
             # The pulse acts in the new direction of motion.

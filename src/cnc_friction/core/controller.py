@@ -2,8 +2,8 @@
 The slave computer's per-axis servo controller (the paper's Figure 2).
 
 Cascade: P position loop on the grating scale, PI velocity loop on the motor encoder,
-the current loop inside the amplifier (core/plant.py models its lag and delay); velocity and acceleration
-feedforward; current limit with anti-windup; optional disturbance observer subtracting
+the current loop inside the amplifier (core/plant.py models its lag and delay); velocity and
+acceleration feedforward; current limit with anti-windup; optional disturbance observer subtracting
 its estimate from the current command. The compensation pulse enters as an addition
 to the velocity command (trapezoidal pulse) or to the position command (rectangular
 pulse, the earlier method).
@@ -12,8 +12,8 @@ All signals are table-side and SI: m, m/s, m/s^2, A.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 from .observer import DisturbanceObserver
 from .params import param
@@ -99,7 +99,7 @@ class AxisGains:
     ff_acceleration_scale: float = param(1.0, 'acceleration feedforward scale', 0.0, 2.0)
     ff_velocity_half_sample_delay: bool = param(
         True, "delay the velocity feedforward by Ts/2 to match the encoder's backward "
-        "difference (without it an acceleration a leaves a lag a Ts / (2 Kp))")
+        'difference (without it an acceleration a leaves a lag a Ts / (2 Kp))')
     current_limit_A: float = param(15.0, 'current command limit (A)', 0.01, 500.0)
     nominal_mass_kg: float = param(0.0, 'nominal moving mass, motor side included (kg)',
                                    0.0, 1.0e4)

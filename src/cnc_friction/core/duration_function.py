@@ -102,7 +102,7 @@ class DurationFunction:
         }
 
     @classmethod
-    def from_parameters(cls, parameters: dict) -> "DurationFunction":
+    def from_parameters(cls, parameters: dict) -> 'DurationFunction':
         """Rebuild from to_parameters() output; ValueError with the reason on bad input."""
         if not isinstance(parameters, dict):
             raise ValueError('DurationFunction parameters must be a dict, got '
@@ -114,4 +114,3 @@ class DurationFunction:
         if unknown:
             raise ValueError(f'DurationFunction parameters have unknown keys {unknown}')
         return cls(parameters['points_acceleration_m_s2'], parameters['points_duration_s'])
-

@@ -8,8 +8,8 @@ stable for any step and is what the plant integrates.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 from .params import param
 

@@ -338,7 +338,7 @@ class GRNN:
         }
 
     @classmethod
-    def from_parameters(cls, parameters: dict) -> "GRNN":
+    def from_parameters(cls, parameters: dict) -> 'GRNN':
         """
         Rebuild from to_parameters() output; ValueError with the reason on bad input.
 

@@ -22,8 +22,8 @@ only the linear springs set the substep size.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -54,7 +54,8 @@ class AxisPlantParams:
     peak_current_A: float = param(20.0, 'amplifier peak current (hard limit)', 0.01, 500.0)
     axial_stiffness_N_m: float = param(1.0e8, 'axial stiffness of screw, nut and bearings',
                                        1.0e6, 1.0e10)
-    axial_damping_Ns_m: float = param(1.0e4, 'axial damping of the screw mode (about 10 % of critical)', 0.0, 1.0e6)
+    axial_damping_Ns_m: float = param(1.0e4, 'axial damping of the screw mode (about 10 % of '
+                                      'critical)', 0.0, 1.0e6)
     backlash_m: float = param(1.0e-6, 'total backlash between nut and table', 0.0, 1.0e-4)
     friction: LuGreParams = field(default_factory=_x_friction)
     motor_coulomb_torque_Nm: float = param(0.015, 'motor-side Coulomb torque (bearings, seals)',

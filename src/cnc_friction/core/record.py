@@ -59,6 +59,6 @@ class ServoRecord:
         return [r for r in self.reversals if r.axis == axis]
 
     @classmethod
-    def empty(cls, n: int, sample_period_s: float) -> "ServoRecord":
+    def empty(cls, n: int, sample_period_s: float) -> 'ServoRecord':
         cols = {f'{a}.{c}': np.zeros(n) for a in AXES for c in AXIS_COLUMNS}
         return cls(sample_period_s, np.arange(n) * sample_period_s, cols, [])

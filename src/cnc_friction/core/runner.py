@@ -27,7 +27,7 @@ class MachineConfig:
     controller: ControllerParams = field(default_factory=ControllerParams)
     compensation: CompensationParams = field(default_factory=CompensationParams)
 
-    def with_mode(self, mode: str) -> "MachineConfig":
+    def with_mode(self, mode: str) -> 'MachineConfig':
         c = copy.deepcopy(self)
         c.compensation.mode = mode
         return c
@@ -47,7 +47,8 @@ class ServoLoop:
         self._started = False
 
     def run(self, program: MotionProgram, mode: str | None = None,
-            functions: PulseFunctions | None = None, reset_plant: bool | None = None) -> ServoRecord:
+            functions: PulseFunctions | None = None,
+            reset_plant: bool | None = None) -> ServoRecord:
         """
         Execute ``program``; by default the machine starts at rest at the program's
         start the first time and continues from where it is afterwards.

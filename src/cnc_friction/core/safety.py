@@ -15,8 +15,8 @@ exposes e-stop and reset. Rules and numbers: docs/safety.md. SI units.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Sequence
 
 import numpy as np

@@ -16,7 +16,7 @@ import numpy as np
 from .compensation import AxisCompensator, CompensationParams, PulseFunctions
 from .controller import AxisController, ControllerParams
 from .record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
-from .safety import (CURRENT_SATURATION, FOLLOWING_ERROR, ControlledStop, Fault, FaultMonitor,
+from .safety import (ControlledStop, CURRENT_SATURATION, Fault, FaultMonitor, FOLLOWING_ERROR,
                      SafetyParams)
 from .trajectory import MotionProgram
 
@@ -83,7 +83,8 @@ class ServoController:
             raise ValueError(f'fault latched ({self.fault.code}: {self.fault.reason}); '
                              'reset it before loading a program')
         if abs(program.sample_period_s - self.ts) > 1e-12:
-            raise ValueError(f'program sampled at {program.sample_period_s} s, servo period is {self.ts} s')
+            raise ValueError(f'program sampled at {program.sample_period_s} s, '
+                             f'servo period is {self.ts} s')
         self.program = program
         self.k = 0
         p = program.position_m

@@ -15,8 +15,8 @@ Columns are in :data:`record.AXES` order (x, y). SI units throughout.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import NamedTuple
 
 import numpy as np

@@ -13,8 +13,8 @@ Pure Python and numpy; SI units. The rules are written in docs/safety.md.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -54,7 +54,7 @@ class MotionLimits:
     max_acceleration_m_s2: float = param(5.0, 'largest commanded axis acceleration',
                                          1.0e-6, 1000.0)
     start_tolerance_m: float = param(1.0e-5, "largest distance per axis between a program's "
-                                     "first point and where the machine is", 0.0, 1.0)
+                                     'first point and where the machine is', 0.0, 1.0)
     max_duration_s: float = param(DEFAULT_MAX_DURATION_S, 'longest program accepted (the '
                                   'servo record grows with it)', 0.0, 86400.0)
 
@@ -62,7 +62,7 @@ class MotionLimits:
         return self.x if name == 'x' else self.y
 
     @classmethod
-    def from_worktable(cls, plant: WorktableParams, **kwargs) -> "MotionLimits":
+    def from_worktable(cls, plant: WorktableParams, **kwargs) -> 'MotionLimits':
         """
         Limits whose stroke is the plant's ``stroke_min_m``/``stroke_max_m`` per axis;
         ``kwargs`` set the other fields.
@@ -199,7 +199,7 @@ def _validate_program(program, limits, start_position_m, start_tolerance_m,
             a_implied = abs(float(d2[i])) / ts ** 2
             if a_implied > amax + a_tol:
                 reasons.append(f"{axis} position's second difference at sample {i + 1} implies "
-                               f"{a_implied:.6g} m/s^2, more than {amax} m/s^2")
+                               f'{a_implied:.6g} m/s^2, more than {amax} m/s^2')
         # The machine is at rest before a program and holds the last point after it.
         for label, k in (('start', 0), ('end', len(t) - 1)):
             if abs(float(vel[k, j])) > rest_tol:

@@ -13,8 +13,8 @@ Runs follow each other in time with a gap of one second.
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
+import shutil
 
 from ..core.record import AXES
 
@@ -24,7 +24,7 @@ BAG_VERSION = 8   # read by ros2 bag on Jazzy
 
 def write_bag(path: str, records: dict, progress=None) -> str:
     from rosbags.rosbag2 import Writer
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
 
     store = get_typestore(Stores.ROS2_JAZZY)
     JointState = store.types['sensor_msgs/msg/JointState']

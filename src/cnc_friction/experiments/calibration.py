@@ -27,12 +27,12 @@ import platform
 import sys
 import threading
 
+from . import paper_tables
 from ..core import indicators as ind
 from ..core import params as core_params
 from ..core import runner, trajectory
 from ..core.compensation import PulseFunctions
 from ..core.observer_tuning import observer_bandwidth_rad_s, tune_bandwidth
-from . import paper_tables
 
 SCHEMA = 'cnc_friction.calibration/1'
 
@@ -214,7 +214,8 @@ def run_calibration(config: runner.MachineConfig | None = None,
         raise ValueError(f'radius must be finite and > 0 m, got {radius_m!r}')
     amp, dur = (float(hand_pulse[0]), float(hand_pulse[1]))
     if not (amp >= 0.0 and dur >= 0.0 and math.isfinite(amp) and math.isfinite(dur)):
-        raise ValueError(f'hand pulse must be (amplitude >= 0 m/s, duration >= 0 s), got {hand_pulse!r}')
+        raise ValueError('hand pulse must be (amplitude >= 0 m/s, duration >= 0 s), '
+                         f'got {hand_pulse!r}')
     modes = tuple(modes)
     for m in modes:
         if m not in MODES:
@@ -288,7 +289,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
     bands = [r['within_band'] for r in rows if r['within_band'] is not None]
     summary = {
         'criterion': (f"the four uncompensated X indicators within +/-{band:.0%} of Table 3's "
-                      "WTFC values at each feed (16 numbers), each rising with feed"),
+                      'WTFC values at each feed (16 numbers), each rising with feed'),
         'all_within_band': bool(bands) and all(bands) if bands else None,
         'rising_with_feed': rising if len(order) >= 2 else None,
     }

@@ -9,22 +9,22 @@ People read micrometres, milliseconds, mm/s, mm/s^2 and mm/min; the records are 
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 import math
 import os
-from collections.abc import Callable, Mapping
 
 import matplotlib
 
 matplotlib.use('Agg')  # files only; never open a window (headless runs, CI)
 
-import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+import numpy as np  # noqa: E402
 
+from .paper_tables import TABLE3_ORDER  # noqa: E402
 from ..core.duration_function import DurationFunction  # noqa: E402
 from ..core.grnn import GRNN  # noqa: E402
 from ..core.indicators import fit_circle_lsq  # noqa: E402
-from .paper_tables import TABLE3_ORDER  # noqa: E402
 
 DPI = 150
 M_TO_UM = 1e6
@@ -296,9 +296,9 @@ def s_curve_tracking(path: str, entry: Mapping, mode_records: list, tm_s: float)
     info = _tracking_panel(ax, mode_records, axis, tm_s)
     ax.legend(loc='best')
     a, v, d = (number(entry.get(k)) for k in ('acceleration_mm_s2', 'velocity_mm_s',
-                                               'distance_mm'))
+                                              'distance_mm'))
     ax.set_title(f"S-curve {entry.get('name', '?')} on {axis.upper()}: a = {a:g} mm/s², "
-                 f"v = {v:g} mm/s, d = {d:g} mm\n" + (info or 'no reversal recorded'),
+                 f'v = {v:g} mm/s, d = {d:g} mm\n' + (info or 'no reversal recorded'),
                  fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
@@ -375,7 +375,7 @@ def learned_functions(path: str, functions: Mapping, relearned: Mapping | None =
     ax_d.set_title('(a) optimal pulse duration function')
     ax_a.set_title('(b) optimal pulse amplitude array and function')
     learner = functions.get('learner', '?')
-    fig.suptitle(f"Learned pulse characteristic functions (learner: {learner}, "
+    fig.suptitle(f'Learned pulse characteristic functions (learner: {learner}, '
                  f"{functions.get('trial_count', '?')} trials)")
     fig.tight_layout()
     return _save(fig, path)

@@ -23,10 +23,10 @@ TABLE3_ORDER = (
 TABLE3_HEADER_INFERENCE = (
     "Table 3's column headers were lost in the text extraction. The four numbers of each cell "
     "are read, in the table's order, as peak contour error, absolute mean tracking error, "
-    "absolute peak tracking error and RMS tracking error: the 1st is close to the 3rd and the "
-    "2nd is at most the 4th in every cell, which is what these indicators do at a single-axis "
-    "reversal (an inference, not a recovered fact). The reverse acceleration column is "
-    "computed as a = F^2 / R, not recovered.")
+    'absolute peak tracking error and RMS tracking error: the 1st is close to the 3rd and the '
+    '2nd is at most the 4th in every cell, which is what these indicators do at a single-axis '
+    'reversal (an inference, not a recovered fact). The reverse acceleration column is '
+    'computed as a = F^2 / R, not recovered.')
 
 TABLE3_RADIUS_MM = 25.0
 TABLE3_METHODS = ('WTFC', 'WFC', 'WDOB')   # without compensation, with it, with the observer
@@ -52,11 +52,11 @@ METHOD_OF_MODE = {'none': 'WTFC', 'pulse': 'WFC', 'dob': 'WDOB'}
 # 58.1 %), so the claims follow the table's order; the Table 4 and Table 5 sentences are
 # worded the same way and are mapped the same way (an assumption: their tables are lost).
 CLAIM_ORDER_NOTE = (
-    "The claimed minimum reductions are listed in the text with their indicator symbols lost. "
+    'The claimed minimum reductions are listed in the text with their indicator symbols lost. '
     "For Table 3 they equal the smallest WFC reductions of Table 3's four columns in the "
     "table's order (63.7, 53.8, 63.5, 58.1 %), so they are mapped like Table 3's columns; the "
-    "Y-axis (Table 4) and S-curve (Table 5) claims are worded identically and are mapped the "
-    "same way (an assumption, as those tables were lost).")
+    'Y-axis (Table 4) and S-curve (Table 5) claims are worded identically and are mapped the '
+    'same way (an assumption, as those tables were lost).')
 
 CLAIMED_MIN_REDUCTION_PCT = {
     'x_circle': dict(zip(TABLE3_ORDER, (63.0, 54.0, 63.0, 58.0))),   # Table 3
