@@ -15,13 +15,13 @@ _domains = itertools.count(os.getpid() % 200)
 
 @pytest.fixture
 def domain_id() -> int:
-    """The test's ROS domain (its context's, and its processes')."""
+    """Return the test's ROS domain (its context's, and its processes')."""
     return 20 + next(_domains) % 200
 
 
 @pytest.fixture
 def context(domain_id):
-    """A fresh rclpy Context on the test's domain, shut down after the test."""
+    """Yield a fresh rclpy Context on the test's domain, shut down after the test."""
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     yield ctx

@@ -146,8 +146,10 @@ def test_baseline_loop_is_robust_without_observer():
 
 def _poles_by_transfer_functions(p, gains, ts, g, kappa, delay):
     """
-    Closed-loop poles from scipy.signal transfer functions and polynomial algebra, built
-    independently of observer_tuning's state matrix (derivation in docs/method.md).
+    Compute closed-loop poles from scipy.signal transfer functions and polynomial algebra.
+
+    They are built independently of observer_tuning's state matrix (derivation in
+    docs/method.md).
     """
     from numpy.polynomial import polynomial as P
     from scipy import signal

@@ -1,6 +1,8 @@
 """
-Known answers for the drive idealisations modelled in core/plant.py: the slave's
-computation delay, the amplifier's current-loop lag, DAC and encoder quantisation.
+Known answers for the drive idealisations modelled in core/plant.py.
+
+The slave's computation delay, the amplifier's current-loop lag, DAC and encoder
+quantisation.
 """
 import math
 

@@ -12,7 +12,7 @@ import pytest
 
 
 def smooth_amplitude_m_s(accelerations_m_s2):
-    """A smooth 'true' optimal pulse amplitude function for the LOO tests."""
+    """Return a smooth 'true' optimal pulse amplitude function for the LOO tests."""
     return 0.002 + 0.001 * np.log10(accelerations_m_s2)
 
 

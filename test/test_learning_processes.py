@@ -1,9 +1,10 @@
 """
-Learning survives killed processes: the four nodes as separate processes (scripts/*, as
-`ros2 run` starts them); the supervisor is killed with SIGKILL mid-learning and restarted,
-then the plant, then the slave controller; each time the learning resumes from its
-checkpoint, repeats no completed trial, and ends with the functions the core's learning with
-the same resets gives.
+Learning survives killed processes.
+
+The four nodes run as separate processes (scripts/*, as `ros2 run` starts them); the
+supervisor is killed with SIGKILL mid-learning and restarted, then the plant, then the slave
+controller; each time the learning resumes from its checkpoint, repeats no completed trial,
+and ends with the functions the core's learning with the same resets gives.
 
 The scenario is experiments.reliability.learning_through_killed_processes (scripts/reliability
 runs it too); this test judges what it reports.

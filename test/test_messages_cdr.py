@@ -1,8 +1,9 @@
 """
-The serialized (CDR) forms of the lock-step messages and of programs: the plant, the slave
-and the graph client write and read the bytes themselves, so these must be exactly what
-rclpy writes and reads for the same messages, and anything else must still be understood
-(through rclpy's deserializer) or refused with a reason.
+The serialized (CDR) forms of the lock-step messages and of programs.
+
+The plant, the slave and the graph client write and read the bytes themselves, so these must
+be exactly what rclpy writes and reads for the same messages, and anything else must still be
+understood (through rclpy's deserializer) or refused with a reason.
 """
 import itertools
 import math

@@ -1,7 +1,4 @@
-"""
-The closed-loop runner: calibration to the paper's Table 3, the friction-free floor,
-determinism.
-"""
+"""The closed-loop runner: calibration to the paper's Table 3, friction-free floor, determinism."""
 from cnc_friction.core.indicators import motion_indicators
 from cnc_friction.core.runner import MachineConfig, run_motion, ServoLoop
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, sinusoid

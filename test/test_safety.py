@@ -1,6 +1,8 @@
 """
-Fail-safe servo and program refusals: fault rules with known answers, the controlled
-stop (category 1), the latch and its reset, bit-identical fault-free runs, validation.
+Fail-safe servo and program refusals.
+
+Fault rules with known answers, the controlled stop (category 1), the latch and its reset,
+bit-identical fault-free runs, validation.
 """
 import copy
 import math
@@ -46,7 +48,7 @@ def _hold_program(n=400, x=0.0, y=0.0):
 
 
 def _step_program(n=1000, at=100, step_m=5e-3):
-    """A 5 mm position step on x at sample ``at``: far beyond what the loop can follow."""
+    """Return a 5 mm position step on x at sample ``at``: far beyond what the loop can follow."""
     pos = np.zeros((n, 2))
     pos[at:, 0] = step_m
     return MotionProgram('step', TS, np.arange(n) * TS, pos, np.zeros((n, 2)), np.zeros((n, 2)))
@@ -368,7 +370,7 @@ LIMITS = MotionLimits()
 
 
 def _with(program, **arrays):
-    """A copy of ``program`` with arrays swapped after construction (a corrupted program)."""
+    """Return a copy of ``program`` with arrays swapped after construction: a corrupted program."""
     bad = copy.copy(program)
     for name, value in arrays.items():
         object.__setattr__(bad, name, value)

@@ -75,7 +75,7 @@ def _progress_printer(quiet: bool):
 
 
 def format_calibration(result: dict) -> str:
-    """The terminal table of a run_calibration result."""
+    """Return the terminal table of a run_calibration result."""
     s = result['settings']
     modes = s['modes']
     names = {'none': 'none', 'friction_free': 'friction-free', 'hand_pulse': 'hand pulse',

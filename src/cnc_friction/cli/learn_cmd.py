@@ -1,6 +1,8 @@
 """
-``learn``: start, follow and cancel pulse characteristic parameter learning on a running
-graph (the learning supervisor's ~/start_learning, ~/cancel_learning, latched ~/state).
+``learn``: start, follow and cancel pulse characteristic parameter learning.
+
+It works on a running graph, through the learning supervisor's ~/start_learning,
+~/cancel_learning and latched ~/state.
 """
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """
-Friction compensation at axis reversals: the trapezoidal velocity pulse of the paper
-and, for comparison, the rectangular position pulse of the earlier method (Mei et al.).
+Friction compensation at axis reversals: the trapezoidal velocity pulse of the paper.
+
+For comparison, also the rectangular position pulse of the earlier method (Mei et al.).
 
 At the sample where the position command reverses (dP(k) dP(k-1) < 0), the pulse starts
 in the new direction of motion; its amplitude and duration come from the optimal pulse
@@ -22,7 +23,7 @@ DIRECTIONS = (1, -1)
 
 def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s: float) -> float:
     """
-    The trapezoidal compensation pulse (reconstructed equation, docs/method.md).
+    Return the trapezoidal compensation pulse (reconstructed equation, docs/method.md).
 
     Rises linearly over the rise time Tr, holds the amplitude A, falls over Tr to zero at
     the duration Td; when Td < 2 Tr it is a triangle of height A Td / (2 Tr).
@@ -40,7 +41,7 @@ def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s
 
 
 def rectangle_value(t_s: float, amplitude: float, duration_s: float) -> float:
-    """The rectangular pulse of the earlier method: A for 0 < t <= Td."""
+    """Return the rectangular pulse of the earlier method: A for 0 < t <= Td."""
     return amplitude if 0.0 < t_s <= duration_s else 0.0
 
 
@@ -71,7 +72,7 @@ class PulseFunctions:
 
     @staticmethod
     def constant(amplitude: float, duration_s: float, axes=('x', 'y')) -> 'PulseFunctions':
-        """A hand-set pulse: the same amplitude and duration at every reverse acceleration."""
+        """Return a hand-set pulse: one amplitude and duration at every reverse acceleration."""
         f = PulseFunctions()
         for a in axes:
             f.amplitude[(a, 0)] = GRNN([1.0], [amplitude], smoothing=1.0)

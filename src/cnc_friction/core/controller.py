@@ -31,8 +31,10 @@ DEFAULT_SAMPLE_PERIOD_S = 1.0e-3
 
 def loop_delay_s(axis: AxisPlantParams, sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> float:
     """
-    Dead time of the velocity loop: the command delay, half a period of zero-order hold
-    and half a period for the backward-difference velocity.
+    Return the dead time of the velocity loop.
+
+    It is the command delay, half a period of zero-order hold and half a period for the
+    backward-difference velocity.
     """
     return (axis.command_delay_periods + 1.0) * sample_period_s
 
@@ -41,8 +43,9 @@ def velocity_crossover_rad_s(axis: AxisPlantParams,
                              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
                              phase_margin_deg: float = VELOCITY_PHASE_MARGIN_DEG) -> float:
     """
-    The crossover wc where the rigid-axis velocity loop (integrator, PI with its corner at
-    wc / PI_CORNER_RATIO, dead time, current lag) has the stated phase margin.
+    Return the crossover wc where the rigid-axis velocity loop has the stated phase margin.
+
+    The loop: integrator, PI with its corner at wc / PI_CORNER_RATIO, dead time, current lag.
     """
     tau = loop_delay_s(axis, sample_period_s)
     wcl = 2.0 * math.pi * axis.current_loop_bandwidth_hz
@@ -177,7 +180,7 @@ class AxisController:
              acceleration_command_m_s2: float, position_feedback_m: float,
              velocity_feedback_m_s: float, velocity_pulse_m_s: float = 0.0,
              position_pulse_m: float = 0.0) -> float:
-        """Current command for this servo period."""
+        """Return the current command for this servo period."""
         e_p = position_command_m + position_pulse_m - position_feedback_m
         v_ref = (self.kp * e_p + self.kvff * velocity_command_m_s
                  - self.kvff_half * acceleration_command_m_s2 + velocity_pulse_m_s)

@@ -42,7 +42,7 @@ _PARAMETER_KEYS = ('points_acceleration_m_s2', 'points_amplitude_m_s', 'smoothin
 
 
 def _as_points(values: Any, name: str) -> np.ndarray:
-    """A finite 1-D float array copy, or ValueError saying what is wrong."""
+    """Return a finite 1-D float array copy, or raise ValueError saying what is wrong."""
     try:
         arr = np.array(values, dtype=float)  # np.array copies: callers keep their own data
     except (TypeError, ValueError) as exc:

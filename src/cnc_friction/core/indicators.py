@@ -67,9 +67,10 @@ def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
                                     search_window_s: float = TM_SEARCH_WINDOW_S,
                                     fraction: float = TM_DECAY_FRACTION) -> float:
     """
-    Tm = t3 - t0 of the uncompensated ``record`` (docs/method-indicators.md): from a
-    reversal of ``axis`` to the last sample where |e| exceeds ``fraction`` of its peak, the
-    longest over the axis' reversals; NaN without reversals.
+    Return Tm = t3 - t0 of the uncompensated ``record`` (docs/method-indicators.md).
+
+    From a reversal of ``axis`` to the last sample where |e| exceeds ``fraction`` of its peak,
+    the longest over the axis' reversals; NaN without reversals.
     """
     ts = record.sample_period_s
     n = monitoring_samples(search_window_s, ts)
@@ -140,7 +141,7 @@ def _abs_peak(values: np.ndarray) -> float:
 
 def window_indicators(e_m, contour_m=None) -> dict:
     """
-    Indicators of one monitoring window, in micrometres.
+    Return the indicators of one monitoring window, in micrometres.
 
     e_m: tracking error of the reversing axis over the window (command - feedback).
     contour_m: contour error over the same samples, or None (peak reported as NaN).
@@ -187,7 +188,7 @@ def _nan_axis_result() -> dict:
 def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
                     contour_error_m=None, decay_fraction: float = 0.1) -> dict:
     """
-    Indicators of the reversals of one axis, pooled and per reversal, in micrometres.
+    Return the indicators of the reversals of one axis, pooled and per reversal, in micrometres.
 
     contour_error_m: contour error of the whole record (one value per sample) or None.
     Pooling over reversals: peaks are the max over the windows; RMS, mean |e| and J use all
@@ -246,7 +247,7 @@ def contour_error_circle_m(x_m, y_m, center_m, radius_m: float) -> np.ndarray:
 
 
 def _unit_rows(d: np.ndarray) -> np.ndarray:
-    """Unit vectors of the rows of d; zero rows stay zero."""
+    """Return the unit vectors of the rows of d; zero rows stay zero."""
     length = np.hypot(d[:, 0], d[:, 1])
     safe = np.where(length > 0.0, length, 1.0)
     return d / safe[:, None]
@@ -334,7 +335,7 @@ def motion_indicators(record: ServoRecord, monitoring_time_s, contour='circle',
                       center_m=None, radius_m=None, window_samples: int = 200,
                       decay_fraction: float = 0.1) -> dict:
     """
-    The eight friction compensation performance indicators of one motion, in micrometres.
+    Return the eight friction compensation performance indicators of one motion, in micrometres.
 
     monitoring_time_s: Tm in s, one for both axes or {axis: Tm}; None: the reconstructed Tm
     measured on ``record`` itself (meaningful for an uncompensated record only). The Tm used

@@ -39,8 +39,10 @@ LIMIT_CAP = 'one tenth of the sampling rate'
 
 def _plant_matrices(p: AxisPlantParams, ts: float):
     """
-    Zero-order-hold discretisation of the two-mass axis, with the current-loop lag as a
-    fifth state when it has a bandwidth; input: the current command reaching the amplifier.
+    Discretise the two-mass axis with a zero-order hold.
+
+    The current-loop lag is a fifth state when it has a bandwidth; input: the current command
+    reaching the amplifier.
     """
     mm, mt = p.motor_mass_kg, p.table_mass_kg
     k, c = p.axial_stiffness_N_m, p.axial_damping_Ns_m
@@ -119,7 +121,7 @@ def spectral_radius(p: AxisPlantParams, gains: AxisGains, ts: float, g: float,
 
 
 def margin_failure(p: AxisPlantParams, gains: AxisGains, ts: float, g: float) -> str | None:
-    """The margin the loop with bandwidth g fails, or None when it keeps both."""
+    """Return the margin the loop with bandwidth g fails, or None when it keeps both."""
     if not all(spectral_radius(p, gains, ts, g, kap) < 1.0 - 1e-9 for kap in GAIN_CASES):
         return LIMIT_MARGIN
     if not spectral_radius(p, gains, ts, g, 1.0, True) < 1.0 - 1e-9:
@@ -134,8 +136,9 @@ def robustly_stable(p: AxisPlantParams, gains: AxisGains, ts: float, g: float) -
 def quantisation_force_noise_N(p: AxisPlantParams, gains: AxisGains, ts: float,
                                g: float) -> float:
     """
-    RMS force the observer adds from encoder quantisation: m_n g q / (Ts sqrt 6) (the
-    backward difference of two uniform quantisation errors has variance q^2 / 6).
+    Return the RMS force the observer adds from encoder quantisation: m_n g q / (Ts sqrt 6).
+
+    The backward difference of two uniform quantisation errors has variance q^2 / 6.
     """
     q = p.screw_lead_m / p.encoder_counts_per_rev
     return gains.nominal_mass_kg * g * q / (ts * math.sqrt(6.0))

@@ -14,7 +14,7 @@ from typing import Any
 
 def param(default: Any, description: str, lo: float | None = None, hi: float | None = None,
           read_only: bool = False, choices: tuple | None = None):
-    """A dataclass field with a description, an inclusive range and optional choices."""
+    """Return a dataclass field with a description, an inclusive range and optional choices."""
     meta = {'description': description, 'lo': lo, 'hi': hi, 'read_only': read_only,
             'choices': choices}
     if isinstance(default, (list, dict)):
@@ -23,7 +23,7 @@ def param(default: Any, description: str, lo: float | None = None, hi: float | N
 
 
 def nested(cls):
-    """A field holding a nested parameter dataclass with its own defaults."""
+    """Return a field holding a nested parameter dataclass with its own defaults."""
     return dataclasses.field(default_factory=cls)
 
 
@@ -39,7 +39,7 @@ class ParamSpec:
 
 
 def specs(obj_or_cls, prefix: str = '') -> list[ParamSpec]:
-    """Flattened specs (dotted names) of a parameter dataclass or instance."""
+    """Return the flattened specs, with dotted names, of a parameter dataclass or instance."""
     out = []
     inst = obj_or_cls if not isinstance(obj_or_cls, type) else obj_or_cls()
     for f in dataclasses.fields(inst):
@@ -90,7 +90,7 @@ def check_value(spec: ParamSpec, value: Any) -> str | None:
 
 def replace(obj, updates: dict[str, Any]):
     """
-    A copy of ``obj`` with dotted-name updates applied; raises ValueError with a reason.
+    Return a copy of ``obj`` with dotted-name updates applied; raise ValueError with a reason.
 
     Every update is checked against its spec before anything changes, so a bad set
     changes nothing.

@@ -303,8 +303,10 @@ class Worktable:
 
     def reset(self, positions_m=(0.0, 0.0), reseed: bool = True) -> None:
         """
-        Axes at rest at ``positions_m``; with ``reseed`` the noise restarts from the
-        seed, so a reset machine repeats itself sample for sample.
+        Put the axes at rest at ``positions_m``.
+
+        With ``reseed`` the noise restarts from the seed, so a reset machine repeats itself
+        sample for sample.
         """
         if reseed:
             # Independent, reproducible noise streams per axis.
@@ -317,8 +319,9 @@ class Worktable:
 
     def set_params(self, params: WorktableParams) -> None:
         """
-        New parameters while running (friction, sensors, drift, friction_free); the
-        mechanical state, time and travelled distance are kept.
+        Apply new parameters while running (friction, sensors, drift, friction_free).
+
+        The mechanical state, time and travelled distance are kept.
         """
         self.params = params
         for ax, name in zip(self.axes, self.AXES):

@@ -1,6 +1,7 @@
 """
-Closed-loop runner: the worktable plant and the slave's servo loop stepped together
-in one process, in the same order as the node graph in lock step.
+Closed-loop runner: the worktable plant and the slave's servo loop in one process.
+
+Both are stepped together, in the same order as the node graph in lock step.
 
 Order within servo period k: the plant reports its sensors at t = k Ts, the servo loop
 computes the currents, the plant integrates over [k Ts, (k+1) Ts) with them held.
@@ -35,8 +36,9 @@ class MachineConfig:
 
 class ServoLoop:
     """
-    A plant and a servo controller that persist across motions (friction state, drift,
-    integrators), as the machine does between programs.
+    A plant and a servo controller that persist across motions, as the machine does.
+
+    Friction state, drift and integrators carry over between programs.
     """
 
     def __init__(self, config: MachineConfig | None = None):
@@ -50,8 +52,10 @@ class ServoLoop:
             functions: PulseFunctions | None = None,
             reset_plant: bool | None = None) -> ServoRecord:
         """
-        Execute ``program``; by default the machine starts at rest at the program's
-        start the first time and continues from where it is afterwards.
+        Execute ``program``.
+
+        By default the machine starts at rest at the program's start the first time and
+        continues from where it is afterwards.
         """
         comp = copy.deepcopy(self.config.compensation)
         if mode is not None:

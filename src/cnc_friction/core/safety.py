@@ -108,8 +108,9 @@ class FaultMonitor:
 
     def _raise(self, fault: Fault) -> Fault | None:
         """
-        Latch ``fault`` unless one is latched already (the first cause is the one to
-        see); later ones go to the history once per code.
+        Latch ``fault`` unless one is latched already (the first cause is the one to see).
+
+        Later ones go to the history once per code.
         """
         if self._fault is None:
             self._fault = fault
@@ -184,8 +185,9 @@ class FaultMonitor:
     def check_current(self, k: int, current_A: Sequence[float],
                       current_limit_A: Sequence[float]) -> Fault | None:
         """
-        A current at its limit for more than ``current_saturation_limit_s``: the
-        fault latches at the first saturated sample past the limit.
+        Check for a current at its limit for more than ``current_saturation_limit_s``.
+
+        The fault latches at the first saturated sample past the limit.
         """
         ix, iy = current_A
         lx, ly = current_limit_A
@@ -225,8 +227,9 @@ class FaultMonitor:
     # -- events from outside the sample stream --------------------------------------------
     def report_stale_feedback(self, periods: int, k: int | None = None) -> Fault | None:
         """
-        The node reports how many servo periods the newest feedback is old (0 = fresh,
-        every period); more than ``feedback_stale_periods`` is a fault.
+        Take the node's report of how many servo periods old the newest feedback is.
+
+        The node reports every period (0 = fresh); more than ``feedback_stale_periods`` is a fault.
         """
         self._stale_periods = int(periods)
         if periods > self.stale_limit:
@@ -246,7 +249,7 @@ class FaultMonitor:
 
     # -- reset ----------------------------------------------------------------------------------
     def active_conditions(self) -> list[str]:
-        """The fault causes that hold now (from the last samples fed)."""
+        """Return the fault causes that hold now (from the last samples fed)."""
         out = []
         if self._feedback_bad:
             out.append('feedback still not finite')
@@ -330,14 +333,15 @@ class ControlledStop:
         return StopSample(pos, vel, acc, True)
 
     def __iter__(self):
-        """The stop sample by sample, the first amplifiers-off sample included."""
+        """Yield the stop sample by sample, the first amplifiers-off sample included."""
         for j in range(self.off_index + 1):
             yield self.sample(j)
 
     def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
-        (position (N, 2), velocity, acceleration, amplifiers_enabled (N,)) of the stop,
-        the first off sample included; for inspection and plots.
+        Return (position (N, 2), velocity, acceleration, amplifiers_enabled (N,)) of the stop.
+
+        The first off sample is included; for inspection and plots.
         """
         samples = list(self)
         return (np.array([s.position_m for s in samples]),

@@ -1,6 +1,7 @@
 """
-The slave computer's servo loop for both axes: program interpolation output in,
-current commands out, every sample recorded for the host.
+The slave computer's servo loop for both axes.
+
+Program interpolation output in, current commands out, every sample recorded for the host.
 
 The slave controller node and the core runner both drive this class, one call of
 ``step`` per servo period, so the graph and the core give the same numbers.
@@ -107,7 +108,7 @@ class ServoController:
 
     @property
     def finished(self) -> bool:
-        """The program is done, or it was aborted and the amplifiers are off."""
+        """Return whether the program is done, or it was aborted and the amplifiers are off."""
         if self._aborted:
             return not self._amplifiers_enabled
         return self.program is None or self.k >= len(self.program)
@@ -146,8 +147,9 @@ class ServoController:
 
     def rows(self, start: int, stop: int) -> np.ndarray:
         """
-        Samples start..stop-1 as rows [k, then AXIS_COLUMNS for x, then for y]: the
-        blocks the slave streams to the host, without rebuilding the whole record.
+        Return samples start..stop-1 as rows [k, then AXIS_COLUMNS for x, then for y].
+
+        These are the blocks the slave streams to the host, without rebuilding the whole record.
         """
         out = np.empty((stop - start, 1 + len(AXES) * len(AXIS_COLUMNS)))
         out[:, 0] = np.arange(start, stop)
@@ -167,12 +169,12 @@ class ServoController:
     # -- safety: fault latch, controlled stop, amplifiers off -------------------------------
     @property
     def fault(self) -> Fault | None:
-        """The latched fault, or None."""
+        """Return the latched fault, or None."""
         return self.monitor.fault if self.monitor is not None else None
 
     @property
     def aborted(self) -> bool:
-        """A fault ended the program (stays True after a reset until the next load)."""
+        """Return whether a fault ended the program (True after a reset until the next load)."""
         return self._aborted
 
     @property
@@ -200,9 +202,10 @@ class ServoController:
 
     def report_stale_feedback(self, periods: int) -> Fault | None:
         """
-        The node's measure of the feedback's age in servo periods (0 = fresh); past the
-        limit the amplifiers are off at once (``amplifiers_enabled`` turns False now, so the
-        node can send zero currents without waiting for a sample).
+        Take the node's measure of the feedback's age in servo periods (0 = fresh).
+
+        Past the limit the amplifiers are off at once (``amplifiers_enabled`` turns False now, so
+        the node can send zero currents without waiting for a sample).
         """
         if self.monitor is None:
             return None
@@ -216,8 +219,10 @@ class ServoController:
 
     def reset_fault(self) -> str | None:
         """
-        Clear the latched fault; the reason when refused. Only a machine at rest with
-        the amplifiers off is re-armed, and only once the cause is gone.
+        Clear the latched fault; return the reason when refused.
+
+        Only a machine at rest with the amplifiers off is re-armed, and only once the cause is
+        gone.
         """
         if self.fault is None:
             return None
@@ -236,7 +241,7 @@ class ServoController:
         self._stop_axes = None
 
     def _abort(self) -> None:
-        """The program ends here; the stop is built at the next step from what it brings."""
+        """End the program here; the stop is built at the next step from what it brings."""
         if self._aborted:
             return
         self._aborted = True
@@ -296,8 +301,10 @@ class ServoController:
 
     def _step_stop(self, px: float, vx: float, py: float, vy: float) -> tuple[float, float]:
         """
-        A sample of the stop: brake and hold under control, then amplifiers off (one
-        logged sample with zero currents); after that only the fault conditions update.
+        Run a sample of the stop: brake and hold under control, then amplifiers off.
+
+        Amplifiers off is one logged sample with zero currents; after that only the fault
+        conditions update.
         """
         mon = self.monitor
         k = self.k

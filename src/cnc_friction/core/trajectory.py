@@ -318,7 +318,7 @@ PAPER_S_CURVES = {
 
 def _evaluate_segments(t, segments):
     """
-    Samples of a piecewise-constant-acceleration motion.
+    Return samples of a piecewise-constant-acceleration motion.
 
     ``segments``: (start_s, position_m, velocity_m_s, acceleration_m_s2) in time order; the
     last segment lasts forever. A sample on a boundary belongs to the later segment.
@@ -429,7 +429,7 @@ def s_curve(axis: str = 'x', *, acceleration_m_s2: float, velocity_m_s: float,
 
 
 def paper_s_curve(name: str, axis: str = 'x', **kwargs) -> MotionProgram:
-    """The paper's S-shaped motion ``name`` (S1..S4) on ``axis``; kwargs go to s_curve."""
+    """Return the paper's S-shaped motion ``name`` (S1..S4) on ``axis``; kwargs go to s_curve."""
     if name not in PAPER_S_CURVES:
         raise ValueError(f'unknown S-curve {name!r}; expected one of {sorted(PAPER_S_CURVES)}')
     p = PAPER_S_CURVES[name]
@@ -445,8 +445,9 @@ def paper_s_curve(name: str, axis: str = 'x', **kwargs) -> MotionProgram:
 
 def _on_axes(start, axes, q, dq, ddq):
     """
-    (position, velocity, acceleration) arrays: the 1-D motion q on the listed axes,
-    the other axes standing at the start.
+    Return (position, velocity, acceleration) arrays: the 1-D motion q on the listed axes.
+
+    The other axes stand at the start.
     """
     position = np.tile(start, (q.shape[0], 1))
     velocity = np.zeros_like(position)
@@ -463,7 +464,7 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
              axes=('x', 'y'), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S, periods: int = 1) -> MotionProgram:
     """
-    The learning motion: one sinusoidal period per listed axis, one reversal at T_h.
+    Return the learning motion: one sinusoidal period per listed axis, one reversal at T_h.
 
     q(t) = q0 + direction * A (1 - cos(pi t / T_h)), 0 <= t <= 2 T_h, A = a T_h^2 / pi^2:
     starts and ends at rest at q0, and at t = T_h the axis reverses (direction +1: from
@@ -528,7 +529,7 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
                     dwell_s: float = 0.05,
                     sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S) -> MotionProgram:
     """
-    The short learning motion: reversals under a constant reverse acceleration.
+    Return the short learning motion: reversals under a constant reverse acceleration.
 
     Near an axis reversal a circle of radius R at angular velocity omega moves with the
     constant acceleration R omega^2 (to cos(omega t)); the paper learns on R = 50 mm circles,
@@ -640,7 +641,7 @@ def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=Non
                 sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S,
                 name: str = 'program') -> MotionProgram:
     """
-    A sparse point list (JointTrajectory style) resampled at the servo period.
+    Resample a sparse point list (JointTrajectory style) at the servo period.
 
     ``time_s`` (M,) from the start (first time 0, strictly increasing), ``positions_m``
     (M, 2), optional ``velocities_m_s`` and ``accelerations_m_s2`` (M, 2), columns x, y.

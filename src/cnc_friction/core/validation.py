@@ -64,7 +64,8 @@ class MotionLimits:
     @classmethod
     def from_worktable(cls, plant: WorktableParams, **kwargs) -> 'MotionLimits':
         """
-        Limits whose stroke is the plant's ``stroke_min_m``/``stroke_max_m`` per axis;
+        Return limits whose stroke is the plant's ``stroke_min_m``/``stroke_max_m`` per axis.
+
         ``kwargs`` set the other fields.
         """
         strokes = {a: AxisStroke(float(plant.axis(a).stroke_min_m),
@@ -100,7 +101,7 @@ def _locate_non_finite(program) -> str:
 
 def _structure_reason(program) -> str | None:
     """
-    MotionProgram's own construction checks, re-run on the program's arrays.
+    Re-run MotionProgram's own construction checks on the program's arrays.
 
     A MotionProgram is checked when built, but its arrays can be swapped or unlocked
     afterwards and a duck-typed object is never checked: rebuilding one is the single

@@ -1,6 +1,7 @@
 """
-Recording runs as a rosbag2 (with the rosbags package), for ros2 bag, PlotJuggler or
-Foxglove to replay.
+Recording runs as a rosbag2 (with the rosbags package).
+
+A bag is for ros2 bag, PlotJuggler or Foxglove to replay.
 
 Each run of the experiments becomes three topics under its name, one message per servo
 sample, stamped with the machine time the run started at plus k Ts:

@@ -1,5 +1,5 @@
 """
-The calibration experiment: does the default machine reproduce the paper's Table 3 WTFC row?
+The calibration experiment: whether the default machine reproduces the paper's Table 3 WTFC row.
 
 Circles R = 25 mm at F = 500, 1000, 2000, 3000 mm/min, each run four ways on a fresh
 machine (core runner, no ROS):
@@ -95,7 +95,7 @@ def _clean(value):
 
 def circle_program(feed_mm_min: float, radius_m: float = RADIUS_M,
                    sample_period_s: float = trajectory.DEFAULT_SAMPLE_PERIOD_S):
-    """The calibration circle: centred at the origin, counter-clockwise, trajectory defaults."""
+    """Return the calibration circle: centred on the origin, anticlockwise, trajectory defaults."""
     return trajectory.circle(radius_m, trajectory.mm_min_to_m_s(feed_mm_min),
                              sample_period_s=sample_period_s)
 
@@ -103,8 +103,10 @@ def circle_program(feed_mm_min: float, radius_m: float = RADIUS_M,
 def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, mode: str,
              hand_pulse=HAND_PULSE, monitoring_time_s: float | None = MONITORING_TIME_S) -> dict:
     """
-    One calibration run: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``, over
-    ``monitoring_time_s`` or (None) the reconstructed Tm of the uncompensated circle.
+    Run one calibration case: the indicators (RUN_KEYS) of ``mode`` at ``feed_mm_min``.
+
+    They are taken over ``monitoring_time_s`` or (None) the reconstructed Tm of the
+    uncompensated circle.
     """
     program = circle_program(feed_mm_min, radius_m, config.controller.sample_period_s)
     none = runner.run_motion(program, config, 'none')
@@ -338,10 +340,11 @@ def calibrate_dob_paper(config: runner.MachineConfig | None = None,
                         grid_rad_s=DOB_PAPER_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
                         processes: int = 2) -> dict:
     """
-    The bandwidth of ``dob_paper``: on ``grid_rad_s``, the g whose X peak contour errors
-    on the Table 3 circles are closest to the paper's WDOB in the worst of the four feeds
-    (smallest max |ratio - 1|). Only the WDOB peaks are fitted; the other 12 numbers are
-    reported against the paper, not fitted.
+    Fit the bandwidth of ``dob_paper`` on ``grid_rad_s`` to the paper's WDOB peaks.
+
+    The result is the g whose X peak contour errors on the Table 3 circles are closest to the
+    paper's WDOB in the worst of the four feeds (smallest max |ratio - 1|). Only the WDOB peaks
+    are fitted; the other 12 numbers are reported against the paper, not fitted.
     """
     config = copy.deepcopy(config or runner.MachineConfig())
     configs = []
@@ -381,9 +384,11 @@ def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
                         grid_rad_s=SWEEP_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
                         processes: int = 2) -> dict:
     """
-    Glitch reduction (X peak contour error, against none) of an observer with one g on
-    both axes, per feed, over ``grid_rad_s``; the rule's g (dob) and the paper's (dob_paper)
-    for marking. Every run judged over the Tm of the uncompensated circle at its feed.
+    Sweep the glitch reduction of an observer with one g on both axes over ``grid_rad_s``.
+
+    The reduction is of the X peak contour error, against none, per feed; the rule's g (dob)
+    and the paper's (dob_paper) are there for marking. Every run is judged over the Tm of the
+    uncompensated circle at its feed.
     """
     config = copy.deepcopy(config or runner.MachineConfig())
     feeds = [float(f) for f in feeds_mm_min]
@@ -420,7 +425,7 @@ def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: flo
                     monitoring_time_s: float = MONITORING_TIME_S, processes: int = 2,
                     progress=None) -> dict:
     """
-    The small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
+    Run the small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
 
     ``best`` minimises the larger of the X and Y peak contour errors.
     """

@@ -85,7 +85,7 @@ def feed_label(feed_mm_min) -> str:
 
 
 def number(value) -> float:
-    """A plain float; None (JSON null) and non-numbers become NaN."""
+    """Return a plain float; None (JSON null) and non-numbers become NaN."""
     if value is None or isinstance(value, bool):
         return math.nan
     try:
@@ -96,8 +96,9 @@ def number(value) -> float:
 
 def find_setting(tree, keys: tuple, default=None):
     """
-    The first value under any of ``keys`` in a nested settings dict (sorted walk, so the
-    answer does not depend on insertion order).
+    Return the first value under any of ``keys`` in a nested settings dict.
+
+    The walk is sorted, so the answer does not depend on insertion order.
     """
     if isinstance(tree, Mapping):
         for key in keys:
@@ -116,7 +117,7 @@ def monitoring_time_s(results: Mapping) -> float:
 
 
 def entry_monitoring_time_s(entry: Mapping, default_s: float) -> float:
-    """The Tm an entry's indicators used (the reconstructed one, from its uncompensated run)."""
+    """Return the Tm an entry's indicators used (reconstructed from its uncompensated run)."""
     none = (entry.get('modes') or {}).get('none') or {}
     value = number(none.get('x_monitoring_time_s'))
     return value if math.isfinite(value) and value > 0.0 else default_s
@@ -275,7 +276,7 @@ def _tracking_panel(ax, mode_records, axis: str, tm_s: float) -> str:
 
 
 def reversal_tracking(path: str, feed_mm_min: float, mode_records: list, tm_s: float) -> str:
-    """The paper's Figures 9-10: tracking error around the X and the Y reversal per mode."""
+    """Draw the paper's Figures 9-10: tracking error around the X and the Y reversal per mode."""
     fig = _figure(10.0, 4.2)
     axes = fig.subplots(1, 2)
     for ax, axis in zip(axes, ('x', 'y')):
@@ -289,7 +290,7 @@ def reversal_tracking(path: str, feed_mm_min: float, mode_records: list, tm_s: f
 
 
 def s_curve_tracking(path: str, entry: Mapping, mode_records: list, tm_s: float) -> str:
-    """The paper's Figure 11: tracking error around the reversal of one S-curve per mode."""
+    """Draw the paper's Figure 11: tracking error around the reversal of one S-curve per mode."""
     axis = str(entry.get('axis', 'x'))
     fig = _figure(7.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
@@ -308,7 +309,7 @@ def s_curve_tracking(path: str, entry: Mapping, mode_records: list, tm_s: float)
 
 def learned_functions(path: str, functions: Mapping, relearned: Mapping | None = None) -> str:
     """
-    The paper's Figure 7: (a) optimal pulse duration function, (b) amplitude array + GRNN.
+    Draw the paper's Figure 7: (a) optimal pulse duration function, (b) amplitude array + GRNN.
 
     relearned: functions after the time-varying case's relearning, drawn dashed (curves
     only) so the change the friction step caused can be seen against the first learning.
@@ -384,7 +385,7 @@ def learned_functions(path: str, functions: Mapping, relearned: Mapping | None =
 # ---------------------------------------------------------------------------- 5. bars
 
 def indicator_bars(path: str, circles: list) -> str:
-    """Grouped bars of the eight indicators per method, one panel per circle feed."""
+    """Draw grouped bars of the eight indicators per method, one panel per circle feed."""
     n = len(circles)
     ncols = 1 if n == 1 else 2
     nrows = int(math.ceil(n / ncols))
@@ -486,9 +487,10 @@ def dob_bandwidth_sweep(path: str, sweep: Mapping) -> str:
 def write_figures(out_dir: str, results: Mapping, records: Mapping,
                   progress: Callable | None = None) -> tuple[dict, list]:
     """
-    Draw every figure the inputs allow. Returns ({file name: path}, [notes on what is
-    missing or failed]); a figure that fails is reported, not raised, so that the rest of a
-    long run's report still gets written.
+    Draw every figure the inputs allow.
+
+    Return ({file name: path}, [notes on what is missing or failed]); a figure that fails is
+    reported, not raised, so that the rest of a long run's report still gets written.
     """
     files: dict = {}
     notes: list = []

@@ -91,7 +91,7 @@ def reduction_pct(reference: float | None, value: float | None) -> float:
 
 
 def table3_cell(feed_mm_min: float, method: str) -> dict | None:
-    """{indicator key: um} of Table 3 at a feed and method, or None when not a paper feed."""
+    """Return {indicator key: um} of Table 3 at a feed and method; None when not a paper feed."""
     row = TABLE3.get(float(feed_mm_min))
     if row is None:
         return None
