@@ -21,9 +21,15 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <!-- the report's figures (cnc-friction demo / report) -->
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbag2 files of the demo runs (demo option bag), without a ROS install -->
+  <exec_depend>python3-rosbags</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- only the tests read the YAML parameter files -->
+  <test_depend>python3-yaml</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -4,5 +4,4 @@
 /**/performance_monitor:
   ros__parameters:
     monitoring_time_s: 0.2  # monitoring time Tm after each reversal (s)
-    required_J_um: 1.0  # required performance J_r: a reversal with J above it is reported as WARN (um)
     path_window_samples: 200  # contour error on a general path: command samples searched on each side

@@ -28,6 +28,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.learning import LearningSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.experiments.reliability import (PROGRAM_CORRUPTIONS, STROKE_M,  # noqa: E402
                                                   MotionTap, base_program,
@@ -35,6 +36,7 @@ from cnc_friction.experiments.reliability import (PROGRAM_CORRUPTIONS, STROKE_M,
                                                   records_equal)
 from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
+from cnc_friction.nodes.learning_supervisor import learning_parameter_values  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR = "slave_controller", "worktable_plant", "learning_supervisor"
 CASES = settings(max_examples=30, deadline=None, derandomize=True, database=None,
@@ -402,7 +404,7 @@ def test_bad_parameters_are_refused_and_nothing_changes(machine, parameter_table
 
 # One channel's four arrays; each case is inconsistent in its own way.
 _GOOD_CHANNEL = {"amplitude.points_acceleration_m_s2": [0.01, 0.05, 0.1],
-                 "amplitude.points_amplitude_m_s": [0.001, 0.002, 0.003],
+                 "amplitude.points_amplitude": [0.001, 0.002, 0.003],
                  "duration.points_acceleration_m_s2": [0.01, 0.1],
                  "duration.points_duration_s": [0.02, 0.01]}
 
@@ -419,7 +421,7 @@ def bad_pulse_channels(draw):
             arrays[k] = []
     elif how == "length":
         pair = draw(st.sampled_from([("amplitude.points_acceleration_m_s2",
-                                      "amplitude.points_amplitude_m_s"),
+                                      "amplitude.points_amplitude"),
                                      ("duration.points_acceleration_m_s2",
                                       "duration.points_duration_s")]))
         arrays[pair[1]] = arrays[pair[1]] + [draw(st.floats(0.001, 0.01))] * draw(
@@ -457,17 +459,17 @@ def test_inconsistent_pulse_arrays_are_refused(machine, case):
 
 
 def test_learning_parameters_exist(machine):
-    graph = machine[0]
-    if not graph.supervisor.has_parameter("learning.a_min_m_s2"):
-        pytest.skip("the supervisor has no learning.* parameters yet")
+    """Every core LearningSettings field is a supervisor parameter, at the core's default."""
+    graph, client, tap = machine
+    expected = learning_parameter_values(LearningSettings())
+    assert "learning.a_min_m_s2" in expected
+    assert client.get_parameters(SUPERVISOR, list(expected)) == expected
 
 
 @CASES
 @given(values=st.lists(st.floats(1e-5, 50.0), min_size=4, max_size=4))
 def test_inconsistent_learning_settings_are_refused(machine, values):
     graph, client, tap = machine
-    if not graph.supervisor.has_parameter("learning.a_min_m_s2"):
-        pytest.skip("the supervisor has no learning.* parameters yet")
     assume(not (values[0] < values[1] < values[2] < values[3]))
     names = ["learning.a_min_m_s2", "learning.a_1_m_s2", "learning.a_2_m_s2",
              "learning.a_max_m_s2"]
@@ -480,8 +482,6 @@ def test_inconsistent_learning_settings_are_refused(machine, values):
 
 def test_a_min_above_a_max_alone_is_refused(machine):
     graph, client, tap = machine
-    if not graph.supervisor.has_parameter("learning.a_min_m_s2"):
-        pytest.skip("the supervisor has no learning.* parameters yet")
     before = _snapshot(client, SUPERVISOR, ["learning.a_min_m_s2", "learning.a_max_m_s2"])
     with pytest.raises(ValueError, match="a_min < a_1 < a_2 < a_max"):
         client.set_parameters(SUPERVISOR, {"learning.a_min_m_s2": 0.5})

@@ -143,10 +143,19 @@ def test_supervisor_runs_a_test_with_the_core_numbers(machine):
 
 # ------------------------------------------------------------------------------- refusals
 
+def test_the_monitor_judges_by_the_supervisors_J_r(machine):
+    """One J_r: the monitor's WARN level follows the supervisor's learning.required_J_m."""
+    graph, client = machine
+    assert graph.monitor.required_J_um == pytest.approx(1.0)
+    client.set_parameters("learning_supervisor", {"learning.required_J_m": 2.5e-6})
+    assert client.spin_until(lambda: graph.monitor.required_J_um == pytest.approx(2.5), 5.0)
+    assert graph.monitor._level(2.4) == "OK" and graph.monitor._level(2.6) == "WARN"
+
+
 def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
     graph, client = machine
     slave = "slave_controller"
-    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude_m_s"]
+    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude"]
     before = client.get_parameters(slave, names)
 
     cases = [
@@ -154,15 +163,15 @@ def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
         ({"compensation.mode": "magic"}, "compensation.mode"),
         ({"gains.x.position.p": 80.0, "compensation.mode": "magic"}, "compensation.mode"),
         ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01, 0.1],
-          "pulse.x.amplitude.points_amplitude_m_s": [0.002],
+          "pulse.x.amplitude.points_amplitude": [0.002],
           "pulse.x.duration.points_acceleration_m_s2": [0.01],
           "pulse.x.duration.points_duration_s": [0.02]}, "pulse.x.amplitude"),
         ({"pulse.y.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.y.amplitude.points_amplitude_m_s": [math.nan],
+          "pulse.y.amplitude.points_amplitude": [math.nan],
           "pulse.y.duration.points_acceleration_m_s2": [0.01],
           "pulse.y.duration.points_duration_s": [0.02]}, "finite"),
         ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.x.amplitude.points_amplitude_m_s": [0.002]}, "pulse.x"),
+          "pulse.x.amplitude.points_amplitude": [0.002]}, "pulse.x"),
         ({"sample_period_s": 0.002}, "read-only"),
     ]
     for values, expected in cases:
@@ -555,4 +564,4 @@ def test_config_defaults_are_the_core_dataclass_defaults():
     from cnc_friction.core.learning import LearningSettings
     settings = LearningSettings()
     assert monitor["monitoring_time_s"] == settings.monitoring_time_s
-    assert monitor["required_J_um"] == pytest.approx(settings.required_J_m * 1e6)
+    assert "required_J_um" not in monitor   # J_r is the supervisor's learning.required_J_m

@@ -223,7 +223,8 @@ def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
     assert c.wait_for_graph(15.0)
     path = m.functions_file()
     original = open(path, "rb").read()
-    state = m.wait_state(lambda s: s.get("functions_learned_at") == "earlier")
+    assert m.wait_state(lambda s: s.get("functions_learned_at") == "earlier")[
+        "functions_file"] == path
     # Loaded into the slave, compensation not switched on (learning.enable_on_start).
     assert c.spin_until(lambda: c.state(0.0)[SLAVE]["pulse_channels"] == ["x", "y"], 5.0)
     assert c.state()[SLAVE]["compensation_mode"] == "none"
@@ -308,8 +309,8 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     # after a friction step of 1.4 (1.8-1.9 um); the relearned one comes back near 1.1 um.
     m = machine(overrides={
         SUP: dict(learning_parameter_values(SMALL), **{"learning.required_J_m": 1.4e-6,
-                                                 "test.radius_m": 0.005}),
-        "performance_monitor": {"required_J_um": 1.4}}, prepare=prepare)
+                                                 "test.radius_m": 0.005})},
+        prepare=prepare)
     c = m.client
     assert c.wait_for_graph(15.0)
     m.wait_state(lambda s: s.get("functions_learned_at") == "offline")

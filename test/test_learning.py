@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from cnc_friction.core.learning import (
-    ChannelResult, LearnedFunctions, Learner, LearningError, LearningSettings, OnlineMonitor,
-    PulseSetting, Trial, TrialResult, bracket_search, profile_search, trial_count_estimate,
+    AxisMonitors, ChannelResult, LearnedFunctions, Learner, LearningError, LearningSettings,
+    OnlineMonitor, PulseSetting, Trial, TrialResult, bracket_search, profile_search, trial_count_estimate,
     window_sweep)
 
 J0_M = 0.3e-6
@@ -500,6 +500,23 @@ def test_online_monitor_needs_a_sustained_excess():
         OnlineMonitor(required_J_m=0.0)
     with pytest.raises(ValueError):
         OnlineMonitor(required_J_m=1e-6, window=0)
+
+
+def test_axis_monitors_count_consecutive_reversals_of_one_axis():
+    # A circle's reversals alternate x, y: a bad x between good y reversals must still count
+    # three in a row (one monitor for both axes would never see three), and two axes with
+    # one bad reversal each are not three of one axis.
+    monitors = AxisMonitors(required_J_m=1e-6, window=3)
+    for axis, j in [("x", 2e-6), ("y", 0.5e-6), ("x", 2e-6), ("y", 0.5e-6)]:
+        assert not monitors.update(axis, j)
+    assert monitors.update("x", 2e-6)
+    assert monitors.monitors["x"].learning_necessary
+    assert not monitors.monitors["y"].learning_necessary
+    monitors.reset()
+    assert not monitors.learning_necessary
+    for axis in ("x", "y", "y"):   # one bad reversal of x, two of y: neither has three
+        assert not monitors.update(axis, 2e-6)
+    assert (monitors.required_J_m, monitors.window) == (1e-6, 3)
 
 
 # -- protocol, channels, persistence ---------------------------------------------------------

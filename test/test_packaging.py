@@ -22,7 +22,9 @@ EXECUTABLES = ('worktable_plant', 'slave_controller', 'learning_supervisor',
                'performance_monitor', 'cnc-friction')
 EXEC_DEPENDS = ('rclpy', 'std_msgs', 'sensor_msgs', 'trajectory_msgs', 'diagnostic_msgs',
                 'std_srvs', 'rcl_interfaces', 'rosgraph_msgs', 'python3-numpy',
-                'python3-scipy', 'python3-yaml')
+                'python3-scipy', 'python3-matplotlib', 'python3-rosbags')
+# Only the tests read YAML (config/*.yaml).
+TEST_DEPENDS = ('python3-pytest', 'python3-hypothesis', 'python3-yaml')
 # Whatever a build run in the repo could leave behind; none of it may appear.
 BUILD_LEFTOVERS = ('build', 'install', 'log')
 COLCON_TIMEOUT_S = 120
@@ -53,7 +55,8 @@ def test_package_xml_declares_ament_python_and_dependencies():
     assert root.findtext('maintainer') == 'cnc_friction developers'
     exec_depends = {e.text for e in root.findall('exec_depend')}
     assert set(EXEC_DEPENDS) <= exec_depends, set(EXEC_DEPENDS) - exec_depends
-    assert 'python3-pytest' in {e.text for e in root.findall('test_depend')}
+    assert set(TEST_DEPENDS) <= {e.text for e in root.findall('test_depend')}
+    assert 'python3-yaml' not in exec_depends
 
 
 def test_package_xml_is_valid_for_ros_tools():

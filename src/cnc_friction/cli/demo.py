@@ -13,7 +13,7 @@ import os
 import sys
 import time
 
-from .common import CliError, eprint, fmt, table, usage_error
+from .common import eprint, fmt, table
 from .calibrate import cmd_calibrate
 
 BAR_WIDTH = 30
@@ -140,8 +140,8 @@ def cmd_demo(args) -> int:
         bar.close()
         machine.close()
     results["settings"]["wall_time_s"] = time.monotonic() - t0
-    files = write_report(args.out, results, records,
-                         progress=None if args.quiet else lambda t: eprint(t))
+    write_report(args.out, results, records,
+                 progress=None if args.quiet else lambda t: eprint(t))
     if args.bag:
         from ..experiments.bag import write_bag
         write_bag(os.path.join(args.out, "bag"), records,

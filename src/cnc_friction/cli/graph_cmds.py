@@ -144,8 +144,9 @@ def cmd_watch(args) -> int:
     from rclpy.node import Node
     from diagnostic_msgs.msg import DiagnosticArray
 
+    from ..nodes import init_context
     ctx = Context()
-    rclpy.init(context=ctx)
+    init_context(ctx)
     node = Node("cnc_friction_watch", context=ctx)
     state = {"n": 0, "last": time.monotonic()}
 

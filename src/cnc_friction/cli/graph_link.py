@@ -137,7 +137,8 @@ def set_mode(client, mode: str) -> str:
 STATE_PARAMETERS = {
     "worktable_plant": ["clock_mode", "seed", "friction_free"],
     "slave_controller": ["compensation.mode"],
-    "performance_monitor": ["monitoring_time_s", "required_J_um"],
+    "performance_monitor": ["monitoring_time_s"],
+    "learning_supervisor": ["learning.required_J_m"],
 }
 
 
@@ -268,11 +269,11 @@ def up_processes(args) -> int:
 # ---------------------------------------------------------------------------- benchmark
 
 def _context(domain_id: int | None):
-    import rclpy
     from rclpy.context import Context
 
+    from ..nodes import init_context
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
+    init_context(ctx, domain_id=domain_id)
     return ctx
 
 

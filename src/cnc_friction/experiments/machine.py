@@ -64,7 +64,7 @@ class CoreMachine:
         pass
 
 
-__all__ = ["CoreMachine", "indicators_for", "MONITORING_TIME_S", "OnlineMonitor"]
+__all__ = ["CoreMachine", "GraphMachine", "indicators_for", "MONITORING_TIME_S"]
 
 
 class GraphMachine:

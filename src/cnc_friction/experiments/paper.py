@@ -14,7 +14,7 @@ import platform
 import sys
 import time
 
-from ..core.learning import LearningSettings, OnlineMonitor
+from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
 
@@ -165,7 +165,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     """Compensated circles while the friction steps up; J monitored after every reversal
     (the Figure 6 box "evaluate and monitor online"), relearning when it says so."""
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
-    monitor = OnlineMonitor(settings.required_J_m, window=3)
+    monitor = AxisMonitors(settings.required_J_m, window=3)
     trace: list = []
     clock = {"t": 0.0}
 
@@ -179,7 +179,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
             events = [(r["time_s"], "x", r["J_um"]) for r in ind["x_per_reversal"]]
             events += [(r["time_s"], "y", r["J_um"]) for r in ind["y_per_reversal"]]
             for t, axis, j in sorted(events):
-                flagged = monitor.update(j * 1e-6)
+                flagged = monitor.update(axis, j * 1e-6)
                 if flagged and necessary_at is None:
                     necessary_at = len(trace)
                 trace.append({"index": len(trace), "machine_time_s": clock["t"] + t,

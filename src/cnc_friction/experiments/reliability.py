@@ -43,7 +43,7 @@ from ..core.runner import MachineConfig, ServoLoop, run_motion
 from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
 from ..core.validation import MotionLimits
-from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR
+from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR, init_context
 
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
 # imports, caches and the first programs of each kind are in by then) to the end.
@@ -368,8 +368,8 @@ class Machine:
 
         from ..nodes.graph import running_graph
         self.context = Context()
-        rclpy.init(context=self.context,
-                   domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
+        init_context(self.context,
+                     domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
         self.namespace = "/rel" + uuid.uuid4().hex[:8]
         self._stack = contextlib.ExitStack()
         try:
@@ -996,7 +996,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
             return False
 
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    init_context(ctx, domain_id=domain)
     client = GraphClient(ns, ctx)
     stop_tail = threading.Event()
     old_home = os.environ.get("CNC_FRICTION_HOME")
@@ -1220,7 +1220,7 @@ def bad_parameter_cases():
 
     def pulse(ch, a_acc, a_amp, d_acc, d_dur):
         return [P(f"pulse.{ch}.amplitude.points_acceleration_m_s2", DA, a_acc),
-                P(f"pulse.{ch}.amplitude.points_amplitude_m_s", DA, a_amp),
+                P(f"pulse.{ch}.amplitude.points_amplitude", DA, a_amp),
                 P(f"pulse.{ch}.duration.points_acceleration_m_s2", DA, d_acc),
                 P(f"pulse.{ch}.duration.points_duration_s", DA, d_dur)]
 
@@ -1264,7 +1264,7 @@ def bad_parameter_cases():
          [P("learning.rise_time_s", value=0.01), P("learning.monitoring_time_s", value=0.015)]),
         (SUPERVISOR, "unknown learning mode", [P("learning.mode", value="dob")]),
         (MONITOR, "negative monitoring time", [P("monitoring_time_s", value=-1.0)]),
-        (MONITOR, "J_r NaN", [P("required_J_um", value=math.nan)]),
+        (SUPERVISOR, "J_r NaN", [P("learning.required_J_m", value=math.nan)]),
         (MONITOR, "undeclared parameter", [P("no.such.parameter", value=1.0)]),
     ]
 

@@ -13,12 +13,6 @@ Jazzy ``main`` pattern. Message layouts live in ``messages.py`` only; parameter 
 
 from __future__ import annotations
 
-import os as _os
-
-# Discovery stays on this computer by default (two computers: README); read by the
-# middleware when rclpy initialises, so it must be set before any node starts.
-_os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-
 import os
 import threading
 import time
@@ -63,6 +57,10 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 
+CLOCK_MODES = ("lock_step", "real_time")
+# A host resends a program after this long until the slave reports its motion id.
+PROGRAM_RESEND_S = 1.0
+
 # spin_once timeout: how quickly a spin loop notices a stop request.
 SPIN_PERIOD_S = 0.1
 
@@ -96,9 +94,17 @@ def spin_until(executor, context, stop: threading.Event | None = None) -> None:
             spin_once(timeout_sec=timeout)
 
 
+def init_context(context=None, args=None, domain_id: int | None = None) -> None:
+    """``rclpy.init``, with discovery on this computer unless the environment says otherwise
+    (two computers: README). The middleware reads ROS_AUTOMATIC_DISCOVERY_RANGE when the
+    context initialises, so it is set here, not when this package is imported."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=args, context=context, domain_id=domain_id)
+
+
 def run_node(node_class, args=None) -> None:
     """Jazzy main(): init, spin, stop on Ctrl-C or external shutdown, destroy, shut down."""
-    rclpy.init(args=args)
+    init_context(args=args)
     node = None
     try:
         node = node_class()

@@ -40,20 +40,18 @@ from ..core.learning import LearnedFunctions
 from ..core.persistence import PersistenceError, load_learned
 from ..core.record import ServoRecord
 from ..core.trajectory import MotionProgram
-from . import (LATCHED_READER_QOS, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS, SLAVE, STREAM_QOS,
-               SUPERVISOR, make_executor, spin_until)
+from . import (LATCHED_READER_QOS, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS, PROGRAM_RESEND_S,
+               SLAVE, STREAM_QOS, SUPERVISOR, init_context, make_executor, spin_until)
 from . import messages
 from .learning_supervisor import LearningSupervisor
-from .messages import ABORTED, FINAL_STATES, SUCCEEDED
+from .messages import ABORTED, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
 from .performance_monitor import PerformanceMonitor
 from .ros_params import parameter, pulse_function_values
 from .slave_controller import SlaveController
 from .worktable_plant import WorktablePlant
 
-PROGRAM_RESEND_S = 1.0   # wait this long for the slave to report a program before resending
 SUPERVISOR_TRIGGERS = ("run_test", "set_compensation", "evaluate", "start_learning",
                        "cancel_learning", "enable_compensation")
-LEARNING_FINAL_STATES = (SUCCEEDED, ABORTED, "CANCELED")
 
 NODE_CLASSES = {PLANT: WorktablePlant, SLAVE: SlaveController, SUPERVISOR: LearningSupervisor,
                 MONITOR: PerformanceMonitor}
@@ -65,7 +63,7 @@ def _context(context: Context | None) -> tuple[Context, bool]:
         context = rclpy.get_default_context()
     if context.ok():
         return context, False
-    rclpy.init(context=context)
+    init_context(context)
     return context, True
 
 
@@ -519,7 +517,9 @@ class GraphClient:
         state = self._slave_states[motion_id]
         if state["state"] == ABORTED:
             raise RuntimeError(f"motion {motion_id} aborted: {state.get('reason', '')}")
-        assert state["state"] == SUCCEEDED
+        if state["state"] != SUCCEEDED:
+            raise RuntimeError(f"motion {motion_id} ended {state['state']}: "
+                               f"{state.get('reason', '')}")
         if not self.spin_until(lambda: motion_id in self._records and
                                motion_id in self._indicators, left()):
             missing = "the sample blocks" if motion_id not in self._records else \
@@ -627,7 +627,8 @@ class GraphClient:
     def evaluate(self, wait: bool = True, timeout_s: float = 300.0) -> dict:
         """~/evaluate: the test motion, J against J_r. With wait, the final state
         (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused."""
-        ok, text = self.trigger("evaluate")
+        end = time.monotonic() + timeout_s
+        ok, text = self.trigger("evaluate", timeout_s)
         if not ok:
             raise RuntimeError(f"evaluate refused: {text}")
         motion_id = text.split(":")[0].replace("started ", "")
@@ -639,7 +640,7 @@ class GraphClient:
             return (s.get("motion_id") == motion_id and s.get("task") == "evaluate"
                     and s.get("state") in FINAL_STATES)
 
-        if not self.spin_until(done, timeout_s):
+        if not self.spin_until(done, max(0.0, end - time.monotonic())):
             raise TimeoutError(f"evaluate {motion_id} did not end within {timeout_s} s")
         return dict(self._states[SUPERVISOR])
 

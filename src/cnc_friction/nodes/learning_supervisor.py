@@ -44,7 +44,7 @@ from ..core import params as core_params
 from ..core import trajectory as core_trajectory
 from ..core.compensation import MODES
 from ..core.indicators import INDICATOR_KEYS
-from ..core.learning import (LearningError, LearningSettings, Learner, OnlineMonitor,
+from ..core.learning import (AxisMonitors, LearningError, LearningSettings, Learner,
                              channel_key, default_channels)
 from ..core.learning.checkpoint import LearningCheckpoint, checkpoint_path
 from ..core.learning.trials import (evaluate_trial, learned_pulse_functions, trial_functions,
@@ -54,12 +54,11 @@ from ..core.plant import WorktableParams
 from ..core.record import AXES
 from ..core.safety import CURRENT_SATURATION, FOLLOWING_ERROR
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
-               SLAVE, STREAM_QOS, SUPERVISOR, run_node)
+               PROGRAM_RESEND_S, SLAVE, STREAM_QOS, SUPERVISOR, run_node)
 from . import messages
-from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
+from .messages import ABORTED, CANCELED, EXECUTING, IDLE, SUCCEEDED
 from .ros_params import NodeParameters, parameter, pulse_function_values, python_value
 
-CANCELED = "CANCELED"
 TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
 PULSE_MODES = ("pulse", "position_pulse")
 WATCHDOG_PERIOD_S = 0.25
@@ -67,7 +66,6 @@ DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 # Faults a learning trial itself may cause: reset and the trial taken as invalid (see the
 # trial_fault_reset parameter). An emergency stop, lost or bad feedback stop the learning.
 TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
-PROGRAM_RESEND_S = 1.0
 _PARAMETER_SETS = (SetParameters.Request, SetParametersAtomically.Request)
 RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
 PROGRAM_SENDS = 10
@@ -307,11 +305,12 @@ class LearningSupervisor(Node):
         self._slave_state: dict | None = None
         self._assembler = messages.RecordAssembler()
         self._motion_modes: dict[str, str] = {}     # motion id -> the slave's mode for it
-        self._learning_motions: set[str] = set()
+        # Motion ids of learning trials, oldest first (a dict keeps the order of insertion).
+        self._learning_motions: dict[str, None] = {}
         self._kept: KeptFunctions | None = None
         self._push_pending = False
         self._auto_pending: str | None = None
-        self._monitors: dict[str, OnlineMonitor] = {}
+        self._monitors: AxisMonitors | None = None
         ns = self.get_namespace()
         self._label = "cnc_friction" + ("" if ns == "/" else f" {ns}")
         self._state = {"state": IDLE, "task": "", "test": "", "motion_id": "", "program": "",
@@ -1037,12 +1036,11 @@ class LearningSupervisor(Node):
     # -- online monitoring ---------------------------------------------------------------------
     def _new_monitors(self) -> None:
         s = self.params["learning"]
-        self._monitors = {a: OnlineMonitor(s.required_J_m, self.params["learning.monitor_window"])
-                          for a in AXES}
+        self._monitors = AxisMonitors(s.required_J_m, self.params["learning.monitor_window"],
+                                      AXES)
 
     def _reset_monitors(self) -> None:
-        for m in self._monitors.values():
-            m.reset()
+        self._monitors.reset()
 
     def _on_reversal_indicators(self, msg: String) -> None:
         try:
@@ -1053,19 +1051,18 @@ class LearningSupervisor(Node):
         axis = row.get("axis")
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
-                or axis not in self._monitors \
+                or axis not in self._monitors.monitors \
                 or self._motion_modes.get(motion_id) not in PULSE_MODES:
             return
         j_um = _finite(row.get("J_um"))
         before = self._state["learning_necessary"]
-        self._monitors[axis].update(math.nan if j_um is None else j_um * 1e-6)
-        necessary = any(m.learning_necessary for m in self._monitors.values())
+        necessary = self._monitors.update(axis, math.nan if j_um is None else j_um * 1e-6)
         last = dict(self._state["last_J_um"], **{axis: j_um})
         self._publish_state(last_J_um=last, learning_necessary=necessary)
         if necessary != before:
             if necessary:
                 self.get_logger().warn(
-                    f"online monitoring: J > J_r at the last {self._monitors[axis].window} "
+                    f"online monitoring: J > J_r at the last {self._monitors.window} "
                     f"reversals of {axis}: learning is necessary")
             self._publish_diagnostics()
         if necessary:
@@ -1281,9 +1278,9 @@ class LearningSupervisor(Node):
                 self._stop_resumable(L, f"trial {n} could not start: {why}")
                 return
             L.run = self._run
-            self._learning_motions.add(self._run.motion_id)
-            if len(self._learning_motions) > 200:
-                self._learning_motions.pop()
+            self._learning_motions[self._run.motion_id] = None
+            while len(self._learning_motions) > 200:   # forget the oldest
+                del self._learning_motions[next(iter(self._learning_motions))]
 
         def lost(why: str) -> None:
             # No answer is no refusal: the slave is gone, so no trial can run.

@@ -46,7 +46,9 @@ NS_PER_S = 1_000_000_000
 # Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
 # pattern: a Trigger starts, a latched state reports).
 IDLE, EXECUTING, SUCCEEDED, ABORTED = "IDLE", "EXECUTING", "SUCCEEDED", "ABORTED"
-FINAL_STATES = (SUCCEEDED, ABORTED)
+FINAL_STATES = (SUCCEEDED, ABORTED)            # of a motion
+CANCELED = "CANCELED"                          # a learning can end so too
+LEARNING_FINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
 
 
 # ------------------------------------------------------------------------------ time stamps
@@ -844,8 +846,9 @@ class RecordAssembler:
     def __init__(self):
         self.current: MotionAssembly | None = None
         self.completed: MotionAssembly | None = None
-        self._pending_rows: list[np.ndarray] = []
-        self._pending_reversals: list[np.ndarray] = []
+        # (motion id or "", rows) kept until their motion opens
+        self._pending_rows: list[tuple[str, np.ndarray]] = []
+        self._pending_reversals: list[tuple[str, np.ndarray]] = []
 
     def _start(self, state: dict, total: int) -> None:
         info = state.get("program_info") or {}

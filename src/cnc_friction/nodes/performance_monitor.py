@@ -4,7 +4,7 @@
 It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
 monitoring window (Tm after the reversal) has arrived it evaluates that window - J and the
 other indicators - and publishes it on ``/diagnostics`` (level WARN when J > J_r) and
-``~/reversal_indicators``; when the motion has SUCCEEDED it computes the eight indicators of
+``~/reversal_indicators``; J_r is the learning supervisor's (its ``~/state``); when the motion has SUCCEEDED it computes the eight indicators of
 the motion (``core.indicators.motion_indicators``) and publishes them on ``~/indicators``
 (latched JSON, the core's key names) and ``/diagnostics``.
 
@@ -24,8 +24,9 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from ..core import indicators as core_indicators
+from ..core.learning import LearningSettings
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, SLAVE, STREAM_QOS,
-               run_node)
+               SUPERVISOR, run_node)
 from . import messages
 from .messages import SUCCEEDED
 from .ros_params import NodeParameters
@@ -61,14 +62,14 @@ class PerformanceMonitor(Node):
         p = NodeParameters(self)
         p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s)",
               0.001, 10.0)
-        # Default J_r = core LearningSettings.required_J_m (1e-6 m).
-        p.add("required_J_um", 1.0, "required performance J_r: a reversal with J above it "
-              "is reported as WARN (um)", 0.0, 1.0e6)
         p.add("path_window_samples", 200, "contour error on a general path: command samples "
               "searched on each side", 1, 100000)
         p.start()
         self.params = p
 
+        # J_r is one number, the supervisor's learning.required_J_m: its ~/state carries it
+        # (J_r_um). Until it is heard, the core's default.
+        self.required_J_um = LearningSettings().required_J_m * 1e6
         self.assembler = messages.RecordAssembler()
         self._evaluated: set = set()
         self._last: dict | None = None
@@ -85,7 +86,17 @@ class PerformanceMonitor(Node):
                                  STREAM_QOS)
         self.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
                                  LATCHED_READER_QOS)
+        self.create_subscription(String, f"{SUPERVISOR}/state", self._on_supervisor_state,
+                                 LATCHED_READER_QOS)
         self.create_service(Trigger, "~/get_indicators", self._on_get_indicators)
+
+    def _on_supervisor_state(self, msg: String) -> None:
+        try:
+            j_r = messages.read_json(msg).get("J_r_um")
+        except ValueError:
+            return
+        if isinstance(j_r, (int, float)) and math.isfinite(j_r):
+            self.required_J_um = float(j_r)
 
     # -- streams ---------------------------------------------------------------------------------
     def _on_samples(self, msg: Float64MultiArray) -> None:
@@ -148,12 +159,12 @@ class PerformanceMonitor(Node):
             self._publish_reversal(asm, rev, row)
 
     def _level(self, j_um: float) -> str:
-        return "WARN" if (not math.isnan(j_um) and j_um > self.params["required_J_um"]) else "OK"
+        return "WARN" if (not math.isnan(j_um) and j_um > self.required_J_um) else "OK"
 
     def _publish_reversal(self, asm, rev, row: dict) -> None:
         j = row["J_um"]
         level = self._level(j)
-        required = self.params["required_J_um"]
+        required = self.required_J_um
         message = (f"motion {asm.motion_id} ({asm.name}): reversal at {rev.time_s:.3f} s, "
                    f"J = {j:.3f} um" + (f" > J_r = {required:g} um: learning is necessary"
                                         if level == "WARN" else ""))

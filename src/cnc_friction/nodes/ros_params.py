@@ -319,7 +319,7 @@ _CHANNEL_OF_KEY = {v: k for k, v in PULSE_CHANNELS.items()}
 PULSE_FIELDS = (
     ("amplitude", "points_acceleration_m_s2", [],
      "GRNN training reverse accelerations (m/s^2); empty = no function for this channel"),
-    ("amplitude", "points_amplitude_m_s", [],
+    ("amplitude", "points_amplitude", [],
      "GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)"),
     ("amplitude", "smoothing", 0.0,
      "GRNN smoothing in normalised input units; 0 = choose by leave-one-out"),
@@ -328,6 +328,11 @@ PULSE_FIELDS = (
      "duration function reverse accelerations (m/s^2), strictly increasing"),
     ("duration", "points_duration_s", [], "optimal pulse durations (s) at those accelerations"),
 )
+
+
+# The core GRNN names its outputs for the velocity pulse (m/s); the parameter carries the
+# position pulse's metres as well, so its name has no unit.
+_GRNN_TO_ROS = {"points_amplitude_m_s": "points_amplitude"}
 
 
 def pulse_parameter_name(channel: str, function: str, field: str) -> str:
@@ -380,8 +385,8 @@ def pulse_functions_from_values(get: Callable[[str], Any]) -> PulseFunctions:
             return pulse_parameter_name(_channel, function, field)
         a_acc = _double_list(get(name("amplitude", "points_acceleration_m_s2")),
                              name("amplitude", "points_acceleration_m_s2"))
-        a_amp = _double_list(get(name("amplitude", "points_amplitude_m_s")),
-                             name("amplitude", "points_amplitude_m_s"))
+        a_amp = _double_list(get(name("amplitude", "points_amplitude")),
+                             name("amplitude", "points_amplitude"))
         d_acc = _double_list(get(name("duration", "points_acceleration_m_s2")),
                              name("duration", "points_acceleration_m_s2"))
         d_dur = _double_list(get(name("duration", "points_duration_s")),
@@ -428,7 +433,7 @@ def pulse_function_values(functions: PulseFunctions | None) -> dict[str, Any]:
                              "duration function")
         channel = _CHANNEL_OF_KEY[key]
         for field, value in functions.amplitude[key].to_parameters().items():
-            out[pulse_parameter_name(channel, "amplitude", field)] = value
+            out[pulse_parameter_name(channel, "amplitude", _GRNN_TO_ROS.get(field, field))] = value
         for field, value in functions.duration[key].to_parameters().items():
             out[pulse_parameter_name(channel, "duration", field)] = value
     return out

@@ -38,8 +38,8 @@ from ..core.runner import MachineConfig
 from ..core.safety import STALE_FEEDBACK, SafetyParams
 from ..core.servo import ServoController
 from ..core.validation import MotionLimits, validate_program
-from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE, STREAM_QOS,
-               run_node)
+from . import (CLOCK_MODES, DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE,
+               STREAM_QOS, run_node)
 from . import messages
 from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
 from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel_names,
@@ -48,7 +48,6 @@ from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
 CONNECTION_CHECK_PERIOD_S = 0.1
 DIAGNOSTICS_PERIOD_S = 1.0   # diagnostic_updater's default rate
-CLOCK_MODES = ("lock_step", "real_time")
 
 
 def controller_parameter_name(core_name: str) -> str:

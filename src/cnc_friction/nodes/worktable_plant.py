@@ -30,11 +30,10 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core.plant import Worktable, WorktableParams
-from . import CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, SLAVE, run_node
+from . import CLOCK_MODES, CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, SLAVE, run_node
 from . import messages
 from .ros_params import NodeParameters
 
-CLOCK_MODES = ("lock_step", "real_time")
 
 # Worktable.set_params takes every physical parameter on the running plant (friction, drift,
 # masses, sensors, friction_free); only the integration grid is fixed when it is built.

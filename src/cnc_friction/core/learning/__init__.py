@@ -7,7 +7,7 @@ pulse amplitude function, with the learning points). Reconstruction of the lost 
 docs/method-learning.md.
 """
 from .learner import Learner
-from .monitor import OnlineMonitor
+from .monitor import AxisMonitors, OnlineMonitor
 from .search import SearchOutcome, bracket_search, profile_search, window_sweep
 from .settings import LEARNERS, LearningSettings, expand_accelerations, trial_count_estimate
 from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
@@ -15,8 +15,8 @@ from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFun
                     channel_key, default_channels, parse_channel_key)
 
 __all__ = [
-    "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search", "profile_search",
-    "window_sweep", "LEARNERS", "LearningSettings", "expand_accelerations",
+    "AxisMonitors", "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search",
+    "profile_search", "window_sweep", "LEARNERS", "LearningSettings", "expand_accelerations",
     "trial_count_estimate", "STAGES", "Channel", "ChannelFunctions", "ChannelResult",
     "LearnedFunctions", "LearningError", "LearningProgress", "PulseSetting", "Trial",
     "TrialResult", "channel_key", "default_channels", "parse_channel_key",

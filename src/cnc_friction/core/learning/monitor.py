@@ -43,3 +43,33 @@ class OnlineMonitor:
         """Forget the history, e.g. after new functions were learned."""
         self._recent.clear()
         self.reversal_count = 0
+
+
+class AxisMonitors:
+    """One OnlineMonitor per axis: "window consecutive reversals" means reversals of one
+    axis, so a good axis between the reversals of a bad one does not hide it (nor do two
+    axes share one count). Learning is necessary when any axis says so."""
+
+    def __init__(self, required_J_m: float, window: int = 3, axes=("x", "y")):
+        self.monitors = {a: OnlineMonitor(required_J_m, window) for a in axes}
+
+    @property
+    def required_J_m(self) -> float:
+        return next(iter(self.monitors.values())).required_J_m
+
+    @property
+    def window(self) -> int:
+        return next(iter(self.monitors.values())).window
+
+    def update(self, axis: str, J_m: float) -> bool:
+        """Add one reversal's J of ``axis``; returns learning_necessary after it."""
+        self.monitors[axis].update(J_m)
+        return self.learning_necessary
+
+    @property
+    def learning_necessary(self) -> bool:
+        return any(m.learning_necessary for m in self.monitors.values())
+
+    def reset(self) -> None:
+        for m in self.monitors.values():
+            m.reset()

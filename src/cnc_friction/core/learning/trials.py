@@ -75,9 +75,10 @@ def learned_pulse_functions(learned: LearnedFunctions, mode: str = "pulse") -> P
 
 
 def _scaled(grnn: GRNN, factor: float) -> GRNN:
+    """The same GRNN with its outputs times ``factor`` (m/s to m for the position pulse)."""
     p = grnn.to_parameters()
-    p["points_amplitude_m_s"] = [v * factor for v in p["points_amplitude_m_s"]]
-    return GRNN.from_parameters(p)
+    return GRNN(p["points_acceleration_m_s2"], [v * factor for v in p["points_amplitude_m_s"]],
+                smoothing=p["smoothing"], input_scale=p["input_scale"])
 
 
 def _expected_reversal(program: MotionProgram, channel) -> tuple[float, int]:
