@@ -1,13 +1,10 @@
-"""The four nodes as separate processes (scripts/* launchers, as `ros2 run` would start
+"""The four nodes as separate processes (their console scripts, as `ros2 run` would start
 them), driven from this process by a GraphClient: the same numbers as the core.
 
 The processes run on their own ROS domain with discovery kept on localhost, under a unique
 namespace, and are always stopped at the end.
 """
 import os
-import signal
-import subprocess
-import time
 import uuid
 from pathlib import Path
 
@@ -23,6 +20,8 @@ from cnc_friction.core.compensation import PulseFunctions  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.nodes import NODE_NAMES  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient  # noqa: E402
+from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
+                                          start_node_process, stop_processes)
 
 REPO = Path(__file__).resolve().parents[1]
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
@@ -39,37 +38,21 @@ def core_indicators_of(mode, functions=None):
 def processes(tmp_path):
     domain = 60 + os.getpid() % 100
     namespace = "/p" + uuid.uuid4().hex[:10]
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
+    env = process_env(domain)
     procs = {}
     try:
         for name in NODE_NAMES:
-            log = open(tmp_path / f"{name}.log", "w")
-            procs[name] = (subprocess.Popen(
-                [str(REPO / "scripts" / name), "--ros-args", "-r", f"__ns:={namespace}"],
-                cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
-                start_new_session=True), log)
+            procs[name] = start_node_process(name, namespace, env, str(tmp_path / f"{name}.log"))
         yield domain, namespace, procs, tmp_path
     finally:
-        for proc, _ in procs.values():
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGINT)
-        deadline = time.monotonic() + 5.0
-        for proc, log in procs.values():
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(timeout=5.0)
-            log.close()
+        stop_processes(procs.values())
 
 
 def _logs(procs, logs) -> str:
     out = []
-    for name, (proc, log) in procs.items():
-        log.flush()
+    for name, proc in procs.items():
         status = "running" if proc.poll() is None else f"exited {proc.poll()}"
-        out.append(f"--- {name} ({status})\n{(logs / f'{name}.log').read_text()[-3000:]}")
+        out.append(f"--- {name} ({status})\n{process_log(proc)}")
     return "\n".join(out)
 
 
@@ -116,5 +99,5 @@ def _run(client, procs):
     _, core_none = core_indicators_of("none")
     for key, value in state["indicators"].items():
         assert value == pytest.approx(core_none[key], abs=1e-9), key
-    for name, (proc, _) in procs.items():
+    for name, proc in procs.items():
         assert proc.poll() is None, f"{name} exited"

@@ -38,11 +38,12 @@ from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
 from cnc_friction.experiments.reliability import (  # noqa: E402
-    MotionTap, commanded_rows, plant_state, process_log, records_equal, start_node_process,
-    stop_process, stop_rows, until_accepted)
+    MotionTap, commanded_rows, plant_state, records_equal, stop_rows, until_accepted)
 from cnc_friction.nodes import (  # noqa: E402
     DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, PLANT, SLAVE, SUPERVISOR, messages)
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
+from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
+                                          start_node_process, stop_process)
 
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
@@ -481,8 +482,8 @@ def real_time_processes(tmp_path, domain_id):
     """Plant and slave as processes in real time (scripts/*), on a domain of their own."""
     domain = domain_id
     ns = _namespace()
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=str(tmp_path))
+    # UDP only: processes this test kills must not leave it shared-memory ports.
+    env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=str(tmp_path))
     procs = {}
     # Across processes a Python loop can miss tens of ms on two loaded cores: the slave
     # takes 50 periods of silence as stale and 10 mm of following error as a fault (the

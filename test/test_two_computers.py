@@ -32,7 +32,7 @@ import pytest
 from cnc_friction.core import trajectory
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.experiments.machine import indicators_for
-from cnc_friction.experiments.reliability import process_log, start_node_process, stop_process
+from cnc_friction.nodes.processes import process_log, start_node_process, stop_process
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = str(REPO / ".venv" / "bin" / "python")

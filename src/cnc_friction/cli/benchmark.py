@@ -21,12 +21,11 @@ import subprocess
 import sys
 import time
 
+from .benchmark_graph import CIRCLE_FEED_MM_MIN, CIRCLE_RADIUS_M, circle_of_duration
 from .common import MM, CliError, dumps, eprint, short_metavars, write_json
 
 SCHEMA = "cnc_friction.benchmark/1"
 SERVO_GOAL_US = 40.0
-CIRCLE_RADIUS_M = 0.025
-CIRCLE_FEED_MM_MIN = 1000.0
 
 
 def _figure(value, unit: str, what: str, **extra) -> dict:
@@ -41,19 +40,6 @@ def _unavailable(what: str, reason: str) -> dict:
 
 
 # ------------------------------------------------------------------------- (a) core cost
-
-def circle_of_duration(duration_s: float):
-    """R = 25 mm at F = 1000 mm/min, revolutions stretched so the program lasts duration_s."""
-    from ..core import trajectory
-
-    feed = trajectory.mm_min_to_m_s(CIRCLE_FEED_MM_MIN)
-    rev_s = 2.0 * math.pi * CIRCLE_RADIUS_M / feed
-    rev = 1.0
-    for _ in range(3):   # the ramps and dwells are fixed, so two corrections suffice
-        prog = trajectory.circle(CIRCLE_RADIUS_M, feed, revolutions=rev)
-        rev = max(rev + (duration_s - prog.duration_s) / rev_s, 0.2)
-    return trajectory.circle(CIRCLE_RADIUS_M, feed, revolutions=rev)
-
 
 def _servo_parts(config, mode: str):
     """A fresh plant and servo controller for ``mode`` (construction is not timed)."""
@@ -398,8 +384,8 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
     if mod is None:
         return {k: _unavailable(w, "cnc_friction.nodes.graph not available yet")
                 for k, w in what.items()}
-    return graph_link.benchmark_graph(mod, what, quick=quick, realtime_s=realtime_s,
-                                      progress=progress)
+    from .benchmark_graph import benchmark_graph
+    return benchmark_graph(mod, what, quick=quick, realtime_s=realtime_s, progress=progress)
 
 
 # --------------------------------------------------------------------------- learning

@@ -7,11 +7,6 @@ from __future__ import annotations
 
 import importlib
 import os
-import signal
-import statistics
-import subprocess
-import sys
-import threading
 import time
 
 from .common import CliError, eprint
@@ -63,7 +58,7 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ""):
     ns = _namespace(namespace)
     # A context of our own, shut down in close(): rclpy's default context cannot be
     # initialised again once shut down, so repeated calls in one process need fresh ones.
-    ctx = _context(None)
+    ctx = new_context(None)
     try:
         client = mod.GraphClient(ns, context=ctx)
     except BaseException:
@@ -104,6 +99,16 @@ def close(client) -> None:
         client.close()
     finally:
         _shutdown(getattr(client, "_cli_context", None))
+
+
+def new_context(domain_id: int | None):
+    """A fresh, initialised rclpy Context (nodes.init_context)."""
+    from rclpy.context import Context
+
+    from ..nodes import init_context
+    ctx = Context()
+    init_context(ctx, domain_id=domain_id)
+    return ctx
 
 
 def _shutdown(ctx) -> None:
@@ -192,42 +197,22 @@ def up_in_process(mod, args) -> int:
         graph.shutdown()
 
 
-def node_command(name: str) -> list:
-    """How to start node ``name`` in its own process: the console script installed next to
-    this Python (pip: bin/, colcon: lib/cnc_friction/), else ``python -m``."""
-    import shutil
-
-    bindir = os.path.dirname(sys.executable)
-    for d in (bindir, os.path.join(os.path.dirname(bindir), "lib", "cnc_friction")):
-        exe = os.path.join(d, name)
-        if os.access(exe, os.X_OK):
-            return [exe]
-    found = shutil.which(name)
-    return [found] if found else [sys.executable, "-m", f"cnc_friction.nodes.{name}"]
-
-
 def start_node_processes(namespace: str = "", params_file: str | None = None,
-                         realtime: bool = False, extra_plant_args=(), env=None,
-                         quiet: bool = False) -> list:
-    """Popen objects of the four nodes, one process each."""
+                         realtime: bool = False, env=None, quiet: bool = False) -> list:
+    """(name, process) of the four nodes, one process each (nodes.processes)."""
+    from ..nodes.processes import start_node_process
+
     procs = []
     for name in NODE_EXECUTABLES:
-        ros_args = []
-        if params_file:
-            ros_args += ["--params-file", params_file]
-        if namespace:
-            ros_args += ["-r", f"__ns:={_namespace(namespace)}"]
-        if name == "worktable_plant":
-            if realtime:
-                ros_args += ["-p", "clock_mode:=real_time"]
-            ros_args += list(extra_plant_args)
-        cmd = node_command(name) + (["--ros-args"] + ros_args if ros_args else [])
+        ros_args = ["--params-file", params_file] if params_file else []
+        parameters = {"clock_mode": "real_time"} if realtime and name == "worktable_plant" \
+            else None
         if not quiet:
-            eprint(f"up: starting {' '.join(cmd)}")
+            eprint(f"up: starting {name}")
         try:
-            procs.append((name, subprocess.Popen(
-                cmd, env=env, stdout=subprocess.DEVNULL if quiet else None,
-                stderr=subprocess.DEVNULL if quiet else None)))
+            procs.append((name, start_node_process(
+                name, _namespace(namespace), env, os.devnull if quiet else None, parameters,
+                ros_args)))
         except OSError as exc:
             stop_node_processes(procs)
             raise CliError(f"cannot start {name}: {exc}") from None
@@ -236,16 +221,9 @@ def start_node_processes(namespace: str = "", params_file: str | None = None,
 
 def stop_node_processes(procs: list, timeout_s: float = 5.0) -> None:
     """SIGINT (the nodes' clean shutdown), then kill what is left after ``timeout_s``."""
-    for _, p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    deadline = time.monotonic() + timeout_s
-    for _, p in procs:
-        try:
-            p.wait(timeout=max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+    from ..nodes.processes import stop_processes
+
+    stop_processes([p for _, p in procs], timeout_s=timeout_s)
 
 
 def up_processes(args) -> int:
@@ -264,148 +242,3 @@ def up_processes(args) -> int:
         return 0
     finally:
         stop_node_processes(procs)
-
-
-# ---------------------------------------------------------------------------- benchmark
-
-def _context(domain_id: int | None):
-    from rclpy.context import Context
-
-    from ..nodes import init_context
-    ctx = Context()
-    init_context(ctx, domain_id=domain_id)
-    return ctx
-
-
-def _lockstep_rate(client, program) -> dict:
-    client.run_motion(program, mode="none")        # warm-up: first-message costs
-    t0 = time.perf_counter()
-    record, _ = client.run_motion(program, mode="none")
-    elapsed = time.perf_counter() - t0
-    n = len(record)
-    return {"samples_per_s": n / elapsed, "samples": n, "elapsed_s": elapsed,
-            "real_time_factor": n * program.sample_period_s / elapsed}
-
-
-def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=None,
-                    progress=None) -> dict:
-    """Lock-step rates (one process, one process per node) and real-time jitter."""
-    import rclpy
-
-    from ..core import trajectory
-    from .benchmark import circle_of_duration
-
-    log = progress or (lambda s: None)
-    radius_m = 0.005 if quick else 0.025
-    program = trajectory.circle(radius_m, trajectory.mm_min_to_m_s(1000.0))
-    desc = f"circle R = {radius_m * 1e3:g} mm, F = 1000 mm/min, {len(program)} samples"
-    out = {}
-    ns = f"/cnc_friction_benchmark_{os.getpid()}"
-
-    # One process: the four nodes on the graph's executor thread, the client here.
-    key = "graph_lockstep_one_process"
-    log(what[key])
-    ctx = _context(domain_id)
-    try:
-        with mod.running_graph(ns + "_a", ctx, 20.0) as (_, client):
-            out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
-    except Exception as exc:
-        out[key] = _failed(what[key], "samples/s", exc)
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-    # One process per node (the console scripts); the client in this process.
-    key = "graph_lockstep_processes"
-    log(what[key])
-    env = dict(os.environ)
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(domain_id)
-    procs = []
-    ctx = _context(domain_id)
-    try:
-        procs = start_node_processes(ns + "_b", env=env, quiet=True)
-        client = mod.GraphClient(ns + "_b", context=ctx)
-        try:
-            if not client.wait_for_graph(30.0):
-                raise TimeoutError("graph processes not ready within 30 s")
-            out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
-        finally:
-            client.close()
-    except Exception as exc:
-        out[key] = _failed(what[key], "samples/s", exc)
-    finally:
-        stop_node_processes(procs)
-        rclpy.try_shutdown(context=ctx)
-
-    # Real time in one process: a circle lasting realtime_s, the plant's wall timer at Ts.
-    key = "graph_realtime"
-    log(f"{what[key]} ({realtime_s:g} s)")
-    ctx = _context(domain_id)
-    try:
-        with mod.running_graph(ns + "_c", ctx, 20.0, clock_mode="real_time") as (graph,
-                                                                                  client):
-            out[key] = _realtime(graph, client, circle_of_duration(realtime_s), what[key])
-    except Exception as exc:
-        out[key] = _failed(what[key], "us", exc)
-    finally:
-        rclpy.try_shutdown(context=ctx)
-    return out
-
-
-def _rate_figure(r: dict, what: str, desc: str) -> dict:
-    """A lock-step rate (``_lockstep_rate``) as a benchmark figure."""
-    return {"value": r["samples_per_s"], "unit": "samples/s", "what": what,
-            "detail": dict(r, program=desc),
-            "detail_text": f" ({r['real_time_factor']:.1f}x real time; {desc})"}
-
-
-def _failed(what: str, unit: str, exc: BaseException) -> dict:
-    return {"value": None, "unit": unit, "what": what, "status": "failed",
-            "reason": f"{type(exc).__name__}: {exc}"}
-
-
-def _realtime(graph, client, program, what: str) -> dict:
-    """Period jitter at the plant: the wall time of every servo step it takes.
-
-    The plant's timer callback steps through ``_step``; wrapping that instance method is
-    the one place that sees each period as the plant does (no middleware in between).
-    """
-    plant = graph.plant
-    ts = program.sample_period_s
-    stamps = []
-    lock = threading.Lock()
-    original = plant._step
-
-    def timed_step(ix, iy):
-        t = time.perf_counter()
-        with lock:
-            stamps.append(t)
-        original(ix, iy)
-
-    plant._step = timed_step
-    try:
-        t0 = time.perf_counter()
-        record, _ = client.run_motion(program, mode="none")
-        elapsed = time.perf_counter() - t0
-    finally:
-        plant._step = original
-    with lock:
-        t = list(stamps)
-    if len(t) < 3:
-        raise RuntimeError("too few real-time periods recorded")
-    dt = [b - a for a, b in zip(t, t[1:])]
-    dev = sorted(abs(d - ts) for d in dt)
-    span = t[-1] - t[0]
-    expected = span / ts
-    missed = max(0.0, 1.0 - (len(t) - 1) / expected)
-    late = sum(1 for d in dt if d > 1.5 * ts) / len(dt)
-    p99 = dev[min(len(dev) - 1, int(0.99 * len(dev)))]
-    return {"value": p99 * 1e6, "unit": "us", "what": what + " (p99 |period - Ts|)",
-            "detail": {"periods": len(dt), "span_s": span, "Ts_s": ts,
-                       "jitter_p50_us": statistics.median(dev) * 1e6,
-                       "jitter_p99_us": p99 * 1e6, "jitter_max_us": dev[-1] * 1e6,
-                       "mean_period_us": statistics.fmean(dt) * 1e6,
-                       "missed_period_share": missed,
-                       "late_period_share": late,
-                       "motion_samples": len(record), "motion_wall_s": elapsed},
-            "detail_text": f", missed periods {missed:.2%}, late (> 1.5 Ts) {late:.2%}"}

@@ -44,6 +44,7 @@ from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
 from ..core.validation import MotionLimits
 from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR, init_context
+from ..nodes.processes import process_env, process_log, start_node_process, stop_process
 
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
 # imports, caches and the first programs of each kind are in by then) to the end.
@@ -301,59 +302,11 @@ def base_program() -> MotionProgram:
     return trajectory.reversal_motion(0.05, axes=("x", "y"))
 
 
-# ------------------------------------------------------------------------- node processes
+# ------------------------------------------------------------------------------ the checkout
 
 def repo_root() -> str:
+    """The checkout this module runs from: the report's commit and default path only."""
     return os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
-
-
-def start_node_process(name: str, namespace: str, env: dict, log_path: str,
-                       parameters: dict | None = None, netns: str | None = None):
-    """One node as its own process through scripts/<name> (as ``ros2 run`` starts it), in
-    its own process group (so it can be killed with everything it started); ``netns``:
-    run it inside that network namespace (``ip netns exec``)."""
-    import subprocess
-    cmd = [os.path.join(repo_root(), "scripts", name), "--ros-args", "-r", f"__ns:={namespace}"]
-    for key, value in (parameters or {}).items():
-        text = ("true" if value else "false") if isinstance(value, bool) else str(value)
-        cmd += ["-p", f"{key}:={text}"]
-    if netns is not None:
-        cmd = ["ip", "netns", "exec", netns] + cmd
-    log = open(log_path, "w")
-    proc = subprocess.Popen(cmd, cwd=repo_root(), env=env, stdout=log,
-                            stderr=subprocess.STDOUT, start_new_session=True)
-    proc.log = log
-    proc.log_path = log_path
-    return proc
-
-
-def stop_process(proc, sig=None, timeout_s: float = 5.0) -> None:
-    """SIGINT (or ``sig``) to the process group, SIGKILL if it does not end in time."""
-    import signal
-    import subprocess
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, sig or signal.SIGINT)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait(timeout=timeout_s)
-    if not proc.log.closed:
-        proc.log.close()
-
-
-def process_log(proc, tail: int = 3000) -> str:
-    """The last ``tail`` characters of a start_node_process process's log."""
-    if not proc.log.closed:
-        proc.log.flush()
-    with open(proc.log_path, encoding="utf-8", errors="replace") as f:
-        return f.read()[-tail:]
 
 
 # ---------------------------------------------------------------------------- the graph
@@ -363,7 +316,6 @@ class Machine:
 
     def __init__(self, clock_mode: str = "lock_step", overrides: dict | None = None,
                  domain_id: int | None = None):
-        import rclpy
         from rclpy.context import Context
 
         from ..nodes.graph import running_graph
@@ -970,8 +922,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     domain = domain_id if domain_id is not None else 20 + os.getpid() % 40
     ns = "/k" + uuid.uuid4().hex[:10]
     home = os.path.join(work_dir, "home")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=home)
+    env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=home)
     # A dead plant is seen within 3 s (5 s by default); a loaded machine can stall a live
     # one for a second.
     parameters = {SLAVE: {"lock_step_feedback_timeout_s": 3.0}}
