@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from cnc_friction.cli import graph_link
-from cnc_friction.cli.common import jsonable
+from cnc_friction.core.strict_json import json_safe as jsonable
 from cnc_friction.cli.main import main
 from cnc_friction.core.compensation import PulseFunctions
 from cnc_friction.core.indicators import INDICATOR_KEYS, motion_indicators

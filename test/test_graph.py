@@ -22,6 +22,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import params as core_params  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.compensation import CompensationParams, PulseFunctions  # noqa: E402
 from cnc_friction.core.controller import ControllerParams  # noqa: E402
 from cnc_friction.core.plant import WorktableParams  # noqa: E402
@@ -444,7 +445,7 @@ def test_messages_round_trip():
     # JSON: strict (NaN as null) and back.
     text = messages.to_json({"a": math.nan, "b": [1.0, math.inf], "c": 0.1})
     assert "NaN" not in text
-    back = messages.null_to_nan(messages.read_json(text))
+    back = null_to_nan(messages.read_json(text))
     assert math.isnan(back["a"]) and back["c"] == 0.1
 
 

@@ -1,10 +1,11 @@
 """Helpers shared by the subcommands: unit conversion at the edge, tables, JSON, errors."""
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
+
+from ..core import strict_json
 
 PROG = "cnc-friction"
 
@@ -27,28 +28,8 @@ def usage_error(message: str) -> CliError:
     return CliError(message, 2)
 
 
-def jsonable(value):
-    """Strict-JSON form: NaN/inf -> None, tuples -> lists, numpy scalars/arrays -> Python."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, int):
-        return value
-    tolist = getattr(value, "tolist", None)
-    if tolist is not None and not isinstance(value, float):
-        return jsonable(tolist())
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    return f if math.isfinite(f) else None
-
-
 def dumps(obj) -> str:
-    return json.dumps(jsonable(obj), indent=2, allow_nan=False)
+    return strict_json.dumps(obj, indent=2)
 
 
 def write_json(path: str, obj) -> str:

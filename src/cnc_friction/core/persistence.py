@@ -12,12 +12,12 @@ import dataclasses
 import datetime as _dt
 import hashlib
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass
 
 from .learning.types import LearnedFunctions, parse_channel_key
+from .strict_json import json_safe
 
 FORMAT = "cnc_friction.learned_functions"
 VERSION = 1
@@ -39,16 +39,6 @@ class KeptFunctions:
 
 def _canonical(payload: dict) -> str:
     return json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def _plain(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 def write_atomically(path: str, text: str, prefix: str = ".tmp-") -> None:
@@ -80,10 +70,10 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
         "mode": mode,
         "learned_at": learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
             timespec="seconds"),
-        "settings": _plain(dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
+        "settings": json_safe(dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
                            else dict(settings)),
-        "friction_state": _plain(dict(friction_state)),
-        "functions": _plain(learned.to_dict()),
+        "friction_state": json_safe(dict(friction_state)),
+        "functions": json_safe(learned.to_dict()),
     }
     body = _canonical(payload)
     document = {"format": FORMAT, "version": VERSION,

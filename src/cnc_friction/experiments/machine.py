@@ -9,6 +9,7 @@ import copy
 import os
 import time
 
+from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
 from ..core.learning import LearningSettings
 from ..core.learning.trials import learn_offline
@@ -19,15 +20,10 @@ MONITORING_TIME_S = 0.2
 
 
 def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MONITORING_TIME_S):
-    """The eight indicators with the contour error the motion calls for."""
-    md = program.metadata
-    if md.get("motion") == "circle" or "radius_m" in md:
-        return motion_indicators(record, monitoring_time_s, contour="circle",
-                                 center_m=tuple(md.get("center_m", (0.0, 0.0))),
-                                 radius_m=md["radius_m"])
-    if md.get("motion") == "s_curve":
-        return motion_indicators(record, monitoring_time_s, contour=None)
-    return motion_indicators(record, monitoring_time_s, contour="path")
+    """The eight indicators with the contour error the motion calls for (core.contour)."""
+    contour, center, radius = contour_of(program.metadata)
+    return motion_indicators(record, monitoring_time_s, contour=contour, center_m=center,
+                             radius_m=radius)
 
 
 class CoreMachine:

@@ -67,23 +67,14 @@ class MotionTap:
     """
 
     def __init__(self, client):
-        from std_msgs.msg import Float64MultiArray, String
-
-        from ..nodes import LATCHED_READER_QOS, STREAM_QOS
         from ..nodes import messages
+        from ..nodes.record_stream import RecordStream
         self.client = client
         self.messages = messages
-        node = client.node
         self.states: dict[str, list[dict]] = {}
         self.records: dict[str, ServoRecord] = {}
         self.latest: dict = {}
-        self._assembler = messages.RecordAssembler()
-        node.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
-                                 LATCHED_READER_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
-                                 self._on_samples, STREAM_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
-                                 self._on_reversals, STREAM_QOS)
+        self._stream = RecordStream(client.node, self._on_state, self._done)
 
     def _done(self, assembly) -> None:
         if assembly is not None:
@@ -91,32 +82,14 @@ class MotionTap:
             while len(self.records) > 20:   # a soak must not keep every record
                 del self.records[next(iter(self.records))]
 
-    def _on_state(self, msg) -> None:
-        try:
-            state = self.messages.read_json(msg)
-        except ValueError:
-            return
+    def _on_state(self, state: dict, completed) -> None:
         self.latest = state
         history = self.states.setdefault(str(state.get("motion_id")), [])
         history.append(state)
         del history[:-50]
         while len(self.states) > 200:
             del self.states[next(iter(self.states))]
-        self._done(self._assembler.add_state(state))
-
-    def _on_samples(self, msg) -> None:
-        try:
-            self._done(self._assembler.add_samples(self.messages.read_samples_block(msg),
-                                                   self.messages.block_motion_id(msg)))
-        except ValueError:
-            pass
-
-    def _on_reversals(self, msg) -> None:
-        try:
-            self._done(self._assembler.add_reversals(self.messages.read_reversals_block(msg),
-                                                     self.messages.block_motion_id(msg)))
-        except ValueError:
-            pass
+        self._done(completed)
 
     # -- sending ---------------------------------------------------------------------------
     def trajectory(self, program: MotionProgram, motion_id: str, stamp_ns: int = 0,

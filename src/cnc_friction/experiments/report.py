@@ -14,6 +14,7 @@ from collections.abc import Callable, Mapping
 
 from . import figures as fig
 from . import paper_tables as paper
+from ..core.strict_json import json_safe
 
 REPORT_JSON = "report.json"
 REPORT_MD = "report.md"
@@ -35,29 +36,6 @@ GOAL_MIN_REDUCTION_PCT = 80.0   # pulse against none, every indicator
 GOAL_FLOOR_MARGIN_UM = 1.0      # pulse peaks at most this far above the friction-free plant
 
 DASH = "—"
-
-
-# ---------------------------------------------------------------------------- JSON
-
-def json_safe(value):
-    """Strict-JSON data: NaN/inf -> None, tuples -> lists, numpy scalars -> Python numbers."""
-    if isinstance(value, Mapping):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, int):
-        return int(value)
-    if hasattr(value, "tolist"):                 # numpy scalar or array
-        return json_safe(value.tolist())
-    if isinstance(value, float):
-        return float(value) if math.isfinite(value) else None
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        return str(value)
-    return f if math.isfinite(f) else None
 
 
 # ---------------------------------------------------------------------------- formatting

@@ -16,9 +16,9 @@ thread that owns it; every call has a timeout and raises TimeoutError when it pa
 from __future__ import annotations
 
 import atexit
+import collections
 import contextlib
 import itertools
-import re
 import threading
 import time
 import uuid
@@ -31,7 +31,7 @@ from rcl_interfaces.srv import GetParameters, SetParametersAtomically
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -39,13 +39,15 @@ from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
 from ..core.persistence import PersistenceError, load_learned
 from ..core.record import ServoRecord
+from ..core.strict_json import null_to_nan
 from ..core.trajectory import MotionProgram
 from . import (LATCHED_READER_QOS, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS, PROGRAM_RESEND_S,
-               SLAVE, STREAM_QOS, SUPERVISOR, init_context, make_executor, spin_until)
+               SLAVE, SUPERVISOR, init_context, make_executor, spin_until)
 from . import messages
 from .learning_supervisor import LearningSupervisor
-from .messages import ABORTED, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
+from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
 from .performance_monitor import PerformanceMonitor
+from .record_stream import RecordStream
 from .ros_params import parameter, pulse_function_values
 from .slave_controller import SlaveController
 from .worktable_plant import WorktablePlant
@@ -274,13 +276,7 @@ class GraphClient:
         self._slave_states: dict[str, dict] = {}      # motion id -> latest state
         self._indicators: dict[str, dict] = {}        # motion id -> monitor's indicators
         self._records: dict[str, messages.MotionAssembly] = {}
-        self._assembler = messages.RecordAssembler()
-        node.create_subscription(String, f"{SLAVE}/motion_state", self._on_slave_state,
-                                 LATCHED_READER_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
-                                 self._on_samples, STREAM_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/reversals", self._on_reversals,
-                                 STREAM_QOS)
+        self._stream = RecordStream(node, self._on_slave_state, self._collect)
         node.create_subscription(String, f"{MONITOR}/indicators", self._on_indicators,
                                  LATCHED_READER_QOS)
         node.create_subscription(String, f"{SUPERVISOR}/state",
@@ -302,6 +298,9 @@ class GraphClient:
             self._triggers[service] = node.create_client(Trigger, f"{SUPERVISOR}/{service}")
         self._types: dict[tuple[str, str], int] = {}
         self._supervisor_seq = 0      # counts supervisor states, for wait_learning's progress
+        # (sequence number, state) of the recent supervisor states: what a trigger started is
+        # read from the states that followed it, never from the reply's text.
+        self._supervisor_log: collections.deque = collections.deque(maxlen=100)
         self._learning_id: str | None = None
 
     # -- subscriptions -------------------------------------------------------------------------
@@ -312,40 +311,33 @@ class GraphClient:
             return
         if key == SUPERVISOR:
             self._supervisor_seq += 1
+            self._supervisor_log.append((self._supervisor_seq, self._states[key]))
 
-    def _on_slave_state(self, msg: String) -> None:
-        try:
-            state = messages.read_json(msg)
-        except ValueError:
-            return
+    def _started(self, since: int, task: str, field: str, timeout_s: float) -> str | None:
+        """``field`` of the first supervisor state after number ``since`` that shows
+        ``task`` EXECUTING (the task a trigger just started), None if none came in time."""
+        def found():
+            return next((s.get(field) for n, s in self._supervisor_log
+                         if n > since and s.get("task") == task
+                         and s.get("state") == EXECUTING and s.get(field)), None)
+
+        self.spin_until(lambda: found() is not None, timeout_s)
+        return found()
+
+    def _on_slave_state(self, state: dict, completed) -> None:
         self._states[SLAVE] = state
         self._slave_states[str(state.get("motion_id"))] = state
         _keep_last(self._slave_states)
-        self._collect(self._assembler.add_state(state))
-
-    def _on_samples(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_samples_block(msg)
-        except ValueError:
-            return   # not a table we know; the record then stays incomplete and says so
-        self._collect(self._assembler.add_samples(rows, messages.block_motion_id(msg)))
-
-    def _on_reversals(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_reversals_block(msg)
-        except ValueError:
-            return
-        self._collect(self._assembler.add_reversals(rows, messages.block_motion_id(msg)))
+        self._collect(completed)
 
     def _collect(self, assembly) -> None:
         if assembly is not None:
             self._records[assembly.motion_id] = assembly
             _keep_last(self._records)
 
-
     def _on_indicators(self, msg: String) -> None:
         try:
-            ind = messages.null_to_nan(messages.read_json(msg))
+            ind = null_to_nan(messages.read_json(msg))
         except ValueError:
             return
         self._states[MONITOR] = ind
@@ -568,10 +560,10 @@ class GraphClient:
     def start_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
         """~/start_learning: (started, message); the message names the learning id
         wait_learning waits for. Settings: the supervisor's learning.* parameters."""
+        since = self._supervisor_seq
         ok, text = self.trigger("start_learning", timeout_s)
         if ok:
-            match = re.match(r"(?:started|resumed) learning (\S+?):", text)
-            self._learning_id = match.group(1) if match else None
+            self._learning_id = self._started(since, "learning", "learning_id", timeout_s)
         return ok, text
 
     def cancel_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
@@ -628,10 +620,14 @@ class GraphClient:
         """~/evaluate: the test motion, J against J_r. With wait, the final state
         (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused."""
         end = time.monotonic() + timeout_s
+        since = self._supervisor_seq
         ok, text = self.trigger("evaluate", timeout_s)
         if not ok:
             raise RuntimeError(f"evaluate refused: {text}")
-        motion_id = text.split(":")[0].replace("started ", "")
+        motion_id = self._started(since, "evaluate", "motion_id",
+                                  max(0.0, end - time.monotonic()))
+        if motion_id is None:
+            raise TimeoutError(f"no state of the evaluation from {SUPERVISOR}")
         if not wait:
             return self.supervisor_state()
 

@@ -36,7 +36,7 @@ from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -53,10 +53,12 @@ from ..core.persistence import KeptFunctions, PersistenceError, load_learned, sa
 from ..core.plant import WorktableParams
 from ..core.record import AXES
 from ..core.safety import CURRENT_SATURATION, FOLLOWING_ERROR
+from ..core.strict_json import null_to_nan
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
                PROGRAM_RESEND_S, SLAVE, STREAM_QOS, SUPERVISOR, run_node)
 from . import messages
 from .messages import ABORTED, CANCELED, EXECUTING, IDLE, SUCCEEDED
+from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter, pulse_function_values, python_value
 
 TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
@@ -303,7 +305,6 @@ class LearningSupervisor(Node):
         self._learnings = 0
         self._session = uuid.uuid4().hex[:6]
         self._slave_state: dict | None = None
-        self._assembler = messages.RecordAssembler()
         self._motion_modes: dict[str, str] = {}     # motion id -> the slave's mode for it
         # Motion ids of learning trials, oldest first (a dict keeps the order of insertion).
         self._learning_motions: dict[str, None] = {}
@@ -341,13 +342,8 @@ class LearningSupervisor(Node):
         for attr, (srv_type, service) in self._client_specs.items():
             setattr(self, attr, self.create_client(srv_type, service))
         live = self._live
-        self.create_subscription(String, f"{SLAVE}/motion_state", live(self._on_slave_state),
-                                 LATCHED_READER_QOS)
-        # The record of a learning trial is rebuilt here from the slave's streams.
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
-                                 live(self._on_samples), STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
-                                 live(self._on_reversals), STREAM_QOS)
+        # The slave's states; the record of a learning trial is rebuilt from its streams.
+        self._stream = RecordStream(self, self._on_slave_state, self._record_complete, live)
         self.create_subscription(String, f"{MONITOR}/indicators", live(self._on_indicators),
                                  LATCHED_READER_QOS)
         self.create_subscription(String, f"{MONITOR}/reversal_indicators",
@@ -703,11 +699,7 @@ class LearningSupervisor(Node):
         run.deadline = time.monotonic() + PROGRAM_RESEND_S
         self._pub_program.publish(run.message)
 
-    def _on_slave_state(self, msg: String) -> None:
-        try:
-            state = messages.read_json(msg)
-        except ValueError:
-            return
+    def _on_slave_state(self, state: dict, completed) -> None:
         first = self._slave_state is None
         self._slave_state = state
         motion_id = str(state.get("motion_id", ""))
@@ -715,7 +707,6 @@ class LearningSupervisor(Node):
             self._motion_modes[motion_id] = state["motion_mode"]
             while len(self._motion_modes) > 50:
                 del self._motion_modes[next(iter(self._motion_modes))]
-        completed = self._assembler.add_state(state)
         if first or state.get("compensation_mode") != self._state["compensation_mode"]:
             # wait_for_graph waits for slave_seen
             self._publish_state(slave_seen=True,
@@ -750,22 +741,6 @@ class LearningSupervisor(Node):
             self._publish_state(samples_done=state.get("samples_done"),
                                 samples_total=state.get("samples_total"))
 
-    def _on_samples(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_samples_block(msg)
-        except ValueError:
-            return   # not a table we know; the record then stays incomplete
-        self._record_complete(self._assembler.add_samples(rows,
-                                                          messages.block_motion_id(msg)))
-
-    def _on_reversals(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_reversals_block(msg)
-        except ValueError:
-            return
-        self._record_complete(self._assembler.add_reversals(rows,
-                                                            messages.block_motion_id(msg)))
-
     def _record_complete(self, assembly) -> None:
         run = self._run
         if assembly is None or run is None or assembly.motion_id != run.motion_id \
@@ -777,7 +752,7 @@ class LearningSupervisor(Node):
 
     def _on_indicators(self, msg: String) -> None:
         try:
-            indicators = messages.null_to_nan(messages.read_json(msg))
+            indicators = null_to_nan(messages.read_json(msg))
         except ValueError:
             return
         run = self._run

@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core import strict_json
 from ..core import trajectory as core_trajectory
 from ..core import validation as core_validation
 from ..core.record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
@@ -626,25 +627,9 @@ def read_reversals_block(msg: Float64MultiArray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------- JSON
 
-def _nan_to_null(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, (np.floating,)):
-        return _nan_to_null(float(obj))
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return [_nan_to_null(v) for v in obj.tolist()]
-    if isinstance(obj, Mapping):
-        return {str(k): _nan_to_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_nan_to_null(v) for v in obj]
-    return obj
-
-
 def to_json(obj) -> str:
-    """Strict JSON (NaN and inf become null); floats keep every digit (repr)."""
-    return json.dumps(_nan_to_null(obj), separators=(",", ":"), allow_nan=False)
+    """Strict JSON, compact (core.strict_json)."""
+    return strict_json.dumps(obj, separators=(",", ":"))
 
 
 def json_message(obj) -> String:
@@ -656,17 +641,6 @@ def read_json(msg_or_text) -> dict:
     obj = json.loads(text)
     if not isinstance(obj, dict):
         raise ValueError("expected a JSON object")
-    return obj
-
-
-def null_to_nan(obj):
-    """Inverse of the NaN -> null of to_json, for numbers read back (indicators)."""
-    if obj is None:
-        return math.nan
-    if isinstance(obj, dict):
-        return {k: null_to_nan(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [null_to_nan(v) for v in obj]
     return obj
 
 

@@ -8,11 +8,7 @@ other indicators - and publishes it on ``/diagnostics`` (level WARN when J > J_r
 the motion (``core.indicators.motion_indicators``) and publishes them on ``~/indicators``
 (latched JSON, the core's key names) and ``/diagnostics``.
 
-Contour error: the nominal circle for circle programs (centre and radius from the program
-descriptor), the other axis' deviation for S-curves (single-axis: the core's contour=None),
-the distance to the commanded path otherwise - the choice of
-``experiments.machine.indicators_for``; a descriptor may name one explicitly with
-``"contour": "circle" | "path" | "axis"``.
+Contour error: the core's rule (``core.contour.contour_of``) on the program descriptor.
 """
 from __future__ import annotations
 
@@ -20,41 +16,18 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core import indicators as core_indicators
+from ..core.contour import contour_label, contour_of
 from ..core.learning import LearningSettings
-from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, SLAVE, STREAM_QOS,
-               SUPERVISOR, run_node)
+from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
+from . import run_node
 from . import messages
 from .messages import SUCCEEDED
+from .record_stream import RecordStream
 from .ros_params import NodeParameters
-
-AXIS_CONTOUR = "axis"
-
-
-def contour_of(info: dict) -> tuple[str | None, tuple | None, float | None]:
-    """(core contour mode, centre, radius) for a program descriptor."""
-    wanted = info.get("contour")
-    center, radius = info.get("center_m"), info.get("radius_m")
-    if wanted == AXIS_CONTOUR:
-        return None, None, None
-    if wanted == "path":
-        return "path", None, None
-    # The same choice as experiments.machine.indicators_for, so graph and core agree.
-    if wanted == "circle" or info.get("motion") == "circle" or radius is not None:
-        if radius is not None:
-            c = center if center is not None else (0.0, 0.0)
-            return "circle", (float(c[0]), float(c[1])), float(radius)
-    if info.get("motion") == "s_curve":
-        return None, None, None
-    return "path", None, None
-
-
-def contour_label(contour: str | None) -> str:
-    return AXIS_CONTOUR if contour is None else contour
-
 
 class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
@@ -70,7 +43,6 @@ class PerformanceMonitor(Node):
         # J_r is one number, the supervisor's learning.required_J_m: its ~/state carries it
         # (J_r_um). Until it is heard, the core's default.
         self.required_J_um = LearningSettings().required_J_m * 1e6
-        self.assembler = messages.RecordAssembler()
         self._evaluated: set = set()
         self._last: dict | None = None
         self._modes: dict[str, str] = {}
@@ -80,12 +52,7 @@ class PerformanceMonitor(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._pub_indicators = self.create_publisher(String, "~/indicators", LATCHED_QOS)
         self._pub_reversal = self.create_publisher(String, "~/reversal_indicators", STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples", self._on_samples,
-                                 STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals", self._on_reversals,
-                                 STREAM_QOS)
-        self.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
-                                 LATCHED_READER_QOS)
+        self.stream = RecordStream(self, self._on_state, self._after, logger=self.get_logger())
         self.create_subscription(String, f"{SUPERVISOR}/state", self._on_supervisor_state,
                                  LATCHED_READER_QOS)
         self.create_service(Trigger, "~/get_indicators", self._on_get_indicators)
@@ -99,33 +66,13 @@ class PerformanceMonitor(Node):
             self.required_J_um = float(j_r)
 
     # -- streams ---------------------------------------------------------------------------------
-    def _on_samples(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_samples_block(msg)
-        except ValueError as exc:
-            self.get_logger().warn(f"ignored a sample block: {exc}", throttle_duration_sec=5.0)
-            return
-        self._after(self.assembler.add_samples(rows, messages.block_motion_id(msg)))
-
-    def _on_reversals(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_reversals_block(msg)
-        except ValueError as exc:
-            self.get_logger().warn(f"ignored a reversal block: {exc}", throttle_duration_sec=5.0)
-            return
-        self._after(self.assembler.add_reversals(rows, messages.block_motion_id(msg)))
-
-    def _on_state(self, msg: String) -> None:
-        try:
-            state = messages.read_json(msg)
-        except ValueError:
-            return
+    def _on_state(self, state: dict, completed) -> None:
         if state.get("motion_mode"):
             self._modes[str(state.get("motion_id"))] = state["motion_mode"]
-        self._after(self.assembler.add_state(state))
+        self._after(completed)
 
     def _after(self, completed) -> None:
-        asm = completed if completed is not None else self.assembler.current
+        asm = completed if completed is not None else self.stream.current
         if asm is not None:
             self._evaluate_windows(asm)
         if completed is not None:

@@ -1,0 +1,72 @@
+"""The one reader of the slave's record streams: ``motion_state``, ``servo_samples`` and
+``reversals`` on a node, rebuilt into motions by a ``RecordAssembler``.
+
+The supervisor, the monitor, the graph client and the test harness's MotionTap all read
+the slave through it, so a record means the same everywhere.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from std_msgs.msg import Float64MultiArray, String
+
+from . import LATCHED_READER_QOS, SLAVE, STREAM_QOS
+from . import messages
+
+
+class RecordStream:
+    """Subscribes ``node`` to the slave's three streams.
+
+    ``on_state(state, completed)``: every motion state (a dict), after the assembler took it;
+    completed is the MotionAssembly it completed, or None. ``on_block(completed)``: after
+    every sample or reversal block, completed as above. ``wrap``: applied to every
+    subscription callback (a node that may be destroyed under a shared executor guards
+    them). ``logger``: where blocks that are no table of ours are reported (throttled);
+    None: dropped silently (the record then stays incomplete and says so).
+    """
+
+    def __init__(self, node, on_state: Callable[[dict, object], None] | None = None,
+                 on_block: Callable[[object], None] | None = None,
+                 wrap: Callable = lambda callback: callback, logger=None):
+        self.assembler = messages.RecordAssembler()
+        self._on_state_cb = on_state
+        self._on_block_cb = on_block
+        self._logger = logger
+        node.create_subscription(String, f"{SLAVE}/motion_state", wrap(self._on_state),
+                                 LATCHED_READER_QOS)
+        node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
+                                 wrap(self._on_samples), STREAM_QOS)
+        node.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
+                                 wrap(self._on_reversals), STREAM_QOS)
+
+    @property
+    def current(self):
+        """The motion being assembled (None between motions)."""
+        return self.assembler.current
+
+    def _on_state(self, msg: String) -> None:
+        try:
+            state = messages.read_json(msg)
+        except ValueError:
+            return
+        completed = self.assembler.add_state(state)
+        if self._on_state_cb is not None:
+            self._on_state_cb(state, completed)
+
+    def _on_samples(self, msg: Float64MultiArray) -> None:
+        self._table(msg, "sample", messages.read_samples_block, self.assembler.add_samples)
+
+    def _on_reversals(self, msg: Float64MultiArray) -> None:
+        self._table(msg, "reversal", messages.read_reversals_block,
+                    self.assembler.add_reversals)
+
+    def _table(self, msg, kind: str, read, add) -> None:
+        try:
+            rows = read(msg)
+        except ValueError as exc:
+            if self._logger is not None:
+                self._logger.warn(f"ignored a {kind} block: {exc}", throttle_duration_sec=5.0)
+            return
+        completed = add(rows, messages.block_motion_id(msg))
+        if self._on_block_cb is not None:
+            self._on_block_cb(completed)
