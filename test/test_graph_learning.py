@@ -22,7 +22,8 @@ from cnc_friction.core.learning.checkpoint import (LearningCheckpoint,  # noqa: 
                                                    checkpoint_path, result_from_dict,
                                                    result_to_dict, trial_from_dict,
                                                    trial_to_dict)
-from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,  # noqa: E402
+from cnc_friction.core.learning.session import learn_offline  # noqa: E402
+from cnc_friction.core.learning.trials import (evaluate_trial,  # noqa: E402
                                                learned_pulse_functions, trial_functions,
                                                trial_program)
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402

@@ -6,9 +6,9 @@ import pytest
 
 from cnc_friction.core.indicators import evaluation_function_J_m, monitoring_samples
 from cnc_friction.core.learning import LearningSettings, PulseSetting, Trial
-from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,
-                                               learned_pulse_functions, trial_functions,
-                                               trial_program)
+from cnc_friction.core.learning.session import learn_offline
+from cnc_friction.core.learning.trials import (evaluate_trial, learned_pulse_functions,
+                                               trial_functions, trial_program)
 from cnc_friction.core.runner import MachineConfig, ServoLoop
 
 

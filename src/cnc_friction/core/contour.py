@@ -34,3 +34,15 @@ def contour_of(metadata: Mapping) -> tuple[str | None, tuple | None, float | Non
 def contour_label(contour: str | None) -> str:
     """The name a contour mode goes by in messages and reports."""
     return AXIS_CONTOUR if contour is None else contour
+
+
+def window_bounds(index: int, samples: int, total: int, contour: str | None,
+                  path_window: int) -> tuple[int, int]:
+    """(lo, hi): the samples a reversal's monitoring window is evaluated on, from its
+    sample ``index``, ``samples`` long, in a record of ``total``. The path contour at a
+    sample looks ``path_window`` command segments each side: a sub-record with that margin
+    gives exactly the numbers of the whole record."""
+    end = min(index + samples, total)
+    if contour == "path":
+        return max(0, index - path_window), min(total, index + samples + path_window + 1)
+    return index, end

@@ -12,7 +12,7 @@ import time
 from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
 from ..core.learning import LearningSettings
-from ..core.learning.trials import learn_offline
+from ..core.learning.session import learn_offline
 from ..core.runner import MachineConfig, ServoLoop
 from ..core.trajectory import MotionProgram
 

@@ -37,7 +37,7 @@ import numpy as np
 from ..core import trajectory
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearningSettings
-from ..core.learning.trials import learn_offline
+from ..core.learning.session import learn_offline
 from ..core.record import ServoRecord
 from ..core.runner import MachineConfig, ServoLoop, run_motion
 from ..core.safety import ControlledStop, SafetyParams

@@ -44,15 +44,17 @@ from ..core import params as core_params
 from ..core import trajectory as core_trajectory
 from ..core.compensation import MODES
 from ..core.indicators import INDICATOR_KEYS
-from ..core.learning import (AxisMonitors, LearningError, LearningSettings, Learner,
-                             channel_key, default_channels)
+from ..core.learning import (AxisMonitors, LearningSettings, Learner, channel_key,
+                             default_channels)
 from ..core.learning.checkpoint import LearningCheckpoint, checkpoint_path
-from ..core.learning.trials import (evaluate_trial, learned_pulse_functions, trial_functions,
-                                    trial_program)
+from ..core.learning.monitor import learning_necessary
+from ..core.learning.session import (Configure, Finish, LearningSession,
+                                     MotionOutcome, ReadFrictionState, ResetFault, RunMotion,
+                                     Save)
+from ..core.learning.trials import learned_pulse_functions
 from ..core.persistence import KeptFunctions, PersistenceError, load_learned, save_learned
 from ..core.plant import WorktableParams
 from ..core.record import AXES
-from ..core.safety import CURRENT_SATURATION, FOLLOWING_ERROR
 from ..core.strict_json import null_to_nan
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
                PROGRAM_RESEND_S, SLAVE, STREAM_QOS, SUPERVISOR, run_node)
@@ -65,9 +67,6 @@ TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
 PULSE_MODES = ("pulse", "position_pulse")
 WATCHDOG_PERIOD_S = 0.25
 DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
-# Faults a learning trial itself may cause: reset and the trial taken as invalid (see the
-# trial_fault_reset parameter). An emergency stop, lost or bad feedback stop the learning.
-TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
 _PARAMETER_SETS = (SetParameters.Request, SetParametersAtomically.Request)
 RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
 PROGRAM_SENDS = 10
@@ -235,31 +234,29 @@ class ServiceCalls:
 
 
 class _Learning:
-    """One learning session (a learner and what the node needs to run its trials)."""
+    """One learning on this node: the core session and what the node needs to run it."""
 
-    def __init__(self, learning_id: str, kind: str, settings: LearningSettings, mode: str,
-                 learner: Learner, path: str, checkpoint: LearningCheckpoint):
+    def __init__(self, learning_id: str, kind: str, session: LearningSession, path: str,
+                 checkpoint: LearningCheckpoint):
         self.id = learning_id
         self.kind = kind                 # "learning" or "relearning" (warm-started)
-        self.settings = settings
-        self.mode = mode
-        self.learner = learner
+        self.session = session
+        self.learner = session.learner
+        self.settings = session.settings
+        self.mode = session.mode
         self.path = path                 # where the functions go
         self.checkpoint = checkpoint
         self.checkpoint_ok = True
         self.keep_checkpoint = False
         self.restore: dict | None = None   # slave parameters before the learning
-        self.start_tolerance_m = 1.0e-6
-        self.home_m = (0.0, 0.0)         # plant initial_position_m: the first trial's start
-        self.next_start_m = None         # None: the next trial resets the plant
-        self.cancel = False
-        self.trial = None
-        self.program = None
         self.run: _Run | None = None     # the current trial's motion
         self.resumed = 0
-        self.reset_trials = 0            # trials that began with a plant reset
-        self.stage = "preparing"
+        self.enabling = False            # saved; the functions go to the slave
         self.started = time.monotonic()
+
+    @property
+    def stage(self) -> str:
+        return "enabling" if self.enabling else self.session.stage
 
 
 class LearningSupervisor(Node):
@@ -544,7 +541,7 @@ class LearningSupervisor(Node):
                 "fraction_done": progress.fraction_done,
                 "best_J_um": {channel_key(ch): _um(v) for ch, v in progress.best_J_m.items()},
                 "machine_time_s": progress.machine_time_s,
-                "reset_trials": L.reset_trials,
+                "reset_trials": L.session.reset_trials,
                 "notes": list(progress.notes[-5:])}
 
     def _publish_diagnostics(self) -> None:
@@ -927,11 +924,8 @@ class LearningSupervisor(Node):
         if state != SUCCEEDED:
             self._test_done("evaluate", state, None, reason)
             return
-        required_um = self.params["learning"].required_J_m * 1e6
         last = {a: _finite(indicators.get(f"J_{a}_um")) for a in AXES}
-        necessary = any(v is not None and v > required_um for v in last.values())
-        text = ("no reversal in the test motion" if all(v is None for v in last.values())
-                else "J > J_r: learning is necessary" if necessary else "J <= J_r")
+        necessary, text = learning_necessary(last, self.params["learning"].required_J_m)
         self._publish_state(state=SUCCEEDED, task="evaluate", reason=text,
                             indicators=summary(indicators), last_J_um=last,
                             learning_necessary=necessary)
@@ -1081,11 +1075,11 @@ class LearningSupervisor(Node):
         if L is None:
             response.success = False
             response.message = "no learning is running"
-        elif L.cancel:
+        elif L.session.canceled:
             response.success = True
             response.message = f"learning {L.id}: cancel already requested"
         else:
-            L.cancel = True
+            L.session.cancel()
             response.success = True
             response.message = (f"learning {L.id}: stops after the current trial; the "
                                 "functions in use stay")
@@ -1140,9 +1134,14 @@ class LearningSupervisor(Node):
         except OSError as exc:
             return f"cannot write the checkpoint {checkpoint.path}: {exc}", ""
         self._learnings += 1
-        L = _Learning(f"{self._session}-L{self._learnings}",
-                      "relearning" if initial is not None else "learning", settings, mode,
-                      learner, path, checkpoint)
+        lid = f"{self._session}-L{self._learnings}"
+        session = LearningSession(
+            learner, settings, mode, reset_trial_faults=self.params["trial_fault_reset"],
+            slave=SLAVE, plant=PLANT, host=SUPERVISOR,
+            on_told=lambda trial, result: self._told(L, trial, result),
+            note=lambda text: self.get_logger().warn(f"learning {lid}: {text}"))
+        L = _Learning(lid, "relearning" if initial is not None else "learning", session, path,
+                      checkpoint)
         L.resumed = resumed
         self._learning = L
         self._auto_pending = None
@@ -1163,182 +1162,106 @@ class LearningSupervisor(Node):
 
     def _prepare(self, L: _Learning) -> None:
         """Read what the learning changes on the slave (put back on cancel or failure) and
-        where the plant starts (its initial_position_m), then run the first trial."""
+        where the plant starts (its initial_position_m), then start the session."""
         names = list(_RESTORED) + ["limits.start_tolerance_m"]
 
         def got_slave(values, reason):
             if self._learning is not L:
                 return
             if values is None:
-                self._stop_resumable(L, f"reading {SLAVE} parameters: {reason}")
+                self._finish_session(L, L.session.stop(f"reading {SLAVE} parameters: {reason}"))
                 return
-            L.start_tolerance_m = float(values.pop("limits.start_tolerance_m") or 1.0e-6)
+            tolerance = values.pop("limits.start_tolerance_m")
             L.restore = {n: v for n, v in values.items() if v is not None}
-            why = self._get_parameters(self._plant_get, ["initial_position_m"], got_plant)
+            why = self._get_parameters(self._plant_get, ["initial_position_m"],
+                                       lambda v, r: got_plant(v, r, tolerance))
             if why:
-                self._stop_resumable(L, why)
+                self._finish_session(L, L.session.stop(why))
 
-        def got_plant(values, reason):
+        def got_plant(values, reason, tolerance):
             if self._learning is not L:
                 return
             if values is None or values.get("initial_position_m") is None:
-                self._stop_resumable(L, f"reading {PLANT} initial_position_m: {reason}")
+                self._finish_session(L, L.session.stop(
+                    f"reading {PLANT} initial_position_m: {reason}"))
                 return
-            L.home_m = tuple(float(v) for v in values["initial_position_m"])
-            L.stage = "trials"
-            self._next_trial(L)
+            self._do(L, L.session.start(values["initial_position_m"],
+                                        float(tolerance or 1.0e-6)))
 
         why = self._get_parameters(self._slave_get, names, got_slave)
         if why:
-            self._stop_resumable(L, why)
+            self._finish_session(L, L.session.stop(why))
 
-    def _next_trial(self, L: _Learning) -> None:
-        """Ask the learner; set the trial's pulses on the slave; then run its motion."""
+    def _do(self, L: _Learning, cmd) -> None:
+        """Carry out the session's command on the graph; its answer goes back to the
+        session, which gives the next command."""
         if self._learning is not L:
             return
-        if L.cancel:
-            self._finish_learning(CANCELED, "canceled on ~/cancel_learning")
-            return
-        trial = L.learner.ask()
-        if trial is None:
-            self._conclude(L)
-            return
-        # The first trial (and any after a failed one) puts the machine at rest at the plant's
-        # initial position; the others start where the last one left it, as in the core's
-        # learn_offline on a ServoLoop.
-        start_m = L.next_start_m if L.next_start_m is not None else L.home_m
-        reset = L.next_start_m is None
-        if reset:
-            L.reset_trials += 1
-            if L.reset_trials > 1:
-                # learn_offline would go on from where the machine is; the slave would refuse
-                # that start, so here the numbers part from the core's.
-                self.get_logger().warn(
-                    f"learning {L.id}: trial {L.learner.trial_count + 1} starts from a reset "
-                    "machine (the last one did not end within limits.start_tolerance_m of its "
-                    "end point, or failed)")
-        try:
-            program = trial_program(trial, L.settings, start_m)
-            values = pulse_function_values(trial_functions(trial, L.mode))
-        except ValueError as exc:
-            self._finish_learning(ABORTED, f"trial {L.learner.trial_count + 1}: {exc}")
-            return
-        values["compensation.mode"] = L.mode
-        values["compensation.rise_time_s"] = float(L.settings.rise_time_s)
-        L.trial, L.program = trial, program
+        S = L.session
         self._publish_state(**self._progress_fields(L))
-        n = L.learner.trial_count + 1
-
-        def configured(ok: bool, why: str) -> None:
-            if self._learning is not L:
-                return
-            if L.cancel:
-                self._finish_learning(CANCELED, "canceled on ~/cancel_learning")
-                return
-            if not ok:
-                # A trial the slave cannot take is an invalid trial: retried once, then skipped;
-                # the next starts from a reset machine, as after any invalid trial.
-                L.next_start_m = None
-                self._tell(L, evaluate_trial(None, trial, program, valid=False,
-                                             reason=f"{SLAVE} refused the trial's pulse "
-                                                    f"parameters: {why}"))
-                return
-            info = {"learning_id": L.id, "trial": n, "stage": trial.stage}
+        if isinstance(cmd, Finish):
+            self._finish_session(L, cmd)
+        elif isinstance(cmd, Configure):
+            values = pulse_function_values(cmd.functions)
+            values["compensation.mode"] = cmd.mode
+            values["compensation.rise_time_s"] = cmd.rise_time_s
+            # No answer is no refusal: the slave is gone, so no trial can run.
+            why = self.set_slave_parameters(values,
+                                            lambda ok, r: self._answer(L, S.configured, ok, r),
+                                            lambda r: self._answer(L, S.configure_lost, r))
+            if why is not None:
+                self._finish_session(L, S.stop(why))
+        elif isinstance(cmd, RunMotion):
+            n, program = cmd.trial, cmd.program
+            info = {"learning_id": L.id, "trial": n, "stage": S.trial.stage}
             why = self.start_program(program, f"learning trial {n}",
-                                     lambda s, rec, r: self._trial_done(L, s, rec, r), info,
-                                     reset=reset, record=True,
+                                     lambda st, rec, r: self._trial_done(L, st, rec, r), info,
+                                     reset=cmd.reset, record=True,
                                      timeout_s=60.0 + 20.0 * program.duration_s,
                                      task="learning")
             if why is not None:
-                self._stop_resumable(L, f"trial {n} could not start: {why}")
+                self._finish_session(L, S.stop(f"trial {n} could not start: {why}"))
                 return
             L.run = self._run
             self._learning_motions[self._run.motion_id] = None
             while len(self._learning_motions) > 200:   # forget the oldest
                 del self._learning_motions[next(iter(self._learning_motions))]
+        elif isinstance(cmd, ResetFault):
+            self._call(self._slave_reset_fault, Trigger.Request(),
+                       lambda r: self._answer(L, S.fault_reset, bool(r.success), r.message),
+                       lambda why: self._answer(L, S.stop, f"{SLAVE}/reset_fault: {why}"))
+        elif isinstance(cmd, ReadFrictionState):
+            why = self._get_parameters(self._plant_get, _FRICTION_NAMES,
+                                       lambda v, r: self._answer(L, S.friction_state, v, r))
+            if why:
+                self._do(L, S.friction_state(None, why))
+        elif isinstance(cmd, Save):
+            self._save(L, cmd.learned, cmd.friction_state)
 
-        def lost(why: str) -> None:
-            # No answer is no refusal: the slave is gone, so no trial can run.
-            if self._learning is L:
-                self._stop_resumable(L, f"trial {n}: {SLAVE} did not answer the trial's "
-                                        f"parameters: {why}")
-
-        why = self.set_slave_parameters(values, configured, lost)
-        if why is not None:
-            self._stop_resumable(L, why)
+    def _answer(self, L: _Learning, step, *answer) -> None:
+        """Hand an answer to L's session, unless L is over: then it is for nobody."""
+        if self._learning is L:
+            self._do(L, step(*answer))
 
     def _trial_done(self, L: _Learning, state: str, record, reason: str) -> None:
+        """The motion's end, as the session understands it."""
         if self._learning is not L:
             return
-        trial, program = L.trial, L.program
-        if state == SUCCEEDED:
-            result = evaluate_trial(record, trial, program)
-            end = [float(v) for v in program.position_m[-1]]
-            fb = [float(record.columns[f"{a}.position_feedback_m"][-1]) for a in AXES]
-            # The servo holds the program's end point; start the next trial there if the
-            # machine is there (the slave checks the start against the measured position).
-            near = all(abs(f - e) <= L.start_tolerance_m for f, e in zip(fb, end))
-            L.next_start_m = tuple(end) if near else None
-            self._tell(L, result)
-            return
-        # An aborted or timed-out motion never gives a valid J. What follows depends on why.
-        n = L.learner.trial_count + 1
         run = L.run
-        L.next_start_m = None
         fault = (run.slave_state or {}).get("fault") if run is not None else None
-        if fault:
-            code = fault.get("code")
-            if code in TRIAL_FAULTS and self.params["trial_fault_reset"]:
-                # The trial (its pulses, its motion) may be the cause: the machine is
-                # stopped and powered off; re-arm it and count the trial as invalid.
-                self._reset_trial_fault(L, trial, program, reason)
-                return
-            self._stop_resumable(L, f"trial {n} ended in a fault ({code}: {fault.get('reason')})"
-                                    f"; call {SLAVE}/reset_fault")
-            return
-        if run is None or run.phase not in ("executing", "evaluating"):
-            # The machine did not answer (a node gone, a service down): no trial can run
-            # until it does, so stop, keeping the trials done, rather than skip them all.
-            self._stop_resumable(L, f"trial {n} could not run: {reason}")
-            return
-        # The slave refused or ended the motion without a fault (e.g. its start check).
-        self._tell(L, evaluate_trial(record, trial, program, valid=False, reason=reason))
-
-    def _reset_trial_fault(self, L: _Learning, trial, program, reason: str) -> None:
-        def answered(response):
-            if self._learning is not L:
-                return
-            if not response.success:
-                self._stop_resumable(L, f"the fault of trial {L.learner.trial_count + 1} was "
-                                        f"not reset: {response.message}")
-                return
-            text = (f"trial {L.learner.trial_count + 1} ended in a fault, reset by "
-                    f"{SUPERVISOR}; the trial is invalid (a retry follows): {reason}")
-            self.get_logger().warn(f"learning {L.id}: {text}")
-            L.learner.note(text)
-            self._tell(L, evaluate_trial(None, trial, program, valid=False,
-                                         reason=f"{reason} (fault reset by {SUPERVISOR})"))
-
-        def failed(why: str):
-            if self._learning is L:
-                self._stop_resumable(L, f"{SLAVE}/reset_fault: {why}")
-
-        self._call(self._slave_reset_fault, Trigger.Request(), answered, failed)
-
-    def _stop_resumable(self, L: _Learning, reason: str) -> None:
-        """Stop the learning, keeping its checkpoint: what was done is not done again."""
-        told = L.learner.trial_count
-        if L.checkpoint_ok:
-            L.keep_checkpoint = True
-            reason += (f"; learning stopped after {told} trials, kept in {L.checkpoint.path}: "
-                       "~/start_learning resumes from there")
+        if state == SUCCEEDED:
+            outcome = MotionOutcome.succeeded(record)
+        elif fault:
+            outcome = MotionOutcome.fault(fault.get("code"), fault.get("reason"), reason)
+        elif run is None or run.phase not in ("executing", "evaluating"):
+            # The machine did not answer (a node gone, a service down).
+            outcome = MotionOutcome.lost(reason)
         else:
-            reason += "; learning stopped (no checkpoint: it cannot be resumed)"
-        self._finish_learning(ABORTED, reason)
+            # The slave refused or ended the motion without a fault (e.g. its start check).
+            outcome = MotionOutcome.refused(reason)
+        self._do(L, L.session.motion_done(outcome))
 
-    def _tell(self, L: _Learning, result) -> None:
-        trial = L.learner.ask()
-        L.learner.tell(result)
+    def _told(self, L: _Learning, trial, result) -> None:
         if L.checkpoint_ok:
             try:
                 L.checkpoint.append(trial, result)
@@ -1346,35 +1269,26 @@ class LearningSupervisor(Node):
                 L.checkpoint_ok = False   # the learning goes on; only resuming is lost
                 self.get_logger().error(f"checkpoint {L.checkpoint.path} not written, this "
                                         f"learning cannot be resumed: {exc}")
-        self._publish_state(**self._progress_fields(L))
-        self._next_trial(L)
 
-    def _conclude(self, L: _Learning) -> None:
-        """The learner is done: the functions, then the plant's friction state to keep with
-        them."""
-        try:
-            learned = L.learner.result()
-        except LearningError as exc:
-            self._finish_learning(ABORTED, f"learning failed: {exc}")
+    def _finish_session(self, L: _Learning, fin: Finish) -> None:
+        """The session is over: what it says, with where its trials are kept."""
+        if self._learning is not L:
             return
-        L.stage = "saving"
-        self._publish_state(**self._progress_fields(L))
-
-        def got(values, reason):
-            if self._learning is not L:
-                return
-            if values is None:
+        reason = "canceled on ~/cancel_learning" if fin.state == CANCELED else fin.reason
+        if fin.fault_latched:
+            reason += f"; call {SLAVE}/reset_fault"
+        if fin.resumable:
+            told = L.learner.trial_count
+            if L.checkpoint_ok:
                 L.keep_checkpoint = True
-                self._finish_learning(ABORTED, f"reading the friction state of {PLANT}: "
-                                               f"{reason}; the checkpoint is kept: "
-                                               "~/start_learning replays it without motions")
-                return
-            self._save(L, learned, values)
-
-        why = self._get_parameters(self._plant_get, _FRICTION_NAMES, got)
-        if why:
+                reason += (f"; learning stopped after {told} trials, kept in "
+                           f"{L.checkpoint.path}: ~/start_learning resumes from there")
+            else:
+                reason += "; learning stopped (no checkpoint: it cannot be resumed)"
+        elif fin.keep_checkpoint:
             L.keep_checkpoint = True
-            self._finish_learning(ABORTED, why)
+            reason += "; the checkpoint is kept: ~/start_learning replays it without motions"
+        self._finish_learning(fin.state, reason)
 
     def _save(self, L: _Learning, learned, friction_state: dict) -> None:
         try:
@@ -1386,15 +1300,13 @@ class LearningSupervisor(Node):
             save_learned(L.path, learned, L.settings, friction_state, L.mode)
             kept = self._read_kept(L.path, L.mode)   # in use = what a restart loads
         except (OSError, ValueError) as exc:
-            L.keep_checkpoint = True
-            self._finish_learning(ABORTED, f"learned, but {L.path} could not be written: "
-                                           f"{exc}; the checkpoint is kept: ~/start_learning "
-                                           "replays it without motions")
+            self._do(L, L.session.saved(False, f"{L.path} could not be written: {exc}"))
             return
+        L.session.saved(True)
         L.checkpoint.remove()
         self._kept = kept
         self._publish_state(functions_refused="", **self._kept_fields(L.path))
-        L.stage = "enabling"
+        L.enabling = True
 
         def enabled(ok: bool, why: str) -> None:
             if self._learning is not L:

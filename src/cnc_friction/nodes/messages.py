@@ -40,16 +40,14 @@ from ..core import strict_json
 from ..core import trajectory as core_trajectory
 from ..core import validation as core_validation
 from ..core.record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
+# Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
+# pattern: a Trigger starts, a latched state reports), in the states' fields.
+from ..core.states import (ABORTED, CANCELED, EXECUTING, FINAL_STATES,  # noqa: F401
+                           IDLE, LEARNING_FINAL_STATES, SUCCEEDED)
 
 JOINT_NAMES = list(AXES)
 NS_PER_S = 1_000_000_000
 
-# Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
-# pattern: a Trigger starts, a latched state reports).
-IDLE, EXECUTING, SUCCEEDED, ABORTED = "IDLE", "EXECUTING", "SUCCEEDED", "ABORTED"
-FINAL_STATES = (SUCCEEDED, ABORTED)            # of a motion
-CANCELED = "CANCELED"                          # a learning can end so too
-LEARNING_FINAL_STATES = (SUCCEEDED, ABORTED, CANCELED)
 
 
 # ------------------------------------------------------------------------------ time stamps

@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core import indicators as core_indicators
-from ..core.contour import contour_label, contour_of
+from ..core.contour import contour_label, contour_of, window_bounds
 from ..core.learning import LearningSettings
 from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
 from . import run_node
@@ -88,11 +88,7 @@ class PerformanceMonitor(Node):
             key = (asm.motion_id, rev.index, rev.axis)
             if key in self._evaluated:
                 continue
-            end = min(rev.index + n, asm.total)
-            # The path contour at a sample looks w command segments each side: a sub-record
-            # with that margin gives exactly the numbers of the whole record.
-            lo = max(0, rev.index - w) if contour == "path" else rev.index
-            hi = min(asm.total, rev.index + n + w + 1) if contour == "path" else end
+            lo, hi = window_bounds(rev.index, n, asm.total, contour, w)
             if asm.prefix < hi:
                 continue
             self._evaluated.add(key)

@@ -73,3 +73,13 @@ class AxisMonitors:
     def reset(self) -> None:
         for m in self.monitors.values():
             m.reset()
+
+
+def learning_necessary(J_um: dict, required_J_m: float) -> tuple[bool, str]:
+    """Figure 6's first box: (is learning necessary, why) from a test motion's J per axis
+    (um; None: the axis had no reversal) against J_r."""
+    required_um = required_J_m * 1e6
+    necessary = any(v is not None and v > required_um for v in J_um.values())
+    if all(v is None for v in J_um.values()):
+        return necessary, "no reversal in the test motion"
+    return necessary, "J > J_r: learning is necessary" if necessary else "J <= J_r"

@@ -1,13 +1,13 @@
 """Running a learning trial: the one place that turns a Trial into a motion and pulse
 functions, and a servo record back into a TrialResult.
 
-The learning supervisor node (through the graph) and the offline driver below (through the
-core runner) both use these functions, so a trial means the same thing in both.
+The learning session (session.py), which the learning supervisor node (through the graph)
+and ``learn_offline`` (through the core runner) both drive, uses these functions, so a
+trial means the same thing in both.
 """
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Collection
 
 from ..compensation import PulseFunctions
 from ..duration_function import DurationFunction
@@ -16,9 +16,8 @@ from ..indicators import (decay_time_s, duration_learning_evaluation_JD_m,
                           evaluation_function_J_m, monitoring_samples, transition_time_s)
 from ..record import AXES, ServoRecord
 from ..trajectory import MotionProgram, reversal_motion, sinusoid
-from .learner import Learner
 from .settings import LearningSettings
-from .types import ChannelResult, LearnedFunctions, Trial, TrialResult, default_channels
+from .types import ChannelResult, LearnedFunctions, Trial, TrialResult
 
 # A reversal is matched to the one the program expects within this many samples.
 MATCH_SAMPLES = 5
@@ -115,40 +114,3 @@ def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
                                 transition_time_s=transition_time_s(e, ts),
                                 decay_time_s=decay_time_s(e, ts))
     return TrialResult(per, program.duration_s)
-
-
-def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | None = None,
-                  progress: Callable | None = None, mode: str = "pulse", *,
-                  resets: Collection[int] = (), invalid: Collection[int] = (),
-                  history: list | None = None) -> tuple[LearnedFunctions, Learner]:
-    """Run a whole learning on a core ``ServoLoop`` (no ROS): the reference the graph's
-    learning supervisor must agree with, and a quick way to study settings.
-
-    resets / invalid replay what interrupted a learning on the machine: trials (numbered
-    from 1, retries included) that started from a machine put at rest, and trials that gave
-    an invalid result (a fault; the next trial then starts from rest, as the supervisor
-    does). history: a list to which each (trial, result) told is appended."""
-    learner = Learner(settings, channels=default_channels(settings.per_direction),
-                      initial=initial)
-    loop.config.compensation.rise_time_s = settings.rise_time_s
-    # The first trial starts from a machine put at rest at the trial's start (as the
-    # learning supervisor resets the plant); the others go on from where it is.
-    reset = True
-    while (trial := learner.ask()) is not None:
-        n = learner.trial_count + 1
-        program = trial_program(trial, settings)
-        if n in invalid:
-            result = evaluate_trial(None, trial, program, valid=False,
-                                    reason=f"trial {n} replayed as invalid")
-            reset = True
-        else:
-            record = loop.run(program, mode=mode, functions=trial_functions(trial, mode),
-                              reset_plant=True if reset or n in resets else None)
-            reset = False
-            result = evaluate_trial(record, trial, program)
-        learner.tell(result)
-        if history is not None:
-            history.append((trial, result))
-        if progress is not None:
-            progress(learner.progress)
-    return learner.result(), learner
