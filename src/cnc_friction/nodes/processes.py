@@ -15,7 +15,7 @@ import sys
 
 # Between processes a scenario kills, UDP only: a process killed with SIGKILL leaves its
 # Fast DDS shared-memory port segments in /dev/shm, and a node restarted on the same port
-# can stay deaf to peers that still write into the dead segment (docs/reliability.md).
+# can stay deaf to peers that still write into the dead segment (docs/architecture.md, QoS).
 UDP_ONLY = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
 
 
