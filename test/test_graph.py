@@ -22,6 +22,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import params as core_params  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.compensation import CompensationParams, PulseFunctions  # noqa: E402
 from cnc_friction.core.controller import ControllerParams  # noqa: E402
 from cnc_friction.core.plant import WorktableParams  # noqa: E402
@@ -144,10 +145,19 @@ def test_supervisor_runs_a_test_with_the_core_numbers(machine):
 
 # ------------------------------------------------------------------------------- refusals
 
+def test_the_monitor_judges_by_the_supervisors_J_r(machine):
+    """One J_r: the monitor's WARN level follows the supervisor's learning.required_J_m."""
+    graph, client = machine
+    assert graph.monitor.required_J_um == pytest.approx(1.0)
+    client.set_parameters("learning_supervisor", {"learning.required_J_m": 2.5e-6})
+    assert client.spin_until(lambda: graph.monitor.required_J_um == pytest.approx(2.5), 5.0)
+    assert graph.monitor._level(2.4) == "OK" and graph.monitor._level(2.6) == "WARN"
+
+
 def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
     graph, client = machine
     slave = "slave_controller"
-    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude_m_s"]
+    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude"]
     before = client.get_parameters(slave, names)
 
     cases = [
@@ -155,15 +165,15 @@ def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
         ({"compensation.mode": "magic"}, "compensation.mode"),
         ({"gains.x.position.p": 80.0, "compensation.mode": "magic"}, "compensation.mode"),
         ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01, 0.1],
-          "pulse.x.amplitude.points_amplitude_m_s": [0.002],
+          "pulse.x.amplitude.points_amplitude": [0.002],
           "pulse.x.duration.points_acceleration_m_s2": [0.01],
           "pulse.x.duration.points_duration_s": [0.02]}, "pulse.x.amplitude"),
         ({"pulse.y.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.y.amplitude.points_amplitude_m_s": [math.nan],
+          "pulse.y.amplitude.points_amplitude": [math.nan],
           "pulse.y.duration.points_acceleration_m_s2": [0.01],
           "pulse.y.duration.points_duration_s": [0.02]}, "finite"),
         ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.x.amplitude.points_amplitude_m_s": [0.002]}, "pulse.x"),
+          "pulse.x.amplitude.points_amplitude": [0.002]}, "pulse.x"),
         ({"sample_period_s": 0.002}, "read-only"),
     ]
     for values, expected in cases:
@@ -436,7 +446,7 @@ def test_messages_round_trip():
     # JSON: strict (NaN as null) and back.
     text = messages.to_json({"a": math.nan, "b": [1.0, math.inf], "c": 0.1})
     assert "NaN" not in text
-    back = messages.null_to_nan(messages.read_json(text))
+    back = null_to_nan(messages.read_json(text))
     assert math.isnan(back["a"]) and back["c"] == 0.1
 
 
@@ -556,4 +566,4 @@ def test_config_defaults_are_the_core_dataclass_defaults():
     from cnc_friction.core.learning import LearningSettings
     settings = LearningSettings()
     assert monitor["monitoring_time_s"] == settings.monitoring_time_s
-    assert monitor["required_J_um"] == pytest.approx(settings.required_J_m * 1e6)
+    assert "required_J_um" not in monitor   # J_r is the supervisor's learning.required_J_m

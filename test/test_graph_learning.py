@@ -22,7 +22,8 @@ from cnc_friction.core.learning.checkpoint import (LearningCheckpoint,  # noqa: 
                                                    checkpoint_path, result_from_dict,
                                                    result_to_dict, trial_from_dict,
                                                    trial_to_dict)
-from cnc_friction.core.learning.trials import (evaluate_trial, learn_offline,  # noqa: E402
+from cnc_friction.core.learning.session import learn_offline  # noqa: E402
+from cnc_friction.core.learning.trials import (evaluate_trial,  # noqa: E402
                                                learned_pulse_functions, trial_functions,
                                                trial_program)
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
@@ -223,7 +224,8 @@ def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
     assert c.wait_for_graph(15.0)
     path = m.functions_file()
     original = open(path, "rb").read()
-    state = m.wait_state(lambda s: s.get("functions_learned_at") == "earlier")
+    assert m.wait_state(lambda s: s.get("functions_learned_at") == "earlier")[
+        "functions_file"] == path
     # Loaded into the slave, compensation not switched on (learning.enable_on_start).
     assert c.spin_until(lambda: c.state(0.0)[SLAVE]["pulse_channels"] == ["x", "y"], 5.0)
     assert c.state()[SLAVE]["compensation_mode"] == "none"
@@ -313,8 +315,8 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     # 1.68-1.78 um, below it.
     m = machine(overrides={
         SUP: dict(learning_parameter_values(SMALL), **{"learning.required_J_m": JR_UM * 1e-6,
-                                                 "test.radius_m": 0.005}),
-        "performance_monitor": {"required_J_um": JR_UM}}, prepare=prepare)
+                                                 "test.radius_m": 0.005})},
+        prepare=prepare)
     c = m.client
     assert c.wait_for_graph(15.0)
     m.wait_state(lambda s: s.get("functions_learned_at") == "offline")

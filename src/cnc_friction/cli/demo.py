@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 
-from .common import CliError, eprint, fmt, table, usage_error
+from .common import eprint, fmt, table
 from .calibrate import cmd_calibrate
 from .progress import StageProgress
 
@@ -145,8 +145,8 @@ def cmd_demo(args) -> int:
             eprint("observer bandwidth sweep (core runner, four feeds)")
         results["dob_bandwidth_sweep"] = dob_bandwidth_sweep()
     results["settings"]["wall_time_s"] = time.monotonic() - t0
-    files = write_report(args.out, results, records,
-                         progress=None if args.quiet else lambda t: eprint(t))
+    write_report(args.out, results, records,
+                 progress=None if args.quiet else lambda t: eprint(t))
     if args.bag:
         from ..experiments.bag import write_bag
         write_bag(os.path.join(args.out, "bag"), records,

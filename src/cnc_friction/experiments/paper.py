@@ -15,7 +15,7 @@ import sys
 import time
 
 from ..core.indicators import reconstructed_monitoring_times_s
-from ..core.learning import LearningSettings, OnlineMonitor
+from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
 from .machine import indicators_for
@@ -180,7 +180,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
     rec, _ = machine.run(program, "none")
     tm = reconstructed_monitoring_times_s(rec)
-    monitor = OnlineMonitor(settings.required_J_m, window=3)
+    monitor = AxisMonitors(settings.required_J_m, window=3)
     trace: list = []
     clock = {"t": 0.0}
 
@@ -195,7 +195,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
             events = [(r["time_s"], "x", r["J_um"]) for r in ind["x_per_reversal"]]
             events += [(r["time_s"], "y", r["J_um"]) for r in ind["y_per_reversal"]]
             for t, axis, j in sorted(events):
-                flagged = monitor.update(j * 1e-6)
+                flagged = monitor.update(axis, j * 1e-6)
                 if flagged and necessary_at is None:
                     necessary_at = len(trace)
                 trace.append({"index": len(trace), "machine_time_s": clock["t"] + t,

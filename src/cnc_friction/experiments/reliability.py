@@ -37,13 +37,14 @@ import numpy as np
 from ..core import trajectory
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearningSettings
-from ..core.learning.trials import learn_offline
+from ..core.learning.session import learn_offline
 from ..core.record import ServoRecord
 from ..core.runner import MachineConfig, ServoLoop, run_motion
 from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
 from ..core.validation import MotionLimits
-from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR
+from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR, init_context
+from ..nodes.processes import process_env, process_log, start_node_process, stop_process
 
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
 # imports, caches and the first programs of each kind are in by then) to the end.
@@ -66,23 +67,14 @@ class MotionTap:
     """
 
     def __init__(self, client):
-        from std_msgs.msg import Float64MultiArray, String
-
-        from ..nodes import LATCHED_READER_QOS, STREAM_QOS
         from ..nodes import messages
+        from ..nodes.record_stream import RecordStream
         self.client = client
         self.messages = messages
-        node = client.node
         self.states: dict[str, list[dict]] = {}
         self.records: dict[str, ServoRecord] = {}
         self.latest: dict = {}
-        self._assembler = messages.RecordAssembler()
-        node.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
-                                 LATCHED_READER_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
-                                 self._on_samples, STREAM_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
-                                 self._on_reversals, STREAM_QOS)
+        self._stream = RecordStream(client.node, self._on_state, self._done)
 
     def _done(self, assembly) -> None:
         if assembly is not None:
@@ -90,32 +82,14 @@ class MotionTap:
             while len(self.records) > 20:   # a soak must not keep every record
                 del self.records[next(iter(self.records))]
 
-    def _on_state(self, msg) -> None:
-        try:
-            state = self.messages.read_json(msg)
-        except ValueError:
-            return
+    def _on_state(self, state: dict, completed) -> None:
         self.latest = state
         history = self.states.setdefault(str(state.get("motion_id")), [])
         history.append(state)
         del history[:-50]
         while len(self.states) > 200:
             del self.states[next(iter(self.states))]
-        self._done(self._assembler.add_state(state))
-
-    def _on_samples(self, msg) -> None:
-        try:
-            self._done(self._assembler.add_samples(self.messages.read_samples_block(msg),
-                                                   self.messages.block_motion_id(msg)))
-        except ValueError:
-            pass
-
-    def _on_reversals(self, msg) -> None:
-        try:
-            self._done(self._assembler.add_reversals(self.messages.read_reversals_block(msg),
-                                                     self.messages.block_motion_id(msg)))
-        except ValueError:
-            pass
+        self._done(completed)
 
     # -- sending ---------------------------------------------------------------------------
     def trajectory(self, program: MotionProgram, motion_id: str, stamp_ns: int = 0,
@@ -301,59 +275,11 @@ def base_program() -> MotionProgram:
     return trajectory.reversal_motion(0.05, axes=("x", "y"))
 
 
-# ------------------------------------------------------------------------- node processes
+# ------------------------------------------------------------------------------ the checkout
 
 def repo_root() -> str:
+    """The checkout this module runs from: the report's commit and default path only."""
     return os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
-
-
-def start_node_process(name: str, namespace: str, env: dict, log_path: str,
-                       parameters: dict | None = None, netns: str | None = None):
-    """One node as its own process through scripts/<name> (as ``ros2 run`` starts it), in
-    its own process group (so it can be killed with everything it started); ``netns``:
-    run it inside that network namespace (``ip netns exec``)."""
-    import subprocess
-    cmd = [os.path.join(repo_root(), "scripts", name), "--ros-args", "-r", f"__ns:={namespace}"]
-    for key, value in (parameters or {}).items():
-        text = ("true" if value else "false") if isinstance(value, bool) else str(value)
-        cmd += ["-p", f"{key}:={text}"]
-    if netns is not None:
-        cmd = ["ip", "netns", "exec", netns] + cmd
-    log = open(log_path, "w")
-    proc = subprocess.Popen(cmd, cwd=repo_root(), env=env, stdout=log,
-                            stderr=subprocess.STDOUT, start_new_session=True)
-    proc.log = log
-    proc.log_path = log_path
-    return proc
-
-
-def stop_process(proc, sig=None, timeout_s: float = 5.0) -> None:
-    """SIGINT (or ``sig``) to the process group, SIGKILL if it does not end in time."""
-    import signal
-    import subprocess
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, sig or signal.SIGINT)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait(timeout=timeout_s)
-    if not proc.log.closed:
-        proc.log.close()
-
-
-def process_log(proc, tail: int = 3000) -> str:
-    """The last ``tail`` characters of a start_node_process process's log."""
-    if not proc.log.closed:
-        proc.log.flush()
-    with open(proc.log_path, encoding="utf-8", errors="replace") as f:
-        return f.read()[-tail:]
 
 
 # ---------------------------------------------------------------------------- the graph
@@ -363,13 +289,12 @@ class Machine:
 
     def __init__(self, clock_mode: str = "lock_step", overrides: dict | None = None,
                  domain_id: int | None = None):
-        import rclpy
         from rclpy.context import Context
 
         from ..nodes.graph import running_graph
         self.context = Context()
-        rclpy.init(context=self.context,
-                   domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
+        init_context(self.context,
+                     domain_id=domain_id if domain_id is not None else 150 + os.getpid() % 40)
         self.namespace = "/rel" + uuid.uuid4().hex[:8]
         self._stack = contextlib.ExitStack()
         try:
@@ -970,8 +895,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
     domain = domain_id if domain_id is not None else 20 + os.getpid() % 40
     ns = "/k" + uuid.uuid4().hex[:10]
     home = os.path.join(work_dir, "home")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1", CNC_FRICTION_HOME=home)
+    env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=home)
     # A dead plant is seen within 3 s (5 s by default); a loaded machine can stall a live
     # one for a second.
     parameters = {SLAVE: {"lock_step_feedback_timeout_s": 3.0}}
@@ -996,7 +920,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
             return False
 
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    init_context(ctx, domain_id=domain)
     client = GraphClient(ns, ctx)
     stop_tail = threading.Event()
     old_home = os.environ.get("CNC_FRICTION_HOME")
@@ -1220,7 +1144,7 @@ def bad_parameter_cases():
 
     def pulse(ch, a_acc, a_amp, d_acc, d_dur):
         return [P(f"pulse.{ch}.amplitude.points_acceleration_m_s2", DA, a_acc),
-                P(f"pulse.{ch}.amplitude.points_amplitude_m_s", DA, a_amp),
+                P(f"pulse.{ch}.amplitude.points_amplitude", DA, a_amp),
                 P(f"pulse.{ch}.duration.points_acceleration_m_s2", DA, d_acc),
                 P(f"pulse.{ch}.duration.points_duration_s", DA, d_dur)]
 
@@ -1264,7 +1188,7 @@ def bad_parameter_cases():
          [P("learning.rise_time_s", value=0.01), P("learning.monitoring_time_s", value=0.015)]),
         (SUPERVISOR, "unknown learning mode", [P("learning.mode", value="dob")]),
         (MONITOR, "negative monitoring time", [P("monitoring_time_s", value=-1.0)]),
-        (MONITOR, "J_r NaN", [P("required_J_um", value=math.nan)]),
+        (SUPERVISOR, "J_r NaN", [P("learning.required_J_m", value=math.nan)]),
         (MONITOR, "undeclared parameter", [P("no.such.parameter", value=1.0)]),
     ]
 

@@ -30,23 +30,24 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..core import strict_json
 from ..core import trajectory as core_trajectory
 from ..core import validation as core_validation
-from ..core.record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
+from ..core.record import AXES
+from ..core.record_assembly import SAMPLE_COLUMNS, MotionAssembly, RecordAssembler  # noqa: F401
+# Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
+# pattern: a Trigger starts, a latched state reports), in the states' fields.
+from ..core.states import (ABORTED, CANCELED, EXECUTING, FINAL_STATES,  # noqa: F401
+                           IDLE, LEARNING_FINAL_STATES, SUCCEEDED)
 
 JOINT_NAMES = list(AXES)
 NS_PER_S = 1_000_000_000
 
-# Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
-# pattern: a Trigger starts, a latched state reports).
-IDLE, EXECUTING, SUCCEEDED, ABORTED = "IDLE", "EXECUTING", "SUCCEEDED", "ABORTED"
-FINAL_STATES = (SUCCEEDED, ABORTED)
 
 
 # ------------------------------------------------------------------------------ time stamps
@@ -553,7 +554,6 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
 # --------------------------------------------------------------------- tables of numbers
 
 SAMPLE_ROW_LABEL = "samples"
-SAMPLE_COLUMNS = ("k",) + tuple(f"{a}.{c}" for a in AXES for c in AXIS_COLUMNS)
 REVERSAL_ROW_LABEL = "reversals"
 REVERSAL_COLUMNS = ("k", "axis_index", "direction", "reverse_acceleration_m_s2", "amplitude",
                     "duration_s")
@@ -624,25 +624,9 @@ def read_reversals_block(msg: Float64MultiArray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------- JSON
 
-def _nan_to_null(obj):
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, (np.floating,)):
-        return _nan_to_null(float(obj))
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return [_nan_to_null(v) for v in obj.tolist()]
-    if isinstance(obj, Mapping):
-        return {str(k): _nan_to_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_nan_to_null(v) for v in obj]
-    return obj
-
-
 def to_json(obj) -> str:
-    """Strict JSON (NaN and inf become null); floats keep every digit (repr)."""
-    return json.dumps(_nan_to_null(obj), separators=(",", ":"), allow_nan=False)
+    """Strict JSON, compact (core.strict_json)."""
+    return strict_json.dumps(obj, separators=(",", ":"))
 
 
 def json_message(obj) -> String:
@@ -657,288 +641,6 @@ def read_json(msg_or_text) -> dict:
     return obj
 
 
-def null_to_nan(obj):
-    """Inverse of the NaN -> null of to_json, for numbers read back (indicators)."""
-    if obj is None:
-        return math.nan
-    if isinstance(obj, dict):
-        return {k: null_to_nan(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [null_to_nan(v) for v in obj]
-    return obj
-
-
-# --------------------------------------------------------------------------- diagnostics
-
-# Core indicator key -> diagnostics key (units in the key, as PlotJuggler shows them).
-DIAGNOSTIC_KEYS = (
-    ("contour_error_peak_um", "peak contour error (um)"),
-    ("tracking_error_abs_peak_um", "absolute peak tracking error (um)"),
-    ("tracking_error_rms_um", "RMS tracking error (um)"),
-    ("tracking_error_abs_mean_um", "absolute mean tracking error (um)"),
-    ("J_um", "J (um)"),
-)
-LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-          "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
-
-
-def _number(value) -> str:
-    v = float(value)
-    return "nan" if math.isnan(v) else format(v, ".6g")
-
-
-def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, message: str,
-                extra: Mapping[str, float] | None = None) -> DiagnosticStatus:
-    """One axis: the indicator values (core keys) as KeyValues with units in the keys."""
-    status = DiagnosticStatus()
-    status.level = LEVELS[level]
-    status.name = name
-    status.hardware_id = axis
-    status.message = message
-    kv = [KeyValue(key=label, value=_number(values.get(key, math.nan)))
-          for key, label in DIAGNOSTIC_KEYS]
-    for key, value in (extra or {}).items():
-        kv.append(KeyValue(key=key, value=_number(value)))
-    status.values = kv
-    return status
-
-
-def diagnostic_value(value) -> str:
-    """A KeyValue value: numbers as numeric strings, the rest as text."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (int, float)):
-        return _number(value)
-    return str(value)
-
-
-def node_status(name: str, hardware_id: str, level: int, message: str,
-                values: Iterable[tuple[str, Any]]) -> DiagnosticStatus:
-    """A node's status: (key, value) pairs, units in the keys."""
-    status = DiagnosticStatus(level=level, name=name, hardware_id=hardware_id,
-                              message=message)
-    status.values = [KeyValue(key=k, value=diagnostic_value(v)) for k, v in values]
-    return status
-
-
-def diagnostic_array(statuses: Iterable[DiagnosticStatus], stamp) -> DiagnosticArray:
-    msg = DiagnosticArray()
-    msg.header.stamp = stamp
-    msg.status = list(statuses)
-    return msg
-
-
-def read_axis_status(status: DiagnosticStatus) -> dict[str, float]:
-    """Diagnostics key -> number, for readers of /diagnostics (tests, tools)."""
-    out = {}
-    for kv in status.values:
-        try:
-            out[kv.key] = float(kv.value)
-        except ValueError:
-            pass
-    return out
-
-
-# --------------------------------------------------------------- record from the streams
-
-class MotionAssembly:
-    """The servo record of one motion as its blocks arrive (rows indexed by k)."""
-
-    def __init__(self, motion_id: str, name: str, info: dict, total: int,
-                 sample_period_s: float):
-        self.motion_id = motion_id
-        self.name = name
-        self.info = dict(info)
-        self.sample_period_s = float(sample_period_s)
-        self.total = int(total)                 # samples expected (final: samples done)
-        self.data = np.full((self.total, len(SAMPLE_COLUMNS) - 1), np.nan)
-        self.filled = np.zeros(self.total, dtype=bool)
-        self.count = 0
-        self.prefix = 0                         # rows 0..prefix-1 all present
-        self.reversal_rows: dict[tuple[int, int], np.ndarray] = {}
-        self.final: dict | None = None          # the SUCCEEDED / ABORTED state
-
-    def _grow(self, total: int) -> None:
-        if total > self.data.shape[0]:
-            extra = total - self.data.shape[0]
-            self.data = np.vstack([self.data, np.full((extra, self.data.shape[1]), np.nan)])
-            self.filled = np.concatenate([self.filled, np.zeros(extra, dtype=bool)])
-        self.total = total
-
-    def accepts(self, rows: np.ndarray) -> np.ndarray:
-        k = rows[:, 0].astype(np.int64)
-        ok = (k >= 0) & (k < self.total)
-        ok[ok] = ~self.filled[k[ok]]
-        return ok
-
-    def add_rows(self, rows: np.ndarray) -> None:
-        k = rows[:, 0].astype(np.int64)
-        self.data[k] = rows[:, 1:]
-        self.filled[k] = True
-        self.count = int(self.filled[:self.total].sum())
-        while self.prefix < self.total and self.filled[self.prefix]:
-            self.prefix += 1
-
-    def accepts_reversal(self, row: np.ndarray) -> bool:
-        key = (int(row[0]), int(row[1]))
-        return 0 <= key[0] < self.total and key not in self.reversal_rows
-
-    def add_reversal(self, row: np.ndarray) -> None:
-        self.reversal_rows[(int(row[0]), int(row[1]))] = np.array(row, dtype=float)
-
-    @property
-    def complete(self) -> bool:
-        if self.final is None:
-            return False
-        return (self.count == self.total
-                and len(self.reversal_rows) >= int(self.final.get("reversals", 0)))
-
-    def reversals(self) -> list[Reversal]:
-        ts = self.sample_period_s
-        out = [Reversal(AXES[int(r[1])], int(r[0]), int(r[0]) * ts, int(r[2]), float(r[3]))
-               for r in self.reversal_rows.values()]
-        return sorted(out, key=lambda r: (r.index, r.axis))
-
-    def reversal_pulses(self) -> list[dict]:
-        """Per reversal the pulse the slave applied (amplitude, duration)."""
-        return [{"index": int(r[0]), "axis": AXES[int(r[1])], "direction": int(r[2]),
-                 "reverse_acceleration_m_s2": float(r[3]), "amplitude": float(r[4]),
-                 "duration_s": float(r[5])}
-                for r in sorted(self.reversal_rows.values(), key=lambda r: (r[0], r[1]))]
-
-    def record(self, lo: int = 0, hi: int | None = None,
-               reversals: list[Reversal] | None = None) -> ServoRecord:
-        """Samples lo..hi-1 as a ServoRecord (indices shifted to start at 0)."""
-        hi = self.total if hi is None else hi
-        ts = self.sample_period_s
-        cols = {}
-        j = 0
-        for a in AXES:
-            for c in AXIS_COLUMNS:
-                cols[f"{a}.{c}"] = np.ascontiguousarray(self.data[lo:hi, j])
-                j += 1
-        if reversals is None:
-            reversals = [r for r in self.reversals() if lo <= r.index < hi]
-        if lo:
-            reversals = [Reversal(r.axis, r.index - lo, (r.index - lo) * ts, r.direction,
-                                  r.reverse_acceleration_m_s2) for r in reversals]
-        return ServoRecord(ts, np.arange(hi - lo) * ts, cols, reversals)
-
-
-class RecordAssembler:
-    """Rebuilds the slave's ServoRecords from ``~/servo_samples``, ``~/reversals`` and
-    ``~/motion_state``.
-
-    Motions run one after another, and the slave publishes a motion's blocks after its
-    EXECUTING state and before its final state; a block that does not fit the open motion
-    is kept for the next one, so messages of different topics may arrive in any order.
-    Blocks that name their motion (``motion_id``) go to that motion only: those of a motion
-    cut short (a slave killed before its final state) never fill the next one's rows.
-    ``add_*`` return the assembly when it became complete.
-    """
-
-    MAX_PENDING = 10000
-
-    def __init__(self):
-        self.current: MotionAssembly | None = None
-        self.completed: MotionAssembly | None = None
-        self._pending_rows: list[np.ndarray] = []
-        self._pending_reversals: list[np.ndarray] = []
-
-    def _start(self, state: dict, total: int) -> None:
-        info = state.get("program_info") or {}
-        self.current = MotionAssembly(str(state.get("motion_id")),
-                                      str(state.get("program", info.get("name", ""))), info,
-                                      total, float(state.get("sample_period_s", 1e-3)))
-        self._adopt_pending()
-
-    def _adopt_pending(self) -> None:
-        rows, self._pending_rows = self._pending_rows, []
-        revs, self._pending_reversals = self._pending_reversals, []
-        for motion_id, r in rows:
-            self._add_rows(r, motion_id)
-        for motion_id, r in revs:
-            self._add_reversal(r, motion_id)
-
-    def _finished(self, motion_id: str) -> bool:
-        """Rows named for the motion completed last: late repeats, for nobody."""
-        return self.completed is not None and motion_id == self.completed.motion_id
-
-    def _for_current(self, motion_id: str) -> MotionAssembly | None:
-        """The open motion, if rows of ``motion_id`` ("": unnamed) may belong to it."""
-        cur = self.current
-        if cur is not None and (not motion_id or motion_id == cur.motion_id):
-            return cur
-        return None
-
-    def add_state(self, state: dict) -> MotionAssembly | None:
-        kind = state.get("state")
-        motion_id = str(state.get("motion_id"))
-        same = self.current is not None and self.current.motion_id == motion_id
-        if kind == EXECUTING:
-            if not same and not (self.completed is not None
-                                 and self.completed.motion_id == motion_id):
-                self._start(state, int(state.get("samples_total", 0)))
-            return None
-        if kind not in FINAL_STATES:
-            return None
-        done = int(state.get("samples_done", 0))
-        if not same:
-            if done == 0 or (self.completed is not None
-                             and self.completed.motion_id == motion_id):
-                return None   # refused before it started, or already complete
-            self._start(state, done)
-        cur = self.current
-        if done < cur.total:
-            # Aborted early: the record ends at the last sample done.
-            cur.total = done
-            cur.count = int(cur.filled[:done].sum())
-            cur.prefix = min(cur.prefix, done)
-        elif done > cur.total:
-            # A controlled stop ran past the program's end: rows beyond the expected count
-            # were kept aside until now.
-            cur._grow(done)
-            self._adopt_pending()
-        cur.final = dict(state)
-        return self._check_complete()
-
-    def _add_rows(self, rows: np.ndarray, motion_id: str = "") -> None:
-        cur = self._for_current(motion_id)
-        if cur is None:
-            if not self._finished(motion_id):
-                self._pending_rows.append((motion_id, rows))
-                del self._pending_rows[:-self.MAX_PENDING]
-            return
-        ok = cur.accepts(rows)
-        if ok.any():
-            cur.add_rows(rows[ok])
-        if not ok.all():
-            self._pending_rows.append((motion_id, rows[~ok]))
-            del self._pending_rows[:-self.MAX_PENDING]
-
-    def _add_reversal(self, row: np.ndarray, motion_id: str = "") -> None:
-        cur = self._for_current(motion_id)
-        if cur is not None and cur.accepts_reversal(row):
-            cur.add_reversal(row)
-        elif not self._finished(motion_id):
-            self._pending_reversals.append((motion_id, row))
-            del self._pending_reversals[:-self.MAX_PENDING]
-
-    def add_samples(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
-        """Rows of the servo record; ``motion_id``: the motion they belong to, if known."""
-        self._add_rows(rows, motion_id)
-        return self._check_complete()
-
-    def add_reversals(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
-        for row in rows:
-            self._add_reversal(row, motion_id)
-        return self._check_complete()
-
-    def _check_complete(self) -> MotionAssembly | None:
-        cur = self.current
-        if cur is not None and cur.complete:
-            self.completed, self.current = cur, None
-            return cur
-        return None
+# Diagnostics live in diagnostics.py; their names stay reachable here for the nodes.
+from .diagnostics import (DIAGNOSTIC_KEYS, LEVELS, axis_status, diagnostic_array,  # noqa: E402,F401
+                          diagnostic_value, node_status, read_axis_status)

@@ -4,15 +4,11 @@
 It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
 monitoring window (Tm after the reversal) has arrived it evaluates that window - J and the
 other indicators - and publishes it on ``/diagnostics`` (level WARN when J > J_r) and
-``~/reversal_indicators``; when the motion has SUCCEEDED it computes the eight indicators of
+``~/reversal_indicators``; J_r is the learning supervisor's (its ``~/state``); when the motion has SUCCEEDED it computes the eight indicators of
 the motion (``core.indicators.motion_indicators``) and publishes them on ``~/indicators``
 (latched JSON, the core's key names) and ``/diagnostics``.
 
-Contour error: the nominal circle for circle programs (centre and radius from the program
-descriptor), the other axis' deviation for S-curves (single-axis: the core's contour=None),
-the distance to the commanded path otherwise - the choice of
-``experiments.machine.indicators_for``; a descriptor may name one explicitly with
-``"contour": "circle" | "path" | "axis"``.
+Contour error: the core's rule (``core.contour.contour_of``) on the program descriptor.
 """
 from __future__ import annotations
 
@@ -20,40 +16,18 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..core import indicators as core_indicators
-from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, SLAVE, STREAM_QOS,
-               run_node)
+from ..core.contour import contour_label, contour_of, window_bounds
+from ..core.learning import LearningSettings
+from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
+from . import run_node
 from . import messages
 from .messages import SUCCEEDED
+from .record_stream import RecordStream
 from .ros_params import NodeParameters
-
-AXIS_CONTOUR = "axis"
-
-
-def contour_of(info: dict) -> tuple[str | None, tuple | None, float | None]:
-    """(core contour mode, centre, radius) for a program descriptor."""
-    wanted = info.get("contour")
-    center, radius = info.get("center_m"), info.get("radius_m")
-    if wanted == AXIS_CONTOUR:
-        return None, None, None
-    if wanted == "path":
-        return "path", None, None
-    # The same choice as experiments.machine.indicators_for, so graph and core agree.
-    if wanted == "circle" or info.get("motion") == "circle" or radius is not None:
-        if radius is not None:
-            c = center if center is not None else (0.0, 0.0)
-            return "circle", (float(c[0]), float(c[1])), float(radius)
-    if info.get("motion") == "s_curve":
-        return None, None, None
-    return "path", None, None
-
-
-def contour_label(contour: str | None) -> str:
-    return AXIS_CONTOUR if contour is None else contour
-
 
 class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
@@ -61,15 +35,14 @@ class PerformanceMonitor(Node):
         p = NodeParameters(self)
         p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s)",
               0.001, 10.0)
-        # Default J_r = core LearningSettings.required_J_m (1e-6 m).
-        p.add("required_J_um", 1.0, "required performance J_r: a reversal with J above it "
-              "is reported as WARN (um)", 0.0, 1.0e6)
         p.add("path_window_samples", 200, "contour error on a general path: command samples "
               "searched on each side", 1, 100000)
         p.start()
         self.params = p
 
-        self.assembler = messages.RecordAssembler()
+        # J_r is one number, the supervisor's learning.required_J_m: its ~/state carries it
+        # (J_r_um). Until it is heard, the core's default.
+        self.required_J_um = LearningSettings().required_J_m * 1e6
         self._evaluated: set = set()
         self._last: dict | None = None
         self._modes: dict[str, str] = {}
@@ -79,42 +52,27 @@ class PerformanceMonitor(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self._pub_indicators = self.create_publisher(String, "~/indicators", LATCHED_QOS)
         self._pub_reversal = self.create_publisher(String, "~/reversal_indicators", STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples", self._on_samples,
-                                 STREAM_QOS)
-        self.create_subscription(Float64MultiArray, f"{SLAVE}/reversals", self._on_reversals,
-                                 STREAM_QOS)
-        self.create_subscription(String, f"{SLAVE}/motion_state", self._on_state,
+        self.stream = RecordStream(self, self._on_state, self._after, logger=self.get_logger())
+        self.create_subscription(String, f"{SUPERVISOR}/state", self._on_supervisor_state,
                                  LATCHED_READER_QOS)
         self.create_service(Trigger, "~/get_indicators", self._on_get_indicators)
 
-    # -- streams ---------------------------------------------------------------------------------
-    def _on_samples(self, msg: Float64MultiArray) -> None:
+    def _on_supervisor_state(self, msg: String) -> None:
         try:
-            rows = messages.read_samples_block(msg)
-        except ValueError as exc:
-            self.get_logger().warn(f"ignored a sample block: {exc}", throttle_duration_sec=5.0)
-            return
-        self._after(self.assembler.add_samples(rows, messages.block_motion_id(msg)))
-
-    def _on_reversals(self, msg: Float64MultiArray) -> None:
-        try:
-            rows = messages.read_reversals_block(msg)
-        except ValueError as exc:
-            self.get_logger().warn(f"ignored a reversal block: {exc}", throttle_duration_sec=5.0)
-            return
-        self._after(self.assembler.add_reversals(rows, messages.block_motion_id(msg)))
-
-    def _on_state(self, msg: String) -> None:
-        try:
-            state = messages.read_json(msg)
+            j_r = messages.read_json(msg).get("J_r_um")
         except ValueError:
             return
+        if isinstance(j_r, (int, float)) and math.isfinite(j_r):
+            self.required_J_um = float(j_r)
+
+    # -- streams ---------------------------------------------------------------------------------
+    def _on_state(self, state: dict, completed) -> None:
         if state.get("motion_mode"):
             self._modes[str(state.get("motion_id"))] = state["motion_mode"]
-        self._after(self.assembler.add_state(state))
+        self._after(completed)
 
     def _after(self, completed) -> None:
-        asm = completed if completed is not None else self.assembler.current
+        asm = completed if completed is not None else self.stream.current
         if asm is not None:
             self._evaluate_windows(asm)
         if completed is not None:
@@ -130,11 +88,7 @@ class PerformanceMonitor(Node):
             key = (asm.motion_id, rev.index, rev.axis)
             if key in self._evaluated:
                 continue
-            end = min(rev.index + n, asm.total)
-            # The path contour at a sample looks w command segments each side: a sub-record
-            # with that margin gives exactly the numbers of the whole record.
-            lo = max(0, rev.index - w) if contour == "path" else rev.index
-            hi = min(asm.total, rev.index + n + w + 1) if contour == "path" else end
+            lo, hi = window_bounds(rev.index, n, asm.total, contour, w)
             if asm.prefix < hi:
                 continue
             self._evaluated.add(key)
@@ -148,12 +102,12 @@ class PerformanceMonitor(Node):
             self._publish_reversal(asm, rev, row)
 
     def _level(self, j_um: float) -> str:
-        return "WARN" if (not math.isnan(j_um) and j_um > self.params["required_J_um"]) else "OK"
+        return "WARN" if (not math.isnan(j_um) and j_um > self.required_J_um) else "OK"
 
     def _publish_reversal(self, asm, rev, row: dict) -> None:
         j = row["J_um"]
         level = self._level(j)
-        required = self.params["required_J_um"]
+        required = self.required_J_um
         message = (f"motion {asm.motion_id} ({asm.name}): reversal at {rev.time_s:.3f} s, "
                    f"J = {j:.3f} um" + (f" > J_r = {required:g} um: learning is necessary"
                                         if level == "WARN" else ""))
