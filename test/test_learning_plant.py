@@ -37,6 +37,18 @@ def test_trial_program_and_evaluation():
     assert not bad.valid and bad.per_channel == {}
 
 
+def test_the_learning_motion_follows_the_trials_monitoring_time():
+    # t1 = Tm + (learning_approach_s - monitoring_time_s), at most learning_approach_s.
+    s = LearningSettings()
+    assert s.approach_s(0.2) == pytest.approx(0.25)
+    assert s.approach_s(0.083) == pytest.approx(0.133)
+    assert s.approach_s(0.3) == pytest.approx(0.25)
+    prog = trial_program(Trial(0.02, {"x": None, "y": None}, 0.083, "test"), s)
+    # dwell 0.05 s, reversal at 0.05 + 2 t1, at rest after 4 t1, dwell 0.05 s
+    assert prog.metadata["reversal_times_s"] == [(pytest.approx(0.316), -1)]
+    assert prog.duration_s == pytest.approx(0.632, abs=1.5e-3)
+
+
 def test_per_direction_trial_sees_both_directions():
     s = LearningSettings(per_direction=True)
     trial = _trial(0.02, None, per_direction=True)

@@ -72,7 +72,8 @@ class LearningSettings:
         "amplitude a T_h^2 / pi^2)", choices=("reversal", "sinusoid"))
     learning_approach_s: float = param(
         0.25, "reversal motion: time at constant acceleration before and after the reversal "
-        "(must cover the monitoring time)", 0.02, 10.0)
+        "at the settings' monitoring time (must cover it); a trial with a shorter Tm runs "
+        "shorter by as much (approach_s)", 0.02, 10.0)
     learning_half_period_s: float = param(
         0.6, "sinusoid motion: half period T_h (one reversal at T_h)", 0.1, 10.0)
 
@@ -96,6 +97,21 @@ class LearningSettings:
     def initial_duration_s(self) -> float:
         """Td0 = 2 T_r: the shortest pulse that still rises and falls (a triangle)."""
         return 2.0 * self.rise_time_s
+
+    def approach_s(self, monitoring_time_s: float) -> float:
+        """Reversal motion: the approach time t1 of a trial judged over ``monitoring_time_s``.
+
+        The constant reverse acceleration must hold across the whole monitoring window, so
+        t1 covers the window plus the margin the settings give at their own window
+        (learning_approach_s - monitoring_time_s, 50 ms by default), and never more than
+        learning_approach_s. With the reconstructed Tm(a) (83-168 ms on the calibrated
+        table, below the settings' 0.2 s) the motion is shorter: the samples it no longer
+        runs lay after the window and were never evaluated, and t1 >= 83 ms still spans
+        five time constants of the 16 ms velocity and position loops, so the approach
+        transient has settled by the reversal (docs/method-learning.md).
+        """
+        margin_s = self.learning_approach_s - self.monitoring_time_s
+        return min(self.learning_approach_s, float(monitoring_time_s) + margin_s)
 
     @property
     def coarse_amplitude_increment_m_s(self) -> float:

@@ -49,8 +49,9 @@ def trial_program(trial: Trial, settings: LearningSettings,
     if settings.learning_motion == "sinusoid":
         return sinusoid(a, settings.learning_half_period_s, axes=AXES, start_m=start_m,
                         direction=+1, periods=2 if both else 1)
-    return reversal_motion(a, settings.learning_approach_s, axes=AXES, start_m=start_m,
-                           reversals=3 if both else 1)
+    # The approach follows the trial's own monitoring time (settings.approach_s).
+    return reversal_motion(a, settings.approach_s(trial.monitoring_time_s), axes=AXES,
+                           start_m=start_m, reversals=3 if both else 1)
 
 
 def trial_functions(trial: Trial, mode: str = "pulse") -> PulseFunctions:
