@@ -37,7 +37,7 @@ from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
 
 SUP = "learning_supervisor"
 SLAVE = "slave_controller"
-# A small setting with coarse duration learning and short trial motions: 71 trials of 0.7 s.
+# A small setting with coarse duration learning and short trial motions: 70 trials of 0.64-0.7 s.
 # Every motion ends within 0.1 um of its end point, far inside the slave's start tolerance,
 # so the graph chains the trials as learn_offline does.
 TINY = SMALL_LEARNING
@@ -360,8 +360,7 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
 
 # ------------------------------------------------------------------------------- resume
 
-def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine,
-                                                                         tiny_reference):
+def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine):
     m = machine()
     c = m.client
     trials = []   # (learning id, trial number) of every learning motion the slave ran
@@ -410,12 +409,16 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     resumed_id = final["learning_id"]
     numbers = sorted({n for lid, n in trials if lid == resumed_id})
     assert numbers == list(range(told + 1, final["trial_count"] + 1))
-    # The same functions as without the restart, up to the first trial after it: that one
-    # starts from a reset machine (the cut-off trial had run once on it), so its Js, and the
-    # amplitudes the parabolic steps find from them, differ a little.
-    reference, ref_learner = tiny_reference
-    assert abs(learned.trial_count - ref_learner.trial_count) <= 3
-    assert_same_functions(learned, reference, rel=0.02)
+    # The same learning as without the restart except for one thing the restart does: the
+    # first trial after it starts from a reset machine (the cut-off trial had run once on
+    # it). On the modelled drive that one trial's other start state and noise move later
+    # optima by more than a few per cent (the searches take other paths), so the known
+    # answer is learn_offline with that reset replayed, bit for bit; the replay itself is
+    # exact (test_checkpoint_replay_is_exact_and_checked).
+    reference = learn_offline(TINY, ServoLoop(MachineConfig()), resets={told + 1})[0]
+    got, want = learned.to_dict(), reference.to_dict()
+    got.pop("notes"), want.pop("notes")
+    assert got == want
     assert not os.path.exists(path)
 
 
