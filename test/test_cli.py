@@ -11,7 +11,8 @@ from cnc_friction.cli import graph_link
 from cnc_friction.cli.common import jsonable
 from cnc_friction.cli.main import main
 from cnc_friction.core.compensation import PulseFunctions
-from cnc_friction.core.indicators import INDICATOR_KEYS, motion_indicators
+from cnc_friction.core.indicators import (INDICATOR_KEYS, motion_indicators,
+                                          reconstructed_monitoring_times_s)
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
 
@@ -34,7 +35,10 @@ def test_run_circle_json_equals_core(capsys):
     assert set(out["indicators"]) == set(CORE_KEYS)
     prog = circle(0.005, mm_min_to_m_s(1000))
     rec = run_motion(prog, MachineConfig(), "none")
-    ind = motion_indicators(rec, 0.2, contour="circle", center_m=(0.0, 0.0), radius_m=0.005)
+    # The default Tm: reconstructed, t3 - t0 of the uncompensated motion (here itself).
+    tm = reconstructed_monitoring_times_s(rec)
+    assert out["monitoring_time_s"] == pytest.approx(tm)
+    ind = motion_indicators(rec, tm, contour="circle", center_m=(0.0, 0.0), radius_m=0.005)
     assert out["indicators"] == jsonable(ind)
     assert out["program"]["samples"] == len(prog)
     assert out["program"]["metadata"]["reverse_acceleration_m_s2"] == pytest.approx(
@@ -57,7 +61,9 @@ def test_run_hand_pulse_equals_core(capsys):
     assert out["pulse"]["duration_s"] == pytest.approx(0.02)
     prog = circle(0.005, mm_min_to_m_s(1000))
     rec = run_motion(prog, MachineConfig(), "pulse", PulseFunctions.constant(2e-3, 0.02))
-    ind = motion_indicators(rec, 0.2, contour="circle", center_m=(0.0, 0.0), radius_m=0.005)
+    # Judged over the Tm of the same circle run uncompensated, as the report does.
+    tm = reconstructed_monitoring_times_s(run_motion(prog, MachineConfig(), "none"))
+    ind = motion_indicators(rec, tm, contour="circle", center_m=(0.0, 0.0), radius_m=0.005)
     assert out["indicators"] == jsonable(ind)
 
 
@@ -66,7 +72,7 @@ def test_run_s_curve_single_axis(capsys):
                              "--embedded"])
     prog = paper_s_curve("S2", "y")
     rec = run_motion(prog, MachineConfig(), "none")
-    ind = motion_indicators(rec, 0.2, contour=None)
+    ind = motion_indicators(rec, reconstructed_monitoring_times_s(rec), contour=None)
     assert out["indicators"] == jsonable(ind)
     assert out["indicators"]["y_reversal_count"] == 1
     assert out["indicators"]["x_reversal_count"] == 0

@@ -342,6 +342,19 @@ def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs)
     stale = mean_indicator(first.result(), moved, s)
     for ch in got:
         assert got[ch] < stale[ch]
+    # No interval measurement: the trials are judged over the Tm(a) the functions were
+    # learned with (the synthetic decay time, 0.05 s, at every anchor), which they keep.
+    assert first.result().monitoring_times_s == (0.05,) * 4
+    assert {t.monitoring_time_s for t, _ in rescale.history} == {0.05}
+    assert rescale.result().monitoring_times_s == (0.05,) * 4
+    # Functions saved before they carried Tm(a): the settings' Tm, with a note.
+    old = dataclasses.replace(first.result(), monitoring_times_s=())
+    again = Learner(dataclasses.replace(s, learner="efficient", relearning="rescale"),
+                    initial=old)
+    assert again.ask().monitoring_time_s == s.monitoring_time_s
+    assert any("carry no Tm(a)" in n for n in again.notes)
+    kept = LearnedFunctions.from_dict(json.loads(json.dumps(first.result().to_dict())))
+    assert kept.monitoring_times_s == (0.05,) * 4
 
 
 def test_paper_relearning_follows_the_optimum_outside_its_window(default_runs):

@@ -68,8 +68,9 @@ def add_arguments(sub) -> None:
                        help="hand-set position pulse amplitude (mode position_pulse)")
         g.add_argument("--pulse-duration-ms", type=float,
                        help="hand-set pulse duration (default 40 ms)")
-        g.add_argument("--monitoring-time-ms", type=float, default=200.0,
-                       help="monitoring time Tm after each reversal (default 200 ms)")
+        g.add_argument("--monitoring-time-ms", type=float,
+                       help="monitoring time Tm after each reversal (default: reconstructed, "
+                            "t3 - t0 of the same motion run uncompensated, per axis)")
         g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                        help="override a machine parameter (embedded), e.g. "
                             "plant.x.friction.coulomb_N=40")
@@ -184,6 +185,20 @@ def compute_indicators(record, monitoring_time_s: float, opts: dict) -> dict:
     return motion_indicators(record, monitoring_time_s, **opts)
 
 
+def reconstructed_tm_s(program, args, record) -> dict:
+    """{axis: Tm}: the reconstructed monitoring time (docs/method-indicators.md), t3 - t0
+    of the motion run uncompensated, as the report judges every method. An uncompensated
+    run is its own reference; otherwise the core runner runs the motion uncompensated on
+    the embedded machine (with --set/--seed; for a graph run its defaults, which the graph
+    equals bit for bit when its parameters are the defaults)."""
+    from ..core import runner
+    from ..core.indicators import reconstructed_monitoring_times_s
+
+    if args.mode != "none" or args.friction_free:
+        record = runner.run_motion(program, machine_config(args.set, args.seed), "none")
+    return reconstructed_monitoring_times_s(record)
+
+
 def run_embedded(program, args, functions):
     from ..core import runner
 
@@ -206,8 +221,12 @@ def format_result(result: dict, per_reversal: bool = False) -> str:
     rows = [[label, fmt(ind.get(f"x_{k}"), 3), fmt(ind.get(f"y_{k}"), 3)] for k, label in ROWS]
     rows.append(["J (evaluation function)", fmt(ind.get("J_x_um"), 3), fmt(ind.get("J_y_um"), 3)])
     rows.append(["reversals", fmt(ind.get("x_reversal_count")), fmt(ind.get("y_reversal_count"))])
-    lines = [head, f"indicators over Tm = {result['monitoring_time_s'] / MS:g} ms after each "
-                   "reversal, um", "", table(["indicator", "X", "Y"], rows)]
+    tm = result["monitoring_time_s"]
+    tm_text = (f"{tm / MS:g} ms" if not isinstance(tm, dict) else
+               "reconstructed " + ", ".join(f"{a.upper()} {fmt(v / MS, 0)} ms"
+                                            for a, v in sorted(tm.items())))
+    lines = [head, f"indicators over Tm = {tm_text} after each reversal, um", "",
+             table(["indicator", "X", "Y"], rows)]
     if result.get("pulse"):
         p = result["pulse"]
         desc = p["source"]
@@ -235,7 +254,8 @@ def format_result(result: dict, per_reversal: bool = False) -> str:
 def cmd_run(args) -> int:
     from . import graph_link
 
-    _need_positive(monitoring_time_ms=args.monitoring_time_ms)
+    if args.monitoring_time_ms is not None:
+        _need_positive(monitoring_time_ms=args.monitoring_time_ms)
     program, opts = build_program(args)
     # Every argument check before a graph is looked for, so a typo fails at once.
     if args.mode in ("pulse", "position_pulse"):
@@ -257,7 +277,6 @@ def cmd_run(args) -> int:
         graph_link.close(client)
         raise usage_error("--friction-free, --set and --seed apply to --embedded runs only; "
                           "set parameters on the graph's nodes instead")
-    tm_s = args.monitoring_time_ms * MS
     graph_indicators = None
     try:
         functions, pulse = pulse_functions(args, on_graph=where == "graph")
@@ -268,6 +287,8 @@ def cmd_run(args) -> int:
             record = run_embedded(program, args, functions)
     finally:
         graph_link.close(client)
+    tm_s = (args.monitoring_time_ms * MS if args.monitoring_time_ms is not None
+            else reconstructed_tm_s(program, args, record))
     # The same function of the record in both places, so graph and embedded compare 1:1.
     indicators = compute_indicators(record, tm_s, opts)
     result = {

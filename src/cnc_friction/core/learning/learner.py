@@ -85,7 +85,8 @@ class Learner:
         self.expected_total_trials = 1
         self._stage = "start"
         # Reconstructed Tm at the anchors (docs/method-learning.md), set by the interval
-        # measurement; until then (and in relearning without one) the settings' Tm.
+        # measurement (relearning by rescaling takes the current functions' ones); until
+        # then, or without any, the settings' Tm.
         self.monitoring_anchors_s: list | None = None
         self._best: dict = {}
         self._pending: Trial | None = None
@@ -335,7 +336,8 @@ class Learner:
                     self.note(f"{channel_key(ch)}: previous functions kept")
         return LearnedFunctions(channels=channels, rise_time_s=self.settings.rise_time_s,
                                 learner=learner_name, trial_count=self.trial_count,
-                                machine_time_s=self.machine_time_s, notes=tuple(self.notes))
+                                machine_time_s=self.machine_time_s, notes=tuple(self.notes),
+                                monitoring_times_s=tuple(self.monitoring_anchors_s or ()))
 
     def initial_functions(self, ch: Channel) -> ChannelFunctions | None:
         if self.initial is None:

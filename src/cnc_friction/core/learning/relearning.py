@@ -28,6 +28,16 @@ def rescale_program(L):
     fine_step = s.fine_amplitude_increment_m_s
     a_max_pulse = s.max_amplitude_m_s
     L.expected_total_trials = len(anchors) * 9
+    # No interval measurement here: the trials are judged over the Tm(a) the current
+    # functions were learned with (their interval measurement's t3 - t0), so that J and
+    # J_D mean what they meant then; functions without one fall back to the settings' Tm.
+    tm = tuple(L.initial.monitoring_times_s)
+    if len(tm) == len(anchors) and all(math.isfinite(t) and t > 0.0 for t in tm):
+        # Within the settings' window, as the interval measurement keeps them.
+        L.monitoring_anchors_s = [min(t, s.monitoring_time_s) for t in tm]
+    else:
+        L.note(f"relearning: the current functions carry no Tm(a); trials judged over the "
+               f"settings' monitoring_time_s = {s.monitoring_time_s:g} s")
     for ch in list(L.active):
         old = L.initial_functions(ch)
         if old is None:

@@ -167,6 +167,10 @@ class LearnedFunctions:
     trial_count: int
     machine_time_s: float
     notes: tuple[str, ...] = field(default=())
+    # The reconstructed Tm at the interval accelerations a_min, a_1, a_2, a_max (the
+    # interval measurement's t3 - t0), kept so that relearning by rescaling, which measures
+    # no intervals, judges its trials over the same Tm(a); () when not known (old files).
+    monitoring_times_s: tuple[float, ...] = field(default=())
 
     def pulse(self, channel: Channel, reverse_acceleration_m_s2: float) -> PulseSetting:
         """Pulse parameters at a reversal, from the two functions (Figure 6)."""
@@ -190,6 +194,7 @@ class LearnedFunctions:
         return {"learner": self.learner, "rise_time_s": self.rise_time_s,
                 "trial_count": self.trial_count, "machine_time_s": self.machine_time_s,
                 "notes": list(self.notes),
+                "monitoring_times_s": [float(t) for t in self.monitoring_times_s],
                 "channels": {channel_key(ch): f.to_dict() for ch, f in self.channels.items()}}
 
     @classmethod
@@ -199,4 +204,6 @@ class LearnedFunctions:
                    rise_time_s=float(data["rise_time_s"]), learner=str(data["learner"]),
                    trial_count=int(data["trial_count"]),
                    machine_time_s=float(data["machine_time_s"]),
-                   notes=tuple(str(n) for n in data.get("notes", ())))
+                   notes=tuple(str(n) for n in data.get("notes", ())),
+                   monitoring_times_s=tuple(float(t) for t in
+                                            data.get("monitoring_times_s", ())))
