@@ -233,3 +233,12 @@ def test_graph_run_equals_embedded_and_mode_state(running_graph, capfd):
     # Options only the embedded machine has are refused on a graph.
     assert main(argv + ["--graph", "--namespace", ns, "--friction-free"]) == 2
     assert "--embedded runs only" in capsys.readouterr().err
+
+
+def test_mode_commands_offer_the_cores_modes(capsys):
+    # `mode` and `run --mode` take their choices from CompensationParams.mode.
+    from cnc_friction.core.compensation import MODES as CORE_MODES
+    for argv in (["mode", "--help"], ["run", "circle", "--help"]):
+        assert main(argv) == 0
+        assert "{" + ",".join(CORE_MODES) + "}" in capsys.readouterr().out
+    assert "dob_paper" in CORE_MODES

@@ -118,6 +118,15 @@ def parse_value(text: str):
     return text
 
 
+def compensation_modes() -> tuple:
+    """The compensation modes as the core defines them (CompensationParams.mode's choices),
+    so a mode the core gains (dob_paper) reaches every command without a second list."""
+    from ..core.compensation import CompensationParams
+    from ..core.params import specs
+
+    return next(spec.choices for spec in specs(CompensationParams) if spec.name == "mode")
+
+
 def machine_config(settings: list | None = None, seed: int | None = None):
     """The default MachineConfig with ``--set name=value`` overrides (dotted names).
 

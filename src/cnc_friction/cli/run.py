@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import math
 
-from .common import MM, MS, UM, CliError, dumps, eprint, fmt, machine_config, table, \
-    usage_error
+from .common import MM, MS, UM, CliError, compensation_modes, dumps, eprint, fmt, \
+    machine_config, table, usage_error
 
 SCHEMA = "cnc_friction.run/1"
-MODES = ("none", "dob", "dob_paper", "pulse", "position_pulse")
 ROWS = (("contour_error_peak_um", "peak contour error"),
         ("tracking_error_abs_peak_um", "abs peak tracking error"),
         ("tracking_error_rms_um", "RMS tracking error"),
@@ -57,7 +56,7 @@ def add_arguments(sub) -> None:
 
     for p in (c, s, n):
         g = p.add_argument_group("machine and compensation")
-        g.add_argument("--mode", choices=MODES, default="none",
+        g.add_argument("--mode", choices=compensation_modes(), default="none",
                        help="friction compensation in use (default none)")
         g.add_argument("--friction-free", action="store_true",
                        help="remove all friction from the plant (embedded only)")
