@@ -123,6 +123,27 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert ok and messages.read_json(text)["motion_mode"] == "dob_paper"   # the last motion
 
 
+def test_monitor_judges_each_reversal_over_the_reconstructed_tm(machine):
+    # With the learned Tm(a) anchors set, every window is Tm at the reversal's acceleration
+    # (per motion: the longest over an axis' reversals), the core's numbers to 1e-9 um.
+    _, client = machine
+    accelerations, anchors = [0.002, 0.01, 0.04, 0.12], [0.195, 0.125, 0.094, 0.081]
+    with pytest.raises(ValueError, match="3 Tm anchors for 4"):
+        client.set_parameters("performance_monitor",
+                              {"monitoring_time_anchors_s": anchors[:3]})
+    client.set_parameters("performance_monitor", {"monitoring_time_anchors_s": anchors})
+    _, ind = client.run_motion(CIRCLE, mode="pulse", functions=PULSE)
+    record = run_motion(CIRCLE, MachineConfig(), "pulse", PULSE)
+    tm = {a: max(core_indicators.monitoring_time_at_s(r.reverse_acceleration_m_s2,
+                                                      accelerations, anchors)
+                 for r in record.reversals_of(a)) for a in ("x", "y")}
+    # The circle's reversals at v^2/R = 55.6 mm/s^2: Tm 91.5 ms, not the fixed 200 ms.
+    assert tm["x"] == pytest.approx(0.0915, abs=2e-4)
+    meta = CIRCLE.metadata
+    assert_same_indicators(ind, core_indicators.motion_indicators(
+        record, tm, "circle", meta["center_m"], meta["radius_m"]))
+
+
 def test_supervisor_runs_a_test_with_the_core_numbers(machine):
     graph, client = machine
     client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,

@@ -77,6 +77,25 @@ def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
     return max(max(times), ts) if times else math.nan
 
 
+def monitoring_time_at_s(reverse_acceleration_m_s2: float, accelerations_m_s2,
+                         anchors_s) -> float:
+    """Tm(a): piecewise linear in a through the reconstructed Tm measured at the learning's
+    anchor accelerations (LearnedFunctions.monitoring_times_s), held outside them."""
+    return float(np.interp(reverse_acceleration_m_s2, accelerations_m_s2, anchors_s))
+
+
+def monitoring_anchors_problem(accelerations_m_s2, anchors_s) -> str | None:
+    """Why (accelerations, Tm anchors) cannot define Tm(a); None when they can."""
+    a, t = list(accelerations_m_s2), list(anchors_s)
+    if len(a) != len(t) or not a:
+        return f"{len(t)} Tm anchors for {len(a)} anchor accelerations"
+    if any(not (math.isfinite(v) and v > 0.0) for v in a + t):
+        return "anchor accelerations and Tm anchors must be finite and > 0"
+    if any(hi <= lo for lo, hi in zip(a, a[1:])):
+        return "anchor accelerations must rise"
+    return None
+
+
 def reconstructed_monitoring_times_s(record: ServoRecord) -> dict:
     """{axis: Tm} of an uncompensated record, for the indicators of every method on it."""
     return {a: reconstructed_monitoring_time_s(record, a) for a in AXES}

@@ -24,6 +24,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from ..core import indicators as core_indicators
+from ..core.learning import LearningSettings
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, SLAVE, STREAM_QOS,
                run_node)
 from . import messages
@@ -59,8 +60,21 @@ class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
         super().__init__(MONITOR, **kwargs)
         p = NodeParameters(self)
-        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s)",
-              0.001, 10.0)
+        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s), when "
+              "monitoring_time_anchors_s is empty", 0.001, 10.0)
+        # The reconstructed Tm(a) (docs/method-indicators.md): the learned functions'
+        # monitoring_times_s at the learning's anchor accelerations.
+        p.add("monitoring_time_anchors_s", [], "reconstructed Tm at the anchor accelerations "
+              "(s, LearnedFunctions.monitoring_times_s); when set, a reversal is judged over "
+              "Tm at its reverse acceleration, piecewise linear, held outside",
+              dynamic_typing=True)
+        p.add("monitoring_time_anchor_accelerations_m_s2",
+              list(LearningSettings().anchor_accelerations_m_s2), "reverse accelerations of "
+              "monitoring_time_anchors_s (the learning's a_min, a_1, a_2, a_max)")
+        p.add_check(lambda q: None if not q.value("monitoring_time_anchors_s") else
+                    core_indicators.monitoring_anchors_problem(
+                        q.value("monitoring_time_anchor_accelerations_m_s2"),
+                        q.value("monitoring_time_anchors_s")))
         # Default J_r = core LearningSettings.required_J_m (1e-6 m).
         p.add("required_J_um", 1.0, "required performance J_r: a reversal with J above it "
               "is reported as WARN (um)", 0.0, 1.0e6)
@@ -121,15 +135,24 @@ class PerformanceMonitor(Node):
             self._complete(completed)
 
     # -- online, per reversal ----------------------------------------------------------------
+    def _tm_s(self, reverse_acceleration_m_s2: float) -> float:
+        """Tm of a reversal: Tm(a) through the anchors when set, else monitoring_time_s."""
+        anchors = self.params["monitoring_time_anchors_s"]
+        if not anchors:
+            return self.params["monitoring_time_s"]
+        return core_indicators.monitoring_time_at_s(
+            reverse_acceleration_m_s2,
+            self.params["monitoring_time_anchor_accelerations_m_s2"], anchors)
+
     def _evaluate_windows(self, asm: messages.MotionAssembly) -> None:
-        tm = self.params["monitoring_time_s"]
         w = self.params["path_window_samples"]
-        n = core_indicators.monitoring_samples(tm, asm.sample_period_s)
         contour, center, radius = contour_of(asm.info)
         for rev in asm.reversals():
             key = (asm.motion_id, rev.index, rev.axis)
             if key in self._evaluated:
                 continue
+            tm = self._tm_s(rev.reverse_acceleration_m_s2)
+            n = core_indicators.monitoring_samples(tm, asm.sample_period_s)
             end = min(rev.index + n, asm.total)
             # The path contour at a sample looks w command segments each side: a sub-record
             # with that margin gives exactly the numbers of the whole record.
@@ -173,11 +196,18 @@ class PerformanceMonitor(Node):
             self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
                                    "no indicators")
             return
-        tm = self.params["monitoring_time_s"]
         w = self.params["path_window_samples"]
         contour, center, radius = contour_of(asm.info)
+        tm = self.params["monitoring_time_s"]
         try:
-            res = core_indicators.motion_indicators(asm.record(), tm, contour, center, radius, w)
+            record = asm.record()
+            if self.params["monitoring_time_anchors_s"]:
+                # Per axis the longest Tm(a) over its reversals, as the core's Tm takes the
+                # longest over an axis' reversals.
+                tm = {a: max([self._tm_s(r.reverse_acceleration_m_s2)
+                              for r in record.reversals_of(a)], default=tm)
+                      for a in ("x", "y")}
+            res = core_indicators.motion_indicators(record, tm, contour, center, radius, w)
         except ValueError as exc:
             self.get_logger().error(f"motion {asm.motion_id}: no indicators: {exc}")
             return

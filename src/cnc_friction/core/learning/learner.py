@@ -18,6 +18,7 @@ import numpy as np
 
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
+from ..indicators import monitoring_time_at_s
 from .efficient import efficient_program
 from .relearning import rescale_program
 from .paper import paper_program
@@ -221,8 +222,8 @@ class Learner:
         t3 - t0, held outside them, as the duration function is."""
         if self.monitoring_anchors_s is None:
             return self.settings.monitoring_time_s
-        return float(np.interp(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
-                               self.monitoring_anchors_s))
+        return monitoring_time_at_s(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
+                                    self.monitoring_anchors_s)
 
     def interval_measurement(self):
         """One uncompensated trial at each of a_min, a_1, a_2, a_max: T(a_i) per channel.
