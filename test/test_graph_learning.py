@@ -300,7 +300,7 @@ def test_a_corrupt_functions_file_is_refused_and_left_for_inspection(machine,
 # ---------------------------------------------------------------------- online monitoring
 
 # Required J on the R = 5 mm test circles (um), see below.
-JR_UM = 1.85
+JR_UM = 2.9
 
 
 def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_learned):
@@ -308,13 +308,15 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
         save_learned(m.functions_file(), small_learned, SMALL, {}, "pulse",
                      learned_at="offline")
 
-    # J_r between the learned compensation on R = 5 mm circles (1.39-1.44 um) and the same
-    # after a friction step of 1.4 (above 1.85 um); the relearned one comes back to
-    # 1.68-1.78 um, below it.
+    # The monitor judges over the learned Tm(a) (about 90 ms on this circle), as the
+    # learning and relearning do. J_r between the learned compensation on R = 5 mm circles
+    # (2.03-2.28 um) and the same after a friction step of 1.4 (3.08-3.18 um); the relearned
+    # one comes back to 2.72 um, below it.
     m = machine(overrides={
         SUP: dict(learning_parameter_values(SMALL), **{"learning.required_J_m": JR_UM * 1e-6,
                                                  "test.radius_m": 0.005}),
-        "performance_monitor": {"required_J_um": JR_UM}}, prepare=prepare)
+        "performance_monitor": {"required_J_um": JR_UM, "monitoring_time_anchors_s":
+                                list(small_learned.monitoring_times_s)}}, prepare=prepare)
     c = m.client
     assert c.wait_for_graph(15.0)
     m.wait_state(lambda s: s.get("functions_learned_at") == "offline")
