@@ -98,7 +98,10 @@ class KeptFunctionsFile:
                     "trial_count": kept.learned.trial_count,
                     "machine_time_s": kept.learned.machine_time_s,
                     "learner": kept.learned.learner,
-                    "channels": [channel_key(ch) for ch in kept.learned.channels]}}
+                    "channels": [channel_key(ch) for ch in kept.learned.channels]},
+                # The reconstructed Tm(a) the functions were learned over: the monitor judges
+                # over the same windows (docs/method-indicators.md).
+                "monitoring_time_anchors": _monitoring_anchors(kept)}
 
     def _function_values(self, kept: KeptFunctions, enable: bool) -> dict:
         values = pulse_function_values(learned_pulse_functions(kept.learned, kept.mode))
@@ -129,3 +132,17 @@ class KeptFunctionsFile:
         reason = self.set_slave_parameters(values, done)
         if reason:
             self._push_pending = True   # tried again by the watchdog
+
+
+def _monitoring_anchors(kept: KeptFunctions | None) -> dict | None:
+    """Tm at the learning's anchor accelerations, when the kept functions know them."""
+    if kept is None or not kept.learned.monitoring_times_s:
+        return None
+    # The settings kept beside the functions name the anchors (a_min, a_1, a_2, a_max).
+    names = ("a_min_m_s2", "a_1_m_s2", "a_2_m_s2", "a_max_m_s2")
+    accelerations = [kept.settings.get(n) for n in names]
+    if any(not isinstance(a, (int, float)) for a in accelerations) or \
+            len(accelerations) != len(kept.learned.monitoring_times_s):
+        return None
+    return {"accelerations_m_s2": [float(a) for a in accelerations],
+            "monitoring_times_s": [float(t) for t in kept.learned.monitoring_times_s]}

@@ -33,8 +33,23 @@ class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
         super().__init__(MONITOR, **kwargs)
         p = NodeParameters(self)
-        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s)",
+        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s), when no "
+              "Tm(a) is known (neither monitoring_time_anchors_s nor the supervisor's)",
               0.001, 10.0)
+        # The reconstructed Tm(a) (docs/method-indicators.md): the learned functions'
+        # monitoring_times_s at the learning's anchor accelerations.
+        p.add("monitoring_time_anchors_s", [], "reconstructed Tm at the anchor accelerations "
+              "(s, LearnedFunctions.monitoring_times_s; empty: those of the supervisor's "
+              "functions in use); a reversal is judged over Tm at its reverse acceleration, "
+              "piecewise linear, held outside",
+              dynamic_typing=True)
+        p.add("monitoring_time_anchor_accelerations_m_s2",
+              list(LearningSettings().anchor_accelerations_m_s2), "reverse accelerations of "
+              "monitoring_time_anchors_s (the learning's a_min, a_1, a_2, a_max)")
+        p.add_check(lambda q: None if not q.value("monitoring_time_anchors_s") else
+                    core_indicators.monitoring_anchors_problem(
+                        q.value("monitoring_time_anchor_accelerations_m_s2"),
+                        q.value("monitoring_time_anchors_s")))
         p.add("path_window_samples", 200, "contour error on a general path: command samples "
               "searched on each side", 1, 100000)
         p.start()
@@ -43,6 +58,7 @@ class PerformanceMonitor(Node):
         # J_r is one number, the supervisor's learning.required_J_m: its ~/state carries it
         # (J_r_um). Until it is heard, the core's default.
         self.required_J_um = LearningSettings().required_J_m * 1e6
+        self._learned_anchors: dict | None = None
         self._evaluated: set = set()
         self._last: dict | None = None
         self._modes: dict[str, str] = {}
@@ -59,9 +75,19 @@ class PerformanceMonitor(Node):
 
     def _on_supervisor_state(self, msg: String) -> None:
         try:
-            j_r = messages.read_json(msg).get("J_r_um")
+            state = messages.read_json(msg)
         except ValueError:
             return
+        j_r = state.get("J_r_um")
+        # Tm(a) of the functions in use (None without any): judged over when the monitor's
+        # own monitoring_time_anchors_s is empty.
+        anchors = state.get("monitoring_time_anchors")
+        if anchors is None:
+            self._learned_anchors = None
+        elif isinstance(anchors, dict) and core_indicators.monitoring_anchors_problem(
+                anchors.get("accelerations_m_s2", []),
+                anchors.get("monitoring_times_s", [])) is None:
+            self._learned_anchors = anchors
         if isinstance(j_r, (int, float)) and math.isfinite(j_r):
             self.required_J_um = float(j_r)
 
@@ -79,15 +105,29 @@ class PerformanceMonitor(Node):
             self._complete(completed)
 
     # -- online, per reversal ----------------------------------------------------------------
+    def _tm_s(self, reverse_acceleration_m_s2: float) -> float:
+        """Tm of a reversal: Tm(a) through the anchors when set, else monitoring_time_s."""
+        anchors = self.params["monitoring_time_anchors_s"]
+        if anchors:
+            return core_indicators.monitoring_time_at_s(
+                reverse_acceleration_m_s2,
+                self.params["monitoring_time_anchor_accelerations_m_s2"], anchors)
+        learned = self._learned_anchors
+        if learned:
+            return core_indicators.monitoring_time_at_s(
+                reverse_acceleration_m_s2, learned["accelerations_m_s2"],
+                learned["monitoring_times_s"])
+        return self.params["monitoring_time_s"]
+
     def _evaluate_windows(self, asm: messages.MotionAssembly) -> None:
-        tm = self.params["monitoring_time_s"]
         w = self.params["path_window_samples"]
-        n = core_indicators.monitoring_samples(tm, asm.sample_period_s)
         contour, center, radius = contour_of(asm.info)
         for rev in asm.reversals():
             key = (asm.motion_id, rev.index, rev.axis)
             if key in self._evaluated:
                 continue
+            tm = self._tm_s(rev.reverse_acceleration_m_s2)
+            n = core_indicators.monitoring_samples(tm, asm.sample_period_s)
             lo, hi = window_bounds(rev.index, n, asm.total, contour, w)
             if asm.prefix < hi:
                 continue
@@ -127,11 +167,18 @@ class PerformanceMonitor(Node):
             self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
                                    "no indicators")
             return
-        tm = self.params["monitoring_time_s"]
         w = self.params["path_window_samples"]
         contour, center, radius = contour_of(asm.info)
+        tm = self.params["monitoring_time_s"]
         try:
-            res = core_indicators.motion_indicators(asm.record(), tm, contour, center, radius, w)
+            record = asm.record()
+            if self.params["monitoring_time_anchors_s"] or self._learned_anchors:
+                # Per axis the longest Tm(a) over its reversals, as the core's Tm takes the
+                # longest over an axis' reversals.
+                tm = {a: max([self._tm_s(r.reverse_acceleration_m_s2)
+                              for r in record.reversals_of(a)], default=tm)
+                      for a in ("x", "y")}
+            res = core_indicators.motion_indicators(record, tm, contour, center, radius, w)
         except ValueError as exc:
             self.get_logger().error(f"motion {asm.motion_id}: no indicators: {exc}")
             return

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
+from ..indicators import monitoring_time_at_s
 from .efficient import efficient_program
 from .relearning import rescale_program
 from .paper import paper_program
@@ -85,7 +86,8 @@ class Learner:
         self.expected_total_trials = 1
         self._stage = "start"
         # Reconstructed Tm at the anchors (docs/method-learning.md), set by the interval
-        # measurement; until then (and in relearning without one) the settings' Tm.
+        # measurement (relearning by rescaling takes the current functions' ones); until
+        # then, or without any, the settings' Tm.
         self.monitoring_anchors_s: list | None = None
         self._best: dict = {}
         self._pending: Trial | None = None
@@ -220,8 +222,8 @@ class Learner:
         t3 - t0, held outside them, as the duration function is."""
         if self.monitoring_anchors_s is None:
             return self.settings.monitoring_time_s
-        return float(np.interp(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
-                               self.monitoring_anchors_s))
+        return monitoring_time_at_s(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
+                                    self.monitoring_anchors_s)
 
     def interval_measurement(self):
         """One uncompensated trial at each of a_min, a_1, a_2, a_max: T(a_i) per channel.
@@ -335,7 +337,8 @@ class Learner:
                     self.note(f"{channel_key(ch)}: previous functions kept")
         return LearnedFunctions(channels=channels, rise_time_s=self.settings.rise_time_s,
                                 learner=learner_name, trial_count=self.trial_count,
-                                machine_time_s=self.machine_time_s, notes=tuple(self.notes))
+                                machine_time_s=self.machine_time_s, notes=tuple(self.notes),
+                                monitoring_times_s=tuple(self.monitoring_anchors_s or ()))
 
     def initial_functions(self, ch: Channel) -> ChannelFunctions | None:
         if self.initial is None:
