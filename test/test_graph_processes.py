@@ -1,4 +1,5 @@
-"""The four nodes as separate processes (their console scripts, as `ros2 run` would start
+"""
+The four nodes as separate processes (their console scripts, as `ros2 run` would start
 them), driven from this process by a GraphClient: the same numbers as the core.
 
 The processes run on their own ROS domain with discovery kept on localhost, under a unique
@@ -8,7 +9,7 @@ import os
 import uuid
 from pathlib import Path
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
@@ -31,18 +32,18 @@ START_TIMEOUT_S = 45.0
 def core_indicators_of(mode, functions=None):
     record = run_motion(CIRCLE, MachineConfig(), mode, functions)
     return record, core_indicators.motion_indicators(
-        record, 0.2, "circle", CIRCLE.metadata["center_m"], CIRCLE.metadata["radius_m"])
+        record, 0.2, 'circle', CIRCLE.metadata['center_m'], CIRCLE.metadata['radius_m'])
 
 
 @pytest.fixture
 def processes(tmp_path):
     domain = 60 + os.getpid() % 100
-    namespace = "/p" + uuid.uuid4().hex[:10]
+    namespace = '/p' + uuid.uuid4().hex[:10]
     env = process_env(domain)
     procs = {}
     try:
         for name in NODE_NAMES:
-            procs[name] = start_node_process(name, namespace, env, str(tmp_path / f"{name}.log"))
+            procs[name] = start_node_process(name, namespace, env, str(tmp_path / f'{name}.log'))
         yield domain, namespace, procs, tmp_path
     finally:
         stop_processes(procs.values())
@@ -51,9 +52,9 @@ def processes(tmp_path):
 def _logs(procs, logs) -> str:
     out = []
     for name, proc in procs.items():
-        status = "running" if proc.poll() is None else f"exited {proc.poll()}"
-        out.append(f"--- {name} ({status})\n{process_log(proc)}")
-    return "\n".join(out)
+        status = 'running' if proc.poll() is None else f'exited {proc.poll()}'
+        out.append(f'--- {name} ({status})\n{process_log(proc)}')
+    return '\n'.join(out)
 
 
 def test_nodes_as_processes_give_the_core_numbers(processes):
@@ -64,40 +65,40 @@ def test_nodes_as_processes_give_the_core_numbers(processes):
     try:
         _run(client, procs)
     except Exception as exc:
-        raise AssertionError(f"{exc}\nnode logs:\n{_logs(procs, logs)}") from exc
+        raise AssertionError(f'{exc}\nnode logs:\n{_logs(procs, logs)}') from exc
     finally:
         client.close()
         rclpy.try_shutdown(context=ctx)
 
 
 def _run(client, procs):
-    assert client.wait_for_graph(START_TIMEOUT_S), "graph did not come up"
+    assert client.wait_for_graph(START_TIMEOUT_S), 'graph did not come up'
     functions = PulseFunctions.constant(0.002, 0.02)
     rates = {}
-    for mode, fns in (("none", None), ("pulse", functions)):
+    for mode, fns in (('none', None), ('pulse', functions)):
         record, ind = client.run_motion(CIRCLE, mode=mode, functions=fns)
         core_record, core_ind = core_indicators_of(mode, fns)
         for name, column in core_record.columns.items():
             assert (record.columns[name] == column).all(), name
         assert record.reversals == core_record.reversals
         for key, value in core_ind.items():
-            if not key.endswith("per_reversal"):
+            if not key.endswith('per_reversal'):
                 assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
-        rates[mode] = client.state()["slave_controller"]["samples_per_s"]
-    print(f"\nlock-step servo rate across processes: {rates}")
+        rates[mode] = client.state()['slave_controller']['samples_per_s']
+    print(f'\nlock-step servo rate across processes: {rates}')
 
     # The supervisor's chain (parameters, reset, program, monitor) across processes.
-    client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
-                                                  "test.feed_mm_min": 1000.0})
-    client.set_compensation("none")
-    ok, text = client.trigger("run_test")
+    client.set_parameters('learning_supervisor', {'test.radius_m': 0.005,
+                                                  'test.feed_mm_min': 1000.0})
+    client.set_compensation('none')
+    ok, text = client.trigger('run_test')
     assert ok, text
-    assert client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
-                             .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
-    state = client.state()["learning_supervisor"]
-    assert state["state"] == "SUCCEEDED", state
-    _, core_none = core_indicators_of("none")
-    for key, value in state["indicators"].items():
+    assert client.spin_until(lambda: client.state(0.0).get('learning_supervisor', {})
+                             .get('state') in ('SUCCEEDED', 'ABORTED'), 30.0)
+    state = client.state()['learning_supervisor']
+    assert state['state'] == 'SUCCEEDED', state
+    _, core_none = core_indicators_of('none')
+    for key, value in state['indicators'].items():
         assert value == pytest.approx(core_none[key], abs=1e-9), key
     for name, proc in procs.items():
-        assert proc.poll() is None, f"{name} exited"
+        assert proc.poll() is None, f'{name} exited'

@@ -1,4 +1,5 @@
-"""Fault injection through the node graph: the machine fails safe, and keeps its numbers.
+"""
+Fault injection through the node graph: the machine fails safe, and keeps its numbers.
 
 * lock step, one process: an emergency stop during a motion (the next sample is already a
   stop sample, the core's controlled stop at the set deceleration, ABORTED, latched until
@@ -21,7 +22,7 @@ import time
 import types
 import uuid
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -52,13 +53,13 @@ LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9
 
 
 def _namespace() -> str:
-    return "/r" + uuid.uuid4().hex[:10]
+    return '/r' + uuid.uuid4().hex[:10]
 
 
 @pytest.fixture
 def machine(context, tmp_path, monkeypatch):
     """(graph, client, tap) in lock step, in this process."""
-    monkeypatch.setenv("CNC_FRICTION_HOME", str(tmp_path))
+    monkeypatch.setenv('CNC_FRICTION_HOME', str(tmp_path))
     with running_graph(_namespace(), context) as (graph, client):
         yield graph, client, MotionTap(client)
     assert graph.error is None
@@ -66,7 +67,7 @@ def machine(context, tmp_path, monkeypatch):
 
 def _reset_fault(client, timeout_s=5.0):
     """Retry ~/reset_fault until it is taken (the stop may still be running)."""
-    ok, text = until_accepted(client, lambda: client.trigger("reset_fault"), timeout_s)
+    ok, text = until_accepted(client, lambda: client.trigger('reset_fault'), timeout_s)
     assert ok, text
     return text
 
@@ -76,11 +77,11 @@ def _assert_program_refused_and_still(graph, client, tap, reason_part):
     assert client.spin_until(lambda: graph.slave._sample is not None
                              and graph.slave._sample[0] == stamp, 5.0)
     before = plant_state(graph.plant)
-    motion_id = f"refused-{uuid.uuid4().hex[:6]}"
+    motion_id = f'refused-{uuid.uuid4().hex[:6]}'
     tap.send(tap.trajectory(CIRCLE, motion_id, stamp), motion_id)
     final = tap.wait_final(motion_id, 5.0)
     client.spin_until(lambda: False, 0.02)
-    assert final["state"] == "ABORTED" and reason_part in final["reason"], final
+    assert final['state'] == 'ABORTED' and reason_part in final['reason'], final
     assert plant_state(graph.plant) == before
 
 
@@ -89,27 +90,27 @@ def _assert_program_refused_and_still(graph, client, tap, reason_part):
 def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(machine):
     graph, client, tap = machine
     decel, hold = 1.0, 2.0     # not the defaults: the record must show these
-    client.set_slave_parameters({"safety.stop_deceleration_m_s2": decel,
-                                 "safety.stop_hold_s": hold})
+    client.set_slave_parameters({'safety.stop_deceleration_m_s2': decel,
+                                 'safety.stop_hold_s': hold})
     safety = SafetyParams(stop_deceleration_m_s2=decel, stop_hold_s=hold)
-    motion_id = tap.start(LONG_CIRCLE, "estop")
+    motion_id = tap.start(LONG_CIRCLE, 'estop')
     assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
     k_before = graph.slave.servo.k
-    ok, text = client.trigger("emergency_stop")
+    ok, text = client.trigger('emergency_stop')
     k_after = graph.slave.servo.k
     assert ok, text
     # The stop holds for 2 s of machine time: a reset now is refused with the reason.
-    ok, text = client.trigger("reset_fault")
-    assert not ok and "still running" in text, text
+    ok, text = client.trigger('reset_fault')
+    assert not ok and 'still running' in text, text
 
     final = tap.wait_final(motion_id, 60.0)
-    assert final["state"] == "ABORTED" and "emergency stop" in final["reason"], final
-    assert final["fault"]["code"] == "emergency_stop"
-    k_stop = final["fault"]["sample_index"]
+    assert final['state'] == 'ABORTED' and 'emergency stop' in final['reason'], final
+    assert final['fault']['code'] == 'emergency_stop'
+    k_stop = final['fault']['sample_index']
     # Latched while the call was in flight; the servo had reached k_before..k_after.
     assert k_before <= k_stop <= k_after
     record = tap.wait_record(motion_id)
-    assert final["samples_done"] == len(record)
+    assert final['samples_done'] == len(record)
 
     # Up to the stop the commands are the program's, bit for bit ...
     program_rows = np.column_stack([LONG_CIRCLE.position_m, LONG_CIRCLE.velocity_m_s,
@@ -124,47 +125,49 @@ def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(mach
                           stop_rows(stop))
     assert not np.array_equal(commanded_rows(record, k_stop, k_stop + 1),
                               program_rows[k_stop:k_stop + 1])
-    v = np.column_stack([record.get(a, "velocity_command_m_s") for a in "xy"])
+    v = np.column_stack([record.get(a, 'velocity_command_m_s') for a in 'xy'])
     fastest = int(np.argmax(np.abs(v[k_stop - 1])))
     braking = np.abs(v[k_stop - 1:k_stop + stop.standstill_index, fastest])
     assert np.allclose(np.diff(braking) / TS, -decel, rtol=1e-6)
     assert np.all(v[k_stop + stop.standstill_index:] == 0.0)
-    last = [record.get(a, "current_command_A")[-1] for a in "xy"]
+    last = [record.get(a, 'current_command_A')[-1] for a in 'xy']
     assert last == [0.0, 0.0]
 
     # Latched: programs are refused (and the machine stays put) until the reset.
-    _assert_program_refused_and_still(graph, client, tap, "fault latched")
+    _assert_program_refused_and_still(graph, client, tap, 'fault latched')
     _reset_fault(client)
-    record, _ = client.run_motion(CIRCLE, mode="none")
+    record, _ = client.run_motion(CIRCLE, mode='none')
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
 
 
 def test_emergency_stop_while_idle_powers_off_at_once_and_can_be_reset(machine):
-    """Idle, nothing steps the servo: the stop has nothing to brake, the amplifiers go off
-    at the call, the fault is on /diagnostics (ERROR) until the reset (OK again)."""
+    """
+    Idle, nothing steps the servo: the stop has nothing to brake, the amplifiers go off
+    at the call, the fault is on /diagnostics (ERROR) until the reset (OK again).
+    """
     graph, client, tap = machine
     statuses = []
-    name = f"cnc_friction {client.node.get_namespace()}: servo"
+    name = f'cnc_friction {client.node.get_namespace()}: servo'
     client.node.create_subscription(
-        DiagnosticArray, "/diagnostics",
+        DiagnosticArray, '/diagnostics',
         lambda m: statuses.extend(s for s in m.status if s.name == name), DIAGNOSTICS_QOS)
-    record, _ = client.run_motion(CIRCLE, mode="none")
-    ok, text = client.trigger("emergency_stop")
+    record, _ = client.run_motion(CIRCLE, mode='none')
+    ok, text = client.trigger('emergency_stop')
     assert ok, text
     assert not graph.slave.servo.amplifiers_enabled
     assert client.spin_until(lambda: statuses and statuses[-1].level == DiagnosticStatus.ERROR,
                              5.0)
     values = {kv.key: kv.value for kv in statuses[-1].values}
-    assert values["fault code"] == "emergency_stop" and values["amplifiers enabled"] == "false"
-    assert "emergency stop requested" in statuses[-1].message
-    assert client.state()[SLAVE]["fault"]["code"] == "emergency_stop"
-    _assert_program_refused_and_still(graph, client, tap, "fault latched")
-    assert _reset_fault(client, 1.0) == "fault reset"
+    assert values['fault code'] == 'emergency_stop' and values['amplifiers enabled'] == 'false'
+    assert 'emergency stop requested' in statuses[-1].message
+    assert client.state()[SLAVE]['fault']['code'] == 'emergency_stop'
+    _assert_program_refused_and_still(graph, client, tap, 'fault latched')
+    assert _reset_fault(client, 1.0) == 'fault reset'
     assert client.spin_until(lambda: statuses[-1].level == DiagnosticStatus.OK, 5.0)
     # The finished motion's record is untouched, and the next motion is the core's.
     assert len(graph.slave.servo.record()) == len(CIRCLE)
-    record, _ = client.run_motion(CIRCLE, mode="none")
+    record, _ = client.run_motion(CIRCLE, mode='none')
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
 
@@ -176,65 +179,65 @@ INJECTIONS = {
     # (the default 1 mm is out of reach of friction within its range: 1000 N needs ~3 A).
     # 50 um, not tighter: at 25 um the controlled stop itself, braking against 300 N with
     # the drive's delay, trips the limit again and the amplifiers go off at once.
-    "friction jump": ({"safety.following_error_limit_m": 50e-6},
-                      {"x.friction.coulomb_N": 300.0, "x.friction.static_N": 300.0},
-                      {"x.friction.coulomb_N": LuGreParams().coulomb_N,
-                       "x.friction.static_N": LuGreParams().static_N}),
+    'friction jump': ({'safety.following_error_limit_m': 50e-6},
+                      {'x.friction.coulomb_N': 300.0, 'x.friction.static_N': 300.0},
+                      {'x.friction.coulomb_N': LuGreParams().coulomb_N,
+                       'x.friction.static_N': LuGreParams().static_N}),
     # The amplifier delivers 0.05 A at most (16 N, below the 16.5 N Coulomb friction): the
     # command outruns the axis (default limit).
-    "amplifier current drop": ({}, {"x.peak_current_A": 0.05}, {"x.peak_current_A": 20.0}),
+    'amplifier current drop': ({}, {'x.peak_current_A': 0.05}, {'x.peak_current_A': 20.0}),
 }
 
 
-@pytest.mark.parametrize("injection", list(INJECTIONS))
+@pytest.mark.parametrize('injection', list(INJECTIONS))
 def test_following_error_fault_stops_from_the_measured_state_and_latches(machine, injection):
     graph, client, tap = machine
     slave_values, fault_values, restore = INJECTIONS[injection]
     defaults = client.get_parameters(SLAVE, list(slave_values))
     if slave_values:
         client.set_slave_parameters(slave_values)
-    motion_id = tap.start(LONG_CIRCLE, injection.replace(" ", "_"))
+    motion_id = tap.start(LONG_CIRCLE, injection.replace(' ', '_'))
     assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
     # Read before the change: the servo keeps stepping while the parameter call is answered.
     k_injected = graph.slave.servo.k
     client.set_plant_parameters(fault_values)
     final = tap.wait_final(motion_id, 60.0)
-    assert final["state"] == "ABORTED" and "following_error" in final["reason"], final
-    fault = final["fault"]
-    assert fault["code"] == "following_error" and fault["axis"] == "x"
-    k = fault["sample_index"]
+    assert final['state'] == 'ABORTED' and 'following_error' in final['reason'], final
+    fault = final['fault']
+    assert fault['code'] == 'following_error' and fault['axis'] == 'x'
+    k = fault['sample_index']
     assert k >= k_injected - 1
     record = tap.wait_record(motion_id)
     # The axis is not where the command is: the stop brakes from the measured position and
     # velocity of the fault's sample (offset 0), the core's ControlledStop exactly.
-    fb_p = [record.get(a, "position_feedback_m")[k] for a in "xy"]
-    fb_v = [record.get(a, "velocity_feedback_m_s")[k] for a in "xy"]
+    fb_p = [record.get(a, 'position_feedback_m')[k] for a in 'xy']
+    fb_v = [record.get(a, 'velocity_feedback_m_s')[k] for a in 'xy']
     stop = ControlledStop(fb_p, fb_v, SafetyParams(), TS, offset=0)
     assert len(record) == k + len(stop) + 1
     assert np.array_equal(commanded_rows(record, k, k + len(stop)), stop_rows(stop))
-    assert [record.get(a, "current_command_A")[-1] for a in "xy"] == [0.0, 0.0]
+    assert [record.get(a, 'current_command_A')[-1] for a in 'xy'] == [0.0, 0.0]
     # Latched until the reset; the motion state says why.
-    assert client.state()[SLAVE]["fault"]["code"] == "following_error"
-    _assert_program_refused_and_still(graph, client, tap, "fault latched")
+    assert client.state()[SLAVE]['fault']['code'] == 'following_error'
+    _assert_program_refused_and_still(graph, client, tap, 'fault latched')
     client.set_plant_parameters(restore)
     if slave_values:
         client.set_slave_parameters(defaults)
     _reset_fault(client)
-    record, _ = client.run_motion(CIRCLE, mode="none")
+    record, _ = client.run_motion(CIRCLE, mode='none')
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
 
 
 def test_the_plant_refuses_a_reset_during_a_motion_and_the_motion_runs_on(machine):
     graph, client, tap = machine
-    motion_id = tap.start(LONG_CIRCLE, "reset-refused")
+    motion_id = tap.start(LONG_CIRCLE, 'reset-refused')
     assert tap.wait(lambda: graph.slave.servo.k > 3000, 30.0)
     response = client._call(client._reset, Trigger.Request(), 5.0)
     final = tap.wait_final(motion_id, 30.0)
-    assert not response.success and "is executing" in response.message, response.message
+    assert not response.success and 'is executing' in response.message, response.message
     assert motion_id in response.message
     # Refused means nothing changed: the motion is the core runner's, bit for bit.
-    assert final["state"] == "SUCCEEDED", final
+    assert final['state'] == 'SUCCEEDED', final
     same, why = records_equal(tap.wait_record(motion_id), run_motion(LONG_CIRCLE,
                                                                      MachineConfig()))
     assert same, why
@@ -248,8 +251,8 @@ def test_a_reset_refused_on_a_dead_slaves_word_is_asked_again(machine):
     # it for a motion. The supervisor asks again until the plant hears the new slave; for
     # longer than service_timeout_s it gives up with the plant's reason.
     graph, client, _ = machine
-    client.set_parameters(SUPERVISOR, {"test.radius_m": 0.005, "test.feed_mm_min": 1000.0,
-                                       "service_timeout_s": 2.0})
+    client.set_parameters(SUPERVISOR, {'test.radius_m': 0.005, 'test.feed_mm_min': 1000.0,
+                                       'service_timeout_s': 2.0})
     plant, refusals, held = graph.plant, [], [True]
     plant_view = plant.motion_running
 
@@ -258,29 +261,29 @@ def test_a_reset_refused_on_a_dead_slaves_word_is_asked_again(machine):
             refusals.append(time.monotonic())
             if len(refusals) == 3:
                 held[0] = False   # the new slave's state reaches the plant
-            return "ghost-1"
+            return 'ghost-1'
         return plant_view()
 
     plant.motion_running = dead_slaves_word
 
     def run_test() -> dict:
-        ok, text = client.trigger("run_test")
+        ok, text = client.trigger('run_test')
         assert ok, text
-        assert client.spin_until(lambda: client.state(0.0).get(SUPERVISOR, {}).get("state")
-                                 in ("SUCCEEDED", "ABORTED"), 30.0)
+        assert client.spin_until(lambda: client.state(0.0).get(SUPERVISOR, {}).get('state')
+                                 in ('SUCCEEDED', 'ABORTED'), 30.0)
         return client.state()[SUPERVISOR]
 
     final = run_test()
-    assert final["state"] == "SUCCEEDED" and len(refusals) == 3, (final, refusals)
+    assert final['state'] == 'SUCCEEDED' and len(refusals) == 3, (final, refusals)
     # Asked again after RESET_RETRY_S each time, not at once.
     assert all(b - a >= 0.2 for a, b in zip(refusals, refusals[1:])), refusals
     # A plant that keeps saying so: ABORTED with its reason, once service_timeout_s is over.
     held[0], refusals[:] = True, []
-    plant.motion_running = lambda: refusals.append(time.monotonic()) or "ghost-2"
+    plant.motion_running = lambda: refusals.append(time.monotonic()) or 'ghost-2'
     final = run_test()
-    assert final["state"] == "ABORTED", final
-    assert messages.running_in_reset_refusal(SLAVE, final["reason"].split(": ", 1)[1]) \
-        == "ghost-2", final["reason"]
+    assert final['state'] == 'ABORTED', final
+    assert messages.running_in_reset_refusal(SLAVE, final['reason'].split(': ', 1)[1]) \
+        == 'ghost-2', final['reason']
     assert refusals[-1] - refusals[0] >= 2.0 - 0.25 - 1e-3 and len(refusals) >= 5, refusals
 
 
@@ -288,38 +291,42 @@ def test_a_reset_refused_on_a_dead_slaves_word_is_asked_again(machine):
 def impatient(context):
     """(graph, client, tap) in lock step whose slave waits 0.5 s for feedback."""
     with running_graph(_namespace(), context, parameter_overrides_by_node={
-            SLAVE: {"lock_step_feedback_timeout_s": 0.5}}) as (graph, client):
+            SLAVE: {'lock_step_feedback_timeout_s': 0.5}}) as (graph, client):
         yield graph, client, MotionTap(client)
 
 
 def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
-    """Lock step never goes stale (the plant waits for the slave), so a plant that dies is
-    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED."""
+    """
+    Lock step never goes stale (the plant waits for the slave), so a plant that dies is
+    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED.
+    """
     graph, client, tap = impatient
-    motion_id = tap.start(LONG_CIRCLE, "plant-gone")
+    motion_id = tap.start(LONG_CIRCLE, 'plant-gone')
     assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
     graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
     silent_at = time.monotonic()
     final = tap.wait_final(motion_id, 5.0)
     took_s = time.monotonic() - silent_at
-    fault = client.state()[SLAVE]["fault"]
-    ok, text = client.trigger("reset_fault")
+    fault = client.state()[SLAVE]['fault']
+    ok, text = client.trigger('reset_fault')
     powered = graph.slave.servo.amplifiers_enabled
     last_command = graph.slave._last_command
-    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
+    assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
     assert 0.5 <= took_s < 2.0, took_s
-    assert fault["code"] == "stale_feedback"
+    assert fault['code'] == 'stale_feedback'
     assert not powered and last_command == (0.0, 0.0)
-    assert not ok and "stale" in text, text    # still no feedback: the cause holds
+    assert not ok and 'stale' in text, text    # still no feedback: the cause holds
 
 
 def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
-    """Lock step: a program for a sample the plant will never publish (here a future stamp;
+    """
+    Lock step: a program for a sample the plant will never publish (here a future stamp;
     after a plant's death any stamp) ends after lock_step_feedback_timeout_s, so a host is
-    not left with a motion that never starts."""
+    not left with a motion that never starts.
+    """
     graph, client, tap = impatient
     stamp = client.reset_plant(CIRCLE.start_position_m)
-    motion_id = f"never-{uuid.uuid4().hex[:6]}"
+    motion_id = f'never-{uuid.uuid4().hex[:6]}'
     t0 = time.monotonic()
     tap.send(tap.trajectory(CIRCLE, motion_id, stamp + 10**9), motion_id)
     final = tap.wait_final(motion_id, 5.0)
@@ -327,13 +334,13 @@ def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
     before = plant_state(graph.plant)
     client.spin_until(lambda: False, 0.1)
     moved = plant_state(graph.plant) != before
-    fault = client.state()[SLAVE]["fault"]
+    fault = client.state()[SLAVE]['fault']
     client.reset_plant(CIRCLE.start_position_m)   # fresh feedback: the cause is gone
     _reset_fault(client)
-    record, _ = client.run_motion(CIRCLE, mode="none")
-    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
-    assert final["samples_done"] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
-    assert fault["code"] == "stale_feedback" and not moved
+    record, _ = client.run_motion(CIRCLE, mode='none')
+    assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
+    assert final['samples_done'] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
+    assert fault['code'] == 'stale_feedback' and not moved
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
 
@@ -348,9 +355,9 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
 
     def run():
         try:
-            result["out"] = client.run_motion(program, mode="none", timeout_s=600.0)
+            result['out'] = client.run_motion(program, mode='none', timeout_s=600.0)
         except BaseException as exc:   # reported by the main thread
-            result["error"] = exc
+            result['error'] = exc
 
     # The second client: its own node and executor, driven from this thread.
     other = GraphClient(client.node.get_namespace(), context)
@@ -359,15 +366,15 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
         other.spin_until(lambda: other._get[SLAVE].service_is_ready(), 5.0)
         motion = threading.Thread(target=run)
         motion.start()
-        mine = f"{client.node.get_name()}-"
-        assert other.spin_until(lambda: watch.latest.get("state") == "EXECUTING" and
-                                str(watch.latest.get("motion_id")).startswith(mine), 30.0)
-        motion_id = watch.latest["motion_id"]
-        set_same = other.node.create_client(SetParameters, f"{PLANT}/set_parameters")
-        indicators = other._triggers["get_indicators"]
-        names = {n: [p for p in graph.nodes[n].get_parameters_by_prefix("")][:20]
+        mine = f'{client.node.get_name()}-'
+        assert other.spin_until(lambda: watch.latest.get('state') == 'EXECUTING' and
+                                str(watch.latest.get('motion_id')).startswith(mine), 30.0)
+        motion_id = watch.latest['motion_id']
+        set_same = other.node.create_client(SetParameters, f'{PLANT}/set_parameters')
+        indicators = other._triggers['get_indicators']
+        names = {n: list(graph.nodes[n].get_parameters_by_prefix(''))[:20]
                  for n in NODE_NAMES}
-        friction = graph.plant.params["plant"].x.friction.coulomb_N
+        friction = graph.plant.params['plant'].x.friction.coulomb_N
         calls = []
         for i in range(1000):
             kind = i % 6
@@ -378,7 +385,7 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
                 calls.append((indicators, Trigger.Request()))
             else:   # a live plant parameter set to the value it has
                 calls.append((set_same, SetParameters.Request(parameters=[
-                    Parameter("x.friction.coulomb_N", value=friction).to_parameter_msg()])))
+                    Parameter('x.friction.coulomb_N', value=friction).to_parameter_msg()])))
         t0 = time.monotonic()
         in_flight, answered, refused_sets = [], 0, 0
         pending = iter(calls)
@@ -392,37 +399,39 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
                     if c is set_same and not f.result().results[0].successful:
                         refused_sets += 1
                 in_flight = [(c, f) for c, f in in_flight if not f.done()]
-            assert time.monotonic() - t0 < 120.0, "the burst stalled"
+            assert time.monotonic() - t0 < 120.0, 'the burst stalled'
         assert other.spin_until(lambda: all(f.done() for _, f in in_flight), 30.0)
         answered += len(in_flight)
         burst_s = time.monotonic() - t0
-        still_running = watch.state(motion_id).get("state") == "EXECUTING"
+        still_running = watch.state(motion_id).get('state') == 'EXECUTING'
         motion.join(600.0)
     finally:
         other.close()
-    assert "error" not in result, result.get("error")
+    assert 'error' not in result, result.get('error')
     assert answered == 1000 and refused_sets == 0
     print(f"\n1000 calls in {burst_s:.2f} s during the motion "
           f"({len(program)} samples, {client.state()[SLAVE].get('samples_per_s', 0):.0f} "
           f"samples/s)")
-    assert still_running, "the motion ended before the burst did; use a longer one"
-    record, ind = result["out"]
+    assert still_running, 'the motion ended before the burst did; use a longer one'
+    record, ind = result['out']
     same, why = records_equal(record, core)
     assert same, why
     for key, value in indicators_for(core, program).items():
-        if not key.endswith("per_reversal"):
+        if not key.endswith('per_reversal'):
             assert ind[key] == pytest.approx(value, abs=1e-9, nan_ok=True), key
 
 
 # --------------------------------------------------------------------------------- real time
 
 def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
-    """Real time, in this process: the slave's commands stop reaching the plant; the plant
+    """
+    Real time, in this process: the slave's commands stop reaching the plant; the plant
     holds the last one for command_timeout_s, then applies zero current (its watchdog); the
-    axis comes to rest and the slave sees it no longer follows."""
-    with running_graph(_namespace(), context, clock_mode="real_time") as (graph, client):
+    axis comes to rest and the slave sees it no longer follows.
+    """
+    with running_graph(_namespace(), context, clock_mode='real_time') as (graph, client):
         tap = MotionTap(client)
-        timeout_s = graph.plant.params["command_timeout_s"]
+        timeout_s = graph.plant.params['command_timeout_s']
         applied = []
         step = graph.plant.worktable.step
 
@@ -431,7 +440,7 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
             step(ix, iy)
 
         graph.plant.worktable.step = logged
-        motion_id = tap.start(CIRCLE, "silenced")
+        motion_id = tap.start(CIRCLE, 'silenced')
         assert tap.wait(lambda: graph.slave.servo.k > 500, 10.0)
         publisher = graph.slave._pub_cmd
         graph.slave._pub_cmd = types.SimpleNamespace(publish=lambda msg: None)
@@ -445,16 +454,16 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     assert any(ix != 0.0 for ix, _ in before[-50:])
     assert len(late) > 100 and all(c == (0.0, 0.0) for c in late)
     # Without current the table stops; the slave's command runs on and it faults.
-    assert final["state"] == "ABORTED" and "following_error" in final["reason"], final
+    assert final['state'] == 'ABORTED' and 'following_error' in final['reason'], final
     print(f"\nsilent slave: {len(late)} steps at zero current, {final['reason']}")
 
 
 def test_a_reset_drops_the_held_command(context):
-    with running_graph(_namespace(), context, clock_mode="real_time") as (graph, client):
+    with running_graph(_namespace(), context, clock_mode='real_time') as (graph, client):
         # A long timeout makes the effect deterministic; at 10 ms it depends on timing.
-        client.set_plant_parameters({"command_timeout_s": 0.5})
+        client.set_plant_parameters({'command_timeout_s': 0.5})
         client.reset_plant(CIRCLE.start_position_m)
-        pub = client.node.create_publisher(JointState, "current_command", LOCK_STEP_QOS)
+        pub = client.node.create_publisher(JointState, 'current_command', LOCK_STEP_QOS)
         assert client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
         pub.publish(messages.current_command(graph.plant.stamp_ns, 0.3, 0.3))
         client.spin_until(lambda: False, 0.05)
@@ -462,24 +471,24 @@ def test_a_reset_drops_the_held_command(context):
         client.spin_until(lambda: False, 0.1)
         x = graph.plant.worktable.axes[0].xt
     moved = x - CIRCLE.start_position_m[0]
-    assert abs(moved) < 1e-7, f"moved {moved * 1e6:.1f} um"
+    assert abs(moved) < 1e-7, f'moved {moved * 1e6:.1f} um'
 
 
 def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
-    late = {SLAVE: {"safety.feedback_stale_periods": 20}}
-    with running_graph(_namespace(), context, clock_mode="real_time",
+    late = {SLAVE: {'safety.feedback_stale_periods': 20}}
+    with running_graph(_namespace(), context, clock_mode='real_time',
                        parameter_overrides_by_node=late) as (graph, client):
         tap = MotionTap(client)
-        program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=("x",), dwell_s=0.05)
-        motion_id = tap.start(program, "late-slave")
+        program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=('x',), dwell_s=0.05)
+        motion_id = tap.start(program, 'late-slave')
         assert tap.wait(lambda: graph.slave.servo.k > 200, 10.0)
         # Another job on the slave's executor: each period it takes 2.5 ms.
         graph.slave.create_timer(TS, lambda: time.sleep(0.0025))
         client.spin_until(lambda: False, 0.3)
         graph.plant._step = lambda ix, iy: None          # the plant stops reporting
-        final = tap.wait(lambda: tap.state(motion_id).get("state") == "ABORTED", 3.0)
+        final = tap.wait(lambda: tap.state(motion_id).get('state') == 'ABORTED', 3.0)
         state = tap.state(motion_id)
-    assert final and "stale_feedback" in state["reason"], state.get("reason")
+    assert final and 'stale_feedback' in state['reason'], state.get('reason')
 
 
 @pytest.fixture
@@ -494,12 +503,12 @@ def real_time_processes(tmp_path, domain_id):
     # takes 50 periods of silence as stale and 10 mm of following error as a fault (the
     # motion after the restart must not trip on a stall; the plant's 10 ms watchdog
     # lets the table stop meanwhile).
-    params = {PLANT: {"clock_mode": "real_time"},
-              SLAVE: {"clock_mode": "real_time", "safety.feedback_stale_periods": 50,
-                      "safety.following_error_limit_m": 0.01}}
+    params = {PLANT: {'clock_mode': 'real_time'},
+              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 50,
+                      'safety.following_error_limit_m': 0.01}}
 
     def start(name):
-        procs[name] = start_node_process(name, ns, env, str(tmp_path / f"{name}.log"),
+        procs[name] = start_node_process(name, ns, env, str(tmp_path / f'{name}.log'),
                                          params[name])
         return procs[name]
 
@@ -512,7 +521,7 @@ def real_time_processes(tmp_path, domain_id):
         yield client, start, procs
     except Exception:
         for proc in procs.values():
-            print(f"--- {proc.args}\n{process_log(proc)}")
+            print(f'--- {proc.args}\n{process_log(proc)}')
         raise
     finally:
         client.close()
@@ -523,7 +532,7 @@ def real_time_processes(tmp_path, domain_id):
 
 def _answers(client, node) -> bool:
     try:
-        client.get_parameters(node, ["clock_mode"], timeout_s=1.0)
+        client.get_parameters(node, ['clock_mode'], timeout_s=1.0)
         client.reset_plant(timeout_s=1.0) if node == PLANT else None
         return True
     except TimeoutError:
@@ -537,43 +546,43 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     tap = MotionTap(client)
     commands, feedback = [], []
     client.node.create_subscription(
-        JointState, "current_command",
+        JointState, 'current_command',
         lambda m: commands.append((time.monotonic(), tuple(m.effort))), LOCK_STEP_QOS)
     client.node.create_subscription(
-        JointState, "joint_states",
+        JointState, 'joint_states',
         lambda m: feedback.append((time.monotonic(), m.position[0], m.velocity[0])),
         LOCK_STEP_QOS)
-    assert client.wait_for_graph(60.0, nodes=(PLANT, SLAVE)), "processes did not come up"
+    assert client.wait_for_graph(60.0, nodes=(PLANT, SLAVE)), 'processes did not come up'
 
     # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
-    motion_id = tap.start(CIRCLE, "plant-killed")
-    assert tap.wait(lambda: tap.state(motion_id).get("state") == "EXECUTING", 10.0)
+    motion_id = tap.start(CIRCLE, 'plant-killed')
+    assert tap.wait(lambda: tap.state(motion_id).get('state') == 'EXECUTING', 10.0)
     client.spin_until(lambda: False, 0.5)
     killed_at = time.monotonic()
     procs[PLANT].send_signal(signal.SIGKILL)
     procs[PLANT].wait(5.0)
     final = tap.wait_final(motion_id, 10.0)
-    assert final["state"] == "ABORTED" and "stale_feedback" in final["reason"], final
+    assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
     client.spin_until(lambda: False, 0.2)
     # The slave's last word is zero current (sent when the fault latched), after the kill.
     assert commands[-1][1] == (0.0, 0.0) and commands[-1][0] > killed_at, commands[-3:]
-    ok, text = client.trigger("reset_fault")
-    assert not ok and "stale" in text, text            # the cause holds: no plant
+    ok, text = client.trigger('reset_fault')
+    assert not ok and 'stale' in text, text            # the cause holds: no plant
     # A new plant: fresh feedback clears the cause; the fault resets and a motion runs.
     start(PLANT)
-    assert client.spin_until(lambda: client.trigger("reset_fault")[0], 60.0)
+    assert client.spin_until(lambda: client.trigger('reset_fault')[0], 60.0)
     # The dead plant's services stay matched until its DDS lease runs out, so
     # service_is_ready() is no proof: a request may go to it alone and be lost. Retry
     # until the new plant answers.
     assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
-    motion_id = tap.start(CIRCLE, "after-restart")   # no monitor here: the tap's record
-    assert tap.wait_final(motion_id, 30.0)["state"] == "SUCCEEDED"
+    motion_id = tap.start(CIRCLE, 'after-restart')   # no monitor here: the tap's record
+    assert tap.wait_final(motion_id, 30.0)['state'] == 'SUCCEEDED'
     assert len(tap.wait_record(motion_id)) == len(CIRCLE)
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).
-    motion_id = tap.start(CIRCLE, "slave-killed")
-    assert tap.wait(lambda: tap.state(motion_id).get("state") == "EXECUTING", 10.0)
+    motion_id = tap.start(CIRCLE, 'slave-killed')
+    assert tap.wait(lambda: tap.state(motion_id).get('state') == 'EXECUTING', 10.0)
     client.spin_until(lambda: False, 0.5)
     moving = [abs(v) for t, _, v in feedback[-50:]]
     killed_at = time.monotonic()
@@ -581,7 +590,7 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     procs[SLAVE].wait(5.0)
     client.spin_until(lambda: False, 1.5)
     rest = [(p, v) for t, p, v in feedback if t > killed_at + 0.5]
-    assert max(moving) > 1e-3, tap.state(motion_id)["reason"]   # it was moving
+    assert max(moving) > 1e-3, tap.state(motion_id)['reason']   # it was moving
     assert len(rest) > 200
     positions = [p for p, _ in rest]
     assert max(positions) - min(positions) < 1e-6       # still, to the scale's resolution

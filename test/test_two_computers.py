@@ -1,4 +1,5 @@
-"""The paper's two computers on this machine: two network namespaces joined by a veth pair.
+"""
+The paper's two computers on this machine: two network namespaces joined by a veth pair.
 
 "slave computer" namespace: worktable_plant + slave_controller (the servo loop beside the
 machine), one pair in lock step (/ls) and one in real time (/rt); "host computer"
@@ -35,13 +36,13 @@ from cnc_friction.experiments.machine import indicators_for
 from cnc_friction.nodes.processes import process_log, start_node_process, stop_process
 
 REPO = Path(__file__).resolve().parents[1]
-PYTHON = str(REPO / ".venv" / "bin" / "python")
+PYTHON = str(REPO / '.venv' / 'bin' / 'python')
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
-RT_PROGRAM = dict(radius_m=0.005, feed_mm_min=500.0)      # about 4 s of real time
-SLAVE_ADDR, HOST_ADDR = "169.254.77.1", "169.254.77.2"
+RT_PROGRAM = {'radius_m': 0.005, 'feed_mm_min': 500.0}      # about 4 s of real time
+SLAVE_ADDR, HOST_ADDR = '169.254.77.1', '169.254.77.2'
 
 # The host's client: JSON lines out, commands ("cut", "restored") in.
-CLIENT = r'''
+CLIENT = r"""
 import json, sys, time
 from cnc_friction.core import trajectory
 from cnc_friction.experiments.reliability import MotionTap
@@ -84,10 +85,10 @@ assert sys.stdin.readline().strip() == "restored"
 final = {}
 rt.spin_until(lambda: tap.state(motion_id).get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
 say(event="after_restore", final=tap.state(motion_id), latest=tap.latest, t=time.monotonic())
-'''
+"""
 
 # Beside the real-time machine: what the slave does while the host is gone.
-OBSERVER = r'''
+OBSERVER = r"""
 import json, sys, time
 import rclpy
 from sensor_msgs.msg import JointState
@@ -131,11 +132,11 @@ mine = [(t, {k: s.get(k) for k in ("state", "samples_done", "samples_total", "re
 print(json.dumps({"event": "observed", "states": mine, "feedback": feedback[-500:],
                   "last_command": commands[-1] if commands else None, "gaps": gaps}),
       flush=True)
-'''
+"""
 
 
 def _ip(*args, check=True):
-    return subprocess.run(["ip", *args], capture_output=True, text=True, check=check)
+    return subprocess.run(['ip', *args], capture_output=True, text=True, check=check)
 
 
 class Lines:
@@ -161,61 +162,61 @@ class Lines:
             try:
                 msg = self.queue.get(timeout=max(0.1, end - time.monotonic()))
             except queue.Empty:
-                raise AssertionError(f"no {event!r} within {timeout_s} s; output:\n"
-                                     + "".join(self.text[-40:])) from None
-            if msg.get("event") == "error":
-                raise AssertionError(f"client: {msg}")
-            if msg.get("event") == event:
+                raise AssertionError(f'no {event!r} within {timeout_s} s; output:\n'
+                                     + ''.join(self.text[-40:])) from None
+            if msg.get('event') == 'error':
+                raise AssertionError(f'client: {msg}')
+            if msg.get('event') == event:
                 return msg
             if time.monotonic() > end:
-                raise AssertionError(f"no {event!r} within {timeout_s} s")
+                raise AssertionError(f'no {event!r} within {timeout_s} s')
 
 
 @pytest.fixture
 def two_computers(tmp_path):
-    if shutil.which("ip") is None:
-        pytest.skip("iproute2 (ip) is not installed")
-    tag = f"{os.getpid() % 100000}{uuid.uuid4().hex[:3]}"
-    slave_ns, host_ns = f"cncslave{tag}", f"cnchost{tag}"
-    slave_if, host_if = f"vs{tag}"[:15], f"vh{tag}"[:15]
+    if shutil.which('ip') is None:
+        pytest.skip('iproute2 (ip) is not installed')
+    tag = f'{os.getpid() % 100000}{uuid.uuid4().hex[:3]}'
+    slave_ns, host_ns = f'cncslave{tag}', f'cnchost{tag}'
+    slave_if, host_if = f'vs{tag}'[:15], f'vh{tag}'[:15]
     made = []
     procs = []
     try:
         try:
-            _ip("netns", "add", slave_ns)
+            _ip('netns', 'add', slave_ns)
         except subprocess.CalledProcessError as exc:
-            pytest.skip(f"cannot create network namespaces here ({exc.stderr.strip()})")
+            pytest.skip(f'cannot create network namespaces here ({exc.stderr.strip()})')
         made.append(slave_ns)
         try:
-            _ip("netns", "add", host_ns)
+            _ip('netns', 'add', host_ns)
             made.append(host_ns)
-            _ip("link", "add", slave_if, "netns", slave_ns, "type", "veth", "peer", "name",
-                host_if, "netns", host_ns)
+            _ip('link', 'add', slave_if, 'netns', slave_ns, 'type', 'veth', 'peer', 'name',
+                host_if, 'netns', host_ns)
             for ns, dev, addr in ((slave_ns, slave_if, SLAVE_ADDR),
                                   (host_ns, host_if, HOST_ADDR)):
-                _ip("-n", ns, "addr", "add", f"{addr}/24", "dev", dev)
-                _ip("-n", ns, "link", "set", "lo", "up")
-                _ip("-n", ns, "link", "set", dev, "up")
+                _ip('-n', ns, 'addr', 'add', f'{addr}/24', 'dev', dev)
+                _ip('-n', ns, 'link', 'set', 'lo', 'up')
+                _ip('-n', ns, 'link', 'set', dev, 'up')
                 # Discovery is multicast: route it onto the link (there is no default route).
-                _ip("-n", ns, "route", "add", "224.0.0.0/4", "dev", dev)
+                _ip('-n', ns, 'route', 'add', '224.0.0.0/4', 'dev', dev)
         except subprocess.CalledProcessError as exc:
             pytest.skip(f"cannot join two network namespaces here: {' '.join(exc.cmd)}: "
                         f"{exc.stderr.strip()}")
         env = dict(os.environ, ROS_DOMAIN_ID=str(30 + os.getpid() % 60),
-                   ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET", PYTHONUNBUFFERED="1",
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', PYTHONUNBUFFERED='1',
                    CNC_FRICTION_HOME=str(tmp_path))
-        env.pop("ROS_STATIC_PEERS", None)
+        env.pop('ROS_STATIC_PEERS', None)
 
         def node(name, ns, netns, **params):
-            proc = start_node_process(name, ns, env, str(tmp_path / f"{ns[1:]}_{name}.log"),
+            proc = start_node_process(name, ns, env, str(tmp_path / f'{ns[1:]}_{name}.log'),
                                       params, netns=netns)
             procs.append(proc)
             return proc
 
         def script(text, netns, *args):
-            path = tmp_path / f"script{len(procs)}.py"
+            path = tmp_path / f'script{len(procs)}.py'
             path.write_text(text)
-            proc = subprocess.Popen(["ip", "netns", "exec", netns, PYTHON, str(path), *args],
+            proc = subprocess.Popen(['ip', 'netns', 'exec', netns, PYTHON, str(path), *args],
                                     cwd=REPO, env=env, stdin=subprocess.PIPE,
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                     text=True, start_new_session=True)
@@ -223,7 +224,7 @@ def two_computers(tmp_path):
             procs.append(proc)
             return proc, Lines(proc)
 
-        link = {"slave": (slave_ns, slave_if), "host": (host_ns, host_if)}
+        link = {'slave': (slave_ns, slave_if), 'host': (host_ns, host_if)}
         yield node, script, link, procs
     finally:
         for proc in procs:
@@ -233,90 +234,90 @@ def two_computers(tmp_path):
                 pass
         for ns in made:
             # Anything still running in there (should be nothing) goes too.
-            pids = _ip("netns", "pids", ns, check=False).stdout.split()
+            pids = _ip('netns', 'pids', ns, check=False).stdout.split()
             for pid in pids:
                 try:
                     os.kill(int(pid), 9)
                 except (ProcessLookupError, ValueError):
                     pass
-            _ip("netns", "del", ns, check=False)
-        assert not any(ns in _ip("netns", "list", check=False).stdout for ns in made)
+            _ip('netns', 'del', ns, check=False)
+        assert not any(ns in _ip('netns', 'list', check=False).stdout for ns in made)
 
 
 # Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
 @pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_host_and_slave_computers_across_a_link(two_computers):
     node, script, link, procs = two_computers
-    slave_ns, slave_if = link["slave"]
-    host_ns, host_if = link["host"]
+    slave_ns, slave_if = link['slave']
+    host_ns, host_if = link['host']
     # The slave computer: both machines' plant and servo loop.
-    node("worktable_plant", "/ls", slave_ns)
-    node("slave_controller", "/ls", slave_ns)
+    node('worktable_plant', '/ls', slave_ns)
+    node('slave_controller', '/ls', slave_ns)
     # Seven Python processes on two cores shared with other work miss up to ~100 ms of the
     # 1 kHz loop at times, which trips the 1 mm following-error limit by itself (the
     # safety layer doing its job). What is tested here is the cut, so the real-time slave
     # gets slack: 0.5 s of silence is stale, 10 mm of following error is a fault. The
     # plant keeps its 10 ms command watchdog: a current held through a stall drives the
     # table far off (a 0.5 s hold gave 10 mm), no current lets it stop.
-    node("worktable_plant", "/rt", slave_ns, clock_mode="real_time", publish_clock=False)
-    node("slave_controller", "/rt", slave_ns, clock_mode="real_time",
-         **{"safety.feedback_stale_periods": 500, "safety.following_error_limit_m": 0.01})
+    node('worktable_plant', '/rt', slave_ns, clock_mode='real_time', publish_clock=False)
+    node('slave_controller', '/rt', slave_ns, clock_mode='real_time',
+         **{'safety.feedback_stale_periods': 500, 'safety.following_error_limit_m': 0.01})
     # The host computer: learning supervisor and performance monitor of /ls.
-    node("learning_supervisor", "/ls", host_ns)
-    node("performance_monitor", "/ls", host_ns)
-    observer, observed = script(OBSERVER, slave_ns, "120")
-    client, said = script(CLIENT, host_ns, str(RT_PROGRAM["radius_m"]),
-                          str(RT_PROGRAM["feed_mm_min"]))
+    node('learning_supervisor', '/ls', host_ns)
+    node('performance_monitor', '/ls', host_ns)
+    observer, observed = script(OBSERVER, slave_ns, '120')
+    client, said = script(CLIENT, host_ns, str(RT_PROGRAM['radius_m']),
+                          str(RT_PROGRAM['feed_mm_min']))
     try:
-        observed.next("observing", 60.0)
+        observed.next('observing', 60.0)
         # 1. Lock step from the host: the core runner's numbers.
-        circle = said.next("circle", 150.0)
+        circle = said.next('circle', 150.0)
         core = indicators_for(run_motion(CIRCLE, MachineConfig()), CIRCLE)
-        assert circle["samples"] == len(CIRCLE)
+        assert circle['samples'] == len(CIRCLE)
         for key, value in core.items():
-            if key.endswith("per_reversal"):
+            if key.endswith('per_reversal'):
                 continue
-            got = circle["indicators"][key]
+            got = circle['indicators'][key]
             got = math.nan if got is None else got
             assert got == pytest.approx(value, abs=1e-9, nan_ok=True), key
         print(f"\ncircle across the link: {circle['samples_per_s']:.0f} samples/s, "
               f"J_x = {circle['indicators']['J_x_um']:.4f} um")
 
         # 2. Real time: cut the link while the motion runs.
-        executing = said.next("executing", 60.0)
-        _ip("-n", slave_ns, "link", "set", slave_if, "down")
-        _ip("-n", host_ns, "link", "set", host_if, "down")
+        executing = said.next('executing', 60.0)
+        _ip('-n', slave_ns, 'link', 'set', slave_if, 'down')
+        _ip('-n', host_ns, 'link', 'set', host_if, 'down')
         cut_at = time.monotonic()
-        client.stdin.write("cut\n")
+        client.stdin.write('cut\n')
         client.stdin.flush()
-        during = said.next("during_cut", 30.0)
-        result = observed.next("observed", 60.0)
-        for ns, dev in (link["slave"], link["host"]):
-            _ip("-n", ns, "link", "set", dev, "up")
-            _ip("-n", ns, "route", "replace", "224.0.0.0/4", "dev", dev)
-        client.stdin.write("restored\n")
+        during = said.next('during_cut', 30.0)
+        result = observed.next('observed', 60.0)
+        for ns, dev in (link['slave'], link['host']):
+            _ip('-n', ns, 'link', 'set', dev, 'up')
+            _ip('-n', ns, 'route', 'replace', '224.0.0.0/4', 'dev', dev)
+        client.stdin.write('restored\n')
         client.stdin.flush()
-        after = said.next("after_restore", 60.0)
+        after = said.next('after_restore', 60.0)
     except AssertionError:
         for proc in procs:
-            if hasattr(proc, "log_path"):
-                print(f"--- {proc.args[-4:]}\n{process_log(proc)}")
+            if hasattr(proc, 'log_path'):
+                print(f'--- {proc.args[-4:]}\n{process_log(proc)}')
         raise
 
     # The cut is real: no motion state reached the host, nor did its e-stop the slave.
-    assert during["new_states"] == 0, during
-    assert not during["emergency_stop"][0], during
+    assert during['new_states'] == 0, during
+    assert not during['emergency_stop'][0], during
     # The slave ran the program to its end on local feedback, during the cut ...
-    states = result["states"]
+    states = result['states']
     final_t, final = states[-1]
-    assert final["state"] == "SUCCEEDED", (final["reason"], final_t - cut_at, result["gaps"])
-    assert final["samples_done"] == final["samples_total"] > executing["state"]["samples_done"]
-    assert final_t > cut_at and final["fault"] is None
+    assert final['state'] == 'SUCCEEDED', (final['reason'], final_t - cut_at, result['gaps'])
+    assert final['samples_done'] == final['samples_total'] > executing['state']['samples_done']
+    assert final_t > cut_at and final['fault'] is None
     # ... and stopped at rest at the program's end point, then commanded nothing more.
-    program = trajectory.circle(RT_PROGRAM["radius_m"],
-                                trajectory.mm_min_to_m_s(RT_PROGRAM["feed_mm_min"]))
+    program = trajectory.circle(RT_PROGRAM['radius_m'],
+                                trajectory.mm_min_to_m_s(RT_PROGRAM['feed_mm_min']))
     end_x, end_y = program.position_m[-1]
-    rest = [f for f in result["feedback"] if f[0] > final_t + 0.5]
+    rest = [f for f in result['feedback'] if f[0] > final_t + 0.5]
     assert len(rest) > 100
     # At rest: the encoder may still tick a count now and then (9.5 um/s per count per
     # sample) while the screw relaxes; the table does not travel.
@@ -327,7 +328,7 @@ def test_host_and_slave_computers_across_a_link(two_computers):
         assert max(positions) - min(positions) < 1e-6
         assert abs(positions[-1] - end) < 20e-6, (positions[-1], end)
     # Back on the link, the host learns how the motion ended (latched state).
-    assert after["final"]["state"] == "SUCCEEDED", after
+    assert after['final']['state'] == 'SUCCEEDED', after
     print(f"longest gaps beside the slave (s, ended s after the cut): "
           f"{ {k: (round(g, 4), round(t - cut_at, 3)) for k, (g, t) in result['gaps'].items()} }")
     print(f"link cut {final_t - cut_at:.2f} s before the end of the motion; the host's "

@@ -1,4 +1,5 @@
-"""Speed figures: ``python -m cnc_friction.cli.benchmark [--quick] [--out FILE]``.
+"""
+Speed figures: ``python -m cnc_friction.cli.benchmark [--quick] [--out FILE]``.
 
 (a) core servo period cost: wall time per servo period of plant + servo controller for both
     axes over a 10 s circle, with the recording of every sample (what the runner does) and
@@ -24,19 +25,19 @@ import time
 from .benchmark_graph import CIRCLE_FEED_MM_MIN, CIRCLE_RADIUS_M, circle_of_duration
 from .common import MM, CliError, dumps, eprint, short_metavars, write_json
 
-SCHEMA = "cnc_friction.benchmark/1"
+SCHEMA = 'cnc_friction.benchmark/1'
 SERVO_GOAL_US = 40.0
 
 
 def _figure(value, unit: str, what: str, **extra) -> dict:
-    out = {"value": value, "unit": unit, "what": what}
+    out = {'value': value, 'unit': unit, 'what': what}
     out.update(extra)
     return out
 
 
 def _unavailable(what: str, reason: str) -> dict:
-    return {"value": None, "unit": None, "what": what, "status": "not available",
-            "reason": reason}
+    return {'value': None, 'unit': None, 'what': what, 'status': 'not available',
+            'reason': reason}
 
 
 # ------------------------------------------------------------------------- (a) core cost
@@ -52,8 +53,8 @@ def _servo_parts(config, mode: str):
 
     comp = copy.deepcopy(config.compensation)
     comp.mode = mode
-    functions = PulseFunctions.constant(*HAND_PULSE) if mode == "pulse" else None
-    g = observer_bandwidth_rad_s(config) if mode == "dob" else (0.0, 0.0)
+    functions = PulseFunctions.constant(*HAND_PULSE) if mode == 'pulse' else None
+    g = observer_bandwidth_rad_s(config) if mode == 'dob' else (0.0, 0.0)
     return Worktable(copy.deepcopy(config.plant)), ServoController(config.controller, comp,
                                                                    functions, g)
 
@@ -74,8 +75,10 @@ def _time_runner(config, program, mode: str) -> float:
 
 
 def _time_bare(config, program, mode: str) -> float:
-    """Seconds for the same loop without the servo record: plant, pulse generator and
-    cascade controller per axis only (what a servo period costs at the least)."""
+    """
+    Seconds for the same loop without the servo record: plant, pulse generator and
+    cascade controller per axis only (what a servo period costs at the least).
+    """
     from ..core.compensation import AxisCompensator
     from ..core.controller import AxisController
     from ..core.observer_tuning import observer_bandwidth_rad_s
@@ -86,11 +89,11 @@ def _time_bare(config, program, mode: str) -> float:
 
     comp = copy.deepcopy(config.compensation)
     comp.mode = mode
-    functions = PulseFunctions.constant(*HAND_PULSE) if mode == "pulse" else None
-    g = observer_bandwidth_rad_s(config) if mode == "dob" else (0.0, 0.0)
+    functions = PulseFunctions.constant(*HAND_PULSE) if mode == 'pulse' else None
+    g = observer_bandwidth_rad_s(config) if mode == 'dob' else (0.0, 0.0)
     ts = config.controller.sample_period_s
-    cx, cy = (AxisController(config.controller.axis(a), ts, gi) for a, gi in zip("xy", g))
-    kx, ky = (AxisCompensator(a, comp, ts, functions) for a in "xy")
+    cx, cy = (AxisController(config.controller.axis(a), ts, gi) for a, gi in zip('xy', g))
+    kx, ky = (AxisCompensator(a, comp, ts, functions) for a in 'xy')
     plant = Worktable(copy.deepcopy(config.plant))
     plant.reset(program.start_position_m)
     pos, vel, acc = (program.position_m.tolist(), program.velocity_m_s.tolist(),
@@ -136,17 +139,17 @@ def _per_step(config, program, mode: str) -> dict:
     total.sort()
     overhead_ns = statistics.median(probe)
     return {
-        "mean_us": statistics.fmean(total) / 1e3,
-        "p50_us": total[n // 2] / 1e3,
-        "p99_us": total[min(n - 1, int(math.ceil(0.99 * n)) - 1)] / 1e3,
-        "max_us": total[-1] / 1e3,
-        "controller_mean_us": statistics.fmean(ctrl) / 1e3,
-        "plant_mean_us": (statistics.fmean(total) - statistics.fmean(ctrl)) / 1e3,
-        "timer_overhead_us_per_call": overhead_ns / 1e3,
+        'mean_us': statistics.fmean(total) / 1e3,
+        'p50_us': total[n // 2] / 1e3,
+        'p99_us': total[min(n - 1, int(math.ceil(0.99 * n)) - 1)] / 1e3,
+        'max_us': total[-1] / 1e3,
+        'controller_mean_us': statistics.fmean(ctrl) / 1e3,
+        'plant_mean_us': (statistics.fmean(total) - statistics.fmean(ctrl)) / 1e3,
+        'timer_overhead_us_per_call': overhead_ns / 1e3,
     }
 
 
-def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none", "dob", "pulse"),
+def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=('none', 'dob', 'pulse'),
                       progress=None) -> dict:
     """Figure (a): microseconds per servo period, both axes, best of ``repeats``."""
     from ..core.runner import MachineConfig
@@ -154,12 +157,12 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none",
     config = MachineConfig()
     program = circle_of_duration(duration_s)
     n = len(program)
-    out = {"program": {"name": program.name, "samples": n, "duration_s": program.duration_s,
-                       "radius_mm": CIRCLE_RADIUS_M / MM, "feed_mm_min": CIRCLE_FEED_MM_MIN},
-           "repeats": repeats, "modes": {}}
+    out = {'program': {'name': program.name, 'samples': n, 'duration_s': program.duration_s,
+                       'radius_mm': CIRCLE_RADIUS_M / MM, 'feed_mm_min': CIRCLE_FEED_MM_MIN},
+           'repeats': repeats, 'modes': {}}
     for mode in modes:
         if progress:
-            progress(f"servo period cost, mode {mode}")
+            progress(f'servo period cost, mode {mode}')
         # Interleaved, and the best of the repeats: on a shared machine other processes
         # only ever add time, so the minimum is the closest to the loop's own cost.
         with_rec, bare = [], []
@@ -167,13 +170,13 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none",
             with_rec.append(_time_runner(config, program, mode))
             bare.append(_time_bare(config, program, mode))
         steps = _per_step(config, program, mode)
-        out["modes"][mode] = {
-            "with_recording_mean_us": min(with_rec) / n * 1e6,
-            "without_recording_mean_us": min(bare) / n * 1e6,
-            "recording_overhead_mean_us": (min(with_rec) - min(bare)) / n * 1e6,
-            "with_recording_mean_us_median_of_repeats": statistics.median(with_rec) / n * 1e6,
-            "without_recording_mean_us_median_of_repeats": statistics.median(bare) / n * 1e6,
-            "per_step": steps,
+        out['modes'][mode] = {
+            'with_recording_mean_us': min(with_rec) / n * 1e6,
+            'without_recording_mean_us': min(bare) / n * 1e6,
+            'recording_overhead_mean_us': (min(with_rec) - min(bare)) / n * 1e6,
+            'with_recording_mean_us_median_of_repeats': statistics.median(with_rec) / n * 1e6,
+            'without_recording_mean_us_median_of_repeats': statistics.median(bare) / n * 1e6,
+            'per_step': steps,
         }
     return out
 
@@ -181,19 +184,21 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=("none",
 # ------------------------------------------------------------------- (b) middleware/graph
 
 def _ros_env(domain_id: int | None) -> int:
-    """Keep the benchmark's ROS traffic on this host and in a domain of its own, so it
+    """
+    Keep the benchmark's ROS traffic on this host and in a domain of its own, so it
     neither meets other graphs (their /clock, /diagnostics) nor disturbs them. Set in the
-    environment, so every context and every child process gets it. Returns the domain."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    environment, so every context and every child process gets it. Returns the domain.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is None:
         # 1..100: valid for every RMW's port mapping; the pid spreads parallel runs.
         domain_id = 1 + os.getpid() % 100
-    os.environ["ROS_DOMAIN_ID"] = str(domain_id)
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     return domain_id
 
 
 def _make_executor(name: str, context):
-    if name == "events":
+    if name == 'events':
         from rclpy.experimental.events_executor import EventsExecutor
         return EventsExecutor(context=context)
     from rclpy.executors import SingleThreadedExecutor
@@ -209,7 +214,7 @@ def _graph_executor_name() -> str | None:
         from .. import nodes
     except ImportError:
         return None
-    make = getattr(nodes, "make_executor", None)
+    make = getattr(nodes, 'make_executor', None)
     if make is None:
         return None
     # Built once on a throwaway context: the choice may depend on the environment.
@@ -221,7 +226,7 @@ def _graph_executor_name() -> str | None:
         ex.shutdown()
     finally:
         rclpy.try_shutdown(context=ctx)
-    return "events" if "Events" in name else "single"
+    return 'events' if 'Events' in name else 'single'
 
 
 def _qos():
@@ -231,15 +236,15 @@ def _qos():
 
 
 def _topics(tag: str) -> tuple[str, str]:
-    base = f"/cnc_friction_benchmark_{os.getpid()}_{tag}"
-    return base + "/ping", base + "/pong"
+    base = f'/cnc_friction_benchmark_{os.getpid()}_{tag}'
+    return base + '/ping', base + '/pong'
 
 
 def _echo_node(context, ping_topic: str, pong_topic: str):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    node = Node("benchmark_pong", context=context)
+    node = Node('benchmark_pong', context=context)
     pub = node.create_publisher(JointState, pong_topic, _qos())
     node.create_subscription(JointState, ping_topic, pub.publish, _qos())
     return node
@@ -251,23 +256,23 @@ def _ping(context, executor, ping_topic: str, pong_topic: str, duration_s: float
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    node = Node("benchmark_ping", context=context)
+    node = Node('benchmark_ping', context=context)
     pub = node.create_publisher(JointState, ping_topic, _qos())
-    state = {"n": 0, "t_start": None, "t_end": None, "stop": False, "last": time.monotonic()}
+    state = {'n': 0, 't_start': None, 't_end': None, 'stop': False, 'last': time.monotonic()}
     msg = JointState()
-    msg.name = ["x", "y"]
+    msg.name = ['x', 'y']
     msg.position = [0.0, 0.0]
     msg.velocity = [0.0, 0.0]
     msg.effort = [0.0, 0.0]
 
     def on_pong(m):
-        state["n"] += 1
-        state["last"] = time.monotonic()
-        if state["n"] == warmup:
-            state["t_start"] = time.perf_counter()
-        if state["t_start"] is not None and time.perf_counter() - state["t_start"] >= duration_s:
-            state["t_end"] = time.perf_counter()
-            state["stop"] = True
+        state['n'] += 1
+        state['last'] = time.monotonic()
+        if state['n'] == warmup:
+            state['t_start'] = time.perf_counter()
+        if state['t_start'] is not None and time.perf_counter() - state['t_start'] >= duration_s:
+            state['t_end'] = time.perf_counter()
+            state['stop'] = True
             return
         pub.publish(m)
 
@@ -280,20 +285,20 @@ def _ping(context, executor, ping_topic: str, pong_topic: str, duration_s: float
         if time.monotonic() > deadline:
             executor.remove_node(node)
             node.destroy_node()
-            raise RuntimeError("ping-pong peers did not discover each other")
+            raise RuntimeError('ping-pong peers did not discover each other')
     time.sleep(0.2)  # let the reverse match settle too
     pub.publish(msg)
-    state["last"] = time.monotonic()
-    while not state["stop"]:
+    state['last'] = time.monotonic()
+    while not state['stop']:
         executor.spin_once(timeout_sec=0.1)
-        if time.monotonic() - state["last"] > 1.0:   # a lost message: start the ball again
-            state["last"] = time.monotonic()
+        if time.monotonic() - state['last'] > 1.0:   # a lost message: start the ball again
+            state['last'] = time.monotonic()
             pub.publish(msg)
     executor.remove_node(node)
     node.destroy_node()
-    trips = state["n"] - warmup
-    elapsed = state["t_end"] - state["t_start"]
-    return {"round_trips_per_s": trips / elapsed, "round_trips": trips, "elapsed_s": elapsed}
+    trips = state['n'] - warmup
+    elapsed = state['t_end'] - state['t_start']
+    return {'round_trips_per_s': trips / elapsed, 'round_trips': trips, 'elapsed_s': elapsed}
 
 
 def ping_pong_same_process(executor_name: str, duration_s: float) -> dict:
@@ -304,7 +309,7 @@ def ping_pong_same_process(executor_name: str, duration_s: float) -> dict:
     rclpy.init(context=ctx)
     try:
         ex = _make_executor(executor_name, ctx)
-        ping_topic, pong_topic = _topics(f"same_{executor_name}")
+        ping_topic, pong_topic = _topics(f'same_{executor_name}')
         echo = _echo_node(ctx, ping_topic, pong_topic)
         ex.add_node(echo)
         res = _ping(ctx, ex, ping_topic, pong_topic, duration_s)
@@ -320,8 +325,8 @@ def ping_pong_two_processes(executor_name: str, duration_s: float) -> dict:
     import rclpy
     from rclpy.context import Context
 
-    ping_topic, pong_topic = _topics(f"two_{executor_name}")
-    child = subprocess.Popen([sys.executable, "-m", "cnc_friction.cli.benchmark", "--echo-server",
+    ping_topic, pong_topic = _topics(f'two_{executor_name}')
+    child = subprocess.Popen([sys.executable, '-m', 'cnc_friction.cli.benchmark', '--echo-server',
                               ping_topic, pong_topic, executor_name],
                              stdin=subprocess.PIPE, env=dict(os.environ))
     ctx = Context()
@@ -376,13 +381,13 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
 
     mod = graph_link.graph_module()
     what = {
-        "graph_lockstep_one_process": "servo samples per second through the graph in lock "
-                                      "step, all nodes in one process (circle, mode none)",
-        "graph_lockstep_processes": "the same with one process per node",
-        "graph_realtime": "real-time mode: servo period jitter p99 and share of missed periods",
+        'graph_lockstep_one_process': 'servo samples per second through the graph in lock '
+                                      'step, all nodes in one process (circle, mode none)',
+        'graph_lockstep_processes': 'the same with one process per node',
+        'graph_realtime': 'real-time mode: servo period jitter p99 and share of missed periods',
     }
     if mod is None:
-        return {k: _unavailable(w, "cnc_friction.nodes.graph not available yet")
+        return {k: _unavailable(w, 'cnc_friction.nodes.graph not available yet')
                 for k, w in what.items()}
     from .benchmark_graph import benchmark_graph
     return benchmark_graph(mod, what, quick=quick, realtime_s=realtime_s, progress=progress)
@@ -394,8 +399,10 @@ LEARNING_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 
 
 def learning_figures(learners, progress) -> dict:
-    """Both learners on the one-process graph in lock step: trials, simulated machine time,
-    wall time, and the final indicators on the circles R = 25 mm (Tables 3 and 4)."""
+    """
+    Both learners on the one-process graph in lock step: trials, simulated machine time,
+    wall time, and the final indicators on the circles R = 25 mm (Tables 3 and 4).
+    """
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions
     from ..core.trajectory import circle, mm_min_to_m_s
@@ -406,50 +413,50 @@ def learning_figures(learners, progress) -> dict:
     try:
         base = {}
         for f in LEARNING_FEEDS_MM_MIN:
-            _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), "none")
+            _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), 'none')
             base[f] = ind
         for name in learners:
-            progress(f"learning on the graph, learner {name}")
+            progress(f'learning on the graph, learner {name}')
             learned, stats = machine.learn(LearningSettings(learner=name))
             fns = learned_pulse_functions(learned)
             cells = {}
             for f in LEARNING_FEEDS_MM_MIN:
-                _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), "pulse", fns)
-                cells[f"{f:g}"] = {k: ind[k] for k in ind if k.endswith("_um")
-                                   and not k.endswith("per_reversal")}
-                cells[f"{f:g}"]["min_reduction_pct"] = min(
-                    100.0 * (1.0 - ind[k] / base[f][k]) for k in cells[f"{f:g}"]
-                    if k[0] in "xy" and k[1] == "_" and base[f][k])
-            out[f"learning_{name}"] = {
-                "value": stats["trials"], "unit": "trials",
-                "what": f"{name} learner, default settings, one-process graph in lock step",
-                "trials": stats["trials"], "machine_time_s": stats["machine_time_s"],
-                "wall_time_s": stats["wall_time_s"], "circles": cells,
-                "detail_text": f" ({stats['machine_time_s']:.0f} s machine time, "
+                _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), 'pulse', fns)
+                cells[f'{f:g}'] = {k: ind[k] for k in ind if k.endswith('_um')
+                                   and not k.endswith('per_reversal')}
+                cells[f'{f:g}']['min_reduction_pct'] = min(
+                    100.0 * (1.0 - ind[k] / base[f][k]) for k in cells[f'{f:g}']
+                    if k[0] in 'xy' and k[1] == '_' and base[f][k])
+            out[f'learning_{name}'] = {
+                'value': stats['trials'], 'unit': 'trials',
+                'what': f'{name} learner, default settings, one-process graph in lock step',
+                'trials': stats['trials'], 'machine_time_s': stats['machine_time_s'],
+                'wall_time_s': stats['wall_time_s'], 'circles': cells,
+                'detail_text': f" ({stats['machine_time_s']:.0f} s machine time, "
                                f"{stats['wall_time_s']:.0f} s wall time, smallest reduction "
                                f"over the circles' eight indicators "
                                f"{min(c['min_reduction_pct'] for c in cells.values()):.0f} %)"}
     finally:
         machine.close()
-    if "learning_efficient" in out and "learning_paper" in out:
-        e, p = out["learning_efficient"], out["learning_paper"]
-        out["learning_trial_ratio"] = {
-            "value": e["trials"] / p["trials"], "unit": "efficient / paper trials",
-            "what": "goal <= 0.25 with indicators no worse"}
+    if 'learning_efficient' in out and 'learning_paper' in out:
+        e, p = out['learning_efficient'], out['learning_paper']
+        out['learning_trial_ratio'] = {
+            'value': e['trials'] / p['trials'], 'unit': 'efficient / paper trials',
+            'what': 'goal <= 0.25 with indicators no worse'}
     return out
 
 
 # ----------------------------------------------------------------------------- output
 
 def _print_report(res: dict) -> None:
-    a = res["figures"]["servo_period_cost"]
-    prog = a["program"]
+    a = res['figures']['servo_period_cost']
+    prog = a['program']
     print(f"(a) core servo period cost: plant + controller, both axes, "
           f"{prog['samples']} periods of a circle R = {prog['radius_mm']:g} mm at "
           f"F = {prog['feed_mm_min']:g} mm/min (best of {a['repeats']} runs)")
-    for mode, m in a["modes"].items():
-        s = m["per_step"]
-        ok = "ok" if m["with_recording_mean_us"] <= SERVO_GOAL_US else "ABOVE GOAL"
+    for mode, m in a['modes'].items():
+        s = m['per_step']
+        ok = 'ok' if m['with_recording_mean_us'] <= SERVO_GOAL_US else 'ABOVE GOAL'
         print(f"    mode {mode:<6s} with recording {m['with_recording_mean_us']:6.2f} us/period"
               f" (goal <= {SERVO_GOAL_US:g} us: {ok}), without {m['without_recording_mean_us']:6.2f}"
               f" us/period, recording {m['recording_overhead_mean_us']:5.2f} us/period")
@@ -457,96 +464,96 @@ def _print_report(res: dict) -> None:
               f"p99 {s['p99_us']:.2f} us, max {s['max_us']:.1f} us (plant "
               f"{s['plant_mean_us']:.2f} us, controller {s['controller_mean_us']:.2f} us; "
               f"timer {s['timer_overhead_us_per_call'] * 1e3:.0f} ns/call included)")
-    print("(b) middleware and graph")
-    for key, f in res["figures"].items():
-        if key == "servo_period_cost":
+    print('(b) middleware and graph')
+    for key, f in res['figures'].items():
+        if key == 'servo_period_cost':
             continue
-        if f.get("value") is None:
+        if f.get('value') is None:
             print(f"    {key}: {f.get('status', 'failed')} ({f.get('reason', '')})")
         else:
-            extra = f.get("detail_text", "")
-            v = f["value"]
-            text = f"{v:,.0f}" if abs(v) >= 100 else f"{v:.3g}"
+            extra = f.get('detail_text', '')
+            v = f['value']
+            text = f'{v:,.0f}' if abs(v) >= 100 else f'{v:.3g}'
             print(f"    {key}: {text} {f['unit']}{extra}  - {f['what']}")
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="benchmark",
-        description="Speed figures of the core servo loop, the middleware and the graph; "
-                    "each printed with its unit and written as JSON.")
-    p.add_argument("--out", default=os.path.join("out", "benchmark.json"), metavar="FILE",
-                   help="JSON output (default out/benchmark.json)")
-    p.add_argument("--quick", action="store_true",
-                   help="shorter runs: 2 repeats, 2 s ping-pong, 5 s real-time")
-    p.add_argument("--duration-s", type=float, default=10.0,
-                   help="simulated length of the servo cost circle (default 10 s)")
-    p.add_argument("--ping-pong-s", type=float, default=None,
-                   help="length of each ping-pong measurement (default 5 s, --quick 2 s)")
-    p.add_argument("--realtime-s", type=float, default=None,
-                   help="length of the real-time jitter run (default 60 s, --quick 5 s)")
-    p.add_argument("--core-only", action="store_true", help="only figure (a)")
-    p.add_argument("--learning", choices=("none", "efficient", "both"), default="both",
+        prog='benchmark',
+        description='Speed figures of the core servo loop, the middleware and the graph; '
+                    'each printed with its unit and written as JSON.')
+    p.add_argument('--out', default=os.path.join('out', 'benchmark.json'), metavar='FILE',
+                   help='JSON output (default out/benchmark.json)')
+    p.add_argument('--quick', action='store_true',
+                   help='shorter runs: 2 repeats, 2 s ping-pong, 5 s real-time')
+    p.add_argument('--duration-s', type=float, default=10.0,
+                   help='simulated length of the servo cost circle (default 10 s)')
+    p.add_argument('--ping-pong-s', type=float, default=None,
+                   help='length of each ping-pong measurement (default 5 s, --quick 2 s)')
+    p.add_argument('--realtime-s', type=float, default=None,
+                   help='length of the real-time jitter run (default 60 s, --quick 5 s)')
+    p.add_argument('--core-only', action='store_true', help='only figure (a)')
+    p.add_argument('--learning', choices=('none', 'efficient', 'both'), default='both',
                    help="learning figures on the graph: both learners (default; the paper's "
                         "takes several minutes), the efficient one, or none")
-    p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS domain for the ROS figures (default: 1 + pid %% 100, away "
-                        "from other graphs)")
-    p.add_argument("--json", action="store_true", help="print the JSON instead of the report")
-    p.add_argument("--echo-server", nargs=3, help=argparse.SUPPRESS)
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS domain for the ROS figures (default: 1 + pid %% 100, away '
+                        'from other graphs)')
+    p.add_argument('--json', action='store_true', help='print the JSON instead of the report')
+    p.add_argument('--echo-server', nargs=3, help=argparse.SUPPRESS)
     short_metavars(p)
     return p
 
 
 def run(args) -> dict:
     if args.duration_s <= 0:
-        raise CliError("--duration-s must be > 0", 2)
+        raise CliError('--duration-s must be > 0', 2)
     pp_s = args.ping_pong_s or (2.0 if args.quick else 5.0)
     rt_s = args.realtime_s or (5.0 if args.quick else 60.0)
-    log = (lambda s: None) if args.json else (lambda s: eprint(f"benchmark: {s}"))
-    figures = {"servo_period_cost": servo_period_cost(
+    log = (lambda s: None) if args.json else (lambda s: eprint(f'benchmark: {s}'))
+    figures = {'servo_period_cost': servo_period_cost(
         args.duration_s, repeats=2 if args.quick else 5, progress=log)}
-    figures["servo_period_cost"].update(
-        {"value": figures["servo_period_cost"]["modes"]["none"]["with_recording_mean_us"],
-         "unit": "us/period", "goal": f"<= {SERVO_GOAL_US:g} us",
-         "what": "mean wall time per servo period, plant + controller, both axes, "
-                 "with recording, mode none"})
+    figures['servo_period_cost'].update(
+        {'value': figures['servo_period_cost']['modes']['none']['with_recording_mean_us'],
+         'unit': 'us/period', 'goal': f'<= {SERVO_GOAL_US:g} us',
+         'what': 'mean wall time per servo period, plant + controller, both axes, '
+                 'with recording, mode none'})
     domain = None
     if not args.core_only:
         domain = _ros_env(args.domain_id)
         log(f"ROS figures in domain {domain}, discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
         graph_exec = _graph_executor_name()
-        for ex_name in ("single", "events"):
-            label = {"single": "SingleThreadedExecutor", "events": "EventsExecutor"}[ex_name]
-            tag = " (the graph's executor)" if ex_name == graph_exec else ""
-            for where, fn in (("same_process", ping_pong_same_process),
-                              ("two_processes", ping_pong_two_processes)):
-                key = f"ping_pong_{ex_name}_{where}"
+        for ex_name in ('single', 'events'):
+            label = {'single': 'SingleThreadedExecutor', 'events': 'EventsExecutor'}[ex_name]
+            tag = " (the graph's executor)" if ex_name == graph_exec else ''
+            for where, fn in (('same_process', ping_pong_same_process),
+                              ('two_processes', ping_pong_two_processes)):
+                key = f'ping_pong_{ex_name}_{where}'
                 what = (f"bare rclpy ping-pong, JointState, {label}{tag}, "
                         f"{where.replace('_', ' ')}")
-                log(f"{what} ({pp_s:g} s)")
+                log(f'{what} ({pp_s:g} s)')
                 try:
                     r = fn(ex_name, pp_s)
-                    figures[key] = _figure(r["round_trips_per_s"], "round trips/s", what,
+                    figures[key] = _figure(r['round_trips_per_s'], 'round trips/s', what,
                                            detail=r)
                 except Exception as exc:   # a figure that cannot be measured is reported
-                    figures[key] = {"value": None, "unit": "round trips/s", "what": what,
-                                    "status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
+                    figures[key] = {'value': None, 'unit': 'round trips/s', 'what': what,
+                                    'status': 'failed', 'reason': f'{type(exc).__name__}: {exc}'}
         figures.update(graph_figures(args.quick, rt_s, progress=log))
-        if args.learning != "none":
-            learners = ("efficient", "paper") if args.learning == "both" else ("efficient",)
+        if args.learning != 'none':
+            learners = ('efficient', 'paper') if args.learning == 'both' else ('efficient',)
             try:
                 figures.update(learning_figures(learners, log))
             except Exception as exc:   # reported, not raised: the other figures stand
-                figures["learning_efficient"] = {"value": None, "unit": "trials",
-                                                 "what": "learning on the graph",
-                                                 "status": "failed",
-                                                 "reason": f"{type(exc).__name__}: {exc}"}
+                figures['learning_efficient'] = {'value': None, 'unit': 'trials',
+                                                 'what': 'learning on the graph',
+                                                 'status': 'failed',
+                                                 'reason': f'{type(exc).__name__}: {exc}'}
     from .. import __version__
-    return {"schema": SCHEMA, "quick": bool(args.quick), "ros_domain_id": domain,
-            "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(),
-                        "platform": platform.platform(), "cnc_friction": __version__},
-            "figures": figures}
+    return {'schema': SCHEMA, 'quick': bool(args.quick), 'ros_domain_id': domain,
+            'machine': {'cpu_count': os.cpu_count(), 'python': platform.python_version(),
+                        'platform': platform.platform(), 'cnc_friction': __version__},
+            'figures': figures}
 
 
 def main(argv=None) -> int:
@@ -561,18 +568,18 @@ def main(argv=None) -> int:
         res = run(args)
         write_json(args.out, res)
     except CliError as exc:
-        eprint(f"benchmark: error: {exc}")
+        eprint(f'benchmark: error: {exc}')
         return exc.code
     except KeyboardInterrupt:
-        eprint("benchmark: interrupted")
+        eprint('benchmark: interrupted')
         return 130
     if args.json:
         print(dumps(res))
     else:
         _print_report(res)
-        print(f"written: {args.out}")
+        print(f'written: {args.out}')
     return 0
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     sys.exit(main())

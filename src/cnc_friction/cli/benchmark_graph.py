@@ -1,5 +1,7 @@
-"""The benchmark's graph figures: lock-step rates in one process and in one process per
-node, and the real-time period jitter (``cnc-friction benchmark``; needs ROS)."""
+"""
+The benchmark's graph figures: lock-step rates in one process and in one process per
+node, and the real-time period jitter (``cnc-friction benchmark``; needs ROS).
+"""
 from __future__ import annotations
 
 import math
@@ -28,13 +30,13 @@ def circle_of_duration(duration_s: float):
 
 
 def _lockstep_rate(client, program) -> dict:
-    client.run_motion(program, mode="none")        # warm-up: first-message costs
+    client.run_motion(program, mode='none')        # warm-up: first-message costs
     t0 = time.perf_counter()
-    record, _ = client.run_motion(program, mode="none")
+    record, _ = client.run_motion(program, mode='none')
     elapsed = time.perf_counter() - t0
     n = len(record)
-    return {"samples_per_s": n / elapsed, "samples": n, "elapsed_s": elapsed,
-            "real_time_factor": n * program.sample_period_s / elapsed}
+    return {'samples_per_s': n / elapsed, 'samples': n, 'elapsed_s': elapsed,
+            'real_time_factor': n * program.sample_period_s / elapsed}
 
 
 def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=None,
@@ -47,54 +49,54 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     log = progress or (lambda s: None)
     radius_m = 0.005 if quick else 0.025
     program = trajectory.circle(radius_m, trajectory.mm_min_to_m_s(1000.0))
-    desc = f"circle R = {radius_m * 1e3:g} mm, F = 1000 mm/min, {len(program)} samples"
+    desc = f'circle R = {radius_m * 1e3:g} mm, F = 1000 mm/min, {len(program)} samples'
     out = {}
-    ns = f"/cnc_friction_benchmark_{os.getpid()}"
+    ns = f'/cnc_friction_benchmark_{os.getpid()}'
 
     # One process: the four nodes on the graph's executor thread, the client here.
-    key = "graph_lockstep_one_process"
+    key = 'graph_lockstep_one_process'
     log(what[key])
     ctx = new_context(domain_id)
     try:
-        with mod.running_graph(ns + "_a", ctx, 20.0) as (_, client):
+        with mod.running_graph(ns + '_a', ctx, 20.0) as (_, client):
             out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
     except Exception as exc:
-        out[key] = _failed(what[key], "samples/s", exc)
+        out[key] = _failed(what[key], 'samples/s', exc)
     finally:
         rclpy.try_shutdown(context=ctx)
 
     # One process per node (the console scripts); the client in this process.
-    key = "graph_lockstep_processes"
+    key = 'graph_lockstep_processes'
     log(what[key])
     from ..nodes.processes import process_env
     env = process_env(domain_id)
     procs = []
     ctx = new_context(domain_id)
     try:
-        procs = start_node_processes(ns + "_b", env=env, quiet=True)
-        client = mod.GraphClient(ns + "_b", context=ctx)
+        procs = start_node_processes(ns + '_b', env=env, quiet=True)
+        client = mod.GraphClient(ns + '_b', context=ctx)
         try:
             if not client.wait_for_graph(30.0):
-                raise TimeoutError("graph processes not ready within 30 s")
+                raise TimeoutError('graph processes not ready within 30 s')
             out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
         finally:
             client.close()
     except Exception as exc:
-        out[key] = _failed(what[key], "samples/s", exc)
+        out[key] = _failed(what[key], 'samples/s', exc)
     finally:
         stop_node_processes(procs)
         rclpy.try_shutdown(context=ctx)
 
     # Real time in one process: a circle lasting realtime_s, the plant's wall timer at Ts.
-    key = "graph_realtime"
-    log(f"{what[key]} ({realtime_s:g} s)")
+    key = 'graph_realtime'
+    log(f'{what[key]} ({realtime_s:g} s)')
     ctx = new_context(domain_id)
     try:
-        with mod.running_graph(ns + "_c", ctx, 20.0, clock_mode="real_time") as (graph,
+        with mod.running_graph(ns + '_c', ctx, 20.0, clock_mode='real_time') as (graph,
                                                                                   client):
             out[key] = _realtime(graph, client, circle_of_duration(realtime_s), what[key])
     except Exception as exc:
-        out[key] = _failed(what[key], "us", exc)
+        out[key] = _failed(what[key], 'us', exc)
     finally:
         rclpy.try_shutdown(context=ctx)
     return out
@@ -102,18 +104,19 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
 
 def _rate_figure(r: dict, what: str, desc: str) -> dict:
     """A lock-step rate (``_lockstep_rate``) as a benchmark figure."""
-    return {"value": r["samples_per_s"], "unit": "samples/s", "what": what,
-            "detail": dict(r, program=desc),
-            "detail_text": f" ({r['real_time_factor']:.1f}x real time; {desc})"}
+    return {'value': r['samples_per_s'], 'unit': 'samples/s', 'what': what,
+            'detail': dict(r, program=desc),
+            'detail_text': f" ({r['real_time_factor']:.1f}x real time; {desc})"}
 
 
 def _failed(what: str, unit: str, exc: BaseException) -> dict:
-    return {"value": None, "unit": unit, "what": what, "status": "failed",
-            "reason": f"{type(exc).__name__}: {exc}"}
+    return {'value': None, 'unit': unit, 'what': what, 'status': 'failed',
+            'reason': f'{type(exc).__name__}: {exc}'}
 
 
 def _realtime(graph, client, program, what: str) -> dict:
-    """Period jitter at the plant: the wall time of every servo step it takes.
+    """
+    Period jitter at the plant: the wall time of every servo step it takes.
 
     The plant's timer callback steps through ``_step``; wrapping that instance method is
     the one place that sees each period as the plant does (no middleware in between).
@@ -133,14 +136,14 @@ def _realtime(graph, client, program, what: str) -> dict:
     plant._step = timed_step
     try:
         t0 = time.perf_counter()
-        record, _ = client.run_motion(program, mode="none")
+        record, _ = client.run_motion(program, mode='none')
         elapsed = time.perf_counter() - t0
     finally:
         plant._step = original
     with lock:
         t = list(stamps)
     if len(t) < 3:
-        raise RuntimeError("too few real-time periods recorded")
+        raise RuntimeError('too few real-time periods recorded')
     dt = [b - a for a, b in zip(t, t[1:])]
     dev = sorted(abs(d - ts) for d in dt)
     span = t[-1] - t[0]
@@ -148,12 +151,12 @@ def _realtime(graph, client, program, what: str) -> dict:
     missed = max(0.0, 1.0 - (len(t) - 1) / expected)
     late = sum(1 for d in dt if d > 1.5 * ts) / len(dt)
     p99 = dev[min(len(dev) - 1, int(0.99 * len(dev)))]
-    return {"value": p99 * 1e6, "unit": "us", "what": what + " (p99 |period - Ts|)",
-            "detail": {"periods": len(dt), "span_s": span, "Ts_s": ts,
-                       "jitter_p50_us": statistics.median(dev) * 1e6,
-                       "jitter_p99_us": p99 * 1e6, "jitter_max_us": dev[-1] * 1e6,
-                       "mean_period_us": statistics.fmean(dt) * 1e6,
-                       "missed_period_share": missed,
-                       "late_period_share": late,
-                       "motion_samples": len(record), "motion_wall_s": elapsed},
-            "detail_text": f", missed periods {missed:.2%}, late (> 1.5 Ts) {late:.2%}"}
+    return {'value': p99 * 1e6, 'unit': 'us', 'what': what + ' (p99 |period - Ts|)',
+            'detail': {'periods': len(dt), 'span_s': span, 'Ts_s': ts,
+                       'jitter_p50_us': statistics.median(dev) * 1e6,
+                       'jitter_p99_us': p99 * 1e6, 'jitter_max_us': dev[-1] * 1e6,
+                       'mean_period_us': statistics.fmean(dt) * 1e6,
+                       'missed_period_share': missed,
+                       'late_period_share': late,
+                       'motion_samples': len(record), 'motion_wall_s': elapsed},
+            'detail_text': f', missed periods {missed:.2%}, late (> 1.5 Ts) {late:.2%}'}

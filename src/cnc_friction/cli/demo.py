@@ -1,4 +1,5 @@
-"""``demo``: the job a user of this project comes for.
+"""
+``demo``: the job a user of this project comes for.
 
 1. The calibration table (core runner, seconds): the uncompensated plant against Table 3.
 2. The embedded node graph (one process, lock step) comes up; the Figure 6 flow runs from
@@ -20,17 +21,17 @@ from .progress import StageProgress
 def add_arguments(p) -> None:
     from .calibrate import add_arguments as add_calibration
     add_calibration(p, demo=True)
-    p.add_argument("--machine", choices=("graph", "core"), default="graph",
-                   help="where the experiments run: the embedded one-process node graph "
-                        "(default) or the core runner alone (same numbers, faster)")
-    p.add_argument("--learner", choices=("efficient", "paper"), default="efficient",
-                   help="learner for the experiments (default efficient)")
-    p.add_argument("--compare-paper-learner", action="store_true",
+    p.add_argument('--machine', choices=('graph', 'core'), default='graph',
+                   help='where the experiments run: the embedded one-process node graph '
+                        '(default) or the core runner alone (same numbers, faster)')
+    p.add_argument('--learner', choices=('efficient', 'paper'), default='efficient',
+                   help='learner for the experiments (default efficient)')
+    p.add_argument('--compare-paper-learner', action='store_true',
                    help="also run the paper's learner and report both (slow: ~1700 trials)")
-    p.add_argument("--bag", action="store_true",
-                   help="record every run as a rosbag2 in <out>/bag (rosbags package)")
-    p.add_argument("--skip-calibration", action="store_true",
-                   help="go straight to the experiments")
+    p.add_argument('--bag', action='store_true',
+                   help='record every run as a rosbag2 in <out>/bag (rosbags package)')
+    p.add_argument('--skip-calibration', action='store_true',
+                   help='go straight to the experiments')
 
 
 class ProgressBar:
@@ -41,7 +42,7 @@ class ProgressBar:
 
     def __call__(self, done, total, text, elapsed_s):
         # Off a terminal the learner's every trial would be a line: its stages are enough.
-        if not self._progress.tty and text.startswith("learning:"):
+        if not self._progress.tty and text.startswith('learning:'):
             return
         self._progress.update(done, total, text, elapsed_s=elapsed_s)
 
@@ -49,62 +50,62 @@ class ProgressBar:
         self._progress.close()
 
 
-SUMMARY_MODES = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
-SUMMARY_HEADERS = ["none", "DOB paper", "DOB", "pulse", "pos. pulse", "friction-free", "red. %"]
+SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
+SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'pos. pulse', 'friction-free', 'red. %']
 
 
 def summary_tables(results: dict) -> str:
-    keys = (("contour_error_peak_um", "peak contour"), ("tracking_error_abs_peak_um", "abs peak"),
-            ("tracking_error_rms_um", "RMS"), ("tracking_error_abs_mean_um", "abs mean"))
+    keys = (('contour_error_peak_um', 'peak contour'), ('tracking_error_abs_peak_um', 'abs peak'),
+            ('tracking_error_rms_um', 'RMS'), ('tracking_error_abs_mean_um', 'abs mean'))
     out = []
-    for axis in ("x", "y"):
+    for axis in ('x', 'y'):
         rows = []
-        for c in results.get("circle", []):
-            m = c["modes"]
+        for c in results.get('circle', []):
+            m = c['modes']
             for k, label in keys:
-                none = m["none"][f"{axis}_{k}"]
+                none = m['none'][f'{axis}_{k}']
                 row = [f"{c['feed_mm_min']:g}", label]
                 for mode in SUMMARY_MODES:
-                    row.append(fmt(m[mode][f"{axis}_{k}"]))
-                p = m["pulse"][f"{axis}_{k}"]
-                row.append(fmt(100.0 * (1.0 - p / none), 0) if none else "-")
+                    row.append(fmt(m[mode][f'{axis}_{k}']))
+                p = m['pulse'][f'{axis}_{k}']
+                row.append(fmt(100.0 * (1.0 - p / none), 0) if none else '-')
                 rows.append(row)
-        out.append(f"Circles R = 25 mm, reversals of {axis.upper()} (um); red. = pulse vs none (%)")
-        out.append(table(["F mm/min", "indicator"] + SUMMARY_HEADERS, rows))
-        out.append("")
+        out.append(f'Circles R = 25 mm, reversals of {axis.upper()} (um); red. = pulse vs none (%)')
+        out.append(table(['F mm/min', 'indicator'] + SUMMARY_HEADERS, rows))
+        out.append('')
     rows = []
-    for s in results.get("s_curve", []):
-        m, a = s["modes"], s["axis"]
+    for s in results.get('s_curve', []):
+        m, a = s['modes'], s['axis']
         for k, label in keys[1:]:
-            none = m["none"][f"{a}_{k}"]
-            rows.append([s["name"], label] + [fmt(m[mode][f"{a}_{k}"]) for mode in
+            none = m['none'][f'{a}_{k}']
+            rows.append([s['name'], label] + [fmt(m[mode][f'{a}_{k}']) for mode in
                                               SUMMARY_MODES] +
-                [fmt(100.0 * (1.0 - m["pulse"][f"{a}_{k}"] / none), 0) if none else "-"])
+                [fmt(100.0 * (1.0 - m['pulse'][f'{a}_{k}'] / none), 0) if none else '-'])
     if rows:
-        out.append("S-curves on X (um)")
-        out.append(table(["motion", "indicator"] + SUMMARY_HEADERS, rows))
-        out.append("")
+        out.append('S-curves on X (um)')
+        out.append(table(['motion', 'indicator'] + SUMMARY_HEADERS, rows))
+        out.append('')
     from ..experiments.report import comparisons
     comp = comparisons(results)
-    if comp["paper"]["cells"]:
-        p, h = comp["paper"], comp["honest"]
+    if comp['paper']['cells']:
+        p, h = comp['paper'], comp['honest']
         out.append(f"The paper's comparison (pulse vs dob_paper, Tables 3/4 reproduced): pulse "
                    f"better in {p['pulse_wins']} of {p['cells']} cells")
         out.append(f"The honest comparison (pulse vs the well-designed dob): pulse better in "
                    f"{h['pulse_wins']} of {h['cells']} cells")
-        for r in h["losses"]:
+        for r in h['losses']:
             out.append(f"  dob wins {r['text']} {r['indicator']}: dob {fmt(r['dob_um'])} um, "
                        f"pulse {fmt(r['pulse_um'])} um ({r['reason']})")
-        out.append("")
-    learn = results.get("learning", {})
+        out.append('')
+    learn = results.get('learning', {})
     if learn:
         out.append(f"Learning ({learn.get('learner')}): {learn.get('trials')} trials, "
                    f"{fmt(learn.get('machine_time_s'), 1)} s machine time, "
                    f"{fmt(learn.get('wall_time_s'), 1)} s wall time")
-        for name, st in learn.get("comparison", {}).items():
+        for name, st in learn.get('comparison', {}).items():
             out.append(f"  {name} learner: {st['trials']} trials, "
                        f"{fmt(st['machine_time_s'], 1)} s machine, {fmt(st['wall_time_s'], 1)} s wall")
-    tv = results.get("time_varying")
+    tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
                    f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um with the "
@@ -112,7 +113,7 @@ def summary_tables(results: dict) -> str:
                    f"reversals, relearned in {tv['relearn_trials']} trials "
                    f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
                    f"{tv['first_trials']}) -> J_x {fmt(tv['after_relearning']['J_x_um'])} um")
-    return "\n".join(out)
+    return '\n'.join(out)
 
 
 def cmd_demo(args) -> int:
@@ -126,9 +127,9 @@ def cmd_demo(args) -> int:
     bar = ProgressBar(args.quiet)
     if not args.quiet:
         eprint(f"experiments on the {'embedded node graph (one process, lock step)' if args.machine == 'graph' else 'core runner'}")
-    if args.machine == "graph":
+    if args.machine == 'graph':
         from ..experiments.machine import GraphMachine
-        machine = GraphMachine(functions_dir=os.path.join(args.out, "learned"))
+        machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'))
     else:
         from ..experiments.machine import CoreMachine
         machine = CoreMachine()
@@ -142,14 +143,14 @@ def cmd_demo(args) -> int:
     if not args.quick:
         from ..experiments.calibration import dob_bandwidth_sweep
         if not args.quiet:
-            eprint("observer bandwidth sweep (core runner, four feeds)")
-        results["dob_bandwidth_sweep"] = dob_bandwidth_sweep()
-    results["settings"]["wall_time_s"] = time.monotonic() - t0
+            eprint('observer bandwidth sweep (core runner, four feeds)')
+        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep()
+    results['settings']['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))
     if args.bag:
         from ..experiments.bag import write_bag
-        write_bag(os.path.join(args.out, "bag"), records,
+        write_bag(os.path.join(args.out, 'bag'), records,
                   progress=None if args.quiet else lambda t: eprint(t))
     print(summary_tables(results))
     print(f"\nreport: {os.path.join(args.out, 'report.md')}  ({time.monotonic() - t0:.0f} s)")

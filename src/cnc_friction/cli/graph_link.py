@@ -1,4 +1,5 @@
-"""The CLI's only door to the node graph (cnc_friction.nodes.graph), guarded.
+"""
+The CLI's only door to the node graph (cnc_friction.nodes.graph), guarded.
 
 Everything here imports the graph module lazily and tolerates its absence, so the
 embedded commands work on a checkout without nodes and start without rclpy.
@@ -11,9 +12,9 @@ import time
 
 from .common import CliError, eprint
 
-GRAPH_MODULE = "cnc_friction.nodes.graph"
-NODE_EXECUTABLES = ("worktable_plant", "slave_controller", "learning_supervisor",
-                    "performance_monitor")
+GRAPH_MODULE = 'cnc_friction.nodes.graph'
+NODE_EXECUTABLES = ('worktable_plant', 'slave_controller', 'learning_supervisor',
+                    'performance_monitor')
 # Auto-detection only looks for the slave's node this long before running embedded, so a
 # plain `run` without a graph stays quick; --graph waits the full --graph-timeout-s.
 PRESENCE_CHECK_S = 1.0
@@ -26,9 +27,9 @@ def graph_module():
     except ModuleNotFoundError as exc:
         # Only a missing graph module (or ROS) counts as absent; a broken import inside it
         # is a bug that should surface, not silently fall back to the embedded runner.
-        if exc.name and (GRAPH_MODULE.startswith(exc.name) or exc.name.split(".")[0] in (
-                "rclpy", "rcl_interfaces", "std_srvs", "std_msgs", "trajectory_msgs",
-                "sensor_msgs", "diagnostic_msgs", "rosgraph_msgs")):
+        if exc.name and (GRAPH_MODULE.startswith(exc.name) or exc.name.split('.')[0] in (
+                'rclpy', 'rcl_interfaces', 'std_srvs', 'std_msgs', 'trajectory_msgs',
+                'sensor_msgs', 'diagnostic_msgs', 'rosgraph_msgs')):
             return None
         raise
 
@@ -36,24 +37,26 @@ def graph_module():
 def require_graph_module():
     mod = graph_module()
     if mod is None:
-        raise CliError(f"no graph support here: {GRAPH_MODULE} (or rclpy) is not available")
+        raise CliError(f'no graph support here: {GRAPH_MODULE} (or rclpy) is not available')
     return mod
 
 
 def _namespace(ns: str) -> str:
     if not ns:
-        return ""
-    return ns if ns.startswith("/") else "/" + ns
+        return ''
+    return ns if ns.startswith('/') else '/' + ns
 
 
-def find_graph(timeout_s: float, required: bool, namespace: str = ""):
-    """A connected GraphClient when a running graph answers, else None (or CliError when
-    ``required``). Without ``required`` only a short presence check is made first."""
+def find_graph(timeout_s: float, required: bool, namespace: str = ''):
+    """
+    A connected GraphClient when a running graph answers, else None (or CliError when
+    ``required``). Without ``required`` only a short presence check is made first.
+    """
     mod = graph_module()
     if mod is None:
         if required:
-            raise CliError(f"--graph: {GRAPH_MODULE} (or rclpy) is not available; "
-                           "use --embedded")
+            raise CliError(f'--graph: {GRAPH_MODULE} (or rclpy) is not available; '
+                           'use --embedded')
         return None
     ns = _namespace(namespace)
     # A context of our own, shut down in close(): rclpy's default context cannot be
@@ -67,7 +70,7 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ""):
     client._cli_context = ctx
     try:
         if not required:
-            slave = getattr(mod, "SLAVE", "slave_controller")
+            slave = getattr(mod, 'SLAVE', 'slave_controller')
             want_ns = client.node.get_namespace()
             seen = client.spin_until(lambda: any(
                 n == slave and s == want_ns
@@ -98,7 +101,7 @@ def close(client) -> None:
     try:
         client.close()
     finally:
-        _shutdown(getattr(client, "_cli_context", None))
+        _shutdown(getattr(client, '_cli_context', None))
 
 
 def new_context(domain_id: int | None):
@@ -122,28 +125,28 @@ def run_motion(client, program, mode: str, functions):
     try:
         return client.run_motion(program, mode=mode, functions=functions)
     except (TimeoutError, RuntimeError) as exc:
-        raise CliError(f"graph: {exc}") from None
+        raise CliError(f'graph: {exc}') from None
     except ValueError as exc:   # the slave refused the mode or the pulse parameters
-        raise CliError(f"graph: {exc}", 2) from None
+        raise CliError(f'graph: {exc}', 2) from None
 
 
 def set_mode(client, mode: str) -> str:
     try:
         client.set_compensation(mode=mode)
-        got = client.get_parameters("slave_controller", ["compensation.mode"])
+        got = client.get_parameters('slave_controller', ['compensation.mode'])
     except (TimeoutError, RuntimeError) as exc:
-        raise CliError(f"graph: {exc}") from None
+        raise CliError(f'graph: {exc}') from None
     except ValueError as exc:
-        raise CliError(f"graph: {exc}", 2) from None
+        raise CliError(f'graph: {exc}', 2) from None
     return f"compensation mode on slave_controller: {got.get('compensation.mode')}"
 
 
 # Parameters worth showing in `state`, per node.
 STATE_PARAMETERS = {
-    "worktable_plant": ["clock_mode", "seed", "friction_free"],
-    "slave_controller": ["compensation.mode"],
-    "performance_monitor": ["monitoring_time_s"],
-    "learning_supervisor": ["learning.required_J_m"],
+    'worktable_plant': ['clock_mode', 'seed', 'friction_free'],
+    'slave_controller': ['compensation.mode'],
+    'performance_monitor': ['monitoring_time_s'],
+    'learning_supervisor': ['learning.required_J_m'],
 }
 
 
@@ -151,7 +154,7 @@ def state(client) -> dict:
     """Nodes seen, a few parameters, and the latched states of the graph."""
     ns = client.node.get_namespace()
     present = sorted(n for n, s in client.node.get_node_names_and_namespaces() if s == ns)
-    out = {"namespace": ns, "nodes": present, "parameters": {}, "states": {}}
+    out = {'namespace': ns, 'nodes': present, 'parameters': {}, 'states': {}}
     for node, names in STATE_PARAMETERS.items():
         if node not in present:
             continue
@@ -160,12 +163,12 @@ def state(client) -> dict:
             try:
                 values.update(client.get_parameters(node, [name], timeout_s=3.0))
             except (TimeoutError, RuntimeError) as exc:
-                values[name] = f"error: {exc}"
-        out["parameters"][node] = values
+                values[name] = f'error: {exc}'
+        out['parameters'][node] = values
     try:
-        out["states"] = client.state(settle_s=0.3)
+        out['states'] = client.state(settle_s=0.3)
     except (TimeoutError, RuntimeError) as exc:
-        out["states"] = {"error": str(exc)}
+        out['states'] = {'error': str(exc)}
     return out
 
 
@@ -173,49 +176,49 @@ def state(client) -> dict:
 
 def up_in_process(mod, args) -> int:
     """All four nodes in this process, spun by the graph's thread, until Ctrl-C."""
-    clock_mode = "real_time" if args.realtime else "lock_step"
+    clock_mode = 'real_time' if args.realtime else 'lock_step'
     files = [args.params_file] if args.params_file else None
     try:
         graph = mod.bring_up(namespace=_namespace(args.namespace), params_files=files,
                              clock_mode=clock_mode)
     except ValueError as exc:
-        raise CliError(f"up: {exc}", 2) from None
+        raise CliError(f'up: {exc}', 2) from None
     eprint(f"up: graph running in this process ({clock_mode}, namespace "
            f"'{_namespace(args.namespace) or '/'}'); Ctrl-C stops it")
     try:
         while graph.alive:
             time.sleep(0.2)
         if graph.error is not None:
-            raise CliError(f"the graph stopped: {graph.error!r}")
+            raise CliError(f'the graph stopped: {graph.error!r}')
         # rclpy's own SIGINT handler shut the context down: that is Ctrl-C too.
-        eprint("up: stopping")
+        eprint('up: stopping')
         return 0
     except KeyboardInterrupt:
-        eprint("up: stopping")
+        eprint('up: stopping')
         return 0
     finally:
         graph.shutdown()
 
 
-def start_node_processes(namespace: str = "", params_file: str | None = None,
+def start_node_processes(namespace: str = '', params_file: str | None = None,
                          realtime: bool = False, env=None, quiet: bool = False) -> list:
     """(name, process) of the four nodes, one process each (nodes.processes)."""
     from ..nodes.processes import start_node_process
 
     procs = []
     for name in NODE_EXECUTABLES:
-        ros_args = ["--params-file", params_file] if params_file else []
-        parameters = {"clock_mode": "real_time"} if realtime and name == "worktable_plant" \
+        ros_args = ['--params-file', params_file] if params_file else []
+        parameters = {'clock_mode': 'real_time'} if realtime and name == 'worktable_plant' \
             else None
         if not quiet:
-            eprint(f"up: starting {name}")
+            eprint(f'up: starting {name}')
         try:
             procs.append((name, start_node_process(
                 name, _namespace(namespace), env, os.devnull if quiet else None, parameters,
                 ros_args)))
         except OSError as exc:
             stop_node_processes(procs)
-            raise CliError(f"cannot start {name}: {exc}") from None
+            raise CliError(f'cannot start {name}: {exc}') from None
     return procs
 
 
@@ -228,17 +231,17 @@ def stop_node_processes(procs: list, timeout_s: float = 5.0) -> None:
 
 def up_processes(args) -> int:
     procs = start_node_processes(args.namespace, args.params_file, args.realtime)
-    eprint("up: graph running in separate processes; Ctrl-C stops it")
+    eprint('up: graph running in separate processes; Ctrl-C stops it')
     try:
         while True:
             for name, p in procs:
                 rc = p.poll()
                 if rc is not None:
                     time.sleep(0.5)   # a Ctrl-C reaches the nodes too: let ours arrive
-                    raise CliError(f"node {name} exited with code {rc}")
+                    raise CliError(f'node {name} exited with code {rc}')
             time.sleep(0.5)
     except KeyboardInterrupt:
-        eprint("up: stopping")
+        eprint('up: stopping')
         return 0
     finally:
         stop_node_processes(procs)

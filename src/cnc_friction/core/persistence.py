@@ -1,4 +1,5 @@
-"""Learned functions kept on disk: versioned, checksummed, written atomically.
+"""
+Learned functions kept on disk: versioned, checksummed, written atomically.
 
 A machine must not lose what it learned, nor run on a file someone truncated or edited by
 hand. The file holds the learned functions with the learning settings, the plant's friction
@@ -19,7 +20,7 @@ from dataclasses import dataclass
 from .learning.types import LearnedFunctions, parse_channel_key
 from .strict_json import json_safe
 
-FORMAT = "cnc_friction.learned_functions"
+FORMAT = 'cnc_friction.learned_functions'
 VERSION = 1
 
 
@@ -34,21 +35,23 @@ class KeptFunctions:
     settings: dict            # LearningSettings as plain data
     friction_state: dict      # the plant's friction parameters when learned
     learned_at: str           # ISO 8601, UTC
-    path: str = ""
+    path: str = ''
 
 
 def _canonical(payload: dict) -> str:
-    return json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return json.dumps(payload, sort_keys=True, separators=(',', ':'), allow_nan=False)
 
 
-def write_atomically(path: str, text: str, prefix: str = ".tmp-") -> None:
-    """Write ``text`` to ``path`` via a flushed temporary file renamed over it: a crash
-    leaves the old file or the new one, never half of one."""
+def write_atomically(path: str, text: str, prefix: str = '.tmp-') -> None:
+    """
+    Write ``text`` to ``path`` via a flushed temporary file renamed over it: a crash
+    leaves the old file or the new one, never half of one.
+    """
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix='.tmp', dir=folder)
     try:
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, 'w') as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
@@ -62,28 +65,28 @@ def write_atomically(path: str, text: str, prefix: str = ".tmp-") -> None:
 
 
 def save_learned(path: str, learned: LearnedFunctions, settings, friction_state: dict,
-                 mode: str = "pulse", learned_at: str | None = None) -> str:
+                 mode: str = 'pulse', learned_at: str | None = None) -> str:
     """Write atomically; returns the path written."""
-    if mode not in ("pulse", "position_pulse"):
-        raise ValueError(f"mode must be pulse or position_pulse, got {mode!r}")
+    if mode not in ('pulse', 'position_pulse'):
+        raise ValueError(f'mode must be pulse or position_pulse, got {mode!r}')
     payload = {
-        "mode": mode,
-        "learned_at": learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
-            timespec="seconds"),
-        "settings": json_safe(dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
+        'mode': mode,
+        'learned_at': learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
+            timespec='seconds'),
+        'settings': json_safe(dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
                            else dict(settings)),
-        "friction_state": json_safe(dict(friction_state)),
-        "functions": json_safe(learned.to_dict()),
+        'friction_state': json_safe(dict(friction_state)),
+        'functions': json_safe(learned.to_dict()),
     }
     body = _canonical(payload)
-    document = {"format": FORMAT, "version": VERSION,
-                "sha256": hashlib.sha256(body.encode()).hexdigest(), "payload": payload}
+    document = {'format': FORMAT, 'version': VERSION,
+                'sha256': hashlib.sha256(body.encode()).hexdigest(), 'payload': payload}
     write_atomically(path, json.dumps(document, indent=1, sort_keys=True, allow_nan=False)
-                     + "\n", prefix=".learned-")
+                     + '\n', prefix='.learned-')
     return path
 
 
-def load_learned(path: str, axes=("x", "y")) -> KeptFunctions:
+def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
     """Read and check a file; PersistenceError with the reason when it must not be used."""
     try:
         with open(path) as f:
@@ -91,36 +94,36 @@ def load_learned(path: str, axes=("x", "y")) -> KeptFunctions:
     except FileNotFoundError:
         raise
     except OSError as error:
-        raise PersistenceError(f"{path}: cannot be read ({error})") from error
+        raise PersistenceError(f'{path}: cannot be read ({error})') from error
     try:
         document = json.loads(text)
     except json.JSONDecodeError as error:
-        raise PersistenceError(f"{path}: not valid JSON (truncated or damaged?): {error}") \
+        raise PersistenceError(f'{path}: not valid JSON (truncated or damaged?): {error}') \
             from error
-    if not isinstance(document, dict) or document.get("format") != FORMAT:
-        raise PersistenceError(f"{path}: not a cnc_friction learned-functions file")
-    if document.get("version") != VERSION:
+    if not isinstance(document, dict) or document.get('format') != FORMAT:
+        raise PersistenceError(f'{path}: not a cnc_friction learned-functions file')
+    if document.get('version') != VERSION:
         raise PersistenceError(f"{path}: file version {document.get('version')!r}, this "
                                f"program reads version {VERSION}")
-    payload = document.get("payload")
+    payload = document.get('payload')
     if not isinstance(payload, dict):
-        raise PersistenceError(f"{path}: no payload")
+        raise PersistenceError(f'{path}: no payload')
     digest = hashlib.sha256(_canonical(payload).encode()).hexdigest()
-    if digest != document.get("sha256"):
-        raise PersistenceError(f"{path}: checksum mismatch: the file was changed after it "
-                               f"was written")
+    if digest != document.get('sha256'):
+        raise PersistenceError(f'{path}: checksum mismatch: the file was changed after it '
+                               f'was written')
     try:
-        learned = LearnedFunctions.from_dict(payload["functions"])
+        learned = LearnedFunctions.from_dict(payload['functions'])
     except (KeyError, TypeError, ValueError) as error:
-        raise PersistenceError(f"{path}: learned functions are invalid: {error}") from error
+        raise PersistenceError(f'{path}: learned functions are invalid: {error}') from error
     file_axes = sorted({parse_channel_key(k) if isinstance(parse_channel_key(k), str)
-                        else parse_channel_key(k)[0] for k in payload["functions"]["channels"]})
+                        else parse_channel_key(k)[0] for k in payload['functions']['channels']})
     if file_axes != sorted(axes):
-        raise PersistenceError(f"{path}: learned for axes {file_axes}, this machine has "
-                               f"{sorted(axes)}")
-    mode = payload.get("mode")
-    if mode not in ("pulse", "position_pulse"):
-        raise PersistenceError(f"{path}: unknown compensation mode {mode!r}")
-    return KeptFunctions(learned, mode, dict(payload.get("settings", {})),
-                         dict(payload.get("friction_state", {})),
-                         str(payload.get("learned_at", "")), path)
+        raise PersistenceError(f'{path}: learned for axes {file_axes}, this machine has '
+                               f'{sorted(axes)}')
+    mode = payload.get('mode')
+    if mode not in ('pulse', 'position_pulse'):
+        raise PersistenceError(f'{path}: unknown compensation mode {mode!r}')
+    return KeptFunctions(learned, mode, dict(payload.get('settings', {})),
+                         dict(payload.get('friction_state', {})),
+                         str(payload.get('learned_at', '')), path)

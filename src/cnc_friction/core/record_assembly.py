@@ -1,6 +1,8 @@
-"""A motion's ServoRecord rebuilt from the slave's streams (motion states as dicts, blocks of
+"""
+A motion's ServoRecord rebuilt from the slave's streams (motion states as dicts, blocks of
 sample rows and reversal rows as arrays), whatever order they arrive in. No message types:
-the node side (nodes/record_stream.py) decodes the messages and hands the contents here."""
+the node side (nodes/record_stream.py) decodes the messages and hands the contents here.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -9,7 +11,7 @@ from .record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
 from .states import EXECUTING, FINAL_STATES
 
 # The columns of a sample row: k, then every axis' record columns.
-SAMPLE_COLUMNS = ("k",) + tuple(f"{a}.{c}" for a in AXES for c in AXIS_COLUMNS)
+SAMPLE_COLUMNS = ('k',) + tuple(f'{a}.{c}' for a in AXES for c in AXIS_COLUMNS)
 
 
 class MotionAssembly:
@@ -62,7 +64,7 @@ class MotionAssembly:
         if self.final is None:
             return False
         return (self.count == self.total
-                and len(self.reversal_rows) >= int(self.final.get("reversals", 0)))
+                and len(self.reversal_rows) >= int(self.final.get('reversals', 0)))
 
     def reversals(self) -> list[Reversal]:
         ts = self.sample_period_s
@@ -72,9 +74,9 @@ class MotionAssembly:
 
     def reversal_pulses(self) -> list[dict]:
         """Per reversal the pulse the slave applied (amplitude, duration)."""
-        return [{"index": int(r[0]), "axis": AXES[int(r[1])], "direction": int(r[2]),
-                 "reverse_acceleration_m_s2": float(r[3]), "amplitude": float(r[4]),
-                 "duration_s": float(r[5])}
+        return [{'index': int(r[0]), 'axis': AXES[int(r[1])], 'direction': int(r[2]),
+                 'reverse_acceleration_m_s2': float(r[3]), 'amplitude': float(r[4]),
+                 'duration_s': float(r[5])}
                 for r in sorted(self.reversal_rows.values(), key=lambda r: (r[0], r[1]))]
 
     def record(self, lo: int = 0, hi: int | None = None,
@@ -86,7 +88,7 @@ class MotionAssembly:
         j = 0
         for a in AXES:
             for c in AXIS_COLUMNS:
-                cols[f"{a}.{c}"] = np.ascontiguousarray(self.data[lo:hi, j])
+                cols[f'{a}.{c}'] = np.ascontiguousarray(self.data[lo:hi, j])
                 j += 1
         if reversals is None:
             reversals = [r for r in self.reversals() if lo <= r.index < hi]
@@ -97,7 +99,8 @@ class MotionAssembly:
 
 
 class RecordAssembler:
-    """Rebuilds the slave's ServoRecords from ``~/servo_samples``, ``~/reversals`` and
+    """
+    Rebuilds the slave's ServoRecords from ``~/servo_samples``, ``~/reversals`` and
     ``~/motion_state``.
 
     Motions run one after another, and the slave publishes a motion's blocks after its
@@ -118,10 +121,10 @@ class RecordAssembler:
         self._pending_reversals: list[tuple[str, np.ndarray]] = []
 
     def _start(self, state: dict, total: int) -> None:
-        info = state.get("program_info") or {}
-        self.current = MotionAssembly(str(state.get("motion_id")),
-                                      str(state.get("program", info.get("name", ""))), info,
-                                      total, float(state.get("sample_period_s", 1e-3)))
+        info = state.get('program_info') or {}
+        self.current = MotionAssembly(str(state.get('motion_id')),
+                                      str(state.get('program', info.get('name', ''))), info,
+                                      total, float(state.get('sample_period_s', 1e-3)))
         self._adopt_pending()
 
     def _adopt_pending(self) -> None:
@@ -144,17 +147,17 @@ class RecordAssembler:
         return None
 
     def add_state(self, state: dict) -> MotionAssembly | None:
-        kind = state.get("state")
-        motion_id = str(state.get("motion_id"))
+        kind = state.get('state')
+        motion_id = str(state.get('motion_id'))
         same = self.current is not None and self.current.motion_id == motion_id
         if kind == EXECUTING:
             if not same and not (self.completed is not None
                                  and self.completed.motion_id == motion_id):
-                self._start(state, int(state.get("samples_total", 0)))
+                self._start(state, int(state.get('samples_total', 0)))
             return None
         if kind not in FINAL_STATES:
             return None
-        done = int(state.get("samples_done", 0))
+        done = int(state.get('samples_done', 0))
         if not same:
             if done == 0 or (self.completed is not None
                              and self.completed.motion_id == motion_id):
@@ -174,7 +177,7 @@ class RecordAssembler:
         cur.final = dict(state)
         return self._check_complete()
 
-    def _add_rows(self, rows: np.ndarray, motion_id: str = "") -> None:
+    def _add_rows(self, rows: np.ndarray, motion_id: str = '') -> None:
         cur = self._for_current(motion_id)
         if cur is None:
             if not self._finished(motion_id):
@@ -188,7 +191,7 @@ class RecordAssembler:
             self._pending_rows.append((motion_id, rows[~ok]))
             del self._pending_rows[:-self.MAX_PENDING]
 
-    def _add_reversal(self, row: np.ndarray, motion_id: str = "") -> None:
+    def _add_reversal(self, row: np.ndarray, motion_id: str = '') -> None:
         cur = self._for_current(motion_id)
         if cur is not None and cur.accepts_reversal(row):
             cur.add_reversal(row)
@@ -196,12 +199,12 @@ class RecordAssembler:
             self._pending_reversals.append((motion_id, row))
             del self._pending_reversals[:-self.MAX_PENDING]
 
-    def add_samples(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
+    def add_samples(self, rows: np.ndarray, motion_id: str = '') -> MotionAssembly | None:
         """Rows of the servo record; ``motion_id``: the motion they belong to, if known."""
         self._add_rows(rows, motion_id)
         return self._check_complete()
 
-    def add_reversals(self, rows: np.ndarray, motion_id: str = "") -> MotionAssembly | None:
+    def add_reversals(self, rows: np.ndarray, motion_id: str = '') -> MotionAssembly | None:
         for row in rows:
             self._add_reversal(row, motion_id)
         return self._check_complete()

@@ -1,4 +1,5 @@
-"""Strict JSON: the one NaN-safe writer (messages, files, the report, the CLI).
+"""
+Strict JSON: the one NaN-safe writer (messages, files, the report, the CLI).
 
 NaN and inf (an axis without reversals, a value not measured) become null, as strict JSON
 has no such numbers; tuples become lists; numpy scalars and arrays become Python numbers and
@@ -21,7 +22,7 @@ def json_safe(value):
         return value
     if isinstance(value, int):
         return int(value)
-    if hasattr(value, "tolist"):                 # numpy scalar or array
+    if hasattr(value, 'tolist'):                 # numpy scalar or array
         return json_safe(value.tolist())
     if isinstance(value, float):
         return float(value) if math.isfinite(value) else None

@@ -1,4 +1,5 @@
-"""The machine an experiment runs on: the core runner in this process, or the node graph.
+"""
+The machine an experiment runs on: the core runner in this process, or the node graph.
 
 Both offer the same few operations, so the paper's experiments are written once
 (experiments/paper.py) and the graph and the core can be checked against each other.
@@ -29,7 +30,7 @@ def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MO
 class CoreMachine:
     """The emulated machine without ROS: a persisting ServoLoop (plus a friction-free twin)."""
 
-    name = "core"
+    name = 'core'
 
     def __init__(self, config: MachineConfig | None = None):
         self.config = copy.deepcopy(config or MachineConfig())
@@ -38,18 +39,18 @@ class CoreMachine:
         free.plant.friction_free = True
         self.free_loop = ServoLoop(free)
 
-    def run(self, program, mode="none", functions=None, friction_free=False):
+    def run(self, program, mode='none', functions=None, friction_free=False):
         """(record, indicators) of ``program`` from rest at its start, noise re-seeded."""
         loop = self.free_loop if friction_free else self.loop
         record = loop.run(program, mode, functions, reset_plant=True)
         return record, indicators_for(record, program)
 
-    def learn(self, settings: LearningSettings, initial=None, mode="pulse", progress=None):
+    def learn(self, settings: LearningSettings, initial=None, mode='pulse', progress=None):
         t0 = time.perf_counter()
         learned, learner = learn_offline(settings, self.loop, initial, progress, mode)
-        return learned, {"learner": settings.learner, "trials": learned.trial_count,
-                         "machine_time_s": learned.machine_time_s,
-                         "wall_time_s": time.perf_counter() - t0, "notes": list(learned.notes)}
+        return learned, {'learner': settings.learner, 'trials': learned.trial_count,
+                         'machine_time_s': learned.machine_time_s,
+                         'wall_time_s': time.perf_counter() - t0, 'notes': list(learned.notes)}
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         drift = copy.deepcopy(self.loop.plant.params.drift)
@@ -60,66 +61,69 @@ class CoreMachine:
         pass
 
 
-__all__ = ["CoreMachine", "GraphMachine", "indicators_for", "MONITORING_TIME_S"]
+__all__ = ['CoreMachine', 'GraphMachine', 'indicators_for', 'MONITORING_TIME_S']
 
 
 class GraphMachine:
-    """The node graph as the machine: motions through GraphClient.run_motion, learning by
+    """
+    The node graph as the machine: motions through GraphClient.run_motion, learning by
     the learning supervisor (its ~/start_learning), friction changes as plant parameters.
 
     ``bring_up=True`` starts the embedded one-process graph (lock step) and owns it.
     """
 
-    name = "graph"
+    name = 'graph'
 
-    def __init__(self, namespace: str = "", bring_up: bool = True, timeout_s: float = 20.0,
+    def __init__(self, namespace: str = '', bring_up: bool = True, timeout_s: float = 20.0,
                  functions_dir: str | None = None):
         import tempfile
 
         from ..nodes import graph as graph_mod
         # Learned functions go to functions_dir (one file per pulse kind), not the user's
         # home: an experiment should not change what a machine keeps.
-        self.functions_dir = functions_dir or tempfile.mkdtemp(prefix="cnc_friction-")
+        self.functions_dir = functions_dir or tempfile.mkdtemp(prefix='cnc_friction-')
         self._graph = graph_mod.bring_up(namespace=namespace) if bring_up else None
         self.client = graph_mod.GraphClient(namespace)
         self.client.wait_for_graph(timeout_s)
 
-    def run(self, program, mode="none", functions=None, friction_free=False):
+    def run(self, program, mode='none', functions=None, friction_free=False):
         if friction_free:
-            self.client.set_plant_parameters({"friction_free": True})
+            self.client.set_plant_parameters({'friction_free': True})
         try:
             record, _ = self.client.run_motion(program, mode, functions, reset=True)
         finally:
             if friction_free:
-                self.client.set_plant_parameters({"friction_free": False})
+                self.client.set_plant_parameters({'friction_free': False})
         # The indicators from the same core function as CoreMachine, from the record the
         # slave streamed (the monitor computed the same; the graph tests compare both).
         return record, indicators_for(record, program)
 
-    def learn(self, settings: LearningSettings, initial=None, mode="pulse", progress=None):
-        """Learning on the supervisor: settings and mode as its parameters, warm start from
-        the functions it has in use when ``initial`` is given."""
+    def learn(self, settings: LearningSettings, initial=None, mode='pulse', progress=None):
+        """
+        Learning on the supervisor: settings and mode as its parameters, warm start from
+        the functions it has in use when ``initial`` is given.
+        """
         from ..nodes.learning_supervisor import learning_parameter_values
         values = learning_parameter_values(settings)
-        values["learning.mode"] = mode
-        values["learning.warm_start"] = initial is not None
-        values["functions_file"] = os.path.join(self.functions_dir, f"learned_{mode}.json")
-        self.client.set_parameters("learning_supervisor", values)
+        values['learning.mode'] = mode
+        values['learning.warm_start'] = initial is not None
+        values['functions_file'] = os.path.join(self.functions_dir, f'learned_{mode}.json')
+        self.client.set_parameters('learning_supervisor', values)
         t0 = time.perf_counter()
         ok, why = self.client.start_learning()
         if not ok:
-            raise RuntimeError(f"learning refused: {why}")
+            raise RuntimeError(f'learning refused: {why}')
         state = self.client.wait_learning(timeout_s=3600.0, on_progress=(
             None if progress is None else lambda s: progress(_Progress.from_state(s))))
-        if state.get("state") != "SUCCEEDED":
+        if state.get('state') != 'SUCCEEDED':
             raise RuntimeError(f"learning ended {state.get('state')}: {state.get('reason')}")
         learned = self.client.learned_functions()
-        return learned, {"learner": settings.learner, "trials": learned.trial_count,
-                         "machine_time_s": learned.machine_time_s,
-                         "wall_time_s": time.perf_counter() - t0, "notes": list(learned.notes)}
+        return learned, {'learner': settings.learner, 'trials': learned.trial_count,
+                         'machine_time_s': learned.machine_time_s,
+                         'wall_time_s': time.perf_counter() - t0, 'notes': list(learned.notes)}
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
-        self.client.set_plant_parameters({"drift.step_coulomb_scale": float(coulomb_scale)})
+        self.client.set_plant_parameters({'drift.step_coulomb_scale': float(coulomb_scale)})
 
     def close(self) -> None:
         self.client.close()
@@ -136,6 +140,6 @@ class _Progress:
 
     @classmethod
     def from_state(cls, s: dict):
-        a = s.get("reverse_acceleration_m_s2")
-        return cls(s.get("stage", ""), float("nan") if a is None else a,
-                   s.get("trial_count", 0), s.get("fraction_done", 0.0) or 0.0)
+        a = s.get('reverse_acceleration_m_s2')
+        return cls(s.get('stage', ''), float('nan') if a is None else a,
+                   s.get('trial_count', 0), s.get('fraction_done', 0.0) or 0.0)

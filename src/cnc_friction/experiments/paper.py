@@ -1,4 +1,5 @@
-"""The paper's experiments, run on a machine (core or graph), producing the report's data.
+"""
+The paper's experiments, run on a machine (core or graph), producing the report's data.
 
 Order, as on the real machine (Figure 6): evaluate J on a test circle; J > J_r says learning
 is necessary; learn (pulse duration learning, coarse and fine amplitude learning, GRNN);
@@ -22,26 +23,26 @@ from .machine import indicators_for
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
-MODES = ("none", "dob_paper", "dob", "pulse", "position_pulse", "friction_free")
-INDICATOR_KEYS = ("contour_error_peak_um", "tracking_error_abs_peak_um",
-                  "tracking_error_rms_um", "tracking_error_abs_mean_um")
+MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
+INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
+                  'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
 RECONSTRUCTIONS = [
     "Reverse acceleration on a circle a = R omega^2 = F^2 / R; estimated online from the "
     "position command's second difference at the reversal.",
-    "Reversal at the sample k where dP(k) dP(k-1) < 0 (last non-zero sign after a dwell); the "
-    "pulse starts there in the new direction.",
-    "Trapezoidal pulse V = s A min(1, t/Tr, (Td - t)/Tr) on the velocity command, Tr = 2 ms.",
-    "Evaluation function J = RMS tracking error over the monitoring time Tm after a "
-    "reversal; pulse duration learning evaluation J_D = peak + mean absolute error.",
+    'Reversal at the sample k where dP(k) dP(k-1) < 0 (last non-zero sign after a dwell); the '
+    'pulse starts there in the new direction.',
+    'Trapezoidal pulse V = s A min(1, t/Tr, (Td - t)/Tr) on the velocity command, Tr = 2 ms.',
+    'Evaluation function J = RMS tracking error over the monitoring time Tm after a '
+    'reversal; pulse duration learning evaluation J_D = peak + mean absolute error.',
     "Monitoring time Tm = t3 - t0: from the reversal to the disappearance (last sample above "
     "10 % of the peak) of the uncompensated friction error at the same motion; every method "
     "judged over that Tm; in learning, Tm(a) piecewise linear through the interval "
     "measurement's four anchors.",
-    "A_max = a_allow Tr, A0 = k A_max; duration sweep from 2 Tr to 1.5 T(a) in dTd; coarse "
-    "stage dA_c = (A_max - A0)/N_c; fine stage dA_f = 2 dA_c / N_f around interpolated A_e.",
-    "Optimal pulse duration function piecewise linear through the four learned points; "
-    "optimal pulse amplitude function a GRNN on log a with leave-one-out smoothing.",
+    'A_max = a_allow Tr, A0 = k A_max; duration sweep from 2 Tr to 1.5 T(a) in dTd; coarse '
+    'stage dA_c = (A_max - A0)/N_c; fine stage dA_f = 2 dA_c / N_f around interpolated A_e.',
+    'Optimal pulse duration function piecewise linear through the four learned points; '
+    'optimal pulse amplitude function a GRNN on log a with leave-one-out smoothing.',
     "Learning motion: a reversal under constant reverse acceleration (as on the paper's "
     "R = 50 mm learning circles near their reversals), 0.25 s before and after.",
     "Disturbance observer dob: bandwidth by a stated rule, the largest g <= 2 pi / (10 Ts) "
@@ -49,16 +50,16 @@ RECONSTRUCTIONS = [
     "and current lag, and encoder-quantisation force noise <= 10 % of Coulomb friction.",
     "Disturbance observer dob_paper (the paper's WDOB): one bandwidth for both axes, "
     "calibrated so its X peak contour errors lie within +-35 % of Table 3's WDOB.",
-    "Relearning after a friction change (efficient learner): duration and amplitude searched "
-    "again at the four anchors only, the amplitude array rescaled.",
-    "Table 3 headers inferred as peak contour, abs mean, abs peak, RMS (see NOTES.md).",
+    'Relearning after a friction change (efficient learner): duration and amplitude searched '
+    'again at the four anchors only, the amplitude array rescaled.',
+    'Table 3 headers inferred as peak contour, abs mean, abs peak, RMS (see NOTES.md).',
 ]
 
 
 def _clean(d: dict) -> dict:
     out = {}
     for k, v in d.items():
-        if k.endswith("per_reversal"):
+        if k.endswith('per_reversal'):
             continue
         if isinstance(v, float) and not math.isfinite(v):
             v = None
@@ -71,9 +72,9 @@ def _versions() -> dict:
     import scipy
 
     from .. import __version__
-    return {"cnc_friction": __version__, "python": sys.version.split()[0],
-            "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "platform": platform.platform()}
+    return {'cnc_friction': __version__, 'python': sys.version.split()[0],
+            'numpy': numpy.__version__, 'scipy': scipy.__version__,
+            'platform': platform.platform()}
 
 
 class Progress:
@@ -92,146 +93,150 @@ class Progress:
             self.sink(self.done, self.total, text, time.perf_counter() - self.t0)
 
 
-def run_paper_experiments(machine, quick: bool = False, learner: str = "efficient",
+def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficient',
                           learning_settings: LearningSettings | None = None,
                           friction_step: float = 1.4, progress_sink=None,
                           keep_records: bool = True, compare_paper_learner: bool = False):
     """Everything the report needs: (results dict, records dict)."""
     settings = learning_settings or LearningSettings(learner=learner)
     feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
-    curves = ("S2",) if quick else tuple(PAPER_S_CURVES)
+    curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
     total = 3 + len(feeds) * len(MODES) + len(curves) * len(MODES) + 4
     if compare_paper_learner:
         total += 1
     prog = Progress(total, progress_sink)
     records: dict = {}
-    results: dict = {"settings": {"learning": dataclasses.asdict(settings),
-                                  "monitoring_time": "reconstructed: t3 - t0 of the uncompensated motion",
-                                  "machine": machine.name,
-                                  "quick": quick, "friction_step_coulomb_scale": friction_step},
-                     "versions": _versions(), "reconstructions": list(RECONSTRUCTIONS)}
+    results: dict = {'settings': {'learning': dataclasses.asdict(settings),
+                                  'monitoring_time': 'reconstructed: t3 - t0 of the uncompensated motion',
+                                  'machine': machine.name,
+                                  'quick': quick, 'friction_step_coulomb_scale': friction_step},
+                     'versions': _versions(), 'reconstructions': list(RECONSTRUCTIONS)}
 
     # Figure 6: evaluate J, learning is necessary when J > J_r.
     test = circle(RADIUS_M, mm_min_to_m_s(1000.0))
-    _, ind0 = machine.run(test, "none")
+    _, ind0 = machine.run(test, 'none')
     j_r_um = settings.required_J_m * 1e6
-    j0 = max(ind0["J_x_um"], ind0["J_y_um"])
-    results["flow"] = {"J_before_um": j0, "J_r_um": j_r_um, "learning_necessary": j0 > j_r_um}
-    prog.step(f"evaluated J = {j0:.2f} um against J_r = {j_r_um:.2f} um")
+    j0 = max(ind0['J_x_um'], ind0['J_y_um'])
+    results['flow'] = {'J_before_um': j0, 'J_r_um': j_r_um, 'learning_necessary': j0 > j_r_um}
+    prog.step(f'evaluated J = {j0:.2f} um against J_r = {j_r_um:.2f} um')
 
     def learning_progress(p):
-        prog.say(f"learning: {p.stage} a={p.reverse_acceleration_m_s2 * 1e3:.3g} mm/s^2 "
-                 f"trial {p.trial_count} ({100 * p.fraction_done:.0f} %)")
+        prog.say(f'learning: {p.stage} a={p.reverse_acceleration_m_s2 * 1e3:.3g} mm/s^2 '
+                 f'trial {p.trial_count} ({100 * p.fraction_done:.0f} %)')
 
     learned, stats = machine.learn(settings, progress=learning_progress)
-    stats["functions"] = learned.to_dict()
-    results["learning"] = stats
+    stats['functions'] = learned.to_dict()
+    results['learning'] = stats
     prog.step(f"learned ({stats['trials']} trials, {stats['machine_time_s']:.0f} s machine time)")
-    learned_pos, stats_pos = machine.learn(settings, mode="position_pulse",
+    learned_pos, stats_pos = machine.learn(settings, mode='position_pulse',
                                            progress=learning_progress)
-    results["learning"]["position_pulse"] = {k: v for k, v in stats_pos.items()}
+    results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
     if compare_paper_learner:
-        paper_settings = dataclasses.replace(settings, learner="paper")
+        paper_settings = dataclasses.replace(settings, learner='paper')
         learned_paper, stats_paper = machine.learn(paper_settings, progress=learning_progress)
-        results["learning"]["comparison"] = {"paper": stats_paper}
+        results['learning']['comparison'] = {'paper': stats_paper}
         prog.step(f"paper learner: {stats_paper['trials']} trials")
-    functions = {"pulse": learned_pulse_functions(learned),
-                 "position_pulse": learned_pulse_functions(learned_pos, "position_pulse")}
+    functions = {'pulse': learned_pulse_functions(learned),
+                 'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse')}
 
     def run_modes(program, name):
         modes = {}
         tm = None
         for mode in MODES:   # "none" first: its record gives every mode's Tm
-            if mode == "friction_free":
-                rec, _ = machine.run(program, "none", friction_free=True)
+            if mode == 'friction_free':
+                rec, _ = machine.run(program, 'none', friction_free=True)
             else:
                 rec, _ = machine.run(program, mode, functions.get(mode))
             if tm is None:
                 tm = reconstructed_monitoring_times_s(rec)
             modes[mode] = _clean(indicators_for(rec, program, tm))
             if keep_records:
-                records[f"{name}_{mode}"] = rec
-            prog.step(f"{name} {mode}")
+                records[f'{name}_{mode}'] = rec
+            prog.step(f'{name} {mode}')
         return modes
 
-    results["circle"] = []
+    results['circle'] = []
     for f in feeds:
         program = circle(RADIUS_M, mm_min_to_m_s(f))
-        results["circle"].append({"radius_mm": RADIUS_M * 1e3, "feed_mm_min": f,
-                                  "reverse_acceleration_mm_s2": (f / 60.0) ** 2 / (RADIUS_M * 1e3),
-                                  "modes": run_modes(program, f"circle_F{f:g}")})
-    results["s_curve"] = []
+        results['circle'].append({'radius_mm': RADIUS_M * 1e3, 'feed_mm_min': f,
+                                  'reverse_acceleration_mm_s2': (f / 60.0) ** 2 / (RADIUS_M * 1e3),
+                                  'modes': run_modes(program, f'circle_F{f:g}')})
+    results['s_curve'] = []
     for name in curves:
-        program = paper_s_curve(name, axis="x")
+        program = paper_s_curve(name, axis='x')
         c = PAPER_S_CURVES[name]
-        results["s_curve"].append({"name": name, "axis": "x", **{k: float(v) for k, v in c.items()},
-                                   "modes": run_modes(program, f"s_curve_{name}")})
+        results['s_curve'].append({'name': name, 'axis': 'x', **{k: float(v) for k, v in c.items()},
+                                   'modes': run_modes(program, f's_curve_{name}')})
 
-    results["time_varying"] = time_varying_case(machine, settings, learned, functions["pulse"],
+    results['time_varying'] = time_varying_case(machine, settings, learned, functions['pulse'],
                                                 friction_step, prog)
-    results["learning"]["relearn_trials"] = results["time_varying"]["relearn_trials"]
+    results['learning']['relearn_trials'] = results['time_varying']['relearn_trials']
     return results, records
 
 
 def time_varying_case(machine, settings, learned, functions, friction_step, prog):
-    """Compensated circles while the friction steps up; J monitored after every reversal
-    (the Figure 6 box "evaluate and monitor online"), relearning when it says so."""
+    """
+    Compensated circles while the friction steps up; J monitored after every reversal
+    (the Figure 6 box "evaluate and monitor online"), relearning when it says so.
+    """
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
-    rec, _ = machine.run(program, "none")
+    rec, _ = machine.run(program, 'none')
     tm = reconstructed_monitoring_times_s(rec)
     monitor = AxisMonitors(settings.required_J_m, window=3)
     trace: list = []
-    clock = {"t": 0.0}
+    clock = {'t': 0.0}
 
     def circles(fns, n):
-        """Run n circles; returns (last indicators, trace index where learning became
-        necessary or None)."""
+        """
+        Run n circles; returns (last indicators, trace index where learning became
+        necessary or None).
+        """
         last, necessary_at = None, None
         for _ in range(n):
-            rec, _ = machine.run(program, "pulse", fns)
+            rec, _ = machine.run(program, 'pulse', fns)
             ind = indicators_for(rec, program, tm)
             last = ind
-            events = [(r["time_s"], "x", r["J_um"]) for r in ind["x_per_reversal"]]
-            events += [(r["time_s"], "y", r["J_um"]) for r in ind["y_per_reversal"]]
+            events = [(r['time_s'], 'x', r['J_um']) for r in ind['x_per_reversal']]
+            events += [(r['time_s'], 'y', r['J_um']) for r in ind['y_per_reversal']]
             for t, axis, j in sorted(events):
                 flagged = monitor.update(axis, j * 1e-6)
                 if flagged and necessary_at is None:
                     necessary_at = len(trace)
-                trace.append({"index": len(trace), "machine_time_s": clock["t"] + t,
-                              "J_x_um": j if axis == "x" else None,
-                              "J_y_um": j if axis == "y" else None, "event": ""})
-            clock["t"] += program.duration_s
+                trace.append({'index': len(trace), 'machine_time_s': clock['t'] + t,
+                              'J_x_um': j if axis == 'x' else None,
+                              'J_y_um': j if axis == 'y' else None, 'event': ''})
+            clock['t'] += program.duration_s
         return last, necessary_at
 
     before, _ = circles(functions, 1)
     machine.set_friction_scale(friction_step)
     step_index = len(trace)
     after, necessary_at = circles(functions, 2)
-    rec, _ = machine.run(program, "none")   # the reference the reductions need
+    rec, _ = machine.run(program, 'none')   # the reference the reductions need
     after_none = indicators_for(rec, program, tm)
     detected = None if necessary_at is None else necessary_at - step_index + 1
-    trace[step_index]["event"] = "friction step"
+    trace[step_index]['event'] = 'friction step'
     if necessary_at is not None and necessary_at != step_index:
-        trace[necessary_at]["event"] = "learning necessary"
-    prog.step(f"friction x{friction_step}: learning necessary after {detected} reversals")
+        trace[necessary_at]['event'] = 'learning necessary'
+    prog.step(f'friction x{friction_step}: learning necessary after {detected} reversals')
     relearned, stats = machine.learn(settings, initial=learned)
     prog.step(f"relearned in {stats['trials']} trials")
     monitor.reset()
     relearned_index = len(trace)
     recovered, _ = circles(learned_pulse_functions(relearned), 1)
-    trace[relearned_index]["event"] = "relearned"
-    prog.step("recovered")
+    trace[relearned_index]['event'] = 'relearned'
+    prog.step('recovered')
     machine.set_friction_scale(1.0)
-    prog.step("friction restored")
-    keys = [f"{a}_{k}" for a in "xy" for k in INDICATOR_KEYS] + ["J_x_um", "J_y_um"]
-    return {"before": {k: before[k] for k in keys}, "after_step": {k: after[k] for k in keys},
-            "after_step_none": {k: after_none[k] for k in keys},
-            "after_relearning": {k: recovered[k] for k in keys},
-            "relearn_trials": stats["trials"], "first_trials": learned.trial_count,
-            "relearn_machine_time_s": stats["machine_time_s"],
-            "relearn_wall_time_s": stats["wall_time_s"],
-            "detected_after_reversals": detected,
-            "step": {"step_coulomb_scale": friction_step},
-            "functions_after_relearning": relearned.to_dict(),
-            "j_trace": trace}
+    prog.step('friction restored')
+    keys = [f'{a}_{k}' for a in 'xy' for k in INDICATOR_KEYS] + ['J_x_um', 'J_y_um']
+    return {'before': {k: before[k] for k in keys}, 'after_step': {k: after[k] for k in keys},
+            'after_step_none': {k: after_none[k] for k in keys},
+            'after_relearning': {k: recovered[k] for k in keys},
+            'relearn_trials': stats['trials'], 'first_trials': learned.trial_count,
+            'relearn_machine_time_s': stats['machine_time_s'],
+            'relearn_wall_time_s': stats['wall_time_s'],
+            'detected_after_reversals': detected,
+            'step': {'step_coulomb_scale': friction_step},
+            'functions_after_relearning': relearned.to_dict(),
+            'j_trace': trace}

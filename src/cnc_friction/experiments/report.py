@@ -1,4 +1,5 @@
-"""The experiment report: report.json, report.md and the figures, from the runner's results.
+"""
+The experiment report: report.json, report.md and the figures, from the runner's results.
 
 ``write_report(out_dir, results, records)`` renders whatever sections ``results`` holds (a
 quick run may leave some out; the report says which) beside the paper's numbers
@@ -17,73 +18,73 @@ from . import figures as fig
 from . import paper_tables as paper
 from ..core.strict_json import json_safe
 
-REPORT_JSON = "report.json"
-REPORT_MD = "report.md"
+REPORT_JSON = 'report.json'
+REPORT_MD = 'report.md'
 
-SECTIONS = ("settings", "versions", "circle", "s_curve", "learning", "time_varying",
-            "reconstructions")
+SECTIONS = ('settings', 'versions', 'circle', 's_curve', 'learning', 'time_varying',
+            'reconstructions')
 MODES = fig.MODE_ORDER
 INDICATORS = paper.TABLE3_ORDER   # the paper's order, so the run's rows line up with Table 3
 INDICATOR_NAME = {
-    "contour_error_peak_um": "peak contour error",
-    "tracking_error_abs_mean_um": "abs. mean tracking error",
-    "tracking_error_abs_peak_um": "abs. peak tracking error",
-    "tracking_error_rms_um": "RMS tracking error",
+    'contour_error_peak_um': 'peak contour error',
+    'tracking_error_abs_mean_um': 'abs. mean tracking error',
+    'tracking_error_abs_peak_um': 'abs. peak tracking error',
+    'tracking_error_rms_um': 'RMS tracking error',
 }
-PEAK_INDICATORS = ("contour_error_peak_um", "tracking_error_abs_peak_um")
+PEAK_INDICATORS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
 
 # The project's goals for the learned velocity pulse (the "what falls short" section).
 GOAL_MIN_REDUCTION_PCT = 80.0   # pulse against none, every indicator
 GOAL_FLOOR_MARGIN_UM = 1.0      # pulse peaks at most this far above the friction-free plant
 
-DASH = "—"
+DASH = '—'
 
 
 # ---------------------------------------------------------------------------- formatting
 
 def _um(value) -> str:
     v = fig.number(value)
-    return f"{v:.2f}" if math.isfinite(v) else DASH
+    return f'{v:.2f}' if math.isfinite(v) else DASH
 
 
 def _pct(value) -> str:
     v = fig.number(value)
-    return f"{v:.1f} %" if math.isfinite(v) else DASH
+    return f'{v:.1f} %' if math.isfinite(v) else DASH
 
 
 def _num(value, digits: int = 3) -> str:
     v = fig.number(value)
-    return f"{v:.{digits}g}" if math.isfinite(v) else DASH
+    return f'{v:.{digits}g}' if math.isfinite(v) else DASH
 
 
 def _duration(seconds) -> str:
     s = fig.number(seconds)
     if not math.isfinite(s):
         return DASH
-    return f"{s:.1f} s ({s / 60.0:.1f} min)" if s >= 60.0 else f"{s:.2f} s"
+    return f'{s:.1f} s ({s / 60.0:.1f} min)' if s >= 60.0 else f'{s:.2f} s'
 
 
 def _plain(value) -> str:
     """A settings value as text: scalars as they are, containers as sorted JSON."""
     if isinstance(value, (Mapping, list, tuple)):
-        return "`" + json.dumps(json_safe(value), sort_keys=True) + "`"
+        return '`' + json.dumps(json_safe(value), sort_keys=True) + '`'
     if isinstance(value, float):
-        return f"{value:g}" if math.isfinite(value) else DASH
+        return f'{value:g}' if math.isfinite(value) else DASH
     return str(value)
 
 
 def markdown_table(header: list, rows: list) -> list:
     """The lines of a Markdown table; in a cell, "|" is escaped and a line break is a space."""
     def cell(value) -> str:
-        return str(value).replace("|", "\\|").replace("\n", " ")
+        return str(value).replace('|', '\\|').replace('\n', ' ')
 
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(cell(c) for c in row) + " |" for row in rows]
+    out = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+    out += ['| ' + ' | '.join(cell(c) for c in row) + ' |' for row in rows]
     return out
 
 
 def _modes_of(entry: Mapping) -> dict:
-    return entry.get("modes") or {}
+    return entry.get('modes') or {}
 
 
 def _value(entry: Mapping, mode: str, key: str) -> float:
@@ -91,35 +92,36 @@ def _value(entry: Mapping, mode: str, key: str) -> float:
 
 
 def _reduction(entry: Mapping, mode: str, key: str) -> float:
-    return paper.reduction_pct(_value(entry, "none", key), _value(entry, mode, key))
+    return paper.reduction_pct(_value(entry, 'none', key), _value(entry, mode, key))
 
 
 def _feed_case(entry: Mapping) -> tuple[str, str]:
-    label = fig.feed_label(entry.get("feed_mm_min", math.nan))
-    return f"F{label}", f"F = {label} mm/min"
+    label = fig.feed_label(entry.get('feed_mm_min', math.nan))
+    return f'F{label}', f'F = {label} mm/min'
 
 
 def _s_axis(entry: Mapping) -> str:
-    return str(entry.get("axis", "x"))
+    return str(entry.get('axis', 'x'))
 
 
 # ---------------------------------------------------------------------------- shortfalls
 
 def _cases(results: Mapping):
     """(section, case id, case text, axis, entry) for every cell family the goals apply to."""
-    for entry in results.get("circle") or []:
+    for entry in results.get('circle') or []:
         cid, text = _feed_case(entry)
-        yield "x_circle", cid, f"X circle {text}", "x", entry
-    for entry in results.get("circle") or []:
+        yield 'x_circle', cid, f'X circle {text}', 'x', entry
+    for entry in results.get('circle') or []:
         cid, text = _feed_case(entry)
-        yield "y_circle", cid, f"Y circle {text}", "y", entry
-    for entry in results.get("s_curve") or []:
-        name = str(entry.get("name", "?"))
-        yield "s_curve", name, f"S-curve {name} ({_s_axis(entry).upper()})", _s_axis(entry), entry
+        yield 'y_circle', cid, f'Y circle {text}', 'y', entry
+    for entry in results.get('s_curve') or []:
+        name = str(entry.get('name', '?'))
+        yield 's_curve', name, f'S-curve {name} ({_s_axis(entry).upper()})', _s_axis(entry), entry
 
 
 def shortfalls(results: Mapping) -> tuple[list, list]:
-    """Every cell where a goal is missed, and every cell the goals could not be checked on.
+    """
+    Every cell where a goal is missed, and every cell the goals could not be checked on.
 
     Goals per indicator of the moving/reversing axis: the velocity pulse reduces it by at
     least GOAL_MIN_REDUCTION_PCT against no compensation; the pulse is better (smaller) than
@@ -131,143 +133,145 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
     missed, unchecked = [], []
     for section, cid, text, axis, entry in _cases(results):
         for key in INDICATORS:
-            full = f"{axis}_{key}"
-            none, dob, pulse = (_value(entry, m, full) for m in ("none", "dob_paper", "pulse"))
-            free = _value(entry, "friction_free", full)
-            base = {"section": section, "case": cid, "axis": axis, "indicator": key}
-            where = f"{text}, {INDICATOR_NAME[key]}"
+            full = f'{axis}_{key}'
+            none, dob, pulse = (_value(entry, m, full) for m in ('none', 'dob_paper', 'pulse'))
+            free = _value(entry, 'friction_free', full)
+            base = {'section': section, 'case': cid, 'axis': axis, 'indicator': key}
+            where = f'{text}, {INDICATOR_NAME[key]}'
             red = paper.reduction_pct(none, pulse)
             if math.isfinite(red):
                 if red < GOAL_MIN_REDUCTION_PCT:
-                    missed.append(dict(base, goal="reduction", text=(
-                        f"{where}: pulse reduces it by {red:.1f} % "
-                        f"(< {GOAL_MIN_REDUCTION_PCT:g} %; none {none:.2f} µm, "
-                        f"pulse {pulse:.2f} µm)")))
+                    missed.append(dict(base, goal='reduction', text=(
+                        f'{where}: pulse reduces it by {red:.1f} % '
+                        f'(< {GOAL_MIN_REDUCTION_PCT:g} %; none {none:.2f} µm, '
+                        f'pulse {pulse:.2f} µm)')))
             else:
-                unchecked.append(dict(base, goal="reduction", text=f"{where}: reduction "
-                                      "(pulse or none missing)"))
+                unchecked.append(dict(base, goal='reduction', text=f'{where}: reduction '
+                                      '(pulse or none missing)'))
             if math.isfinite(pulse) and math.isfinite(dob):
                 if not pulse < dob:
-                    missed.append(dict(base, goal="better_than_dob_paper", text=(
-                        f"{where}: pulse {pulse:.2f} µm is not better than dob_paper "
-                        f"{dob:.2f} µm")))
+                    missed.append(dict(base, goal='better_than_dob_paper', text=(
+                        f'{where}: pulse {pulse:.2f} µm is not better than dob_paper '
+                        f'{dob:.2f} µm')))
             else:
-                unchecked.append(dict(base, goal="better_than_dob_paper", text=f"{where}: "
-                                      "pulse against dob_paper (a value missing)"))
+                unchecked.append(dict(base, goal='better_than_dob_paper', text=f'{where}: '
+                                      'pulse against dob_paper (a value missing)'))
             if key in PEAK_INDICATORS:
                 if math.isfinite(pulse) and math.isfinite(free):
                     if pulse - free > GOAL_FLOOR_MARGIN_UM:
-                        missed.append(dict(base, goal="near_floor", text=(
-                            f"{where}: pulse {pulse:.2f} µm is {pulse - free:.2f} µm above "
-                            f"the friction-free {free:.2f} µm (> {GOAL_FLOOR_MARGIN_UM:g} µm)")))
+                        missed.append(dict(base, goal='near_floor', text=(
+                            f'{where}: pulse {pulse:.2f} µm is {pulse - free:.2f} µm above '
+                            f'the friction-free {free:.2f} µm (> {GOAL_FLOOR_MARGIN_UM:g} µm)')))
                 else:
-                    unchecked.append(dict(base, goal="near_floor", text=f"{where}: pulse "
-                                          "against the friction-free floor (a value missing)"))
+                    unchecked.append(dict(base, goal='near_floor', text=f'{where}: pulse '
+                                          'against the friction-free floor (a value missing)'))
     return missed, unchecked
 
 
 def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: float) -> str:
     """Why the well-designed observer wins a cell, from the cell's own numbers."""
-    free = _value(entry, "friction_free", f"{axis}_{key}")
+    free = _value(entry, 'friction_free', f'{axis}_{key}')
     if math.isfinite(free) and max(pulse, dob) - free < 0.5:
-        return (f"both within 0.5 µm of the friction-free plant ({free:.2f} µm): the "
-                "encoder-noise floor, the difference is not friction")
+        return (f'both within 0.5 µm of the friction-free plant ({free:.2f} µm): the '
+                'encoder-noise floor, the difference is not friction')
     if key in PEAK_INDICATORS:
         return ("the observer counters the friction step as it builds, at every reversal "
                 "acceleration; the learned pulse's amplitude and duration are a compromise "
                 "of its function of a")
-    return ("the pulse acts only for its duration Td; the observer keeps cancelling "
-            "friction over the whole monitoring time, so the tail after the pulse is smaller")
+    return ('the pulse acts only for its duration Td; the observer keeps cancelling '
+            'friction over the whole monitoring time, so the tail after the pulse is smaller')
 
 
 def comparisons(results: Mapping) -> dict:
-    """Both comparisons, cell by cell: the paper's (pulse against dob_paper) and the honest
-    one (pulse against the well-designed dob). {name: {"cells", "pulse_wins", "losses"}}."""
+    """
+    Both comparisons, cell by cell: the paper's (pulse against dob_paper) and the honest
+    one (pulse against the well-designed dob). {name: {"cells", "pulse_wins", "losses"}}.
+    """
     out = {}
-    for name, other in (("paper", "dob_paper"), ("honest", "dob")):
+    for name, other in (('paper', 'dob_paper'), ('honest', 'dob')):
         cells, losses, same = 0, [], []
         for section, cid, text, axis, entry in _cases(results):
             for key in INDICATORS:
-                full = f"{axis}_{key}"
-                pulse, obs = _value(entry, "pulse", full), _value(entry, other, full)
+                full = f'{axis}_{key}'
+                pulse, obs = _value(entry, 'pulse', full), _value(entry, other, full)
                 if not (math.isfinite(pulse) and math.isfinite(obs)):
                     continue
-                if pulse == obs == _value(entry, "none", full):
+                if pulse == obs == _value(entry, 'none', full):
                     # Untouched by any compensation (the resting axis' deviation in a
                     # single-axis move): no friction to compare on.
-                    same.append(f"{text}, {INDICATOR_NAME[key]}")
+                    same.append(f'{text}, {INDICATOR_NAME[key]}')
                     continue
                 cells += 1
                 if not pulse < obs:
-                    row = {"section": section, "case": cid, "text": text, "axis": axis,
-                           "indicator": key, "pulse_um": pulse, f"{other}_um": obs}
-                    if other == "dob":
-                        row["reason"] = _dob_win_reason(entry, axis, key, pulse, obs)
+                    row = {'section': section, 'case': cid, 'text': text, 'axis': axis,
+                           'indicator': key, 'pulse_um': pulse, f'{other}_um': obs}
+                    if other == 'dob':
+                        row['reason'] = _dob_win_reason(entry, axis, key, pulse, obs)
                     losses.append(row)
-        out[name] = {"against": other, "cells": cells, "pulse_wins": cells - len(losses),
-                     "losses": losses, "same_for_every_method": same}
+        out[name] = {'against': other, 'cells': cells, 'pulse_wins': cells - len(losses),
+                     'losses': losses, 'same_for_every_method': same}
     return out
 
 
 def _comparison_section(results: Mapping) -> list:
-    out = ["## Two comparisons: the paper's observer and a well-designed one", ""]
+    out = ["## Two comparisons: the paper's observer and a well-designed one", '']
     comp = comparisons(results)
-    paper_c, honest = comp["paper"], comp["honest"]
-    if not paper_c["cells"] and not honest["cells"]:
-        return out + ["_No cells to compare in this run._", ""]
+    paper_c, honest = comp['paper'], comp['honest']
+    if not paper_c['cells'] and not honest['cells']:
+        return out + ['_No cells to compare in this run._', '']
     out += ["**The paper's comparison** (Tables 3 and 4 reproduced): the learned pulse against "
             "`dob_paper`, an observer whose single bandwidth was calibrated so that its X "
             "peak contour errors match Table 3's WDOB (docs/method.md). The pulse is better "
             f"in {paper_c['pulse_wins']} of {paper_c['cells']} cells."]
-    if paper_c["losses"]:
-        out += ["", "Cells where it is not:", ""]
-        out += markdown_table(["case", "indicator", "pulse", "dob_paper"], [
-            [r["text"], INDICATOR_NAME[r["indicator"]], _um(r["pulse_um"]),
-             _um(r["dob_paper_um"])] for r in paper_c["losses"]])
-    out += ["", "**The honest comparison**: the learned pulse against `dob`, the observer a "
+    if paper_c['losses']:
+        out += ['', 'Cells where it is not:', '']
+        out += markdown_table(['case', 'indicator', 'pulse', 'dob_paper'], [
+            [r['text'], INDICATOR_NAME[r['indicator']], _um(r['pulse_um']),
+             _um(r['dob_paper_um'])] for r in paper_c['losses']])
+    out += ['', "**The honest comparison**: the learned pulse against `dob`, the observer a "
             "designer would set on this drive by the stated rule (gain and delay margins "
             "with the drive's delay and current loop, encoder noise at most 10 % of the "
             f"Coulomb friction). The pulse is better in {honest['pulse_wins']} of "
             f"{honest['cells']} cells."]
-    if paper_c["same_for_every_method"]:
-        out += ["", f"Not counted: {len(paper_c['same_for_every_method'])} cells where no "
+    if paper_c['same_for_every_method']:
+        out += ['', f"Not counted: {len(paper_c['same_for_every_method'])} cells where no "
                 "method changes anything (none, both observers and the pulse give the same "
-                "value): " + "; ".join(paper_c["same_for_every_method"]) + "."]
-    if honest["losses"]:
-        out += ["", "Cells where the observer wins or ties, and why:", ""]
-        out += markdown_table(["case", "indicator", "pulse", "dob", "why"], [
-            [r["text"], INDICATOR_NAME[r["indicator"]], _um(r["pulse_um"]), _um(r["dob_um"]),
-             r["reason"]] for r in honest["losses"]])
-    return out + [""]
+                "value): " + '; '.join(paper_c['same_for_every_method']) + '.']
+    if honest['losses']:
+        out += ['', 'Cells where the observer wins or ties, and why:', '']
+        out += markdown_table(['case', 'indicator', 'pulse', 'dob', 'why'], [
+            [r['text'], INDICATOR_NAME[r['indicator']], _um(r['pulse_um']), _um(r['dob_um']),
+             r['reason']] for r in honest['losses']])
+    return out + ['']
 
 
 # ---------------------------------------------------------------------------- sections
 
 def _header(results: Mapping, missing: list) -> list:
-    out = ["# Friction compensation report", "",
-           "Emulation of Feng et al. 2015 (time-varying friction compensation with a learned "
-           "trapezoidal velocity pulse). Values in µm unless stated; feeds in mm/min; "
-           "reductions are 100 (none - method) / none. Generated from `report.json` (same "
-           "directory); no timestamps are written.", ""]
-    for name, title in (("settings", "Settings"), ("versions", "Versions")):
-        out += [f"## {title}", ""]
+    out = ['# Friction compensation report', '',
+           'Emulation of Feng et al. 2015 (time-varying friction compensation with a learned '
+           'trapezoidal velocity pulse). Values in µm unless stated; feeds in mm/min; '
+           'reductions are 100 (none - method) / none. Generated from `report.json` (same '
+           'directory); no timestamps are written.', '']
+    for name, title in (('settings', 'Settings'), ('versions', 'Versions')):
+        out += [f'## {title}', '']
         data = results.get(name)
         if isinstance(data, Mapping) and data:
-            out += markdown_table(["key", "value"], [[f"`{k}`", _plain(data[k])]
+            out += markdown_table(['key', 'value'], [[f'`{k}`', _plain(data[k])]
                                              for k in sorted(data, key=str)])
         else:
-            out.append(f"_Not in this run (section `{name}` missing)._")
-        out.append("")
-    flow = results.get("flow")
+            out.append(f'_Not in this run (section `{name}` missing)._')
+        out.append('')
+    flow = results.get('flow')
     if isinstance(flow, Mapping) and flow:
-        necessary = flow.get("learning_necessary")
+        necessary = flow.get('learning_necessary')
         out += [f"Figure 6 flow: J on the test circle without compensation = "
                 f"{_um(flow.get('J_before_um'))} µm against J_r = {_um(flow.get('J_r_um'))} µm"
-                + ("" if necessary is None else
-                   f": learning {'is' if necessary else 'is not'} necessary") + ".", ""]
+                + ('' if necessary is None else
+                   f": learning {'is' if necessary else 'is not'} necessary") + '.', '']
     if missing:
-        out += ["Sections missing from this run: " + ", ".join(f"`{m}`" for m in missing)
-                + ".", ""]
+        out += ['Sections missing from this run: ' + ', '.join(f'`{m}`' for m in missing)
+                + '.', '']
     return out
 
 
@@ -276,23 +280,23 @@ def _mode_cells(entry: Mapping, full_key: str) -> list:
 
 
 def _reductions(entry: Mapping, full_key: str) -> list:
-    return [_pct(_reduction(entry, m, full_key)) for m in ("pulse", "dob_paper", "dob")]
+    return [_pct(_reduction(entry, m, full_key)) for m in ('pulse', 'dob_paper', 'dob')]
 
 
 def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
                  paper_min: Mapping | None = None) -> list:
     """Smallest reduction over the cases per indicator, beside the paper's claim."""
-    header = ["indicator", "paper claim (min)"]
+    header = ['indicator', 'paper claim (min)']
     if paper_min is not None:
-        header.append("paper Table 3 WFC (min)")
-    header += ["pulse (min)", "dob_paper (min)", "dob (min)", "position_pulse (min)"]
+        header.append('paper Table 3 WFC (min)')
+    header += ['pulse (min)', 'dob_paper (min)', 'dob (min)', 'position_pulse (min)']
     rows = []
     for key in INDICATORS:
-        row = [INDICATOR_NAME[key], f"> {claims[key]:g} %"]
+        row = [INDICATOR_NAME[key], f'> {claims[key]:g} %']
         if paper_min is not None:
             row.append(_pct(paper_min[key]))
-        for mode in ("pulse", "dob_paper", "dob", "position_pulse"):
-            reds = [_reduction(e, mode, f"{axis_of(e)}_{key}") for e in entries]
+        for mode in ('pulse', 'dob_paper', 'dob', 'position_pulse'):
+            reds = [_reduction(e, mode, f'{axis_of(e)}_{key}') for e in entries]
             reds = [r for r in reds if math.isfinite(r)]
             row.append(_pct(min(reds)) if reds else DASH)
         rows.append(row)
@@ -300,266 +304,266 @@ def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
 
 
 def _x_circle(results: Mapping) -> list:
-    out = ["## Circles, X-axis reversal, beside the paper's Table 3", ""]
-    circles = list(results.get("circle") or [])
+    out = ["## Circles, X-axis reversal, beside the paper's Table 3", '']
+    circles = list(results.get('circle') or [])
     if not circles:
-        return out + ["_Not in this run (section `circle` missing)._", ""]
-    out += [paper.TABLE3_HEADER_INFERENCE, "",
+        return out + ['_Not in this run (section `circle` missing)._', '']
+    out += [paper.TABLE3_HEADER_INFERENCE, '',
             "Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with "
             "the disturbance observer (Table 3, R = 25 mm). This run: none, dob_paper (the "
             "paper's observer: bandwidth calibrated to WDOB's X peaks), dob (a well-designed "
             "observer by the stated rule), pulse (learned velocity pulse), position_pulse "
             "(Mei et al.'s position pulse), friction_free (the plant without friction: the "
             "floor). Every method is judged over the monitoring time Tm of the uncompensated "
-            "run at that feed.", ""]
-    header = ["F (mm/min)", "a (mm/s²)", "indicator", "paper WTFC", "paper WFC", "paper WDOB",
-              "paper WFC red.", "paper WDOB red."] + list(MODES) + [
-              "none / WTFC", "dob_paper / WDOB", "pulse / WFC", "pulse red.", "dob_paper red.",
-              "dob red."]
+            "run at that feed.", '']
+    header = ['F (mm/min)', 'a (mm/s²)', 'indicator', 'paper WTFC', 'paper WFC', 'paper WDOB',
+              'paper WFC red.', 'paper WDOB red.'] + list(MODES) + [
+              'none / WTFC', 'dob_paper / WDOB', 'pulse / WFC', 'pulse red.', 'dob_paper red.',
+              'dob red.']
     rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
-        feed = fig.number(entry.get("feed_mm_min"))
-        accel = fig.number(entry.get("reverse_acceleration_mm_s2"))
+    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
+        feed = fig.number(entry.get('feed_mm_min'))
+        accel = fig.number(entry.get('reverse_acceleration_mm_s2'))
         cells = {m: paper.table3_cell(feed, m) if math.isfinite(feed) else None
                  for m in paper.TABLE3_METHODS}
         for i, key in enumerate(INDICATORS):
-            full = f"x_{key}"
-            if cells["WTFC"] is not None:
+            full = f'x_{key}'
+            if cells['WTFC'] is not None:
                 pv = [_um(cells[m][key]) for m in paper.TABLE3_METHODS]
-                pr = [_pct(paper.reduction_pct(cells["WTFC"][key], cells[m][key]))
-                      for m in ("WFC", "WDOB")]
+                pr = [_pct(paper.reduction_pct(cells['WTFC'][key], cells[m][key]))
+                      for m in ('WFC', 'WDOB')]
                 ratios = [_num(_value(entry, m, full) / cells[c][key])
-                          for m, c in (("none", "WTFC"), ("dob_paper", "WDOB"), ("pulse", "WFC"))]
+                          for m, c in (('none', 'WTFC'), ('dob_paper', 'WDOB'), ('pulse', 'WFC'))]
             else:
                 pv, pr, ratios = [DASH] * 3, [DASH] * 2, [DASH] * 3
-            rows.append([fig.feed_label(feed) if i == 0 else "",
-                         _num(accel, 4) if i == 0 else "", INDICATOR_NAME[key]] + pv + pr
+            rows.append([fig.feed_label(feed) if i == 0 else '',
+                         _num(accel, 4) if i == 0 else '', INDICATOR_NAME[key]] + pv + pr
                         + _mode_cells(entry, full) + ratios
                         + [_pct(_reduction(entry, m, full))
-                           for m in ("pulse", "dob_paper", "dob")])
-    out += markdown_table(header, rows) + [""]
-    out += ["Smallest reduction over the feeds (paper claim: Section 5 text):", ""]
-    out += _min_summary(circles, lambda e: "x", paper.CLAIMED_MIN_REDUCTION_PCT["x_circle"],
-                        paper.table3_min_reduction_pct("WFC")) + [""]
-    return out + [paper.CLAIM_ORDER_NOTE, ""]
+                           for m in ('pulse', 'dob_paper', 'dob')])
+    out += markdown_table(header, rows) + ['']
+    out += ['Smallest reduction over the feeds (paper claim: Section 5 text):', '']
+    out += _min_summary(circles, lambda e: 'x', paper.CLAIMED_MIN_REDUCTION_PCT['x_circle'],
+                        paper.table3_min_reduction_pct('WFC')) + ['']
+    return out + [paper.CLAIM_ORDER_NOTE, '']
 
 
 def _y_circle(results: Mapping) -> list:
-    out = ["## Circles, Y-axis reversal (the paper's Table 4 was lost)", ""]
-    circles = list(results.get("circle") or [])
+    out = ["## Circles, Y-axis reversal (the paper's Table 4 was lost)", '']
+    circles = list(results.get('circle') or [])
     if not circles:
-        return out + ["_Not in this run (section `circle` missing)._", ""]
-    claims = paper.CLAIMED_MIN_REDUCTION_PCT["y_circle"]
+        return out + ['_Not in this run (section `circle` missing)._', '']
+    claims = paper.CLAIMED_MIN_REDUCTION_PCT['y_circle']
     out += ["Table 4 itself was lost in the text extraction; the text's claimed minimum "
-            "reductions with the pulse are shown instead.", ""]
-    header = (["F (mm/min)", "a (mm/s²)", "indicator"] + list(MODES)
-              + ["pulse red.", "dob_paper red.", "dob red.", "paper claim (min red.)"])
+            "reductions with the pulse are shown instead.", '']
+    header = (['F (mm/min)', 'a (mm/s²)', 'indicator'] + list(MODES)
+              + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
     rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get("feed_mm_min"))):
+    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
         for i, key in enumerate(INDICATORS):
-            full = f"y_{key}"
-            rows.append([fig.feed_label(entry.get("feed_mm_min", math.nan)) if i == 0 else "",
-                         _num(entry.get("reverse_acceleration_mm_s2"), 4) if i == 0 else "",
+            full = f'y_{key}'
+            rows.append([fig.feed_label(entry.get('feed_mm_min', math.nan)) if i == 0 else '',
+                         _num(entry.get('reverse_acceleration_mm_s2'), 4) if i == 0 else '',
                          INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + _reductions(entry, full) + [f"> {claims[key]:g} %"])
-    out += markdown_table(header, rows) + ["", "Smallest reduction over the feeds:", ""]
-    out += _min_summary(circles, lambda e: "y", claims) + [""]
+                        + _reductions(entry, full) + [f'> {claims[key]:g} %'])
+    out += markdown_table(header, rows) + ['', 'Smallest reduction over the feeds:', '']
+    out += _min_summary(circles, lambda e: 'y', claims) + ['']
     return out
 
 
 def _s_curves(results: Mapping) -> list:
-    out = ["## S-curves S1-S4 (the paper's Table 5 was lost)", ""]
-    entries = list(results.get("s_curve") or [])
+    out = ["## S-curves S1-S4 (the paper's Table 5 was lost)", '']
+    entries = list(results.get('s_curve') or [])
     if not entries:
-        return out + ["_Not in this run (section `s_curve` missing)._", ""]
-    claims = paper.CLAIMED_MIN_REDUCTION_PCT["s_curve"]
+        return out + ['_Not in this run (section `s_curve` missing)._', '']
+    claims = paper.CLAIMED_MIN_REDUCTION_PCT['s_curve']
     out += ["One-axis trapezoidal-velocity motions; only the moving axis' indicators are "
-            "shown. Table 5 was lost; the text's claimed minimum reductions are shown.", ""]
-    header = (["motion", "axis", "a (mm/s²)", "v (mm/s)", "d (mm)", "indicator"] + list(MODES)
-              + ["pulse red.", "dob_paper red.", "dob red.", "paper claim (min red.)"])
+            "shown. Table 5 was lost; the text's claimed minimum reductions are shown.", '']
+    header = (['motion', 'axis', 'a (mm/s²)', 'v (mm/s)', 'd (mm)', 'indicator'] + list(MODES)
+              + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
     rows = []
-    for entry in sorted(entries, key=lambda e: str(e.get("name", ""))):
+    for entry in sorted(entries, key=lambda e: str(e.get('name', ''))):
         axis = _s_axis(entry)
         for i, key in enumerate(INDICATORS):
-            full = f"{axis}_{key}"
-            lead = ([str(entry.get("name", "?")), axis.upper(),
-                     _num(entry.get("acceleration_mm_s2")), _num(entry.get("velocity_mm_s")),
-                     _num(entry.get("distance_mm"))] if i == 0 else [""] * 5)
+            full = f'{axis}_{key}'
+            lead = ([str(entry.get('name', '?')), axis.upper(),
+                     _num(entry.get('acceleration_mm_s2')), _num(entry.get('velocity_mm_s')),
+                     _num(entry.get('distance_mm'))] if i == 0 else [''] * 5)
             rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + _reductions(entry, full) + [f"> {claims[key]:g} %"])
-    out += markdown_table(header, rows) + ["", "Smallest reduction over S1-S4:", ""]
-    out += _min_summary(entries, lambda e: _s_axis(e), claims) + [""]
+                        + _reductions(entry, full) + [f'> {claims[key]:g} %'])
+    out += markdown_table(header, rows) + ['', 'Smallest reduction over S1-S4:', '']
+    out += _min_summary(entries, lambda e: _s_axis(e), claims) + ['']
     return out
 
 
 def _learning(results: Mapping) -> list:
-    out = ["## Pulse characteristic parameter learning", ""]
-    learning = results.get("learning")
+    out = ['## Pulse characteristic parameter learning', '']
+    learning = results.get('learning')
     if not isinstance(learning, Mapping) or not learning:
-        return out + ["_Not in this run (section `learning` missing)._", ""]
+        return out + ['_Not in this run (section `learning` missing)._', '']
     # One row per learning run: the pulse, the position pulse, the relearning after the
     # friction step, and any other learner the run compared.
-    tv = results.get("time_varying") if isinstance(results.get("time_varying"), Mapping) else {}
-    runs = [("velocity pulse (first learning)", learning)]
-    if isinstance(learning.get("position_pulse"), Mapping):
-        runs.append(("position pulse", learning["position_pulse"]))
-    if tv.get("relearn_trials") is not None:
-        runs.append(("relearning after the friction step",
-                     {"learner": learning.get("learner"), "trials": tv.get("relearn_trials"),
-                      "machine_time_s": tv.get("relearn_machine_time_s"),
-                      "wall_time_s": tv.get("relearn_wall_time_s")}))
-    comparison = learning.get("comparison")
+    tv = results.get('time_varying') if isinstance(results.get('time_varying'), Mapping) else {}
+    runs = [('velocity pulse (first learning)', learning)]
+    if isinstance(learning.get('position_pulse'), Mapping):
+        runs.append(('position pulse', learning['position_pulse']))
+    if tv.get('relearn_trials') is not None:
+        runs.append(('relearning after the friction step',
+                     {'learner': learning.get('learner'), 'trials': tv.get('relearn_trials'),
+                      'machine_time_s': tv.get('relearn_machine_time_s'),
+                      'wall_time_s': tv.get('relearn_wall_time_s')}))
+    comparison = learning.get('comparison')
     comparison = comparison if isinstance(comparison, Mapping) else {}
     for name in sorted(comparison, key=str):
         if isinstance(comparison[name], Mapping):
-            runs.append((f"comparison: {name} learner", dict(comparison[name],
+            runs.append((f'comparison: {name} learner', dict(comparison[name],
                                                                learner=name)))
     # Indicators a comparison may carry (keys ending in _um), as extra columns.
-    extra = sorted({k for _, r in runs for k, v in r.items() if str(k).endswith("_um")
+    extra = sorted({k for _, r in runs for k, v in r.items() if str(k).endswith('_um')
                     and isinstance(v, (int, float)) and not isinstance(v, bool)})
-    rows = [[what, str(r.get("learner", DASH)), _num(r.get("trials"), 6),
-             _duration(r.get("machine_time_s")), _duration(r.get("wall_time_s"))]
+    rows = [[what, str(r.get('learner', DASH)), _num(r.get('trials'), 6),
+             _duration(r.get('machine_time_s')), _duration(r.get('wall_time_s'))]
             + [_um(r.get(k)) for k in extra] for what, r in runs]
-    out += markdown_table(["learning run", "learner", "trials", "machine time", "wall time"]
-                          + [f"`{k}`" for k in extra], rows) + [""]
+    out += markdown_table(['learning run', 'learner', 'trials', 'machine time', 'wall time']
+                          + [f'`{k}`' for k in extra], rows) + ['']
     out += ["Machine time is the emulated worktable's motion time (what the learning would "
-            "cost on the real machine); wall time is this computer's.", ""]
-    notes = [n for n in learning.get("notes") or [] if isinstance(n, str)]
+            "cost on the real machine); wall time is this computer's.", '']
+    notes = [n for n in learning.get('notes') or [] if isinstance(n, str)]
     if notes:
-        out += [f"- {n}" for n in notes] + [""]
-    functions = learning.get("functions")
-    if isinstance(functions, Mapping) and functions.get("channels"):
+        out += [f'- {n}' for n in notes] + ['']
+    functions = learning.get('functions')
+    if isinstance(functions, Mapping) and functions.get('channels'):
         rows = []
-        for ch in sorted(functions["channels"], key=str):
-            c = functions["channels"][ch] or {}
-            amp = c.get("amplitude_function") or {}
-            durs = [fig.number(v) * 1e3 for v in c.get("optimal_durations_s") or []]
-            amps = [fig.number(v) * 1e3 for v in c.get("optimal_amplitudes_m_s") or []]
+        for ch in sorted(functions['channels'], key=str):
+            c = functions['channels'][ch] or {}
+            amp = c.get('amplitude_function') or {}
+            durs = [fig.number(v) * 1e3 for v in c.get('optimal_durations_s') or []]
+            amps = [fig.number(v) * 1e3 for v in c.get('optimal_amplitudes_m_s') or []]
             durs = [d for d in durs if math.isfinite(d)]
             amps = [a for a in amps if math.isfinite(a)]
-            rows.append([f"`{ch}`", str(len(durs)),
-                         f"{min(durs):.1f} - {max(durs):.1f}" if durs else DASH,
+            rows.append([f'`{ch}`', str(len(durs)),
+                         f'{min(durs):.1f} - {max(durs):.1f}' if durs else DASH,
                          str(len(amps)),
-                         f"{min(amps):.3f} - {max(amps):.3f}" if amps else DASH,
-                         _num(amp.get("smoothing")), str(amp.get("input_scale", DASH))])
+                         f'{min(amps):.3f} - {max(amps):.3f}' if amps else DASH,
+                         _num(amp.get('smoothing')), str(amp.get('input_scale', DASH))])
         out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
                 f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
-                "`learned_functions.png`:", ""]
-        out += markdown_table(["channel", "duration points", "durations (ms)",
-                               "amplitude points", "amplitudes (mm/s)", "GRNN smoothing",
-                               "GRNN input"], rows) + [""]
-        more = [n for n in functions.get("notes") or [] if n not in notes]   # no repeats
+                "`learned_functions.png`:", '']
+        out += markdown_table(['channel', 'duration points', 'durations (ms)',
+                               'amplitude points', 'amplitudes (mm/s)', 'GRNN smoothing',
+                               'GRNN input'], rows) + ['']
+        more = [n for n in functions.get('notes') or [] if n not in notes]   # no repeats
         if more:
-            out += [f"- {n}" for n in more] + [""]
+            out += [f'- {n}' for n in more] + ['']
     else:
-        out += ["_No learned functions in this run._", ""]
+        out += ['_No learned functions in this run._', '']
     return out
 
 
 def _key_name(key: str) -> str:
     """"J_x_um" -> "J at X reversals", "y_tracking_error_rms_um" -> "Y RMS tracking error"."""
-    if key.startswith("J_"):
-        return f"J at {key[2].upper()} reversals"
-    return f"{key[0].upper()} {INDICATOR_NAME.get(key[2:], key[2:])}"
+    if key.startswith('J_'):
+        return f'J at {key[2].upper()} reversals'
+    return f'{key[0].upper()} {INDICATOR_NAME.get(key[2:], key[2:])}'
 
 
 def _time_varying(results: Mapping) -> list:
-    out = ["## Time-varying friction: detection and relearning", ""]
-    tv = results.get("time_varying")
+    out = ['## Time-varying friction: detection and relearning', '']
+    tv = results.get('time_varying')
     if not isinstance(tv, Mapping) or not tv:
-        return out + ["_Not in this run (section `time_varying` missing)._", ""]
-    phases = (("before", "before the step"), ("after_step", "after the step, old functions"),
-              ("after_step_none", "after the step, no compensation"),
-              ("after_relearning", "after relearning"))
-    phases = tuple(p for p in phases if p[0] != "after_step_none" or p[0] in tv)
-    keys = ["J_x_um", "J_y_um"] + [f"{a}_{k}" for a in ("x", "y") for k in INDICATORS]
+        return out + ['_Not in this run (section `time_varying` missing)._', '']
+    phases = (('before', 'before the step'), ('after_step', 'after the step, old functions'),
+              ('after_step_none', 'after the step, no compensation'),
+              ('after_relearning', 'after relearning'))
+    phases = tuple(p for p in phases if p[0] != 'after_step_none' or p[0] in tv)
+    keys = ['J_x_um', 'J_y_um'] + [f'{a}_{k}' for a in ('x', 'y') for k in INDICATORS]
     present = [k for k in keys if any(isinstance(tv.get(p), Mapping) and k in tv[p]
                                       for p, _ in phases)]
     if present:
         rows = [[_key_name(k)] + [_um((tv.get(p) or {}).get(k)) for p, _ in phases]
                 for k in present]
-        out += markdown_table(["value (µm)"] + [t for _, t in phases], rows) + [""]
-    step = tv.get("step") or {}
+        out += markdown_table(['value (µm)'] + [t for _, t in phases], rows) + ['']
+    step = tv.get('step') or {}
     jr, given = fig.required_J_um(results)
     lines = []
     if step:
-        lines.append("friction step: " + ", ".join(f"`{k}` = {_plain(step[k])}"
+        lines.append('friction step: ' + ', '.join(f'`{k}` = {_plain(step[k])}'
                                                    for k in sorted(step, key=str)))
-    lines.append(f"required performance J_r = {jr:g} µm"
-                 + ("" if given else " (not in the results: the core default)"))
-    det = tv.get("detected_after_reversals")
-    lines.append("learning necessary detected after "
-                 + (f"{_num(det, 6)} reversals after the step" if det is not None
-                    else "— (not detected or not recorded)"))
-    relearn, first = fig.number(tv.get("relearn_trials")), fig.number(tv.get("first_trials"))
+    lines.append(f'required performance J_r = {jr:g} µm'
+                 + ('' if given else ' (not in the results: the core default)'))
+    det = tv.get('detected_after_reversals')
+    lines.append('learning necessary detected after '
+                 + (f'{_num(det, 6)} reversals after the step' if det is not None
+                    else '— (not detected or not recorded)'))
+    relearn, first = fig.number(tv.get('relearn_trials')), fig.number(tv.get('first_trials'))
     share = 100.0 * relearn / first if math.isfinite(relearn) and first > 0 else math.nan
-    lines.append(f"relearning: {_num(relearn, 6)} trials against {_num(first, 6)} in the first "
-                 f"learning ({_pct(share)})")
+    lines.append(f'relearning: {_num(relearn, 6)} trials against {_num(first, 6)} in the first '
+                 f'learning ({_pct(share)})')
     lines.append(f"relearning machine time {_duration(tv.get('relearn_machine_time_s'))}, "
                  f"wall time {_duration(tv.get('relearn_wall_time_s'))}")
-    if tv.get("functions_after_relearning"):
-        lines.append("the relearned functions are drawn dashed in `learned_functions.png`")
-    known = {"before", "after_step", "after_step_none", "after_relearning", "relearn_trials",
-             "first_trials", "detected_after_reversals", "step", "j_trace",
-             "relearn_machine_time_s", "relearn_wall_time_s", "functions_after_relearning"}
+    if tv.get('functions_after_relearning'):
+        lines.append('the relearned functions are drawn dashed in `learned_functions.png`')
+    known = {'before', 'after_step', 'after_step_none', 'after_relearning', 'relearn_trials',
+             'first_trials', 'detected_after_reversals', 'step', 'j_trace',
+             'relearn_machine_time_s', 'relearn_wall_time_s', 'functions_after_relearning'}
     for k in sorted((k for k in tv if k not in known), key=str):
         if not isinstance(tv[k], (Mapping, list, tuple)):   # big containers stay in the JSON
-            lines.append(f"`{k}` = {_plain(tv[k])}")
-    out += [f"- {line}" for line in lines] + [""]
+            lines.append(f'`{k}` = {_plain(tv[k])}')
+    out += [f'- {line}' for line in lines] + ['']
     return out
 
 
 def _shortfall_section(results: Mapping) -> list:
     missed, unchecked = shortfalls(results)
-    out = ["## What falls short", "",
+    out = ['## What falls short', '',
            f"Goals, per indicator of the reversing (or moving) axis: the velocity pulse "
            f"reduces it by at least {GOAL_MIN_REDUCTION_PCT:g} % against no compensation; the "
            f"pulse is better than the disturbance observer; the pulse's peak contour and peak "
            f"tracking errors are within {GOAL_FLOOR_MARGIN_UM:g} µm of the friction-free plant. "
-           "Computed from the values above.", ""]
-    if not any(results.get(s) for s in ("circle", "s_curve")):
-        return out + ["_Nothing to check: no circle or S-curve results._", ""]
+           "Computed from the values above.", '']
+    if not any(results.get(s) for s in ('circle', 's_curve')):
+        return out + ['_Nothing to check: no circle or S-curve results._', '']
     if missed:
-        out += [f"{len(missed)} cells miss a goal:", ""] + [f"- {m['text']}" for m in missed]
+        out += [f'{len(missed)} cells miss a goal:', ''] + [f"- {m['text']}" for m in missed]
     else:
-        out.append("Every checked cell meets every goal.")
-    out.append("")
+        out.append('Every checked cell meets every goal.')
+    out.append('')
     if unchecked:
-        out += [f"{len(unchecked)} checks could not be made (values missing):", ""]
-        out += [f"- {u['text']}" for u in unchecked] + [""]
+        out += [f'{len(unchecked)} checks could not be made (values missing):', '']
+        out += [f"- {u['text']}" for u in unchecked] + ['']
     return out
 
 
 FIGURE_CAPTIONS = (
-    ("circle_polar_F", "circular test screen: radial error of none, dob and pulse, magnified"),
-    ("reversal_tracking_F", "tracking error around the X and the Y reversal (paper Figures "
-                            "9-10)"),
-    ("s_curve_tracking_", "tracking error around an S-curve's reversal (paper Figure 11)"),
-    ("learned_functions", "learned pulse duration and amplitude functions (paper Figure 7)"),
-    ("indicator_bars", "the eight indicators per method and feed"),
-    ("j_trace", "J per reversal through the friction step, detection and relearning"),
+    ('circle_polar_F', 'circular test screen: radial error of none, dob and pulse, magnified'),
+    ('reversal_tracking_F', 'tracking error around the X and the Y reversal (paper Figures '
+                            '9-10)'),
+    ('s_curve_tracking_', "tracking error around an S-curve's reversal (paper Figure 11)"),
+    ('learned_functions', 'learned pulse duration and amplitude functions (paper Figure 7)'),
+    ('indicator_bars', 'the eight indicators per method and feed'),
+    ('j_trace', 'J per reversal through the friction step, detection and relearning'),
 )
 
 
 def _figure_section(files: Mapping, notes: list) -> list:
-    out = ["## Figures", ""]
+    out = ['## Figures', '']
     for name in files:   # drawing order: per feed, then S-curves, then the summaries
-        caption = next((c for p, c in FIGURE_CAPTIONS if name.startswith(p)), "")
-        out.append(f"- `{name}`: {caption}")
+        caption = next((c for p, c in FIGURE_CAPTIONS if name.startswith(p)), '')
+        out.append(f'- `{name}`: {caption}')
     if not files:
-        out.append("_No figures were drawn._")
-    out.append("")
+        out.append('_No figures were drawn._')
+    out.append('')
     if notes:
-        out += ["Not drawn:", ""] + [f"- {n}" for n in notes] + [""]
+        out += ['Not drawn:', ''] + [f'- {n}' for n in notes] + ['']
     return out
 
 
 def _reconstructions(results: Mapping) -> list:
-    out = ["## Reconstruction choices", ""]
-    items = results.get("reconstructions")
+    out = ['## Reconstruction choices', '']
+    items = results.get('reconstructions')
     if not items:
-        return out + ["_Not in this run (section `reconstructions` missing)._", ""]
-    return out + [f"- {item}" for item in items] + [""]
+        return out + ['_Not in this run (section `reconstructions` missing)._', '']
+    return out + [f'- {item}' for item in items] + ['']
 
 
 def render_markdown(results: Mapping, files: Mapping | None = None,
@@ -570,14 +574,15 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
-    return "\n".join(lines).rstrip() + "\n"
+    return '\n'.join(lines).rstrip() + '\n'
 
 
 # ---------------------------------------------------------------------------- entry point
 
 def write_report(out_dir, results: Mapping, records: Mapping | None = None,
                  progress: Callable | None = None) -> dict:
-    """Write report.json, report.md and the figures into out_dir.
+    """
+    Write report.json, report.md and the figures into out_dir.
 
     results: the runner's JSON-safe dict (sections may be missing); records: name ->
     ServoRecord (``circle_F500_pulse``, ``s_curve_S1_dob``, ...). progress(text) is called
@@ -590,20 +595,20 @@ def write_report(out_dir, results: Mapping, records: Mapping | None = None,
     files, notes = fig.write_figures(out_dir, results, records or {}, progress)
 
     md_path = os.path.join(out_dir, REPORT_MD)
-    with open(md_path, "w", encoding="utf-8") as fh:
+    with open(md_path, 'w', encoding='utf-8') as fh:
         fh.write(render_markdown(results, files, notes))
     files[REPORT_MD] = md_path
     if progress is not None:
-        progress(f"wrote {md_path}")
+        progress(f'wrote {md_path}')
 
     json_path = os.path.join(out_dir, REPORT_JSON)
     files[REPORT_JSON] = json_path
     data = json_safe(results)
-    data["comparisons"] = json_safe(comparisons(results))
-    data["report_files"] = sorted(files)
-    with open(json_path, "w", encoding="utf-8") as fh:
+    data['comparisons'] = json_safe(comparisons(results))
+    data['report_files'] = sorted(files)
+    with open(json_path, 'w', encoding='utf-8') as fh:
         json.dump(data, fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
+        fh.write('\n')
     if progress is not None:
-        progress(f"wrote {json_path}")
+        progress(f'wrote {json_path}')
     return dict(sorted(files.items()))
