@@ -18,26 +18,25 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from hypothesis import HealthCheck, given, settings, assume  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-from rcl_interfaces.msg import ParameterType  # noqa: E402
-from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.learning import LearningSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.experiments.reliability import (PROGRAM_CORRUPTIONS, STROKE_M,  # noqa: E402
-                                                  MotionTap, base_program,
-                                                  corrupt_trajectory, plant_state,
-                                                  records_equal)
-from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, messages  # noqa: E402
+from cnc_friction.experiments.reliability import (base_program,  # noqa: E402
+                                                  corrupt_trajectory, MotionTap,
+                                                  plant_state, PROGRAM_CORRUPTIONS,
+                                                  records_equal, STROKE_M)
+from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import learning_parameter_values  # noqa: E402
+from hypothesis import assume, given, HealthCheck, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+import pytest  # noqa: E402
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR = 'slave_controller', 'worktable_plant', 'learning_supervisor'
 CASES = settings(max_examples=30, deadline=None, derandomize=True, database=None,

@@ -6,14 +6,10 @@ The processes run on their own ROS domain with discovery kept on localhost, unde
 namespace, and are always stopped at the end.
 """
 import os
-import uuid
 from pathlib import Path
+import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
@@ -23,6 +19,9 @@ from cnc_friction.nodes import NODE_NAMES  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
                                           start_node_process, stop_processes)
+import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))

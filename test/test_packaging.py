@@ -6,17 +6,16 @@ full-ROS user runs (`colcon build`, then `ros2 run cnc_friction <exe>`) installi
 import configparser
 import importlib.metadata
 import os
+from pathlib import Path
 import shutil
 import stat
 import subprocess
 import sys
 import sysconfig
 import xml.etree.ElementTree as ET
-from pathlib import Path
-
-import pytest
 
 import cnc_friction
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = 'cnc_friction'
@@ -165,7 +164,8 @@ def test_colcon_build_installs_an_importable_package(repo_build):
     site = sites[0]
     # PYTHONPATH comes before the venv's editable path, so this imports the installed copy.
     env = dict(os.environ, PYTHONPATH=str(site))
-    out = subprocess.run([sys.executable, '-c', 'import cnc_friction; print(cnc_friction.__file__)'],
+    out = subprocess.run([sys.executable, '-c',
+                          'import cnc_friction; print(cnc_friction.__file__)'],
                          cwd=prefix, env=env, check=True, capture_output=True, text=True,
                          timeout=60).stdout.strip()
     assert Path(out).is_relative_to(prefix), out

@@ -24,28 +24,27 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.friction import LuGreParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
 from cnc_friction.experiments.reliability import (  # noqa: E402
-    MotionTap, commanded_rows, plant_state, records_equal, stop_rows, until_accepted)
+    commanded_rows, MotionTap, plant_state, records_equal, stop_rows, until_accepted)
 from cnc_friction.nodes import (  # noqa: E402
-    DIAGNOSTICS_QOS, LOCK_STEP_QOS, NODE_NAMES, PLANT, SLAVE, SUPERVISOR, messages)
+    DIAGNOSTICS_QOS, LOCK_STEP_QOS, messages, NODE_NAMES, PLANT, SLAVE, SUPERVISOR)
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
                                           start_node_process, stop_process)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from rcl_interfaces.srv import GetParameters, SetParameters  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
@@ -409,9 +408,9 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
         other.close()
     assert 'error' not in result, result.get('error')
     assert answered == 1000 and refused_sets == 0
-    print(f"\n1000 calls in {burst_s:.2f} s during the motion "
+    print(f'\n1000 calls in {burst_s:.2f} s during the motion '
           f"({len(program)} samples, {client.state()[SLAVE].get('samples_per_s', 0):.0f} "
-          f"samples/s)")
+          f'samples/s)')
     assert still_running, 'the motion ended before the burst did; use a longer one'
     record, ind = result['out']
     same, why = records_equal(record, core)

@@ -20,20 +20,19 @@ two namespaces, which the test removes at the end whatever happens.
 import json
 import math
 import os
+from pathlib import Path
 import queue
 import shutil
 import subprocess
 import threading
 import time
 import uuid
-from pathlib import Path
-
-import pytest
 
 from cnc_friction.core import trajectory
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.experiments.machine import indicators_for
 from cnc_friction.nodes.processes import process_log, start_node_process, stop_process
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = str(REPO / '.venv' / 'bin' / 'python')
@@ -156,7 +155,7 @@ class Lines:
             except ValueError:
                 pass
 
-    def next(self, event, timeout_s):
+    def next_event(self, event, timeout_s):
         end = time.monotonic() + timeout_s
         while True:
             try:
@@ -201,7 +200,7 @@ def two_computers(tmp_path):
                 _ip('-n', ns, 'route', 'add', '224.0.0.0/4', 'dev', dev)
         except subprocess.CalledProcessError as exc:
             pytest.skip(f"cannot join two network namespaces here: {' '.join(exc.cmd)}: "
-                        f"{exc.stderr.strip()}")
+                        f'{exc.stderr.strip()}')
         env = dict(os.environ, ROS_DOMAIN_ID=str(30 + os.getpid() % 60),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', PYTHONUNBUFFERED='1',
                    CNC_FRICTION_HOME=str(tmp_path))
@@ -269,9 +268,9 @@ def test_host_and_slave_computers_across_a_link(two_computers):
     client, said = script(CLIENT, host_ns, str(RT_PROGRAM['radius_m']),
                           str(RT_PROGRAM['feed_mm_min']))
     try:
-        observed.next('observing', 60.0)
+        observed.next_event('observing', 60.0)
         # 1. Lock step from the host: the core runner's numbers.
-        circle = said.next('circle', 150.0)
+        circle = said.next_event('circle', 150.0)
         core = indicators_for(run_motion(CIRCLE, MachineConfig()), CIRCLE)
         assert circle['samples'] == len(CIRCLE)
         for key, value in core.items():
@@ -284,20 +283,20 @@ def test_host_and_slave_computers_across_a_link(two_computers):
               f"J_x = {circle['indicators']['J_x_um']:.4f} um")
 
         # 2. Real time: cut the link while the motion runs.
-        executing = said.next('executing', 60.0)
+        executing = said.next_event('executing', 60.0)
         _ip('-n', slave_ns, 'link', 'set', slave_if, 'down')
         _ip('-n', host_ns, 'link', 'set', host_if, 'down')
         cut_at = time.monotonic()
         client.stdin.write('cut\n')
         client.stdin.flush()
-        during = said.next('during_cut', 30.0)
-        result = observed.next('observed', 60.0)
+        during = said.next_event('during_cut', 30.0)
+        result = observed.next_event('observed', 60.0)
         for ns, dev in (link['slave'], link['host']):
             _ip('-n', ns, 'link', 'set', dev, 'up')
             _ip('-n', ns, 'route', 'replace', '224.0.0.0/4', 'dev', dev)
         client.stdin.write('restored\n')
         client.stdin.flush()
-        after = said.next('after_restore', 60.0)
+        after = said.next_event('after_restore', 60.0)
     except AssertionError:
         for proc in procs:
             if hasattr(proc, 'log_path'):
@@ -329,7 +328,7 @@ def test_host_and_slave_computers_across_a_link(two_computers):
         assert abs(positions[-1] - end) < 20e-6, (positions[-1], end)
     # Back on the link, the host learns how the motion ended (latched state).
     assert after['final']['state'] == 'SUCCEEDED', after
-    print(f"longest gaps beside the slave (s, ended s after the cut): "
+    print(f'longest gaps beside the slave (s, ended s after the cut): '
           f"{ {k: (round(g, 4), round(t - cut_at, 3)) for k, (g, t) in result['gaps'].items()} }")
     print(f"link cut {final_t - cut_at:.2f} s before the end of the motion; the host's "
           f"e-stop during the cut: {during['emergency_stop'][1]}; after the cut the host "

@@ -22,8 +22,8 @@ import subprocess
 import sys
 import time
 
-from .benchmark_graph import CIRCLE_FEED_MM_MIN, CIRCLE_RADIUS_M, circle_of_duration
-from .common import MM, CliError, dumps, eprint, short_metavars, write_json
+from .benchmark_graph import CIRCLE_FEED_MM_MIN, circle_of_duration, CIRCLE_RADIUS_M
+from .common import CliError, dumps, eprint, MM, short_metavars, write_json
 
 SCHEMA = 'cnc_friction.benchmark/1'
 SERVO_GOAL_US = 40.0
@@ -451,14 +451,15 @@ def learning_figures(learners, progress) -> dict:
 def _print_report(res: dict) -> None:
     a = res['figures']['servo_period_cost']
     prog = a['program']
-    print(f"(a) core servo period cost: plant + controller, both axes, "
+    print(f'(a) core servo period cost: plant + controller, both axes, '
           f"{prog['samples']} periods of a circle R = {prog['radius_mm']:g} mm at "
           f"F = {prog['feed_mm_min']:g} mm/min (best of {a['repeats']} runs)")
     for mode, m in a['modes'].items():
         s = m['per_step']
         ok = 'ok' if m['with_recording_mean_us'] <= SERVO_GOAL_US else 'ABOVE GOAL'
         print(f"    mode {mode:<6s} with recording {m['with_recording_mean_us']:6.2f} us/period"
-              f" (goal <= {SERVO_GOAL_US:g} us: {ok}), without {m['without_recording_mean_us']:6.2f}"
+              f' (goal <= {SERVO_GOAL_US:g} us: {ok}), without '
+              f"{m['without_recording_mean_us']:6.2f}"
               f" us/period, recording {m['recording_overhead_mean_us']:5.2f} us/period")
         print(f"                per step: mean {s['mean_us']:.2f} us, p50 {s['p50_us']:.2f} us, "
               f"p99 {s['p99_us']:.2f} us, max {s['max_us']:.1f} us (plant "
@@ -495,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--core-only', action='store_true', help='only figure (a)')
     p.add_argument('--learning', choices=('none', 'efficient', 'both'), default='both',
                    help="learning figures on the graph: both learners (default; the paper's "
-                        "takes several minutes), the efficient one, or none")
+                        'takes several minutes), the efficient one, or none')
     p.add_argument('--domain-id', type=int, default=None,
                    help='ROS domain for the ROS figures (default: 1 + pid %% 100, away '
                         'from other graphs)')
@@ -521,7 +522,8 @@ def run(args) -> dict:
     domain = None
     if not args.core_only:
         domain = _ros_env(args.domain_id)
-        log(f"ROS figures in domain {domain}, discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+        log(f'ROS figures in domain {domain}, '
+            f"discovery {os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
         graph_exec = _graph_executor_name()
         for ex_name in ('single', 'events'):
             label = {'single': 'SingleThreadedExecutor', 'events': 'EventsExecutor'}[ex_name]
@@ -529,7 +531,7 @@ def run(args) -> dict:
             for where, fn in (('same_process', ping_pong_same_process),
                               ('two_processes', ping_pong_two_processes)):
                 key = f'ping_pong_{ex_name}_{where}'
-                what = (f"bare rclpy ping-pong, JointState, {label}{tag}, "
+                what = (f'bare rclpy ping-pong, JointState, {label}{tag}, '
                         f"{where.replace('_', ' ')}")
                 log(f'{what} ({pp_s:g} s)')
                 try:

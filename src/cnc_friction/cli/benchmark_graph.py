@@ -92,8 +92,8 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     log(f'{what[key]} ({realtime_s:g} s)')
     ctx = new_context(domain_id)
     try:
-        with mod.running_graph(ns + '_c', ctx, 20.0, clock_mode='real_time') as (graph,
-                                                                                  client):
+        with mod.running_graph(ns + '_c', ctx, 20.0,
+                               clock_mode='real_time') as (graph, client):
             out[key] = _realtime(graph, client, circle_of_duration(realtime_s), what[key])
     except Exception as exc:
         out[key] = _failed(what[key], 'us', exc)

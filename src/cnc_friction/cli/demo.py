@@ -13,8 +13,8 @@ from __future__ import annotations
 import os
 import time
 
-from .common import eprint, fmt, table
 from .calibrate import cmd_calibrate
+from .common import eprint, fmt, table
 from .progress import StageProgress
 
 
@@ -70,7 +70,8 @@ def summary_tables(results: dict) -> str:
                 p = m['pulse'][f'{axis}_{k}']
                 row.append(fmt(100.0 * (1.0 - p / none), 0) if none else '-')
                 rows.append(row)
-        out.append(f'Circles R = 25 mm, reversals of {axis.upper()} (um); red. = pulse vs none (%)')
+        out.append(f'Circles R = 25 mm, reversals of {axis.upper()} (um); '
+                   'red. = pulse vs none (%)')
         out.append(table(['F mm/min', 'indicator'] + SUMMARY_HEADERS, rows))
         out.append('')
     rows = []
@@ -78,9 +79,10 @@ def summary_tables(results: dict) -> str:
         m, a = s['modes'], s['axis']
         for k, label in keys[1:]:
             none = m['none'][f'{a}_{k}']
-            rows.append([s['name'], label] + [fmt(m[mode][f'{a}_{k}']) for mode in
-                                              SUMMARY_MODES] +
-                [fmt(100.0 * (1.0 - m['pulse'][f'{a}_{k}'] / none), 0) if none else '-'])
+            rows.append([s['name'], label]
+                        + [fmt(m[mode][f'{a}_{k}']) for mode in SUMMARY_MODES]
+                        + [fmt(100.0 * (1.0 - m['pulse'][f'{a}_{k}'] / none), 0)
+                           if none else '-'])
     if rows:
         out.append('S-curves on X (um)')
         out.append(table(['motion', 'indicator'] + SUMMARY_HEADERS, rows))
@@ -91,7 +93,7 @@ def summary_tables(results: dict) -> str:
         p, h = comp['paper'], comp['honest']
         out.append(f"The paper's comparison (pulse vs dob_paper, Tables 3/4 reproduced): pulse "
                    f"better in {p['pulse_wins']} of {p['cells']} cells")
-        out.append(f"The honest comparison (pulse vs the well-designed dob): pulse better in "
+        out.append(f'The honest comparison (pulse vs the well-designed dob): pulse better in '
                    f"{h['pulse_wins']} of {h['cells']} cells")
         for r in h['losses']:
             out.append(f"  dob wins {r['text']} {r['indicator']}: dob {fmt(r['dob_um'])} um, "
@@ -104,11 +106,13 @@ def summary_tables(results: dict) -> str:
                    f"{fmt(learn.get('wall_time_s'), 1)} s wall time")
         for name, st in learn.get('comparison', {}).items():
             out.append(f"  {name} learner: {st['trials']} trials, "
-                       f"{fmt(st['machine_time_s'], 1)} s machine, {fmt(st['wall_time_s'], 1)} s wall")
+                       f"{fmt(st['machine_time_s'], 1)} s machine, "
+                       f"{fmt(st['wall_time_s'], 1)} s wall")
     tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
-                   f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um with the "
+                   f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um "
+                   'with the '
                    f"old functions, learning necessary after {tv['detected_after_reversals']} "
                    f"reversals, relearned in {tv['relearn_trials']} trials "
                    f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
@@ -126,7 +130,9 @@ def cmd_demo(args) -> int:
         print()
     bar = ProgressBar(args.quiet)
     if not args.quiet:
-        eprint(f"experiments on the {'embedded node graph (one process, lock step)' if args.machine == 'graph' else 'core runner'}")
+        where = ('embedded node graph (one process, lock step)' if args.machine == 'graph'
+                 else 'core runner')
+        eprint(f'experiments on the {where}')
     if args.machine == 'graph':
         from ..experiments.machine import GraphMachine
         machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'))

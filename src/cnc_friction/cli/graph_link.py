@@ -83,7 +83,7 @@ def find_graph(timeout_s: float, required: bool, namespace: str = ''):
             close(client)
             if required:
                 raise CliError(f"no running graph found in namespace '{ns or '/'}' within "
-                               f"{timeout_s:g} s (start one with `cnc-friction up`)")
+                               f'{timeout_s:g} s (start one with `cnc-friction up`)')
             return None
     except BaseException:
         try:
@@ -183,7 +183,7 @@ def up_in_process(mod, args) -> int:
                              clock_mode=clock_mode)
     except ValueError as exc:
         raise CliError(f'up: {exc}', 2) from None
-    eprint(f"up: graph running in this process ({clock_mode}, namespace "
+    eprint(f'up: graph running in this process ({clock_mode}, namespace '
            f"'{_namespace(args.namespace) or '/'}'); Ctrl-C stops it")
     try:
         while graph.alive:

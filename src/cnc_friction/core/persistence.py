@@ -10,12 +10,12 @@ over the old file, so a crash leaves either the old or the new file, never half 
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import datetime as _dt
 import hashlib
 import json
 import os
 import tempfile
-from dataclasses import dataclass
 
 from .learning.types import LearnedFunctions, parse_channel_key
 from .strict_json import json_safe
@@ -73,8 +73,8 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
         'mode': mode,
         'learned_at': learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
             timespec='seconds'),
-        'settings': json_safe(dataclasses.asdict(settings) if dataclasses.is_dataclass(settings)
-                           else dict(settings)),
+        'settings': json_safe(dataclasses.asdict(settings)
+                              if dataclasses.is_dataclass(settings) else dict(settings)),
         'friction_state': json_safe(dict(friction_state)),
         'functions': json_safe(learned.to_dict()),
     }
@@ -104,7 +104,7 @@ def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
         raise PersistenceError(f'{path}: not a cnc_friction learned-functions file')
     if document.get('version') != VERSION:
         raise PersistenceError(f"{path}: file version {document.get('version')!r}, this "
-                               f"program reads version {VERSION}")
+                               f'program reads version {VERSION}')
     payload = document.get('payload')
     if not isinstance(payload, dict):
         raise PersistenceError(f'{path}: no payload')

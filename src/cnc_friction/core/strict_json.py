@@ -7,9 +7,9 @@ lists; floats keep every digit (repr).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 import json
 import math
-from collections.abc import Mapping
 
 
 def json_safe(value):

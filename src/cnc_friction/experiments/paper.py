@@ -15,11 +15,11 @@ import platform
 import sys
 import time
 
+from .machine import indicators_for
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
-from .machine import indicators_for
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
@@ -28,26 +28,26 @@ INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
                   'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
 RECONSTRUCTIONS = [
-    "Reverse acceleration on a circle a = R omega^2 = F^2 / R; estimated online from the "
+    'Reverse acceleration on a circle a = R omega^2 = F^2 / R; estimated online from the '
     "position command's second difference at the reversal.",
     'Reversal at the sample k where dP(k) dP(k-1) < 0 (last non-zero sign after a dwell); the '
     'pulse starts there in the new direction.',
     'Trapezoidal pulse V = s A min(1, t/Tr, (Td - t)/Tr) on the velocity command, Tr = 2 ms.',
     'Evaluation function J = RMS tracking error over the monitoring time Tm after a '
     'reversal; pulse duration learning evaluation J_D = peak + mean absolute error.',
-    "Monitoring time Tm = t3 - t0: from the reversal to the disappearance (last sample above "
-    "10 % of the peak) of the uncompensated friction error at the same motion; every method "
-    "judged over that Tm; in learning, Tm(a) piecewise linear through the interval "
+    'Monitoring time Tm = t3 - t0: from the reversal to the disappearance (last sample above '
+    '10 % of the peak) of the uncompensated friction error at the same motion; every method '
+    'judged over that Tm; in learning, Tm(a) piecewise linear through the interval '
     "measurement's four anchors.",
     'A_max = a_allow Tr, A0 = k A_max; duration sweep from 2 Tr to 1.5 T(a) in dTd; coarse '
     'stage dA_c = (A_max - A0)/N_c; fine stage dA_f = 2 dA_c / N_f around interpolated A_e.',
     'Optimal pulse duration function piecewise linear through the four learned points; '
     'optimal pulse amplitude function a GRNN on log a with leave-one-out smoothing.',
     "Learning motion: a reversal under constant reverse acceleration (as on the paper's "
-    "R = 50 mm learning circles near their reversals), 0.25 s before and after.",
-    "Disturbance observer dob: bandwidth by a stated rule, the largest g <= 2 pi / (10 Ts) "
+    'R = 50 mm learning circles near their reversals), 0.25 s before and after.',
+    'Disturbance observer dob: bandwidth by a stated rule, the largest g <= 2 pi / (10 Ts) '
     "keeping 6 dB gain margin both ways and one extra period of delay with the drive's delay "
-    "and current lag, and encoder-quantisation force noise <= 10 % of Coulomb friction.",
+    'and current lag, and encoder-quantisation force noise <= 10 % of Coulomb friction.',
     "Disturbance observer dob_paper (the paper's WDOB): one bandwidth for both axes, "
     "calibrated so its X peak contour errors lie within +-35 % of Table 3's WDOB.",
     'Relearning after a friction change (efficient learner): duration and amplitude searched '
@@ -107,7 +107,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     prog = Progress(total, progress_sink)
     records: dict = {}
     results: dict = {'settings': {'learning': dataclasses.asdict(settings),
-                                  'monitoring_time': 'reconstructed: t3 - t0 of the uncompensated motion',
+                                  'monitoring_time':
+                                      'reconstructed: t3 - t0 of the uncompensated motion',
                                   'machine': machine.name,
                                   'quick': quick, 'friction_step_coulomb_scale': friction_step},
                      'versions': _versions(), 'reconstructions': list(RECONSTRUCTIONS)}
@@ -166,7 +167,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     for name in curves:
         program = paper_s_curve(name, axis='x')
         c = PAPER_S_CURVES[name]
-        results['s_curve'].append({'name': name, 'axis': 'x', **{k: float(v) for k, v in c.items()},
+        results['s_curve'].append({'name': name, 'axis': 'x',
+                                   **{k: float(v) for k, v in c.items()},
                                    'modes': run_modes(program, f's_curve_{name}')})
 
     results['time_varying'] = time_varying_case(machine, settings, learned, functions['pulse'],

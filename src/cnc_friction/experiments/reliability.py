@@ -20,6 +20,7 @@ module also holds the helpers they share (MotionTap, the program corruptions).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import contextlib
 import datetime
 import gc
@@ -31,7 +32,6 @@ import sys
 import threading
 import time
 import uuid
-from collections.abc import Callable
 
 import numpy as np
 
@@ -40,11 +40,11 @@ from ..core.compensation import PulseFunctions
 from ..core.learning import LearningSettings
 from ..core.learning.session import learn_offline
 from ..core.record import ServoRecord
-from ..core.runner import MachineConfig, ServoLoop, run_motion
+from ..core.runner import MachineConfig, run_motion, ServoLoop
 from ..core.safety import ControlledStop, SafetyParams
 from ..core.trajectory import MotionProgram
 from ..core.validation import MotionLimits
-from ..nodes import MONITOR, PLANT, SLAVE, SUPERVISOR, init_context
+from ..nodes import init_context, MONITOR, PLANT, SLAVE, SUPERVISOR
 from ..nodes.processes import process_env, process_log, start_node_process, stop_process
 
 # The soak's memory bound: RSS growth from the end of the first cycle of motions (the
@@ -420,9 +420,9 @@ def fault_emergency_stop(m: Machine) -> dict:
     return _row('emergency stop', f'~/emergency_stop at sample {k} of a 9693-sample circle',
                 'controlled stop from the next sample at the set 1 m/s^2, ABORTED, latched',
                 f"{final['state']}: {final['reason']}; first stop sample {k} (call in flight "
-                f"during samples {k0}..{k1}); commands = core ControlledStop bit for bit: "
-                f"{braked}; programs refused while latched: {refused}; reset: {reset}; "
-                f"next motion = core: {same}", ok)
+                f'during samples {k0}..{k1}); commands = core ControlledStop bit for bit: '
+                f'{braked}; programs refused while latched: {refused}; reset: {reset}; '
+                f'next motion = core: {same}', ok)
 
 
 def _refused_while_latched(m: Machine) -> bool:
@@ -469,8 +469,8 @@ def fault_following_error(m: Machine, name: str, slave_values: dict, plant_value
     return _row(name, f'{injected} at sample ~3000 of a circle',
                 'following_error, stop from the measured state, ABORTED, latched',
                 f"{final['state']}: {final['reason']}; stop = core ControlledStop from the "
-                f"feedback of sample {k}: {braked}; refused while latched: {refused}; reset: "
-                f"{reset}; next motion = core: {same}", ok)
+                f'feedback of sample {k}: {braked}; refused while latched: {refused}; reset: '
+                f'{reset}; next motion = core: {same}', ok)
 
 
 def fault_plant_reset(m: Machine) -> dict:
@@ -485,7 +485,7 @@ def fault_plant_reset(m: Machine) -> dict:
     ok = not answer.success and same
     return _row('plant reset during a motion', 'worktable_plant/reset at sample ~3000',
                 'refused with a reason; the motion runs on unchanged',
-                f"reset refused: {not answer.success} ({answer.message}); motion "
+                f'reset refused: {not answer.success} ({answer.message}); motion '
                 f"{final['state']}, record = core bit for bit: {same}", ok)
 
 
@@ -513,7 +513,7 @@ def fault_lock_step_plant_silent(m: Machine) -> dict:
                 f'stale_feedback after lock_step_feedback_timeout_s = {timeout_s:g} s, '
                 'amplifiers off, reset refused while the cause holds',
                 f"{final['state']} after {took:.2f} s: {final['reason']}; amplifiers off: "
-                f"{off}; reset while silent: {why}; reset after: {reset}", ok)
+                f'{off}; reset while silent: {why}; reset after: {reset}', ok)
 
 
 def fault_service_burst(m: Machine, calls: int = 1000) -> dict:
@@ -610,8 +610,8 @@ def fault_real_time_plant_silent(m: Machine) -> dict:
     return _row('plant stops reporting (real time)', "the plant's steps stopped mid-motion",
                 'stale_feedback, zero current at once, reset refused while the cause holds',
                 f"{final['state']}: {final['reason']}; last command "
-                f"{commands[-1] if commands else None}; reset while stale: {why}; reset after: "
-                f"{reset}", ok)
+                f'{commands[-1] if commands else None}; reset while stale: {why}; reset after: '
+                f'{reset}', ok)
 
 
 def fault_real_time_slave_silent(m: Machine) -> dict:
@@ -642,7 +642,7 @@ def fault_real_time_slave_silent(m: Machine) -> dict:
     m.reset_fault(5.0)
     return _row('slave stops commanding (real time)', "the slave's commands stopped mid-motion",
                 f'the plant applies zero current after command_timeout_s = {timeout_s:g} s',
-                f"{len(late)} later steps, all at zero current: {zero}; the slave: "
+                f'{len(late)} later steps, all at zero current: {zero}; the slave: '
                 f"{final['state']}: {final['reason']}", zero)
 
 
@@ -673,9 +673,9 @@ def fault_real_time_late_slave(m: Machine) -> dict:
     ok = 'stale_feedback' in final.get('reason', '') and reset
     return _row('plant stops reporting to a late slave (real time)',
                 "a 2.5 ms job on the slave's executor every 1 ms, then the plant's steps "
-                "stopped", 'stale_feedback all the same (feedback_stale_periods 20)',
+                'stopped', 'stale_feedback all the same (feedback_stale_periods 20)',
                 f"{final.get('state')} after {took:.2f} s: {final.get('reason')}; reset: "
-                f"{reset}", ok)
+                f'{reset}', ok)
 
 
 def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
@@ -807,10 +807,10 @@ def learning_fault_in_a_trial() -> dict:
     return _row('following error in a learning trial',
                 '2 mm of position feedback error at sample 100 of trial 6',
                 "the trial's fault stops the axes, is reset by the supervisor, the trial is "
-                "invalid (retried), the learning goes on",
+                'invalid (retried), the learning goes on',
                 f"trials ABORTED: {aborted}; learning {final['state']} after "
                 f"{final['trial_count']} trials; functions = the core's learning with trial 6 "
-                f"invalid, bit for bit: {same}", aborted == [6] and same)
+                f'invalid, bit for bit: {same}', aborted == [6] and same)
 
 
 def learning_emergency_stop() -> dict:
@@ -840,7 +840,7 @@ def learning_emergency_stop() -> dict:
                 'the learning stops (ABORTED, checkpoint kept); refused while latched; after '
                 '~/reset_fault it resumes without repeating a completed trial',
                 f"{stopped['state']}: {stopped['reason'][:160]}...; start while latched: {why}; "
-                f"resumed: {text[:60]}...; first trial run again: {again[0]}; functions = the "
+                f'resumed: {text[:60]}...; first trial run again: {again[0]}; functions = the '
                 f"core's learning with the same resets, bit for bit: {same}", ok)
 
 
@@ -893,7 +893,7 @@ def _follow_checkpoint(path: str, told: list, stop: threading.Event) -> None:
 
 
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None,
-                                     kill_delays_s: tuple = (0.0, 0.0, 0.0)) -> dict:
+                                      kill_delays_s: tuple = (0.0, 0.0, 0.0)) -> dict:
     """
     The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
     new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
@@ -1015,6 +1015,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         client.set_parameters(SUPERVISOR, _small_learning_values(), timeout_s=30.0)
         out['resume_after_supervisor'] = resume(60.0)
         ids.append(client._learning_id)
+
         def kill_mid_learning(name: str, after: int, key: str) -> set[int]:
             """12 more trials, SIGKILL to ``name``: the learning must stop by itself."""
             wait(lambda: state().get('trial_count', 0) >= after + 12, 120.0, '12 more trials',
@@ -1092,11 +1093,11 @@ def learning_processes_killed() -> dict:
                 'time (a start while a node does not answer stops in its preparation, nothing '
                 'run, and the next start resumes), no completed trial repeated, nothing '
                 'accepted lost',
-                f"supervisor killed with {t1} trials kept, a new one resumed; plant killed: "
+                f'supervisor killed with {t1} trials kept, a new one resumed; plant killed: '
                 f"learning {o['after_plant_kill']['state']} "
                 f"({o['after_plant_kill']['reason'][:70]}...), {t2} trials kept; starts "
                 f"stopped in preparation: {len(o.get('restarted_preparations', []))}; "
-                "slave killed: "
+                'slave killed: '
                 f"learning {o['after_slave_kill']['state']} "
                 f"({o['after_slave_kill']['reason'][:70]}...), {t3} trials kept; each resumed; "
                 f"{o['final']['state']} after {o['final']['trial_count']} trials; resets at "
@@ -1407,8 +1408,8 @@ def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dic
             out['rss_mb'].append((simulated, wall, rss_mb()))
             if wall - last_report > 30.0 or simulated >= target_s:
                 last_report = wall
-                say(f"soak: {simulated / 60:.1f} of {target_s / 60:.1f} min simulated in "
-                    f"{wall:.0f} s ({simulated / max(wall, 1e-9):.1f}x real time), "
+                say(f'soak: {simulated / 60:.1f} of {target_s / 60:.1f} min simulated in '
+                    f'{wall:.0f} s ({simulated / max(wall, 1e-9):.1f}x real time), '
                     f"{out['motions']} motions, RSS {rss_mb():.1f} MB")
     finally:
         out['graph_alive'] = m.graph.alive and m.graph.error is None
@@ -1473,17 +1474,17 @@ def render(results: dict) -> str:
     lines = ['# Reliability: faults injected, bad input refused, soak', '',
              f"Written by `{results['command']}` on {results['date']} "
              f"({results['machine']}; commit {results['revision']}; {results['wall_s']:.0f} s "
-             "of wall time). The tests check the same things precisely: "
-             "`test/test_reliability.py`, `test/test_bad_input.py`, "
-             "`test/test_two_computers.py`, `test/test_graph_learning.py`, "
-             "`test/test_learning_processes.py`. Rules: `docs/safety.md`.", '']
+             'of wall time). The tests check the same things precisely: '
+             '`test/test_reliability.py`, `test/test_bad_input.py`, '
+             '`test/test_two_computers.py`, `test/test_graph_learning.py`, '
+             '`test/test_learning_processes.py`. Rules: `docs/safety.md`.', '']
     faults = results.get('faults')
     if faults is not None:
         survived = sum(r['survived'] for r in faults)
         lines += ['## Faults injected', '',
-                  f"{survived} of {len(faults)} survived: the expected safe reaction, the fault "
+                  f'{survived} of {len(faults)} survived: the expected safe reaction, the fault '
                   "latched where it should be, and afterwards a motion with the core runner's "
-                  "numbers. Lock step unless marked real time; one-process graph.", '']
+                  'numbers. Lock step unless marked real time; one-process graph.', '']
         lines += _table(['fault', 'injected', 'expected', 'observed', 'survived'],
                         [[r['fault'], r['injected'], r['expected'],
                           r['observed'] + (f" ({r['note']})" if r.get('note') else ''),
@@ -1494,9 +1495,9 @@ def render(results: dict) -> str:
         refused = sum(1 for v in refusals.values() for r in v if r['refused'])
         lines += ['## Bad input refused', '',
                   f"{refused} of {total} inputs refused with a reason. \"Unchanged\": the plant's "
-                  "state and sample "
-                  "counter (programs), every parameter of the node as get_parameters reports "
-                  "it (parameters), or what the row names.", '']
+                  'state and sample '
+                  'counter (programs), every parameter of the node as get_parameters reports '
+                  'it (parameters), or what the row names.', '']
         for key, title in (('services', 'Services in the wrong state'),
                            ('programs', 'Motion programs (fixed examples; the property test '
                                         'draws 30 more)'),
@@ -1512,12 +1513,12 @@ def render(results: dict) -> str:
         ts, te = soak['timing_start'], soak['timing_end']
         lines += ['## Soak', '',
                   f"**{'PASS' if soak['passed'] else 'FAIL'}.** {soak['simulated_s']:.0f} s "
-                  f"({hours:.3f} h) of simulated machine time, requested "
+                  f'({hours:.3f} h) of simulated machine time, requested '
                   f"{soak['hours_requested']:g} h, in {soak['wall_s']:.0f} s of wall time "
                   f"({rate:.1f}x real time): {soak['motions']} motions in {soak['cycles']} "
                   f"cycles of {soak['cycle_s']:.1f} s, lock step, one process (graph and "
-                  "client), with the mode switched from motion to motion.", '',
-                  f"Memory bound: RSS growth from the end of the first cycle to the end "
+                  'client), with the mode switched from motion to motion.', '',
+                  f'Memory bound: RSS growth from the end of the first cycle to the end '
                   f"< {soak['memory_bound_mb']:g} MB: growth {soak['rss_growth_mb']:+.1f} MB "
                   f"({soak['rss_growth_mb'] / max(soak.get('rss_warm_mb', 1.0), 1e-9) * 100:+.1f} "
                   f"%) - {'pass' if soak['memory_ok'] else 'FAIL'}. Latency bound: the last "
@@ -1601,7 +1602,7 @@ def main(argv=None) -> int:
     refusals_ok = all(r['refused'] is not False and r['unchanged'] is not False
                       for v in results['refusals'].values() for r in v)
     soak_ok = results.get('soak', {}).get('passed', True)
-    say(f"reliability: wrote {args.out}: faults survived "
+    say(f'reliability: wrote {args.out}: faults survived '
         f"{sum(r['survived'] for r in results['faults'])}/{len(results['faults'])}, "
         f"refusals ok: {refusals_ok}, soak: {'pass' if soak_ok else 'FAIL'}")
     faults_ok = all(r['survived'] for r in results['faults'])

@@ -8,10 +8,10 @@ so two renderings of the same results are identical.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 import json
 import math
 import os
-from collections.abc import Callable, Mapping
 
 from . import circular_test
 from . import figures as fig
@@ -126,9 +126,9 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
     Goals per indicator of the moving/reversing axis: the velocity pulse reduces it by at
     least GOAL_MIN_REDUCTION_PCT against no compensation; the pulse is better (smaller) than
     the paper's disturbance observer (dob_paper, the paper's claim; the well-designed dob is
-    compared in its own section, whatever it shows); and for the two peaks the pulse is within GOAL_FLOOR_MARGIN_UM
-    of the friction-free plant. Returns (missed, not_checked), lists of dicts with keys
-    section, case, axis, indicator, goal, text.
+    compared in its own section, whatever it shows); and for the two peaks the pulse is within
+    GOAL_FLOOR_MARGIN_UM of the friction-free plant. Returns (missed, not_checked), lists of
+    dicts with keys section, case, axis, indicator, goal, text.
     """
     missed, unchecked = [], []
     for section, cid, text, axis, entry in _cases(results):
@@ -175,9 +175,9 @@ def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: floa
         return (f'both within 0.5 µm of the friction-free plant ({free:.2f} µm): the '
                 'encoder-noise floor, the difference is not friction')
     if key in PEAK_INDICATORS:
-        return ("the observer counters the friction step as it builds, at every reversal "
+        return ('the observer counters the friction step as it builds, at every reversal '
                 "acceleration; the learned pulse's amplitude and duration are a compromise "
-                "of its function of a")
+                'of its function of a')
     return ('the pulse acts only for its duration Td; the observer keeps cancelling '
             'friction over the whole monitoring time, so the tail after the pulse is smaller')
 
@@ -220,7 +220,7 @@ def _comparison_section(results: Mapping) -> list:
     if not paper_c['cells'] and not honest['cells']:
         return out + ['_No cells to compare in this run._', '']
     out += ["**The paper's comparison** (Tables 3 and 4 reproduced): the learned pulse against "
-            "`dob_paper`, an observer whose single bandwidth was calibrated so that its X "
+            '`dob_paper`, an observer whose single bandwidth was calibrated so that its X '
             "peak contour errors match Table 3's WDOB (docs/method.md). The pulse is better "
             f"in {paper_c['pulse_wins']} of {paper_c['cells']} cells."]
     if paper_c['losses']:
@@ -228,15 +228,15 @@ def _comparison_section(results: Mapping) -> list:
         out += markdown_table(['case', 'indicator', 'pulse', 'dob_paper'], [
             [r['text'], INDICATOR_NAME[r['indicator']], _um(r['pulse_um']),
              _um(r['dob_paper_um'])] for r in paper_c['losses']])
-    out += ['', "**The honest comparison**: the learned pulse against `dob`, the observer a "
-            "designer would set on this drive by the stated rule (gain and delay margins "
+    out += ['', '**The honest comparison**: the learned pulse against `dob`, the observer a '
+            'designer would set on this drive by the stated rule (gain and delay margins '
             "with the drive's delay and current loop, encoder noise at most 10 % of the "
             f"Coulomb friction). The pulse is better in {honest['pulse_wins']} of "
             f"{honest['cells']} cells."]
     if paper_c['same_for_every_method']:
         out += ['', f"Not counted: {len(paper_c['same_for_every_method'])} cells where no "
-                "method changes anything (none, both observers and the pulse give the same "
-                "value): " + '; '.join(paper_c['same_for_every_method']) + '.']
+                'method changes anything (none, both observers and the pulse give the same '
+                'value): ' + '; '.join(paper_c['same_for_every_method']) + '.']
     if honest['losses']:
         out += ['', 'Cells where the observer wins or ties, and why:', '']
         out += markdown_table(['case', 'indicator', 'pulse', 'dob', 'why'], [
@@ -258,14 +258,14 @@ def _header(results: Mapping, missing: list) -> list:
         data = results.get(name)
         if isinstance(data, Mapping) and data:
             out += markdown_table(['key', 'value'], [[f'`{k}`', _plain(data[k])]
-                                             for k in sorted(data, key=str)])
+                                                     for k in sorted(data, key=str)])
         else:
             out.append(f'_Not in this run (section `{name}` missing)._')
         out.append('')
     flow = results.get('flow')
     if isinstance(flow, Mapping) and flow:
         necessary = flow.get('learning_necessary')
-        out += [f"Figure 6 flow: J on the test circle without compensation = "
+        out += [f'Figure 6 flow: J on the test circle without compensation = '
                 f"{_um(flow.get('J_before_um'))} µm against J_r = {_um(flow.get('J_r_um'))} µm"
                 + ('' if necessary is None else
                    f": learning {'is' if necessary else 'is not'} necessary") + '.', '']
@@ -309,13 +309,13 @@ def _x_circle(results: Mapping) -> list:
     if not circles:
         return out + ['_Not in this run (section `circle` missing)._', '']
     out += [paper.TABLE3_HEADER_INFERENCE, '',
-            "Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with "
-            "the disturbance observer (Table 3, R = 25 mm). This run: none, dob_paper (the "
+            'Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with '
+            'the disturbance observer (Table 3, R = 25 mm). This run: none, dob_paper (the '
             "paper's observer: bandwidth calibrated to WDOB's X peaks), dob (a well-designed "
-            "observer by the stated rule), pulse (learned velocity pulse), position_pulse "
+            'observer by the stated rule), pulse (learned velocity pulse), position_pulse '
             "(Mei et al.'s position pulse), friction_free (the plant without friction: the "
-            "floor). Every method is judged over the monitoring time Tm of the uncompensated "
-            "run at that feed.", '']
+            'floor). Every method is judged over the monitoring time Tm of the uncompensated '
+            'run at that feed.', '']
     header = ['F (mm/min)', 'a (mm/s²)', 'indicator', 'paper WTFC', 'paper WFC', 'paper WDOB',
               'paper WFC red.', 'paper WDOB red.'] + list(MODES) + [
               'none / WTFC', 'dob_paper / WDOB', 'pulse / WFC', 'pulse red.', 'dob_paper red.',
@@ -355,7 +355,7 @@ def _y_circle(results: Mapping) -> list:
         return out + ['_Not in this run (section `circle` missing)._', '']
     claims = paper.CLAIMED_MIN_REDUCTION_PCT['y_circle']
     out += ["Table 4 itself was lost in the text extraction; the text's claimed minimum "
-            "reductions with the pulse are shown instead.", '']
+            'reductions with the pulse are shown instead.', '']
     header = (['F (mm/min)', 'a (mm/s²)', 'indicator'] + list(MODES)
               + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
     rows = []
@@ -416,8 +416,8 @@ def _learning(results: Mapping) -> list:
     comparison = comparison if isinstance(comparison, Mapping) else {}
     for name in sorted(comparison, key=str):
         if isinstance(comparison[name], Mapping):
-            runs.append((f'comparison: {name} learner', dict(comparison[name],
-                                                               learner=name)))
+            runs.append((f'comparison: {name} learner',
+                         dict(comparison[name], learner=name)))
     # Indicators a comparison may carry (keys ending in _um), as extra columns.
     extra = sorted({k for _, r in runs for k, v in r.items() if str(k).endswith('_um')
                     and isinstance(v, (int, float)) and not isinstance(v, bool)})
@@ -448,7 +448,7 @@ def _learning(results: Mapping) -> list:
                          _num(amp.get('smoothing')), str(amp.get('input_scale', DASH))])
         out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
                 f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
-                "`learned_functions.png`:", '']
+                '`learned_functions.png`:', '']
         out += markdown_table(['channel', 'duration points', 'durations (ms)',
                                'amplitude points', 'amplitudes (mm/s)', 'GRNN smoothing',
                                'GRNN input'], rows) + ['']
@@ -516,11 +516,11 @@ def _time_varying(results: Mapping) -> list:
 def _shortfall_section(results: Mapping) -> list:
     missed, unchecked = shortfalls(results)
     out = ['## What falls short', '',
-           f"Goals, per indicator of the reversing (or moving) axis: the velocity pulse "
-           f"reduces it by at least {GOAL_MIN_REDUCTION_PCT:g} % against no compensation; the "
+           f'Goals, per indicator of the reversing (or moving) axis: the velocity pulse '
+           f'reduces it by at least {GOAL_MIN_REDUCTION_PCT:g} % against no compensation; the '
            f"pulse is better than the disturbance observer; the pulse's peak contour and peak "
-           f"tracking errors are within {GOAL_FLOOR_MARGIN_UM:g} µm of the friction-free plant. "
-           "Computed from the values above.", '']
+           f'tracking errors are within {GOAL_FLOOR_MARGIN_UM:g} µm of the friction-free plant. '
+           'Computed from the values above.', '']
     if not any(results.get(s) for s in ('circle', 's_curve')):
         return out + ['_Nothing to check: no circle or S-curve results._', '']
     if missed:
@@ -570,7 +570,8 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
                     notes: list | None = None) -> str:
     missing = [s for s in SECTIONS if not results.get(s)]
     lines = (_header(results, missing) + _x_circle(results) + _y_circle(results)
-             + _s_curves(results) + _comparison_section(results) + _learning(results) + _time_varying(results)
+             + _s_curves(results) + _comparison_section(results) + _learning(results)
+             + _time_varying(results)
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
