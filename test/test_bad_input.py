@@ -212,8 +212,9 @@ def test_bad_programs_are_refused_and_the_machine_does_not_move(machine, case):
 
 def test_every_kind_of_bad_program_is_refused(machine):
     """
-    Each corruption once with its fixed example (the property test above draws kinds at
-    random and may miss one).
+    Each corruption once with its fixed example.
+
+    The property test above draws kinds at random and may miss one.
     """
     graph, client, tap = machine
     for kind, expected in PROGRAM_CORRUPTIONS.items():
@@ -288,7 +289,7 @@ def _all_parameters(node):
 
 
 def _snapshot(client, node_name, names):
-    """What get_parameters reports (the node's service, as any host sees it)."""
+    """Return what get_parameters reports (the node's service, as any host sees it)."""
     response = client._call(client._get[node_name], GetParameters.Request(names=names), 5.0)
     out = {}
     for name, value in zip(names, response.values):

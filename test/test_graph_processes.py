@@ -1,6 +1,7 @@
 """
-The four nodes as separate processes (their console scripts, as `ros2 run` would start
-them), driven from this process by a GraphClient: the same numbers as the core.
+The four nodes as separate processes, driven from this process by a GraphClient.
+
+Their console scripts, as `ros2 run` would start them; the same numbers as the core.
 
 The processes run on their own ROS domain with discovery kept on localhost, under a unique
 namespace, and are always stopped at the end.

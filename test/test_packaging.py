@@ -1,7 +1,8 @@
 """
-Packaging checks: one version everywhere, a valid package.xml, and the colcon build that a
-full-ROS user runs (`colcon build`, then `ros2 run cnc_friction <exe>`) installing what
-`ros2 run` and ament_index look for.
+Packaging checks: one version everywhere, a valid package.xml, and the colcon build.
+
+The colcon build that a full-ROS user runs (`colcon build`, then
+`ros2 run cnc_friction <exe>`) installs what `ros2 run` and ament_index look for.
 """
 import configparser
 import importlib.metadata

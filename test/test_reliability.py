@@ -142,8 +142,10 @@ def test_emergency_stop_mid_motion_stops_under_control_from_the_next_sample(mach
 
 def test_emergency_stop_while_idle_powers_off_at_once_and_can_be_reset(machine):
     """
-    Idle, nothing steps the servo: the stop has nothing to brake, the amplifiers go off
-    at the call, the fault is on /diagnostics (ERROR) until the reset (OK again).
+    Idle, nothing steps the servo: the stop has nothing to brake.
+
+    The amplifiers go off at the call, the fault is on /diagnostics (ERROR) until the reset
+    (OK again).
     """
     graph, client, tap = machine
     statuses = []
@@ -296,8 +298,10 @@ def impatient(context):
 
 def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
     """
-    Lock step never goes stale (the plant waits for the slave), so a plant that dies is
-    caught by wall time: lock_step_feedback_timeout_s, then amplifiers off, ABORTED.
+    A plant that dies in lock step is caught by wall time.
+
+    Lock step never goes stale (the plant waits for the slave), so the slave waits
+    lock_step_feedback_timeout_s, then amplifiers off, ABORTED.
     """
     graph, client, tap = impatient
     motion_id = tap.start(LONG_CIRCLE, 'plant-gone')
@@ -319,9 +323,10 @@ def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
 
 def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
     """
-    Lock step: a program for a sample the plant will never publish (here a future stamp;
-    after a plant's death any stamp) ends after lock_step_feedback_timeout_s, so a host is
-    not left with a motion that never starts.
+    Lock step: a program for a sample the plant will never publish ends after a timeout.
+
+    Here a future stamp; after a plant's death any stamp. It ends after
+    lock_step_feedback_timeout_s, so a host is not left with a motion that never starts.
     """
     graph, client, tap = impatient
     stamp = client.reset_plant(CIRCLE.start_position_m)
@@ -424,9 +429,10 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
 
 def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     """
-    Real time, in this process: the slave's commands stop reaching the plant; the plant
-    holds the last one for command_timeout_s, then applies zero current (its watchdog); the
-    axis comes to rest and the slave sees it no longer follows.
+    Real time, in this process: the slave's commands stop reaching the plant.
+
+    The plant holds the last one for command_timeout_s, then applies zero current (its
+    watchdog); the axis comes to rest and the slave sees it no longer follows.
     """
     with running_graph(_namespace(), context, clock_mode='real_time') as (graph, client):
         tap = MotionTap(client)

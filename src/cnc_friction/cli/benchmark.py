@@ -43,7 +43,7 @@ def _unavailable(what: str, reason: str) -> dict:
 # ------------------------------------------------------------------------- (a) core cost
 
 def _servo_parts(config, mode: str):
-    """A fresh plant and servo controller for ``mode`` (construction is not timed)."""
+    """Return a fresh plant and servo controller for ``mode`` (construction is not timed)."""
     from ..core.compensation import PulseFunctions
     from ..core.observer_tuning import observer_bandwidth_rad_s
     from ..core.plant import Worktable
@@ -76,8 +76,10 @@ def _time_runner(config, program, mode: str) -> float:
 
 def _time_bare(config, program, mode: str) -> float:
     """
-    Seconds for the same loop without the servo record: plant, pulse generator and
-    cascade controller per axis only (what a servo period costs at the least).
+    Return the seconds for the same loop without the servo record.
+
+    Plant, pulse generator and cascade controller per axis only (what a servo period costs
+    at the least).
     """
     from ..core.compensation import AxisCompensator
     from ..core.controller import AxisController
@@ -185,9 +187,11 @@ def servo_period_cost(duration_s: float = 10.0, repeats: int = 5, modes=('none',
 
 def _ros_env(domain_id: int | None) -> int:
     """
-    Keep the benchmark's ROS traffic on this host and in a domain of its own, so it
-    neither meets other graphs (their /clock, /diagnostics) nor disturbs them. Set in the
-    environment, so every context and every child process gets it. Returns the domain.
+    Keep the benchmark's ROS traffic on this host and in a domain of its own.
+
+    It then neither meets other graphs (their /clock, /diagnostics) nor disturbs them. Set
+    in the environment, so every context and every child process gets it. Returns the
+    domain.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is None:
@@ -206,7 +210,7 @@ def _make_executor(name: str, context):
 
 
 def _graph_executor_name() -> str | None:
-    """"single" or "events": the executor the nodes use (nodes.make_executor), if any."""
+    """Return 'single' or 'events': the executor the nodes use (nodes.make_executor), if any."""
     try:
         import rclpy
         from rclpy.context import Context
@@ -400,8 +404,10 @@ LEARNING_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 
 def learning_figures(learners, progress) -> dict:
     """
-    Both learners on the one-process graph in lock step: trials, simulated machine time,
-    wall time, and the final indicators on the circles R = 25 mm (Tables 3 and 4).
+    Run both learners on the one-process graph in lock step.
+
+    The figures: trials, simulated machine time, wall time, and the final indicators on the
+    circles R = 25 mm (Tables 3 and 4).
     """
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions

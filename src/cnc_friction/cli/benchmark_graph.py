@@ -1,6 +1,8 @@
 """
-The benchmark's graph figures: lock-step rates in one process and in one process per
-node, and the real-time period jitter (``cnc-friction benchmark``; needs ROS).
+The benchmark's graph figures (``cnc-friction benchmark``; needs ROS).
+
+Lock-step rates in one process and in one process per node, and the real-time period
+jitter.
 """
 from __future__ import annotations
 
@@ -103,7 +105,7 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
 
 
 def _rate_figure(r: dict, what: str, desc: str) -> dict:
-    """A lock-step rate (``_lockstep_rate``) as a benchmark figure."""
+    """Return a lock-step rate (``_lockstep_rate``) as a benchmark figure."""
     return {'value': r['samples_per_s'], 'unit': 'samples/s', 'what': what,
             'detail': dict(r, program=desc),
             'detail_text': f" ({r['real_time_factor']:.1f}x real time; {desc})"}

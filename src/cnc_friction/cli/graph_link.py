@@ -49,8 +49,10 @@ def _namespace(ns: str) -> str:
 
 def find_graph(timeout_s: float, required: bool, namespace: str = ''):
     """
-    A connected GraphClient when a running graph answers, else None (or CliError when
-    ``required``). Without ``required`` only a short presence check is made first.
+    Return a connected GraphClient when a running graph answers, else None.
+
+    When ``required``, CliError instead of None. Without ``required`` only a short presence
+    check is made first.
     """
     mod = graph_module()
     if mod is None:
@@ -105,7 +107,7 @@ def close(client) -> None:
 
 
 def new_context(domain_id: int | None):
-    """A fresh, initialised rclpy Context (nodes.init_context)."""
+    """Return a fresh, initialised rclpy Context (nodes.init_context)."""
     from rclpy.context import Context
 
     from ..nodes import init_context

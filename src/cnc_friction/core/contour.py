@@ -16,7 +16,7 @@ CONTOURS = ('circle', 'path', AXIS_CONTOUR)
 
 
 def contour_of(metadata: Mapping) -> tuple[str | None, tuple | None, float | None]:
-    """(indicators contour mode, centre, radius) for a program's metadata or descriptor."""
+    """Return (indicators contour mode, centre, radius) for a program's metadata or descriptor."""
     wanted = metadata.get('contour')
     center, radius = metadata.get('center_m'), metadata.get('radius_m')
     if wanted == AXIS_CONTOUR:
@@ -33,17 +33,18 @@ def contour_of(metadata: Mapping) -> tuple[str | None, tuple | None, float | Non
 
 
 def contour_label(contour: str | None) -> str:
-    """The name a contour mode goes by in messages and reports."""
+    """Return the name a contour mode goes by in messages and reports."""
     return AXIS_CONTOUR if contour is None else contour
 
 
 def window_bounds(index: int, samples: int, total: int, contour: str | None,
                   path_window: int) -> tuple[int, int]:
     """
-    (lo, hi): the samples a reversal's monitoring window is evaluated on, from its
-    sample ``index``, ``samples`` long, in a record of ``total``. The path contour at a
-    sample looks ``path_window`` command segments each side: a sub-record with that margin
-    gives exactly the numbers of the whole record.
+    Return (lo, hi): the samples a reversal's monitoring window is evaluated on.
+
+    The window starts at the reversal's sample ``index`` and is ``samples`` long, in a record
+    of ``total``. The path contour at a sample looks ``path_window`` command segments each
+    side: a sub-record with that margin gives exactly the numbers of the whole record.
     """
     end = min(index + samples, total)
     if contour == 'path':

@@ -44,8 +44,9 @@ def _canonical(payload: dict) -> str:
 
 def write_atomically(path: str, text: str, prefix: str = '.tmp-') -> None:
     """
-    Write ``text`` to ``path`` via a flushed temporary file renamed over it: a crash
-    leaves the old file or the new one, never half of one.
+    Write ``text`` to ``path`` via a flushed temporary file renamed over it.
+
+    A crash leaves the old file or the new one, never half of one.
     """
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)

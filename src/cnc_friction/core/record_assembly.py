@@ -1,7 +1,9 @@
 """
-A motion's ServoRecord rebuilt from the slave's streams (motion states as dicts, blocks of
-sample rows and reversal rows as arrays), whatever order they arrive in. No message types:
-the node side (nodes/record_stream.py) decodes the messages and hands the contents here.
+A motion's ServoRecord rebuilt from the slave's streams, whatever order they arrive in.
+
+The streams' contents: motion states as dicts, blocks of sample rows and reversal rows as
+arrays. No message types: the node side (nodes/record_stream.py) decodes the messages and
+hands the contents here.
 """
 from __future__ import annotations
 
@@ -81,7 +83,7 @@ class MotionAssembly:
 
     def record(self, lo: int = 0, hi: int | None = None,
                reversals: list[Reversal] | None = None) -> ServoRecord:
-        """Samples lo..hi-1 as a ServoRecord (indices shifted to start at 0)."""
+        """Return samples lo..hi-1 as a ServoRecord (indices shifted to start at 0)."""
         hi = self.total if hi is None else hi
         ts = self.sample_period_s
         cols = {}
@@ -100,8 +102,9 @@ class MotionAssembly:
 
 class RecordAssembler:
     """
-    Rebuilds the slave's ServoRecords from ``~/servo_samples``, ``~/reversals`` and
-    ``~/motion_state``.
+    Rebuilds the slave's ServoRecords from its sample, reversal and motion-state streams.
+
+    The topics: ``~/servo_samples``, ``~/reversals`` and ``~/motion_state``.
 
     Motions run one after another, and the slave publishes a motion's blocks after its
     EXECUTING state and before its final state; a block that does not fit the open motion
@@ -140,7 +143,7 @@ class RecordAssembler:
         return self.completed is not None and motion_id == self.completed.motion_id
 
     def _for_current(self, motion_id: str) -> MotionAssembly | None:
-        """The open motion, if rows of ``motion_id`` ("": unnamed) may belong to it."""
+        """Return the open motion, if rows of ``motion_id`` ("": unnamed) may belong to it."""
         cur = self.current
         if cur is not None and (not motion_id or motion_id == cur.motion_id):
             return cur

@@ -21,7 +21,7 @@ MONITORING_TIME_S = 0.2
 
 
 def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MONITORING_TIME_S):
-    """The eight indicators with the contour error the motion calls for (core.contour)."""
+    """Return the eight indicators with the contour error the motion calls for (core.contour)."""
     contour, center, radius = contour_of(program.metadata)
     return motion_indicators(record, monitoring_time_s, contour=contour, center_m=center,
                              radius_m=radius)
@@ -66,8 +66,10 @@ __all__ = ['CoreMachine', 'GraphMachine', 'indicators_for', 'MONITORING_TIME_S']
 
 class GraphMachine:
     """
-    The node graph as the machine: motions through GraphClient.run_motion, learning by
-    the learning supervisor (its ~/start_learning), friction changes as plant parameters.
+    The node graph as the machine.
+
+    Motions through GraphClient.run_motion, learning by the learning supervisor (its
+    ~/start_learning), friction changes as plant parameters.
 
     ``bring_up=True`` starts the embedded one-process graph (lock step) and owns it.
     """
@@ -100,8 +102,9 @@ class GraphMachine:
 
     def learn(self, settings: LearningSettings, initial=None, mode='pulse', progress=None):
         """
-        Learning on the supervisor: settings and mode as its parameters, warm start from
-        the functions it has in use when ``initial`` is given.
+        Learn on the supervisor: settings and mode as its parameters.
+
+        Warm start from the functions it has in use when ``initial`` is given.
         """
         from ..nodes.learning_supervisor import learning_parameter_values
         values = learning_parameter_values(settings)

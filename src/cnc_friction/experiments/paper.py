@@ -179,8 +179,10 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
 
 def time_varying_case(machine, settings, learned, functions, friction_step, prog):
     """
-    Compensated circles while the friction steps up; J monitored after every reversal
-    (the Figure 6 box "evaluate and monitor online"), relearning when it says so.
+    Run compensated circles while the friction steps up.
+
+    J monitored after every reversal (the Figure 6 box "evaluate and monitor online"),
+    relearning when it says so.
     """
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
     rec, _ = machine.run(program, 'none')
@@ -191,8 +193,9 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
 
     def circles(fns, n):
         """
-        Run n circles; returns (last indicators, trace index where learning became
-        necessary or None).
+        Run n circles.
+
+        Returns (last indicators, trace index where learning became necessary or None).
         """
         last, necessary_at = None, None
         for _ in range(n):

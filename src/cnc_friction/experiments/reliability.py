@@ -60,9 +60,10 @@ LATENCY_BOUND_RATIO = 2.0
 
 class MotionTap:
     """
-    Sends programs and collects their motion states and records, on a GraphClient's
-    node, without blocking (GraphClient.run_motion waits for the end; fault tests need to
-    act while a motion runs).
+    Sends programs and collects their motion states and records, on a GraphClient's node.
+
+    It does not block (GraphClient.run_motion waits for the end; fault tests need to act
+    while a motion runs).
 
     ``states[motion_id]`` is every motion state of that id in arrival order; records come
     from a RecordAssembler of our own.
@@ -111,8 +112,9 @@ class MotionTap:
     def start(self, program: MotionProgram, motion_id: str | None = None,
               reset: bool = True, timeout_s: float = 10.0) -> str:
         """
-        Reset the plant to the program's start (lock step: the slave starts at that
-        sample) and send the program; returns its motion id at once.
+        Reset the plant to the program's start and send the program.
+
+        Lock step: the slave starts at that sample. Returns its motion id at once.
         """
         motion_id = motion_id or f'tap-{uuid.uuid4().hex[:8]}'
         stamp = self.client.reset_plant(program.start_position_m, timeout_s) if reset else 0
@@ -155,7 +157,7 @@ def records_equal(a: ServoRecord, b: ServoRecord) -> tuple[bool, str]:
 
 
 def plant_state(plant_node) -> tuple:
-    """The plant's mechanical state and sample counter (what "the machine moved" means)."""
+    """Return the plant's mechanical state and sample counter (what "the machine moved" means)."""
     wt = plant_node.worktable
     axes = tuple((ax.xm, ax.vm, ax.xt, ax.vt) for ax in wt.axes)
     return (plant_node.stamp_ns, wt.step_count, axes)
@@ -207,9 +209,11 @@ def _ns(duration) -> int:
 
 def corrupt_trajectory(msg, kind: str, **a):
     """
-    Make the JointTrajectory ``msg`` (one point per sample of a program within the stroke)
-    bad in the way ``kind`` (a key of PROGRAM_CORRUPTIONS) says; ``a`` picks where and how
-    much (defaults: a fixed example). Changes ``msg`` in place and returns it.
+    Make the JointTrajectory ``msg`` bad in the way ``kind`` says.
+
+    ``msg`` has one point per sample of a program within the stroke; ``kind`` is a key of
+    PROGRAM_CORRUPTIONS; ``a`` picks where and how much (defaults: a fixed example).
+    Changes ``msg`` in place and returns it.
     """
     import array
     pts = msg.points
@@ -277,8 +281,9 @@ def corrupt_trajectory(msg, kind: str, **a):
 
 def base_program() -> MotionProgram:
     """
-    The short program the corruptions start from and the good one run after them: a
-    learning-style reversal on both axes (1.1 s).
+    Return the short program the corruptions start from and the good one run after them.
+
+    A learning-style reversal on both axes (1.1 s).
     """
     return trajectory.reversal_motion(0.05, axes=('x', 'y'))
 
@@ -286,7 +291,7 @@ def base_program() -> MotionProgram:
 # ------------------------------------------------------------------------------ the checkout
 
 def repo_root() -> str:
-    """The checkout this module runs from: the report's commit and default path only."""
+    """Return the checkout this module runs from: the report's commit and default path only."""
     return os.path.abspath(os.path.join(os.path.dirname(__file__), '..', '..', '..'))
 
 
@@ -329,9 +334,10 @@ class Machine:
 def until_accepted(client, call: Callable[[], tuple[bool, str]],
                    timeout_s: float) -> tuple[bool, str]:
     """
-    ``call()`` (a service's (accepted, message)) again and again, spinning the client,
-    until accepted or ``timeout_s`` passes; the last answer. A call not answered in its own
-    time counts as not accepted (a node just restarted may not answer at first).
+    Call ``call()`` (a service's (accepted, message)) until accepted or ``timeout_s`` passes.
+
+    Again and again, spinning the client; returns the last answer. A call not answered in
+    its own time counts as not accepted (a node just restarted may not answer at first).
     """
     last = [(False, 'not called')]
 
@@ -356,8 +362,9 @@ def _core(program: MotionProgram, mode: str = 'none', functions=None) -> ServoRe
 
 def commanded_rows(record: ServoRecord, k0: int = 0, k1: int | None = None) -> np.ndarray:
     """
-    Samples k0..k1 of a record's commands: rows of position, velocity, acceleration
-    (x, y each), as ``stop_rows`` gives them.
+    Return samples k0..k1 of a record's commands, as ``stop_rows`` gives them.
+
+    Rows of position, velocity, acceleration (x, y each).
     """
     return np.column_stack([record.get(a, c)[k0:k1] for c in
                             ('position_command_m', 'velocity_command_m_s',
@@ -365,7 +372,7 @@ def commanded_rows(record: ServoRecord, k0: int = 0, k1: int | None = None) -> n
 
 
 def stop_rows(stop: ControlledStop) -> np.ndarray:
-    """A controlled stop's commands, as rows of ``commanded_rows``."""
+    """Return a controlled stop's commands, as rows of ``commanded_rows``."""
     return np.array([list(s.position_m) + list(s.velocity_m_s) + list(s.acceleration_m_s2)
                      for s in (stop.sample(j) for j in range(len(stop)))])
 
@@ -648,8 +655,9 @@ def fault_real_time_slave_silent(m: Machine) -> dict:
 
 def fault_real_time_late_slave(m: Machine) -> dict:
     """
-    Real time: the slave's executor runs late every period (another 2.5 ms job per 1 ms
-    period), then the plant stops: the stale-feedback watch must still fire.
+    Real time: the slave's executor runs late every period, then the plant stops.
+
+    Another 2.5 ms job per 1 ms period; the stale-feedback watch must still fire.
     """
     m.client.set_slave_parameters({'safety.feedback_stale_periods': 20})
     program = trajectory.sinusoid(0.05, half_period_s=2.0, axes=('x',), dwell_s=0.05)
@@ -679,7 +687,11 @@ def fault_real_time_late_slave(m: Machine) -> dict:
 
 
 def fault_input_cases(m_ls: Machine, m_rt: Machine) -> list[dict]:
-    """A non-finite current, an emergency stop while idle, a command held across a reset."""
+    """
+    Run the input-fault cases.
+
+    A non-finite current, an emergency stop while idle, a command held across a reset.
+    """
     from sensor_msgs.msg import JointState
 
     from ..nodes import LOCK_STEP_QOS
@@ -749,8 +761,9 @@ def _small_learning_values() -> dict:
 
 def watch_learning_trials(client) -> dict:
     """
-    Motion id -> (learning id, trial, final state, started from a reset), filled as the
-    slave ends learning motions.
+    Return motion id -> (learning id, trial, final state, started from a reset).
+
+    The dict is filled as the slave ends learning motions.
     """
     from std_msgs.msg import String
 
@@ -846,8 +859,9 @@ def learning_emergency_stop() -> dict:
 
 def _checkpoint_lines(path: str) -> list[dict]:
     """
-    The told trials in a checkpoint, after its header line; a line cut by a kill is not
-    one.
+    Return the told trials in a checkpoint, after its header line.
+
+    A line cut by a kill is not one.
     """
     with open(path, encoding='utf-8') as f:
         lines = [ln for ln in f.read().split('\n')[1:] if ln.strip()]
@@ -868,9 +882,11 @@ def _checkpoint_trials(path: str) -> tuple[int, set[int]]:
 
 def first_difference(told: list[dict], history: list) -> dict | None:
     """
-    The first trial where the graph's told trials (checkpoint lines) and the core's
-    (trial, result) history differ, both sides as checkpoint lines; None when one is a
-    prefix of the other.
+    Return the first trial where the graph's told trials and the core's history differ.
+
+    The graph's told trials are checkpoint lines, the core's history (trial, result) pairs;
+    the difference shows both sides as checkpoint lines. None when one is a prefix of the
+    other.
     """
     from ..core.learning.checkpoint import result_to_dict, trial_to_dict
     for n, (line, (trial, result)) in enumerate(zip(told, history), start=1):
@@ -895,15 +911,17 @@ def _follow_checkpoint(path: str, told: list, stop: threading.Event) -> None:
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None,
                                       kill_delays_s: tuple = (0.0, 0.0, 0.0)) -> dict:
     """
-    The four nodes as processes (scripts/*); SIGKILL to the supervisor mid-learning and a
-    new one resumes; then SIGKILL to the plant: the learning stops with a clear state, a
-    new plant, ~/reset_fault, and it resumes; then the same kill with the slave. A start
-    while a restarted node does not answer the supervisor yet stops in its preparation and
-    is made again (``restarted_preparations``). What happened, for the caller to judge: the
-    trials kept at each kill, the answers, which trials ran in which learning, and whether
-    the functions equal the core's learning with the same resets (if not, the first trial
-    that differs). kill_delays_s: waits (supervisor, plant, slave) after the 12 trials
-    before each kill, to land the kills in other phases of a trial.
+    Run the four nodes as processes (scripts/*) and kill them one at a time mid-learning.
+
+    SIGKILL to the supervisor mid-learning and a new one resumes; then SIGKILL to the
+    plant: the learning stops with a clear state, a new plant, ~/reset_fault, and it
+    resumes; then the same kill with the slave. A start while a restarted node does not
+    answer the supervisor yet stops in its preparation and is made again
+    (``restarted_preparations``). What happened, for the caller to judge: the trials kept
+    at each kill, the answers, which trials ran in which learning, and whether the
+    functions equal the core's learning with the same resets (if not, the first trial that
+    differs). kill_delays_s: waits (supervisor, plant, slave) after the 12 trials before
+    each kill, to land the kills in other phases of a trial.
     """
     import signal
 
@@ -1322,8 +1340,10 @@ def run_refusals() -> dict:
 
 def soak_mix() -> list[tuple[str, MotionProgram, str, PulseFunctions | None]]:
     """
-    One cycle of the soak: circles at several feeds, the paper's S-curves, learning-style
-    reversal motions, and the compensation mode switched from motion to motion.
+    Return one cycle of the soak.
+
+    Circles at several feeds, the paper's S-curves, learning-style reversal motions, and
+    the compensation mode switched from motion to motion.
     """
     velocity = PulseFunctions.constant(0.002, 0.02)
     position = PulseFunctions.constant(2e-6, 0.02)
@@ -1348,8 +1368,9 @@ def _percentile(values: np.ndarray, q: float) -> float:
 
 def run_soak(hours: float, progress: Callable[[str], None] | None = None) -> dict:
     """
-    Mixed motions for ``hours`` of simulated machine time through the one-process graph in
-    lock step; memory and servo-step timing at the start and the end.
+    Run mixed motions for ``hours`` of simulated machine time through the one-process graph.
+
+    In lock step; memory and servo-step timing at the start and the end.
     """
     say = progress or (lambda text: None)
     mix = soak_mix()

@@ -65,7 +65,7 @@ def _duration(seconds) -> str:
 
 
 def _plain(value) -> str:
-    """A settings value as text: scalars as they are, containers as sorted JSON."""
+    """Return a settings value as text: scalars as they are, containers as sorted JSON."""
     if isinstance(value, (Mapping, list, tuple)):
         return '`' + json.dumps(json_safe(value), sort_keys=True) + '`'
     if isinstance(value, float):
@@ -74,7 +74,11 @@ def _plain(value) -> str:
 
 
 def markdown_table(header: list, rows: list) -> list:
-    """The lines of a Markdown table; in a cell, "|" is escaped and a line break is a space."""
+    """
+    Return the lines of a Markdown table.
+
+    In a cell, "|" is escaped and a line break is a space.
+    """
     def cell(value) -> str:
         return str(value).replace('|', '\\|').replace('\n', ' ')
 
@@ -184,8 +188,10 @@ def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: floa
 
 def comparisons(results: Mapping) -> dict:
     """
-    Both comparisons, cell by cell: the paper's (pulse against dob_paper) and the honest
-    one (pulse against the well-designed dob). {name: {"cells", "pulse_wins", "losses"}}.
+    Return both comparisons, cell by cell.
+
+    The paper's (pulse against dob_paper) and the honest one (pulse against the
+    well-designed dob). {name: {"cells", "pulse_wins", "losses"}}.
     """
     out = {}
     for name, other in (('paper', 'dob_paper'), ('honest', 'dob')):
@@ -461,7 +467,11 @@ def _learning(results: Mapping) -> list:
 
 
 def _key_name(key: str) -> str:
-    """"J_x_um" -> "J at X reversals", "y_tracking_error_rms_um" -> "Y RMS tracking error"."""
+    """
+    Return the name of an indicator key.
+
+    "J_x_um" -> "J at X reversals", "y_tracking_error_rms_um" -> "Y RMS tracking error".
+    """
     if key.startswith('J_'):
         return f'J at {key[2].upper()} reversals'
     return f'{key[0].upper()} {INDICATOR_NAME.get(key[2:], key[2:])}'
