@@ -1,4 +1,5 @@
-"""ROS 2 nodes of the emulated open CNC: thin wrappers around the core.
+"""
+ROS 2 nodes of the emulated open CNC: thin wrappers around the core.
 
 * ``worktable_plant``      - the amplifiers and the X-Y worktable (core ``Worktable``);
 * ``slave_controller``     - the slave computer's servo loop (core ``ServoController``);
@@ -21,10 +22,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-PLANT = "worktable_plant"
-SLAVE = "slave_controller"
-SUPERVISOR = "learning_supervisor"
-MONITOR = "performance_monitor"
+PLANT = 'worktable_plant'
+SLAVE = 'slave_controller'
+SUPERVISOR = 'learning_supervisor'
+MONITOR = 'performance_monitor'
 NODE_NAMES = (PLANT, SLAVE, SUPERVISOR, MONITOR)
 
 # Lock step exchanges one sample and one command per servo period; a lost message would
@@ -57,7 +58,7 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
 
-CLOCK_MODES = ("lock_step", "real_time")
+CLOCK_MODES = ('lock_step', 'real_time')
 # A host resends a program after this long until the slave reports its motion id.
 PROGRAM_RESEND_S = 1.0
 
@@ -66,7 +67,8 @@ SPIN_PERIOD_S = 0.1
 
 
 def make_executor(context=None):
-    """The executor every node and the graph client use.
+    """
+    The executor every node and the graph client use.
 
     rclpy 7.1.6's EventsExecutor (C++) runs lock step about 5x faster than the
     SingleThreadedExecutor here. Checked in this rclpy: subscriptions, services, clients,
@@ -75,15 +77,17 @@ def make_executor(context=None):
     in a background thread hung a ping-pong test), so :func:`spin_until` loops over
     ``spin_once``. Set CNC_FRICTION_EXECUTOR=single_threaded to fall back.
     """
-    if os.environ.get("CNC_FRICTION_EXECUTOR", "events") == "single_threaded":
+    if os.environ.get('CNC_FRICTION_EXECUTOR', 'events') == 'single_threaded':
         return SingleThreadedExecutor(context=context)
     from rclpy.experimental.events_executor import EventsExecutor
     return EventsExecutor(context=context)
 
 
 def spin_until(executor, context, stop: threading.Event | None = None) -> None:
-    """Spin until the context shuts down or ``stop`` is set (noticed within about
-    SPIN_PERIOD_S)."""
+    """
+    Spin until the context shuts down or ``stop`` is set (noticed within about
+    SPIN_PERIOD_S).
+    """
     spin_once, monotonic = executor.spin_once, time.monotonic
     timeout = SPIN_PERIOD_S / 2
     while context.ok() and not (stop is not None and stop.is_set()):
@@ -95,10 +99,12 @@ def spin_until(executor, context, stop: threading.Event | None = None) -> None:
 
 
 def init_context(context=None, args=None, domain_id: int | None = None) -> None:
-    """``rclpy.init``, with discovery on this computer unless the environment says otherwise
+    """
+    ``rclpy.init``, with discovery on this computer unless the environment says otherwise
     (two computers: README). The middleware reads ROS_AUTOMATIC_DISCOVERY_RANGE when the
-    context initialises, so it is set here, not when this package is imported."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context initialises, so it is set here, not when this package is imported.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init(args=args, context=context, domain_id=domain_id)
 
 

@@ -1,5 +1,7 @@
-"""Bring-up of the node graph in one process: the four nodes on one executor, spun by a
-background thread (``bring_up``; ``Graph`` restarts a node and shuts them down)."""
+"""
+Bring-up of the node graph in one process: the four nodes on one executor, spun by a
+background thread (``bring_up``; ``Graph`` restarts a node and shuts them down).
+"""
 from __future__ import annotations
 
 import atexit
@@ -57,7 +59,7 @@ class Graph:
 
     def _start_thread(self) -> None:
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="cnc_friction_graph",
+        self._thread = threading.Thread(target=self._spin, name='cnc_friction_graph',
                                         daemon=True)
         self._thread.start()
 
@@ -108,14 +110,16 @@ class Graph:
             rclpy.try_shutdown(context=self.context)
 
     def restart_node(self, name: str, parameter_overrides: Mapping | None = None):
-        """Destroy one node and start a new one of the same class and arguments (a node
+        """
+        Destroy one node and start a new one of the same class and arguments (a node
         restart, e.g. of the supervisor in the middle of a learning); returns the new node.
 
         The graph stops spinning meanwhile. The executor stays: the EventsExecutor queues
         the events of messages that arrive while it does not spin, a new one would never
-        hear of them (lock step would then lag one sample behind for good)."""
+        hear of them (lock step would then lag one sample behind for good).
+        """
         if name not in self.nodes:
-            raise ValueError(f"unknown node {name!r}; the graph has {sorted(self.nodes)}")
+            raise ValueError(f'unknown node {name!r}; the graph has {sorted(self.nodes)}')
         self._stop.set()
         self._thread.join(timeout=5.0)
         old = self.nodes[name]
@@ -124,9 +128,9 @@ class Graph:
         except Exception:
             pass
         old.destroy_node()
-        kwargs = dict(self._node_kwargs.get(name, {"context": self.context}))
+        kwargs = dict(self._node_kwargs.get(name, {'context': self.context}))
         if parameter_overrides is not None:
-            kwargs["parameter_overrides"] = _overrides(parameter_overrides)
+            kwargs['parameter_overrides'] = _overrides(parameter_overrides)
         self.nodes[name] = NODE_CLASSES[name](**kwargs)
         self.executor.add_node(self.nodes[name])
         self._start_thread()
@@ -152,11 +156,12 @@ def _overrides(values: Mapping | None) -> list:
     return [parameter(name, value) for name, value in (values or {}).items()]
 
 
-def bring_up(namespace: str = "", context: Context | None = None,
+def bring_up(namespace: str = '', context: Context | None = None,
              parameter_overrides_by_node: Mapping[str, Mapping] | None = None,
              params_files: Iterable[str] | None = None,
-             clock_mode: str = "lock_step") -> Graph:
-    """Start plant, slave, supervisor and monitor in this process under ``namespace``.
+             clock_mode: str = 'lock_step') -> Graph:
+    """
+    Start plant, slave, supervisor and monitor in this process under ``namespace``.
 
     parameter_overrides_by_node: node name -> {parameter: value} (doubles as floats);
     params_files: ROS parameter YAML files given to every node (config/*.yaml);
@@ -167,21 +172,21 @@ def bring_up(namespace: str = "", context: Context | None = None,
     overrides = {name: dict(v) for name, v in (parameter_overrides_by_node or {}).items()}
     unknown = set(overrides) - set(NODE_CLASSES)
     if unknown:
-        raise ValueError(f"unknown nodes {sorted(unknown)}; expected {list(NODE_CLASSES)}")
-    overrides.setdefault(PLANT, {}).setdefault("clock_mode", clock_mode)
-    overrides.setdefault(SLAVE, {}).setdefault("clock_mode", overrides[PLANT]["clock_mode"])
+        raise ValueError(f'unknown nodes {sorted(unknown)}; expected {list(NODE_CLASSES)}')
+    overrides.setdefault(PLANT, {}).setdefault('clock_mode', clock_mode)
+    overrides.setdefault(SLAVE, {}).setdefault('clock_mode', overrides[PLANT]['clock_mode'])
     cli_args = None
     files = list(params_files or [])
     if files:
-        cli_args = ["--ros-args"] + [a for f in files for a in ("--params-file", str(f))]
+        cli_args = ['--ros-args'] + [a for f in files for a in ('--params-file', str(f))]
     executor = make_executor(context)
     nodes = {}
     kwargs = {}
     try:
         for name, cls in NODE_CLASSES.items():
-            kwargs[name] = dict(context=context, namespace=namespace,
-                                parameter_overrides=_overrides(overrides.get(name)),
-                                cli_args=cli_args)
+            kwargs[name] = {'context': context, 'namespace': namespace,
+                                'parameter_overrides': _overrides(overrides.get(name)),
+                                'cli_args': cli_args}
             node = cls(**kwargs[name])
             nodes[name] = node
             executor.add_node(node)

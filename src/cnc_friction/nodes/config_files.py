@@ -1,5 +1,7 @@
-"""config/<node>.yaml: every parameter of a node at its default, described, read through the
-node's public parameter API (``python -m cnc_friction.nodes.graph --write-config config``)."""
+"""
+config/<node>.yaml: every parameter of a node at its default, described, read through the
+node's public parameter API (``python -m cnc_friction.nodes.graph --write-config config``).
+"""
 from __future__ import annotations
 
 import os
@@ -12,21 +14,21 @@ from . import MONITOR, NODE_NAMES, PLANT, SLAVE, SUPERVISOR
 from .bring_up import NODE_CLASSES, _context
 
 
-_BUILT_IN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+_BUILT_IN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 _CONFIG_HEADERS = {
     PLANT: ["The worktable plant: core WorktableParams (the dataclass's dotted names) and the",
             "node's own settings. Read-only entries are structural: settable here, at start-up."],
-    SLAVE: ["The slave controller: core ControllerParams (axis gains under gains.),",
-            "CompensationParams (compensation.), the nominal plant model (nominal., read-only)",
-            "and the pulse functions (pulse.<channel>.amplitude.* / .duration.*; empty arrays:",
-            "no function for that channel; channels x, y for both directions, x_pos / x_neg /",
-            "y_pos / y_neg for one new direction of motion)."],
-    SUPERVISOR: ["The learning supervisor: the test motion ~/run_test and ~/evaluate run, the",
-                 "mode ~/set_compensation pushes to the slave, the learning settings (core",
+    SLAVE: ['The slave controller: core ControllerParams (axis gains under gains.),',
+            'CompensationParams (compensation.), the nominal plant model (nominal., read-only)',
+            'and the pulse functions (pulse.<channel>.amplitude.* / .duration.*; empty arrays:',
+            'no function for that channel; channels x, y for both directions, x_pos / x_neg /',
+            'y_pos / y_neg for one new direction of motion).'],
+    SUPERVISOR: ['The learning supervisor: the test motion ~/run_test and ~/evaluate run, the',
+                 'mode ~/set_compensation pushes to the slave, the learning settings (core',
                  "LearningSettings under learning.) and the learning's own switches, and",
-                 "functions_file (empty: $CNC_FRICTION_HOME or ~/.cnc_friction, then",
-                 "<namespace or default>/learned_<learning.mode>.json)."],
-    MONITOR: ["The performance monitor: monitoring time and required performance J_r."],
+                 'functions_file (empty: $CNC_FRICTION_HOME or ~/.cnc_friction, then',
+                 '<namespace or default>/learned_<learning.mode>.json).'],
+    MONITOR: ['The performance monitor: monitoring time and required performance J_r.'],
 }
 
 
@@ -42,7 +44,7 @@ def default_parameters(node_name: str, context: Context | None = None) -> dict:
         for param, desc in zip(node.get_parameters(names), node.describe_parameters(names)):
             value = param.value
             out[param.name] = (list(value) if isinstance(value, (list, tuple, bytes)) or
-                               hasattr(value, "typecode") else value, desc)
+                               hasattr(value, 'typecode') else value, desc)
         return out
     finally:
         node.destroy_node()
@@ -52,39 +54,39 @@ def default_parameters(node_name: str, context: Context | None = None) -> dict:
 
 def _yaml_value(value) -> str:
     if isinstance(value, bool):
-        return "true" if value else "false"
+        return 'true' if value else 'false'
     if isinstance(value, int):
         return str(value)
     if isinstance(value, float):
         text = repr(value)   # shortest exact form: the file round-trips bit for bit
-        mantissa, e, exponent = text.partition("e")
-        if e and "." not in mantissa:
-            text = f"{mantissa}.0e{exponent}"   # "1e-07" would not read as a double
+        mantissa, e, exponent = text.partition('e')
+        if e and '.' not in mantissa:
+            text = f'{mantissa}.0e{exponent}'   # "1e-07" would not read as a double
         return text
     if isinstance(value, str):
         return f'"{value}"'   # quoted: "y", "none" and "on" are not booleans or null
     if value is None or isinstance(value, list):
-        return "[" + ", ".join(_yaml_value(v) for v in (value or [])) + "]"
-    raise TypeError(f"no YAML form for {value!r}")
+        return '[' + ', '.join(_yaml_value(v) for v in (value or [])) + ']'
+    raise TypeError(f'no YAML form for {value!r}')
 
 
 def config_yaml(node_name: str) -> str:
     """The text of config/<node>.yaml: every parameter at its default, described."""
-    lines = [f"# {line}" for line in _CONFIG_HEADERS[node_name]]
-    lines += ["# Generated: python -m cnc_friction.nodes.graph --write-config config",
+    lines = [f'# {line}' for line in _CONFIG_HEADERS[node_name]]
+    lines += ['# Generated: python -m cnc_friction.nodes.graph --write-config config',
               "# '/**/' matches the node in any namespace (-r __ns:=/cnc1).",
-              f"/**/{node_name}:", "  ros__parameters:"]
+              f'/**/{node_name}:', '  ros__parameters:']
     for name, (value, desc) in default_parameters(node_name).items():
-        note = " [read-only]" if desc.read_only else ""
-        lines.append(f"    {name}: {_yaml_value(value)}  # {desc.description}{note}")
-    return "\n".join(lines) + "\n"
+        note = ' [read-only]' if desc.read_only else ''
+        lines.append(f'    {name}: {_yaml_value(value)}  # {desc.description}{note}')
+    return '\n'.join(lines) + '\n'
 
 
 def write_config(directory: str) -> list[str]:
     paths = []
     for name in NODE_NAMES:
-        path = os.path.join(directory, f"{name}.yaml")
-        with open(path, "w", encoding="utf-8") as f:
+        path = os.path.join(directory, f'{name}.yaml')
+        with open(path, 'w', encoding='utf-8') as f:
             f.write(config_yaml(name))
         paths.append(path)
     return paths
@@ -93,6 +95,6 @@ def write_config(directory: str) -> list[str]:
 def main(argv=None) -> None:
     import argparse
     parser = argparse.ArgumentParser(description="Write config/*.yaml from the nodes' defaults.")
-    parser.add_argument("--write-config", metavar="DIR", required=True)
+    parser.add_argument('--write-config', metavar='DIR', required=True)
     for p in write_config(parser.parse_args(argv).write_config):
         print(p)

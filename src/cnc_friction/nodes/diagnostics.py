@@ -1,5 +1,7 @@
-"""diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own, with the
-units in the keys (what ``/diagnostics`` carries)."""
+"""
+diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own, with the
+units in the keys (what ``/diagnostics`` carries).
+"""
 from __future__ import annotations
 
 import math
@@ -10,19 +12,19 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 # Core indicator key -> diagnostics key (units in the key, as PlotJuggler shows them).
 DIAGNOSTIC_KEYS = (
-    ("contour_error_peak_um", "peak contour error (um)"),
-    ("tracking_error_abs_peak_um", "absolute peak tracking error (um)"),
-    ("tracking_error_rms_um", "RMS tracking error (um)"),
-    ("tracking_error_abs_mean_um", "absolute mean tracking error (um)"),
-    ("J_um", "J (um)"),
+    ('contour_error_peak_um', 'peak contour error (um)'),
+    ('tracking_error_abs_peak_um', 'absolute peak tracking error (um)'),
+    ('tracking_error_rms_um', 'RMS tracking error (um)'),
+    ('tracking_error_abs_mean_um', 'absolute mean tracking error (um)'),
+    ('J_um', 'J (um)'),
 )
-LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-          "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+          'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
 
 def _number(value) -> str:
     v = float(value)
-    return "nan" if math.isnan(v) else format(v, ".6g")
+    return 'nan' if math.isnan(v) else format(v, '.6g')
 
 
 def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, message: str,
@@ -44,9 +46,9 @@ def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, m
 def diagnostic_value(value) -> str:
     """A KeyValue value: numbers as numeric strings, the rest as text."""
     if value is None:
-        return ""
+        return ''
     if isinstance(value, bool):
-        return "true" if value else "false"
+        return 'true' if value else 'false'
     if isinstance(value, (int, float)):
         return _number(value)
     return str(value)

@@ -1,4 +1,5 @@
-"""Bring-up of the node graph in one process, and a synchronous client for it: the names a
+"""
+Bring-up of the node graph in one process, and a synchronous client for it: the names a
 user needs, from bring_up.py (the nodes on one executor), graph_client.py (the client) and
 config_files.py (config/*.yaml from the nodes' defaults).
 
@@ -27,10 +28,12 @@ from .graph_client import SUPERVISOR_TRIGGERS, GraphClient  # noqa: F401
 
 
 @contextlib.contextmanager
-def running_graph(namespace: str = "", context: Context | None = None,
+def running_graph(namespace: str = '', context: Context | None = None,
                   timeout_s: float = 20.0, **bring_up_kwargs):
-    """``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``); both closed on
-    exit. Yields (graph, client); TimeoutError when the graph does not come up in time."""
+    """
+    ``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``); both closed on
+    exit. Yields (graph, client); TimeoutError when the graph does not come up in time.
+    """
     graph = bring_up(namespace, context, **bring_up_kwargs)
     try:
         client = GraphClient(namespace, context)
@@ -45,5 +48,5 @@ def running_graph(namespace: str = "", context: Context | None = None,
         graph.shutdown()
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

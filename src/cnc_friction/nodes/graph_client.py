@@ -1,5 +1,7 @@
-"""A synchronous host-side client of one machine's graph (its own node): every call spins
-the client's executor until its answer arrives or its timeout passes (TimeoutError)."""
+"""
+A synchronous host-side client of one machine's graph (its own node): every call spins
+the client's executor until its answer arrives or its timeout passes (TimeoutError).
+"""
 from __future__ import annotations
 
 import collections
@@ -32,8 +34,8 @@ from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, S
 from .record_stream import RecordStream
 from .ros_params import parameter, pulse_function_values
 
-SUPERVISOR_TRIGGERS = ("run_test", "set_compensation", "evaluate", "start_learning",
-                       "cancel_learning", "enable_compensation")
+SUPERVISOR_TRIGGERS = ('run_test', 'set_compensation', 'evaluate', 'start_learning',
+                       'cancel_learning', 'enable_compensation')
 
 
 
@@ -44,15 +46,16 @@ def _keep_last(table: dict, n: int = 50) -> None:
 
 
 class GraphClient:
-    """A synchronous host-side client of one machine's graph (its own node).
+    """
+    A synchronous host-side client of one machine's graph (its own node).
 
     Methods spin the client's executor until their answer arrives or the timeout passes.
     """
 
-    def __init__(self, namespace: str = "", context: Context | None = None,
+    def __init__(self, namespace: str = '', context: Context | None = None,
                  name: str | None = None):
         self.context, self._owns_context = _context(context)
-        self.node = Node(name or f"graph_client_{uuid.uuid4().hex[:8]}", namespace=namespace,
+        self.node = Node(name or f'graph_client_{uuid.uuid4().hex[:8]}', namespace=namespace,
                          context=self.context)
         self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
@@ -63,25 +66,25 @@ class GraphClient:
         self._indicators: dict[str, dict] = {}        # motion id -> monitor's indicators
         self._records: dict[str, messages.MotionAssembly] = {}
         self._stream = RecordStream(node, self._on_slave_state, self._collect)
-        node.create_subscription(String, f"{MONITOR}/indicators", self._on_indicators,
+        node.create_subscription(String, f'{MONITOR}/indicators', self._on_indicators,
                                  LATCHED_READER_QOS)
-        node.create_subscription(String, f"{SUPERVISOR}/state",
+        node.create_subscription(String, f'{SUPERVISOR}/state',
                                  lambda m: self._on_latched(SUPERVISOR, m), LATCHED_READER_QOS)
-        self._pub_program = node.create_publisher(JointTrajectory, f"{SLAVE}/joint_trajectory",
+        self._pub_program = node.create_publisher(JointTrajectory, f'{SLAVE}/joint_trajectory',
                                                   PROGRAM_QOS)
-        self._reset = node.create_client(Trigger, f"{PLANT}/reset")
+        self._reset = node.create_client(Trigger, f'{PLANT}/reset')
         self._set = {n: node.create_client(SetParametersAtomically,
-                                           f"{n}/set_parameters_atomically")
+                                           f'{n}/set_parameters_atomically')
                      for n in NODE_NAMES}
-        self._get = {n: node.create_client(GetParameters, f"{n}/get_parameters")
+        self._get = {n: node.create_client(GetParameters, f'{n}/get_parameters')
                      for n in NODE_NAMES}
         self._triggers = {
-            "get_indicators": node.create_client(Trigger, f"{MONITOR}/get_indicators"),
-            "emergency_stop": node.create_client(Trigger, f"{SLAVE}/emergency_stop"),
-            "reset_fault": node.create_client(Trigger, f"{SLAVE}/reset_fault"),
+            'get_indicators': node.create_client(Trigger, f'{MONITOR}/get_indicators'),
+            'emergency_stop': node.create_client(Trigger, f'{SLAVE}/emergency_stop'),
+            'reset_fault': node.create_client(Trigger, f'{SLAVE}/reset_fault'),
         }
         for service in SUPERVISOR_TRIGGERS:
-            self._triggers[service] = node.create_client(Trigger, f"{SUPERVISOR}/{service}")
+            self._triggers[service] = node.create_client(Trigger, f'{SUPERVISOR}/{service}')
         self._types: dict[tuple[str, str], int] = {}
         self._supervisor_seq = 0      # counts supervisor states, for wait_learning's progress
         # (sequence number, state) of the recent supervisor states: what a trigger started is
@@ -100,19 +103,21 @@ class GraphClient:
             self._supervisor_log.append((self._supervisor_seq, self._states[key]))
 
     def _started(self, since: int, task: str, field: str, timeout_s: float) -> str | None:
-        """``field`` of the first supervisor state after number ``since`` that shows
-        ``task`` EXECUTING (the task a trigger just started), None if none came in time."""
+        """
+        ``field`` of the first supervisor state after number ``since`` that shows
+        ``task`` EXECUTING (the task a trigger just started), None if none came in time.
+        """
         def found():
             return next((s.get(field) for n, s in self._supervisor_log
-                         if n > since and s.get("task") == task
-                         and s.get("state") == EXECUTING and s.get(field)), None)
+                         if n > since and s.get('task') == task
+                         and s.get('state') == EXECUTING and s.get(field)), None)
 
         self.spin_until(lambda: found() is not None, timeout_s)
         return found()
 
     def _on_slave_state(self, state: dict, completed) -> None:
         self._states[SLAVE] = state
-        self._slave_states[str(state.get("motion_id"))] = state
+        self._slave_states[str(state.get('motion_id'))] = state
         _keep_last(self._slave_states)
         self._collect(completed)
 
@@ -127,7 +132,7 @@ class GraphClient:
         except ValueError:
             return
         self._states[MONITOR] = ind
-        self._indicators[str(ind.get("motion_id"))] = ind
+        self._indicators[str(ind.get('motion_id'))] = ind
         _keep_last(self._indicators)
 
     # -- spinning ------------------------------------------------------------------------------
@@ -143,10 +148,10 @@ class GraphClient:
 
     def _call(self, client, request, timeout_s: float):
         if not self.spin_until(client.service_is_ready, timeout_s):
-            raise TimeoutError(f"service {client.srv_name} is not available")
+            raise TimeoutError(f'service {client.srv_name} is not available')
         future = client.call_async(request)
         if not self.spin_until(future.done, timeout_s):
-            raise TimeoutError(f"no answer from {client.srv_name} within {timeout_s} s")
+            raise TimeoutError(f'no answer from {client.srv_name} within {timeout_s} s')
         return future.result()
 
     def _fq(self, topic: str) -> str:
@@ -154,10 +159,12 @@ class GraphClient:
 
     # -- graph ---------------------------------------------------------------------------------
     def wait_for_graph(self, timeout_s: float = 10.0, nodes: Iterable[str] = NODE_NAMES) -> bool:
-        """True once the named nodes are up and connected (services, topics, latched states;
-        the supervisor has seen the slave)."""
+        """
+        True once the named nodes are up and connected (services, topics, latched states;
+        the supervisor has seen the slave).
+        """
         nodes = set(nodes)
-        samples_topic = self._fq(f"{SLAVE}/servo_samples")
+        samples_topic = self._fq(f'{SLAVE}/servo_samples')
         namespace = self.node.get_namespace()
 
         def ready() -> bool:
@@ -170,30 +177,32 @@ class GraphClient:
                 return False
             if SLAVE in nodes:
                 state = self._states.get(SLAVE, {})
-                seen = state.get("connections", {})
+                seen = state.get('connections', {})
                 readers = 1 + (MONITOR in nodes)   # the slave sees us (and the monitor)
                 writers = 1 + (SUPERVISOR in nodes)
                 if not (self._set[SLAVE].service_is_ready()
                         and self._pub_program.get_subscription_count() > 0
                         and self.node.count_publishers(samples_topic) > 0
-                        and seen.get("servo_samples_readers", 0) >= readers
-                        and seen.get("reversals_readers", 0) >= readers
-                        and seen.get("program_writers", 0) >= writers):
+                        and seen.get('servo_samples_readers', 0) >= readers
+                        and seen.get('reversals_readers', 0) >= readers
+                        and seen.get('program_writers', 0) >= writers):
                     return False
             # The monitor listens to the slave's samples beside us.
-            if MONITOR in nodes and not (self._triggers["get_indicators"].service_is_ready()
+            if MONITOR in nodes and not (self._triggers['get_indicators'].service_is_ready()
                                          and self.node.count_subscribers(samples_topic) >= 2):
                 return False
-            if SUPERVISOR in nodes and not (self._triggers["run_test"].service_is_ready() and
-                                            self._states.get(SUPERVISOR, {}).get("slave_seen")):
+            if SUPERVISOR in nodes and not (self._triggers['run_test'].service_is_ready() and
+                                            self._states.get(SUPERVISOR, {}).get('slave_seen')):
                 return False
             return True
 
         return self.spin_until(ready, timeout_s)
 
     def state(self, settle_s: float = 0.05) -> dict:
-        """The latest latched states: node name -> JSON object (slave motion state,
-        supervisor state, monitor's last indicators)."""
+        """
+        The latest latched states: node name -> JSON object (slave motion state,
+        supervisor state, monitor's last indicators).
+        """
         self.spin_until(lambda: False, settle_s)
         return {k: dict(v) for k, v in self._states.items()}
 
@@ -209,9 +218,11 @@ class GraphClient:
         return out
 
     def set_parameters(self, node: str, values: Mapping, timeout_s: float = 5.0) -> None:
-        """Set parameters of ``node`` atomically; ValueError with the node's reason if refused.
+        """
+        Set parameters of ``node`` atomically; ValueError with the node's reason if refused.
 
-        Ints for double parameters are sent as doubles (the types are asked once)."""
+        Ints for double parameters are sent as doubles (the types are asked once).
+        """
         values = dict(values)
         unknown = [n for n in values if (node, n) not in self._types]
         if unknown:
@@ -221,7 +232,7 @@ class GraphClient:
             for n, v in values.items()])
         result = self._call(self._set[node], request, timeout_s).result
         if not result.successful:
-            raise ValueError(f"{node} refused the parameters: {result.reason}")
+            raise ValueError(f'{node} refused the parameters: {result.reason}')
 
     def set_plant_parameters(self, values: Mapping, timeout_s: float = 5.0) -> None:
         self.set_parameters(PLANT, values, timeout_s)
@@ -231,24 +242,28 @@ class GraphClient:
 
     def set_compensation(self, mode: str | None = None, functions: PulseFunctions | None = None,
                          timeout_s: float = 5.0) -> None:
-        """Mode and/or pulse functions on the slave in one atomic set (functions replace all
-        channels; channels they lack are emptied)."""
+        """
+        Mode and/or pulse functions on the slave in one atomic set (functions replace all
+        channels; channels they lack are emptied).
+        """
         values = {}
         if functions is not None:
             values.update(pulse_function_values(functions))
         if mode is not None:
-            values["compensation.mode"] = mode
+            values['compensation.mode'] = mode
         if values:
             self.set_slave_parameters(values, timeout_s)
 
     # -- the machine ---------------------------------------------------------------------------
     def reset_plant(self, position_m=None, timeout_s: float = 5.0) -> int:
-        """Axes at rest (at ``position_m`` if given), noise re-seeded.
+        """
+        Axes at rest (at ``position_m`` if given), noise re-seeded.
 
         Returns the stamp a program should start at: the new sample's in lock step, 0 (the
-        next sample) in real time, where the plant does not wait for the program."""
+        next sample) in real time, where the plant does not wait for the program.
+        """
         if position_m is not None:
-            self.set_plant_parameters({"initial_position_m": [float(v) for v in position_m]},
+            self.set_plant_parameters({'initial_position_m': [float(v) for v in position_m]},
                                       timeout_s)
         response = self._call(self._reset, Trigger.Request(), timeout_s)
         if not response.success:
@@ -259,7 +274,8 @@ class GraphClient:
                    functions: PulseFunctions | None = None, reset: bool = True,
                    timeout_s: float | None = None, contour: str | None = None
                    ) -> tuple[ServoRecord, dict]:
-        """Execute ``program`` on the machine; (record from the sample blocks, the monitor's
+        """
+        Execute ``program`` on the machine; (record from the sample blocks, the monitor's
         indicators).
 
         mode / functions: set on the slave first (None: leave as they are); reset: put the
@@ -276,55 +292,57 @@ class GraphClient:
         stamp_ns = 0
         if reset:
             stamp_ns = self.reset_plant(program.start_position_m, min(10.0, left()))
-        motion_id = f"{self.node.get_name()}-{next(self._ids)}"
+        motion_id = f'{self.node.get_name()}-{next(self._ids)}'
         info = messages.program_info(program, motion_id)
         # The slave clears its controller states too, as the core runner does after a reset.
-        info["reset"] = bool(reset)
+        info['reset'] = bool(reset)
         if contour is not None:
-            info["contour"] = contour
+            info['contour'] = contour
         # Serialized: as a message object the program costs more than the motion.
         self.send_program(messages.program_to_trajectory_cdr(program, info, stamp_ns),
                           motion_id, min(10.0, left()))
 
         def final() -> bool:
             s = self._slave_states.get(motion_id)
-            return s is not None and s.get("state") in FINAL_STATES
+            return s is not None and s.get('state') in FINAL_STATES
 
         if not self.spin_until(final, left()):
-            raise TimeoutError(f"motion {motion_id} did not finish within {timeout_s} s")
+            raise TimeoutError(f'motion {motion_id} did not finish within {timeout_s} s')
         state = self._slave_states[motion_id]
-        if state["state"] == ABORTED:
+        if state['state'] == ABORTED:
             raise RuntimeError(f"motion {motion_id} aborted: {state.get('reason', '')}")
-        if state["state"] != SUCCEEDED:
+        if state['state'] != SUCCEEDED:
             raise RuntimeError(f"motion {motion_id} ended {state['state']}: "
                                f"{state.get('reason', '')}")
         if not self.spin_until(lambda: motion_id in self._records and
                                motion_id in self._indicators, left()):
-            missing = "the sample blocks" if motion_id not in self._records else \
+            missing = 'the sample blocks' if motion_id not in self._records else \
                 "the monitor's indicators"
-            raise TimeoutError(f"motion {motion_id}: {missing} did not arrive")
+            raise TimeoutError(f'motion {motion_id}: {missing} did not arrive')
         record = self._records.pop(motion_id).record()
         self._slave_states.pop(motion_id, None)
         return record, self._indicators.pop(motion_id)
 
     def send_program(self, msg: JointTrajectory | bytes, motion_id: str,
                      timeout_s: float = 10.0) -> None:
-        """Publish a program (a JointTrajectory, or its serialized bytes, whose descriptor
+        """
+        Publish a program (a JointTrajectory, or its serialized bytes, whose descriptor
         names ``motion_id``) until the slave reports the motion, without waiting for its end:
         a program sent before the slave has discovered this publisher is lost (volatile QoS),
         and a repeat is harmless (the slave recognises the motion id). TimeoutError when the
-        slave does not listen or take it within ``timeout_s``."""
+        slave does not listen or take it within ``timeout_s``.
+        """
         end = time.monotonic() + timeout_s
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
                                timeout_s):
-            raise TimeoutError(f"{SLAVE} is not listening on joint_trajectory")
+            raise TimeoutError(f'{SLAVE} is not listening on joint_trajectory')
         while True:
             self._pub_program.publish(msg)
             if self.spin_until(lambda: motion_id in self._slave_states,
                                min(PROGRAM_RESEND_S, max(0.0, end - time.monotonic()))):
                 return
             if time.monotonic() >= end:
-                raise TimeoutError(f"{SLAVE} did not take program {motion_id}")
+                raise TimeoutError(f'{SLAVE} did not take program {motion_id}')
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""
@@ -333,9 +351,11 @@ class GraphClient:
 
     # -- supervisor --------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:
-        """Call a Trigger service: "run_test", "set_compensation", "evaluate",
+        """
+        Call a Trigger service: "run_test", "set_compensation", "evaluate",
         "start_learning", "cancel_learning", "enable_compensation" (supervisor),
-        "get_indicators" (monitor), "emergency_stop", "reset_fault" (slave)."""
+        "get_indicators" (monitor), "emergency_stop", "reset_fault" (slave).
+        """
         response = self._call(self._triggers[service], Trigger.Request(), timeout_s)
         return response.success, response.message
 
@@ -344,43 +364,47 @@ class GraphClient:
         return dict(self._states.get(SUPERVISOR, {}))
 
     def start_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
-        """~/start_learning: (started, message); the message names the learning id
-        wait_learning waits for. Settings: the supervisor's learning.* parameters."""
+        """
+        ~/start_learning: (started, message); the message names the learning id
+        wait_learning waits for. Settings: the supervisor's learning.* parameters.
+        """
         since = self._supervisor_seq
-        ok, text = self.trigger("start_learning", timeout_s)
+        ok, text = self.trigger('start_learning', timeout_s)
         if ok:
-            self._learning_id = self._started(since, "learning", "learning_id", timeout_s)
+            self._learning_id = self._started(since, 'learning', 'learning_id', timeout_s)
         return ok, text
 
     def cancel_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
         """~/cancel_learning: the learning stops after its current trial (CANCELED)."""
-        return self.trigger("cancel_learning", timeout_s)
+        return self.trigger('cancel_learning', timeout_s)
 
     def enable_compensation(self, timeout_s: float = 5.0) -> tuple[bool, str]:
         """~/enable_compensation: the learned functions and the learning mode to the slave."""
-        return self.trigger("enable_compensation", timeout_s)
+        return self.trigger('enable_compensation', timeout_s)
 
     def wait_learning(self, timeout_s: float = 3600.0, on_progress=None,
                       learning_id: str | None = None) -> dict:
-        """Wait until a learning ends; its final supervisor state (SUCCEEDED, ABORTED or
+        """
+        Wait until a learning ends; its final supervisor state (SUCCEEDED, ABORTED or
         CANCELED). learning_id: default the one this client started last, else the one
         the state shows. on_progress(state) is called with every new state meanwhile.
-        TimeoutError when timeout_s passes."""
+        TimeoutError when timeout_s passes.
+        """
         wanted = learning_id or self._learning_id
         seen = -1
 
         def finished() -> bool:
             nonlocal seen, wanted
             state = self._states.get(SUPERVISOR, {})
-            if wanted is None and state.get("task") == "learning":
-                wanted = state.get("learning_id")
+            if wanted is None and state.get('task') == 'learning':
+                wanted = state.get('learning_id')
             if on_progress is not None and self._supervisor_seq != seen:
                 seen = self._supervisor_seq
                 if state:
                     on_progress(dict(state))
-            return (wanted is not None and state.get("learning_id") == wanted
-                    and state.get("task") == "learning"
-                    and state.get("state") in LEARNING_FINAL_STATES)
+            return (wanted is not None and state.get('learning_id') == wanted
+                    and state.get('task') == 'learning'
+                    and state.get('state') in LEARNING_FINAL_STATES)
 
         if not self.spin_until(finished, timeout_s):
             raise TimeoutError(f"learning {wanted or '(none seen)'} did not end within "
@@ -388,42 +412,46 @@ class GraphClient:
         return dict(self._states[SUPERVISOR])
 
     def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
-        """The functions the supervisor has in use (None: none), read from the file its
-        state names; a file that changed since (another learned_at) is an error."""
+        """
+        The functions the supervisor has in use (None: none), read from the file its
+        state names; a file that changed since (another learned_at) is an error.
+        """
         if not self.spin_until(lambda: SUPERVISOR in self._states, timeout_s):
-            raise TimeoutError(f"no state from {SUPERVISOR}")
+            raise TimeoutError(f'no state from {SUPERVISOR}')
         state = self._states[SUPERVISOR]
-        if not state.get("functions_learned_at"):
+        if not state.get('functions_learned_at'):
             return None
-        kept = load_learned(state["functions_file"])
-        if kept.learned_at != state["functions_learned_at"]:
+        kept = load_learned(state['functions_file'])
+        if kept.learned_at != state['functions_learned_at']:
             raise PersistenceError(f"{state['functions_file']} was learned at "
                                    f"{kept.learned_at}, the supervisor uses functions learned "
                                    f"at {state['functions_learned_at']}")
         return kept.learned
 
     def evaluate(self, wait: bool = True, timeout_s: float = 300.0) -> dict:
-        """~/evaluate: the test motion, J against J_r. With wait, the final state
-        (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused."""
+        """
+        ~/evaluate: the test motion, J against J_r. With wait, the final state
+        (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused.
+        """
         end = time.monotonic() + timeout_s
         since = self._supervisor_seq
-        ok, text = self.trigger("evaluate", timeout_s)
+        ok, text = self.trigger('evaluate', timeout_s)
         if not ok:
-            raise RuntimeError(f"evaluate refused: {text}")
-        motion_id = self._started(since, "evaluate", "motion_id",
+            raise RuntimeError(f'evaluate refused: {text}')
+        motion_id = self._started(since, 'evaluate', 'motion_id',
                                   max(0.0, end - time.monotonic()))
         if motion_id is None:
-            raise TimeoutError(f"no state of the evaluation from {SUPERVISOR}")
+            raise TimeoutError(f'no state of the evaluation from {SUPERVISOR}')
         if not wait:
             return self.supervisor_state()
 
         def done() -> bool:
             s = self._states.get(SUPERVISOR, {})
-            return (s.get("motion_id") == motion_id and s.get("task") == "evaluate"
-                    and s.get("state") in FINAL_STATES)
+            return (s.get('motion_id') == motion_id and s.get('task') == 'evaluate'
+                    and s.get('state') in FINAL_STATES)
 
         if not self.spin_until(done, max(0.0, end - time.monotonic())):
-            raise TimeoutError(f"evaluate {motion_id} did not end within {timeout_s} s")
+            raise TimeoutError(f'evaluate {motion_id} did not end within {timeout_s} s')
         return dict(self._states[SUPERVISOR])
 
     def close(self) -> None:

@@ -1,5 +1,7 @@
-"""The learned functions a host node keeps (a mixin of the learning supervisor): which file,
-loading it (a refused file is reported, never used), and pushing it to the slave."""
+"""
+The learned functions a host node keeps (a mixin of the learning supervisor): which file,
+loading it (a refused file is reported, never used), and pushing it to the slave.
+"""
 from __future__ import annotations
 
 import os
@@ -11,15 +13,17 @@ from ..core.record import AXES
 from . import SLAVE
 from .ros_params import pulse_function_values
 
-HOME_ENV = "CNC_FRICTION_HOME"
+HOME_ENV = 'CNC_FRICTION_HOME'
 
 
 def default_functions_file(namespace: str, mode: str) -> str:
-    """``$CNC_FRICTION_HOME`` (or ``~/.cnc_friction``) / <namespace or "default"> /
-    learned_<mode>.json: one file per machine and compensation mode."""
-    home = os.environ.get(HOME_ENV) or os.path.join(os.path.expanduser("~"), ".cnc_friction")
-    machine = namespace.strip("/") or "default"
-    return os.path.join(home, machine, f"learned_{mode}.json")
+    """
+    ``$CNC_FRICTION_HOME`` (or ``~/.cnc_friction``) / <namespace or "default"> /
+    learned_<mode>.json: one file per machine and compensation mode.
+    """
+    home = os.environ.get(HOME_ENV) or os.path.join(os.path.expanduser('~'), '.cnc_friction')
+    machine = namespace.strip('/') or 'default'
+    return os.path.join(home, machine, f'learned_{mode}.json')
 
 
 
@@ -28,27 +32,27 @@ class KeptFunctionsFile:
     """``functions_file`` and the functions in use (``_kept``) of the node."""
 
     def _functions_path(self, file_param: str | None = None, mode: str | None = None) -> str:
-        path = self.params["functions_file"] if file_param is None else file_param
-        mode = self.params["learning.mode"] if mode is None else mode
+        path = self.params['functions_file'] if file_param is None else file_param
+        mode = self.params['learning.mode'] if mode is None else mode
         if path:
             return os.path.abspath(os.path.expanduser(path))
         return default_functions_file(self.get_namespace(), mode)
 
     def _check_functions_file(self, proposed) -> str | None:
-        new_file, new_mode = proposed.value("functions_file"), proposed.value("learning.mode")
-        if new_file == self.params["functions_file"] and new_mode == self.params["learning.mode"]:
+        new_file, new_mode = proposed.value('functions_file'), proposed.value('learning.mode')
+        if new_file == self.params['functions_file'] and new_mode == self.params['learning.mode']:
             return None
         if self._learning is not None:
-            return (f"learning {self._learning.id} is running; change functions_file and "
-                    "learning.mode after it")
-        if new_file == self.params["functions_file"]:
+            return (f'learning {self._learning.id} is running; change functions_file and '
+                    'learning.mode after it')
+        if new_file == self.params['functions_file']:
             return None   # a mode change reads the mode's own file; a bad one is reported
         try:
             self._read_kept(self._functions_path(new_file, new_mode), new_mode)
         except FileNotFoundError:
             return None   # the next learning writes it
         except Exception as exc:   # PersistenceError, or a file the core did not foresee
-            return f"functions_file refused, the functions in use stay: {exc}"
+            return f'functions_file refused, the functions in use stay: {exc}'
         return None
 
     # -- kept functions ------------------------------------------------------------------------
@@ -56,33 +60,35 @@ class KeptFunctionsFile:
     def _read_kept(path: str, mode: str) -> KeptFunctions:
         kept = load_learned(path, AXES)
         if kept.mode != mode:
-            raise PersistenceError(f"{path}: learned for mode {kept.mode!r}, learning.mode "
-                                   f"is {mode!r}")
+            raise PersistenceError(f'{path}: learned for mode {kept.mode!r}, learning.mode '
+                                   f'is {mode!r}')
         return kept
 
     def _load_kept(self, startup: bool) -> None:
-        """Load functions_file: a good file gives the functions in use (pushed to the
-        slave); a bad one is refused with the reason and left where it is."""
+        """
+        Load functions_file: a good file gives the functions in use (pushed to the
+        slave); a bad one is refused with the reason and left where it is.
+        """
         path = self._functions_path()
-        refused = ""
+        refused = ''
         kept = None
         try:
-            kept = self._read_kept(path, self.params["learning.mode"])
+            kept = self._read_kept(path, self.params['learning.mode'])
         except FileNotFoundError:
             pass
         except Exception as exc:   # PersistenceError, or a file the core did not foresee
             refused = str(exc) if isinstance(exc, PersistenceError) else \
-                f"{path}: unusable ({exc!r})"
-            self.get_logger().error(f"learned functions refused, none in use: {refused}")
+                f'{path}: unusable ({exc!r})'
+            self.get_logger().error(f'learned functions refused, none in use: {refused}')
         self._kept = kept
         self._push_pending = kept is not None
         fields = self._kept_fields(path)
-        fields["functions_refused"] = refused
+        fields['functions_refused'] = refused
         if refused and startup:
-            fields["reason"] = f"functions file refused: {refused}"
+            fields['reason'] = f'functions file refused: {refused}'
         if kept is not None:
-            self.get_logger().info(f"learned functions in use: {path} (learned "
-                                   f"{kept.learned_at}, {kept.learned.trial_count} trials)")
+            self.get_logger().info(f'learned functions in use: {path} (learned '
+                                   f'{kept.learned_at}, {kept.learned.trial_count} trials)')
         if not startup:
             self._publish_state(**fields)
             self._maybe_push_kept()
@@ -91,40 +97,42 @@ class KeptFunctionsFile:
 
     def _kept_fields(self, path: str) -> dict:
         kept = self._kept
-        return {"functions_file": path,
-                "functions_mode": kept.mode if kept else None,
-                "functions_learned_at": kept.learned_at if kept else None,
-                "learned": None if kept is None else {
-                    "trial_count": kept.learned.trial_count,
-                    "machine_time_s": kept.learned.machine_time_s,
-                    "learner": kept.learned.learner,
-                    "channels": [channel_key(ch) for ch in kept.learned.channels]}}
+        return {'functions_file': path,
+                'functions_mode': kept.mode if kept else None,
+                'functions_learned_at': kept.learned_at if kept else None,
+                'learned': None if kept is None else {
+                    'trial_count': kept.learned.trial_count,
+                    'machine_time_s': kept.learned.machine_time_s,
+                    'learner': kept.learned.learner,
+                    'channels': [channel_key(ch) for ch in kept.learned.channels]}}
 
     def _function_values(self, kept: KeptFunctions, enable: bool) -> dict:
         values = pulse_function_values(learned_pulse_functions(kept.learned, kept.mode))
         # The pulse shape the functions were learned with.
-        values["compensation.rise_time_s"] = float(kept.learned.rise_time_s)
+        values['compensation.rise_time_s'] = float(kept.learned.rise_time_s)
         if enable:
-            values["compensation.mode"] = kept.mode
+            values['compensation.mode'] = kept.mode
         return values
 
     def _maybe_push_kept(self) -> None:
-        """Kept functions go to the slave once it is up (compensation stays as it is unless
-        learning.enable_on_start)."""
+        """
+        Kept functions go to the slave once it is up (compensation stays as it is unless
+        learning.enable_on_start).
+        """
         if not (self._push_pending and self._kept is not None and self._slave_state is not None
                 and self._run is None and self._learning is None
                 and self._slave_atomic.service_is_ready()):
             return
         self._push_pending = False
         kept = self._kept
-        values = self._function_values(kept, self.params["learning.enable_on_start"])
+        values = self._function_values(kept, self.params['learning.enable_on_start'])
 
         def done(ok: bool, reason: str) -> None:
             if ok:
-                self.get_logger().info(f"kept functions loaded into {SLAVE}")
+                self.get_logger().info(f'kept functions loaded into {SLAVE}')
             else:
-                self.get_logger().error(f"kept functions not loaded into {SLAVE}: {reason}")
-                self._publish_state(reason=f"kept functions not loaded into {SLAVE}: {reason}")
+                self.get_logger().error(f'kept functions not loaded into {SLAVE}: {reason}')
+                self._publish_state(reason=f'kept functions not loaded into {SLAVE}: {reason}')
 
         reason = self.set_slave_parameters(values, done)
         if reason:

@@ -1,6 +1,8 @@
-"""Pulse characteristic parameter learning on the graph (a mixin of the learning
+"""
+Pulse characteristic parameter learning on the graph (a mixin of the learning
 supervisor): the core LearningSession decides every step; this carries its commands out
-through the other nodes and hands their answers back."""
+through the other nodes and hands their answers back.
+"""
 from __future__ import annotations
 
 import dataclasses
@@ -25,12 +27,12 @@ from .motion_runner import MotionRun
 from .ros_params import pulse_function_values
 
 # Slave parameters a learning changes and puts back when it is canceled or fails.
-_RESTORED = tuple(pulse_function_values(None)) + ("compensation.mode",
-                                                  "compensation.rise_time_s")
+_RESTORED = tuple(pulse_function_values(None)) + ('compensation.mode',
+                                                  'compensation.rise_time_s')
 # The plant's friction state kept with learned functions: what they were learned against.
 _FRICTION_NAMES = tuple(n for n in core_params.flatten(WorktableParams())
-                        if n.startswith(("x.friction.", "y.friction.", "drift.")))
-LEARNING_PREFIX = "learning."
+                        if n.startswith(('x.friction.', 'y.friction.', 'drift.')))
+LEARNING_PREFIX = 'learning.'
 
 
 def learning_parameter_values(settings: LearningSettings) -> dict:
@@ -43,7 +45,7 @@ def _um(value_m) -> float | None:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    return _dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
 
 
 class _Learning:
@@ -69,7 +71,7 @@ class _Learning:
 
     @property
     def stage(self) -> str:
-        return "enabling" if self.enabling else self.session.stage
+        return 'enabling' if self.enabling else self.session.stage
 
 
 
@@ -80,24 +82,24 @@ class LearningRuns:
     def _progress_fields(self, L: _Learning) -> dict:
         progress = L.learner.progress
         a = progress.reverse_acceleration_m_s2
-        return {"stage": L.stage if L.stage in ("preparing", "saving", "enabling")
+        return {'stage': L.stage if L.stage in ('preparing', 'saving', 'enabling')
                 else progress.stage,
-                "reverse_acceleration_m_s2": a if math.isfinite(a) else None,
-                "trial_count": progress.trial_count,
-                "expected_trials": int(L.learner.expected_total_trials),
-                "fraction_done": progress.fraction_done,
-                "best_J_um": {channel_key(ch): _um(v) for ch, v in progress.best_J_m.items()},
-                "machine_time_s": progress.machine_time_s,
-                "reset_trials": L.session.reset_trials,
-                "notes": list(progress.notes[-5:])}
+                'reverse_acceleration_m_s2': a if math.isfinite(a) else None,
+                'trial_count': progress.trial_count,
+                'expected_trials': int(L.learner.expected_total_trials),
+                'fraction_done': progress.fraction_done,
+                'best_J_um': {channel_key(ch): _um(v) for ch, v in progress.best_J_m.items()},
+                'machine_time_s': progress.machine_time_s,
+                'reset_trials': L.session.reset_trials,
+                'notes': list(progress.notes[-5:])}
 
     # -- learning ----------------------------------------------------------------------------------
     def _on_start_learning(self, request, response):
         try:
-            reason, text = self._start_learning("start_learning",
-                                                warm=self.params["learning.warm_start"])
+            reason, text = self._start_learning('start_learning',
+                                                warm=self.params['learning.warm_start'])
         except Exception as exc:   # never raise from a service callback
-            reason, text = f"internal error: {exc}", ""
+            reason, text = f'internal error: {exc}', ''
         response.success = reason is None
         response.message = text if reason is None else reason
         return response
@@ -106,106 +108,110 @@ class LearningRuns:
         L = self._learning
         if L is None:
             response.success = False
-            response.message = "no learning is running"
+            response.message = 'no learning is running'
         elif L.session.canceled:
             response.success = True
-            response.message = f"learning {L.id}: cancel already requested"
+            response.message = f'learning {L.id}: cancel already requested'
         else:
             L.session.cancel()
             response.success = True
-            response.message = (f"learning {L.id}: stops after the current trial; the "
-                                "functions in use stay")
+            response.message = (f'learning {L.id}: stops after the current trial; the '
+                                'functions in use stay')
             self.get_logger().info(response.message)
             # Something is always in flight (a parameter set, a motion); what comes back
             # next sees the flag. Once saving has begun the learning completes.
         return response
 
     def _start_learning(self, trigger: str, warm: bool) -> tuple[str | None, str]:
-        """(reason not started or None, message): checks, a Learner (resumed from the
-        checkpoint when it fits), then the asynchronous chain of trials."""
+        """
+        (reason not started or None, message): checks, a Learner (resumed from the
+        checkpoint when it fits), then the asynchronous chain of trials.
+        """
         reason = self._busy_reason()
         slave = self._slave_state
         if reason is None:
             if slave is None:
-                reason = f"{SLAVE} has not reported its state yet"
-            elif slave.get("fault"):
-                f = slave["fault"]
+                reason = f'{SLAVE} has not reported its state yet'
+            elif slave.get('fault'):
+                f = slave['fault']
                 reason = (f"{SLAVE} has a fault latched ({f.get('code')}: {f.get('reason')}); "
                           "reset it first")
-            elif slave.get("state") == EXECUTING:
+            elif slave.get('state') == EXECUTING:
                 reason = f"a motion ({slave.get('motion_id')}) is running on {SLAVE}"
         if reason is None:
             for client in (self._plant_params, self._plant_reset, self._plant_get,
                            self._slave_atomic, self._slave_get):
                 if not client.service_is_ready():
-                    reason = f"service {client.srv_name} is not available"
+                    reason = f'service {client.srv_name} is not available'
                     break
         if reason is not None:
-            return reason, ""
-        settings = dataclasses.replace(self.params["learning"])
+            return reason, ''
+        settings = dataclasses.replace(self.params['learning'])
         problems = settings.validate()
         if problems:
-            return "inconsistent learning settings: " + "; ".join(problems), ""
-        mode = self.params["learning.mode"]
+            return 'inconsistent learning settings: ' + '; '.join(problems), ''
+        mode = self.params['learning.mode']
         kept = self._kept
         initial = (kept.learned if warm and kept is not None and kept.mode == mode
-                   and settings.learner == "efficient" else None)
+                   and settings.learner == 'efficient' else None)
         try:
             learner = Learner(settings, default_channels(settings.per_direction), initial)
         except ValueError as exc:
-            return str(exc), ""
+            return str(exc), ''
         path = self._functions_path()
         checkpoint = LearningCheckpoint(checkpoint_path(path), settings, mode, learner.channels,
                                         initial)
-        resumed, why = 0, ""
+        resumed, why = 0, ''
         try:
-            if self.params["learning.resume"]:
+            if self.params['learning.resume']:
                 resumed, why = checkpoint.resume(learner)
             else:
                 checkpoint.start()
         except OSError as exc:
-            return f"cannot write the checkpoint {checkpoint.path}: {exc}", ""
+            return f'cannot write the checkpoint {checkpoint.path}: {exc}', ''
         self._learnings += 1
-        lid = f"{self._session}-L{self._learnings}"
+        lid = f'{self._session}-L{self._learnings}'
         session = LearningSession(
-            learner, settings, mode, reset_trial_faults=self.params["trial_fault_reset"],
+            learner, settings, mode, reset_trial_faults=self.params['trial_fault_reset'],
             slave=SLAVE, plant=PLANT, host=SUPERVISOR,
             on_told=lambda trial, result: self._told(L, trial, result),
-            note=lambda text: self.get_logger().warn(f"learning {lid}: {text}"))
-        L = _Learning(lid, "relearning" if initial is not None else "learning", session, path,
+            note=lambda text: self.get_logger().warn(f'learning {lid}: {text}'))
+        L = _Learning(lid, 'relearning' if initial is not None else 'learning', session, path,
                       checkpoint)
         L.resumed = resumed
         self._learning = L
         self._auto_pending = None
-        verb = "resumed" if resumed else "started"
-        text = (f"{verb} learning {L.id}: {L.kind}, learner {settings.learner}, mode {mode}"
-                + (f", {resumed} trials replayed from {checkpoint.path}" if resumed else "")
-                + (f" ({trigger})" if trigger != "start_learning" else ""))
-        self.get_logger().info(text + (f"; not resumed: {why}" if why and
-                                       self.params["learning.resume"] and
-                                       why != "no checkpoint" else ""))
-        self._publish_state(state=EXECUTING, task="learning", reason="", learning_id=L.id,
+        verb = 'resumed' if resumed else 'started'
+        text = (f'{verb} learning {L.id}: {L.kind}, learner {settings.learner}, mode {mode}'
+                + (f', {resumed} trials replayed from {checkpoint.path}' if resumed else '')
+                + (f' ({trigger})' if trigger != 'start_learning' else ''))
+        self.get_logger().info(text + (f'; not resumed: {why}' if why and
+                                       self.params['learning.resume'] and
+                                       why != 'no checkpoint' else ''))
+        self._publish_state(state=EXECUTING, task='learning', reason='', learning_id=L.id,
                             learning_kind=L.kind, learning_mode=mode, learner=settings.learner,
-                            resumed_trials=resumed, indicators=None, test="", motion_id="",
-                            program="", **self._progress_fields(L))
+                            resumed_trials=resumed, indicators=None, test='', motion_id='',
+                            program='', **self._progress_fields(L))
         self._publish_diagnostics()
         self._prepare(L)
         return None, text
 
     def _prepare(self, L: _Learning) -> None:
-        """Read what the learning changes on the slave (put back on cancel or failure) and
-        where the plant starts (its initial_position_m), then start the session."""
-        names = list(_RESTORED) + ["limits.start_tolerance_m"]
+        """
+        Read what the learning changes on the slave (put back on cancel or failure) and
+        where the plant starts (its initial_position_m), then start the session.
+        """
+        names = list(_RESTORED) + ['limits.start_tolerance_m']
 
         def got_slave(values, reason):
             if self._learning is not L:
                 return
             if values is None:
-                self._finish_session(L, L.session.stop(f"reading {SLAVE} parameters: {reason}"))
+                self._finish_session(L, L.session.stop(f'reading {SLAVE} parameters: {reason}'))
                 return
-            tolerance = values.pop("limits.start_tolerance_m")
+            tolerance = values.pop('limits.start_tolerance_m')
             L.restore = {n: v for n, v in values.items() if v is not None}
-            why = self._get_parameters(self._plant_get, ["initial_position_m"],
+            why = self._get_parameters(self._plant_get, ['initial_position_m'],
                                        lambda v, r: got_plant(v, r, tolerance))
             if why:
                 self._finish_session(L, L.session.stop(why))
@@ -213,11 +219,11 @@ class LearningRuns:
         def got_plant(values, reason, tolerance):
             if self._learning is not L:
                 return
-            if values is None or values.get("initial_position_m") is None:
+            if values is None or values.get('initial_position_m') is None:
                 self._finish_session(L, L.session.stop(
-                    f"reading {PLANT} initial_position_m: {reason}"))
+                    f'reading {PLANT} initial_position_m: {reason}'))
                 return
-            self._do(L, L.session.start(values["initial_position_m"],
+            self._do(L, L.session.start(values['initial_position_m'],
                                         float(tolerance or 1.0e-6)))
 
         why = self._get_parameters(self._slave_get, names, got_slave)
@@ -225,8 +231,10 @@ class LearningRuns:
             self._finish_session(L, L.session.stop(why))
 
     def _do(self, L: _Learning, cmd) -> None:
-        """Carry out the session's command on the graph; its answer goes back to the
-        session, which gives the next command."""
+        """
+        Carry out the session's command on the graph; its answer goes back to the
+        session, which gives the next command.
+        """
         if self._learning is not L:
             return
         S = L.session
@@ -235,8 +243,8 @@ class LearningRuns:
             self._finish_session(L, cmd)
         elif isinstance(cmd, Configure):
             values = pulse_function_values(cmd.functions)
-            values["compensation.mode"] = cmd.mode
-            values["compensation.rise_time_s"] = cmd.rise_time_s
+            values['compensation.mode'] = cmd.mode
+            values['compensation.rise_time_s'] = cmd.rise_time_s
             # No answer is no refusal: the slave is gone, so no trial can run.
             why = self.set_slave_parameters(values,
                                             lambda ok, r: self._answer(L, S.configured, ok, r),
@@ -245,14 +253,14 @@ class LearningRuns:
                 self._finish_session(L, S.stop(why))
         elif isinstance(cmd, RunMotion):
             n, program = cmd.trial, cmd.program
-            info = {"learning_id": L.id, "trial": n, "stage": S.trial.stage}
-            why = self.start_program(program, f"learning trial {n}",
+            info = {'learning_id': L.id, 'trial': n, 'stage': S.trial.stage}
+            why = self.start_program(program, f'learning trial {n}',
                                      lambda st, rec, r: self._trial_done(L, st, rec, r), info,
                                      reset=cmd.reset, record=True,
                                      timeout_s=60.0 + 20.0 * program.duration_s,
-                                     task="learning")
+                                     task='learning')
             if why is not None:
-                self._finish_session(L, S.stop(f"trial {n} could not start: {why}"))
+                self._finish_session(L, S.stop(f'trial {n} could not start: {why}'))
                 return
             L.run = self._run
             self._learning_motions[self._run.motion_id] = None
@@ -261,7 +269,7 @@ class LearningRuns:
         elif isinstance(cmd, ResetFault):
             self._call(self._slave_reset_fault, Trigger.Request(),
                        lambda r: self._answer(L, S.fault_reset, bool(r.success), r.message),
-                       lambda why: self._answer(L, S.stop, f"{SLAVE}/reset_fault: {why}"))
+                       lambda why: self._answer(L, S.stop, f'{SLAVE}/reset_fault: {why}'))
         elif isinstance(cmd, ReadFrictionState):
             why = self._get_parameters(self._plant_get, _FRICTION_NAMES,
                                        lambda v, r: self._answer(L, S.friction_state, v, r))
@@ -280,12 +288,12 @@ class LearningRuns:
         if self._learning is not L:
             return
         run = L.run
-        fault = (run.slave_state or {}).get("fault") if run is not None else None
+        fault = (run.slave_state or {}).get('fault') if run is not None else None
         if state == SUCCEEDED:
             outcome = MotionOutcome.succeeded(record)
         elif fault:
-            outcome = MotionOutcome.fault(fault.get("code"), fault.get("reason"), reason)
-        elif run is None or run.phase not in ("executing", "evaluating"):
+            outcome = MotionOutcome.fault(fault.get('code'), fault.get('reason'), reason)
+        elif run is None or run.phase not in ('executing', 'evaluating'):
             # The machine did not answer (a node gone, a service down).
             outcome = MotionOutcome.lost(reason)
         else:
@@ -299,58 +307,58 @@ class LearningRuns:
                 L.checkpoint.append(trial, result)
             except (OSError, ValueError) as exc:
                 L.checkpoint_ok = False   # the learning goes on; only resuming is lost
-                self.get_logger().error(f"checkpoint {L.checkpoint.path} not written, this "
-                                        f"learning cannot be resumed: {exc}")
+                self.get_logger().error(f'checkpoint {L.checkpoint.path} not written, this '
+                                        f'learning cannot be resumed: {exc}')
 
     def _finish_session(self, L: _Learning, fin: Finish) -> None:
         """The session is over: what it says, with where its trials are kept."""
         if self._learning is not L:
             return
-        reason = "canceled on ~/cancel_learning" if fin.state == CANCELED else fin.reason
+        reason = 'canceled on ~/cancel_learning' if fin.state == CANCELED else fin.reason
         if fin.fault_latched:
-            reason += f"; call {SLAVE}/reset_fault"
+            reason += f'; call {SLAVE}/reset_fault'
         if fin.resumable:
             told = L.learner.trial_count
             if L.checkpoint_ok:
                 L.keep_checkpoint = True
-                reason += (f"; learning stopped after {told} trials, kept in "
-                           f"{L.checkpoint.path}: ~/start_learning resumes from there")
+                reason += (f'; learning stopped after {told} trials, kept in '
+                           f'{L.checkpoint.path}: ~/start_learning resumes from there')
             else:
-                reason += "; learning stopped (no checkpoint: it cannot be resumed)"
+                reason += '; learning stopped (no checkpoint: it cannot be resumed)'
         elif fin.keep_checkpoint:
             L.keep_checkpoint = True
-            reason += "; the checkpoint is kept: ~/start_learning replays it without motions"
+            reason += '; the checkpoint is kept: ~/start_learning replays it without motions'
         self._finish_learning(fin.state, reason)
 
     def _save(self, L: _Learning, learned, friction_state: dict) -> None:
         try:
-            if self._state["functions_refused"] and os.path.exists(L.path):
+            if self._state['functions_refused'] and os.path.exists(L.path):
                 # The refused file is kept for inspection, under another name.
-                aside = f"{L.path}.refused-{_now()}"
+                aside = f'{L.path}.refused-{_now()}'
                 os.replace(L.path, aside)
-                self.get_logger().warn(f"refused functions file moved to {aside}")
+                self.get_logger().warn(f'refused functions file moved to {aside}')
             save_learned(L.path, learned, L.settings, friction_state, L.mode)
             kept = self._read_kept(L.path, L.mode)   # in use = what a restart loads
         except (OSError, ValueError) as exc:
-            self._do(L, L.session.saved(False, f"{L.path} could not be written: {exc}"))
+            self._do(L, L.session.saved(False, f'{L.path} could not be written: {exc}'))
             return
         L.session.saved(True)
         L.checkpoint.remove()
         self._kept = kept
-        self._publish_state(functions_refused="", **self._kept_fields(L.path))
+        self._publish_state(functions_refused='', **self._kept_fields(L.path))
         L.enabling = True
 
         def enabled(ok: bool, why: str) -> None:
             if self._learning is not L:
                 return
-            self._finish_learning(SUCCEEDED, "" if ok else
-                                  f"saved to {L.path}, but {SLAVE} refused the functions: "
-                                  f"{why}")
+            self._finish_learning(SUCCEEDED, '' if ok else
+                                  f'saved to {L.path}, but {SLAVE} refused the functions: '
+                                  f'{why}')
 
         # Figure 6: "enable friction compensation".
         why = self.set_slave_parameters(self._function_values(kept, True), enabled)
         if why:
-            self._finish_learning(SUCCEEDED, f"saved to {L.path}, but not enabled: {why}")
+            self._finish_learning(SUCCEEDED, f'saved to {L.path}, but not enabled: {why}')
 
     def _finish_learning(self, state: str, reason: str) -> None:
         L = self._learning
@@ -362,26 +370,26 @@ class LearningRuns:
                 # Whatever the trials left on the slave goes back: the functions in use stay.
                 def restored(ok: bool, why: str) -> None:
                     if not ok:
-                        self.get_logger().error(f"{SLAVE} parameters not restored: {why}")
+                        self.get_logger().error(f'{SLAVE} parameters not restored: {why}')
                 if self.set_slave_parameters(L.restore, restored):
-                    self.get_logger().error(f"{SLAVE} parameters not restored: service down")
+                    self.get_logger().error(f'{SLAVE} parameters not restored: service down')
             if not L.keep_checkpoint:
                 L.checkpoint.remove()
             else:
                 L.checkpoint.close()
         fields = self._progress_fields(L)
-        fields["stage"] = {SUCCEEDED: "finished", CANCELED: "canceled"}.get(state, "failed")
+        fields['stage'] = {SUCCEEDED: 'finished', CANCELED: 'canceled'}.get(state, 'failed')
         # Monitoring starts over: after a failed relearning, auto_relearn waits for a full
         # window of bad reversals again rather than retrying after every motion.
         self._reset_monitors()
         if state == SUCCEEDED:
-            fields.update(learning_necessary=False, last_J_um={a: None for a in AXES})
-        text = (f"learning {L.id} {state} after {L.learner.trial_count} trials "
-                f"({time.monotonic() - L.started:.1f} s)" + (f": {reason}" if reason else ""))
+            fields.update(learning_necessary=False, last_J_um=dict.fromkeys(AXES))
+        text = (f'learning {L.id} {state} after {L.learner.trial_count} trials '
+                f'({time.monotonic() - L.started:.1f} s)' + (f': {reason}' if reason else ''))
         # One call site per severity: rclpy refuses a site whose severity changes.
         if state == ABORTED:
             self.get_logger().error(text)
         else:
             self.get_logger().info(text)
-        self._publish_state(state=state, task="learning", reason=reason, **fields)
+        self._publish_state(state=state, task='learning', reason=reason, **fields)
         self._publish_diagnostics()

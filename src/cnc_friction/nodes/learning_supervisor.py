@@ -1,4 +1,5 @@
-"""The learning supervisor node: the host computer's side of the open CNC (Figure 6).
+"""
+The learning supervisor node: the host computer's side of the open CNC (Figure 6).
 
 * ``~/run_test`` runs the motion of the ``test.*`` parameters; ``~/evaluate`` runs it too
   and compares J with J_r (the flowchart's first box: is learning necessary?);
@@ -52,8 +53,8 @@ from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter
 from .service_calls import ServiceCall, ServiceCalls, ServiceClients  # noqa: F401
 
-TEST_MOTIONS = ("circle", "s_curve", "sinusoid")
-PULSE_MODES = ("pulse", "position_pulse")
+TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
+PULSE_MODES = ('pulse', 'position_pulse')
 WATCHDOG_PERIOD_S = 0.25
 DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 
@@ -64,27 +65,27 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         self._learning = None
         super().__init__(SUPERVISOR, **kwargs)
         p = NodeParameters(self)
-        p.add("test.motion", "circle", "the motion ~/run_test and ~/evaluate run",
+        p.add('test.motion', 'circle', 'the motion ~/run_test and ~/evaluate run',
               choices=TEST_MOTIONS)
-        p.add("test.radius_m", 0.025, "circle radius R (m)", 1.0e-4, 0.14)
-        p.add("test.feed_mm_min", 1000.0, "circle feed F (mm/min)", 1.0, 20000.0)
-        p.add("test.ccw", True, "circle counter-clockwise")
-        p.add("test.s_curve", "S1", "the paper's S-shaped motion", choices=tuple(
+        p.add('test.radius_m', 0.025, 'circle radius R (m)', 1.0e-4, 0.14)
+        p.add('test.feed_mm_min', 1000.0, 'circle feed F (mm/min)', 1.0, 20000.0)
+        p.add('test.ccw', True, 'circle counter-clockwise')
+        p.add('test.s_curve', 'S1', "the paper's S-shaped motion", choices=tuple(
             sorted(core_trajectory.PAPER_S_CURVES)))
-        p.add("test.axis", "x", "axis of the S-curve and of the sinusoid", choices=AXES)
-        p.add("test.reverse_acceleration_m_s2", 0.0111, "sinusoid: reverse acceleration "
-              "at its reversal (m/s^2)", 1.0e-4, 10.0)
-        p.add("compensation.mode", "none", "the mode ~/set_compensation pushes to the slave",
+        p.add('test.axis', 'x', 'axis of the S-curve and of the sinusoid', choices=AXES)
+        p.add('test.reverse_acceleration_m_s2', 0.0111, 'sinusoid: reverse acceleration '
+              'at its reversal (m/s^2)', 1.0e-4, 10.0)
+        p.add('compensation.mode', 'none', 'the mode ~/set_compensation pushes to the slave',
               choices=MODES)
-        p.add("service_timeout_s", 5.0, "wait for an answer of another node (s)", 0.1, 600.0)
-        p.add("result_timeout_s", 30.0, "wait for the monitor's indicators (or the record) "
+        p.add('service_timeout_s', 5.0, 'wait for an answer of another node (s)', 0.1, 600.0)
+        p.add('result_timeout_s', 30.0, "wait for the monitor's indicators (or the record) "
               "after the slave finished (s)", 0.1, 600.0)
-        p.add("slave_timeout_s", 5.0, f"a motion of which {SLAVE} says nothing for this long "
-              "ends ABORTED (it reports at least every 0.5 s while executing) (s)", 1.0, 600.0)
-        p.add("trial_fault_reset", True, "a learning trial that ends in a following_error or "
-              f"current_saturation fault: reset it ({SLAVE}/reset_fault) and go on, the trial "
-              "invalid (retried once, then skipped); false: such a fault stops the learning "
-              "as every other fault does (the checkpoint keeps what was done)")
+        p.add('slave_timeout_s', 5.0, f'a motion of which {SLAVE} says nothing for this long '
+              'ends ABORTED (it reports at least every 0.5 s while executing) (s)', 1.0, 600.0)
+        p.add('trial_fault_reset', True, 'a learning trial that ends in a following_error or '
+              f'current_saturation fault: reset it ({SLAVE}/reset_fault) and go on, the trial '
+              'invalid (retried once, then skipped); false: such a fault stops the learning '
+              'as every other fault does (the checkpoint keeps what was done)')
         self._declare_learning_parameters(p)
         self.params = p
         self.extend_parameters(p)
@@ -109,48 +110,48 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         self._auto_pending: str | None = None
         self._monitors: AxisMonitors | None = None
         ns = self.get_namespace()
-        self._label = "cnc_friction" + ("" if ns == "/" else f" {ns}")
-        self._state = {"state": IDLE, "task": "", "test": "", "motion_id": "", "program": "",
-                       "reason": "", "slave_seen": False, "stage": "",
-                       "learning_id": "", "learning_kind": "", "learning_mode": "",
-                       "learner": "", "reverse_acceleration_m_s2": None, "trial_count": 0,
-                       "expected_trials": None, "fraction_done": None, "best_J_um": {},
-                       "machine_time_s": 0.0, "resumed_trials": 0, "notes": [],
-                       "learning_necessary": False, "last_J_um": {a: None for a in AXES},
-                       "J_r_um": p["learning"].required_J_m * 1e6,
-                       "functions_file": "", "functions_mode": None,
-                       "functions_learned_at": None, "learned": None,
-                       "functions_refused": "", "compensation_mode": None}
+        self._label = 'cnc_friction' + ('' if ns == '/' else f' {ns}')
+        self._state = {'state': IDLE, 'task': '', 'test': '', 'motion_id': '', 'program': '',
+                       'reason': '', 'slave_seen': False, 'stage': '',
+                       'learning_id': '', 'learning_kind': '', 'learning_mode': '',
+                       'learner': '', 'reverse_acceleration_m_s2': None, 'trial_count': 0,
+                       'expected_trials': None, 'fraction_done': None, 'best_J_um': {},
+                       'machine_time_s': 0.0, 'resumed_trials': 0, 'notes': [],
+                       'learning_necessary': False, 'last_J_um': dict.fromkeys(AXES),
+                       'J_r_um': p['learning'].required_J_m * 1e6,
+                       'functions_file': '', 'functions_mode': None,
+                       'functions_learned_at': None, 'learned': None,
+                       'functions_refused': '', 'compensation_mode': None}
 
-        self._pub_state = self.create_publisher(String, "~/state", LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self._pub_program = self.create_publisher(JointTrajectory, f"{SLAVE}/joint_trajectory",
+        self._pub_state = self.create_publisher(String, '~/state', LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._pub_program = self.create_publisher(JointTrajectory, f'{SLAVE}/joint_trajectory',
                                                   PROGRAM_QOS)
         # Service clients by attribute: (type, service), so that one can be renewed.
         self._client_specs = {
-            "_plant_reset": (Trigger, f"{PLANT}/reset"),
-            "_plant_params": (SetParameters, f"{PLANT}/set_parameters"),
-            "_plant_get": (GetParameters, f"{PLANT}/get_parameters"),
-            "_slave_params": (SetParameters, f"{SLAVE}/set_parameters"),
-            "_slave_atomic": (SetParametersAtomically, f"{SLAVE}/set_parameters_atomically"),
-            "_slave_get": (GetParameters, f"{SLAVE}/get_parameters"),
-            "_slave_reset_fault": (Trigger, f"{SLAVE}/reset_fault")}
+            '_plant_reset': (Trigger, f'{PLANT}/reset'),
+            '_plant_params': (SetParameters, f'{PLANT}/set_parameters'),
+            '_plant_get': (GetParameters, f'{PLANT}/get_parameters'),
+            '_slave_params': (SetParameters, f'{SLAVE}/set_parameters'),
+            '_slave_atomic': (SetParametersAtomically, f'{SLAVE}/set_parameters_atomically'),
+            '_slave_get': (GetParameters, f'{SLAVE}/get_parameters'),
+            '_slave_reset_fault': (Trigger, f'{SLAVE}/reset_fault')}
         for attr, (srv_type, service) in self._client_specs.items():
             setattr(self, attr, self.create_client(srv_type, service))
         live = self._live
         # The slave's states; the record of a learning trial is rebuilt from its streams.
         self._stream = RecordStream(self, self._on_slave_state, self._record_complete, live)
-        self.create_subscription(String, f"{MONITOR}/indicators", live(self._on_indicators),
+        self.create_subscription(String, f'{MONITOR}/indicators', live(self._on_indicators),
                                  LATCHED_READER_QOS)
-        self.create_subscription(String, f"{MONITOR}/reversal_indicators",
+        self.create_subscription(String, f'{MONITOR}/reversal_indicators',
                                  live(self._on_reversal_indicators), STREAM_QOS)
-        for name, callback in (("run_test", self._on_run_test),
-                               ("set_compensation", self._on_set_compensation),
-                               ("evaluate", self._on_evaluate),
-                               ("start_learning", self._on_start_learning),
-                               ("cancel_learning", self._on_cancel_learning),
-                               ("enable_compensation", self._on_enable_compensation)):
-            self.create_service(Trigger, f"~/{name}", live(callback, service=True))
+        for name, callback in (('run_test', self._on_run_test),
+                               ('set_compensation', self._on_set_compensation),
+                               ('evaluate', self._on_evaluate),
+                               ('start_learning', self._on_start_learning),
+                               ('cancel_learning', self._on_cancel_learning),
+                               ('enable_compensation', self._on_enable_compensation)):
+            self.create_service(Trigger, f'~/{name}', live(callback, service=True))
         self.create_timer(WATCHDOG_PERIOD_S, live(self._on_watchdog))
         self.create_timer(DIAGNOSTICS_PERIOD_S, live(self._publish_diagnostics))
         self._new_monitors()
@@ -159,8 +160,10 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
 
     # -- life ------------------------------------------------------------------------------------
     def _live(self, callback, service: bool = False):
-        """The callback, or nothing once the node is destroyed: an executor shared with
-        other nodes may still deliver events queued for this one (a restart in-process)."""
+        """
+        The callback, or nothing once the node is destroyed: an executor shared with
+        other nodes may still deliver events queued for this one (a restart in-process).
+        """
         if service:
             return lambda request, response: (response if self._destroyed
                                               else callback(request, response))
@@ -174,27 +177,27 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
 
     # -- parameters --------------------------------------------------------------------------
     def _declare_learning_parameters(self, p: NodeParameters) -> None:
-        p.add_dataclass("learning", LearningSettings(), prefix=LEARNING_PREFIX)
-        p.add("learning.mode", "pulse", "compensation the learning tunes: pulse (velocity "
-              "pulse) or position_pulse", choices=PULSE_MODES)
-        p.add("learning.warm_start", True, "~/start_learning relearns from the functions in "
-              "use when there are any (efficient learner)")
-        p.add("learning.resume", True, "~/start_learning resumes from the checkpoint of an "
-              "interrupted learning with the same settings")
-        p.add("learning.auto_start", False, "start learning by itself when ~/evaluate finds "
-              "J > J_r")
-        p.add("learning.auto_relearn", False, "relearn (warm-started) by itself when online "
-              "monitoring finds learning necessary")
-        p.add("learning.monitor_window", 3, "online monitoring: consecutive reversals of an "
-              "axis with J > J_r before learning is necessary", 1, 1000)
-        p.add("learning.enable_on_start", False, "switch compensation on with the kept "
-              "functions at start-up (otherwise they are only loaded into the slave)")
-        p.add("functions_file", "", "learned functions file; empty = $CNC_FRICTION_HOME "
-              "(default ~/.cnc_friction)/<namespace or default>/learned_<mode>.json")
+        p.add_dataclass('learning', LearningSettings(), prefix=LEARNING_PREFIX)
+        p.add('learning.mode', 'pulse', 'compensation the learning tunes: pulse (velocity '
+              'pulse) or position_pulse', choices=PULSE_MODES)
+        p.add('learning.warm_start', True, '~/start_learning relearns from the functions in '
+              'use when there are any (efficient learner)')
+        p.add('learning.resume', True, '~/start_learning resumes from the checkpoint of an '
+              'interrupted learning with the same settings')
+        p.add('learning.auto_start', False, 'start learning by itself when ~/evaluate finds '
+              'J > J_r')
+        p.add('learning.auto_relearn', False, 'relearn (warm-started) by itself when online '
+              'monitoring finds learning necessary')
+        p.add('learning.monitor_window', 3, 'online monitoring: consecutive reversals of an '
+              'axis with J > J_r before learning is necessary', 1, 1000)
+        p.add('learning.enable_on_start', False, 'switch compensation on with the kept '
+              'functions at start-up (otherwise they are only loaded into the slave)')
+        p.add('functions_file', '', 'learned functions file; empty = $CNC_FRICTION_HOME '
+              '(default ~/.cnc_friction)/<namespace or default>/learned_<mode>.json')
 
         def check_settings(proposed) -> str | None:
-            reasons = proposed.group("learning").validate()
-            return "inconsistent learning settings: " + "; ".join(reasons) if reasons else None
+            reasons = proposed.group('learning').validate()
+            return 'inconsistent learning settings: ' + '; '.join(reasons) if reasons else None
 
         p.add_check(check_settings)
 
@@ -202,13 +205,13 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         """Hook for extensions to declare their parameters before start()."""
 
     def _on_parameters(self, changed: set) -> None:
-        if "functions_file" in changed or "learning.mode" in changed:
+        if 'functions_file' in changed or 'learning.mode' in changed:
             self._load_kept(startup=False)
-        if changed & {"learning.required_J_m", "learning.monitor_window"}:
+        if changed & {'learning.required_J_m', 'learning.monitor_window'}:
             self._new_monitors()
-        if "learning.auto_relearn" in changed:
+        if 'learning.auto_relearn' in changed:
             self._arm_auto_relearn()
-        self._publish_state(J_r_um=self.params["learning"].required_J_m * 1e6)
+        self._publish_state(J_r_um=self.params['learning'].required_J_m * 1e6)
 
     # -- state -----------------------------------------------------------------------------------
     @property
@@ -217,9 +220,9 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
 
     def _busy_reason(self) -> str | None:
         if self._learning is not None:
-            return f"learning {self._learning.id} is running"
+            return f'learning {self._learning.id} is running'
         if self._run is not None:
-            return f"{self._run.label} ({self._run.motion_id}) is running"
+            return f'{self._run.label} ({self._run.motion_id}) is running'
         return None
 
     def _publish_state(self, **fields) -> None:
@@ -229,33 +232,33 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     def _publish_diagnostics(self) -> None:
         s = self._state
         level = DiagnosticStatus.OK
-        if s["learning_necessary"]:
+        if s['learning_necessary']:
             level = DiagnosticStatus.WARN
-        if s["functions_refused"] or (s["task"] == "learning" and s["state"] == ABORTED):
+        if s['functions_refused'] or (s['task'] == 'learning' and s['state'] == ABORTED):
             level = DiagnosticStatus.ERROR
-        if s["task"] == "learning" and s["state"] == EXECUTING:
+        if s['task'] == 'learning' and s['state'] == EXECUTING:
             message = (f"learning {s['learning_id']}: {s['stage']}, trial {s['trial_count']}"
                        f" of about {s['expected_trials']}")
-        elif s["learning_necessary"]:
+        elif s['learning_necessary']:
             message = f"J > J_r = {s['J_r_um']:g} um: learning is necessary"
-        elif s["reason"]:
+        elif s['reason']:
             message = f"{s['task'] or 'idle'} {s['state']}: {s['reason']}"
         else:
             message = f"{s['task'] or 'idle'} {s['state']}"
-        values = [("state", s["state"]), ("task", s["task"]), ("stage", s["stage"]),
-                  ("trials", s["trial_count"]), ("expected trials", s["expected_trials"]),
-                  ("fraction done", s["fraction_done"]),
-                  ("reverse acceleration (mm/s^2)",
-                   None if s["reverse_acceleration_m_s2"] is None
-                   else s["reverse_acceleration_m_s2"] * 1e3),
-                  ("machine time (s)", s["machine_time_s"]),
-                  ("learning necessary", s["learning_necessary"]),
-                  ("J_r (um)", s["J_r_um"])]
-        values += [(f"best J {ch} (um)", v) for ch, v in sorted(s["best_J_um"].items())]
-        values += [(f"last J {a} (um)", v) for a, v in sorted(s["last_J_um"].items())]
-        values += [("functions file", s["functions_file"]),
-                   ("functions learned at", s["functions_learned_at"] or "")]
-        status = messages.node_status(f"{self._label}: learning",
+        values = [('state', s['state']), ('task', s['task']), ('stage', s['stage']),
+                  ('trials', s['trial_count']), ('expected trials', s['expected_trials']),
+                  ('fraction done', s['fraction_done']),
+                  ('reverse acceleration (mm/s^2)',
+                   None if s['reverse_acceleration_m_s2'] is None
+                   else s['reverse_acceleration_m_s2'] * 1e3),
+                  ('machine time (s)', s['machine_time_s']),
+                  ('learning necessary', s['learning_necessary']),
+                  ('J_r (um)', s['J_r_um'])]
+        values += [(f'best J {ch} (um)', v) for ch, v in sorted(s['best_J_um'].items())]
+        values += [(f'last J {a} (um)', v) for a, v in sorted(s['last_J_um'].items())]
+        values += [('functions file', s['functions_file']),
+                   ('functions learned at', s['functions_learned_at'] or '')]
+        status = messages.node_status(f'{self._label}: learning',
                                       self.get_fully_qualified_name(), level, message, values)
         self._pub_diag.publish(messages.diagnostic_array([status],
                                                          self.get_clock().now().to_msg()))
@@ -263,15 +266,15 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     def _on_slave_state(self, state: dict, completed) -> None:
         first = self._slave_state is None
         self._slave_state = state
-        motion_id = str(state.get("motion_id", ""))
-        if state.get("motion_mode") and motion_id:
-            self._motion_modes[motion_id] = state["motion_mode"]
+        motion_id = str(state.get('motion_id', ''))
+        if state.get('motion_mode') and motion_id:
+            self._motion_modes[motion_id] = state['motion_mode']
             while len(self._motion_modes) > 50:
                 del self._motion_modes[next(iter(self._motion_modes))]
-        if first or state.get("compensation_mode") != self._state["compensation_mode"]:
+        if first or state.get('compensation_mode') != self._state['compensation_mode']:
             # wait_for_graph waits for slave_seen
             self._publish_state(slave_seen=True,
-                                compensation_mode=state.get("compensation_mode"))
+                                compensation_mode=state.get('compensation_mode'))
         if first:
             self._maybe_push_kept()
         run = self._run
@@ -281,7 +284,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
                 self._record_complete(completed)
         elif completed is not None:
             self._record_complete(completed)
-        if self._run is None and state.get("state") != EXECUTING:
+        if self._run is None and state.get('state') != EXECUTING:
             self._maybe_auto_start()
 
     def _on_watchdog(self) -> None:
@@ -296,15 +299,15 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     def test_program(self):
         """The MotionProgram the test.* parameters describe (ValueError when impossible)."""
         p = self.params
-        motion = p["test.motion"]
-        if motion == "circle":
-            return core_trajectory.circle(p["test.radius_m"],
-                                          core_trajectory.mm_min_to_m_s(p["test.feed_mm_min"]),
-                                          ccw=p["test.ccw"])
-        if motion == "s_curve":
-            return core_trajectory.paper_s_curve(p["test.s_curve"], axis=p["test.axis"])
-        return core_trajectory.sinusoid(p["test.reverse_acceleration_m_s2"],
-                                        axes=(p["test.axis"],))
+        motion = p['test.motion']
+        if motion == 'circle':
+            return core_trajectory.circle(p['test.radius_m'],
+                                          core_trajectory.mm_min_to_m_s(p['test.feed_mm_min']),
+                                          ccw=p['test.ccw'])
+        if motion == 's_curve':
+            return core_trajectory.paper_s_curve(p['test.s_curve'], axis=p['test.axis'])
+        return core_trajectory.sinusoid(p['test.reverse_acceleration_m_s2'],
+                                        axes=(p['test.axis'],))
 
     def _start_test(self, task: str, on_done=None) -> str | None:
         reason = self._busy_reason()
@@ -313,8 +316,8 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         try:
             program = self.test_program()
         except ValueError as exc:
-            return f"test motion impossible: {exc}"
-        return self.start_program(program, f"{task} {program.name}", on_done, task=task)
+            return f'test motion impossible: {exc}'
+        return self.start_program(program, f'{task} {program.name}', on_done, task=task)
 
     def _test_done(self, task: str, state: str, indicators, reason: str) -> None:
         self._publish_state(state=state, task=task, reason=reason,
@@ -322,111 +325,111 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
 
     def _on_run_test(self, request, response):
         try:
-            reason = self._start_test("test", lambda s, i, r: self._test_done("test", s, i, r))
+            reason = self._start_test('test', lambda s, i, r: self._test_done('test', s, i, r))
         except Exception as exc:   # never raise from a service callback
-            reason = f"internal error: {exc}"
+            reason = f'internal error: {exc}'
         response.success = reason is None
-        response.message = (f"started {self._run.motion_id}: {self._run.program.name}"
+        response.message = (f'started {self._run.motion_id}: {self._run.program.name}'
                             if reason is None else reason)
         return response
 
     def _on_evaluate(self, request, response):
         try:
-            reason = self._start_test("evaluate", self._evaluate_done)
+            reason = self._start_test('evaluate', self._evaluate_done)
         except Exception as exc:
-            reason = f"internal error: {exc}"
+            reason = f'internal error: {exc}'
         response.success = reason is None
-        response.message = (f"started {self._run.motion_id}: {self._run.program.name}, "
-                            "J compared with J_r when it is done" if reason is None else reason)
+        response.message = (f'started {self._run.motion_id}: {self._run.program.name}, '
+                            'J compared with J_r when it is done' if reason is None else reason)
         return response
 
     def _evaluate_done(self, state: str, indicators, reason: str) -> None:
         """Figure 6's first box: J of the test motion against J_r."""
         if state != SUCCEEDED:
-            self._test_done("evaluate", state, None, reason)
+            self._test_done('evaluate', state, None, reason)
             return
-        last = {a: _finite(indicators.get(f"J_{a}_um")) for a in AXES}
-        necessary, text = learning_necessary(last, self.params["learning"].required_J_m)
-        self._publish_state(state=SUCCEEDED, task="evaluate", reason=text,
+        last = {a: _finite(indicators.get(f'J_{a}_um')) for a in AXES}
+        necessary, text = learning_necessary(last, self.params['learning'].required_J_m)
+        self._publish_state(state=SUCCEEDED, task='evaluate', reason=text,
                             indicators=summary(indicators), last_J_um=last,
                             learning_necessary=necessary)
         self._publish_diagnostics()
-        if necessary and self.params["learning.auto_start"]:
-            self._auto_pending = "auto_start"
+        if necessary and self.params['learning.auto_start']:
+            self._auto_pending = 'auto_start'
             self._maybe_auto_start()
 
     def _on_set_compensation(self, request, response):
         try:
             reason = self._set_compensation()
         except Exception as exc:   # never raise from a service callback
-            reason = f"internal error: {exc}"
-        mode = self.params["compensation.mode"]
+            reason = f'internal error: {exc}'
+        mode = self.params['compensation.mode']
         response.success = reason is None
-        response.message = (f"compensation.mode = {mode!r} sent to {SLAVE}" if reason is None
+        response.message = (f'compensation.mode = {mode!r} sent to {SLAVE}' if reason is None
                             else reason)
         return response
 
     def _set_compensation(self) -> str | None:
-        mode = self.params["compensation.mode"]
+        mode = self.params['compensation.mode']
         reason = self._busy_reason()
         if reason is not None:
             pass
         elif self._slave_state is None:
-            reason = f"{SLAVE} has not reported its state yet"
-        elif mode in PULSE_MODES and not self._slave_state.get("pulse_channels"):
-            reason = (f"{SLAVE} has no pulse functions (set its pulse.* parameters, or learn "
-                      f"them) so mode {mode!r} would apply no pulse")
+            reason = f'{SLAVE} has not reported its state yet'
+        elif mode in PULSE_MODES and not self._slave_state.get('pulse_channels'):
+            reason = (f'{SLAVE} has no pulse functions (set its pulse.* parameters, or learn '
+                      f'them) so mode {mode!r} would apply no pulse')
         elif not self._slave_params.service_is_ready():
-            reason = f"service {SLAVE}/set_parameters is not available"
+            reason = f'service {SLAVE}/set_parameters is not available'
         if reason is None:
             request_msg = SetParameters.Request(
-                parameters=[parameter("compensation.mode", mode).to_parameter_msg()])
+                parameters=[parameter('compensation.mode', mode).to_parameter_msg()])
             self._call(self._slave_params, request_msg,
                        lambda r: self._after_set_compensation(mode, r.results[0]),
                        lambda why: self.get_logger().error(
-                           f"setting compensation.mode failed: {why}"))
+                           f'setting compensation.mode failed: {why}'))
         return reason
 
     def _after_set_compensation(self, mode: str, result) -> None:
         if result.successful:
-            self.get_logger().info(f"{SLAVE} compensation.mode = {mode!r}")
+            self.get_logger().info(f'{SLAVE} compensation.mode = {mode!r}')
         else:
-            self.get_logger().warn(f"{SLAVE} refused compensation.mode = {mode!r}: "
-                                   f"{result.reason}")
-            self._publish_state(reason=f"{SLAVE} refused compensation.mode: {result.reason}")
+            self.get_logger().warn(f'{SLAVE} refused compensation.mode = {mode!r}: '
+                                   f'{result.reason}')
+            self._publish_state(reason=f'{SLAVE} refused compensation.mode: {result.reason}')
 
     def _on_enable_compensation(self, request, response):
         try:
             kept = self._kept
             reason = self._busy_reason()
             if reason is None and kept is None:
-                reason = ("no learned functions in use" + (
+                reason = ('no learned functions in use' + (
                     f" ({self._state['functions_refused']})"
-                    if self._state["functions_refused"] else "") + "; learn them first")
+                    if self._state['functions_refused'] else '') + '; learn them first')
             elif reason is None and self._slave_state is None:
-                reason = f"{SLAVE} has not reported its state yet"
+                reason = f'{SLAVE} has not reported its state yet'
             if reason is None:
                 def done(ok: bool, why: str) -> None:
                     if not ok:
-                        self.get_logger().error(f"{SLAVE} refused the learned functions: {why}")
-                        self._publish_state(reason=f"{SLAVE} refused the learned functions: "
-                                                   f"{why}")
+                        self.get_logger().error(f'{SLAVE} refused the learned functions: {why}')
+                        self._publish_state(reason=f'{SLAVE} refused the learned functions: '
+                                                   f'{why}')
                 reason = self.set_slave_parameters(self._function_values(kept, True), done)
                 if reason is None:
                     self._push_pending = False
                     self._reset_monitors()
         except Exception as exc:
-            reason = f"internal error: {exc}"
+            reason = f'internal error: {exc}'
         response.success = reason is None
-        response.message = (f"learned functions ({self._kept.learned_at}) and "
-                            f"compensation.mode = {self._kept.mode!r} sent to {SLAVE}"
+        response.message = (f'learned functions ({self._kept.learned_at}) and '
+                            f'compensation.mode = {self._kept.mode!r} sent to {SLAVE}'
                             if reason is None else reason)
         return response
 
     # -- online monitoring ---------------------------------------------------------------------
     def _new_monitors(self) -> None:
-        s = self.params["learning"]
-        self._monitors = AxisMonitors(s.required_J_m, self.params["learning.monitor_window"],
+        s = self.params['learning']
+        self._monitors = AxisMonitors(s.required_J_m, self.params['learning.monitor_window'],
                                       AXES)
 
     def _reset_monitors(self) -> None:
@@ -437,48 +440,48 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
             row = messages.read_json(msg)
         except ValueError:
             return
-        motion_id = str(row.get("motion_id", ""))
-        axis = row.get("axis")
+        motion_id = str(row.get('motion_id', ''))
+        axis = row.get('axis')
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
                 or axis not in self._monitors.monitors \
                 or self._motion_modes.get(motion_id) not in PULSE_MODES:
             return
-        j_um = _finite(row.get("J_um"))
-        before = self._state["learning_necessary"]
+        j_um = _finite(row.get('J_um'))
+        before = self._state['learning_necessary']
         necessary = self._monitors.update(axis, math.nan if j_um is None else j_um * 1e-6)
-        last = dict(self._state["last_J_um"], **{axis: j_um})
+        last = dict(self._state['last_J_um'], **{axis: j_um})
         self._publish_state(last_J_um=last, learning_necessary=necessary)
         if necessary != before:
             if necessary:
                 self.get_logger().warn(
-                    f"online monitoring: J > J_r at the last {self._monitors.window} "
-                    f"reversals of {axis}: learning is necessary")
+                    f'online monitoring: J > J_r at the last {self._monitors.window} '
+                    f'reversals of {axis}: learning is necessary')
             self._publish_diagnostics()
         if necessary:
             self._arm_auto_relearn()
 
     def _arm_auto_relearn(self) -> None:
-        if self.params["learning.auto_relearn"] and self._state["learning_necessary"] \
+        if self.params['learning.auto_relearn'] and self._state['learning_necessary'] \
                 and self._learning is None:
-            self._auto_pending = "auto_relearn"
+            self._auto_pending = 'auto_relearn'
             self._maybe_auto_start()
 
     def _maybe_auto_start(self) -> None:
         """Start a pending automatic (re)learning once the current motion has finished."""
         if self._auto_pending is None or self.busy or self._slave_state is None \
-                or self._slave_state.get("state") == EXECUTING:
+                or self._slave_state.get('state') == EXECUTING:
             return
         trigger, self._auto_pending = self._auto_pending, None
         try:
             reason, text = self._start_learning(trigger, warm=True)
         except Exception as exc:
-            reason = f"internal error: {exc}"
+            reason = f'internal error: {exc}'
         if reason:
-            self.get_logger().warn(f"{trigger}: learning not started: {reason}")
-            self._publish_state(reason=f"{trigger}: learning not started: {reason}")
+            self.get_logger().warn(f'{trigger}: learning not started: {reason}')
+            self._publish_state(reason=f'{trigger}: learning not started: {reason}')
         else:
-            self.get_logger().info(f"{trigger}: {text}")
+            self.get_logger().info(f'{trigger}: {text}')
 
 def _finite(value) -> float | None:
     try:
@@ -492,5 +495,5 @@ def main(args=None):
     run_node(LearningSupervisor, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""Conversions between core objects and ROS messages: the only module that knows the layouts.
+"""
+Conversions between core objects and ROS messages: the only module that knows the layouts.
 
 Layouts (SI units; architecture in docs/architecture.md):
 
@@ -74,9 +75,9 @@ def _axis_order(names) -> tuple[int, int] | None:
     """Indices of x and y in ``names``; None when they are not exactly x and y."""
     if len(names) != 2:
         return None
-    if names[0] == "x" and names[1] == "y":
+    if names[0] == 'x' and names[1] == 'y':
         return 0, 1
-    if names[0] == "y" and names[1] == "x":
+    if names[0] == 'y' and names[1] == 'x':
         return 1, 0
     return None
 
@@ -88,8 +89,8 @@ def joint_state_sample(stamp_ns: int, px: float, vx: float, py: float, vy: float
         msg = JointState()
         msg.name = JOINT_NAMES
     msg.header.stamp = ns_to_time(stamp_ns)
-    msg.position = array.array("d", (px, py))
-    msg.velocity = array.array("d", (vx, vy))
+    msg.position = array.array('d', (px, py))
+    msg.velocity = array.array('d', (vx, vy))
     return msg
 
 
@@ -97,9 +98,9 @@ def read_joint_state_sample(msg: JointState) -> tuple[int, tuple[float, float, f
     """(stamp ns, (x position, x velocity, y position, y velocity)); ValueError if malformed."""
     order = _axis_order(msg.name)
     if order is None:
-        raise ValueError(f"joint_states names must be x and y, got {list(msg.name)}")
+        raise ValueError(f'joint_states names must be x and y, got {list(msg.name)}')
     if len(msg.position) != 2 or len(msg.velocity) != 2:
-        raise ValueError("joint_states needs 2 positions and 2 velocities")
+        raise ValueError('joint_states needs 2 positions and 2 velocities')
     ix, iy = order
     p, v = msg.position, msg.velocity
     return time_to_ns(msg.header.stamp), (p[ix], v[ix], p[iy], v[iy])
@@ -111,7 +112,7 @@ def current_command(stamp_ns: int, ix: float, iy: float,
         msg = JointState()
         msg.name = JOINT_NAMES
     msg.header.stamp = ns_to_time(stamp_ns)
-    msg.effort = array.array("d", (ix, iy))
+    msg.effort = array.array('d', (ix, iy))
     return msg
 
 
@@ -119,7 +120,7 @@ def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
     """(stamp ns, (x current A, y current A)); ValueError if malformed."""
     order = _axis_order(msg.name)
     if order is None or len(msg.effort) != 2:
-        raise ValueError("current_command needs names x, y and 2 efforts")
+        raise ValueError('current_command needs names x, y and 2 efforts')
     e = msg.effort
     return time_to_ns(msg.header.stamp), _finite_currents(e[order[0]], e[order[1]])
 
@@ -127,7 +128,7 @@ def read_current_command(msg: JointState) -> tuple[int, tuple[float, float]]:
 def _finite_currents(ix: float, iy: float) -> tuple[float, float]:
     # A non-finite current is no command an amplifier can apply: refused, not clamped.
     if not (math.isfinite(ix) and math.isfinite(iy)):
-        raise ValueError(f"non-finite current command ({ix}, {iy}) A")
+        raise ValueError(f'non-finite current command ({ix}, {iy}) A')
     return ix, iy
 
 
@@ -138,19 +139,19 @@ def _finite_currents(ix: float, iy: float) -> tuple[float, float]:
 # XCDR1 little-endian encoding (encapsulation 00 01 00 00) rmw_fastrtps writes, for our
 # exact shape (empty frame_id, names [x, y], two values per used array); anything else
 # takes rclpy's deserializer, so other writers still work.
-_CDR_LE = b"\x00\x01\x00\x00"
+_CDR_LE = b'\x00\x01\x00\x00'
 # frame_id "" (length 1: the NUL, then padding), names [x, y].
-_NAMES_CDR = struct.pack("<I4sII4sI4s", 1, b"", 2, 2, b"x", 2, b"y")
+_NAMES_CDR = struct.pack('<I4sII4sI4s', 1, b'', 2, 2, b'x', 2, b'y')
 # Feedback: stamp, names, position [px, py], velocity [vx, vy] (padded to 8), effort [].
-_FEEDBACK = struct.Struct("<4siI28sIddI4xddI")
-_FEEDBACK_MIDDLE = _NAMES_CDR + struct.pack("<I", 2)          # after the stamp
-_FEEDBACK_VEL = struct.pack("<I", 2)
+_FEEDBACK = struct.Struct('<4siI28sIddI4xddI')
+_FEEDBACK_MIDDLE = _NAMES_CDR + struct.pack('<I', 2)          # after the stamp
+_FEEDBACK_VEL = struct.pack('<I', 2)
 # Command: stamp, names, position [], velocity [], effort [ix, iy].
-_COMMAND = struct.Struct("<4siI28sIIIdd")
-_COMMAND_MIDDLE = _NAMES_CDR + struct.pack("<III", 0, 0, 2)
-_STAMP = struct.Struct("<iI")
-_TWO_DOUBLES = struct.Struct("<dd")
-_CLOCK = struct.Struct("<4siI")
+_COMMAND = struct.Struct('<4siI28sIIIdd')
+_COMMAND_MIDDLE = _NAMES_CDR + struct.pack('<III', 0, 0, 2)
+_STAMP = struct.Struct('<iI')
+_TWO_DOUBLES = struct.Struct('<dd')
+_CLOCK = struct.Struct('<4siI')
 
 
 def feedback_cdr(stamp_ns: int, px: float, vx: float, py: float, vy: float) -> bytes:
@@ -194,18 +195,18 @@ def _deserialize(data: bytes) -> JointState:
     try:
         return deserialize_message(data, JointState)
     except Exception as exc:   # rclpy raises its own error types for bad bytes
-        raise ValueError(f"not a sensor_msgs/JointState: {exc}") from None
+        raise ValueError(f'not a sensor_msgs/JointState: {exc}') from None
 
 
 def reset_answer(stamp_ns: int, clock_mode: str, position_m, feedback) -> str:
     """The message of the plant's ~/reset (Trigger) answer: a JSON object."""
-    return to_json({"stamp_ns": int(stamp_ns), "clock_mode": clock_mode,
-                    "position_m": [float(v) for v in position_m],
-                    "feedback": [float(v) for v in feedback]})
+    return to_json({'stamp_ns': int(stamp_ns), 'clock_mode': clock_mode,
+                    'position_m': [float(v) for v in position_m],
+                    'feedback': [float(v) for v in feedback]})
 
 
-_RUNNING_REFUSAL = "reset refused: {slave} is executing {motion_id}; stop it first (an empty " \
-                   "trajectory, or ~/emergency_stop)"
+_RUNNING_REFUSAL = 'reset refused: {slave} is executing {motion_id}; stop it first (an empty ' \
+                   'trajectory, or ~/emergency_stop)'
 
 
 def reset_refusal_running(slave: str, motion_id: str) -> str:
@@ -215,18 +216,20 @@ def reset_refusal_running(slave: str, motion_id: str) -> str:
 
 def running_in_reset_refusal(slave: str, message: str) -> str | None:
     """The motion id a ~/reset refusal says runs on ``slave``; None for another refusal."""
-    head, tail = _RUNNING_REFUSAL.format(slave=slave, motion_id="\0").split("\0")
+    head, tail = _RUNNING_REFUSAL.format(slave=slave, motion_id='\0').split('\0')
     if message.startswith(head) and message.endswith(tail) and len(message) > len(head + tail):
         return message[len(head):len(message) - len(tail)]
     return None
 
 
 def start_stamp_after_reset(answer: str) -> int:
-    """The stamp a program should start at after a reset: the reset sample's in lock step
+    """
+    The stamp a program should start at after a reset: the reset sample's in lock step
     (so the motion repeats the core runner), 0 = the next sample in real time, where the
-    plant moves on while the program travels."""
+    plant moves on while the program travels.
+    """
     obj = read_json(answer)
-    return int(obj["stamp_ns"]) if obj.get("clock_mode", "lock_step") == "lock_step" else 0
+    return int(obj['stamp_ns']) if obj.get('clock_mode', 'lock_step') == 'lock_step' else 0
 
 
 # ---------------------------------------------------------------------------- programs
@@ -248,11 +251,13 @@ def _json_safe_value(value: Any):
 
 
 def program_info(program: core_trajectory.MotionProgram, motion_id: str | None = None) -> dict:
-    """What travels with a program: its name, optional motion id and the flat metadata
-    (circle centre and radius, feed, axis, ...); nested entries are left out."""
-    info: dict[str, Any] = {"name": program.name}
+    """
+    What travels with a program: its name, optional motion id and the flat metadata
+    (circle centre and radius, feed, axis, ...); nested entries are left out.
+    """
+    info: dict[str, Any] = {'name': program.name}
     if motion_id is not None:
-        info["motion_id"] = str(motion_id)
+        info['motion_id'] = str(motion_id)
     for key, value in program.metadata.items():
         v = _json_safe_value(value)
         if v is not _SKIP and key not in info:
@@ -266,16 +271,16 @@ def program_to_trajectory(program: core_trajectory.MotionProgram, info: Mapping 
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(start_stamp_ns)
     msg.header.frame_id = json.dumps(dict(info if info is not None else program_info(program)),
-                                     separators=(",", ":"))
+                                     separators=(',', ':'))
     msg.joint_names = JOINT_NAMES
     pos, vel, acc = program.position_m, program.velocity_m_s, program.acceleration_m_s2
     t0 = float(program.time_s[0])
     points = []
     for k in range(len(program)):
         pt = JointTrajectoryPoint()
-        pt.positions = array.array("d", pos[k].tobytes())
-        pt.velocities = array.array("d", vel[k].tobytes())
-        pt.accelerations = array.array("d", acc[k].tobytes())
+        pt.positions = array.array('d', pos[k].tobytes())
+        pt.velocities = array.array('d', vel[k].tobytes())
+        pt.accelerations = array.array('d', acc[k].tobytes())
         pt.time_from_start = ns_to_duration(seconds_to_ns(float(program.time_s[k]) - t0))
         points.append(pt)
     msg.points = points
@@ -283,12 +288,14 @@ def program_to_trajectory(program: core_trajectory.MotionProgram, info: Mapping 
 
 
 def read_program_info(msg) -> dict:
-    """The JSON descriptor in header.frame_id; a plain string is taken as the name.
+    """
+    The JSON descriptor in header.frame_id; a plain string is taken as the name.
 
-    ``msg``: a JointTrajectory or a :class:`TrajectoryContent`."""
+    ``msg``: a JointTrajectory or a :class:`TrajectoryContent`.
+    """
     text = msg.frame_id if isinstance(msg, TrajectoryContent) else msg.header.frame_id
     info: dict[str, Any] = {}
-    if text.startswith("{"):
+    if text.startswith('{'):
         try:
             parsed = json.loads(text)
         except ValueError:
@@ -296,15 +303,17 @@ def read_program_info(msg) -> dict:
         if isinstance(parsed, dict):
             info = parsed
     elif text:
-        info = {"name": text}
-    info.setdefault("name", "program")
+        info = {'name': text}
+    info.setdefault('name', 'program')
     return info
 
 
 def read_trajectory_points(msg: JointTrajectory):
-    """(joint names, times s, position rows, velocity rows or None, acceleration rows or
+    """
+    (joint names, times s, position rows, velocity rows or None, acceleration rows or
     None), rows in the message's joint order, as core ``validation.validate_points`` takes
-    them."""
+    them.
+    """
     points = msg.points
     t = [pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in points]
     pos = [pt.positions.tolist() for pt in points]
@@ -316,11 +325,13 @@ def read_trajectory_points(msg: JointTrajectory):
 
 def trajectory_to_program(msg, sample_period_s: float
                           ) -> tuple[core_trajectory.MotionProgram, dict]:
-    """(MotionProgram at the servo period, descriptor); ValueError with the reasons.
+    """
+    (MotionProgram at the servo period, descriptor); ValueError with the reasons.
 
     ``msg``: a JointTrajectory or a :class:`TrajectoryContent` (read_trajectory_cdr). The
     points pass the core's ``validate_points`` (names, counts, NaN, times), then the
-    columns are put in x, y order and ``trajectory.from_points`` resamples them."""
+    columns are put in x, y order and ``trajectory.from_points`` resamples them.
+    """
     info = read_program_info(msg)
     if isinstance(msg, TrajectoryContent):
         names, t, pos, vel, acc = msg.points()
@@ -328,14 +339,14 @@ def trajectory_to_program(msg, sample_period_s: float
         names, t, pos, vel, acc = read_trajectory_points(msg)
     reasons = core_validation.validate_points(names, t, pos, vel, acc)
     if reasons:
-        raise ValueError("; ".join(reasons))
+        raise ValueError('; '.join(reasons))
     order = [names.index(a) for a in AXES]
     pos = np.asarray(pos, dtype=float)[:, order]
     vel = None if vel is None else np.asarray(vel, dtype=float)[:, order]
     acc = None if acc is None else np.asarray(acc, dtype=float)[:, order]
     program = core_trajectory.from_points(np.asarray(t), pos, vel, acc,
                                           sample_period_s=sample_period_s,
-                                          name=str(info.get("name", "program")))
+                                          name=str(info.get('name', 'program')))
     return program, info
 
 
@@ -352,16 +363,18 @@ def _align(offset: int, n: int) -> int:
 
 def _cdr_string(buf: bytearray, text: str) -> None:
     """A CDR string at the end of ``buf`` (4-aligned first): length with NUL, bytes, NUL."""
-    data = text.encode("utf-8")
-    buf.extend(b"\0" * (_align(len(buf), 4) - len(buf)))
-    buf.extend(struct.pack("<I", len(data) + 1))
+    data = text.encode('utf-8')
+    buf.extend(b'\0' * (_align(len(buf), 4) - len(buf)))
+    buf.extend(struct.pack('<I', len(data) + 1))
     buf.extend(data)
-    buf.extend(b"\0")
+    buf.extend(b'\0')
 
 
 def _point_layout(start: int, shape: tuple[int, ...]) -> tuple[list, int, int]:
-    """Offsets in one JointTrajectoryPoint at payload offset ``start``: per double array
-    (count offset, data offset), then the time_from_start offset and the end."""
+    """
+    Offsets in one JointTrajectoryPoint at payload offset ``start``: per double array
+    (count offset, data offset), then the time_from_start offset and the end.
+    """
     o = start
     fields = []
     for n in shape:
@@ -377,11 +390,13 @@ def _point_layout(start: int, shape: tuple[int, ...]) -> tuple[list, int, int]:
 
 
 def _points_offsets(start: int, count: int, shape: tuple[int, ...]):
-    """Field offsets of ``count`` points of one shape from ``start``, as numpy arrays
+    """
+    Field offsets of ``count`` points of one shape from ``start``, as numpy arrays
     (count offsets and data offsets per array, time offsets) and the end offset.
 
     A point's layout depends only on its start modulo 8 (everything inside is 4-aligned):
-    two layouts, chained."""
+    two layouts, chained.
+    """
     layouts = {r: _point_layout(r, shape) for r in (0, 4)}
     size = {r: layouts[r][2] - r for r in (0, 4)}
     starts = np.empty(count, dtype=np.int64)
@@ -407,24 +422,24 @@ def program_to_trajectory_cdr(program: core_trajectory.MotionProgram,
                               info: Mapping | None = None, start_stamp_ns: int = 0) -> bytes:
     """program_to_trajectory serialized: the same message, ~50x faster to make and send."""
     frame_id = json.dumps(dict(info if info is not None else program_info(program)),
-                          separators=(",", ":"))
+                          separators=(',', ':'))
     sec, nsec = divmod(int(start_stamp_ns), NS_PER_S)
-    head = bytearray(struct.pack("<iI", sec, nsec))
+    head = bytearray(struct.pack('<iI', sec, nsec))
     _cdr_string(head, frame_id)
-    head.extend(b"\0" * (_align(len(head), 4) - len(head)))
-    head.extend(struct.pack("<I", len(JOINT_NAMES)))
+    head.extend(b'\0' * (_align(len(head), 4) - len(head)))
+    head.extend(struct.pack('<I', len(JOINT_NAMES)))
     for name in JOINT_NAMES:
         _cdr_string(head, name)
-    head.extend(b"\0" * (_align(len(head), 4) - len(head)))
+    head.extend(b'\0' * (_align(len(head), 4) - len(head)))
     m = len(program)
-    head.extend(struct.pack("<I", m))
+    head.extend(struct.pack('<I', m))
     columns = (program.position_m, program.velocity_m_s, program.acceleration_m_s2)
     shape = (2, 2, 2, 0)   # positions, velocities, accelerations, effort
     counts, data, times, end = _points_offsets(len(head), m, shape)
-    payload = np.zeros(_align(end, 8) // 8, dtype="<f8")
+    payload = np.zeros(_align(end, 8) // 8, dtype='<f8')
     raw = payload.view(np.uint8)
     raw[:len(head)] = np.frombuffer(bytes(head), dtype=np.uint8)
-    words = payload.view("<u4")
+    words = payload.view('<u4')
     for j, n in enumerate(shape):
         words[counts[j] // 4] = n
     for j, values in enumerate(columns):
@@ -435,15 +450,18 @@ def program_to_trajectory_cdr(program: core_trajectory.MotionProgram,
     ns = np.rint((time_s - float(time_s[0])) * NS_PER_S).astype(np.int64)
     t_sec, t_nsec = ns // NS_PER_S, ns % NS_PER_S
     if m and not (0 <= t_sec.min() and t_sec.max() < 2 ** 31):
-        raise ValueError("time_from_start out of the range of builtin_interfaces/Duration")
+        raise ValueError('time_from_start out of the range of builtin_interfaces/Duration')
     words[times // 4] = t_sec.astype(np.uint32)
     words[times // 4 + 1] = t_nsec.astype(np.uint32)
     return _CDR_LE + raw[:end].tobytes()
 
 
 class TrajectoryContent(NamedTuple):
-    """What the slave needs of a JointTrajectory: header, names and the point arrays (rows
-    in the message's joint order; velocities / accelerations None when not given)."""
+    """
+    What the slave needs of a JointTrajectory: header, names and the point arrays (rows
+    in the message's joint order; velocities / accelerations None when not given).
+    """
+
     stamp_ns: int
     frame_id: str
     joint_names: list
@@ -457,9 +475,11 @@ class TrajectoryContent(NamedTuple):
         return len(self.time_s)
 
     def points(self):
-        """As read_trajectory_points: (names, times, position rows, velocity rows or None,
+        """
+        As read_trajectory_points: (names, times, position rows, velocity rows or None,
         acceleration rows or None); rows as (points, joints) arrays from the fast reader,
-        which core validation checks by shape."""
+        which core validation checks by shape.
+        """
         return (list(self.joint_names), self.time_s, self.positions, self.velocities,
                 self.accelerations)
 
@@ -481,14 +501,16 @@ def read_trajectory_cdr(data: bytes) -> TrajectoryContent:
     try:
         msg = deserialize_message(data, JointTrajectory)
     except Exception as exc:   # rclpy raises its own error types for bad bytes
-        raise ValueError(f"not a trajectory_msgs/JointTrajectory: {exc}") from None
+        raise ValueError(f'not a trajectory_msgs/JointTrajectory: {exc}') from None
     return trajectory_content(msg)
 
 
 def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
-    """numpy reader of the common case: XCDR1 little endian, every point of one shape (at
+    """
+    Numpy reader of the common case: XCDR1 little endian, every point of one shape (at
     most 16 joint names and values per array); None for anything else (the caller falls
-    back)."""
+    back).
+    """
     if not data.startswith(_CDR_LE) or len(data) < 4 + 24:
         return None
     mv = memoryview(data)[4:]
@@ -496,15 +518,15 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
 
     def string_at(o: int) -> tuple[str, int]:
         o = _align(o, 4)
-        (n,) = struct.unpack_from("<I", mv, o)
+        (n,) = struct.unpack_from('<I', mv, o)
         if n < 1 or o + 4 + n > size:
-            raise ValueError("bad string")
-        return bytes(mv[o + 4:o + 3 + n]).decode("utf-8"), o + 4 + n
+            raise ValueError('bad string')
+        return bytes(mv[o + 4:o + 3 + n]).decode('utf-8'), o + 4 + n
 
-    sec, nsec = struct.unpack_from("<iI", mv, 0)
+    sec, nsec = struct.unpack_from('<iI', mv, 0)
     frame_id, o = string_at(8)
     o = _align(o, 4)
-    (n_names,) = struct.unpack_from("<I", mv, o)
+    (n_names,) = struct.unpack_from('<I', mv, o)
     o += 4
     if n_names > 16:
         return None
@@ -513,7 +535,7 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
         name, o = string_at(o)
         names.append(name)
     o = _align(o, 4)
-    (m,) = struct.unpack_from("<I", mv, o)
+    (m,) = struct.unpack_from('<I', mv, o)
     o += 4
     if m == 0 or m * 20 > size - o:   # 20 bytes: the smallest point
         return None
@@ -521,7 +543,7 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
     shape, p = [], o
     for _ in range(4):
         p = _align(p, 4)
-        (n,) = struct.unpack_from("<I", mv, p)
+        (n,) = struct.unpack_from('<I', mv, p)
         if n > 16:
             return None
         shape.append(n)
@@ -531,11 +553,11 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
     counts, offsets, times, end = _points_offsets(o, m, tuple(shape))
     if end > size:
         return None
-    words = np.frombuffer(mv, dtype="<u4", count=size // 4)
+    words = np.frombuffer(mv, dtype='<u4', count=size // 4)
     for j, n in enumerate(shape):
         if not np.all(words[counts[j] // 4] == n):
             return None
-    doubles = np.frombuffer(mv, dtype="<f8", count=size // 8)
+    doubles = np.frombuffer(mv, dtype='<f8', count=size // 8)
     arrays = []
     for j in range(3):   # positions, velocities, accelerations; effort is not used
         n = shape[j]
@@ -544,7 +566,7 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
             continue
         idx = offsets[j][:, None] // 8 + np.arange(n)
         arrays.append(doubles[idx])
-    t_sec = words[times // 4].view("<i4").astype(np.int64)
+    t_sec = words[times // 4].view('<i4').astype(np.int64)
     t_nsec = words[times // 4 + 1].astype(np.int64)
     # As read_trajectory_points: sec + nanosec * 1e-9 in floating point.
     t = t_sec.astype(float) + t_nsec.astype(float) * 1e-9
@@ -553,27 +575,29 @@ def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
 
 # --------------------------------------------------------------------- tables of numbers
 
-SAMPLE_ROW_LABEL = "samples"
-REVERSAL_ROW_LABEL = "reversals"
-REVERSAL_COLUMNS = ("k", "axis_index", "direction", "reverse_acceleration_m_s2", "amplitude",
-                    "duration_s")
+SAMPLE_ROW_LABEL = 'samples'
+REVERSAL_ROW_LABEL = 'reversals'
+REVERSAL_COLUMNS = ('k', 'axis_index', 'direction', 'reverse_acceleration_m_s2', 'amplitude',
+                    'duration_s')
 
 
 def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str],
-                  motion_id: str = "") -> Float64MultiArray:
-    """A 2-D table: dim[0] = rows (labelled ``row_label``, or ``row_label/motion_id`` for
-    the rows of one motion), dim[1] = the column names."""
+                  motion_id: str = '') -> Float64MultiArray:
+    """
+    A 2-D table: dim[0] = rows (labelled ``row_label``, or ``row_label/motion_id`` for
+    the rows of one motion), dim[1] = the column names.
+    """
     columns = tuple(columns)
     rows = np.ascontiguousarray(rows, dtype=np.float64)
     if rows.ndim != 2 or rows.shape[1] != len(columns):
-        raise ValueError(f"table of shape {rows.shape} for {len(columns)} columns")
+        raise ValueError(f'table of shape {rows.shape} for {len(columns)} columns')
     n, m = rows.shape
     msg = Float64MultiArray()
-    label = f"{row_label}/{motion_id}" if motion_id else row_label
+    label = f'{row_label}/{motion_id}' if motion_id else row_label
     msg.layout.dim = [MultiArrayDimension(label=label, size=n, stride=n * m),
-                      MultiArrayDimension(label=",".join(columns), size=m, stride=m)]
+                      MultiArrayDimension(label=','.join(columns), size=m, stride=m)]
     msg.layout.data_offset = 0
-    data = array.array("d")
+    data = array.array('d')
     data.frombytes(rows.tobytes())
     msg.data = data
     return msg
@@ -583,19 +607,19 @@ def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -
     """Rows with ``columns`` in that order, found by name; ValueError if something is off."""
     columns = tuple(columns)
     dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].label.partition("/")[0] != row_label:
-        raise ValueError(f"expected a 2-D table of {row_label}")
-    names = dims[1].label.split(",")
+    if len(dims) != 2 or dims[0].label.partition('/')[0] != row_label:
+        raise ValueError(f'expected a 2-D table of {row_label}')
+    names = dims[1].label.split(',')
     n, m = int(dims[0].size), int(dims[1].size)
     if len(names) != m:
-        raise ValueError("column labels do not match the column count")
+        raise ValueError('column labels do not match the column count')
     missing = [c for c in columns if c not in names]
     if missing:
-        raise ValueError(f"table lacks columns {missing}")
+        raise ValueError(f'table lacks columns {missing}')
     data = np.frombuffer(msg.data, dtype=np.float64) if len(msg.data) else np.zeros(0)
     offset = int(msg.layout.data_offset)
     if data.size < offset + n * m:
-        raise ValueError("table data shorter than its layout")
+        raise ValueError('table data shorter than its layout')
     table = data[offset:offset + n * m].reshape(n, m)
     index = [names.index(c) for c in columns]
     return table[:, index] if index != list(range(m)) else table.copy()
@@ -603,10 +627,10 @@ def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -
 
 def block_motion_id(msg: Float64MultiArray) -> str:
     """The motion a table's rows belong to ("" when the table does not say)."""
-    return msg.layout.dim[0].label.partition("/")[2] if msg.layout.dim else ""
+    return msg.layout.dim[0].label.partition('/')[2] if msg.layout.dim else ''
 
 
-def samples_block(rows: np.ndarray, motion_id: str = "") -> Float64MultiArray:
+def samples_block(rows: np.ndarray, motion_id: str = '') -> Float64MultiArray:
     return table_message(rows, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS, motion_id)
 
 
@@ -614,7 +638,7 @@ def read_samples_block(msg: Float64MultiArray) -> np.ndarray:
     return read_table(msg, SAMPLE_ROW_LABEL, SAMPLE_COLUMNS)
 
 
-def reversals_block(rows: np.ndarray, motion_id: str = "") -> Float64MultiArray:
+def reversals_block(rows: np.ndarray, motion_id: str = '') -> Float64MultiArray:
     return table_message(rows, REVERSAL_ROW_LABEL, REVERSAL_COLUMNS, motion_id)
 
 
@@ -626,7 +650,7 @@ def read_reversals_block(msg: Float64MultiArray) -> np.ndarray:
 
 def to_json(obj) -> str:
     """Strict JSON, compact (core.strict_json)."""
-    return strict_json.dumps(obj, separators=(",", ":"))
+    return strict_json.dumps(obj, separators=(',', ':'))
 
 
 def json_message(obj) -> String:
@@ -637,7 +661,7 @@ def read_json(msg_or_text) -> dict:
     text = msg_or_text.data if isinstance(msg_or_text, String) else msg_or_text
     obj = json.loads(text)
     if not isinstance(obj, dict):
-        raise ValueError("expected a JSON object")
+        raise ValueError('expected a JSON object')
     return obj
 
 

@@ -1,7 +1,9 @@
-"""Running one program on the machine from a host node (a mixin of the learning
+"""
+Running one program on the machine from a host node (a mixin of the learning
 supervisor): position the plant, reset it, send the program until the slave takes it, follow
 the slave's states, wait for the record or the monitor's indicators, and time out on a
-silent slave."""
+silent slave.
+"""
 from __future__ import annotations
 
 import math
@@ -27,8 +29,8 @@ PROGRAM_SENDS = 10
 
 def summary(indicators: dict) -> dict:
     """The pooled numbers of a motion's indicators (no per-reversal lists)."""
-    keys = [f"{a}_{k}" for a in AXES for k in INDICATOR_KEYS]
-    keys += [f"J_{a}_um" for a in AXES] + [f"{a}_reversal_count" for a in AXES]
+    keys = [f'{a}_{k}' for a in AXES for k in INDICATOR_KEYS]
+    keys += [f'J_{a}_um' for a in AXES] + [f'{a}_reversal_count' for a in AXES]
     return {k: indicators.get(k) for k in keys}
 
 
@@ -48,7 +50,7 @@ class MotionRun:
         self.info: dict = {}
         self.message = None
         self.sends = 0
-        self.phase = "positioning"
+        self.phase = 'positioning'
         self.deadline = 0.0
         self.slave_state: dict | None = None
         self.indicators: dict | None = None
@@ -62,15 +64,18 @@ class MotionRun:
 
 
 class MotionRunner:
-    """The motion in flight (``_run``) and its steps; the node provides ``_publish_state``,
-    ``_pub_program``, the plant's clients, ``_call`` and the parameters."""
+    """
+    The motion in flight (``_run``) and its steps; the node provides ``_publish_state``,
+    ``_pub_program``, the plant's clients, ``_call`` and the parameters.
+    """
 
     # -- running one program ---------------------------------------------------------------------
     def start_program(self, program, label: str,
                       on_done: Callable[[str, object, str], None] | None = None,
                       info: dict | None = None, reset: bool = True, record: bool = False,
                       timeout_s: float | None = None, task: str | None = None) -> str | None:
-        """Run ``program`` on the machine; None when started, else the reason not.
+        """
+        Run ``program`` on the machine; None when started, else the reason not.
 
         reset: put the plant at rest at the program's start first (the slave starts afresh
         too); otherwise the program starts at the next sample where the machine is.
@@ -82,40 +87,40 @@ class MotionRunner:
         outcome is the supervisor's state.
         """
         if self._run is not None:
-            return f"{self._run.label} ({self._run.motion_id}) is running"
+            return f'{self._run.label} ({self._run.motion_id}) is running'
         needed = [(self._pub_program.get_subscription_count() > 0,
-                   f"{SLAVE} is not listening on joint_trajectory")]
+                   f'{SLAVE} is not listening on joint_trajectory')]
         if reset:
             needed = [(self._plant_params.service_is_ready(),
-                       f"service {PLANT}/set_parameters is not available"),
+                       f'service {PLANT}/set_parameters is not available'),
                       (self._plant_reset.service_is_ready(),
-                       f"service {PLANT}/reset is not available")] + needed
+                       f'service {PLANT}/reset is not available')] + needed
         for ok, reason in needed:
             if not ok:
                 return reason
         self._counter += 1
         # Unique across restarts: the slave ignores a motion id it already has.
-        motion_id = f"{self.get_name()}-{self._session}-{self._counter}"
-        task = task or "motion"
+        motion_id = f'{self.get_name()}-{self._session}-{self._counter}'
+        task = task or 'motion'
         run = MotionRun(motion_id, label, program, on_done, task, reset, record, timeout_s)
         run.info = messages.program_info(program, motion_id)
         # Reset: the plant is put at rest below, so the slave starts afresh too; otherwise
         # integrators and reversal detectors carry over, as in the core's ServoLoop.
-        run.info["reset"] = bool(reset)
+        run.info['reset'] = bool(reset)
         run.info.update(info or {})
         self._run = run
-        fields = {"test": label, "motion_id": motion_id, "program": program.name,
-                  "samples_done": 0, "samples_total": len(program)}
-        if task != "learning":
-            fields.update(state=EXECUTING, task=task, reason="", indicators=None, stage="")
+        fields = {'test': label, 'motion_id': motion_id, 'program': program.name,
+                  'samples_done': 0, 'samples_total': len(program)}
+        if task != 'learning':
+            fields.update(state=EXECUTING, task=task, reason='', indicators=None, stage='')
         self._publish_state(**fields)
         if reset:
             start = [float(v) for v in program.start_position_m]
             request = SetParameters.Request(
-                parameters=[parameter("initial_position_m", start).to_parameter_msg()])
+                parameters=[parameter('initial_position_m', start).to_parameter_msg()])
             self._await(self._plant_params, request, self._after_positioning)
         else:
-            run.phase = "sending"
+            run.phase = 'sending'
             # Stamp 0: the next sample the slave has not answered, where the last motion left
             # the machine (the core's ServoLoop.run without a reset).
             run.message = messages.program_to_trajectory(program, run.info, 0)
@@ -132,20 +137,20 @@ class MotionRunner:
             try:
                 then(response)
             except Exception as exc:   # an answer we cannot use ends the run, not the node
-                self._end(ABORTED, None, f"{run.phase}: {exc}")
+                self._end(ABORTED, None, f'{run.phase}: {exc}')
 
         def failed(reason):
             if self._run is run:
-                self._end(ABORTED, None, f"{run.phase}: {reason}")
+                self._end(ABORTED, None, f'{run.phase}: {reason}')
 
         self._call(client, request, answered, failed)
 
     def _after_positioning(self, response) -> None:
         result = response.results[0]
         if not result.successful:
-            self._end(ABORTED, None, f"{PLANT} refused the start position: {result.reason}")
+            self._end(ABORTED, None, f'{PLANT} refused the start position: {result.reason}')
             return
-        self._run.phase = "resetting"
+        self._run.phase = 'resetting'
         self._await(self._plant_reset, Trigger.Request(), self._after_reset)
 
     def _after_reset(self, response) -> None:
@@ -155,9 +160,9 @@ class MotionRunner:
             now = time.monotonic()
             first = run.reset_retry_until is None
             if first:
-                run.reset_retry_until = now + self.params["service_timeout_s"]
+                run.reset_retry_until = now + self.params['service_timeout_s']
             if (running is not None and now < run.reset_retry_until
-                    and running != (self._slave_state or {}).get("executing_motion_id")):
+                    and running != (self._slave_state or {}).get('executing_motion_id')):
                 # The plant goes by the last state it has of the slave; that of a slave just
                 # restarted may not have reached it yet, so it speaks for the dead one, whose
                 # motion we know has ended: ask again shortly.
@@ -166,12 +171,12 @@ class MotionRunner:
                         f"{PLANT} refused the reset: it still has {SLAVE} executing {running} "
                         f"(a slave restarted?); asking again for up to "
                         f"{self.params['service_timeout_s']:g} s")
-                run.phase, run.retry_at = "reset_wait", now + RESET_RETRY_S
+                run.phase, run.retry_at = 'reset_wait', now + RESET_RETRY_S
                 return
-            self._end(ABORTED, None, f"{PLANT} reset failed: {response.message}")
+            self._end(ABORTED, None, f'{PLANT} reset failed: {response.message}')
             return
         stamp_ns = messages.start_stamp_after_reset(response.message)
-        run.phase = "sending"
+        run.phase = 'sending'
         run.message = messages.program_to_trajectory(run.program, run.info, stamp_ns)
         self._send_program()
 
@@ -186,27 +191,27 @@ class MotionRunner:
     def _run_state(self, run: MotionRun, state: dict) -> None:
         run.slave_state = state
         run.last_heard = time.monotonic()
-        if run.phase == "sending":
-            run.phase = "executing"
+        if run.phase == 'sending':
+            run.phase = 'executing'
             run.deadline = (math.inf if run.timeout_s is None
                             else time.monotonic() + run.timeout_s)
-        if state.get("state") == ABORTED:
+        if state.get('state') == ABORTED:
             self._end(ABORTED, None, f"{SLAVE}: {state.get('reason', '')}")
-        elif state.get("state") == SUCCEEDED:
-            run.phase = "evaluating"
-            run.deadline = time.monotonic() + self.params["result_timeout_s"]
+        elif state.get('state') == SUCCEEDED:
+            run.phase = 'evaluating'
+            run.deadline = time.monotonic() + self.params['result_timeout_s']
             self._maybe_done()
         elif time.monotonic() - run.last_progress > 0.5:
             run.last_progress = time.monotonic()
-            self._publish_state(samples_done=state.get("samples_done"),
-                                samples_total=state.get("samples_total"))
+            self._publish_state(samples_done=state.get('samples_done'),
+                                samples_total=state.get('samples_total'))
 
     def _record_complete(self, assembly) -> None:
         run = self._run
         if assembly is None or run is None or assembly.motion_id != run.motion_id \
                 or not run.want_record:
             return
-        if assembly.final.get("state") == SUCCEEDED:
+        if assembly.final.get('state') == SUCCEEDED:
             run.record = assembly.record()
             self._maybe_done()
 
@@ -217,61 +222,63 @@ class MotionRunner:
             return
         run = self._run
         if run is not None and not run.want_record \
-                and indicators.get("motion_id") == run.motion_id:
+                and indicators.get('motion_id') == run.motion_id:
             run.indicators = indicators
             self._maybe_done()
 
     def _maybe_done(self) -> None:
         run = self._run
         if run is None or run.slave_state is None \
-                or run.slave_state.get("state") != SUCCEEDED:
+                or run.slave_state.get('state') != SUCCEEDED:
             return
         if run.want_record and run.record is not None:
-            self._end(SUCCEEDED, run.record, "")
+            self._end(SUCCEEDED, run.record, '')
         elif not run.want_record and run.indicators is not None:
-            self._end(SUCCEEDED, run.indicators, "")
+            self._end(SUCCEEDED, run.indicators, '')
 
     def _end(self, state: str, result, reason: str) -> None:
         run, self._run = self._run, None
         if reason:
-            self.get_logger().warn(f"{run.label} ({run.motion_id}) {state}: {reason}")
-        if run.task == "motion":
+            self.get_logger().warn(f'{run.label} ({run.motion_id}) {state}: {reason}')
+        if run.task == 'motion':
             self._publish_state(state=state, reason=reason, indicators=summary(result)
                                 if isinstance(result, dict) else None)
         if run.on_done is not None:
             try:
                 run.on_done(state, result, reason)
             except Exception as exc:   # a bug in a continuation must not stop the node
-                self.get_logger().error(f"after {run.motion_id}: {exc!r}")
+                self.get_logger().error(f'after {run.motion_id}: {exc!r}')
         if self._run is None:
             self._maybe_push_kept()
             self._maybe_auto_start()
 
     def _check_run(self, now: float) -> None:
-        """The watchdog's look at the motion in flight: a reset to ask again, a program to
-        resend, a slave gone silent, a deadline passed."""
+        """
+        The watchdog's look at the motion in flight: a reset to ask again, a program to
+        resend, a slave gone silent, a deadline passed.
+        """
         run = self._run
-        if run is not None and run.phase == "reset_wait" and now >= run.retry_at:
-            run.phase = "resetting"
+        if run is not None and run.phase == 'reset_wait' and now >= run.retry_at:
+            run.phase = 'resetting'
             self._await(self._plant_reset, Trigger.Request(), self._after_reset)
             return
-        if run is not None and run.phase == "sending" and time.monotonic() > run.deadline \
+        if run is not None and run.phase == 'sending' and time.monotonic() > run.deadline \
                 and run.sends < PROGRAM_SENDS:
             self._send_program()
             return
-        if run is not None and run.phase == "executing" \
-                and now - run.last_heard > self.params["slave_timeout_s"]:
-            run.phase = "silent"   # the machine is not answering: no verdict on the trial
-            self._end(ABORTED, None, f"no word from {SLAVE} for "
-                                     f"{now - run.last_heard:.1f} s during the motion (it "
-                                     "reports every 0.5 s while executing): is it running?")
+        if run is not None and run.phase == 'executing' \
+                and now - run.last_heard > self.params['slave_timeout_s']:
+            run.phase = 'silent'   # the machine is not answering: no verdict on the trial
+            self._end(ABORTED, None, f'no word from {SLAVE} for '
+                                     f'{now - run.last_heard:.1f} s during the motion (it '
+                                     'reports every 0.5 s while executing): is it running?')
             return
         if run is not None and time.monotonic() > run.deadline:
-            what = {"sending": f"{SLAVE} to take the program",
-                    "executing": f"{SLAVE} to finish the motion",
-                    "evaluating": "the record" if run.want_record
-                    else f"{MONITOR} indicators"}.get(run.phase, run.phase)
-            if run.phase == "executing":
+            what = {'sending': f'{SLAVE} to take the program',
+                    'executing': f'{SLAVE} to finish the motion',
+                    'evaluating': 'the record' if run.want_record
+                    else f'{MONITOR} indicators'}.get(run.phase, run.phase)
+            if run.phase == 'executing':
                 # The motion may still run: stop it, so the next program is not refused.
                 self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
-            self._end(ABORTED, None, f"timed out waiting for {what}")
+            self._end(ABORTED, None, f'timed out waiting for {what}')

@@ -1,4 +1,5 @@
-"""The one reader of the slave's record streams: ``motion_state``, ``servo_samples`` and
+"""
+The one reader of the slave's record streams: ``motion_state``, ``servo_samples`` and
 ``reversals`` on a node, rebuilt into motions by a ``RecordAssembler``.
 
 The supervisor, the monitor, the graph client and the test harness's MotionTap all read
@@ -15,7 +16,8 @@ from . import messages
 
 
 class RecordStream:
-    """Subscribes ``node`` to the slave's three streams.
+    """
+    Subscribes ``node`` to the slave's three streams.
 
     ``on_state(state, completed)``: every motion state (a dict), after the assembler took it;
     completed is the MotionAssembly it completed, or None. ``on_block(completed)``: after
@@ -32,11 +34,11 @@ class RecordStream:
         self._on_state_cb = on_state
         self._on_block_cb = on_block
         self._logger = logger
-        node.create_subscription(String, f"{SLAVE}/motion_state", wrap(self._on_state),
+        node.create_subscription(String, f'{SLAVE}/motion_state', wrap(self._on_state),
                                  LATCHED_READER_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/servo_samples",
+        node.create_subscription(Float64MultiArray, f'{SLAVE}/servo_samples',
                                  wrap(self._on_samples), STREAM_QOS)
-        node.create_subscription(Float64MultiArray, f"{SLAVE}/reversals",
+        node.create_subscription(Float64MultiArray, f'{SLAVE}/reversals',
                                  wrap(self._on_reversals), STREAM_QOS)
 
     @property
@@ -54,10 +56,10 @@ class RecordStream:
             self._on_state_cb(state, completed)
 
     def _on_samples(self, msg: Float64MultiArray) -> None:
-        self._table(msg, "sample", messages.read_samples_block, self.assembler.add_samples)
+        self._table(msg, 'sample', messages.read_samples_block, self.assembler.add_samples)
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
-        self._table(msg, "reversal", messages.read_reversals_block,
+        self._table(msg, 'reversal', messages.read_reversals_block,
                     self.assembler.add_reversals)
 
     def _table(self, msg, kind: str, read, add) -> None:
@@ -65,7 +67,7 @@ class RecordStream:
             rows = read(msg)
         except ValueError as exc:
             if self._logger is not None:
-                self._logger.warn(f"ignored a {kind} block: {exc}", throttle_duration_sec=5.0)
+                self._logger.warn(f'ignored a {kind} block: {exc}', throttle_duration_sec=5.0)
             return
         completed = add(rows, messages.block_motion_id(msg))
         if self._on_block_cb is not None:

@@ -1,4 +1,5 @@
-"""ROS parameters declared from the core's parameter dataclasses, and the pulse functions as
+"""
+ROS parameters declared from the core's parameter dataclasses, and the pulse functions as
 parameters.
 
 The core dataclasses (``core.params``) carry default, description, range and read-only flag
@@ -44,14 +45,14 @@ def _ros_type(default: Any) -> int:
         return ParameterType.PARAMETER_STRING
     if isinstance(default, (list, tuple)):
         return ParameterType.PARAMETER_DOUBLE_ARRAY
-    raise TypeError(f"no ROS parameter type for {default!r}")
+    raise TypeError(f'no ROS parameter type for {default!r}')
 
 
 def descriptor(spec: ParamSpec, read_only: bool | None = None, dynamic_typing: bool = False,
-               note: str = "") -> ParameterDescriptor:
+               note: str = '') -> ParameterDescriptor:
     """A ParameterDescriptor from a core spec: description, range, choices, read-only."""
     d = ParameterDescriptor()
-    d.description = spec.description + (f" ({note})" if note else "")
+    d.description = spec.description + (f' ({note})' if note else '')
     d.read_only = bool(spec.read_only if read_only is None else read_only)
     if dynamic_typing:
         # Empty arrays have no element type in rclpy ([] reads as a byte array), so array
@@ -60,7 +61,7 @@ def descriptor(spec: ParamSpec, read_only: bool | None = None, dynamic_typing: b
     else:
         d.type = _ros_type(spec.default)
     if spec.choices:
-        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+        d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
     ranged = spec.lo is not None or spec.hi is not None
     if ranged and not dynamic_typing and not isinstance(spec.default, bool):
         if isinstance(spec.default, int):
@@ -75,7 +76,7 @@ def descriptor(spec: ParamSpec, read_only: bool | None = None, dynamic_typing: b
 
 
 def python_value(value: Any) -> Any:
-    """rclpy parameter value as plain Python (arrays as lists; unset as None)."""
+    """Rclpy parameter value as plain Python (arrays as lists; unset as None)."""
     if isinstance(value, (array.array, tuple)):
         return list(value)
     if isinstance(value, (bytes, bytearray)):
@@ -84,8 +85,10 @@ def python_value(value: Any) -> Any:
 
 
 def parameter(name: str, value: Any, type_hint: int | None = None) -> Parameter:
-    """An rclpy Parameter with an explicit type, so that [] is a double array and an int
-    meant for a double parameter is sent as a double (``type_hint`` = the target's type)."""
+    """
+    An rclpy Parameter with an explicit type, so that [] is a double array and an int
+    meant for a double parameter is sent as a double (``type_hint`` = the target's type).
+    """
     if isinstance(value, (list, tuple, array.array)):
         vals = list(value)
         if all(isinstance(v, str) for v in vals) and vals:
@@ -134,7 +137,8 @@ class Proposed:
 
 
 class NodeParameters:
-    """Declares parameters from core specs, validates changes with the core, applies them
+    """
+    Declares parameters from core specs, validates changes with the core, applies them
     atomically.
 
     Use: ``add_dataclass`` / ``add`` / ``add_check`` while constructing the node, then
@@ -153,12 +157,13 @@ class NodeParameters:
         self._started = False
 
     # -- declaration -----------------------------------------------------------------------
-    def add_dataclass(self, key: str, value, prefix: str = "",
+    def add_dataclass(self, key: str, value, prefix: str = '',
                       rename: Callable[[str], str] | None = None,
                       include: Callable[[str], bool] | None = None,
                       read_only: Callable[[str], bool] | bool | None = None,
-                      note: str = ""):
-        """Declare the leaves of the dataclass ``value`` as parameters ``prefix + name``.
+                      note: str = ''):
+        """
+        Declare the leaves of the dataclass ``value`` as parameters ``prefix + name``.
 
         ``rename`` maps a core dotted name to its ROS name (default: prefix + name);
         ``include`` selects the leaves to expose (the others keep their default);
@@ -269,7 +274,7 @@ class NodeParameters:
     def _to_ros_names(group: _Group, reason: str) -> str:
         # The core names the field by its dotted core name; say the ROS name instead.
         for core, ros in sorted(group.to_ros.items(), key=lambda kv: -len(kv[0])):
-            if core != ros and reason.startswith(core + ":"):
+            if core != ros and reason.startswith(core + ':'):
                 return ros + reason[len(core):]
         return reason
 
@@ -309,34 +314,34 @@ class NodeParameters:
 
 # ROS channel name -> core PulseFunctions key (axis, direction); direction 0 = both.
 PULSE_CHANNELS = {
-    "x": ("x", 0), "y": ("y", 0),
-    "x_pos": ("x", 1), "x_neg": ("x", -1),
-    "y_pos": ("y", 1), "y_neg": ("y", -1),
+    'x': ('x', 0), 'y': ('y', 0),
+    'x_pos': ('x', 1), 'x_neg': ('x', -1),
+    'y_pos': ('y', 1), 'y_neg': ('y', -1),
 }
 _CHANNEL_OF_KEY = {v: k for k, v in PULSE_CHANNELS.items()}
 
 # (function, field, default, description); smoothing 0 = chosen by leave-one-out.
 PULSE_FIELDS = (
-    ("amplitude", "points_acceleration_m_s2", [],
-     "GRNN training reverse accelerations (m/s^2); empty = no function for this channel"),
-    ("amplitude", "points_amplitude", [],
-     "GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)"),
-    ("amplitude", "smoothing", 0.0,
-     "GRNN smoothing in normalised input units; 0 = choose by leave-one-out"),
-    ("amplitude", "input_scale", "log", "GRNN input scale"),
-    ("duration", "points_acceleration_m_s2", [],
-     "duration function reverse accelerations (m/s^2), strictly increasing"),
-    ("duration", "points_duration_s", [], "optimal pulse durations (s) at those accelerations"),
+    ('amplitude', 'points_acceleration_m_s2', [],
+     'GRNN training reverse accelerations (m/s^2); empty = no function for this channel'),
+    ('amplitude', 'points_amplitude', [],
+     'GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)'),
+    ('amplitude', 'smoothing', 0.0,
+     'GRNN smoothing in normalised input units; 0 = choose by leave-one-out'),
+    ('amplitude', 'input_scale', 'log', 'GRNN input scale'),
+    ('duration', 'points_acceleration_m_s2', [],
+     'duration function reverse accelerations (m/s^2), strictly increasing'),
+    ('duration', 'points_duration_s', [], 'optimal pulse durations (s) at those accelerations'),
 )
 
 
 # The core GRNN names its outputs for the velocity pulse (m/s); the parameter carries the
 # position pulse's metres as well, so its name has no unit.
-_GRNN_TO_ROS = {"points_amplitude_m_s": "points_amplitude"}
+_GRNN_TO_ROS = {'points_amplitude_m_s': 'points_amplitude'}
 
 
 def pulse_parameter_name(channel: str, function: str, field: str) -> str:
-    return f"pulse.{channel}.{function}.{field}"
+    return f'pulse.{channel}.{function}.{field}'
 
 
 def declare_pulse_parameters(params: NodeParameters) -> None:
@@ -346,8 +351,8 @@ def declare_pulse_parameters(params: NodeParameters) -> None:
             name = pulse_parameter_name(channel, function, field)
             if isinstance(default, list):
                 params.add(name, default, description, dynamic_typing=True)
-            elif field == "input_scale":
-                params.add(name, default, description, choices=("log", "linear"))
+            elif field == 'input_scale':
+                params.add(name, default, description, choices=('log', 'linear'))
             else:
                 params.add(name, default, description, lo=0.0, hi=1.0e3)
 
@@ -365,14 +370,14 @@ def _double_list(value: Any, name: str) -> list[float]:
     if value is None:
         return []
     if not isinstance(value, (list, tuple)):
-        raise ValueError(f"{name}: expected an array of doubles, got {value!r}")
+        raise ValueError(f'{name}: expected an array of doubles, got {value!r}')
     out = []
     for v in value:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"{name}: expected an array of doubles, got an entry {v!r}")
+            raise ValueError(f'{name}: expected an array of doubles, got an entry {v!r}')
         v = float(v)
         if not math.isfinite(v):
-            raise ValueError(f"{name}: entries must be finite, got {v!r}")
+            raise ValueError(f'{name}: entries must be finite, got {v!r}')
         out.append(v)
     return out
 
@@ -383,32 +388,32 @@ def pulse_functions_from_values(get: Callable[[str], Any]) -> PulseFunctions:
     for channel, key in PULSE_CHANNELS.items():
         def name(function, field, _channel=channel):
             return pulse_parameter_name(_channel, function, field)
-        a_acc = _double_list(get(name("amplitude", "points_acceleration_m_s2")),
-                             name("amplitude", "points_acceleration_m_s2"))
-        a_amp = _double_list(get(name("amplitude", "points_amplitude")),
-                             name("amplitude", "points_amplitude"))
-        d_acc = _double_list(get(name("duration", "points_acceleration_m_s2")),
-                             name("duration", "points_acceleration_m_s2"))
-        d_dur = _double_list(get(name("duration", "points_duration_s")),
-                             name("duration", "points_duration_s"))
+        a_acc = _double_list(get(name('amplitude', 'points_acceleration_m_s2')),
+                             name('amplitude', 'points_acceleration_m_s2'))
+        a_amp = _double_list(get(name('amplitude', 'points_amplitude')),
+                             name('amplitude', 'points_amplitude'))
+        d_acc = _double_list(get(name('duration', 'points_acceleration_m_s2')),
+                             name('duration', 'points_acceleration_m_s2'))
+        d_dur = _double_list(get(name('duration', 'points_duration_s')),
+                             name('duration', 'points_duration_s'))
         if not (a_acc or a_amp or d_acc or d_dur):
             continue
         if not (a_acc and a_amp and d_acc and d_dur):
-            raise ValueError(f"pulse.{channel}: an amplitude function and a duration function "
-                             "need all four point arrays (or all four empty)")
-        smoothing = get(name("amplitude", "smoothing"))
+            raise ValueError(f'pulse.{channel}: an amplitude function and a duration function '
+                             'need all four point arrays (or all four empty)')
+        smoothing = get(name('amplitude', 'smoothing'))
         try:
             amplitude = GRNN.from_parameters({
-                "points_acceleration_m_s2": a_acc, "points_amplitude_m_s": a_amp,
-                "smoothing": None if not smoothing else float(smoothing),
-                "input_scale": get(name("amplitude", "input_scale"))})
+                'points_acceleration_m_s2': a_acc, 'points_amplitude_m_s': a_amp,
+                'smoothing': None if not smoothing else float(smoothing),
+                'input_scale': get(name('amplitude', 'input_scale'))})
         except ValueError as exc:
-            raise ValueError(f"pulse.{channel}.amplitude: {exc}") from None
+            raise ValueError(f'pulse.{channel}.amplitude: {exc}') from None
         try:
             duration = DurationFunction.from_parameters({
-                "points_acceleration_m_s2": d_acc, "points_duration_s": d_dur})
+                'points_acceleration_m_s2': d_acc, 'points_duration_s': d_dur})
         except ValueError as exc:
-            raise ValueError(f"pulse.{channel}.duration: {exc}") from None
+            raise ValueError(f'pulse.{channel}.duration: {exc}') from None
         functions.amplitude[key] = amplitude
         functions.duration[key] = duration
     return functions
@@ -426,16 +431,16 @@ def pulse_function_values(functions: PulseFunctions | None) -> dict[str, Any]:
     keys = set(functions.amplitude) | set(functions.duration)
     for key in keys:
         if key not in _CHANNEL_OF_KEY:
-            raise ValueError(f"pulse function channel {key!r} has no parameter names; "
-                             f"expected one of {sorted(_CHANNEL_OF_KEY)}")
+            raise ValueError(f'pulse function channel {key!r} has no parameter names; '
+                             f'expected one of {sorted(_CHANNEL_OF_KEY)}')
         if key not in functions.amplitude or key not in functions.duration:
-            raise ValueError(f"pulse function channel {key!r} needs both an amplitude and a "
-                             "duration function")
+            raise ValueError(f'pulse function channel {key!r} needs both an amplitude and a '
+                             'duration function')
         channel = _CHANNEL_OF_KEY[key]
         for field, value in functions.amplitude[key].to_parameters().items():
-            out[pulse_parameter_name(channel, "amplitude", _GRNN_TO_ROS.get(field, field))] = value
+            out[pulse_parameter_name(channel, 'amplitude', _GRNN_TO_ROS.get(field, field))] = value
         for field, value in functions.duration[key].to_parameters().items():
-            out[pulse_parameter_name(channel, "duration", field)] = value
+            out[pulse_parameter_name(channel, 'duration', field)] = value
     return out
 
 

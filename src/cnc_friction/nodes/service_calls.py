@@ -1,5 +1,7 @@
-"""Calls of other nodes' services from a node that must never block: asynchronous, with a
-deadline per attempt, retried, and a client renewed when its last call got no answer."""
+"""
+Calls of other nodes' services from a node that must never block: asynchronous, with a
+deadline per attempt, retried, and a client renewed when its last call got no answer.
+"""
 from __future__ import annotations
 
 import math
@@ -17,7 +19,8 @@ _PARAMETER_SETS = (SetParameters.Request, SetParametersAtomically.Request)
 
 
 class ServiceCall:
-    """One asynchronous service call of another node, with a deadline per attempt.
+    """
+    One asynchronous service call of another node, with a deadline per attempt.
 
     Retried when no answer comes: the first answers to a client that was just created can be
     lost while the server has not yet discovered its response reader ("failed to send
@@ -53,13 +56,15 @@ class ServiceCall:
         try:
             response = future.result()
         except Exception as exc:   # the answer could not be read
-            self.fail(f"{self.client.srv_name}: {exc}")
+            self.fail(f'{self.client.srv_name}: {exc}')
             return
         self.then(response)
 
     def supersede(self, reason: str) -> None:
-        """No more attempts: a later call makes this one moot (its attempts already sent
-        reach the server before the later call's, in the order they were sent)."""
+        """
+        No more attempts: a later call makes this one moot (its attempts already sent
+        reach the server before the later call's, in the order they were sent).
+        """
         if not self.done:
             self.done = True
             self.fail(reason)
@@ -71,8 +76,8 @@ class ServiceCall:
             self.send()
             return
         self.done = self.silent = True
-        self.fail(f"no answer from {self.client.srv_name} ({self.attempts} attempts in "
-                  f"{self.timeout_s * self.attempts:.3g} s)")
+        self.fail(f'no answer from {self.client.srv_name} ({self.attempts} attempts in '
+                  f'{self.timeout_s * self.attempts:.3g} s)')
 
 
 class ServiceCalls:
@@ -83,19 +88,23 @@ class ServiceCalls:
         self._deaf: set = set()          # clients whose last ended call got no answer
 
     def start(self, call: ServiceCall, supersede: bool = False) -> None:
-        """Send ``call``. supersede (parameter sets): the newest call to a server wins; an
+        """
+        Send ``call``. supersede (parameter sets): the newest call to a server wins; an
         earlier one still retried (a restore after a learning that lost its slave, say)
-        would otherwise land on a restarted node after this one."""
+        would otherwise land on a restarted node after this one.
+        """
         if supersede:
             for other in self._calls:
                 if other.client is call.client:
-                    other.supersede(f"superseded by a later call of {call.client.srv_name}")
+                    other.supersede(f'superseded by a later call of {call.client.srv_name}')
         self._calls.append(call)
         call.send()
 
     def check(self, now: float) -> list:
-        """Retry or give up what is due; the clients to renew: those whose last call that
-        ended got no answer at all, once no call in flight uses them."""
+        """
+        Retry or give up what is due; the clients to renew: those whose last call that
+        ended got no answer at all, once no call in flight uses them.
+        """
         for call in list(self._calls):
             call.check(now)
         for call in self._calls:
@@ -115,38 +124,46 @@ class ServiceCalls:
 
 
 class ServiceClients:
-    """What a node that calls other nodes' services has (a mixin of the learning
+    """
+    What a node that calls other nodes' services has (a mixin of the learning
     supervisor): ``_client_specs`` (attribute -> (type, service)) names the clients, so
     that one can be renewed; ``_calls`` (ServiceCalls) are the calls in flight; the
-    ``service_timeout_s`` parameter bounds each call."""
+    ``service_timeout_s`` parameter bounds each call.
+    """
 
     def _renew_client(self, client) -> None:
-        """A new client for a service whose last call got no answer. A restarted node has
+        """
+        A new client for a service whose last call got no answer. A restarted node has
         been seen to stay deaf to a client for over a minute (about once in a hundred runs
-        of SIGKILL and restart); a new client goes through discovery afresh."""
+        of SIGKILL and restart); a new client goes through discovery afresh.
+        """
         for attr, (srv_type, service) in self._client_specs.items():
             if getattr(self, attr) is client:
                 self.destroy_client(client)
                 setattr(self, attr, self.create_client(srv_type, service))
-                self.get_logger().info(f"no answer from {client.srv_name}: client renewed")
+                self.get_logger().info(f'no answer from {client.srv_name}: client renewed')
                 return
 
     def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
-        """client.call_async(request) with retries; then(response) or fail(reason), once. A
-        parameter set supersedes one still retried (ServiceCalls.start)."""
+        """
+        client.call_async(request) with retries; then(response) or fail(reason), once. A
+        parameter set supersedes one still retried (ServiceCalls.start).
+        """
         self._calls.start(ServiceCall(client, request, self._live(then), self._live(fail),
-                                      self.params["service_timeout_s"]),
+                                      self.params['service_timeout_s']),
                           supersede=isinstance(request, _PARAMETER_SETS))
 
     def set_slave_parameters(self, values: dict,
                              on_done: Callable[[bool, str], None] | None = None,
                              on_lost: Callable[[str], None] | None = None) -> str | None:
-        """Set parameters of the slave in one atomic set (e.g. a trial's pulse functions,
+        """
+        Set parameters of the slave in one atomic set (e.g. a trial's pulse functions,
         from ros_params.pulse_function_values, and compensation.mode), asynchronously;
         ``on_done(successful, reason)``; with ``on_lost``, a set the slave never answered
-        goes there instead. None when sent, else the reason not."""
+        goes there instead. None when sent, else the reason not.
+        """
         if not self._slave_atomic.service_is_ready():
-            return f"service {SLAVE}/set_parameters_atomically is not available"
+            return f'service {SLAVE}/set_parameters_atomically is not available'
         request = SetParametersAtomically.Request(
             parameters=[parameter(n, v).to_parameter_msg() for n, v in values.items()])
         report = on_done if on_done is not None else (lambda ok, reason: None)
@@ -158,7 +175,7 @@ class ServiceClients:
     def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):
         """Asynchronous get_parameters of another node: on_done(values or None, reason)."""
         if not client.service_is_ready():
-            return f"service {client.srv_name} is not available"
+            return f'service {client.srv_name} is not available'
         names = list(names)
 
         def got(response):
@@ -167,9 +184,9 @@ class ServiceClients:
                            else python_value(parameter_value_to_python(v)))
                        for n, v in zip(names, response.values)}
             except Exception as exc:   # not values we can read
-                on_done(None, f"{client.srv_name}: {exc}")
+                on_done(None, f'{client.srv_name}: {exc}')
                 return
-            on_done(out, "")
+            on_done(out, '')
 
         self._call(client, GetParameters.Request(names=names), got,
                    lambda reason: on_done(None, reason))

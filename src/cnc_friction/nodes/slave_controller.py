@@ -1,4 +1,5 @@
-"""The slave controller node: the slave computer's servo loop (core ``ServoController``).
+"""
+The slave controller node: the slave computer's servo loop (core ``ServoController``).
 
 One ServoController lives as long as the node, as the core runner's ``ServoLoop`` keeps one
 across motions (integrators and reversal detectors carry over unless the host says it put
@@ -52,49 +53,49 @@ DIAGNOSTICS_PERIOD_S = 1.0   # diagnostic_updater's default rate
 
 def controller_parameter_name(core_name: str) -> str:
     """ControllerParams field -> ROS name: axis gains under ``gains.`` (ros2_control style)."""
-    return "gains." + core_name if core_name.startswith(("x.", "y.")) else core_name
+    return 'gains.' + core_name if core_name.startswith(('x.', 'y.')) else core_name
 
 
 def nominal_field(core_name: str) -> bool:
     """The WorktableParams fields the slave keeps as its nominal plant model: the axes."""
-    return core_name.startswith(("x.", "y."))
+    return core_name.startswith(('x.', 'y.'))
 
 
 def limits_field(core_name: str) -> bool:
     """MotionLimits fields exposed; the stroke comes from the nominal plant model."""
-    return not core_name.startswith(("x.", "y."))
+    return not core_name.startswith(('x.', 'y.'))
 
 
-NOMINAL_PREFIX = "nominal."
+NOMINAL_PREFIX = 'nominal.'
 # Groups whose change needs a new ServoController (the rest is set per program).
-_SERVO_GROUPS = ("gains.", "observer.", "safety.", "sample_period_s")
+_SERVO_GROUPS = ('gains.', 'observer.', 'safety.', 'sample_period_s')
 
 
 class SlaveController(Node):
     def __init__(self, **kwargs):
         super().__init__(SLAVE, **kwargs)
         p = NodeParameters(self)
-        p.add_dataclass("controller", ControllerParams(), rename=controller_parameter_name)
-        p.add_dataclass("compensation", CompensationParams(), prefix="compensation.")
+        p.add_dataclass('controller', ControllerParams(), rename=controller_parameter_name)
+        p.add_dataclass('compensation', CompensationParams(), prefix='compensation.')
         # The observer tuning rule and the stroke check need the plant's nominal data; the
         # controller knows the nominal model only, fixed at start-up.
-        p.add_dataclass("nominal", WorktableParams(), prefix=NOMINAL_PREFIX,
-                        include=nominal_field, read_only=True, note="nominal plant model")
-        p.add_dataclass("limits", MotionLimits(), prefix="limits.", include=limits_field)
-        p.add_dataclass("safety", SafetyParams(), prefix="safety.")
-        p.add("block_size", 100, "servo samples per ~/servo_samples message", 1, 100000)
-        p.add("clock_mode", "lock_step", "the plant's clock: real_time adds the stale "
+        p.add_dataclass('nominal', WorktableParams(), prefix=NOMINAL_PREFIX,
+                        include=nominal_field, read_only=True, note='nominal plant model')
+        p.add_dataclass('limits', MotionLimits(), prefix='limits.', include=limits_field)
+        p.add_dataclass('safety', SafetyParams(), prefix='safety.')
+        p.add('block_size', 100, 'servo samples per ~/servo_samples message', 1, 100000)
+        p.add('clock_mode', 'lock_step', "the plant's clock: real_time adds the stale "
               "feedback check (in lock step the plant waits, feedback is never stale)",
               choices=CLOCK_MODES, read_only=True)
-        p.add("lock_step_feedback_timeout_s", 5.0, "lock_step: a motion that gets no new "
-              "feedback for this long (wall time; the plant answers in microseconds) ends "
-              "with a stale_feedback fault: the plant is gone", 0.1, 600.0)
+        p.add('lock_step_feedback_timeout_s', 5.0, 'lock_step: a motion that gets no new '
+              'feedback for this long (wall time; the plant answers in microseconds) ends '
+              'with a stale_feedback fault: the plant is gone', 0.1, 600.0)
         declare_pulse_parameters(p)
         p.add_listener(self._on_parameters)
         p.start()
         self.params = p
         self._functions = pulse_functions_from_values(lambda n: p[n])
-        self._ts = p["controller"].sample_period_s
+        self._ts = p['controller'].sample_period_s
         self.servo = self._new_servo()
         self._rebuild_servo = False
 
@@ -113,35 +114,35 @@ class SlaveController(Node):
         self._counter = 0
         self._last_state_pub = 0.0
         self._started_at = None
-        self._motion = {"state": IDLE, "motion_id": "", "program": "", "samples_done": 0,
-                        "samples_total": 0, "reversals": 0, "reason": ""}
+        self._motion = {'state': IDLE, 'motion_id': '', 'program': '', 'samples_done': 0,
+                        'samples_total': 0, 'reversals': 0, 'reason': ''}
 
         # Lock step publishes and takes serialized messages (messages.command_cdr, ...):
         # message objects cost more than the servo step.
-        self._pub_cmd = self.create_publisher(JointState, "current_command", LOCK_STEP_QOS)
-        self._pub_samples = self.create_publisher(Float64MultiArray, "~/servo_samples",
+        self._pub_cmd = self.create_publisher(JointState, 'current_command', LOCK_STEP_QOS)
+        self._pub_samples = self.create_publisher(Float64MultiArray, '~/servo_samples',
                                                   STREAM_QOS)
-        self._pub_reversals = self.create_publisher(Float64MultiArray, "~/reversals",
+        self._pub_reversals = self.create_publisher(Float64MultiArray, '~/reversals',
                                                     STREAM_QOS)
-        self._pub_state = self.create_publisher(String, "~/motion_state", LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self._pub_state = self.create_publisher(String, '~/motion_state', LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         ns = self.get_namespace()
-        self._diag_name = "cnc_friction" + ("" if ns == "/" else f" {ns}") + ": servo"
+        self._diag_name = 'cnc_friction' + ('' if ns == '/' else f' {ns}') + ': servo'
         self._diag_fault = None
-        self.create_subscription(JointState, "joint_states", self._on_feedback, LOCK_STEP_QOS,
+        self.create_subscription(JointState, 'joint_states', self._on_feedback, LOCK_STEP_QOS,
                                  raw=True)
         # Serialized too: a program of 10^4 points takes ~10x longer as a message object.
-        self._sub_program = self.create_subscription(JointTrajectory, "~/joint_trajectory",
+        self._sub_program = self.create_subscription(JointTrajectory, '~/joint_trajectory',
                                                      self._on_trajectory, PROGRAM_QOS, raw=True)
-        self.create_service(Trigger, "~/emergency_stop", self._on_emergency_stop)
-        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
+        self.create_service(Trigger, '~/emergency_stop', self._on_emergency_stop)
+        self.create_service(Trigger, '~/reset_fault', self._on_reset_fault)
         self._connections = self._count_connections()
         # Discovery is not symmetric in time: a host that sees us may not be seen yet. The
         # state reports what this side sees, so a host can wait until the slave hears it.
         self.create_timer(CONNECTION_CHECK_PERIOD_S, self._on_connection_check)
         self._checked_stamp = -1       # the staleness check: the newest stamp it saw,
         self._unchanged_checks = 0     # and at how many checks in a row since
-        self._lock_step = p["clock_mode"] == "lock_step"
+        self._lock_step = p['clock_mode'] == 'lock_step'
         if not self._lock_step:
             self.create_timer(self._ts, self._on_staleness_check)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -149,18 +150,18 @@ class SlaveController(Node):
 
     # -- the servo -------------------------------------------------------------------------------
     def _new_servo(self) -> ServoController:
-        controller = self.params["controller"]
+        controller = self.params['controller']
         # Computed for every mode, as the core runner does; used in mode dob only.
-        dob = observer_bandwidth_rad_s(MachineConfig(plant=self.params["nominal"],
+        dob = observer_bandwidth_rad_s(MachineConfig(plant=self.params['nominal'],
                                                      controller=controller))
-        return ServoController(controller, self.params["compensation"], self._functions, dob,
-                               safety=self.params["safety"])
+        return ServoController(controller, self.params['compensation'], self._functions, dob,
+                               safety=self.params['safety'])
 
     def _limits(self) -> MotionLimits:
-        return MotionLimits.from_worktable(self.params["nominal"], **{
-            k: getattr(self.params["limits"], k) for k in
-            ("max_velocity_m_s", "max_acceleration_m_s2", "start_tolerance_m",
-             "max_duration_s")})
+        return MotionLimits.from_worktable(self.params['nominal'], **{
+            k: getattr(self.params['limits'], k) for k in
+            ('max_velocity_m_s', 'max_acceleration_m_s2', 'start_tolerance_m',
+             'max_duration_s')})
 
     # -- state -----------------------------------------------------------------------------------
     @property
@@ -168,20 +169,24 @@ class SlaveController(Node):
         return self._running
 
     def _count_connections(self) -> dict:
-        return {"servo_samples_readers": self._pub_samples.get_subscription_count(),
-                "reversals_readers": self._pub_reversals.get_subscription_count(),
-                "program_writers": self._sub_program.get_publisher_count()}
+        return {'servo_samples_readers': self._pub_samples.get_subscription_count(),
+                'reversals_readers': self._pub_reversals.get_subscription_count(),
+                'program_writers': self._sub_program.get_publisher_count()}
 
     def _silent_since(self) -> float:
-        """Wall time since feedback last moved on - for a program waiting for its start
-        sample, since the program came if that is later."""
+        """
+        Wall time since feedback last moved on - for a program waiting for its start
+        sample, since the program came if that is later.
+        """
         if self._waiting_start:
             return max(self._sample_wall, self._program_wall)
         return self._sample_wall
 
     def _feedback_lost(self, periods: int) -> None:
-        """Stale feedback ends the motion: amplifiers off at once (no feedback, no controlled
-        stop); a motion that was running gets zero current."""
+        """
+        Stale feedback ends the motion: amplifiers off at once (no feedback, no controlled
+        stop); a motion that was running gets zero current.
+        """
         fault = self.servo.report_stale_feedback(periods)
         if fault is None or self.servo.amplifiers_enabled:
             return
@@ -193,14 +198,14 @@ class SlaveController(Node):
         if (self._lock_step and self.running and self._sample is not None
                 and self.servo.amplifiers_enabled):
             silent_s = time.monotonic() - self._silent_since()
-            if silent_s > self.params["lock_step_feedback_timeout_s"]:
+            if silent_s > self.params['lock_step_feedback_timeout_s']:
                 # Lock step never goes stale while the plant lives: it is gone.
                 self._feedback_lost(int(silent_s / self._ts))
         if self.running and time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
             # Progress even without samples (waiting for the start, a silent plant): a host
             # takes silence for a slave that is gone.
-            self._motion["samples_done"] = self.servo.k if not self._waiting_start else 0
-            self._motion["reversals"] = self._reversal_count
+            self._motion['samples_done'] = self.servo.k if not self._waiting_start else 0
+            self._motion['reversals'] = self._reversal_count
             self._publish_state()
         counts = self._count_connections()
         if counts != self._connections:
@@ -212,15 +217,15 @@ class SlaveController(Node):
         fault = self.servo.fault
         return {# The motion the servo executes now, whatever motion this state is about (a
                 # refusal's state names the refused one): the plant's reset interlock.
-                "executing_motion_id": self._motion["motion_id"] if self._running else "",
-                "compensation_mode": self.params["compensation"].mode,
-                "pulse_channels": pulse_channel_names(self._functions),
-                "sample_period_s": self._ts,
-                "stamp_ns": self._sample[0] if self._sample else None,
-                "fault": None if fault is None else {"code": fault.code, "reason": fault.reason,
-                                                     "sample_index": fault.sample_index,
-                                                     "axis": fault.axis},
-                "connections": dict(self._connections)}
+                'executing_motion_id': self._motion['motion_id'] if self._running else '',
+                'compensation_mode': self.params['compensation'].mode,
+                'pulse_channels': pulse_channel_names(self._functions),
+                'sample_period_s': self._ts,
+                'stamp_ns': self._sample[0] if self._sample else None,
+                'fault': None if fault is None else {'code': fault.code, 'reason': fault.reason,
+                                                     'sample_index': fault.sample_index,
+                                                     'axis': fault.axis},
+                'connections': dict(self._connections)}
 
     def _publish_state(self, state: dict | None = None) -> None:
         msg = dict(state if state is not None else self._motion)
@@ -236,31 +241,31 @@ class SlaveController(Node):
         self._diag_fault = fault
         if fault is not None:
             level = DiagnosticStatus.ERROR
-            message = (f"fault {fault.code} latched: {fault.reason}"
-                       + ("; controlled stop running" if servo.stopping else
-                          "; amplifiers off, call ~/reset_fault"))
+            message = (f'fault {fault.code} latched: {fault.reason}'
+                       + ('; controlled stop running' if servo.stopping else
+                          '; amplifiers off, call ~/reset_fault'))
         elif self.running:
             level, message = DiagnosticStatus.OK, f"executing {m['motion_id']}"
         else:
             level, message = DiagnosticStatus.OK, f"idle, last motion {m['state']}"
-        values = [("motion state", m["state"]), ("motion id", m["motion_id"]),
-                  ("samples done", servo.k if self.running else m.get("samples_done", 0)),
-                  ("samples total", m.get("samples_total", 0)),
-                  ("compensation mode", self.params["compensation"].mode),
-                  ("amplifiers enabled", servo.amplifiers_enabled),
-                  ("fault code", fault.code if fault else ""),
-                  ("fault reason", fault.reason if fault else ""),
-                  ("fault axis", (fault.axis or "") if fault else ""),
-                  ("fault sample index", fault.sample_index if fault else None),
-                  ("clock mode", self.params["clock_mode"]),
-                  ("servo period (s)", self._ts)]
+        values = [('motion state', m['state']), ('motion id', m['motion_id']),
+                  ('samples done', servo.k if self.running else m.get('samples_done', 0)),
+                  ('samples total', m.get('samples_total', 0)),
+                  ('compensation mode', self.params['compensation'].mode),
+                  ('amplifiers enabled', servo.amplifiers_enabled),
+                  ('fault code', fault.code if fault else ''),
+                  ('fault reason', fault.reason if fault else ''),
+                  ('fault axis', (fault.axis or '') if fault else ''),
+                  ('fault sample index', fault.sample_index if fault else None),
+                  ('clock mode', self.params['clock_mode']),
+                  ('servo period (s)', self._ts)]
         status = messages.node_status(self._diag_name, self.get_fully_qualified_name(), level,
                                       message, values)
         self._pub_diag.publish(messages.diagnostic_array([status],
                                                          self.get_clock().now().to_msg()))
 
     def _on_parameters(self, changed: set) -> None:
-        if any(n.startswith("pulse.") for n in changed):
+        if any(n.startswith('pulse.') for n in changed):
             self._functions = pulse_functions_from_values(lambda n: self.params[n])
         if any(n.startswith(_SERVO_GROUPS) for n in changed):
             self._rebuild_servo = True
@@ -278,34 +283,34 @@ class SlaveController(Node):
     # -- programs ------------------------------------------------------------------------------
     def _refuse(self, motion_id: str, info: dict, reason: str) -> None:
         self.get_logger().warn(f"program {info.get('name')!r} refused: {reason}")
-        self._publish_state({"state": ABORTED, "motion_id": motion_id,
-                             "program": info.get("name", ""), "program_info": info,
-                             "samples_done": 0, "samples_total": 0, "reversals": 0,
-                             "reason": reason})
+        self._publish_state({'state': ABORTED, 'motion_id': motion_id,
+                             'program': info.get('name', ''), 'program_info': info,
+                             'samples_done': 0, 'samples_total': 0, 'reversals': 0,
+                             'reason': reason})
 
     def _on_trajectory(self, data: bytes) -> None:
         try:
             msg = messages.read_trajectory_cdr(data)
         except ValueError as exc:
-            self.get_logger().warn(f"ignored a program: {exc}", throttle_duration_sec=5.0)
+            self.get_logger().warn(f'ignored a program: {exc}', throttle_duration_sec=5.0)
             return
         info = messages.read_program_info(msg)
         self._counter += 1
-        if info.get("motion_id") and str(info["motion_id"]) == self._motion["motion_id"]:
+        if info.get('motion_id') and str(info['motion_id']) == self._motion['motion_id']:
             # A host's repeat of a program we have (it did not see our state yet).
             self._publish_state()
             return
-        motion_id = str(info.get("motion_id") or f"{self.get_name()}-{self._counter}")
+        motion_id = str(info.get('motion_id') or f'{self.get_name()}-{self._counter}')
         if not msg.point_count and self.running:
             # The joint_trajectory_controller convention: an empty trajectory stops.
-            self._finish(ABORTED, "canceled by an empty trajectory")
+            self._finish(ABORTED, 'canceled by an empty trajectory')
             return
         if self.running:
             self._refuse(motion_id, info, f"motion {self._motion['motion_id']} is running")
             return
         if self.servo.fault is not None:
-            self._refuse(motion_id, info, f"fault latched ({self.servo.fault.code}: "
-                                          f"{self.servo.fault.reason}); call ~/reset_fault")
+            self._refuse(motion_id, info, f'fault latched ({self.servo.fault.code}: '
+                                          f'{self.servo.fault.reason}); call ~/reset_fault')
             return
         try:
             program, info = messages.trajectory_to_program(msg, self._ts)
@@ -314,22 +319,22 @@ class SlaveController(Node):
             return
         reasons = validate_program(program, self._limits(), sample_period_s=self._ts)
         if reasons:
-            self._refuse(motion_id, info, "; ".join(reasons))
+            self._refuse(motion_id, info, '; '.join(reasons))
             return
         self._running = True
         self._program = program
         # The host put the machine at rest at the program's start: the controller starts
         # afresh too (core ServoLoop.run with reset_plant).
-        self._program_reset = bool(info.get("reset", False))
+        self._program_reset = bool(info.get('reset', False))
         self._rows_sent = 0
         self._reversal_count = 0
         self._start_ns = msg.stamp_ns
         self._waiting_start = True
         self._program_wall = time.monotonic()
-        self._motion = {"state": EXECUTING, "motion_id": motion_id, "program": program.name,
-                        "program_info": info, "motion_mode": self.params["compensation"].mode,
-                        "start_stamp_ns": self._start_ns, "samples_done": 0,
-                        "samples_total": len(program), "reversals": 0, "reason": ""}
+        self._motion = {'state': EXECUTING, 'motion_id': motion_id, 'program': program.name,
+                        'program_info': info, 'motion_mode': self.params['compensation'].mode,
+                        'start_stamp_ns': self._start_ns, 'samples_done': 0,
+                        'samples_total': len(program), 'reversals': 0, 'reason': ''}
         self._publish_state()
         self._try_start()
 
@@ -344,24 +349,24 @@ class SlaveController(Node):
         elif stamp < self._start_ns:
             return
         elif stamp > self._start_ns:
-            self._finish(ABORTED, f"the start sample (stamp {self._start_ns} ns) has passed; "
-                                  f"the machine is at stamp {stamp} ns")
+            self._finish(ABORTED, f'the start sample (stamp {self._start_ns} ns) has passed; '
+                                  f'the machine is at stamp {stamp} ns')
             return
         reasons = validate_program(self._program, self._limits(),
                                    start_position_m=(fb[0], fb[2]), sample_period_s=self._ts)
         if reasons:
-            self._finish(ABORTED, "; ".join(reasons))
+            self._finish(ABORTED, '; '.join(reasons))
             return
         if self._rebuild_servo:
             self._replace_servo()
         try:
-            self.servo.configure(self.params["compensation"], self._functions)
+            self.servo.configure(self.params['compensation'], self._functions)
             self.servo.load(self._program, reset=self._program_reset)
         except ValueError as exc:
             self._finish(ABORTED, str(exc))
             return
         self._waiting_start = False
-        self._motion["start_stamp_ns"] = stamp
+        self._motion['start_stamp_ns'] = stamp
         self._started_at = time.monotonic()
         self._step(stamp, fb)
 
@@ -370,7 +375,7 @@ class SlaveController(Node):
         try:
             stamp, fb = messages.read_feedback_cdr(data)
         except ValueError as exc:
-            self.get_logger().warn(f"ignored feedback: {exc}", throttle_duration_sec=5.0)
+            self.get_logger().warn(f'ignored feedback: {exc}', throttle_duration_sec=5.0)
             return
         last = self._sample
         if last is not None and stamp <= last[0]:
@@ -406,15 +411,15 @@ class SlaveController(Node):
                     # rev = (index, new direction, reverse acceleration, amplitude, duration)
                     row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
                     self._pub_reversals.publish(
-                        messages.reversals_block(row, self._motion["motion_id"]))
+                        messages.reversals_block(row, self._motion['motion_id']))
                     self._reversal_count += 1
-        if servo.k - self._rows_sent >= self.params["block_size"]:
+        if servo.k - self._rows_sent >= self.params['block_size']:
             self._flush()
         if servo.finished:
             self._end_of_program()
         elif time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
-            self._motion["samples_done"] = servo.k
-            self._motion["reversals"] = self._reversal_count
+            self._motion['samples_done'] = servo.k
+            self._motion['reversals'] = self._reversal_count
             self._publish_state()
 
     def _send_command(self, stamp: int, ix: float, iy: float) -> None:
@@ -426,19 +431,21 @@ class SlaveController(Node):
         servo = self.servo
         if servo.aborted:
             fault = servo.fault
-            self._finish(ABORTED, f"fault {fault.code}: {fault.reason}" if fault is not None
-                         else "aborted by the safety layer")
+            self._finish(ABORTED, f'fault {fault.code}: {fault.reason}' if fault is not None
+                         else 'aborted by the safety layer')
         else:
-            self._finish(SUCCEEDED, "")
+            self._finish(SUCCEEDED, '')
 
     def _on_staleness_check(self) -> None:
-        """Real time: tell the servo how old the feedback is (the plant does not wait).
+        """
+        Real time: tell the servo how old the feedback is (the plant does not wait).
 
         The age is wall time since the newest sample arrived. A check that runs late (our
         executor was busy) may come before a sample waiting in the queue, so the age alone
         would measure our own stall: the fault also needs the same sample to have been the
         newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
-        the fault by at most that many checks; it can never put it off for ever."""
+        the fault by at most that many checks; it can never put it off for ever.
+        """
         now = time.monotonic()
         if not self.running or self._sample is None:
             self._unchanged_checks = 0
@@ -449,7 +456,7 @@ class SlaveController(Node):
             return
         self._unchanged_checks += 1
         periods = int(math.floor((now - self._silent_since()) / self._ts))
-        if periods < 1 or self._unchanged_checks < self.params["safety"].feedback_stale_periods:
+        if periods < 1 or self._unchanged_checks < self.params['safety'].feedback_stale_periods:
             return
         self._feedback_lost(periods)
 
@@ -458,11 +465,11 @@ class SlaveController(Node):
 
     def _flush(self) -> None:
         stop = self.servo.k if not self._waiting_start else 0
-        size = self.params["block_size"]
+        size = self.params['block_size']
         while self._rows_sent < stop:
             end = min(stop, self._rows_sent + size)
             self._pub_samples.publish(messages.samples_block(self._rows(self._rows_sent, end),
-                                                             self._motion["motion_id"]))
+                                                             self._motion['motion_id']))
             self._rows_sent = end
 
     def _finish(self, state: str, reason: str) -> None:
@@ -488,30 +495,30 @@ class SlaveController(Node):
     # -- the operator's buttons ------------------------------------------------------------------
     def _on_emergency_stop(self, request, response):
         try:
-            fault = self.servo.emergency_stop("emergency stop requested on ~/emergency_stop")
+            fault = self.servo.emergency_stop('emergency stop requested on ~/emergency_stop')
             response.success = True
-            response.message = (f"emergency stop latched ({fault.code}); the controlled "
-                                "stop runs with the next samples" if self.running and
+            response.message = (f'emergency stop latched ({fault.code}); the controlled '
+                                'stop runs with the next samples' if self.running and
                                 not self._waiting_start else
-                                f"emergency stop latched ({fault.code})")
+                                f'emergency stop latched ({fault.code})')
             if self.running and self._waiting_start:
-                self._finish(ABORTED, "emergency stop before the start")
+                self._finish(ABORTED, 'emergency stop before the start')
             elif not self.running:
                 self._publish_state()
         except Exception as exc:   # a service callback reports, it never raises
             response.success = False
-            response.message = f"emergency stop failed: {exc}"
+            response.message = f'emergency stop failed: {exc}'
         return response
 
     def _on_reset_fault(self, request, response):
         try:
             if self.servo.fault is None:
                 response.success = True
-                response.message = "no fault latched"
+                response.message = 'no fault latched'
                 return response
             reason = self.servo.reset_fault()
             response.success = reason is None
-            response.message = "fault reset" if reason is None else reason
+            response.message = 'fault reset' if reason is None else reason
             if reason is None:
                 if self._rebuild_servo:
                     self._replace_servo()
@@ -519,7 +526,7 @@ class SlaveController(Node):
                     self._publish_state()
         except Exception as exc:
             response.success = False
-            response.message = f"reset failed: {exc}"
+            response.message = f'reset failed: {exc}'
         return response
 
 
@@ -527,5 +534,5 @@ def main(args=None):
     run_node(SlaveController, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

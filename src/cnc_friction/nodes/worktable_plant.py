@@ -1,4 +1,5 @@
-"""The worktable plant node: the core ``Worktable`` (amplifiers, ball screws, table, LuGre
+"""
+The worktable plant node: the core ``Worktable`` (amplifiers, ball screws, table, LuGre
 friction, sensors) behind ``joint_states`` / ``current_command``.
 
 Lock step (``clock_mode: lock_step``): the plant holds feedback sample n (stamp n Ts) until
@@ -37,7 +38,7 @@ from .ros_params import NodeParameters
 
 # Worktable.set_params takes every physical parameter on the running plant (friction, drift,
 # masses, sensors, friction_free); only the integration grid is fixed when it is built.
-_STRUCTURAL = ("sample_period_s", "substeps")
+_STRUCTURAL = ('sample_period_s', 'substeps')
 
 
 def _live(name: str) -> bool:
@@ -48,25 +49,25 @@ class WorktablePlant(Node):
     def __init__(self, **kwargs):
         super().__init__(PLANT, **kwargs)
         p = NodeParameters(self)
-        p.add_dataclass("plant", WorktableParams(), read_only=lambda n: not _live(n))
-        p.add("clock_mode", "lock_step", "lock_step: one period per command, as fast as "
-              "possible; real_time: a wall timer at Ts", choices=CLOCK_MODES, read_only=True)
-        p.add("initial_position_m", [0.0, 0.0], "where ~/reset puts the axes at rest [x, y] (m)")
-        p.add("heartbeat_period_s", 0.2, "idle republish period of the current sample "
-              "(wall time)", 0.01, 10.0, read_only=True)
-        p.add("command_timeout_s", 0.01, "real_time: a command older than this is dropped "
-              "to zero current (amplifier watchdog)", 1.0e-4, 10.0)
-        p.add("publish_clock", True, "publish the simulated time on /clock (disable, or "
-              "remap, when several plants share a graph)", read_only=True)
+        p.add_dataclass('plant', WorktableParams(), read_only=lambda n: not _live(n))
+        p.add('clock_mode', 'lock_step', 'lock_step: one period per command, as fast as '
+              'possible; real_time: a wall timer at Ts', choices=CLOCK_MODES, read_only=True)
+        p.add('initial_position_m', [0.0, 0.0], 'where ~/reset puts the axes at rest [x, y] (m)')
+        p.add('heartbeat_period_s', 0.2, 'idle republish period of the current sample '
+              '(wall time)', 0.01, 10.0, read_only=True)
+        p.add('command_timeout_s', 0.01, 'real_time: a command older than this is dropped '
+              'to zero current (amplifier watchdog)', 1.0e-4, 10.0)
+        p.add('publish_clock', True, 'publish the simulated time on /clock (disable, or '
+              'remap, when several plants share a graph)', read_only=True)
         p.add_check(self._check_position)
         p.add_listener(self._on_parameters)
         p.start()
         self.params = p
-        self._plant_names = set(p.ros_names("plant").values())
+        self._plant_names = set(p.ros_names('plant').values())
 
         # A copy: the Worktable writes into its parameters (set_drift).
-        self.worktable = Worktable(copy.deepcopy(p["plant"]))
-        self._ts_ns = messages.seconds_to_ns(p["plant"].sample_period_s)
+        self.worktable = Worktable(copy.deepcopy(p['plant']))
+        self._ts_ns = messages.seconds_to_ns(p['plant'].sample_period_s)
         self._sample_index = 0
         self._feedback = (0.0, 0.0, 0.0, 0.0)
         self._last_publish = 0.0
@@ -74,25 +75,25 @@ class WorktablePlant(Node):
         self._held_at = -1.0
         self.stale_commands = 0
         self.refused_commands = 0
-        self._slave_executing = ""   # the motion id the slave last reported executing
+        self._slave_executing = ''   # the motion id the slave last reported executing
 
         # Lock step publishes and takes serialized messages (messages.feedback_cdr, ...):
         # message objects cost more than the servo step.
-        self._pub_state = self.create_publisher(JointState, "joint_states", LOCK_STEP_QOS)
-        self._pub_clock = (self.create_publisher(Clock, "/clock", CLOCK_QOS)
-                           if p["publish_clock"] else None)
-        self.create_subscription(JointState, "current_command", self._on_command,
+        self._pub_state = self.create_publisher(JointState, 'joint_states', LOCK_STEP_QOS)
+        self._pub_clock = (self.create_publisher(Clock, '/clock', CLOCK_QOS)
+                           if p['publish_clock'] else None)
+        self.create_subscription(JointState, 'current_command', self._on_command,
                                  LOCK_STEP_QOS, raw=True)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, '~/reset', self._on_reset)
         # The interlock of ~/reset: is the slave executing a motion?
-        self._sub_slave = self.create_subscription(String, f"{SLAVE}/motion_state",
+        self._sub_slave = self.create_subscription(String, f'{SLAVE}/motion_state',
                                                    self._on_slave_state, LATCHED_READER_QOS)
-        self._lock_step = p["clock_mode"] == "lock_step"
-        self.create_timer(p["heartbeat_period_s"], self._on_heartbeat)
+        self._lock_step = p['clock_mode'] == 'lock_step'
+        self.create_timer(p['heartbeat_period_s'], self._on_heartbeat)
         if not self._lock_step:
-            self.create_timer(p["plant"].sample_period_s, self._on_tick)
+            self.create_timer(p['plant'].sample_period_s, self._on_tick)
 
-        self.worktable.reset(tuple(p["initial_position_m"]))
+        self.worktable.reset(tuple(p['initial_position_m']))
         self._measure_and_publish()
         self.get_logger().info(f"worktable ready ({p['clock_mode']}, Ts = "
                                f"{p['plant'].sample_period_s} s)")
@@ -100,15 +101,15 @@ class WorktablePlant(Node):
     # -- parameters --------------------------------------------------------------------------
     @staticmethod
     def _check_position(proposed) -> str | None:
-        pos = proposed.value("initial_position_m")
+        pos = proposed.value('initial_position_m')
         if len(pos) != 2:
-            return f"initial_position_m: needs 2 values [x, y], got {len(pos)}"
-        plant = proposed.group("plant")
-        for value, axis in zip(pos, ("x", "y")):
+            return f'initial_position_m: needs 2 values [x, y], got {len(pos)}'
+        plant = proposed.group('plant')
+        for value, axis in zip(pos, ('x', 'y')):
             ap = plant.axis(axis)
             if not ap.stroke_min_m <= value <= ap.stroke_max_m:
-                return (f"initial_position_m: {axis} = {value} m is outside the stroke "
-                        f"[{ap.stroke_min_m}, {ap.stroke_max_m}] m")
+                return (f'initial_position_m: {axis} = {value} m is outside the stroke '
+                        f'[{ap.stroke_min_m}, {ap.stroke_max_m}] m')
         return None
 
     def _on_parameters(self, changed: set) -> None:
@@ -116,7 +117,7 @@ class WorktablePlant(Node):
             return
         # Friction, sensor noise and drift change on the running plant; the structural
         # fields cannot differ (they are read-only).
-        self.worktable.set_params(copy.deepcopy(self.params["plant"]))
+        self.worktable.set_params(copy.deepcopy(self.params['plant']))
 
     # -- the servo period ------------------------------------------------------------------
     def _measure_and_publish(self) -> None:
@@ -141,7 +142,7 @@ class WorktablePlant(Node):
             stamp_ns, (ix, iy) = messages.read_command_cdr(data)
         except ValueError as exc:
             self.refused_commands += 1
-            self.get_logger().warn(f"ignored a current command: {exc}",
+            self.get_logger().warn(f'ignored a current command: {exc}',
                                    throttle_duration_sec=5.0)
             return
         if not self._lock_step:
@@ -156,11 +157,11 @@ class WorktablePlant(Node):
 
     def _on_tick(self) -> None:
         age = time.monotonic() - self._held_at
-        ix, iy = self._held if age <= self.params["command_timeout_s"] else (0.0, 0.0)
+        ix, iy = self._held if age <= self.params['command_timeout_s'] else (0.0, 0.0)
         self._step(ix, iy)
 
     def _on_heartbeat(self) -> None:
-        if time.monotonic() - self._last_publish >= 0.99 * self.params["heartbeat_period_s"]:
+        if time.monotonic() - self._last_publish >= 0.99 * self.params['heartbeat_period_s']:
             self._publish()   # the same sample again: no new noise drawn
 
     # -- services ----------------------------------------------------------------------------
@@ -169,11 +170,13 @@ class WorktablePlant(Node):
             state = messages.read_json(msg)
         except ValueError:
             return
-        self._slave_executing = str(state.get("executing_motion_id") or "")
+        self._slave_executing = str(state.get('executing_motion_id') or '')
 
     def motion_running(self) -> str | None:
-        """The slave's running motion id, or None (also when the slave is gone: its latched
-        state then speaks for nobody)."""
+        """
+        The slave's running motion id, or None (also when the slave is gone: its latched
+        state then speaks for nobody).
+        """
         if self._slave_executing and self._sub_slave.get_publisher_count() > 0:
             return self._slave_executing
         return None
@@ -185,7 +188,7 @@ class WorktablePlant(Node):
                 response.success = False
                 response.message = messages.reset_refusal_running(SLAVE, running)
                 return response
-            pos = tuple(float(v) for v in self.params["initial_position_m"])
+            pos = tuple(float(v) for v in self.params['initial_position_m'])
             # Nothing of the last motion drives the reset axes (real time holds commands).
             self._held, self._held_at = (0.0, 0.0), -1.0
             self.worktable.reset(pos)   # at rest, noise re-seeded: repeats the core runner
@@ -193,11 +196,11 @@ class WorktablePlant(Node):
             self._measure_and_publish()
             stamp_ns = self._sample_index * self._ts_ns
             response.success = True
-            response.message = messages.reset_answer(stamp_ns, self.params["clock_mode"], pos,
+            response.message = messages.reset_answer(stamp_ns, self.params['clock_mode'], pos,
                                                      self._feedback)
         except Exception as exc:   # a service callback reports, it never raises
             response.success = False
-            response.message = f"reset failed: {exc}"
+            response.message = f'reset failed: {exc}'
         return response
 
     @property
@@ -210,5 +213,5 @@ def main(args=None):
     run_node(WorktablePlant, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""Pulse characteristic parameter learning (paper Sections 3 and 4, Figure 6).
+"""
+Pulse characteristic parameter learning (paper Sections 3 and 4, Figure 6).
 
 Pure algorithms in ask/tell form: a Learner asks for a Trial (one learning motion at one
 reverse acceleration, a pulse or none per channel), is told its TrialResult, and at the end
@@ -15,9 +16,9 @@ from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFun
                     channel_key, default_channels, parse_channel_key)
 
 __all__ = [
-    "AxisMonitors", "Learner", "OnlineMonitor", "SearchOutcome", "bracket_search",
-    "profile_search", "window_sweep", "LEARNERS", "LearningSettings", "expand_accelerations",
-    "trial_count_estimate", "STAGES", "Channel", "ChannelFunctions", "ChannelResult",
-    "LearnedFunctions", "LearningError", "LearningProgress", "PulseSetting", "Trial",
-    "TrialResult", "channel_key", "default_channels", "parse_channel_key",
+    'AxisMonitors', 'Learner', 'OnlineMonitor', 'SearchOutcome', 'bracket_search',
+    'profile_search', 'window_sweep', 'LEARNERS', 'LearningSettings', 'expand_accelerations',
+    'trial_count_estimate', 'STAGES', 'Channel', 'ChannelFunctions', 'ChannelResult',
+    'LearnedFunctions', 'LearningError', 'LearningProgress', 'PulseSetting', 'Trial',
+    'TrialResult', 'channel_key', 'default_channels', 'parse_channel_key',
 ]

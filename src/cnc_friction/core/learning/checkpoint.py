@@ -1,4 +1,5 @@
-"""Checkpoint of a learning session: every told trial with its result, one JSON line each,
+"""
+Checkpoint of a learning session: every told trial with its result, one JSON line each,
 so that an interrupted session (a restart, a crash) resumes without repeating a trial.
 
 A learner is deterministic given its settings, channels, warm-start functions and the
@@ -21,10 +22,10 @@ from .learner import Learner
 from .types import (ChannelResult, LearnedFunctions, PulseSetting, Trial, TrialResult,
                     channel_key, parse_channel_key)
 
-FORMAT = "cnc_friction.learning_checkpoint"
+FORMAT = 'cnc_friction.learning_checkpoint'
 VERSION = 1
 
-_RESULT_FIELDS = ("J_m", "J_D_m", "peak_error_m", "transition_time_s", "decay_time_s")
+_RESULT_FIELDS = ('J_m', 'J_D_m', 'peak_error_m', 'transition_time_s', 'decay_time_s')
 
 
 def _num(value: float):
@@ -41,36 +42,36 @@ def trial_to_dict(trial: Trial) -> dict:
     pulses = {channel_key(ch): None if p is None else
               [_num(p.amplitude_m_s), _num(p.duration_s), _num(p.rise_time_s)]
               for ch, p in trial.pulses.items()}
-    return {"a": _num(trial.reverse_acceleration_m_s2), "pulses": pulses,
-            "monitoring_time_s": _num(trial.monitoring_time_s), "stage": trial.stage,
-            "note": trial.note}
+    return {'a': _num(trial.reverse_acceleration_m_s2), 'pulses': pulses,
+            'monitoring_time_s': _num(trial.monitoring_time_s), 'stage': trial.stage,
+            'note': trial.note}
 
 
 def trial_from_dict(data: dict) -> Trial:
     pulses = {parse_channel_key(k): None if v is None else
               PulseSetting(_float(v[0]), _float(v[1]), _float(v[2]))
-              for k, v in data["pulses"].items()}
-    return Trial(_float(data["a"]), pulses, _float(data["monitoring_time_s"]),
-                 str(data["stage"]), str(data.get("note", "")))
+              for k, v in data['pulses'].items()}
+    return Trial(_float(data['a']), pulses, _float(data['monitoring_time_s']),
+                 str(data['stage']), str(data.get('note', '')))
 
 
 def result_to_dict(result: TrialResult) -> dict:
-    return {"per_channel": {channel_key(ch): {f: _num(getattr(r, f)) for f in _RESULT_FIELDS}
+    return {'per_channel': {channel_key(ch): {f: _num(getattr(r, f)) for f in _RESULT_FIELDS}
                             for ch, r in result.per_channel.items()},
-            "machine_time_s": _num(result.machine_time_s), "valid": bool(result.valid),
-            "reason": result.reason}
+            'machine_time_s': _num(result.machine_time_s), 'valid': bool(result.valid),
+            'reason': result.reason}
 
 
 def result_from_dict(data: dict) -> TrialResult:
     per = {parse_channel_key(k): ChannelResult(**{f: _float(v[f]) for f in _RESULT_FIELDS})
-           for k, v in data["per_channel"].items()}
-    return TrialResult(per, _float(data["machine_time_s"]), bool(data["valid"]),
-                       str(data.get("reason", "")))
+           for k, v in data['per_channel'].items()}
+    return TrialResult(per, _float(data['machine_time_s']), bool(data['valid']),
+                       str(data.get('reason', '')))
 
 
 def _write_atomically(path: str, lines: Iterable[str]) -> None:
     from ..persistence import write_atomically  # one atomic writer for what is kept on disk
-    write_atomically(path, "".join(line + "\n" for line in lines), prefix=".checkpoint-")
+    write_atomically(path, ''.join(line + '\n' for line in lines), prefix='.checkpoint-')
 
 
 class LearningCheckpoint:
@@ -79,10 +80,10 @@ class LearningCheckpoint:
     def __init__(self, path: str, settings, mode: str, channels: Iterable,
                  initial: LearnedFunctions | None = None):
         self.path = path
-        header = {"format": FORMAT, "version": VERSION, "mode": mode,
-                  "settings": dataclasses.asdict(settings),
-                  "channels": [channel_key(ch) for ch in channels],
-                  "initial": None if initial is None else initial.to_dict()}
+        header = {'format': FORMAT, 'version': VERSION, 'mode': mode,
+                  'settings': dataclasses.asdict(settings),
+                  'channels': [channel_key(ch) for ch in channels],
+                  'initial': None if initial is None else initial.to_dict()}
         # Through JSON once, so that it compares equal to a header read back from a file.
         self.header = json.loads(json.dumps(header, allow_nan=False))
         self._file = None
@@ -91,58 +92,60 @@ class LearningCheckpoint:
         """A new, empty checkpoint (replaces any old one)."""
         self.close()
         _write_atomically(self.path, [json.dumps(self.header, allow_nan=False)])
-        self._file = open(self.path, "a", encoding="utf-8")
+        self._file = open(self.path, 'a', encoding='utf-8')
 
     def resume(self, learner: Learner) -> tuple[int, str]:
-        """Replay a checkpoint of the same session into ``learner`` (fresh, same settings,
+        """
+        Replay a checkpoint of the same session into ``learner`` (fresh, same settings,
         channels and warm start); (trials replayed, why none were when 0). Afterwards the
-        checkpoint holds exactly the replayed trials and takes new ones."""
+        checkpoint holds exactly the replayed trials and takes new ones.
+        """
         lines, why = self._read()
         replayed = []
         for line in lines:
             try:
                 data = json.loads(line)
-                trial, result = trial_from_dict(data["trial"]), result_from_dict(data["result"])
+                trial, result = trial_from_dict(data['trial']), result_from_dict(data['result'])
             except (ValueError, KeyError, TypeError, IndexError):
-                why = "a damaged line ends the replay"
+                why = 'a damaged line ends the replay'
                 break
             if learner.ask() != trial:
-                why = (f"the learner asks a different trial at {len(replayed) + 1}: the "
-                       "checkpoint is from another program version; replay stopped there")
+                why = (f'the learner asks a different trial at {len(replayed) + 1}: the '
+                       'checkpoint is from another program version; replay stopped there')
                 break
             learner.tell(result)
             replayed.append(line)
         self.close()
         _write_atomically(self.path, [json.dumps(self.header, allow_nan=False)] + replayed)
-        self._file = open(self.path, "a", encoding="utf-8")
-        return len(replayed), ("" if replayed else why)
+        self._file = open(self.path, 'a', encoding='utf-8')
+        return len(replayed), ('' if replayed else why)
 
     def _read(self) -> tuple[list[str], str]:
         try:
-            with open(self.path, encoding="utf-8") as f:
+            with open(self.path, encoding='utf-8') as f:
                 text = f.read()
         except FileNotFoundError:
-            return [], "no checkpoint"
+            return [], 'no checkpoint'
         except OSError as exc:
-            return [], f"checkpoint unreadable ({exc})"
-        lines = text.split("\n")
+            return [], f'checkpoint unreadable ({exc})'
+        lines = text.split('\n')
         try:
             header = json.loads(lines[0])
         except ValueError:
-            return [], "checkpoint header damaged"
+            return [], 'checkpoint header damaged'
         if header != self.header:
-            return [], "checkpoint of other settings, mode or warm-start functions"
+            return [], 'checkpoint of other settings, mode or warm-start functions'
         # A torn last line (no newline yet) is not a told trial.
-        body = lines[1:-1] if not text.endswith("\n") else lines[1:]
-        return [line for line in body if line.strip()], ""
+        body = lines[1:-1] if not text.endswith('\n') else lines[1:]
+        return [line for line in body if line.strip()], ''
 
     def append(self, trial: Trial, result: TrialResult) -> None:
         """One told trial, on disk before the next trial starts."""
         if self._file is None:
-            self._file = open(self.path, "a", encoding="utf-8")
-        line = json.dumps({"trial": trial_to_dict(trial), "result": result_to_dict(result)},
+            self._file = open(self.path, 'a', encoding='utf-8')
+        line = json.dumps({'trial': trial_to_dict(trial), 'result': result_to_dict(result)},
                           allow_nan=False)
-        self._file.write(line + "\n")
+        self._file.write(line + '\n')
         self._file.flush()
         os.fsync(self._file.fileno())
 
@@ -163,5 +166,5 @@ class LearningCheckpoint:
 
 def checkpoint_path(functions_file: str) -> str:
     """The checkpoint beside a functions file: learned_pulse.json -> learned_pulse.checkpoint.jsonl."""
-    base = functions_file[:-5] if functions_file.endswith(".json") else functions_file
-    return base + ".checkpoint.jsonl"
+    base = functions_file[:-5] if functions_file.endswith('.json') else functions_file
+    return base + '.checkpoint.jsonl'

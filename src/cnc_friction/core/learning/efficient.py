@@ -1,4 +1,5 @@
-"""A learner with the paper's outputs and far fewer trials (docs/method-learning.md).
+"""
+A learner with the paper's outputs and far fewer trials (docs/method-learning.md).
 
 - Interval measurement: as in the paper (four trials); the transition times bound the
   duration search and predict how the optimal duration moves between anchors.
@@ -26,8 +27,8 @@ from .search import bracket_search, profile_search
 from .types import PulseSetting
 
 # Trials per search used for the progress estimate only.
-_EXPECTED = {"anchor": 17, "anchor_warm": 10, "amplitude": 5, "amplitude_warm": 4,
-             "inserted": 1}
+_EXPECTED = {'anchor': 17, 'anchor_warm': 10, 'amplitude': 5, 'amplitude_warm': 4,
+             'inserted': 1}
 
 
 def _nearest(grid: np.ndarray, value: float) -> int:
@@ -49,14 +50,14 @@ def efficient_program(L):
         return PulseSetting(float(amplitude_m_s), float(duration_s), rise_s)
 
     def expect(remaining_anchors, remaining_amplitude, remaining_inserted):
-        suffix = "_warm" if warm else ""
+        suffix = '_warm' if warm else ''
         L.expected_total_trials = L.trial_count + (
-            remaining_anchors * _EXPECTED["anchor" + suffix]
-            + remaining_amplitude * _EXPECTED["amplitude" + suffix]
-            + remaining_inserted * _EXPECTED["inserted"])
+            remaining_anchors * _EXPECTED['anchor' + suffix]
+            + remaining_amplitude * _EXPECTED['amplitude' + suffix]
+            + remaining_inserted * _EXPECTED['inserted'])
 
     n_inserted = s.expanded_accelerations_m_s2().size - coarse_a.size
-    L.expected_total_trials = 4 + len(anchors) * _EXPECTED["anchor" + ("_warm" if warm else "")]
+    L.expected_total_trials = 4 + len(anchors) * _EXPECTED['anchor' + ('_warm' if warm else '')]
     times = yield from L.interval_measurement()
 
     # -- pulse duration learning: valley search on the paper's (Td, A) grid, criterion J_D
@@ -84,8 +85,8 @@ def efficient_program(L):
                 duration_s, amplitude = t_s, amplitudes[columns[0]]
             start = (_nearest(durations, duration_s), _nearest(amplitudes, amplitude))
             searches[ch] = profile_search([durations, amplitudes], start, pulse, columns)
-        outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m")
-        L.add_points("duration", a, outcomes)
+        outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m')
+        L.add_points('duration', a, outcomes)
         for ch, outcome in outcomes.items():
             if outcome.best is not None:
                 previous[ch] = (outcome.best.duration_s, outcome.best.amplitude_m_s,
@@ -118,12 +119,12 @@ def efficient_program(L):
             searches[ch] = bracket_search(lambda A, d=duration_s: pulse(d, A),
                                           min(max(centre, 0.0), a_max_pulse), step, 0.0,
                                           a_max_pulse, tolerance)
-        outcomes = yield from L.lockstep(a, "coarse_learning_stage", searches, "J_m")
-        L.add_points("coarse", a, outcomes)
+        outcomes = yield from L.lockstep(a, 'coarse_learning_stage', searches, 'J_m')
+        L.add_points('coarse', a, outcomes)
         for ch, outcome in outcomes.items():
             if outcome.best is not None:
                 last[ch] = (a, outcome.best.amplitude_m_s)
-    L.require_points("coarse")
+    L.require_points('coarse')
     for ch in L.active:
         L.points[ch].fine.extend(L.points[ch].coarse)
 
@@ -148,9 +149,9 @@ def efficient_program(L):
                                           max(abs(curved - linear), fine_step), 0.0,
                                           a_max_pulse, tolerance)
         if searches:
-            outcomes = yield from L.lockstep(a, "fine_learning_stage", searches, "J_m")
-            L.add_points("fine", a, outcomes)
-    return L.finish("efficient")
+            outcomes = yield from L.lockstep(a, 'fine_learning_stage', searches, 'J_m')
+            L.add_points('fine', a, outcomes)
+    return L.finish('efficient')
 
 
 def _ratio(new: float, old: float | None) -> float:
@@ -170,16 +171,20 @@ def _old_transition(old, a: float) -> float | None:
 
 
 def _old_duration_amplitude(old, a: float) -> float:
-    """Amplitude of the smallest J_D the current functions were learned with (the GRNN
-    value where that was not recorded)."""
+    """
+    Amplitude of the smallest J_D the current functions were learned with (the GRNN
+    value where that was not recorded).
+    """
     if len(old.duration_amplitudes_m_s) == len(old.duration_accelerations_m_s2) > 0:
         return _interp(a, old.duration_accelerations_m_s2, old.duration_amplitudes_m_s)
     return float(old.amplitude_function(a))
 
 
 def _amplitude_ratio(ch, L, old) -> float:
-    """How far the amplitude of the smallest J_D moved at the last anchor relearned
-    (1 before the first, or when the current functions do not record it)."""
+    """
+    How far the amplitude of the smallest J_D moved at the last anchor relearned
+    (1 before the first, or when the current functions do not record it).
+    """
     pts = L.points[ch].duration
     if not pts or len(old.duration_amplitudes_m_s) != len(old.duration_accelerations_m_s2):
         return 1.0
@@ -189,9 +194,11 @@ def _amplitude_ratio(ch, L, old) -> float:
 
 
 def _moved(ch, L, old, a, last) -> float:
-    """Factor by which the optimal amplitude is expected to have moved at a: as at the
+    """
+    Factor by which the optimal amplitude is expected to have moved at a: as at the
     previous coarse acceleration (relearned on J itself), or for the first one as at the
-    nearest relearned anchor (on J_D, a coarser grid, hence only the first guess)."""
+    nearest relearned anchor (on J_D, a coarser grid, hence only the first guess).
+    """
     if last is not None:
         a_prev, amplitude_prev = last
         return _ratio(amplitude_prev, _old_amplitude(old, a_prev))
@@ -204,8 +211,10 @@ def _moved(ch, L, old, a, last) -> float:
 
 
 def _old_amplitude(old, a: float) -> float:
-    """The current optimal amplitude at a: the learned points themselves (interpolated),
-    not the GRNN, whose smoothing departs from them by up to a fine step."""
+    """
+    The current optimal amplitude at a: the learned points themselves (interpolated),
+    not the GRNN, whose smoothing departs from them by up to a fine step.
+    """
     return _interp(a, old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s)
 
 
@@ -214,8 +223,10 @@ def _interp(a, xs, ys) -> float:
 
 
 def _interpolations(a: float, pts) -> tuple[float, float]:
-    """Linear interpolation of the coarse optima at a, and the mean of the quadratics
-    through the three-point neighbourhoods on either side (the curvature check)."""
+    """
+    Linear interpolation of the coarse optima at a, and the mean of the quadratics
+    through the three-point neighbourhoods on either side (the curvature check).
+    """
     xs = np.array([p[0] for p in pts])
     ys = np.array([p[1] for p in pts])
     linear = float(np.interp(a, xs, ys))

@@ -1,5 +1,7 @@
-"""Evaluate and monitor online (Figure 6): is pulse characteristic parameter learning
-necessary?"""
+"""
+Evaluate and monitor online (Figure 6): is pulse characteristic parameter learning
+necessary?
+"""
 from __future__ import annotations
 
 import math
@@ -7,16 +9,17 @@ from collections import deque
 
 
 class OnlineMonitor:
-    """Fed the evaluation function J of each reversal; learning is necessary when J > J_r
+    """
+    Fed the evaluation function J of each reversal; learning is necessary when J > J_r
     at `window` consecutive reversals, so that one outlier (a chip, a bump) does not trigger
     relearning. Invalid values (nan) are ignored rather than counted either way.
     """
 
     def __init__(self, required_J_m: float, window: int = 3):
         if not (math.isfinite(required_J_m) and required_J_m > 0.0):
-            raise ValueError(f"required_J_m must be finite and > 0, got {required_J_m!r}")
+            raise ValueError(f'required_J_m must be finite and > 0, got {required_J_m!r}')
         if int(window) != window or window < 1:
-            raise ValueError(f"window must be a whole number >= 1, got {window!r}")
+            raise ValueError(f'window must be a whole number >= 1, got {window!r}')
         self.required_J_m = float(required_J_m)
         self.window = int(window)
         self._recent: deque = deque(maxlen=self.window)
@@ -46,11 +49,13 @@ class OnlineMonitor:
 
 
 class AxisMonitors:
-    """One OnlineMonitor per axis: "window consecutive reversals" means reversals of one
+    """
+    One OnlineMonitor per axis: "window consecutive reversals" means reversals of one
     axis, so a good axis between the reversals of a bad one does not hide it (nor do two
-    axes share one count). Learning is necessary when any axis says so."""
+    axes share one count). Learning is necessary when any axis says so.
+    """
 
-    def __init__(self, required_J_m: float, window: int = 3, axes=("x", "y")):
+    def __init__(self, required_J_m: float, window: int = 3, axes=('x', 'y')):
         self.monitors = {a: OnlineMonitor(required_J_m, window) for a in axes}
 
     @property
@@ -76,10 +81,12 @@ class AxisMonitors:
 
 
 def learning_necessary(J_um: dict, required_J_m: float) -> tuple[bool, str]:
-    """Figure 6's first box: (is learning necessary, why) from a test motion's J per axis
-    (um; None: the axis had no reversal) against J_r."""
+    """
+    Figure 6's first box: (is learning necessary, why) from a test motion's J per axis
+    (um; None: the axis had no reversal) against J_r.
+    """
     required_um = required_J_m * 1e6
     necessary = any(v is not None and v > required_um for v in J_um.values())
     if all(v is None for v in J_um.values()):
-        return necessary, "no reversal in the test motion"
-    return necessary, "J > J_r: learning is necessary" if necessary else "J <= J_r"
+        return necessary, 'no reversal in the test motion'
+    return necessary, 'J > J_r: learning is necessary' if necessary else 'J <= J_r'

@@ -1,4 +1,5 @@
-"""The paper's learning procedure (Sections 3 and 4; reconstruction in
+"""
+The paper's learning procedure (Sections 3 and 4; reconstruction in
 docs/method-learning.md): exhaustive sweeps on the paper's grids.
 
 Relearning (initial functions given): the same grids, but each sweep starts as a window of
@@ -39,14 +40,16 @@ def paper_program(L):
         return PulseSetting(float(amplitude_m_s), float(duration_s), rise_s)
 
     def old(ch, kind, a):
-        """The current functions' value at a: duration, amplitude (J), or the amplitude of
-        the smallest J_D (recorded by duration learning; the GRNN value if missing)."""
+        """
+        The current functions' value at a: duration, amplitude (J), or the amplitude of
+        the smallest J_D (recorded by duration learning; the GRNN value if missing).
+        """
         f = L.initial_functions(ch)
         if f is None:
             return None
-        if kind == "duration":
+        if kind == 'duration':
             return float(f.duration_function(a))
-        if kind == "duration_amplitude" and \
+        if kind == 'duration_amplitude' and \
                 len(f.duration_amplitudes_m_s) == len(f.duration_accelerations_m_s2) > 0:
             return float(np.interp(a, f.duration_accelerations_m_s2, f.duration_amplitudes_m_s))
         return float(f.amplitude_function(a))
@@ -61,11 +64,11 @@ def paper_program(L):
         searches = {}
         for ch in L.active:
             durations = s.durations_s(times[ch][i])
-            window = [_window(durations, old(ch, "duration", a), w),
-                      _window(amplitudes, old(ch, "duration_amplitude", a), w)]
+            window = [_window(durations, old(ch, 'duration', a), w),
+                      _window(amplitudes, old(ch, 'duration_amplitude', a), w)]
             searches[ch] = window_sweep([durations, amplitudes], window, pulse)
-        outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m")
-        L.add_points("duration", a, outcomes)
+        outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m')
+        L.add_points('duration', a, outcomes)
     L.build_duration_functions()
 
     # (d) coarse learning stage: A0 .. A_max in steps dA_c at Td = f_D(a)
@@ -73,12 +76,12 @@ def paper_program(L):
         searches = {}
         for ch in L.active:
             duration_s = L.duration_functions[ch](float(a))
-            window = [_window(coarse_amplitudes, old(ch, "amplitude", a), w)]
+            window = [_window(coarse_amplitudes, old(ch, 'amplitude', a), w)]
             searches[ch] = window_sweep([coarse_amplitudes], window,
                                         lambda A, d=duration_s: pulse(d, A))
-        outcomes = yield from L.lockstep(a, "coarse_learning_stage", searches, "J_m")
-        L.add_points("coarse", float(a), outcomes)
-    L.require_points("coarse")
+        outcomes = yield from L.lockstep(a, 'coarse_learning_stage', searches, 'J_m')
+        L.add_points('coarse', float(a), outcomes)
+    L.require_points('coarse')
 
     # (e) fine learning stage on the expanded acceleration array
     for a in expanded_a:
@@ -90,12 +93,12 @@ def paper_program(L):
             duration_s = L.duration_functions[ch](float(a))
             searches[ch] = window_sweep([grid], [(0, len(grid) - 1)],
                                         lambda A, d=duration_s: pulse(d, A))
-        outcomes = yield from L.lockstep(a, "fine_learning_stage", searches, "J_m")
-        L.add_points("fine", float(a), outcomes)
-    L.require_points("fine")
+        outcomes = yield from L.lockstep(a, 'fine_learning_stage', searches, 'J_m')
+        L.add_points('fine', float(a), outcomes)
+    L.require_points('fine')
 
     # (f) GRNN through the optimal pulse amplitude array
-    return L.finish("paper")
+    return L.finish('paper')
 
 
 def _estimate(L, times) -> int:
@@ -104,7 +107,7 @@ def _estimate(L, times) -> int:
     if L.initial is None:
         if times is None:
             return trial_count_estimate(s)
-        return trial_count_estimate(s, {ch: t for ch, t in times.items()})
+        return trial_count_estimate(s, dict(times.items()))
     window = 2 * s.warm_start_bracket_steps + 1
     n_coarse = s.coarse_accelerations_m_s2().size
     n_fine = s.expanded_accelerations_m_s2().size

@@ -1,4 +1,5 @@
-"""Search strategies for one channel at one reverse acceleration, as generators.
+"""
+Search strategies for one channel at one reverse acceleration, as generators.
 
 Protocol: a search yields a candidate PulseSetting, is sent back the criterion value of that
 candidate (J or J_D, in m), or None when the trial failed twice and the candidate is skipped,
@@ -16,7 +17,7 @@ import numpy as np
 
 from .types import PulseSetting
 
-SearchGen = Generator[PulseSetting, "float | None", "SearchOutcome"]
+SearchGen = Generator[PulseSetting, 'float | None', 'SearchOutcome']
 
 _GOLDEN = 0.5 * (3.0 - math.sqrt(5.0))  # 0.382: golden-section step into the larger side
 _BRACKET_GROWTH = 2.0                   # each bracket expansion step doubles
@@ -57,7 +58,8 @@ class _Book:
 
 def window_sweep(grids: Sequence[np.ndarray], window: Sequence[tuple[int, int]],
                  make: Callable[..., PulseSetting]) -> SearchGen:
-    """Every grid point of an index window, first grid outermost (the paper's sweeps).
+    """
+    Every grid point of an index window, first grid outermost (the paper's sweeps).
 
     With the full window this is the paper's exhaustive sweep. A narrower window (relearning
     around known values) grows by one index on a side while the best point lies on that side's
@@ -97,7 +99,8 @@ def window_sweep(grids: Sequence[np.ndarray], window: Sequence[tuple[int, int]],
 def profile_search(grids: Sequence[np.ndarray], start: Sequence[int],
                    make: Callable[..., PulseSetting],
                    survey_columns: Sequence[int] = ()) -> SearchGen:
-    """Minimum of J_D on a (duration, amplitude) index grid, following its valley.
+    """
+    Minimum of J_D on a (duration, amplitude) index grid, following its valley.
 
     J_D has a narrow valley along A * Td ~ constant (a longer pulse needs a smaller amplitude)
     that runs diagonally through the grid, at a slope that depends on how the grid is scaled;
@@ -155,8 +158,10 @@ def profile_search(grids: Sequence[np.ndarray], start: Sequence[int],
 
 
 def _descend_indices(value, start: int, lo: int, hi: int):
-    """Generator: index of a minimum on lo..hi near start: walk downhill with doubling steps
-    until the criterion rises, then golden section inside that bracket."""
+    """
+    Generator: index of a minimum on lo..hi near start: walk downhill with doubling steps
+    until the criterion rises, then golden section inside that bracket.
+    """
     x = min(max(int(start), lo), hi)
     f_x = yield from value(x)
     direction = 0
@@ -182,8 +187,10 @@ def _descend_indices(value, start: int, lo: int, hi: int):
 
 
 def _golden_indices(value, lo: int, hi: int):
-    """Generator: index of the minimum of a unimodal function on lo..hi (golden section on
-    integers; value(i) is a generator returning the criterion, cached by the caller)."""
+    """
+    Generator: index of the minimum of a unimodal function on lo..hi (golden section on
+    integers; value(i) is a generator returning the criterion, cached by the caller).
+    """
     a, b = lo, hi
     while b - a > 2:
         c = a + int(round(_GOLDEN * (b - a)))
@@ -207,7 +214,8 @@ def _golden_indices(value, lo: int, hi: int):
 def bracket_search(make: Callable[[float], PulseSetting], center: float, step: float,
                    lower: float, upper: float, tolerance: float,
                    max_evaluations: int = 40) -> SearchGen:
-    """Bounded 1-D minimisation of a unimodal criterion, warm-started at center.
+    """
+    Bounded 1-D minimisation of a unimodal criterion, warm-started at center.
 
     Brackets the minimum with center +- step (expanding, doubling, downhill up to the
     bounds), then refines by parabolic interpolation with golden-section fallback (Brent's

@@ -1,4 +1,5 @@
-"""One learning session on a machine, without I/O: what to do next, and what follows from
+"""
+One learning session on a machine, without I/O: what to do next, and what follows from
 what the machine answered.
 
 The session drives a Learner (ask / tell) through the machine's steps. It emits a command;
@@ -78,7 +79,7 @@ class Save:
 @dataclass(frozen=True)
 class Finish:
     state: str                     # SUCCEEDED, ABORTED or CANCELED
-    reason: str = ""
+    reason: str = ''
     resumable: bool = False        # stopped on the machine's account: resume from the trials
     keep_checkpoint: bool = False  # what was told stays (resumable, or the result not kept)
     error: Exception | None = None  # the core's exception, when one ended it
@@ -88,62 +89,66 @@ class Finish:
 # -- what a motion came to ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class MotionOutcome:
-    """succeeded (with the record), refused (the machine ran it not, or ended it without a
+    """
+    succeeded (with the record), refused (the machine ran it not, or ended it without a
     fault: an invalid trial), fault (with its code), or lost (the machine did not answer:
-    no trial can run until it does)."""
+    no trial can run until it does).
+    """
 
     kind: str
     record: ServoRecord | None = None
-    reason: str = ""               # why the motion ended
+    reason: str = ''               # why the motion ended
     fault_code: str | None = None
-    fault_reason: str = ""         # the fault's own reason
+    fault_reason: str = ''         # the fault's own reason
 
     @classmethod
     def succeeded(cls, record: ServoRecord) -> "MotionOutcome":
-        return cls("succeeded", record)
+        return cls('succeeded', record)
 
     @classmethod
     def refused(cls, reason: str) -> "MotionOutcome":
-        return cls("refused", reason=reason)
+        return cls('refused', reason=reason)
 
     @classmethod
     def fault(cls, code: str, fault_reason: str, reason: str) -> "MotionOutcome":
-        return cls("fault", reason=reason, fault_code=code, fault_reason=fault_reason)
+        return cls('fault', reason=reason, fault_code=code, fault_reason=fault_reason)
 
     @classmethod
     def lost(cls, reason: str) -> "MotionOutcome":
-        return cls("lost", reason=reason)
+        return cls('lost', reason=reason)
 
 
 @dataclass
 class LearningSession:
-    """A learner's trials on one machine. home_m: where the machine is put at rest for a
+    """
+    A learner's trials on one machine. home_m: where the machine is put at rest for a
     trial that starts from a reset; start_tolerance_m: a trial ending farther than this
     from its program's end makes the next start from a reset (a slave checks the start
     against the measured position); fault_reset: a trial's TRIAL_FAULTS are reset and the
     trial is invalid (else they stop the learning); on_told(trial, result) after each tell
-    (a checkpoint, progress); note(text): what a driver should tell its people."""
+    (a checkpoint, progress); note(text): what a driver should tell its people.
+    """
 
     learner: Learner
     settings: LearningSettings
-    mode: str = "pulse"
+    mode: str = 'pulse'
     home_m: tuple = (0.0, 0.0)
     start_tolerance_m: float = DEFAULT_START_TOLERANCE_M
     reset_trial_faults: bool = True
-    slave: str = "the slave"       # names in the reasons given
-    plant: str = "the plant"
-    host: str = "the host"
+    slave: str = 'the slave'       # names in the reasons given
+    plant: str = 'the plant'
+    host: str = 'the host'
     on_told: Callable[[Trial, TrialResult], None] | None = None
     note: Callable[[str], None] | None = None
     reset_trials: int = 0          # trials that began with a machine put at rest
     canceled: bool = False
-    stage: str = "preparing"       # preparing, trials, saving, enabling (the driver's), done
+    stage: str = 'preparing'       # preparing, trials, saving, enabling (the driver's), done
     _next_start_m: tuple | None = None   # None: the next trial starts from a reset
     _trial: Trial | None = field(default=None, repr=False)
     _program: MotionProgram | None = field(default=None, repr=False)
     _reset: bool = False
     _learned: LearnedFunctions | None = field(default=None, repr=False)
-    _fault_reason: str = ""
+    _fault_reason: str = ''
 
     @property
     def trial_number(self) -> int:
@@ -168,10 +173,10 @@ class LearningSession:
             self.home_m = tuple(float(v) for v in home_m)
         if start_tolerance_m is not None:
             self.start_tolerance_m = float(start_tolerance_m)
-        self.stage = "trials"
+        self.stage = 'trials'
         return self._next()
 
-    def configured(self, ok: bool, reason: str = ""):
+    def configured(self, ok: bool, reason: str = ''):
         """The machine's answer to Configure: refused pulses make an invalid trial."""
         if self.canceled:
             return self._canceled()
@@ -191,10 +196,10 @@ class LearningSession:
 
     def motion_done(self, outcome: MotionOutcome):
         n = self.trial_number
-        if outcome.kind == "succeeded":
+        if outcome.kind == 'succeeded':
             record, program = outcome.record, self._program
             end = [float(v) for v in program.position_m[-1]]
-            fb = [float(record.columns[f"{a}.position_feedback_m"][-1]) for a in AXES]
+            fb = [float(record.columns[f'{a}.position_feedback_m'][-1]) for a in AXES]
             # The servo holds the program's end point; the next trial starts there if the
             # machine is there.
             near = all(abs(f - e) <= self.start_tolerance_m for f, e in zip(fb, end))
@@ -202,48 +207,50 @@ class LearningSession:
             return self._tell(evaluate_trial(record, self._trial, program))
         # An aborted motion never gives a valid J; what follows depends on why.
         self._next_start_m = None
-        if outcome.kind == "fault":
+        if outcome.kind == 'fault':
             if outcome.fault_code in TRIAL_FAULTS and self.reset_trial_faults:
                 self._fault_reason = outcome.reason
                 return ResetFault(n, outcome.reason)
-            return self.stop(f"trial {n} ended in a fault ({outcome.fault_code}: "
-                             f"{outcome.fault_reason})", fault_latched=True)
-        if outcome.kind == "lost":
+            return self.stop(f'trial {n} ended in a fault ({outcome.fault_code}: '
+                             f'{outcome.fault_reason})', fault_latched=True)
+        if outcome.kind == 'lost':
             # Stop, keeping the trials done, rather than skip them all.
-            return self.stop(f"trial {n} could not run: {outcome.reason}")
+            return self.stop(f'trial {n} could not run: {outcome.reason}')
         return self._tell(evaluate_trial(None, self._trial, self._program, valid=False,
                                          reason=outcome.reason))
 
-    def fault_reset(self, ok: bool, refusal: str = ""):
+    def fault_reset(self, ok: bool, refusal: str = ''):
         """The answer to ResetFault: the trial is invalid, a retry follows; refused: stop."""
         n = self.trial_number
         if not ok:
-            return self.stop(f"the fault of trial {n} was not reset: {refusal}")
+            return self.stop(f'the fault of trial {n} was not reset: {refusal}')
         why = self._fault_reason
-        text = (f"trial {n} ended in a fault, reset by {self.host}; the trial is invalid (a "
-                f"retry follows): {why}")
+        text = (f'trial {n} ended in a fault, reset by {self.host}; the trial is invalid (a '
+                f'retry follows): {why}')
         self.learner.note(text)
         if self.note is not None:
             self.note(text)
         return self._tell(evaluate_trial(None, self._trial, self._program, valid=False,
-                                         reason=f"{why} (fault reset by {self.host})"))
+                                         reason=f'{why} (fault reset by {self.host})'))
 
     def stop(self, reason: str, fault_latched: bool = False):
-        """Stop on the machine's account, keeping what was told: it is not done again.
-        fault_latched: a fault the session may not reset holds the machine."""
+        """
+        Stop on the machine's account, keeping what was told: it is not done again.
+        fault_latched: a fault the session may not reset holds the machine.
+        """
         return Finish(ABORTED, reason, resumable=True, keep_checkpoint=True,
                       fault_latched=fault_latched)
 
-    def friction_state(self, values: dict | None, reason: str = ""):
+    def friction_state(self, values: dict | None, reason: str = ''):
         if values is None:
-            return Finish(ABORTED, f"reading the friction state of {self.plant}: {reason}",
+            return Finish(ABORTED, f'reading the friction state of {self.plant}: {reason}',
                           keep_checkpoint=True)
         return Save(self._learned, dict(values))
 
-    def saved(self, ok: bool, reason: str = ""):
+    def saved(self, ok: bool, reason: str = ''):
         if not ok:
-            return Finish(ABORTED, f"learned, but {reason}", keep_checkpoint=True)
-        self.stage = "done"
+            return Finish(ABORTED, f'learned, but {reason}', keep_checkpoint=True)
+        self.stage = 'done'
         return Finish(SUCCEEDED)
 
     # -- inside --------------------------------------------------------------------------------
@@ -260,14 +267,14 @@ class LearningSession:
         if self._reset:
             self.reset_trials += 1
             if self.reset_trials > 1 and self.note is not None:
-                self.note(f"trial {self.trial_number} starts from a reset machine (the last "
-                          "one did not end within the start tolerance of its end point, or "
-                          "failed)")
+                self.note(f'trial {self.trial_number} starts from a reset machine (the last '
+                          'one did not end within the start tolerance of its end point, or '
+                          'failed)')
         try:
             program = trial_program(trial, self.settings, start_m)
             functions = trial_functions(trial, self.mode)
         except ValueError as exc:
-            return Finish(ABORTED, f"trial {self.trial_number}: {exc}", error=exc)
+            return Finish(ABORTED, f'trial {self.trial_number}: {exc}', error=exc)
         self._trial, self._program = trial, program
         return Configure(functions, self.mode, float(self.settings.rise_time_s),
                          self.trial_number)
@@ -283,25 +290,27 @@ class LearningSession:
         try:
             self._learned = self.learner.result()
         except LearningError as exc:
-            return Finish(ABORTED, f"learning failed: {exc}", error=exc)
-        self.stage = "saving"
+            return Finish(ABORTED, f'learning failed: {exc}', error=exc)
+        self.stage = 'saving'
         return ReadFrictionState()
 
     def _canceled(self):
-        return Finish(CANCELED, "canceled")
+        return Finish(CANCELED, 'canceled')
 
 
 def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | None = None,
-                  progress: Callable | None = None, mode: str = "pulse", *,
+                  progress: Callable | None = None, mode: str = 'pulse', *,
                   resets: Collection[int] = (), invalid: Collection[int] = (),
                   history: list | None = None) -> tuple[LearnedFunctions, Learner]:
-    """A whole learning session on a core ``ServoLoop`` (no ROS): the reference the graph's
+    """
+    A whole learning session on a core ``ServoLoop`` (no ROS): the reference the graph's
     learning supervisor must agree with, and a quick way to study settings.
 
     resets / invalid replay what interrupted a learning on the machine: trials (numbered
     from 1, retries included) that started from a machine put at rest, and trials that gave
     an invalid result (a fault; the next trial then starts from rest, as the session has
-    it). history: a list to which each (trial, result) told is appended."""
+    it). history: a list to which each (trial, result) told is appended.
+    """
     learner = Learner(settings, channels=default_channels(settings.per_direction),
                       initial=initial)
 
@@ -322,7 +331,7 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
         elif isinstance(cmd, RunMotion):
             if cmd.trial in invalid:
                 cmd = session.motion_done(MotionOutcome.refused(
-                    f"trial {cmd.trial} replayed as invalid"))
+                    f'trial {cmd.trial} replayed as invalid'))
             else:
                 record = loop.run(cmd.program, mode=mode, functions=functions,
                                   reset_plant=True if cmd.reset or cmd.trial in resets
