@@ -2,16 +2,15 @@
 The learning session (core, no I/O): the commands it gives and what follows from each
 answer - the policy the supervisor and learn_offline share.
 """
-import pytest
-
 from cnc_friction.core.contour import window_bounds
-from cnc_friction.core.learning import Learner, default_channels
+from cnc_friction.core.learning import default_channels, Learner
 from cnc_friction.core.learning.monitor import learning_necessary
-from cnc_friction.core.learning.session import (Configure, Finish, LearningSession,
+from cnc_friction.core.learning.session import (Configure, Finish, learn_offline, LearningSession,
                                                 MotionOutcome, ReadFrictionState, ResetFault,
-                                                RunMotion, Save, learn_offline)
+                                                RunMotion, Save)
 from cnc_friction.core.runner import MachineConfig, ServoLoop
 from cnc_friction.experiments.reliability import SMALL_LEARNING
+import pytest
 
 
 def _session(**kwargs):

@@ -5,14 +5,14 @@ background thread (``bring_up``; ``Graph`` restarts a node and shuts them down).
 from __future__ import annotations
 
 import atexit
+from collections.abc import Iterable, Mapping
 import threading
 import weakref
-from collections.abc import Iterable, Mapping
 
 import rclpy
 from rclpy.context import Context
 
-from . import MONITOR, PLANT, SLAVE, SUPERVISOR, init_context, make_executor, spin_until
+from . import init_context, make_executor, MONITOR, PLANT, SLAVE, spin_until, SUPERVISOR
 from .learning_supervisor import LearningSupervisor
 from .performance_monitor import PerformanceMonitor
 from .ros_params import parameter
@@ -33,7 +33,7 @@ def _context(context: Context | None) -> tuple[Context, bool]:
     return context, True
 
 
-_LIVE_GRAPHS: "weakref.WeakSet[Graph]" = weakref.WeakSet()
+_LIVE_GRAPHS: 'weakref.WeakSet[Graph]' = weakref.WeakSet()
 
 
 @atexit.register
@@ -185,8 +185,8 @@ def bring_up(namespace: str = '', context: Context | None = None,
     try:
         for name, cls in NODE_CLASSES.items():
             kwargs[name] = {'context': context, 'namespace': namespace,
-                                'parameter_overrides': _overrides(overrides.get(name)),
-                                'cli_args': cli_args}
+                            'parameter_overrides': _overrides(overrides.get(name)),
+                            'cli_args': cli_args}
             node = cls(**kwargs[name])
             nodes[name] = node
             executor.add_node(node)

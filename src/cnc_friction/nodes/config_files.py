@@ -11,7 +11,7 @@ import rclpy
 from rclpy.context import Context
 
 from . import MONITOR, NODE_NAMES, PLANT, SLAVE, SUPERVISOR
-from .bring_up import NODE_CLASSES, _context
+from .bring_up import _context, NODE_CLASSES
 
 
 _BUILT_IN_PARAMETERS = ('use_sim_time', 'start_type_description_service')

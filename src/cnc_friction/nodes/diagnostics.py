@@ -4,8 +4,8 @@ units in the keys (what ``/diagnostics`` carries).
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
+import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -79,5 +79,3 @@ def read_axis_status(status: DiagnosticStatus) -> dict[str, float]:
         except ValueError:
             pass
     return out
-
-

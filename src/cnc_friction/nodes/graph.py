@@ -22,9 +22,9 @@ import contextlib
 
 from rclpy.context import Context
 
-from .bring_up import NODE_CLASSES, Graph, bring_up  # noqa: F401
+from .bring_up import bring_up, Graph, NODE_CLASSES  # noqa: F401
 from .config_files import config_yaml, default_parameters, main, write_config  # noqa: F401
-from .graph_client import SUPERVISOR_TRIGGERS, GraphClient  # noqa: F401
+from .graph_client import GraphClient, SUPERVISOR_TRIGGERS  # noqa: F401
 
 
 @contextlib.contextmanager
@@ -40,7 +40,7 @@ def running_graph(namespace: str = '', context: Context | None = None,
         try:
             if not client.wait_for_graph(timeout_s):
                 raise TimeoutError(f"the graph in {namespace or '/'} did not come up within "
-                                   f"{timeout_s:g} s")
+                                   f'{timeout_s:g} s')
             yield graph, client
         finally:
             client.close()

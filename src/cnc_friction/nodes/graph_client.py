@@ -5,14 +5,14 @@ the client's executor until its answer arrives or its timeout passes (TimeoutErr
 from __future__ import annotations
 
 import collections
+from collections.abc import Iterable, Mapping
 import itertools
 import time
 import uuid
-from collections.abc import Iterable, Mapping
 
-import rclpy
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParametersAtomically
+import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
@@ -20,23 +20,22 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ..core.compensation import PulseFunctions
-from ..core.learning import LearnedFunctions
-from ..core.persistence import PersistenceError, load_learned
-from ..core.record import ServoRecord
-from ..core.strict_json import null_to_nan
-from ..core.trajectory import MotionProgram
-from . import (LATCHED_READER_QOS, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS, PROGRAM_RESEND_S,
-               SLAVE, SUPERVISOR, make_executor)
+from . import (LATCHED_READER_QOS, make_executor, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS,
+               PROGRAM_RESEND_S, SLAVE, SUPERVISOR)
 from . import messages
-from .bring_up import Graph, _context
+from .bring_up import _context, Graph
 from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
 from .record_stream import RecordStream
 from .ros_params import parameter, pulse_function_values
+from ..core.compensation import PulseFunctions
+from ..core.learning import LearnedFunctions
+from ..core.persistence import load_learned, PersistenceError
+from ..core.record import ServoRecord
+from ..core.strict_json import null_to_nan
+from ..core.trajectory import MotionProgram
 
 SUPERVISOR_TRIGGERS = ('run_test', 'set_compensation', 'evaluate', 'start_learning',
                        'cancel_learning', 'enable_compensation')
-
 
 
 def _keep_last(table: dict, n: int = 50) -> None:
@@ -349,7 +348,7 @@ class GraphClient:
         self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
         self.spin_until(lambda: False, 0.05)
 
-    # -- supervisor --------------------------------------------------------------------------------
+    # -- supervisor -------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:
         """
         Call a Trigger service: "run_test", "set_compensation", "evaluate",
@@ -408,7 +407,7 @@ class GraphClient:
 
         if not self.spin_until(finished, timeout_s):
             raise TimeoutError(f"learning {wanted or '(none seen)'} did not end within "
-                               f"{timeout_s} s")
+                               f'{timeout_s} s')
         return dict(self._states[SUPERVISOR])
 
     def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
@@ -424,7 +423,7 @@ class GraphClient:
         kept = load_learned(state['functions_file'])
         if kept.learned_at != state['functions_learned_at']:
             raise PersistenceError(f"{state['functions_file']} was learned at "
-                                   f"{kept.learned_at}, the supervisor uses functions learned "
+                                   f'{kept.learned_at}, the supervisor uses functions learned '
                                    f"at {state['functions_learned_at']}")
         return kept.learned
 

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import os
 
-from ..core.learning import channel_key
-from ..core.learning.trials import learned_pulse_functions
-from ..core.persistence import KeptFunctions, PersistenceError, load_learned
-from ..core.record import AXES
 from . import SLAVE
 from .ros_params import pulse_function_values
+from ..core.learning import channel_key
+from ..core.learning.trials import learned_pulse_functions
+from ..core.persistence import KeptFunctions, load_learned, PersistenceError
+from ..core.record import AXES
 
 HOME_ENV = 'CNC_FRICTION_HOME'
 
@@ -24,8 +24,6 @@ def default_functions_file(namespace: str, mode: str) -> str:
     home = os.environ.get(HOME_ENV) or os.path.join(os.path.expanduser('~'), '.cnc_friction')
     machine = namespace.strip('/') or 'default'
     return os.path.join(home, machine, f'learned_{mode}.json')
-
-
 
 
 class KeptFunctionsFile:

@@ -13,18 +13,18 @@ import time
 
 from std_srvs.srv import Trigger
 
+from . import PLANT, SLAVE, SUPERVISOR
+from .messages import ABORTED, CANCELED, EXECUTING, SUCCEEDED
+from .motion_runner import MotionRun
+from .ros_params import pulse_function_values
 from ..core import params as core_params
-from ..core.learning import LearningSettings, Learner, channel_key, default_channels
-from ..core.learning.checkpoint import LearningCheckpoint, checkpoint_path
+from ..core.learning import channel_key, default_channels, Learner, LearningSettings
+from ..core.learning.checkpoint import checkpoint_path, LearningCheckpoint
 from ..core.learning.session import (Configure, Finish, LearningSession, MotionOutcome,
                                      ReadFrictionState, ResetFault, RunMotion, Save)
 from ..core.persistence import save_learned
 from ..core.plant import WorktableParams
 from ..core.record import AXES
-from . import PLANT, SLAVE, SUPERVISOR
-from .messages import ABORTED, CANCELED, EXECUTING, SUCCEEDED
-from .motion_runner import MotionRun
-from .ros_params import pulse_function_values
 
 # Slave parameters a learning changes and puts back when it is canceled or fails.
 _RESTORED = tuple(pulse_function_values(None)) + ('compensation.mode',
@@ -74,8 +74,6 @@ class _Learning:
         return 'enabling' if self.enabling else self.session.stage
 
 
-
-
 class LearningRuns:
     """The learning in flight (``_learning``): its services, its start, every step."""
 
@@ -93,7 +91,7 @@ class LearningRuns:
                 'reset_trials': L.session.reset_trials,
                 'notes': list(progress.notes[-5:])}
 
-    # -- learning ----------------------------------------------------------------------------------
+    # -- learning ---------------------------------------------------------------------------------
     def _on_start_learning(self, request, response):
         try:
             reason, text = self._start_learning('start_learning',
@@ -135,7 +133,7 @@ class LearningRuns:
             elif slave.get('fault'):
                 f = slave['fault']
                 reason = (f"{SLAVE} has a fault latched ({f.get('code')}: {f.get('reason')}); "
-                          "reset it first")
+                          'reset it first')
             elif slave.get('state') == EXECUTING:
                 reason = f"a motion ({slave.get('motion_id')}) is running on {SLAVE}"
         if reason is None:

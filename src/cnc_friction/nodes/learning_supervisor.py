@@ -35,23 +35,23 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
+               run_node, SLAVE, STREAM_QOS, SUPERVISOR)
+from . import messages
+from .kept_functions import default_functions_file, HOME_ENV, KeptFunctionsFile  # noqa: F401
+from .learning_run import (_Learning, learning_parameter_values, LEARNING_PREFIX,  # noqa: F401
+                           LearningRuns)
+from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
+from .motion_runner import MotionRun, MotionRunner, summary
+from .record_stream import RecordStream
+from .ros_params import NodeParameters, parameter
+from .service_calls import ServiceCall, ServiceCalls, ServiceClients  # noqa: F401
 from ..core import trajectory as core_trajectory
 from ..core.compensation import MODES
 from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
 from ..core.record import AXES
-from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
-               SLAVE, STREAM_QOS, SUPERVISOR, run_node)
-from . import messages
-from .kept_functions import HOME_ENV, KeptFunctionsFile, default_functions_file  # noqa: F401
-from .learning_run import (LEARNING_PREFIX, LearningRuns, _Learning,  # noqa: F401
-                           learning_parameter_values)
-from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
-from .motion_runner import MotionRun, MotionRunner, summary
-from .record_stream import RecordStream
-from .ros_params import NodeParameters, parameter
-from .service_calls import ServiceCall, ServiceCalls, ServiceClients  # noqa: F401
 
 TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
 PULSE_MODES = ('pulse', 'position_pulse')
@@ -79,7 +79,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
               choices=MODES)
         p.add('service_timeout_s', 5.0, 'wait for an answer of another node (s)', 0.1, 600.0)
         p.add('result_timeout_s', 30.0, "wait for the monitor's indicators (or the record) "
-              "after the slave finished (s)", 0.1, 600.0)
+              'after the slave finished (s)', 0.1, 600.0)
         p.add('slave_timeout_s', 5.0, f'a motion of which {SLAVE} says nothing for this long '
               'ends ABORTED (it reports at least every 0.5 s while executing) (s)', 1.0, 600.0)
         p.add('trial_fault_reset', True, 'a learning trial that ends in a following_error or '
@@ -294,8 +294,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
             self._renew_client(client)
         self._check_run(time.monotonic())
 
-
-    # -- test motions ------------------------------------------------------------------------------
+    # -- test motions -----------------------------------------------------------------------------
     def test_program(self):
         """The MotionProgram the test.* parameters describe (ValueError when impossible)."""
         p = self.params
@@ -482,6 +481,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
             self._publish_state(reason=f'{trigger}: learning not started: {reason}')
         else:
             self.get_logger().info(f'{trigger}: {text}')
+
 
 def _finite(value) -> float | None:
     try:

@@ -23,24 +23,27 @@ the slave and the graph client publish and take the CDR bytes of these same mess
 from __future__ import annotations
 
 import array
+from collections.abc import Iterable, Mapping
 import json
 import math
 import struct
-from collections.abc import Iterable, Mapping
 from typing import Any, NamedTuple
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
+import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+# Diagnostics live in diagnostics.py; their names stay reachable here for the nodes.
+from .diagnostics import (axis_status, diagnostic_array, DIAGNOSTIC_KEYS,  # noqa: F401
+                          diagnostic_value, LEVELS, node_status, read_axis_status)
 from ..core import strict_json
 from ..core import trajectory as core_trajectory
 from ..core import validation as core_validation
 from ..core.record import AXES
-from ..core.record_assembly import SAMPLE_COLUMNS, MotionAssembly, RecordAssembler  # noqa: F401
+from ..core.record_assembly import MotionAssembly, RecordAssembler, SAMPLE_COLUMNS  # noqa: F401
 # Motion states of the slave and the supervisor (the ROS 2 "long task without actions"
 # pattern: a Trigger starts, a latched state reports), in the states' fields.
 from ..core.states import (ABORTED, CANCELED, EXECUTING, FINAL_STATES,  # noqa: F401
@@ -48,7 +51,6 @@ from ..core.states import (ABORTED, CANCELED, EXECUTING, FINAL_STATES,  # noqa: 
 
 JOINT_NAMES = list(AXES)
 NS_PER_S = 1_000_000_000
-
 
 
 # ------------------------------------------------------------------------------ time stamps
@@ -663,8 +665,3 @@ def read_json(msg_or_text) -> dict:
     if not isinstance(obj, dict):
         raise ValueError('expected a JSON object')
     return obj
-
-
-# Diagnostics live in diagnostics.py; their names stay reachable here for the nodes.
-from .diagnostics import (DIAGNOSTIC_KEYS, LEVELS, axis_status, diagnostic_array,  # noqa: E402,F401
-                          diagnostic_value, node_status, read_axis_status)

@@ -6,22 +6,22 @@ silent slave.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import time
-from collections.abc import Callable
 
 from rcl_interfaces.srv import SetParameters
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import messages
+from . import MONITOR, PLANT, PROGRAM_RESEND_S, SLAVE
+from .messages import ABORTED, EXECUTING, SUCCEEDED
+from .ros_params import parameter
 from ..core.indicators import INDICATOR_KEYS
 from ..core.record import AXES
 from ..core.strict_json import null_to_nan
-from . import MONITOR, PLANT, PROGRAM_RESEND_S, SLAVE
-from . import messages
-from .messages import ABORTED, EXECUTING, SUCCEEDED
-from .ros_params import parameter
 
 RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
 PROGRAM_SENDS = 10
@@ -59,8 +59,6 @@ class MotionRun:
         self.last_heard = 0.0            # when the slave last reported this motion
         self.reset_retry_until = None    # resets refused on a gone slave's word: retried
         self.retry_at = 0.0              # until then, every RESET_RETRY_S
-
-
 
 
 class MotionRunner:
@@ -168,8 +166,8 @@ class MotionRunner:
                 # motion we know has ended: ask again shortly.
                 if first:
                     self.get_logger().info(
-                        f"{PLANT} refused the reset: it still has {SLAVE} executing {running} "
-                        f"(a slave restarted?); asking again for up to "
+                        f'{PLANT} refused the reset: it still has {SLAVE} executing {running} '
+                        f'(a slave restarted?); asking again for up to '
                         f"{self.params['service_timeout_s']:g} s")
                 run.phase, run.retry_at = 'reset_wait', now + RESET_RETRY_S
                 return

@@ -17,8 +17,8 @@ duration function) are flat parameters ``pulse.<channel>.amplitude.*`` and
 from __future__ import annotations
 
 import array
-import math
 from collections.abc import Callable
+import math
 from typing import Any
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -119,7 +119,7 @@ class _Group:
 class Proposed:
     """What the parameters would be after a proposed change (for cross-parameter checks)."""
 
-    def __init__(self, owner: "NodeParameters", groups: dict, extras: dict):
+    def __init__(self, owner: 'NodeParameters', groups: dict, extras: dict):
         self._owner = owner
         self._groups = groups
         self._extras = extras

@@ -4,9 +4,9 @@ deadline per attempt, retried, and a client renewed when its last call got no an
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 import time
-from collections.abc import Callable
 
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
@@ -119,8 +119,6 @@ class ServiceCalls:
 
     def __len__(self) -> int:
         return len(self._calls)
-
-
 
 
 class ServiceClients:

@@ -23,28 +23,28 @@ from __future__ import annotations
 import math
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.node import Node
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import (CLOCK_MODES, DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, run_node,
+               SLAVE, STREAM_QOS)
+from . import messages
+from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
+from .ros_params import (declare_pulse_parameters, NodeParameters, pulse_channel_names,
+                         pulse_functions_from_values)
 from ..core.compensation import CompensationParams
 from ..core.controller import ControllerParams
 from ..core.observer_tuning import observer_bandwidth_rad_s
 from ..core.plant import WorktableParams
 from ..core.runner import MachineConfig
-from ..core.safety import STALE_FEEDBACK, SafetyParams
+from ..core.safety import SafetyParams, STALE_FEEDBACK
 from ..core.servo import ServoController
 from ..core.validation import MotionLimits, validate_program
-from . import (CLOCK_MODES, DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, SLAVE,
-               STREAM_QOS, run_node)
-from . import messages
-from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
-from .ros_params import (NodeParameters, declare_pulse_parameters, pulse_channel_names,
-                         pulse_functions_from_values)
 
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
 CONNECTION_CHECK_PERIOD_S = 0.1
@@ -85,7 +85,7 @@ class SlaveController(Node):
         p.add_dataclass('safety', SafetyParams(), prefix='safety.')
         p.add('block_size', 100, 'servo samples per ~/servo_samples message', 1, 100000)
         p.add('clock_mode', 'lock_step', "the plant's clock: real_time adds the stale "
-              "feedback check (in lock step the plant waits, feedback is never stale)",
+              'feedback check (in lock step the plant waits, feedback is never stale)',
               choices=CLOCK_MODES, read_only=True)
         p.add('lock_step_feedback_timeout_s', 5.0, 'lock_step: a motion that gets no new '
               'feedback for this long (wall time; the plant answers in microseconds) ends '
@@ -215,7 +215,7 @@ class SlaveController(Node):
 
     def _state_fields(self) -> dict:
         fault = self.servo.fault
-        return {# The motion the servo executes now, whatever motion this state is about (a
+        return {  # The motion the servo executes now, whatever motion this state is about (a
                 # refusal's state names the refused one): the plant's reset interlock.
                 'executing_motion_id': self._motion['motion_id'] if self._running else '',
                 'compensation_mode': self.params['compensation'].mode,

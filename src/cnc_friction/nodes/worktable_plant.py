@@ -30,10 +30,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..core.plant import Worktable, WorktableParams
-from . import CLOCK_MODES, CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, SLAVE, run_node
+from . import CLOCK_MODES, CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, run_node, SLAVE
 from . import messages
 from .ros_params import NodeParameters
+from ..core.plant import Worktable, WorktableParams
 
 
 # Worktable.set_params takes every physical parameter on the running plant (friction, drift,

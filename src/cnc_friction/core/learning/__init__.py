@@ -9,11 +9,11 @@ docs/method-learning.md.
 """
 from .learner import Learner
 from .monitor import AxisMonitors, OnlineMonitor
-from .search import SearchOutcome, bracket_search, profile_search, window_sweep
-from .settings import LEARNERS, LearningSettings, expand_accelerations, trial_count_estimate
-from .types import (STAGES, Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
-                    LearningError, LearningProgress, PulseSetting, Trial, TrialResult,
-                    channel_key, default_channels, parse_channel_key)
+from .search import bracket_search, profile_search, SearchOutcome, window_sweep
+from .settings import expand_accelerations, LEARNERS, LearningSettings, trial_count_estimate
+from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
+                    LearnedFunctions, LearningError, LearningProgress, parse_channel_key,
+                    PulseSetting, STAGES, Trial, TrialResult)
 
 __all__ = [
     'AxisMonitors', 'Learner', 'OnlineMonitor', 'SearchOutcome', 'bracket_search',

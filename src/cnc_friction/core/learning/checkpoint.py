@@ -12,15 +12,15 @@ dropped on resume; the file is rewritten with the good lines before appending ag
 """
 from __future__ import annotations
 
+from collections.abc import Iterable
 import dataclasses
 import json
 import math
 import os
-from collections.abc import Iterable
 
 from .learner import Learner
-from .types import (ChannelResult, LearnedFunctions, PulseSetting, Trial, TrialResult,
-                    channel_key, parse_channel_key)
+from .types import (channel_key, ChannelResult, LearnedFunctions, parse_channel_key, PulseSetting,
+                    Trial, TrialResult)
 
 FORMAT = 'cnc_friction.learning_checkpoint'
 VERSION = 1

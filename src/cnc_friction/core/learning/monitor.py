@@ -4,8 +4,8 @@ necessary?
 """
 from __future__ import annotations
 
-import math
 from collections import deque
+import math
 
 
 class OnlineMonitor:

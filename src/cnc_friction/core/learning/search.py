@@ -8,10 +8,10 @@ the optimum. The learner runs the searches of all channels side by side, one tri
 """
 from __future__ import annotations
 
-import itertools
-import math
 from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
+import itertools
+import math
 
 import numpy as np
 

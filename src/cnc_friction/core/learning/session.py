@@ -25,16 +25,16 @@ from __future__ import annotations
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 
+from .learner import Learner
+from .settings import LearningSettings
+from .trials import evaluate_trial, trial_functions, trial_program
+from .types import default_channels, LearnedFunctions, LearningError, Trial, TrialResult
 from ..compensation import PulseFunctions
 from ..record import AXES, ServoRecord
 from ..safety import CURRENT_SATURATION, FOLLOWING_ERROR
 from ..states import ABORTED, CANCELED, SUCCEEDED
 from ..trajectory import MotionProgram
 from ..validation import MotionLimits
-from .learner import Learner
-from .settings import LearningSettings
-from .trials import evaluate_trial, trial_functions, trial_program
-from .types import LearnedFunctions, LearningError, Trial, TrialResult, default_channels
 
 # Faults a learning trial itself may cause (its pulses, its motion): reset and the trial
 # taken as invalid. An emergency stop, lost or bad feedback stop the learning.
@@ -102,19 +102,19 @@ class MotionOutcome:
     fault_reason: str = ''         # the fault's own reason
 
     @classmethod
-    def succeeded(cls, record: ServoRecord) -> "MotionOutcome":
+    def succeeded(cls, record: ServoRecord) -> 'MotionOutcome':
         return cls('succeeded', record)
 
     @classmethod
-    def refused(cls, reason: str) -> "MotionOutcome":
+    def refused(cls, reason: str) -> 'MotionOutcome':
         return cls('refused', reason=reason)
 
     @classmethod
-    def fault(cls, code: str, fault_reason: str, reason: str) -> "MotionOutcome":
+    def fault(cls, code: str, fault_reason: str, reason: str) -> 'MotionOutcome':
         return cls('fault', reason=reason, fault_code=code, fault_reason=fault_reason)
 
     @classmethod
-    def lost(cls, reason: str) -> "MotionOutcome":
+    def lost(cls, reason: str) -> 'MotionOutcome':
         return cls('lost', reason=reason)
 
 
@@ -192,7 +192,7 @@ class LearningSession:
     def configure_lost(self, reason: str):
         """Configure got no answer: the machine is gone, so no trial can run."""
         return self.stop(f"trial {self.trial_number}: {self.slave} did not answer the trial's "
-                         f"parameters: {reason}")
+                         f'parameters: {reason}')
 
     def motion_done(self, outcome: MotionOutcome):
         n = self.trial_number
