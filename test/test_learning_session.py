@@ -1,6 +1,7 @@
 """
-The learning session (core, no I/O): the commands it gives and what follows from each
-answer - the policy the supervisor and learn_offline share.
+The learning session (core, no I/O): the commands it gives and what follows from each answer.
+
+That is the policy the supervisor and learn_offline share.
 """
 from cnc_friction.core.contour import window_bounds
 from cnc_friction.core.learning import default_channels, Learner

@@ -68,7 +68,7 @@ SPIN_PERIOD_S = 0.1
 
 def make_executor(context=None):
     """
-    The executor every node and the graph client use.
+    Return the executor every node and the graph client use.
 
     rclpy 7.1.6's EventsExecutor (C++) runs lock step about 5x faster than the
     SingleThreadedExecutor here. Checked in this rclpy: subscriptions, services, clients,
@@ -85,8 +85,9 @@ def make_executor(context=None):
 
 def spin_until(executor, context, stop: threading.Event | None = None) -> None:
     """
-    Spin until the context shuts down or ``stop`` is set (noticed within about
-    SPIN_PERIOD_S).
+    Spin until the context shuts down or ``stop`` is set.
+
+    ``stop`` is noticed within about SPIN_PERIOD_S.
     """
     spin_once, monotonic = executor.spin_once, time.monotonic
     timeout = SPIN_PERIOD_S / 2
@@ -100,8 +101,9 @@ def spin_until(executor, context, stop: threading.Event | None = None) -> None:
 
 def init_context(context=None, args=None, domain_id: int | None = None) -> None:
     """
-    ``rclpy.init``, with discovery on this computer unless the environment says otherwise
-    (two computers: README). The middleware reads ROS_AUTOMATIC_DISCOVERY_RANGE when the
+    Call ``rclpy.init``, with discovery on this computer unless the environment says otherwise.
+
+    Two computers: README. The middleware reads ROS_AUTOMATIC_DISCOVERY_RANGE when the
     context initialises, so it is set here, not when this package is imported.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -1,6 +1,8 @@
 """
-Bring-up of the node graph in one process: the four nodes on one executor, spun by a
-background thread (``bring_up``; ``Graph`` restarts a node and shuts them down).
+Bring-up of the node graph in one process: the four nodes on one executor.
+
+They are spun by a background thread (``bring_up``; ``Graph`` restarts a node and shuts
+them down).
 """
 from __future__ import annotations
 
@@ -111,8 +113,9 @@ class Graph:
 
     def restart_node(self, name: str, parameter_overrides: Mapping | None = None):
         """
-        Destroy one node and start a new one of the same class and arguments (a node
-        restart, e.g. of the supervisor in the middle of a learning); returns the new node.
+        Destroy one node and start a new one of the same class and arguments; return the new node.
+
+        A node restart, e.g. of the supervisor in the middle of a learning.
 
         The graph stops spinning meanwhile. The executor stays: the EventsExecutor queues
         the events of messages that arrive while it does not spin, a new one would never

@@ -1,6 +1,8 @@
 """
-config/<node>.yaml: every parameter of a node at its default, described, read through the
-node's public parameter API (``python -m cnc_friction.nodes.graph --write-config config``).
+config/<node>.yaml: every parameter of a node at its default, described.
+
+Read through the node's public parameter API
+(``python -m cnc_friction.nodes.graph --write-config config``).
 """
 from __future__ import annotations
 
@@ -71,7 +73,7 @@ def _yaml_value(value) -> str:
 
 
 def config_yaml(node_name: str) -> str:
-    """The text of config/<node>.yaml: every parameter at its default, described."""
+    """Return the text of config/<node>.yaml: every parameter at its default, described."""
     lines = [f'# {line}' for line in _CONFIG_HEADERS[node_name]]
     lines += ['# Generated: python -m cnc_friction.nodes.graph --write-config config',
               "# '/**/' matches the node in any namespace (-r __ns:=/cnc1).",

@@ -1,6 +1,7 @@
 """
-diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own, with the
-units in the keys (what ``/diagnostics`` carries).
+diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own.
+
+With the units in the keys (what ``/diagnostics`` carries).
 """
 from __future__ import annotations
 
@@ -44,7 +45,7 @@ def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, m
 
 
 def diagnostic_value(value) -> str:
-    """A KeyValue value: numbers as numeric strings, the rest as text."""
+    """Return a KeyValue value: numbers as numeric strings, the rest as text."""
     if value is None:
         return ''
     if isinstance(value, bool):
@@ -56,7 +57,7 @@ def diagnostic_value(value) -> str:
 
 def node_status(name: str, hardware_id: str, level: int, message: str,
                 values: Iterable[tuple[str, Any]]) -> DiagnosticStatus:
-    """A node's status: (key, value) pairs, units in the keys."""
+    """Return a node's status: (key, value) pairs, units in the keys."""
     status = DiagnosticStatus(level=level, name=name, hardware_id=hardware_id,
                               message=message)
     status.values = [KeyValue(key=k, value=diagnostic_value(v)) for k, v in values]

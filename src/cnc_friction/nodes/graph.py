@@ -1,7 +1,8 @@
 """
-Bring-up of the node graph in one process, and a synchronous client for it: the names a
-user needs, from bring_up.py (the nodes on one executor), graph_client.py (the client) and
-config_files.py (config/*.yaml from the nodes' defaults).
+Bring-up of the node graph in one process, and a synchronous client for it.
+
+The names a user needs, from bring_up.py (the nodes on one executor), graph_client.py (the
+client) and config_files.py (config/*.yaml from the nodes' defaults).
 
     graph = bring_up(namespace="/cnc1")            # four nodes, one executor, one thread
     with GraphClient("/cnc1") as client:
@@ -31,8 +32,10 @@ from .graph_client import GraphClient, SUPERVISOR_TRIGGERS  # noqa: F401
 def running_graph(namespace: str = '', context: Context | None = None,
                   timeout_s: float = 20.0, **bring_up_kwargs):
     """
-    ``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``); both closed on
-    exit. Yields (graph, client); TimeoutError when the graph does not come up in time.
+    Run ``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``).
+
+    Both are closed on exit. Yields (graph, client); TimeoutError when the graph does not come
+    up in time.
     """
     graph = bring_up(namespace, context, **bring_up_kwargs)
     try:

@@ -1,6 +1,8 @@
 """
-A synchronous host-side client of one machine's graph (its own node): every call spins
-the client's executor until its answer arrives or its timeout passes (TimeoutError).
+A synchronous host-side client of one machine's graph (its own node).
+
+Every call spins the client's executor until its answer arrives or its timeout passes
+(TimeoutError).
 """
 from __future__ import annotations
 
@@ -103,8 +105,10 @@ class GraphClient:
 
     def _started(self, since: int, task: str, field: str, timeout_s: float) -> str | None:
         """
-        ``field`` of the first supervisor state after number ``since`` that shows
-        ``task`` EXECUTING (the task a trigger just started), None if none came in time.
+        Return ``field`` of the first state after number ``since`` that shows ``task`` EXECUTING.
+
+        The state is the supervisor's; ``task`` is the task a trigger just started. None if none
+        came in time.
         """
         def found():
             return next((s.get(field) for n, s in self._supervisor_log
@@ -159,8 +163,9 @@ class GraphClient:
     # -- graph ---------------------------------------------------------------------------------
     def wait_for_graph(self, timeout_s: float = 10.0, nodes: Iterable[str] = NODE_NAMES) -> bool:
         """
-        True once the named nodes are up and connected (services, topics, latched states;
-        the supervisor has seen the slave).
+        Return True once the named nodes are up and connected.
+
+        Services, topics, latched states; the supervisor has seen the slave.
         """
         nodes = set(nodes)
         samples_topic = self._fq(f'{SLAVE}/servo_samples')
@@ -199,8 +204,9 @@ class GraphClient:
 
     def state(self, settle_s: float = 0.05) -> dict:
         """
-        The latest latched states: node name -> JSON object (slave motion state,
-        supervisor state, monitor's last indicators).
+        Return the latest latched states: node name -> JSON object.
+
+        Slave motion state, supervisor state, monitor's last indicators.
         """
         self.spin_until(lambda: False, settle_s)
         return {k: dict(v) for k, v in self._states.items()}
@@ -242,8 +248,9 @@ class GraphClient:
     def set_compensation(self, mode: str | None = None, functions: PulseFunctions | None = None,
                          timeout_s: float = 5.0) -> None:
         """
-        Mode and/or pulse functions on the slave in one atomic set (functions replace all
-        channels; channels they lack are emptied).
+        Set mode and/or pulse functions on the slave in one atomic set.
+
+        Functions replace all channels; channels they lack are emptied.
         """
         values = {}
         if functions is not None:
@@ -274,8 +281,9 @@ class GraphClient:
                    timeout_s: float | None = None, contour: str | None = None
                    ) -> tuple[ServoRecord, dict]:
         """
-        Execute ``program`` on the machine; (record from the sample blocks, the monitor's
-        indicators).
+        Execute ``program`` on the machine.
+
+        Returns (record from the sample blocks, the monitor's indicators).
 
         mode / functions: set on the slave first (None: leave as they are); reset: put the
         plant at rest at the program's start with the noise re-seeded, so the motion repeats
@@ -325,11 +333,12 @@ class GraphClient:
     def send_program(self, msg: JointTrajectory | bytes, motion_id: str,
                      timeout_s: float = 10.0) -> None:
         """
-        Publish a program (a JointTrajectory, or its serialized bytes, whose descriptor
-        names ``motion_id``) until the slave reports the motion, without waiting for its end:
-        a program sent before the slave has discovered this publisher is lost (volatile QoS),
-        and a repeat is harmless (the slave recognises the motion id). TimeoutError when the
-        slave does not listen or take it within ``timeout_s``.
+        Publish a program until the slave reports the motion, without waiting for its end.
+
+        The program is a JointTrajectory, or its serialized bytes, whose descriptor names
+        ``motion_id``. A program sent before the slave has discovered this publisher is lost
+        (volatile QoS), and a repeat is harmless (the slave recognises the motion id).
+        TimeoutError when the slave does not listen or take it within ``timeout_s``.
         """
         end = time.monotonic() + timeout_s
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
@@ -351,9 +360,11 @@ class GraphClient:
     # -- supervisor -------------------------------------------------------------------------------
     def trigger(self, service: str, timeout_s: float = 5.0) -> tuple[bool, str]:
         """
-        Call a Trigger service: "run_test", "set_compensation", "evaluate",
-        "start_learning", "cancel_learning", "enable_compensation" (supervisor),
-        "get_indicators" (monitor), "emergency_stop", "reset_fault" (slave).
+        Call a Trigger service.
+
+        "run_test", "set_compensation", "evaluate", "start_learning", "cancel_learning",
+        "enable_compensation" (supervisor), "get_indicators" (monitor), "emergency_stop",
+        "reset_fault" (slave).
         """
         response = self._call(self._triggers[service], Trigger.Request(), timeout_s)
         return response.success, response.message
@@ -364,8 +375,10 @@ class GraphClient:
 
     def start_learning(self, timeout_s: float = 5.0) -> tuple[bool, str]:
         """
-        ~/start_learning: (started, message); the message names the learning id
-        wait_learning waits for. Settings: the supervisor's learning.* parameters.
+        Call ~/start_learning: (started, message).
+
+        The message names the learning id wait_learning waits for. Settings: the supervisor's
+        learning.* parameters.
         """
         since = self._supervisor_seq
         ok, text = self.trigger('start_learning', timeout_s)
@@ -384,10 +397,11 @@ class GraphClient:
     def wait_learning(self, timeout_s: float = 3600.0, on_progress=None,
                       learning_id: str | None = None) -> dict:
         """
-        Wait until a learning ends; its final supervisor state (SUCCEEDED, ABORTED or
-        CANCELED). learning_id: default the one this client started last, else the one
-        the state shows. on_progress(state) is called with every new state meanwhile.
-        TimeoutError when timeout_s passes.
+        Wait until a learning ends; return its final supervisor state.
+
+        The final state: SUCCEEDED, ABORTED or CANCELED. learning_id: default the one this client
+        started last, else the one the state shows. on_progress(state) is called with every new
+        state meanwhile. TimeoutError when timeout_s passes.
         """
         wanted = learning_id or self._learning_id
         seen = -1
@@ -412,8 +426,10 @@ class GraphClient:
 
     def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
         """
-        The functions the supervisor has in use (None: none), read from the file its
-        state names; a file that changed since (another learned_at) is an error.
+        Return the functions the supervisor has in use (None: none).
+
+        They are read from the file its state names; a file that changed since (another
+        learned_at) is an error.
         """
         if not self.spin_until(lambda: SUPERVISOR in self._states, timeout_s):
             raise TimeoutError(f'no state from {SUPERVISOR}')
@@ -429,8 +445,10 @@ class GraphClient:
 
     def evaluate(self, wait: bool = True, timeout_s: float = 300.0) -> dict:
         """
-        ~/evaluate: the test motion, J against J_r. With wait, the final state
-        (``learning_necessary``, ``last_J_um``, ``indicators``); RuntimeError when refused.
+        Call ~/evaluate: the test motion, J against J_r.
+
+        With wait, the final state (``learning_necessary``, ``last_J_um``, ``indicators``);
+        RuntimeError when refused.
         """
         end = time.monotonic() + timeout_s
         since = self._supervisor_seq

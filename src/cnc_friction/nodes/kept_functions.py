@@ -1,6 +1,8 @@
 """
-The learned functions a host node keeps (a mixin of the learning supervisor): which file,
-loading it (a refused file is reported, never used), and pushing it to the slave.
+The learned functions a host node keeps (a mixin of the learning supervisor).
+
+Which file, loading it (a refused file is reported, never used), and pushing it to the
+slave.
 """
 from __future__ import annotations
 
@@ -18,8 +20,10 @@ HOME_ENV = 'CNC_FRICTION_HOME'
 
 def default_functions_file(namespace: str, mode: str) -> str:
     """
+    Return the default functions file: one file per machine and compensation mode.
+
     ``$CNC_FRICTION_HOME`` (or ``~/.cnc_friction``) / <namespace or "default"> /
-    learned_<mode>.json: one file per machine and compensation mode.
+    learned_<mode>.json.
     """
     home = os.environ.get(HOME_ENV) or os.path.join(os.path.expanduser('~'), '.cnc_friction')
     machine = namespace.strip('/') or 'default'
@@ -64,8 +68,10 @@ class KeptFunctionsFile:
 
     def _load_kept(self, startup: bool) -> None:
         """
-        Load functions_file: a good file gives the functions in use (pushed to the
-        slave); a bad one is refused with the reason and left where it is.
+        Load functions_file.
+
+        A good file gives the functions in use (pushed to the slave); a bad one is refused with
+        the reason and left where it is.
         """
         path = self._functions_path()
         refused = ''
@@ -114,8 +120,9 @@ class KeptFunctionsFile:
 
     def _maybe_push_kept(self) -> None:
         """
-        Kept functions go to the slave once it is up (compensation stays as it is unless
-        learning.enable_on_start).
+        Send kept functions to the slave once it is up.
+
+        Compensation stays as it is unless learning.enable_on_start.
         """
         if not (self._push_pending and self._kept is not None and self._slave_state is not None
                 and self._run is None and self._learning is None

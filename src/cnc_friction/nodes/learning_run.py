@@ -1,7 +1,8 @@
 """
-Pulse characteristic parameter learning on the graph (a mixin of the learning
-supervisor): the core LearningSession decides every step; this carries its commands out
-through the other nodes and hands their answers back.
+Pulse characteristic parameter learning on the graph (a mixin of the learning supervisor).
+
+The core LearningSession decides every step; this carries its commands out through the
+other nodes and hands their answers back.
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ LEARNING_PREFIX = 'learning.'
 
 
 def learning_parameter_values(settings: LearningSettings) -> dict:
-    """The supervisor's ``learning.*`` parameter values that give ``settings``."""
+    """Return the supervisor's ``learning.*`` parameter values that give ``settings``."""
     return {LEARNING_PREFIX + k: v for k, v in dataclasses.asdict(settings).items()}
 
 
@@ -122,8 +123,10 @@ class LearningRuns:
 
     def _start_learning(self, trigger: str, warm: bool) -> tuple[str | None, str]:
         """
-        (reason not started or None, message): checks, a Learner (resumed from the
-        checkpoint when it fits), then the asynchronous chain of trials.
+        Start a learning: return (reason not started or None, message).
+
+        Checks, a Learner (resumed from the checkpoint when it fits), then the asynchronous chain
+        of trials.
         """
         reason = self._busy_reason()
         slave = self._slave_state
@@ -196,8 +199,10 @@ class LearningRuns:
 
     def _prepare(self, L: _Learning) -> None:
         """
-        Read what the learning changes on the slave (put back on cancel or failure) and
-        where the plant starts (its initial_position_m), then start the session.
+        Read what the learning changes on the slave and where the plant starts; start the session.
+
+        What the learning changes is put back on cancel or failure; the plant starts at its
+        initial_position_m.
         """
         names = list(_RESTORED) + ['limits.start_tolerance_m']
 
@@ -230,8 +235,9 @@ class LearningRuns:
 
     def _do(self, L: _Learning, cmd) -> None:
         """
-        Carry out the session's command on the graph; its answer goes back to the
-        session, which gives the next command.
+        Carry out the session's command on the graph.
+
+        Its answer goes back to the session, which gives the next command.
         """
         if self._learning is not L:
             return
@@ -282,7 +288,7 @@ class LearningRuns:
             self._do(L, step(*answer))
 
     def _trial_done(self, L: _Learning, state: str, record, reason: str) -> None:
-        """The motion's end, as the session understands it."""
+        """Handle the motion's end, as the session understands it."""
         if self._learning is not L:
             return
         run = L.run
@@ -309,7 +315,7 @@ class LearningRuns:
                                         f'learning cannot be resumed: {exc}')
 
     def _finish_session(self, L: _Learning, fin: Finish) -> None:
-        """The session is over: what it says, with where its trials are kept."""
+        """Handle the end of the session: what it says, with where its trials are kept."""
         if self._learning is not L:
             return
         reason = 'canceled on ~/cancel_learning' if fin.state == CANCELED else fin.reason

@@ -161,8 +161,10 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     # -- life ------------------------------------------------------------------------------------
     def _live(self, callback, service: bool = False):
         """
-        The callback, or nothing once the node is destroyed: an executor shared with
-        other nodes may still deliver events queued for this one (a restart in-process).
+        Return the callback, or nothing once the node is destroyed.
+
+        An executor shared with other nodes may still deliver events queued for this one (a
+        restart in-process).
         """
         if service:
             return lambda request, response: (response if self._destroyed
@@ -202,7 +204,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         p.add_check(check_settings)
 
     def extend_parameters(self, params: NodeParameters) -> None:
-        """Hook for extensions to declare their parameters before start()."""
+        """Let extensions declare their parameters before start() (a hook)."""
 
     def _on_parameters(self, changed: set) -> None:
         if 'functions_file' in changed or 'learning.mode' in changed:

@@ -74,7 +74,7 @@ def ns_to_duration(ns: int) -> Duration:
 # ------------------------------------------------------------------ feedback and commands
 
 def _axis_order(names) -> tuple[int, int] | None:
-    """Indices of x and y in ``names``; None when they are not exactly x and y."""
+    """Return the indices of x and y in ``names``; None when they are not exactly x and y."""
     if len(names) != 2:
         return None
     if names[0] == 'x' and names[1] == 'y':
@@ -157,19 +157,19 @@ _CLOCK = struct.Struct('<4siI')
 
 
 def feedback_cdr(stamp_ns: int, px: float, vx: float, py: float, vy: float) -> bytes:
-    """The serialized feedback sample (sensor_msgs/JointState, as joint_state_sample)."""
+    """Return the serialized feedback sample (sensor_msgs/JointState, as joint_state_sample)."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
     return _FEEDBACK.pack(_CDR_LE, sec, nsec, _NAMES_CDR, 2, px, py, 2, vx, vy, 0)
 
 
 def command_cdr(stamp_ns: int, ix: float, iy: float) -> bytes:
-    """The serialized current command (sensor_msgs/JointState, as current_command)."""
+    """Return the serialized current command (sensor_msgs/JointState, as current_command)."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
     return _COMMAND.pack(_CDR_LE, sec, nsec, _NAMES_CDR, 0, 0, 2, ix, iy)
 
 
 def clock_cdr(stamp_ns: int) -> bytes:
-    """The serialized rosgraph_msgs/Clock of a stamp."""
+    """Return the serialized rosgraph_msgs/Clock of a stamp."""
     sec, nsec = divmod(stamp_ns, NS_PER_S)
     return _CLOCK.pack(_CDR_LE, sec, nsec)
 
@@ -201,7 +201,7 @@ def _deserialize(data: bytes) -> JointState:
 
 
 def reset_answer(stamp_ns: int, clock_mode: str, position_m, feedback) -> str:
-    """The message of the plant's ~/reset (Trigger) answer: a JSON object."""
+    """Return the message of the plant's ~/reset (Trigger) answer: a JSON object."""
     return to_json({'stamp_ns': int(stamp_ns), 'clock_mode': clock_mode,
                     'position_m': [float(v) for v in position_m],
                     'feedback': [float(v) for v in feedback]})
@@ -212,12 +212,12 @@ _RUNNING_REFUSAL = 'reset refused: {slave} is executing {motion_id}; stop it fir
 
 
 def reset_refusal_running(slave: str, motion_id: str) -> str:
-    """The message of the plant's ~/reset refusal while the slave reports a motion running."""
+    """Return the plant's ~/reset refusal message while the slave reports a motion running."""
     return _RUNNING_REFUSAL.format(slave=slave, motion_id=motion_id)
 
 
 def running_in_reset_refusal(slave: str, message: str) -> str | None:
-    """The motion id a ~/reset refusal says runs on ``slave``; None for another refusal."""
+    """Return the motion id a ~/reset refusal says runs on ``slave``; None for another refusal."""
     head, tail = _RUNNING_REFUSAL.format(slave=slave, motion_id='\0').split('\0')
     if message.startswith(head) and message.endswith(tail) and len(message) > len(head + tail):
         return message[len(head):len(message) - len(tail)]
@@ -226,9 +226,10 @@ def running_in_reset_refusal(slave: str, message: str) -> str | None:
 
 def start_stamp_after_reset(answer: str) -> int:
     """
-    The stamp a program should start at after a reset: the reset sample's in lock step
-    (so the motion repeats the core runner), 0 = the next sample in real time, where the
-    plant moves on while the program travels.
+    Return the stamp a program should start at after a reset.
+
+    The reset sample's in lock step (so the motion repeats the core runner), 0 = the next
+    sample in real time, where the plant moves on while the program travels.
     """
     obj = read_json(answer)
     return int(obj['stamp_ns']) if obj.get('clock_mode', 'lock_step') == 'lock_step' else 0
@@ -254,8 +255,9 @@ def _json_safe_value(value: Any):
 
 def program_info(program: core_trajectory.MotionProgram, motion_id: str | None = None) -> dict:
     """
-    What travels with a program: its name, optional motion id and the flat metadata
-    (circle centre and radius, feed, axis, ...); nested entries are left out.
+    Return what travels with a program: its name, optional motion id and the flat metadata.
+
+    The metadata: circle centre and radius, feed, axis, ...; nested entries are left out.
     """
     info: dict[str, Any] = {'name': program.name}
     if motion_id is not None:
@@ -291,7 +293,7 @@ def program_to_trajectory(program: core_trajectory.MotionProgram, info: Mapping 
 
 def read_program_info(msg) -> dict:
     """
-    The JSON descriptor in header.frame_id; a plain string is taken as the name.
+    Return the JSON descriptor in header.frame_id; a plain string is taken as the name.
 
     ``msg``: a JointTrajectory or a :class:`TrajectoryContent`.
     """
@@ -312,9 +314,10 @@ def read_program_info(msg) -> dict:
 
 def read_trajectory_points(msg: JointTrajectory):
     """
-    (joint names, times s, position rows, velocity rows or None, acceleration rows or
-    None), rows in the message's joint order, as core ``validation.validate_points`` takes
-    them.
+    Read the points of a JointTrajectory, as core ``validation.validate_points`` takes them.
+
+    Returns (joint names, times s, position rows, velocity rows or None, acceleration rows or
+    None), rows in the message's joint order.
     """
     points = msg.points
     t = [pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in points]
@@ -364,7 +367,7 @@ def _align(offset: int, n: int) -> int:
 
 
 def _cdr_string(buf: bytearray, text: str) -> None:
-    """A CDR string at the end of ``buf`` (4-aligned first): length with NUL, bytes, NUL."""
+    """Append a CDR string to ``buf`` (4-aligned first): length with NUL, bytes, NUL."""
     data = text.encode('utf-8')
     buf.extend(b'\0' * (_align(len(buf), 4) - len(buf)))
     buf.extend(struct.pack('<I', len(data) + 1))
@@ -374,8 +377,9 @@ def _cdr_string(buf: bytearray, text: str) -> None:
 
 def _point_layout(start: int, shape: tuple[int, ...]) -> tuple[list, int, int]:
     """
-    Offsets in one JointTrajectoryPoint at payload offset ``start``: per double array
-    (count offset, data offset), then the time_from_start offset and the end.
+    Return the offsets in one JointTrajectoryPoint at payload offset ``start``.
+
+    Per double array (count offset, data offset), then the time_from_start offset and the end.
     """
     o = start
     fields = []
@@ -393,8 +397,9 @@ def _point_layout(start: int, shape: tuple[int, ...]) -> tuple[list, int, int]:
 
 def _points_offsets(start: int, count: int, shape: tuple[int, ...]):
     """
-    Field offsets of ``count`` points of one shape from ``start``, as numpy arrays
-    (count offsets and data offsets per array, time offsets) and the end offset.
+    Return the field offsets of ``count`` points of one shape from ``start``, as numpy arrays.
+
+    Count offsets and data offsets per array, time offsets; and the end offset.
 
     A point's layout depends only on its start modulo 8 (everything inside is 4-aligned):
     two layouts, chained.
@@ -460,8 +465,9 @@ def program_to_trajectory_cdr(program: core_trajectory.MotionProgram,
 
 class TrajectoryContent(NamedTuple):
     """
-    What the slave needs of a JointTrajectory: header, names and the point arrays (rows
-    in the message's joint order; velocities / accelerations None when not given).
+    What the slave needs of a JointTrajectory: header, names and the point arrays.
+
+    Rows in the message's joint order; velocities / accelerations None when not given.
     """
 
     stamp_ns: int
@@ -478,9 +484,10 @@ class TrajectoryContent(NamedTuple):
 
     def points(self):
         """
-        As read_trajectory_points: (names, times, position rows, velocity rows or None,
-        acceleration rows or None); rows as (points, joints) arrays from the fast reader,
-        which core validation checks by shape.
+        As read_trajectory_points, with rows as (points, joints) arrays from the fast reader.
+
+        Returns (names, times, position rows, velocity rows or None, acceleration rows or None);
+        core validation checks the arrays by shape.
         """
         return (list(self.joint_names), self.time_s, self.positions, self.velocities,
                 self.accelerations)
@@ -493,7 +500,7 @@ def trajectory_content(msg: JointTrajectory) -> TrajectoryContent:
 
 
 def read_trajectory_cdr(data: bytes) -> TrajectoryContent:
-    """The content of a serialized JointTrajectory; ValueError if it is not one."""
+    """Return the content of a serialized JointTrajectory; ValueError if it is not one."""
     try:
         content = _read_trajectory_fast(data)
     except (ValueError, IndexError, UnicodeDecodeError, struct.error):
@@ -509,9 +516,10 @@ def read_trajectory_cdr(data: bytes) -> TrajectoryContent:
 
 def _read_trajectory_fast(data: bytes) -> TrajectoryContent | None:
     """
-    Numpy reader of the common case: XCDR1 little endian, every point of one shape (at
-    most 16 joint names and values per array); None for anything else (the caller falls
-    back).
+    Read the common case with numpy; None for anything else (the caller falls back).
+
+    The common case: XCDR1 little endian, every point of one shape (at most 16 joint names and
+    values per array).
     """
     if not data.startswith(_CDR_LE) or len(data) < 4 + 24:
         return None
@@ -586,8 +594,9 @@ REVERSAL_COLUMNS = ('k', 'axis_index', 'direction', 'reverse_acceleration_m_s2',
 def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str],
                   motion_id: str = '') -> Float64MultiArray:
     """
-    A 2-D table: dim[0] = rows (labelled ``row_label``, or ``row_label/motion_id`` for
-    the rows of one motion), dim[1] = the column names.
+    Return a 2-D table: dim[0] = rows, dim[1] = the column names.
+
+    The rows are labelled ``row_label``, or ``row_label/motion_id`` for the rows of one motion.
     """
     columns = tuple(columns)
     rows = np.ascontiguousarray(rows, dtype=np.float64)
@@ -628,7 +637,7 @@ def read_table(msg: Float64MultiArray, row_label: str, columns: Iterable[str]) -
 
 
 def block_motion_id(msg: Float64MultiArray) -> str:
-    """The motion a table's rows belong to ("" when the table does not say)."""
+    """Return the motion a table's rows belong to ("" when the table does not say)."""
     return msg.layout.dim[0].label.partition('/')[2] if msg.layout.dim else ''
 
 

@@ -1,8 +1,9 @@
 """
-Running one program on the machine from a host node (a mixin of the learning
-supervisor): position the plant, reset it, send the program until the slave takes it, follow
-the slave's states, wait for the record or the monitor's indicators, and time out on a
-silent slave.
+Running one program on the machine from a host node (a mixin of the learning supervisor).
+
+Position the plant, reset it, send the program until the slave takes it, follow the
+slave's states, wait for the record or the monitor's indicators, and time out on a silent
+slave.
 """
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ PROGRAM_SENDS = 10
 
 
 def summary(indicators: dict) -> dict:
-    """The pooled numbers of a motion's indicators (no per-reversal lists)."""
+    """Return the pooled numbers of a motion's indicators (no per-reversal lists)."""
     keys = [f'{a}_{k}' for a in AXES for k in INDICATOR_KEYS]
     keys += [f'J_{a}_um' for a in AXES] + [f'{a}_reversal_count' for a in AXES]
     return {k: indicators.get(k) for k in keys}
@@ -63,8 +64,10 @@ class MotionRun:
 
 class MotionRunner:
     """
-    The motion in flight (``_run``) and its steps; the node provides ``_publish_state``,
-    ``_pub_program``, the plant's clients, ``_call`` and the parameters.
+    The motion in flight (``_run``) and its steps.
+
+    The node provides ``_publish_state``, ``_pub_program``, the plant's clients, ``_call`` and
+    the parameters.
     """
 
     # -- running one program ---------------------------------------------------------------------
@@ -252,8 +255,9 @@ class MotionRunner:
 
     def _check_run(self, now: float) -> None:
         """
-        The watchdog's look at the motion in flight: a reset to ask again, a program to
-        resend, a slave gone silent, a deadline passed.
+        Check the motion in flight (the watchdog's look).
+
+        A reset to ask again, a program to resend, a slave gone silent, a deadline passed.
         """
         run = self._run
         if run is not None and run.phase == 'reset_wait' and now >= run.retry_at:

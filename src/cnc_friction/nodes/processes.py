@@ -33,8 +33,10 @@ def node_command(name: str) -> list[str]:
 
 def process_env(domain_id: int | None = None, udp_only: bool = False, **extra: str) -> dict:
     """
-    The environment of node processes: this one's, discovery on this computer unless it
-    says otherwise, unbuffered output (logs in order), a domain and UDP only if asked.
+    Return the environment of node processes.
+
+    This one's, discovery on this computer unless it says otherwise, unbuffered output (logs
+    in order), a domain and UDP only if asked.
     """
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -50,10 +52,11 @@ def start_node_process(name: str, namespace: str = '', env: dict | None = None,
                        log_path: str | None = None, parameters: dict | None = None,
                        ros_args=(), netns: str | None = None) -> subprocess.Popen:
     """
-    Node ``name`` in a process (and process group) of its own, so that it can be killed
-    with everything it started. parameters: ``-p name:=value`` each; ros_args: more
-    ``--ros-args`` arguments (``--params-file``, ...); log_path: stdout and stderr go there
-    (None: this process's); netns: run it inside that network namespace.
+    Start node ``name`` in a process (and process group) of its own.
+
+    So that it can be killed with everything it started. parameters: ``-p name:=value`` each;
+    ros_args: more ``--ros-args`` arguments (``--params-file``, ...); log_path: stdout and
+    stderr go there (None: this process's); netns: run it inside that network namespace.
     """
     cmd = node_command(name) + ['--ros-args']
     if namespace:
@@ -108,7 +111,7 @@ def _signal(proc: subprocess.Popen, sig) -> None:
 
 
 def process_log(proc: subprocess.Popen, tail: int = 3000) -> str:
-    """The last ``tail`` characters of a started process's log ("" without one)."""
+    """Return the last ``tail`` characters of a started process's log ("" without one)."""
     if getattr(proc, 'log_path', None) is None:
         return ''
     if proc.log is not None and not proc.log.closed:

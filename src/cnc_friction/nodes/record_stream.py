@@ -1,6 +1,8 @@
 """
-The one reader of the slave's record streams: ``motion_state``, ``servo_samples`` and
-``reversals`` on a node, rebuilt into motions by a ``RecordAssembler``.
+The one reader of the slave's record streams.
+
+``motion_state``, ``servo_samples`` and ``reversals`` on a node, rebuilt into motions by a
+``RecordAssembler``.
 
 The supervisor, the monitor, the graph client and the test harness's MotionTap all read
 the slave through it, so a record means the same everywhere.
@@ -43,7 +45,7 @@ class RecordStream:
 
     @property
     def current(self):
-        """The motion being assembled (None between motions)."""
+        """Return the motion being assembled (None between motions)."""
         return self.assembler.current
 
     def _on_state(self, msg: String) -> None:

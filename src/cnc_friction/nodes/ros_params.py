@@ -1,6 +1,5 @@
 """
-ROS parameters declared from the core's parameter dataclasses, and the pulse functions as
-parameters.
+ROS parameters declared from the core's parameter dataclasses; pulse functions as parameters.
 
 The core dataclasses (``core.params``) carry default, description, range and read-only flag
 of every field; :class:`NodeParameters` turns them into declared ROS parameters with full
@@ -50,7 +49,7 @@ def _ros_type(default: Any) -> int:
 
 def descriptor(spec: ParamSpec, read_only: bool | None = None, dynamic_typing: bool = False,
                note: str = '') -> ParameterDescriptor:
-    """A ParameterDescriptor from a core spec: description, range, choices, read-only."""
+    """Return a ParameterDescriptor from a core spec: description, range, choices, read-only."""
     d = ParameterDescriptor()
     d.description = spec.description + (f' ({note})' if note else '')
     d.read_only = bool(spec.read_only if read_only is None else read_only)
@@ -86,8 +85,10 @@ def python_value(value: Any) -> Any:
 
 def parameter(name: str, value: Any, type_hint: int | None = None) -> Parameter:
     """
-    An rclpy Parameter with an explicit type, so that [] is a double array and an int
-    meant for a double parameter is sent as a double (``type_hint`` = the target's type).
+    Return an rclpy Parameter with an explicit type.
+
+    Explicit so that [] is a double array and an int meant for a double parameter is sent as a
+    double (``type_hint`` = the target's type).
     """
     if isinstance(value, (list, tuple, array.array)):
         vals = list(value)
@@ -138,8 +139,7 @@ class Proposed:
 
 class NodeParameters:
     """
-    Declares parameters from core specs, validates changes with the core, applies them
-    atomically.
+    Declares parameters from core specs, validates changes with the core, applies them atomically.
 
     Use: ``add_dataclass`` / ``add`` / ``add_check`` while constructing the node, then
     ``start()``; afterwards ``p[key]`` is the current dataclass instance of a group or the
@@ -207,11 +207,11 @@ class NodeParameters:
         return value
 
     def add_check(self, check: Callable[[Proposed], str | None]) -> None:
-        """A cross-parameter check: returns a reason to refuse, or None."""
+        """Add a cross-parameter check: it returns a reason to refuse, or None."""
         self._checks.append(check)
 
     def add_listener(self, listener: Callable[[set], None]) -> None:
-        """Called after an accepted change with the set of changed ROS names."""
+        """Add a listener, called after an accepted change with the set of changed ROS names."""
         self._listeners.append(listener)
 
     def start(self) -> None:
@@ -241,7 +241,7 @@ class NodeParameters:
         return value
 
     def _propose(self, parameters) -> tuple[dict, dict, set]:
-        """(new group values, new extra values, changed names); ValueError with a reason."""
+        """Return (new group values, new extra values, changed names); ValueError with a reason."""
         updates: dict[str, dict] = {}
         extras: dict[str, Any] = {}
         changed = set()
@@ -383,7 +383,11 @@ def _double_list(value: Any, name: str) -> list[float]:
 
 
 def pulse_functions_from_values(get: Callable[[str], Any]) -> PulseFunctions:
-    """PulseFunctions from the pulse.* values (``get(name)``); ValueError naming the channel."""
+    """
+    Return PulseFunctions from the pulse.* values (``get(name)``).
+
+    ValueError naming the channel.
+    """
     functions = PulseFunctions()
     for channel, key in PULSE_CHANNELS.items():
         def name(function, field, _channel=channel):

@@ -1,6 +1,8 @@
 """
-Calls of other nodes' services from a node that must never block: asynchronous, with a
-deadline per attempt, retried, and a client renewed when its last call got no answer.
+Calls of other nodes' services from a node that must never block.
+
+Asynchronous, with a deadline per attempt, retried, and a client renewed when its last
+call got no answer.
 """
 from __future__ import annotations
 
@@ -62,8 +64,10 @@ class ServiceCall:
 
     def supersede(self, reason: str) -> None:
         """
-        No more attempts: a later call makes this one moot (its attempts already sent
-        reach the server before the later call's, in the order they were sent).
+        No more attempts: a later call makes this one moot.
+
+        Its attempts already sent reach the server before the later call's, in the order they were
+        sent.
         """
         if not self.done:
             self.done = True
@@ -89,9 +93,11 @@ class ServiceCalls:
 
     def start(self, call: ServiceCall, supersede: bool = False) -> None:
         """
-        Send ``call``. supersede (parameter sets): the newest call to a server wins; an
-        earlier one still retried (a restore after a learning that lost its slave, say)
-        would otherwise land on a restarted node after this one.
+        Send ``call``.
+
+        supersede (parameter sets): the newest call to a server wins; an earlier one still retried
+        (a restore after a learning that lost its slave, say) would otherwise land on a restarted
+        node after this one.
         """
         if supersede:
             for other in self._calls:
@@ -102,8 +108,9 @@ class ServiceCalls:
 
     def check(self, now: float) -> list:
         """
-        Retry or give up what is due; the clients to renew: those whose last call that
-        ended got no answer at all, once no call in flight uses them.
+        Retry or give up what is due; return the clients to renew.
+
+        Those whose last call that ended got no answer at all, once no call in flight uses them.
         """
         for call in list(self._calls):
             call.check(now)
@@ -123,17 +130,19 @@ class ServiceCalls:
 
 class ServiceClients:
     """
-    What a node that calls other nodes' services has (a mixin of the learning
-    supervisor): ``_client_specs`` (attribute -> (type, service)) names the clients, so
-    that one can be renewed; ``_calls`` (ServiceCalls) are the calls in flight; the
-    ``service_timeout_s`` parameter bounds each call.
+    What a node that calls other nodes' services has (a mixin of the learning supervisor).
+
+    ``_client_specs`` (attribute -> (type, service)) names the clients, so that one can be
+    renewed; ``_calls`` (ServiceCalls) are the calls in flight; the ``service_timeout_s``
+    parameter bounds each call.
     """
 
     def _renew_client(self, client) -> None:
         """
-        A new client for a service whose last call got no answer. A restarted node has
-        been seen to stay deaf to a client for over a minute (about once in a hundred runs
-        of SIGKILL and restart); a new client goes through discovery afresh.
+        Renew the client of a service whose last call got no answer.
+
+        A restarted node has been seen to stay deaf to a client for over a minute (about once in a
+        hundred runs of SIGKILL and restart); a new client goes through discovery afresh.
         """
         for attr, (srv_type, service) in self._client_specs.items():
             if getattr(self, attr) is client:
@@ -144,8 +153,9 @@ class ServiceClients:
 
     def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
         """
-        client.call_async(request) with retries; then(response) or fail(reason), once. A
-        parameter set supersedes one still retried (ServiceCalls.start).
+        Call client.call_async(request) with retries; then(response) or fail(reason), once.
+
+        A parameter set supersedes one still retried (ServiceCalls.start).
         """
         self._calls.start(ServiceCall(client, request, self._live(then), self._live(fail),
                                       self.params['service_timeout_s']),
@@ -155,10 +165,11 @@ class ServiceClients:
                              on_done: Callable[[bool, str], None] | None = None,
                              on_lost: Callable[[str], None] | None = None) -> str | None:
         """
-        Set parameters of the slave in one atomic set (e.g. a trial's pulse functions,
-        from ros_params.pulse_function_values, and compensation.mode), asynchronously;
-        ``on_done(successful, reason)``; with ``on_lost``, a set the slave never answered
-        goes there instead. None when sent, else the reason not.
+        Set parameters of the slave in one atomic set, asynchronously.
+
+        E.g. a trial's pulse functions, from ros_params.pulse_function_values, and
+        compensation.mode; ``on_done(successful, reason)``; with ``on_lost``, a set the slave never
+        answered goes there instead. None when sent, else the reason not.
         """
         if not self._slave_atomic.service_is_ready():
             return f'service {SLAVE}/set_parameters_atomically is not available'

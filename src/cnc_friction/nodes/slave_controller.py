@@ -52,17 +52,21 @@ DIAGNOSTICS_PERIOD_S = 1.0   # diagnostic_updater's default rate
 
 
 def controller_parameter_name(core_name: str) -> str:
-    """ControllerParams field -> ROS name: axis gains under ``gains.`` (ros2_control style)."""
+    """
+    Map a ControllerParams field to its ROS name.
+
+    Axis gains go under ``gains.`` (ros2_control style).
+    """
     return 'gains.' + core_name if core_name.startswith(('x.', 'y.')) else core_name
 
 
 def nominal_field(core_name: str) -> bool:
-    """The WorktableParams fields the slave keeps as its nominal plant model: the axes."""
+    """Select the WorktableParams fields the slave keeps as its nominal plant model: the axes."""
     return core_name.startswith(('x.', 'y.'))
 
 
 def limits_field(core_name: str) -> bool:
-    """MotionLimits fields exposed; the stroke comes from the nominal plant model."""
+    """Select the MotionLimits fields exposed; the stroke comes from the nominal plant model."""
     return not core_name.startswith(('x.', 'y.'))
 
 
@@ -175,8 +179,9 @@ class SlaveController(Node):
 
     def _silent_since(self) -> float:
         """
-        Wall time since feedback last moved on - for a program waiting for its start
-        sample, since the program came if that is later.
+        Return the wall time since feedback last moved on.
+
+        For a program waiting for its start sample, since the program came if that is later.
         """
         if self._waiting_start:
             return max(self._sample_wall, self._program_wall)
@@ -184,8 +189,9 @@ class SlaveController(Node):
 
     def _feedback_lost(self, periods: int) -> None:
         """
-        Stale feedback ends the motion: amplifiers off at once (no feedback, no controlled
-        stop); a motion that was running gets zero current.
+        End the motion on stale feedback: amplifiers off at once (no feedback, no controlled stop).
+
+        A motion that was running gets zero current.
         """
         fault = self.servo.report_stale_feedback(periods)
         if fault is None or self.servo.amplifiers_enabled:
@@ -236,7 +242,7 @@ class SlaveController(Node):
             self._publish_diagnostics()   # a fault latched or reset: at once, not next second
 
     def _publish_diagnostics(self) -> None:
-        """The servo's health on /diagnostics: ERROR while a fault is latched."""
+        """Publish the servo's health on /diagnostics: ERROR while a fault is latched."""
         servo, fault, m = self.servo, self.servo.fault, self._motion
         self._diag_fault = fault
         if fault is not None:

@@ -1,6 +1,7 @@
 """
-The worktable plant node: the core ``Worktable`` (amplifiers, ball screws, table, LuGre
-friction, sensors) behind ``joint_states`` / ``current_command``.
+The worktable plant node: the core ``Worktable`` behind ``joint_states`` / ``current_command``.
+
+The Worktable: amplifiers, ball screws, table, LuGre friction, sensors.
 
 Lock step (``clock_mode: lock_step``): the plant holds feedback sample n (stamp n Ts) until
 the command with that stamp arrives, then integrates one servo period with it, measures
@@ -174,8 +175,9 @@ class WorktablePlant(Node):
 
     def motion_running(self) -> str | None:
         """
-        The slave's running motion id, or None (also when the slave is gone: its latched
-        state then speaks for nobody).
+        Return the slave's running motion id, or None.
+
+        Also None when the slave is gone: its latched state then speaks for nobody.
         """
         if self._slave_executing and self._sub_slave.get_publisher_count() > 0:
             return self._slave_executing

@@ -1,6 +1,7 @@
 """
-Checkpoint of a learning session: every told trial with its result, one JSON line each,
-so that an interrupted session (a restart, a crash) resumes without repeating a trial.
+Checkpoint of a learning session: every told trial with its result, one JSON line each.
+
+It lets an interrupted session (a restart, a crash) resume without repeating a trial.
 
 A learner is deterministic given its settings, channels, warm-start functions and the
 results it is told, so replaying the told results into a fresh Learner brings it back to
@@ -89,16 +90,18 @@ class LearningCheckpoint:
         self._file = None
 
     def start(self) -> None:
-        """A new, empty checkpoint (replaces any old one)."""
+        """Start a new, empty checkpoint (replaces any old one)."""
         self.close()
         _write_atomically(self.path, [json.dumps(self.header, allow_nan=False)])
         self._file = open(self.path, 'a', encoding='utf-8')
 
     def resume(self, learner: Learner) -> tuple[int, str]:
         """
-        Replay a checkpoint of the same session into ``learner`` (fresh, same settings,
-        channels and warm start); (trials replayed, why none were when 0). Afterwards the
-        checkpoint holds exactly the replayed trials and takes new ones.
+        Replay a checkpoint of the same session into ``learner``.
+
+        The learner is fresh, with the same settings, channels and warm start; returns (trials
+        replayed, why none were when 0). Afterwards the checkpoint holds exactly the replayed
+        trials and takes new ones.
         """
         lines, why = self._read()
         replayed = []
@@ -165,6 +168,10 @@ class LearningCheckpoint:
 
 
 def checkpoint_path(functions_file: str) -> str:
-    """The checkpoint beside a functions file: learned_pulse.json -> learned_pulse.checkpoint.jsonl."""
+    """
+    Return the checkpoint beside a functions file.
+
+    learned_pulse.json -> learned_pulse.checkpoint.jsonl.
+    """
     base = functions_file[:-5] if functions_file.endswith('.json') else functions_file
     return base + '.checkpoint.jsonl'

@@ -161,7 +161,7 @@ def _ratio(new: float, old: float | None) -> float:
 
 
 def _old_transition(old, a: float) -> float | None:
-    """The transition time the current functions were learned with, at a (if recorded)."""
+    """Return the transition time the current functions were learned with, at a (if recorded)."""
     xs = np.asarray(old.interval_accelerations_m_s2, dtype=float)
     ts = np.asarray(old.transition_times_s, dtype=float)
     keep = np.isfinite(ts)
@@ -172,8 +172,9 @@ def _old_transition(old, a: float) -> float | None:
 
 def _old_duration_amplitude(old, a: float) -> float:
     """
-    Amplitude of the smallest J_D the current functions were learned with (the GRNN
-    value where that was not recorded).
+    Return the amplitude of the smallest J_D the current functions were learned with.
+
+    The GRNN value where that was not recorded.
     """
     if len(old.duration_amplitudes_m_s) == len(old.duration_accelerations_m_s2) > 0:
         return _interp(a, old.duration_accelerations_m_s2, old.duration_amplitudes_m_s)
@@ -182,8 +183,9 @@ def _old_duration_amplitude(old, a: float) -> float:
 
 def _amplitude_ratio(ch, L, old) -> float:
     """
-    How far the amplitude of the smallest J_D moved at the last anchor relearned
-    (1 before the first, or when the current functions do not record it).
+    Return how far the amplitude of the smallest J_D moved at the last anchor relearned.
+
+    1 before the first, or when the current functions do not record it.
     """
     pts = L.points[ch].duration
     if not pts or len(old.duration_amplitudes_m_s) != len(old.duration_accelerations_m_s2):
@@ -195,9 +197,10 @@ def _amplitude_ratio(ch, L, old) -> float:
 
 def _moved(ch, L, old, a, last) -> float:
     """
-    Factor by which the optimal amplitude is expected to have moved at a: as at the
-    previous coarse acceleration (relearned on J itself), or for the first one as at the
-    nearest relearned anchor (on J_D, a coarser grid, hence only the first guess).
+    Return the factor by which the optimal amplitude is expected to have moved at a.
+
+    As at the previous coarse acceleration (relearned on J itself), or for the first one as at
+    the nearest relearned anchor (on J_D, a coarser grid, hence only the first guess).
     """
     if last is not None:
         a_prev, amplitude_prev = last
@@ -212,8 +215,10 @@ def _moved(ch, L, old, a, last) -> float:
 
 def _old_amplitude(old, a: float) -> float:
     """
-    The current optimal amplitude at a: the learned points themselves (interpolated),
-    not the GRNN, whose smoothing departs from them by up to a fine step.
+    Return the current optimal amplitude at a.
+
+    The learned points themselves (interpolated), not the GRNN, whose smoothing departs from
+    them by up to a fine step.
     """
     return _interp(a, old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s)
 
@@ -224,8 +229,9 @@ def _interp(a, xs, ys) -> float:
 
 def _interpolations(a: float, pts) -> tuple[float, float]:
     """
-    Linear interpolation of the coarse optima at a, and the mean of the quadratics
-    through the three-point neighbourhoods on either side (the curvature check).
+    Return the linear interpolation of the coarse optima at a, and a curvature check.
+
+    The check: the mean of the quadratics through the three-point neighbourhoods on either side.
     """
     xs = np.array([p[0] for p in pts])
     ys = np.array([p[1] for p in pts])

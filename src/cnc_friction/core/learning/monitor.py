@@ -1,6 +1,7 @@
 """
-Evaluate and monitor online (Figure 6): is pulse characteristic parameter learning
-necessary?
+Evaluate and monitor online (Figure 6).
+
+Is pulse characteristic parameter learning necessary?
 """
 from __future__ import annotations
 
@@ -10,9 +11,11 @@ import math
 
 class OnlineMonitor:
     """
-    Fed the evaluation function J of each reversal; learning is necessary when J > J_r
-    at `window` consecutive reversals, so that one outlier (a chip, a bump) does not trigger
-    relearning. Invalid values (nan) are ignored rather than counted either way.
+    Fed the evaluation function J of each reversal; learning is necessary when J > J_r.
+
+    That is, J > J_r at `window` consecutive reversals, so that one outlier (a chip, a bump)
+    does not trigger relearning. Invalid values (nan) are ignored rather than counted either
+    way.
     """
 
     def __init__(self, required_J_m: float, window: int = 3):
@@ -50,9 +53,10 @@ class OnlineMonitor:
 
 class AxisMonitors:
     """
-    One OnlineMonitor per axis: "window consecutive reversals" means reversals of one
-    axis, so a good axis between the reversals of a bad one does not hide it (nor do two
-    axes share one count). Learning is necessary when any axis says so.
+    One OnlineMonitor per axis; learning is necessary when any axis says so.
+
+    "window consecutive reversals" means reversals of one axis, so a good axis between the
+    reversals of a bad one does not hide it (nor do two axes share one count).
     """
 
     def __init__(self, required_J_m: float, window: int = 3, axes=('x', 'y')):
@@ -82,8 +86,9 @@ class AxisMonitors:
 
 def learning_necessary(J_um: dict, required_J_m: float) -> tuple[bool, str]:
     """
-    Figure 6's first box: (is learning necessary, why) from a test motion's J per axis
-    (um; None: the axis had no reversal) against J_r.
+    Figure 6's first box: (is learning necessary, why) from a test motion's J per axis.
+
+    J in um per axis (None: the axis had no reversal), against J_r.
     """
     required_um = required_J_m * 1e6
     necessary = any(v is not None and v > required_um for v in J_um.values())

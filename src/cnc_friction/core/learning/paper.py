@@ -1,6 +1,7 @@
 """
-The paper's learning procedure (Sections 3 and 4; reconstruction in
-docs/method-learning.md): exhaustive sweeps on the paper's grids.
+The paper's learning procedure (Sections 3 and 4): exhaustive sweeps on the paper's grids.
+
+Reconstruction in docs/method-learning.md.
 
 Relearning (initial functions given): the same grids, but each sweep starts as a window of
 warm_start_bracket_steps increments either side of the current functions' value and grows
@@ -41,8 +42,10 @@ def paper_program(L):
 
     def old(ch, kind, a):
         """
-        The current functions' value at a: duration, amplitude (J), or the amplitude of
-        the smallest J_D (recorded by duration learning; the GRNN value if missing).
+        Return the current functions' value at a.
+
+        The duration, the amplitude (J), or the amplitude of the smallest J_D (recorded by duration
+        learning; the GRNN value if missing).
         """
         f = L.initial_functions(ch)
         if f is None:

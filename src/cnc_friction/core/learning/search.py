@@ -41,7 +41,7 @@ class _Book:
         self.best_value = math.inf
 
     def evaluate(self, key, candidate: PulseSetting):
-        """Generator: the criterion at key (inf if skipped); repeated keys cost no trial."""
+        """Generate the criterion at key (inf if skipped); repeated keys cost no trial."""
         if key in self.cache:
             return self.cache[key]
         value = yield candidate
@@ -159,8 +159,10 @@ def profile_search(grids: Sequence[np.ndarray], start: Sequence[int],
 
 def _descend_indices(value, start: int, lo: int, hi: int):
     """
-    Generator: index of a minimum on lo..hi near start: walk downhill with doubling steps
-    until the criterion rises, then golden section inside that bracket.
+    Generate the search for the index of a minimum on lo..hi near start.
+
+    Walk downhill with doubling steps until the criterion rises, then golden section inside
+    that bracket.
     """
     x = min(max(int(start), lo), hi)
     f_x = yield from value(x)
@@ -188,8 +190,10 @@ def _descend_indices(value, start: int, lo: int, hi: int):
 
 def _golden_indices(value, lo: int, hi: int):
     """
-    Generator: index of the minimum of a unimodal function on lo..hi (golden section on
-    integers; value(i) is a generator returning the criterion, cached by the caller).
+    Generate the search for the index of the minimum of a unimodal function on lo..hi.
+
+    Golden section on integers; value(i) is a generator returning the criterion, cached by the
+    caller.
     """
     a, b = lo, hi
     while b - a > 2:

@@ -1,6 +1,7 @@
 """
-One learning session on a machine, without I/O: what to do next, and what follows from
-what the machine answered.
+One learning session on a machine, without I/O.
+
+What to do next, and what follows from what the machine answered.
 
 The session drives a Learner (ask / tell) through the machine's steps. It emits a command;
 its driver carries it out and hands the answer back, which gives the next command:
@@ -90,6 +91,8 @@ class Finish:
 @dataclass(frozen=True)
 class MotionOutcome:
     """
+    How a motion ended: succeeded, refused, fault or lost.
+
     succeeded (with the record), refused (the machine ran it not, or ended it without a
     fault: an invalid trial), fault (with its code), or lost (the machine did not answer:
     no trial can run until it does).
@@ -121,12 +124,14 @@ class MotionOutcome:
 @dataclass
 class LearningSession:
     """
-    A learner's trials on one machine. home_m: where the machine is put at rest for a
-    trial that starts from a reset; start_tolerance_m: a trial ending farther than this
-    from its program's end makes the next start from a reset (a slave checks the start
-    against the measured position); fault_reset: a trial's TRIAL_FAULTS are reset and the
-    trial is invalid (else they stop the learning); on_told(trial, result) after each tell
-    (a checkpoint, progress); note(text): what a driver should tell its people.
+    A learner's trials on one machine.
+
+    home_m: where the machine is put at rest for a trial that starts from a reset;
+    start_tolerance_m: a trial ending farther than this from its program's end makes the next
+    start from a reset (a slave checks the start against the measured position); fault_reset:
+    a trial's TRIAL_FAULTS are reset and the trial is invalid (else they stop the learning);
+    on_told(trial, result) after each tell (a checkpoint, progress); note(text): what a driver
+    should tell its people.
     """
 
     learner: Learner
@@ -168,7 +173,7 @@ class LearningSession:
 
     # -- the steps -----------------------------------------------------------------------------
     def start(self, home_m=None, start_tolerance_m: float | None = None):
-        """The first command; home_m / start_tolerance_m as the machine reports them."""
+        """Return the first command; home_m / start_tolerance_m as the machine reports them."""
         if home_m is not None:
             self.home_m = tuple(float(v) for v in home_m)
         if start_tolerance_m is not None:
@@ -177,7 +182,7 @@ class LearningSession:
         return self._next()
 
     def configured(self, ok: bool, reason: str = ''):
-        """The machine's answer to Configure: refused pulses make an invalid trial."""
+        """Take the machine's answer to Configure: refused pulses make an invalid trial."""
         if self.canceled:
             return self._canceled()
         if not ok:
@@ -220,7 +225,7 @@ class LearningSession:
                                          reason=outcome.reason))
 
     def fault_reset(self, ok: bool, refusal: str = ''):
-        """The answer to ResetFault: the trial is invalid, a retry follows; refused: stop."""
+        """Take the answer to ResetFault: the trial is invalid, a retry follows; refused: stop."""
         n = self.trial_number
         if not ok:
             return self.stop(f'the fault of trial {n} was not reset: {refusal}')
@@ -236,6 +241,7 @@ class LearningSession:
     def stop(self, reason: str, fault_latched: bool = False):
         """
         Stop on the machine's account, keeping what was told: it is not done again.
+
         fault_latched: a fault the session may not reset holds the machine.
         """
         return Finish(ABORTED, reason, resumable=True, keep_checkpoint=True,
@@ -303,8 +309,10 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
                   resets: Collection[int] = (), invalid: Collection[int] = (),
                   history: list | None = None) -> tuple[LearnedFunctions, Learner]:
     """
-    A whole learning session on a core ``ServoLoop`` (no ROS): the reference the graph's
-    learning supervisor must agree with, and a quick way to study settings.
+    Run a whole learning session on a core ``ServoLoop`` (no ROS).
+
+    It is the reference the graph's learning supervisor must agree with, and a quick way to
+    study settings.
 
     resets / invalid replay what interrupted a learning on the machine: trials (numbered
     from 1, retries included) that started from a machine put at rest, and trials that gave
