@@ -1,28 +1,31 @@
-"""diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own, with the
-units in the keys (what ``/diagnostics`` carries)."""
+"""
+diagnostic_msgs for people: the monitor's per-axis statuses and the nodes' own.
+
+With the units in the keys (what ``/diagnostics`` carries).
+"""
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping
+import math
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 # Core indicator key -> diagnostics key (units in the key, as PlotJuggler shows them).
 DIAGNOSTIC_KEYS = (
-    ("contour_error_peak_um", "peak contour error (um)"),
-    ("tracking_error_abs_peak_um", "absolute peak tracking error (um)"),
-    ("tracking_error_rms_um", "RMS tracking error (um)"),
-    ("tracking_error_abs_mean_um", "absolute mean tracking error (um)"),
-    ("J_um", "J (um)"),
+    ('contour_error_peak_um', 'peak contour error (um)'),
+    ('tracking_error_abs_peak_um', 'absolute peak tracking error (um)'),
+    ('tracking_error_rms_um', 'RMS tracking error (um)'),
+    ('tracking_error_abs_mean_um', 'absolute mean tracking error (um)'),
+    ('J_um', 'J (um)'),
 )
-LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
-          "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+          'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
 
 def _number(value) -> str:
     v = float(value)
-    return "nan" if math.isnan(v) else format(v, ".6g")
+    return 'nan' if math.isnan(v) else format(v, '.6g')
 
 
 def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, message: str,
@@ -42,11 +45,11 @@ def axis_status(name: str, axis: str, values: Mapping[str, float], level: str, m
 
 
 def diagnostic_value(value) -> str:
-    """A KeyValue value: numbers as numeric strings, the rest as text."""
+    """Return a KeyValue value: numbers as numeric strings, the rest as text."""
     if value is None:
-        return ""
+        return ''
     if isinstance(value, bool):
-        return "true" if value else "false"
+        return 'true' if value else 'false'
     if isinstance(value, (int, float)):
         return _number(value)
     return str(value)
@@ -54,7 +57,7 @@ def diagnostic_value(value) -> str:
 
 def node_status(name: str, hardware_id: str, level: int, message: str,
                 values: Iterable[tuple[str, Any]]) -> DiagnosticStatus:
-    """A node's status: (key, value) pairs, units in the keys."""
+    """Return a node's status: (key, value) pairs, units in the keys."""
     status = DiagnosticStatus(level=level, name=name, hardware_id=hardware_id,
                               message=message)
     status.values = [KeyValue(key=k, value=diagnostic_value(v)) for k, v in values]
@@ -77,5 +80,3 @@ def read_axis_status(status: DiagnosticStatus) -> dict[str, float]:
         except ValueError:
             pass
     return out
-
-

@@ -1,6 +1,8 @@
-"""Bring-up of the node graph in one process, and a synchronous client for it: the names a
-user needs, from bring_up.py (the nodes on one executor), graph_client.py (the client) and
-config_files.py (config/*.yaml from the nodes' defaults).
+"""
+Bring-up of the node graph in one process, and a synchronous client for it.
+
+The names a user needs, from bring_up.py (the nodes on one executor), graph_client.py (the
+client) and config_files.py (config/*.yaml from the nodes' defaults).
 
     graph = bring_up(namespace="/cnc1")            # four nodes, one executor, one thread
     with GraphClient("/cnc1") as client:
@@ -21,23 +23,27 @@ import contextlib
 
 from rclpy.context import Context
 
-from .bring_up import NODE_CLASSES, Graph, bring_up  # noqa: F401
+from .bring_up import bring_up, Graph, NODE_CLASSES  # noqa: F401
 from .config_files import config_yaml, default_parameters, main, write_config  # noqa: F401
-from .graph_client import SUPERVISOR_TRIGGERS, GraphClient  # noqa: F401
+from .graph_client import GraphClient, SUPERVISOR_TRIGGERS  # noqa: F401
 
 
 @contextlib.contextmanager
-def running_graph(namespace: str = "", context: Context | None = None,
+def running_graph(namespace: str = '', context: Context | None = None,
                   timeout_s: float = 20.0, **bring_up_kwargs):
-    """``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``); both closed on
-    exit. Yields (graph, client); TimeoutError when the graph does not come up in time."""
+    """
+    Run ``bring_up`` and a ``GraphClient`` on it, ready (``wait_for_graph``).
+
+    Both are closed on exit. Yields (graph, client); TimeoutError when the graph does not come
+    up in time.
+    """
     graph = bring_up(namespace, context, **bring_up_kwargs)
     try:
         client = GraphClient(namespace, context)
         try:
             if not client.wait_for_graph(timeout_s):
                 raise TimeoutError(f"the graph in {namespace or '/'} did not come up within "
-                                   f"{timeout_s:g} s")
+                                   f'{timeout_s:g} s')
             yield graph, client
         finally:
             client.close()
@@ -45,5 +51,5 @@ def running_graph(namespace: str = "", context: Context | None = None,
         graph.shutdown()
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()
