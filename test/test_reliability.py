@@ -504,12 +504,13 @@ def real_time_processes(tmp_path, domain_id):
     # UDP only: processes this test kills must not leave it shared-memory ports.
     env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=str(tmp_path))
     procs = {}
-    # Across processes a Python loop can miss tens of ms on two loaded cores: the slave
-    # takes 50 periods of silence as stale and 10 mm of following error as a fault (the
-    # motion after the restart must not trip on a stall; the plant's 10 ms watchdog
-    # lets the table stop meanwhile).
+    # Across processes a Python loop can miss tens of ms, on two loaded cores a few hundred:
+    # the slave takes 250 periods of silence as stale (a stall before the kill must not
+    # end the motion it kills into) and 10 mm of following error as a fault (the motion
+    # after the restart must not trip on a stall; the plant's 10 ms watchdog lets the
+    # table stop meanwhile).
     params = {PLANT: {'clock_mode': 'real_time'},
-              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 50,
+              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 250,
                       'safety.following_error_limit_m': 0.01}}
 
     def start(name):
