@@ -1,4 +1,5 @@
-"""The node graph in one process: the same numbers as the core, parameters and services that
+"""
+The node graph in one process: the same numbers as the core, parameters and services that
 refuse with reasons, two machines side by side, and the configuration files.
 
 Every test has its own rclpy Context on its own ROS domain and namespace, so tests cannot
@@ -10,7 +11,7 @@ import time
 import uuid
 from pathlib import Path
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -44,11 +45,11 @@ CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 PULSE = PulseFunctions.constant(0.002, 0.02)
 
 
-def core_result(program, mode="none", functions=None, config=None):
+def core_result(program, mode='none', functions=None, config=None):
     record = run_motion(program, config or MachineConfig(), mode, functions)
     meta = program.metadata
-    ind = core_indicators.motion_indicators(record, MONITORING_TIME_S, "circle",
-                                            meta["center_m"], meta["radius_m"])
+    ind = core_indicators.motion_indicators(record, MONITORING_TIME_S, 'circle',
+                                            meta['center_m'], meta['radius_m'])
     return record, ind
 
 
@@ -62,7 +63,7 @@ def assert_same_record(graph_record, core_record):
 
 def assert_same_indicators(graph_ind, core_ind):
     for key, value in core_ind.items():
-        if key.endswith("per_reversal"):
+        if key.endswith('per_reversal'):
             assert len(graph_ind[key]) == len(value)
             for g, c in zip(graph_ind[key], value):
                 for k, v in c.items():
@@ -72,7 +73,7 @@ def assert_same_indicators(graph_ind, core_ind):
 
 
 def namespace():
-    return "/t" + uuid.uuid4().hex[:10]
+    return '/t' + uuid.uuid4().hex[:10]
 
 
 @pytest.fixture
@@ -80,7 +81,7 @@ def machine(context):
     """(graph, client) under a fresh namespace."""
     # The shipped configuration (equal to the defaults) goes in through params_files.
     with running_graph(namespace(), context, 15.0,
-                       params_files=sorted((REPO / "config").glob("*.yaml"))) as pair:
+                       params_files=sorted((REPO / 'config').glob('*.yaml'))) as pair:
         yield pair
     assert pair[0].error is None
 
@@ -90,38 +91,38 @@ def machine(context):
 def test_graph_gives_the_core_numbers_in_lock_step(machine):
     graph, client = machine
     diagnostics = []
-    client.node.create_subscription(DiagnosticArray, "/diagnostics", diagnostics.append,
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append,
                                     DIAGNOSTICS_QOS)
     rates = {}
-    for mode, functions in (("none", None), ("pulse", PULSE), ("dob", None),
-                            ("dob_paper", None)):
+    for mode, functions in (('none', None), ('pulse', PULSE), ('dob', None),
+                            ('dob_paper', None)):
         record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
         core_record, core_ind = core_result(CIRCLE, mode, functions)
         assert_same_record(record, core_record)
         assert_same_indicators(ind, core_ind)
-        assert ind["motion_mode"] == mode and ind["contour"] == "circle"
-        rates[mode] = client.state()["slave_controller"]["samples_per_s"]
-    print(f"\nlock-step servo rate in one process: {rates}")
+        assert ind['motion_mode'] == mode and ind['contour'] == 'circle'
+        rates[mode] = client.state()['slave_controller']['samples_per_s']
+    print(f'\nlock-step servo rate in one process: {rates}')
     assert graph.alive
 
     # Online diagnostics: one status per reversal, then per axis for the motion.
     client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 4 * 6, 5.0)
     statuses = [s for d in diagnostics for s in d.status]
-    reversal = [s for s in statuses if s.name.endswith("x axis reversal")]
-    motion = [s for s in statuses if s.name.endswith("x axis motion")]
+    reversal = [s for s in statuses if s.name.endswith('x axis reversal')]
+    motion = [s for s in statuses if s.name.endswith('x axis motion')]
     assert len(reversal) == 4 * 2 and len(motion) == 4
     values = messages.read_axis_status(reversal[0])
-    first_none = core_result(CIRCLE)[1]["x_per_reversal"][0]
-    assert reversal[0].hardware_id == "x"
-    assert values["J (um)"] == pytest.approx(first_none["J_um"], rel=1e-5)
-    assert set(values) >= {"peak contour error (um)", "absolute peak tracking error (um)",
-                           "RMS tracking error (um)", "absolute mean tracking error (um)",
-                           "J (um)"}
+    first_none = core_result(CIRCLE)[1]['x_per_reversal'][0]
+    assert reversal[0].hardware_id == 'x'
+    assert values['J (um)'] == pytest.approx(first_none['J_um'], rel=1e-5)
+    assert set(values) >= {'peak contour error (um)', 'absolute peak tracking error (um)',
+                           'RMS tracking error (um)', 'absolute mean tracking error (um)',
+                           'J (um)'}
     # J above the default J_r = 1 um without compensation: WARN.
-    assert first_none["J_um"] > 1.0 and reversal[0].level == DiagnosticStatus.WARN
+    assert first_none['J_um'] > 1.0 and reversal[0].level == DiagnosticStatus.WARN
 
-    ok, text = client.trigger("get_indicators")
-    assert ok and messages.read_json(text)["motion_mode"] == "dob_paper"   # the last motion
+    ok, text = client.trigger('get_indicators')
+    assert ok and messages.read_json(text)['motion_mode'] == 'dob_paper'   # the last motion
 
 
 def test_monitor_judges_each_reversal_over_the_reconstructed_tm(machine):
@@ -129,38 +130,38 @@ def test_monitor_judges_each_reversal_over_the_reconstructed_tm(machine):
     # (per motion: the longest over an axis' reversals), the core's numbers to 1e-9 um.
     _, client = machine
     accelerations, anchors = [0.002, 0.01, 0.04, 0.12], [0.195, 0.125, 0.094, 0.081]
-    with pytest.raises(ValueError, match="3 Tm anchors for 4"):
-        client.set_parameters("performance_monitor",
-                              {"monitoring_time_anchors_s": anchors[:3]})
-    client.set_parameters("performance_monitor", {"monitoring_time_anchors_s": anchors})
-    _, ind = client.run_motion(CIRCLE, mode="pulse", functions=PULSE)
-    record = run_motion(CIRCLE, MachineConfig(), "pulse", PULSE)
+    with pytest.raises(ValueError, match='3 Tm anchors for 4'):
+        client.set_parameters('performance_monitor',
+                              {'monitoring_time_anchors_s': anchors[:3]})
+    client.set_parameters('performance_monitor', {'monitoring_time_anchors_s': anchors})
+    _, ind = client.run_motion(CIRCLE, mode='pulse', functions=PULSE)
+    record = run_motion(CIRCLE, MachineConfig(), 'pulse', PULSE)
     tm = {a: max(core_indicators.monitoring_time_at_s(r.reverse_acceleration_m_s2,
                                                       accelerations, anchors)
-                 for r in record.reversals_of(a)) for a in ("x", "y")}
+                 for r in record.reversals_of(a)) for a in ('x', 'y')}
     # The circle's reversals at v^2/R = 55.6 mm/s^2: Tm 91.5 ms, not the fixed 200 ms.
-    assert tm["x"] == pytest.approx(0.0915, abs=2e-4)
+    assert tm['x'] == pytest.approx(0.0915, abs=2e-4)
     meta = CIRCLE.metadata
     assert_same_indicators(ind, core_indicators.motion_indicators(
-        record, tm, "circle", meta["center_m"], meta["radius_m"]))
+        record, tm, 'circle', meta['center_m'], meta['radius_m']))
 
 
 def test_supervisor_runs_a_test_with_the_core_numbers(machine):
     graph, client = machine
-    client.set_parameters("learning_supervisor", {"test.radius_m": 0.005,
-                                                  "test.feed_mm_min": 1000})
-    ok, text = client.trigger("run_test")
+    client.set_parameters('learning_supervisor', {'test.radius_m': 0.005,
+                                                  'test.feed_mm_min': 1000})
+    ok, text = client.trigger('run_test')
     assert ok, text
     # A second start while the first runs is refused with the reason.
-    ok2, text2 = client.trigger("run_test")
-    assert not ok2 and "is running" in text2
-    done = client.spin_until(lambda: client.state(0.0).get("learning_supervisor", {})
-                             .get("state") in ("SUCCEEDED", "ABORTED"), 30.0)
+    ok2, text2 = client.trigger('run_test')
+    assert not ok2 and 'is running' in text2
+    done = client.spin_until(lambda: client.state(0.0).get('learning_supervisor', {})
+                             .get('state') in ('SUCCEEDED', 'ABORTED'), 30.0)
     assert done
-    state = client.state()["learning_supervisor"]
-    assert state["state"] == "SUCCEEDED", state
+    state = client.state()['learning_supervisor']
+    assert state['state'] == 'SUCCEEDED', state
     _, core_ind = core_result(CIRCLE)
-    for key, value in state["indicators"].items():
+    for key, value in state['indicators'].items():
         assert value == pytest.approx(core_ind[key], abs=1e-9), key
 
 
@@ -170,101 +171,101 @@ def test_the_monitor_judges_by_the_supervisors_J_r(machine):
     """One J_r: the monitor's WARN level follows the supervisor's learning.required_J_m."""
     graph, client = machine
     assert graph.monitor.required_J_um == pytest.approx(1.0)
-    client.set_parameters("learning_supervisor", {"learning.required_J_m": 2.5e-6})
+    client.set_parameters('learning_supervisor', {'learning.required_J_m': 2.5e-6})
     assert client.spin_until(lambda: graph.monitor.required_J_um == pytest.approx(2.5), 5.0)
-    assert graph.monitor._level(2.4) == "OK" and graph.monitor._level(2.6) == "WARN"
+    assert graph.monitor._level(2.4) == 'OK' and graph.monitor._level(2.6) == 'WARN'
 
 
 def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):
     graph, client = machine
-    slave = "slave_controller"
-    names = ["gains.x.position.p", "compensation.mode", "pulse.x.amplitude.points_amplitude"]
+    slave = 'slave_controller'
+    names = ['gains.x.position.p', 'compensation.mode', 'pulse.x.amplitude.points_amplitude']
     before = client.get_parameters(slave, names)
 
     cases = [
-        ({"gains.x.position.p": 1.0e6}, "gains.x.position.p"),
-        ({"compensation.mode": "magic"}, "compensation.mode"),
-        ({"gains.x.position.p": 80.0, "compensation.mode": "magic"}, "compensation.mode"),
-        ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01, 0.1],
-          "pulse.x.amplitude.points_amplitude": [0.002],
-          "pulse.x.duration.points_acceleration_m_s2": [0.01],
-          "pulse.x.duration.points_duration_s": [0.02]}, "pulse.x.amplitude"),
-        ({"pulse.y.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.y.amplitude.points_amplitude": [math.nan],
-          "pulse.y.duration.points_acceleration_m_s2": [0.01],
-          "pulse.y.duration.points_duration_s": [0.02]}, "finite"),
-        ({"pulse.x.amplitude.points_acceleration_m_s2": [0.01],
-          "pulse.x.amplitude.points_amplitude": [0.002]}, "pulse.x"),
-        ({"sample_period_s": 0.002}, "read-only"),
+        ({'gains.x.position.p': 1.0e6}, 'gains.x.position.p'),
+        ({'compensation.mode': 'magic'}, 'compensation.mode'),
+        ({'gains.x.position.p': 80.0, 'compensation.mode': 'magic'}, 'compensation.mode'),
+        ({'pulse.x.amplitude.points_acceleration_m_s2': [0.01, 0.1],
+          'pulse.x.amplitude.points_amplitude': [0.002],
+          'pulse.x.duration.points_acceleration_m_s2': [0.01],
+          'pulse.x.duration.points_duration_s': [0.02]}, 'pulse.x.amplitude'),
+        ({'pulse.y.amplitude.points_acceleration_m_s2': [0.01],
+          'pulse.y.amplitude.points_amplitude': [math.nan],
+          'pulse.y.duration.points_acceleration_m_s2': [0.01],
+          'pulse.y.duration.points_duration_s': [0.02]}, 'finite'),
+        ({'pulse.x.amplitude.points_acceleration_m_s2': [0.01],
+          'pulse.x.amplitude.points_amplitude': [0.002]}, 'pulse.x'),
+        ({'sample_period_s': 0.002}, 'read-only'),
     ]
     for values, expected in cases:
-        with pytest.raises(ValueError, match=expected.replace(".", r"\.")) as info:
+        with pytest.raises(ValueError, match=expected.replace('.', r'\.')) as info:
             client.set_parameters(slave, values)
-        print(f"refused {sorted(values)}: {info.value}")
+        print(f'refused {sorted(values)}: {info.value}')
     assert client.get_parameters(slave, names) == before
-    assert graph.slave.params["controller"].x.position.p == ControllerParams().x.position.p
+    assert graph.slave.params['controller'].x.position.p == ControllerParams().x.position.p
     assert graph.slave._functions.channels() == []
 
-    with pytest.raises(ValueError, match="stroke"):
-        client.set_plant_parameters({"initial_position_m": [0.5, 0.0]})
-    with pytest.raises(ValueError, match="read-only"):
-        client.set_plant_parameters({"substeps": 8})
+    with pytest.raises(ValueError, match='stroke'):
+        client.set_plant_parameters({'initial_position_m': [0.5, 0.0]})
+    with pytest.raises(ValueError, match='read-only'):
+        client.set_plant_parameters({'substeps': 8})
 
     # A consistent set is taken at once, and the functions are the core's.
-    client.set_compensation("pulse", PULSE)
-    assert graph.slave.params["compensation"].mode == "pulse"
-    assert graph.slave._functions.channels() == [("x", 0), ("y", 0)]
-    assert client.state()["slave_controller"]["pulse_channels"] == ["x", "y"]
+    client.set_compensation('pulse', PULSE)
+    assert graph.slave.params['compensation'].mode == 'pulse'
+    assert graph.slave._functions.channels() == [('x', 0), ('y', 0)]
+    assert client.state()['slave_controller']['pulse_channels'] == ['x', 'y']
 
 
 def test_services_refuse_bad_requests(machine):
     graph, client = machine
-    sup = "learning_supervisor"
-    with pytest.raises(ValueError, match="one of"):
-        client.set_parameters(sup, {"test.motion": "spiral"})
+    sup = 'learning_supervisor'
+    with pytest.raises(ValueError, match='one of'):
+        client.set_parameters(sup, {'test.motion': 'spiral'})
     # Pulse without functions on the slave: refused, and the slave keeps its mode.
-    client.set_parameters(sup, {"compensation.mode": "pulse"})
-    ok, text = client.trigger("set_compensation")
-    assert not ok and "no pulse functions" in text
-    assert graph.slave.params["compensation"].mode == "none"
+    client.set_parameters(sup, {'compensation.mode': 'pulse'})
+    ok, text = client.trigger('set_compensation')
+    assert not ok and 'no pulse functions' in text
+    assert graph.slave.params['compensation'].mode == 'none'
     # A circle too small for its speed ramps: the core's reason comes back.
-    client.set_parameters(sup, {"test.radius_m": 1.0e-4, "test.feed_mm_min": 20000.0})
-    ok, text = client.trigger("run_test")
-    assert not ok and "shorter than the two speed ramps" in text
-    assert client.state()["learning_supervisor"]["state"] == "IDLE"
+    client.set_parameters(sup, {'test.radius_m': 1.0e-4, 'test.feed_mm_min': 20000.0})
+    ok, text = client.trigger('run_test')
+    assert not ok and 'shorter than the two speed ramps' in text
+    assert client.state()['learning_supervisor']['state'] == 'IDLE'
     # Accepted: dob needs no functions; the slave takes it.
-    client.set_parameters(sup, {"compensation.mode": "dob"})
-    ok, text = client.trigger("set_compensation")
+    client.set_parameters(sup, {'compensation.mode': 'dob'})
+    ok, text = client.trigger('set_compensation')
     assert ok, text
-    assert client.spin_until(lambda: graph.slave.params["compensation"].mode == "dob", 5.0)
-    ok, text = client.trigger("get_indicators")
-    assert not ok and "no motion" in text
+    assert client.spin_until(lambda: graph.slave.params['compensation'].mode == 'dob', 5.0)
+    ok, text = client.trigger('get_indicators')
+    assert not ok and 'no motion' in text
     # The extension hook for learning: an atomic slave parameter set with a callback, run on
     # the graph's executor thread.
     results = []
     graph.executor.create_task(lambda: graph.supervisor.set_slave_parameters(
-        {"compensation.mode": "magic"}, lambda ok, reason: results.append((ok, reason))))
+        {'compensation.mode': 'magic'}, lambda ok, reason: results.append((ok, reason))))
     assert client.spin_until(lambda: results, 5.0)
-    assert results[0][0] is False and "one of" in results[0][1]
+    assert results[0][0] is False and 'one of' in results[0][1]
 
 
 def test_slave_refuses_bad_programs(machine):
     graph, client = machine
-    pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+    pub = client.node.create_publisher(JointTrajectory, 'slave_controller/joint_trajectory',
                                        PROGRAM_QOS)
     states = {}
 
     def on_state(msg):
         s = messages.read_json(msg)
-        states[s["motion_id"]] = s
+        states[s['motion_id']] = s
 
-    client.node.create_subscription(String, "slave_controller/motion_state", on_state,
+    client.node.create_subscription(String, 'slave_controller/motion_state', on_state,
                                     LATCHED_READER_QOS)
     client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     client.reset_plant(CIRCLE.start_position_m)
 
     def program(motion_id, **changes):
-        msg = messages.program_to_trajectory(CIRCLE, {"name": "bad", "motion_id": motion_id})
+        msg = messages.program_to_trajectory(CIRCLE, {'name': 'bad', 'motion_id': motion_id})
         for key, value in changes.items():
             value(msg)
         return msg
@@ -276,7 +277,7 @@ def test_slave_refuses_bad_programs(machine):
         msg.points[3].time_from_start = msg.points[1].time_from_start
 
     def names(msg):
-        msg.joint_names = ["x", "z"]
+        msg.joint_names = ['x', 'z']
 
     def empty(msg):
         msg.points = []
@@ -284,82 +285,82 @@ def test_slave_refuses_bad_programs(machine):
     far = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0), center_m=(0.02, 0.0))
     outside = trajectory.circle(0.1, trajectory.mm_min_to_m_s(1000.0), center_m=(0.1, 0.0))
     cases = {
-        "nan": (program("nan", a=nan), "non-finite"),
-        "backwards": (program("backwards", a=backwards), "increase strictly"),
-        "names": (program("names", a=names), "joint names"),
-        "empty": (program("empty", a=empty), "no points"),
-        "far": (messages.program_to_trajectory(far, {"name": "far", "motion_id": "far"}),
-                "the machine is at"),
-        "outside": (messages.program_to_trajectory(outside, {"name": "o", "motion_id": "outside"}),
-                    "stroke"),
+        'nan': (program('nan', a=nan), 'non-finite'),
+        'backwards': (program('backwards', a=backwards), 'increase strictly'),
+        'names': (program('names', a=names), 'joint names'),
+        'empty': (program('empty', a=empty), 'no points'),
+        'far': (messages.program_to_trajectory(far, {'name': 'far', 'motion_id': 'far'}),
+                'the machine is at'),
+        'outside': (messages.program_to_trajectory(outside, {'name': 'o', 'motion_id': 'outside'}),
+                    'stroke'),
     }
     for motion_id, (msg, reason) in cases.items():
         pub.publish(msg)
-        assert client.spin_until(lambda: states.get(motion_id, {}).get("state") in
-                                 ("SUCCEEDED", "ABORTED"), 5.0), motion_id
-        assert states[motion_id]["state"] == "ABORTED"
-        assert reason in states[motion_id]["reason"], (motion_id, states[motion_id]["reason"])
+        assert client.spin_until(lambda: states.get(motion_id, {}).get('state') in
+                                 ('SUCCEEDED', 'ABORTED'), 5.0), motion_id
+        assert states[motion_id]['state'] == 'ABORTED'
+        assert reason in states[motion_id]['reason'], (motion_id, states[motion_id]['reason'])
         print(f"{motion_id}: {states[motion_id]['reason']}")
     # The machine still works afterwards, with the core's numbers.
-    record, ind = client.run_motion(CIRCLE, mode="none")
+    record, ind = client.run_motion(CIRCLE, mode='none')
     assert_same_indicators(ind, core_result(CIRCLE)[1])
     # An empty trajectory cancels a running motion; the samples so far still arrive.
     client.reset_plant(CIRCLE.start_position_m)
-    pub.publish(messages.program_to_trajectory(CIRCLE, {"name": "c", "motion_id": "cancel"}))
-    assert client.spin_until(lambda: states.get("cancel", {}).get("samples_done", 0) > 0 or
-                             states.get("cancel", {}).get("state") == "EXECUTING", 5.0)
+    pub.publish(messages.program_to_trajectory(CIRCLE, {'name': 'c', 'motion_id': 'cancel'}))
+    assert client.spin_until(lambda: states.get('cancel', {}).get('samples_done', 0) > 0 or
+                             states.get('cancel', {}).get('state') == 'EXECUTING', 5.0)
     client.cancel_motion()
-    assert client.spin_until(lambda: states["cancel"]["state"] == "ABORTED", 5.0)
-    assert "canceled" in states["cancel"]["reason"]
+    assert client.spin_until(lambda: states['cancel']['state'] == 'ABORTED', 5.0)
+    assert 'canceled' in states['cancel']['reason']
 
 
 def test_emergency_stop_aborts_and_the_fault_resets(machine):
     graph, client = machine
     long_circle = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))
-    pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+    pub = client.node.create_publisher(JointTrajectory, 'slave_controller/joint_trajectory',
                                        PROGRAM_QOS)
     client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     stamp = client.reset_plant(long_circle.start_position_m)
     pub.publish(messages.program_to_trajectory(
-        long_circle, {"name": "long", "motion_id": "estop", "reset": True}, stamp))
-    slave = lambda: client.state(0.0).get("slave_controller", {})  # noqa: E731
-    assert client.spin_until(lambda: slave().get("motion_id") == "estop", 5.0)
-    ok, text = client.trigger("emergency_stop")
+        long_circle, {'name': 'long', 'motion_id': 'estop', 'reset': True}, stamp))
+    slave = lambda: client.state(0.0).get('slave_controller', {})  # noqa: E731
+    assert client.spin_until(lambda: slave().get('motion_id') == 'estop', 5.0)
+    ok, text = client.trigger('emergency_stop')
     assert ok, text
-    assert client.spin_until(lambda: slave().get("state") == "ABORTED", 10.0)
+    assert client.spin_until(lambda: slave().get('state') == 'ABORTED', 10.0)
     state = slave()
-    assert "emergency_stop" in state["reason"]
-    assert 0 < state["samples_done"] < len(long_circle)
-    assert state["fault"]["code"] == "emergency_stop"
+    assert 'emergency_stop' in state['reason']
+    assert 0 < state['samples_done'] < len(long_circle)
+    assert state['fault']['code'] == 'emergency_stop'
     # Latched: programs are refused until the fault is reset.
-    with pytest.raises(RuntimeError, match="fault latched"):
-        client.run_motion(CIRCLE, mode="none", timeout_s=10.0)
-    ok, text = client.trigger("reset_fault")
+    with pytest.raises(RuntimeError, match='fault latched'):
+        client.run_motion(CIRCLE, mode='none', timeout_s=10.0)
+    ok, text = client.trigger('reset_fault')
     assert ok, text
-    record, ind = client.run_motion(CIRCLE, mode="none")
+    record, ind = client.run_motion(CIRCLE, mode='none')
     assert_same_record(record, core_result(CIRCLE)[0])
 
 
 def test_real_time_stale_feedback_is_a_fault(context):
-    with running_graph(namespace(), context, 15.0, clock_mode="real_time") as (graph,
+    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph,
                                                                                 client):
-        program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=("x",), dwell_s=0.05)
-        pub = client.node.create_publisher(JointTrajectory, "slave_controller/joint_trajectory",
+        program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=('x',), dwell_s=0.05)
+        pub = client.node.create_publisher(JointTrajectory, 'slave_controller/joint_trajectory',
                                            PROGRAM_QOS)
         client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
         client.reset_plant(program.start_position_m)
-        pub.publish(messages.program_to_trajectory(program, {"name": "s", "motion_id": "stale"}))
-        slave = lambda: client.state(0.0).get("slave_controller", {})  # noqa: E731
-        assert client.spin_until(lambda: slave().get("motion_id") == "stale", 5.0)
+        pub.publish(messages.program_to_trajectory(program, {'name': 's', 'motion_id': 'stale'}))
+        slave = lambda: client.state(0.0).get('slave_controller', {})  # noqa: E731
+        assert client.spin_until(lambda: slave().get('motion_id') == 'stale', 5.0)
         client.spin_until(lambda: False, 0.2)
         step = graph.plant._step
         graph.plant._step = lambda ix, iy: None      # the plant stops reporting
-        assert client.spin_until(lambda: slave().get("state") == "ABORTED", 5.0)
-        assert "stale_feedback" in slave()["reason"]
-        ok, text = client.trigger("reset_fault")
-        assert not ok and "stale" in text             # refused while the cause holds
+        assert client.spin_until(lambda: slave().get('state') == 'ABORTED', 5.0)
+        assert 'stale_feedback' in slave()['reason']
+        ok, text = client.trigger('reset_fault')
+        assert not ok and 'stale' in text             # refused while the cause holds
         graph.plant._step = step
-        assert client.spin_until(lambda: client.trigger("reset_fault")[0], 5.0)
+        assert client.spin_until(lambda: client.trigger('reset_fault')[0], 5.0)
 
 
 def test_record_assembler_takes_messages_in_any_order():
@@ -372,30 +373,30 @@ def test_record_assembler_takes_messages_in_any_order():
         return out
 
     def state(kind, mid, done, total=10, reversals=1):
-        return {"state": kind, "motion_id": mid, "program": mid, "samples_done": done,
-                "samples_total": total, "reversals": reversals, "sample_period_s": 1e-3}
+        return {'state': kind, 'motion_id': mid, 'program': mid, 'samples_done': done,
+                'samples_total': total, 'reversals': reversals, 'sample_period_s': 1e-3}
 
     asm = messages.RecordAssembler()
-    assert asm.add_state(state("EXECUTING", "a", 0)) is None
+    assert asm.add_state(state('EXECUTING', 'a', 0)) is None
     assert asm.add_samples(rows(0, 6)) is None
     rev = np.array([[3, 0, 1, 0.05, 0.0, 0.0]])
     # The final state overtakes the last block and the reversal; a controlled stop ran two
     # samples past the program's 10.
     assert asm.add_samples(rows(6, 12)) is None
-    assert asm.add_state(state("ABORTED", "a", 12)) is None
+    assert asm.add_state(state('ABORTED', 'a', 12)) is None
     done = asm.add_reversals(rev)
-    assert done is not None and done.motion_id == "a"
+    assert done is not None and done.motion_id == 'a'
     record = done.record()
     assert len(record) == 12 and record.reversals[0].index == 3
     # The next motion's first block arrives before its EXECUTING state.
     assert asm.add_samples(rows(0, 10, motion=2.0)) is None
-    asm.add_state(state("EXECUTING", "b", 0))
+    asm.add_state(state('EXECUTING', 'b', 0))
     asm.add_reversals(rev)
-    done = asm.add_state(state("SUCCEEDED", "b", 10))
-    assert done is not None and done.motion_id == "b"
-    assert np.all(done.record().get("x", "position_command_m") == 2.0)
+    done = asm.add_state(state('SUCCEEDED', 'b', 10))
+    assert done is not None and done.motion_id == 'b'
+    assert np.all(done.record().get('x', 'position_command_m') == 2.0)
     # A refusal (nothing done) of another id does not disturb anything.
-    assert asm.add_state(state("ABORTED", "c", 0)) is None
+    assert asm.add_state(state('ABORTED', 'c', 0)) is None
 
 
 def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next():
@@ -409,36 +410,36 @@ def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next
         return out
 
     def state(kind, mid, done):
-        return {"state": kind, "motion_id": mid, "program": mid, "samples_done": done,
-                "samples_total": 10, "reversals": 1, "sample_period_s": 1e-3}
+        return {'state': kind, 'motion_id': mid, 'program': mid, 'samples_done': done,
+                'samples_total': 10, 'reversals': 1, 'sample_period_s': 1e-3}
 
     asm = messages.RecordAssembler()
-    assert asm.add_samples(rows(0, 4, 1.0), "a") is None
-    assert asm.add_reversals(np.array([[2, 0, 1, 0.05, 0.0, 0.0]]), "a") is None
+    assert asm.add_samples(rows(0, 4, 1.0), 'a') is None
+    assert asm.add_reversals(np.array([[2, 0, 1, 0.05, 0.0, 0.0]]), 'a') is None
     # b's first block overtakes b's EXECUTING state, as blocks may.
-    assert asm.add_samples(rows(0, 5, 2.0), "b") is None
-    asm.add_state(state("EXECUTING", "b", 0))
-    asm.add_samples(rows(5, 10, 2.0), "b")
-    asm.add_reversals(np.array([[7, 1, -1, 0.05, 0.0, 0.0]]), "b")
-    done = asm.add_state(state("SUCCEEDED", "b", 10))
-    assert done is not None and done.motion_id == "b"
+    assert asm.add_samples(rows(0, 5, 2.0), 'b') is None
+    asm.add_state(state('EXECUTING', 'b', 0))
+    asm.add_samples(rows(5, 10, 2.0), 'b')
+    asm.add_reversals(np.array([[7, 1, -1, 0.05, 0.0, 0.0]]), 'b')
+    done = asm.add_state(state('SUCCEEDED', 'b', 10))
+    assert done is not None and done.motion_id == 'b'
     record = done.record()
-    assert np.all(record.get("x", "position_command_m") == 2.0)
-    assert [(r.index, r.axis) for r in record.reversals] == [(7, "y")]
+    assert np.all(record.get('x', 'position_command_m') == 2.0)
+    assert [(r.index, r.axis) for r in record.reversals] == [(7, 'y')]
     # A late block of b, after b is complete, is dropped, not kept for the next motion.
-    asm.add_samples(rows(0, 2, 2.0), "b")
-    assert all(mid != "b" for mid, _ in asm._pending_rows)
+    asm.add_samples(rows(0, 2, 2.0), 'b')
+    assert all(mid != 'b' for mid, _ in asm._pending_rows)
 
 
 def test_messages_round_trip():
     # Joints in either order, every sample bit for bit.
-    msg = messages.program_to_trajectory(CIRCLE, messages.program_info(CIRCLE, "m1"), 12345)
+    msg = messages.program_to_trajectory(CIRCLE, messages.program_info(CIRCLE, 'm1'), 12345)
     program, info = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
-    assert info["motion_id"] == "m1" and info["radius_m"] == CIRCLE.metadata["radius_m"]
-    assert tuple(info["center_m"]) == CIRCLE.metadata["center_m"]
-    for name in ("position_m", "velocity_m_s", "acceleration_m_s2"):
+    assert info['motion_id'] == 'm1' and info['radius_m'] == CIRCLE.metadata['radius_m']
+    assert tuple(info['center_m']) == CIRCLE.metadata['center_m']
+    for name in ('position_m', 'velocity_m_s', 'acceleration_m_s2'):
         assert np.array_equal(getattr(program, name), getattr(CIRCLE, name)), name
-    msg.joint_names = ["y", "x"]
+    msg.joint_names = ['y', 'x']
     for pt in msg.points:
         pt.positions = [pt.positions[1], pt.positions[0]]
         pt.velocities = [pt.velocities[1], pt.velocities[0]]
@@ -446,66 +447,66 @@ def test_messages_round_trip():
     swapped, _ = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
     assert np.array_equal(swapped.position_m, CIRCLE.position_m)
     # Sparse points are resampled by the core.
-    sparse = messages.program_to_trajectory(CIRCLE, {"name": "s"})
+    sparse = messages.program_to_trajectory(CIRCLE, {'name': 's'})
     sparse.points = sparse.points[::50] + [sparse.points[-1]]
     resampled, info = messages.trajectory_to_program(sparse, CIRCLE.sample_period_s)
-    assert info["name"] == "s" and abs(len(resampled) - len(CIRCLE)) <= 1
+    assert info['name'] == 's' and abs(len(resampled) - len(CIRCLE)) <= 1
     # Tables are read by column name, whatever the order.
     rows = np.arange(2 * len(messages.SAMPLE_COLUMNS), dtype=float).reshape(2, -1)
     block = messages.samples_block(rows)
-    assert block.layout.dim[0].label == "samples" and messages.block_motion_id(block) == ""
-    named = messages.samples_block(rows, "host-1/x")
-    assert named.layout.dim[0].label == "samples/host-1/x"
-    assert messages.block_motion_id(named) == "host-1/x"
+    assert block.layout.dim[0].label == 'samples' and messages.block_motion_id(block) == ''
+    named = messages.samples_block(rows, 'host-1/x')
+    assert named.layout.dim[0].label == 'samples/host-1/x'
+    assert messages.block_motion_id(named) == 'host-1/x'
     assert np.array_equal(messages.read_samples_block(named), rows)
-    assert block.layout.dim[1].label.split(",") == list(messages.SAMPLE_COLUMNS)
-    names = block.layout.dim[1].label.split(",")
+    assert block.layout.dim[1].label.split(',') == list(messages.SAMPLE_COLUMNS)
+    names = block.layout.dim[1].label.split(',')
     order = list(reversed(range(len(names))))
-    block.layout.dim[1].label = ",".join(names[i] for i in order)
+    block.layout.dim[1].label = ','.join(names[i] for i in order)
     block.data = rows[:, order].ravel().tolist()
     assert np.array_equal(messages.read_samples_block(block), rows)
     # JSON: strict (NaN as null) and back.
-    text = messages.to_json({"a": math.nan, "b": [1.0, math.inf], "c": 0.1})
-    assert "NaN" not in text
+    text = messages.to_json({'a': math.nan, 'b': [1.0, math.inf], 'c': 0.1})
+    assert 'NaN' not in text
     back = null_to_nan(messages.read_json(text))
-    assert math.isnan(back["a"]) and back["c"] == 0.1
+    assert math.isnan(back['a']) and back['c'] == 0.1
 
 
 # ---------------------------------------------------------------------- two machines
 
 def test_two_worktables_side_by_side_without_crosstalk(context):
     import threading
-    heavy = {"x.friction.coulomb_N": 50.0, "x.friction.static_N": 65.0,
-             "drift.step_coulomb_scale": 1.2}
+    heavy = {'x.friction.coulomb_N': 50.0, 'x.friction.static_N': 65.0,
+             'drift.step_coulomb_scale': 1.2}
     # The test's own domain keeps these names private; cnc2 leaves /clock to cnc1.
-    graphs = {"/cnc1": bring_up("/cnc1", context),
-              "/cnc2": bring_up("/cnc2", context, {"worktable_plant": {"publish_clock": False}})}
+    graphs = {'/cnc1': bring_up('/cnc1', context),
+              '/cnc2': bring_up('/cnc2', context, {'worktable_plant': {'publish_clock': False}})}
     clients = {k: GraphClient(g.plant.get_namespace(), context) for k, g in graphs.items()}
     try:
         for c in clients.values():
             assert c.wait_for_graph(15.0)
         # Friction and drift changed on the running plant: they apply at once.
-        clients["/cnc2"].set_plant_parameters(heavy)
+        clients['/cnc2'].set_plant_parameters(heavy)
         results = {}
 
         def run(key):
-            results[key] = clients[key].run_motion(CIRCLE, mode="pulse", functions=PULSE)
+            results[key] = clients[key].run_motion(CIRCLE, mode='pulse', functions=PULSE)
 
         threads = [threading.Thread(target=run, args=(k,)) for k in clients]
         for t in threads:
             t.start()
         for t in threads:
             t.join(60.0)
-        assert set(results) == {"/cnc1", "/cnc2"}
+        assert set(results) == {'/cnc1', '/cnc2'}
         config2 = MachineConfig()
         config2.plant = core_params.replace(config2.plant, heavy)
-        core1 = core_result(CIRCLE, "pulse", PULSE)
-        core2 = core_result(CIRCLE, "pulse", PULSE, config2)
-        assert_same_record(results["/cnc1"][0], core1[0])
-        assert_same_record(results["/cnc2"][0], core2[0])
-        assert_same_indicators(results["/cnc1"][1], core1[1])
-        assert_same_indicators(results["/cnc2"][1], core2[1])
-        assert results["/cnc1"][1]["J_x_um"] != results["/cnc2"][1]["J_x_um"]
+        core1 = core_result(CIRCLE, 'pulse', PULSE)
+        core2 = core_result(CIRCLE, 'pulse', PULSE, config2)
+        assert_same_record(results['/cnc1'][0], core1[0])
+        assert_same_record(results['/cnc2'][0], core2[0])
+        assert_same_indicators(results['/cnc1'][1], core1[1])
+        assert_same_indicators(results['/cnc2'][1], core2[1])
+        assert results['/cnc1'][1]['J_x_um'] != results['/cnc2'][1]['J_x_um']
     finally:
         for c in clients.values():
             c.close()
@@ -514,26 +515,26 @@ def test_two_worktables_side_by_side_without_crosstalk(context):
 
 
 def test_real_time_mode_runs_at_the_servo_period(context):
-    with running_graph(namespace(), context, 15.0, clock_mode="real_time") as (graph,
+    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph,
                                                                                 client):
-        program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=("x",), dwell_s=0.05)
+        program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=('x',), dwell_s=0.05)
         t0 = time.monotonic()
-        record, ind = client.run_motion(program, mode="none")
+        record, ind = client.run_motion(program, mode='none')
         wall = time.monotonic() - t0
         assert len(record) == len(program)
         # Not faster than real time; the wall timer in Python keeps roughly to Ts.
         assert wall >= 0.9 * program.duration_s
-        assert ind["contour"] == "path" and ind["x_reversal_count"] == 1
-        assert 0.0 < ind["J_x_um"] < 100.0
+        assert ind['contour'] == 'path' and ind['x_reversal_count'] == 1
+        assert 0.0 < ind['J_x_um'] < 100.0
 
 
 # ------------------------------------------------------------------------ configuration
 
 def _yaml_parameters(name):
-    text = (REPO / "config" / f"{name}.yaml").read_text()
+    text = (REPO / 'config' / f'{name}.yaml').read_text()
     data = yaml.safe_load(text)
-    assert list(data) == [f"/**/{name}"]
-    return data[f"/**/{name}"]["ros__parameters"]
+    assert list(data) == [f'/**/{name}']
+    return data[f'/**/{name}']['ros__parameters']
 
 
 def _same(a, b):
@@ -542,18 +543,18 @@ def _same(a, b):
     return type(a) is type(b) and a == b
 
 
-@pytest.mark.parametrize("name", list(NODE_CLASSES))
+@pytest.mark.parametrize('name', list(NODE_CLASSES))
 def test_config_files_hold_the_defaults(name, context):
     from_file = _yaml_parameters(name)
     declared = {k: v for k, (v, _) in default_parameters(name, context).items()}
-    assert list(from_file) == list(declared), "regenerate: python -m cnc_friction.nodes.graph " \
-                                              "--write-config config"
+    assert list(from_file) == list(declared), 'regenerate: python -m cnc_friction.nodes.graph ' \
+                                              '--write-config config'
     for key, value in declared.items():
         assert _same(from_file[key], value), (key, from_file[key], value)
-    assert (REPO / "config" / f"{name}.yaml").read_text() == config_yaml(name)
+    assert (REPO / 'config' / f'{name}.yaml').read_text() == config_yaml(name)
     # The file loads into the node with the same values and types.
     node = NODE_CLASSES[name](context=context, namespace=namespace(), cli_args=[
-        "--ros-args", "--params-file", str(REPO / "config" / f"{name}.yaml")])
+        '--ros-args', '--params-file', str(REPO / 'config' / f'{name}.yaml')])
     try:
         for key, value in declared.items():
             assert _same(messages_value(node.get_parameter(key).value), value), key
@@ -562,29 +563,29 @@ def test_config_files_hold_the_defaults(name, context):
 
 
 def messages_value(value):
-    return list(value) if hasattr(value, "typecode") or isinstance(value, (list, tuple)) \
+    return list(value) if hasattr(value, 'typecode') or isinstance(value, (list, tuple)) \
         else value
 
 
 def test_config_defaults_are_the_core_dataclass_defaults():
-    plant = _yaml_parameters("worktable_plant")
+    plant = _yaml_parameters('worktable_plant')
     for key, value in core_params.flatten(WorktableParams()).items():
         assert _same(plant[key], value), key
-    slave = _yaml_parameters("slave_controller")
+    slave = _yaml_parameters('slave_controller')
     for key, value in core_params.flatten(ControllerParams()).items():
         assert _same(slave[controller_parameter_name(key)], value), key
     for key, value in core_params.flatten(CompensationParams()).items():
-        assert _same(slave["compensation." + key], value), key
+        assert _same(slave['compensation.' + key], value), key
     for key, value in core_params.flatten(WorktableParams()).items():
         if nominal_field(key):
             assert _same(slave[NOMINAL_PREFIX + key], value), key
     for key, value in core_params.flatten(SafetyParams()).items():
-        assert _same(slave["safety." + key], value), key
+        assert _same(slave['safety.' + key], value), key
     for key, value in core_params.flatten(MotionLimits()).items():
         if limits_field(key):
-            assert _same(slave["limits." + key], value), key
-    monitor = _yaml_parameters("performance_monitor")
+            assert _same(slave['limits.' + key], value), key
+    monitor = _yaml_parameters('performance_monitor')
     from cnc_friction.core.learning import LearningSettings
     settings = LearningSettings()
-    assert monitor["monitoring_time_s"] == settings.monitoring_time_s
-    assert "required_J_um" not in monitor   # J_r is the supervisor's learning.required_J_m
+    assert monitor['monitoring_time_s'] == settings.monitoring_time_s
+    assert 'required_J_um' not in monitor   # J_r is the supervisor's learning.required_J_m

@@ -1,4 +1,5 @@
-"""Known-answer tests of the learners, driven by synthetic cost functions (no plant).
+"""
+Known-answer tests of the learners, driven by synthetic cost functions (no plant).
 
 The synthetic machine: per channel a transition time T(a), an optimal duration Td*(a) and an
 optimal amplitude A*(a, Td) (a longer pulse needs a smaller amplitude); J and J_D are
@@ -29,13 +30,13 @@ W_DURATION_JD = 0.05
 class Synthetic:
     """J(a, A, Td) = (A - A*(a, Td))^2 + w (Td - Td*(a))^2 + J0 (or a rounded V of it)."""
 
-    def __init__(self, settings, scale=1.0, shape="quadratic", coupled=True,
-                 channels=("x", "y")):
+    def __init__(self, settings, scale=1.0, shape='quadratic', coupled=True,
+                 channels=('x', 'y')):
         self.s = settings
         self.scale = scale
         self.shape = shape
         self.coupled = coupled
-        base = {"x": (0.04, 0.003, 0.007), "y": (0.05, 0.004, 0.008)}
+        base = {'x': (0.04, 0.003, 0.007), 'y': (0.05, 0.004, 0.008)}
         self.p = {ch: base[ch if isinstance(ch, str) else ch[0]] for ch in channels}
 
     def transition_time_s(self, ch, a):
@@ -57,7 +58,7 @@ class Synthetic:
             return UNCOMPENSATED_J_M
         q = ((pulse.amplitude_m_s - self.optimal_amplitude_m_s(ch, a, pulse.duration_s)) ** 2
              + w_duration * (pulse.duration_s - self.optimal_duration_s(ch, a)) ** 2)
-        if self.shape == "quadratic":
+        if self.shape == 'quadratic':
             return J0_M + q
         return J0_M + 1e-3 * (math.sqrt(q + 2e-4 ** 2) - 2e-4)  # rounded V, same minimum
 
@@ -65,7 +66,7 @@ class Synthetic:
         """J for many amplitudes at one duration (the brute-force reference)."""
         q = ((amplitudes_m_s - self.optimal_amplitude_m_s(ch, a, duration_s)) ** 2
              + W_DURATION_J * (duration_s - self.optimal_duration_s(ch, a)) ** 2)
-        if self.shape == "quadratic":
+        if self.shape == 'quadratic':
             return J0_M + q
         return J0_M + 1e-3 * (np.sqrt(q + 2e-4 ** 2) - 2e-4)
 
@@ -91,15 +92,15 @@ def run(learner: Learner, machine) -> Learner:
 
 # The synthetic machines below were written for this amplitude scale; pinned here so the
 # hand-written expectations do not move with the plant-tuned defaults.
-SYNTHETIC_SCALE = dict(max_allowed_acceleration_m_s2=5.0,
-                       friction_compensation_coefficient_k=0.12,
-                       amplitude_increment_m_s=0.001, coarse_iterations=8, fine_iterations=6)
+SYNTHETIC_SCALE = {'max_allowed_acceleration_m_s2': 5.0,
+                       'friction_compensation_coefficient_k': 0.12,
+                       'amplitude_increment_m_s': 0.001, 'coarse_iterations': 8, 'fine_iterations': 6}
 
 
 def settings(**changes) -> LearningSettings:
     # The hand-written sequences are the paper learner's (the default is the efficient one).
     return dataclasses.replace(LearningSettings(),
-                               **{"learner": "paper", **SYNTHETIC_SCALE, **changes})
+                               **{'learner': 'paper', **SYNTHETIC_SCALE, **changes})
 
 
 def pulse_at(s, amplitude_m_s, duration_s):
@@ -113,24 +114,26 @@ def mean_indicator(functions: LearnedFunctions, machine, s) -> dict:
             for ch in functions.channels}
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def default_runs():
-    """Paper and efficient learning on the default settings, then relearning after the
-    synthetic optimum moved by +40 % (amplitude, transition time and duration)."""
+    """
+    Paper and efficient learning on the default settings, then relearning after the
+    synthetic optimum moved by +40 % (amplitude, transition time and duration).
+    """
     s = settings()
     machine = Synthetic(s)
     paper = run(Learner(s), machine)
-    efficient_settings = dataclasses.replace(s, learner="efficient", relearning="full")
+    efficient_settings = dataclasses.replace(s, learner='efficient', relearning='full')
     efficient = run(Learner(efficient_settings), machine)
     moved = Synthetic(s, scale=1.4)
     relearn = run(Learner(efficient_settings, initial=efficient.result()), moved)
-    rescale = run(Learner(dataclasses.replace(efficient_settings, relearning="rescale"),
+    rescale = run(Learner(dataclasses.replace(efficient_settings, relearning='rescale'),
                           initial=efficient.result()), moved)
     paper_relearn = run(Learner(s, initial=paper.result()), moved)
     paper_fresh_moved = run(Learner(s), moved)
-    return dict(s=s, machine=machine, paper=paper, efficient=efficient, moved=moved,
-                relearn=relearn, rescale=rescale, paper_relearn=paper_relearn,
-                paper_fresh_moved=paper_fresh_moved)
+    return {'s': s, 'machine': machine, 'paper': paper, 'efficient': efficient, 'moved': moved,
+                'relearn': relearn, 'rescale': rescale, 'paper_relearn': paper_relearn,
+                'paper_fresh_moved': paper_fresh_moved}
 
 
 # -- (1) the paper learner's exact trial sequence on a small setting -----------------------
@@ -148,13 +151,13 @@ class SmallMachine:
 
     def __call__(self, trial):
         a = trial.reverse_acceleration_m_s2
-        p = trial.pulses["x"]
+        p = trial.pulses['x']
         if p is None:
             j = UNCOMPENSATED_J_M
         else:
             j = (J0_M + (p.amplitude_m_s - self._star(self.A_STAR, a)) ** 2
                  + (p.duration_s - self._star(self.TD_STAR, a)) ** 2)
-        return TrialResult({"x": ChannelResult(j, j, 1e-6, self._star(self.T, a), 0.05)}, 1.0)
+        return TrialResult({'x': ChannelResult(j, j, 1e-6, self._star(self.T, a), 0.05)}, 1.0)
 
 
 def test_paper_trial_sequence_on_a_small_setting():
@@ -163,21 +166,21 @@ def test_paper_trial_sequence_on_a_small_setting():
     # A_max = 5 * 0.002 = 0.01; A0 = 0.12 * A_max = 0.0012; dA_c = 0.0044 = dA_f
     assert s.max_amplitude_m_s == pytest.approx(0.01)
     assert s.initial_amplitude_m_s == pytest.approx(0.0012)
-    learner = run(Learner(s, channels=["x"]), SmallMachine())
+    learner = run(Learner(s, channels=['x']), SmallMachine())
     got = [(t.stage, t.reverse_acceleration_m_s2,
-            None if t.pulses["x"] is None else round(t.pulses["x"].amplitude_m_s, 9),
-            None if t.pulses["x"] is None else round(t.pulses["x"].duration_s, 9))
+            None if t.pulses['x'] is None else round(t.pulses['x'].amplitude_m_s, 9),
+            None if t.pulses['x'] is None else round(t.pulses['x'].duration_s, 9))
            for t, _ in learner.history]
 
-    expected = [("interval_measurement", a, None, None) for a in (0.002, 0.010, 0.040, 0.120)]
+    expected = [('interval_measurement', a, None, None) for a in (0.002, 0.010, 0.040, 0.120)]
     amplitudes = (0.0012, 0.0052, 0.0092)        # A0 + j * 0.004 <= A_max
     for a, durations in ((0.002, (0.004, 0.008, 0.012)), (0.010, (0.004, 0.008)),
                          (0.040, (0.004, 0.008)), (0.120, (0.004, 0.008))):
         # Td0 = 2 T_r = 0.004 up to 1.5 T(a); for each Td, A from A0 up to A_max
-        expected += [("pulse_duration_learning", a, A, d) for d in durations for A in amplitudes]
+        expected += [('pulse_duration_learning', a, A, d) for d in durations for A in amplitudes]
     # optimal durations 0.008, 0.008, 0.004, 0.004 -> f_D at each coarse acceleration
     for a, d in ((0.002, 0.008), (0.010, 0.008), (0.040, 0.004), (0.120, 0.004)):
-        expected += [("coarse_learning_stage", a, A, d) for A in (0.0012, 0.0056, 0.0100)]
+        expected += [('coarse_learning_stage', a, A, d) for A in (0.0012, 0.0056, 0.0100)]
     # coarse optima 0.0012, 0.0056, 0.0056, 0.0100; expanded array with the midpoints;
     # fine sweep A_e - dA_c, A_e, A_e + dA_c clipped to [0, A_max], duplicates dropped
     fine = [(0.002, 0.008, (0.0, 0.0012, 0.0056)),
@@ -188,7 +191,7 @@ def test_paper_trial_sequence_on_a_small_setting():
             (0.080, 0.004, (0.0034, 0.0078, 0.0100)),   # A* = 0.00765 here
             (0.120, 0.004, (0.0056, 0.0100))]
     for a, d, amps in fine:
-        expected += [("fine_learning_stage", a, A, d) for A in amps]
+        expected += [('fine_learning_stage', a, A, d) for A in amps]
 
     assert len(got) == len(expected)
     for g, e in zip(got, expected):
@@ -198,7 +201,7 @@ def test_paper_trial_sequence_on_a_small_setting():
             assert g[2] == pytest.approx(e[2], abs=1e-12) and g[3] == pytest.approx(e[3])
     assert trial_count_estimate(s, [0.008, 0.006, 0.006, 0.006]) >= len(got)
 
-    result = learner.result().channels["x"]
+    result = learner.result().channels['x']
     assert result.optimal_durations_s == pytest.approx((0.008, 0.008, 0.004, 0.004))
     assert result.coarse_amplitudes_m_s == pytest.approx((0.0012, 0.0056, 0.0056, 0.0100))
     assert result.optimal_amplitudes_m_s == pytest.approx(
@@ -210,8 +213,8 @@ def test_paper_trial_sequence_on_a_small_setting():
 # -- (2) each stage's optimum is the brute-force argmin over the same grid -----------------
 
 def test_paper_stage_optima_are_brute_force_argmins(default_runs):
-    s, machine, learned = default_runs["s"], default_runs["machine"], \
-        default_runs["paper"].result()
+    s, machine, learned = default_runs['s'], default_runs['machine'], \
+        default_runs['paper'].result()
     amplitudes = s.duration_amplitudes_m_s()
     for ch, f in learned.channels.items():
         for a, duration_s in zip(f.duration_accelerations_m_s2, f.optimal_durations_s):
@@ -233,17 +236,17 @@ def test_paper_stage_optima_are_brute_force_argmins(default_runs):
 
 
 def test_trial_count_estimate_is_the_paper_count(default_runs):
-    s, machine = default_runs["s"], default_runs["machine"]
+    s, machine = default_runs['s'], default_runs['machine']
     times = {ch: [machine.transition_time_s(ch, a) for a in s.anchor_accelerations_m_s2]
-             for ch in ("x", "y")}
-    assert trial_count_estimate(s, times) == default_runs["paper"].trial_count
+             for ch in ('x', 'y')}
+    assert trial_count_estimate(s, times) == default_runs['paper'].trial_count
 
 
 # -- (3) the GRNN passes through the optimal amplitude array and interpolates between -------
 
 def test_grnn_passes_through_the_optimal_amplitude_array(default_runs):
-    s = default_runs["s"]
-    for key in ("paper", "efficient"):
+    s = default_runs['s']
+    for key in ('paper', 'efficient'):
         for f in default_runs[key].result().channels.values():
             a = np.array(f.optimal_accelerations_m_s2)
             amplitude = np.array(f.optimal_amplitudes_m_s)
@@ -267,8 +270,8 @@ def test_grnn_passes_through_the_optimal_amplitude_array(default_runs):
 # -- (4) the efficient learner: the optimum with <= 25 % of the paper learner's trials ------
 
 def test_efficient_learner_reaches_the_optimum_with_a_quarter_of_the_trials(default_runs):
-    s, machine = default_runs["s"], default_runs["machine"]
-    paper, efficient = default_runs["paper"], default_runs["efficient"]
+    s, machine = default_runs['s'], default_runs['machine']
+    paper, efficient = default_runs['paper'], default_runs['efficient']
     assert efficient.trial_count <= 0.25 * paper.trial_count
     _check_optimum(s, machine, efficient.result())
     # the same durations as the paper learner's exhaustive sweep
@@ -283,8 +286,10 @@ def test_efficient_learner_reaches_the_optimum_with_a_quarter_of_the_trials(defa
 
 
 def _check_optimum(s, machine, learned, duration_slack=0):
-    """Durations: the brute-force J_D argmin on the grid; amplitudes: within the fine
-    resolution of the brute-force J argmin (dense grid) at the learned duration."""
+    """
+    Durations: the brute-force J_D argmin on the grid; amplitudes: within the fine
+    resolution of the brute-force J argmin (dense grid) at the learned duration.
+    """
     amplitudes = s.duration_amplitudes_m_s()
     for ch, f in learned.channels.items():
         for a, duration_s in zip(f.duration_accelerations_m_s2, f.optimal_durations_s):
@@ -303,39 +308,39 @@ def _check_optimum(s, machine, learned, duration_slack=0):
 
 
 def test_efficient_learner_on_a_v_shaped_criterion():
-    s = settings(learner="efficient")
-    machine = Synthetic(s, shape="v")
+    s = settings(learner='efficient')
+    machine = Synthetic(s, shape='v')
     learned = run(Learner(s), machine).result()
     _check_optimum(s, machine, learned)
     assert learned.trial_count <= 0.25 * trial_count_estimate(
         s, {ch: [machine.transition_time_s(ch, a) for a in s.anchor_accelerations_m_s2]
-            for ch in ("x", "y")})
+            for ch in ('x', 'y')})
 
 
 # -- (5) warm-started relearning after the optimum moved by +40 % --------------------------
 
 def test_warm_started_relearning_finds_the_moved_optimum(default_runs):
-    s, moved = default_runs["s"], default_runs["moved"]
-    relearn = default_runs["relearn"]
-    first = default_runs["paper"].trial_count
+    s, moved = default_runs['s'], default_runs['moved']
+    relearn = default_runs['relearn']
+    first = default_runs['paper'].trial_count
     assert relearn.trial_count <= 0.30 * first
-    assert relearn.trial_count < default_runs["efficient"].trial_count
+    assert relearn.trial_count < default_runs['efficient'].trial_count
     _check_optimum(s, moved, relearn.result())
     got = mean_indicator(relearn.result(), moved, s)
-    stale = mean_indicator(default_runs["efficient"].result(), moved, s)
+    stale = mean_indicator(default_runs['efficient'].result(), moved, s)
     for ch in got:
         assert got[ch] < stale[ch]
 
 
 def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs):
-    s, moved = default_runs["s"], default_runs["moved"]
-    rescale, first = default_runs["rescale"], default_runs["efficient"]
+    s, moved = default_runs['s'], default_runs['moved']
+    rescale, first = default_runs['rescale'], default_runs['efficient']
     # Here the synthetic optimum moves by 40 % in amplitude and duration alike, the hardest
     # case for a rescale; on the worktable it is about a quarter (test_learning_plant.py).
     assert rescale.trial_count <= 0.40 * first.trial_count
-    assert rescale.trial_count <= 0.10 * default_runs["paper"].trial_count
-    assert {t.stage for t, _ in rescale.history} == {"pulse_duration_learning",
-                                                     "coarse_learning_stage"}
+    assert rescale.trial_count <= 0.10 * default_runs['paper'].trial_count
+    assert {t.stage for t, _ in rescale.history} == {'pulse_duration_learning',
+                                                     'coarse_learning_stage'}
     assert {t.reverse_acceleration_m_s2 for t, _ in rescale.history} == set(
         s.anchor_accelerations_m_s2)
     got = mean_indicator(rescale.result(), moved, s)
@@ -349,18 +354,20 @@ def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs)
     assert rescale.result().monitoring_times_s == (0.05,) * 4
     # Functions saved before they carried Tm(a): the settings' Tm, with a note.
     old = dataclasses.replace(first.result(), monitoring_times_s=())
-    again = Learner(dataclasses.replace(s, learner="efficient", relearning="rescale"),
+    again = Learner(dataclasses.replace(s, learner='efficient', relearning='rescale'),
                     initial=old)
     assert again.ask().monitoring_time_s == s.monitoring_time_s
-    assert any("carry no Tm(a)" in n for n in again.notes)
+    assert any('carry no Tm(a)' in n for n in again.notes)
     kept = LearnedFunctions.from_dict(json.loads(json.dumps(first.result().to_dict())))
     assert kept.monitoring_times_s == (0.05,) * 4
 
 
 def test_paper_relearning_follows_the_optimum_outside_its_window(default_runs):
-    """The narrowed sweeps grow while the optimum is on their edge: same result as a fresh
-    paper learning, in fewer trials."""
-    warm, fresh = default_runs["paper_relearn"], default_runs["paper_fresh_moved"]
+    """
+    The narrowed sweeps grow while the optimum is on their edge: same result as a fresh
+    paper learning, in fewer trials.
+    """
+    warm, fresh = default_runs['paper_relearn'], default_runs['paper_fresh_moved']
     assert warm.trial_count < fresh.trial_count
     for ch, f in warm.result().channels.items():
         g = fresh.result().channels[ch]
@@ -383,22 +390,22 @@ class Faulty:
             self.count += 1
             return TrialResult({ch: ChannelResult(0.0, 0.0, 0.0, 1e-3, 0.0)
                                 for ch in trial.pulses}, 2.5, valid=False,
-                               reason="following error fault")
+                               reason='following error fault')
         return self.machine(trial)
 
 
 def _target(a_m_s2, amplitude_m_s):
     def is_target(trial):
-        p = trial.pulses.get("x")
-        return (trial.stage == "coarse_learning_stage"
+        p = trial.pulses.get('x')
+        return (trial.stage == 'coarse_learning_stage'
                 and trial.reverse_acceleration_m_s2 == pytest.approx(a_m_s2)
                 and p is not None and p.amplitude_m_s == pytest.approx(amplitude_m_s))
     return is_target
 
 
-@pytest.mark.parametrize("failures", [1, 2])
+@pytest.mark.parametrize('failures', [1, 2])
 def test_invalid_result_is_retried_once_then_skipped(failures):
-    s = LearningSettings(learner="paper")
+    s = LearningSettings(learner='paper')
     machine = Synthetic(s)
     a = float(s.coarse_accelerations_m_s2()[3])
     bad = float(s.coarse_amplitudes_m_s()[0])       # far from the optimum
@@ -408,54 +415,54 @@ def test_invalid_result_is_retried_once_then_skipped(failures):
     hits = [i for i, (t, _) in enumerate(learner.history) if _target(a, bad)(t)]
     assert len(hits) == 2                           # the trial and its one retry
     first, retry = learner.history[hits[0]][0], learner.history[hits[1]][0]
-    assert hits[1] == hits[0] + 1 and retry.note.startswith("retry")
+    assert hits[1] == hits[0] + 1 and retry.note.startswith('retry')
     assert retry.pulses == first.pulses
     assert learner.trial_count == clean.trial_count + 1
-    f = learner.result().channels["x"]
-    g = clean.result().channels["x"]
+    f = learner.result().channels['x']
+    g = clean.result().channels['x']
     assert f.coarse_amplitudes_m_s == g.coarse_amplitudes_m_s
     assert min(f.coarse_J_m) > 0.0                 # the invalid J = 0 never counted
-    skipped = [n for n in learner.notes if "skipped" in n]
+    skipped = [n for n in learner.notes if 'skipped' in n]
     assert len(skipped) == (1 if failures == 2 else 0)
 
 
 def test_invalid_result_never_becomes_the_optimum():
     """The faulty candidate is the optimum's own trial: skipped, so the next best wins."""
-    s = settings(learner="efficient")
+    s = settings(learner='efficient')
     machine = Synthetic(s)
     clean = run(Learner(s), machine)
-    f = clean.result().channels["x"]
+    f = clean.result().channels['x']
     a, best = f.coarse_accelerations_m_s2[2], f.coarse_amplitudes_m_s[2]
     learner = run(Learner(s), Faulty(machine, _target(a, best), 2))
-    got = learner.result().channels["x"]
+    got = learner.result().channels['x']
     assert got.coarse_amplitudes_m_s[2] != pytest.approx(best, abs=1e-12)
     assert abs(got.coarse_amplitudes_m_s[2] - best) <= 2 * s.fine_amplitude_increment_m_s
-    assert any("skipped" in n for n in learner.notes)
+    assert any('skipped' in n for n in learner.notes)
 
 
 def test_missing_channel_value_is_retried_for_that_channel_only():
-    s = settings(learner="efficient")
+    s = settings(learner='efficient')
     machine = Synthetic(s)
-    state = {"dropped": 0}
+    state = {'dropped': 0}
 
     def lossy(trial):
         result = machine(trial)
-        if trial.stage == "pulse_duration_learning" and state["dropped"] < 1:
-            state["dropped"] += 1
-            return TrialResult({"x": result.per_channel["x"]}, result.machine_time_s)
+        if trial.stage == 'pulse_duration_learning' and state['dropped'] < 1:
+            state['dropped'] += 1
+            return TrialResult({'x': result.per_channel['x']}, result.machine_time_s)
         return result
 
     learner = run(Learner(s), lossy)
-    retries = [t for t, _ in learner.history if t.note.startswith("retry")]
-    assert len(retries) == 1 and "no usable value for y" in retries[0].note
-    assert learner.result().channels["y"].optimal_durations_s == pytest.approx(
-        run(Learner(s), machine).result().channels["y"].optimal_durations_s)
+    retries = [t for t, _ in learner.history if t.note.startswith('retry')]
+    assert len(retries) == 1 and 'no usable value for y' in retries[0].note
+    assert learner.result().channels['y'].optimal_durations_s == pytest.approx(
+        run(Learner(s), machine).result().channels['y'].optimal_durations_s)
 
 
 def test_learning_fails_cleanly_when_every_trial_faults():
-    learner = Learner(LearningSettings(learner="paper"))
-    run(learner, lambda trial: TrialResult({}, 1.0, valid=False, reason="estop"))
-    assert learner.finished and learner.progress.stage == "failed"
+    learner = Learner(LearningSettings(learner='paper'))
+    run(learner, lambda trial: TrialResult({}, 1.0, valid=False, reason='estop'))
+    assert learner.finished and learner.progress.stage == 'failed'
     assert learner.trial_count == 8                 # four interval trials, each retried once
     with pytest.raises(LearningError):
         learner.result()
@@ -476,23 +483,23 @@ def test_default_settings_are_consistent():
                                                            / 8)
 
 
-@pytest.mark.parametrize("changes, words", [
-    (dict(a_1_m_s2=0.001), "a_min < a_1 < a_2 < a_max"),
-    (dict(a_2_m_s2=0.2), "a_min < a_1 < a_2 < a_max"),
-    (dict(friction_compensation_coefficient_k=0.2), "above the maximum 0.15"),
-    (dict(friction_compensation_coefficient_k=0.05), "below the minimum 0.1"),
-    (dict(amplitude_increment_m_s=0.009), "single amplitude"),
-    (dict(n1=2.5), "whole number"),
-    (dict(learner="genetic"), "not one of"),
-    (dict(per_direction=1), "expected a bool"),
-    (dict(rise_time_s=0.01, monitoring_time_s=0.015), "does not cover"),
-    (dict(rise_time_s=float("nan")), "finite"),
+@pytest.mark.parametrize('changes, words', [
+    ({'a_1_m_s2': 0.001}, 'a_min < a_1 < a_2 < a_max'),
+    ({'a_2_m_s2': 0.2}, 'a_min < a_1 < a_2 < a_max'),
+    ({'friction_compensation_coefficient_k': 0.2}, 'above the maximum 0.15'),
+    ({'friction_compensation_coefficient_k': 0.05}, 'below the minimum 0.1'),
+    ({'amplitude_increment_m_s': 0.009}, 'single amplitude'),
+    ({'n1': 2.5}, 'whole number'),
+    ({'learner': 'genetic'}, 'not one of'),
+    ({'per_direction': 1}, 'expected a bool'),
+    ({'rise_time_s': 0.01, 'monitoring_time_s': 0.015}, 'does not cover'),
+    ({'rise_time_s': float('nan')}, 'finite'),
 ])
 def test_inconsistent_settings_are_refused_with_reasons(changes, words):
     s = settings(**changes)
     reasons = s.validate()
     assert reasons and any(words in r for r in reasons), reasons
-    with pytest.raises(ValueError, match="inconsistent learning settings"):
+    with pytest.raises(ValueError, match='inconsistent learning settings'):
         Learner(s)
 
 
@@ -505,7 +512,7 @@ def test_online_monitor_needs_a_sustained_excess():
     assert not monitor.update(0.8e-6)
     assert not monitor.update(2e-6)
     assert not monitor.update(2e-6)
-    assert not monitor.update(float("nan"))         # ignored, not counted either way
+    assert not monitor.update(float('nan'))         # ignored, not counted either way
     assert monitor.update(2e-6)                     # three in a row above J_r
     assert monitor.learning_necessary
     assert not monitor.update(0.9e-6)
@@ -522,14 +529,14 @@ def test_axis_monitors_count_consecutive_reversals_of_one_axis():
     # three in a row (one monitor for both axes would never see three), and two axes with
     # one bad reversal each are not three of one axis.
     monitors = AxisMonitors(required_J_m=1e-6, window=3)
-    for axis, j in [("x", 2e-6), ("y", 0.5e-6), ("x", 2e-6), ("y", 0.5e-6)]:
+    for axis, j in [('x', 2e-6), ('y', 0.5e-6), ('x', 2e-6), ('y', 0.5e-6)]:
         assert not monitors.update(axis, j)
-    assert monitors.update("x", 2e-6)
-    assert monitors.monitors["x"].learning_necessary
-    assert not monitors.monitors["y"].learning_necessary
+    assert monitors.update('x', 2e-6)
+    assert monitors.monitors['x'].learning_necessary
+    assert not monitors.monitors['y'].learning_necessary
     monitors.reset()
     assert not monitors.learning_necessary
-    for axis in ("x", "y", "y"):   # one bad reversal of x, two of y: neither has three
+    for axis in ('x', 'y', 'y'):   # one bad reversal of x, two of y: neither has three
         assert not monitors.update(axis, 2e-6)
     assert (monitors.required_J_m, monitors.window) == (1e-6, 3)
 
@@ -537,7 +544,7 @@ def test_axis_monitors_count_consecutive_reversals_of_one_axis():
 # -- protocol, channels, persistence ---------------------------------------------------------
 
 def test_ask_tell_protocol_and_progress():
-    s = settings(learner="efficient")
+    s = settings(learner='efficient')
     machine = Synthetic(s)
     learner = Learner(s)
     with pytest.raises(RuntimeError):
@@ -545,8 +552,8 @@ def test_ask_tell_protocol_and_progress():
     assert learner.ask() is learner.ask()           # same trial until told
     fractions = []
     while (trial := learner.ask()) is not None:
-        assert set(trial.pulses) == {"x", "y"}
-        if trial.stage == "interval_measurement":
+        assert set(trial.pulses) == {'x', 'y'}
+        if trial.stage == 'interval_measurement':
             # The measurement window; Tm itself comes from these uncompensated trials.
             assert trial.monitoring_time_s == s.monitoring_time_s
         else:
@@ -556,27 +563,29 @@ def test_ask_tell_protocol_and_progress():
         p = learner.progress
         fractions.append(p.fraction_done)
         assert 0.0 <= p.fraction_done <= 1.0 and p.trial_count == len(fractions)
-    assert fractions[-1] == 1.0 and learner.progress.stage == "finished"
+    assert fractions[-1] == 1.0 and learner.progress.stage == 'finished'
     with pytest.raises(RuntimeError):
         learner.tell(TrialResult({}, 0.0))
     # Tm at the anchors: t3 - t0 of the interval trials (the longest over the channels).
     measured = [max(r.decay_time_s for r in res.per_channel.values())
-                for t, res in learner.history if t.stage == "interval_measurement"
+                for t, res in learner.history if t.stage == 'interval_measurement'
                 and not t.note]
     expected = [min(max(t, 2 * s.initial_duration_s), s.monitoring_time_s) for t in measured]
     assert learner.monitoring_anchors_s == pytest.approx(expected)
 
 
 def test_channels_are_generic_and_learned_side_by_side():
-    """Per-direction channels; each channel its own sweep in the same trials; a channel whose
-    duration sweep is shorter rests (no pulse) while the other goes on."""
+    """
+    Per-direction channels; each channel its own sweep in the same trials; a channel whose
+    duration sweep is shorter rests (no pulse) while the other goes on.
+    """
     s = settings(per_direction=True)
-    channels = [("x", +1), ("x", -1), ("y", +1), ("y", -1)]
+    channels = [('x', +1), ('x', -1), ('y', +1), ('y', -1)]
     machine = Synthetic(s, channels=channels)
     learner = run(Learner(s), machine)
     assert list(learner.result().channels) == channels
-    idle = [t for t, _ in learner.history if t.stage == "pulse_duration_learning"
-            and t.pulses[("x", 1)] is None and t.pulses[("y", 1)] is not None]
+    idle = [t for t, _ in learner.history if t.stage == 'pulse_duration_learning'
+            and t.pulses[('x', 1)] is None and t.pulses[('y', 1)] is not None]
     assert idle                                     # y's transition time is longer than x's
     text = json.dumps(learner.result().to_dict(), allow_nan=False)  # strict JSON
     restored = LearnedFunctions.from_dict(json.loads(text))
@@ -584,17 +593,17 @@ def test_channels_are_generic_and_learned_side_by_side():
         for a in (0.002, 0.007, 0.05, 0.2):
             assert restored.pulse(ch, a) == learner.result().pulse(ch, a)
     amplitude, duration = restored.pulse_function_maps()
-    assert sorted(amplitude) == sorted(duration) == [("x", -1), ("x", 1), ("y", -1), ("y", 1)]
-    per_axis = run(Learner(settings(learner="efficient")), Synthetic(s)).result()
+    assert sorted(amplitude) == sorted(duration) == [('x', -1), ('x', 1), ('y', -1), ('y', 1)]
+    per_axis = run(Learner(settings(learner='efficient')), Synthetic(s)).result()
     amplitude, _ = per_axis.pulse_function_maps()
-    assert sorted(amplitude) == [("x", 0), ("y", 0)]
-    assert amplitude[("x", 0)](0.01) == per_axis.pulse("x", 0.01).amplitude_m_s
+    assert sorted(amplitude) == [('x', 0), ('y', 0)]
+    assert amplitude[('x', 0)](0.01) == per_axis.pulse('x', 0.01).amplitude_m_s
     # the efficient learner's unmeasured fine points (J = nan) survive strict JSON as nan
     back = LearnedFunctions.from_dict(json.loads(json.dumps(per_axis.to_dict(),
                                                             allow_nan=False)))
-    assert np.isnan(per_axis.channels["x"].optimal_J_m).any()
-    np.testing.assert_array_equal(back.channels["x"].optimal_J_m,
-                                  per_axis.channels["x"].optimal_J_m)
+    assert np.isnan(per_axis.channels['x'].optimal_J_m).any()
+    np.testing.assert_array_equal(back.channels['x'].optimal_J_m,
+                                  per_axis.channels['x'].optimal_J_m)
 
 
 # -- the search strategies on their own ------------------------------------------------------
@@ -623,8 +632,10 @@ def test_bracket_search_finds_minima_at_the_bounds_and_inside():
 
 
 def test_profile_search_follows_the_valley_and_avoids_the_edge_minimum():
-    """Like the simulated plant's J_D: a narrow valley along A * Td = const and a second,
-    poorer minimum at the shortest pulse with the largest amplitude."""
+    """
+    Like the simulated plant's J_D: a narrow valley along A * Td = const and a second,
+    poorer minimum at the shortest pulse with the largest amplitude.
+    """
     durations = 0.004 + 0.004 * np.arange(38)
     amplitudes = 0.0012 + 0.001 * np.arange(9)
     make = lambda d, A: PulseSetting(A, d, 0.002)  # noqa: E731

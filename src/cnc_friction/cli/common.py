@@ -7,7 +7,7 @@ import sys
 
 from ..core import strict_json
 
-PROG = "cnc-friction"
+PROG = 'cnc-friction'
 
 # People read micrometres, mm/min, mm/s and ms; the code underneath is SI.
 MM = 1e-3
@@ -37,49 +37,51 @@ def write_json(path: str, obj) -> str:
     directory = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(directory, exist_ok=True)
-        tmp = path + ".tmp"
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(dumps(obj) + "\n")
+        tmp = path + '.tmp'
+        with open(tmp, 'w', encoding='utf-8') as fh:
+            fh.write(dumps(obj) + '\n')
         os.replace(tmp, path)   # no half-written file if interrupted
     except OSError as exc:
-        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise CliError(f'cannot write {path}: {exc.strerror or exc}') from None
     return path
 
 
 def fmt(value, digits: int = 2, width: int = 0) -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        s = "-"
+        s = '-'
     elif isinstance(value, bool):
-        s = "yes" if value else "no"
+        s = 'yes' if value else 'no'
     elif isinstance(value, int):
         s = str(value)
     else:
-        s = f"{value:.{digits}f}"
+        s = f'{value:.{digits}f}'
     return s.rjust(width) if width else s
 
 
 def table(headers: list, rows: list, aligns: str | None = None) -> str:
     """A plain text table; ``aligns`` one of 'l'/'r' per column (default: first left)."""
     cols = len(headers)
-    aligns = aligns or ("l" + "r" * (cols - 1))
+    aligns = aligns or ('l' + 'r' * (cols - 1))
     cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(cols)]
 
     def line(r):
-        return "  ".join(c.ljust(w) if a == "l" else c.rjust(w)
+        return '  '.join(c.ljust(w) if a == 'l' else c.rjust(w)
                          for c, w, a in zip(r, widths, aligns)).rstrip()
 
-    out = [line(cells[0]), "  ".join("-" * w for w in widths)]
+    out = [line(cells[0]), '  '.join('-' * w for w in widths)]
     out += [line(r) for r in cells[1:]]
-    return "\n".join(out)
+    return '\n'.join(out)
 
 
 def short_metavars(parser) -> None:
-    """NUM / N instead of the upper-cased option name, so usage lines stay readable
-    (the unit is already in the option's name)."""
+    """
+    NUM / N instead of the upper-cased option name, so usage lines stay readable
+    (the unit is already in the option's name).
+    """
     for action in parser._actions:
         if action.metavar is None and action.option_strings and action.type in (float, int):
-            action.metavar = "NUM" if action.type is float else "N"
+            action.metavar = 'NUM' if action.type is float else 'N'
 
 
 def eprint(*args) -> None:
@@ -89,8 +91,8 @@ def eprint(*args) -> None:
 def parse_value(text: str):
     """A --set value: bool, int, float, or the string itself."""
     low = text.strip().lower()
-    if low in ("true", "false"):
-        return low == "true"
+    if low in ('true', 'false'):
+        return low == 'true'
     for conv in (int, float):
         try:
             return conv(text)
@@ -100,16 +102,19 @@ def parse_value(text: str):
 
 
 def compensation_modes() -> tuple:
-    """The compensation modes as the core defines them (CompensationParams.mode's choices),
-    so a mode the core gains (dob_paper) reaches every command without a second list."""
+    """
+    The compensation modes as the core defines them (CompensationParams.mode's choices),
+    so a mode the core gains (dob_paper) reaches every command without a second list.
+    """
     from ..core.compensation import CompensationParams
     from ..core.params import specs
 
-    return next(spec.choices for spec in specs(CompensationParams) if spec.name == "mode")
+    return next(spec.choices for spec in specs(CompensationParams) if spec.name == 'mode')
 
 
 def machine_config(settings: list | None = None, seed: int | None = None):
-    """The default MachineConfig with ``--set name=value`` overrides (dotted names).
+    """
+    The default MachineConfig with ``--set name=value`` overrides (dotted names).
 
     Names are those of the config dataclasses, e.g. plant.x.friction.coulomb_N=40 or
     controller.observer.bandwidth_rad_s=300; each is range-checked before anything changes.
@@ -120,15 +125,15 @@ def machine_config(settings: list | None = None, seed: int | None = None):
     config = MachineConfig()
     updates = {}
     for item in settings or []:
-        name, sep, value = item.partition("=")
+        name, sep, value = item.partition('=')
         if not sep or not name.strip():
-            raise usage_error(f"--set expects NAME=VALUE, got {item!r}")
+            raise usage_error(f'--set expects NAME=VALUE, got {item!r}')
         updates[name.strip()] = parse_value(value.strip())
     if seed is not None:
-        updates["plant.seed"] = seed
+        updates['plant.seed'] = seed
     if not updates:
         return config
     try:
         return params.replace(config, updates)
     except ValueError as exc:
-        raise usage_error(f"--set: {exc}") from None
+        raise usage_error(f'--set: {exc}') from None

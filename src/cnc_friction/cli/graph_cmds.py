@@ -1,5 +1,7 @@
-"""ROS subcommands: ``up``, ``mode``, ``watch``, ``state``. rclpy is imported only here,
-inside the command functions, so the rest of the CLI starts without it."""
+"""
+ROS subcommands: ``up``, ``mode``, ``watch``, ``state``. rclpy is imported only here,
+inside the command functions, so the rest of the CLI starts without it.
+"""
 from __future__ import annotations
 
 import time
@@ -9,39 +11,39 @@ from . import graph_link
 
 
 def add_arguments(sub) -> None:
-    up = sub.add_parser("up", help="bring the whole node graph up and spin until Ctrl-C",
-                        description="Start the node graph (plant, slave controller, learning "
-                                    "supervisor, performance monitor). By default all nodes "
-                                    "run in this process; --processes starts one process "
-                                    "per node.")
-    up.add_argument("--processes", action="store_true", help="one process per node")
-    up.add_argument("--realtime", action="store_true",
-                    help="run the servo clock at wall-clock speed (default: lock step, "
-                         "as fast as the graph goes)")
-    up.add_argument("--params-file", metavar="YAML", help="ROS parameters file for all nodes")
-    up.add_argument("--namespace", default="", help="namespace for the nodes")
+    up = sub.add_parser('up', help='bring the whole node graph up and spin until Ctrl-C',
+                        description='Start the node graph (plant, slave controller, learning '
+                                    'supervisor, performance monitor). By default all nodes '
+                                    'run in this process; --processes starts one process '
+                                    'per node.')
+    up.add_argument('--processes', action='store_true', help='one process per node')
+    up.add_argument('--realtime', action='store_true',
+                    help='run the servo clock at wall-clock speed (default: lock step, '
+                         'as fast as the graph goes)')
+    up.add_argument('--params-file', metavar='YAML', help='ROS parameters file for all nodes')
+    up.add_argument('--namespace', default='', help='namespace for the nodes')
 
-    m = sub.add_parser("mode", help="set the compensation mode of a running graph")
-    m.add_argument("mode", choices=compensation_modes())
-    m.add_argument("--timeout-s", type=float, default=5.0,
-                   help="how long to wait for the graph (default 5 s)")
-    m.add_argument("--namespace", default="", help="the graph's namespace")
+    m = sub.add_parser('mode', help='set the compensation mode of a running graph')
+    m.add_argument('mode', choices=compensation_modes())
+    m.add_argument('--timeout-s', type=float, default=5.0,
+                   help='how long to wait for the graph (default 5 s)')
+    m.add_argument('--namespace', default='', help="the graph's namespace")
 
-    w = sub.add_parser("watch", help="print live indicators from /diagnostics",
-                       description="Print each DiagnosticArray on /diagnostics (the "
-                                   "equivalent of `ros2 topic echo /diagnostics`).")
-    w.add_argument("--count", type=int, default=0,
-                   help="stop after this many messages (default 0: until Ctrl-C)")
-    w.add_argument("--timeout-s", type=float, default=0.0,
-                   help="give up after this long without a message (default 0: never)")
-    w.add_argument("--filter", metavar="TEXT", help="only statuses whose name contains TEXT")
-    w.add_argument("--json", action="store_true", help="one JSON object per message")
+    w = sub.add_parser('watch', help='print live indicators from /diagnostics',
+                       description='Print each DiagnosticArray on /diagnostics (the '
+                                   'equivalent of `ros2 topic echo /diagnostics`).')
+    w.add_argument('--count', type=int, default=0,
+                   help='stop after this many messages (default 0: until Ctrl-C)')
+    w.add_argument('--timeout-s', type=float, default=0.0,
+                   help='give up after this long without a message (default 0: never)')
+    w.add_argument('--filter', metavar='TEXT', help='only statuses whose name contains TEXT')
+    w.add_argument('--json', action='store_true', help='one JSON object per message')
 
-    s = sub.add_parser("state", help="print the state of a running graph")
-    s.add_argument("--timeout-s", type=float, default=5.0,
-                   help="how long to wait for the graph (default 5 s)")
-    s.add_argument("--namespace", default="", help="the graph's namespace")
-    s.add_argument("--json", action="store_true", help="print JSON")
+    s = sub.add_parser('state', help='print the state of a running graph')
+    s.add_argument('--timeout-s', type=float, default=5.0,
+                   help='how long to wait for the graph (default 5 s)')
+    s.add_argument('--namespace', default='', help="the graph's namespace")
+    s.add_argument('--json', action='store_true', help='print JSON')
 
 
 # --------------------------------------------------------------------------------- up
@@ -61,7 +63,7 @@ def cmd_mode(args) -> int:
         message = graph_link.set_mode(client, args.mode)
     finally:
         graph_link.close(client)
-    print(message or f"compensation mode set to {args.mode}")
+    print(message or f'compensation mode set to {args.mode}')
     return 0
 
 
@@ -78,26 +80,26 @@ def cmd_state(args) -> int:
 
 
 # Long or bulky entries of the latched states that the text view leaves to --json.
-_STATE_SKIP = ("program_info", "x_per_reversal", "y_per_reversal", "pulse_channels")
+_STATE_SKIP = ('program_info', 'x_per_reversal', 'y_per_reversal', 'pulse_channels')
 
 
 def format_state(state: dict) -> str:
     lines = [f"namespace  {state['namespace']}",
-             "nodes      " + ", ".join(state["nodes"])]
-    for node, values in state["parameters"].items():
-        lines.append(f"{node} parameters: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
-    for node, st in (state.get("states") or {}).items():
+             'nodes      ' + ', '.join(state['nodes'])]
+    for node, values in state['parameters'].items():
+        lines.append(f'{node} parameters: ' + ', '.join(f'{k} = {v}' for k, v in values.items()))
+    for node, st in (state.get('states') or {}).items():
         if not isinstance(st, dict):
-            lines.append(f"{node}: {st}")
+            lines.append(f'{node}: {st}')
             continue
-        lines.append(f"{node}:")
+        lines.append(f'{node}:')
         for k, v in st.items():
-            if k in _STATE_SKIP or v in ("", None):
+            if k in _STATE_SKIP or v in ('', None):
                 continue
             if isinstance(v, float):
-                v = f"{v:.6g}"
-            lines.append(f"    {k}: {v}")
-    return "\n".join(lines)
+                v = f'{v:.6g}'
+            lines.append(f'    {k}: {v}')
+    return '\n'.join(lines)
 
 
 # ------------------------------------------------------------------------------ watch
@@ -105,35 +107,35 @@ def format_state(state: dict) -> str:
 def format_diagnostics(msg, name_filter: str | None = None) -> str:
     """A DiagnosticArray as text: one block per status, values as sent (units in the keys)."""
     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-    levels = {0: "OK", 1: "WARN", 2: "ERROR", 3: "STALE"}
-    lines = [f"--- t = {stamp:.3f} s"]
+    levels = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
+    lines = [f'--- t = {stamp:.3f} s']
     for st in msg.status:
         if name_filter and name_filter not in st.name:
             continue
-        level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
-        hw = f" [{st.hardware_id}]" if st.hardware_id else ""
-        lines.append(f"{st.name}{hw}: {levels.get(level, level)} {st.message}".rstrip())
+        level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
+        hw = f' [{st.hardware_id}]' if st.hardware_id else ''
+        lines.append(f'{st.name}{hw}: {levels.get(level, level)} {st.message}'.rstrip())
         width = max((len(kv.key) for kv in st.values), default=0)
         for kv in st.values:
-            lines.append(f"    {kv.key.ljust(width)}  {kv.value}")
-    return "\n".join(lines)
+            lines.append(f'    {kv.key.ljust(width)}  {kv.value}')
+    return '\n'.join(lines)
 
 
 def diagnostics_dict(msg, name_filter: str | None = None) -> dict:
-    out = {"stamp_s": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, "status": []}
+    out = {'stamp_s': msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 'status': []}
     for st in msg.status:
         if name_filter and name_filter not in st.name:
             continue
-        level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
-        out["status"].append({"name": st.name, "hardware_id": st.hardware_id, "level": level,
-                              "message": st.message,
-                              "values": {kv.key: kv.value for kv in st.values}})
+        level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, 'little')
+        out['status'].append({'name': st.name, 'hardware_id': st.hardware_id, 'level': level,
+                              'message': st.message,
+                              'values': {kv.key: kv.value for kv in st.values}})
     return out
 
 
 def cmd_watch(args) -> int:
     if args.count < 0 or args.timeout_s < 0:
-        raise usage_error("--count and --timeout-s must be >= 0")
+        raise usage_error('--count and --timeout-s must be >= 0')
     import json
 
     import rclpy
@@ -145,29 +147,29 @@ def cmd_watch(args) -> int:
     from ..nodes import init_context
     ctx = Context()
     init_context(ctx)
-    node = Node("cnc_friction_watch", context=ctx)
-    state = {"n": 0, "last": time.monotonic()}
+    node = Node('cnc_friction_watch', context=ctx)
+    state = {'n': 0, 'last': time.monotonic()}
 
     def on_msg(msg):
-        state["n"] += 1
-        state["last"] = time.monotonic()
+        state['n'] += 1
+        state['last'] = time.monotonic()
         if args.json:
             print(json.dumps(diagnostics_dict(msg, args.filter)), flush=True)
         else:
             print(format_diagnostics(msg, args.filter), flush=True)
 
     # /diagnostics is absolute by convention; depth 10 like ros2 topic echo.
-    node.create_subscription(DiagnosticArray, "/diagnostics", on_msg, 10)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_msg, 10)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    eprint("watch: listening on /diagnostics (Ctrl-C to stop)")
+    eprint('watch: listening on /diagnostics (Ctrl-C to stop)')
     try:
         while ctx.ok():
             ex.spin_once(timeout_sec=0.2)
-            if args.count and state["n"] >= args.count:
+            if args.count and state['n'] >= args.count:
                 break
-            if args.timeout_s and time.monotonic() - state["last"] > args.timeout_s:
-                raise CliError(f"no message on /diagnostics for {args.timeout_s:g} s")
+            if args.timeout_s and time.monotonic() - state['last'] > args.timeout_s:
+                raise CliError(f'no message on /diagnostics for {args.timeout_s:g} s')
     except KeyboardInterrupt:
         pass
     finally:

@@ -6,89 +6,89 @@ import math
 from .common import MM, MS, UM, CliError, compensation_modes, dumps, eprint, fmt, \
     machine_config, table, usage_error
 
-SCHEMA = "cnc_friction.run/1"
-ROWS = (("contour_error_peak_um", "peak contour error"),
-        ("tracking_error_abs_peak_um", "abs peak tracking error"),
-        ("tracking_error_rms_um", "RMS tracking error"),
-        ("tracking_error_abs_mean_um", "abs mean tracking error"))
+SCHEMA = 'cnc_friction.run/1'
+ROWS = (('contour_error_peak_um', 'peak contour error'),
+        ('tracking_error_abs_peak_um', 'abs peak tracking error'),
+        ('tracking_error_rms_um', 'RMS tracking error'),
+        ('tracking_error_abs_mean_um', 'abs mean tracking error'))
 
 
 def add_arguments(sub) -> None:
     """Add ``run`` with its three motions to the subparsers ``sub``."""
-    run = sub.add_parser("run", help="run one motion and print its indicators",
-                         description="Run one motion program and print the eight friction "
-                                     "compensation indicators and J per axis (um).")
-    motions = run.add_subparsers(dest="motion", metavar="MOTION", required=True)
+    run = sub.add_parser('run', help='run one motion and print its indicators',
+                         description='Run one motion program and print the eight friction '
+                                     'compensation indicators and J per axis (um).')
+    motions = run.add_subparsers(dest='motion', metavar='MOTION', required=True)
 
-    c = motions.add_parser("circle", help="circular interpolation (the paper's circle test)")
-    c.add_argument("--radius-mm", type=float, default=25.0, help="radius (default 25 mm)")
-    c.add_argument("--feed-mm-min", type=float, default=1000.0,
-                   help="feed F (default 1000 mm/min); reverse acceleration F^2/R")
-    c.add_argument("--cw", action="store_true", help="clockwise (default counter-clockwise)")
-    c.add_argument("--revolutions", type=float, default=1.0, help="default 1")
-    c.add_argument("--start-angle-deg", type=float, default=-45.0, help="default -45 deg")
-    c.add_argument("--tangential-acceleration-mm-s2", type=float, default=500.0,
-                   help="peak acceleration of the speed ramps (default 500 mm/s^2)")
+    c = motions.add_parser('circle', help="circular interpolation (the paper's circle test)")
+    c.add_argument('--radius-mm', type=float, default=25.0, help='radius (default 25 mm)')
+    c.add_argument('--feed-mm-min', type=float, default=1000.0,
+                   help='feed F (default 1000 mm/min); reverse acceleration F^2/R')
+    c.add_argument('--cw', action='store_true', help='clockwise (default counter-clockwise)')
+    c.add_argument('--revolutions', type=float, default=1.0, help='default 1')
+    c.add_argument('--start-angle-deg', type=float, default=-45.0, help='default -45 deg')
+    c.add_argument('--tangential-acceleration-mm-s2', type=float, default=500.0,
+                   help='peak acceleration of the speed ramps (default 500 mm/s^2)')
 
-    s = motions.add_parser("s-curve", help="one-axis trapezoidal-velocity back-and-forth "
+    s = motions.add_parser('s-curve', help="one-axis trapezoidal-velocity back-and-forth "
                                            "motion (the paper's S1..S4)")
-    s.add_argument("--name", choices=("S1", "S2", "S3", "S4"), default=None,
+    s.add_argument('--name', choices=('S1', 'S2', 'S3', 'S4'), default=None,
                    help="the paper's S-curve (default S1 unless the three values below "
                         "are given)")
-    s.add_argument("--axis", choices=("x", "y"), default="x", help="moving axis (default x)")
-    s.add_argument("--acceleration-mm-s2", type=float, help="custom: acceleration a")
-    s.add_argument("--velocity-mm-s", type=float, help="custom: velocity v")
-    s.add_argument("--distance-mm", type=float, help="custom: distance d (sign: direction)")
-    s.add_argument("--cycles", type=int, default=1, help="back-and-forth moves (default 1)")
-    s.add_argument("--dwell-ms", type=float, default=0.0,
-                   help="rest at each turnaround (default 0: reverse at a)")
+    s.add_argument('--axis', choices=('x', 'y'), default='x', help='moving axis (default x)')
+    s.add_argument('--acceleration-mm-s2', type=float, help='custom: acceleration a')
+    s.add_argument('--velocity-mm-s', type=float, help='custom: velocity v')
+    s.add_argument('--distance-mm', type=float, help='custom: distance d (sign: direction)')
+    s.add_argument('--cycles', type=int, default=1, help='back-and-forth moves (default 1)')
+    s.add_argument('--dwell-ms', type=float, default=0.0,
+                   help='rest at each turnaround (default 0: reverse at a)')
 
-    n = motions.add_parser("sinusoid", help="the learning motion: one sinusoidal period, "
-                                            "one reversal")
-    n.add_argument("--reverse-acceleration-mm-s2", type=float, default=11.11,
-                   help="reverse acceleration at the reversal (default 11.11 mm/s^2)")
-    n.add_argument("--axis", choices=("x", "y", "xy"), default="x",
-                   help="moving axis or both (default x)")
-    n.add_argument("--half-period-ms", type=float, default=600.0,
-                   help="time from start to the reversal (default 600 ms)")
-    n.add_argument("--direction", type=int, choices=(1, -1), default=1,
-                   help="+1: first towards positive positions (default)")
+    n = motions.add_parser('sinusoid', help='the learning motion: one sinusoidal period, '
+                                            'one reversal')
+    n.add_argument('--reverse-acceleration-mm-s2', type=float, default=11.11,
+                   help='reverse acceleration at the reversal (default 11.11 mm/s^2)')
+    n.add_argument('--axis', choices=('x', 'y', 'xy'), default='x',
+                   help='moving axis or both (default x)')
+    n.add_argument('--half-period-ms', type=float, default=600.0,
+                   help='time from start to the reversal (default 600 ms)')
+    n.add_argument('--direction', type=int, choices=(1, -1), default=1,
+                   help='+1: first towards positive positions (default)')
 
     for p in (c, s, n):
-        g = p.add_argument_group("machine and compensation")
-        g.add_argument("--mode", choices=compensation_modes(), default="none",
-                       help="friction compensation in use (default none)")
-        g.add_argument("--friction-free", action="store_true",
-                       help="remove all friction from the plant (embedded only)")
-        g.add_argument("--pulse-amplitude-mm-s", type=float,
+        g = p.add_argument_group('machine and compensation')
+        g.add_argument('--mode', choices=compensation_modes(), default='none',
+                       help='friction compensation in use (default none)')
+        g.add_argument('--friction-free', action='store_true',
+                       help='remove all friction from the plant (embedded only)')
+        g.add_argument('--pulse-amplitude-mm-s', type=float,
                        help="hand-set velocity pulse amplitude (mode pulse; default 1 mm/s "
                             "embedded, the graph's learned functions on a graph)")
-        g.add_argument("--pulse-amplitude-um", type=float,
-                       help="hand-set position pulse amplitude (mode position_pulse)")
-        g.add_argument("--pulse-duration-ms", type=float,
-                       help="hand-set pulse duration (default 40 ms)")
-        g.add_argument("--monitoring-time-ms", type=float,
-                       help="monitoring time Tm after each reversal (default: reconstructed, "
-                            "t3 - t0 of the same motion run uncompensated, per axis)")
-        g.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                       help="override a machine parameter (embedded), e.g. "
-                            "plant.x.friction.coulomb_N=40")
-        g.add_argument("--seed", type=int, help="measurement noise seed (embedded)")
+        g.add_argument('--pulse-amplitude-um', type=float,
+                       help='hand-set position pulse amplitude (mode position_pulse)')
+        g.add_argument('--pulse-duration-ms', type=float,
+                       help='hand-set pulse duration (default 40 ms)')
+        g.add_argument('--monitoring-time-ms', type=float,
+                       help='monitoring time Tm after each reversal (default: reconstructed, '
+                            't3 - t0 of the same motion run uncompensated, per axis)')
+        g.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                       help='override a machine parameter (embedded), e.g. '
+                            'plant.x.friction.coulomb_N=40')
+        g.add_argument('--seed', type=int, help='measurement noise seed (embedded)')
         where = g.add_mutually_exclusive_group()
-        where.add_argument("--embedded", dest="where", action="store_const", const="embedded",
-                           help="run on the core runner in this process")
-        where.add_argument("--graph", dest="where", action="store_const", const="graph",
-                           help="run on a running node graph (cnc-friction up)")
-        g.add_argument("--graph-timeout-s", type=float, default=10.0,
-                       help="how long a found graph may take to be ready (default 10 s); "
-                            "without --graph a graph is looked for only briefly")
-        g.add_argument("--namespace", default="", help="namespace of the graph to use")
-        o = p.add_argument_group("output")
-        o.add_argument("--json", action="store_true", help="print JSON instead of the table")
-        o.add_argument("--per-reversal", action="store_true",
+        where.add_argument('--embedded', dest='where', action='store_const', const='embedded',
+                           help='run on the core runner in this process')
+        where.add_argument('--graph', dest='where', action='store_const', const='graph',
+                           help='run on a running node graph (cnc-friction up)')
+        g.add_argument('--graph-timeout-s', type=float, default=10.0,
+                       help='how long a found graph may take to be ready (default 10 s); '
+                            'without --graph a graph is looked for only briefly')
+        g.add_argument('--namespace', default='', help='namespace of the graph to use')
+        o = p.add_argument_group('output')
+        o.add_argument('--json', action='store_true', help='print JSON instead of the table')
+        o.add_argument('--per-reversal', action='store_true',
                        help="also list every reversal's indicators in the table")
-        o.add_argument("--save-record", metavar="FILE.npz",
-                       help="save the servo record (all columns, SI) as .npz")
+        o.add_argument('--save-record', metavar='FILE.npz',
+                       help='save the servo record (all columns, SI) as .npz')
         p.set_defaults(where=None)
 
 
@@ -103,7 +103,7 @@ def build_program(args):
     from ..core import trajectory
 
     try:
-        if args.motion == "circle":
+        if args.motion == 'circle':
             _need_positive(radius_mm=args.radius_mm, feed_mm_min=args.feed_mm_min,
                            revolutions=args.revolutions,
                            tangential_acceleration_mm_s2=args.tangential_acceleration_mm_s2)
@@ -113,30 +113,30 @@ def build_program(args):
                 start_angle_rad=math.radians(args.start_angle_deg),
                 revolutions=args.revolutions,
                 tangential_acceleration_m_s2=args.tangential_acceleration_mm_s2 * MM)
-            return prog, {"contour": "circle", "center_m": (0.0, 0.0), "radius_m": radius_m}
-        if args.motion == "s-curve":
+            return prog, {'contour': 'circle', 'center_m': (0.0, 0.0), 'radius_m': radius_m}
+        if args.motion == 's-curve':
             custom = (args.acceleration_mm_s2, args.velocity_mm_s, args.distance_mm)
             if any(v is not None for v in custom):
                 if args.name or any(v is None for v in custom):
-                    raise usage_error("a custom s-curve needs all of --acceleration-mm-s2, "
-                                      "--velocity-mm-s, --distance-mm and no --name")
+                    raise usage_error('a custom s-curve needs all of --acceleration-mm-s2, '
+                                      '--velocity-mm-s, --distance-mm and no --name')
                 _need_positive(acceleration_mm_s2=custom[0], velocity_mm_s=custom[1])
                 prog = trajectory.s_curve(args.axis, acceleration_m_s2=custom[0] * MM,
                                           velocity_m_s=custom[1] * MM,
                                           distance_m=custom[2] * MM, cycles=args.cycles,
                                           dwell_s=args.dwell_ms * MS)
             else:
-                prog = trajectory.paper_s_curve(args.name or "S1", args.axis,
+                prog = trajectory.paper_s_curve(args.name or 'S1', args.axis,
                                                 cycles=args.cycles, dwell_s=args.dwell_ms * MS)
-            return prog, {"contour": None}
+            return prog, {'contour': None}
         _need_positive(reverse_acceleration_mm_s2=args.reverse_acceleration_mm_s2,
                        half_period_ms=args.half_period_ms)
-        axes = ("x", "y") if args.axis == "xy" else (args.axis,)
+        axes = ('x', 'y') if args.axis == 'xy' else (args.axis,)
         prog = trajectory.sinusoid(args.reverse_acceleration_mm_s2 * MM,
                                    half_period_s=args.half_period_ms * MS, axes=axes,
                                    direction=args.direction)
         # Both axes together move along a diagonal line: measure the contour against it.
-        return prog, {"contour": "path" if len(axes) == 2 else None}
+        return prog, {'contour': 'path' if len(axes) == 2 else None}
     except ValueError as exc:
         raise usage_error(str(exc)) from None
 
@@ -146,36 +146,36 @@ def pulse_functions(args, on_graph: bool):
     from ..core.compensation import PulseFunctions
     from ..experiments.calibration import HAND_PULSE
 
-    if args.mode not in ("pulse", "position_pulse"):
+    if args.mode not in ('pulse', 'position_pulse'):
         if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
                                        args.pulse_duration_ms)):
-            raise usage_error(f"pulse options need --mode pulse or position_pulse, "
-                              f"not --mode {args.mode}")
+            raise usage_error(f'pulse options need --mode pulse or position_pulse, '
+                              f'not --mode {args.mode}')
         return None, None
-    if args.mode == "pulse":
+    if args.mode == 'pulse':
         if args.pulse_amplitude_um is not None:
-            raise usage_error("--pulse-amplitude-um is for --mode position_pulse; "
-                              "use --pulse-amplitude-mm-s")
+            raise usage_error('--pulse-amplitude-um is for --mode position_pulse; '
+                              'use --pulse-amplitude-mm-s')
         amp = None if args.pulse_amplitude_mm_s is None else args.pulse_amplitude_mm_s * MM
-        default_amp, unit = HAND_PULSE[0], "m_s"
+        default_amp, unit = HAND_PULSE[0], 'm_s'
     else:
         if args.pulse_amplitude_mm_s is not None:
-            raise usage_error("--pulse-amplitude-mm-s is for --mode pulse; "
-                              "use --pulse-amplitude-um")
+            raise usage_error('--pulse-amplitude-mm-s is for --mode pulse; '
+                              'use --pulse-amplitude-um')
         amp = None if args.pulse_amplitude_um is None else args.pulse_amplitude_um * UM
-        default_amp, unit = None, "m"
+        default_amp, unit = None, 'm'
     dur = None if args.pulse_duration_ms is None else args.pulse_duration_ms * MS
     if amp is None and dur is None and on_graph:
-        return None, {"source": "graph's current pulse functions"}
+        return None, {'source': "graph's current pulse functions"}
     if amp is None:
         if default_amp is None:
-            raise usage_error("--mode position_pulse needs --pulse-amplitude-um")
+            raise usage_error('--mode position_pulse needs --pulse-amplitude-um')
         amp = default_amp
     dur = HAND_PULSE[1] if dur is None else dur
     if not (amp >= 0 and dur >= 0 and math.isfinite(amp) and math.isfinite(dur)):
-        raise usage_error("pulse amplitude and duration must be >= 0")
+        raise usage_error('pulse amplitude and duration must be >= 0')
     return (PulseFunctions.constant(amp, dur),
-            {"source": "hand-set (constant)", f"amplitude_{unit}": amp, "duration_s": dur})
+            {'source': 'hand-set (constant)', f'amplitude_{unit}': amp, 'duration_s': dur})
 
 
 def compute_indicators(record, monitoring_time_s: float, opts: dict) -> dict:
@@ -185,16 +185,18 @@ def compute_indicators(record, monitoring_time_s: float, opts: dict) -> dict:
 
 
 def reconstructed_tm_s(program, args, record) -> dict:
-    """{axis: Tm}: the reconstructed monitoring time (docs/method-indicators.md), t3 - t0
+    """
+    {axis: Tm}: the reconstructed monitoring time (docs/method-indicators.md), t3 - t0
     of the motion run uncompensated, as the report judges every method. An uncompensated
     run is its own reference; otherwise the core runner runs the motion uncompensated on
     the embedded machine (with --set/--seed; for a graph run its defaults, which the graph
-    equals bit for bit when its parameters are the defaults)."""
+    equals bit for bit when its parameters are the defaults).
+    """
     from ..core import runner
     from ..core.indicators import reconstructed_monitoring_times_s
 
-    if args.mode != "none" or args.friction_free:
-        record = runner.run_motion(program, machine_config(args.set, args.seed), "none")
+    if args.mode != 'none' or args.friction_free:
+        record = runner.run_motion(program, machine_config(args.set, args.seed), 'none')
     return reconstructed_monitoring_times_s(record)
 
 
@@ -207,47 +209,47 @@ def run_embedded(program, args, functions):
 
 
 def format_result(result: dict, per_reversal: bool = False) -> str:
-    ind = result["indicators"]
-    prog = result["program"]
+    ind = result['indicators']
+    prog = result['program']
     head = f"{prog['name']}: {prog['samples']} samples, {prog['duration_s']:.3f} s"
-    ra = prog["metadata"].get("reverse_acceleration_m_s2")
+    ra = prog['metadata'].get('reverse_acceleration_m_s2')
     if ra:
-        head += f", reverse acceleration {ra / MM:.2f} mm/s^2"
+        head += f', reverse acceleration {ra / MM:.2f} mm/s^2'
     head += f"; mode {result['mode']}"
-    if result.get("friction_free"):
-        head += " (friction-free)"
+    if result.get('friction_free'):
+        head += ' (friction-free)'
     head += f"; {result['source']}"
-    rows = [[label, fmt(ind.get(f"x_{k}"), 3), fmt(ind.get(f"y_{k}"), 3)] for k, label in ROWS]
-    rows.append(["J (evaluation function)", fmt(ind.get("J_x_um"), 3), fmt(ind.get("J_y_um"), 3)])
-    rows.append(["reversals", fmt(ind.get("x_reversal_count")), fmt(ind.get("y_reversal_count"))])
-    tm = result["monitoring_time_s"]
-    tm_text = (f"{tm / MS:g} ms" if not isinstance(tm, dict) else
-               "reconstructed " + ", ".join(f"{a.upper()} {fmt(v / MS, 0)} ms"
+    rows = [[label, fmt(ind.get(f'x_{k}'), 3), fmt(ind.get(f'y_{k}'), 3)] for k, label in ROWS]
+    rows.append(['J (evaluation function)', fmt(ind.get('J_x_um'), 3), fmt(ind.get('J_y_um'), 3)])
+    rows.append(['reversals', fmt(ind.get('x_reversal_count')), fmt(ind.get('y_reversal_count'))])
+    tm = result['monitoring_time_s']
+    tm_text = (f'{tm / MS:g} ms' if not isinstance(tm, dict) else
+               'reconstructed ' + ', '.join(f'{a.upper()} {fmt(v / MS, 0)} ms'
                                             for a, v in sorted(tm.items())))
-    lines = [head, f"indicators over Tm = {tm_text} after each reversal, um", "",
-             table(["indicator", "X", "Y"], rows)]
-    if result.get("pulse"):
-        p = result["pulse"]
-        desc = p["source"]
-        if "amplitude_m_s" in p:
+    lines = [head, f'indicators over Tm = {tm_text} after each reversal, um', '',
+             table(['indicator', 'X', 'Y'], rows)]
+    if result.get('pulse'):
+        p = result['pulse']
+        desc = p['source']
+        if 'amplitude_m_s' in p:
             desc += f": {p['amplitude_m_s'] / MM:g} mm/s for {p['duration_s'] / MS:g} ms"
-        elif "amplitude_m" in p:
+        elif 'amplitude_m' in p:
             desc += f": {p['amplitude_m'] / UM:g} um for {p['duration_s'] / MS:g} ms"
-        lines += ["", f"pulse: {desc}"]
+        lines += ['', f'pulse: {desc}']
     if per_reversal:
         rows = []
-        for axis in ("x", "y"):
-            for r in ind.get(f"{axis}_per_reversal") or []:
-                rows.append([axis.upper(), fmt(r["time_s"], 3), f"{r['direction']:+d}",
-                             fmt(r["reverse_acceleration_m_s2"] / MM),
-                             fmt(r["contour_error_peak_um"], 3),
-                             fmt(r["tracking_error_abs_peak_um"], 3),
-                             fmt(r["tracking_error_rms_um"], 3),
-                             fmt(r["tracking_error_abs_mean_um"], 3)])
+        for axis in ('x', 'y'):
+            for r in ind.get(f'{axis}_per_reversal') or []:
+                rows.append([axis.upper(), fmt(r['time_s'], 3), f"{r['direction']:+d}",
+                             fmt(r['reverse_acceleration_m_s2'] / MM),
+                             fmt(r['contour_error_peak_um'], 3),
+                             fmt(r['tracking_error_abs_peak_um'], 3),
+                             fmt(r['tracking_error_rms_um'], 3),
+                             fmt(r['tracking_error_abs_mean_um'], 3)])
         if rows:
-            lines += ["", table(["axis", "t s", "dir", "a mm/s^2", "contour pk", "abs pk",
-                                 "RMS", "abs mean"], rows, "lrrrrrrr")]
-    return "\n".join(lines)
+            lines += ['', table(['axis', 't s', 'dir', 'a mm/s^2', 'contour pk', 'abs pk',
+                                 'RMS', 'abs mean'], rows, 'lrrrrrrr')]
+    return '\n'.join(lines)
 
 
 def cmd_run(args) -> int:
@@ -257,7 +259,7 @@ def cmd_run(args) -> int:
         _need_positive(monitoring_time_ms=args.monitoring_time_ms)
     program, opts = build_program(args)
     # Every argument check before a graph is looked for, so a typo fails at once.
-    if args.mode in ("pulse", "position_pulse"):
+    if args.mode in ('pulse', 'position_pulse'):
         pulse_functions(args, on_graph=True)
     else:
         pulse_functions(args, on_graph=False)
@@ -265,21 +267,21 @@ def cmd_run(args) -> int:
         machine_config(args.set, args.seed)
     where = args.where
     client = None
-    if where in (None, "graph"):
+    if where in (None, 'graph'):
         if where is None and (args.friction_free or args.set or args.seed is not None):
-            where = "embedded"   # options only the embedded machine has
+            where = 'embedded'   # options only the embedded machine has
         else:
-            client = graph_link.find_graph(args.graph_timeout_s, required=where == "graph",
+            client = graph_link.find_graph(args.graph_timeout_s, required=where == 'graph',
                                            namespace=args.namespace)
-            where = "graph" if client is not None else "embedded"
-    if where == "graph" and (args.friction_free or args.set or args.seed is not None):
+            where = 'graph' if client is not None else 'embedded'
+    if where == 'graph' and (args.friction_free or args.set or args.seed is not None):
         graph_link.close(client)
         raise usage_error("--friction-free, --set and --seed apply to --embedded runs only; "
                           "set parameters on the graph's nodes instead")
     graph_indicators = None
     try:
-        functions, pulse = pulse_functions(args, on_graph=where == "graph")
-        if where == "graph":
+        functions, pulse = pulse_functions(args, on_graph=where == 'graph')
+        if where == 'graph':
             record, graph_indicators = graph_link.run_motion(client, program, args.mode,
                                                              functions)
         else:
@@ -291,39 +293,39 @@ def cmd_run(args) -> int:
     # The same function of the record in both places, so graph and embedded compare 1:1.
     indicators = compute_indicators(record, tm_s, opts)
     result = {
-        "schema": SCHEMA,
-        "source": where,
-        "program": {"name": program.name, "kind": args.motion, "samples": len(program),
-                    "duration_s": program.duration_s,
-                    "sample_period_s": program.sample_period_s,
-                    "metadata": program.metadata},
-        "mode": args.mode,
-        "friction_free": bool(args.friction_free),
-        "pulse": pulse,
-        "monitoring_time_s": tm_s,
-        "contour": opts["contour"],
-        "indicators": indicators,
+        'schema': SCHEMA,
+        'source': where,
+        'program': {'name': program.name, 'kind': args.motion, 'samples': len(program),
+                    'duration_s': program.duration_s,
+                    'sample_period_s': program.sample_period_s,
+                    'metadata': program.metadata},
+        'mode': args.mode,
+        'friction_free': bool(args.friction_free),
+        'pulse': pulse,
+        'monitoring_time_s': tm_s,
+        'contour': opts['contour'],
+        'indicators': indicators,
     }
     if graph_indicators is not None:
         # What the graph's performance monitor published for the same motion.
-        result["graph_monitor_indicators"] = graph_indicators
+        result['graph_monitor_indicators'] = graph_indicators
     if args.save_record:
         _save_record(args.save_record, record)
     print(dumps(result) if args.json else format_result(result, args.per_reversal))
     if args.save_record and not args.json:
-        eprint(f"record written: {args.save_record}")
+        eprint(f'record written: {args.save_record}')
     return 0
 
 
 def _save_record(path: str, record) -> None:
     import numpy as np
 
-    arrays = {"time_s": record.time_s, "sample_period_s": np.array(record.sample_period_s)}
-    arrays.update({name.replace(".", "__"): col for name, col in record.columns.items()})
-    arrays["reversals"] = np.array([(r.index, "xy".index(r.axis), r.direction,
+    arrays = {'time_s': record.time_s, 'sample_period_s': np.array(record.sample_period_s)}
+    arrays.update({name.replace('.', '__'): col for name, col in record.columns.items()})
+    arrays['reversals'] = np.array([(r.index, 'xy'.index(r.axis), r.direction,
                                      r.reverse_acceleration_m_s2) for r in record.reversals],
                                    dtype=float).reshape(-1, 4)
     try:
         np.savez_compressed(path, **arrays)
     except OSError as exc:
-        raise CliError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise CliError(f'cannot write {path}: {exc.strerror or exc}') from None

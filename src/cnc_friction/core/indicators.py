@@ -83,8 +83,10 @@ def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
 
 def monitoring_time_at_s(reverse_acceleration_m_s2: float, accelerations_m_s2,
                          anchors_s) -> float:
-    """Tm(a): piecewise linear in a through the reconstructed Tm measured at the learning's
-    anchor accelerations (LearnedFunctions.monitoring_times_s), held outside them."""
+    """
+    Tm(a): piecewise linear in a through the reconstructed Tm measured at the learning's
+    anchor accelerations (LearnedFunctions.monitoring_times_s), held outside them.
+    """
     return float(np.interp(reverse_acceleration_m_s2, accelerations_m_s2, anchors_s))
 
 
@@ -92,11 +94,11 @@ def monitoring_anchors_problem(accelerations_m_s2, anchors_s) -> str | None:
     """Why (accelerations, Tm anchors) cannot define Tm(a); None when they can."""
     a, t = list(accelerations_m_s2), list(anchors_s)
     if len(a) != len(t) or not a:
-        return f"{len(t)} Tm anchors for {len(a)} anchor accelerations"
+        return f'{len(t)} Tm anchors for {len(a)} anchor accelerations'
     if any(not (math.isfinite(v) and v > 0.0) for v in a + t):
-        return "anchor accelerations and Tm anchors must be finite and > 0"
+        return 'anchor accelerations and Tm anchors must be finite and > 0'
     if any(hi <= lo for lo, hi in zip(a, a[1:])):
-        return "anchor accelerations must rise"
+        return 'anchor accelerations must rise'
     return None
 
 

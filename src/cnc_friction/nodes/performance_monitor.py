@@ -1,4 +1,5 @@
-"""The performance monitor node: friction compensation performance indicators of every motion
+"""
+The performance monitor node: friction compensation performance indicators of every motion
 (core ``indicators``), online per reversal and pooled per motion.
 
 It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
@@ -33,25 +34,25 @@ class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
         super().__init__(MONITOR, **kwargs)
         p = NodeParameters(self)
-        p.add("monitoring_time_s", 0.2, "monitoring time Tm after each reversal (s), when no "
+        p.add('monitoring_time_s', 0.2, "monitoring time Tm after each reversal (s), when no "
               "Tm(a) is known (neither monitoring_time_anchors_s nor the supervisor's)",
               0.001, 10.0)
         # The reconstructed Tm(a) (docs/method-indicators.md): the learned functions'
         # monitoring_times_s at the learning's anchor accelerations.
-        p.add("monitoring_time_anchors_s", [], "reconstructed Tm at the anchor accelerations "
+        p.add('monitoring_time_anchors_s', [], "reconstructed Tm at the anchor accelerations "
               "(s, LearnedFunctions.monitoring_times_s; empty: those of the supervisor's "
               "functions in use); a reversal is judged over Tm at its reverse acceleration, "
               "piecewise linear, held outside",
               dynamic_typing=True)
-        p.add("monitoring_time_anchor_accelerations_m_s2",
+        p.add('monitoring_time_anchor_accelerations_m_s2',
               list(LearningSettings().anchor_accelerations_m_s2), "reverse accelerations of "
               "monitoring_time_anchors_s (the learning's a_min, a_1, a_2, a_max)")
-        p.add_check(lambda q: None if not q.value("monitoring_time_anchors_s") else
+        p.add_check(lambda q: None if not q.value('monitoring_time_anchors_s') else
                     core_indicators.monitoring_anchors_problem(
-                        q.value("monitoring_time_anchor_accelerations_m_s2"),
-                        q.value("monitoring_time_anchors_s")))
-        p.add("path_window_samples", 200, "contour error on a general path: command samples "
-              "searched on each side", 1, 100000)
+                        q.value('monitoring_time_anchor_accelerations_m_s2'),
+                        q.value('monitoring_time_anchors_s')))
+        p.add('path_window_samples', 200, 'contour error on a general path: command samples '
+              'searched on each side', 1, 100000)
         p.start()
         self.params = p
 
@@ -63,38 +64,38 @@ class PerformanceMonitor(Node):
         self._last: dict | None = None
         self._modes: dict[str, str] = {}
         ns = self.get_namespace()
-        self._label = "cnc_friction" + ("" if ns == "/" else f" {ns}")
+        self._label = 'cnc_friction' + ('' if ns == '/' else f' {ns}')
 
-        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self._pub_indicators = self.create_publisher(String, "~/indicators", LATCHED_QOS)
-        self._pub_reversal = self.create_publisher(String, "~/reversal_indicators", STREAM_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self._pub_indicators = self.create_publisher(String, '~/indicators', LATCHED_QOS)
+        self._pub_reversal = self.create_publisher(String, '~/reversal_indicators', STREAM_QOS)
         self.stream = RecordStream(self, self._on_state, self._after, logger=self.get_logger())
-        self.create_subscription(String, f"{SUPERVISOR}/state", self._on_supervisor_state,
+        self.create_subscription(String, f'{SUPERVISOR}/state', self._on_supervisor_state,
                                  LATCHED_READER_QOS)
-        self.create_service(Trigger, "~/get_indicators", self._on_get_indicators)
+        self.create_service(Trigger, '~/get_indicators', self._on_get_indicators)
 
     def _on_supervisor_state(self, msg: String) -> None:
         try:
             state = messages.read_json(msg)
         except ValueError:
             return
-        j_r = state.get("J_r_um")
+        j_r = state.get('J_r_um')
         # Tm(a) of the functions in use (None without any): judged over when the monitor's
         # own monitoring_time_anchors_s is empty.
-        anchors = state.get("monitoring_time_anchors")
+        anchors = state.get('monitoring_time_anchors')
         if anchors is None:
             self._learned_anchors = None
         elif isinstance(anchors, dict) and core_indicators.monitoring_anchors_problem(
-                anchors.get("accelerations_m_s2", []),
-                anchors.get("monitoring_times_s", [])) is None:
+                anchors.get('accelerations_m_s2', []),
+                anchors.get('monitoring_times_s', [])) is None:
             self._learned_anchors = anchors
         if isinstance(j_r, (int, float)) and math.isfinite(j_r):
             self.required_J_um = float(j_r)
 
     # -- streams ---------------------------------------------------------------------------------
     def _on_state(self, state: dict, completed) -> None:
-        if state.get("motion_mode"):
-            self._modes[str(state.get("motion_id"))] = state["motion_mode"]
+        if state.get('motion_mode'):
+            self._modes[str(state.get('motion_id'))] = state['motion_mode']
         self._after(completed)
 
     def _after(self, completed) -> None:
@@ -107,20 +108,20 @@ class PerformanceMonitor(Node):
     # -- online, per reversal ----------------------------------------------------------------
     def _tm_s(self, reverse_acceleration_m_s2: float) -> float:
         """Tm of a reversal: Tm(a) through the anchors when set, else monitoring_time_s."""
-        anchors = self.params["monitoring_time_anchors_s"]
+        anchors = self.params['monitoring_time_anchors_s']
         if anchors:
             return core_indicators.monitoring_time_at_s(
                 reverse_acceleration_m_s2,
-                self.params["monitoring_time_anchor_accelerations_m_s2"], anchors)
+                self.params['monitoring_time_anchor_accelerations_m_s2'], anchors)
         learned = self._learned_anchors
         if learned:
             return core_indicators.monitoring_time_at_s(
-                reverse_acceleration_m_s2, learned["accelerations_m_s2"],
-                learned["monitoring_times_s"])
-        return self.params["monitoring_time_s"]
+                reverse_acceleration_m_s2, learned['accelerations_m_s2'],
+                learned['monitoring_times_s'])
+        return self.params['monitoring_time_s']
 
     def _evaluate_windows(self, asm: messages.MotionAssembly) -> None:
-        w = self.params["path_window_samples"]
+        w = self.params['path_window_samples']
         contour, center, radius = contour_of(asm.info)
         for rev in asm.reversals():
             key = (asm.motion_id, rev.index, rev.axis)
@@ -136,24 +137,24 @@ class PerformanceMonitor(Node):
                 res = core_indicators.motion_indicators(asm.record(lo, hi, [rev]), tm, contour,
                                                         center, radius, w)
             except ValueError as exc:
-                self.get_logger().warn(f"reversal at sample {rev.index}: {exc}")
+                self.get_logger().warn(f'reversal at sample {rev.index}: {exc}')
                 continue
-            row = res[f"{rev.axis}_per_reversal"][0]
+            row = res[f'{rev.axis}_per_reversal'][0]
             self._publish_reversal(asm, rev, row)
 
     def _level(self, j_um: float) -> str:
-        return "WARN" if (not math.isnan(j_um) and j_um > self.required_J_um) else "OK"
+        return 'WARN' if (not math.isnan(j_um) and j_um > self.required_J_um) else 'OK'
 
     def _publish_reversal(self, asm, rev, row: dict) -> None:
-        j = row["J_um"]
+        j = row['J_um']
         level = self._level(j)
         required = self.required_J_um
-        message = (f"motion {asm.motion_id} ({asm.name}): reversal at {rev.time_s:.3f} s, "
-                   f"J = {j:.3f} um" + (f" > J_r = {required:g} um: learning is necessary"
-                                        if level == "WARN" else ""))
-        extra = {"reverse acceleration (mm/s^2)": rev.reverse_acceleration_m_s2 * 1e3,
-                 "time (s)": rev.time_s, "direction": rev.direction}
-        status = messages.axis_status(f"{self._label}: {rev.axis} axis reversal", rev.axis, row,
+        message = (f'motion {asm.motion_id} ({asm.name}): reversal at {rev.time_s:.3f} s, '
+                   f'J = {j:.3f} um' + (f' > J_r = {required:g} um: learning is necessary'
+                                        if level == 'WARN' else ''))
+        extra = {'reverse acceleration (mm/s^2)': rev.reverse_acceleration_m_s2 * 1e3,
+                 'time (s)': rev.time_s, 'direction': rev.direction}
+        status = messages.axis_status(f'{self._label}: {rev.axis} axis reversal', rev.axis, row,
                                       level, message, extra)
         self._pub_diag.publish(messages.diagnostic_array([status],
                                                          self.get_clock().now().to_msg()))
@@ -163,51 +164,51 @@ class PerformanceMonitor(Node):
     # -- per motion --------------------------------------------------------------------------------
     def _complete(self, asm: messages.MotionAssembly) -> None:
         self._evaluated = set()   # every window of this motion is done
-        if asm.final.get("state") != SUCCEEDED or asm.total == 0:
+        if asm.final.get('state') != SUCCEEDED or asm.total == 0:
             self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
                                    "no indicators")
             return
-        w = self.params["path_window_samples"]
+        w = self.params['path_window_samples']
         contour, center, radius = contour_of(asm.info)
-        tm = self.params["monitoring_time_s"]
+        tm = self.params['monitoring_time_s']
         try:
             record = asm.record()
-            if self.params["monitoring_time_anchors_s"] or self._learned_anchors:
+            if self.params['monitoring_time_anchors_s'] or self._learned_anchors:
                 # Per axis the longest Tm(a) over its reversals, as the core's Tm takes the
                 # longest over an axis' reversals.
                 tm = {a: max([self._tm_s(r.reverse_acceleration_m_s2)
                               for r in record.reversals_of(a)], default=tm)
-                      for a in ("x", "y")}
+                      for a in ('x', 'y')}
             res = core_indicators.motion_indicators(record, tm, contour, center, radius, w)
         except ValueError as exc:
-            self.get_logger().error(f"motion {asm.motion_id}: no indicators: {exc}")
+            self.get_logger().error(f'motion {asm.motion_id}: no indicators: {exc}')
             return
-        out = {"motion_id": asm.motion_id, "program": asm.name,
-               "motion_mode": self._modes.pop(asm.motion_id, asm.final.get("motion_mode", "")),
-               "monitoring_time_s": tm, "contour": contour_label(contour),
-               "samples": asm.total}
+        out = {'motion_id': asm.motion_id, 'program': asm.name,
+               'motion_mode': self._modes.pop(asm.motion_id, asm.final.get('motion_mode', '')),
+               'monitoring_time_s': tm, 'contour': contour_label(contour),
+               'samples': asm.total}
         out.update(res)
         self._last = out
         self._pub_indicators.publish(messages.json_message(out))
         statuses = []
-        for axis in ("x", "y"):
-            values = {key: res[f"{axis}_{key}"] for key in core_indicators.INDICATOR_KEYS}
-            values["J_um"] = res[f"J_{axis}_um"]
-            count = res[f"{axis}_reversal_count"]
-            level = self._level(values["J_um"])
+        for axis in ('x', 'y'):
+            values = {key: res[f'{axis}_{key}'] for key in core_indicators.INDICATOR_KEYS}
+            values['J_um'] = res[f'J_{axis}_um']
+            count = res[f'{axis}_reversal_count']
+            level = self._level(values['J_um'])
             message = (f"motion {asm.motion_id} ({asm.name}): {count} reversals, "
                        f"J = {values['J_um']:.3f} um" if count else
-                       f"motion {asm.motion_id} ({asm.name}): no reversal of {axis}")
+                       f'motion {asm.motion_id} ({asm.name}): no reversal of {axis}')
             statuses.append(messages.axis_status(
-                f"{self._label}: {axis} axis motion", axis, values, level, message,
-                {"reversals": count}))
+                f'{self._label}: {axis} axis motion', axis, values, level, message,
+                {'reversals': count}))
         self._pub_diag.publish(messages.diagnostic_array(statuses,
                                                          self.get_clock().now().to_msg()))
 
     def _on_get_indicators(self, request, response):
         if self._last is None:
             response.success = False
-            response.message = "no motion has completed yet"
+            response.message = 'no motion has completed yet'
         else:
             response.success = True
             response.message = messages.to_json(self._last)
@@ -218,5 +219,5 @@ def main(args=None):
     run_node(PerformanceMonitor, args)
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""The learner: ask/tell around a generator that is the learning procedure.
+"""
+The learner: ask/tell around a generator that is the learning procedure.
 
 The procedure (paper.py or efficient.py) is written as straight-line code that yields a Trial
 and receives its TrialResult; Learner turns that into ask() / tell() so that the ROS learning
@@ -43,7 +44,7 @@ def _j(r: ChannelResult) -> float:
 
 
 CRITERIA: dict[str, Callable[[ChannelResult], float]] = {
-    "transition_time_s": _transition, "J_D_m": _j_d, "J_m": _j}
+    'transition_time_s': _transition, 'J_D_m': _j_d, 'J_m': _j}
 
 
 @dataclass
@@ -57,7 +58,8 @@ class ChannelPoints:
 
 
 class Learner:
-    """Pulse characteristic parameter learning in ask/tell form.
+    """
+    Pulse characteristic parameter learning in ask/tell form.
 
     settings.learner chooses the procedure ("paper" or "efficient"); initial (the functions
     in use) warm-starts relearning after a friction change. ask() returns the next Trial, or
@@ -69,12 +71,12 @@ class Learner:
                  initial: LearnedFunctions | None = None):
         reasons = settings.validate()
         if reasons:
-            raise ValueError("inconsistent learning settings: " + "; ".join(reasons))
+            raise ValueError('inconsistent learning settings: ' + '; '.join(reasons))
         self.settings = dataclasses.replace(settings)  # a copy: later edits do not leak in
         self.channels = tuple(channels) if channels is not None else \
             default_channels(settings.per_direction)
         if not self.channels:
-            raise ValueError("no channels to learn")
+            raise ValueError('no channels to learn')
         self.initial = initial
         self.points = {ch: ChannelPoints() for ch in self.channels}
         self.active = list(self.channels)        # channels still being learned
@@ -84,7 +86,7 @@ class Learner:
         self.trial_count = 0
         self.machine_time_s = 0.0
         self.expected_total_trials = 1
-        self._stage = "start"
+        self._stage = 'start'
         # Reconstructed Tm at the anchors (docs/method-learning.md), set by the interval
         # measurement (relearning by rescaling takes the current functions' ones); until
         # then, or without any, the settings' Tm.
@@ -93,9 +95,9 @@ class Learner:
         self._pending: Trial | None = None
         self._result: LearnedFunctions | None = None
         self._failure: str | None = None
-        if settings.learner == "paper":
+        if settings.learner == 'paper':
             program = paper_program
-        elif initial is not None and settings.relearning == "rescale":
+        elif initial is not None and settings.relearning == 'rescale':
             program = rescale_program
         else:
             program = efficient_program
@@ -109,9 +111,9 @@ class Learner:
 
     def tell(self, result: TrialResult) -> None:
         if self._pending is None:
-            raise RuntimeError("tell() without a pending trial")
+            raise RuntimeError('tell() without a pending trial')
         if not isinstance(result, TrialResult):
-            raise TypeError(f"expected a TrialResult, got {type(result).__name__}")
+            raise TypeError(f'expected a TrialResult, got {type(result).__name__}')
         self.history.append((self._pending, result))
         self.trial_count += 1
         if math.isfinite(result.machine_time_s):
@@ -125,12 +127,12 @@ class Learner:
         except StopIteration as stop:
             self._pending = None
             self._result = stop.value
-            self._stage = "finished"
+            self._stage = 'finished'
         except LearningError as error:
             self._pending = None
             self._failure = str(error)
-            self._stage = "failed"
-            self.notes.append(f"learning failed: {error}")
+            self._stage = 'failed'
+            self.notes.append(f'learning failed: {error}')
 
     @property
     def finished(self) -> bool:
@@ -153,7 +155,7 @@ class Learner:
         if self._failure is not None:
             raise LearningError(self._failure)
         if self._result is None:
-            raise RuntimeError("learning has not finished")
+            raise RuntimeError('learning has not finished')
         return self._result
 
     # -- machinery for the procedures (generators: use with `yield from`) ---------------
@@ -161,7 +163,8 @@ class Learner:
         self.notes.append(text)
 
     def run_trial(self, trial: Trial, criterion: str, live: Iterable[Channel]):
-        """Run one trial, retrying it once for the live channels it gave no usable value.
+        """
+        Run one trial, retrying it once for the live channels it gave no usable value.
 
         Returns channel -> value (None: skipped after the retry). An invalid result never
         yields a value, whatever numbers it carries.
@@ -173,7 +176,7 @@ class Learner:
         missing = [ch for ch in live if values[ch] is None]
         if missing:
             why = _why(result, missing)
-            retry = dataclasses.replace(trial, note=_join(trial.note, f"retry ({why})"))
+            retry = dataclasses.replace(trial, note=_join(trial.note, f'retry ({why})'))
             result = yield retry
             again = _values(result, missing, value_of)
             values.update(again)
@@ -186,8 +189,9 @@ class Learner:
         return values
 
     def lockstep(self, acceleration_m_s2: float, stage: str, searches: Mapping,
-                 criterion: str, note: str = ""):
-        """Run the searches of several channels in the same trials at one acceleration.
+                 criterion: str, note: str = ''):
+        """
+        Run the searches of several channels in the same trials at one acceleration.
 
         Each trial carries every channel's next candidate (None for channels without a
         search or whose search has ended); returns channel -> SearchOutcome.
@@ -218,28 +222,31 @@ class Learner:
         return outcomes
 
     def monitoring_time_at(self, acceleration_m_s2: float) -> float:
-        """Tm at a reverse acceleration: piecewise linear through the anchors' measured
-        t3 - t0, held outside them, as the duration function is."""
+        """
+        Tm at a reverse acceleration: piecewise linear through the anchors' measured
+        t3 - t0, held outside them, as the duration function is.
+        """
         if self.monitoring_anchors_s is None:
             return self.settings.monitoring_time_s
         return monitoring_time_at_s(acceleration_m_s2, self.settings.anchor_accelerations_m_s2,
                                     self.monitoring_anchors_s)
 
     def interval_measurement(self):
-        """One uncompensated trial at each of a_min, a_1, a_2, a_max: T(a_i) per channel.
+        """
+        One uncompensated trial at each of a_min, a_1, a_2, a_max: T(a_i) per channel.
 
         A channel without a transition time at some anchor (skipped after a retry) takes its
         longest measured one there, so its duration sweep is rather too long than too short;
         a channel with none at all cannot be learned.
         """
-        self._stage = "interval_measurement"
+        self._stage = 'interval_measurement'
         anchors = self.settings.anchor_accelerations_m_s2
         measured = {ch: [] for ch in self.active}
         tm = []
         for a in anchors:
-            trial = Trial(a, {ch: None for ch in self.channels},
-                          self.settings.monitoring_time_s, "interval_measurement")
-            values = yield from self.run_trial(trial, "transition_time_s", self.active)
+            trial = Trial(a, dict.fromkeys(self.channels),
+                          self.settings.monitoring_time_s, 'interval_measurement')
+            values = yield from self.run_trial(trial, 'transition_time_s', self.active)
             for ch in self.active:
                 measured[ch].append(math.nan if values[ch] is None else values[ch])
             # Tm = t3 - t0 of this uncompensated reversal, the longest over the channels,
@@ -256,12 +263,12 @@ class Learner:
             t = np.array(measured[ch], dtype=float)
             self.points[ch].transition_times_s = list(t)
             if not np.any(np.isfinite(t)):
-                self.drop(ch, "no transition time measured at any reverse acceleration")
+                self.drop(ch, 'no transition time measured at any reverse acceleration')
                 continue
             if not np.all(np.isfinite(t)):
-                self.note(f"{channel_key(ch)}: transition time missing at "
-                          f"{[anchors[i] for i in np.flatnonzero(~np.isfinite(t))]} m/s^2; "
-                          f"using the longest measured one there")
+                self.note(f'{channel_key(ch)}: transition time missing at '
+                          f'{[anchors[i] for i in np.flatnonzero(~np.isfinite(t))]} m/s^2; '
+                          f'using the longest measured one there')
                 t = np.where(np.isfinite(t), t, np.nanmax(t))
             times[ch] = t
         return times
@@ -270,20 +277,20 @@ class Learner:
         """Stop learning a channel; learning fails when no channel is left."""
         if ch in self.active:
             self.active.remove(ch)
-        self.note(f"{channel_key(ch)}: not learned ({reason})")
+        self.note(f'{channel_key(ch)}: not learned ({reason})')
         if not self.active:
-            raise LearningError("no channel could be learned: " + "; ".join(self.notes))
+            raise LearningError('no channel could be learned: ' + '; '.join(self.notes))
 
     def add_points(self, kind: str, acceleration_m_s2: float,
                    outcomes: Mapping[Channel, SearchOutcome]) -> None:
         """Record each channel's optimum (skipping channels whose every candidate failed)."""
         for ch, outcome in outcomes.items():
             if outcome.best is None:
-                self.note(f"{channel_key(ch)}: no valid trial in {kind} at "
-                          f"a={acceleration_m_s2:.6g} m/s^2; point left out")
+                self.note(f'{channel_key(ch)}: no valid trial in {kind} at '
+                          f'a={acceleration_m_s2:.6g} m/s^2; point left out')
                 continue
             p = outcome.best
-            if kind == "duration":
+            if kind == 'duration':
                 self.points[ch].duration.append((acceleration_m_s2, p.duration_s,
                                                  outcome.best_value, p.amplitude_m_s))
             else:
@@ -295,7 +302,7 @@ class Learner:
         for ch in list(self.active):
             pts = sorted(self.points[ch].duration)
             if not pts:
-                self.drop(ch, "pulse duration learning gave no optimum")
+                self.drop(ch, 'pulse duration learning gave no optimum')
                 continue
             self.duration_functions[ch] = DurationFunction([p[0] for p in pts],
                                                            [p[1] for p in pts])
@@ -303,7 +310,7 @@ class Learner:
     def require_points(self, kind: str) -> None:
         for ch in list(self.active):
             if not getattr(self.points[ch], kind):
-                self.drop(ch, f"the {kind} learning stage gave no optimum")
+                self.drop(ch, f'the {kind} learning stage gave no optimum')
 
     def finish(self, learner_name: str) -> LearnedFunctions:
         """The optimal pulse amplitude function (GRNN, LOO smoothing) and the result."""
@@ -314,7 +321,7 @@ class Learner:
             coarse = sorted(pts.coarse)
             duration = sorted(pts.duration)
             grnn = GRNN([p[0] for p in fine], [p[1] for p in fine], smoothing=None,
-                        input_scale="log")
+                        input_scale='log')
             channels[ch] = ChannelFunctions(
                 duration_function=self.duration_functions[ch], amplitude_function=grnn,
                 interval_accelerations_m_s2=tuple(self.settings.anchor_accelerations_m_s2),
@@ -334,7 +341,7 @@ class Learner:
                 if ch not in channels and ch in self.initial.channels:
                     # relearning failed for this channel: its compensation stays as it was
                     channels[ch] = self.initial.channels[ch]
-                    self.note(f"{channel_key(ch)}: previous functions kept")
+                    self.note(f'{channel_key(ch)}: previous functions kept')
         return LearnedFunctions(channels=channels, rise_time_s=self.settings.rise_time_s,
                                 learner=learner_name, trial_count=self.trial_count,
                                 machine_time_s=self.machine_time_s, notes=tuple(self.notes),
@@ -361,18 +368,18 @@ def _values(result: TrialResult, channels, value_of) -> dict:
 
 def _why(result: TrialResult, channels) -> str:
     if not result.valid:
-        return result.reason or "invalid result"
-    return "no usable value for " + ", ".join(map(channel_key, channels))
+        return result.reason or 'invalid result'
+    return 'no usable value for ' + ', '.join(map(channel_key, channels))
 
 
 def _join(a: str, b: str) -> str:
-    return f"{a}; {b}" if a else b
+    return f'{a}; {b}' if a else b
 
 
 def _describe(trial: Trial, channels) -> str:
     parts = []
     for ch in channels:
         p = trial.pulses.get(ch)
-        parts.append(f"{channel_key(ch)}: " + ("none" if p is None else
-                     f"A={p.amplitude_m_s:.6g} m/s Td={p.duration_s:.6g} s"))
-    return ", ".join(parts)
+        parts.append(f'{channel_key(ch)}: ' + ('none' if p is None else
+                     f'A={p.amplitude_m_s:.6g} m/s Td={p.duration_s:.6g} s'))
+    return ', '.join(parts)

@@ -1,4 +1,5 @@
-"""Relearning after friction changed: rescale the current functions instead of learning
+"""
+Relearning after friction changed: rescale the current functions instead of learning
 them again (the efficient learner's warm start, settings.relearning = "rescale").
 
 On the simulated worktable a change of the friction level moves mostly the optimal pulse
@@ -41,7 +42,7 @@ def rescale_program(L):
     for ch in list(L.active):
         old = L.initial_functions(ch)
         if old is None:
-            L.drop(ch, "no current functions to rescale")
+            L.drop(ch, 'no current functions to rescale')
             continue
         L.points[ch].transition_times_s = list(old.transition_times_s)
 
@@ -62,9 +63,9 @@ def rescale_program(L):
                 s.duration_increment_s, s.initial_duration_s,
                 max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s),
                 0.5 * s.duration_increment_s)
-        outcomes = yield from L.lockstep(a, "pulse_duration_learning", searches, "J_D_m",
-                                         "relearning: duration at the current amplitude")
-        L.add_points("duration", a, outcomes)
+        outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m',
+                                         'relearning: duration at the current amplitude')
+        L.add_points('duration', a, outcomes)
     L.build_duration_functions()
 
     # 2. the amplitudes at the anchors, at the new durations
@@ -77,14 +78,14 @@ def rescale_program(L):
             searches[ch] = bracket_search(lambda A, d=d: PulseSetting(A, d, rise_s),
                                           min(current_amplitude(ch, a), a_max_pulse),
                                           fine_step, 0.0, a_max_pulse, 0.5 * fine_step)
-        outcomes = yield from L.lockstep(a, "coarse_learning_stage", searches, "J_m",
-                                         "relearning: amplitude at the new duration")
-        L.add_points("coarse", a, outcomes)
+        outcomes = yield from L.lockstep(a, 'coarse_learning_stage', searches, 'J_m',
+                                         'relearning: amplitude at the new duration')
+        L.add_points('coarse', a, outcomes)
         for ch, outcome in outcomes.items():
             base = current_amplitude(ch, a)
             if outcome.best is not None and base > 0.0:
                 ratios[ch].append((math.log(a), outcome.best.amplitude_m_s / base))
-    L.require_points("coarse")
+    L.require_points('coarse')
 
     # 3. the optimal pulse amplitude array, rescaled; the GRNN is fitted in finish()
     for ch in L.active:
@@ -94,4 +95,4 @@ def rescale_program(L):
         for a, amplitude in zip(old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s):
             scale = float(np.interp(math.log(a), xs, rs)) if xs.size else 1.0
             L.points[ch].fine.append((a, min(amplitude * scale, a_max_pulse), math.nan))
-    return L.finish("efficient")
+    return L.finish('efficient')

@@ -1,4 +1,5 @@
-"""Settings of the pulse characteristic parameter learning (the paper's Table 2 quantities).
+"""
+Settings of the pulse characteristic parameter learning (the paper's Table 2 quantities).
 
 The paper's Table 2 was lost in extraction; the defaults here are chosen for the simulated
 worktable (SI units) and the reconstruction in docs/method-learning.md.
@@ -13,7 +14,7 @@ import numpy as np
 
 from ..params import check_value, param, specs
 
-LEARNERS = ("paper", "efficient")
+LEARNERS = ('paper', 'efficient')
 
 # Relative slack when a sweep is "up to" a limit: A0 + m*dA must not miss A_max by rounding.
 _GRID_EPS = 1e-9
@@ -23,59 +24,59 @@ _GRID_EPS = 1e-9
 class LearningSettings:
     """Parameters of the friction compensation module's learning (Figure 6, Table 2)."""
 
-    a_min_m_s2: float = param(0.002, "minimum reverse acceleration a_min", 1e-6, 100.0)
-    a_1_m_s2: float = param(0.010, "reverse acceleration 1 (end of interval 1)", 1e-6, 100.0)
-    a_2_m_s2: float = param(0.040, "reverse acceleration 2 (end of interval 2)", 1e-6, 100.0)
-    a_max_m_s2: float = param(0.120, "maximum reverse acceleration a_max", 1e-6, 100.0)
-    n1: int = param(4, "number of steps in reverse acceleration interval 1 [a_min, a_1]", 1, 50)
-    n2: int = param(3, "number of steps in reverse acceleration interval 2 [a_1, a_2]", 1, 50)
-    n3: int = param(2, "number of steps in reverse acceleration interval 3 [a_2, a_max]", 1, 50)
-    rise_time_s: float = param(0.002, "pulse rise time T_r of the trapezoidal pulse",
+    a_min_m_s2: float = param(0.002, 'minimum reverse acceleration a_min', 1e-6, 100.0)
+    a_1_m_s2: float = param(0.010, 'reverse acceleration 1 (end of interval 1)', 1e-6, 100.0)
+    a_2_m_s2: float = param(0.040, 'reverse acceleration 2 (end of interval 2)', 1e-6, 100.0)
+    a_max_m_s2: float = param(0.120, 'maximum reverse acceleration a_max', 1e-6, 100.0)
+    n1: int = param(4, 'number of steps in reverse acceleration interval 1 [a_min, a_1]', 1, 50)
+    n2: int = param(3, 'number of steps in reverse acceleration interval 2 [a_1, a_2]', 1, 50)
+    n3: int = param(2, 'number of steps in reverse acceleration interval 3 [a_2, a_max]', 1, 50)
+    rise_time_s: float = param(0.002, 'pulse rise time T_r of the trapezoidal pulse',
                                1e-4, 0.05)
     max_allowed_acceleration_m_s2: float = param(
-        2.2, "maximum allowed acceleration a_allow; sets A_max = a_allow * T_r", 0.01, 100.0)
+        2.2, 'maximum allowed acceleration a_allow; sets A_max = a_allow * T_r', 0.01, 100.0)
     friction_compensation_coefficient_k: float = param(
-        0.10, "friction compensation coefficient k; initial amplitude A0 = k * A_max",
+        0.10, 'friction compensation coefficient k; initial amplitude A0 = k * A_max',
         0.1, 0.15)
-    duration_increment_s: float = param(0.004, "pulse duration increment dTd of pulse "
-                                        "duration learning", 1e-4, 0.1)
-    amplitude_increment_m_s: float = param(0.00025, "pulse amplitude increment dA of pulse "
-                                           "duration learning", 1e-6, 0.1)
-    coarse_iterations: int = param(16, "iteration number of coarse learning N_c "
-                                   "(dA_c = (A_max - A0) / N_c)", 1, 100)
-    fine_iterations: int = param(8, "iteration number of fine learning N_f "
-                                 "(dA_f = 2 dA_c / N_f)", 1, 100)
-    fine_subdivisions: int = param(2, "fine acceleration steps per coarse step "
-                                   "(da_f = da_c / fine_subdivisions)", 1, 10)
-    monitoring_time_s: float = param(0.2, "monitoring time T_m after each reversal over "
-                                     "which J and J_D are evaluated", 0.01, 5.0)
-    required_J_m: float = param(1.0e-6, "required friction compensation performance J_r",
+    duration_increment_s: float = param(0.004, 'pulse duration increment dTd of pulse '
+                                        'duration learning', 1e-4, 0.1)
+    amplitude_increment_m_s: float = param(0.00025, 'pulse amplitude increment dA of pulse '
+                                           'duration learning', 1e-6, 0.1)
+    coarse_iterations: int = param(16, 'iteration number of coarse learning N_c '
+                                   '(dA_c = (A_max - A0) / N_c)', 1, 100)
+    fine_iterations: int = param(8, 'iteration number of fine learning N_f '
+                                 '(dA_f = 2 dA_c / N_f)', 1, 100)
+    fine_subdivisions: int = param(2, 'fine acceleration steps per coarse step '
+                                   '(da_f = da_c / fine_subdivisions)', 1, 10)
+    monitoring_time_s: float = param(0.2, 'monitoring time T_m after each reversal over '
+                                     'which J and J_D are evaluated', 0.01, 5.0)
+    required_J_m: float = param(1.0e-6, 'required friction compensation performance J_r',
                                 1e-9, 1e-3)
     duration_search_factor: float = param(
-        1.5, "pulse duration learning sweeps Td up to this factor times the measured "
-        "transition time", 1.0, 5.0)
+        1.5, 'pulse duration learning sweeps Td up to this factor times the measured '
+        'transition time', 1.0, 5.0)
     warm_start_bracket_steps: int = param(
         2, "relearning: initial half-width, in increments, of the sweeps around the current "
         "functions' values (widened while the optimum sits on the edge)", 1, 20)
-    learner: str = param("efficient", "paper: the paper's grid sweeps; efficient: bracketed "
+    learner: str = param('efficient', "paper: the paper's grid sweeps; efficient: bracketed "
                          "searches with the same outputs and far fewer trials",
                          choices=LEARNERS)
     relearning: str = param(
-        "rescale", "efficient learner with current functions: 'rescale' searches duration "
+        'rescale', "efficient learner with current functions: 'rescale' searches duration "
         "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
-        "point warm-started", choices=("rescale", "full"))
-    per_direction: bool = param(False, "learn separate functions for each new direction "
-                                "of motion after the reversal")
+        "point warm-started", choices=('rescale', 'full'))
+    per_direction: bool = param(False, 'learn separate functions for each new direction '
+                                'of motion after the reversal')
     learning_motion: str = param(
-        "reversal", "learning motion: 'reversal' (constant reverse acceleration across the "
+        'reversal', "learning motion: 'reversal' (constant reverse acceleration across the "
         "reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, "
-        "amplitude a T_h^2 / pi^2)", choices=("reversal", "sinusoid"))
+        "amplitude a T_h^2 / pi^2)", choices=('reversal', 'sinusoid'))
     learning_approach_s: float = param(
         0.25, "reversal motion: time at constant acceleration before and after the reversal "
         "at the settings' monitoring time (must cover it); a trial with a shorter Tm runs "
         "shorter by as much (approach_s)", 0.02, 10.0)
     learning_half_period_s: float = param(
-        0.6, "sinusoid motion: half period T_h (one reversal at T_h)", 0.1, 10.0)
+        0.6, 'sinusoid motion: half period T_h (one reversal at T_h)', 0.1, 10.0)
 
     # -- derived quantities (names follow the paper) ------------------------------------
     @property
@@ -99,7 +100,8 @@ class LearningSettings:
         return 2.0 * self.rise_time_s
 
     def approach_s(self, monitoring_time_s: float) -> float:
-        """Reversal motion: the approach time t1 of a trial judged over ``monitoring_time_s``.
+        """
+        Reversal motion: the approach time t1 of a trial judged over ``monitoring_time_s``.
 
         The constant reverse acceleration must hold across the whole monitoring window, so
         t1 covers the window plus the margin the settings give at their own window
@@ -129,7 +131,8 @@ class LearningSettings:
                       self.max_amplitude_m_s)
 
     def durations_s(self, transition_time_s: float) -> np.ndarray:
-        """Durations of pulse duration learning: Td0, Td0 + dTd, ... <= factor * T(a_i).
+        """
+        Durations of pulse duration learning: Td0, Td0 + dTd, ... <= factor * T(a_i).
 
         At least Td0 itself, so a very short transition time still gets one duration.
         """
@@ -143,7 +146,8 @@ class LearningSettings:
                 + self.coarse_amplitude_increment_m_s * np.arange(self.coarse_iterations + 1))
 
     def fine_amplitudes_m_s(self, expanded_amplitude_m_s: float) -> np.ndarray:
-        """Fine stage sweep A_e - dA_c ... A_e + dA_c in steps dA_f, kept inside [0, A_max].
+        """
+        Fine stage sweep A_e - dA_c ... A_e + dA_c in steps dA_f, kept inside [0, A_max].
 
         Values outside are clipped to the bound and duplicates dropped: the bound itself is
         still tried, a repeated trial would add nothing.
@@ -156,7 +160,8 @@ class LearningSettings:
         return values[keep]
 
     def coarse_accelerations_m_s2(self) -> np.ndarray:
-        """a_min, a_min + da_1, ..., a_1, a_1 + da_2, ..., a_max (n1 + n2 + n3 + 1 points).
+        """
+        a_min, a_min + da_1, ..., a_1, a_1 + da_2, ..., a_max (n1 + n2 + n3 + 1 points).
 
         da_j = (a_j - a_{j-1}) / n_j within each of the three intervals.
         """
@@ -184,29 +189,29 @@ class LearningSettings:
                 reasons.append(reason)
             elif isinstance(spec.default, int) and not isinstance(spec.default, bool) \
                     and not float(value).is_integer():
-                reasons.append(f"{spec.name}: must be a whole number, got {value!r}")
+                reasons.append(f'{spec.name}: must be a whole number, got {value!r}')
         if reasons:
             return reasons  # the checks below assume numbers in range
         a = self.anchor_accelerations_m_s2
         if not (a[0] < a[1] < a[2] < a[3]):
-            reasons.append(f"reverse accelerations must satisfy a_min < a_1 < a_2 < a_max, "
-                           f"got {a[0]}, {a[1]}, {a[2]}, {a[3]}")
+            reasons.append(f'reverse accelerations must satisfy a_min < a_1 < a_2 < a_max, '
+                           f'got {a[0]}, {a[1]}, {a[2]}, {a[3]}')
         a_max_pulse, a0 = self.max_amplitude_m_s, self.initial_amplitude_m_s
         if not a0 < a_max_pulse:
-            reasons.append(f"initial amplitude A0 = {a0} m/s must be below A_max = "
-                           f"{a_max_pulse} m/s")
+            reasons.append(f'initial amplitude A0 = {a0} m/s must be below A_max = '
+                           f'{a_max_pulse} m/s')
         if self.amplitude_increment_m_s > a_max_pulse - a0:
-            reasons.append(f"amplitude_increment_m_s = {self.amplitude_increment_m_s} m/s "
-                           f"leaves a single amplitude in [A0, A_max] = [{a0:.6g}, "
-                           f"{a_max_pulse:.6g}] m/s; pulse duration learning needs two or more")
+            reasons.append(f'amplitude_increment_m_s = {self.amplitude_increment_m_s} m/s '
+                           f'leaves a single amplitude in [A0, A_max] = [{a0:.6g}, '
+                           f'{a_max_pulse:.6g}] m/s; pulse duration learning needs two or more')
         if self.monitoring_time_s <= self.initial_duration_s:
-            reasons.append(f"monitoring_time_s = {self.monitoring_time_s} s does not cover "
-                           f"even the shortest pulse (Td0 = 2 T_r = {self.initial_duration_s} s)")
-        after = (self.learning_approach_s if self.learning_motion == "reversal"
+            reasons.append(f'monitoring_time_s = {self.monitoring_time_s} s does not cover '
+                           f'even the shortest pulse (Td0 = 2 T_r = {self.initial_duration_s} s)')
+        after = (self.learning_approach_s if self.learning_motion == 'reversal'
                  else self.learning_half_period_s)
         if self.monitoring_time_s > after:
-            reasons.append(f"monitoring_time_s = {self.monitoring_time_s} s is longer than the "
-                           f"learning motion lasts after its reversal ({after} s)")
+            reasons.append(f'monitoring_time_s = {self.monitoring_time_s} s is longer than the '
+                           f'learning motion lasts after its reversal ({after} s)')
         return reasons
 
 
@@ -232,7 +237,8 @@ def expand_accelerations(coarse_m_s2: Sequence[float], subdivisions: int) -> np.
 def trial_count_estimate(settings: LearningSettings,
                          transition_time_s: float | Sequence[float]
                          | Mapping[object, Sequence[float]] = 0.03) -> int:
-    """Trials of the paper learner's first learning, for progress bars.
+    """
+    Trials of the paper learner's first learning, for progress bars.
 
     The duration sweeps depend on the transition times T(a_i) that only the interval
     measurement finds; give them (one value, one per anchor, or per channel one per anchor,

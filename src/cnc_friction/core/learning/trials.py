@@ -1,4 +1,5 @@
-"""Running a learning trial: the one place that turns a Trial into a motion and pulse
+"""
+Running a learning trial: the one place that turns a Trial into a motion and pulse
 functions, and a servo record back into a TrialResult.
 
 The learning session (session.py), which the learning supervisor node (through the graph)
@@ -38,14 +39,15 @@ def channel_axis_direction(channel) -> tuple[str, int]:
 
 def trial_program(trial: Trial, settings: LearningSettings,
                   start_m=(0.0, 0.0)) -> MotionProgram:
-    """The learning motion at the trial's reverse acceleration, both axes at once.
+    """
+    The learning motion at the trial's reverse acceleration, both axes at once.
 
     Per-direction learning needs a smooth reversal into each direction: three reversals
     (into -1, +1, -1) instead of one, or two sinusoid periods.
     """
     both = any(not isinstance(ch, str) for ch in trial.pulses)
     a = trial.reverse_acceleration_m_s2
-    if settings.learning_motion == "sinusoid":
+    if settings.learning_motion == 'sinusoid':
         return sinusoid(a, settings.learning_half_period_s, axes=AXES, start_m=start_m,
                         direction=+1, periods=2 if both else 1)
     # The approach follows the trial's own monitoring time (settings.approach_s).
@@ -53,9 +55,9 @@ def trial_program(trial: Trial, settings: LearningSettings,
                            start_m=start_m, reversals=3 if both else 1)
 
 
-def trial_functions(trial: Trial, mode: str = "pulse") -> PulseFunctions:
+def trial_functions(trial: Trial, mode: str = 'pulse') -> PulseFunctions:
     """Constant pulse functions carrying each channel's trial pulse (none where None)."""
-    scale = POSITION_PULSE_SCALE_S if mode == "position_pulse" else 1.0
+    scale = POSITION_PULSE_SCALE_S if mode == 'position_pulse' else 1.0
     f = PulseFunctions()
     for ch, pulse in trial.pulses.items():
         if pulse is None:
@@ -66,10 +68,10 @@ def trial_functions(trial: Trial, mode: str = "pulse") -> PulseFunctions:
     return f
 
 
-def learned_pulse_functions(learned: LearnedFunctions, mode: str = "pulse") -> PulseFunctions:
+def learned_pulse_functions(learned: LearnedFunctions, mode: str = 'pulse') -> PulseFunctions:
     """The learned functions as the compensation uses them (position pulse: in metres)."""
     amplitude, duration = learned.pulse_function_maps()
-    if mode == "position_pulse":
+    if mode == 'position_pulse':
         amplitude = {k: _scaled(g, POSITION_PULSE_SCALE_S) for k, g in amplitude.items()}
     return PulseFunctions(amplitude=dict(amplitude), duration=dict(duration))
 
@@ -77,22 +79,24 @@ def learned_pulse_functions(learned: LearnedFunctions, mode: str = "pulse") -> P
 def _scaled(grnn: GRNN, factor: float) -> GRNN:
     """The same GRNN with its outputs times ``factor`` (m/s to m for the position pulse)."""
     p = grnn.to_parameters()
-    return GRNN(p["points_acceleration_m_s2"], [v * factor for v in p["points_amplitude_m_s"]],
-                smoothing=p["smoothing"], input_scale=p["input_scale"])
+    return GRNN(p['points_acceleration_m_s2'], [v * factor for v in p['points_amplitude_m_s']],
+                smoothing=p['smoothing'], input_scale=p['input_scale'])
 
 
 def _expected_reversal(program: MotionProgram, channel) -> tuple[float, int]:
     axis, direction = channel_axis_direction(channel)
-    times = program.metadata["reversal_times_s"]
+    times = program.metadata['reversal_times_s']
     if direction == 0:
         return times[0]
     return next(t for t in times if t[1] == direction)
 
 
 def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
-                   valid: bool = True, reason: str = "") -> TrialResult:
-    """Per channel J, J_D, peak, transition and decay time over the monitoring time after
-    the channel's reversal; a channel whose reversal is missing gets no result."""
+                   valid: bool = True, reason: str = '') -> TrialResult:
+    """
+    Per channel J, J_D, peak, transition and decay time over the monitoring time after
+    the channel's reversal; a channel whose reversal is missing gets no result.
+    """
     if not valid:
         return TrialResult({}, program.duration_s, valid=False, reason=reason)
     ts = record.sample_period_s

@@ -1,4 +1,5 @@
-"""What the learners exchange with whoever runs the trials, and what they hand back.
+"""
+What the learners exchange with whoever runs the trials, and what they hand back.
 
 A channel is whatever the compensation keeps one pair of functions for: an axis name ("x")
 or, with per-direction learning, (axis, direction) with direction +1/-1 the new direction of
@@ -16,15 +17,15 @@ from ..grnn import GRNN
 
 Channel = Hashable
 
-STAGES = ("interval_measurement", "pulse_duration_learning", "coarse_learning_stage",
-          "fine_learning_stage")
+STAGES = ('interval_measurement', 'pulse_duration_learning', 'coarse_learning_stage',
+          'fine_learning_stage')
 
 
 class LearningError(RuntimeError):
     """Learning could not produce functions (e.g. every trial of a channel failed)."""
 
 
-def default_channels(per_direction: bool, axes: Iterable[str] = ("x", "y")) -> tuple:
+def default_channels(per_direction: bool, axes: Iterable[str] = ('x', 'y')) -> tuple:
     """The channels learned: one per axis, or one per axis and new direction."""
     if per_direction:
         return tuple((axis, direction) for axis in axes for direction in (+1, -1))
@@ -40,9 +41,9 @@ def channel_key(channel: Channel) -> str:
 
 
 def parse_channel_key(key: str) -> Channel:
-    if key.endswith("+"):
+    if key.endswith('+'):
         return (key[:-1], +1)
-    if key.endswith("-"):
+    if key.endswith('-'):
         return (key[:-1], -1)
     return key
 
@@ -58,7 +59,8 @@ class PulseSetting:
 
 @dataclass(frozen=True)
 class Trial:
-    """One learning motion: a sinusoid at one reverse acceleration, all axes at once.
+    """
+    One learning motion: a sinusoid at one reverse acceleration, all axes at once.
 
     pulses holds, per channel, the pulse to apply at that channel's reversals, or None for
     no compensation. Treat it as read-only.
@@ -68,12 +70,13 @@ class Trial:
     pulses: Mapping[Channel, PulseSetting | None]
     monitoring_time_s: float
     stage: str
-    note: str = ""
+    note: str = ''
 
 
 @dataclass(frozen=True)
 class ChannelResult:
-    """What one trial measured for one channel (over the monitoring time after reversals).
+    """
+    What one trial measured for one channel (over the monitoring time after reversals).
 
     J_m: evaluation function J; J_D_m: pulse duration learning evaluation function J_D;
     transition_time_s: reversal to peak error (the interval measurement's T(a));
@@ -94,7 +97,7 @@ class TrialResult:
     per_channel: Mapping[Channel, ChannelResult]
     machine_time_s: float
     valid: bool = True
-    reason: str = ""
+    reason: str = ''
 
 
 @dataclass(frozen=True)
@@ -138,23 +141,23 @@ class ChannelFunctions:
 
     def to_dict(self) -> dict:
         out = {name: _plain(getattr(self, name)) for name in _POINT_FIELDS}
-        out["duration_function"] = self.duration_function.to_parameters()
-        out["amplitude_function"] = self.amplitude_function.to_parameters()
+        out['duration_function'] = self.duration_function.to_parameters()
+        out['amplitude_function'] = self.amplitude_function.to_parameters()
         return out
 
     @classmethod
     def from_dict(cls, data: Mapping) -> "ChannelFunctions":
         return cls(duration_function=DurationFunction.from_parameters(
-                       dict(data["duration_function"])),
-                   amplitude_function=GRNN.from_parameters(dict(data["amplitude_function"])),
+                       dict(data['duration_function'])),
+                   amplitude_function=GRNN.from_parameters(dict(data['amplitude_function'])),
                    **{name: _floats(data[name]) for name in _POINT_FIELDS})
 
 
-_POINT_FIELDS = ("interval_accelerations_m_s2", "transition_times_s",
-                 "duration_accelerations_m_s2", "optimal_durations_s", "duration_J_D_m",
-                 "duration_amplitudes_m_s",
-                 "coarse_accelerations_m_s2", "coarse_amplitudes_m_s", "coarse_J_m",
-                 "optimal_accelerations_m_s2", "optimal_amplitudes_m_s", "optimal_J_m")
+_POINT_FIELDS = ('interval_accelerations_m_s2', 'transition_times_s',
+                 'duration_accelerations_m_s2', 'optimal_durations_s', 'duration_J_D_m',
+                 'duration_amplitudes_m_s',
+                 'coarse_accelerations_m_s2', 'coarse_amplitudes_m_s', 'coarse_J_m',
+                 'optimal_accelerations_m_s2', 'optimal_amplitudes_m_s', 'optimal_J_m')
 
 
 @dataclass(frozen=True)
@@ -180,8 +183,10 @@ class LearnedFunctions:
                             self.rise_time_s)
 
     def pulse_function_maps(self) -> tuple[dict, dict]:
-        """(amplitude functions, duration functions) keyed (axis, direction), direction 0
-        for a per-axis channel: the keys compensation.PulseFunctions looks up."""
+        """
+        (amplitude functions, duration functions) keyed (axis, direction), direction 0
+        for a per-axis channel: the keys compensation.PulseFunctions looks up.
+        """
         amplitude, duration = {}, {}
         for ch, functions in self.channels.items():
             key = (ch, 0) if isinstance(ch, str) else (ch[0], int(ch[1]))
@@ -191,19 +196,19 @@ class LearnedFunctions:
 
     def to_dict(self) -> dict:
         """Plain data (JSON-safe): kept so that learned functions survive a restart."""
-        return {"learner": self.learner, "rise_time_s": self.rise_time_s,
-                "trial_count": self.trial_count, "machine_time_s": self.machine_time_s,
-                "notes": list(self.notes),
-                "monitoring_times_s": [float(t) for t in self.monitoring_times_s],
-                "channels": {channel_key(ch): f.to_dict() for ch, f in self.channels.items()}}
+        return {'learner': self.learner, 'rise_time_s': self.rise_time_s,
+                'trial_count': self.trial_count, 'machine_time_s': self.machine_time_s,
+                'notes': list(self.notes),
+                'monitoring_times_s': [float(t) for t in self.monitoring_times_s],
+                'channels': {channel_key(ch): f.to_dict() for ch, f in self.channels.items()}}
 
     @classmethod
     def from_dict(cls, data: Mapping) -> "LearnedFunctions":
         return cls(channels={parse_channel_key(k): ChannelFunctions.from_dict(v)
-                             for k, v in data["channels"].items()},
-                   rise_time_s=float(data["rise_time_s"]), learner=str(data["learner"]),
-                   trial_count=int(data["trial_count"]),
-                   machine_time_s=float(data["machine_time_s"]),
-                   notes=tuple(str(n) for n in data.get("notes", ())),
+                             for k, v in data['channels'].items()},
+                   rise_time_s=float(data['rise_time_s']), learner=str(data['learner']),
+                   trial_count=int(data['trial_count']),
+                   machine_time_s=float(data['machine_time_s']),
+                   notes=tuple(str(n) for n in data.get('notes', ())),
                    monitoring_times_s=tuple(float(t) for t in
-                                            data.get("monitoring_times_s", ())))
+                                            data.get('monitoring_times_s', ())))
