@@ -2,19 +2,18 @@
 import json
 import os
 import subprocess
-import tempfile
 import sys
-
-import pytest
+import tempfile
 
 from cnc_friction.cli import graph_link
-from cnc_friction.core.strict_json import json_safe as jsonable
 from cnc_friction.cli.main import main
 from cnc_friction.core.compensation import PulseFunctions
 from cnc_friction.core.indicators import (INDICATOR_KEYS, motion_indicators,
                                           reconstructed_monitoring_times_s)
 from cnc_friction.core.runner import MachineConfig, run_motion
+from cnc_friction.core.strict_json import json_safe as jsonable
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
+import pytest
 
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'src')
 CORE_KEYS = ([f'{a}_{k}' for a in ('x', 'y') for k in INDICATOR_KEYS]
@@ -157,9 +156,9 @@ def test_calibrate_quick_writes_calibration_json(tmp_path, capsys):
 
 
 def test_demo_and_run_start_without_rclpy():
-    code = ("import sys, io, contextlib\n"
-            "from cnc_friction.cli.main import main\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
+    code = ('import sys, io, contextlib\n'
+            'from cnc_friction.cli.main import main\n'
+            'with contextlib.redirect_stdout(io.StringIO()):\n'
             "    assert main(['run', 'circle', '--radius-mm', '5', '--json', '--embedded']) == 0\n"
             "    assert main(['--help']) == 0\n"
             "    assert main(['calibrate', '--quick', '--feeds-mm-min', '3000', '--out', "

@@ -7,36 +7,34 @@ hear each other (nor other programs on this machine: discovery stays on localhos
 """
 import math
 import os
+from pathlib import Path
 import time
 import uuid
-from pathlib import Path
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import yaml  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import params as core_params  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
-from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.compensation import CompensationParams, PulseFunctions  # noqa: E402
 from cnc_friction.core.controller import ControllerParams  # noqa: E402
 from cnc_friction.core.plant import WorktableParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
+from cnc_friction.core.safety import SafetyParams  # noqa: E402
+from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
+from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
 from cnc_friction.nodes import messages  # noqa: E402
-from cnc_friction.nodes.graph import (NODE_CLASSES, GraphClient, bring_up,  # noqa: E402
-                                      config_yaml, default_parameters, running_graph)
-from cnc_friction.core.safety import SafetyParams  # noqa: E402
-from cnc_friction.core.validation import MotionLimits  # noqa: E402
-from cnc_friction.nodes.slave_controller import (NOMINAL_PREFIX,  # noqa: E402
-                                                 controller_parameter_name, limits_field,
-                                                 nominal_field)
+from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
+                                      GraphClient, NODE_CLASSES, running_graph)
+from cnc_friction.nodes.slave_controller import (controller_parameter_name,  # noqa: E402
+                                                 limits_field, nominal_field, NOMINAL_PREFIX)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+import yaml  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MONITORING_TIME_S = 0.2
@@ -342,8 +340,7 @@ def test_emergency_stop_aborts_and_the_fault_resets(machine):
 
 
 def test_real_time_stale_feedback_is_a_fault(context):
-    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph,
-                                                                                client):
+    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph, client):
         program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=('x',), dwell_s=0.05)
         pub = client.node.create_publisher(JointTrajectory, 'slave_controller/joint_trajectory',
                                            PROGRAM_QOS)
@@ -515,8 +512,7 @@ def test_two_worktables_side_by_side_without_crosstalk(context):
 
 
 def test_real_time_mode_runs_at_the_servo_period(context):
-    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph,
-                                                                                client):
+    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph, client):
         program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=('x',), dwell_s=0.05)
         t0 = time.monotonic()
         record, ind = client.run_motion(program, mode='none')

@@ -13,14 +13,9 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-import pytest  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.task import Future  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
-
-from cnc_friction.core.learning import LearningSettings, Learner  # noqa: E402
-from cnc_friction.core.learning.checkpoint import (LearningCheckpoint,  # noqa: E402
-                                                   checkpoint_path, result_from_dict,
+from cnc_friction.core.learning import Learner, LearningSettings  # noqa: E402
+from cnc_friction.core.learning.checkpoint import (checkpoint_path,  # noqa: E402
+                                                   LearningCheckpoint, result_from_dict,
                                                    result_to_dict, trial_from_dict,
                                                    trial_to_dict)
 from cnc_friction.core.learning.session import learn_offline  # noqa: E402
@@ -32,10 +27,14 @@ from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
 from cnc_friction.experiments.reliability import (SMALL_LEARNING,  # noqa: E402
                                                   watch_learning_trials)
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient, bring_up  # noqa: E402
+from cnc_friction.nodes.graph import bring_up, GraphClient  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import (default_functions_file,  # noqa: E402
                                                     learning_parameter_values)
 from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+import pytest  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
 
 SUP = 'learning_supervisor'
 SLAVE = 'slave_controller'
@@ -319,10 +318,10 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     # learning and relearning do. J_r between the learned compensation on R = 5 mm circles
     # (2.03-2.28 um) and the same after a friction step of 1.4 (3.08-3.18 um); the relearned
     # one comes back to 2.72 um, below it.
-    m = machine(overrides={
-        SUP: dict(learning_parameter_values(SMALL), **{'learning.required_J_m': JR_UM * 1e-6,
-                                                 'test.radius_m': 0.005})},
-        prepare=prepare)
+    m = machine(overrides={SUP: dict(learning_parameter_values(SMALL),
+                                     **{'learning.required_J_m': JR_UM * 1e-6,
+                                        'test.radius_m': 0.005})},
+                prepare=prepare)
     c = m.client
     assert c.wait_for_graph(15.0)
     m.wait_state(lambda s: s.get('functions_learned_at') == 'offline')
@@ -372,6 +371,7 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     m = machine()
     c = m.client
     trials = []   # (learning id, trial number) of every learning motion the slave ran
+
     def on_slave_state(msg):
         info = json.loads(msg.data).get('program_info') or {}
         if info.get('learning_id'):
@@ -473,8 +473,7 @@ def test_a_trial_that_ends_in_a_following_error_is_reset_retried_and_never_a_val
     assert got == want   # bit for bit
 
 
-def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine,
-                                                                        tiny_reference):
+def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine, tiny_reference):
     m = machine()
     c = m.client
     ended = watch_learning_trials(c)

@@ -11,13 +11,12 @@ import dataclasses
 import json
 import math
 
+from cnc_friction.core.learning import (
+    AxisMonitors, bracket_search, ChannelResult, LearnedFunctions, Learner, LearningError,
+    LearningSettings, OnlineMonitor, profile_search, PulseSetting, Trial, trial_count_estimate,
+    TrialResult, window_sweep)
 import numpy as np
 import pytest
-
-from cnc_friction.core.learning import (
-    AxisMonitors, ChannelResult, LearnedFunctions, Learner, LearningError, LearningSettings,
-    OnlineMonitor, PulseSetting, Trial, TrialResult, bracket_search, profile_search, trial_count_estimate,
-    window_sweep)
 
 J0_M = 0.3e-6
 UNCOMPENSATED_J_M = 5e-6
@@ -93,8 +92,9 @@ def run(learner: Learner, machine) -> Learner:
 # The synthetic machines below were written for this amplitude scale; pinned here so the
 # hand-written expectations do not move with the plant-tuned defaults.
 SYNTHETIC_SCALE = {'max_allowed_acceleration_m_s2': 5.0,
-                       'friction_compensation_coefficient_k': 0.12,
-                       'amplitude_increment_m_s': 0.001, 'coarse_iterations': 8, 'fine_iterations': 6}
+                   'friction_compensation_coefficient_k': 0.12,
+                   'amplitude_increment_m_s': 0.001, 'coarse_iterations': 8,
+                   'fine_iterations': 6}
 
 
 def settings(**changes) -> LearningSettings:
@@ -132,8 +132,8 @@ def default_runs():
     paper_relearn = run(Learner(s, initial=paper.result()), moved)
     paper_fresh_moved = run(Learner(s), moved)
     return {'s': s, 'machine': machine, 'paper': paper, 'efficient': efficient, 'moved': moved,
-                'relearn': relearn, 'rescale': rescale, 'paper_relearn': paper_relearn,
-                'paper_fresh_moved': paper_fresh_moved}
+            'relearn': relearn, 'rescale': rescale, 'paper_relearn': paper_relearn,
+            'paper_fresh_moved': paper_fresh_moved}
 
 
 # -- (1) the paper learner's exact trial sequence on a small setting -----------------------

@@ -3,15 +3,14 @@ Learning on the simulated worktable through the core runner (the same trial func
 the learning supervisor uses through the graph).
 """
 
-import numpy as np
-import pytest
-
 from cnc_friction.core.indicators import evaluation_function_J_m, monitoring_samples
 from cnc_friction.core.learning import LearningSettings, PulseSetting, Trial
 from cnc_friction.core.learning.session import learn_offline
 from cnc_friction.core.learning.trials import (evaluate_trial, learned_pulse_functions,
                                                trial_functions, trial_program)
 from cnc_friction.core.runner import MachineConfig, ServoLoop
+import numpy as np
+import pytest
 
 
 def _trial(a, pulse=None, per_direction=False):

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import time
 
-from .common import CliError, compensation_modes, dumps, eprint, usage_error
 from . import graph_link
+from .common import CliError, compensation_modes, dumps, eprint, usage_error
 
 
 def add_arguments(sub) -> None:

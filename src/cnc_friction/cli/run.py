@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import math
 
-from .common import MM, MS, UM, CliError, compensation_modes, dumps, eprint, fmt, \
-    machine_config, table, usage_error
+from .common import (CliError, compensation_modes, dumps, eprint, fmt, machine_config, MM, MS,
+                     table, UM, usage_error)
 
 SCHEMA = 'cnc_friction.run/1'
 ROWS = (('contour_error_peak_um', 'peak contour error'),
@@ -30,11 +30,11 @@ def add_arguments(sub) -> None:
     c.add_argument('--tangential-acceleration-mm-s2', type=float, default=500.0,
                    help='peak acceleration of the speed ramps (default 500 mm/s^2)')
 
-    s = motions.add_parser('s-curve', help="one-axis trapezoidal-velocity back-and-forth "
+    s = motions.add_parser('s-curve', help='one-axis trapezoidal-velocity back-and-forth '
                                            "motion (the paper's S1..S4)")
     s.add_argument('--name', choices=('S1', 'S2', 'S3', 'S4'), default=None,
                    help="the paper's S-curve (default S1 unless the three values below "
-                        "are given)")
+                        'are given)')
     s.add_argument('--axis', choices=('x', 'y'), default='x', help='moving axis (default x)')
     s.add_argument('--acceleration-mm-s2', type=float, help='custom: acceleration a')
     s.add_argument('--velocity-mm-s', type=float, help='custom: velocity v')
@@ -61,7 +61,7 @@ def add_arguments(sub) -> None:
         g.add_argument('--friction-free', action='store_true',
                        help='remove all friction from the plant (embedded only)')
         g.add_argument('--pulse-amplitude-mm-s', type=float,
-                       help="hand-set velocity pulse amplitude (mode pulse; default 1 mm/s "
+                       help='hand-set velocity pulse amplitude (mode pulse; default 1 mm/s '
                             "embedded, the graph's learned functions on a graph)")
         g.add_argument('--pulse-amplitude-um', type=float,
                        help='hand-set position pulse amplitude (mode position_pulse)')
@@ -276,7 +276,7 @@ def cmd_run(args) -> int:
             where = 'graph' if client is not None else 'embedded'
     if where == 'graph' and (args.friction_free or args.set or args.seed is not None):
         graph_link.close(client)
-        raise usage_error("--friction-free, --set and --seed apply to --embedded runs only; "
+        raise usage_error('--friction-free, --set and --seed apply to --embedded runs only; '
                           "set parameters on the graph's nodes instead")
     graph_indicators = None
     try:

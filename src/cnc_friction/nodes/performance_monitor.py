@@ -5,9 +5,10 @@ The performance monitor node: friction compensation performance indicators of ev
 It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
 monitoring window (Tm after the reversal) has arrived it evaluates that window - J and the
 other indicators - and publishes it on ``/diagnostics`` (level WARN when J > J_r) and
-``~/reversal_indicators``; J_r is the learning supervisor's (its ``~/state``); when the motion has SUCCEEDED it computes the eight indicators of
-the motion (``core.indicators.motion_indicators``) and publishes them on ``~/indicators``
-(latched JSON, the core's key names) and ``/diagnostics``.
+``~/reversal_indicators``; J_r is the learning supervisor's (its ``~/state``); when the
+motion has SUCCEEDED it computes the eight indicators of the motion
+(``core.indicators.motion_indicators``) and publishes them on ``~/indicators`` (latched
+JSON, the core's key names) and ``/diagnostics``.
 
 Contour error: the core's rule (``core.contour.contour_of``) on the program descriptor.
 """
@@ -20,32 +21,33 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..core import indicators as core_indicators
-from ..core.contour import contour_label, contour_of, window_bounds
-from ..core.learning import LearningSettings
 from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
-from . import run_node
 from . import messages
+from . import run_node
 from .messages import SUCCEEDED
 from .record_stream import RecordStream
 from .ros_params import NodeParameters
+from ..core import indicators as core_indicators
+from ..core.contour import contour_label, contour_of, window_bounds
+from ..core.learning import LearningSettings
+
 
 class PerformanceMonitor(Node):
     def __init__(self, **kwargs):
         super().__init__(MONITOR, **kwargs)
         p = NodeParameters(self)
-        p.add('monitoring_time_s', 0.2, "monitoring time Tm after each reversal (s), when no "
+        p.add('monitoring_time_s', 0.2, 'monitoring time Tm after each reversal (s), when no '
               "Tm(a) is known (neither monitoring_time_anchors_s nor the supervisor's)",
               0.001, 10.0)
         # The reconstructed Tm(a) (docs/method-indicators.md): the learned functions'
         # monitoring_times_s at the learning's anchor accelerations.
-        p.add('monitoring_time_anchors_s', [], "reconstructed Tm at the anchor accelerations "
+        p.add('monitoring_time_anchors_s', [], 'reconstructed Tm at the anchor accelerations '
               "(s, LearnedFunctions.monitoring_times_s; empty: those of the supervisor's "
-              "functions in use); a reversal is judged over Tm at its reverse acceleration, "
-              "piecewise linear, held outside",
+              'functions in use); a reversal is judged over Tm at its reverse acceleration, '
+              'piecewise linear, held outside',
               dynamic_typing=True)
         p.add('monitoring_time_anchor_accelerations_m_s2',
-              list(LearningSettings().anchor_accelerations_m_s2), "reverse accelerations of "
+              list(LearningSettings().anchor_accelerations_m_s2), 'reverse accelerations of '
               "monitoring_time_anchors_s (the learning's a_min, a_1, a_2, a_max)")
         p.add_check(lambda q: None if not q.value('monitoring_time_anchors_s') else
                     core_indicators.monitoring_anchors_problem(
@@ -161,12 +163,12 @@ class PerformanceMonitor(Node):
         self._pub_reversal.publish(messages.json_message(
             dict(row, motion_id=asm.motion_id, program=asm.name, axis=rev.axis, level=level)))
 
-    # -- per motion --------------------------------------------------------------------------------
+    # -- per motion ------------------------------------------------------------------------------
     def _complete(self, asm: messages.MotionAssembly) -> None:
         self._evaluated = set()   # every window of this motion is done
         if asm.final.get('state') != SUCCEEDED or asm.total == 0:
             self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
-                                   "no indicators")
+                                   'no indicators')
             return
         w = self.params['path_window_samples']
         contour, center, radius = contour_of(asm.info)
@@ -196,7 +198,7 @@ class PerformanceMonitor(Node):
             values['J_um'] = res[f'J_{axis}_um']
             count = res[f'{axis}_reversal_count']
             level = self._level(values['J_um'])
-            message = (f"motion {asm.motion_id} ({asm.name}): {count} reversals, "
+            message = (f'motion {asm.motion_id} ({asm.name}): {count} reversals, '
                        f"J = {values['J_um']:.3f} um" if count else
                        f'motion {asm.motion_id} ({asm.name}): no reversal of {axis}')
             statuses.append(messages.axis_status(

@@ -10,24 +10,23 @@ building the functions.
 """
 from __future__ import annotations
 
-import dataclasses
-import math
 from collections.abc import Callable, Iterable, Mapping
+import dataclasses
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
+from .efficient import efficient_program
+from .paper import paper_program
+from .relearning import rescale_program
+from .search import SearchOutcome
+from .settings import LearningSettings
+from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
+                    LearnedFunctions, LearningError, LearningProgress, Trial, TrialResult)
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
 from ..indicators import monitoring_time_at_s
-from .efficient import efficient_program
-from .relearning import rescale_program
-from .paper import paper_program
-from .search import SearchOutcome
-from .settings import LearningSettings
-from .types import (Channel, ChannelFunctions, ChannelResult, LearnedFunctions,
-                    LearningError, LearningProgress, Trial, TrialResult, channel_key,
-                    default_channels)
 
 
 # Which number of a ChannelResult each stage judges by, and what makes it usable.
@@ -182,10 +181,10 @@ class Learner:
             values.update(again)
             skipped = [ch for ch in missing if again[ch] is None]
             if skipped:
-                self.note(f"{trial.stage} at a={trial.reverse_acceleration_m_s2:.6g} m/s^2: "
+                self.note(f'{trial.stage} at a={trial.reverse_acceleration_m_s2:.6g} m/s^2: '
                           f"candidate skipped for {', '.join(map(channel_key, skipped))} "
-                          f"after a retry ({_why(result, skipped)}); pulses "
-                          f"{_describe(trial, skipped)}")
+                          f'after a retry ({_why(result, skipped)}); pulses '
+                          f'{_describe(trial, skipped)}')
         return values
 
     def lockstep(self, acceleration_m_s2: float, stage: str, searches: Mapping,

@@ -37,7 +37,7 @@ def rescale_program(L):
         # Within the settings' window, as the interval measurement keeps them.
         L.monitoring_anchors_s = [min(t, s.monitoring_time_s) for t in tm]
     else:
-        L.note(f"relearning: the current functions carry no Tm(a); trials judged over the "
+        L.note(f'relearning: the current functions carry no Tm(a); trials judged over the '
                f"settings' monitoring_time_s = {s.monitoring_time_s:g} s")
     for ch in list(L.active):
         old = L.initial_functions(ch)

@@ -6,9 +6,9 @@ worktable (SI units) and the reconstruction in docs/method-learning.md.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -56,25 +56,25 @@ class LearningSettings:
         1.5, 'pulse duration learning sweeps Td up to this factor times the measured '
         'transition time', 1.0, 5.0)
     warm_start_bracket_steps: int = param(
-        2, "relearning: initial half-width, in increments, of the sweeps around the current "
+        2, 'relearning: initial half-width, in increments, of the sweeps around the current '
         "functions' values (widened while the optimum sits on the edge)", 1, 20)
     learner: str = param('efficient', "paper: the paper's grid sweeps; efficient: bracketed "
-                         "searches with the same outputs and far fewer trials",
+                         'searches with the same outputs and far fewer trials',
                          choices=LEARNERS)
     relearning: str = param(
         'rescale', "efficient learner with current functions: 'rescale' searches duration "
         "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
-        "point warm-started", choices=('rescale', 'full'))
+        'point warm-started', choices=('rescale', 'full'))
     per_direction: bool = param(False, 'learn separate functions for each new direction '
                                 'of motion after the reversal')
     learning_motion: str = param(
         'reversal', "learning motion: 'reversal' (constant reverse acceleration across the "
         "reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, "
-        "amplitude a T_h^2 / pi^2)", choices=('reversal', 'sinusoid'))
+        'amplitude a T_h^2 / pi^2)', choices=('reversal', 'sinusoid'))
     learning_approach_s: float = param(
-        0.25, "reversal motion: time at constant acceleration before and after the reversal "
+        0.25, 'reversal motion: time at constant acceleration before and after the reversal '
         "at the settings' monitoring time (must cover it); a trial with a shorter Tm runs "
-        "shorter by as much (approach_s)", 0.02, 10.0)
+        'shorter by as much (approach_s)', 0.02, 10.0)
     learning_half_period_s: float = param(
         0.6, 'sinusoid motion: half period T_h (one reversal at T_h)', 0.1, 10.0)
 

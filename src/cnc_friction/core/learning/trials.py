@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from .settings import LearningSettings
+from .types import ChannelResult, LearnedFunctions, Trial, TrialResult
 from ..compensation import PulseFunctions
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
@@ -17,8 +19,6 @@ from ..indicators import (decay_time_s, duration_learning_evaluation_JD_m,
                           evaluation_function_J_m, monitoring_samples, transition_time_s)
 from ..record import AXES, ServoRecord
 from ..trajectory import MotionProgram, reversal_motion, sinusoid
-from .settings import LearningSettings
-from .types import ChannelResult, LearnedFunctions, Trial, TrialResult
 
 # A reversal is matched to the one the program expects within this many samples.
 MATCH_SAMPLES = 5

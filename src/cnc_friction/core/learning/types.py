@@ -8,9 +8,9 @@ same way every time; channel_key / parse_channel_key give them a text form for f
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Hashable, Iterable, Mapping
 from dataclasses import dataclass, field
+import math
 
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
@@ -146,7 +146,7 @@ class ChannelFunctions:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "ChannelFunctions":
+    def from_dict(cls, data: Mapping) -> 'ChannelFunctions':
         return cls(duration_function=DurationFunction.from_parameters(
                        dict(data['duration_function'])),
                    amplitude_function=GRNN.from_parameters(dict(data['amplitude_function'])),
@@ -203,7 +203,7 @@ class LearnedFunctions:
                 'channels': {channel_key(ch): f.to_dict() for ch, f in self.channels.items()}}
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "LearnedFunctions":
+    def from_dict(cls, data: Mapping) -> 'LearnedFunctions':
         return cls(channels={parse_channel_key(k): ChannelFunctions.from_dict(v)
                              for k, v in data['channels'].items()},
                    rise_time_s=float(data['rise_time_s']), learner=str(data['learner']),
