@@ -187,7 +187,7 @@ def test_benchmark_core_figure_layout(tmp_path, capsys):
 
 @pytest.fixture
 def running_graph(monkeypatch):
-    """The node graph in this process under a namespace of its own."""
+    """Yield the node graph in this process under a namespace of its own."""
     mod = graph_link.graph_module()
     if mod is None:
         pytest.skip('no graph module')

@@ -1,6 +1,8 @@
 """
-The node graph in one process: the same numbers as the core, parameters and services that
-refuse with reasons, two machines side by side, and the configuration files.
+Tests of the node graph in one process.
+
+The same numbers as the core, parameters and services that refuse with reasons, two
+machines side by side, and the configuration files.
 
 Every test has its own rclpy Context on its own ROS domain and namespace, so tests cannot
 hear each other (nor other programs on this machine: discovery stays on localhost).

@@ -1,7 +1,8 @@
 """
-Learning through the node graph (the learning supervisor's Figure 6): the same functions as
-the core's learn_offline, refusals, cancel, kept functions across restarts and bad files,
-online monitoring with relearning, and resuming from the checkpoint.
+Learning through the node graph (the learning supervisor's Figure 6).
+
+The same functions as the core's learn_offline, refusals, cancel, kept functions across
+restarts and bad files, online monitoring with relearning, and resuming from the checkpoint.
 
 Every test has its own Context, ROS domain, namespace and $CNC_FRICTION_HOME. The learning
 settings are small so that the whole file stays near a minute and a half.
@@ -68,8 +69,10 @@ def context(context, monkeypatch, tmp_path):
 
 class Machine:
     """
-    One machine's graph and a client; ``prepare(machine)`` runs before the bring-up (to
-    put files where the supervisor looks for them).
+    One machine's graph and a client.
+
+    ``prepare(machine)`` runs before the bring-up (to put files where the supervisor looks
+    for them).
     """
 
     def __init__(self, context, overrides=None, prepare=None):
@@ -115,7 +118,7 @@ class Machine:
 
 @pytest.fixture
 def machine(context):
-    """machine(overrides=None, prepare=None) -> Machine; closed after the test."""
+    """Yield make(overrides=None, prepare=None) -> Machine; each closed after the test."""
     made = []
 
     def make(overrides=None, prepare=None):
@@ -129,8 +132,10 @@ def machine(context):
 
 def assert_same_functions(a, b, rel=None):
     """
-    Equal LearnedFunctions; with rel, the learned points equal to that relative
-    tolerance (the functions are built from them).
+    Assert equal LearnedFunctions.
+
+    With rel, the learned points equal to that relative tolerance (the functions are built
+    from them).
     """
     if rel is None:
         assert a.to_dict() == b.to_dict()

@@ -117,8 +117,10 @@ def mean_indicator(functions: LearnedFunctions, machine, s) -> dict:
 @pytest.fixture(scope='module')
 def default_runs():
     """
-    Paper and efficient learning on the default settings, then relearning after the
-    synthetic optimum moved by +40 % (amplitude, transition time and duration).
+    Paper and efficient learning on the default settings, then relearning.
+
+    The relearning follows the synthetic optimum moved by +40 % (amplitude, transition time
+    and duration).
     """
     s = settings()
     machine = Synthetic(s)
@@ -287,8 +289,10 @@ def test_efficient_learner_reaches_the_optimum_with_a_quarter_of_the_trials(defa
 
 def _check_optimum(s, machine, learned, duration_slack=0):
     """
-    Durations: the brute-force J_D argmin on the grid; amplitudes: within the fine
-    resolution of the brute-force J argmin (dense grid) at the learned duration.
+    Check the learned optimum against brute force.
+
+    Durations: the brute-force J_D argmin on the grid; amplitudes: within the fine resolution
+    of the brute-force J argmin (dense grid) at the learned duration.
     """
     amplitudes = s.duration_amplitudes_m_s()
     for ch, f in learned.channels.items():
@@ -364,8 +368,9 @@ def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs)
 
 def test_paper_relearning_follows_the_optimum_outside_its_window(default_runs):
     """
-    The narrowed sweeps grow while the optimum is on their edge: same result as a fresh
-    paper learning, in fewer trials.
+    The narrowed sweeps grow while the optimum is on their edge.
+
+    Same result as a fresh paper learning, in fewer trials.
     """
     warm, fresh = default_runs['paper_relearn'], default_runs['paper_fresh_moved']
     assert warm.trial_count < fresh.trial_count
@@ -576,8 +581,9 @@ def test_ask_tell_protocol_and_progress():
 
 def test_channels_are_generic_and_learned_side_by_side():
     """
-    Per-direction channels; each channel its own sweep in the same trials; a channel whose
-    duration sweep is shorter rests (no pulse) while the other goes on.
+    Per-direction channels; each channel its own sweep in the same trials.
+
+    A channel whose duration sweep is shorter rests (no pulse) while the other goes on.
     """
     s = settings(per_direction=True)
     channels = [('x', +1), ('x', -1), ('y', +1), ('y', -1)]
@@ -633,8 +639,10 @@ def test_bracket_search_finds_minima_at_the_bounds_and_inside():
 
 def test_profile_search_follows_the_valley_and_avoids_the_edge_minimum():
     """
-    Like the simulated plant's J_D: a narrow valley along A * Td = const and a second,
-    poorer minimum at the shortest pulse with the largest amplitude.
+    A J_D like the simulated plant's: a narrow valley and a poorer minimum at the edge.
+
+    The valley runs along A * Td = const; the second, poorer minimum is at the shortest pulse
+    with the largest amplitude.
     """
     durations = 0.004 + 0.004 * np.arange(38)
     amplitudes = 0.0012 + 0.001 * np.arange(9)

@@ -1,6 +1,7 @@
 """
-Learning on the simulated worktable through the core runner (the same trial functions
-the learning supervisor uses through the graph).
+Learning on the simulated worktable through the core runner.
+
+It uses the same trial functions the learning supervisor uses through the graph.
 """
 
 from cnc_friction.core.indicators import evaluation_function_J_m, monitoring_samples

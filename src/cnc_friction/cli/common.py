@@ -59,7 +59,7 @@ def fmt(value, digits: int = 2, width: int = 0) -> str:
 
 
 def table(headers: list, rows: list, aligns: str | None = None) -> str:
-    """A plain text table; ``aligns`` one of 'l'/'r' per column (default: first left)."""
+    """Return a plain text table; ``aligns`` one of 'l'/'r' per column (default: first left)."""
     cols = len(headers)
     aligns = aligns or ('l' + 'r' * (cols - 1))
     cells = [[str(h) for h in headers]] + [[str(c) for c in r] for r in rows]
@@ -76,8 +76,9 @@ def table(headers: list, rows: list, aligns: str | None = None) -> str:
 
 def short_metavars(parser) -> None:
     """
-    NUM / N instead of the upper-cased option name, so usage lines stay readable
-    (the unit is already in the option's name).
+    Use NUM / N instead of the upper-cased option name, so usage lines stay readable.
+
+    The unit is already in the option's name.
     """
     for action in parser._actions:
         if action.metavar is None and action.option_strings and action.type in (float, int):
@@ -89,7 +90,7 @@ def eprint(*args) -> None:
 
 
 def parse_value(text: str):
-    """A --set value: bool, int, float, or the string itself."""
+    """Parse a --set value: bool, int, float, or the string itself."""
     low = text.strip().lower()
     if low in ('true', 'false'):
         return low == 'true'
@@ -103,8 +104,9 @@ def parse_value(text: str):
 
 def compensation_modes() -> tuple:
     """
-    The compensation modes as the core defines them (CompensationParams.mode's choices),
-    so a mode the core gains (dob_paper) reaches every command without a second list.
+    Return the compensation modes as the core defines them (CompensationParams.mode's choices).
+
+    A mode the core gains (dob_paper) thus reaches every command without a second list.
     """
     from ..core.compensation import CompensationParams
     from ..core.params import specs
@@ -114,7 +116,7 @@ def compensation_modes() -> tuple:
 
 def machine_config(settings: list | None = None, seed: int | None = None):
     """
-    The default MachineConfig with ``--set name=value`` overrides (dotted names).
+    Return the default MachineConfig with ``--set name=value`` overrides (dotted names).
 
     Names are those of the config dataclasses, e.g. plant.x.friction.coulomb_N=40 or
     controller.observer.bandwidth_rad_s=300; each is range-checked before anything changes.

@@ -1,6 +1,8 @@
 """
-ROS subcommands: ``up``, ``mode``, ``watch``, ``state``. rclpy is imported only here,
-inside the command functions, so the rest of the CLI starts without it.
+ROS subcommands: ``up``, ``mode``, ``watch``, ``state``.
+
+rclpy is imported only here, inside the command functions, so the rest of the CLI starts
+without it.
 """
 from __future__ import annotations
 
@@ -105,7 +107,7 @@ def format_state(state: dict) -> str:
 # ------------------------------------------------------------------------------ watch
 
 def format_diagnostics(msg, name_filter: str | None = None) -> str:
-    """A DiagnosticArray as text: one block per status, values as sent (units in the keys)."""
+    """Format a DiagnosticArray as text: a block per status, values as sent (units in the keys)."""
     stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
     levels = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
     lines = [f'--- t = {stamp:.3f} s']

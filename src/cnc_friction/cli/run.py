@@ -186,11 +186,12 @@ def compute_indicators(record, monitoring_time_s: float, opts: dict) -> dict:
 
 def reconstructed_tm_s(program, args, record) -> dict:
     """
-    {axis: Tm}: the reconstructed monitoring time (docs/method-indicators.md), t3 - t0
-    of the motion run uncompensated, as the report judges every method. An uncompensated
-    run is its own reference; otherwise the core runner runs the motion uncompensated on
-    the embedded machine (with --set/--seed; for a graph run its defaults, which the graph
-    equals bit for bit when its parameters are the defaults).
+    Return {axis: Tm}: the reconstructed monitoring time (docs/method-indicators.md).
+
+    Tm is t3 - t0 of the motion run uncompensated, as the report judges every method. An
+    uncompensated run is its own reference; otherwise the core runner runs the motion
+    uncompensated on the embedded machine (with --set/--seed; for a graph run its defaults,
+    which the graph equals bit for bit when its parameters are the defaults).
     """
     from ..core import runner
     from ..core.indicators import reconstructed_monitoring_times_s

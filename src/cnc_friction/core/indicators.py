@@ -84,8 +84,10 @@ def reconstructed_monitoring_time_s(record: ServoRecord, axis: str,
 def monitoring_time_at_s(reverse_acceleration_m_s2: float, accelerations_m_s2,
                          anchors_s) -> float:
     """
-    Tm(a): piecewise linear in a through the reconstructed Tm measured at the learning's
-    anchor accelerations (LearnedFunctions.monitoring_times_s), held outside them.
+    Return Tm(a), piecewise linear in a through the learning's anchors, held outside them.
+
+    The anchors are the reconstructed Tm measured at the learning's anchor accelerations
+    (LearnedFunctions.monitoring_times_s).
     """
     return float(np.interp(reverse_acceleration_m_s2, accelerations_m_s2, anchors_s))
 

@@ -1,6 +1,7 @@
 """
-The performance monitor node: friction compensation performance indicators of every motion
-(core ``indicators``), online per reversal and pooled per motion.
+The performance monitor node: friction compensation performance indicators of every motion.
+
+They are the core's ``indicators``, online per reversal and pooled per motion.
 
 It rebuilds each motion's ServoRecord from the slave's streams. As soon as a reversal's
 monitoring window (Tm after the reversal) has arrived it evaluates that window - J and the

@@ -105,7 +105,7 @@ class Learner:
 
     # -- ask / tell --------------------------------------------------------------------
     def ask(self) -> Trial | None:
-        """The trial to run next (the same one until told), None when finished."""
+        """Return the trial to run next (the same one until told), None when finished."""
         return self._pending
 
     def tell(self, result: TrialResult) -> None:
@@ -222,8 +222,10 @@ class Learner:
 
     def monitoring_time_at(self, acceleration_m_s2: float) -> float:
         """
-        Tm at a reverse acceleration: piecewise linear through the anchors' measured
-        t3 - t0, held outside them, as the duration function is.
+        Return Tm at a reverse acceleration.
+
+        It is piecewise linear through the anchors' measured t3 - t0, held outside them, as
+        the duration function is.
         """
         if self.monitoring_anchors_s is None:
             return self.settings.monitoring_time_s
@@ -312,7 +314,7 @@ class Learner:
                 self.drop(ch, f'the {kind} learning stage gave no optimum')
 
     def finish(self, learner_name: str) -> LearnedFunctions:
-        """The optimal pulse amplitude function (GRNN, LOO smoothing) and the result."""
+        """Return the optimal pulse amplitude function (GRNN, LOO smoothing) and the result."""
         channels = {}
         for ch in self.active:
             pts = self.points[ch]

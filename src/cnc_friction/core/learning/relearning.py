@@ -1,6 +1,7 @@
 """
-Relearning after friction changed: rescale the current functions instead of learning
-them again (the efficient learner's warm start, settings.relearning = "rescale").
+Relearning after friction changed: rescale the current functions instead of learning them.
+
+This is the efficient learner's warm start, settings.relearning = "rescale".
 
 On the simulated worktable a change of the friction level moves mostly the optimal pulse
 durations (A Td tracks the charge the velocity integral needs) and the amplitudes only by a

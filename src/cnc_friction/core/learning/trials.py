@@ -1,6 +1,8 @@
 """
-Running a learning trial: the one place that turns a Trial into a motion and pulse
-functions, and a servo record back into a TrialResult.
+Running a learning trial.
+
+This is the one place that turns a Trial into a motion and pulse functions, and a servo
+record back into a TrialResult.
 
 The learning session (session.py), which the learning supervisor node (through the graph)
 and ``learn_offline`` (through the core runner) both drive, uses these functions, so a
@@ -40,7 +42,7 @@ def channel_axis_direction(channel) -> tuple[str, int]:
 def trial_program(trial: Trial, settings: LearningSettings,
                   start_m=(0.0, 0.0)) -> MotionProgram:
     """
-    The learning motion at the trial's reverse acceleration, both axes at once.
+    Return the learning motion at the trial's reverse acceleration, both axes at once.
 
     Per-direction learning needs a smooth reversal into each direction: three reversals
     (into -1, +1, -1) instead of one, or two sinusoid periods.
@@ -69,7 +71,7 @@ def trial_functions(trial: Trial, mode: str = 'pulse') -> PulseFunctions:
 
 
 def learned_pulse_functions(learned: LearnedFunctions, mode: str = 'pulse') -> PulseFunctions:
-    """The learned functions as the compensation uses them (position pulse: in metres)."""
+    """Return the learned functions as the compensation uses them (position pulse: in metres)."""
     amplitude, duration = learned.pulse_function_maps()
     if mode == 'position_pulse':
         amplitude = {k: _scaled(g, POSITION_PULSE_SCALE_S) for k, g in amplitude.items()}
@@ -77,7 +79,7 @@ def learned_pulse_functions(learned: LearnedFunctions, mode: str = 'pulse') -> P
 
 
 def _scaled(grnn: GRNN, factor: float) -> GRNN:
-    """The same GRNN with its outputs times ``factor`` (m/s to m for the position pulse)."""
+    """Return the same GRNN with its outputs times ``factor`` (m/s to m for the position pulse)."""
     p = grnn.to_parameters()
     return GRNN(p['points_acceleration_m_s2'], [v * factor for v in p['points_amplitude_m_s']],
                 smoothing=p['smoothing'], input_scale=p['input_scale'])
@@ -94,8 +96,10 @@ def _expected_reversal(program: MotionProgram, channel) -> tuple[float, int]:
 def evaluate_trial(record: ServoRecord, trial: Trial, program: MotionProgram,
                    valid: bool = True, reason: str = '') -> TrialResult:
     """
-    Per channel J, J_D, peak, transition and decay time over the monitoring time after
-    the channel's reversal; a channel whose reversal is missing gets no result.
+    Return per channel J, J_D, peak, transition and decay time of the trial.
+
+    Each is taken over the monitoring time after the channel's reversal; a channel whose
+    reversal is missing gets no result.
     """
     if not valid:
         return TrialResult({}, program.duration_s, valid=False, reason=reason)

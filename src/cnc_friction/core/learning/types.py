@@ -26,7 +26,7 @@ class LearningError(RuntimeError):
 
 
 def default_channels(per_direction: bool, axes: Iterable[str] = ('x', 'y')) -> tuple:
-    """The channels learned: one per axis, or one per axis and new direction."""
+    """Return the channels learned: one per axis, or one per axis and new direction."""
     if per_direction:
         return tuple((axis, direction) for axis in axes for direction in (+1, -1))
     return tuple(axes)
@@ -184,8 +184,10 @@ class LearnedFunctions:
 
     def pulse_function_maps(self) -> tuple[dict, dict]:
         """
-        (amplitude functions, duration functions) keyed (axis, direction), direction 0
-        for a per-axis channel: the keys compensation.PulseFunctions looks up.
+        Return (amplitude functions, duration functions) keyed (axis, direction).
+
+        The direction is 0 for a per-axis channel: the keys compensation.PulseFunctions
+        looks up.
         """
         amplitude, duration = {}, {}
         for ch, functions in self.channels.items():
