@@ -9,7 +9,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 @pytest.mark.flake8
 @pytest.mark.linter
-@pytest.mark.xfail(strict=False, reason='repo-wide lint clean-up pending')
 def test_flake8():
     # Explicit paths: the default (the working directory) would take in .venv as well.
     rc, errors = main_with_errors(argv=[os.path.join(ROOT, p) for p in ('setup.py', 'src',

@@ -9,7 +9,6 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 @pytest.mark.linter
 @pytest.mark.pep257
-@pytest.mark.xfail(strict=False, reason='repo-wide lint clean-up pending')
 def test_pep257():
     rc = main(argv=[os.path.join(ROOT, p) for p in ('setup.py', 'src', 'test')])
     assert rc == 0, 'Found code style errors / warnings'
