@@ -35,7 +35,7 @@
     learning.fine_iterations: 8  # iteration number of fine learning N_f (dA_f = 2 dA_c / N_f)
     learning.fine_subdivisions: 2  # fine acceleration steps per coarse step (da_f = da_c / fine_subdivisions)
     learning.monitoring_time_s: 0.2  # monitoring time T_m after each reversal over which J and J_D are evaluated
-    learning.required_J_m: 1.0e-06  # required friction compensation performance J_r
+    learning.required_J_m: 2.0e-06  # required friction compensation performance J_r
     learning.duration_search_factor: 1.5  # pulse duration learning sweeps Td up to this factor times the measured transition time
     learning.warm_start_bracket_steps: 2  # relearning: initial half-width, in increments, of the sweeps around the current functions' values (widened while the optimum sits on the edge)
     learning.learner: "efficient"  # paper: the paper's grid sweeps; efficient: bracketed searches with the same outputs and far fewer trials

@@ -20,6 +20,7 @@ from cnc_friction.core import params as core_params  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.compensation import CompensationParams, PulseFunctions  # noqa: E402
 from cnc_friction.core.controller import ControllerParams  # noqa: E402
+from cnc_friction.core.learning import LearningSettings  # noqa: E402
 from cnc_friction.core.plant import WorktableParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import SafetyParams  # noqa: E402
@@ -118,7 +119,7 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert set(values) >= {'peak contour error (um)', 'absolute peak tracking error (um)',
                            'RMS tracking error (um)', 'absolute mean tracking error (um)',
                            'J (um)'}
-    # J above the default J_r = 1 um without compensation: WARN.
+    # J above the default J_r (2 um) without compensation: WARN.
     assert first_none['J_um'] > 1.0 and reversal[0].level == DiagnosticStatus.WARN
 
     ok, text = client.trigger('get_indicators')
@@ -170,10 +171,10 @@ def test_supervisor_runs_a_test_with_the_core_numbers(machine):
 def test_the_monitor_judges_by_the_supervisors_J_r(machine):
     """One J_r: the monitor's WARN level follows the supervisor's learning.required_J_m."""
     graph, client = machine
-    assert graph.monitor.required_J_um == pytest.approx(1.0)
-    client.set_parameters('learning_supervisor', {'learning.required_J_m': 2.5e-6})
-    assert client.spin_until(lambda: graph.monitor.required_J_um == pytest.approx(2.5), 5.0)
-    assert graph.monitor._level(2.4) == 'OK' and graph.monitor._level(2.6) == 'WARN'
+    assert graph.monitor.required_J_um == pytest.approx(LearningSettings().required_J_m * 1e6)
+    client.set_parameters('learning_supervisor', {'learning.required_J_m': 3.5e-6})
+    assert client.spin_until(lambda: graph.monitor.required_J_um == pytest.approx(3.5), 5.0)
+    assert graph.monitor._level(3.4) == 'OK' and graph.monitor._level(3.6) == 'WARN'
 
 
 def test_parameters_are_refused_with_reasons_and_nothing_changes(machine):

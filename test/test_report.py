@@ -375,9 +375,9 @@ def test_with_records_from_the_core(tmp_path):
 def test_required_J_and_monitoring_time_lookup():
     from cnc_friction.experiments import figures
 
-    assert figures.required_J_um({}) == (1.0, False)
-    assert figures.required_J_um({'settings': {'learning': {'required_J_m': 2e-6}}}) == (
-        pytest.approx(2.0), True)
+    assert figures.required_J_um({}) == (pytest.approx(2.0), False)   # the core's default
+    assert figures.required_J_um({'settings': {'learning': {'required_J_m': 3e-6}}}) == (
+        pytest.approx(3.0), True)
     assert figures.required_J_um({'flow': {'J_r_um': 0.5},
                                   'settings': {'required_J_m': 2e-6}}) == (0.5, True)
     assert figures.monitoring_time_s({'settings': {'a': {'monitoring_time_s': 0.1}}}) == 0.1

@@ -25,6 +25,7 @@ from .paper_tables import TABLE3_ORDER  # noqa: E402
 from ..core.duration_function import DurationFunction  # noqa: E402
 from ..core.grnn import GRNN  # noqa: E402
 from ..core.indicators import fit_circle_lsq  # noqa: E402
+from ..core.learning.settings import LearningSettings  # noqa: E402
 
 DPI = 150
 M_TO_UM = 1e6
@@ -73,7 +74,8 @@ STYLE = {
 }
 
 DEFAULT_MONITORING_TIME_S = 0.2   # the core's default T_m, used when settings omit it
-DEFAULT_REQUIRED_J_UM = 1.0       # the core's default J_r, used when results omit it
+# The core's default J_r, used when results omit it.
+DEFAULT_REQUIRED_J_UM = LearningSettings().required_J_m * 1e6
 
 
 # ---------------------------------------------------------------------------- helpers

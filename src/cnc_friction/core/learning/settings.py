@@ -50,7 +50,10 @@ class LearningSettings:
                                    '(da_f = da_c / fine_subdivisions)', 1, 10)
     monitoring_time_s: float = param(0.2, 'monitoring time T_m after each reversal over '
                                      'which J and J_D are evaluated', 0.01, 5.0)
-    required_J_m: float = param(1.0e-6, 'required friction compensation performance J_r',
+    # 2 um: about the paper's own compensated RMS tracking errors (Table 3 WFC, 0.97-2.46
+    # um), which the learned pulse meets on the modelled drive (J 1.3-1.4 um at 1000
+    # mm/min); at 1 um it would call for learning again right after learning.
+    required_J_m: float = param(2.0e-6, 'required friction compensation performance J_r',
                                 1e-9, 1e-3)
     duration_search_factor: float = param(
         1.5, 'pulse duration learning sweeps Td up to this factor times the measured '
