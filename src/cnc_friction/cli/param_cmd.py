@@ -9,7 +9,6 @@ array, anything else a string). rclpy is imported only inside the commands.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -201,27 +200,12 @@ def parse_value(text: str):
 
 
 def yaml_value(value) -> str:
-    """Return one value as a params file holds it: typed as rcl reads it, strings quoted."""
-    import json
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return '.nan'
-        if math.isinf(value):
-            return '.inf' if value > 0 else '-.inf'
-        text = repr(value)   # the shortest exact form: the file round-trips bit for bit
-        mantissa, e, exponent = text.partition('e')
-        if e and '.' not in mantissa:
-            text = f'{mantissa}.0e{exponent}'   # '1e-07' would read back as a string
-        return text
-    if isinstance(value, str):
-        return json.dumps(value)   # a JSON string is a YAML double-quoted scalar
-    if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(yaml_value(v) for v in value) + ']'
-    raise CliError(f'no params-file form for {value!r}')
+    """Return one value as a params file holds it (nodes.config_files.yaml_value)."""
+    from ..nodes.config_files import yaml_value as config_yaml_value
+    try:
+        return config_yaml_value(value)
+    except TypeError:
+        raise CliError(f'no params-file form for {value!r}') from None
 
 
 def dump_yaml(node: str, values: dict) -> str:

@@ -6,6 +6,8 @@ Read through the node's public parameter API
 """
 from __future__ import annotations
 
+import json
+import math
 import os
 
 from rcl_interfaces.srv import ListParameters
@@ -54,21 +56,27 @@ def default_parameters(node_name: str, context: Context | None = None) -> dict:
             rclpy.try_shutdown(context=context)
 
 
-def _yaml_value(value) -> str:
+def yaml_value(value) -> str:
+    """Return one value as a params file holds it: typed as rcl reads it, strings quoted."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, int):
         return str(value)
     if isinstance(value, float):
+        if math.isnan(value):
+            return '.nan'
+        if math.isinf(value):
+            return '.inf' if value > 0 else '-.inf'
         text = repr(value)   # shortest exact form: the file round-trips bit for bit
         mantissa, e, exponent = text.partition('e')
         if e and '.' not in mantissa:
             text = f'{mantissa}.0e{exponent}'   # "1e-07" would not read as a double
         return text
     if isinstance(value, str):
-        return f'"{value}"'   # quoted: "y", "none" and "on" are not booleans or null
-    if value is None or isinstance(value, list):
-        return '[' + ', '.join(_yaml_value(v) for v in (value or [])) + ']'
+        # A JSON string is a YAML double-quoted scalar: "y", "none" and "on" stay strings.
+        return json.dumps(value)
+    if value is None or isinstance(value, (list, tuple)):
+        return '[' + ', '.join(yaml_value(v) for v in (value or [])) + ']'
     raise TypeError(f'no YAML form for {value!r}')
 
 
@@ -80,7 +88,7 @@ def config_yaml(node_name: str) -> str:
               f'/**/{node_name}:', '  ros__parameters:']
     for name, (value, desc) in default_parameters(node_name).items():
         note = ' [read-only]' if desc.read_only else ''
-        lines.append(f'    {name}: {_yaml_value(value)}  # {desc.description}{note}')
+        lines.append(f'    {name}: {yaml_value(value)}  # {desc.description}{note}')
     return '\n'.join(lines) + '\n'
 
 
