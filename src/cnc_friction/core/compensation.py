@@ -18,6 +18,8 @@ from .params import param
 from .reversal import ReversalDetector
 
 MODES = ('none', 'dob', 'dob_paper', 'pulse', 'position_pulse')
+# The modes whose functions of the reverse acceleration the Figure 6 learning tunes.
+LEARNED_MODES = ('pulse', 'position_pulse')
 DIRECTIONS = (1, -1)
 
 

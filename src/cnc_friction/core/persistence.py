@@ -17,6 +17,7 @@ import json
 import os
 import tempfile
 
+from .compensation import LEARNED_MODES
 from .learning.types import LearnedFunctions, parse_channel_key
 from .strict_json import json_safe
 
@@ -68,8 +69,8 @@ def write_atomically(path: str, text: str, prefix: str = '.tmp-') -> None:
 def save_learned(path: str, learned: LearnedFunctions, settings, friction_state: dict,
                  mode: str = 'pulse', learned_at: str | None = None) -> str:
     """Write atomically; returns the path written."""
-    if mode not in ('pulse', 'position_pulse'):
-        raise ValueError(f'mode must be pulse or position_pulse, got {mode!r}')
+    if mode not in LEARNED_MODES:
+        raise ValueError(f'mode must be one of {", ".join(LEARNED_MODES)}, got {mode!r}')
     payload = {
         'mode': mode,
         'learned_at': learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
@@ -123,7 +124,7 @@ def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
         raise PersistenceError(f'{path}: learned for axes {file_axes}, this machine has '
                                f'{sorted(axes)}')
     mode = payload.get('mode')
-    if mode not in ('pulse', 'position_pulse'):
+    if mode not in LEARNED_MODES:
         raise PersistenceError(f'{path}: unknown compensation mode {mode!r}')
     return KeptFunctions(learned, mode, dict(payload.get('settings', {})),
                          dict(payload.get('friction_state', {})),

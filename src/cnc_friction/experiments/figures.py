@@ -21,6 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .paper import MODES  # noqa: E402
 from .paper_tables import TABLE3_ORDER  # noqa: E402
 from ..core.duration_function import DurationFunction  # noqa: E402
 from ..core.grnn import GRNN  # noqa: E402
@@ -30,7 +31,7 @@ from ..core.learning.settings import LearningSettings  # noqa: E402
 DPI = 150
 M_TO_UM = 1e6
 
-MODE_ORDER = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
+MODE_ORDER = MODES   # one order of the compared methods: experiments/paper.py
 MODE_LABEL = {
     'none': 'none (WTFC)',
     'dob_paper': "paper's disturbance observer (WDOB)",

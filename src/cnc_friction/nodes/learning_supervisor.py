@@ -47,14 +47,14 @@ from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter
 from .service_calls import ServiceCall, ServiceCalls, ServiceClients  # noqa: F401
 from ..core import trajectory as core_trajectory
-from ..core.compensation import MODES
+from ..core.compensation import LEARNED_MODES, MODES
 from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
 from ..core.record import AXES
 
 TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
-PULSE_MODES = ('pulse', 'position_pulse')
+PULSE_MODES = LEARNED_MODES
 WATCHDOG_PERIOD_S = 0.25
 DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 
