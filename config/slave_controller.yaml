@@ -39,6 +39,8 @@
     compensation.max_amplitude_m_s: 0.05  # velocity pulse amplitude never exceeds this
     compensation.max_position_amplitude_m: 0.0001  # position pulse amplitude limit
     compensation.reversal_deadband_m: 1.0e-12  # position-command differences within this count as standstill
+    compensation.lookahead_periods: 2.5  # feed-forward modes: servo periods the friction current is issued ahead of the command it belongs to (the drive alone takes 1.66: command delay, half a period of hold, current loop lag; 2.5 from the scan in docs/method-beyond.md)
+    compensation.max_feedforward_A: 2.0  # feed-forward modes: the friction current swing never exceeds this
     nominal.x.table_mass_kg: 30.0  # moving mass on the table side (nominal plant model) [read-only]
     nominal.x.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia (nominal plant model) [read-only]
     nominal.x.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) (nominal plant model) [read-only]

@@ -44,6 +44,7 @@ MONITORING_TIME_S = 0.2
 # A short circle keeps the suite fast: R = 5 mm at 1000 mm/min, about 2150 servo samples.
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 PULSE = PulseFunctions.constant(0.002, 0.02)
+FEEDFORWARD = PulseFunctions.constant(0.17, 2.0e-6)   # A, build-up distance m
 
 
 def core_result(program, mode='none', functions=None, config=None):
@@ -96,6 +97,7 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
                                     DIAGNOSTICS_QOS)
     rates = {}
     for mode, functions in (('none', None), ('pulse', PULSE), ('dob', None),
+                            ('feedforward', FEEDFORWARD), ('feedforward_dob', FEEDFORWARD),
                             ('dob_paper', None)):
         record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
         core_record, core_ind = core_result(CIRCLE, mode, functions)
@@ -107,11 +109,11 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert graph.alive
 
     # Online diagnostics: one status per reversal, then per axis for the motion.
-    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 4 * 6, 5.0)
+    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 6 * 6, 5.0)
     statuses = [s for d in diagnostics for s in d.status]
     reversal = [s for s in statuses if s.name.endswith('x axis reversal')]
     motion = [s for s in statuses if s.name.endswith('x axis motion')]
-    assert len(reversal) == 4 * 2 and len(motion) == 4
+    assert len(reversal) == 6 * 2 and len(motion) == 6
     values = messages.read_axis_status(reversal[0])
     first_none = core_result(CIRCLE)[1]['x_per_reversal'][0]
     assert reversal[0].hardware_id == 'x'

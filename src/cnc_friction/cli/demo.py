@@ -50,8 +50,10 @@ class ProgressBar:
         self._progress.close()
 
 
-SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
-SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'pos. pulse', 'friction-free', 'red. %']
+SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'feedforward',
+                 'friction_free')
+SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'pos. pulse', 'feed-fwd', 'friction-free',
+                   'red. %', 'ff red. %']
 
 
 def summary_tables(results: dict) -> str:
@@ -67,11 +69,12 @@ def summary_tables(results: dict) -> str:
                 row = [f"{c['feed_mm_min']:g}", label]
                 for mode in SUMMARY_MODES:
                     row.append(fmt(m[mode][f'{axis}_{k}']))
-                p = m['pulse'][f'{axis}_{k}']
-                row.append(fmt(100.0 * (1.0 - p / none), 0) if none else '-')
+                for mode in ('pulse', 'feedforward'):
+                    p = m[mode][f'{axis}_{k}']
+                    row.append(fmt(100.0 * (1.0 - p / none), 0) if none else '-')
                 rows.append(row)
         out.append(f'Circles R = 25 mm, reversals of {axis.upper()} (um); '
-                   'red. = pulse vs none (%)')
+                   'red. = pulse vs none, ff red. = feed-forward vs none (%)')
         out.append(table(['F mm/min', 'indicator'] + SUMMARY_HEADERS, rows))
         out.append('')
     rows = []
@@ -81,8 +84,8 @@ def summary_tables(results: dict) -> str:
             none = m['none'][f'{a}_{k}']
             rows.append([s['name'], label]
                         + [fmt(m[mode][f'{a}_{k}']) for mode in SUMMARY_MODES]
-                        + [fmt(100.0 * (1.0 - m['pulse'][f'{a}_{k}'] / none), 0)
-                           if none else '-'])
+                        + [fmt(100.0 * (1.0 - m[mode][f'{a}_{k}'] / none), 0)
+                           if none else '-' for mode in ('pulse', 'feedforward')])
     if rows:
         out.append('S-curves on X (um)')
         out.append(table(['motion', 'indicator'] + SUMMARY_HEADERS, rows))
@@ -108,6 +111,24 @@ def summary_tables(results: dict) -> str:
             out.append(f"  {name} learner: {st['trials']} trials, "
                        f"{fmt(st['machine_time_s'], 1)} s machine, "
                        f"{fmt(st['wall_time_s'], 1)} s wall")
+    b = results.get('beyond')
+    if b:
+        out.append('')
+        out.append(f"Beyond the paper, {b['mode']} (learned: "
+                   f"{learn.get(b['mode'], {}).get('trials')} trials, "
+                   f"{fmt(learn.get(b['mode'], {}).get('machine_time_s'), 1)} s machine time): "
+                   f"peaks within 1 um of the friction-free floor in {b['within_floor_count']} "
+                   f"of {b['cell_count']} cells, all indicators reduced >= 85 % in "
+                   f"{b['reduced_85_count']}, better than "
+                   + ', '.join(f'{r} in {c}' for r, c in b['better_than_count'].items()))
+        worst = max(b['cells'], key=lambda r: r['peak_above_floor_um'])
+        out.append(f"  largest peak above the floor: {fmt(worst['peak_above_floor_um'])} um "
+                   f"({worst['cell']} {worst['axis']})")
+        rl = b.get('relearning')
+        if rl:
+            out.append(f"  after the friction step: relearned in {rl['relearn_trials']} trials "
+                       f"({fmt(100.0 * (rl['fraction'] or 0.0), 0)} %), peaks "
+                       f"{fmt(rl['peak_above_floor_um'])} um above the floor")
     tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "

@@ -1,7 +1,9 @@
 """
 Friction compensation at axis reversals: the trapezoidal velocity pulse of the paper.
 
-For comparison, also the rectangular position pulse of the earlier method (Mei et al.).
+For comparison, also the rectangular position pulse of the earlier method (Mei et al.), and
+beyond the paper the reversal-triggered friction current feed-forward with look-ahead
+(modes feedforward and feedforward_dob, docs/method-beyond.md).
 
 At the sample where the position command reverses (dP(k) dP(k-1) < 0), the pulse starts
 in the new direction of motion; its amplitude and duration come from the optimal pulse
@@ -10,16 +12,24 @@ per axis and optionally per direction.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from .duration_function import DurationFunction
 from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ('none', 'dob', 'dob_paper', 'pulse', 'position_pulse')
+MODES = ('none', 'dob', 'dob_paper', 'pulse', 'position_pulse', 'feedforward',
+         'feedforward_dob')
 # The modes whose functions of the reverse acceleration the Figure 6 learning tunes.
-LEARNED_MODES = ('pulse', 'position_pulse')
+LEARNED_MODES = ('pulse', 'position_pulse', 'feedforward', 'feedforward_dob')
+# The friction current feed-forward, alone or with the well-designed observer (mode dob's).
+FEEDFORWARD_MODES = ('feedforward', 'feedforward_dob')
+# Modes that run the disturbance observer of mode dob.
+DOB_MODES = ('dob', 'feedforward_dob')
 DIRECTIONS = (1, -1)
 
 
@@ -42,6 +52,21 @@ def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s
     return amplitude * (f if f < 1.0 else 1.0)
 
 
+def feedforward_segment(s_m, start_A: float, amplitude_A: float, build_up_m: float):
+    """
+    Return the friction current feed-forward after a reversal (reconstructed, docs).
+
+    i(s) = A/2 + (i0 - A/2) exp(-s / D) in the new direction of motion: from the value i0 it
+    had at the reversal towards half the friction current swing A, over the commanded travel
+    s since the reversal with build-up distance D (presliding: friction builds with travel,
+    not time). Signed: ``amplitude_A`` carries the new direction.
+    """
+    half = 0.5 * amplitude_A
+    if build_up_m <= 0.0:
+        return half + 0.0 * s_m
+    return half + (start_A - half) * np.exp(-np.asarray(s_m) / build_up_m)
+
+
 def rectangle_value(t_s: float, amplitude: float, duration_s: float) -> float:
     """Return the rectangular pulse of the earlier method: A for 0 < t <= Td."""
     return amplitude if 0.0 < t_s <= duration_s else 0.0
@@ -58,6 +83,12 @@ class CompensationParams:
                                             0.0, 1.0e-2)
     reversal_deadband_m: float = param(1.0e-12, 'position-command differences within '
                                        'this count as standstill', 0.0, 1.0e-6)
+    lookahead_periods: float = param(
+        2.5, 'feed-forward modes: servo periods the friction current is issued ahead of the '
+        'command it belongs to (the drive alone takes 1.66: command delay, half a period of '
+        'hold, current loop lag; 2.5 from the scan in docs/method-beyond.md)', -10.0, 10.0)
+    max_feedforward_A: float = param(2.0, 'feed-forward modes: the friction current swing '
+                                     'never exceeds this', 0.0, 100.0)
 
 
 @dataclass
@@ -65,8 +96,9 @@ class PulseFunctions:
     """
     Amplitude and duration functions per channel: (axis, direction), direction 0 = both.
 
-    The velocity pulse's amplitude is in m/s, the position pulse's in m: one container
-    serves both methods, the mode says how the amplitude is used.
+    The velocity pulse's amplitude is in m/s, the position pulse's in m, the feed-forward's
+    in A with its build-up distance in m where the pulses have their duration in s: one
+    container serves all methods, the mode says how the values are used.
     """
 
     amplitude: dict = field(default_factory=dict)   # channel -> GRNN (callable a -> A)
@@ -104,6 +136,10 @@ class AxisCompensator:
         self.functions = functions or PulseFunctions()
         self.velocity = params.mode == 'pulse'
         self.position = params.mode == 'position_pulse'
+        self.feedforward = params.mode in FEEDFORWARD_MODES
+        self.feedforward_A: list = []
+        self.feedforward_start_A = 0.0   # where the prepared program's feed-forward starts
+        self.feedforward_end_A = 0.0     # the value the last prepared program leaves
         self.reset()
 
     def reset(self, position_m: float | None = None) -> None:
@@ -113,6 +149,74 @@ class AxisCompensator:
         self.amplitude = 0.0
         self.duration_s = 0.0
         self.last_reversal = None   # (index, direction, reverse acceleration, A, Td)
+        if position_m is not None:
+            self.feedforward_end_A = 0.0   # at rest after a reset: bristles relaxed
+
+    def prepare(self, position_m, acceleration_m_s2, start_A: float | None = None) -> None:
+        """
+        Plan the friction current feed-forward of a whole program (look-ahead).
+
+        The slave holds the program before it starts, as a CNC's block buffer does, so every
+        reversal is known ahead: the current is computed on the command, then issued
+        ``lookahead_periods`` early to make up for the drive's delay. A copy of the reversal
+        detector walks the program, so the segments start where the servo loop will see the
+        reversals; it continues from the live detector's history.
+        """
+        self.feedforward_A = []
+        if not self.feedforward:
+            self.feedforward_end_A = 0.0   # no friction current issued
+            return
+        p = np.asarray(position_m, dtype=float)
+        n = p.size
+        ff = np.empty(n)
+        det = copy.deepcopy(self.detector)
+        level = self.feedforward_end_A if start_A is None else float(start_A)
+        self.feedforward_start_A = level
+        start = 0           # the current segment: samples from ``start`` on
+        seg = None          # (apex position, start value, signed swing, build-up distance)
+        for k in range(n):
+            d = det.update(p[k])
+            if d == 0 and seg is None and det.last_direction != 0:
+                d = det.last_direction   # first motion of the program: builds from ``level``
+                first = True
+            else:
+                first = False
+            if d:
+                if seg is not None:
+                    ff[start:k] = feedforward_segment(np.abs(p[start:k] - seg[0]), *seg[1:])
+                    level = float(ff[k - 1]) if k > start else seg[1]
+                elif k > start:
+                    ff[start:k] = level
+                a = (abs(float(acceleration_m_s2[k])) if first
+                     else det.reverse_acceleration_m_s2)
+                amp, build = self._feedforward_at(d, a)
+                apex = float(p[k - 1]) if k > 0 else float(p[0])   # the sample it turned at
+                seg = (apex, level, amp, build)
+                start = k - 1 if k > 0 and not first else k
+                start = max(start, 0)
+        if seg is None:
+            ff[start:] = level
+        else:
+            ff[start:] = feedforward_segment(np.abs(p[start:] - seg[0]), *seg[1:])
+        if n:
+            self.feedforward_end_A = float(ff[-1])
+        lead = self.p.lookahead_periods
+        t = np.arange(n, dtype=float)
+        self.feedforward_A = np.interp(t + lead, t, ff).tolist() if n else []
+
+    def _feedforward_at(self, direction: int, a: float) -> tuple[float, float]:
+        """(signed friction current swing A, build-up distance m) for a reversal into d."""
+        fns = self.functions.lookup(self.axis, direction)
+        if fns is None:
+            return 0.0, 0.0
+        amp = min(max(float(fns[0](a)), 0.0), self.p.max_feedforward_A)
+        build = max(float(fns[1](a)), 0.0)
+        return (amp if direction > 0 else -amp), build
+
+    def feedforward_current_A(self, k: int) -> float:
+        """Return the friction current feed-forward for sample k of the prepared program."""
+        ff = self.feedforward_A
+        return ff[k] if k < len(ff) else 0.0
 
     def update(self, k: int, position_command_m: float) -> tuple[float, float]:
         """(velocity pulse m/s, position pulse m) for sample k."""

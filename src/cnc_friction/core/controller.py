@@ -173,22 +173,28 @@ class AxisController:
         self.integral_A = 0.0
         self.current_A = 0.0
         self.disturbance_A = 0.0
+        self._feedforward_A = 0.0
         if self.dob is not None:
             self.dob.reset()
 
     def step(self, position_command_m: float, velocity_command_m_s: float,
              acceleration_command_m_s2: float, position_feedback_m: float,
              velocity_feedback_m_s: float, velocity_pulse_m_s: float = 0.0,
-             position_pulse_m: float = 0.0) -> float:
+             position_pulse_m: float = 0.0, current_feedforward_A: float = 0.0) -> float:
         """Return the current command for this servo period."""
         e_p = position_command_m + position_pulse_m - position_feedback_m
         v_ref = (self.kp * e_p + self.kvff * velocity_command_m_s
                  - self.kvff_half * acceleration_command_m_s2 + velocity_pulse_m_s)
         e_v = v_ref - velocity_feedback_m_s
-        u = self.kv * e_v + self.integral_A + self.kaff * acceleration_command_m_s2
+        u = (self.kv * e_v + self.integral_A + self.kaff * acceleration_command_m_s2
+             + current_feedforward_A)
         if self.dob is not None:
-            self.disturbance_A = self.dob.update(self.current_A, velocity_feedback_m_s)
+            # The feed-forward is a known part of the current: the observer estimates what is
+            # left of the disturbance, it does not compensate the friction a second time.
+            self.disturbance_A = self.dob.update(self.current_A - self._feedforward_A,
+                                                 velocity_feedback_m_s)
             u += self.disturbance_A  # cancels m_n dv/dt = K_F (i - d)
+        self._feedforward_A = current_feedforward_A
         imax = self.imax
         sat = u if -imax <= u <= imax else math.copysign(imax, u)
         if self.back_calc:

@@ -79,6 +79,11 @@ class ReversalDetector:
         self.after_dwell = False
         self.refined = False
 
+    @property
+    def last_direction(self) -> int:
+        """Return the sign of the last non-zero command difference (0 before any motion)."""
+        return self._sign
+
     def update(self, position_command_m: float) -> int:
         """Feed P(k); return the new direction (+1/-1) if the axis reverses at k, else 0."""
         p = float(position_command_m)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compensation import AxisCompensator, CompensationParams, PulseFunctions
+from .compensation import AxisCompensator, CompensationParams, DOB_MODES, PulseFunctions
 from .controller import AxisController, ControllerParams
 from .record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
 from .safety import (ControlledStop, CURRENT_SATURATION, Fault, FaultMonitor, FOLLOWING_ERROR,
@@ -50,7 +50,7 @@ class ServoController:
         the observer exists only in its own mode, so the pulse modes run without it.
         """
         self.compensation = compensation
-        if compensation.mode == 'dob':
+        if compensation.mode in DOB_MODES:
             dob = self.observer_bandwidth_rad_s
         elif compensation.mode == 'dob_paper':
             # The paper's observer: one calibrated bandwidth, from the controller's params.
@@ -66,8 +66,12 @@ class ServoController:
             functions = self.comp[0].functions
         prev = self.comp
         self.comp = [AxisCompensator(a, compensation, self.ts, functions) for a in AXES]
-        for new, old_c in zip(self.comp, prev):
+        for i, (new, old_c) in enumerate(zip(self.comp, prev)):
             new.detector = old_c.detector
+            new.feedforward_end_A = old_c.feedforward_end_A
+            if getattr(self, 'program', None) is not None and self.k == 0:
+                # Configured between load and the first sample: plan the program anew.
+                new.prepare(*self._plan_inputs(i), start_A=old_c.feedforward_start_A)
         self._imax = tuple(ax.imax for ax in self.axes)
 
     @property
@@ -101,10 +105,16 @@ class ServoController:
         if reset or not self._loaded_once:
             for i, c in enumerate(self.comp):
                 c.reset(self._pos[i][0])
+        for i, c in enumerate(self.comp):
+            c.prepare(*self._plan_inputs(i))
         self._loaded_once = True
         self._log = {f'{a}.{c}': [] for a in AXES for c in AXIS_COLUMNS}
         self._reversals: list[Reversal] = []
         self._clear_abort()
+
+    def _plan_inputs(self, i: int) -> tuple:
+        """Axis i's position and acceleration commands, what the feed-forward is planned on."""
+        return self.program.position_m[:, i], self.program.acceleration_m_s2[:, i]
 
     @property
     def finished(self) -> bool:
@@ -130,7 +140,8 @@ class ServoController:
             if comp.last_reversal is not None and comp.last_reversal[0] == k:
                 _, d, a, _, _ = comp.last_reversal
                 self._reversals.append(Reversal(AXES[i], k, k * self.ts, d, a))
-            cur = self.axes[i].step(pc, vc, ac, fb_p, fb_v, vp, pp)
+            cur = self.axes[i].step(pc, vc, ac, fb_p, fb_v, vp, pp,
+                                    comp.feedforward_current_A(k))
             a = AXES[i]
             log = self._log
             log[a + '.position_command_m'].append(pc)

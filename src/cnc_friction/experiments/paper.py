@@ -23,7 +23,13 @@ from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURV
 
 FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
-MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free')
+# Beyond the paper: the reversal-triggered friction current feed-forward (docs/method-beyond.md).
+BEYOND_MODE = 'feedforward'
+MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', BEYOND_MODE, 'friction_free')
+# Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
+# (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
+OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
+OFF_GRID_MODES = ('none', 'pulse', BEYOND_MODE, 'friction_free')
 INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
                   'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
@@ -101,7 +107,9 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     settings = learning_settings or LearningSettings(learner=learner)
     feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
-    total = 3 + len(feeds) * len(MODES) + len(curves) * len(MODES) + 4
+    off_grid = () if quick else OFF_GRID_CIRCLES
+    total = (4 + len(feeds) * len(MODES) + len(curves) * len(MODES) + 8
+             + len(off_grid) * len(OFF_GRID_MODES))
     if compare_paper_learner:
         total += 1
     prog = Progress(total, progress_sink)
@@ -133,18 +141,24 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                            progress=learning_progress)
     results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
+    learned_ff, stats_ff = machine.learn(settings, mode=BEYOND_MODE, progress=learning_progress)
+    stats_ff['functions'] = learned_ff.to_dict()
+    results['learning'][BEYOND_MODE] = dict(stats_ff.items())
+    prog.step(f"{BEYOND_MODE} learned ({stats_ff['trials']} trials, "
+              f"{stats_ff['machine_time_s']:.0f} s machine time)")
     if compare_paper_learner:
         paper_settings = dataclasses.replace(settings, learner='paper')
         learned_paper, stats_paper = machine.learn(paper_settings, progress=learning_progress)
         results['learning']['comparison'] = {'paper': stats_paper}
         prog.step(f"paper learner: {stats_paper['trials']} trials")
     functions = {'pulse': learned_pulse_functions(learned),
-                 'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse')}
+                 'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse'),
+                 BEYOND_MODE: learned_pulse_functions(learned_ff, BEYOND_MODE)}
 
-    def run_modes(program, name):
+    def run_modes(program, name, modes_run=MODES):
         modes = {}
         tm = None
-        for mode in MODES:   # "none" first: its record gives every mode's Tm
+        for mode in modes_run:   # "none" first: its record gives every mode's Tm
             if mode == 'friction_free':
                 rec, _ = machine.run(program, 'none', friction_free=True)
             else:
@@ -171,13 +185,26 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                    **{k: float(v) for k, v in c.items()},
                                    'modes': run_modes(program, f's_curve_{name}')})
 
+    results['off_grid_circle'] = []
+    for radius_m, f in off_grid:
+        program = circle(radius_m, mm_min_to_m_s(f))
+        results['off_grid_circle'].append({
+            'radius_mm': radius_m * 1e3, 'feed_mm_min': f,
+            'reverse_acceleration_mm_s2': (f / 60.0) ** 2 / (radius_m * 1e3),
+            'modes': run_modes(program, f'off_grid_R{radius_m * 1e3:g}_F{f:g}', OFF_GRID_MODES)})
+
     results['time_varying'] = time_varying_case(machine, settings, learned, functions['pulse'],
                                                 friction_step, prog)
     results['learning']['relearn_trials'] = results['time_varying']['relearn_trials']
+    results['time_varying_' + BEYOND_MODE] = time_varying_case(
+        machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
+    from .beyond import beyond_summary   # it reads this module's names
+    results['beyond'] = beyond_summary(results)
     return results, records
 
 
-def time_varying_case(machine, settings, learned, functions, friction_step, prog):
+def time_varying_case(machine, settings, learned, functions, friction_step, prog,
+                      mode='pulse'):
     """
     Run compensated circles while the friction steps up.
 
@@ -199,7 +226,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
         """
         last, necessary_at = None, None
         for _ in range(n):
-            rec, _ = machine.run(program, 'pulse', fns)
+            rec, _ = machine.run(program, mode, fns)
             ind = indicators_for(rec, program, tm)
             last = ind
             events = [(r['time_s'], 'x', r['J_um']) for r in ind['x_per_reversal']]
@@ -224,12 +251,13 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     trace[step_index]['event'] = 'friction step'
     if necessary_at is not None and necessary_at != step_index:
         trace[necessary_at]['event'] = 'learning necessary'
-    prog.step(f'friction x{friction_step}: learning necessary after {detected} reversals')
-    relearned, stats = machine.learn(settings, initial=learned)
+    prog.step(f'{mode}, friction x{friction_step}: learning necessary after {detected} '
+              'reversals')
+    relearned, stats = machine.learn(settings, initial=learned, mode=mode)
     prog.step(f"relearned in {stats['trials']} trials")
     monitor.reset()
     relearned_index = len(trace)
-    recovered, _ = circles(learned_pulse_functions(relearned), 1)
+    recovered, _ = circles(learned_pulse_functions(relearned, mode), 1)
     trace[relearned_index]['event'] = 'relearned'
     prog.step('recovered')
     machine.set_friction_scale(1.0)
@@ -238,7 +266,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     return {'before': {k: before[k] for k in keys}, 'after_step': {k: after[k] for k in keys},
             'after_step_none': {k: after_none[k] for k in keys},
             'after_relearning': {k: recovered[k] for k in keys},
-            'relearn_trials': stats['trials'], 'first_trials': learned.trial_count,
+            'mode': mode, 'relearn_trials': stats['trials'], 'first_trials': learned.trial_count,
             'relearn_machine_time_s': stats['machine_time_s'],
             'relearn_wall_time_s': stats['wall_time_s'],
             'detected_after_reversals': detected,

@@ -13,7 +13,7 @@ import json
 import math
 import os
 
-from . import circular_test
+from . import beyond, circular_test
 from . import figures as fig
 from . import paper_tables as paper
 from ..core.strict_json import json_safe
@@ -581,7 +581,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
     missing = [s for s in SECTIONS if not results.get(s)]
     lines = (_header(results, missing) + _x_circle(results) + _y_circle(results)
              + _s_curves(results) + _comparison_section(results) + _learning(results)
-             + _time_varying(results)
+             + _time_varying(results) + beyond.markdown(results.get('beyond'))
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it

@@ -181,7 +181,8 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     def _declare_learning_parameters(self, p: NodeParameters) -> None:
         p.add_dataclass('learning', LearningSettings(), prefix=LEARNING_PREFIX)
         p.add('learning.mode', 'pulse', 'compensation the learning tunes: pulse (velocity '
-              'pulse) or position_pulse', choices=PULSE_MODES)
+              'pulse), position_pulse, or the friction current feed-forward (feedforward, '
+              'feedforward_dob)', choices=PULSE_MODES)
         p.add('learning.warm_start', True, '~/start_learning relearns from the functions in '
               'use when there are any (efficient learner)')
         p.add('learning.resume', True, '~/start_learning resumes from the checkpoint of an '

@@ -14,7 +14,7 @@ import math
 
 from .settings import LearningSettings
 from .types import ChannelResult, LearnedFunctions, Trial, TrialResult
-from ..compensation import PulseFunctions
+from ..compensation import FEEDFORWARD_MODES, PulseFunctions
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
 from ..indicators import (decay_time_s, duration_learning_evaluation_JD_m,
@@ -30,6 +30,23 @@ MATCH_SAMPLES = 5
 # learner's sweep (0.44..4.4 mm/s by default) onto 9..88 um, the range where the
 # position pulse's optimum lies on the simulated worktable.
 POSITION_PULSE_SCALE_S = 0.02
+# The friction current feed-forward is tuned by the same learner too (docs/method-beyond.md):
+# its current swing in A is the learner's amplitude times FEEDFORWARD_CURRENT_SCALE (0.44..4.4
+# mm/s map onto 0.044..0.44 A, around the 0.17-0.28 A that twice the Coulomb friction of the
+# axes takes), its build-up distance in m the learner's duration times
+# FEEDFORWARD_BUILD_UP_SCALE (4 ms steps map onto 0.4 um steps, around the few um of
+# presliding).
+FEEDFORWARD_CURRENT_SCALE_A_S_M = 100.0
+FEEDFORWARD_BUILD_UP_SCALE_M_S = 1.0e-4
+
+
+def mode_scales(mode: str) -> tuple[float, float]:
+    """(amplitude, duration) factors from the learner's units to what ``mode`` uses."""
+    if mode == 'position_pulse':
+        return POSITION_PULSE_SCALE_S, 1.0
+    if mode in FEEDFORWARD_MODES:
+        return FEEDFORWARD_CURRENT_SCALE_A_S_M, FEEDFORWARD_BUILD_UP_SCALE_M_S
+    return 1.0, 1.0
 
 
 def channel_axis_direction(channel) -> tuple[str, int]:
@@ -59,22 +76,31 @@ def trial_program(trial: Trial, settings: LearningSettings,
 
 def trial_functions(trial: Trial, mode: str = 'pulse') -> PulseFunctions:
     """Constant pulse functions carrying each channel's trial pulse (none where None)."""
-    scale = POSITION_PULSE_SCALE_S if mode == 'position_pulse' else 1.0
+    scale, duration_scale = mode_scales(mode)
     f = PulseFunctions()
     for ch, pulse in trial.pulses.items():
         if pulse is None:
             continue
         key = channel_axis_direction(ch)
         f.amplitude[key] = GRNN([1.0], [pulse.amplitude_m_s * scale], smoothing=1.0)
-        f.duration[key] = DurationFunction([1.0], [pulse.duration_s])
+        f.duration[key] = DurationFunction([1.0], [pulse.duration_s * duration_scale])
     return f
 
 
 def learned_pulse_functions(learned: LearnedFunctions, mode: str = 'pulse') -> PulseFunctions:
-    """Return the learned functions as the compensation uses them (position pulse: in metres)."""
+    """
+    Return the learned functions as the compensation uses them.
+
+    Position pulse: amplitude in metres; feed-forward: current in A, build-up distance in m.
+    """
     amplitude, duration = learned.pulse_function_maps()
-    if mode == 'position_pulse':
-        amplitude = {k: _scaled(g, POSITION_PULSE_SCALE_S) for k, g in amplitude.items()}
+    scale, duration_scale = mode_scales(mode)
+    if scale != 1.0:
+        amplitude = {k: _scaled(g, scale) for k, g in amplitude.items()}
+    if duration_scale != 1.0:
+        duration = {k: DurationFunction(d.points_acceleration_m_s2,
+                                        d.points_duration_s * duration_scale)
+                    for k, d in duration.items()}
     return PulseFunctions(amplitude=dict(amplitude), duration=dict(duration))
 
 

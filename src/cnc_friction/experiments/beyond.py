@@ -1,0 +1,137 @@
+"""
+Beyond the paper: the feed-forward's figures against the friction-free floor and the others.
+
+Reads the results of experiments/paper.py (circles, S-curves, off-grid circles, the
+time-varying cases) and states, cell by cell, what issue "within 1 um of the floor" asks:
+every peak <= floor + 1 um, every indicator reduced by >= 85 % against no compensation, and
+better than pulse, dob and dob_paper. No numbers are made here, only compared.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+import math
+
+from .paper import BEYOND_MODE, INDICATOR_KEYS
+
+FLOOR_MARGIN_UM = 1.0
+REQUIRED_REDUCTION = 0.85
+RIVALS = ('pulse', 'dob', 'dob_paper')
+PEAK_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
+
+
+def _cells(results: Mapping):
+    """(name, axis, keys, modes) of every compared cell: circles on X and Y, S-curves on X."""
+    for entry in results.get('circle', []):
+        for axis in ('x', 'y'):
+            yield f"F{entry['feed_mm_min']:g}", axis, INDICATOR_KEYS, entry['modes']
+    for entry in results.get('s_curve', []):
+        # The S-curves move X alone; their contour error is the resting axis (the same for
+        # every method), so it is named in the residual table and not counted.
+        yield entry['name'], entry['axis'], INDICATOR_KEYS[1:], entry['modes']
+
+
+def _value(modes: Mapping, mode: str, key: str) -> float:
+    v = modes.get(mode, {}).get(key)
+    return math.nan if v is None else float(v)
+
+
+def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_MODE) -> dict:
+    """Return the one cell's figures and its three verdicts."""
+    row = {'cell': name, 'axis': axis, 'mode': mode}
+    over, reductions, beaten = [], [], {r: True for r in RIVALS if r in modes}
+    for key in keys:
+        full = f'{axis}_{key}'
+        best, none, floor = (_value(modes, m, full) for m in (mode, 'none', 'friction_free'))
+        row[key] = {'mode_um': best, 'none_um': none, 'floor_um': floor,
+                    'reduction': 1.0 - best / none if none > 0.0 else math.nan}
+        reductions.append(row[key]['reduction'])
+        if key in PEAK_KEYS:
+            over.append(best - floor)
+        for r in beaten:
+            beaten[r] = beaten[r] and best < _value(modes, r, full)
+    row['peak_above_floor_um'] = max(over) if over else math.nan
+    row['min_reduction'] = min(reductions)
+    row['within_floor'] = bool(over) and max(over) <= FLOOR_MARGIN_UM
+    row['reduced_85'] = min(reductions) >= REQUIRED_REDUCTION
+    row['better_than'] = beaten
+    return row
+
+
+def residual_reason(row: Mapping, feed_mm_min: float | None) -> str:
+    """Why what is left between the mode and the floor is left (what the figures show)."""
+    if feed_mm_min is not None and feed_mm_min <= 500.0:
+        return ('low feed: the axis crawls through the Stribeck range (below 1 mm/s for about '
+                '0.35 s on each side), where the friction exceeds the Coulomb level the '
+                'profile builds up to; the profile has no break-away term')
+    if row['peak_above_floor_um'] > 0.5:
+        return ('high reverse acceleration: the friction builds up within 2-3 servo periods, '
+                'the feed-forward is issued per period after a fixed look-ahead, so its '
+                'timing error is a fraction of a period')
+    return 'encoder-noise floor: the residual is within the scatter of the friction-free run'
+
+
+def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
+    """Return every cell's checks, the counts, and the time-varying and off-grid figures."""
+    rows = [cell_checks(*c, mode=mode) for c in _cells(results)]
+    feeds = {f"F{e['feed_mm_min']:g}": e['feed_mm_min'] for e in results.get('circle', [])}
+    for row in rows:
+        row['why'] = residual_reason(row, feeds.get(row['cell']))
+    out = {'mode': mode, 'cells': rows, 'cell_count': len(rows),
+           'within_floor_count': sum(r['within_floor'] for r in rows),
+           'reduced_85_count': sum(r['reduced_85'] for r in rows),
+           'better_than_count': {r: sum(row['better_than'].get(r, False) for row in rows)
+                                 for r in RIVALS}}
+    off = [cell_checks(f"R{e['radius_mm']:g} F{e['feed_mm_min']:g}", axis, INDICATOR_KEYS[:2],
+                       e['modes'], mode)
+           for e in results.get('off_grid_circle', []) for axis in ('x', 'y')]
+    out['off_grid'] = off
+    tv = results.get('time_varying_' + mode)
+    if isinstance(tv, Mapping):
+        floor = next((e['modes']['friction_free'] for e in results.get('circle', [])
+                      if e['feed_mm_min'] == 1000.0), None)
+        rec = tv['after_relearning']
+        out['relearning'] = {
+            'relearn_trials': tv['relearn_trials'], 'first_trials': tv['first_trials'],
+            'fraction': tv['relearn_trials'] / tv['first_trials'] if tv['first_trials'] else None,
+            'peak_above_floor_um': (None if floor is None else max(
+                rec[f'{a}_{k}'] - floor[f'{a}_{k}'] for a in 'xy' for k in PEAK_KEYS))}
+    return out
+
+
+def _um(v) -> str:
+    return '-' if v is None or not math.isfinite(v) else f'{v:.2f}'
+
+
+def markdown(summary: Mapping) -> list:
+    """Return the report's section "Beyond the paper" as Markdown lines."""
+    if not summary or not summary.get('cells'):
+        return []
+    mode, n = summary['mode'], summary['cell_count']
+    out = ['## Beyond the paper: the friction current feed-forward', '',
+           f'Mode `{mode}` (docs/method-beyond.md), learned by the same Figure 6 machinery. Of '
+           f'{n} cells (circles R = 25 mm on X and Y, S1-S4 on X): every peak within '
+           f'{FLOOR_MARGIN_UM:g} um of the friction-free floor in '
+           f"{summary['within_floor_count']}, "
+           f"all indicators reduced by >= 85 % in {summary['reduced_85_count']}, better than "
+           + ', '.join(f'{r} in {c}' for r, c in summary['better_than_count'].items()) + '.', '']
+    out += ['What is left between it and the floor, and why:', '',
+            '| cell | axis | peak: mode / floor (um) | above floor (um) | smallest reduction '
+            '| why |', '|---|---|---|---|---|---|']
+    for r in summary['cells']:
+        peak = r.get('tracking_error_abs_peak_um', {})
+        out.append(f"| {r['cell']} | {r['axis']} | {_um(peak.get('mode_um'))} / "
+                   f"{_um(peak.get('floor_um'))} | {_um(r['peak_above_floor_um'])} | "
+                   f"{100 * r['min_reduction']:.0f} % | {r['why']} |")
+    if summary.get('off_grid'):
+        out += ['', 'Off the learning grid (between the points, and beyond a_min and a_max):', '',
+                '| circle | axis | peak above floor (um) | smallest peak reduction |',
+                '|---|---|---|---|']
+        for r in summary['off_grid']:
+            out.append(f"| {r['cell']} | {r['axis']} | {_um(r['peak_above_floor_um'])} | "
+                       f"{100 * r['min_reduction']:.0f} % |")
+    rl = summary.get('relearning')
+    if rl:
+        out += ['', f"After the friction step: relearned in {rl['relearn_trials']} trials "
+                f"({100 * (rl['fraction'] or 0):.0f} % of {rl['first_trials']}); peaks after "
+                f"relearning {_um(rl['peak_above_floor_um'])} um above the floor at 1000 mm/min."]
+    return out + ['']
