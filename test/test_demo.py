@@ -15,7 +15,10 @@ INDICATORS = ['x_contour_error_peak_um', 'x_tracking_error_abs_peak_um',
               'x_tracking_error_rms_um', 'x_tracking_error_abs_mean_um',
               'y_contour_error_peak_um', 'y_tracking_error_abs_peak_um',
               'y_tracking_error_rms_um', 'y_tracking_error_abs_mean_um', 'J_x_um', 'J_y_um']
-MODES = ['none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'friction_free']
+# --quick runs every mode but the feed-forward with the observer (its own learning), and the
+# friction-model reference beside the feed-forward.
+MODES = ['none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'feedforward', 'friction_free',
+         'friction_model_bound']
 
 
 def test_demo_quick_report_end_to_end(tmp_path, capfd):
@@ -36,10 +39,15 @@ def test_demo_quick_report_end_to_end(tmp_path, capfd):
     tv = report['time_varying']
     for key in ('before', 'after_step', 'after_relearning', 'relearn_trials'):
         assert key in tv
-    # The learned pulse must beat no compensation clearly, in every cell of the quick run.
+    # The learned pulse must beat no compensation clearly, in every cell of the quick run,
+    # and the learned feed-forward the pulse.
     for c in report['circle']:
         for k in INDICATORS[:8]:
             assert c['modes']['pulse'][k] < 0.5 * c['modes']['none'][k]
+            assert c['modes']['feedforward'][k] < c['modes']['pulse'][k]
+    beyond = report['beyond']
+    assert beyond['mode'] == 'feedforward' and beyond['cell_count'] == 5
+    assert 'Beyond the paper' in (out / 'report.md').read_text()
     md = (out / 'report.md').read_text()
     assert 'Table 3' in md
     pngs = sorted(out.glob('*.png'))

@@ -125,3 +125,33 @@ def test_learner_units_map_onto_current_and_build_up_distance():
     assert float(f.duration[('x', 0)](0.01)) == pytest.approx(
         0.02 * FEEDFORWARD_BUILD_UP_SCALE_M_S, rel=1e-12)
     assert ('y', 0) not in f.amplitude
+
+
+def test_model_friction_at_constant_speed_is_the_steady_state_friction():
+    from cnc_friction.core.friction import model_friction_along_N, stribeck_force_N
+    from cnc_friction.core.plant import WorktableParams
+    axis = WorktableParams().x
+    v = 0.01
+    force = model_friction_along_N([v] * 400, axis, TS)
+    motor_fc = axis.motor_coulomb_torque_Nm * 2 * math.pi / axis.screw_lead_m
+    motor_b = axis.motor_viscous_Nms_rad * (2 * math.pi / axis.screw_lead_m) ** 2
+    expected = stribeck_force_N(v, axis.friction) + motor_fc + motor_b * v
+    assert force[-1] == pytest.approx(expected, rel=1e-9)
+    # From relaxed bristles it builds up: less at the first sample than at steady state.
+    assert 0.0 < force[0] < expected
+
+
+def test_an_issued_table_is_what_the_current_gets():
+    from cnc_friction.core.runner import ServoLoop
+    program = circle(0.005, mm_min_to_m_s(1000.0))
+    table = np.zeros((len(program), 2))
+    table[0] = (0.03, -0.02)
+    config = MachineConfig()
+    config.compensation.lookahead_periods = 0.0
+    fed = ServoLoop(config).run(program, 'feedforward', None, reset_plant=True,
+                                feedforward_A=table)
+    plain = ServoLoop(config).run(program, 'none', None, reset_plant=True)
+    for i, axis in enumerate(('x', 'y')):
+        column = f'{axis}.current_command_A'
+        assert fed.columns[column][0] - plain.columns[column][0] == pytest.approx(
+            table[0, i], abs=1e-12)

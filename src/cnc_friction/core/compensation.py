@@ -204,6 +204,17 @@ class AxisCompensator:
         t = np.arange(n, dtype=float)
         self.feedforward_A = np.interp(t + lead, t, ff).tolist() if n else []
 
+    def issue(self, current_A) -> None:
+        """
+        Issue a given current table instead of the learned profile (the friction-model bound).
+
+        ``current_A`` per sample of the loaded program, before the look-ahead, which is
+        applied here as for the profile.
+        """
+        ff = np.asarray(current_A, dtype=float)
+        t = np.arange(ff.size, dtype=float)
+        self.feedforward_A = np.interp(t + self.p.lookahead_periods, t, ff).tolist()
+
     def _feedforward_at(self, direction: int, a: float) -> tuple[float, float]:
         """(signed friction current swing A, build-up distance m) for a reversal into d."""
         fns = self.functions.lookup(self.axis, direction)

@@ -88,3 +88,44 @@ def lugre_substep(z: float, v: float, h: float, fc: float, fs: float, vs: float,
         z_new = z_ss + (z - z_ss) * math.exp(-ah)
     force = sigma0 * z_new + sigma1 * s * (z_new - z) / h + sigma2 * v
     return z_new, force
+
+
+def model_friction_along_N(velocity_m_s, axis, sample_period_s: float, substeps: int = 4,
+                           coulomb_scale: float = 1.0, viscous_scale: float = 1.0):
+    """
+    Return the plant's own friction (table LuGre plus motor Dahl) driven by a velocity command.
+
+    Per servo sample, the mean over ``substeps`` of the force the friction models would exert
+    if the axis moved exactly as commanded, starting relaxed. ``axis`` is an
+    AxisPlantParams. The current feed-forward K_F^-1 times this is what no learned
+    feed-forward can improve on by knowing the friction better: the bound of the report's
+    residual table (docs/method-beyond.md).
+    """
+    f = axis.friction
+    fc, fs = f.coulomb_N * coulomb_scale, f.static_N * coulomb_scale
+    s2 = f.sigma2_Ns_m * viscous_scale
+    two_pi_lead = 2.0 * math.pi / axis.screw_lead_m
+    m_fc = axis.motor_coulomb_torque_Nm * two_pi_lead
+    m_s0 = m_fc / axis.motor_presliding_m if m_fc > 0.0 else 0.0
+    m_b = axis.motor_viscous_Nms_rad * two_pi_lead ** 2
+    v = [float(x) for x in velocity_m_s]
+    h = sample_period_s / substeps
+    z = zm = 0.0
+    out = []
+    for k, v0 in enumerate(v):
+        v1 = v[k + 1] if k + 1 < len(v) else v0
+        total = 0.0
+        for j in range(substeps):
+            vj = v0 + (v1 - v0) * (j + 0.5) / substeps
+            z, ft = lugre_substep(z, vj, h, fc, fs, f.stribeck_velocity_m_s, f.sigma0_N_m,
+                                  f.sigma1_Ns_m, s2)
+            if m_fc > 0.0:
+                ah = m_s0 * abs(vj) * h / m_fc
+                if ah < 1e-12:
+                    zm += vj * h
+                else:
+                    zss = m_fc / m_s0 if vj > 0.0 else -m_fc / m_s0
+                    zm = zss + (zm - zss) * math.exp(-ah)
+            total += ft + m_s0 * zm + m_b * vj
+        out.append(total / substeps)
+    return out

@@ -11,6 +11,8 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .compensation import CompensationParams, PulseFunctions
 from .controller import ControllerParams
 from .observer_tuning import observer_bandwidth_rad_s
@@ -50,12 +52,13 @@ class ServoLoop:
 
     def run(self, program: MotionProgram, mode: str | None = None,
             functions: PulseFunctions | None = None,
-            reset_plant: bool | None = None) -> ServoRecord:
+            reset_plant: bool | None = None, feedforward_A=None) -> ServoRecord:
         """
         Execute ``program``.
 
         By default the machine starts at rest at the program's start the first time and
-        continues from where it is afterwards.
+        continues from where it is afterwards. ``feedforward_A`` (samples x axes), in a
+        feed-forward mode: the current table to issue instead of the learned profile.
         """
         comp = copy.deepcopy(self.config.compensation)
         if mode is not None:
@@ -67,6 +70,9 @@ class ServoLoop:
         self._started = True
         servo = self.servo
         servo.load(program, reset=reset)
+        if feedforward_A is not None:
+            for i, comp in enumerate(servo.comp):
+                comp.issue(np.asarray(feedforward_A)[:, i])
         measure, step, sstep = self.plant.measure, self.plant.step, servo.step
         for _ in range(len(program)):
             px, vx, py, vy = measure()

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 import math
 
+from .bound import BOUND_MODE
 from .paper import BEYOND_MODE, INDICATOR_KEYS
 
 FLOOR_MARGIN_UM = 1.0
@@ -50,6 +51,9 @@ def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_M
         for r in beaten:
             beaten[r] = beaten[r] and best < _value(modes, r, full)
     row['peak_above_floor_um'] = max(over) if over else math.nan
+    bound = [_value(modes, BOUND_MODE, f'{axis}_{k}')
+             - _value(modes, 'friction_free', f'{axis}_{k}') for k in keys if k in PEAK_KEYS]
+    row['bound_peak_above_floor_um'] = max(bound) if bound else math.nan
     row['min_reduction'] = min(reductions)
     row['within_floor'] = bool(over) and max(over) <= FLOOR_MARGIN_UM
     row['reduced_85'] = min(reductions) >= REQUIRED_REDUCTION
@@ -57,25 +61,26 @@ def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_M
     return row
 
 
-def residual_reason(row: Mapping, feed_mm_min: float | None) -> str:
-    """Why what is left between the mode and the floor is left (what the figures show)."""
-    if feed_mm_min is not None and feed_mm_min <= 500.0:
-        return ('low feed: the axis crawls through the Stribeck range (below 1 mm/s for about '
-                '0.35 s on each side), where the friction exceeds the Coulomb level the '
-                'profile builds up to; the profile has no break-away term')
-    if row['peak_above_floor_um'] > 0.5:
-        return ('high reverse acceleration: the friction builds up within 2-3 servo periods, '
-                'the feed-forward is issued per period after a fixed look-ahead, so its '
-                'timing error is a fraction of a period')
-    return 'encoder-noise floor: the residual is within the scatter of the friction-free run'
+def residual_reason(row: Mapping) -> str:
+    """Why what is left between the mode and the floor is left (read from the figures)."""
+    left, bound = row['peak_above_floor_um'], row['bound_peak_above_floor_um']
+    if not math.isfinite(left) or left <= 0.3:
+        return ('floor: within the scatter of the friction-free run (encoder quantisation, '
+                '1 mm/s per count per period)')
+    if math.isfinite(bound) and bound >= 0.8 * left:
+        return ("limit of feed-forward: the plant's own friction model fed forward leaves "
+                f'{bound:.2f} um too (backlash crossing, presliding while the axis departs '
+                'from the command)')
+    return ('the learned profile, not feed-forward as such: the full friction model fed '
+            f'forward gets closer ({bound:.2f} um) than two learned numbers per reverse '
+            'acceleration (friction level, build-up distance)')
 
 
 def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
     """Return every cell's checks, the counts, and the time-varying and off-grid figures."""
     rows = [cell_checks(*c, mode=mode) for c in _cells(results)]
-    feeds = {f"F{e['feed_mm_min']:g}": e['feed_mm_min'] for e in results.get('circle', [])}
     for row in rows:
-        row['why'] = residual_reason(row, feeds.get(row['cell']))
+        row['why'] = residual_reason(row)
     out = {'mode': mode, 'cells': rows, 'cell_count': len(rows),
            'within_floor_count': sum(r['within_floor'] for r in rows),
            'reduced_85_count': sum(r['reduced_85'] for r in rows),
@@ -114,13 +119,18 @@ def markdown(summary: Mapping) -> list:
            f"{summary['within_floor_count']}, "
            f"all indicators reduced by >= 85 % in {summary['reduced_85_count']}, better than "
            + ', '.join(f'{r} in {c}' for r, c in summary['better_than_count'].items()) + '.', '']
-    out += ['What is left between it and the floor, and why:', '',
-            '| cell | axis | peak: mode / floor (um) | above floor (um) | smallest reduction '
-            '| why |', '|---|---|---|---|---|---|']
+    out += ['What is left between it and the floor, and why. "Friction model": the plant\'s '
+            'own friction models driven by the command and fed forward with the same '
+            'look-ahead (experiments/bound.py), the reference for any current feed-forward. It '
+            'is not a strict bound: where the error is not friction alone (backlash impacts) '
+            'the learned profile, tuned on the measured error, can do better.', '',
+            '| cell | axis | abs peak: mode / floor (um) | peaks above floor: mode / friction '
+            'model (um) | smallest reduction | why |', '|---|---|---|---|---|---|']
     for r in summary['cells']:
         peak = r.get('tracking_error_abs_peak_um', {})
         out.append(f"| {r['cell']} | {r['axis']} | {_um(peak.get('mode_um'))} / "
-                   f"{_um(peak.get('floor_um'))} | {_um(r['peak_above_floor_um'])} | "
+                   f"{_um(peak.get('floor_um'))} | {_um(r['peak_above_floor_um'])} / "
+                   f"{_um(r['bound_peak_above_floor_um'])} | "
                    f"{100 * r['min_reduction']:.0f} % | {r['why']} |")
     if summary.get('off_grid'):
         out += ['', 'Off the learning grid (between the points, and beyond a_min and a_max):', '',

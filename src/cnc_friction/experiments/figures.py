@@ -39,13 +39,15 @@ MODE_LABEL = {
     'pulse': 'velocity pulse (WFC)',
     'position_pulse': 'position pulse (Mei et al.)',
     'feedforward': 'friction current feed-forward (beyond the paper)',
+    'feedforward_dob': 'feed-forward with the observer, learned with it',
     'friction_free': 'friction-free plant (floor)',
 }
 # Fixed colours per mode so that a mode looks the same in every figure.
 MODE_COLOR = {'none': '#d62728', 'dob_paper': '#ff7f0e', 'dob': '#1f77b4', 'pulse': '#2ca02c',
-              'position_pulse': '#9467bd', 'feedforward': '#17becf', 'friction_free': '#7f7f7f'}
+              'position_pulse': '#9467bd', 'feedforward': '#17becf',
+              'feedforward_dob': '#bcbd22', 'friction_free': '#7f7f7f'}
 MODE_LINESTYLE = {'none': '-', 'dob_paper': '-.', 'dob': '-', 'pulse': '-', 'position_pulse': '--',
-                  'feedforward': '-', 'friction_free': ':'}
+                  'feedforward': '-', 'feedforward_dob': '--', 'friction_free': ':'}
 # A circularity-test screen shows few traces.
 POLAR_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'feedforward')
 

@@ -15,6 +15,7 @@ import platform
 import sys
 import time
 
+from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import AxisMonitors, LearningSettings
@@ -25,7 +26,10 @@ FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
 # Beyond the paper: the reversal-triggered friction current feed-forward (docs/method-beyond.md).
 BEYOND_MODE = 'feedforward'
-MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', BEYOND_MODE, 'friction_free')
+# The feed-forward learned with the observer on (run in the full experiments, not --quick).
+COMBINED_MODE = 'feedforward_dob'
+MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', BEYOND_MODE, COMBINED_MODE,
+         'friction_free')
 # Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
 # (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
 OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
@@ -108,7 +112,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
     off_grid = () if quick else OFF_GRID_CIRCLES
-    total = (4 + len(feeds) * len(MODES) + len(curves) * len(MODES) + 8
+    modes = tuple(m for m in MODES if not (quick and m == COMBINED_MODE))
+    total = (4 + (not quick) + len(feeds) * len(modes) + len(curves) * len(modes) + 8
              + len(off_grid) * len(OFF_GRID_MODES))
     if compare_paper_learner:
         total += 1
@@ -146,6 +151,13 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     results['learning'][BEYOND_MODE] = dict(stats_ff.items())
     prog.step(f"{BEYOND_MODE} learned ({stats_ff['trials']} trials, "
               f"{stats_ff['machine_time_s']:.0f} s machine time)")
+    if COMBINED_MODE in modes:
+        # Learned with the observer on: an observer added after learning spoils the result.
+        learned_c, stats_c = machine.learn(settings, mode=COMBINED_MODE,
+                                           progress=learning_progress)
+        stats_c['functions'] = learned_c.to_dict()
+        results['learning'][COMBINED_MODE] = dict(stats_c.items())
+        prog.step(f"{COMBINED_MODE} learned ({stats_c['trials']} trials)")
     if compare_paper_learner:
         paper_settings = dataclasses.replace(settings, learner='paper')
         learned_paper, stats_paper = machine.learn(paper_settings, progress=learning_progress)
@@ -154,8 +166,10 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     functions = {'pulse': learned_pulse_functions(learned),
                  'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse'),
                  BEYOND_MODE: learned_pulse_functions(learned_ff, BEYOND_MODE)}
+    if COMBINED_MODE in modes:
+        functions[COMBINED_MODE] = learned_pulse_functions(learned_c, COMBINED_MODE)
 
-    def run_modes(program, name, modes_run=MODES):
+    def run_modes(program, name, modes_run=modes):
         modes = {}
         tm = None
         for mode in modes_run:   # "none" first: its record gives every mode's Tm
@@ -169,6 +183,10 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
             if keep_records:
                 records[f'{name}_{mode}'] = rec
             prog.step(f'{name} {mode}')
+        if BEYOND_MODE in modes_run:
+            # The limit of any current feed-forward, on the core (experiments/bound.py).
+            rec = friction_model_bound(program, getattr(machine, 'config', None))
+            modes[BOUND_MODE] = _clean(indicators_for(rec, program, tm))
         return modes
 
     results['circle'] = []
