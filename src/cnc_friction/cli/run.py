@@ -67,6 +67,12 @@ def add_arguments(sub) -> None:
                        help='hand-set position pulse amplitude (mode position_pulse)')
         g.add_argument('--pulse-duration-ms', type=float,
                        help='hand-set pulse duration (default 40 ms)')
+        g.add_argument('--feedforward-A', type=float,
+                       help='hand-set friction current swing (modes feedforward, '
+                            "feedforward_dob; default 0.17 A embedded, the graph's learned "
+                            'functions on a graph)')
+        g.add_argument('--build-up-um', type=float,
+                       help='hand-set feed-forward build-up distance (default 2 um)')
         g.add_argument('--monitoring-time-ms', type=float,
                        help='monitoring time Tm after each reversal (default: reconstructed, '
                             't3 - t0 of the same motion run uncompensated, per axis)')
@@ -144,8 +150,27 @@ def build_program(args):
 def pulse_functions(args, on_graph: bool):
     """(PulseFunctions or None, description dict or None) from the pulse options."""
     from ..core.compensation import PulseFunctions
-    from ..experiments.calibration import HAND_PULSE
+    from ..experiments.calibration import HAND_FEEDFORWARD, HAND_PULSE
 
+    from ..core.compensation import FEEDFORWARD_MODES
+
+    feedforward = (args.feedforward_A, args.build_up_um)
+    if args.mode in FEEDFORWARD_MODES:
+        if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
+                                       args.pulse_duration_ms)):
+            raise usage_error(f'pulse options are for the pulse modes, not --mode {args.mode}; '
+                              'use --feedforward-A and --build-up-um')
+        if feedforward == (None, None) and on_graph:
+            return None, {'source': "graph's current feed-forward functions"}
+        amp = HAND_FEEDFORWARD[0] if args.feedforward_A is None else args.feedforward_A
+        build = HAND_FEEDFORWARD[1] if args.build_up_um is None else args.build_up_um * UM
+        if not (amp >= 0 and build >= 0 and math.isfinite(amp) and math.isfinite(build)):
+            raise usage_error('feed-forward swing and build-up distance must be >= 0')
+        return (PulseFunctions.constant(amp, build),
+                {'source': 'hand-set (constant)', 'swing_A': amp, 'build_up_m': build})
+    if any(v is not None for v in feedforward):
+        raise usage_error(f'--feedforward-A and --build-up-um need --mode feedforward or '
+                          f'feedforward_dob, not --mode {args.mode}')
     if args.mode not in ('pulse', 'position_pulse'):
         if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
                                        args.pulse_duration_ms)):
@@ -236,7 +261,9 @@ def format_result(result: dict, per_reversal: bool = False) -> str:
             desc += f": {p['amplitude_m_s'] / MM:g} mm/s for {p['duration_s'] / MS:g} ms"
         elif 'amplitude_m' in p:
             desc += f": {p['amplitude_m'] / UM:g} um for {p['duration_s'] / MS:g} ms"
-        lines += ['', f'pulse: {desc}']
+        elif 'swing_A' in p:
+            desc += f": {p['swing_A']:g} A swing, built up over {p['build_up_m'] / UM:g} um"
+        lines += ['', f"{'feed-forward' if 'swing_A' in p else 'pulse'}: {desc}"]
     if per_reversal:
         rows = []
         for axis in ('x', 'y'):
@@ -255,12 +282,13 @@ def format_result(result: dict, per_reversal: bool = False) -> str:
 
 def cmd_run(args) -> int:
     from . import graph_link
+    from ..core.compensation import LEARNED_MODES
 
     if args.monitoring_time_ms is not None:
         _need_positive(monitoring_time_ms=args.monitoring_time_ms)
     program, opts = build_program(args)
     # Every argument check before a graph is looked for, so a typo fails at once.
-    if args.mode in ('pulse', 'position_pulse'):
+    if args.mode in LEARNED_MODES:
         pulse_functions(args, on_graph=True)
     else:
         pulse_functions(args, on_graph=False)

@@ -49,6 +49,9 @@ MODES = ('none', 'friction_free', 'hand_pulse', 'dob', 'dob_paper')
 # axes (about 3 um at X and Y against 12.5 um uncompensated). Hand-set, not learned;
 # `cnc-friction calibrate --scan-pulse` repeats the scan.
 HAND_PULSE = (1.0e-3, 0.040)   # (amplitude m/s, duration s)
+# (current swing A, build-up distance m): about twice X's Coulomb friction over K_F, and a
+# presliding distance; what `cnc-friction run --mode feedforward` uses unless told.
+HAND_FEEDFORWARD = (0.17, 2.0e-6)
 HAND_PULSE_SCAN_AMPLITUDES_M_S = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3, 4.0e-3, 5.0e-3)
 HAND_PULSE_SCAN_DURATIONS_S = (0.010, 0.020, 0.030, 0.040, 0.060)
 
