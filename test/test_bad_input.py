@@ -21,13 +21,11 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.learning import LearningSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.experiments.reliability import (base_program,  # noqa: E402
-                                                  corrupt_trajectory, MotionTap,
-                                                  plant_state, PROGRAM_CORRUPTIONS,
-                                                  records_equal, STROKE_M)
 from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import learning_parameter_values  # noqa: E402
+from cnc_friction.testing import (base_program, corrupt_trajectory, MotionTap,  # noqa: E402
+                                  plant_state, PROGRAM_CORRUPTIONS, records_equal, STROKE_M)
 from hypothesis import assume, given, HealthCheck, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 import pytest  # noqa: E402

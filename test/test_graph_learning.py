@@ -25,13 +25,12 @@ from cnc_friction.core.learning.trials import (evaluate_trial,  # noqa: E402
                                                trial_program)
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
-from cnc_friction.experiments.reliability import (SMALL_LEARNING,  # noqa: E402
-                                                  watch_learning_trials)
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
 from cnc_friction.nodes.graph import bring_up, GraphClient  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import (default_functions_file,  # noqa: E402
                                                     learning_parameter_values)
 from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
+from cnc_friction.testing import SMALL_LEARNING, watch_learning_trials  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import pytest  # noqa: E402
 from rclpy.task import Future  # noqa: E402

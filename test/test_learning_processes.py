@@ -1,19 +1,19 @@
 """
 Learning survives killed processes.
 
-The four nodes run as separate processes (scripts/*, as `ros2 run` starts them); the
+The four nodes run as separate processes (their console scripts, as `ros2 run` starts them); the
 supervisor is killed with SIGKILL mid-learning and restarted, then the plant, then the slave
 controller; each time the learning resumes from its checkpoint, repeats no completed trial,
 and ends with the functions the core's learning with the same resets gives.
 
-The scenario is experiments.reliability.learning_through_killed_processes (scripts/reliability
-runs it too); this test judges what it reports.
+The scenario is experiments.learning_faults.learning_through_killed_processes
+(scripts/reliability runs it too); this test judges what it reports.
 """
 import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from cnc_friction.experiments.reliability import (  # noqa: E402
+from cnc_friction.experiments.learning_faults import (  # noqa: E402
     learning_through_killed_processes)
 
 

@@ -29,13 +29,13 @@ from cnc_friction.core.friction import LuGreParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
-from cnc_friction.experiments.reliability import (  # noqa: E402
-    commanded_rows, MotionTap, plant_state, records_equal, stop_rows, until_accepted)
 from cnc_friction.nodes import (  # noqa: E402
     DIAGNOSTICS_QOS, LOCK_STEP_QOS, messages, NODE_NAMES, PLANT, SLAVE, SUPERVISOR)
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
                                           start_node_process, stop_process)
+from cnc_friction.testing import (commanded_rows, MotionTap, plant_state,  # noqa: E402
+                                  records_equal, stop_rows, until_accepted)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -498,7 +498,7 @@ def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
 
 @pytest.fixture
 def real_time_processes(tmp_path, domain_id):
-    """Plant and slave as processes in real time (scripts/*), on a domain of their own."""
+    """Plant and slave as processes in real time (console scripts), on a domain of their own."""
     domain = domain_id
     ns = _namespace()
     # UDP only: processes this test kills must not leave it shared-memory ports.

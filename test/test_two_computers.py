@@ -44,9 +44,9 @@ SLAVE_ADDR, HOST_ADDR = '169.254.77.1', '169.254.77.2'
 CLIENT = r"""
 import json, sys, time
 from cnc_friction.core import trajectory
-from cnc_friction.experiments.reliability import MotionTap
 from cnc_friction.nodes import messages
 from cnc_friction.nodes.graph import GraphClient
+from cnc_friction.testing import MotionTap
 
 def say(**kw):
     print(messages.to_json(kw), flush=True)
