@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from .report import markdown_table
+from .report_tables import markdown_table
 
 
 def _yes(value) -> str:

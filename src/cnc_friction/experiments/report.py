@@ -16,6 +16,9 @@ import os
 from . import circular_test
 from . import figures as fig
 from . import paper_tables as paper
+from .report_tables import (DASH, INDICATOR_NAME, INDICATORS, markdown_table, mode_value, num,
+                            pct, s_axis, s_curve_section, um, x_circle_section,
+                            y_circle_section)
 from ..core.strict_json import json_safe
 
 REPORT_JSON = 'report.json'
@@ -23,39 +26,14 @@ REPORT_MD = 'report.md'
 
 SECTIONS = ('settings', 'versions', 'circle', 's_curve', 'learning', 'time_varying',
             'reconstructions')
-MODES = fig.MODE_ORDER
-INDICATORS = paper.TABLE3_ORDER   # the paper's order, so the run's rows line up with Table 3
-INDICATOR_NAME = {
-    'contour_error_peak_um': 'peak contour error',
-    'tracking_error_abs_mean_um': 'abs. mean tracking error',
-    'tracking_error_abs_peak_um': 'abs. peak tracking error',
-    'tracking_error_rms_um': 'RMS tracking error',
-}
 PEAK_INDICATORS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
 
 # The project's goals for the learned velocity pulse (the "what falls short" section).
 GOAL_MIN_REDUCTION_PCT = 80.0   # pulse against none, every indicator
 GOAL_FLOOR_MARGIN_UM = 1.0      # pulse peaks at most this far above the friction-free plant
 
-DASH = '—'
-
 
 # ---------------------------------------------------------------------------- formatting
-
-def _um(value) -> str:
-    v = fig.number(value)
-    return f'{v:.2f}' if math.isfinite(v) else DASH
-
-
-def _pct(value) -> str:
-    v = fig.number(value)
-    return f'{v:.1f} %' if math.isfinite(v) else DASH
-
-
-def _num(value, digits: int = 3) -> str:
-    v = fig.number(value)
-    return f'{v:.{digits}g}' if math.isfinite(v) else DASH
-
 
 def _duration(seconds) -> str:
     s = fig.number(seconds)
@@ -73,39 +51,9 @@ def _plain(value) -> str:
     return str(value)
 
 
-def markdown_table(header: list, rows: list) -> list:
-    """
-    Return the lines of a Markdown table.
-
-    In a cell, "|" is escaped and a line break is a space.
-    """
-    def cell(value) -> str:
-        return str(value).replace('|', '\\|').replace('\n', ' ')
-
-    out = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
-    out += ['| ' + ' | '.join(cell(c) for c in row) + ' |' for row in rows]
-    return out
-
-
-def _modes_of(entry: Mapping) -> dict:
-    return entry.get('modes') or {}
-
-
-def _value(entry: Mapping, mode: str, key: str) -> float:
-    return fig.number((_modes_of(entry).get(mode) or {}).get(key))
-
-
-def _reduction(entry: Mapping, mode: str, key: str) -> float:
-    return paper.reduction_pct(_value(entry, 'none', key), _value(entry, mode, key))
-
-
 def _feed_case(entry: Mapping) -> tuple[str, str]:
     label = fig.feed_label(entry.get('feed_mm_min', math.nan))
     return f'F{label}', f'F = {label} mm/min'
-
-
-def _s_axis(entry: Mapping) -> str:
-    return str(entry.get('axis', 'x'))
 
 
 # ---------------------------------------------------------------------------- shortfalls
@@ -120,7 +68,7 @@ def _cases(results: Mapping):
         yield 'y_circle', cid, f'Y circle {text}', 'y', entry
     for entry in results.get('s_curve') or []:
         name = str(entry.get('name', '?'))
-        yield 's_curve', name, f'S-curve {name} ({_s_axis(entry).upper()})', _s_axis(entry), entry
+        yield 's_curve', name, f'S-curve {name} ({s_axis(entry).upper()})', s_axis(entry), entry
 
 
 def shortfalls(results: Mapping) -> tuple[list, list]:
@@ -138,8 +86,8 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
     for section, cid, text, axis, entry in _cases(results):
         for key in INDICATORS:
             full = f'{axis}_{key}'
-            none, dob, pulse = (_value(entry, m, full) for m in ('none', 'dob_paper', 'pulse'))
-            free = _value(entry, 'friction_free', full)
+            none, dob, pulse = (mode_value(entry, m, full) for m in ('none', 'dob_paper', 'pulse'))
+            free = mode_value(entry, 'friction_free', full)
             base = {'section': section, 'case': cid, 'axis': axis, 'indicator': key}
             where = f'{text}, {INDICATOR_NAME[key]}'
             red = paper.reduction_pct(none, pulse)
@@ -174,7 +122,7 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
 
 def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: float) -> str:
     """Why the well-designed observer wins a cell, from the cell's own numbers."""
-    free = _value(entry, 'friction_free', f'{axis}_{key}')
+    free = mode_value(entry, 'friction_free', f'{axis}_{key}')
     if math.isfinite(free) and max(pulse, dob) - free < 0.5:
         return (f'both within 0.5 µm of the friction-free plant ({free:.2f} µm): the '
                 'encoder-noise floor, the difference is not friction')
@@ -199,10 +147,10 @@ def comparisons(results: Mapping) -> dict:
         for section, cid, text, axis, entry in _cases(results):
             for key in INDICATORS:
                 full = f'{axis}_{key}'
-                pulse, obs = _value(entry, 'pulse', full), _value(entry, other, full)
+                pulse, obs = mode_value(entry, 'pulse', full), mode_value(entry, other, full)
                 if not (math.isfinite(pulse) and math.isfinite(obs)):
                     continue
-                if pulse == obs == _value(entry, 'none', full):
+                if pulse == obs == mode_value(entry, 'none', full):
                     # Untouched by any compensation (the resting axis' deviation in a
                     # single-axis move): no friction to compare on.
                     same.append(f'{text}, {INDICATOR_NAME[key]}')
@@ -232,8 +180,8 @@ def _comparison_section(results: Mapping) -> list:
     if paper_c['losses']:
         out += ['', 'Cells where it is not:', '']
         out += markdown_table(['case', 'indicator', 'pulse', 'dob_paper'], [
-            [r['text'], INDICATOR_NAME[r['indicator']], _um(r['pulse_um']),
-             _um(r['dob_paper_um'])] for r in paper_c['losses']])
+            [r['text'], INDICATOR_NAME[r['indicator']], um(r['pulse_um']),
+             um(r['dob_paper_um'])] for r in paper_c['losses']])
     out += ['', '**The honest comparison**: the learned pulse against `dob`, the observer a '
             'designer would set on this drive by the stated rule (gain and delay margins '
             "with the drive's delay and current loop, encoder noise at most 10 % of the "
@@ -246,7 +194,7 @@ def _comparison_section(results: Mapping) -> list:
     if honest['losses']:
         out += ['', 'Cells where the observer wins or ties, and why:', '']
         out += markdown_table(['case', 'indicator', 'pulse', 'dob', 'why'], [
-            [r['text'], INDICATOR_NAME[r['indicator']], _um(r['pulse_um']), _um(r['dob_um']),
+            [r['text'], INDICATOR_NAME[r['indicator']], um(r['pulse_um']), um(r['dob_um']),
              r['reason']] for r in honest['losses']])
     return out + ['']
 
@@ -272,133 +220,12 @@ def _header(results: Mapping, missing: list) -> list:
     if isinstance(flow, Mapping) and flow:
         necessary = flow.get('learning_necessary')
         out += [f'Figure 6 flow: J on the test circle without compensation = '
-                f"{_um(flow.get('J_before_um'))} µm against J_r = {_um(flow.get('J_r_um'))} µm"
+                f"{um(flow.get('J_before_um'))} µm against J_r = {um(flow.get('J_r_um'))} µm"
                 + ('' if necessary is None else
                    f": learning {'is' if necessary else 'is not'} necessary") + '.', '']
     if missing:
         out += ['Sections missing from this run: ' + ', '.join(f'`{m}`' for m in missing)
                 + '.', '']
-    return out
-
-
-def _mode_cells(entry: Mapping, full_key: str) -> list:
-    return [_um(_value(entry, m, full_key)) for m in MODES]
-
-
-def _reductions(entry: Mapping, full_key: str) -> list:
-    return [_pct(_reduction(entry, m, full_key)) for m in ('pulse', 'dob_paper', 'dob')]
-
-
-def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
-                 paper_min: Mapping | None = None) -> list:
-    """Smallest reduction over the cases per indicator, beside the paper's claim."""
-    header = ['indicator', 'paper claim (min)']
-    if paper_min is not None:
-        header.append('paper Table 3 WFC (min)')
-    header += ['pulse (min)', 'dob_paper (min)', 'dob (min)', 'position_pulse (min)']
-    rows = []
-    for key in INDICATORS:
-        row = [INDICATOR_NAME[key], f'> {claims[key]:g} %']
-        if paper_min is not None:
-            row.append(_pct(paper_min[key]))
-        for mode in ('pulse', 'dob_paper', 'dob', 'position_pulse'):
-            reds = [_reduction(e, mode, f'{axis_of(e)}_{key}') for e in entries]
-            reds = [r for r in reds if math.isfinite(r)]
-            row.append(_pct(min(reds)) if reds else DASH)
-        rows.append(row)
-    return markdown_table(header, rows)
-
-
-def _x_circle(results: Mapping) -> list:
-    out = ["## Circles, X-axis reversal, beside the paper's Table 3", '']
-    circles = list(results.get('circle') or [])
-    if not circles:
-        return out + ['_Not in this run (section `circle` missing)._', '']
-    out += [paper.TABLE3_HEADER_INFERENCE, '',
-            'Paper columns: WTFC without compensation, WFC with the learned pulse, WDOB with '
-            'the disturbance observer (Table 3, R = 25 mm). This run: none, dob_paper (the '
-            "paper's observer: bandwidth calibrated to WDOB's X peaks), dob (a well-designed "
-            'observer by the stated rule), pulse (learned velocity pulse), position_pulse '
-            "(Mei et al.'s position pulse), friction_free (the plant without friction: the "
-            'floor). Every method is judged over the monitoring time Tm of the uncompensated '
-            'run at that feed.', '']
-    header = ['F (mm/min)', 'a (mm/s²)', 'indicator', 'paper WTFC', 'paper WFC', 'paper WDOB',
-              'paper WFC red.', 'paper WDOB red.'] + list(MODES) + [
-              'none / WTFC', 'dob_paper / WDOB', 'pulse / WFC', 'pulse red.', 'dob_paper red.',
-              'dob red.']
-    rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
-        feed = fig.number(entry.get('feed_mm_min'))
-        accel = fig.number(entry.get('reverse_acceleration_mm_s2'))
-        cells = {m: paper.table3_cell(feed, m) if math.isfinite(feed) else None
-                 for m in paper.TABLE3_METHODS}
-        for i, key in enumerate(INDICATORS):
-            full = f'x_{key}'
-            if cells['WTFC'] is not None:
-                pv = [_um(cells[m][key]) for m in paper.TABLE3_METHODS]
-                pr = [_pct(paper.reduction_pct(cells['WTFC'][key], cells[m][key]))
-                      for m in ('WFC', 'WDOB')]
-                ratios = [_num(_value(entry, m, full) / cells[c][key])
-                          for m, c in (('none', 'WTFC'), ('dob_paper', 'WDOB'), ('pulse', 'WFC'))]
-            else:
-                pv, pr, ratios = [DASH] * 3, [DASH] * 2, [DASH] * 3
-            rows.append([fig.feed_label(feed) if i == 0 else '',
-                         _num(accel, 4) if i == 0 else '', INDICATOR_NAME[key]] + pv + pr
-                        + _mode_cells(entry, full) + ratios
-                        + [_pct(_reduction(entry, m, full))
-                           for m in ('pulse', 'dob_paper', 'dob')])
-    out += markdown_table(header, rows) + ['']
-    out += ['Smallest reduction over the feeds (paper claim: Section 5 text):', '']
-    out += _min_summary(circles, lambda e: 'x', paper.CLAIMED_MIN_REDUCTION_PCT['x_circle'],
-                        paper.table3_min_reduction_pct('WFC')) + ['']
-    return out + [paper.CLAIM_ORDER_NOTE, '']
-
-
-def _y_circle(results: Mapping) -> list:
-    out = ["## Circles, Y-axis reversal (the paper's Table 4 was lost)", '']
-    circles = list(results.get('circle') or [])
-    if not circles:
-        return out + ['_Not in this run (section `circle` missing)._', '']
-    claims = paper.CLAIMED_MIN_REDUCTION_PCT['y_circle']
-    out += ["Table 4 itself was lost in the text extraction; the text's claimed minimum "
-            'reductions with the pulse are shown instead.', '']
-    header = (['F (mm/min)', 'a (mm/s²)', 'indicator'] + list(MODES)
-              + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
-    rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
-        for i, key in enumerate(INDICATORS):
-            full = f'y_{key}'
-            rows.append([fig.feed_label(entry.get('feed_mm_min', math.nan)) if i == 0 else '',
-                         _num(entry.get('reverse_acceleration_mm_s2'), 4) if i == 0 else '',
-                         INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + _reductions(entry, full) + [f'> {claims[key]:g} %'])
-    out += markdown_table(header, rows) + ['', 'Smallest reduction over the feeds:', '']
-    out += _min_summary(circles, lambda e: 'y', claims) + ['']
-    return out
-
-
-def _s_curves(results: Mapping) -> list:
-    out = ["## S-curves S1-S4 (the paper's Table 5 was lost)", '']
-    entries = list(results.get('s_curve') or [])
-    if not entries:
-        return out + ['_Not in this run (section `s_curve` missing)._', '']
-    claims = paper.CLAIMED_MIN_REDUCTION_PCT['s_curve']
-    out += ["One-axis trapezoidal-velocity motions; only the moving axis' indicators are "
-            "shown. Table 5 was lost; the text's claimed minimum reductions are shown.", '']
-    header = (['motion', 'axis', 'a (mm/s²)', 'v (mm/s)', 'd (mm)', 'indicator'] + list(MODES)
-              + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
-    rows = []
-    for entry in sorted(entries, key=lambda e: str(e.get('name', ''))):
-        axis = _s_axis(entry)
-        for i, key in enumerate(INDICATORS):
-            full = f'{axis}_{key}'
-            lead = ([str(entry.get('name', '?')), axis.upper(),
-                     _num(entry.get('acceleration_mm_s2')), _num(entry.get('velocity_mm_s')),
-                     _num(entry.get('distance_mm'))] if i == 0 else [''] * 5)
-            rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
-                        + _reductions(entry, full) + [f'> {claims[key]:g} %'])
-    out += markdown_table(header, rows) + ['', 'Smallest reduction over S1-S4:', '']
-    out += _min_summary(entries, lambda e: _s_axis(e), claims) + ['']
     return out
 
 
@@ -427,9 +254,9 @@ def _learning(results: Mapping) -> list:
     # Indicators a comparison may carry (keys ending in _um), as extra columns.
     extra = sorted({k for _, r in runs for k, v in r.items() if str(k).endswith('_um')
                     and isinstance(v, (int, float)) and not isinstance(v, bool)})
-    rows = [[what, str(r.get('learner', DASH)), _num(r.get('trials'), 6),
+    rows = [[what, str(r.get('learner', DASH)), num(r.get('trials'), 6),
              _duration(r.get('machine_time_s')), _duration(r.get('wall_time_s'))]
-            + [_um(r.get(k)) for k in extra] for what, r in runs]
+            + [um(r.get(k)) for k in extra] for what, r in runs]
     out += markdown_table(['learning run', 'learner', 'trials', 'machine time', 'wall time']
                           + [f'`{k}`' for k in extra], rows) + ['']
     out += ["Machine time is the emulated worktable's motion time (what the learning would "
@@ -451,7 +278,7 @@ def _learning(results: Mapping) -> list:
                          f'{min(durs):.1f} - {max(durs):.1f}' if durs else DASH,
                          str(len(amps)),
                          f'{min(amps):.3f} - {max(amps):.3f}' if amps else DASH,
-                         _num(amp.get('smoothing')), str(amp.get('input_scale', DASH))])
+                         num(amp.get('smoothing')), str(amp.get('input_scale', DASH))])
         out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
                 f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
                 '`learned_functions.png`:', '']
@@ -490,7 +317,7 @@ def _time_varying(results: Mapping) -> list:
     present = [k for k in keys if any(isinstance(tv.get(p), Mapping) and k in tv[p]
                                       for p, _ in phases)]
     if present:
-        rows = [[_key_name(k)] + [_um((tv.get(p) or {}).get(k)) for p, _ in phases]
+        rows = [[_key_name(k)] + [um((tv.get(p) or {}).get(k)) for p, _ in phases]
                 for k in present]
         out += markdown_table(['value (µm)'] + [t for _, t in phases], rows) + ['']
     step = tv.get('step') or {}
@@ -503,12 +330,12 @@ def _time_varying(results: Mapping) -> list:
                  + ('' if given else ' (not in the results: the core default)'))
     det = tv.get('detected_after_reversals')
     lines.append('learning necessary detected after '
-                 + (f'{_num(det, 6)} reversals after the step' if det is not None
+                 + (f'{num(det, 6)} reversals after the step' if det is not None
                     else '— (not detected or not recorded)'))
     relearn, first = fig.number(tv.get('relearn_trials')), fig.number(tv.get('first_trials'))
     share = 100.0 * relearn / first if math.isfinite(relearn) and first > 0 else math.nan
-    lines.append(f'relearning: {_num(relearn, 6)} trials against {_num(first, 6)} in the first '
-                 f'learning ({_pct(share)})')
+    lines.append(f'relearning: {num(relearn, 6)} trials against {num(first, 6)} in the first '
+                 f'learning ({pct(share)})')
     lines.append(f"relearning machine time {_duration(tv.get('relearn_machine_time_s'))}, "
                  f"wall time {_duration(tv.get('relearn_wall_time_s'))}")
     if tv.get('functions_after_relearning'):
@@ -579,8 +406,8 @@ def _reconstructions(results: Mapping) -> list:
 def render_markdown(results: Mapping, files: Mapping | None = None,
                     notes: list | None = None) -> str:
     missing = [s for s in SECTIONS if not results.get(s)]
-    lines = (_header(results, missing) + _x_circle(results) + _y_circle(results)
-             + _s_curves(results) + _comparison_section(results) + _learning(results)
+    lines = (_header(results, missing) + x_circle_section(results) + y_circle_section(results)
+             + s_curve_section(results) + _comparison_section(results) + _learning(results)
              + _time_varying(results)
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
