@@ -10,13 +10,14 @@ import math
 from cnc_friction.core.compensation import PulseFunctions
 from cnc_friction.core.params import check_value, specs
 from cnc_friction.core.plant import Worktable, WorktableParams
+from cnc_friction.core.resampling import from_points
 from cnc_friction.core.runner import MachineConfig
 from cnc_friction.core.safety import (ControlledStop, CURRENT_SATURATION, EMERGENCY_STOP,
                                       FaultMonitor, FEEDBACK_NOT_FINITE, FOLLOWING_ERROR,
                                       SafetyParams, STALE_FEEDBACK)
 from cnc_friction.core.servo import ServoController
-from cnc_friction.core.trajectory import (circle, from_points, mm_min_to_m_s, MotionProgram,
-                                          s_curve, sinusoid)
+from cnc_friction.core.trajectory import (circle, mm_min_to_m_s, MotionProgram, s_curve,
+                                          sinusoid)
 from cnc_friction.core.validation import MotionLimits, validate_points, validate_program
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -3,6 +3,7 @@ import math
 
 from cnc_friction.core import trajectory as tr
 from cnc_friction.core.record import AXES
+from cnc_friction.core.resampling import from_points
 from cnc_friction.core.reversal import find_reversals
 import numpy as np
 import pytest
@@ -387,18 +388,18 @@ def test_sinusoid_refusals():
 
 def test_from_points_exact_on_servo_grid():
     src = tr.circle(R_M, tr.mm_min_to_m_s(1000.0))
-    out = tr.from_points(src.time_s, src.position_m, src.velocity_m_s, src.acceleration_m_s2)
+    out = from_points(src.time_s, src.position_m, src.velocity_m_s, src.acceleration_m_s2)
     for name in ('time_s', 'position_m', 'velocity_m_s', 'acceleration_m_s2'):
         assert getattr(out, name).tobytes() == getattr(src, name).tobytes(), name
     # Lists (as unpacked from a message) work the same.
-    out2 = tr.from_points(src.time_s.tolist(), src.position_m.tolist(),
-                          src.velocity_m_s.tolist(), src.acceleration_m_s2.tolist())
+    out2 = from_points(src.time_s.tolist(), src.position_m.tolist(),
+                       src.velocity_m_s.tolist(), src.acceleration_m_s2.tolist())
     assert out2.position_m.tobytes() == src.position_m.tobytes()
 
 
 def test_from_points_positions_only_on_grid_central_differences():
     src = tr.circle(R_M, tr.mm_min_to_m_s(2000.0))
-    out = tr.from_points(src.time_s, src.position_m)
+    out = from_points(src.time_s, src.position_m)
     assert out.position_m.tobytes() == src.position_m.tobytes()
     p = src.position_m
     np.testing.assert_array_equal(out.velocity_m_s[1:-1], (p[2:] - p[:-2]) / (2 * TS))
@@ -412,7 +413,7 @@ def test_from_points_positions_only_on_grid_central_differences():
 def test_from_points_nanosecond_times_on_grid_are_exact():
     src = tr.sinusoid(0.02)
     t_ns = np.arange(len(src)) * 1_000_000
-    out = tr.from_points(t_ns * 1e-9, src.position_m, src.velocity_m_s, src.acceleration_m_s2)
+    out = from_points(t_ns * 1e-9, src.position_m, src.velocity_m_s, src.acceleration_m_s2)
     assert out.position_m.tobytes() == src.position_m.tobytes()
     assert out.velocity_m_s.tobytes() == src.velocity_m_s.tobytes()
 
@@ -429,8 +430,8 @@ def test_from_points_quintic_hermite_exact_on_a_quintic():
     t_pts = np.array([0.0, 0.1373, 0.4, 0.7777, 1.0005])
     px, vx, ax = _poly(cx, t_pts)
     py, vy, ay = _poly(cy, t_pts)
-    out = tr.from_points(t_pts, np.column_stack((px, py)), np.column_stack((vx, vy)),
-                         np.column_stack((ax, ay)))
+    out = from_points(t_pts, np.column_stack((px, py)), np.column_stack((vx, vy)),
+                      np.column_stack((ax, ay)))
     assert out.metadata['interpolation'] == 'quintic_hermite'
     assert out.time_s[-1] >= t_pts[-1] and out.time_s[-1] - t_pts[-1] < TS
     inside = out.time_s <= t_pts[-1]
@@ -446,7 +447,7 @@ def test_from_points_cubic_hermite_exact_on_a_cubic():
     c = [0.003, 0.01, -0.04, 0.02]
     t_pts = np.array([0.0, 0.25, 0.3101, 0.9])
     p, v, _ = _poly(c, t_pts)
-    out = tr.from_points(t_pts, np.column_stack((p, -p)), np.column_stack((v, -v)))
+    out = from_points(t_pts, np.column_stack((p, -p)), np.column_stack((v, -v)))
     assert out.metadata['interpolation'] == 'cubic_hermite'
     inside = out.time_s <= t_pts[-1]
     pe, ve, ae = _poly(c, out.time_s[inside])
@@ -459,7 +460,7 @@ def test_from_points_cubic_hermite_exact_on_a_cubic():
 def test_from_points_spline_through_sparse_points():
     t_pts = np.arange(0, 11) * 0.01          # every 10th servo sample
     pos = np.column_stack((np.sin(t_pts * 20) * 1e-3, t_pts ** 2))
-    out = tr.from_points(t_pts, pos)
+    out = from_points(t_pts, pos)
     assert out.metadata['interpolation'] == 'cubic_spline'
     assert len(out) == 101
     # Samples on the points take the points' positions exactly.
@@ -477,7 +478,7 @@ def test_from_points_spline_through_sparse_points():
 
 
 def test_from_points_two_points():
-    out = tr.from_points([0.0, 0.0105], [[0.0, 0.0], [1e-3, -1e-3]])
+    out = from_points([0.0, 0.0105], [[0.0, 0.0], [1e-3, -1e-3]])
     assert len(out) == 12 and out.time_s[-1] == pytest.approx(0.011)
     np.testing.assert_array_equal(out.position_m[-1], [1e-3, -1e-3])   # held past the end
 
@@ -497,7 +498,7 @@ def test_from_points_two_points():
 ])
 def test_from_points_refusals(args, reason):
     with pytest.raises(ValueError, match=reason):
-        tr.from_points(*args)
+        from_points(*args)
 
 
 def test_generators_are_deterministic():
