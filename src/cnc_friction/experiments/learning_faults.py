@@ -158,7 +158,7 @@ def _follow_checkpoint(path: str, told: list, stop: threading.Event) -> None:
 def learning_through_killed_processes(work_dir: str, domain_id: int | None = None,
                                       kill_delays_s: tuple = (0.0, 0.0, 0.0)) -> dict:
     """
-    Run the four nodes as processes (scripts/*) and kill them one at a time mid-learning.
+    Run the four nodes as processes (console scripts) and kill them one at a time mid-learning.
 
     SIGKILL to the supervisor mid-learning and a new one resumes; then SIGKILL to the
     plant: the learning stops with a clear state, a new plant, ~/reset_fault, and it
