@@ -37,6 +37,7 @@ from .learning_faults import (learning_emergency_stop, learning_fault_in_a_trial
 from .refusals import run_refusals
 from .reliability_report import render
 from .soak import run_soak
+from ..core.friction import LuGreParams
 from ..testing import TappedGraph
 
 
@@ -51,12 +52,18 @@ def run_faults() -> list[dict]:
     m = TappedGraph()
     try:
         rows.append(guarded('emergency stop', fault_emergency_stop, m))
+        # The injections of test/test_reliability.py (INJECTIONS): 50 um, since at 25 um the
+        # controlled stop braking against 300 N trips the limit again; the friction restored
+        # to the plant's defaults (a stale value makes every later record differ from the
+        # core's); 0.05 A, below the 16.5 N Coulomb friction.
+        friction = LuGreParams()
         rows.append(guarded('friction jump', fault_following_error, m, 'friction jump',
-                            {'safety.following_error_limit_m': 25e-6},
+                            {'safety.following_error_limit_m': 50e-6},
                             {'x.friction.coulomb_N': 300.0, 'x.friction.static_N': 300.0},
-                            {'x.friction.coulomb_N': 33.0, 'x.friction.static_N': 43.0}))
+                            {'x.friction.coulomb_N': friction.coulomb_N,
+                             'x.friction.static_N': friction.static_N}))
         rows.append(guarded('amplifier current drop', fault_following_error, m,
-                            'amplifier current drop', {}, {'x.peak_current_A': 0.1},
+                            'amplifier current drop', {}, {'x.peak_current_A': 0.05},
                             {'x.peak_current_A': 20.0}))
         rows.append(guarded('plant reset during a motion', fault_plant_reset, m))
         rows.append(guarded('service burst', fault_service_burst, m))
