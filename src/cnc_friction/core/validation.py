@@ -5,7 +5,7 @@ Two checks, both returning a list of reasons (empty = acceptable) and never rais
 data, so a node can answer a refusal instead of crashing:
 
 * :func:`validate_points` - the raw content of a JointTrajectory, before
-  :func:`trajectory.from_points` interpolates it (names, lengths, NaN/inf, times);
+  :func:`resampling.from_points` interpolates it (names, lengths, NaN/inf, times);
 * :func:`validate_program` - an interpolated :class:`MotionProgram` against the machine's
   :class:`MotionLimits` (stroke, velocity, acceleration, start point, rest at both ends).
 
