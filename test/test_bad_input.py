@@ -25,7 +25,7 @@ from cnc_friction.experiments.reliability import (base_program,  # noqa: E402
                                                   corrupt_trajectory, MotionTap,
                                                   plant_state, PROGRAM_CORRUPTIONS,
                                                   records_equal, STROKE_M)
-from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES  # noqa: E402
+from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES, stamps  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_supervisor import learning_parameter_values  # noqa: E402
 from hypothesis import assume, given, HealthCheck, settings  # noqa: E402
@@ -247,11 +247,11 @@ def test_malformed_feedback_and_commands_are_ignored(machine):
     for names, values in ((['x', 'z'], [1.0, 2.0]), (['x'], [1.0]), (['x', 'y'], [1.0]),
                           (['x', 'y'], [1.0, 2.0, 3.0]), ([], [])):
         msg = JointState(name=names)
-        msg.header.stamp = messages.ns_to_time(stamp)
+        msg.header.stamp = stamps.ns_to_time(stamp)
         msg.effort = values
         pub_cmd.publish(msg)
         fb = JointState(name=names, position=values, velocity=values)
-        fb.header.stamp = messages.ns_to_time(stamp + 10**9)
+        fb.header.stamp = stamps.ns_to_time(stamp + 10**9)
         pub_fb.publish(fb)
     client.spin_until(lambda: False, 0.2)
     assert plant_state(graph.plant) == before

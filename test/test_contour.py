@@ -1,7 +1,7 @@
 """The contour rule (core.contour): one choice for the core runner and the monitor node."""
 from cnc_friction.core import trajectory
 from cnc_friction.core.contour import contour_label, contour_of
-from cnc_friction.nodes import messages
+from cnc_friction.nodes import programs
 
 
 def test_each_motion_gets_its_contour():
@@ -20,4 +20,4 @@ def test_each_motion_gets_its_contour():
 
 def test_the_descriptor_that_travels_gives_the_programs_contour():
     circle = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
-    assert contour_of(messages.program_info(circle, 'm1')) == contour_of(circle.metadata)
+    assert contour_of(programs.program_info(circle, 'm1')) == contour_of(circle.metadata)

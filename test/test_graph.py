@@ -22,12 +22,14 @@ from cnc_friction.core.compensation import CompensationParams, PulseFunctions  #
 from cnc_friction.core.controller import ControllerParams  # noqa: E402
 from cnc_friction.core.learning import LearningSettings  # noqa: E402
 from cnc_friction.core.plant import WorktableParams  # noqa: E402
+from cnc_friction.core.record_assembly import RecordAssembler, SAMPLE_COLUMNS  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import SafetyParams  # noqa: E402
 from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
-from cnc_friction.nodes import messages  # noqa: E402
+from cnc_friction.nodes import messages, programs, tables  # noqa: E402
+from cnc_friction.nodes.diagnostics import read_axis_status  # noqa: E402
 from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
                                       GraphClient, NODE_CLASSES, running_graph)
 from cnc_friction.nodes.slave_controller import (controller_parameter_name,  # noqa: E402
@@ -112,7 +114,7 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     reversal = [s for s in statuses if s.name.endswith('x axis reversal')]
     motion = [s for s in statuses if s.name.endswith('x axis motion')]
     assert len(reversal) == 4 * 2 and len(motion) == 4
-    values = messages.read_axis_status(reversal[0])
+    values = read_axis_status(reversal[0])
     first_none = core_result(CIRCLE)[1]['x_per_reversal'][0]
     assert reversal[0].hardware_id == 'x'
     assert values['J (um)'] == pytest.approx(first_none['J_um'], rel=1e-5)
@@ -266,7 +268,7 @@ def test_slave_refuses_bad_programs(machine):
     client.reset_plant(CIRCLE.start_position_m)
 
     def program(motion_id, **changes):
-        msg = messages.program_to_trajectory(CIRCLE, {'name': 'bad', 'motion_id': motion_id})
+        msg = programs.program_to_trajectory(CIRCLE, {'name': 'bad', 'motion_id': motion_id})
         for key, value in changes.items():
             value(msg)
         return msg
@@ -290,9 +292,9 @@ def test_slave_refuses_bad_programs(machine):
         'backwards': (program('backwards', a=backwards), 'increase strictly'),
         'names': (program('names', a=names), 'joint names'),
         'empty': (program('empty', a=empty), 'no points'),
-        'far': (messages.program_to_trajectory(far, {'name': 'far', 'motion_id': 'far'}),
+        'far': (programs.program_to_trajectory(far, {'name': 'far', 'motion_id': 'far'}),
                 'the machine is at'),
-        'outside': (messages.program_to_trajectory(outside, {'name': 'o', 'motion_id': 'outside'}),
+        'outside': (programs.program_to_trajectory(outside, {'name': 'o', 'motion_id': 'outside'}),
                     'stroke'),
     }
     for motion_id, (msg, reason) in cases.items():
@@ -307,7 +309,7 @@ def test_slave_refuses_bad_programs(machine):
     assert_same_indicators(ind, core_result(CIRCLE)[1])
     # An empty trajectory cancels a running motion; the samples so far still arrive.
     client.reset_plant(CIRCLE.start_position_m)
-    pub.publish(messages.program_to_trajectory(CIRCLE, {'name': 'c', 'motion_id': 'cancel'}))
+    pub.publish(programs.program_to_trajectory(CIRCLE, {'name': 'c', 'motion_id': 'cancel'}))
     assert client.spin_until(lambda: states.get('cancel', {}).get('samples_done', 0) > 0 or
                              states.get('cancel', {}).get('state') == 'EXECUTING', 5.0)
     client.cancel_motion()
@@ -322,7 +324,7 @@ def test_emergency_stop_aborts_and_the_fault_resets(machine):
                                        PROGRAM_QOS)
     client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
     stamp = client.reset_plant(long_circle.start_position_m)
-    pub.publish(messages.program_to_trajectory(
+    pub.publish(programs.program_to_trajectory(
         long_circle, {'name': 'long', 'motion_id': 'estop', 'reset': True}, stamp))
     slave = lambda: client.state(0.0).get('slave_controller', {})  # noqa: E731
     assert client.spin_until(lambda: slave().get('motion_id') == 'estop', 5.0)
@@ -349,7 +351,7 @@ def test_real_time_stale_feedback_is_a_fault(context):
                                            PROGRAM_QOS)
         client.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
         client.reset_plant(program.start_position_m)
-        pub.publish(messages.program_to_trajectory(program, {'name': 's', 'motion_id': 'stale'}))
+        pub.publish(programs.program_to_trajectory(program, {'name': 's', 'motion_id': 'stale'}))
         slave = lambda: client.state(0.0).get('slave_controller', {})  # noqa: E731
         assert client.spin_until(lambda: slave().get('motion_id') == 'stale', 5.0)
         client.spin_until(lambda: False, 0.2)
@@ -364,7 +366,7 @@ def test_real_time_stale_feedback_is_a_fault(context):
 
 
 def test_record_assembler_takes_messages_in_any_order():
-    ncol = len(messages.SAMPLE_COLUMNS)
+    ncol = len(SAMPLE_COLUMNS)
 
     def rows(lo, hi, motion=0.0):
         out = np.zeros((hi - lo, ncol))
@@ -376,7 +378,7 @@ def test_record_assembler_takes_messages_in_any_order():
         return {'state': kind, 'motion_id': mid, 'program': mid, 'samples_done': done,
                 'samples_total': total, 'reversals': reversals, 'sample_period_s': 1e-3}
 
-    asm = messages.RecordAssembler()
+    asm = RecordAssembler()
     assert asm.add_state(state('EXECUTING', 'a', 0)) is None
     assert asm.add_samples(rows(0, 6)) is None
     rev = np.array([[3, 0, 1, 0.05, 0.0, 0.0]])
@@ -402,7 +404,7 @@ def test_record_assembler_takes_messages_in_any_order():
 def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next():
     # A slave killed just after it started motion "a": its first blocks reached the reader
     # before (or without) the EXECUTING state; a new slave then runs "b" from sample 0.
-    ncol = len(messages.SAMPLE_COLUMNS)
+    ncol = len(SAMPLE_COLUMNS)
 
     def rows(lo, hi, value):
         out = np.full((hi - lo, ncol), value)
@@ -413,7 +415,7 @@ def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next
         return {'state': kind, 'motion_id': mid, 'program': mid, 'samples_done': done,
                 'samples_total': 10, 'reversals': 1, 'sample_period_s': 1e-3}
 
-    asm = messages.RecordAssembler()
+    asm = RecordAssembler()
     assert asm.add_samples(rows(0, 4, 1.0), 'a') is None
     assert asm.add_reversals(np.array([[2, 0, 1, 0.05, 0.0, 0.0]]), 'a') is None
     # b's first block overtakes b's EXECUTING state, as blocks may.
@@ -433,8 +435,8 @@ def test_record_assembler_keeps_the_blocks_of_a_motion_cut_short_out_of_the_next
 
 def test_messages_round_trip():
     # Joints in either order, every sample bit for bit.
-    msg = messages.program_to_trajectory(CIRCLE, messages.program_info(CIRCLE, 'm1'), 12345)
-    program, info = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
+    msg = programs.program_to_trajectory(CIRCLE, programs.program_info(CIRCLE, 'm1'), 12345)
+    program, info = programs.trajectory_to_program(msg, CIRCLE.sample_period_s)
     assert info['motion_id'] == 'm1' and info['radius_m'] == CIRCLE.metadata['radius_m']
     assert tuple(info['center_m']) == CIRCLE.metadata['center_m']
     for name in ('position_m', 'velocity_m_s', 'acceleration_m_s2'):
@@ -444,27 +446,27 @@ def test_messages_round_trip():
         pt.positions = [pt.positions[1], pt.positions[0]]
         pt.velocities = [pt.velocities[1], pt.velocities[0]]
         pt.accelerations = [pt.accelerations[1], pt.accelerations[0]]
-    swapped, _ = messages.trajectory_to_program(msg, CIRCLE.sample_period_s)
+    swapped, _ = programs.trajectory_to_program(msg, CIRCLE.sample_period_s)
     assert np.array_equal(swapped.position_m, CIRCLE.position_m)
     # Sparse points are resampled by the core.
-    sparse = messages.program_to_trajectory(CIRCLE, {'name': 's'})
+    sparse = programs.program_to_trajectory(CIRCLE, {'name': 's'})
     sparse.points = sparse.points[::50] + [sparse.points[-1]]
-    resampled, info = messages.trajectory_to_program(sparse, CIRCLE.sample_period_s)
+    resampled, info = programs.trajectory_to_program(sparse, CIRCLE.sample_period_s)
     assert info['name'] == 's' and abs(len(resampled) - len(CIRCLE)) <= 1
     # Tables are read by column name, whatever the order.
-    rows = np.arange(2 * len(messages.SAMPLE_COLUMNS), dtype=float).reshape(2, -1)
-    block = messages.samples_block(rows)
-    assert block.layout.dim[0].label == 'samples' and messages.block_motion_id(block) == ''
-    named = messages.samples_block(rows, 'host-1/x')
+    rows = np.arange(2 * len(SAMPLE_COLUMNS), dtype=float).reshape(2, -1)
+    block = tables.samples_block(rows)
+    assert block.layout.dim[0].label == 'samples' and tables.block_motion_id(block) == ''
+    named = tables.samples_block(rows, 'host-1/x')
     assert named.layout.dim[0].label == 'samples/host-1/x'
-    assert messages.block_motion_id(named) == 'host-1/x'
-    assert np.array_equal(messages.read_samples_block(named), rows)
-    assert block.layout.dim[1].label.split(',') == list(messages.SAMPLE_COLUMNS)
+    assert tables.block_motion_id(named) == 'host-1/x'
+    assert np.array_equal(tables.read_samples_block(named), rows)
+    assert block.layout.dim[1].label.split(',') == list(SAMPLE_COLUMNS)
     names = block.layout.dim[1].label.split(',')
     order = list(reversed(range(len(names))))
     block.layout.dim[1].label = ','.join(names[i] for i in order)
     block.data = rows[:, order].ravel().tolist()
-    assert np.array_equal(messages.read_samples_block(block), rows)
+    assert np.array_equal(tables.read_samples_block(block), rows)
     # JSON: strict (NaN as null) and back.
     text = messages.to_json({'a': math.nan, 'b': [1.0, math.inf], 'c': 0.1})
     assert 'NaN' not in text

@@ -14,7 +14,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from cnc_friction.core import trajectory, validation  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import LOCK_STEP_QOS, messages, PROGRAM_QOS  # noqa: E402
+from cnc_friction.nodes import cdr, LOCK_STEP_QOS, PROGRAM_QOS, programs, stamps  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -32,21 +32,21 @@ STAMPS = [0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234, (2 ** 31 - 1) * 
 
 def test_lock_step_bytes_are_the_messages_rclpy_writes_and_reads():
     for stamp, (a, b, c, d) in zip(STAMPS * 4, itertools.permutations(VALUES, 4)):
-        fb = deserialize_message(messages.feedback_cdr(stamp, a, b, c, d), JointState)
+        fb = deserialize_message(cdr.feedback_cdr(stamp, a, b, c, d), JointState)
         assert list(fb.name) == ['x', 'y'] and fb.header.frame_id == ''
-        assert messages.time_to_ns(fb.header.stamp) == stamp
+        assert stamps.time_to_ns(fb.header.stamp) == stamp
         assert list(fb.position) == [a, c] and list(fb.velocity) == [b, d]
         assert len(fb.effort) == 0
-        assert messages.read_feedback_cdr(serialize_message(fb)) == (stamp, (a, b, c, d))
-        assert messages.read_feedback_cdr(messages.feedback_cdr(stamp, a, b, c, d)) == \
+        assert cdr.read_feedback_cdr(serialize_message(fb)) == (stamp, (a, b, c, d))
+        assert cdr.read_feedback_cdr(cdr.feedback_cdr(stamp, a, b, c, d)) == \
             (stamp, (a, b, c, d))
-        cmd = deserialize_message(messages.command_cdr(stamp, a, b), JointState)
+        cmd = deserialize_message(cdr.command_cdr(stamp, a, b), JointState)
         assert list(cmd.name) == ['x', 'y'] and list(cmd.effort) == [a, b]
         assert len(cmd.position) == 0 and len(cmd.velocity) == 0
-        assert messages.read_command_cdr(serialize_message(cmd)) == (stamp, (a, b))
-        assert messages.read_command_cdr(messages.command_cdr(stamp, a, b)) == (stamp, (a, b))
-        clock = deserialize_message(messages.clock_cdr(stamp), Clock)
-        assert messages.time_to_ns(clock.clock) == stamp
+        assert cdr.read_command_cdr(serialize_message(cmd)) == (stamp, (a, b))
+        assert cdr.read_command_cdr(cdr.command_cdr(stamp, a, b)) == (stamp, (a, b))
+        clock = deserialize_message(cdr.clock_cdr(stamp), Clock)
+        assert stamps.time_to_ns(clock.clock) == stamp
 
 
 def test_other_joint_states_are_read_through_rclpy_or_refused():
@@ -55,12 +55,12 @@ def test_other_joint_states_are_read_through_rclpy_or_refused():
     msg.header.frame_id = 'table'
     msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 7
     data = serialize_message(msg)
-    assert messages.read_feedback_cdr(data) == (3_000_000_007, (2.0, 4.0, 1.0, 3.0))
-    assert messages.read_command_cdr(data) == (3_000_000_007, (6.0, 5.0))
+    assert cdr.read_feedback_cdr(data) == (3_000_000_007, (2.0, 4.0, 1.0, 3.0))
+    assert cdr.read_command_cdr(data) == (3_000_000_007, (6.0, 5.0))
     for bad in (b'', b'\x00\x01\x00\x00' + b'\xff' * 80, serialize_message(JointState()),
                 serialize_message(JointState(name=['x', 'z'], position=[1.0, 2.0],
                                              velocity=[1.0, 2.0], effort=[1.0, 2.0]))):
-        for read in (messages.read_feedback_cdr, messages.read_command_cdr):
+        for read in (cdr.read_feedback_cdr, cdr.read_command_cdr):
             with pytest.raises(ValueError):
                 read(bad)
 
@@ -80,23 +80,23 @@ def _same_points(a, b):
 
 @pytest.mark.parametrize('pad', range(8))   # frame_id lengths: both point alignments
 def test_program_bytes_are_the_program_message(pad):
-    info = dict(messages.program_info(CIRCLE, 'm' + 'é' * (pad % 3)), pad='x' * pad)
+    info = dict(programs.program_info(CIRCLE, 'm' + 'é' * (pad % 3)), pad='x' * pad)
     stamp = 1_000_000_000 * pad + 12345
-    ref = messages.program_to_trajectory(CIRCLE, info, stamp)
-    data = messages.program_to_trajectory_cdr(CIRCLE, info, stamp)
+    ref = programs.program_to_trajectory(CIRCLE, info, stamp)
+    data = cdr.program_to_trajectory_cdr(CIRCLE, info, stamp)
     msg = deserialize_message(data, JointTrajectory)
     assert msg.header.frame_id == ref.header.frame_id
     assert msg.header.stamp == ref.header.stamp and list(msg.joint_names) == ['x', 'y']
     assert len(msg.points) == len(ref.points) == len(CIRCLE)
     for p, q in zip(msg.points, ref.points):
         assert p == q
-    content = messages.read_trajectory_cdr(data)
+    content = cdr.read_trajectory_cdr(data)
     assert content.stamp_ns == stamp and content.point_count == len(CIRCLE)
-    _same_points(content.points(), messages.read_trajectory_points(ref))
-    _same_points(messages.read_trajectory_cdr(serialize_message(ref)).points(),
-                 messages.read_trajectory_points(ref))
-    program, got = messages.trajectory_to_program(content, CIRCLE.sample_period_s)
-    expected, want = messages.trajectory_to_program(ref, CIRCLE.sample_period_s)
+    _same_points(content.points(), programs.read_trajectory_points(ref))
+    _same_points(cdr.read_trajectory_cdr(serialize_message(ref)).points(),
+                 programs.read_trajectory_points(ref))
+    program, got = programs.trajectory_to_program(content, CIRCLE.sample_period_s)
+    expected, want = programs.trajectory_to_program(ref, CIRCLE.sample_period_s)
     assert got == want
     for name in ('time_s', 'position_m', 'velocity_m_s', 'acceleration_m_s2'):
         assert np.array_equal(getattr(program, name), getattr(expected, name)), name
@@ -132,13 +132,13 @@ OTHER_PROGRAMS = {
 @pytest.mark.parametrize('case', sorted(OTHER_PROGRAMS))
 def test_other_programs_read_as_rclpy_reads_them(case):
     msg = OTHER_PROGRAMS[case]
-    content = messages.read_trajectory_cdr(serialize_message(msg))
-    _same_points(content.points(), messages.read_trajectory_points(msg))
+    content = cdr.read_trajectory_cdr(serialize_message(msg))
+    _same_points(content.points(), programs.read_trajectory_points(msg))
     assert content.point_count == len(msg.points)
 
     def outcome(m):
         try:
-            return messages.trajectory_to_program(m, CIRCLE.sample_period_s)[0].position_m
+            return programs.trajectory_to_program(m, CIRCLE.sample_period_s)[0].position_m
         except ValueError as exc:
             return str(exc)
 
@@ -147,10 +147,10 @@ def test_other_programs_read_as_rclpy_reads_them(case):
 
 
 def test_bad_program_bytes_are_refused():
-    good = messages.program_to_trajectory_cdr(CIRCLE, {'name': 'c'})
+    good = cdr.program_to_trajectory_cdr(CIRCLE, {'name': 'c'})
     for bad in (b'', b'\x00\x01\x00\x00' + b'\xff' * 64, good[:-9], good[:100]):
         with pytest.raises(ValueError):
-            messages.read_trajectory_cdr(bad)
+            cdr.read_trajectory_cdr(bad)
 
 
 def test_point_arrays_are_validated_as_point_lists():

@@ -103,9 +103,12 @@ class LiveView:
         from std_msgs.msg import Float64MultiArray, String
 
         from .. import nodes
-        from ..nodes import messages
+        from ..core.record_assembly import SAMPLE_COLUMNS
+        from ..nodes import messages, tables
 
         self._messages = messages
+        self._tables = tables
+        self._sample_columns = SAMPLE_COLUMNS
         self.every = every
         self.reference_um = polar_reference_um
         self._info: dict[str, dict] = {}       # motion id -> program info and Ts
@@ -183,14 +186,14 @@ class LiveView:
 
     def _on_samples(self, msg) -> None:
         try:
-            rows = self._messages.read_samples_block(msg)
+            rows = self._tables.read_samples_block(msg)
         except ValueError:
             return
-        motion_id = self._messages.block_motion_id(msg)
+        motion_id = self._tables.block_motion_id(msg)
         info = self._info.get(motion_id, {'contour': None, 'ts': 1e-3})
         ts = info['ts']
         ts_ns = int(round(ts * 1e9))
-        cols = {c: i for i, c in enumerate(self._messages.SAMPLE_COLUMNS)}
+        cols = {c: i for i, c in enumerate(self._sample_columns)}
         x_ch, y_ch = self.channels['/x/servo'], self.channels['/y/servo']
         for row in rows:
             k = int(row[0])

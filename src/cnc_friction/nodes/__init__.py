@@ -8,8 +8,10 @@ ROS 2 nodes of the emulated open CNC: thin wrappers around the core.
   ``indicators``) on ``/diagnostics``.
 
 This module holds what the nodes share: node names, QoS profiles, the executor and the
-Jazzy ``main`` pattern. Message layouts live in ``messages.py`` only; parameter handling in
-``ros_params.py``; bring-up and a synchronous client in ``graph.py``.
+Jazzy ``main`` pattern. Message layouts live in ``messages.py`` (feedback, commands, JSON
+states), ``programs.py``, ``tables.py`` and ``diagnostics.py``, their serialized forms in
+``cdr.py``; parameter handling in ``ros_params.py``; bring-up and a synchronous client in
+``graph.py``.
 """
 
 from __future__ import annotations

@@ -22,9 +22,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import cdr, messages, programs, stamps
 from . import (LATCHED_READER_QOS, make_executor, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS,
                PROGRAM_RESEND_S, SLAVE, SUPERVISOR)
-from . import messages
 from .bring_up import _context, Graph
 from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
 from .record_stream import RecordStream
@@ -33,6 +33,7 @@ from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
 from ..core.persistence import load_learned, PersistenceError
 from ..core.record import ServoRecord
+from ..core.record_assembly import MotionAssembly
 from ..core.strict_json import null_to_nan
 from ..core.trajectory import MotionProgram
 
@@ -65,7 +66,7 @@ class GraphClient:
         self._states: dict[str, dict] = {}
         self._slave_states: dict[str, dict] = {}      # motion id -> latest state
         self._indicators: dict[str, dict] = {}        # motion id -> monitor's indicators
-        self._records: dict[str, messages.MotionAssembly] = {}
+        self._records: dict[str, MotionAssembly] = {}
         self._stream = RecordStream(node, self._on_slave_state, self._collect)
         node.create_subscription(String, f'{MONITOR}/indicators', self._on_indicators,
                                  LATCHED_READER_QOS)
@@ -300,13 +301,13 @@ class GraphClient:
         if reset:
             stamp_ns = self.reset_plant(program.start_position_m, min(10.0, left()))
         motion_id = f'{self.node.get_name()}-{next(self._ids)}'
-        info = messages.program_info(program, motion_id)
+        info = programs.program_info(program, motion_id)
         # The slave clears its controller states too, as the core runner does after a reset.
         info['reset'] = bool(reset)
         if contour is not None:
             info['contour'] = contour
         # Serialized: as a message object the program costs more than the motion.
-        self.send_program(messages.program_to_trajectory_cdr(program, info, stamp_ns),
+        self.send_program(cdr.program_to_trajectory_cdr(program, info, stamp_ns),
                           motion_id, min(10.0, left()))
 
         def final() -> bool:
@@ -354,7 +355,7 @@ class GraphClient:
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""
-        self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
+        self._pub_program.publish(JointTrajectory(joint_names=stamps.JOINT_NAMES))
         self.spin_until(lambda: False, 0.05)
 
     # -- supervisor -------------------------------------------------------------------------------

@@ -35,9 +35,9 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import diagnostics, messages
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
                run_node, SLAVE, STREAM_QOS, SUPERVISOR)
-from . import messages
 from .kept_functions import default_functions_file, HOME_ENV, KeptFunctionsFile  # noqa: F401
 from .learning_run import (_Learning, learning_parameter_values, LEARNING_PREFIX,  # noqa: F401
                            LearningRuns)
@@ -260,10 +260,10 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         values += [(f'last J {a} (um)', v) for a, v in sorted(s['last_J_um'].items())]
         values += [('functions file', s['functions_file']),
                    ('functions learned at', s['functions_learned_at'] or '')]
-        status = messages.node_status(f'{self._label}: learning',
-                                      self.get_fully_qualified_name(), level, message, values)
-        self._pub_diag.publish(messages.diagnostic_array([status],
-                                                         self.get_clock().now().to_msg()))
+        status = diagnostics.node_status(f'{self._label}: learning',
+                                         self.get_fully_qualified_name(), level, message, values)
+        self._pub_diag.publish(diagnostics.diagnostic_array([status],
+                                                            self.get_clock().now().to_msg()))
 
     def _on_slave_state(self, state: dict, completed) -> None:
         first = self._slave_state is None

@@ -16,7 +16,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import messages
+from . import messages, programs, stamps
 from . import MONITOR, PLANT, PROGRAM_RESEND_S, SLAVE
 from .messages import ABORTED, EXECUTING, SUCCEEDED
 from .ros_params import parameter
@@ -104,7 +104,7 @@ class MotionRunner:
         motion_id = f'{self.get_name()}-{self._session}-{self._counter}'
         task = task or 'motion'
         run = MotionRun(motion_id, label, program, on_done, task, reset, record, timeout_s)
-        run.info = messages.program_info(program, motion_id)
+        run.info = programs.program_info(program, motion_id)
         # Reset: the plant is put at rest below, so the slave starts afresh too; otherwise
         # integrators and reversal detectors carry over, as in the core's ServoLoop.
         run.info['reset'] = bool(reset)
@@ -124,7 +124,7 @@ class MotionRunner:
             run.phase = 'sending'
             # Stamp 0: the next sample the slave has not answered, where the last motion left
             # the machine (the core's ServoLoop.run without a reset).
-            run.message = messages.program_to_trajectory(program, run.info, 0)
+            run.message = programs.program_to_trajectory(program, run.info, 0)
             self._send_program()
         return None
 
@@ -178,7 +178,7 @@ class MotionRunner:
             return
         stamp_ns = messages.start_stamp_after_reset(response.message)
         run.phase = 'sending'
-        run.message = messages.program_to_trajectory(run.program, run.info, stamp_ns)
+        run.message = programs.program_to_trajectory(run.program, run.info, stamp_ns)
         self._send_program()
 
     def _send_program(self) -> None:
@@ -282,5 +282,5 @@ class MotionRunner:
                     else f'{MONITOR} indicators'}.get(run.phase, run.phase)
             if run.phase == 'executing':
                 # The motion may still run: stop it, so the next program is not refused.
-                self._pub_program.publish(JointTrajectory(joint_names=messages.JOINT_NAMES))
+                self._pub_program.publish(JointTrajectory(joint_names=stamps.JOINT_NAMES))
             self._end(ABORTED, None, f'timed out waiting for {what}')

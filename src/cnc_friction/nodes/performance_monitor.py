@@ -22,8 +22,8 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from . import diagnostics, messages
 from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
-from . import messages
 from . import run_node
 from .messages import SUCCEEDED
 from .record_stream import RecordStream
@@ -31,6 +31,7 @@ from .ros_params import NodeParameters
 from ..core import indicators as core_indicators
 from ..core.contour import contour_label, contour_of, window_bounds
 from ..core.learning import LearningSettings
+from ..core.record_assembly import MotionAssembly
 
 
 class PerformanceMonitor(Node):
@@ -123,7 +124,7 @@ class PerformanceMonitor(Node):
                 learned['monitoring_times_s'])
         return self.params['monitoring_time_s']
 
-    def _evaluate_windows(self, asm: messages.MotionAssembly) -> None:
+    def _evaluate_windows(self, asm: MotionAssembly) -> None:
         w = self.params['path_window_samples']
         contour, center, radius = contour_of(asm.info)
         for rev in asm.reversals():
@@ -157,15 +158,15 @@ class PerformanceMonitor(Node):
                                         if level == 'WARN' else ''))
         extra = {'reverse acceleration (mm/s^2)': rev.reverse_acceleration_m_s2 * 1e3,
                  'time (s)': rev.time_s, 'direction': rev.direction}
-        status = messages.axis_status(f'{self._label}: {rev.axis} axis reversal', rev.axis, row,
-                                      level, message, extra)
-        self._pub_diag.publish(messages.diagnostic_array([status],
-                                                         self.get_clock().now().to_msg()))
+        status = diagnostics.axis_status(f'{self._label}: {rev.axis} axis reversal', rev.axis, row,
+                                         level, message, extra)
+        self._pub_diag.publish(diagnostics.diagnostic_array([status],
+                                                            self.get_clock().now().to_msg()))
         self._pub_reversal.publish(messages.json_message(
             dict(row, motion_id=asm.motion_id, program=asm.name, axis=rev.axis, level=level)))
 
     # -- per motion ------------------------------------------------------------------------------
-    def _complete(self, asm: messages.MotionAssembly) -> None:
+    def _complete(self, asm: MotionAssembly) -> None:
         self._evaluated = set()   # every window of this motion is done
         if asm.final.get('state') != SUCCEEDED or asm.total == 0:
             self.get_logger().info(f"motion {asm.motion_id} {asm.final.get('state')}: "
@@ -202,11 +203,11 @@ class PerformanceMonitor(Node):
             message = (f'motion {asm.motion_id} ({asm.name}): {count} reversals, '
                        f"J = {values['J_um']:.3f} um" if count else
                        f'motion {asm.motion_id} ({asm.name}): no reversal of {axis}')
-            statuses.append(messages.axis_status(
+            statuses.append(diagnostics.axis_status(
                 f'{self._label}: {axis} axis motion', axis, values, level, message,
                 {'reversals': count}))
-        self._pub_diag.publish(messages.diagnostic_array(statuses,
-                                                         self.get_clock().now().to_msg()))
+        self._pub_diag.publish(diagnostics.diagnostic_array(statuses,
+                                                            self.get_clock().now().to_msg()))
 
     def _on_get_indicators(self, request, response):
         if self._last is None:

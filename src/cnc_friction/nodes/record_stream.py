@@ -14,7 +14,8 @@ from collections.abc import Callable
 from std_msgs.msg import Float64MultiArray, String
 
 from . import LATCHED_READER_QOS, SLAVE, STREAM_QOS
-from . import messages
+from . import messages, tables
+from ..core.record_assembly import RecordAssembler
 
 
 class RecordStream:
@@ -32,7 +33,7 @@ class RecordStream:
     def __init__(self, node, on_state: Callable[[dict, object], None] | None = None,
                  on_block: Callable[[object], None] | None = None,
                  wrap: Callable = lambda callback: callback, logger=None):
-        self.assembler = messages.RecordAssembler()
+        self.assembler = RecordAssembler()
         self._on_state_cb = on_state
         self._on_block_cb = on_block
         self._logger = logger
@@ -58,10 +59,10 @@ class RecordStream:
             self._on_state_cb(state, completed)
 
     def _on_samples(self, msg: Float64MultiArray) -> None:
-        self._table(msg, 'sample', messages.read_samples_block, self.assembler.add_samples)
+        self._table(msg, 'sample', tables.read_samples_block, self.assembler.add_samples)
 
     def _on_reversals(self, msg: Float64MultiArray) -> None:
-        self._table(msg, 'reversal', messages.read_reversals_block,
+        self._table(msg, 'reversal', tables.read_reversals_block,
                     self.assembler.add_reversals)
 
     def _table(self, msg, kind: str, read, add) -> None:
@@ -71,6 +72,6 @@ class RecordStream:
             if self._logger is not None:
                 self._logger.warn(f'ignored a {kind} block: {exc}', throttle_duration_sec=5.0)
             return
-        completed = add(rows, messages.block_motion_id(msg))
+        completed = add(rows, tables.block_motion_id(msg))
         if self._on_block_cb is not None:
             self._on_block_cb(completed)

@@ -31,9 +31,9 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from . import cdr, diagnostics, messages, programs, tables
 from . import (CLOCK_MODES, DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, run_node,
                SLAVE, STREAM_QOS)
-from . import messages
 from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
 from .ros_params import (declare_pulse_parameters, NodeParameters, pulse_channel_names,
                          pulse_functions_from_values)
@@ -121,7 +121,7 @@ class SlaveController(Node):
         self._motion = {'state': IDLE, 'motion_id': '', 'program': '', 'samples_done': 0,
                         'samples_total': 0, 'reversals': 0, 'reason': ''}
 
-        # Lock step publishes and takes serialized messages (messages.command_cdr, ...):
+        # Lock step publishes and takes serialized messages (cdr.command_cdr, ...):
         # message objects cost more than the servo step.
         self._pub_cmd = self.create_publisher(JointState, 'current_command', LOCK_STEP_QOS)
         self._pub_samples = self.create_publisher(Float64MultiArray, '~/servo_samples',
@@ -265,10 +265,10 @@ class SlaveController(Node):
                   ('fault sample index', fault.sample_index if fault else None),
                   ('clock mode', self.params['clock_mode']),
                   ('servo period (s)', self._ts)]
-        status = messages.node_status(self._diag_name, self.get_fully_qualified_name(), level,
-                                      message, values)
-        self._pub_diag.publish(messages.diagnostic_array([status],
-                                                         self.get_clock().now().to_msg()))
+        status = diagnostics.node_status(self._diag_name, self.get_fully_qualified_name(), level,
+                                         message, values)
+        self._pub_diag.publish(diagnostics.diagnostic_array([status],
+                                                            self.get_clock().now().to_msg()))
 
     def _on_parameters(self, changed: set) -> None:
         if any(n.startswith('pulse.') for n in changed):
@@ -296,11 +296,11 @@ class SlaveController(Node):
 
     def _on_trajectory(self, data: bytes) -> None:
         try:
-            msg = messages.read_trajectory_cdr(data)
+            msg = cdr.read_trajectory_cdr(data)
         except ValueError as exc:
             self.get_logger().warn(f'ignored a program: {exc}', throttle_duration_sec=5.0)
             return
-        info = messages.read_program_info(msg)
+        info = programs.read_program_info(msg)
         self._counter += 1
         if info.get('motion_id') and str(info['motion_id']) == self._motion['motion_id']:
             # A host's repeat of a program we have (it did not see our state yet).
@@ -319,7 +319,7 @@ class SlaveController(Node):
                                           f'{self.servo.fault.reason}); call ~/reset_fault')
             return
         try:
-            program, info = messages.trajectory_to_program(msg, self._ts)
+            program, info = programs.trajectory_to_program(msg, self._ts)
         except ValueError as exc:
             self._refuse(motion_id, info, str(exc))
             return
@@ -379,7 +379,7 @@ class SlaveController(Node):
     # -- the servo loop ------------------------------------------------------------------------
     def _on_feedback(self, data: bytes) -> None:
         try:
-            stamp, fb = messages.read_feedback_cdr(data)
+            stamp, fb = cdr.read_feedback_cdr(data)
         except ValueError as exc:
             self.get_logger().warn(f'ignored feedback: {exc}', throttle_duration_sec=5.0)
             return
@@ -387,7 +387,7 @@ class SlaveController(Node):
         if last is not None and stamp <= last[0]:
             if stamp == self._last_answered_ns and self.running and not self._waiting_start:
                 # The plant repeated a sample (heartbeat): the command may have been lost.
-                self._pub_cmd.publish(messages.command_cdr(stamp, *self._last_command))
+                self._pub_cmd.publish(cdr.command_cdr(stamp, *self._last_command))
                 return
             if stamp == last[0] or self.running:
                 return
@@ -417,7 +417,7 @@ class SlaveController(Node):
                     # rev = (index, new direction, reverse acceleration, amplitude, duration)
                     row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
                     self._pub_reversals.publish(
-                        messages.reversals_block(row, self._motion['motion_id']))
+                        tables.reversals_block(row, self._motion['motion_id']))
                     self._reversal_count += 1
         if servo.k - self._rows_sent >= self.params['block_size']:
             self._flush()
@@ -429,7 +429,7 @@ class SlaveController(Node):
             self._publish_state()
 
     def _send_command(self, stamp: int, ix: float, iy: float) -> None:
-        self._pub_cmd.publish(messages.command_cdr(stamp, ix, iy))
+        self._pub_cmd.publish(cdr.command_cdr(stamp, ix, iy))
         self._last_answered_ns = stamp
         self._last_command = (ix, iy)
 
@@ -474,8 +474,8 @@ class SlaveController(Node):
         size = self.params['block_size']
         while self._rows_sent < stop:
             end = min(stop, self._rows_sent + size)
-            self._pub_samples.publish(messages.samples_block(self._rows(self._rows_sent, end),
-                                                             self._motion['motion_id']))
+            self._pub_samples.publish(tables.samples_block(self._rows(self._rows_sent, end),
+                                                           self._motion['motion_id']))
             self._rows_sent = end
 
     def _finish(self, state: str, reason: str) -> None:

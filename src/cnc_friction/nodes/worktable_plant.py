@@ -31,8 +31,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from . import cdr, messages, stamps
 from . import CLOCK_MODES, CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, run_node, SLAVE
-from . import messages
 from .ros_params import NodeParameters
 from ..core.plant import Worktable, WorktableParams
 
@@ -68,7 +68,7 @@ class WorktablePlant(Node):
 
         # A copy: the Worktable writes into its parameters (set_drift).
         self.worktable = Worktable(copy.deepcopy(p['plant']))
-        self._ts_ns = messages.seconds_to_ns(p['plant'].sample_period_s)
+        self._ts_ns = stamps.seconds_to_ns(p['plant'].sample_period_s)
         self._sample_index = 0
         self._feedback = (0.0, 0.0, 0.0, 0.0)
         self._last_publish = 0.0
@@ -78,7 +78,7 @@ class WorktablePlant(Node):
         self.refused_commands = 0
         self._slave_executing = ''   # the motion id the slave last reported executing
 
-        # Lock step publishes and takes serialized messages (messages.feedback_cdr, ...):
+        # Lock step publishes and takes serialized messages (cdr.feedback_cdr, ...):
         # message objects cost more than the servo step.
         self._pub_state = self.create_publisher(JointState, 'joint_states', LOCK_STEP_QOS)
         self._pub_clock = (self.create_publisher(Clock, '/clock', CLOCK_QOS)
@@ -128,9 +128,9 @@ class WorktablePlant(Node):
     def _publish(self) -> None:
         stamp_ns = self._sample_index * self._ts_ns
         px, vx, py, vy = self._feedback
-        self._pub_state.publish(messages.feedback_cdr(stamp_ns, px, vx, py, vy))
+        self._pub_state.publish(cdr.feedback_cdr(stamp_ns, px, vx, py, vy))
         if self._pub_clock is not None:
-            self._pub_clock.publish(messages.clock_cdr(stamp_ns))
+            self._pub_clock.publish(cdr.clock_cdr(stamp_ns))
         self._last_publish = time.monotonic()
 
     def _step(self, ix: float, iy: float) -> None:
@@ -140,7 +140,7 @@ class WorktablePlant(Node):
 
     def _on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, (ix, iy) = messages.read_command_cdr(data)
+            stamp_ns, (ix, iy) = cdr.read_command_cdr(data)
         except ValueError as exc:
             self.refused_commands += 1
             self.get_logger().warn(f'ignored a current command: {exc}',
