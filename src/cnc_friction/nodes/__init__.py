@@ -76,7 +76,7 @@ def make_executor(context=None):
     SingleThreadedExecutor here. Checked in this rclpy: subscriptions, services, clients,
     the parameter services, timers and future done-callbacks all work when it is driven by
     ``spin_once`` in a loop; its ``spin()`` did not (its timers never fired, and a spin()
-    in a background thread hung a ping-pong test), so :func:`spin_until` loops over
+    in a background thread hung a ping-pong test), so :func:`spin` loops over
     ``spin_once``. Set CNC_FRICTION_EXECUTOR=single_threaded to fall back.
     """
     if os.environ.get('CNC_FRICTION_EXECUTOR', 'events') == 'single_threaded':
@@ -85,9 +85,9 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def spin_until(executor, context, stop: threading.Event | None = None) -> None:
+def spin(executor, context, stop: threading.Event | None = None) -> None:
     """
-    Spin until the context shuts down or ``stop`` is set.
+    Spin until the context shuts down or ``stop`` is set (rclpy.spin over ``spin_once``).
 
     ``stop`` is noticed within about SPIN_PERIOD_S.
     """
@@ -120,7 +120,7 @@ def run_node(node_class, args=None) -> None:
         node = node_class()
         executor = make_executor(node.context)
         executor.add_node(node)
-        spin_until(executor, node.context)
+        spin(executor, node.context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

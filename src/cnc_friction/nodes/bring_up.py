@@ -14,7 +14,7 @@ import weakref
 import rclpy
 from rclpy.context import Context
 
-from . import init_context, make_executor, MONITOR, PLANT, SLAVE, spin_until, SUPERVISOR
+from . import init_context, make_executor, MONITOR, PLANT, SLAVE, spin, SUPERVISOR
 from .learning_supervisor import LearningSupervisor
 from .performance_monitor import PerformanceMonitor
 from .ros_params import parameter
@@ -67,7 +67,7 @@ class Graph:
 
     def _spin(self) -> None:
         try:
-            spin_until(self.executor, self.context, self._stop)
+            spin(self.executor, self.context, self._stop)
         except rclpy.executors.ExternalShutdownException:
             pass
         except BaseException as exc:   # kept for the owner; a dead graph must not hang it
