@@ -32,8 +32,8 @@ from cnc_friction.nodes import messages, programs, tables  # noqa: E402
 from cnc_friction.nodes.diagnostics import read_axis_status  # noqa: E402
 from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
                                       GraphClient, NODE_CLASSES, running_graph)
-from cnc_friction.nodes.slave_controller import (controller_parameter_name,  # noqa: E402
-                                                 limits_field, nominal_field, NOMINAL_PREFIX)
+from cnc_friction.nodes.slave_params import (controller_parameter_name,  # noqa: E402
+                                             limits_field, nominal_field, NOMINAL_PREFIX)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

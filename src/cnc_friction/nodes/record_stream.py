@@ -1,7 +1,8 @@
 """
-The one reader of the slave's record streams.
+The slave's record streams: the slave's writer and the one reader.
 
-``motion_state``, ``servo_samples`` and ``reversals`` on a node, rebuilt into motions by a
+``motion_state``, ``servo_samples`` and ``reversals``: the slave writes the blocks with a
+``RecordSender``; on a node, a ``RecordStream`` rebuilds them into motions with a
 ``RecordAssembler``.
 
 The supervisor, the monitor, the graph client and the test harness's MotionTap all read
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 from std_msgs.msg import Float64MultiArray, String
 
 from . import LATCHED_READER_QOS, SLAVE, STREAM_QOS
@@ -75,3 +77,47 @@ class RecordStream:
         completed = add(rows, tables.block_motion_id(msg))
         if self._on_block_cb is not None:
             self._on_block_cb(completed)
+
+
+class RecordSender:
+    """
+    Publishes the servo record of ``node`` (the slave) on ~/servo_samples and ~/reversals.
+
+    Blocks of sample rows (``ServoController.rows``) and one row per detected reversal,
+    labelled with the motion they belong to.
+    """
+
+    def __init__(self, node):
+        self._pub_samples = node.create_publisher(Float64MultiArray, '~/servo_samples',
+                                                  STREAM_QOS)
+        self._pub_reversals = node.create_publisher(Float64MultiArray, '~/reversals',
+                                                    STREAM_QOS)
+        self.rows_sent = 0
+        self.reversal_count = 0
+
+    def start(self) -> None:
+        """Start the record of a new motion."""
+        self.rows_sent = 0
+        self.reversal_count = 0
+
+    def reader_counts(self) -> dict:
+        return {'servo_samples_readers': self._pub_samples.get_subscription_count(),
+                'reversals_readers': self._pub_reversals.get_subscription_count()}
+
+    def send_reversals(self, servo, k: int, motion_id: str) -> None:
+        """Send the reversals the servo detected at its sample ``k``."""
+        for i, comp in enumerate(servo.comp):
+            rev = comp.last_reversal
+            if rev is not None and rev[0] == k:
+                # rev = (index, new direction, reverse acceleration, amplitude, duration)
+                row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
+                self._pub_reversals.publish(tables.reversals_block(row, motion_id))
+                self.reversal_count += 1
+
+    def send_samples(self, servo, stop: int, block_size: int, motion_id: str) -> None:
+        """Send the rows not sent yet up to ``stop``, in blocks of ``block_size``."""
+        while self.rows_sent < stop:
+            end = min(stop, self.rows_sent + block_size)
+            self._pub_samples.publish(tables.samples_block(servo.rows(self.rows_sent, end),
+                                                           motion_id))
+            self.rows_sent = end

@@ -14,87 +14,42 @@ feedback sample on ``joint_states`` is one ``ServoController.step``; its current
 Faults (core ``safety``: following error, current saturation, non-finite or - in real time -
 stale feedback, emergency stop) end the motion with the core's controlled stop; the motion
 then ends ABORTED with the fault's reason. ``~/emergency_stop`` and ``~/reset_fault``
-(Trigger) are the operator's buttons.
+(Trigger) are the operator's buttons (stale feedback and the buttons: slave_faults.py).
 
-Parameter changes take effect with the next program.
+The parameters are declared in slave_params.py; changes take effect with the next program.
 """
 from __future__ import annotations
 
-import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import cdr, diagnostics, messages, programs, tables
-from . import (CLOCK_MODES, DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, run_node,
-               SLAVE, STREAM_QOS)
+from . import cdr, messages, programs
+from . import DIAGNOSTICS_QOS, LATCHED_QOS, LOCK_STEP_QOS, PROGRAM_QOS, run_node, SLAVE
+from .diagnostics import diagnostic_array, DIAGNOSTICS_PERIOD_S, servo_status, status_label
 from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
-from .ros_params import (declare_pulse_parameters, NodeParameters, pulse_channel_names,
-                         pulse_functions_from_values)
-from ..core.compensation import CompensationParams
-from ..core.controller import ControllerParams
-from ..core.observer_tuning import observer_bandwidth_rad_s
-from ..core.plant import WorktableParams
-from ..core.runner import MachineConfig
-from ..core.safety import SafetyParams, STALE_FEEDBACK
+from .record_stream import RecordSender
+from .ros_params import NodeParameters, pulse_channel_names, pulse_functions_from_values
+from .slave_faults import SlaveFaults
+from .slave_params import declare_slave_parameters, motion_limits, new_servo, SERVO_GROUPS
+from ..core.safety import STALE_FEEDBACK
 from ..core.servo import ServoController
 from ..core.validation import MotionLimits, validate_program
 
 PROGRESS_PERIOD_S = 0.5   # wall time between progress updates of the motion state
 CONNECTION_CHECK_PERIOD_S = 0.1
-DIAGNOSTICS_PERIOD_S = 1.0   # diagnostic_updater's default rate
 
 
-def controller_parameter_name(core_name: str) -> str:
-    """
-    Map a ControllerParams field to its ROS name.
-
-    Axis gains go under ``gains.`` (ros2_control style).
-    """
-    return 'gains.' + core_name if core_name.startswith(('x.', 'y.')) else core_name
-
-
-def nominal_field(core_name: str) -> bool:
-    """Select the WorktableParams fields the slave keeps as its nominal plant model: the axes."""
-    return core_name.startswith(('x.', 'y.'))
-
-
-def limits_field(core_name: str) -> bool:
-    """Select the MotionLimits fields exposed; the stroke comes from the nominal plant model."""
-    return not core_name.startswith(('x.', 'y.'))
-
-
-NOMINAL_PREFIX = 'nominal.'
-# Groups whose change needs a new ServoController (the rest is set per program).
-_SERVO_GROUPS = ('gains.', 'observer.', 'safety.', 'sample_period_s')
-
-
-class SlaveController(Node):
+class SlaveController(SlaveFaults, Node):
     def __init__(self, **kwargs):
         super().__init__(SLAVE, **kwargs)
         p = NodeParameters(self)
-        p.add_dataclass('controller', ControllerParams(), rename=controller_parameter_name)
-        p.add_dataclass('compensation', CompensationParams(), prefix='compensation.')
-        # The observer tuning rule and the stroke check need the plant's nominal data; the
-        # controller knows the nominal model only, fixed at start-up.
-        p.add_dataclass('nominal', WorktableParams(), prefix=NOMINAL_PREFIX,
-                        include=nominal_field, read_only=True, note='nominal plant model')
-        p.add_dataclass('limits', MotionLimits(), prefix='limits.', include=limits_field)
-        p.add_dataclass('safety', SafetyParams(), prefix='safety.')
-        p.add('block_size', 100, 'servo samples per ~/servo_samples message', 1, 100000)
-        p.add('clock_mode', 'lock_step', "the plant's clock: real_time adds the stale "
-              'feedback check (in lock step the plant waits, feedback is never stale)',
-              choices=CLOCK_MODES, read_only=True)
-        p.add('lock_step_feedback_timeout_s', 5.0, 'lock_step: a motion that gets no new '
-              'feedback for this long (wall time; the plant answers in microseconds) ends '
-              'with a stale_feedback fault: the plant is gone', 0.1, 600.0)
-        declare_pulse_parameters(p)
+        declare_slave_parameters(p)
         p.add_listener(self._on_parameters)
         p.start()
         self.params = p
@@ -113,8 +68,6 @@ class SlaveController(Node):
         self._program = None
         self._program_reset = False
         self._start_ns = 0
-        self._rows_sent = 0
-        self._reversal_count = 0
         self._counter = 0
         self._last_state_pub = 0.0
         self._started_at = None
@@ -124,14 +77,10 @@ class SlaveController(Node):
         # Lock step publishes and takes serialized messages (cdr.command_cdr, ...):
         # message objects cost more than the servo step.
         self._pub_cmd = self.create_publisher(JointState, 'current_command', LOCK_STEP_QOS)
-        self._pub_samples = self.create_publisher(Float64MultiArray, '~/servo_samples',
-                                                  STREAM_QOS)
-        self._pub_reversals = self.create_publisher(Float64MultiArray, '~/reversals',
-                                                    STREAM_QOS)
+        self._record = RecordSender(self)
         self._pub_state = self.create_publisher(String, '~/motion_state', LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
-        ns = self.get_namespace()
-        self._diag_name = 'cnc_friction' + ('' if ns == '/' else f' {ns}') + ': servo'
+        self._diag_name = status_label(self.get_namespace()) + ': servo'
         self._diag_fault = None
         self.create_subscription(JointState, 'joint_states', self._on_feedback, LOCK_STEP_QOS,
                                  raw=True)
@@ -154,18 +103,10 @@ class SlaveController(Node):
 
     # -- the servo -------------------------------------------------------------------------------
     def _new_servo(self) -> ServoController:
-        controller = self.params['controller']
-        # Computed for every mode, as the core runner does; used in mode dob only.
-        dob = observer_bandwidth_rad_s(MachineConfig(plant=self.params['nominal'],
-                                                     controller=controller))
-        return ServoController(controller, self.params['compensation'], self._functions, dob,
-                               safety=self.params['safety'])
+        return new_servo(self.params, self._functions)
 
     def _limits(self) -> MotionLimits:
-        return MotionLimits.from_worktable(self.params['nominal'], **{
-            k: getattr(self.params['limits'], k) for k in
-            ('max_velocity_m_s', 'max_acceleration_m_s2', 'start_tolerance_m',
-             'max_duration_s')})
+        return motion_limits(self.params)
 
     # -- state -----------------------------------------------------------------------------------
     @property
@@ -173,32 +114,8 @@ class SlaveController(Node):
         return self._running
 
     def _count_connections(self) -> dict:
-        return {'servo_samples_readers': self._pub_samples.get_subscription_count(),
-                'reversals_readers': self._pub_reversals.get_subscription_count(),
-                'program_writers': self._sub_program.get_publisher_count()}
-
-    def _silent_since(self) -> float:
-        """
-        Return the wall time since feedback last moved on.
-
-        For a program waiting for its start sample, since the program came if that is later.
-        """
-        if self._waiting_start:
-            return max(self._sample_wall, self._program_wall)
-        return self._sample_wall
-
-    def _feedback_lost(self, periods: int) -> None:
-        """
-        End the motion on stale feedback: amplifiers off at once (no feedback, no controlled stop).
-
-        A motion that was running gets zero current.
-        """
-        fault = self.servo.report_stale_feedback(periods)
-        if fault is None or self.servo.amplifiers_enabled:
-            return
-        if not self._waiting_start:
-            self._send_command(self._sample[0], 0.0, 0.0)
-        self._end_of_program()
+        return dict(self._record.reader_counts(),
+                    program_writers=self._sub_program.get_publisher_count())
 
     def _on_connection_check(self) -> None:
         if (self._lock_step and self.running and self._sample is not None
@@ -211,7 +128,7 @@ class SlaveController(Node):
             # Progress even without samples (waiting for the start, a silent plant): a host
             # takes silence for a slave that is gone.
             self._motion['samples_done'] = self.servo.k if not self._waiting_start else 0
-            self._motion['reversals'] = self._reversal_count
+            self._motion['reversals'] = self._record.reversal_count
             self._publish_state()
         counts = self._count_connections()
         if counts != self._connections:
@@ -243,37 +160,16 @@ class SlaveController(Node):
 
     def _publish_diagnostics(self) -> None:
         """Publish the servo's health on /diagnostics: ERROR while a fault is latched."""
-        servo, fault, m = self.servo, self.servo.fault, self._motion
-        self._diag_fault = fault
-        if fault is not None:
-            level = DiagnosticStatus.ERROR
-            message = (f'fault {fault.code} latched: {fault.reason}'
-                       + ('; controlled stop running' if servo.stopping else
-                          '; amplifiers off, call ~/reset_fault'))
-        elif self.running:
-            level, message = DiagnosticStatus.OK, f"executing {m['motion_id']}"
-        else:
-            level, message = DiagnosticStatus.OK, f"idle, last motion {m['state']}"
-        values = [('motion state', m['state']), ('motion id', m['motion_id']),
-                  ('samples done', servo.k if self.running else m.get('samples_done', 0)),
-                  ('samples total', m.get('samples_total', 0)),
-                  ('compensation mode', self.params['compensation'].mode),
-                  ('amplifiers enabled', servo.amplifiers_enabled),
-                  ('fault code', fault.code if fault else ''),
-                  ('fault reason', fault.reason if fault else ''),
-                  ('fault axis', (fault.axis or '') if fault else ''),
-                  ('fault sample index', fault.sample_index if fault else None),
-                  ('clock mode', self.params['clock_mode']),
-                  ('servo period (s)', self._ts)]
-        status = diagnostics.node_status(self._diag_name, self.get_fully_qualified_name(), level,
-                                         message, values)
-        self._pub_diag.publish(diagnostics.diagnostic_array([status],
-                                                            self.get_clock().now().to_msg()))
+        self._diag_fault = self.servo.fault
+        status = servo_status(self._diag_name, self.get_fully_qualified_name(), self.servo,
+                              self._motion, self.running, self.params['compensation'].mode,
+                              self.params['clock_mode'], self._ts)
+        self._pub_diag.publish(diagnostic_array([status], self.get_clock().now().to_msg()))
 
     def _on_parameters(self, changed: set) -> None:
         if any(n.startswith('pulse.') for n in changed):
             self._functions = pulse_functions_from_values(lambda n: self.params[n])
-        if any(n.startswith(_SERVO_GROUPS) for n in changed):
+        if any(n.startswith(SERVO_GROUPS) for n in changed):
             self._rebuild_servo = True
             if not self.running:
                 self._replace_servo()
@@ -332,8 +228,7 @@ class SlaveController(Node):
         # The host put the machine at rest at the program's start: the controller starts
         # afresh too (core ServoLoop.run with reset_plant).
         self._program_reset = bool(info.get('reset', False))
-        self._rows_sent = 0
-        self._reversal_count = 0
+        self._record.start()
         self._start_ns = msg.stamp_ns
         self._waiting_start = True
         self._program_wall = time.monotonic()
@@ -411,21 +306,14 @@ class SlaveController(Node):
         ix, iy = servo.step(fb[0], fb[1], fb[2], fb[3])
         self._send_command(stamp, ix, iy)
         if servo.k > k:   # a logged sample (the servo logs nothing once the power is off)
-            for i, comp in enumerate(servo.comp):
-                rev = comp.last_reversal
-                if rev is not None and rev[0] == k:
-                    # rev = (index, new direction, reverse acceleration, amplitude, duration)
-                    row = np.array([[k, i, rev[1], rev[2], rev[3], rev[4]]], dtype=float)
-                    self._pub_reversals.publish(
-                        tables.reversals_block(row, self._motion['motion_id']))
-                    self._reversal_count += 1
-        if servo.k - self._rows_sent >= self.params['block_size']:
+            self._record.send_reversals(servo, k, self._motion['motion_id'])
+        if servo.k - self._record.rows_sent >= self.params['block_size']:
             self._flush()
         if servo.finished:
             self._end_of_program()
         elif time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
             self._motion['samples_done'] = servo.k
-            self._motion['reversals'] = self._reversal_count
+            self._motion['reversals'] = self._record.reversal_count
             self._publish_state()
 
     def _send_command(self, stamp: int, ix: float, iy: float) -> None:
@@ -442,48 +330,17 @@ class SlaveController(Node):
         else:
             self._finish(SUCCEEDED, '')
 
-    def _on_staleness_check(self) -> None:
-        """
-        Real time: tell the servo how old the feedback is (the plant does not wait).
-
-        The age is wall time since the newest sample arrived. A check that runs late (our
-        executor was busy) may come before a sample waiting in the queue, so the age alone
-        would measure our own stall: the fault also needs the same sample to have been the
-        newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
-        the fault by at most that many checks; it can never put it off for ever.
-        """
-        now = time.monotonic()
-        if not self.running or self._sample is None:
-            self._unchanged_checks = 0
-            return
-        stamp = self._sample[0]
-        if stamp != self._checked_stamp:
-            self._checked_stamp, self._unchanged_checks = stamp, 0
-            return
-        self._unchanged_checks += 1
-        periods = int(math.floor((now - self._silent_since()) / self._ts))
-        if periods < 1 or self._unchanged_checks < self.params['safety'].feedback_stale_periods:
-            return
-        self._feedback_lost(periods)
-
-    def _rows(self, start: int, stop: int) -> np.ndarray:
-        return self.servo.rows(start, stop)
-
     def _flush(self) -> None:
         stop = self.servo.k if not self._waiting_start else 0
-        size = self.params['block_size']
-        while self._rows_sent < stop:
-            end = min(stop, self._rows_sent + size)
-            self._pub_samples.publish(tables.samples_block(self._rows(self._rows_sent, end),
-                                                           self._motion['motion_id']))
-            self._rows_sent = end
+        self._record.send_samples(self.servo, stop, self.params['block_size'],
+                                  self._motion['motion_id'])
 
     def _finish(self, state: str, reason: str) -> None:
         """Every block out first, then the final state: a host waiting for it has it all."""
         self._flush()
         done = self.servo.k if not self._waiting_start else 0
         self._motion.update(state=state, reason=reason, samples_done=done,
-                            reversals=self._reversal_count)
+                            reversals=self._record.reversal_count)
         if done and self._started_at is not None:
             # Wall time of the servo loop: the lock-step rate a benchmark reports.
             elapsed = time.monotonic() - self._started_at
@@ -497,43 +354,6 @@ class SlaveController(Node):
         if self._rebuild_servo:
             self._replace_servo()
         self._publish_state()
-
-    # -- the operator's buttons ------------------------------------------------------------------
-    def _on_emergency_stop(self, request, response):
-        try:
-            fault = self.servo.emergency_stop('emergency stop requested on ~/emergency_stop')
-            response.success = True
-            response.message = (f'emergency stop latched ({fault.code}); the controlled '
-                                'stop runs with the next samples' if self.running and
-                                not self._waiting_start else
-                                f'emergency stop latched ({fault.code})')
-            if self.running and self._waiting_start:
-                self._finish(ABORTED, 'emergency stop before the start')
-            elif not self.running:
-                self._publish_state()
-        except Exception as exc:   # a service callback reports, it never raises
-            response.success = False
-            response.message = f'emergency stop failed: {exc}'
-        return response
-
-    def _on_reset_fault(self, request, response):
-        try:
-            if self.servo.fault is None:
-                response.success = True
-                response.message = 'no fault latched'
-                return response
-            reason = self.servo.reset_fault()
-            response.success = reason is None
-            response.message = 'fault reset' if reason is None else reason
-            if reason is None:
-                if self._rebuild_servo:
-                    self._replace_servo()
-                if not self.running:
-                    self._publish_state()
-        except Exception as exc:
-            response.success = False
-            response.message = f'reset failed: {exc}'
-        return response
 
 
 def main(args=None):

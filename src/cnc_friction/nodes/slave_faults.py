@@ -1,0 +1,100 @@
+"""
+Stale feedback and the operator's buttons of the slave controller (a mixin of its node).
+
+Feedback that stops coming: the node measures the silence in wall time, the core ``safety``
+layer decides the fault. The buttons: ``~/emergency_stop`` and ``~/reset_fault`` (Trigger).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from .messages import ABORTED
+
+
+class SlaveFaults:
+    """Stale feedback and the operator's buttons of the slave node."""
+
+    def _silent_since(self) -> float:
+        """
+        Return the wall time since feedback last moved on.
+
+        For a program waiting for its start sample, since the program came if that is later.
+        """
+        if self._waiting_start:
+            return max(self._sample_wall, self._program_wall)
+        return self._sample_wall
+
+    def _feedback_lost(self, periods: int) -> None:
+        """
+        End the motion on stale feedback: amplifiers off at once (no feedback, no controlled stop).
+
+        A motion that was running gets zero current.
+        """
+        fault = self.servo.report_stale_feedback(periods)
+        if fault is None or self.servo.amplifiers_enabled:
+            return
+        if not self._waiting_start:
+            self._send_command(self._sample[0], 0.0, 0.0)
+        self._end_of_program()
+
+    def _on_staleness_check(self) -> None:
+        """
+        Real time: tell the servo how old the feedback is (the plant does not wait).
+
+        The age is wall time since the newest sample arrived. A check that runs late (our
+        executor was busy) may come before a sample waiting in the queue, so the age alone
+        would measure our own stall: the fault also needs the same sample to have been the
+        newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
+        the fault by at most that many checks; it can never put it off for ever.
+        """
+        now = time.monotonic()
+        if not self.running or self._sample is None:
+            self._unchanged_checks = 0
+            return
+        stamp = self._sample[0]
+        if stamp != self._checked_stamp:
+            self._checked_stamp, self._unchanged_checks = stamp, 0
+            return
+        self._unchanged_checks += 1
+        periods = int(math.floor((now - self._silent_since()) / self._ts))
+        if periods < 1 or self._unchanged_checks < self.params['safety'].feedback_stale_periods:
+            return
+        self._feedback_lost(periods)
+
+    # -- the operator's buttons ------------------------------------------------------------------
+    def _on_emergency_stop(self, request, response):
+        try:
+            fault = self.servo.emergency_stop('emergency stop requested on ~/emergency_stop')
+            response.success = True
+            response.message = (f'emergency stop latched ({fault.code}); the controlled '
+                                'stop runs with the next samples' if self.running and
+                                not self._waiting_start else
+                                f'emergency stop latched ({fault.code})')
+            if self.running and self._waiting_start:
+                self._finish(ABORTED, 'emergency stop before the start')
+            elif not self.running:
+                self._publish_state()
+        except Exception as exc:   # a service callback reports, it never raises
+            response.success = False
+            response.message = f'emergency stop failed: {exc}'
+        return response
+
+    def _on_reset_fault(self, request, response):
+        try:
+            if self.servo.fault is None:
+                response.success = True
+                response.message = 'no fault latched'
+                return response
+            reason = self.servo.reset_fault()
+            response.success = reason is None
+            response.message = 'fault reset' if reason is None else reason
+            if reason is None:
+                if self._rebuild_servo:
+                    self._replace_servo()
+                if not self.running:
+                    self._publish_state()
+        except Exception as exc:
+            response.success = False
+            response.message = f'reset failed: {exc}'
+        return response
