@@ -27,7 +27,7 @@ from cnc_friction.experiments.reliability import (base_program,  # noqa: E402
                                                   records_equal, STROKE_M)
 from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES, stamps  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
-from cnc_friction.nodes.learning_supervisor import learning_parameter_values  # noqa: E402
+from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from hypothesis import assume, given, HealthCheck, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 import pytest  # noqa: E402

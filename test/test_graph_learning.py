@@ -29,8 +29,8 @@ from cnc_friction.experiments.reliability import (SMALL_LEARNING,  # noqa: E402
                                                   watch_learning_trials)
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
 from cnc_friction.nodes.graph import bring_up, GraphClient  # noqa: E402
-from cnc_friction.nodes.learning_supervisor import (default_functions_file,  # noqa: E402
-                                                    learning_parameter_values)
+from cnc_friction.nodes.kept_functions import default_functions_file  # noqa: E402
+from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import pytest  # noqa: E402
@@ -568,7 +568,7 @@ def test_a_later_parameter_set_supersedes_one_still_retried():
     # The learning that lost its slave restores the slave's parameters; nothing answers, so
     # the restore is retried. A new learning sets its trial's parameters (on the restarted
     # slave): the restore is not sent again, so it cannot land after the trial's set.
-    from cnc_friction.nodes.learning_supervisor import ServiceCall, ServiceCalls
+    from cnc_friction.nodes.service_calls import ServiceCall, ServiceCalls
     server, calls, told = _Server(), ServiceCalls(), []
     restore = ServiceCall(server, 'restore', lambda r: told.append(('restore', r)),
                           lambda why: told.append(('restore failed', why)), timeout_s=3.0)

@@ -13,80 +13,59 @@ The learning supervisor node: the host computer's side of the open CNC (Figure 6
   pushes the learned functions and switches the learning mode on.
 * Kept functions: ``functions_file`` is loaded at start; a told trial is appended to a
   checkpoint beside it, so an interrupted learning resumes where it was.
-* Online monitoring: per-reversal J from the performance monitor goes into core
-  ``OnlineMonitor``s (one per axis) while compensation is on; with ``learning.auto_relearn``
-  relearning starts by itself when they say learning is necessary.
+* Online monitoring (online_monitoring.py): per-reversal J from the performance monitor goes
+  into core ``OnlineMonitor``s (one per axis) while compensation is on; with
+  ``learning.auto_relearn`` relearning starts by itself when they say learning is necessary.
 
 Progress and outcome: the latched ``~/state`` (JSON) and a ``/diagnostics`` entry. Service
 callbacks return at once and never raise: every call to another node is asynchronous and
 continues in a done-callback (this rclpy cannot run ``async def`` service callbacks).
-The node holds no learning logic of its own: the core decides every trial.
+The node holds no learning logic of its own: the core decides every trial. Its parameters
+are declared in supervisor_params.py.
 """
 from __future__ import annotations
 
-import math
 import time
 import uuid
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import diagnostics, messages
 from . import (DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, PLANT, PROGRAM_QOS,
                run_node, SLAVE, STREAM_QOS, SUPERVISOR)
-from .kept_functions import default_functions_file, HOME_ENV, KeptFunctionsFile  # noqa: F401
-from .learning_run import (_Learning, learning_parameter_values, LEARNING_PREFIX,  # noqa: F401
-                           LearningRuns)
-from .messages import ABORTED, EXECUTING, IDLE, SUCCEEDED
+from . import messages
+from .diagnostics import diagnostic_array, DIAGNOSTICS_PERIOD_S, learning_status, status_label
+# experiments/ imports default_functions_file and learning_parameter_values from here.
+from .kept_functions import default_functions_file, KeptFunctionsFile  # noqa: F401
+from .learning_run import _Learning, learning_parameter_values, LearningRuns  # noqa: F401
+from .messages import EXECUTING, IDLE, SUCCEEDED
 from .motion_runner import MotionRun, MotionRunner, summary
+from .online_monitoring import finite_or_none, OnlineMonitoring
 from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter
-from .service_calls import ServiceCall, ServiceCalls, ServiceClients  # noqa: F401
-from ..core import trajectory as core_trajectory
-from ..core.compensation import LEARNED_MODES, MODES
-from ..core.learning import AxisMonitors, LearningSettings
+from .service_calls import ServiceCalls, ServiceClients
+from .supervisor_params import declare_supervisor_parameters, test_motion_program
+from ..core.compensation import LEARNED_MODES
+from ..core.learning import AxisMonitors
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
 from ..core.record import AXES
 
-TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
-PULSE_MODES = LEARNED_MODES
 WATCHDOG_PERIOD_S = 0.25
-DIAGNOSTICS_PERIOD_S = 1.0     # diagnostic_updater's default rate
 
 
-class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceClients, Node):
+class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunctionsFile,
+                         ServiceClients, Node):
     def __init__(self, **kwargs):
         self._destroyed = False
         self._learning = None
         super().__init__(SUPERVISOR, **kwargs)
         p = NodeParameters(self)
-        p.add('test.motion', 'circle', 'the motion ~/run_test and ~/evaluate run',
-              choices=TEST_MOTIONS)
-        p.add('test.radius_m', 0.025, 'circle radius R (m)', 1.0e-4, 0.14)
-        p.add('test.feed_mm_min', 1000.0, 'circle feed F (mm/min)', 1.0, 20000.0)
-        p.add('test.ccw', True, 'circle counter-clockwise')
-        p.add('test.s_curve', 'S1', "the paper's S-shaped motion", choices=tuple(
-            sorted(core_trajectory.PAPER_S_CURVES)))
-        p.add('test.axis', 'x', 'axis of the S-curve and of the sinusoid', choices=AXES)
-        p.add('test.reverse_acceleration_m_s2', 0.0111, 'sinusoid: reverse acceleration '
-              'at its reversal (m/s^2)', 1.0e-4, 10.0)
-        p.add('compensation.mode', 'none', 'the mode ~/set_compensation pushes to the slave',
-              choices=MODES)
-        p.add('service_timeout_s', 5.0, 'wait for an answer of another node (s)', 0.1, 600.0)
-        p.add('result_timeout_s', 30.0, "wait for the monitor's indicators (or the record) "
-              'after the slave finished (s)', 0.1, 600.0)
-        p.add('slave_timeout_s', 5.0, f'a motion of which {SLAVE} says nothing for this long '
-              'ends ABORTED (it reports at least every 0.5 s while executing) (s)', 1.0, 600.0)
-        p.add('trial_fault_reset', True, 'a learning trial that ends in a following_error or '
-              f'current_saturation fault: reset it ({SLAVE}/reset_fault) and go on, the trial '
-              'invalid (retried once, then skipped); false: such a fault stops the learning '
-              'as every other fault does (the checkpoint keeps what was done)')
-        self._declare_learning_parameters(p)
+        declare_supervisor_parameters(p)
         self.params = p
         self.extend_parameters(p)
         p.start()
@@ -109,8 +88,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         self._push_pending = False
         self._auto_pending: str | None = None
         self._monitors: AxisMonitors | None = None
-        ns = self.get_namespace()
-        self._label = 'cnc_friction' + ('' if ns == '/' else f' {ns}')
+        self._label = status_label(self.get_namespace())
         self._state = {'state': IDLE, 'task': '', 'test': '', 'motion_id': '', 'program': '',
                        'reason': '', 'slave_seen': False, 'stage': '',
                        'learning_id': '', 'learning_kind': '', 'learning_mode': '',
@@ -178,31 +156,6 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         return super().destroy_node()
 
     # -- parameters --------------------------------------------------------------------------
-    def _declare_learning_parameters(self, p: NodeParameters) -> None:
-        p.add_dataclass('learning', LearningSettings(), prefix=LEARNING_PREFIX)
-        p.add('learning.mode', 'pulse', 'compensation the learning tunes: pulse (velocity '
-              'pulse) or position_pulse', choices=PULSE_MODES)
-        p.add('learning.warm_start', True, '~/start_learning relearns from the functions in '
-              'use when there are any (efficient learner)')
-        p.add('learning.resume', True, '~/start_learning resumes from the checkpoint of an '
-              'interrupted learning with the same settings')
-        p.add('learning.auto_start', False, 'start learning by itself when ~/evaluate finds '
-              'J > J_r')
-        p.add('learning.auto_relearn', False, 'relearn (warm-started) by itself when online '
-              'monitoring finds learning necessary')
-        p.add('learning.monitor_window', 3, 'online monitoring: consecutive reversals of an '
-              'axis with J > J_r before learning is necessary', 1, 1000)
-        p.add('learning.enable_on_start', False, 'switch compensation on with the kept '
-              'functions at start-up (otherwise they are only loaded into the slave)')
-        p.add('functions_file', '', 'learned functions file; empty = $CNC_FRICTION_HOME '
-              '(default ~/.cnc_friction)/<namespace or default>/learned_<mode>.json')
-
-        def check_settings(proposed) -> str | None:
-            reasons = proposed.group('learning').validate()
-            return 'inconsistent learning settings: ' + '; '.join(reasons) if reasons else None
-
-        p.add_check(check_settings)
-
     def extend_parameters(self, params: NodeParameters) -> None:
         """Let extensions declare their parameters before start() (a hook)."""
 
@@ -232,38 +185,9 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         self._pub_state.publish(messages.json_message(self._state))
 
     def _publish_diagnostics(self) -> None:
-        s = self._state
-        level = DiagnosticStatus.OK
-        if s['learning_necessary']:
-            level = DiagnosticStatus.WARN
-        if s['functions_refused'] or (s['task'] == 'learning' and s['state'] == ABORTED):
-            level = DiagnosticStatus.ERROR
-        if s['task'] == 'learning' and s['state'] == EXECUTING:
-            message = (f"learning {s['learning_id']}: {s['stage']}, trial {s['trial_count']}"
-                       f" of about {s['expected_trials']}")
-        elif s['learning_necessary']:
-            message = f"J > J_r = {s['J_r_um']:g} um: learning is necessary"
-        elif s['reason']:
-            message = f"{s['task'] or 'idle'} {s['state']}: {s['reason']}"
-        else:
-            message = f"{s['task'] or 'idle'} {s['state']}"
-        values = [('state', s['state']), ('task', s['task']), ('stage', s['stage']),
-                  ('trials', s['trial_count']), ('expected trials', s['expected_trials']),
-                  ('fraction done', s['fraction_done']),
-                  ('reverse acceleration (mm/s^2)',
-                   None if s['reverse_acceleration_m_s2'] is None
-                   else s['reverse_acceleration_m_s2'] * 1e3),
-                  ('machine time (s)', s['machine_time_s']),
-                  ('learning necessary', s['learning_necessary']),
-                  ('J_r (um)', s['J_r_um'])]
-        values += [(f'best J {ch} (um)', v) for ch, v in sorted(s['best_J_um'].items())]
-        values += [(f'last J {a} (um)', v) for a, v in sorted(s['last_J_um'].items())]
-        values += [('functions file', s['functions_file']),
-                   ('functions learned at', s['functions_learned_at'] or '')]
-        status = diagnostics.node_status(f'{self._label}: learning',
-                                         self.get_fully_qualified_name(), level, message, values)
-        self._pub_diag.publish(diagnostics.diagnostic_array([status],
-                                                            self.get_clock().now().to_msg()))
+        status = learning_status(f'{self._label}: learning', self.get_fully_qualified_name(),
+                                 self._state)
+        self._pub_diag.publish(diagnostic_array([status], self.get_clock().now().to_msg()))
 
     def _on_slave_state(self, state: dict, completed) -> None:
         first = self._slave_state is None
@@ -299,16 +223,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
     # -- test motions -----------------------------------------------------------------------------
     def test_program(self):
         """The MotionProgram the test.* parameters describe (ValueError when impossible)."""
-        p = self.params
-        motion = p['test.motion']
-        if motion == 'circle':
-            return core_trajectory.circle(p['test.radius_m'],
-                                          core_trajectory.mm_min_to_m_s(p['test.feed_mm_min']),
-                                          ccw=p['test.ccw'])
-        if motion == 's_curve':
-            return core_trajectory.paper_s_curve(p['test.s_curve'], axis=p['test.axis'])
-        return core_trajectory.sinusoid(p['test.reverse_acceleration_m_s2'],
-                                        axes=(p['test.axis'],))
+        return test_motion_program(self.params)
 
     def _start_test(self, task: str, on_done=None) -> str | None:
         reason = self._busy_reason()
@@ -349,7 +264,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
         if state != SUCCEEDED:
             self._test_done('evaluate', state, None, reason)
             return
-        last = {a: _finite(indicators.get(f'J_{a}_um')) for a in AXES}
+        last = {a: finite_or_none(indicators.get(f'J_{a}_um')) for a in AXES}
         necessary, text = learning_necessary(last, self.params['learning'].required_J_m)
         self._publish_state(state=SUCCEEDED, task='evaluate', reason=text,
                             indicators=summary(indicators), last_J_um=last,
@@ -377,7 +292,7 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
             pass
         elif self._slave_state is None:
             reason = f'{SLAVE} has not reported its state yet'
-        elif mode in PULSE_MODES and not self._slave_state.get('pulse_channels'):
+        elif mode in LEARNED_MODES and not self._slave_state.get('pulse_channels'):
             reason = (f'{SLAVE} has no pulse functions (set its pulse.* parameters, or learn '
                       f'them) so mode {mode!r} would apply no pulse')
         elif not self._slave_params.service_is_ready():
@@ -426,71 +341,6 @@ class LearningSupervisor(LearningRuns, MotionRunner, KeptFunctionsFile, ServiceC
                             f'compensation.mode = {self._kept.mode!r} sent to {SLAVE}'
                             if reason is None else reason)
         return response
-
-    # -- online monitoring ---------------------------------------------------------------------
-    def _new_monitors(self) -> None:
-        s = self.params['learning']
-        self._monitors = AxisMonitors(s.required_J_m, self.params['learning.monitor_window'],
-                                      AXES)
-
-    def _reset_monitors(self) -> None:
-        self._monitors.reset()
-
-    def _on_reversal_indicators(self, msg: String) -> None:
-        try:
-            row = messages.read_json(msg)
-        except ValueError:
-            return
-        motion_id = str(row.get('motion_id', ''))
-        axis = row.get('axis')
-        # Learning trials are not the machine at work; only compensated motions count.
-        if self._learning is not None or motion_id in self._learning_motions \
-                or axis not in self._monitors.monitors \
-                or self._motion_modes.get(motion_id) not in PULSE_MODES:
-            return
-        j_um = _finite(row.get('J_um'))
-        before = self._state['learning_necessary']
-        necessary = self._monitors.update(axis, math.nan if j_um is None else j_um * 1e-6)
-        last = dict(self._state['last_J_um'], **{axis: j_um})
-        self._publish_state(last_J_um=last, learning_necessary=necessary)
-        if necessary != before:
-            if necessary:
-                self.get_logger().warn(
-                    f'online monitoring: J > J_r at the last {self._monitors.window} '
-                    f'reversals of {axis}: learning is necessary')
-            self._publish_diagnostics()
-        if necessary:
-            self._arm_auto_relearn()
-
-    def _arm_auto_relearn(self) -> None:
-        if self.params['learning.auto_relearn'] and self._state['learning_necessary'] \
-                and self._learning is None:
-            self._auto_pending = 'auto_relearn'
-            self._maybe_auto_start()
-
-    def _maybe_auto_start(self) -> None:
-        """Start a pending automatic (re)learning once the current motion has finished."""
-        if self._auto_pending is None or self.busy or self._slave_state is None \
-                or self._slave_state.get('state') == EXECUTING:
-            return
-        trigger, self._auto_pending = self._auto_pending, None
-        try:
-            reason, text = self._start_learning(trigger, warm=True)
-        except Exception as exc:
-            reason = f'internal error: {exc}'
-        if reason:
-            self.get_logger().warn(f'{trigger}: learning not started: {reason}')
-            self._publish_state(reason=f'{trigger}: learning not started: {reason}')
-        else:
-            self.get_logger().info(f'{trigger}: {text}')
-
-
-def _finite(value) -> float | None:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
 
 
 def main(args=None):

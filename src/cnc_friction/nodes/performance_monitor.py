@@ -67,8 +67,7 @@ class PerformanceMonitor(Node):
         self._evaluated: set = set()
         self._last: dict | None = None
         self._modes: dict[str, str] = {}
-        ns = self.get_namespace()
-        self._label = 'cnc_friction' + ('' if ns == '/' else f' {ns}')
+        self._label = diagnostics.status_label(self.get_namespace())
 
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._pub_indicators = self.create_publisher(String, '~/indicators', LATCHED_QOS)
