@@ -35,7 +35,7 @@ def _nearest(grid: np.ndarray, value: float) -> int:
     return int(np.argmin(np.abs(np.asarray(grid) - value)))
 
 
-def efficient_program(L):
+def efficient_procedure(L):
     s = L.settings
     rise_s = s.rise_time_s
     anchors = s.anchor_accelerations_m_s2

@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
-from .efficient import efficient_program
-from .paper import paper_program
-from .relearning import rescale_program
+from .efficient import efficient_procedure
+from .paper import paper_procedure
+from .relearning import rescale_procedure
 from .search import SearchOutcome
 from .settings import LearningSettings
 from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
@@ -95,12 +95,12 @@ class Learner:
         self._result: LearnedFunctions | None = None
         self._failure: str | None = None
         if settings.learner == 'paper':
-            program = paper_program
+            procedure = paper_procedure
         elif initial is not None and settings.relearning == 'rescale':
-            program = rescale_program
+            procedure = rescale_procedure
         else:
-            program = efficient_program
-        self._program = program(self)
+            procedure = efficient_procedure
+        self._procedure = procedure(self)
         self._step(None)
 
     # -- ask / tell --------------------------------------------------------------------
@@ -121,8 +121,8 @@ class Learner:
 
     def _step(self, result):
         try:
-            self._pending = (next(self._program) if result is None
-                             else self._program.send(result))
+            self._pending = (next(self._procedure) if result is None
+                             else self._procedure.send(result))
         except StopIteration as stop:
             self._pending = None
             self._result = stop.value

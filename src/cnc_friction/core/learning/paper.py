@@ -27,7 +27,7 @@ def _window(grid: np.ndarray, value: float | None, half_width: int) -> tuple[int
     return (max(centre - half_width, 0), min(centre + half_width, len(grid) - 1))
 
 
-def paper_program(L):
+def paper_procedure(L):
     s = L.settings
     rise_s = s.rise_time_s
     w = s.warm_start_bracket_steps

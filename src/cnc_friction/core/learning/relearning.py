@@ -23,7 +23,7 @@ from .search import bracket_search
 from .types import PulseSetting
 
 
-def rescale_program(L):
+def rescale_procedure(L):
     s = L.settings
     rise_s = s.rise_time_s
     anchors = s.anchor_accelerations_m_s2
