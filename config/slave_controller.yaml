@@ -106,38 +106,38 @@
     clock_mode: "lock_step"  # the plant's clock: real_time adds the stale feedback check (in lock step the plant waits, feedback is never stale) [read-only]
     lock_step_feedback_timeout_s: 5.0  # lock_step: a motion that gets no new feedback for this long (wall time; the plant answers in microseconds) ends with a stale_feedback fault: the plant is gone
     pulse.x.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.x.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.x.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.x.amplitude.input_scale: "log"  # GRNN input scale
     pulse.x.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.x.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.x.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)
     pulse.y.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.y.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.y.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.y.amplitude.input_scale: "log"  # GRNN input scale
     pulse.y.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.y.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)
     pulse.x_pos.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.x_pos.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x_pos.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.x_pos.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.x_pos.amplitude.input_scale: "log"  # GRNN input scale
     pulse.x_pos.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.x_pos.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.x_pos.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)
     pulse.x_neg.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.x_neg.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.x_neg.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.x_neg.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.x_neg.amplitude.input_scale: "log"  # GRNN input scale
     pulse.x_neg.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.x_neg.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.x_neg.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)
     pulse.y_pos.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.y_pos.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y_pos.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.y_pos.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.y_pos.amplitude.input_scale: "log"  # GRNN input scale
     pulse.y_pos.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.y_pos.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y_pos.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)
     pulse.y_neg.amplitude.points_acceleration_m_s2: []  # GRNN training reverse accelerations (m/s^2); empty = no function for this channel
-    pulse.y_neg.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)
+    pulse.y_neg.amplitude.points_amplitude: []  # GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of friction current swing for the feed-forward)
     pulse.y_neg.amplitude.smoothing: 0.0  # GRNN smoothing in normalised input units; 0 = choose by leave-one-out
     pulse.y_neg.amplitude.input_scale: "log"  # GRNN input scale
     pulse.y_neg.duration.points_acceleration_m_s2: []  # duration function reverse accelerations (m/s^2), strictly increasing
-    pulse.y_neg.duration.points_duration_s: []  # optimal pulse durations (s) at those accelerations
+    pulse.y_neg.duration.points_duration: []  # optimal pulse durations (s) at those accelerations; for the feed-forward its build-up distances (m)

@@ -407,7 +407,7 @@ def test_bad_parameters_are_refused_and_nothing_changes(machine, parameter_table
 _GOOD_CHANNEL = {'amplitude.points_acceleration_m_s2': [0.01, 0.05, 0.1],
                  'amplitude.points_amplitude': [0.001, 0.002, 0.003],
                  'duration.points_acceleration_m_s2': [0.01, 0.1],
-                 'duration.points_duration_s': [0.02, 0.01]}
+                 'duration.points_duration': [0.02, 0.01]}
 
 
 @st.composite
@@ -424,7 +424,7 @@ def bad_pulse_channels(draw):
         pair = draw(st.sampled_from([('amplitude.points_acceleration_m_s2',
                                       'amplitude.points_amplitude'),
                                      ('duration.points_acceleration_m_s2',
-                                      'duration.points_duration_s')]))
+                                      'duration.points_duration')]))
         arrays[pair[1]] = arrays[pair[1]] + [draw(st.floats(0.001, 0.01))] * draw(
             st.integers(1, 3))
     elif how == 'non_finite':
@@ -437,7 +437,7 @@ def bad_pulse_channels(draw):
         a = draw(st.floats(0.001, 1.0))
         arrays['duration.points_acceleration_m_s2'] = [a, a * draw(st.floats(0.0, 1.0))]
     else:
-        arrays['duration.points_duration_s'][draw(st.integers(0, 1))] = draw(
+        arrays['duration.points_duration'][draw(st.integers(0, 1))] = draw(
             st.floats(-1.0, 0.0))
     return channel, how, {f'pulse.{channel}.{k}': v for k, v in arrays.items()}
 

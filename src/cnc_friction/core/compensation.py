@@ -242,11 +242,15 @@ class AxisCompensator:
                          else self.p.max_position_amplitude_m)
                 amp = min(max(float(fns[0](a)), 0.0), limit)
                 dur = max(float(fns[1](a)), 0.0)
+            elif self.feedforward:
+                # Planned at load; reported here as what this reversal's segment uses.
+                amp, dur = self._feedforward_at(direction, a)
+                amp = abs(amp)
             # The pulse acts in the new direction of motion.
             self.amplitude = amp if direction > 0 else -amp
             self.duration_s = dur
             self.t_s = 0.0
-            self.active = dur > 0.0 and amp > 0.0
+            self.active = dur > 0.0 and amp > 0.0 and not self.feedforward
             self.last_reversal = (k, direction, a, amp, dur)
         if not self.active:
             return 0.0, 0.0

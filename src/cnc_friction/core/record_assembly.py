@@ -75,10 +75,10 @@ class MotionAssembly:
         return sorted(out, key=lambda r: (r.index, r.axis))
 
     def reversal_pulses(self) -> list[dict]:
-        """Per reversal the pulse the slave applied (amplitude, duration)."""
+        """Per reversal what the slave applied (amplitude, duration; units by mode)."""
         return [{'index': int(r[0]), 'axis': AXES[int(r[1])], 'direction': int(r[2]),
                  'reverse_acceleration_m_s2': float(r[3]), 'amplitude': float(r[4]),
-                 'duration_s': float(r[5])}
+                 'duration': float(r[5])}
                 for r in sorted(self.reversal_rows.values(), key=lambda r: (r[0], r[1]))]
 
     def record(self, lo: int = 0, hi: int | None = None,

@@ -43,7 +43,7 @@ def bad_parameter_cases():
         return [P(f'pulse.{ch}.amplitude.points_acceleration_m_s2', DA, a_acc),
                 P(f'pulse.{ch}.amplitude.points_amplitude', DA, a_amp),
                 P(f'pulse.{ch}.duration.points_acceleration_m_s2', DA, d_acc),
-                P(f'pulse.{ch}.duration.points_duration_s', DA, d_dur)]
+                P(f'pulse.{ch}.duration.points_duration', DA, d_dur)]
 
     return [
         (SLAVE, 'gain out of range (1e6)', [P('gains.x.position.p', value=1.0e6)]),

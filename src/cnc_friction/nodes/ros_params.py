@@ -325,19 +325,23 @@ PULSE_FIELDS = (
     ('amplitude', 'points_acceleration_m_s2', [],
      'GRNN training reverse accelerations (m/s^2); empty = no function for this channel'),
     ('amplitude', 'points_amplitude', [],
-     'GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse)'),
+     'GRNN training amplitudes (m/s for the velocity pulse, m for the position pulse, A of '
+     'friction current swing for the feed-forward)'),
     ('amplitude', 'smoothing', 0.0,
      'GRNN smoothing in normalised input units; 0 = choose by leave-one-out'),
     ('amplitude', 'input_scale', 'log', 'GRNN input scale'),
     ('duration', 'points_acceleration_m_s2', [],
      'duration function reverse accelerations (m/s^2), strictly increasing'),
-    ('duration', 'points_duration_s', [], 'optimal pulse durations (s) at those accelerations'),
+    ('duration', 'points_duration', [], 'optimal pulse durations (s) at those accelerations; '
+     'for the feed-forward its build-up distances (m)'),
 )
 
 
-# The core GRNN names its outputs for the velocity pulse (m/s); the parameter carries the
-# position pulse's metres as well, so its name has no unit.
+# The core functions name their outputs for the velocity pulse (m/s, s); the parameters carry
+# the position pulse's metres and the feed-forward's current and build-up distance as well, so
+# their names have no unit.
 _GRNN_TO_ROS = {'points_amplitude_m_s': 'points_amplitude'}
+_DURATION_TO_ROS = {'points_duration_s': 'points_duration'}
 
 
 def pulse_parameter_name(channel: str, function: str, field: str) -> str:
@@ -398,8 +402,8 @@ def pulse_functions_from_values(get: Callable[[str], Any]) -> PulseFunctions:
                              name('amplitude', 'points_amplitude'))
         d_acc = _double_list(get(name('duration', 'points_acceleration_m_s2')),
                              name('duration', 'points_acceleration_m_s2'))
-        d_dur = _double_list(get(name('duration', 'points_duration_s')),
-                             name('duration', 'points_duration_s'))
+        d_dur = _double_list(get(name('duration', 'points_duration')),
+                             name('duration', 'points_duration'))
         if not (a_acc or a_amp or d_acc or d_dur):
             continue
         if not (a_acc and a_amp and d_acc and d_dur):
@@ -444,7 +448,8 @@ def pulse_function_values(functions: PulseFunctions | None) -> dict[str, Any]:
         for field, value in functions.amplitude[key].to_parameters().items():
             out[pulse_parameter_name(channel, 'amplitude', _GRNN_TO_ROS.get(field, field))] = value
         for field, value in functions.duration[key].to_parameters().items():
-            out[pulse_parameter_name(channel, 'duration', field)] = value
+            out[pulse_parameter_name(channel, 'duration',
+                                     _DURATION_TO_ROS.get(field, field))] = value
     return out
 
 

@@ -16,8 +16,11 @@ from ..core.record_assembly import SAMPLE_COLUMNS
 
 SAMPLE_ROW_LABEL = 'samples'
 REVERSAL_ROW_LABEL = 'reversals'
+# amplitude and duration of what the slave applied, in the mode's units: m/s and s for the
+# velocity pulse, m and s for the position pulse, A of swing and m of build-up for the
+# feed-forward.
 REVERSAL_COLUMNS = ('k', 'axis_index', 'direction', 'reverse_acceleration_m_s2', 'amplitude',
-                    'duration_s')
+                    'duration')
 
 
 def table_message(rows: np.ndarray, row_label: str, columns: Iterable[str],
