@@ -579,12 +579,3 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
     }
     name = f'reversal_a{a * 1e3:g}mm_s2'
     return MotionProgram(name, ts, t, position, velocity, acceleration, metadata)
-
-
-def __getattr__(name: str):
-    # from_points moved to core.resampling (which imports this module, so no import of it
-    # here at load time); nodes/messages.py still calls trajectory.from_points.
-    if name == 'from_points':
-        from .resampling import from_points
-        return from_points
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

@@ -22,6 +22,7 @@ from .stamps import JOINT_NAMES, ns_to_duration, ns_to_time, seconds_to_ns, time
 from ..core import trajectory as core_trajectory
 from ..core import validation as core_validation
 from ..core.record import AXES
+from ..core.resampling import from_points
 
 _SKIP = object()   # marks metadata that does not travel (nested structures)
 
@@ -121,7 +122,7 @@ def trajectory_to_program(msg, sample_period_s: float
 
     ``msg``: a JointTrajectory or a :class:`TrajectoryContent` (read_trajectory_cdr). The
     points pass the core's ``validate_points`` (names, counts, NaN, times), then the
-    columns are put in x, y order and ``trajectory.from_points`` resamples them.
+    columns are put in x, y order and ``resampling.from_points`` resamples them.
     """
     info = read_program_info(msg)
     if isinstance(msg, TrajectoryContent):
@@ -135,9 +136,8 @@ def trajectory_to_program(msg, sample_period_s: float
     pos = np.asarray(pos, dtype=float)[:, order]
     vel = None if vel is None else np.asarray(vel, dtype=float)[:, order]
     acc = None if acc is None else np.asarray(acc, dtype=float)[:, order]
-    program = core_trajectory.from_points(np.asarray(t), pos, vel, acc,
-                                          sample_period_s=sample_period_s,
-                                          name=str(info.get('name', 'program')))
+    program = from_points(np.asarray(t), pos, vel, acc, sample_period_s=sample_period_s,
+                          name=str(info.get('name', 'program')))
     return program, info
 
 
