@@ -40,6 +40,7 @@
     learning.warm_start_bracket_steps: 2  # relearning: initial half-width, in increments, of the sweeps around the current functions' values (widened while the optimum sits on the edge)
     learning.learner: "efficient"  # paper: the paper's grid sweeps; efficient: bracketed searches with the same outputs and far fewer trials
     learning.relearning: "rescale"  # efficient learner with current functions: 'rescale' searches duration and amplitude at the four anchors and rescales the functions; 'full' relearns every point warm-started
+    learning.relearning_anchors: 4  # relearning 'rescale': anchors searched; 3 = a_min, the one nearest their geometric middle, a_max; 2 = the ends; the others move with them
     learning.per_direction: false  # learn separate functions for each new direction of motion after the reversal
     learning.learning_motion: "reversal"  # learning motion: 'reversal' (constant reverse acceleration across the reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, amplitude a T_h^2 / pi^2)
     learning.learning_approach_s: 0.25  # reversal motion: time at constant acceleration before and after the reversal at the settings' monitoring time (must cover it); a trial with a shorter Tm runs shorter by as much (approach_s)

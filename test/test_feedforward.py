@@ -155,3 +155,29 @@ def test_an_issued_table_is_what_the_current_gets():
         column = f'{axis}.current_command_A'
         assert fed.columns[column][0] - plain.columns[column][0] == pytest.approx(
             table[0, i], abs=1e-12)
+
+
+def test_relearning_over_three_anchors_skips_the_fourth():
+    from cnc_friction.core.learning import LearningSettings
+    from cnc_friction.core.learning.relearning import searched_anchors
+    from cnc_friction.core.learning.session import learn_offline
+    from cnc_friction.core.runner import ServoLoop
+    anchors = (0.002, 0.01, 0.04, 0.12)
+    # The ends, and the inner anchor nearest their geometric middle (0.0155 m/s^2).
+    assert searched_anchors(anchors, 3) == (0.002, 0.01, 0.12)
+    assert searched_anchors(anchors, 2) == (0.002, 0.12)
+    assert searched_anchors(anchors, 4) == anchors
+    settings = LearningSettings(relearning_anchors=3)
+    learned, _ = learn_offline(settings, ServoLoop(MachineConfig()), None, None, 'feedforward')
+    loop = ServoLoop(MachineConfig())
+    relearned, learner = learn_offline(settings, loop, learned, None, 'feedforward')
+    asked = {trial.reverse_acceleration_m_s2 for trial, _ in learner.history}
+    assert asked == {0.002, 0.01, 0.12}
+    for ch, old in learned.channels.items():
+        new = relearned.channels[ch]
+        # Nothing changed in the machine: a_2's duration moves as its searched neighbours did.
+        ratio = np.interp(math.log(0.04), np.log([0.01, 0.12]),
+                          [float(new.duration_function(a)) / float(old.duration_function(a))
+                           for a in (0.01, 0.12)])
+        assert float(new.duration_function(0.04)) == pytest.approx(
+            float(old.duration_function(0.04)) * ratio, rel=1e-9)

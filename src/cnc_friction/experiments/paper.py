@@ -17,6 +17,7 @@ import time
 
 from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for
+from ..core.compensation import FEEDFORWARD_MODES
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
@@ -271,6 +272,10 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
         trace[necessary_at]['event'] = 'learning necessary'
     prog.step(f'{mode}, friction x{friction_step}: learning necessary after {detected} '
               'reversals')
+    if mode in FEEDFORWARD_MODES:
+        # Three anchors: the feed-forward's first learning takes more trials per anchor than
+        # the 30 % of it a relearning may (docs/method-beyond.md).
+        settings = dataclasses.replace(settings, relearning_anchors=3)
     relearned, stats = machine.learn(settings, initial=learned, mode=mode)
     prog.step(f"relearned in {stats['trials']} trials")
     monitor.reset()

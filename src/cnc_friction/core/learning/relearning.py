@@ -12,6 +12,12 @@ anchors a_min, a_1, a_2, a_max only:
   2. the amplitude at that duration, criterion J, warm-started at the current amplitude;
 and scales the whole optimal pulse amplitude array by the anchors' amplitude ratios
 (interpolated in log a) before the GRNN is fitted again. About 8-10 trials per anchor.
+
+With settings.relearning_anchors = 3 (or 2) only a_min, the anchor nearest their geometric
+middle and a_max (or the ends) are searched; the other anchors' durations move by the ratio
+the searched ones moved by, interpolated in log a, as the amplitudes do. The friction level
+moves the optimum smoothly in a, so fewer anchors cost fewer trials for little loss
+(docs/method-beyond.md: the feed-forward relearns over three).
 """
 from __future__ import annotations
 
@@ -51,6 +57,8 @@ def rescale_procedure(L):
         old = L.initial_functions(ch)
         return float(np.interp(a, old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s))
 
+    every_anchor = anchors
+    anchors = searched_anchors(anchors, s.relearning_anchors)
     # 1. the optimal durations at the anchors, with the current amplitudes
     for i, a in enumerate(anchors):
         L.expected_total_trials = L.trial_count + (len(anchors) - i) * 5 + len(anchors) * 4
@@ -67,6 +75,18 @@ def rescale_procedure(L):
         outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m',
                                          'relearning: duration at the current amplitude')
         L.add_points('duration', a, outcomes)
+    for ch in L.active:
+        old = L.initial_functions(ch)
+        pts = L.points[ch].duration
+        if not pts:
+            continue
+        xs = np.array([math.log(p[0]) for p in pts])
+        rs = np.array([p[1] / float(old.duration_function(p[0])) for p in pts])
+        for a in every_anchor:
+            if a not in anchors:   # not searched: moved as the searched neighbours moved
+                moved = float(old.duration_function(a)) * float(np.interp(math.log(a), xs, rs))
+                pts.append((a, moved, math.nan, current_amplitude(ch, a)))
+        pts.sort()
     L.build_duration_functions()
 
     # 2. the amplitudes at the anchors, at the new durations
@@ -97,3 +117,20 @@ def rescale_procedure(L):
             scale = float(np.interp(math.log(a), xs, rs)) if xs.size else 1.0
             L.points[ch].fine.append((a, min(amplitude * scale, a_max_pulse), math.nan))
     return L.finish('efficient')
+
+
+def searched_anchors(anchors, count: int) -> tuple:
+    """
+    Return the anchors relearning searches: all, or the ends and the one nearest their middle.
+
+    The middle is geometric (the anchors span decades of reverse acceleration).
+    """
+    anchors = tuple(anchors)
+    if count >= len(anchors):
+        return anchors
+    ends = (anchors[0], anchors[-1])
+    if count <= 2:
+        return ends
+    middle = math.sqrt(anchors[0] * anchors[-1])
+    inner = min(anchors[1:-1], key=lambda a: abs(math.log(a / middle)))
+    return (anchors[0], inner, anchors[-1])

@@ -68,6 +68,9 @@ class LearningSettings:
         'rescale', "efficient learner with current functions: 'rescale' searches duration "
         "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
         'point warm-started', choices=('rescale', 'full'))
+    relearning_anchors: int = param(
+        4, "relearning 'rescale': anchors searched; 3 = a_min, the one nearest their "
+        'geometric middle, a_max; 2 = the ends; the others move with them', 2, 4)
     per_direction: bool = param(False, 'learn separate functions for each new direction '
                                 'of motion after the reversal')
     learning_motion: str = param(
