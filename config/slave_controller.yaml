@@ -36,6 +36,7 @@
     observer.paper_bandwidth_rad_s: 14.0  # bandwidth g of mode dob_paper, the paper's observer: calibrated so that its X peak contour errors lie within +-35 % of Table 3's WDOB (docs/method.md)
     compensation.mode: "none"  # friction compensation in use
     compensation.rise_time_s: 0.002  # trapezoidal pulse rise time Tr (a constant)
+    compensation.fall_time_s: 0.06  # mode shaped_pulse: the pulse falls over this time instead of Tr (a constant; docs/method-beyond.md)
     compensation.max_amplitude_m_s: 0.05  # velocity pulse amplitude never exceeds this
     compensation.max_position_amplitude_m: 0.0001  # position pulse amplitude limit
     compensation.reversal_deadband_m: 1.0e-12  # position-command differences within this count as standstill

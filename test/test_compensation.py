@@ -75,3 +75,20 @@ def test_amplitude_limited():
     cmds = _reversal_commands()
     c.reset(cmds[0])
     assert min(c.update(k, x)[0] for k, x in enumerate(cmds)) == pytest.approx(-0.01)
+
+
+def test_a_slow_fall_is_its_own_ramp():
+    # Rise over Tr = 2 ms, hold, fall over Tf = 10 ms to zero at Td = 20 ms.
+    a, td, tr, tf = 1.0, 0.020, 0.002, 0.010
+    assert trapezoid_value(0.001, a, td, tr, tf) == pytest.approx(0.5)
+    assert trapezoid_value(0.005, a, td, tr, tf) == pytest.approx(1.0)
+    assert trapezoid_value(0.010, a, td, tr, tf) == pytest.approx(1.0)
+    assert trapezoid_value(0.015, a, td, tr, tf) == pytest.approx(0.5)
+    assert trapezoid_value(0.019, a, td, tr, tf) == pytest.approx(0.1)
+    assert trapezoid_value(0.020, a, td, tr, tf) == 0.0
+    # Shorter than rise and fall: a triangle whose sides keep their slopes.
+    assert trapezoid_value(0.002, a, 0.006, tr, tf) == pytest.approx(0.4)
+    # Without a fall time of its own it is the paper's symmetric trapezoid.
+    for k in range(25):
+        t = k * 0.001
+        assert trapezoid_value(t, a, td, tr) == trapezoid_value(t, a, td, tr, tr)

@@ -50,10 +50,10 @@ class ProgressBar:
         self._progress.close()
 
 
-SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'feedforward',
-                 'friction_free')
-SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'pos. pulse', 'feed-fwd', 'friction-free',
-                   'red. %', 'ff red. %']
+SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'shaped_pulse', 'position_pulse',
+                 'feedforward', 'friction_free')
+SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'slow fall', 'pos. pulse', 'feed-fwd',
+                   'friction-free', 'red. %', 'ff red. %']
 
 
 def summary_tables(results: dict) -> str:
@@ -111,9 +111,10 @@ def summary_tables(results: dict) -> str:
             out.append(f"  {name} learner: {st['trials']} trials, "
                        f"{fmt(st['machine_time_s'], 1)} s machine, "
                        f"{fmt(st['wall_time_s'], 1)} s wall")
-    b = results.get('beyond')
-    if b:
-        out.append('')
+    out.append('')
+    for b in (results.get('beyond'), results.get('beyond_shaped_pulse')):
+        if not b:
+            continue
         out.append(f"Beyond the paper, {b['mode']} (learned: "
                    f"{learn.get(b['mode'], {}).get('trials')} trials, "
                    f"{fmt(learn.get(b['mode'], {}).get('machine_time_s'), 1)} s machine time): "

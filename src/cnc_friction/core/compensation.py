@@ -22,10 +22,12 @@ from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ('none', 'dob', 'dob_paper', 'pulse', 'position_pulse', 'feedforward',
+MODES = ('none', 'dob', 'dob_paper', 'pulse', 'shaped_pulse', 'position_pulse', 'feedforward',
          'feedforward_dob')
 # The modes whose functions of the reverse acceleration the Figure 6 learning tunes.
-LEARNED_MODES = ('pulse', 'position_pulse', 'feedforward', 'feedforward_dob')
+LEARNED_MODES = ('pulse', 'shaped_pulse', 'position_pulse', 'feedforward', 'feedforward_dob')
+# The velocity pulses: the paper's trapezoid, and the one whose fall is slow.
+VELOCITY_PULSE_MODES = ('pulse', 'shaped_pulse')
 # The friction current feed-forward, alone or with the well-designed observer (mode dob's).
 FEEDFORWARD_MODES = ('feedforward', 'feedforward_dob')
 # Modes that run the disturbance observer of mode dob.
@@ -33,20 +35,21 @@ DOB_MODES = ('dob', 'feedforward_dob')
 DIRECTIONS = (1, -1)
 
 
-def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s: float) -> float:
+def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s: float,
+                    fall_time_s: float | None = None) -> float:
     """
     Return the trapezoidal compensation pulse (reconstructed equation, docs/method.md).
 
     Rises linearly over the rise time Tr, holds the amplitude A, falls over Tr to zero at
     the duration Td; when Td < 2 Tr it is a triangle of height A Td / (2 Tr).
     ``t_s`` is the time since the pulse started; the first sample of a pulse has t = Ts.
+    ``fall_time_s`` (mode shaped_pulse) makes the fall its own: over Tf instead of Tr.
     """
     if t_s <= 0.0 or t_s >= duration_s:
         return 0.0
-    if rise_time_s <= 0.0:
-        return amplitude
-    f = t_s / rise_time_s
-    g = (duration_s - t_s) / rise_time_s
+    fall = rise_time_s if fall_time_s is None else fall_time_s
+    f = t_s / rise_time_s if rise_time_s > 0.0 else 1.0
+    g = (duration_s - t_s) / fall if fall > 0.0 else 1.0
     if g < f:
         f = g
     return amplitude * (f if f < 1.0 else 1.0)
@@ -77,6 +80,8 @@ class CompensationParams:
     mode: str = param('none', 'friction compensation in use', choices=MODES)
     rise_time_s: float = param(0.002, 'trapezoidal pulse rise time Tr (a constant)',
                                0.0, 0.1)
+    fall_time_s: float = param(0.06, 'mode shaped_pulse: the pulse falls over this time '
+                               'instead of Tr (a constant; docs/method-beyond.md)', 0.0, 0.5)
     max_amplitude_m_s: float = param(0.05, 'velocity pulse amplitude never exceeds this',
                                      0.0, 1.0)
     max_position_amplitude_m: float = param(1.0e-4, 'position pulse amplitude limit',
@@ -134,7 +139,8 @@ class AxisCompensator:
         self.ts = sample_period_s
         self.detector = ReversalDetector(sample_period_s, params.reversal_deadband_m)
         self.functions = functions or PulseFunctions()
-        self.velocity = params.mode == 'pulse'
+        self.velocity = params.mode in VELOCITY_PULSE_MODES
+        self.fall_time_s = params.fall_time_s if params.mode == 'shaped_pulse' else None
         self.position = params.mode == 'position_pulse'
         self.feedforward = params.mode in FEEDFORWARD_MODES
         self.feedforward_A: list = []
@@ -256,7 +262,8 @@ class AxisCompensator:
             return 0.0, 0.0
         self.t_s += self.ts
         if self.velocity:
-            v = trapezoid_value(self.t_s, self.amplitude, self.duration_s, self.p.rise_time_s)
+            v = trapezoid_value(self.t_s, self.amplitude, self.duration_s, self.p.rise_time_s,
+                                self.fall_time_s)
             out = (v, 0.0)
         else:
             out = (0.0, rectangle_value(self.t_s, self.amplitude, self.duration_s))

@@ -107,18 +107,31 @@ def _um(v) -> str:
     return '-' if v is None or not math.isfinite(v) else f'{v:.2f}'
 
 
+TITLES = {'feedforward': 'the friction current feed-forward',
+          'shaped_pulse': 'the velocity pulse with a slow fall'}
+
+
 def markdown(summary: Mapping) -> list:
-    """Return the report's section "Beyond the paper" as Markdown lines."""
+    """Return the report's section "Beyond the paper" of one mode as Markdown lines."""
     if not summary or not summary.get('cells'):
         return []
     mode, n = summary['mode'], summary['cell_count']
-    out = ['## Beyond the paper: the friction current feed-forward', '',
+    out = [f'## Beyond the paper: {TITLES.get(mode, mode)}', '',
            f'Mode `{mode}` (docs/method-beyond.md), learned by the same Figure 6 machinery. Of '
            f'{n} cells (circles R = 25 mm on X and Y, S1-S4 on X): every peak within '
            f'{FLOOR_MARGIN_UM:g} um of the friction-free floor in '
            f"{summary['within_floor_count']}, "
            f"all indicators reduced by >= 85 % in {summary['reduced_85_count']}, better than "
            + ', '.join(f'{r} in {c}' for r, c in summary['better_than_count'].items()) + '.', '']
+    if mode != BEYOND_MODE:
+        out += ['| cell | axis | abs peak: mode / floor (um) | peaks above floor (um) | '
+                'smallest reduction |', '|---|---|---|---|---|']
+        for r in summary['cells']:
+            peak = r.get('tracking_error_abs_peak_um', {})
+            out.append(f"| {r['cell']} | {r['axis']} | {_um(peak.get('mode_um'))} / "
+                       f"{_um(peak.get('floor_um'))} | {_um(r['peak_above_floor_um'])} | "
+                       f"{100 * r['min_reduction']:.0f} % |")
+        return out + ['']
     out += ['What is left between it and the floor, and why. "Friction model": the plant\'s '
             'own friction models driven by the command and fed forward with the same '
             'look-ahead (experiments/bound.py), the reference for any current feed-forward. It '

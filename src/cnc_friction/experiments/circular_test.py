@@ -23,8 +23,12 @@ from ..core.indicators import fit_circle_lsq, iso230_4_circular
 SECTION = 'iso230_4_circular_test'
 # Row order, and whether the mode compensates friction (friction_free removes the friction
 # from the plant instead: no compensation runs).
-COMPENSATION = {'none': None, 'dob': 'disturbance observer', 'pulse': 'velocity pulse',
-                'position_pulse': 'position pulse', 'friction_free': None}
+COMPENSATION = {'none': None, 'dob_paper': "disturbance observer (the paper's)",
+                'dob': 'disturbance observer', 'pulse': 'velocity pulse',
+                'shaped_pulse': 'velocity pulse with a slow fall',
+                'position_pulse': 'position pulse', 'feedforward': 'friction current feed-forward',
+                'feedforward_dob': 'friction current feed-forward and disturbance observer',
+                'friction_free': None}
 TRACE = ('grating-scale feedback (x, y) over the whole programmed revolution, speed ramps '
          'and dwells included; sampled every servo period')
 CENTRE = 'least-squares circle of the trace (ISO 230-4); F about the nominal radius'

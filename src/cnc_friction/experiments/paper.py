@@ -29,12 +29,14 @@ RADIUS_M = 0.025
 BEYOND_MODE = 'feedforward'
 # The feed-forward learned with the observer on (run in the full experiments, not --quick).
 COMBINED_MODE = 'feedforward_dob'
-MODES = ('none', 'dob_paper', 'dob', 'pulse', 'position_pulse', BEYOND_MODE, COMBINED_MODE,
-         'friction_free')
+# The velocity pulse with a slow fall (a pulse option beyond the paper).
+SHAPED_MODE = 'shaped_pulse'
+MODES = ('none', 'dob_paper', 'dob', 'pulse', SHAPED_MODE, 'position_pulse', BEYOND_MODE,
+         COMBINED_MODE, 'friction_free')
 # Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
 # (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
 OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
-OFF_GRID_MODES = ('none', 'pulse', BEYOND_MODE, 'friction_free')
+OFF_GRID_MODES = ('none', 'pulse', SHAPED_MODE, BEYOND_MODE, 'friction_free')
 INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
                   'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
@@ -114,7 +116,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
     off_grid = () if quick else OFF_GRID_CIRCLES
     modes = tuple(m for m in MODES if not (quick and m == COMBINED_MODE))
-    total = (4 + (not quick) + len(feeds) * len(modes) + len(curves) * len(modes) + 8
+    total = (5 + (not quick) + len(feeds) * len(modes) + len(curves) * len(modes) + 8
              + len(off_grid) * len(OFF_GRID_MODES))
     if compare_paper_learner:
         total += 1
@@ -147,6 +149,10 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                            progress=learning_progress)
     results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
+    learned_sp, stats_sp = machine.learn(settings, mode=SHAPED_MODE, progress=learning_progress)
+    stats_sp['functions'] = learned_sp.to_dict()
+    results['learning'][SHAPED_MODE] = dict(stats_sp.items())
+    prog.step(f"{SHAPED_MODE} learned ({stats_sp['trials']} trials)")
     learned_ff, stats_ff = machine.learn(settings, mode=BEYOND_MODE, progress=learning_progress)
     stats_ff['functions'] = learned_ff.to_dict()
     results['learning'][BEYOND_MODE] = dict(stats_ff.items())
@@ -166,6 +172,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         prog.step(f"paper learner: {stats_paper['trials']} trials")
     functions = {'pulse': learned_pulse_functions(learned),
                  'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse'),
+                 SHAPED_MODE: learned_pulse_functions(learned_sp, SHAPED_MODE),
                  BEYOND_MODE: learned_pulse_functions(learned_ff, BEYOND_MODE)}
     if COMBINED_MODE in modes:
         functions[COMBINED_MODE] = learned_pulse_functions(learned_c, COMBINED_MODE)
@@ -219,6 +226,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
     from .beyond import beyond_summary   # it reads this module's names
     results['beyond'] = beyond_summary(results)
+    results['beyond_' + SHAPED_MODE] = beyond_summary(results, SHAPED_MODE)
     return results, records
 
 

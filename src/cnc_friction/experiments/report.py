@@ -409,6 +409,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
     lines = (_header(results, missing) + x_circle_section(results) + y_circle_section(results)
              + s_curve_section(results) + _comparison_section(results) + _learning(results)
              + _time_varying(results) + beyond.markdown(results.get('beyond'))
+             + beyond.markdown(results.get('beyond_shaped_pulse'))
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
