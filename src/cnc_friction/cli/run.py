@@ -171,13 +171,13 @@ def pulse_functions(args, on_graph: bool):
     if any(v is not None for v in feedforward):
         raise usage_error(f'--feedforward-A and --build-up-um need --mode feedforward or '
                           f'feedforward_dob, not --mode {args.mode}')
-    if args.mode not in ('pulse', 'position_pulse'):
+    if args.mode not in ('pulse', 'shaped_pulse', 'position_pulse'):
         if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
                                        args.pulse_duration_ms)):
-            raise usage_error(f'pulse options need --mode pulse or position_pulse, '
+            raise usage_error(f'pulse options need --mode pulse, shaped_pulse or position_pulse, '
                               f'not --mode {args.mode}')
         return None, None
-    if args.mode == 'pulse':
+    if args.mode in ('pulse', 'shaped_pulse'):
         if args.pulse_amplitude_um is not None:
             raise usage_error('--pulse-amplitude-um is for --mode position_pulse; '
                               'use --pulse-amplitude-mm-s')
