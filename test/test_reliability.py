@@ -30,10 +30,13 @@ from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
 from cnc_friction.nodes import (  # noqa: E402
-    DIAGNOSTICS_QOS, LOCK_STEP_QOS, messages, NODE_NAMES, PLANT, SLAVE, SUPERVISOR)
+    DIAGNOSTICS_QOS, LOCK_STEP_QOS, make_executor, messages, NODE_NAMES, PLANT, SLAVE,
+    SUPERVISOR)
+from cnc_friction.nodes.bring_up import Graph  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
                                           start_node_process, stop_process)
+from cnc_friction.nodes.slave_controller import SlaveController  # noqa: E402
 from cnc_friction.testing import (commanded_rows, MotionTap, plant_state,  # noqa: E402
                                   records_equal, stop_rows, until_accepted)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -494,6 +497,40 @@ def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
         final = tap.wait(lambda: tap.state(motion_id).get('state') == 'ABORTED', 3.0)
         state = tap.state(motion_id)
     assert final and 'stale_feedback' in state['reason'], state.get('reason')
+
+
+def test_a_real_time_program_whose_feedback_never_comes_ends(context):
+    """
+    Real time, a slave alone (no plant): a program whose feedback never arrives ends.
+
+    With no sample ever, the silence counts from the program's arrival: stale_feedback
+    latches after feedback_stale_periods (the reason says no sample ever came), and a reset
+    is refused while there is still none. Margins are generous: this is about the fault
+    latching at all, not its speed.
+    """
+    stale = 50
+    slave = SlaveController(context=context, namespace=_namespace(), parameter_overrides=[
+        Parameter('clock_mode', value='real_time'),
+        Parameter('safety.feedback_stale_periods', value=stale)])
+    executor = make_executor(context)
+    executor.add_node(slave)
+    with Graph({SLAVE: slave}, executor, context, False):
+        client = GraphClient(slave.get_namespace(), context)
+        try:
+            tap = MotionTap(client)
+            sent_at = time.monotonic()
+            tap.send(tap.trajectory(CIRCLE, 'no-feedback'), 'no-feedback')
+            final = tap.wait_final('no-feedback', 10.0)
+            took_s = time.monotonic() - sent_at
+            fault = client.state()[SLAVE]['fault']
+            ok, text = client.trigger('reset_fault')
+        finally:
+            client.close()
+    assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
+    assert 'no feedback sample' in final['reason'] and final['samples_done'] == 0, final
+    assert stale * TS <= took_s < stale * TS + 5.0, took_s
+    assert fault['code'] == 'stale_feedback', fault
+    assert not ok and 'stale' in text, text     # still no feedback: the cause holds
 
 
 @pytest.fixture

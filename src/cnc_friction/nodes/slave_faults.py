@@ -36,6 +36,10 @@ class SlaveFaults:
             return
         if not self._waiting_start:
             self._send_command(self._sample[0], 0.0, 0.0)
+        if self._sample is None:
+            self._finish(ABORTED, f'fault {fault.code}: {fault.reason}; no feedback sample '
+                                  'has come since start-up')
+            return
         self._end_of_program()
 
     def _on_staleness_check(self) -> None:
@@ -46,13 +50,17 @@ class SlaveFaults:
         executor was busy) may come before a sample waiting in the queue, so the age alone
         would measure our own stall: the fault also needs the same sample to have been the
         newest at ``feedback_stale_periods`` checks in a row. Steady lateness thus delays
-        the fault by at most that many checks; it can never put it off for ever.
+        the fault by at most that many checks; it can never put it off for ever. Without
+        any sample yet, the age counts from the program's arrival (``_silent_since``).
         """
         now = time.monotonic()
-        if not self.running or self._sample is None:
+        if not self.running:
             self._unchanged_checks = 0
             return
-        stamp = self._sample[0]
+        # No sample ever (a plant that never came up or never reached us): the silence
+        # counts from the program's arrival, else a motion waiting for its start would wait
+        # for ever.
+        stamp = self._sample[0] if self._sample is not None else None
         if stamp != self._checked_stamp:
             self._checked_stamp, self._unchanged_checks = stamp, 0
             return
