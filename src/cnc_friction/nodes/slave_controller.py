@@ -294,6 +294,10 @@ class SlaveController(SlaveFaults, Node):
             fault = self.servo.fault
             if fault is not None and fault.code == STALE_FEEDBACK:
                 self.servo.report_stale_feedback(0)   # fresh again: the fault may be reset
+            if last is None or stamp < last[0]:
+                # The first sample from a plant (stamp_ns no longer None): a host can wait
+                # until the slave hears the plant, not only until it sees both.
+                self._publish_state()
             return
         if self._waiting_start:
             self._try_start()
