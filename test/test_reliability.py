@@ -31,7 +31,7 @@ from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
 from cnc_friction.experiments.machine import indicators_for  # noqa: E402
 from cnc_friction.nodes import (  # noqa: E402
     DIAGNOSTICS_QOS, LOCK_STEP_QOS, make_executor, messages, NODE_NAMES, PLANT, SLAVE,
-    SUPERVISOR)
+    stamps, SUPERVISOR)
 from cnc_friction.nodes.bring_up import Graph  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
@@ -546,9 +546,12 @@ def real_time_processes(tmp_path, domain_id):
     # end the motion it kills into) and 10 mm of following error as a fault (the motion
     # after the restart must not trip on a stall; the plant's 10 ms watchdog lets the
     # table stop meanwhile).
+    # A stall also holds a current at its limit for longer than 50 ms: 0.5 s before that
+    # faults (the motion after the restart must run clean; the kills are what is tested).
     params = {PLANT: {'clock_mode': 'real_time'},
               SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 250,
-                      'safety.following_error_limit_m': 0.01}}
+                      'safety.following_error_limit_m': 0.01,
+                      'safety.current_saturation_limit_s': 0.5}}
 
     def start(name):
         procs[name] = start_node_process(name, ns, env, str(tmp_path / f'{name}.log'),
@@ -582,33 +585,56 @@ def _answers(client, node) -> bool:
         return False
 
 
+def _slave_hears_plant(client) -> bool:
+    return client.state(0.0).get(SLAVE, {}).get('stamp_ns') is not None
+
+
+def _into_the_feed(tap, motion_id, feedback, after_s=0.3) -> bool:
+    """
+    Return True once the slave runs the motion and the table is into its feed.
+
+    samples_done > 0: the servo steps (a program waiting for its start is not a motion to
+    kill into); then a sample stamped ``after_s`` past the start, by the plant's clock.
+    """
+    state = tap.state(motion_id)
+    if state.get('state') != 'EXECUTING' or not state.get('samples_done'):
+        return False
+    return bool(feedback) and feedback[-1][0] >= state['start_stamp_ns'] + after_s * 1e9
+
+
 # Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
 @pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     client, start, procs = real_time_processes
     tap = MotionTap(client)
+    # Kept with the samples' own stamps (the plant's clock): under load this client's
+    # 1 kHz subscriptions lag and drop samples, so their receive times say little.
     commands, feedback = [], []
     client.node.create_subscription(
         JointState, 'current_command',
-        lambda m: commands.append((time.monotonic(), tuple(m.effort))), LOCK_STEP_QOS)
+        lambda m: commands.append((time.monotonic(), stamps.time_to_ns(m.header.stamp),
+                                   tuple(m.effort))), LOCK_STEP_QOS)
     client.node.create_subscription(
         JointState, 'joint_states',
-        lambda m: feedback.append((time.monotonic(), m.position[0], m.velocity[0])),
-        LOCK_STEP_QOS)
+        lambda m: feedback.append((stamps.time_to_ns(m.header.stamp), m.position[0],
+                                   m.velocity[0], m.velocity[1])), LOCK_STEP_QOS)
     assert client.wait_for_graph(60.0, nodes=(PLANT, SLAVE)), 'processes did not come up'
+    # Seeing both nodes is not the slave hearing the plant: wait for its first sample.
+    assert client.spin_until(lambda: _slave_hears_plant(client), 60.0), client.state()
 
     # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
     motion_id = tap.start(CIRCLE, 'plant-killed')
-    assert tap.wait(lambda: tap.state(motion_id).get('state') == 'EXECUTING', 10.0)
-    client.spin_until(lambda: False, 0.5)
+    assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
+        tap.state(motion_id)
     killed_at = time.monotonic()
     procs[PLANT].send_signal(signal.SIGKILL)
     procs[PLANT].wait(5.0)
-    final = tap.wait_final(motion_id, 10.0)
+    final = tap.wait_final(motion_id, 30.0)
     assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
-    client.spin_until(lambda: False, 0.2)
-    # The slave's last word is zero current (sent when the fault latched), after the kill.
-    assert commands[-1][1] == (0.0, 0.0) and commands[-1][0] > killed_at, commands[-3:]
+    # The slave's last word is zero current (sent when the fault latched), after the kill;
+    # on another topic than the state, so it may come after it.
+    client.spin_until(lambda: commands and commands[-1][2] == (0.0, 0.0), 5.0)
+    assert commands[-1][2] == (0.0, 0.0) and commands[-1][0] > killed_at, commands[-3:]
     ok, text = client.trigger('reset_fault')
     assert not ok and 'stale' in text, text            # the cause holds: no plant
     # A new plant: fresh feedback clears the cause; the fault resets and a motion runs.
@@ -619,22 +645,39 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # until the new plant answers.
     assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
     motion_id = tap.start(CIRCLE, 'after-restart')   # no monitor here: the tap's record
-    assert tap.wait_final(motion_id, 30.0)['state'] == 'SUCCEEDED'
+    final = tap.wait_final(motion_id, 60.0)
+    assert final['state'] == 'SUCCEEDED', final
     assert len(tap.wait_record(motion_id)) == len(CIRCLE)
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).
     motion_id = tap.start(CIRCLE, 'slave-killed')
-    assert tap.wait(lambda: tap.state(motion_id).get('state') == 'EXECUTING', 10.0)
-    client.spin_until(lambda: False, 0.5)
-    moving = [abs(v) for t, _, v in feedback[-50:]]
-    killed_at = time.monotonic()
+    since, commands_since = len(feedback), len(commands)   # the new plant's stamps only
+    assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
+        tap.state(motion_id)
     procs[SLAVE].send_signal(signal.SIGKILL)
     procs[SLAVE].wait(5.0)
-    client.spin_until(lambda: False, 1.5)
-    rest = [(p, v) for t, p, v in feedback if t > killed_at + 0.5]
-    assert max(moving) > 1e-3, tap.state(motion_id)['reason']   # it was moving
-    assert len(rest) > 200
-    positions = [p for p, _ in rest]
+
+    def rest():
+        # 0.2-1.2 s of plant time after the slave's last command, what the plant measured
+        # then however late it came here. The watchdog acts 10 ms after that command and
+        # the table stops some 50 ms later; with the current held it would still be
+        # speeding up (near the kill: no stroke end to stop it).
+        last_ns = commands[-1][1]
+        return [(stamp, p, v) for stamp, p, v, _ in feedback[since:]
+                if last_ns + 0.2e9 < stamp <= last_ns + 1.2e9]
+
+    client.spin_until(lambda: len(rest()) > 200 and rest()[-1][0] - rest()[0][0] > 0.5e9,
+                      20.0)
+    client.spin_until(lambda: False, 0.2)      # a late command moves the window on
+    assert len(commands) > commands_since, 'no command of this motion came'
+    last_ns = commands[-1][1]
+    before = [(vx, vy) for stamp, _, vx, vy in feedback[since:] if stamp <= last_ns]
+    moving = [np.hypot(vx, vy) for vx, vy in before[-50:]]
+    assert moving and max(moving) > 1e-3, tap.state(motion_id)   # it was moving
+    at_rest = rest()
+    assert len(at_rest) > 200 and at_rest[-1][0] - at_rest[0][0] > 0.5e9, \
+        (len(at_rest), at_rest[-1][0] - at_rest[0][0] if at_rest else None)
+    positions = [p for _, p, _ in at_rest]
     assert max(positions) - min(positions) < 1e-6       # still, to the scale's resolution
-    assert all(abs(v) <= 2e-5 for _, v in rest)         # an encoder count at most
+    assert all(abs(v) <= 2e-5 for _, _, v in at_rest)   # an encoder count at most
