@@ -15,10 +15,9 @@ INDICATORS = ['x_contour_error_peak_um', 'x_tracking_error_abs_peak_um',
               'x_tracking_error_rms_um', 'x_tracking_error_abs_mean_um',
               'y_contour_error_peak_um', 'y_tracking_error_abs_peak_um',
               'y_tracking_error_rms_um', 'y_tracking_error_abs_mean_um', 'J_x_um', 'J_y_um']
-# --quick runs every mode but the feed-forward with the observer (its own learning), and the
-# friction-model reference beside the feed-forward.
-MODES = ['none', 'dob_paper', 'dob', 'pulse', 'shaped_pulse', 'position_pulse', 'feedforward',
-         'friction_free',
+# --quick runs every mode but the slow-fall pulse and the feed-forward with the observer (a
+# learning each), and the friction-model reference beside the feed-forward.
+MODES = ['none', 'dob_paper', 'dob', 'pulse', 'position_pulse', 'feedforward', 'friction_free',
          'friction_model_bound']
 
 

@@ -27,16 +27,17 @@ FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
 # Beyond the paper: the reversal-triggered friction current feed-forward (docs/method-beyond.md).
 BEYOND_MODE = 'feedforward'
-# The feed-forward learned with the observer on (run in the full experiments, not --quick).
+# The feed-forward learned with the observer on, and the velocity pulse with a slow fall (a
+# pulse option beyond the paper): in the full experiments, not --quick (a learning each).
 COMBINED_MODE = 'feedforward_dob'
-# The velocity pulse with a slow fall (a pulse option beyond the paper).
 SHAPED_MODE = 'shaped_pulse'
+FULL_ONLY_MODES = (COMBINED_MODE, SHAPED_MODE)
 MODES = ('none', 'dob_paper', 'dob', 'pulse', SHAPED_MODE, 'position_pulse', BEYOND_MODE,
          COMBINED_MODE, 'friction_free')
 # Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
 # (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
 OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
-OFF_GRID_MODES = ('none', 'pulse', SHAPED_MODE, BEYOND_MODE, 'friction_free')
+OFF_GRID_MODES = ('none', 'pulse', SHAPED_MODE, BEYOND_MODE, 'friction_free')   # full only
 INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
                   'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
@@ -115,8 +116,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
     off_grid = () if quick else OFF_GRID_CIRCLES
-    modes = tuple(m for m in MODES if not (quick and m == COMBINED_MODE))
-    total = (5 + (not quick) + len(feeds) * len(modes) + len(curves) * len(modes) + 8
+    modes = tuple(m for m in MODES if not (quick and m in FULL_ONLY_MODES))
+    total = (4 + 2 * (not quick) + len(feeds) * len(modes) + len(curves) * len(modes) + 8
              + len(off_grid) * len(OFF_GRID_MODES))
     if compare_paper_learner:
         total += 1
@@ -149,10 +150,12 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                            progress=learning_progress)
     results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
-    learned_sp, stats_sp = machine.learn(settings, mode=SHAPED_MODE, progress=learning_progress)
-    stats_sp['functions'] = learned_sp.to_dict()
-    results['learning'][SHAPED_MODE] = dict(stats_sp.items())
-    prog.step(f"{SHAPED_MODE} learned ({stats_sp['trials']} trials)")
+    if SHAPED_MODE in modes:
+        learned_sp, stats_sp = machine.learn(settings, mode=SHAPED_MODE,
+                                             progress=learning_progress)
+        stats_sp['functions'] = learned_sp.to_dict()
+        results['learning'][SHAPED_MODE] = dict(stats_sp.items())
+        prog.step(f"{SHAPED_MODE} learned ({stats_sp['trials']} trials)")
     learned_ff, stats_ff = machine.learn(settings, mode=BEYOND_MODE, progress=learning_progress)
     stats_ff['functions'] = learned_ff.to_dict()
     results['learning'][BEYOND_MODE] = dict(stats_ff.items())
@@ -172,8 +175,9 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         prog.step(f"paper learner: {stats_paper['trials']} trials")
     functions = {'pulse': learned_pulse_functions(learned),
                  'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse'),
-                 SHAPED_MODE: learned_pulse_functions(learned_sp, SHAPED_MODE),
                  BEYOND_MODE: learned_pulse_functions(learned_ff, BEYOND_MODE)}
+    if SHAPED_MODE in modes:
+        functions[SHAPED_MODE] = learned_pulse_functions(learned_sp, SHAPED_MODE)
     if COMBINED_MODE in modes:
         functions[COMBINED_MODE] = learned_pulse_functions(learned_c, COMBINED_MODE)
 
@@ -226,7 +230,8 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
     from .beyond import beyond_summary   # it reads this module's names
     results['beyond'] = beyond_summary(results)
-    results['beyond_' + SHAPED_MODE] = beyond_summary(results, SHAPED_MODE)
+    if SHAPED_MODE in modes:
+        results['beyond_' + SHAPED_MODE] = beyond_summary(results, SHAPED_MODE)
     return results, records
 
 
