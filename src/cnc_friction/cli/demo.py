@@ -50,15 +50,19 @@ class ProgressBar:
         self._progress.close()
 
 
-SUMMARY_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'shaped_pulse', 'position_pulse',
-                 'feedforward', 'friction_free')
-SUMMARY_HEADERS = ['none', 'DOB paper', 'DOB', 'pulse', 'slow fall', 'pos. pulse', 'feed-fwd',
-                   'friction-free', 'red. %', 'ff red. %']
+# Mode -> column header; a mode the run left out (--quick) has no column.
+SUMMARY_MODES = {'none': 'none', 'dob_paper': 'DOB paper', 'dob': 'DOB', 'pulse': 'pulse',
+                 'shaped_pulse': 'slow fall', 'position_pulse': 'pos. pulse',
+                 'feedforward': 'feed-fwd', 'friction_free': 'friction-free'}
+REDUCTION_HEADERS = ['red. %', 'ff red. %']
 
 
 def summary_tables(results: dict) -> str:
     keys = (('contour_error_peak_um', 'peak contour'), ('tracking_error_abs_peak_um', 'abs peak'),
             ('tracking_error_rms_um', 'RMS'), ('tracking_error_abs_mean_um', 'abs mean'))
+    entries = results.get('circle', []) + results.get('s_curve', [])
+    modes = [m for m in SUMMARY_MODES if entries and all(m in e['modes'] for e in entries)]
+    headers = [SUMMARY_MODES[m] for m in modes] + REDUCTION_HEADERS
     out = []
     for axis in ('x', 'y'):
         rows = []
@@ -67,7 +71,7 @@ def summary_tables(results: dict) -> str:
             for k, label in keys:
                 none = m['none'][f'{axis}_{k}']
                 row = [f"{c['feed_mm_min']:g}", label]
-                for mode in SUMMARY_MODES:
+                for mode in modes:
                     row.append(fmt(m[mode][f'{axis}_{k}']))
                 for mode in ('pulse', 'feedforward'):
                     p = m[mode][f'{axis}_{k}']
@@ -75,7 +79,7 @@ def summary_tables(results: dict) -> str:
                 rows.append(row)
         out.append(f'Circles R = 25 mm, reversals of {axis.upper()} (um); '
                    'red. = pulse vs none, ff red. = feed-forward vs none (%)')
-        out.append(table(['F mm/min', 'indicator'] + SUMMARY_HEADERS, rows))
+        out.append(table(['F mm/min', 'indicator'] + headers, rows))
         out.append('')
     rows = []
     for s in results.get('s_curve', []):
@@ -83,12 +87,12 @@ def summary_tables(results: dict) -> str:
         for k, label in keys[1:]:
             none = m['none'][f'{a}_{k}']
             rows.append([s['name'], label]
-                        + [fmt(m[mode][f'{a}_{k}']) for mode in SUMMARY_MODES]
+                        + [fmt(m[mode][f'{a}_{k}']) for mode in modes]
                         + [fmt(100.0 * (1.0 - m[mode][f'{a}_{k}'] / none), 0)
                            if none else '-' for mode in ('pulse', 'feedforward')])
     if rows:
         out.append('S-curves on X (um)')
-        out.append(table(['motion', 'indicator'] + SUMMARY_HEADERS, rows))
+        out.append(table(['motion', 'indicator'] + headers, rows))
         out.append('')
     from ..experiments.report import comparisons
     comp = comparisons(results)
