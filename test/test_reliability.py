@@ -585,6 +585,18 @@ def _answers(client, node) -> bool:
         return False
 
 
+def _plant_resets(client) -> bool:
+    try:
+        client.reset_plant(CIRCLE.start_position_m, timeout_s=1.0)
+        return True
+    except TimeoutError:
+        return False
+    except RuntimeError as exc:
+        if messages.running_in_reset_refusal(SLAVE, str(exc)) is None:
+            raise
+        return False
+
+
 def _slave_hears_plant(client) -> bool:
     return client.state(0.0).get(SLAVE, {}).get('stamp_ns') is not None
 
@@ -651,6 +663,9 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).
+    # The plant's reset interlock reads the slave's state on a subscription of its own,
+    # which may lag ours under load: ask until it has seen the last motion end.
+    assert client.spin_until(lambda: _plant_resets(client), 30.0), 'the plant refused resets'
     motion_id = tap.start(CIRCLE, 'slave-killed')
     since, commands_since = len(feedback), len(commands)   # the new plant's stamps only
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
