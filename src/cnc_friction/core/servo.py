@@ -47,7 +47,8 @@ class ServoController:
         Select the compensation (and its pulse functions) between motions.
 
         The velocity-loop integrators carry over, as on a machine whose servo never stops;
-        the observer exists only in its own mode, so the pulse modes run without it.
+        the observer exists only in the modes that use it (dob, dob_paper, feedforward_dob), so
+        the pulse modes and the plain feed-forward run without it.
         """
         self.compensation = compensation
         if compensation.mode in DOB_MODES:
