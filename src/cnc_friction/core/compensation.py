@@ -206,19 +206,18 @@ class AxisCompensator:
             ff[start:] = feedforward_segment(np.abs(p[start:] - seg[0]), *seg[1:])
         if n:
             self.feedforward_end_A = float(ff[-1])
-        lead = self.p.lookahead_periods
-        t = np.arange(n, dtype=float)
-        self.feedforward_A = np.interp(t + lead, t, ff).tolist() if n else []
+        self.issue(ff)
 
     def issue(self, current_A) -> None:
         """
-        Issue a given current table instead of the learned profile (the friction-model bound).
+        Issue a planned current table, ``lookahead_periods`` ahead.
 
-        ``current_A`` per sample of the loaded program, before the look-ahead, which is
-        applied here as for the profile.
+        ``current_A`` per sample of the loaded program: the learned profile (``prepare``) or a
+        given table (the friction-model reference, experiments/bound.py).
         """
         ff = np.asarray(current_A, dtype=float)
         t = np.arange(ff.size, dtype=float)
+        # i_issued(k) = i_planned(k + L), the end held.
         self.feedforward_A = np.interp(t + self.p.lookahead_periods, t, ff).tolist()
 
     def _feedforward_at(self, direction: int, a: float) -> tuple[float, float]:

@@ -150,36 +150,26 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                            progress=learning_progress)
     results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
-    if SHAPED_MODE in modes:
-        learned_sp, stats_sp = machine.learn(settings, mode=SHAPED_MODE,
-                                             progress=learning_progress)
-        stats_sp['functions'] = learned_sp.to_dict()
-        results['learning'][SHAPED_MODE] = dict(stats_sp.items())
-        prog.step(f"{SHAPED_MODE} learned ({stats_sp['trials']} trials)")
-    learned_ff, stats_ff = machine.learn(settings, mode=BEYOND_MODE, progress=learning_progress)
-    stats_ff['functions'] = learned_ff.to_dict()
-    results['learning'][BEYOND_MODE] = dict(stats_ff.items())
-    prog.step(f"{BEYOND_MODE} learned ({stats_ff['trials']} trials, "
-              f"{stats_ff['machine_time_s']:.0f} s machine time)")
-    if COMBINED_MODE in modes:
-        # Learned with the observer on: an observer added after learning spoils the result.
-        learned_c, stats_c = machine.learn(settings, mode=COMBINED_MODE,
-                                           progress=learning_progress)
-        stats_c['functions'] = learned_c.to_dict()
-        results['learning'][COMBINED_MODE] = dict(stats_c.items())
-        prog.step(f"{COMBINED_MODE} learned ({stats_c['trials']} trials)")
+    beyond: dict = {}   # mode -> learned functions, beyond the paper
+    for mode in (SHAPED_MODE, BEYOND_MODE, COMBINED_MODE):
+        # The combined mode is learned with the observer on: an observer added after
+        # learning spoils the result.
+        if mode in modes:
+            beyond[mode], stats_m = machine.learn(settings, mode=mode,
+                                                  progress=learning_progress)
+            stats_m['functions'] = beyond[mode].to_dict()
+            results['learning'][mode] = dict(stats_m.items())
+            prog.step(f"{mode} learned ({stats_m['trials']} trials, "
+                      f"{stats_m['machine_time_s']:.0f} s machine time)")
+    learned_ff = beyond[BEYOND_MODE]
     if compare_paper_learner:
         paper_settings = dataclasses.replace(settings, learner='paper')
         learned_paper, stats_paper = machine.learn(paper_settings, progress=learning_progress)
         results['learning']['comparison'] = {'paper': stats_paper}
         prog.step(f"paper learner: {stats_paper['trials']} trials")
     functions = {'pulse': learned_pulse_functions(learned),
-                 'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse'),
-                 BEYOND_MODE: learned_pulse_functions(learned_ff, BEYOND_MODE)}
-    if SHAPED_MODE in modes:
-        functions[SHAPED_MODE] = learned_pulse_functions(learned_sp, SHAPED_MODE)
-    if COMBINED_MODE in modes:
-        functions[COMBINED_MODE] = learned_pulse_functions(learned_c, COMBINED_MODE)
+                 'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse')}
+    functions.update({m: learned_pulse_functions(f, m) for m, f in beyond.items()})
 
     def run_modes(program, name, modes_run=modes):
         modes = {}
