@@ -90,6 +90,20 @@ def lugre_substep(z: float, v: float, h: float, fc: float, fs: float, vs: float,
     return z_new, force
 
 
+def dahl_substep(z: float, v: float, h: float, fc: float, sigma0: float) -> float:
+    """
+    One exact bristle update of the motor-side Dahl friction (LuGre with Fs = Fc) over h.
+
+    Returns the new bristle state z (force sigma0 z). The plant inlines the same arithmetic
+    for speed.
+    """
+    ah = sigma0 * abs(v) * h / fc
+    if ah < 1e-12:
+        return z + v * h
+    z_ss = fc / sigma0 if v > 0.0 else -fc / sigma0
+    return z_ss + (z - z_ss) * math.exp(-ah)
+
+
 def model_friction_along_N(velocity_m_s, axis, sample_period_s: float, substeps: int = 4,
                            coulomb_scale: float = 1.0, viscous_scale: float = 1.0):
     """
@@ -120,12 +134,7 @@ def model_friction_along_N(velocity_m_s, axis, sample_period_s: float, substeps:
             z, ft = lugre_substep(z, vj, h, fc, fs, f.stribeck_velocity_m_s, f.sigma0_N_m,
                                   f.sigma1_Ns_m, s2)
             if m_fc > 0.0:
-                ah = m_s0 * abs(vj) * h / m_fc
-                if ah < 1e-12:
-                    zm += vj * h
-                else:
-                    zss = m_fc / m_s0 if vj > 0.0 else -m_fc / m_s0
-                    zm = zss + (zm - zss) * math.exp(-ah)
+                zm = dahl_substep(zm, vj, h, m_fc, m_s0)
             total += ft + m_s0 * zm + m_b * vj
         out.append(total / substeps)
     return out
