@@ -45,7 +45,7 @@
     learning.learning_motion: "reversal"  # learning motion: 'reversal' (constant reverse acceleration across the reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, amplitude a T_h^2 / pi^2)
     learning.learning_approach_s: 0.25  # reversal motion: time at constant acceleration before and after the reversal at the settings' monitoring time (must cover it); a trial with a shorter Tm runs shorter by as much (approach_s)
     learning.learning_half_period_s: 0.6  # sinusoid motion: half period T_h (one reversal at T_h)
-    learning.mode: "pulse"  # compensation the learning tunes: pulse (velocity pulse), shaped_pulse, position_pulse, or the friction current feed-forward (feedforward, feedforward_dob)
+    learning.mode: "pulse"  # compensation the learning tunes: pulse (velocity pulse), shaped_pulse, decaying_pulse, position_pulse, or the friction current feed-forward (feedforward, feedforward_dob)
     learning.warm_start: true  # ~/start_learning relearns from the functions in use when there are any (efficient learner)
     learning.resume: true  # ~/start_learning resumes from the checkpoint of an interrupted learning with the same settings
     learning.auto_start: false  # start learning by itself when ~/evaluate finds J > J_r

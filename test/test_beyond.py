@@ -43,5 +43,21 @@ def test_summary_counts_and_renders():
     s = beyond_summary(results)
     assert s['cell_count'] == 3 and s['within_floor_count'] == 3
     assert s['reduced_85_count'] == 3 and s['better_than_count']['pulse'] == 3
+    assert s['floor_reduced_85_count'] == 3
     text = '\n'.join(markdown(s))
     assert 'Beyond the paper' in text and '| F1000 | x |' in text and '| S1 | x |' in text
+
+
+def test_the_floor_s_own_reduction_and_what_85_percent_allows():
+    # none 8 um, floor 1.1 um: removing the friction reduces the peak by 86 %; 85 % asks
+    # the peak <= 1.2 um, i.e. within 0.1 um of the floor.
+    modes = _modes(none=(8.0, 8.0, 4.0, 3.0), friction_free=(1.1, 1.1, 0.4, 0.3),
+                   feedforward=(2.0, 2.0, 0.8, 0.7))
+    row = cell_checks('F500', 'y', KEYS, modes)
+    assert row['floor_min_reduction'] == pytest.approx(1.0 - 1.1 / 8.0)   # 0.8625, the peaks
+    assert row['reduction_allows_above_floor_um'] == pytest.approx(0.15 * 8.0 - 1.1)
+    s = beyond_summary({'circle': [{'feed_mm_min': 500.0, 'modes': modes}]})
+    why = s['cells'][0]['why']
+    assert '85 % asks the peaks within 0.10 um of the floor' in why
+    assert 'reduces them by 86 %' in why
+    assert '| 75 % / 86 % |' in '\n'.join(markdown(s))     # 1 - 2 / 8 against 1 - 1.1 / 8

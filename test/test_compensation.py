@@ -1,6 +1,8 @@
 """The trapezoidal pulse sample by sample, and the compensator at a reversal."""
-from cnc_friction.core.compensation import (AxisCompensator, CompensationParams, PulseFunctions,
-                                            rectangle_value, trapezoid_value)
+from cnc_friction.core.compensation import (AxisCompensator, CompensationParams,
+                                            decaying_value, PulseFunctions, rectangle_value,
+                                            trapezoid_value)
+import numpy as np
 import pytest
 
 
@@ -92,3 +94,35 @@ def test_a_slow_fall_is_its_own_ramp():
     for k in range(25):
         t = k * 0.001
         assert trapezoid_value(t, a, td, tr) == trapezoid_value(t, a, td, tr, tr)
+
+
+def test_a_decaying_pulse_rises_then_decays_by_e_per_time_constant():
+    # Rise over Tr = 2 ms to A, then A exp(-(t - Tr) / tau), tau = 10 ms, ended at Tr + 4 tau.
+    a, tau, tr, n = 2.0, 0.010, 0.002, 4.0
+    assert decaying_value(0.001, a, tau, tr, n) == pytest.approx(1.0)
+    assert decaying_value(0.002, a, tau, tr, n) == pytest.approx(2.0)
+    assert decaying_value(0.012, a, tau, tr, n) == pytest.approx(2.0 / np.e)
+    assert decaying_value(0.022, a, tau, tr, n) == pytest.approx(2.0 / np.e ** 2)
+    assert decaying_value(0.0419, a, tau, tr, n) == pytest.approx(2.0 * np.exp(-3.99))
+    assert decaying_value(0.042, a, tau, tr, n) == 0.0
+    assert decaying_value(0.0, a, tau, tr, n) == 0.0
+    assert decaying_value(0.005, a, 0.0, tr, n) == 0.0    # no time constant: no pulse
+
+
+def test_the_compensator_issues_the_decaying_pulse_and_ends_it():
+    # The learned duration is the decay time constant: 5 ms here, so the pulse lasts
+    # Tr + 4 tau = 22 ms after the reversal, in the new direction (-1).
+    ts, tau = 1e-3, 0.005
+    p = CompensationParams(mode='decaying_pulse', rise_time_s=0.002, decay_time_constants=4.0)
+    c = AxisCompensator('x', p, ts, PulseFunctions.constant(0.003, tau))
+    cmds = _reversal_commands(n=60)
+    c.reset(cmds[0])
+    out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
+    k0 = c.last_reversal[0]
+    expected = [-decaying_value((k - k0 + 1) * ts, 0.003, tau, 0.002, 4.0) if k >= k0 else 0.0
+                for k in range(60)]
+    assert out == pytest.approx(expected, abs=1e-15)
+    assert out[k0 + 1] == pytest.approx(-0.003)                    # the top after the rise
+    # sample k0 + j carries t = (j + 1) Ts: the last non-zero one is t = 21 ms
+    assert out[k0 + 20] != 0.0 and out[k0 + 21:] == [0.0] * (60 - k0 - 21)
+    assert not c.active

@@ -98,9 +98,9 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     client.node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append,
                                     DIAGNOSTICS_QOS)
     rates = {}
-    for mode, functions in (('none', None), ('pulse', PULSE), ('dob', None),
-                            ('feedforward', FEEDFORWARD), ('feedforward_dob', FEEDFORWARD),
-                            ('dob_paper', None)):
+    runs = (('none', None), ('pulse', PULSE), ('decaying_pulse', PULSE), ('dob', None),
+            ('feedforward', FEEDFORWARD), ('feedforward_dob', FEEDFORWARD), ('dob_paper', None))
+    for mode, functions in runs:
         record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
         core_record, core_ind = core_result(CIRCLE, mode, functions)
         assert_same_record(record, core_record)
@@ -111,11 +111,12 @@ def test_graph_gives_the_core_numbers_in_lock_step(machine):
     assert graph.alive
 
     # Online diagnostics: one status per reversal, then per axis for the motion.
-    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= 6 * 6, 5.0)
+    n = len(runs)
+    client.spin_until(lambda: sum(len(d.status) for d in diagnostics) >= n * 6, 5.0)
     statuses = [s for d in diagnostics for s in d.status]
     reversal = [s for s in statuses if s.name.endswith('x axis reversal')]
     motion = [s for s in statuses if s.name.endswith('x axis motion')]
-    assert len(reversal) == 6 * 2 and len(motion) == 6
+    assert len(reversal) == n * 2 and len(motion) == n
     values = read_axis_status(reversal[0])
     first_none = core_result(CIRCLE)[1]['x_per_reversal'][0]
     assert reversal[0].hardware_id == 'x'

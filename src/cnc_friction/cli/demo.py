@@ -52,7 +52,8 @@ class ProgressBar:
 
 # Mode -> column header; a mode the run left out (--quick) has no column.
 SUMMARY_MODES = {'none': 'none', 'dob_paper': 'DOB paper', 'dob': 'DOB', 'pulse': 'pulse',
-                 'shaped_pulse': 'slow fall', 'position_pulse': 'pos. pulse',
+                 'shaped_pulse': 'slow fall', 'decaying_pulse': 'decaying',
+                 'position_pulse': 'pos. pulse',
                  'feedforward': 'feed-fwd', 'friction_free': 'friction-free'}
 REDUCTION_HEADERS = ['red. %', 'ff red. %']
 
@@ -116,7 +117,8 @@ def summary_tables(results: dict) -> str:
                        f"{fmt(st['machine_time_s'], 1)} s machine, "
                        f"{fmt(st['wall_time_s'], 1)} s wall")
     out.append('')
-    for b in (results.get('beyond'), results.get('beyond_shaped_pulse')):
+    from ..experiments.paper import PULSE_OPTION_MODES
+    for b in (results.get('beyond'), *(results.get('beyond_' + m) for m in PULSE_OPTION_MODES)):
         if not b:
             continue
         out.append(f"Beyond the paper, {b['mode']} (learned: "

@@ -61,12 +61,14 @@ def add_arguments(sub) -> None:
         g.add_argument('--friction-free', action='store_true',
                        help='remove all friction from the plant (embedded only)')
         g.add_argument('--pulse-amplitude-mm-s', type=float,
-                       help='hand-set velocity pulse amplitude (mode pulse; default 1 mm/s '
+                       help='hand-set velocity pulse amplitude (modes pulse, shaped_pulse, '
+                            'decaying_pulse; default 1 mm/s '
                             "embedded, the graph's learned functions on a graph)")
         g.add_argument('--pulse-amplitude-um', type=float,
                        help='hand-set position pulse amplitude (mode position_pulse)')
         g.add_argument('--pulse-duration-ms', type=float,
-                       help='hand-set pulse duration (default 40 ms)')
+                       help='hand-set pulse duration (default 40 ms; mode decaying_pulse: '
+                            'its decay time constant)')
         g.add_argument('--feedforward-A', type=float,
                        help='hand-set friction current swing (modes feedforward, '
                             "feedforward_dob; default 0.17 A embedded, the graph's learned "
@@ -152,7 +154,7 @@ def pulse_functions(args, on_graph: bool):
     from ..core.compensation import PulseFunctions
     from ..experiments.calibration import HAND_FEEDFORWARD, HAND_PULSE
 
-    from ..core.compensation import FEEDFORWARD_MODES
+    from ..core.compensation import FEEDFORWARD_MODES, VELOCITY_PULSE_MODES
 
     feedforward = (args.feedforward_A, args.build_up_um)
     if args.mode in FEEDFORWARD_MODES:
@@ -171,13 +173,14 @@ def pulse_functions(args, on_graph: bool):
     if any(v is not None for v in feedforward):
         raise usage_error(f'--feedforward-A and --build-up-um need --mode feedforward or '
                           f'feedforward_dob, not --mode {args.mode}')
-    if args.mode not in ('pulse', 'shaped_pulse', 'position_pulse'):
+    if args.mode not in (*VELOCITY_PULSE_MODES, 'position_pulse'):
         if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
                                        args.pulse_duration_ms)):
-            raise usage_error(f'pulse options need --mode pulse, shaped_pulse or position_pulse, '
-                              f'not --mode {args.mode}')
+            raise usage_error('pulse options need --mode '
+                              + ', '.join(VELOCITY_PULSE_MODES)
+                              + f' or position_pulse, not --mode {args.mode}')
         return None, None
-    if args.mode in ('pulse', 'shaped_pulse'):
+    if args.mode in VELOCITY_PULSE_MODES:
         if args.pulse_amplitude_um is not None:
             raise usage_error('--pulse-amplitude-um is for --mode position_pulse; '
                               'use --pulse-amplitude-mm-s')

@@ -22,12 +22,14 @@ from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ('none', 'dob', 'dob_paper', 'pulse', 'shaped_pulse', 'position_pulse', 'feedforward',
-         'feedforward_dob')
+MODES = ('none', 'dob', 'dob_paper', 'pulse', 'shaped_pulse', 'decaying_pulse', 'position_pulse',
+         'feedforward', 'feedforward_dob')
 # The modes whose functions of the reverse acceleration the Figure 6 learning tunes.
-LEARNED_MODES = ('pulse', 'shaped_pulse', 'position_pulse', 'feedforward', 'feedforward_dob')
-# The velocity pulses: the paper's trapezoid, and the one whose fall is slow.
-VELOCITY_PULSE_MODES = ('pulse', 'shaped_pulse')
+LEARNED_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse', 'position_pulse', 'feedforward',
+                 'feedforward_dob')
+# The velocity pulses: the paper's trapezoid, the one whose fall is slow, and the one that
+# decays (its learned duration is the decay time constant).
+VELOCITY_PULSE_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse')
 # The friction current feed-forward, alone or with the well-designed observer (mode dob's).
 FEEDFORWARD_MODES = ('feedforward', 'feedforward_dob')
 # Modes that run the disturbance observer of mode dob.
@@ -53,6 +55,24 @@ def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s
     if g < f:
         f = g
     return amplitude * (f if f < 1.0 else 1.0)
+
+
+def decaying_value(t_s: float, amplitude: float, time_constant_s: float, rise_time_s: float,
+                   time_constants: float) -> float:
+    """
+    Return the decaying pulse (mode decaying_pulse, docs/method-beyond.md).
+
+    V(t) = A min(1, t / Tr) exp(-max(t - Tr, 0) / tau): rises over Tr like the paper's pulse,
+    then decays with the time constant tau; it ends at t = Tr + n tau (n =
+    ``time_constants``), where what is left, exp(-n) A, is dropped.
+    """
+    end_s = rise_time_s + time_constants * time_constant_s
+    if t_s <= 0.0 or time_constant_s <= 0.0 or t_s >= end_s:
+        return 0.0
+    f = t_s / rise_time_s if rise_time_s > 0.0 else 1.0
+    if f >= 1.0:
+        return amplitude * float(np.exp(-(t_s - rise_time_s) / time_constant_s))
+    return amplitude * f
 
 
 def feedforward_segment(s_m, start_A: float, amplitude_A: float, build_up_m: float):
@@ -82,6 +102,9 @@ class CompensationParams:
                                0.0, 0.1)
     fall_time_s: float = param(0.06, 'mode shaped_pulse: the pulse falls over this time '
                                'instead of Tr (a constant; docs/method-beyond.md)', 0.0, 0.5)
+    decay_time_constants: float = param(4.0, 'mode decaying_pulse: the pulse ends this many '
+                                        'decay time constants after its rise (exp(-4): 1.8 % '
+                                        'of A left)', 1.0, 10.0)
     max_amplitude_m_s: float = param(0.05, 'velocity pulse amplitude never exceeds this',
                                      0.0, 1.0)
     max_position_amplitude_m: float = param(1.0e-4, 'position pulse amplitude limit',
@@ -141,6 +164,7 @@ class AxisCompensator:
         self.functions = functions or PulseFunctions()
         self.velocity = params.mode in VELOCITY_PULSE_MODES
         self.fall_time_s = params.fall_time_s if params.mode == 'shaped_pulse' else None
+        self.decaying = params.mode == 'decaying_pulse'
         self.position = params.mode == 'position_pulse'
         self.feedforward = params.mode in FEEDFORWARD_MODES
         self.feedforward_A: list = []
@@ -260,12 +284,18 @@ class AxisCompensator:
         if not self.active:
             return 0.0, 0.0
         self.t_s += self.ts
-        if self.velocity:
+        end_s = self.duration_s
+        if self.decaying:
+            # the learned duration is the decay time constant tau
+            end_s = self.p.rise_time_s + self.p.decay_time_constants * self.duration_s
+            out = (decaying_value(self.t_s, self.amplitude, self.duration_s,
+                                  self.p.rise_time_s, self.p.decay_time_constants), 0.0)
+        elif self.velocity:
             v = trapezoid_value(self.t_s, self.amplitude, self.duration_s, self.p.rise_time_s,
                                 self.fall_time_s)
             out = (v, 0.0)
         else:
             out = (0.0, rectangle_value(self.t_s, self.amplitude, self.duration_s))
-        if self.t_s >= self.duration_s:
+        if self.t_s >= end_s:
             self.active = False
         return out

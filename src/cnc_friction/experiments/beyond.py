@@ -40,14 +40,21 @@ def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_M
     """Return the one cell's figures and its three verdicts."""
     row = {'cell': name, 'axis': axis, 'mode': mode}
     over, reductions, beaten = [], [], {r: True for r in RIVALS if r in modes}
+    floor_reductions, allowed = [], []
     for key in keys:
         full = f'{axis}_{key}'
         best, none, floor = (_value(modes, m, full) for m in (mode, 'none', 'friction_free'))
         row[key] = {'mode_um': best, 'none_um': none, 'floor_um': floor,
-                    'reduction': 1.0 - best / none if none > 0.0 else math.nan}
+                    'reduction': 1.0 - best / none if none > 0.0 else math.nan,
+                    # what the friction-free machine itself reaches: no compensation can
+                    # be asked to reduce the error further than removing the friction does
+                    'floor_reduction': 1.0 - floor / none if none > 0.0 else math.nan}
         reductions.append(row[key]['reduction'])
+        floor_reductions.append(row[key]['floor_reduction'])
         if key in PEAK_KEYS:
             over.append(best - floor)
+            # how far above the floor the value may stay and still be reduced by 85 %
+            allowed.append((1.0 - REQUIRED_REDUCTION) * none - floor)
         for r in beaten:
             beaten[r] = beaten[r] and best < _value(modes, r, full)
     row['peak_above_floor_um'] = max(over) if over else math.nan
@@ -55,6 +62,8 @@ def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_M
              - _value(modes, 'friction_free', f'{axis}_{k}') for k in keys if k in PEAK_KEYS]
     row['bound_peak_above_floor_um'] = max(bound) if bound else math.nan
     row['min_reduction'] = min(reductions)
+    row['floor_min_reduction'] = min(floor_reductions)
+    row['reduction_allows_above_floor_um'] = min(allowed) if allowed else math.nan
     row['within_floor'] = bool(over) and max(over) <= FLOOR_MARGIN_UM
     row['reduced_85'] = min(reductions) >= REQUIRED_REDUCTION
     row['better_than'] = beaten
@@ -65,15 +74,23 @@ def residual_reason(row: Mapping) -> str:
     """Why what is left between the mode and the floor is left (read from the figures)."""
     left, bound = row['peak_above_floor_um'], row['bound_peak_above_floor_um']
     if not math.isfinite(left) or left <= 0.3:
-        return ('floor: within the scatter of the friction-free run (encoder quantisation, '
-                '1 mm/s per count per period)')
-    if math.isfinite(bound) and bound >= 0.8 * left:
-        return ("limit of feed-forward: the plant's own friction model fed forward leaves "
-                f'{bound:.2f} um too (backlash crossing, presliding while the axis departs '
-                'from the command)')
-    return ('the learned profile, not feed-forward as such: the full friction model fed '
-            f'forward gets closer ({bound:.2f} um) than two learned numbers per reverse '
-            'acceleration (friction level, build-up distance)')
+        why = ('floor: within the scatter of the friction-free run (encoder quantisation, '
+               '1 mm/s per count per period)')
+    elif math.isfinite(bound) and bound >= 0.8 * left:
+        why = ("not the learning alone: the plant's own friction model, driven by the "
+               f'command and fed forward, leaves {bound:.2f} um too (backlash crossing, '
+               'presliding while the axis departs from the command)')
+    else:
+        why = ('the learned profile, not feed-forward as such: the full friction model fed '
+               f'forward gets closer ({bound:.2f} um) than two learned numbers per reverse '
+               'acceleration (friction level, build-up distance)')
+    allowed = row.get('reduction_allows_above_floor_um', math.nan)
+    if not row.get('reduced_85', True) and math.isfinite(allowed) and allowed < 0.5:
+        # 85 % can ask for less than the encoder's scatter: say so with the figure
+        why += (f'; 85 % asks the peaks within {max(allowed, 0.0):.2f} um of the floor here '
+                '(the friction-free machine itself reduces them by '
+                f"{100 * row['floor_min_reduction']:.0f} %)")
+    return why
 
 
 def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
@@ -84,6 +101,9 @@ def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
     out = {'mode': mode, 'cells': rows, 'cell_count': len(rows),
            'within_floor_count': sum(r['within_floor'] for r in rows),
            'reduced_85_count': sum(r['reduced_85'] for r in rows),
+           # the cells where removing the friction itself reaches 85 %
+           'floor_reduced_85_count': sum(r['floor_min_reduction'] >= REQUIRED_REDUCTION
+                                         for r in rows),
            'better_than_count': {r: sum(row['better_than'].get(r, False) for row in rows)
                                  for r in RIVALS}}
     off = [cell_checks(f"R{e['radius_mm']:g} F{e['feed_mm_min']:g}", axis, INDICATOR_KEYS[:2],
@@ -107,8 +127,13 @@ def _um(v) -> str:
     return '-' if v is None or not math.isfinite(v) else f'{v:.2f}'
 
 
+def _pct(v) -> str:
+    return '-' if v is None or not math.isfinite(v) else f'{100 * v:.0f} %'
+
+
 TITLES = {'feedforward': 'the friction current feed-forward',
-          'shaped_pulse': 'the velocity pulse with a slow fall'}
+          'shaped_pulse': 'the velocity pulse with a slow fall',
+          'decaying_pulse': 'the decaying velocity pulse'}
 
 
 def markdown(summary: Mapping) -> list:
@@ -121,7 +146,9 @@ def markdown(summary: Mapping) -> list:
            f'{n} cells (circles R = 25 mm on X and Y, S1-S4 on X): every peak within '
            f'{FLOOR_MARGIN_UM:g} um of the friction-free floor in '
            f"{summary['within_floor_count']}, "
-           f"all indicators reduced by >= 85 % in {summary['reduced_85_count']}, better than "
+           f"all indicators reduced by >= 85 % in {summary['reduced_85_count']} (the "
+           f"friction-free machine itself in {summary.get('floor_reduced_85_count', '-')}), "
+           'better than '
            + ', '.join(f'{r} in {c}' for r, c in summary['better_than_count'].items()) + '.', '']
     if mode != BEYOND_MODE:
         out += ['| cell | axis | abs peak: mode / floor (um) | peaks above floor (um) | '
@@ -137,21 +164,26 @@ def markdown(summary: Mapping) -> list:
             'look-ahead (experiments/bound.py), the reference for any current feed-forward. It '
             'is not a strict bound: where the error is not friction alone (backlash impacts) '
             'the learned profile, tuned on the measured error, can do better.', '',
+            '"Smallest reduction": of the four indicators against no compensation, the '
+            "mode's and the friction-free machine's own (no compensation can remove more than "
+            'the friction).', '',
             '| cell | axis | abs peak: mode / floor (um) | peaks above floor: mode / friction '
-            'model (um) | smallest reduction | why |', '|---|---|---|---|---|---|']
+            'model (um) | smallest reduction: mode / friction-free | why |',
+            '|---|---|---|---|---|---|']
     for r in summary['cells']:
         peak = r.get('tracking_error_abs_peak_um', {})
         out.append(f"| {r['cell']} | {r['axis']} | {_um(peak.get('mode_um'))} / "
                    f"{_um(peak.get('floor_um'))} | {_um(r['peak_above_floor_um'])} / "
                    f"{_um(r['bound_peak_above_floor_um'])} | "
-                   f"{100 * r['min_reduction']:.0f} % | {r['why']} |")
+                   f"{_pct(r['min_reduction'])} / {_pct(r.get('floor_min_reduction'))} | "
+                   f"{r['why']} |")
     if summary.get('off_grid'):
         out += ['', 'Off the learning grid (between the points, and beyond a_min and a_max):', '',
-                '| circle | axis | peak above floor (um) | smallest peak reduction |',
-                '|---|---|---|---|']
+                '| circle | axis | peak above floor (um) | smallest peak reduction: mode / '
+                'friction-free |', '|---|---|---|---|']
         for r in summary['off_grid']:
             out.append(f"| {r['cell']} | {r['axis']} | {_um(r['peak_above_floor_um'])} | "
-                       f"{100 * r['min_reduction']:.0f} % |")
+                       f"{_pct(r['min_reduction'])} / {_pct(r.get('floor_min_reduction'))} |")
     rl = summary.get('relearning')
     if rl:
         out += ['', f"After the friction step: relearned in {rl['relearn_trials']} trials "

@@ -4,9 +4,10 @@ The friction-model reference of any current feed-forward (the report's residual 
 The plant's own friction models, driven by the command, give the friction current a
 feed-forward would need if the axis moved exactly as commanded; issued with the feed-forward's
 look-ahead, it is what knowing the friction exactly buys. What it leaves above the
-friction-free floor is the limit of feed-forward itself (backlash crossing, presliding while
-the axis departs from the command), not of the learning. Not a strict bound: where the error
-is not friction alone, a profile tuned on the measured error can do better.
+friction-free floor is what the axis does apart from the command (backlash crossing,
+presliding while it departs from the command), not the learning's. Not a strict bound:
+where the error is not friction alone, a profile tuned on the measured error can do better
+(at 500 mm/min a search on the circle itself does; docs/method-beyond.md).
 
 Computed on the core runner with the machine's configuration (the default machine for the
 node graph, whose nodes start from the same defaults).

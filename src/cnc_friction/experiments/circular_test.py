@@ -26,6 +26,7 @@ SECTION = 'iso230_4_circular_test'
 COMPENSATION = {'none': None, 'dob_paper': "disturbance observer (the paper's)",
                 'dob': 'disturbance observer', 'pulse': 'velocity pulse',
                 'shaped_pulse': 'velocity pulse with a slow fall',
+                'decaying_pulse': 'decaying velocity pulse',
                 'position_pulse': 'position pulse', 'feedforward': 'friction current feed-forward',
                 'feedforward_dob': 'friction current feed-forward and disturbance observer',
                 'friction_free': None}

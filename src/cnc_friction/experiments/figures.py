@@ -38,6 +38,7 @@ MODE_LABEL = {
     'dob': 'well-designed disturbance observer',
     'pulse': 'velocity pulse (WFC)',
     'shaped_pulse': 'velocity pulse with a slow fall',
+    'decaying_pulse': 'decaying velocity pulse',
     'position_pulse': 'position pulse (Mei et al.)',
     'feedforward': 'friction current feed-forward (beyond the paper)',
     'feedforward_dob': 'feed-forward with the observer, learned with it',
@@ -46,10 +47,11 @@ MODE_LABEL = {
 # Fixed colours per mode so that a mode looks the same in every figure.
 MODE_COLOR = {'none': '#d62728', 'dob_paper': '#ff7f0e', 'dob': '#1f77b4', 'pulse': '#2ca02c',
               'position_pulse': '#9467bd', 'feedforward': '#17becf', 'shaped_pulse': '#8c564b',
-              'feedforward_dob': '#bcbd22', 'friction_free': '#7f7f7f'}
+              'decaying_pulse': '#e377c2', 'feedforward_dob': '#bcbd22',
+              'friction_free': '#7f7f7f'}
 MODE_LINESTYLE = {'none': '-', 'dob_paper': '-.', 'dob': '-', 'pulse': '-', 'position_pulse': '--',
                   'feedforward': '-', 'feedforward_dob': '--', 'shaped_pulse': '--',
-                  'friction_free': ':'}
+                  'decaying_pulse': '-.', 'friction_free': ':'}
 # A circularity-test screen shows few traces.
 POLAR_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'feedforward')
 

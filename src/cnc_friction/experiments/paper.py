@@ -27,13 +27,17 @@ FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 RADIUS_M = 0.025
 # Beyond the paper: the reversal-triggered friction current feed-forward (docs/method-beyond.md).
 BEYOND_MODE = 'feedforward'
-# The feed-forward learned with the observer on, and the velocity pulse with a slow fall (a
-# pulse option beyond the paper): in the full experiments, not --quick (a learning each).
+# The feed-forward learned with the observer on, the velocity pulse with a slow fall and the
+# decaying velocity pulse (pulse options beyond the paper): in the full experiments, not
+# --quick (a learning each).
 COMBINED_MODE = 'feedforward_dob'
 SHAPED_MODE = 'shaped_pulse'
-FULL_ONLY_MODES = (COMBINED_MODE, SHAPED_MODE)
-MODES = ('none', 'dob_paper', 'dob', 'pulse', SHAPED_MODE, 'position_pulse', BEYOND_MODE,
-         COMBINED_MODE, 'friction_free')
+DECAYING_MODE = 'decaying_pulse'
+FULL_ONLY_MODES = (COMBINED_MODE, SHAPED_MODE, DECAYING_MODE)
+# The modes beyond the paper that get a section of their own besides the feed-forward's.
+PULSE_OPTION_MODES = (SHAPED_MODE, DECAYING_MODE)
+MODES = ('none', 'dob_paper', 'dob', 'pulse', SHAPED_MODE, DECAYING_MODE, 'position_pulse',
+         BEYOND_MODE, COMBINED_MODE, 'friction_free')
 # Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
 # (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
 OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
@@ -151,7 +155,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     results['learning']['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
     beyond: dict = {}   # mode -> learned functions, beyond the paper
-    for mode in (SHAPED_MODE, BEYOND_MODE, COMBINED_MODE):
+    for mode in (*PULSE_OPTION_MODES, BEYOND_MODE, COMBINED_MODE):
         # The combined mode is learned with the observer on: an observer added after
         # learning spoils the result.
         if mode in modes:
@@ -220,8 +224,9 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
     from .beyond import beyond_summary   # it reads this module's names
     results['beyond'] = beyond_summary(results)
-    if SHAPED_MODE in modes:
-        results['beyond_' + SHAPED_MODE] = beyond_summary(results, SHAPED_MODE)
+    for mode in PULSE_OPTION_MODES:
+        if mode in modes:
+            results['beyond_' + mode] = beyond_summary(results, mode)
     return results, records
 
 

@@ -16,6 +16,7 @@ import os
 from . import beyond, circular_test
 from . import figures as fig
 from . import paper_tables as paper
+from .paper import PULSE_OPTION_MODES
 from .report_tables import (DASH, INDICATOR_NAME, INDICATORS, markdown_table, mode_value, num,
                             pct, s_axis, s_curve_section, um, x_circle_section,
                             y_circle_section)
@@ -409,7 +410,8 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
     lines = (_header(results, missing) + x_circle_section(results) + y_circle_section(results)
              + s_curve_section(results) + _comparison_section(results) + _learning(results)
              + _time_varying(results) + beyond.markdown(results.get('beyond'))
-             + beyond.markdown(results.get('beyond_shaped_pulse'))
+             + [line for mode in PULSE_OPTION_MODES
+                for line in beyond.markdown(results.get('beyond_' + mode))]
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it

@@ -43,7 +43,8 @@ def declare_supervisor_parameters(p: NodeParameters) -> None:
           'as every other fault does (the checkpoint keeps what was done)')
     p.add_dataclass('learning', LearningSettings(), prefix=LEARNING_PREFIX)
     p.add('learning.mode', 'pulse', 'compensation the learning tunes: pulse (velocity '
-          'pulse), shaped_pulse, position_pulse, or the friction current feed-forward '
+          'pulse), shaped_pulse, decaying_pulse, position_pulse, or the friction current '
+          'feed-forward '
           '(feedforward, feedforward_dob)', choices=LEARNED_MODES)
     p.add('learning.warm_start', True, '~/start_learning relearns from the functions in '
           'use when there are any (efficient learner)')
