@@ -155,6 +155,10 @@ def test_an_issued_table_is_what_the_current_gets():
         column = f'{axis}.current_command_A'
         assert fed.columns[column][0] - plain.columns[column][0] == pytest.approx(
             table[0, i], abs=1e-12)
+        # The record carries the feed-forward as a column of its own: the table, issued as
+        # given (no look-ahead here); nothing in a mode without it.
+        assert np.array_equal(fed.columns[f'{axis}.current_feedforward_A'], table[:, i])
+        assert not np.any(plain.columns[f'{axis}.current_feedforward_A'])
 
 
 def test_relearning_over_three_anchors_skips_the_fourth():

@@ -32,6 +32,7 @@ AXIS_FIELDS = {
     'tracking_error_um': _NUMBER, 'velocity_command_mm_s': _NUMBER,
     'velocity_feedback_mm_s': _NUMBER, 'velocity_pulse_mm_s': _NUMBER,
     'position_pulse_um': _NUMBER, 'current_command_A': _NUMBER,
+    'current_feedforward_A': _NUMBER,
 }
 CHANNELS = {
     '/x/servo': ('cnc_friction.AxisSample', AXIS_FIELDS),
@@ -222,6 +223,7 @@ class LiveView:
             'velocity_pulse_mm_s': col('velocity_pulse_m_s') * MM,
             'position_pulse_um': col('position_pulse_m') * UM,
             'current_command_A': col('current_command_A'),
+            'current_feedforward_A': col('current_feedforward_A'),
         }
 
     def _log_circle(self, row, cols, info, motion_id, k, ts, t) -> None:

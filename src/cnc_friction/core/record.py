@@ -22,6 +22,7 @@ AXIS_COLUMNS = (
     'velocity_pulse_m_s',      # trapezoidal pulse added to the velocity command
     'position_pulse_m',        # rectangular pulse added to the position command
     'current_command_A',       # current command sent to the amplifier
+    'current_feedforward_A',   # the friction current feed-forward inside it (feed-forward modes)
 )
 
 

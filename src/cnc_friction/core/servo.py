@@ -141,8 +141,8 @@ class ServoController:
             if comp.last_reversal is not None and comp.last_reversal[0] == k:
                 _, d, a, _, _ = comp.last_reversal
                 self._reversals.append(Reversal(AXES[i], k, k * self.ts, d, a))
-            cur = self.axes[i].step(pc, vc, ac, fb_p, fb_v, vp, pp,
-                                    comp.feedforward_current_A(k))
+            iff = comp.feedforward_current_A(k)
+            cur = self.axes[i].step(pc, vc, ac, fb_p, fb_v, vp, pp, iff)
             a = AXES[i]
             log = self._log
             log[a + '.position_command_m'].append(pc)
@@ -153,6 +153,7 @@ class ServoController:
             log[a + '.velocity_pulse_m_s'].append(vp)
             log[a + '.position_pulse_m'].append(pp)
             log[a + '.current_command_A'].append(cur)
+            log[a + '.current_feedforward_A'].append(iff)
             out.append(cur)
         self.k = k + 1
         return out[0], out[1]
@@ -371,3 +372,4 @@ class ServoController:
             log[a + '.velocity_pulse_m_s'].append(0.0)
             log[a + '.position_pulse_m'].append(0.0)
             log[a + '.current_command_A'].append(current_A[i])
+            log[a + '.current_feedforward_A'].append(0.0)
