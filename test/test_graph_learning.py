@@ -30,7 +30,8 @@ from cnc_friction.nodes.graph import bring_up, GraphClient  # noqa: E402
 from cnc_friction.nodes.kept_functions import default_functions_file  # noqa: E402
 from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
-from cnc_friction.testing import SMALL_LEARNING, watch_learning_trials  # noqa: E402
+from cnc_friction.testing import (circle_mm, SMALL_LEARNING,  # noqa: E402
+                                  watch_learning_trials)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import pytest  # noqa: E402
 from rclpy.task import Future  # noqa: E402
@@ -217,6 +218,34 @@ def test_graph_learning_gives_learn_offline_functions_and_survives_a_restart(
     ok, text = c.enable_compensation()
     assert ok, text
     assert c.spin_until(lambda: m.graph.slave.params['compensation'].mode == 'pulse', 5.0)
+
+
+def test_a_learning_after_a_test_circle_gives_learn_offline_functions(machine, tiny_reference):
+    """
+    Learn after a motion as the demo does (Figure 6: J on a test circle, then learn).
+
+    The circle's reset moves the plant's initial_position_m to the circle's start; the
+    learning's first trial still starts at rest at the learning's home, as on the core.
+    """
+    m = machine()
+    c = m.client
+    prior = circle_mm(5.0)
+    assert min(abs(v) for v in prior.start_position_m) > 1e-3   # away from home (0, 0)
+    c.run_motion(prior, mode='none')
+    c.set_parameters(SUP, learning_parameter_values(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    final = c.wait_learning(120.0)
+    assert final['state'] == 'SUCCEEDED', final
+    # The core machine after the same motion: a reset puts it at rest, so the learning is the
+    # fresh machine's.
+    loop = ServoLoop(MachineConfig())
+    loop.run(prior, 'none', reset_plant=True)
+    reference, ref_learner = learn_offline(TINY, loop)
+    assert reference.to_dict() == tiny_reference[0].to_dict()
+    assert_same_functions(c.learned_functions(), reference)
+    assert final['trial_count'] == ref_learner.trial_count
+    assert final['reset_trials'] == 1
 
 
 # ---------------------------------------------------------------------- refusals and cancel

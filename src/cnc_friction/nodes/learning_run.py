@@ -199,10 +199,13 @@ class LearningRuns:
 
     def _prepare(self, L: _Learning) -> None:
         """
-        Read what the learning changes on the slave and where the plant starts; start the session.
+        Read what the learning changes on the slave, check the plant answers; start the session.
 
-        What the learning changes is put back on cancel or failure; the plant starts at its
-        initial_position_m.
+        What the learning changes is put back on cancel or failure. A plant that does not
+        answer stops the learning here, before any trial. The first trial starts at the
+        session's home (core LEARNING_HOME_M, as in learn_offline), not at the plant's
+        initial_position_m: every reset motion sets that to its own start, so a learning
+        after a test circle would start where the circle did.
         """
         names = list(_RESTORED) + ['limits.start_tolerance_m']
 
@@ -214,7 +217,7 @@ class LearningRuns:
                 return
             tolerance = values.pop('limits.start_tolerance_m')
             L.restore = {n: v for n, v in values.items() if v is not None}
-            why = self._get_parameters(self._plant_get, ['initial_position_m'],
+            why = self._get_parameters(self._plant_get, ['clock_mode'],
                                        lambda v, r: got_plant(v, r, tolerance))
             if why:
                 self._finish_session(L, L.session.stop(why))
@@ -222,12 +225,10 @@ class LearningRuns:
         def got_plant(values, reason, tolerance):
             if self._learning is not L:
                 return
-            if values is None or values.get('initial_position_m') is None:
-                self._finish_session(L, L.session.stop(
-                    f'reading {PLANT} initial_position_m: {reason}'))
+            if values is None:
+                self._finish_session(L, L.session.stop(f'reading {PLANT} parameters: {reason}'))
                 return
-            self._do(L, L.session.start(values['initial_position_m'],
-                                        float(tolerance or 1.0e-6)))
+            self._do(L, L.session.start(start_tolerance_m=float(tolerance or 1.0e-6)))
 
         why = self._get_parameters(self._slave_get, names, got_slave)
         if why:

@@ -42,6 +42,10 @@ from ..validation import MotionLimits
 TRIAL_FAULTS = (FOLLOWING_ERROR, CURRENT_SATURATION)
 # The slave's limits.start_tolerance_m by default (core MotionLimits).
 DEFAULT_START_TOLERANCE_M = MotionLimits().start_tolerance_m
+# Where every learning puts the machine at rest for a trial that starts from a reset: a fixed
+# point of the learning, so what it learns does not depend on where an earlier motion (a test
+# circle) happened to start. learn_offline and the learning supervisor both start from here.
+LEARNING_HOME_M = (0.0, 0.0)
 
 
 # -- commands ---------------------------------------------------------------------------------
@@ -126,7 +130,8 @@ class LearningSession:
     """
     A learner's trials on one machine.
 
-    home_m: where the machine is put at rest for a trial that starts from a reset;
+    home_m: where the machine is put at rest for a trial that starts from a reset
+    (LEARNING_HOME_M);
     start_tolerance_m: a trial ending farther than this from its program's end makes the next
     start from a reset (a slave checks the start against the measured position); fault_reset:
     a trial's TRIAL_FAULTS are reset and the trial is invalid (else they stop the learning);
@@ -137,7 +142,7 @@ class LearningSession:
     learner: Learner
     settings: LearningSettings
     mode: str = 'pulse'
-    home_m: tuple = (0.0, 0.0)
+    home_m: tuple = LEARNING_HOME_M
     start_tolerance_m: float = DEFAULT_START_TOLERANCE_M
     reset_trial_faults: bool = True
     slave: str = 'the slave'       # names in the reasons given
@@ -173,7 +178,7 @@ class LearningSession:
 
     # -- the steps -----------------------------------------------------------------------------
     def start(self, home_m=None, start_tolerance_m: float | None = None):
-        """Return the first command; home_m / start_tolerance_m as the machine reports them."""
+        """Return the first command; start_tolerance_m as the machine reports it."""
         if home_m is not None:
             self.home_m = tuple(float(v) for v in home_m)
         if start_tolerance_m is not None:
