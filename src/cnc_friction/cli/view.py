@@ -18,6 +18,7 @@ import signal
 import time
 
 from .common import CliError, eprint, usage_error
+from ..core.strict_json import finite_or_none
 
 DEFAULT_PORT = 8765
 LOOPBACK = '127.0.0.1'
@@ -84,14 +85,6 @@ def add_arguments(sub) -> list:
 
 def _schema(title: str, properties: dict) -> dict:
     return {'title': title, 'type': 'object', 'properties': dict(properties)}
-
-
-def _finite(value):
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
 
 
 class LiveView:
@@ -267,15 +260,16 @@ class LiveView:
         s = self._json(msg)
         if s is None:
             return
-        frac = _finite(s.get('fraction_done'))
-        a = _finite(s.get('reverse_acceleration_m_s2'))
+        frac = finite_or_none(s.get('fraction_done'))
+        a = finite_or_none(s.get('reverse_acceleration_m_s2'))
         last = s.get('last_J_um') or {}
         out = {'state': str(s.get('state', '')), 'task': str(s.get('task', '')),
                'stage': str(s.get('stage', '')), 'learning_id': str(s.get('learning_id') or ''),
                'fraction_done': frac, 'percent_done': None if frac is None else 100.0 * frac,
                'trial_count': s.get('trial_count'), 'expected_trials': s.get('expected_trials'),
                'reverse_acceleration_mm_s2': None if a is None else a * MM,
-               'last_J_x_um': _finite(last.get('x')), 'last_J_y_um': _finite(last.get('y'))}
+               'last_J_x_um': finite_or_none(last.get('x')),
+               'last_J_y_um': finite_or_none(last.get('y'))}
         self.channels['/learning'].log(out, log_time=self._now_ns())
 
 

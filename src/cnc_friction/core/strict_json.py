@@ -38,6 +38,15 @@ def dumps(obj, **kwargs) -> str:
     return json.dumps(json_safe(obj), allow_nan=False, **kwargs)
 
 
+def finite_or_none(value) -> float | None:
+    """Return a number of a JSON object as a finite float; None for null, NaN or no number."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
 def null_to_nan(obj):
     """Inverse of the NaN -> null, for numbers read back (indicators)."""
     if obj is None:

@@ -44,7 +44,7 @@ from .kept_functions import default_functions_file, KeptFunctionsFile  # noqa: F
 from .learning_run import _Learning, learning_parameter_values, LearningRuns  # noqa: F401
 from .messages import EXECUTING, IDLE, SUCCEEDED
 from .motion_runner import MotionRun, MotionRunner, summary
-from .online_monitoring import finite_or_none, OnlineMonitoring
+from .online_monitoring import OnlineMonitoring
 from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter
 from .service_calls import ServiceCalls, ServiceClients
@@ -54,6 +54,7 @@ from ..core.learning import AxisMonitors
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
 from ..core.record import AXES
+from ..core.strict_json import finite_or_none
 
 WATCHDOG_PERIOD_S = 0.25
 

@@ -17,6 +17,7 @@ from .messages import EXECUTING
 from ..core.compensation import LEARNED_MODES
 from ..core.learning import AxisMonitors
 from ..core.record import AXES
+from ..core.strict_json import finite_or_none
 
 
 class OnlineMonitoring:
@@ -77,12 +78,3 @@ class OnlineMonitoring:
             self._publish_state(reason=f'{trigger}: learning not started: {reason}')
         else:
             self.get_logger().info(f'{trigger}: {text}')
-
-
-def finite_or_none(value) -> float | None:
-    """Return a number of a JSON object as a finite float; None for null, NaN or no number."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
