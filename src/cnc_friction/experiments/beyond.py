@@ -46,8 +46,8 @@ def cell_checks(name: str, axis: str, keys, modes: Mapping, mode: str = BEYOND_M
         best, none, floor = (_value(modes, m, full) for m in (mode, 'none', 'friction_free'))
         row[key] = {'mode_um': best, 'none_um': none, 'floor_um': floor,
                     'reduction': 1.0 - best / none if none > 0.0 else math.nan,
-                    # what the friction-free machine itself reaches: no compensation can
-                    # be asked to reduce the error further than removing the friction does
+                    # what the friction-free machine itself reaches: where that is near
+                    # 85 %, the 85 % asks a compensation to match the floor (or beat it)
                     'floor_reduction': 1.0 - floor / none if none > 0.0 else math.nan}
         reductions.append(row[key]['reduction'])
         floor_reductions.append(row[key]['floor_reduction'])
@@ -165,8 +165,8 @@ def markdown(summary: Mapping) -> list:
             'is not a strict bound: where the error is not friction alone (backlash impacts) '
             'the learned profile, tuned on the measured error, can do better.', '',
             '"Smallest reduction": of the four indicators against no compensation, the '
-            "mode's and the friction-free machine's own (no compensation can remove more than "
-            'the friction).', '',
+            "mode's and the friction-free machine's own (what removing the friction "
+            'altogether reaches).', '',
             '| cell | axis | abs peak: mode / floor (um) | peaks above floor: mode / friction '
             'model (um) | smallest reduction: mode / friction-free | why |',
             '|---|---|---|---|---|---|']
