@@ -37,7 +37,7 @@
     compensation.mode: "none"  # friction compensation in use
     compensation.rise_time_s: 0.002  # trapezoidal pulse rise time Tr (a constant)
     compensation.fall_time_s: 0.06  # mode shaped_pulse: the pulse falls over this time instead of Tr (a constant; docs/method-beyond.md)
-    compensation.decay_time_constants: 4.0  # mode decaying_pulse: the pulse ends this many decay time constants after its rise (exp(-4): 1.8 % of A left)
+    compensation.decay_time_constants: 1.0  # mode decaying_pulse: decay time constants between the end of its rise and the end of the pulse at its duration (tau = (Td - Tr) / n; a constant, docs/method-beyond.md)
     compensation.max_amplitude_m_s: 0.05  # velocity pulse amplitude never exceeds this
     compensation.max_position_amplitude_m: 0.0001  # position pulse amplitude limit
     compensation.reversal_deadband_m: 1.0e-12  # position-command differences within this count as standstill

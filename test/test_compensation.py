@@ -96,33 +96,38 @@ def test_a_slow_fall_is_its_own_ramp():
         assert trapezoid_value(t, a, td, tr) == trapezoid_value(t, a, td, tr, tr)
 
 
-def test_a_decaying_pulse_rises_then_decays_by_e_per_time_constant():
-    # Rise over Tr = 2 ms to A, then A exp(-(t - Tr) / tau), tau = 10 ms, ended at Tr + 4 tau.
-    a, tau, tr, n = 2.0, 0.010, 0.002, 4.0
-    assert decaying_value(0.001, a, tau, tr, n) == pytest.approx(1.0)
-    assert decaying_value(0.002, a, tau, tr, n) == pytest.approx(2.0)
-    assert decaying_value(0.012, a, tau, tr, n) == pytest.approx(2.0 / np.e)
-    assert decaying_value(0.022, a, tau, tr, n) == pytest.approx(2.0 / np.e ** 2)
-    assert decaying_value(0.0419, a, tau, tr, n) == pytest.approx(2.0 * np.exp(-3.99))
-    assert decaying_value(0.042, a, tau, tr, n) == 0.0
-    assert decaying_value(0.0, a, tau, tr, n) == 0.0
-    assert decaying_value(0.005, a, 0.0, tr, n) == 0.0    # no time constant: no pulse
+def test_a_decaying_pulse_decays_exponentially_to_zero_at_its_duration():
+    # Rise over Tr = 2 ms to A, then an exponential with tau = (Td - Tr) / n, shifted to end
+    # at zero at Td: V = A (exp(-(t - Tr) / tau) - exp(-n)) / (1 - exp(-n)).
+    a, td, tr, n = 2.0, 0.022, 0.002, 2.0
+    tau = (td - tr) / n                                   # 10 ms
+    tail = np.exp(-n)
+    assert decaying_value(0.001, a, td, tr, n) == pytest.approx(1.0)
+    assert decaying_value(0.002, a, td, tr, n) == pytest.approx(2.0)
+    for t in (0.005, 0.012, 0.020):
+        assert decaying_value(t, a, td, tr, n) == pytest.approx(
+            a * (np.exp(-(t - tr) / tau) - tail) / (1.0 - tail))
+    assert decaying_value(0.0219, a, td, tr, n) == pytest.approx(0.0, abs=0.02)   # no step
+    assert decaying_value(0.022, a, td, tr, n) == 0.0
+    assert decaying_value(0.0, a, td, tr, n) == 0.0
+    # Shorter than its rise: a triangle whose sides have the rise's slope (A / Tr).
+    assert decaying_value(0.001, a, 0.0015, tr, n) == pytest.approx(0.5)   # min(1.0, 0.5)
 
 
 def test_the_compensator_issues_the_decaying_pulse_and_ends_it():
-    # The learned duration is the decay time constant: 5 ms here, so the pulse lasts
-    # Tr + 4 tau = 22 ms after the reversal, in the new direction (-1).
-    ts, tau = 1e-3, 0.005
-    p = CompensationParams(mode='decaying_pulse', rise_time_s=0.002, decay_time_constants=4.0)
-    c = AxisCompensator('x', p, ts, PulseFunctions.constant(0.003, tau))
+    # The learned duration ends it, as every pulse: 20 ms after the reversal, in the new
+    # direction (-1).
+    ts, td = 1e-3, 0.020
+    p = CompensationParams(mode='decaying_pulse', rise_time_s=0.002, decay_time_constants=1.0)
+    c = AxisCompensator('x', p, ts, PulseFunctions.constant(0.003, td))
     cmds = _reversal_commands(n=60)
     c.reset(cmds[0])
     out = [c.update(k, x)[0] for k, x in enumerate(cmds)]
     k0 = c.last_reversal[0]
-    expected = [-decaying_value((k - k0 + 1) * ts, 0.003, tau, 0.002, 4.0) if k >= k0 else 0.0
+    expected = [-decaying_value((k - k0 + 1) * ts, 0.003, td, 0.002, 1.0) if k >= k0 else 0.0
                 for k in range(60)]
     assert out == pytest.approx(expected, abs=1e-15)
     assert out[k0 + 1] == pytest.approx(-0.003)                    # the top after the rise
-    # sample k0 + j carries t = (j + 1) Ts: the last non-zero one is t = 21 ms
-    assert out[k0 + 20] != 0.0 and out[k0 + 21:] == [0.0] * (60 - k0 - 21)
+    # sample k0 + j carries t = (j + 1) Ts: the last non-zero one is t = 19 ms
+    assert out[k0 + 18] != 0.0 and out[k0 + 19:] == [0.0] * (60 - k0 - 19)
     assert not c.active

@@ -67,8 +67,7 @@ def add_arguments(sub) -> None:
         g.add_argument('--pulse-amplitude-um', type=float,
                        help='hand-set position pulse amplitude (mode position_pulse)')
         g.add_argument('--pulse-duration-ms', type=float,
-                       help='hand-set pulse duration (default 40 ms; mode decaying_pulse: '
-                            'its decay time constant)')
+                       help='hand-set pulse duration (default 40 ms)')
         g.add_argument('--feedforward-A', type=float,
                        help='hand-set friction current swing (modes feedforward, '
                             "feedforward_dob; default 0.17 A embedded, the graph's learned "

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
@@ -57,22 +58,33 @@ def trapezoid_value(t_s: float, amplitude: float, duration_s: float, rise_time_s
     return amplitude * (f if f < 1.0 else 1.0)
 
 
-def decaying_value(t_s: float, amplitude: float, time_constant_s: float, rise_time_s: float,
+def decaying_value(t_s: float, amplitude: float, duration_s: float, rise_time_s: float,
                    time_constants: float) -> float:
     """
     Return the decaying pulse (mode decaying_pulse, docs/method-beyond.md).
 
-    V(t) = A min(1, t / Tr) exp(-max(t - Tr, 0) / tau): rises over Tr like the paper's pulse,
-    then decays with the time constant tau; it ends at t = Tr + n tau (n =
-    ``time_constants``), where what is left, exp(-n) A, is dropped.
+    Rises over Tr like the paper's pulse, then decays exponentially with the time constant
+    tau = (Td - Tr) / n (n = ``time_constants``), the exponential shifted so that it reaches
+    zero at the duration Td, where the pulse ends without a step:
+    V(t) = A (exp(-(t - Tr) / tau) - exp(-n)) / (1 - exp(-n)) for Tr <= t < Td.
     """
-    end_s = rise_time_s + time_constants * time_constant_s
-    if t_s <= 0.0 or time_constant_s <= 0.0 or t_s >= end_s:
+    if t_s <= 0.0 or t_s >= duration_s:
         return 0.0
     f = t_s / rise_time_s if rise_time_s > 0.0 else 1.0
-    if f >= 1.0:
-        return amplitude * float(np.exp(-(t_s - rise_time_s) / time_constant_s))
-    return amplitude * f
+    if f < 1.0:
+        return amplitude * min(f, _decay(duration_s - t_s, duration_s - rise_time_s,
+                                         time_constants, rise_time_s))
+    span = duration_s - rise_time_s
+    return amplitude * _decay(duration_s - t_s, span, time_constants, rise_time_s)
+
+
+def _decay(left_s: float, span_s: float, n: float, rise_time_s: float) -> float:
+    """Return the decaying part with ``left_s`` to go of ``span_s``: 1 first, 0 at its end."""
+    if span_s <= 0.0:
+        # shorter than the rise: a triangle falling over Tr, as the paper's pulse does
+        return left_s / rise_time_s if rise_time_s > 0.0 else 0.0
+    tail = math.exp(-n)
+    return (math.exp(-n * (span_s - left_s) / span_s) - tail) / (1.0 - tail)
 
 
 def feedforward_segment(s_m, start_A: float, amplitude_A: float, build_up_m: float):
@@ -102,9 +114,10 @@ class CompensationParams:
                                0.0, 0.1)
     fall_time_s: float = param(0.06, 'mode shaped_pulse: the pulse falls over this time '
                                'instead of Tr (a constant; docs/method-beyond.md)', 0.0, 0.5)
-    decay_time_constants: float = param(4.0, 'mode decaying_pulse: the pulse ends this many '
-                                        'decay time constants after its rise (exp(-4): 1.8 % '
-                                        'of A left)', 1.0, 10.0)
+    decay_time_constants: float = param(1.0, 'mode decaying_pulse: decay time constants '
+                                        'between the end of its rise and the end of the pulse '
+                                        'at its duration (tau = (Td - Tr) / n; a constant, '
+                                        'docs/method-beyond.md)', 0.1, 10.0)
     max_amplitude_m_s: float = param(0.05, 'velocity pulse amplitude never exceeds this',
                                      0.0, 1.0)
     max_position_amplitude_m: float = param(1.0e-4, 'position pulse amplitude limit',
@@ -284,10 +297,7 @@ class AxisCompensator:
         if not self.active:
             return 0.0, 0.0
         self.t_s += self.ts
-        end_s = self.duration_s
         if self.decaying:
-            # the learned duration is the decay time constant tau
-            end_s = self.p.rise_time_s + self.p.decay_time_constants * self.duration_s
             out = (decaying_value(self.t_s, self.amplitude, self.duration_s,
                                   self.p.rise_time_s, self.p.decay_time_constants), 0.0)
         elif self.velocity:
@@ -296,6 +306,6 @@ class AxisCompensator:
             out = (v, 0.0)
         else:
             out = (0.0, rectangle_value(self.t_s, self.amplitude, self.duration_s))
-        if self.t_s >= end_s:
+        if self.t_s >= self.duration_s:
             self.active = False
         return out
