@@ -29,7 +29,7 @@ MODES = ('none', 'dob', 'dob_paper', 'pulse', 'shaped_pulse', 'decaying_pulse', 
 LEARNED_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse', 'position_pulse', 'feedforward',
                  'feedforward_dob')
 # The velocity pulses: the paper's trapezoid, the one whose fall is slow, and the one that
-# decays (its learned duration is the decay time constant).
+# decays exponentially to zero at its learned duration.
 VELOCITY_PULSE_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse')
 # The friction current feed-forward, alone or with the well-designed observer (mode dob's).
 FEEDFORWARD_MODES = ('feedforward', 'feedforward_dob')
