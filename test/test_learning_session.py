@@ -30,7 +30,7 @@ def _record_of(cmd):
 
 def test_a_trial_is_configured_then_run_from_rest_then_from_where_it_ended():
     s, told, _ = _session()
-    cmd = s.start(home_m=(0.0, 0.0), start_tolerance_m=1e-5)
+    cmd = s.start(start_tolerance_m=1e-5)
     assert isinstance(cmd, Configure) and cmd.trial == 1 and cmd.mode == 'pulse'
     assert cmd.rise_time_s == SMALL_LEARNING.rise_time_s
     cmd = s.configured(True)

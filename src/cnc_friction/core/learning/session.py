@@ -177,10 +177,8 @@ class LearningSession:
         self.canceled = True
 
     # -- the steps -----------------------------------------------------------------------------
-    def start(self, home_m=None, start_tolerance_m: float | None = None):
+    def start(self, start_tolerance_m: float | None = None):
         """Return the first command; start_tolerance_m as the machine reports it."""
-        if home_m is not None:
-            self.home_m = tuple(float(v) for v in home_m)
         if start_tolerance_m is not None:
             self.start_tolerance_m = float(start_tolerance_m)
         self.stage = 'trials'
