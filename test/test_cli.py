@@ -114,6 +114,8 @@ def test_run_table_output(capsys):
     (['run', 's-curve', '--velocity-mm-s', '3'], 'custom s-curve'),
     (['demo', '--processes', '0'], '--processes'),
     (['demo', '--feeds-mm-min', '-1'], 'feeds must be > 0'),
+    # refused before any work, also when the calibration (which checked it) is skipped
+    (['demo', '--skip-calibration', '--set', 'plant.bogus=1'], 'unknown parameter'),
     (['mode', 'turbo'], 'invalid choice'),
 ])
 def test_bad_arguments_exit_2_with_a_message(capsys, argv, message):

@@ -31,7 +31,8 @@ from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS 
 from cnc_friction.nodes import messages, programs, tables  # noqa: E402
 from cnc_friction.nodes.diagnostics import read_axis_status  # noqa: E402
 from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
-                                      GraphClient, NODE_CLASSES, running_graph)
+                                      GraphClient, machine_config_overrides, NODE_CLASSES,
+                                      running_graph)
 from cnc_friction.nodes.slave_params import (controller_parameter_name,  # noqa: E402
                                              limits_field, nominal_field, NOMINAL_PREFIX)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -517,6 +518,34 @@ def test_two_worktables_side_by_side_without_crosstalk(context):
             c.close()
         for g in graphs.values():
             g.shutdown()
+
+
+def test_a_changed_machine_config_brings_up_the_same_machine(context):
+    # What demo --set changes on the core runner becomes node parameters: plant, the slave's
+    # nominal model (the observer tuning rule reads it), gains and compensation.
+    changes = {'plant.seed': 3, 'plant.x.friction.coulomb_N': 25.0,
+               'plant.x.table_mass_kg': 40.0, 'controller.y.velocity.p': 80.0,
+               'compensation.lookahead_periods': 4.0}
+    config = core_params.replace(MachineConfig(), changes)
+    overrides = machine_config_overrides(config)
+    assert overrides['worktable_plant'] == {'seed': 3, 'x.friction.coulomb_N': 25.0,
+                                            'x.table_mass_kg': 40.0}
+    assert overrides['slave_controller'] == {
+        'nominal.x.friction.coulomb_N': 25.0, 'nominal.x.table_mass_kg': 40.0,
+        'gains.y.velocity.p': 80.0, 'compensation.lookahead_periods': 4.0}
+    assert machine_config_overrides(MachineConfig()) == {}
+    with running_graph(namespace(), context, 15.0,
+                       parameter_overrides_by_node=overrides) as (graph, client):
+        for mode, functions in (('feedforward', FEEDFORWARD), ('dob', None)):
+            record, ind = client.run_motion(CIRCLE, mode=mode, functions=functions)
+            core_record, core_ind = core_result(CIRCLE, mode, functions, config)
+            assert_same_record(record, core_record)
+            assert_same_indicators(ind, core_ind)
+            # and not the default machine's numbers
+            assert not np.array_equal(record.columns['x.position_feedback_m'],
+                                      core_result(CIRCLE, mode, functions)[0]
+                                      .columns['x.position_feedback_m'])
+        assert graph.error is None
 
 
 def test_real_time_mode_runs_at_the_servo_period(context):

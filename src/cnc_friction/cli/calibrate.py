@@ -11,27 +11,32 @@ QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
 
 
 def add_arguments(p, demo: bool) -> None:
+    # The demo's experiments run the paper's fixed set; these shape its calibration table.
+    only = '; demo: the calibration table only' if demo else ''
     p.add_argument('--out', default='out', metavar='DIR',
                    help='directory for calibration.json (default: ./out)')
     p.add_argument('--quick', action='store_true',
                    help=f"two feeds only ({', '.join(f'{f:g}' for f in QUICK_FEEDS_MM_MIN)}"
                         ' mm/min), for a first look in a few seconds')
     p.add_argument('--feeds-mm-min', type=float, nargs='+', metavar='F',
-                   help="feeds to run (default: the paper's 500 1000 2000 3000)")
+                   help="feeds to run (default: the paper's 500 1000 2000 3000)" + only)
     p.add_argument('--radius-mm', type=float, default=25.0,
                    help="circle radius (default 25 mm, Table 3's; other radii are not "
-                        'compared with the paper)')
+                        'compared with the paper)' + only)
     p.add_argument('--monitoring-time-ms', type=float, default=None,
                    help='a fixed monitoring time Tm after each reversal (default: the '
-                        'reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)')
+                        'reconstructed Tm, t3 - t0 of the uncompensated circle at each feed)'
+                        + only)
     p.add_argument('--pulse-amplitude-mm-s', type=float, default=None,
-                   help='hand-set reference pulse amplitude (default 1.0 mm/s)')
+                   help='hand-set reference pulse amplitude (default 1.0 mm/s)' + only)
     p.add_argument('--pulse-duration-ms', type=float, default=None,
-                   help='hand-set reference pulse duration (default 40 ms)')
+                   help='hand-set reference pulse duration (default 40 ms)' + only)
     p.add_argument('--processes', type=int, default=2,
                    help='worker processes (default 2; results do not depend on it)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
-                   help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
+                   help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40'
+                        + ('; the demo runs every stage on that machine (the node graph gets '
+                           'it as node parameters)' if demo else ''))
     p.add_argument('--json', action='store_true',
                    help='print the result JSON to stdout instead of the table')
     p.add_argument('--quiet', '-q', action='store_true', help='no progress lines on stderr')

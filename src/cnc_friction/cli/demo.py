@@ -14,7 +14,7 @@ import os
 import time
 
 from .calibrate import cmd_calibrate
-from .common import eprint, fmt, table
+from .common import eprint, fmt, machine_config, table
 from .progress import StageProgress
 
 
@@ -153,6 +153,8 @@ def cmd_demo(args) -> int:
     from ..experiments.report import write_report
 
     t0 = time.monotonic()
+    # Checked first: a bad --set is refused before any work, calibration skipped or not.
+    config = machine_config(args.set)
     if not args.skip_calibration:
         cmd_calibrate(args, demo=True)
         print()
@@ -163,10 +165,10 @@ def cmd_demo(args) -> int:
         eprint(f'experiments on the {where}')
     if args.machine == 'graph':
         from ..experiments.machine import GraphMachine
-        machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'))
+        machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'), config=config)
     else:
         from ..experiments.machine import CoreMachine
-        machine = CoreMachine()
+        machine = CoreMachine(config)
     try:
         results, records = run_paper_experiments(
             machine, quick=args.quick, learner=args.learner, progress_sink=bar,
@@ -178,7 +180,7 @@ def cmd_demo(args) -> int:
         from ..experiments.calibration import dob_bandwidth_sweep
         if not args.quiet:
             eprint('observer bandwidth sweep (core runner, four feeds)')
-        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep()
+        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep(config)
     results['settings']['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))

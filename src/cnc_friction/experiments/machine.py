@@ -10,6 +10,7 @@ import copy
 import os
 import time
 
+from ..core import params
 from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
 from ..core.learning import LearningSettings
@@ -25,6 +26,14 @@ def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MO
     contour, center, radius = contour_of(program.metadata)
     return motion_indicators(record, monitoring_time_s, contour=contour, center_m=center,
                              radius_m=radius)
+
+
+def machine_changes(config: MachineConfig | None) -> dict:
+    """Return the dotted names and values in which ``config`` differs from the default machine."""
+    if config is None:
+        return {}
+    default = params.flatten(MachineConfig())
+    return {k: v for k, v in params.flatten(config).items() if v != default.get(k)}
 
 
 class CoreMachine:
@@ -61,7 +70,8 @@ class CoreMachine:
         pass
 
 
-__all__ = ['CoreMachine', 'GraphMachine', 'indicators_for', 'MONITORING_TIME_S']
+__all__ = ['CoreMachine', 'GraphMachine', 'indicators_for', 'machine_changes',
+           'MONITORING_TIME_S']
 
 
 class GraphMachine:
@@ -71,20 +81,27 @@ class GraphMachine:
     Motions through GraphClient.run_motion, learning by the learning supervisor (its
     ~/start_learning), friction changes as plant parameters.
 
-    ``bring_up=True`` starts the embedded one-process graph (lock step) and owns it.
+    ``bring_up=True`` starts the embedded one-process graph (lock step) and owns it, as the
+    machine ``config`` describes (its differences from the defaults become node parameters,
+    so the graph and ``CoreMachine(config)`` are the same machine).
     """
 
     name = 'graph'
 
     def __init__(self, namespace: str = '', bring_up: bool = True, timeout_s: float = 20.0,
-                 functions_dir: str | None = None):
+                 functions_dir: str | None = None, config: MachineConfig | None = None):
         import tempfile
 
         from ..nodes import graph as graph_mod
         # Learned functions go to functions_dir (one file per pulse kind), not the user's
         # home: an experiment should not change what a machine keeps.
         self.functions_dir = functions_dir or tempfile.mkdtemp(prefix='cnc_friction-')
-        self._graph = graph_mod.bring_up(namespace=namespace) if bring_up else None
+        # What the core-side references (the friction-model bound) compute with.
+        self.config = copy.deepcopy(config or MachineConfig())
+        self._graph = graph_mod.bring_up(
+            namespace=namespace,
+            parameter_overrides_by_node=graph_mod.machine_config_overrides(self.config),
+        ) if bring_up else None
         self.client = graph_mod.GraphClient(namespace)
         self.client.wait_for_graph(timeout_s)
 

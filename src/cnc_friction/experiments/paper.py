@@ -16,7 +16,7 @@ import sys
 import time
 
 from .bound import BOUND_MODE, friction_model_bound
-from .machine import indicators_for
+from .machine import indicators_for, machine_changes
 from ..core.compensation import FEEDFORWARD_MODES
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import AxisMonitors, LearningSettings
@@ -133,6 +133,10 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                   'machine': machine.name,
                                   'quick': quick, 'friction_step_coulomb_scale': friction_step},
                      'versions': _versions(), 'reconstructions': list(RECONSTRUCTIONS)}
+    changed = machine_changes(getattr(machine, 'config', None))
+    if changed:
+        # A run on a changed machine says so (cnc-friction demo --set NAME=VALUE).
+        results['settings']['machine_changes'] = changed
 
     # Figure 6: evaluate J, learning is necessary when J > J_r.
     test = circle(RADIUS_M, mm_min_to_m_s(1000.0))

@@ -19,7 +19,10 @@ from .learning_supervisor import LearningSupervisor
 from .performance_monitor import PerformanceMonitor
 from .ros_params import parameter
 from .slave_controller import SlaveController
+from .slave_params import controller_parameter_name, nominal_field, NOMINAL_PREFIX
 from .worktable_plant import WorktablePlant
+from ..core import params
+from ..core.runner import MachineConfig
 
 NODE_CLASSES = {PLANT: WorktablePlant, SLAVE: SlaveController, SUPERVISOR: LearningSupervisor,
                 MONITOR: PerformanceMonitor}
@@ -157,6 +160,32 @@ class Graph:
 
 def _overrides(values: Mapping | None) -> list:
     return [parameter(name, value) for name, value in (values or {}).items()]
+
+
+def machine_config_overrides(config: MachineConfig) -> dict[str, dict]:
+    """
+    Return the node parameters that make the graph the machine ``config`` describes.
+
+    Only what differs from the default MachineConfig (the nodes' own defaults): plant.* go
+    to the plant and, for the axes, to the slave's nominal model too (the core runner's
+    controller knows the plant it drives, as the observer tuning rule assumes);
+    controller.* and compensation.* go to the slave under their ROS names.
+    """
+    default, wanted = params.flatten(MachineConfig()), params.flatten(config)
+    out: dict[str, dict] = {}
+    for name, value in wanted.items():
+        if value == default.get(name):
+            continue
+        group, _, rest = name.partition('.')
+        if group == 'plant':
+            out.setdefault(PLANT, {})[rest] = value
+            if nominal_field(rest):
+                out.setdefault(SLAVE, {})[NOMINAL_PREFIX + rest] = value
+        elif group == 'controller':
+            out.setdefault(SLAVE, {})[controller_parameter_name(rest)] = value
+        else:
+            out.setdefault(SLAVE, {})[f'{group}.{rest}'] = value
+    return out
 
 
 def bring_up(namespace: str = '', context: Context | None = None,

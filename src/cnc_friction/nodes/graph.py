@@ -23,7 +23,7 @@ import contextlib
 
 from rclpy.context import Context
 
-from .bring_up import bring_up, Graph, NODE_CLASSES  # noqa: F401
+from .bring_up import bring_up, Graph, machine_config_overrides, NODE_CLASSES  # noqa: F401
 from .config_files import config_yaml, default_parameters, main, write_config  # noqa: F401
 from .graph_client import GraphClient, SUPERVISOR_TRIGGERS  # noqa: F401
 
