@@ -136,6 +136,12 @@ def summary_tables(results: dict) -> str:
             out.append(f"  after the friction step: relearned in {rl['relearn_trials']} trials "
                        f"({fmt(100.0 * (rl['fraction'] or 0.0), 0)} %), peaks "
                        f"{fmt(rl['peak_above_floor_um'])} um above the floor")
+        seeds = results.get('noise_seeds')
+        if seeds and b['mode'] == seeds['mode']:
+            out.append('  other noise seeds (learned and judged on each): within the floor '
+                       + ', '.join(f"{r['own']['within_floor_count']} (seed {r['seed']}, "
+                                   f"largest {fmt(r['own']['worst_peak_above_floor_um'])} um)"
+                                   for r in seeds['rows']))
     tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
@@ -181,6 +187,13 @@ def cmd_demo(args) -> int:
         if not args.quiet:
             eprint('observer bandwidth sweep (core runner, four feeds)')
         results['dob_bandwidth_sweep'] = dob_bandwidth_sweep(config)
+        from ..experiments.noise_seeds import noise_seed_study, SEEDS
+        if not args.quiet:
+            eprint(f"noise seeds {', '.join(map(str, SEEDS))} (core runner): the best mode "
+                   'learned and judged again')
+        results['noise_seeds'] = noise_seed_study(
+            config, results, processes=args.processes,
+            progress=None if args.quiet else lambda t: eprint('  ' + t))
     results['settings']['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))
