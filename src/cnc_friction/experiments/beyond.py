@@ -179,10 +179,11 @@ def markdown(summary: Mapping) -> list:
                    f"{r['why']} |")
     if summary.get('off_grid'):
         out += ['', 'Off the learning grid (between the points, and beyond a_min and a_max):', '',
-                '| circle | axis | peak above floor (um) | smallest peak reduction: mode / '
-                'friction-free |', '|---|---|---|---|']
+                '| circle | axis | peaks above floor: mode / friction model (um) | smallest '
+                'peak reduction: mode / friction-free |', '|---|---|---|---|']
         for r in summary['off_grid']:
-            out.append(f"| {r['cell']} | {r['axis']} | {_um(r['peak_above_floor_um'])} | "
+            out.append(f"| {r['cell']} | {r['axis']} | {_um(r['peak_above_floor_um'])} / "
+                       f"{_um(r.get('bound_peak_above_floor_um'))} | "
                        f"{_pct(r['min_reduction'])} / {_pct(r.get('floor_min_reduction'))} |")
     rl = summary.get('relearning')
     if rl:

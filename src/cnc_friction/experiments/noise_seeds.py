@@ -21,7 +21,7 @@ import copy
 from .beyond import beyond_summary, FLOOR_MARGIN_UM
 from .calibration import _pool_context
 from .machine import CoreMachine, indicators_for
-from .paper import BEYOND_MODE, FEEDS_MM_MIN, RADIUS_M
+from .paper import BEYOND_MODE, FEEDS_MM_MIN, Progress, RADIUS_M, time_varying_case
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
@@ -54,17 +54,28 @@ def _verdict(results: Mapping, name: str) -> dict:
     # beyond_summary judges the mode named BEYOND_MODE: put this function set's figures there
     renamed = {kind: [{**e, 'modes': {**e['modes'], BEYOND_MODE: e['modes'][name]}}
                       for e in results[kind]] for kind in ('circle', 's_curve')}
+    if name == 'own' and 'time_varying_' + BEYOND_MODE in results:
+        renamed['time_varying_' + BEYOND_MODE] = results['time_varying_' + BEYOND_MODE]
     s = beyond_summary(renamed)
     worst = max(s['cells'], key=lambda r: r['peak_above_floor_um'])
-    return {'within_floor_count': s['within_floor_count'],
-            'reduced_85_count': s['reduced_85_count'], 'cell_count': s['cell_count'],
-            'worst_peak_above_floor_um': worst['peak_above_floor_um'],
-            'worst_cell': f"{worst['cell']} {worst['axis']}"}
+    out = {'within_floor_count': s['within_floor_count'],
+           'reduced_85_count': s['reduced_85_count'], 'cell_count': s['cell_count'],
+           'worst_peak_above_floor_um': worst['peak_above_floor_um'],
+           'worst_cell': f"{worst['cell']} {worst['axis']}"}
+    if 'relearning' in s:
+        out['relearning'] = s['relearning']
+    return out
 
 
 def seed_row(config: MachineConfig, seed: int, settings: LearningSettings,
-             held_functions=None, feeds=FEEDS_MM_MIN, curves=tuple(PAPER_S_CURVES)) -> dict:
-    """Return one seed's learning and its two verdicts (``held_functions``: the demo's)."""
+             held_functions=None, feeds=FEEDS_MM_MIN, curves=tuple(PAPER_S_CURVES),
+             friction_step: float | None = None) -> dict:
+    """
+    Return one seed's learning and its two verdicts (``held_functions``: the demo's).
+
+    With ``friction_step`` the own functions also go through the demo's time-varying case
+    (step, online monitoring, relearning); its verdict needs 1000 mm/min in ``feeds``.
+    """
     config = copy.deepcopy(config)
     config.plant.seed = int(seed)
     machine = CoreMachine(config)
@@ -73,6 +84,10 @@ def seed_row(config: MachineConfig, seed: int, settings: LearningSettings,
     if held_functions is not None:
         functions['held'] = held_functions
     results = _cells(machine, functions, feeds, curves)
+    if friction_step is not None:
+        results['time_varying_' + BEYOND_MODE] = time_varying_case(
+            machine, settings, learned, functions['own'], friction_step, Progress(0),
+            BEYOND_MODE)
     row = {'seed': int(seed), 'trials': stats['trials'],
            'machine_time_s': stats['machine_time_s'], 'own': _verdict(results, 'own')}
     if held_functions is not None:
@@ -99,7 +114,9 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
     settings = LearningSettings(**demo_results['settings']['learning'])
     held = learned_pulse_functions(LearnedFunctions.from_dict(
         demo_results['learning'][BEYOND_MODE]['functions']), BEYOND_MODE)
-    jobs = [(config, s, settings, held) for s in seeds]
+    step = demo_results['settings'].get('friction_step_coulomb_scale')
+    jobs = [(config, s, settings, held, FEEDS_MM_MIN, tuple(PAPER_S_CURVES), step)
+            for s in seeds]
     rows = []
 
     def done(row):
@@ -108,7 +125,8 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
             own = row['own']
             progress(f"seed {row['seed']}: {row['trials']} trials, within the floor + "
                      f"{FLOOR_MARGIN_UM:g} um in {own['within_floor_count']} of "
-                     f"{own['cell_count']}, largest {own['worst_peak_above_floor_um']:.2f} um")
+                     f"{own['cell_count']}, largest {own['worst_peak_above_floor_um']:.2f} um; "
+                     f"relearned {_relearning(own.get('relearning'))} um")
     if processes <= 1 or len(jobs) <= 1:
         for job in jobs:
             done(_job(job))
@@ -122,7 +140,16 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
     return {'mode': BEYOND_MODE, 'demo_seed': config.plant.seed, 'rows': rows,
             'demo': {'within_floor_count': demo.get('within_floor_count'),
                      'reduced_85_count': demo.get('reduced_85_count'),
-                     'worst_peak_above_floor_um': demo_worst['peak_above_floor_um']}}
+                     'worst_peak_above_floor_um': demo_worst['peak_above_floor_um'],
+                     'relearning': demo.get('relearning')}}
+
+
+def _relearning(rl: Mapping | None) -> str:
+    if not rl:
+        return '-'
+    peak = rl.get('peak_above_floor_um')
+    return (f"{rl['relearn_trials']} ({100 * (rl.get('fraction') or 0.0):.0f} %), "
+            + ('-' if peak is None else f'{peak:.2f}'))
 
 
 def markdown(study: Mapping) -> list:
@@ -141,9 +168,11 @@ def markdown(study: Mapping) -> list:
            'machine would see).', '',
            f'| seed | learning: trials / machine time (s) | within floor + '
            f'{FLOOR_MARGIN_UM:g} um: held / own (of {n}) | largest peak above the floor: '
-           'held / own (um) | reduced >= 85 %: held / own |', '|---|---|---|---|---|',
+           'held / own (um) | reduced >= 85 %: held / own | after the friction step (own): '
+           'relearning trials, peaks above the floor (um) |', '|---|---|---|---|---|---|',
            f"| {study['demo_seed']} (demo) | - | {demo['within_floor_count']} | "
-           f"{demo['worst_peak_above_floor_um']:.2f} | {demo['reduced_85_count']} |"]
+           f"{demo['worst_peak_above_floor_um']:.2f} | {demo['reduced_85_count']} | "
+           f"{_relearning(demo.get('relearning'))} |"]
     for r in study['rows']:
         h, o = r.get('held', {}), r['own']
         out.append(f"| {r['seed']} | {r['trials']} / {r['machine_time_s']:.1f} | "
@@ -151,11 +180,11 @@ def markdown(study: Mapping) -> list:
                    f"{h.get('worst_peak_above_floor_um', float('nan')):.2f} "
                    f"({h.get('worst_cell', '-')}) / {o['worst_peak_above_floor_um']:.2f} "
                    f"({o['worst_cell']}) | {h.get('reduced_85_count', '-')} / "
-                   f"{o['reduced_85_count']} |")
+                   f"{o['reduced_85_count']} | {_relearning(o.get('relearning'))} |")
     all_in = sum(r['own']['within_floor_count'] == n for r in study['rows']) + int(
         demo['within_floor_count'] == n)
     out += ['', f'Every cell within the floor + {FLOOR_MARGIN_UM:g} um on {all_in} of '
             f"{len(study['rows']) + 1} seeds (each learned on its own seed, the demo's "
-            'included): near the floor the verdict is the count\'s luck as much as the '
+            "included): near the floor the verdict is the count's luck as much as the "
             "learning's (docs/method-beyond.md).", '']
     return out
