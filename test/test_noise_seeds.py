@@ -1,5 +1,6 @@
 """The noise-seed study: the same verdicts as experiments/beyond.py on the same runs."""
 import copy
+import dataclasses
 import math
 
 from cnc_friction.core.indicators import reconstructed_monitoring_times_s
@@ -8,7 +9,7 @@ from cnc_friction.core.runner import MachineConfig
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
 from cnc_friction.experiments.beyond import cell_checks
 from cnc_friction.experiments.machine import CoreMachine, indicators_for
-from cnc_friction.experiments.noise_seeds import markdown, seed_row
+from cnc_friction.experiments.noise_seeds import markdown, noise_seed_study, seed_row
 from cnc_friction.experiments.paper import BEYOND_MODE, INDICATOR_KEYS
 from cnc_friction.testing import SMALL_LEARNING
 import pytest
@@ -52,6 +53,11 @@ def test_a_seed_row_gives_the_verdicts_of_beyond_on_the_same_runs():
     assert row['own']['worst_peak_above_floor_um'] == pytest.approx(
         max(r['peak_above_floor_um'] for r in direct))
     assert 'relearning' not in row['own']
+    # the machine's own seed is the demo's row, not run again
+    demo = {'settings': {'learning': dataclasses.asdict(SMALL_LEARNING)},
+            'learning': {BEYOND_MODE: {'functions': learned.to_dict()}}}
+    study = noise_seed_study(config, demo, seeds=(3,))
+    assert study['rows'] == [] and study['demo_seed'] == 3 and markdown(study) == []
     # held functions judged on another seed: the same functions, the other seed's luck; with
     # the friction step, the own functions are relearned as in the demo
     other = seed_row(MachineConfig(), 4, SMALL_LEARNING, own, FEEDS, CURVES, friction_step=1.4)

@@ -115,8 +115,9 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
     held = learned_pulse_functions(LearnedFunctions.from_dict(
         demo_results['learning'][BEYOND_MODE]['functions']), BEYOND_MODE)
     step = demo_results['settings'].get('friction_step_coulomb_scale')
+    # The machine's own seed is the demo's row already (demo --set plant.seed=2).
     jobs = [(config, s, settings, held, FEEDS_MM_MIN, tuple(PAPER_S_CURVES), step)
-            for s in seeds]
+            for s in seeds if s != config.plant.seed]
     rows = []
 
     def done(row):
