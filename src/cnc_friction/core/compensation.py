@@ -70,12 +70,11 @@ def decaying_value(t_s: float, amplitude: float, duration_s: float, rise_time_s:
     """
     if t_s <= 0.0 or t_s >= duration_s:
         return 0.0
+    # During the rise the decaying part is still above 1 (or, for a pulse shorter than its
+    # rise, the falling triangle): the smaller of the two is the pulse.
     f = t_s / rise_time_s if rise_time_s > 0.0 else 1.0
-    if f < 1.0:
-        return amplitude * min(f, _decay(duration_s - t_s, duration_s - rise_time_s,
-                                         time_constants, rise_time_s))
-    span = duration_s - rise_time_s
-    return amplitude * _decay(duration_s - t_s, span, time_constants, rise_time_s)
+    return amplitude * min(f, _decay(duration_s - t_s, duration_s - rise_time_s,
+                                     time_constants, rise_time_s))
 
 
 def _decay(left_s: float, span_s: float, n: float, rise_time_s: float) -> float:

@@ -59,6 +59,12 @@ def flatten(obj, prefix: str = '') -> dict[str, Any]:
     return {s.name: s.default for s in specs(obj, prefix)}
 
 
+def differences(obj, reference) -> dict[str, Any]:
+    """Dotted name -> value of every leaf in which ``obj`` differs from ``reference``."""
+    ref = flatten(reference)
+    return {k: v for k, v in flatten(obj).items() if v != ref.get(k)}
+
+
 def check_value(spec: ParamSpec, value: Any) -> str | None:
     """Return a reason when ``value`` is not allowed for ``spec``, else None."""
     if isinstance(spec.default, bool):

@@ -146,18 +146,23 @@ def _pool_context():
     return multiprocessing.get_context('spawn')
 
 
-def _map(jobs: list, processes: int, progress):
-    """Results of ``jobs`` in order; progress(i, job, result) after each one, in order."""
+def map_in_order(func, jobs: list, processes: int, progress=None) -> list:
+    """
+    Return [func(job) for job in jobs], in ``processes`` worker processes when more than one.
+
+    progress(i, job, result) after each one, in job order. ``func`` is module-level so that a
+    worker process can unpickle it.
+    """
     results = []
     if processes <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs):
-            results.append(_job(job))
+            results.append(func(job))
             if progress:
                 progress(i, job, results[-1])
         return results
     with _pool_context().Pool(min(processes, len(jobs))) as pool:
         # imap keeps the job order, so results and progress lines are deterministic.
-        for i, result in enumerate(pool.imap(_job, jobs, chunksize=1)):
+        for i, result in enumerate(pool.imap(func, jobs, chunksize=1)):
             results.append(result)
             if progress:
                 progress(i, jobs[i], result)
@@ -242,7 +247,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
                       'mode': job[3],
                       'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
-    results = _map(jobs, processes, report)
+    results = map_in_order(_job, jobs, processes, report)
     by_case = {(j[1], j[3]): r for j, r in zip(jobs, results)}
 
     rows = []
@@ -357,7 +362,7 @@ def calibrate_dob_paper(config: runner.MachineConfig | None = None,
         configs.append(c)
     feeds = [float(f) for f in feeds_mm_min]
     jobs = [(c, f, RADIUS_M, 'dob_paper') for c in configs for f in feeds]
-    results = _map(jobs, processes, None)
+    results = map_in_order(_job, jobs, processes)
     rows = []
     for i, g in enumerate(grid_rad_s):
         peaks = [results[i * len(feeds) + j]['x_contour_error_peak_um'] for j in range(len(feeds))]
@@ -406,11 +411,7 @@ def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
     paper_g = config.controller.observer.paper_bandwidth_rad_s
     grid = sorted({float(g) for g in grid_rad_s} | {float(rule_g), float(paper_g)})
     jobs = [(config, f, g, tms[f]) for f in feeds for g in grid]
-    if processes <= 1:
-        peaks = [_sweep_job(j) for j in jobs]
-    else:
-        with _pool_context().Pool(processes) as pool:
-            peaks = pool.map(_sweep_job, jobs, chunksize=1)
+    peaks = map_in_order(_sweep_job, jobs, processes)
     rows = {}
     for i, f in enumerate(feeds):
         p = peaks[i * len(grid):(i + 1) * len(grid)]
@@ -442,7 +443,7 @@ def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: flo
             progress({'index': i + 1, 'total': len(jobs), 'pulse': job[4],
                       'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
-    results = _map(jobs, processes, report)
+    results = map_in_order(_job, jobs, processes, report)
     grid = [{'amplitude_m_s': p[0], 'duration_s': p[1], **r} for p, r in zip(pulses, results)]
     best = min(grid, key=lambda g: (max(g['x_contour_error_peak_um'],
                                         g['y_contour_error_peak_um']),

@@ -30,10 +30,7 @@ def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MO
 
 def machine_changes(config: MachineConfig | None) -> dict:
     """Return the dotted names and values in which ``config`` differs from the default machine."""
-    if config is None:
-        return {}
-    default = params.flatten(MachineConfig())
-    return {k: v for k, v in params.flatten(config).items() if v != default.get(k)}
+    return {} if config is None else params.differences(config, MachineConfig())
 
 
 class CoreMachine:

@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 import copy
 
 from .beyond import beyond_summary, FLOOR_MARGIN_UM
-from .calibration import _pool_context
+from .calibration import map_in_order
 from .machine import CoreMachine, indicators_for
 from .paper import BEYOND_MODE, FEEDS_MM_MIN, Progress, RADIUS_M, time_varying_case
 from ..core.indicators import reconstructed_monitoring_times_s
@@ -51,12 +51,8 @@ def _cells(machine: CoreMachine, functions: Mapping, feeds, curves) -> dict:
 
 
 def _verdict(results: Mapping, name: str) -> dict:
-    # beyond_summary judges the mode named BEYOND_MODE: put this function set's figures there
-    renamed = {kind: [{**e, 'modes': {**e['modes'], BEYOND_MODE: e['modes'][name]}}
-                      for e in results[kind]] for kind in ('circle', 's_curve')}
-    if name == 'own' and 'time_varying_' + BEYOND_MODE in results:
-        renamed['time_varying_' + BEYOND_MODE] = results['time_varying_' + BEYOND_MODE]
-    s = beyond_summary(renamed)
+    """Return beyond.py's counts for the function set ``name`` (own: with its relearning)."""
+    s = beyond_summary(results, name)
     worst = max(s['cells'], key=lambda r: r['peak_above_floor_um'])
     out = {'within_floor_count': s['within_floor_count'],
            'reduced_85_count': s['reduced_85_count'], 'cell_count': s['cell_count'],
@@ -85,7 +81,7 @@ def seed_row(config: MachineConfig, seed: int, settings: LearningSettings,
         functions['held'] = held_functions
     results = _cells(machine, functions, feeds, curves)
     if friction_step is not None:
-        results['time_varying_' + BEYOND_MODE] = time_varying_case(
+        results['time_varying_own'] = time_varying_case(
             machine, settings, learned, functions['own'], friction_step, Progress(0),
             BEYOND_MODE)
     row = {'seed': int(seed), 'trials': stats['trials'],
@@ -118,23 +114,15 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
     # The machine's own seed is the demo's row already (demo --set plant.seed=2).
     jobs = [(config, s, settings, held, FEEDS_MM_MIN, tuple(PAPER_S_CURVES), step)
             for s in seeds if s != config.plant.seed]
-    rows = []
 
-    def done(row):
-        rows.append(row)
+    def done(_, job, row):
         if progress is not None:
             own = row['own']
             progress(f"seed {row['seed']}: {row['trials']} trials, within the floor + "
                      f"{FLOOR_MARGIN_UM:g} um in {own['within_floor_count']} of "
                      f"{own['cell_count']}, largest {own['worst_peak_above_floor_um']:.2f} um; "
                      f"relearned {_relearning(own.get('relearning'))} um")
-    if processes <= 1 or len(jobs) <= 1:
-        for job in jobs:
-            done(_job(job))
-    else:
-        with _pool_context().Pool(min(processes, len(jobs))) as pool:
-            for row in pool.imap(_job, jobs, chunksize=1):   # in seed order
-                done(row)
+    rows = map_in_order(_job, jobs, processes, done)   # in seed order
     demo = demo_results.get('beyond') or {}
     demo_worst = max(demo.get('cells') or [{'peak_above_floor_um': float('nan')}],
                      key=lambda r: r['peak_above_floor_um'])

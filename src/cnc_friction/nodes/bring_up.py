@@ -171,11 +171,8 @@ def machine_config_overrides(config: MachineConfig) -> dict[str, dict]:
     controller knows the plant it drives, as the observer tuning rule assumes);
     controller.* and compensation.* go to the slave under their ROS names.
     """
-    default, wanted = params.flatten(MachineConfig()), params.flatten(config)
     out: dict[str, dict] = {}
-    for name, value in wanted.items():
-        if value == default.get(name):
-            continue
+    for name, value in params.differences(config, MachineConfig()).items():
         group, _, rest = name.partition('.')
         if group == 'plant':
             out.setdefault(PLANT, {})[rest] = value
