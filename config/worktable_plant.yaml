@@ -23,6 +23,7 @@
     x.friction.sigma0_N_m: 5000000.0  # bristle (presliding) stiffness sigma0
     x.friction.sigma1_Ns_m: 24000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive
     x.friction.sigma2_Ns_m: 100.0  # viscous friction coefficient sigma2
+    x.friction.negative_direction_scale: 1.0  # multiplier on Fc and Fs while the table moves in the negative direction (friction that differs by direction: a preload, a load or wear on one side)
     x.motor_coulomb_torque_Nm: 0.015  # motor-side Coulomb torque (bearings, seals)
     x.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient
     x.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel
@@ -49,6 +50,7 @@
     y.friction.sigma0_N_m: 5000000.0  # bristle (presliding) stiffness sigma0
     y.friction.sigma1_Ns_m: 34000.0  # bristle damping sigma1 at rest; fades as exp(-(v/vs)^2) with speed to keep the model passive
     y.friction.sigma2_Ns_m: 150.0  # viscous friction coefficient sigma2
+    y.friction.negative_direction_scale: 1.0  # multiplier on Fc and Fs while the table moves in the negative direction (friction that differs by direction: a preload, a load or wear on one side)
     y.motor_coulomb_torque_Nm: 0.02  # motor-side Coulomb torque (bearings, seals)
     y.motor_viscous_Nms_rad: 0.0001  # motor-side viscous torque coefficient
     y.motor_presliding_m: 1.0e-06  # presliding range of the motor-side friction, in table travel

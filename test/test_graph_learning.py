@@ -349,8 +349,8 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
 
     # The monitor judges over the learned Tm(a) (about 90 ms on this circle), as the
     # learning and relearning do. J_r between the learned compensation on R = 5 mm circles
-    # (2.03-2.28 um) and the same after a friction step of 1.4 (3.08-3.18 um); the relearned
-    # one comes back to 2.72 um, below it.
+    # (2.03-2.28 um) and the same after a friction step of 1.4 (3.08-3.18 um, a degradation
+    # of about 45 % too); the relearned one comes back to 2.72 um, below it.
     m = machine(overrides={SUP: dict(learning_parameter_values(SMALL),
                                      **{'learning.required_J_m': JR_UM * 1e-6,
                                         'test.radius_m': 0.005})},
@@ -365,15 +365,24 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     assert state['state'] == 'SUCCEEDED' and state['learning_necessary'] is False, (
         state.get('last_J_um'), state)
     assert max(state['last_J_um'].values()) < JR_UM
-
-    c.set_plant_parameters({'drift.step_coulomb_scale': 1.4})
+    # Each circle reverses each axis once in each direction: two more circles give every
+    # stream its 3 reference reversals (what the learned functions reach here).
     for _ in range(2):
         ok, text = c.trigger('run_test')
         assert ok, text
         m.wait_state(lambda s: s['task'] == 'test' and s['state'] == 'SUCCEEDED')
+    assert m.state(0.2)['learning_necessary'] is False
+
+    c.set_plant_parameters({'drift.step_coulomb_scale': 1.4})
+    for _ in range(3):
+        ok, text = c.trigger('run_test')
+        assert ok, text
+        m.wait_state(lambda s: s['task'] == 'test' and s['state'] == 'SUCCEEDED')
     state = m.state(0.2)
-    # Per axis 4 reversals with J > J_r: more than the window of 3.
+    # Per stream 3 reversals with J > J_r (met by the references) and degraded: a majority
+    # of the window of 5.
     assert state['learning_necessary'] is True, state
+    assert any('J > J_r' in r or 'degraded' in r for r in state['monitoring_reasons']), state
     assert all(v > JR_UM for v in state['last_J_um'].values()), state['last_J_um']
     assert c.spin_until(lambda: m.diagnostics and m.diagnostics[-1].level ==
                         DiagnosticStatus.WARN, 3.0)

@@ -12,8 +12,8 @@ import json
 import math
 
 from cnc_friction.core.learning import (
-    AxisMonitors, bracket_search, ChannelResult, LearnedFunctions, Learner, LearningError,
-    LearningSettings, OnlineMonitor, profile_search, PulseSetting, Trial, trial_count_estimate,
+    bracket_search, ChannelResult, LearnedFunctions, Learner, LearningError, LearningSettings,
+    MonitoringSettings, OnlineMonitor, profile_search, PulseSetting, Trial, trial_count_estimate,
     TrialResult, window_sweep)
 import numpy as np
 import pytest
@@ -509,41 +509,128 @@ def test_inconsistent_settings_are_refused_with_reasons(changes, words):
 
 
 # -- (8) online monitor ---------------------------------------------------------------------
+# Hand-made reversal sequences (um): references 1.0 um J and 2.0 um peak; default settings
+# (window 5, majority 3, references over 3 reversals, margins 15 % + 0.1 um and 25 % + 0.5 um).
+A_MON = 0.011     # m/s^2, the R = 25 mm circle at 1000 mm/min
 
-def test_online_monitor_needs_a_sustained_excess():
-    monitor = OnlineMonitor(required_J_m=1e-6, window=3)
-    assert not monitor.update(0.5e-6)
-    assert not monitor.update(3e-6)                 # one outlier
-    assert not monitor.update(0.8e-6)
-    assert not monitor.update(2e-6)
-    assert not monitor.update(2e-6)
-    assert not monitor.update(float('nan'))         # ignored, not counted either way
-    assert monitor.update(2e-6)                     # three in a row above J_r
+
+def _fed(monitor, axis, direction, J_um, peak_um, a=A_MON):
+    return monitor.update(axis, direction, a, J_um * 1e-6, peak_um * 1e-6)
+
+
+def _referenced(required_J_um=2.0, **settings):
+    monitor = OnlineMonitor(required_J_um * 1e-6, MonitoringSettings(**settings))
+    for _ in range(3):
+        for axis in 'xy':
+            for direction in (+1, -1):
+                assert not _fed(monitor, axis, direction, 1.0, 2.0)
+    return monitor
+
+
+def test_online_monitor_one_outlier_does_not_trigger_a_majority_does():
+    monitor = _referenced()
+    assert not _fed(monitor, 'x', +1, 1.0, 9.0)       # one outlier (a chip, a bump)
+    assert not _fed(monitor, 'x', +1, 1.0, 2.0)
+    assert not _fed(monitor, 'x', +1, 1.0, 2.1)
+    assert not _fed(monitor, 'x', +1, 1.0, 9.0)       # two of the last five: not a majority
+    assert _fed(monitor, 'x', +1, 1.0, 3.2)           # 3.2 > 2.0 * 1.25 + 0.5: three of five
+    # By how much: the median of the degraded reversals (9.0, 9.0, 3.2 um) over 2.0 um.
+    (reason,) = monitor.reasons()
+    assert reason.startswith('x+: degraded at 3 of the last 5 reversals')
+    assert 'peak 4.50x' in reason
+    assert monitor.summary()['x+']['learning_necessary']
+    assert not monitor.summary()['x-']['learning_necessary']
+
+
+def test_online_monitor_margins_are_relative_plus_a_floor():
+    monitor = _referenced()
+    # J: 1.0 * 1.15 + 0.1 = 1.25 um; peak: 2.0 * 1.25 + 0.5 = 3.0 um; just below is not above.
+    for _ in range(5):
+        assert not _fed(monitor, 'y', -1, 1.249, 2.999)
+    for _ in range(2):
+        assert not _fed(monitor, 'y', -1, 1.26, 2.0)
+    assert _fed(monitor, 'y', -1, 1.26, 2.0)          # J alone degraded, three of five
+    assert monitor.reasons()[0].startswith('y-: degraded')
+
+
+def test_online_monitor_alternating_directions_cannot_hide_one_direction():
+    # Only x- is off; its reversals alternate with good x+ ones. A rule over consecutive
+    # reversals of the axis would never see three bad ones in a row.
+    monitor = _referenced()
+    flags = []
+    for _ in range(3):
+        flags.append(_fed(monitor, 'x', +1, 1.0, 2.0))
+        flags.append(_fed(monitor, 'x', -1, 1.8, 5.0))
+    assert flags == [False] * 5 + [True]
+    assert [r[:3] for r in monitor.reasons()] == ['x-:']
+
+
+def test_online_monitor_slow_ramp_is_detected_where_it_crosses_the_margin():
+    # J rises 2 % per reversal of x+ from its reference of 1.0 um: the threshold 1.25 um is
+    # crossed at reversal 13 (1.26 um); the third reversal above it (15) makes the majority.
+    monitor = _referenced()
+    first = None
+    for k in range(1, 30):
+        if _fed(monitor, 'x', +1, 1.0 + 0.02 * k, 2.0) and first is None:
+            first = k
+    assert first == 15
+
+
+def test_online_monitor_references_are_per_reverse_acceleration_band():
+    monitor = _referenced()
+    # At 3x the reverse acceleration the first three reversals set a reference of their own
+    # (4 um peaks there are what the functions reach), judged against it afterwards.
+    for _ in range(5):
+        assert not _fed(monitor, 'x', +1, 2.0, 4.0, a=3 * A_MON)
+    assert monitor.summary()['x+']['references'] == 2
+    for _ in range(2):
+        assert not _fed(monitor, 'x', +1, 2.0, 5.6, a=3 * A_MON)
+    assert _fed(monitor, 'x', +1, 2.0, 5.6, a=3 * A_MON)   # > 4.0 * 1.25 + 0.5
+
+
+def test_online_monitor_J_r_counts_only_where_the_learned_functions_met_it():
+    monitor = OnlineMonitor(1.5e-6, MonitoringSettings(J_margin=1.0))   # no degradation
+    for _ in range(3):                   # references: J 2.0 um > J_r where the learning left it
+        assert not _fed(monitor, 'x', +1, 2.0, 2.0)
+        assert not _fed(monitor, 'x', -1, 1.0, 2.0)
+    for _ in range(5):                   # above J_r, but as learned: learning cannot help
+        assert not _fed(monitor, 'x', +1, 2.05, 2.0)
+    flags = [_fed(monitor, 'x', -1, 1.6, 2.0) for _ in range(3)]   # met it, now above it
+    assert flags == [False, False, True]
+    assert monitor.reasons()[0].startswith('x-: J > J_r = 1.5 um at 3 of the last')
+
+
+def test_online_monitor_reset_and_clear_recent():
+    monitor = _referenced()
+    for _ in range(3):
+        _fed(monitor, 'x', +1, 3.0, 9.0)
     assert monitor.learning_necessary
-    assert not monitor.update(0.9e-6)
-    monitor.reset()
-    assert not monitor.learning_necessary and monitor.recent_J_m == ()
-    with pytest.raises(ValueError):
-        OnlineMonitor(required_J_m=0.0)
-    with pytest.raises(ValueError):
-        OnlineMonitor(required_J_m=1e-6, window=0)
+    monitor.clear_recent()               # same functions: references kept
+    assert not monitor.learning_necessary
+    for _ in range(2):
+        assert not _fed(monitor, 'x', +1, 3.0, 9.0)
+    assert _fed(monitor, 'x', +1, 3.0, 9.0)
+    monitor.reset()                      # other functions: references set anew
+    for _ in range(3):
+        assert not _fed(monitor, 'x', +1, 3.0, 9.0)
+    assert monitor.summary()['x+']['J_ratio'] is None
 
 
-def test_axis_monitors_count_consecutive_reversals_of_one_axis():
-    # A circle's reversals alternate x, y: a bad x between good y reversals must still count
-    # three in a row (one monitor for both axes would never see three), and two axes with
-    # one bad reversal each are not three of one axis.
-    monitors = AxisMonitors(required_J_m=1e-6, window=3)
-    for axis, j in [('x', 2e-6), ('y', 0.5e-6), ('x', 2e-6), ('y', 0.5e-6)]:
-        assert not monitors.update(axis, j)
-    assert monitors.update('x', 2e-6)
-    assert monitors.monitors['x'].learning_necessary
-    assert not monitors.monitors['y'].learning_necessary
-    monitors.reset()
-    assert not monitors.learning_necessary
-    for axis in ('x', 'y', 'y'):   # one bad reversal of x, two of y: neither has three
-        assert not monitors.update(axis, 2e-6)
-    assert (monitors.required_J_m, monitors.window) == (1e-6, 3)
+def test_online_monitor_ignores_invalid_values_and_refuses_bad_settings():
+    monitor = _referenced()
+    for bad in (float('nan'), float('inf'), None, -1.0):
+        assert not monitor.update('x', +1, A_MON, bad, 9e-6)
+        assert not monitor.update('x', 0, A_MON, 9e-6, 9e-6)       # no direction
+        assert not monitor.update('z', +1, A_MON, 9e-6, 9e-6)      # no such axis
+    assert monitor.summary()['x+']['reversals'] == 3
+    with pytest.raises(ValueError, match='required_J_m'):
+        OnlineMonitor(0.0)
+    with pytest.raises(ValueError, match='window_reversals'):
+        OnlineMonitor(1e-6, MonitoringSettings(window_reversals=0))
+    with pytest.raises(ValueError, match='band_ratio'):
+        OnlineMonitor(1e-6, MonitoringSettings(band_ratio=1.0))
+    with pytest.raises(ValueError, match='peak_margin'):
+        OnlineMonitor(1e-6, MonitoringSettings(peak_margin=float('nan')))
 
 
 # -- protocol, channels, persistence ---------------------------------------------------------

@@ -5,11 +5,14 @@
 2. The embedded node graph (one process, lock step) comes up; the Figure 6 flow runs from
    the start on it (evaluate J, learn, enable compensation), then the paper's experiments
    (circles R = 25 mm at four feeds, S1-S4, for none / dob / pulse / position_pulse /
-   friction-free) and the time-varying case (friction step, detection, relearning).
+   friction-free) and the time-varying case (friction step, detection, relearning); in the
+   full demo, beside it in a child process on a machine of its own, the drift study
+   (``cnc-friction drift``).
 3. The report: report.json, report.md and the figures in --out; the table on the terminal.
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 
@@ -32,6 +35,55 @@ def add_arguments(p) -> None:
                    help='record every run as a rosbag2 in <out>/bag (rosbags package)')
     p.add_argument('--skip-calibration', action='store_true',
                    help='go straight to the experiments')
+
+
+class DriftStudyProcess:
+    """
+    ``cnc-friction drift`` as a child process beside the demo: its own machine, its own domain.
+
+    Its progress goes to <out>/drift/progress.log; ``result()`` waits for it and returns its
+    drift_study.json (or the reason it has none, which the report then says).
+    """
+
+    def __init__(self, args):
+        import subprocess
+        import sys
+        self.out = os.path.join(args.out, 'drift')
+        os.makedirs(self.out, exist_ok=True)
+        env = dict(os.environ)
+        domain = int(env.get('ROS_DOMAIN_ID', '0') or 0)
+        # Another ROS domain: the two graphs must never see each other's topics.
+        env['ROS_DOMAIN_ID'] = str(domain + 1 if domain < 101 else domain - 1)
+        command = [sys.executable, '-m', 'cnc_friction.cli.main', 'drift',
+                   '--machine', args.machine, '--out', self.out, '--quiet']
+        for item in args.set:
+            command += ['--set', item]
+        self.log_path = os.path.join(self.out, 'progress.log')
+        self._log = open(self.log_path, 'w', encoding='utf-8')
+        self.proc = subprocess.Popen(command, env=env, stdout=self._log,
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        self.t0 = time.monotonic()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait(30)
+        self._log.close()
+
+    def result(self, quiet: bool) -> dict:
+        if self.proc.poll() is None and not quiet:
+            eprint(f'waiting for the drift study (progress: {self.log_path})')
+        rc = self.proc.wait()
+        self._log.close()
+        path = os.path.join(self.out, 'drift_study.json')
+        if rc != 0 or not os.path.exists(path):
+            eprint(f'drift study failed (exit {rc}); see {self.log_path}')
+            return {'failed': f'exit {rc}, see {self.log_path}'}
+        with open(path, encoding='utf-8') as fh:
+            study = json.load(fh)
+        study['ran_in_parallel'] = ('in a child process with a machine of its own (another '
+                                    'ROS domain), beside the paper experiments')
+        return study
 
 
 class ProgressBar:
@@ -151,6 +203,10 @@ def summary_tables(results: dict) -> str:
                    f"reversals, relearned in {tv['relearn_trials']} trials "
                    f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
                    f"{tv['first_trials']}) -> J_x {fmt(tv['after_relearning']['J_x_um'])} um")
+    study = results.get('drift_study')
+    if study and study.get('drifts'):
+        from .drift_cmd import verdict_lines
+        out += verdict_lines(study)
     return '\n'.join(out)
 
 
@@ -169,6 +225,9 @@ def cmd_demo(args) -> int:
         where = ('embedded node graph (one process, lock step)' if args.machine == 'graph'
                  else 'core runner')
         eprint(f'experiments on the {where}')
+    # The drift study learns and runs on a machine of its own (a graph in another ROS
+    # domain), on the second core while this one runs the paper's experiments.
+    drift_study = None if args.quick else DriftStudyProcess(args)
     if args.machine == 'graph':
         from ..experiments.machine import GraphMachine
         machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'), config=config)
@@ -179,6 +238,10 @@ def cmd_demo(args) -> int:
         results, records = run_paper_experiments(
             machine, quick=args.quick, learner=args.learner, progress_sink=bar,
             compare_paper_learner=args.compare_paper_learner)
+    except BaseException:
+        if drift_study is not None:
+            drift_study.stop()
+        raise
     finally:
         bar.close()
         machine.close()
@@ -194,6 +257,8 @@ def cmd_demo(args) -> int:
         results['noise_seeds'] = noise_seed_study(
             config, results, processes=args.processes,
             progress=None if args.quiet else lambda t: eprint('  ' + t))
+    if drift_study is not None:
+        results['drift_study'] = drift_study.result(args.quiet)
     results['settings']['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))

@@ -27,6 +27,10 @@ class LuGreParams:
                                'exp(-(v/vs)^2) with speed to keep the model passive',
                                0.0, 1.0e6)
     sigma2_Ns_m: float = param(100.0, 'viscous friction coefficient sigma2', 0.0, 1.0e4)
+    negative_direction_scale: float = param(
+        1.0, 'multiplier on Fc and Fs while the table moves in the negative direction '
+        '(friction that differs by direction: a preload, a load or wear on one side)',
+        0.0, 5.0)
 
 
 @dataclass
@@ -131,8 +135,9 @@ def model_friction_along_N(velocity_m_s, axis, sample_period_s: float, substeps:
         total = 0.0
         for j in range(substeps):
             vj = v0 + (v1 - v0) * (j + 0.5) / substeps
-            z, ft = lugre_substep(z, vj, h, fc, fs, f.stribeck_velocity_m_s, f.sigma0_N_m,
-                                  f.sigma1_Ns_m, s2)
+            d = f.negative_direction_scale if vj < 0.0 else 1.0
+            z, ft = lugre_substep(z, vj, h, fc * d, fs * d, f.stribeck_velocity_m_s,
+                                  f.sigma0_N_m, f.sigma1_Ns_m, s2)
             if m_fc > 0.0:
                 zm = dahl_substep(zm, vj, h, m_fc, m_s0)
             total += ft + m_s0 * zm + m_b * vj

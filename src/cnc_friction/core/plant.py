@@ -211,6 +211,7 @@ class AxisPlant:
             delta = f.stribeck_exponent
             s0, s1 = f.sigma0_N_m, f.sigma1_Ns_m
             s2 = f.sigma2_Ns_m * self.viscous_scale
+            negative = f.negative_direction_scale
             m_fc, m_s0, m_b = self.motor_fc_N, self.motor_sigma0, self.motor_b_Ns_m
             inv_h = 1.0 / h
         travel = 0.0
@@ -225,6 +226,8 @@ class AxisPlant:
                 r = vt * inv_vs
                 s = math.exp(-r * r) if delta == 2.0 else math.exp(-abs(r) ** delta)
                 g = fc + dfs * s
+                if vt < 0.0 and negative != 1.0:   # per-direction friction (exact at 1)
+                    g *= negative
                 av = vt if vt >= 0.0 else -vt
                 z0 = zt
                 if g > 0.0:

@@ -15,6 +15,7 @@ from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
 from ..core.learning import LearningSettings
 from ..core.learning.session import learn_offline
+from ..core.persistence import save_learned
 from ..core.runner import MachineConfig, ServoLoop
 from ..core.trajectory import MotionProgram
 
@@ -63,6 +64,16 @@ class CoreMachine:
         drift.step_coulomb_scale = float(coulomb_scale)
         self.loop.plant.set_drift(drift)
 
+    def set_plant_parameters(self, values: dict) -> None:
+        """
+        Change the running plant (core WorktableParams dotted names), as the plant node does.
+
+        Friction-free twin included, except its friction_free flag; ValueError on a bad name.
+        """
+        for loop in (self.loop, self.free_loop):
+            plant = loop.plant
+            plant.set_params(params.replace(plant.params, dict(values)))
+
     def close(self) -> None:
         pass
 
@@ -101,6 +112,7 @@ class GraphMachine:
         ) if bring_up else None
         self.client = graph_mod.GraphClient(namespace)
         self.client.wait_for_graph(timeout_s)
+        self._relearnings = 0
 
     def run(self, program, mode='none', functions=None, friction_free=False):
         if friction_free:
@@ -118,13 +130,20 @@ class GraphMachine:
         """
         Learn on the supervisor: settings and mode as its parameters.
 
-        Warm start from the functions it has in use when ``initial`` is given.
+        Warm start from ``initial`` when it is given: written to a functions file of its own
+        that the supervisor then keeps, so that it relearns from exactly these functions (as
+        CoreMachine does), whatever it learned last.
         """
         from ..nodes.learning_supervisor import learning_parameter_values
         values = learning_parameter_values(settings)
         values['learning.mode'] = mode
         values['learning.warm_start'] = initial is not None
-        values['functions_file'] = os.path.join(self.functions_dir, f'learned_{mode}.json')
+        path = os.path.join(self.functions_dir, f'learned_{mode}.json')
+        if initial is not None:
+            self._relearnings += 1
+            path = os.path.join(self.functions_dir, f'relearned_{mode}_{self._relearnings}.json')
+            save_learned(path, initial, settings, {}, mode, learned_at='initial')
+        values['functions_file'] = path
         self.client.set_parameters('learning_supervisor', values)
         t0 = time.perf_counter()
         ok, why = self.client.start_learning()
@@ -141,6 +160,9 @@ class GraphMachine:
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         self.client.set_plant_parameters({'drift.step_coulomb_scale': float(coulomb_scale)})
+
+    def set_plant_parameters(self, values: dict) -> None:
+        self.client.set_plant_parameters(dict(values))
 
     def close(self) -> None:
         self.client.close()

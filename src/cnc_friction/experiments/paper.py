@@ -19,7 +19,7 @@ from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for, machine_changes
 from ..core.compensation import FEEDFORWARD_MODES
 from ..core.indicators import reconstructed_monitoring_times_s
-from ..core.learning import AxisMonitors, LearningSettings
+from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
 
@@ -234,6 +234,12 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     return results, records
 
 
+def monitor_reversal(monitor: OnlineMonitor, axis: str, row: dict) -> bool:
+    """Feed one per-reversal indicator row (um) to the monitor; return learning_necessary."""
+    return monitor.update(axis, row['direction'], row['reverse_acceleration_m_s2'],
+                          row['J_um'] * 1e-6, row['tracking_error_abs_peak_um'] * 1e-6)
+
+
 def time_varying_case(machine, settings, learned, functions, friction_step, prog,
                       mode='pulse'):
     """
@@ -245,7 +251,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     program = circle(RADIUS_M, mm_min_to_m_s(1000.0))
     rec, _ = machine.run(program, 'none')
     tm = reconstructed_monitoring_times_s(rec)
-    monitor = AxisMonitors(settings.required_J_m, window=3)
+    monitor = OnlineMonitor(settings.required_J_m)
     trace: list = []
     clock = {'t': 0.0}
 
@@ -260,10 +266,11 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
             rec, _ = machine.run(program, mode, fns)
             ind = indicators_for(rec, program, tm)
             last = ind
-            events = [(r['time_s'], 'x', r['J_um']) for r in ind['x_per_reversal']]
-            events += [(r['time_s'], 'y', r['J_um']) for r in ind['y_per_reversal']]
-            for t, axis, j in sorted(events):
-                flagged = monitor.update(axis, j * 1e-6)
+            events = sorted((r['time_s'], axis, r) for axis in 'xy'
+                            for r in ind[f'{axis}_per_reversal'])
+            for t, axis, r in events:
+                j = r['J_um']
+                flagged = monitor_reversal(monitor, axis, r)
                 if flagged and necessary_at is None:
                     necessary_at = len(trace)
                 trace.append({'index': len(trace), 'machine_time_s': clock['t'] + t,
@@ -272,10 +279,12 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
             clock['t'] += program.duration_s
         return last, necessary_at
 
-    before, _ = circles(functions, 1)
+    # Online monitoring's references first (one reversal per axis and direction a circle),
+    # then the step, and circles enough for a majority of its window to see it.
+    before, _ = circles(functions, monitor.settings.reference_reversals)
     machine.set_friction_scale(friction_step)
     step_index = len(trace)
-    after, necessary_at = circles(functions, 2)
+    after, necessary_at = circles(functions, monitor.settings.window_reversals // 2 + 1)
     rec, _ = machine.run(program, 'none')   # the reference the reductions need
     after_none = indicators_for(rec, program, tm)
     detected = None if necessary_at is None else necessary_at - step_index + 1

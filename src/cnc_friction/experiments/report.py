@@ -13,7 +13,7 @@ import json
 import math
 import os
 
-from . import beyond, circular_test, noise_seeds
+from . import beyond, circular_test, drift, noise_seeds
 from . import figures as fig
 from . import paper_tables as paper
 from .paper import PULSE_OPTION_MODES
@@ -413,6 +413,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
              + [line for mode in PULSE_OPTION_MODES
                 for line in beyond.markdown(results.get('beyond_' + mode))]
              + noise_seeds.markdown(results.get('noise_seeds'))
+             + drift.markdown(results.get('drift_study'))
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it

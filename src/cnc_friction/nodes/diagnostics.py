@@ -134,7 +134,9 @@ def learning_status(name: str, hardware_id: str, s: Mapping[str, Any]) -> Diagno
         message = (f"learning {s['learning_id']}: {s['stage']}, trial {s['trial_count']}"
                    f" of about {s['expected_trials']}")
     elif s['learning_necessary']:
-        message = f"J > J_r = {s['J_r_um']:g} um: learning is necessary"
+        # Which axis, which direction and by how much (online monitoring), or the test's J.
+        why = '; '.join(s.get('monitoring_reasons') or []) or f"J > J_r = {s['J_r_um']:g} um"
+        message = f'learning is necessary: {why}'
     elif s['reason']:
         message = f"{s['task'] or 'idle'} {s['state']}: {s['reason']}"
     else:
@@ -150,6 +152,11 @@ def learning_status(name: str, hardware_id: str, s: Mapping[str, Any]) -> Diagno
               ('J_r (um)', s['J_r_um'])]
     values += [(f'best J {ch} (um)', v) for ch, v in sorted(s['best_J_um'].items())]
     values += [(f'last J {a} (um)', v) for a, v in sorted(s['last_J_um'].items())]
+    for key, m in sorted((s.get('monitoring') or {}).items()):
+        values += [(f'monitor {key} median J (um)', m['J_um']),
+                   (f'monitor {key} J over reference', m['J_ratio']),
+                   (f'monitor {key} peak over reference', m['peak_ratio']),
+                   (f'monitor {key} learning necessary', m['learning_necessary'])]
     values += [('functions file', s['functions_file']),
                ('functions learned at', s['functions_learned_at'] or '')]
     return node_status(name, hardware_id, level, message, values)

@@ -384,9 +384,10 @@ class LearningRuns:
                 L.checkpoint.close()
         fields = self._progress_fields(L)
         fields['stage'] = {SUCCEEDED: 'finished', CANCELED: 'canceled'}.get(state, 'failed')
-        # Monitoring starts over: after a failed relearning, auto_relearn waits for a full
-        # window of bad reversals again rather than retrying after every motion.
-        self._reset_monitors()
+        # Monitoring starts over: new functions get new references; after a failed
+        # relearning the old functions keep theirs and auto_relearn waits for a new majority
+        # of bad reversals rather than retrying after every motion.
+        self._reset_monitors(keep_references=state != SUCCEEDED)
         if state == SUCCEEDED:
             fields.update(learning_necessary=False, last_J_um=dict.fromkeys(AXES))
         text = (f'learning {L.id} {state} after {L.learner.trial_count} trials '

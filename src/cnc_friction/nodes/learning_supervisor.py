@@ -13,9 +13,10 @@ The learning supervisor node: the host computer's side of the open CNC (Figure 6
   pushes the learned functions and switches the learning mode on.
 * Kept functions: ``functions_file`` is loaded at start; a told trial is appended to a
   checkpoint beside it, so an interrupted learning resumes where it was.
-* Online monitoring (online_monitoring.py): per-reversal J from the performance monitor goes
-  into core ``OnlineMonitor``s (one per axis) while compensation is on; with
-  ``learning.auto_relearn`` relearning starts by itself when they say learning is necessary.
+* Online monitoring (online_monitoring.py): each reversal's indicators from the performance
+  monitor go into the core ``OnlineMonitor`` (per axis and reversal direction, J > J_r beside
+  a degradation against what the learned functions reached) while compensation is on; with
+  ``learning.auto_relearn`` relearning starts by itself when it says learning is necessary.
 
 Progress and outcome: the latched ``~/state`` (JSON) and a ``/diagnostics`` entry. Service
 callbacks return at once and never raise: every call to another node is asynchronous and
@@ -48,9 +49,10 @@ from .online_monitoring import OnlineMonitoring
 from .record_stream import RecordStream
 from .ros_params import NodeParameters, parameter
 from .service_calls import ServiceCalls, ServiceClients
-from .supervisor_params import declare_supervisor_parameters, test_motion_program
+from .supervisor_params import (declare_supervisor_parameters, MONITORING_PREFIX,
+                                test_motion_program)
 from ..core.compensation import LEARNED_MODES
-from ..core.learning import AxisMonitors
+from ..core.learning import OnlineMonitor
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
 from ..core.record import AXES
@@ -88,7 +90,7 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
         self._kept: KeptFunctions | None = None
         self._push_pending = False
         self._auto_pending: str | None = None
-        self._monitors: AxisMonitors | None = None
+        self._monitors: OnlineMonitor | None = None
         self._label = status_label(self.get_namespace())
         self._state = {'state': IDLE, 'task': '', 'test': '', 'motion_id': '', 'program': '',
                        'reason': '', 'slave_seen': False, 'stage': '',
@@ -97,6 +99,7 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
                        'expected_trials': None, 'fraction_done': None, 'best_J_um': {},
                        'machine_time_s': 0.0, 'resumed_trials': 0, 'notes': [],
                        'learning_necessary': False, 'last_J_um': dict.fromkeys(AXES),
+                       'monitoring': {}, 'monitoring_reasons': [],
                        'J_r_um': p['learning'].required_J_m * 1e6,
                        'functions_file': '', 'functions_mode': None,
                        'functions_learned_at': None, 'learned': None,
@@ -163,7 +166,9 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
     def _on_parameters(self, changed: set) -> None:
         if 'functions_file' in changed or 'learning.mode' in changed:
             self._load_kept(startup=False)
-        if changed & {'learning.required_J_m', 'learning.monitor_window'}:
+            self._reset_monitors()   # other functions: references set anew
+        if 'learning.required_J_m' in changed or any(n.startswith(MONITORING_PREFIX)
+                                                      for n in changed):
             self._new_monitors()
         if 'learning.auto_relearn' in changed:
             self._arm_auto_relearn()

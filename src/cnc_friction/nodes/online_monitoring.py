@@ -1,10 +1,11 @@
 """
 Online monitoring on the learning supervisor (a mixin of its node).
 
-Per-reversal J from the performance monitor goes into core ``AxisMonitors`` (one monitor
-per axis) while compensation is on; with ``learning.auto_relearn`` relearning starts by
-itself when they say learning is necessary, and with ``learning.auto_start`` after an
-``~/evaluate`` that found it necessary.
+Each reversal's indicators from the performance monitor go into the core ``OnlineMonitor``
+(one stream per axis and reversal direction: the paper's J > J_r beside a degradation against
+what the learned functions reached) while compensation is on; with ``learning.auto_relearn``
+relearning starts by itself when it says learning is necessary, and with
+``learning.auto_start`` after an ``~/evaluate`` that found it necessary.
 """
 from __future__ import annotations
 
@@ -15,21 +16,30 @@ from std_msgs.msg import String
 from . import messages
 from .messages import EXECUTING
 from ..core.compensation import LEARNED_MODES
-from ..core.learning import AxisMonitors
+from ..core.learning import OnlineMonitor
 from ..core.record import AXES
 from ..core.strict_json import finite_or_none
 
 
+def _metres(value_um) -> float:
+    v = finite_or_none(value_um)
+    return math.nan if v is None else v * 1e-6
+
+
 class OnlineMonitoring:
-    """The monitors of the node (``_monitors``) and the automatic (re)learning they start."""
+    """The monitor of the node (``_monitors``) and the automatic (re)learning it starts."""
 
     def _new_monitors(self) -> None:
-        s = self.params['learning']
-        self._monitors = AxisMonitors(s.required_J_m, self.params['learning.monitor_window'],
-                                      AXES)
+        self._monitors = OnlineMonitor(self.params['learning'].required_J_m,
+                                       self.params['monitoring'], AXES)
 
-    def _reset_monitors(self) -> None:
-        self._monitors.reset()
+    def _reset_monitors(self, keep_references: bool = False) -> None:
+        """Start monitoring over: for other functions (new references), or the same ones."""
+        if keep_references:
+            self._monitors.clear_recent()
+        else:
+            self._monitors.reset()
+        self._publish_state(monitoring=self._monitors.summary(), monitoring_reasons=[])
 
     def _on_reversal_indicators(self, msg: String) -> None:
         try:
@@ -40,19 +50,25 @@ class OnlineMonitoring:
         axis = row.get('axis')
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
-                or axis not in self._monitors.monitors \
+                or axis not in AXES \
                 or self._motion_modes.get(motion_id) not in LEARNED_MODES:
             return
         j_um = finite_or_none(row.get('J_um'))
+        direction = row.get('direction')
+        a = finite_or_none(row.get('reverse_acceleration_m_s2'))
         before = self._state['learning_necessary']
-        necessary = self._monitors.update(axis, math.nan if j_um is None else j_um * 1e-6)
+        necessary = self._monitors.update(
+            axis, int(direction) if isinstance(direction, (int, float)) else 0,
+            math.nan if a is None else a, _metres(j_um),
+            _metres(row.get('tracking_error_abs_peak_um')))
         last = dict(self._state['last_J_um'], **{axis: j_um})
-        self._publish_state(last_J_um=last, learning_necessary=necessary)
+        reasons = self._monitors.reasons()
+        self._publish_state(last_J_um=last, learning_necessary=necessary,
+                            monitoring=self._monitors.summary(), monitoring_reasons=reasons)
         if necessary != before:
             if necessary:
-                self.get_logger().warn(
-                    f'online monitoring: J > J_r at the last {self._monitors.window} '
-                    f'reversals of {axis}: learning is necessary')
+                self.get_logger().warn('online monitoring: learning is necessary: '
+                                       + '; '.join(reasons))
             self._publish_diagnostics()
         if necessary:
             self._arm_auto_relearn()

@@ -3,7 +3,8 @@ The learning supervisor's parameters, and the test motion they describe.
 
 ``test.*``: the motion ``~/run_test`` and ``~/evaluate`` run; ``compensation.mode``: what
 ``~/set_compensation`` pushes; timeouts; ``learning.*`` (core ``LearningSettings`` and the
-supervisor's switches) and ``functions_file``: learning, online monitoring, kept functions.
+supervisor's switches), ``monitoring.*`` (core ``MonitoringSettings``) and ``functions_file``:
+learning, online monitoring, kept functions.
 """
 from __future__ import annotations
 
@@ -12,10 +13,11 @@ from .learning_run import LEARNING_PREFIX
 from .ros_params import NodeParameters
 from ..core import trajectory as core_trajectory
 from ..core.compensation import LEARNED_MODES, MODES
-from ..core.learning import LearningSettings
+from ..core.learning import LearningSettings, MonitoringSettings
 from ..core.record import AXES
 
 TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
+MONITORING_PREFIX = 'monitoring.'
 
 
 def declare_supervisor_parameters(p: NodeParameters) -> None:
@@ -54,8 +56,8 @@ def declare_supervisor_parameters(p: NodeParameters) -> None:
           'J > J_r')
     p.add('learning.auto_relearn', False, 'relearn (warm-started) by itself when online '
           'monitoring finds learning necessary')
-    p.add('learning.monitor_window', 3, 'online monitoring: consecutive reversals of an '
-          'axis with J > J_r before learning is necessary', 1, 1000)
+    # Online monitoring beside the paper's J_r (core MonitoringSettings, docs/method-learning.md).
+    p.add_dataclass('monitoring', MonitoringSettings(), prefix=MONITORING_PREFIX)
     p.add('learning.enable_on_start', False, 'switch compensation on with the kept '
           'functions at start-up (otherwise they are only loaded into the slave)')
     p.add('functions_file', '', 'learned functions file; empty = $CNC_FRICTION_HOME '
@@ -63,7 +65,10 @@ def declare_supervisor_parameters(p: NodeParameters) -> None:
 
     def check_settings(proposed) -> str | None:
         reasons = proposed.group('learning').validate()
-        return 'inconsistent learning settings: ' + '; '.join(reasons) if reasons else None
+        if reasons:
+            return 'inconsistent learning settings: ' + '; '.join(reasons)
+        reasons = proposed.group('monitoring').validate()
+        return 'inconsistent monitoring settings: ' + '; '.join(reasons) if reasons else None
 
     p.add_check(check_settings)
 

@@ -8,7 +8,7 @@ pulse amplitude function, with the learning points). Reconstruction of the lost 
 docs/method-learning.md.
 """
 from .learner import Learner
-from .monitor import AxisMonitors, OnlineMonitor
+from .monitor import MonitoringSettings, OnlineMonitor
 from .search import bracket_search, profile_search, SearchOutcome, window_sweep
 from .settings import expand_accelerations, LEARNERS, LearningSettings, trial_count_estimate
 from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
@@ -16,7 +16,7 @@ from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, defau
                     PulseSetting, STAGES, Trial, TrialResult)
 
 __all__ = [
-    'AxisMonitors', 'Learner', 'OnlineMonitor', 'SearchOutcome', 'bracket_search',
+    'Learner', 'MonitoringSettings', 'OnlineMonitor', 'SearchOutcome', 'bracket_search',
     'profile_search', 'window_sweep', 'LEARNERS', 'LearningSettings', 'expand_accelerations',
     'trial_count_estimate', 'STAGES', 'Channel', 'ChannelFunctions', 'ChannelResult',
     'LearnedFunctions', 'LearningError', 'LearningProgress', 'PulseSetting', 'Trial',

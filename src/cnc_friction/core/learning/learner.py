@@ -19,7 +19,7 @@ import numpy as np
 
 from .efficient import efficient_procedure
 from .paper import paper_procedure
-from .relearning import rescale_procedure
+from .relearning import factors_procedure, rescale_procedure
 from .search import SearchOutcome
 from .settings import LearningSettings
 from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
@@ -98,6 +98,8 @@ class Learner:
             procedure = paper_procedure
         elif initial is not None and settings.relearning == 'rescale':
             procedure = rescale_procedure
+        elif initial is not None and settings.relearning == 'factors':
+            procedure = factors_procedure
         else:
             procedure = efficient_procedure
         self._procedure = procedure(self)

@@ -29,13 +29,10 @@ from .search import bracket_search
 from .types import PulseSetting
 
 
-def rescale_procedure(L):
+def _warm_setup(L) -> None:
+    """Tm(a) and the transition times of the current functions; channels without any dropped."""
     s = L.settings
-    rise_s = s.rise_time_s
     anchors = s.anchor_accelerations_m_s2
-    fine_step = s.fine_amplitude_increment_m_s
-    a_max_pulse = s.max_amplitude_m_s
-    L.expected_total_trials = len(anchors) * 9
     # No interval measurement here: the trials are judged over the Tm(a) the current
     # functions were learned with (their interval measurement's t3 - t0), so that J and
     # J_D mean what they meant then; functions without one fall back to the settings' Tm.
@@ -52,6 +49,16 @@ def rescale_procedure(L):
             L.drop(ch, 'no current functions to rescale')
             continue
         L.points[ch].transition_times_s = list(old.transition_times_s)
+
+
+def rescale_procedure(L):
+    s = L.settings
+    rise_s = s.rise_time_s
+    anchors = s.anchor_accelerations_m_s2
+    fine_step = s.fine_amplitude_increment_m_s
+    a_max_pulse = s.max_amplitude_m_s
+    L.expected_total_trials = len(anchors) * 9
+    _warm_setup(L)
 
     def current_amplitude(ch, a):
         old = L.initial_functions(ch)
@@ -134,3 +141,83 @@ def searched_anchors(anchors, count: int) -> tuple:
     middle = math.sqrt(anchors[0] * anchors[-1])
     inner = min(anchors[1:-1], key=lambda a: abs(math.log(a / middle)))
     return (anchors[0], inner, anchors[-1])
+
+
+def factors_procedure(L):
+    """
+    Relearning by two factors per searched anchor, criterion J (settings.relearning 'factors').
+
+    1. the amplitude factor k_A at the current duration, 2. the duration factor k_D at the
+    new amplitude; each anchor's search starts at the factor the previous anchor found. The
+    whole amplitude array and duration function are then scaled by k_A(a) and k_D(a),
+    interpolated in log a between the anchors. A friction level scales what the compensation
+    must supply (the pulse's charge A Td, the feed-forward's swing and build-up) about
+    uniformly in a, so a factor found at a few anchors carries to the rest.
+    """
+    s = L.settings
+    rise_s = s.rise_time_s
+    a_max_pulse = s.max_amplitude_m_s
+    anchors = searched_anchors(s.anchor_accelerations_m_s2, s.relearning_anchors)
+    L.expected_total_trials = len(anchors) * 12
+    _warm_setup(L)
+    factors = {ch: {'A': [], 'D': []} for ch in L.active}
+
+    def base(ch, a):
+        old = L.initial_functions(ch)
+        amplitude = float(np.interp(a, old.optimal_accelerations_m_s2,
+                                    old.optimal_amplitudes_m_s))
+        return amplitude, float(old.duration_function(a))
+
+    def search(ch, a, which):
+        amplitude, duration_s = base(ch, a)
+        done = factors[ch][which]
+        start = done[-1][1] if done else (factors[ch]['A'][-1][1] if which == 'D' and
+                                          factors[ch]['A'] else 1.0)
+        if which == 'A':
+            make = (lambda k, A=amplitude, d=duration_s:
+                    PulseSetting(min(k * A, a_max_pulse), d, rise_s))
+        else:
+            k_a = dict(factors[ch]['A']).get(math.log(a), 1.0)
+            make = (lambda k, A=min(k_a * amplitude, a_max_pulse), d=duration_s:
+                    PulseSetting(A, k * d, rise_s))
+        return bracket_search(make, start, RELEARNING_FACTOR_STEP, RELEARNING_FACTOR_MIN,
+                              RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
+
+    for which, stage, note in (('A', 'coarse_learning_stage', 'relearning: amplitude factor'),
+                               ('D', 'pulse_duration_learning', 'relearning: duration factor')):
+        for a in anchors:
+            outcomes = yield from L.lockstep(a, stage, {ch: search(ch, a, which)
+                                                        for ch in L.active}, 'J_m', note)
+            for ch, outcome in outcomes.items():
+                if outcome.best is None:
+                    continue
+                amplitude, duration_s = base(ch, a)
+                k = (outcome.best.amplitude_m_s / amplitude if which == 'A' and amplitude > 0
+                     else outcome.best.duration_s / duration_s if which == 'D' else 1.0)
+                factors[ch][which].append((math.log(a), k))
+            if which == 'D':
+                L.add_points('coarse', a, outcomes)
+    L.require_points('coarse')
+    for ch in L.active:
+        old = L.initial_functions(ch)
+
+        def factor(a, which, ch=ch):
+            pts = factors[ch][which]
+            if not pts:
+                return 1.0
+            return float(np.interp(math.log(a), [p[0] for p in pts], [p[1] for p in pts]))
+        for a, d in zip(old.duration_accelerations_m_s2, old.optimal_durations_s):
+            L.points[ch].duration.append((a, d * factor(a, 'D'), math.nan,
+                                          base(ch, a)[0] * factor(a, 'A')))
+        for a, amplitude in zip(old.optimal_accelerations_m_s2, old.optimal_amplitudes_m_s):
+            L.points[ch].fine.append((a, min(amplitude * factor(a, 'A'), a_max_pulse),
+                                      math.nan))
+    L.build_duration_functions()
+    return L.finish('efficient')
+
+
+# The factors' search: from the previous anchor's factor in steps of 10 %, to 2 %.
+RELEARNING_FACTOR_STEP = 0.1
+RELEARNING_FACTOR_TOLERANCE = 0.02
+RELEARNING_FACTOR_MIN = 0.2
+RELEARNING_FACTOR_MAX = 4.0

@@ -67,7 +67,8 @@ class LearningSettings:
     relearning: str = param(
         'rescale', "efficient learner with current functions: 'rescale' searches duration "
         "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
-        'point warm-started', choices=('rescale', 'full'))
+        "point warm-started; 'factors' searches an amplitude and a duration factor at the "
+        'anchors and scales the functions by them', choices=('rescale', 'factors', 'full'))
     relearning_anchors: int = param(
         4, "relearning 'rescale': anchors searched; 3 = a_min, the one nearest their "
         'geometric middle, a_max; 2 = the ends; the others move with them', 2, 4)
