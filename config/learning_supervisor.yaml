@@ -1,8 +1,8 @@
 # The learning supervisor: the test motion ~/run_test and ~/evaluate run, the
-# mode ~/set_compensation pushes to the slave, the learning settings (core
-# LearningSettings under learning.) and the learning's own switches, and
-# functions_file (empty: $CNC_FRICTION_HOME or ~/.cnc_friction, then
-# <namespace or default>/learned_<learning.mode>.json).
+# mode ~/set_compensation pushes to the slave (set_compensation.mode), the
+# learning settings (core LearningSettings under learning.) and the
+# learning's own switches, and functions_file (empty: $CNC_FRICTION_HOME or
+# ~/.cnc_friction, then <namespace or default>/learned_<learning.mode>.json).
 # Generated: python -m cnc_friction.nodes.graph --write-config config
 # '/**/' matches the node in any namespace (-r __ns:=/cnc1).
 /**/learning_supervisor:
@@ -14,7 +14,7 @@
     test.s_curve: "S1"  # the paper's S-shaped motion
     test.axis: "x"  # axis of the S-curve and of the sinusoid
     test.reverse_acceleration_m_s2: 0.0111  # sinusoid: reverse acceleration at its reversal (m/s^2)
-    compensation.mode: "none"  # the mode ~/set_compensation pushes to the slave
+    set_compensation.mode: "none"  # the mode ~/set_compensation pushes to the slave's compensation.mode
     service_timeout_s: 5.0  # wait for an answer of another node (s)
     result_timeout_s: 30.0  # wait for the monitor's indicators (or the record) after the slave finished (s)
     slave_timeout_s: 5.0  # a motion of which slave_controller says nothing for this long ends ABORTED (it reports at least every 0.5 s while executing) (s)
@@ -45,7 +45,7 @@
     learning.learning_motion: "reversal"  # learning motion: 'reversal' (constant reverse acceleration across the reversal, as on the paper's R = 50 mm learning circles) or 'sinusoid' (one period, amplitude a T_h^2 / pi^2)
     learning.learning_approach_s: 0.25  # reversal motion: time at constant acceleration before and after the reversal at the settings' monitoring time (must cover it); a trial with a shorter Tm runs shorter by as much (approach_s)
     learning.learning_half_period_s: 0.6  # sinusoid motion: half period T_h (one reversal at T_h)
-    learning.mode: "pulse"  # compensation the learning tunes: pulse (velocity pulse), shaped_pulse, decaying_pulse, position_pulse, or the friction current feed-forward (feedforward, feedforward_dob)
+    learning.mode: "pulse"  # the compensation mode the learning tunes: pulse, shaped_pulse, decaying_pulse, position_pulse, feedforward, feedforward_dob
     learning.warm_start: true  # ~/start_learning relearns from the functions in use when there are any (efficient learner)
     learning.resume: true  # ~/start_learning resumes from the checkpoint of an interrupted learning with the same settings
     learning.auto_start: false  # start learning by itself when ~/evaluate finds J > J_r

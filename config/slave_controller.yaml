@@ -34,7 +34,7 @@
     gains.y.force_constant_N_A: 314.1592653589793  # nominal force constant at the table (N/A)
     observer.bandwidth_rad_s: 0.0  # disturbance observer Q-filter bandwidth g of mode dob; 0 = chosen by the stated tuning rule
     observer.paper_bandwidth_rad_s: 14.0  # bandwidth g of mode dob_paper, the paper's observer: calibrated so that its X peak contour errors lie within +-35 % of Table 3's WDOB (docs/method.md)
-    compensation.mode: "none"  # friction compensation in use
+    compensation.mode: "none"  # friction compensation in use (core/modes.py)
     compensation.rise_time_s: 0.002  # trapezoidal pulse rise time Tr (a constant)
     compensation.fall_time_s: 0.06  # mode shaped_pulse: the pulse falls over this time instead of Tr (a constant; docs/method-beyond.md)
     compensation.decay_time_constants: 1.0  # mode decaying_pulse: decay time constants between the end of its rise and the end of the pulse at its duration (tau = (Td - Tr) / n; a constant, docs/method-beyond.md)

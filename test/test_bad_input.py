@@ -80,11 +80,11 @@ def test_services_in_the_wrong_state_refuse_with_a_reason(machine):
     assert not ok and 'no motion' in text
 
     # Pulse without pulse functions on the slave: refused, the slave keeps its mode.
-    client.set_parameters(SUPERVISOR, {'compensation.mode': 'pulse'})
+    client.set_parameters(SUPERVISOR, {'set_compensation.mode': 'pulse'})
     ok, text = client.trigger('set_compensation')
     assert not ok and 'no pulse functions' in text
     assert graph.slave.params['compensation'].mode == 'none'
-    client.set_parameters(SUPERVISOR, {'compensation.mode': 'none'})
+    client.set_parameters(SUPERVISOR, {'set_compensation.mode': 'none'})
 
     # Nothing learned yet, nothing learning.
     ok, text = client.trigger('enable_compensation')

@@ -104,7 +104,8 @@ def test_run_table_output(capsys):
     (['run', 'circle', '--radius-mm', '-5'], '--radius-mm must be > 0'),
     (['run', 'circle', '--mode', 'magic'], 'invalid choice'),
     (['run', 'circle', '--radius-mm', '1', '--feed-mm-min', '30000'], 'shorter than'),
-    (['run', 'circle', '--mode', 'dob', '--pulse-duration-ms', '10'], 'need --mode pulse'),
+    (['run', 'circle', '--mode', 'dob', '--pulse-duration-ms', '10'],
+     '--pulse-duration-ms is for --mode pulse, shaped_pulse, decaying_pulse or position_pulse'),
     (['run', 'circle', '--mode', 'position_pulse', '--embedded'],
      'needs --pulse-amplitude-um'),
     (['run', 'circle', '--set', 'nonsense=1'], 'unknown parameter'),
@@ -237,9 +238,9 @@ def test_graph_run_equals_embedded_and_mode_state(running_graph, capfd):
 
 
 def test_mode_commands_offer_the_cores_modes(capsys):
-    # `mode` and `run --mode` take their choices from CompensationParams.mode.
-    from cnc_friction.core.compensation import MODES as CORE_MODES
+    # `mode` and `run --mode` take their choices from the mode table (core/modes.py).
+    from cnc_friction.core import modes
     for argv in (['mode', '--help'], ['run', 'circle', '--help']):
         assert main(argv) == 0
-        assert '{' + ','.join(CORE_MODES) + '}' in capsys.readouterr().out
-    assert 'dob_paper' in CORE_MODES
+        assert '{' + ','.join(modes.names()) + '}' in capsys.readouterr().out
+    assert 'dob_paper' in modes.names()

@@ -231,7 +231,7 @@ def test_services_refuse_bad_requests(machine):
     with pytest.raises(ValueError, match='one of'):
         client.set_parameters(sup, {'test.motion': 'spiral'})
     # Pulse without functions on the slave: refused, and the slave keeps its mode.
-    client.set_parameters(sup, {'compensation.mode': 'pulse'})
+    client.set_parameters(sup, {'set_compensation.mode': 'pulse'})
     ok, text = client.trigger('set_compensation')
     assert not ok and 'no pulse functions' in text
     assert graph.slave.params['compensation'].mode == 'none'
@@ -241,7 +241,7 @@ def test_services_refuse_bad_requests(machine):
     assert not ok and 'shorter than the two speed ramps' in text
     assert client.state()['learning_supervisor']['state'] == 'IDLE'
     # Accepted: dob needs no functions; the slave takes it.
-    client.set_parameters(sup, {'compensation.mode': 'dob'})
+    client.set_parameters(sup, {'set_compensation.mode': 'dob'})
     ok, text = client.trigger('set_compensation')
     assert ok, text
     assert client.spin_until(lambda: graph.slave.params['compensation'].mode == 'dob', 5.0)

@@ -42,19 +42,36 @@ def _unavailable(what: str, reason: str) -> dict:
 
 # ------------------------------------------------------------------------- (a) core cost
 
-def _servo_parts(config, mode: str):
-    """Return a fresh plant and servo controller for ``mode`` (construction is not timed)."""
+def _mode_parts(config, mode: str):
+    """
+    Return (compensation parameters, hand-set functions or None, designed observer bandwidth).
+
+    The mode's hand-set functions (core/modes.py), and the design rule's bandwidth only for a
+    mode that runs that observer (the rule's cost is not the servo's).
+    """
+    from ..core import modes
     from ..core.compensation import PulseFunctions
     from ..core.observer_tuning import observer_bandwidth_rad_s
-    from ..core.plant import Worktable
-    from ..core.servo import ServoController
-    from ..experiments.calibration import HAND_PULSE
     import copy
 
+    m = modes.mode(mode)
     comp = copy.deepcopy(config.compensation)
     comp.mode = mode
-    functions = PulseFunctions.constant(*HAND_PULSE) if mode == 'pulse' else None
-    g = observer_bandwidth_rad_s(config) if mode == 'dob' else (0.0, 0.0)
+    # A mode without hand-set values (position_pulse's amplitude) runs without functions.
+    functions = (PulseFunctions.constant(*m.hand_set) if m.learned and None not in m.hand_set
+                 else None)
+    g = (observer_bandwidth_rad_s(config) if m.observer == modes.OBSERVER_DESIGNED
+         else (0.0, 0.0))
+    return comp, functions, g
+
+
+def _servo_parts(config, mode: str):
+    """Return a fresh plant and servo controller for ``mode`` (construction is not timed)."""
+    from ..core.plant import Worktable
+    from ..core.servo import ServoController
+    import copy
+
+    comp, functions, g = _mode_parts(config, mode)
     return Worktable(copy.deepcopy(config.plant)), ServoController(config.controller, comp,
                                                                    functions, g)
 
@@ -83,16 +100,13 @@ def _time_bare(config, program, mode: str) -> float:
     """
     from ..core.compensation import AxisCompensator
     from ..core.controller import AxisController
-    from ..core.observer_tuning import observer_bandwidth_rad_s
     from ..core.plant import Worktable
-    from ..core.compensation import PulseFunctions
-    from ..experiments.calibration import HAND_PULSE
+    from ..core.servo import observer_bandwidths_rad_s
     import copy
 
-    comp = copy.deepcopy(config.compensation)
-    comp.mode = mode
-    functions = PulseFunctions.constant(*HAND_PULSE) if mode == 'pulse' else None
-    g = observer_bandwidth_rad_s(config) if mode == 'dob' else (0.0, 0.0)
+    comp, functions, designed = _mode_parts(config, mode)
+    # The bandwidths the servo itself would run this mode with.
+    g = observer_bandwidths_rad_s(mode, config.controller, designed)
     ts = config.controller.sample_period_s
     cx, cy = (AxisController(config.controller.axis(a), ts, gi) for a, gi in zip('xy', g))
     kx, ky = (AxisCompensator(a, comp, ts, functions) for a in 'xy')

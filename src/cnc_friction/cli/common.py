@@ -102,18 +102,6 @@ def parse_value(text: str):
     return text
 
 
-def compensation_modes() -> tuple:
-    """
-    Return the compensation modes as the core defines them (CompensationParams.mode's choices).
-
-    A mode the core gains (dob_paper) thus reaches every command without a second list.
-    """
-    from ..core.compensation import CompensationParams
-    from ..core.params import specs
-
-    return next(spec.choices for spec in specs(CompensationParams) if spec.name == 'mode')
-
-
 def machine_config(settings: list | None = None, seed: int | None = None):
     """
     Return the default MachineConfig with ``--set name=value`` overrides (dotted names).

@@ -50,11 +50,6 @@ class ProgressBar:
         self._progress.close()
 
 
-# Mode -> column header; a mode the run left out (--quick) has no column.
-SUMMARY_MODES = {'none': 'none', 'dob_paper': 'DOB paper', 'dob': 'DOB', 'pulse': 'pulse',
-                 'shaped_pulse': 'slow fall', 'decaying_pulse': 'decaying',
-                 'position_pulse': 'pos. pulse',
-                 'feedforward': 'feed-fwd', 'friction_free': 'friction-free'}
 REDUCTION_HEADERS = ['red. %', 'ff red. %']
 
 
@@ -62,8 +57,12 @@ def summary_tables(results: dict) -> str:
     keys = (('contour_error_peak_um', 'peak contour'), ('tracking_error_abs_peak_um', 'abs peak'),
             ('tracking_error_rms_um', 'RMS'), ('tracking_error_abs_mean_um', 'abs mean'))
     entries = results.get('circle', []) + results.get('s_curve', [])
-    modes = [m for m in SUMMARY_MODES if entries and all(m in e['modes'] for e in entries)]
-    headers = [SUMMARY_MODES[m] for m in modes] + REDUCTION_HEADERS
+    from ..core.modes import report_row, REPORT_ROWS
+
+    # The mode table's summary columns; a mode the run left out (--quick) has no column.
+    modes = [m.name for m in REPORT_ROWS if m.summary_label is not None and entries
+             and all(m.name in e['modes'] for e in entries)]
+    headers = [report_row(m).summary_label for m in modes] + REDUCTION_HEADERS
     out = []
     for axis in ('x', 'y'):
         rows = []

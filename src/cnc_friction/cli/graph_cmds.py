@@ -9,7 +9,8 @@ from __future__ import annotations
 import time
 
 from . import graph_link
-from .common import CliError, compensation_modes, dumps, eprint, usage_error
+from .common import CliError, dumps, eprint, usage_error
+from ..core import modes
 
 
 def add_arguments(sub) -> None:
@@ -26,7 +27,7 @@ def add_arguments(sub) -> None:
     up.add_argument('--namespace', default='', help='namespace for the nodes')
 
     m = sub.add_parser('mode', help='set the compensation mode of a running graph')
-    m.add_argument('mode', choices=compensation_modes())
+    m.add_argument('mode', choices=modes.names())
     m.add_argument('--timeout-s', type=float, default=5.0,
                    help='how long to wait for the graph (default 5 s)')
     m.add_argument('--namespace', default='', help="the graph's namespace")

@@ -12,7 +12,7 @@ from .progress import PERCENT, StageProgress
 
 
 def add_arguments(sub) -> None:
-    from ..core.compensation import LEARNED_MODES
+    from ..core import modes
 
     p = sub.add_parser('learn', help='start, follow or cancel learning on a running graph',
                        description='Figure 6 of the paper on the learning supervisor: pulse '
@@ -23,7 +23,7 @@ def add_arguments(sub) -> None:
     p.add_argument('--learner', choices=('efficient', 'paper'),
                    help="learner (default: the supervisor's learning.learner, efficient "
                         "unless changed; paper: the paper's grid, ~10x the trials)")
-    p.add_argument('--mode', choices=LEARNED_MODES,
+    p.add_argument('--mode', choices=modes.learned_modes(),
                    help="pulse to learn (default: the supervisor's learning.mode)")
     p.add_argument('--fresh', action='store_true',
                    help='learn from scratch instead of warm-starting from the functions in use')

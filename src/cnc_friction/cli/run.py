@@ -3,14 +3,36 @@ from __future__ import annotations
 
 import math
 
-from .common import (CliError, compensation_modes, dumps, eprint, fmt, machine_config, MM, MS,
-                     table, UM, usage_error)
+from .common import CliError, dumps, eprint, fmt, machine_config, MM, MS, table, UM, usage_error
+from ..core import modes
 
 SCHEMA = 'cnc_friction.run/1'
 ROWS = (('contour_error_peak_um', 'peak contour error'),
         ('tracking_error_abs_peak_um', 'abs peak tracking error'),
         ('tracking_error_rms_um', 'RMS tracking error'),
         ('tracking_error_abs_mean_um', 'abs mean tracking error'))
+# The option of each function a mode takes (core/modes.py Function names), and its unit.
+FUNCTION_OPTIONS = {'amplitude_m_s': ('pulse_amplitude_mm_s', MM),
+                    'amplitude_m': ('pulse_amplitude_um', UM),
+                    'duration_s': ('pulse_duration_ms', MS),
+                    'swing_A': ('feedforward_A', 1.0),
+                    'build_up_m': ('build_up_um', UM)}
+
+
+def _flag(function_name: str) -> str:
+    return '--' + FUNCTION_OPTIONS[function_name][0].replace('_', '-')
+
+
+def _either(names) -> str:
+    names = list(names)
+    return names[0] if len(names) == 1 else ', '.join(names[:-1]) + ' or ' + names[-1]
+
+
+def _function_help(what: str, function_name: str, default: str = '') -> str:
+    """Help of a function's option: the modes that take it and its hand-set value."""
+    takers = modes.taking(function_name)
+    text = f"hand-set {what} (mode{'s' * (len(takers) > 1)} {', '.join(takers)}"
+    return text + (f'; default {default}' if default else '') + ')'
 
 
 def add_arguments(sub) -> None:
@@ -56,24 +78,24 @@ def add_arguments(sub) -> None:
 
     for p in (c, s, n):
         g = p.add_argument_group('machine and compensation')
-        g.add_argument('--mode', choices=compensation_modes(), default='none',
+        g.add_argument('--mode', choices=modes.names(), default='none',
                        help='friction compensation in use (default none)')
         g.add_argument('--friction-free', action='store_true',
                        help='remove all friction from the plant (embedded only)')
-        g.add_argument('--pulse-amplitude-mm-s', type=float,
-                       help='hand-set velocity pulse amplitude (modes pulse, shaped_pulse, '
-                            'decaying_pulse; default 1 mm/s '
-                            "embedded, the graph's learned functions on a graph)")
+        on_graph = " embedded, the graph's learned functions on a graph"
+        g.add_argument('--pulse-amplitude-mm-s', type=float, help=_function_help(
+            'velocity pulse amplitude', 'amplitude_m_s',
+            f"{modes.function('amplitude_m_s').hand_set / MM:g} mm/s{on_graph}"))
         g.add_argument('--pulse-amplitude-um', type=float,
-                       help='hand-set position pulse amplitude (mode position_pulse)')
-        g.add_argument('--pulse-duration-ms', type=float,
-                       help='hand-set pulse duration (default 40 ms)')
-        g.add_argument('--feedforward-A', type=float,
-                       help='hand-set friction current swing (modes feedforward, '
-                            "feedforward_dob; default 0.17 A embedded, the graph's learned "
-                            'functions on a graph)')
-        g.add_argument('--build-up-um', type=float,
-                       help='hand-set feed-forward build-up distance (default 2 um)')
+                       help=_function_help('position pulse amplitude', 'amplitude_m'))
+        g.add_argument('--pulse-duration-ms', type=float, help=_function_help(
+            'pulse duration', 'duration_s', f"{modes.function('duration_s').hand_set / MS:g} ms"))
+        g.add_argument('--feedforward-A', type=float, help=_function_help(
+            'friction current swing', 'swing_A',
+            f"{modes.function('swing_A').hand_set:g} A{on_graph}"))
+        g.add_argument('--build-up-um', type=float, help=_function_help(
+            'feed-forward build-up distance', 'build_up_m',
+            f"{modes.function('build_up_m').hand_set / UM:g} um"))
         g.add_argument('--monitoring-time-ms', type=float,
                        help='monitoring time Tm after each reversal (default: reconstructed, '
                             't3 - t0 of the same motion run uncompensated, per axis)')
@@ -149,60 +171,39 @@ def build_program(args):
 
 
 def pulse_functions(args, on_graph: bool):
-    """(PulseFunctions or None, description dict or None) from the pulse options."""
+    """
+    Return (PulseFunctions or None, description dict or None) from the function options.
+
+    The options given must be functions the mode takes (core/modes.py); what is not given is
+    the mode's hand-set value, or on a graph with none given the graph's functions.
+    """
     from ..core.compensation import PulseFunctions
-    from ..experiments.calibration import HAND_FEEDFORWARD, HAND_PULSE
 
-    from ..core.compensation import FEEDFORWARD_MODES, VELOCITY_PULSE_MODES
-
-    feedforward = (args.feedforward_A, args.build_up_um)
-    if args.mode in FEEDFORWARD_MODES:
-        if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
-                                       args.pulse_duration_ms)):
-            raise usage_error(f'pulse options are for the pulse modes, not --mode {args.mode}; '
-                              'use --feedforward-A and --build-up-um')
-        if feedforward == (None, None) and on_graph:
-            return None, {'source': "graph's current feed-forward functions"}
-        amp = HAND_FEEDFORWARD[0] if args.feedforward_A is None else args.feedforward_A
-        build = HAND_FEEDFORWARD[1] if args.build_up_um is None else args.build_up_um * UM
-        if not (amp >= 0 and build >= 0 and math.isfinite(amp) and math.isfinite(build)):
-            raise usage_error('feed-forward swing and build-up distance must be >= 0')
-        return (PulseFunctions.constant(amp, build),
-                {'source': 'hand-set (constant)', 'swing_A': amp, 'build_up_m': build})
-    if any(v is not None for v in feedforward):
-        raise usage_error(f'--feedforward-A and --build-up-um need --mode feedforward or '
-                          f'feedforward_dob, not --mode {args.mode}')
-    if args.mode not in (*VELOCITY_PULSE_MODES, 'position_pulse'):
-        if any(v is not None for v in (args.pulse_amplitude_mm_s, args.pulse_amplitude_um,
-                                       args.pulse_duration_ms)):
-            raise usage_error('pulse options need --mode '
-                              + ', '.join(VELOCITY_PULSE_MODES)
-                              + f' or position_pulse, not --mode {args.mode}')
+    m = modes.mode(args.mode)
+    given = {}
+    for name, (dest, unit) in FUNCTION_OPTIONS.items():
+        value = getattr(args, dest)
+        if value is None:
+            continue
+        if name not in m.learned_names:
+            raise usage_error(f'{_flag(name)} is for --mode {_either(modes.taking(name))}, '
+                              f'not --mode {m.name}')
+        given[name] = value * unit
+    if not m.learned:
         return None, None
-    if args.mode in VELOCITY_PULSE_MODES:
-        if args.pulse_amplitude_um is not None:
-            raise usage_error('--pulse-amplitude-um is for --mode position_pulse; '
-                              'use --pulse-amplitude-mm-s')
-        amp = None if args.pulse_amplitude_mm_s is None else args.pulse_amplitude_mm_s * MM
-        default_amp, unit = HAND_PULSE[0], 'm_s'
-    else:
-        if args.pulse_amplitude_mm_s is not None:
-            raise usage_error('--pulse-amplitude-mm-s is for --mode pulse; '
-                              'use --pulse-amplitude-um')
-        amp = None if args.pulse_amplitude_um is None else args.pulse_amplitude_um * UM
-        default_amp, unit = None, 'm'
-    dur = None if args.pulse_duration_ms is None else args.pulse_duration_ms * MS
-    if amp is None and dur is None and on_graph:
-        return None, {'source': "graph's current pulse functions"}
-    if amp is None:
-        if default_amp is None:
-            raise usage_error('--mode position_pulse needs --pulse-amplitude-um')
-        amp = default_amp
-    dur = HAND_PULSE[1] if dur is None else dur
-    if not (amp >= 0 and dur >= 0 and math.isfinite(amp) and math.isfinite(dur)):
-        raise usage_error('pulse amplitude and duration must be >= 0')
-    return (PulseFunctions.constant(amp, dur),
-            {'source': 'hand-set (constant)', f'amplitude_{unit}': amp, 'duration_s': dur})
+    if not given and on_graph:
+        what = 'feed-forward' if m.feedforward else 'pulse'
+        return None, {'source': f"graph's current {what} functions"}
+    values = []
+    for f in m.functions:
+        value = given.get(f.name, f.hand_set)
+        if value is None:
+            raise usage_error(f'--mode {m.name} needs {_flag(f.name)}')
+        if not (math.isfinite(value) and value >= 0):
+            raise usage_error(f'{_flag(f.name)}: the {f.meaning} must be >= 0')
+        values.append(value)
+    return (PulseFunctions.constant(*values),
+            {'source': 'hand-set (constant)', **{f.name: v for f, v in zip(m.functions, values)}})
 
 
 def compute_indicators(record, monitoring_time_s: float, opts: dict) -> dict:
@@ -223,7 +224,7 @@ def reconstructed_tm_s(program, args, record) -> dict:
     from ..core import runner
     from ..core.indicators import reconstructed_monitoring_times_s
 
-    if args.mode != 'none' or args.friction_free:
+    if modes.mode(args.mode).compensates or args.friction_free:
         record = runner.run_motion(program, machine_config(args.set, args.seed), 'none')
     return reconstructed_monitoring_times_s(record)
 
@@ -284,16 +285,12 @@ def format_result(result: dict, per_reversal: bool = False) -> str:
 
 def cmd_run(args) -> int:
     from . import graph_link
-    from ..core.compensation import LEARNED_MODES
 
     if args.monitoring_time_ms is not None:
         _need_positive(monitoring_time_ms=args.monitoring_time_ms)
     program, opts = build_program(args)
     # Every argument check before a graph is looked for, so a typo fails at once.
-    if args.mode in LEARNED_MODES:
-        pulse_functions(args, on_graph=True)
-    else:
-        pulse_functions(args, on_graph=False)
+    pulse_functions(args, on_graph=modes.mode(args.mode).learned)
     if args.set or args.seed is not None:
         machine_config(args.set, args.seed)
     where = args.where

@@ -18,23 +18,12 @@ import math
 
 import numpy as np
 
+from . import modes
 from .duration_function import DurationFunction
 from .grnn import GRNN
 from .params import param
 from .reversal import ReversalDetector
 
-MODES = ('none', 'dob', 'dob_paper', 'pulse', 'shaped_pulse', 'decaying_pulse', 'position_pulse',
-         'feedforward', 'feedforward_dob')
-# The modes whose functions of the reverse acceleration the Figure 6 learning tunes.
-LEARNED_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse', 'position_pulse', 'feedforward',
-                 'feedforward_dob')
-# The velocity pulses: the paper's trapezoid, the one whose fall is slow, and the one that
-# decays exponentially to zero at its learned duration.
-VELOCITY_PULSE_MODES = ('pulse', 'shaped_pulse', 'decaying_pulse')
-# The friction current feed-forward, alone or with the well-designed observer (mode dob's).
-FEEDFORWARD_MODES = ('feedforward', 'feedforward_dob')
-# Modes that run the disturbance observer of mode dob.
-DOB_MODES = ('dob', 'feedforward_dob')
 DIRECTIONS = (1, -1)
 
 
@@ -108,7 +97,8 @@ def rectangle_value(t_s: float, amplitude: float, duration_s: float) -> float:
 
 @dataclass
 class CompensationParams:
-    mode: str = param('none', 'friction compensation in use', choices=MODES)
+    mode: str = param('none', 'friction compensation in use (core/modes.py)',
+                      choices=modes.names())
     rise_time_s: float = param(0.002, 'trapezoidal pulse rise time Tr (a constant)',
                                0.0, 0.1)
     fall_time_s: float = param(0.06, 'mode shaped_pulse: the pulse falls over this time '
@@ -174,11 +164,12 @@ class AxisCompensator:
         self.ts = sample_period_s
         self.detector = ReversalDetector(sample_period_s, params.reversal_deadband_m)
         self.functions = functions or PulseFunctions()
-        self.velocity = params.mode in VELOCITY_PULSE_MODES
-        self.fall_time_s = params.fall_time_s if params.mode == 'shaped_pulse' else None
-        self.decaying = params.mode == 'decaying_pulse'
-        self.position = params.mode == 'position_pulse'
-        self.feedforward = params.mode in FEEDFORWARD_MODES
+        m = modes.mode(params.mode)
+        self.velocity = m.velocity_pulse
+        self.fall_time_s = params.fall_time_s if m.pulse_shape == modes.SLOW_FALL else None
+        self.decaying = m.pulse_shape == modes.DECAYING
+        self.position = m.position_pulse
+        self.feedforward = m.feedforward
         self.feedforward_A: list = []
         self.feedforward_start_A = 0.0   # where the prepared program's feed-forward starts
         self.feedforward_end_A = 0.0     # the value the last prepared program leaves

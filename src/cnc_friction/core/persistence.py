@@ -17,7 +17,7 @@ import json
 import os
 import tempfile
 
-from .compensation import LEARNED_MODES
+from . import modes
 from .learning.types import LearnedFunctions, parse_channel_key
 from .strict_json import json_safe
 
@@ -69,8 +69,9 @@ def write_atomically(path: str, text: str, prefix: str = '.tmp-') -> None:
 def save_learned(path: str, learned: LearnedFunctions, settings, friction_state: dict,
                  mode: str = 'pulse', learned_at: str | None = None) -> str:
     """Write atomically; returns the path written."""
-    if mode not in LEARNED_MODES:
-        raise ValueError(f'mode must be one of {", ".join(LEARNED_MODES)}, got {mode!r}')
+    if mode not in modes.learned_modes():
+        raise ValueError(f'mode must be one of {", ".join(modes.learned_modes())}, '
+                         f'got {mode!r}')
     payload = {
         'mode': mode,
         'learned_at': learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
@@ -124,7 +125,7 @@ def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
         raise PersistenceError(f'{path}: learned for axes {file_axes}, this machine has '
                                f'{sorted(axes)}')
     mode = payload.get('mode')
-    if mode not in LEARNED_MODES:
+    if mode not in modes.learned_modes():
         raise PersistenceError(f'{path}: unknown compensation mode {mode!r}')
     return KeptFunctions(learned, mode, dict(payload.get('settings', {})),
                          dict(payload.get('friction_state', {})),

@@ -14,12 +14,29 @@ from __future__ import annotations
 
 import numpy as np
 
-from .compensation import AxisCompensator, CompensationParams, DOB_MODES, PulseFunctions
+from . import modes
+from .compensation import AxisCompensator, CompensationParams, PulseFunctions
 from .controller import AxisController, ControllerParams
 from .record import AXES, AXIS_COLUMNS, Reversal, ServoRecord
 from .safety import (ControlledStop, CURRENT_SATURATION, Fault, FaultMonitor, FOLLOWING_ERROR,
                      SafetyParams)
 from .trajectory import MotionProgram
+
+
+def observer_bandwidths_rad_s(mode: str, controller: ControllerParams,
+                              designed_rad_s: tuple[float, float]) -> tuple[float, float]:
+    """
+    Return the observer bandwidth per axis that ``mode`` runs with (0: no observer).
+
+    ``designed_rad_s`` is the design rule's (observer_tuning.observer_bandwidth_rad_s); the
+    paper's observer has one calibrated bandwidth, from the controller's parameters.
+    """
+    observer = modes.mode(mode).observer
+    if observer == modes.OBSERVER_DESIGNED:
+        return tuple(designed_rad_s)
+    if observer == modes.OBSERVER_PAPER:
+        return (controller.observer.paper_bandwidth_rad_s,) * 2
+    return (0.0, 0.0)
 
 
 class ServoController:
@@ -47,17 +64,12 @@ class ServoController:
         Select the compensation (and its pulse functions) between motions.
 
         The velocity-loop integrators carry over, as on a machine whose servo never stops;
-        the observer exists only in the modes that use it (dob, dob_paper, feedforward_dob), so
-        the pulse modes and the plain feed-forward run without it.
+        the observer exists only in the modes that use it (core/modes.py), so the pulse modes
+        and the plain feed-forward run without it.
         """
         self.compensation = compensation
-        if compensation.mode in DOB_MODES:
-            dob = self.observer_bandwidth_rad_s
-        elif compensation.mode == 'dob_paper':
-            # The paper's observer: one calibrated bandwidth, from the controller's params.
-            dob = (self.params.observer.paper_bandwidth_rad_s,) * 2
-        else:
-            dob = (0.0, 0.0)
+        dob = observer_bandwidths_rad_s(compensation.mode, self.params,
+                                        self.observer_bandwidth_rad_s)
         old = self.axes
         self.axes = [AxisController(self.params.axis(a), self.ts, g) for a, g in zip(AXES, dob)]
         for new, prev in zip(self.axes, old):

@@ -29,6 +29,7 @@ import threading
 
 from . import paper_tables
 from ..core import indicators as ind
+from ..core import modes as mode_table
 from ..core import params as core_params
 from ..core import runner, trajectory
 from ..core.compensation import PulseFunctions
@@ -44,14 +45,10 @@ MONITORING_TIME_S = None
 BAND = 0.35
 MODES = ('none', 'friction_free', 'hand_pulse', 'dob', 'dob_paper')
 
-# Chosen by the small scan in scan_hand_pulse() at F = 1000 mm/min (amplitudes 1..5 mm/s,
-# durations 10..60 ms): 1 mm/s for 40 ms gave the smallest peak contour error over both
-# axes (about 3 um at X and Y against 12.5 um uncompensated). Hand-set, not learned;
-# `cnc-friction calibrate --scan-pulse` repeats the scan.
-HAND_PULSE = (1.0e-3, 0.040)   # (amplitude m/s, duration s)
-# (current swing A, build-up distance m): about twice X's Coulomb friction over K_F, and a
-# presliding distance; what `cnc-friction run --mode feedforward` uses unless told.
-HAND_FEEDFORWARD = (0.17, 2.0e-6)
+# The reference pulse: the velocity pulse's hand-set (amplitude m/s, duration s), kept in
+# the mode table (core/modes.py) and chosen by scan_hand_pulse() below; hand-set, not
+# learned; `cnc-friction calibrate --scan-pulse` repeats the scan.
+HAND_PULSE = mode_table.mode('pulse').hand_set
 HAND_PULSE_SCAN_AMPLITUDES_M_S = (1.0e-3, 1.5e-3, 2.0e-3, 3.0e-3, 4.0e-3, 5.0e-3)
 HAND_PULSE_SCAN_DURATIONS_S = (0.010, 0.020, 0.030, 0.040, 0.060)
 
@@ -115,17 +112,19 @@ def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, 
     none = runner.run_motion(program, config, 'none')
     tm = (ind.reconstructed_monitoring_times_s(none) if monitoring_time_s is None
           else monitoring_time_s)
-    if mode == 'none':
-        record = none
-    elif mode == 'friction_free':
+    # Two runs are no compensation mode: the friction-free plant and the hand-set pulse;
+    # the others are modes that need no functions, run as the servo runs them.
+    if mode == 'friction_free':
         record = runner.run_motion(program, config, 'none', friction_free=True)
     elif mode == 'hand_pulse':
         record = runner.run_motion(program, config, 'pulse',
                                    PulseFunctions.constant(hand_pulse[0], hand_pulse[1]))
-    elif mode in ('dob', 'dob_paper'):
-        record = runner.run_motion(program, config, mode)
-    else:
+    elif mode not in MODES:
         raise ValueError(f'unknown calibration mode {mode!r}; expected one of {MODES}')
+    elif not mode_table.mode(mode).compensates:
+        record = none
+    else:
+        record = runner.run_motion(program, config, mode)
     values = ind.motion_indicators(record, tm, contour='circle',
                                    center_m=program.metadata['center_m'], radius_m=radius_m)
     return {k: values[k] for k in RUN_KEYS}
@@ -237,7 +236,9 @@ def run_calibration(config: runner.MachineConfig | None = None,
         circle_program(f, radius_m, config.controller.sample_period_s)
 
     # Computed here (once) so forked workers inherit the rule's cache.
-    observer = _observer_report(config) if ('dob' in modes or 'dob_paper' in modes) else None
+    observer = (_observer_report(config)
+                if any(mode_table.is_valid(m) and mode_table.mode(m).observer_on for m in modes)
+                else None)
 
     jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
 

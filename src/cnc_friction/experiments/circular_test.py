@@ -19,17 +19,9 @@ import numpy as np
 
 from .figures import feed_label   # the record names' form of a feed
 from ..core.indicators import fit_circle_lsq, iso230_4_circular
+from ..core.modes import in_report_order, is_report_row, report_row
 
 SECTION = 'iso230_4_circular_test'
-# Row order, and whether the mode compensates friction (friction_free removes the friction
-# from the plant instead: no compensation runs).
-COMPENSATION = {'none': None, 'dob_paper': "disturbance observer (the paper's)",
-                'dob': 'disturbance observer', 'pulse': 'velocity pulse',
-                'shaped_pulse': 'velocity pulse with a slow fall',
-                'decaying_pulse': 'decaying velocity pulse',
-                'position_pulse': 'position pulse', 'feedforward': 'friction current feed-forward',
-                'feedforward_dob': 'friction current feed-forward and disturbance observer',
-                'friction_free': None}
 TRACE = ('grating-scale feedback (x, y) over the whole programmed revolution, speed ramps '
          'and dwells included; sampled every servo period')
 CENTRE = 'least-squares circle of the trace (ISO 230-4); F about the nominal radius'
@@ -53,12 +45,14 @@ def circle_row(record, name: str, feed_mm_min: float, radius_mm: float, mode: st
     direction, start_deg = direction_and_start(record)
     values = iso230_4_circular(record.get('x', 'position_feedback_m'),
                                record.get('y', 'position_feedback_m'), radius_mm * 1e-3)
-    method = COMPENSATION.get(mode)
+    # The row's words for the compensation, None when none runs (friction_free removes the
+    # friction from the plant instead); a name the table does not know is reported as off.
+    label = report_row(mode).circular_label if is_report_row(mode) else None
     return {
         'record': name, 'mode': mode,
         'nominal_diameter_mm': 2.0 * float(radius_mm), 'feed_mm_min': float(feed_mm_min),
         'direction': direction, 'start_angle_deg': start_deg,
-        'compensation_on': method is not None, 'compensation': method or 'off',
+        'compensation_on': label is not None, 'compensation': label or 'off',
         'G_um': values['G_um'], 'F_max_um': values['F_max_um'], 'F_min_um': values['F_min_um'],
         'lsq_center_um': [c * 1e6 for c in values['center_m']],
         'lsq_radius_minus_nominal_um': (values['radius_lsq_m'] - radius_mm * 1e-3) * 1e6,
@@ -67,8 +61,7 @@ def circle_row(record, name: str, feed_mm_min: float, radius_mm: float, mode: st
 
 
 def _modes(entry: Mapping) -> list:
-    given = list((entry.get('modes') or {}).keys())
-    return [m for m in COMPENSATION if m in given] + sorted(set(given) - set(COMPENSATION))
+    return in_report_order((entry.get('modes') or {}).keys())
 
 
 def circular_test(results: Mapping, records: Mapping) -> dict:

@@ -27,31 +27,14 @@ from ..core.duration_function import DurationFunction  # noqa: E402
 from ..core.grnn import GRNN  # noqa: E402
 from ..core.indicators import fit_circle_lsq  # noqa: E402
 from ..core.learning.settings import LearningSettings  # noqa: E402
+from ..core.modes import report_row  # noqa: E402
 
 DPI = 150
 M_TO_UM = 1e6
 
 MODE_ORDER = MODES   # one order of the compared methods: experiments/paper.py
-MODE_LABEL = {
-    'none': 'none (WTFC)',
-    'dob_paper': "paper's disturbance observer (WDOB)",
-    'dob': 'well-designed disturbance observer',
-    'pulse': 'velocity pulse (WFC)',
-    'shaped_pulse': 'velocity pulse with a slow fall',
-    'decaying_pulse': 'decaying velocity pulse',
-    'position_pulse': 'position pulse (Mei et al.)',
-    'feedforward': 'friction current feed-forward (beyond the paper)',
-    'feedforward_dob': 'feed-forward with the observer, learned with it',
-    'friction_free': 'friction-free plant (floor)',
-}
-# Fixed colours per mode so that a mode looks the same in every figure.
-MODE_COLOR = {'none': '#d62728', 'dob_paper': '#ff7f0e', 'dob': '#1f77b4', 'pulse': '#2ca02c',
-              'position_pulse': '#9467bd', 'feedforward': '#17becf', 'shaped_pulse': '#8c564b',
-              'decaying_pulse': '#e377c2', 'feedforward_dob': '#bcbd22',
-              'friction_free': '#7f7f7f'}
-MODE_LINESTYLE = {'none': '-', 'dob_paper': '-.', 'dob': '-', 'pulse': '-', 'position_pulse': '--',
-                  'feedforward': '-', 'feedforward_dob': '--', 'shaped_pulse': '--',
-                  'decaying_pulse': '-.', 'friction_free': ':'}
+# Labels, colours and line styles per mode: the mode table's (core/modes.py), so that a mode
+# looks the same in every figure.
 # A circularity-test screen shows few traces.
 POLAR_MODES = ('none', 'dob_paper', 'dob', 'pulse', 'feedforward')
 
@@ -231,8 +214,9 @@ def circle_polar(path: str, feed_mm_min: float, radius_mm: float | None,
     ax.plot(full, np.full_like(full, ref), color='black', linewidth=1.0,
             label='reference circle (nominal R)')
     for mode, theta, err_um, _ in traces:
-        ax.plot(theta, ref + err_um / um_per_div, color=MODE_COLOR[mode],
-                linestyle=MODE_LINESTYLE[mode], linewidth=1.1, label=MODE_LABEL[mode])
+        row = report_row(mode)
+        ax.plot(theta, ref + err_um / um_per_div, color=row.colour, linestyle=row.linestyle,
+                linewidth=1.1, label=row.label)
     # The circle starts and stops at rest at one angle; the speed ramps leave a feature there
     # that is no reversal glitch, so say where it is.
     rec0 = mode_records[0][1]
@@ -272,8 +256,8 @@ def _tracking_panel(ax, mode_records, axis: str, tm_s: float) -> str:
         if rev is None:
             continue
         t_ms, e_um = _window_trace(rec, axis, rev, 0.25 * tm_s, 1.25 * tm_s)
-        ax.plot(t_ms, e_um, color=MODE_COLOR[mode], linestyle=MODE_LINESTYLE[mode],
-                label=MODE_LABEL[mode])
+        row = report_row(mode)
+        ax.plot(t_ms, e_um, color=row.colour, linestyle=row.linestyle, label=row.label)
         if not info:
             sign = '+' if rev.direction > 0 else '-'
             info = (f'estimated a = {rev.reverse_acceleration_m_s2 * 1e3:.3g} mm/s², new '
@@ -413,7 +397,7 @@ def indicator_bars(path: str, circles: list) -> str:
             vals = [number(entry['modes'][mode].get(k)) for k in keys]
             # A missing value draws no bar (NaN height) rather than a misleading zero.
             bars = ax.bar(x - 0.4 + (j + 0.5) * width, vals, width,
-                          color=MODE_COLOR[mode], label=MODE_LABEL[mode])
+                          color=report_row(mode).colour, label=report_row(mode).label)
             handles.setdefault(mode, bars)
         ax.set_xticks(x)
         ax.set_xticklabels(labels, rotation=35, ha='right')
@@ -424,7 +408,7 @@ def indicator_bars(path: str, circles: list) -> str:
     for ax in axes[n:]:
         ax.set_visible(False)
     fig.legend([handles[m] for m in MODE_ORDER if m in handles],
-               [MODE_LABEL[m] for m in MODE_ORDER if m in handles],
+               [report_row(m).label for m in MODE_ORDER if m in handles],
                loc='upper center', ncol=min(len(handles), 5), frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / fig.get_figheight()))
     return _save(fig, path)

@@ -17,7 +17,7 @@ import time
 
 from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for, machine_changes
-from ..core.compensation import FEEDFORWARD_MODES
+from ..core import modes as mode_table
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import AxisMonitors, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
@@ -284,7 +284,7 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
         trace[necessary_at]['event'] = 'learning necessary'
     prog.step(f'{mode}, friction x{friction_step}: learning necessary after {detected} '
               'reversals')
-    if mode in FEEDFORWARD_MODES:
+    if mode_table.mode(mode).feedforward:
         # Three anchors: the feed-forward's first learning takes more trials per anchor than
         # the 30 % of it a relearning may (docs/method-beyond.md).
         settings = dataclasses.replace(settings, relearning_anchors=3)

@@ -139,10 +139,10 @@ def run_wrong_states(m: TappedGraph) -> list[dict]:
                      'unchanged': None})
 
     trig('get_indicators', 'before any motion')
-    c.set_parameters(SUPERVISOR, {'compensation.mode': 'pulse'})
+    c.set_parameters(SUPERVISOR, {'set_compensation.mode': 'pulse'})
     trig('set_compensation', 'mode pulse, the slave has no pulse functions')
     rows[-1]['unchanged'] = m.graph.slave.params['compensation'].mode == 'none'
-    c.set_parameters(SUPERVISOR, {'compensation.mode': 'none'})
+    c.set_parameters(SUPERVISOR, {'set_compensation.mode': 'none'})
     trig('enable_compensation', 'nothing learned')
     trig('cancel_learning', 'no learning running')
     c.set_parameters(SUPERVISOR, {'test.radius_m': 0.005, 'test.feed_mm_min': 1000.0})

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..core import trajectory
+from ..core import modes, trajectory
 from ..core.compensation import PulseFunctions
 from ..core.trajectory import MotionProgram
 from ..nodes import SLAVE
@@ -55,11 +55,17 @@ def soak_mix() -> list[tuple[str, MotionProgram, str, PulseFunctions | None]]:
     for name, axis, mode in (('S1', 'x', 'pulse'), ('S2', 'y', 'none'), ('S3', 'x', 'dob'),
                              ('S4', 'y', 'pulse')):
         mix.append((f'S-curve {name} {axis}', trajectory.paper_s_curve(name, axis), mode,
-                    velocity if mode == 'pulse' else None))
+                    _functions_of(mode, velocity, position)))
     for a, mode in ((0.01, 'pulse'), (0.05, 'none'), (0.12, 'position_pulse')):
-        fns = velocity if mode == 'pulse' else position if mode == 'position_pulse' else None
-        mix.append((f'reversal a={a * 1e3:g} mm/s^2', trajectory.reversal_motion(a), mode, fns))
+        mix.append((f'reversal a={a * 1e3:g} mm/s^2', trajectory.reversal_motion(a), mode,
+                    _functions_of(mode, velocity, position)))
     return mix
+
+
+def _functions_of(mode: str, velocity: PulseFunctions, position: PulseFunctions):
+    """Return the soak's functions for ``mode``: by its kind (core/modes.py), or None."""
+    m = modes.mode(mode)
+    return velocity if m.velocity_pulse else position if m.position_pulse else None
 
 
 def _percentile(values: np.ndarray, q: float) -> float:

@@ -28,10 +28,10 @@ _CONFIG_HEADERS = {
             'no function for that channel; channels x, y for both directions, x_pos / x_neg /',
             'y_pos / y_neg for one new direction of motion).'],
     SUPERVISOR: ['The learning supervisor: the test motion ~/run_test and ~/evaluate run, the',
-                 'mode ~/set_compensation pushes to the slave, the learning settings (core',
-                 "LearningSettings under learning.) and the learning's own switches, and",
-                 'functions_file (empty: $CNC_FRICTION_HOME or ~/.cnc_friction, then',
-                 '<namespace or default>/learned_<learning.mode>.json).'],
+                 'mode ~/set_compensation pushes to the slave (set_compensation.mode), the',
+                 'learning settings (core LearningSettings under learning.) and the',
+                 "learning's own switches, and functions_file (empty: $CNC_FRICTION_HOME or",
+                 '~/.cnc_friction, then <namespace or default>/learned_<learning.mode>.json).'],
     MONITOR: ['The performance monitor: monitoring time and required performance J_r.'],
 }
 

@@ -28,7 +28,7 @@ from . import (LATCHED_READER_QOS, make_executor, MONITOR, NODE_NAMES, PLANT, PR
 from .bring_up import _context, Graph
 from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
 from .record_stream import RecordStream
-from .ros_params import parameter, pulse_function_values
+from .ros_params import mode_value, parameter, pulse_function_values
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
 from ..core.persistence import load_learned, PersistenceError
@@ -257,7 +257,7 @@ class GraphClient:
         if functions is not None:
             values.update(pulse_function_values(functions))
         if mode is not None:
-            values['compensation.mode'] = mode
+            values.update(mode_value(mode))
         if values:
             self.set_slave_parameters(values, timeout_s)
 

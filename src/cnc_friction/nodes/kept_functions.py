@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 
 from . import SLAVE
-from .ros_params import pulse_function_values
+from .ros_params import mode_value, pulse_function_values
 from ..core.learning import channel_key
 from ..core.learning.trials import learned_pulse_functions
 from ..core.persistence import KeptFunctions, load_learned, PersistenceError
@@ -118,7 +118,7 @@ class KeptFunctionsFile:
         # The pulse shape the functions were learned with.
         values['compensation.rise_time_s'] = float(kept.learned.rise_time_s)
         if enable:
-            values['compensation.mode'] = kept.mode
+            values.update(mode_value(kept.mode))
         return values
 
     def _maybe_push_kept(self) -> None:

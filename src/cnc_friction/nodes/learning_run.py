@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 from . import PLANT, SLAVE, SUPERVISOR
 from .messages import ABORTED, CANCELED, EXECUTING, SUCCEEDED
 from .motion_runner import MotionRun
-from .ros_params import pulse_function_values
+from .ros_params import MODE_PARAMETER, mode_value, pulse_function_values
 from ..core import params as core_params
 from ..core.learning import channel_key, default_channels, Learner, LearningSettings
 from ..core.learning.checkpoint import checkpoint_path, LearningCheckpoint
@@ -28,8 +28,7 @@ from ..core.plant import WorktableParams
 from ..core.record import AXES
 
 # Slave parameters a learning changes and puts back when it is canceled or fails.
-_RESTORED = tuple(pulse_function_values(None)) + ('compensation.mode',
-                                                  'compensation.rise_time_s')
+_RESTORED = tuple(pulse_function_values(None)) + (MODE_PARAMETER, 'compensation.rise_time_s')
 # The plant's friction state kept with learned functions: what they were learned against.
 _FRICTION_NAMES = tuple(n for n in core_params.flatten(WorktableParams())
                         if n.startswith(('x.friction.', 'y.friction.', 'drift.')))
@@ -248,7 +247,7 @@ class LearningRuns:
             self._finish_session(L, cmd)
         elif isinstance(cmd, Configure):
             values = pulse_function_values(cmd.functions)
-            values['compensation.mode'] = cmd.mode
+            values.update(mode_value(cmd.mode))
             values['compensation.rise_time_s'] = cmd.rise_time_s
             # No answer is no refusal: the slave is gone, so no trial can run.
             why = self.set_slave_parameters(values,

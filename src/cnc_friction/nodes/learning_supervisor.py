@@ -3,7 +3,7 @@ The learning supervisor node: the host computer's side of the open CNC (Figure 6
 
 * ``~/run_test`` runs the motion of the ``test.*`` parameters; ``~/evaluate`` runs it too
   and compares J with J_r (the flowchart's first box: is learning necessary?);
-  ``~/set_compensation`` pushes ``compensation.mode`` to the slave.
+  ``~/set_compensation`` pushes ``set_compensation.mode`` to the slave's ``compensation.mode``.
 * ``~/start_learning`` runs pulse characteristic parameter learning (core ``Learner``, ask /
   tell) through the graph: per trial the trial's pulse functions go to the slave's
   ``pulse.*`` parameters, the trial motion to the slave, and the record streamed back is
@@ -46,10 +46,11 @@ from .messages import EXECUTING, IDLE, SUCCEEDED
 from .motion_runner import MotionRun, MotionRunner, summary
 from .online_monitoring import OnlineMonitoring
 from .record_stream import RecordStream
-from .ros_params import NodeParameters, parameter
+from .ros_params import MODE_PARAMETER, mode_value, NodeParameters
 from .service_calls import ServiceCalls, ServiceClients
-from .supervisor_params import declare_supervisor_parameters, test_motion_program
-from ..core.compensation import LEARNED_MODES
+from .supervisor_params import (declare_supervisor_parameters, SET_COMPENSATION_MODE,
+                                test_motion_program)
+from ..core import modes
 from ..core.learning import AxisMonitors
 from ..core.learning.monitor import learning_necessary
 from ..core.persistence import KeptFunctions
@@ -111,7 +112,6 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
             '_plant_reset': (Trigger, f'{PLANT}/reset'),
             '_plant_params': (SetParameters, f'{PLANT}/set_parameters'),
             '_plant_get': (GetParameters, f'{PLANT}/get_parameters'),
-            '_slave_params': (SetParameters, f'{SLAVE}/set_parameters'),
             '_slave_atomic': (SetParametersAtomically, f'{SLAVE}/set_parameters_atomically'),
             '_slave_get': (GetParameters, f'{SLAVE}/get_parameters'),
             '_slave_reset_fault': (Trigger, f'{SLAVE}/reset_fault')}
@@ -280,40 +280,35 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
             reason = self._set_compensation()
         except Exception as exc:   # never raise from a service callback
             reason = f'internal error: {exc}'
-        mode = self.params['compensation.mode']
+        mode = self.params[SET_COMPENSATION_MODE]
         response.success = reason is None
-        response.message = (f'compensation.mode = {mode!r} sent to {SLAVE}' if reason is None
+        response.message = (f'{MODE_PARAMETER} = {mode!r} sent to {SLAVE}' if reason is None
                             else reason)
         return response
 
     def _set_compensation(self) -> str | None:
-        mode = self.params['compensation.mode']
+        mode = self.params[SET_COMPENSATION_MODE]
         reason = self._busy_reason()
         if reason is not None:
             pass
         elif self._slave_state is None:
             reason = f'{SLAVE} has not reported its state yet'
-        elif mode in LEARNED_MODES and not self._slave_state.get('pulse_channels'):
+        elif modes.mode(mode).learned and not self._slave_state.get('pulse_channels'):
             reason = (f'{SLAVE} has no pulse functions (set its pulse.* parameters, or learn '
                       f'them) so mode {mode!r} would apply no pulse')
-        elif not self._slave_params.service_is_ready():
-            reason = f'service {SLAVE}/set_parameters is not available'
         if reason is None:
-            request_msg = SetParameters.Request(
-                parameters=[parameter('compensation.mode', mode).to_parameter_msg()])
-            self._call(self._slave_params, request_msg,
-                       lambda r: self._after_set_compensation(mode, r.results[0]),
-                       lambda why: self.get_logger().error(
-                           f'setting compensation.mode failed: {why}'))
+            # One atomic set, as every other writer of the slave's mode.
+            reason = self.set_slave_parameters(
+                mode_value(mode), lambda ok, why: self._after_set_compensation(mode, ok, why),
+                lambda why: self.get_logger().error(f'setting {MODE_PARAMETER} failed: {why}'))
         return reason
 
-    def _after_set_compensation(self, mode: str, result) -> None:
-        if result.successful:
-            self.get_logger().info(f'{SLAVE} compensation.mode = {mode!r}')
+    def _after_set_compensation(self, mode: str, successful: bool, why: str) -> None:
+        if successful:
+            self.get_logger().info(f'{SLAVE} {MODE_PARAMETER} = {mode!r}')
         else:
-            self.get_logger().warn(f'{SLAVE} refused compensation.mode = {mode!r}: '
-                                   f'{result.reason}')
-            self._publish_state(reason=f'{SLAVE} refused compensation.mode: {result.reason}')
+            self.get_logger().warn(f'{SLAVE} refused {MODE_PARAMETER} = {mode!r}: {why}')
+            self._publish_state(reason=f'{SLAVE} refused {MODE_PARAMETER}: {why}')
 
     def _on_enable_compensation(self, request, response):
         try:
@@ -339,7 +334,7 @@ class LearningSupervisor(OnlineMonitoring, LearningRuns, MotionRunner, KeptFunct
             reason = f'internal error: {exc}'
         response.success = reason is None
         response.message = (f'learned functions ({self._kept.learned_at}) and '
-                            f'compensation.mode = {self._kept.mode!r} sent to {SLAVE}'
+                            f'{MODE_PARAMETER} = {self._kept.mode!r} sent to {SLAVE}'
                             if reason is None else reason)
         return response
 

@@ -14,7 +14,7 @@ from std_msgs.msg import String
 
 from . import messages
 from .messages import EXECUTING
-from ..core.compensation import LEARNED_MODES
+from ..core import modes
 from ..core.learning import AxisMonitors
 from ..core.record import AXES
 from ..core.strict_json import finite_or_none
@@ -41,7 +41,7 @@ class OnlineMonitoring:
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
                 or axis not in self._monitors.monitors \
-                or self._motion_modes.get(motion_id) not in LEARNED_MODES:
+                or self._motion_modes.get(motion_id) not in modes.learned_modes():
             return
         j_um = finite_or_none(row.get('J_um'))
         before = self._state['learning_necessary']

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.parameter import Parameter
 
+from ..core import modes
 from ..core import params as core_params
 from ..core.compensation import PulseFunctions
 from ..core.duration_function import DurationFunction
@@ -31,6 +32,16 @@ from ..core.grnn import GRNN
 from ..core.params import ParamSpec
 
 _DOUBLE_MAX = 1.7976931348623157e308
+# The slave's parameter that selects the compensation mode (core/modes.py). Its writers, each
+# one atomic set together with what the mode needs: GraphClient.set_compensation (and
+# run_motion through it), the supervisor's ~/set_compensation, a learning trial's Configure
+# and the restore after it, and the kept functions (~/enable_compensation, enable_on_start).
+MODE_PARAMETER = 'compensation.mode'
+
+
+def mode_value(mode: str) -> dict[str, str]:
+    """Return {the slave's mode parameter: mode}; an unknown mode is refused (UnknownMode)."""
+    return {MODE_PARAMETER: modes.mode(mode).name}
 
 
 def _ros_type(default: Any) -> int:

@@ -1,21 +1,24 @@
 """
 The learning supervisor's parameters, and the test motion they describe.
 
-``test.*``: the motion ``~/run_test`` and ``~/evaluate`` run; ``compensation.mode``: what
-``~/set_compensation`` pushes; timeouts; ``learning.*`` (core ``LearningSettings`` and the
-supervisor's switches) and ``functions_file``: learning, online monitoring, kept functions.
+``test.*``: the motion ``~/run_test`` and ``~/evaluate`` run; ``set_compensation.mode``:
+what ``~/set_compensation`` pushes into the slave's ``compensation.mode``; timeouts;
+``learning.*`` (core ``LearningSettings`` and the supervisor's switches) and
+``functions_file``: learning, online monitoring, kept functions.
 """
 from __future__ import annotations
 
 from . import SLAVE
 from .learning_run import LEARNING_PREFIX
 from .ros_params import NodeParameters
+from ..core import modes
 from ..core import trajectory as core_trajectory
-from ..core.compensation import LEARNED_MODES, MODES
 from ..core.learning import LearningSettings
 from ..core.record import AXES
 
 TEST_MOTIONS = ('circle', 's_curve', 'sinusoid')
+# Named after the service it feeds, not after the slave's compensation.mode, which it is not.
+SET_COMPENSATION_MODE = 'set_compensation.mode'
 
 
 def declare_supervisor_parameters(p: NodeParameters) -> None:
@@ -30,8 +33,8 @@ def declare_supervisor_parameters(p: NodeParameters) -> None:
     p.add('test.axis', 'x', 'axis of the S-curve and of the sinusoid', choices=AXES)
     p.add('test.reverse_acceleration_m_s2', 0.0111, 'sinusoid: reverse acceleration '
           'at its reversal (m/s^2)', 1.0e-4, 10.0)
-    p.add('compensation.mode', 'none', 'the mode ~/set_compensation pushes to the slave',
-          choices=MODES)
+    p.add(SET_COMPENSATION_MODE, 'none', 'the mode ~/set_compensation pushes to the '
+          "slave's compensation.mode", choices=modes.names())
     p.add('service_timeout_s', 5.0, 'wait for an answer of another node (s)', 0.1, 600.0)
     p.add('result_timeout_s', 30.0, "wait for the monitor's indicators (or the record) "
           'after the slave finished (s)', 0.1, 600.0)
@@ -42,10 +45,8 @@ def declare_supervisor_parameters(p: NodeParameters) -> None:
           'invalid (retried once, then skipped); false: such a fault stops the learning '
           'as every other fault does (the checkpoint keeps what was done)')
     p.add_dataclass('learning', LearningSettings(), prefix=LEARNING_PREFIX)
-    p.add('learning.mode', 'pulse', 'compensation the learning tunes: pulse (velocity '
-          'pulse), shaped_pulse, decaying_pulse, position_pulse, or the friction current '
-          'feed-forward '
-          '(feedforward, feedforward_dob)', choices=LEARNED_MODES)
+    p.add('learning.mode', 'pulse', 'the compensation mode the learning tunes: '
+          + ', '.join(modes.learned_modes()), choices=modes.learned_modes())
     p.add('learning.warm_start', True, '~/start_learning relearns from the functions in '
           'use when there are any (efficient learner)')
     p.add('learning.resume', True, '~/start_learning resumes from the checkpoint of an '

@@ -14,7 +14,8 @@ import math
 
 from .settings import LearningSettings
 from .types import ChannelResult, LearnedFunctions, Trial, TrialResult
-from ..compensation import FEEDFORWARD_MODES, PulseFunctions
+from .. import modes
+from ..compensation import PulseFunctions
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
 from ..indicators import (decay_time_s, duration_learning_evaluation_JD_m,
@@ -24,29 +25,6 @@ from ..trajectory import MotionProgram, reversal_motion, sinusoid
 
 # A reversal is matched to the one the program expects within this many samples.
 MATCH_SAMPLES = 5
-
-# The earlier method's rectangular position pulse is tuned by the same learner: its
-# amplitude in metres is the learner's amplitude (m/s) times this time, which maps the
-# learner's sweep (0.44..4.4 mm/s by default) onto 9..88 um, the range where the
-# position pulse's optimum lies on the simulated worktable.
-POSITION_PULSE_SCALE_S = 0.02
-# The friction current feed-forward is tuned by the same learner too (docs/method-beyond.md):
-# its current swing in A is the learner's amplitude times FEEDFORWARD_CURRENT_SCALE (0.44..4.4
-# mm/s map onto 0.044..0.44 A, around the 0.17-0.28 A that twice the Coulomb friction of the
-# axes takes), its build-up distance in m the learner's duration times
-# FEEDFORWARD_BUILD_UP_SCALE (4 ms steps map onto 0.4 um steps, around the few um of
-# presliding).
-FEEDFORWARD_CURRENT_SCALE_A_S_M = 100.0
-FEEDFORWARD_BUILD_UP_SCALE_M_S = 1.0e-4
-
-
-def mode_scales(mode: str) -> tuple[float, float]:
-    """(amplitude, duration) factors from the learner's units to what ``mode`` uses."""
-    if mode == 'position_pulse':
-        return POSITION_PULSE_SCALE_S, 1.0
-    if mode in FEEDFORWARD_MODES:
-        return FEEDFORWARD_CURRENT_SCALE_A_S_M, FEEDFORWARD_BUILD_UP_SCALE_M_S
-    return 1.0, 1.0
 
 
 def channel_axis_direction(channel) -> tuple[str, int]:
@@ -75,8 +53,13 @@ def trial_program(trial: Trial, settings: LearningSettings,
 
 
 def trial_functions(trial: Trial, mode: str = 'pulse') -> PulseFunctions:
-    """Constant pulse functions carrying each channel's trial pulse (none where None)."""
-    scale, duration_scale = mode_scales(mode)
+    """
+    Return constant pulse functions carrying each channel's trial pulse (none where None).
+
+    The learner works in the velocity pulse's units; the mode's row (core/modes.py,
+    ``Function.learner_scale``) turns them into the mode's own.
+    """
+    scale, duration_scale = modes.mode(mode).learner_scales
     f = PulseFunctions()
     for ch, pulse in trial.pulses.items():
         if pulse is None:
@@ -94,7 +77,7 @@ def learned_pulse_functions(learned: LearnedFunctions, mode: str = 'pulse') -> P
     Position pulse: amplitude in metres; feed-forward: current in A, build-up distance in m.
     """
     amplitude, duration = learned.pulse_function_maps()
-    scale, duration_scale = mode_scales(mode)
+    scale, duration_scale = modes.mode(mode).learner_scales
     if scale != 1.0:
         amplitude = {k: _scaled(g, scale) for k, g in amplitude.items()}
     if duration_scale != 1.0:
