@@ -9,9 +9,10 @@ import math
 from cnc_friction.core.compensation import (AxisCompensator, CompensationParams,
                                             feedforward_segment, PulseFunctions)
 from cnc_friction.core.controller import AxisController, ControllerParams
-from cnc_friction.core.learning.trials import (FEEDFORWARD_BUILD_UP_SCALE_M_S,
-                                               FEEDFORWARD_CURRENT_SCALE_A_S_M, trial_functions)
+from cnc_friction.core.learning.trials import trial_functions
 from cnc_friction.core.learning.types import PulseSetting, Trial
+from cnc_friction.core.modes import (FEEDFORWARD_BUILD_UP_SCALE_M_S,
+                                     FEEDFORWARD_CURRENT_SCALE_A_S_M)
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
 import numpy as np

@@ -6,6 +6,7 @@ import time
 
 from .common import (CliError, dumps, eprint, fmt, machine_config, MM, MS, table, usage_error,
                      write_json)
+from ..core.modes import report_row
 
 QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
 
@@ -83,10 +84,10 @@ def format_calibration(result: dict) -> str:
     """Return the terminal table of a run_calibration result."""
     s = result['settings']
     modes = s['modes']
-    names = {'none': 'none', 'friction_free': 'friction-free', 'hand_pulse': 'hand pulse',
-             'dob': 'DOB', 'dob_paper': 'DOB paper'}
     headers = ['F mm/min', 'a mm/s^2', 'Tm ms', 'paper WTFC', 'none', 'ratio', '+/-35%']
-    headers += [names[m] for m in modes if m != 'none']
+    # The hand-set pulse is the calibration's own run; the others are rows of the mode table.
+    headers += ['hand pulse' if m == 'hand_pulse' else report_row(m).summary_label
+                for m in modes if m != 'none']
     rows = []
     for r in result['feeds']:
         none = r['runs']['none']['x_contour_error_peak_um']

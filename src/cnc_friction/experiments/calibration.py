@@ -236,9 +236,9 @@ def run_calibration(config: runner.MachineConfig | None = None,
         circle_program(f, radius_m, config.controller.sample_period_s)
 
     # Computed here (once) so forked workers inherit the rule's cache.
-    observer = (_observer_report(config)
-                if any(mode_table.is_valid(m) and mode_table.mode(m).observer_on for m in modes)
-                else None)
+    # The runs of a mode with the observer: compared with the paper's WDOB.
+    observer_runs = [m for m in modes if mode_table.is_valid(m) and mode_table.mode(m).observer_on]
+    observer = _observer_report(config) if observer_runs else None
 
     jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
 
@@ -271,10 +271,9 @@ def run_calibration(config: runner.MachineConfig | None = None,
             # All four uncompensated X numbers of Table 3 at this feed.
             row['within_band'] = all(r is not None and abs(r - 1.0) <= band
                                      for r in ratios.values())
-            for m in ('dob', 'dob_paper'):
-                if m in modes:
-                    row[f'ratio_{m}_to_paper_wdob'] = {
-                        k: _ratio(runs[m][f'x_{k}'], paper['WDOB'][k]) for k in PAPER_TABLE3_ORDER}
+            for m in observer_runs:
+                row[f'ratio_{m}_to_paper_wdob'] = {
+                    k: _ratio(runs[m][f'x_{k}'], paper['WDOB'][k]) for k in PAPER_TABLE3_ORDER}
             if 'dob_paper' in modes:
                 r = row['ratio_dob_paper_to_paper_wdob']['contour_error_peak_um']
                 row['dob_paper_within_band'] = bool(r is not None and abs(r - 1.0) <= band)
@@ -286,8 +285,8 @@ def run_calibration(config: runner.MachineConfig | None = None,
         if 'friction_free' in modes:
             floor = runs['friction_free']['x_contour_error_peak_um']
             row['friction_free_floor_x_contour_error_peak_um'] = floor
-        for m in ('dob', 'dob_paper'):
-            if m in modes and peak:
+        for m in observer_runs:
+            if peak:
                 row[f'{m}_reduction_x_peak'] = 1.0 - runs[m]['x_contour_error_peak_um'] / peak
         if 'hand_pulse' in modes and peak:
             row['hand_pulse_reduction_x_peak'] = (
