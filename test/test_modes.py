@@ -69,6 +69,10 @@ def test_every_mode_has_a_kind_labels_a_style_and_units_in_its_names():
         assert m.observer_on == (m.observer != modes.OBSERVER_OFF)
     assert len({m.colour for m in modes.REPORT_ROWS}) == len(modes.REPORT_ROWS)
     assert len({m.label for m in modes.REPORT_ROWS}) == len(modes.REPORT_ROWS)
+    pulse = {p.name: p.default for p in modes.parameter_specs('decaying_pulse')}
+    assert pulse == {'compensation.rise_time_s': 0.002, 'compensation.max_amplitude_m_s': 0.05,
+                     'compensation.decay_time_constants': 1.0}
+    assert [p.default for p in modes.parameter_specs('dob_paper')] == [14.0]
     # The CompensationParams choices are the table's names.
     spec = next(s for s in params.specs(CompensationParams) if s.name == 'mode')
     assert spec.choices == modes.names()

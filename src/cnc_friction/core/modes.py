@@ -279,3 +279,20 @@ def function(name: str) -> Function:
 def taking(function_name: str) -> tuple[str, ...]:
     """Return the names of the modes that take the function ``function_name``, in order."""
     return tuple(m.name for m in MODES if function_name in m.learned_names)
+
+
+def parameter_specs(name: str) -> tuple:
+    """
+    Return the specs (default, description, range) of the slave parameters mode ``name`` reads.
+
+    As the slave declares them: the compensation's under ``compensation.``, the observer's
+    among the controller's.
+    """
+    # Imported here: compensation.py imports this table.
+    from .compensation import CompensationParams
+    from .controller import ControllerParams
+    from .params import specs
+
+    slave = specs(ControllerParams) + specs(CompensationParams, 'compensation.')
+    known = {s.name: s for s in slave}
+    return tuple(known[p] for p in mode(name).parameters)
