@@ -82,7 +82,9 @@ class Mode:
     name: str
     kind: str
     label: str                        # the report's
-    circular_label: str | None        # ISO 230-4 report's "compensation"; None: off
+    # The compensation in words: the ISO 230-4 report's "compensation", the title of a
+    # report's section; None: no compensation runs.
+    circular_label: str | None
     summary_label: str | None         # the demo summary's column; None: not a column there
     colour: str
     linestyle: str

@@ -13,6 +13,7 @@ import math
 
 from .bound import BOUND_MODE
 from .paper import BEYOND_MODE, INDICATOR_KEYS
+from ..core.modes import is_report_row, report_row
 
 FLOOR_MARGIN_UM = 1.0
 REQUIRED_REDUCTION = 0.85
@@ -131,17 +132,13 @@ def _pct(v) -> str:
     return '-' if v is None or not math.isfinite(v) else f'{100 * v:.0f} %'
 
 
-TITLES = {'feedforward': 'the friction current feed-forward',
-          'shaped_pulse': 'the velocity pulse with a slow fall',
-          'decaying_pulse': 'the decaying velocity pulse'}
-
-
 def markdown(summary: Mapping) -> list:
     """Return the report's section "Beyond the paper" of one mode as Markdown lines."""
     if not summary or not summary.get('cells'):
         return []
     mode, n = summary['mode'], summary['cell_count']
-    out = [f'## Beyond the paper: {TITLES.get(mode, mode)}', '',
+    words = report_row(mode).circular_label if is_report_row(mode) else None
+    out = [f"## Beyond the paper: {f'the {words}' if words else mode}", '',
            f'Mode `{mode}` (docs/method-beyond.md), learned by the same Figure 6 machinery. Of '
            f'{n} cells (circles R = 25 mm on X and Y, S1-S4 on X): every peak within '
            f'{FLOOR_MARGIN_UM:g} um of the friction-free floor in '
