@@ -20,7 +20,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# Kinds: what the compensation adds at the slave.
+# Kinds: what the compensation adds at the slave. A combination (feedforward_dob) is a kind
+# with the observer on as well (``Mode.combination``); a control's law (issue 20) will be a
+# kind of its own.
 NONE = 'none'                                   # nothing
 OBSERVER = 'observer'                           # only the disturbance observer
 VELOCITY_PULSE = 'velocity pulse'               # a pulse on the velocity command
