@@ -25,7 +25,7 @@ import math
 
 from .machine import indicators_for
 from .paper import monitor_reversal, Progress, RADIUS_M
-from ..core.compensation import FEEDFORWARD_MODES
+from ..core import modes as mode_table
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -96,7 +96,7 @@ def nominal_values(config) -> dict:
 
 
 def _relearning_settings(settings: LearningSettings, mode: str) -> LearningSettings:
-    if mode in FEEDFORWARD_MODES:
+    if mode_table.mode(mode).feedforward:
         # As the demo's time-varying case (docs/method-beyond.md).
         return dataclasses.replace(settings, relearning_anchors=3)
     return settings

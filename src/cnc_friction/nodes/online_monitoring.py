@@ -15,7 +15,7 @@ from std_msgs.msg import String
 
 from . import messages
 from .messages import EXECUTING
-from ..core.compensation import LEARNED_MODES
+from ..core import modes
 from ..core.learning import OnlineMonitor
 from ..core.record import AXES
 from ..core.strict_json import finite_or_none
@@ -51,7 +51,7 @@ class OnlineMonitoring:
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
                 or axis not in AXES \
-                or self._motion_modes.get(motion_id) not in LEARNED_MODES:
+                or self._motion_modes.get(motion_id) not in modes.learned_modes():
             return
         j_um = finite_or_none(row.get('J_um'))
         direction = row.get('direction')

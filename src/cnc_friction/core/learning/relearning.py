@@ -171,20 +171,24 @@ def factors_procedure(L):
     def search(ch, a, which):
         amplitude, duration_s = base(ch, a)
         done = factors[ch][which]
-        start = done[-1][1] if done else (factors[ch]['A'][-1][1] if which == 'D' and
-                                          factors[ch]['A'] else 1.0)
+        start = done[-1][1] if done else 1.0
+        # The factor searched second applies to the point the first one found.
+        k_a = dict(factors[ch]['A']).get(math.log(a), 1.0)
+        k_d = dict(factors[ch]['D']).get(math.log(a), 1.0)
         if which == 'A':
-            make = (lambda k, A=amplitude, d=duration_s:
+            make = (lambda k, A=amplitude, d=k_d * duration_s:
                     PulseSetting(min(k * A, a_max_pulse), d, rise_s))
         else:
-            k_a = dict(factors[ch]['A']).get(math.log(a), 1.0)
             make = (lambda k, A=min(k_a * amplitude, a_max_pulse), d=duration_s:
                     PulseSetting(A, k * d, rise_s))
         return bracket_search(make, start, RELEARNING_FACTOR_STEP, RELEARNING_FACTOR_MIN,
                               RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
 
-    for which, stage, note in (('A', 'coarse_learning_stage', 'relearning: amplitude factor'),
-                               ('D', 'pulse_duration_learning', 'relearning: duration factor')):
+    order = (('A', 'coarse_learning_stage', 'relearning: amplitude factor'),
+             ('D', 'pulse_duration_learning', 'relearning: duration factor'))
+    if s.relearning_duration_first:
+        order = order[::-1]
+    for which, stage, note in order:
         for a in anchors:
             outcomes = yield from L.lockstep(a, stage, {ch: search(ch, a, which)
                                                         for ch in L.active}, 'J_m', note)
@@ -195,7 +199,7 @@ def factors_procedure(L):
                 k = (outcome.best.amplitude_m_s / amplitude if which == 'A' and amplitude > 0
                      else outcome.best.duration_s / duration_s if which == 'D' else 1.0)
                 factors[ch][which].append((math.log(a), k))
-            if which == 'D':
+            if which == order[-1][0]:
                 L.add_points('coarse', a, outcomes)
     L.require_points('coarse')
     for ch in L.active:

@@ -69,6 +69,8 @@ class LearningSettings:
         "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
         "point warm-started; 'factors' searches an amplitude and a duration factor at the "
         'anchors and scales the functions by them', choices=('rescale', 'factors', 'full'))
+    relearning_duration_first: bool = param(
+        False, "relearning 'factors': search the duration factor before the amplitude factor")
     relearning_anchors: int = param(
         4, "relearning 'rescale': anchors searched; 3 = a_min, the one nearest their "
         'geometric middle, a_max; 2 = the ends; the others move with them', 2, 4)
