@@ -336,6 +336,31 @@ def test_warm_started_relearning_finds_the_moved_optimum(default_runs):
         assert got[ch] < stale[ch]
 
 
+def test_factors_relearning_follows_a_uniform_move_with_a_quarter_of_the_trials(default_runs):
+    # The synthetic optimum moved by 40 % at every reverse acceleration: what relearning by
+    # factors assumes. Over three anchors it follows it closer than the rescale does, with a
+    # third of the first learning's trials.
+    s, moved, first = default_runs['s'], default_runs['moved'], default_runs['efficient']
+    factors = run(Learner(dataclasses.replace(s, learner='efficient', relearning='factors',
+                                              relearning_anchors=3),
+                          initial=first.result()), moved)
+    assert factors.trial_count <= 0.33 * first.trial_count
+    anchors = s.anchor_accelerations_m_s2
+    assert {t.reverse_acceleration_m_s2 for t, _ in factors.history} == {
+        anchors[0], anchors[1], anchors[3]}   # a_min, the one nearest the middle, a_max
+    assert [t.stage for t, _ in factors.history][0] == 'coarse_learning_stage'   # A first
+    got = mean_indicator(factors.result(), moved, s)
+    rescale = mean_indicator(default_runs['rescale'].result(), moved, s)
+    stale = mean_indicator(first.result(), moved, s)
+    for ch in got:
+        assert got[ch] < rescale[ch] and got[ch] < 0.1 * stale[ch]
+    # Duration first is the other order of the same two searches.
+    d_first = run(Learner(dataclasses.replace(s, learner='efficient', relearning='factors',
+                                              relearning_duration_first=True),
+                          initial=first.result()), moved)
+    assert [t.stage for t, _ in d_first.history][0] == 'pulse_duration_learning'
+
+
 def test_rescale_relearning_is_cheap_and_beats_the_stale_functions(default_runs):
     s, moved = default_runs['s'], default_runs['moved']
     rescale, first = default_runs['rescale'], default_runs['efficient']

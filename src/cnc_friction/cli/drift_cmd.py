@@ -30,6 +30,11 @@ def add_arguments(sub) -> None:
     p.add_argument('--no-fresh', action='store_true',
                    help='skip the fresh learning on each drifted machine (faster; no recovery '
                         'verdict)')
+    p.add_argument('--tradeoff', action='store_true',
+                   help='instead: the relearning trade-off (trials against recovery) of each '
+                        'relearning variant after friction steps x0.5..x2, against fresh '
+                        'learnings, on the core runner (about 40 learnings per mode); writes '
+                        '<out>/drift_tradeoff.json')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
     p.add_argument('--out', default='out', metavar='DIR',
@@ -119,10 +124,57 @@ def verdict_lines(study: dict) -> list:
     return out
 
 
+def tradeoff_table(result: dict) -> str:
+    """Return one mode's trade-off as people read it: a row per relearning variant."""
+    rows = [[v['variant'], f"{fmt(100 * v['mean_trial_fraction'], 0)} % "
+             f"(max {fmt(100 * v['max_trial_fraction'], 0)} %)",
+             f"{v['recovered_count']} of {len(v['cases'])}", fmt(v['mean_peak_ratio']),
+             fmt(v['worst_excess_um'])] for v in result['variants']]
+    return (f"relearning trade-off, {result['mode']} (friction x"
+            + ', x'.join(f'{s:g}' for s in result['scales']) + ')\n'
+            + table(['variant', 'trials (of a fresh learning)', 'recovered', 'peaks / fresh',
+                     'worst excess (um)'], rows))
+
+
+def cmd_tradeoff(args, config) -> int:
+    from ..core.learning import LearningSettings
+    from ..experiments.drift import relearning_tradeoff
+    from ..experiments.machine import CoreMachine
+    from ..experiments.paper import relearning_settings
+    progress = StageProgress(args.quiet)
+    t0 = time.monotonic()
+    out = {'machine': 'core', 'modes': {}}
+    try:
+        for mode in args.modes:
+            settings = LearningSettings()
+            learned, _ = CoreMachine(config).learn(settings, mode=mode)
+            out['modes'][mode] = relearning_tradeoff(
+                lambda: CoreMachine(config), settings, learned, mode,
+                say=lambda text: progress.update(0, 0, text,
+                                                 elapsed_s=time.monotonic() - t0))
+            out['modes'][mode]['default'] = {
+                k: getattr(relearning_settings(settings, mode), k)
+                for k in ('relearning', 'relearning_anchors', 'relearning_duration_first')}
+    finally:
+        progress.close()
+    out['wall_time_s'] = time.monotonic() - t0
+    path = write_json(os.path.join(args.out, 'drift_tradeoff.json'), out)
+    if args.json:
+        print(dumps(out))
+    else:
+        for mode, result in out['modes'].items():
+            print(tradeoff_table(result))
+            print(f"default for {mode}: {result['default']}\n")
+        eprint(f"{path} ({out['wall_time_s']:.0f} s)")
+    return 0
+
+
 def cmd_drift(args) -> int:
     if args.false_alarm_reversals < 0:
         raise usage_error('--false-alarm-reversals must be >= 0')
     config = machine_config(args.set)
+    if args.tradeoff:
+        return cmd_tradeoff(args, config)
     progress = StageProgress(args.quiet)
     try:
         study = run_study(config, args.machine, tuple(args.modes), args.false_alarm_reversals,

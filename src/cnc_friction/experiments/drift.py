@@ -24,8 +24,7 @@ from dataclasses import dataclass
 import math
 
 from .machine import indicators_for
-from .paper import monitor_reversal, Progress, RADIUS_M
-from ..core import modes as mode_table
+from .paper import monitor_reversal, Progress, RADIUS_M, relearning_settings
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -95,13 +94,6 @@ def nominal_values(config) -> dict:
     return out
 
 
-def _relearning_settings(settings: LearningSettings, mode: str) -> LearningSettings:
-    if mode_table.mode(mode).feedforward:
-        # As the demo's time-varying case (docs/method-beyond.md).
-        return dataclasses.replace(settings, relearning_anchors=3)
-    return settings
-
-
 def _summary(ind: dict) -> dict:
     return {k: ind[k] for k in SUMMARY_KEYS}
 
@@ -156,7 +148,7 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
     detected = run.detected
     # Relearning and the fresh learning on the machine as it is now (a ramp held where it was
     # detected: both learn the same machine).
-    relearned, stats = machine.learn(_relearning_settings(settings, mode), initial=learned,
+    relearned, stats = machine.learn(relearning_settings(settings, mode), initial=learned,
                                      mode=mode)
     recovered = run_once(machine, run, learned_pulse_functions(relearned, mode))
     say(f'{mode}, {drift.name}: detected after '
@@ -362,3 +354,69 @@ def markdown(study) -> list:
                    f"{len(f['false_alarms_per_cell'])} feeds and radii, the noise seed changed "
                    'at every circle).')
     return out + ['']
+
+
+# Relearning variants of the trade-off: (name, settings changes), cheapest first.
+RELEARNING_VARIANTS = (
+    ('rescale, 3 anchors', {'relearning': 'rescale', 'relearning_anchors': 3}),
+    ('rescale, 4 anchors', {'relearning': 'rescale', 'relearning_anchors': 4}),
+    ('factors, 3 anchors', {'relearning': 'factors', 'relearning_anchors': 3}),
+    ('factors, 3 anchors, duration first', {'relearning': 'factors', 'relearning_anchors': 3,
+                                            'relearning_duration_first': True}),
+    ('factors, 4 anchors', {'relearning': 'factors', 'relearning_anchors': 4}),
+    ('full (every point, warm-started)', {'relearning': 'full'}))
+
+
+def relearning_tradeoff(make_machine: Callable, settings: LearningSettings,
+                        learned: LearnedFunctions, mode: str, scales=STEP_SCALES,
+                        variants=RELEARNING_VARIANTS,
+                        say: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Trials against recovery: each relearning variant after each friction step, on fresh machines.
+
+    ``make_machine()`` gives a machine at the nominal friction (the core runner: this is many
+    learnings). Judged on the monitored circle against a fresh learning on the same drifted
+    machine, as the drift study judges.
+    """
+    program = circle(RADIUS_M, mm_min_to_m_s(MONITORED_FEED_MM_MIN))
+    machine = make_machine()
+    rec, _ = machine.run(program, 'none')
+    tm = reconstructed_monitoring_times_s(rec)
+
+    def peaks(m, functions):
+        rec, _ = m.run(program, mode, learned_pulse_functions(functions, mode))
+        return _summary(indicators_for(rec, program, tm))
+
+    fresh = {}
+    for s in scales:
+        m = make_machine()
+        m.set_friction_scale(s)
+        f, stats = m.learn(settings, mode=mode)
+        fresh[s] = {'peaks': peaks(m, f), 'trials': stats['trials']}
+        say(f'{mode}: fresh learning at x{s:g}, {stats["trials"]} trials')
+    rows = []
+    for name, changes in variants:
+        cases = []
+        for s in scales:
+            m = make_machine()
+            m.set_friction_scale(s)
+            f, stats = m.learn(dataclasses.replace(settings, **changes), initial=learned,
+                               mode=mode)
+            row = {'scale': s, 'relearning_trials': stats['trials'],
+                   'fresh_trials': fresh[s]['trials'], 'after_relearning': peaks(m, f),
+                   'fresh': fresh[s]['peaks']}
+            row.update(recovery_verdict(row))
+            row['peak_ratio'] = sum(
+                row['after_relearning'][k] / row['fresh'][k]
+                for k in SUMMARY_KEYS[:2]) / 2.0
+            cases.append(row)
+        say(f'{mode}: {name} done')
+        rows.append({'variant': name, 'settings': changes, 'cases': cases,
+                     'mean_trial_fraction': sum(c['relearning_trial_fraction']
+                                                for c in cases) / len(cases),
+                     'max_trial_fraction': max(c['relearning_trial_fraction'] for c in cases),
+                     'recovered_count': sum(c['recovered'] for c in cases),
+                     'mean_peak_ratio': sum(c['peak_ratio'] for c in cases) / len(cases),
+                     'worst_excess_um': max(c['recovery_excess_um'] for c in cases)})
+    return {'mode': mode, 'scales': list(scales), 'variants': rows,
+            'fresh': {str(s): v for s, v in fresh.items()}}
