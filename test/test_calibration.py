@@ -7,6 +7,7 @@ from cnc_friction.core.indicators import (INDICATOR_KEYS, motion_indicators,
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
 from cnc_friction.experiments import calibration as cal
+from cnc_friction.experiments.executor import LocalExecutor
 import pytest
 
 EIGHT = [f'{a}_{k}' for a in ('x', 'y') for k in INDICATOR_KEYS]
@@ -15,7 +16,7 @@ EIGHT = [f'{a}_{k}' for a in ('x', 'y') for k in INDICATOR_KEYS]
 @pytest.fixture(scope='module')
 def one_feed():
     # F = 3000 mm/min is the shortest Table 3 circle (3.5 s of motion).
-    return cal.run_calibration(feeds_mm_min=(3000,), processes=1)
+    return cal.run_calibration(feeds_mm_min=(3000,), executor=LocalExecutor(1))
 
 
 def test_layout_and_paper_values(one_feed):
@@ -81,8 +82,8 @@ def test_runs_equal_the_core_runner(one_feed):
 def test_deterministic_across_process_counts():
     kwargs = {'feeds_mm_min': (2000, 3000), 'radius_m': 0.01, 'modes': ('none', 'hand_pulse')}
     seen = []
-    a = cal.run_calibration(processes=1, progress=seen.append, **kwargs)
-    b = cal.run_calibration(processes=2, **kwargs)
+    a = cal.run_calibration(executor=LocalExecutor(1), progress=seen.append, **kwargs)
+    b = cal.run_calibration(executor=LocalExecutor(2), **kwargs)
     assert a == b
     assert [(p['feed_mm_min'], p['mode']) for p in seen] == [
         (2000.0, 'none'), (2000.0, 'hand_pulse'), (3000.0, 'none'), (3000.0, 'hand_pulse')]
@@ -111,12 +112,12 @@ def test_hand_pulse_reduces_the_glitch(one_feed):
 ])
 def test_bad_arguments_raise_value_error(kwargs):
     with pytest.raises(ValueError):
-        cal.run_calibration(processes=1, **kwargs)
+        cal.run_calibration(executor=LocalExecutor(1), **kwargs)
 
 
 def test_scan_picks_the_smallest_peak():
     scan = cal.scan_hand_pulse(feed_mm_min=3000, radius_m=0.01, amplitudes_m_s=(1e-3, 3e-3),
-                               durations_s=(0.01, 0.04), processes=1)
+                               durations_s=(0.01, 0.04), executor=LocalExecutor(1))
     assert len(scan['grid']) == 4
     worst = [max(g['x_contour_error_peak_um'], g['y_contour_error_peak_um'])
              for g in scan['grid']]

@@ -31,8 +31,7 @@ def add_arguments(p, demo: bool) -> None:
                    help='hand-set reference pulse amplitude (default 1.0 mm/s)' + only)
     p.add_argument('--pulse-duration-ms', type=float, default=None,
                    help='hand-set reference pulse duration (default 40 ms)' + only)
-    p.add_argument('--processes', type=int, default=2,
-                   help='worker processes (default 2; results do not depend on it)')
+    add_executor_arguments(p)
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40'
                         + ('; the demo runs every stage on that machine (the node graph gets '
@@ -48,14 +47,36 @@ def add_arguments(p, demo: bool) -> None:
                             'behind the default reference pulse')
 
 
+def add_executor_arguments(p) -> None:
+    """Add --processes and --scheduler: where a command's many independent runs go."""
+    p.add_argument('--processes', type=int, default=2,
+                   help='local worker processes (default 2; results do not depend on it)')
+    p.add_argument('--scheduler', metavar='tcp://HOST:PORT', default=None,
+                   help='run the many runs on the workers of this Dask scheduler instead '
+                        '(default: $DASK_SCHEDULER_ADDRESS if set; the same results bit for '
+                        'bit, see docs/usage.md)')
+
+
+def open_executor(args):
+    """Return the executor of --processes / --scheduler, refusing a bad one before any work."""
+    from ..experiments.executor import ExecutorError, make_executor
+
+    if args.processes < 1:
+        raise usage_error('--processes must be >= 1')
+    try:
+        return make_executor(args.processes, args.scheduler)
+    except ValueError as exc:
+        raise usage_error(f'--scheduler: {exc}') from None
+    except ExecutorError as exc:
+        raise CliError(str(exc), 1) from None
+
+
 def _settings(args):
     from ..experiments import calibration as cal
 
     tm = args.monitoring_time_ms
     if args.radius_mm <= 0 or (tm is not None and tm <= 0):
         raise usage_error('--radius-mm and --monitoring-time-ms must be > 0')
-    if args.processes < 1:
-        raise usage_error('--processes must be >= 1')
     feeds = args.feeds_mm_min or (QUICK_FEEDS_MM_MIN if args.quick else cal.FEEDS_MM_MIN)
     if any(not f > 0 for f in feeds):
         raise usage_error('--feeds-mm-min: feeds must be > 0')
@@ -155,17 +176,27 @@ def format_scan(scan: dict) -> str:
     ])
 
 
-def cmd_calibrate(args, demo: bool = False) -> int:
-    from ..experiments import calibration as cal
-
+def cmd_calibrate(args, demo: bool = False, executor=None) -> int:
+    """Run the calibration (or the hand-pulse scan) on ``executor`` or the one args ask for."""
     feeds, radius_m, hand_pulse, tm_s = _settings(args)
     config = machine_config(args.set)
+    if executor is not None:
+        return _calibrate(args, executor, feeds, radius_m, hand_pulse, tm_s, config)
+    with open_executor(args) as own:
+        return _calibrate(args, own, feeds, radius_m, hand_pulse, tm_s, config)
+
+
+def _calibrate(args, executor, feeds, radius_m, hand_pulse, tm_s, config) -> int:
+    from ..experiments import calibration as cal
+
     progress = _progress_printer(args.quiet)
+    if not args.quiet:
+        eprint(f'runs on {executor.description}')
     t0 = time.monotonic()
     try:
         if getattr(args, 'scan_pulse', False):
             scan = cal.scan_hand_pulse(config, radius_m=radius_m, monitoring_time_s=tm_s,
-                                       processes=args.processes,
+                                       executor=executor,
                                        progress=None if args.quiet else lambda p: eprint(
                                            f"[{p['index']:2d}/{p['total']}] A = "
                                            f"{p['pulse'][0] / MM:g} mm/s, Td = "
@@ -176,7 +207,7 @@ def cmd_calibrate(args, demo: bool = False) -> int:
                 print(f'written: {path}')
             return 0
         result = cal.run_calibration(config, feeds, radius_m, hand_pulse, tm_s, progress,
-                                     processes=args.processes)
+                                     executor=executor)
     except ValueError as exc:
         # Bad combinations the parser cannot see (e.g. a circle too short for its ramps).
         raise usage_error(str(exc)) from None

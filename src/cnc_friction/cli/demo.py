@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import time
 
-from .calibrate import cmd_calibrate
+from .calibrate import cmd_calibrate, open_executor
 from .common import eprint, fmt, machine_config, table
 from .progress import StageProgress
 
@@ -155,14 +155,20 @@ def summary_tables(results: dict) -> str:
 
 
 def cmd_demo(args) -> int:
-    from ..experiments.paper import run_paper_experiments
-    from ..experiments.report import write_report
-
     t0 = time.monotonic()
     # Checked first: a bad --set is refused before any work, calibration skipped or not.
     config = machine_config(args.set)
+    # So is an unreachable --scheduler; the executor carries the many-run stages.
+    with open_executor(args) as executor:
+        return _demo(args, config, executor, t0)
+
+
+def _demo(args, config, executor, t0) -> int:
+    from ..experiments.paper import run_paper_experiments
+    from ..experiments.report import write_report
+
     if not args.skip_calibration:
-        cmd_calibrate(args, demo=True)
+        cmd_calibrate(args, demo=True, executor=executor)
         print()
     bar = ProgressBar(args.quiet)
     if not args.quiet:
@@ -186,13 +192,13 @@ def cmd_demo(args) -> int:
         from ..experiments.calibration import dob_bandwidth_sweep
         if not args.quiet:
             eprint('observer bandwidth sweep (core runner, four feeds)')
-        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep(config)
+        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep(config, executor=executor)
         from ..experiments.noise_seeds import noise_seed_study, SEEDS
         if not args.quiet:
             eprint(f"noise seeds {', '.join(map(str, SEEDS))} (core runner): the best mode "
                    'learned and judged again')
         results['noise_seeds'] = noise_seed_study(
-            config, results, processes=args.processes,
+            config, results, executor=executor,
             progress=None if args.quiet else lambda t: eprint('  ' + t))
     results['settings']['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,

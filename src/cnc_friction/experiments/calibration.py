@@ -22,12 +22,11 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import multiprocessing
 import platform
 import sys
-import threading
 
 from . import paper_tables
+from .executor import Executor, or_default
 from ..core import indicators as ind
 from ..core import params as core_params
 from ..core import runner, trajectory
@@ -136,39 +135,6 @@ def _job(args):
     return run_case(*args)
 
 
-def _pool_context():
-    # fork is quick and inherits the observer-rule cache, but a forked child can deadlock on
-    # a lock another thread held at the fork: Python threads, or the C++ threads of a ROS
-    # middleware (invisible to threading), so once rclpy is loaded use spawn.
-    methods = multiprocessing.get_all_start_methods()
-    if 'fork' in methods and threading.active_count() == 1 and 'rclpy' not in sys.modules:
-        return multiprocessing.get_context('fork')
-    return multiprocessing.get_context('spawn')
-
-
-def map_in_order(func, jobs: list, processes: int, progress=None) -> list:
-    """
-    Return [func(job) for job in jobs], in ``processes`` worker processes when more than one.
-
-    progress(i, job, result) after each one, in job order. ``func`` is module-level so that a
-    worker process can unpickle it.
-    """
-    results = []
-    if processes <= 1 or len(jobs) <= 1:
-        for i, job in enumerate(jobs):
-            results.append(func(job))
-            if progress:
-                progress(i, job, results[-1])
-        return results
-    with _pool_context().Pool(min(processes, len(jobs))) as pool:
-        # imap keeps the job order, so results and progress lines are deterministic.
-        for i, result in enumerate(pool.imap(func, jobs, chunksize=1)):
-            results.append(result)
-            if progress:
-                progress(i, jobs[i], result)
-    return results
-
-
 def _versions() -> dict:
     import numpy
     import scipy
@@ -203,15 +169,16 @@ def _ratio(a, b):
 def run_calibration(config: runner.MachineConfig | None = None,
                     feeds_mm_min=FEEDS_MM_MIN, radius_m: float = RADIUS_M,
                     hand_pulse=HAND_PULSE, monitoring_time_s: float = MONITORING_TIME_S,
-                    progress=None, modes=MODES, processes: int = 2, band: float = BAND) -> dict:
+                    progress=None, modes=MODES, executor: Executor | None = None,
+                    band: float = BAND) -> dict:
     """
     Run the calibration experiment and return its result dict (see module docstring).
 
     hand_pulse: (amplitude m/s, duration s) of the reference pulse.
     progress: called as progress(dict) after each run, in a fixed order, with keys
     index, total, feed_mm_min, mode, x_contour_error_peak_um.
-    processes: worker processes (runs are independent and seeded, so the numbers do not
-    depend on it).
+    executor: where the runs go (experiments/executor.py; default two local processes): they
+    are independent and seeded, so the numbers do not depend on it.
     """
     config = copy.deepcopy(config or runner.MachineConfig())
     feeds = [float(f) for f in feeds_mm_min]
@@ -236,7 +203,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
     for f in feeds:
         circle_program(f, radius_m, config.controller.sample_period_s)
 
-    # Computed here (once) so forked workers inherit the rule's cache.
+    # Computed here (once) so forked local workers inherit the rule's cache.
     observer = _observer_report(config) if ('dob' in modes or 'dob_paper' in modes) else None
 
     jobs = [(config, f, radius_m, m, (amp, dur), monitoring_time_s) for f in feeds for m in modes]
@@ -247,7 +214,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
                       'mode': job[3],
                       'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
-    results = map_in_order(_job, jobs, processes, report)
+    results = or_default(executor).map(_job, jobs, report)
     by_case = {(j[1], j[3]): r for j, r in zip(jobs, results)}
 
     rows = []
@@ -346,7 +313,7 @@ DOB_PAPER_GRID_RAD_S = (6.0, 8.0, 10.0, 12.0, 14.0, 16.0, 18.0, 20.0, 24.0, 30.0
 
 def calibrate_dob_paper(config: runner.MachineConfig | None = None,
                         grid_rad_s=DOB_PAPER_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
-                        processes: int = 2) -> dict:
+                        executor: Executor | None = None) -> dict:
     """
     Fit the bandwidth of ``dob_paper`` on ``grid_rad_s`` to the paper's WDOB peaks.
 
@@ -362,7 +329,7 @@ def calibrate_dob_paper(config: runner.MachineConfig | None = None,
         configs.append(c)
     feeds = [float(f) for f in feeds_mm_min]
     jobs = [(c, f, RADIUS_M, 'dob_paper') for c in configs for f in feeds]
-    results = map_in_order(_job, jobs, processes)
+    results = or_default(executor).map(_job, jobs)
     rows = []
     for i, g in enumerate(grid_rad_s):
         peaks = [results[i * len(feeds) + j]['x_contour_error_peak_um'] for j in range(len(feeds))]
@@ -390,7 +357,7 @@ def _sweep_job(args):
 
 def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
                         grid_rad_s=SWEEP_GRID_RAD_S, feeds_mm_min=FEEDS_MM_MIN,
-                        processes: int = 2) -> dict:
+                        executor: Executor | None = None) -> dict:
     """
     Sweep the glitch reduction of an observer with one g on both axes over ``grid_rad_s``.
 
@@ -411,7 +378,7 @@ def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
     paper_g = config.controller.observer.paper_bandwidth_rad_s
     grid = sorted({float(g) for g in grid_rad_s} | {float(rule_g), float(paper_g)})
     jobs = [(config, f, g, tms[f]) for f in feeds for g in grid]
-    peaks = map_in_order(_sweep_job, jobs, processes)
+    peaks = or_default(executor).map(_sweep_job, jobs)
     rows = {}
     for i, f in enumerate(feeds):
         p = peaks[i * len(grid):(i + 1) * len(grid)]
@@ -426,7 +393,8 @@ def dob_bandwidth_sweep(config: runner.MachineConfig | None = None,
 def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: float = 1000.0,
                     radius_m: float = RADIUS_M, amplitudes_m_s=HAND_PULSE_SCAN_AMPLITUDES_M_S,
                     durations_s=HAND_PULSE_SCAN_DURATIONS_S,
-                    monitoring_time_s: float = MONITORING_TIME_S, processes: int = 2,
+                    monitoring_time_s: float = MONITORING_TIME_S,
+                    executor: Executor | None = None,
                     progress=None) -> dict:
     """
     Run the small manual scan behind HAND_PULSE: peak contour errors per (amplitude, duration).
@@ -443,7 +411,7 @@ def scan_hand_pulse(config: runner.MachineConfig | None = None, feed_mm_min: flo
             progress({'index': i + 1, 'total': len(jobs), 'pulse': job[4],
                       'x_contour_error_peak_um': result['x_contour_error_peak_um']})
 
-    results = map_in_order(_job, jobs, processes, report)
+    results = or_default(executor).map(_job, jobs, report)
     grid = [{'amplitude_m_s': p[0], 'duration_s': p[1], **r} for p, r in zip(pulses, results)]
     best = min(grid, key=lambda g: (max(g['x_contour_error_peak_um'],
                                         g['y_contour_error_peak_um']),

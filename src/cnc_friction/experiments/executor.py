@@ -81,8 +81,10 @@ class Executor:
         """Yield (index, result or JobFailed) for each job as it finishes, in any order."""
         raise NotImplementedError
 
-    def map(self, func: Callable, jobs: Sequence, progress: Callable | None = None,
-            failures: str = 'raise', timeout_s: float | None = None) -> list:
+    # The builtin's name on purpose: executor.map(func, jobs) reads as map(func, jobs).
+    def map(self, func: Callable, jobs: Sequence,  # noqa: A003
+            progress: Callable | None = None, failures: str = 'raise',
+            timeout_s: float | None = None) -> list:
         """
         Return [func(job) for job in jobs], the runs spread over the backend's workers.
 
@@ -214,7 +216,7 @@ class DaskExecutor(Executor):
         try:
             versions = self.client.run(_worker_version)
         except Exception as exc:   # noqa: B902 - e.g. a worker without this package
-            raise ExecutorError(f'a worker of {self.address} cannot run this package\'s jobs '
+            raise ExecutorError(f"a worker of {self.address} cannot run this package's jobs "
                                 f'({_reason(exc)})') from None
         # Bit-for-bit results need the same code everywhere.
         other = {w: v for w, v in versions.items() if v != __version__}
@@ -265,6 +267,11 @@ def check_address(address: str) -> str:
     return address
 
 
+def or_default(executor: Executor | None) -> Executor:
+    """Return ``executor``, or (None) the default: two local worker processes."""
+    return LocalExecutor() if executor is None else executor
+
+
 def make_executor(processes: int = DEFAULT_PROCESSES, scheduler: str | None = None,
                   environ=os.environ) -> Executor:
     """
@@ -275,5 +282,6 @@ def make_executor(processes: int = DEFAULT_PROCESSES, scheduler: str | None = No
     """
     address = scheduler or environ.get(SCHEDULER_ENV) or None
     if address:
-        return DaskExecutor(address)
+        # The module's constant read now, not at definition, so a test can shorten it.
+        return DaskExecutor(address, connect_timeout_s=CONNECT_TIMEOUT_S)
     return LocalExecutor(processes)

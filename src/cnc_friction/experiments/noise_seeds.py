@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 import copy
 
 from .beyond import beyond_summary, FLOOR_MARGIN_UM
-from .calibration import map_in_order
+from .executor import Executor, or_default
 from .machine import CoreMachine, indicators_for
 from .paper import BEYOND_MODE, FEEDS_MM_MIN, Progress, RADIUS_M, time_varying_case
 from ..core.indicators import reconstructed_monitoring_times_s
@@ -97,14 +97,14 @@ def _job(args):
 
 
 def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
-                     seeds: Sequence[int] = SEEDS, processes: int = 2,
+                     seeds: Sequence[int] = SEEDS, executor: Executor | None = None,
                      progress: Callable[[str], None] | None = None) -> dict:
     """
     Return the study for ``seeds`` beside the demo's results (its settings and functions).
 
     The demo's learning settings and its learned best-mode functions come from
     ``demo_results`` (experiments/paper.py's layout); rows in seed order, progress(text)
-    after each.
+    after each; the seeds run on ``executor`` (default two local processes).
     """
     config = copy.deepcopy(config or MachineConfig())
     settings = LearningSettings(**demo_results['settings']['learning'])
@@ -122,7 +122,7 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
                      f"{FLOOR_MARGIN_UM:g} um in {own['within_floor_count']} of "
                      f"{own['cell_count']}, largest {own['worst_peak_above_floor_um']:.2f} um; "
                      f"relearned {_relearning(own.get('relearning'))} um")
-    rows = map_in_order(_job, jobs, processes, done)   # in seed order
+    rows = or_default(executor).map(_job, jobs, done)   # in seed order
     demo = demo_results.get('beyond') or {}
     demo_worst = max(demo.get('cells') or [{'peak_above_floor_um': float('nan')}],
                      key=lambda r: r['peak_above_floor_um'])
