@@ -6,6 +6,7 @@ answers: the results of a map in job order whatever the finishing order, a faile
 index and reason, the calibration grid and the observer sweep bit for bit against the local
 run, and a map whose worker is killed mid-run completing with every result.
 """
+import dataclasses
 import json
 import os
 import signal
@@ -14,8 +15,11 @@ import sys
 import time
 
 from cnc_friction.cli.main import main
+from cnc_friction.core.runner import MachineConfig
 from cnc_friction.experiments import calibration as cal
 from cnc_friction.experiments import executor as ex
+from cnc_friction.experiments import study as st
+from cnc_friction.testing import SMALL_LEARNING
 import pytest
 
 # A generous bound on each cluster map, against a hang only (never a timing check).
@@ -152,3 +156,15 @@ def test_killed_worker_task_is_rerun(dask_executor, tmp_path):
         killed_pid = int(f.read())
     assert out[2][2] != killed_pid
     assert killed_pid not in {r[2] for r in out}
+
+
+def test_a_study_machine_on_the_cluster_bit_for_bit(dask_executor, tmp_path):
+    # One machine of a fleet study, the cheapest learning: the row the cluster kept on disk
+    # is the row this process computes.
+    base = MachineConfig()
+    varies = [st.parse_vary('plant.x.friction.coulomb_N=x0.5:x2', base)]
+    settings = dataclasses.replace(SMALL_LEARNING, coarse_iterations=2, fine_iterations=1)
+    study = st.plan(st.draw_machines(base, varies, 1, seed=5), {}, settings,
+                    ('feedforward',), (3000.0,), ('S1',), varies, 5)
+    out = st.run_study(str(tmp_path), study, dask_executor)
+    assert out['rows'] == [json.loads(json.dumps(st.machine_row((0, study))))]

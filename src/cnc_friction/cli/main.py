@@ -25,11 +25,14 @@ examples:
   cnc-friction param set worktable_plant drift.step_coulomb_scale 1.4
   cnc-friction call slave_controller/reset_fault
   cnc-friction view                         live in Foxglove on ws://127.0.0.1:8765
+  cnc-friction study --vary plant.x.friction.coulomb_N=x0.5:x2 --samples 20
+                                            a fleet: 20 machines learned and judged
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run, view
+    from . import (calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run,
+                   study_cmd, view)
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -66,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     learn_cmd.add_arguments(sub)
     sub.choices['learn'].set_defaults(func=learn_cmd.cmd_learn)
+    study_cmd.add_arguments(sub)
+    sub.choices['study'].set_defaults(func=study_cmd.cmd_study)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.

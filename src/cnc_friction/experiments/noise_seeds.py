@@ -31,13 +31,19 @@ from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURV
 SEEDS = (2, 3, 4)
 
 
-def _cells(machine: CoreMachine, functions: Mapping, feeds, curves) -> dict:
-    """Results in experiments/paper.py's layout: none, friction-free and each function set."""
+def _cells(machine: CoreMachine, functions: Mapping, feeds, curves,
+           modes_of: Mapping | None = None) -> dict:
+    """
+    Results in experiments/paper.py's layout: none, friction-free and each function set.
+
+    Each set runs in its mode in ``modes_of`` (name -> mode), else in BEYOND_MODE.
+    """
     def modes(program):
         out, tm = {}, None
         for name in ('none', 'friction_free', *functions):
             if name in functions:
-                rec, _ = machine.run(program, BEYOND_MODE, functions[name])
+                rec, _ = machine.run(program, (modes_of or {}).get(name, BEYOND_MODE),
+                                     functions[name])
             else:
                 rec, _ = machine.run(program, 'none', friction_free=name == 'friction_free')
             if tm is None:   # "none" first: its record gives every run's Tm, as in the demo
