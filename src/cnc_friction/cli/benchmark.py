@@ -454,8 +454,7 @@ def learning_figures(learners, progress) -> dict:
 
 # ----------------------------------------------------------------------------- output
 
-def _print_report(res: dict) -> None:
-    a = res['figures']['servo_period_cost']
+def _print_servo(a: dict) -> None:
     prog = a['program']
     print(f'(a) core servo period cost: plant + controller, both axes, '
           f"{prog['samples']} periods of a circle R = {prog['radius_mm']:g} mm at "
@@ -471,7 +470,13 @@ def _print_report(res: dict) -> None:
               f"p99 {s['p99_us']:.2f} us, max {s['max_us']:.1f} us (plant "
               f"{s['plant_mean_us']:.2f} us, controller {s['controller_mean_us']:.2f} us; "
               f"timer {s['timer_overhead_us_per_call'] * 1e3:.0f} ns/call included)")
-    print('(b) middleware and graph')
+
+
+def _print_report(res: dict) -> None:
+    a = res['figures'].get('servo_period_cost')
+    if a is not None:   # not with --executor
+        _print_servo(a)
+        print('(b) middleware and graph')
     for key, f in res['figures'].items():
         if key == 'servo_period_cost':
             continue
@@ -500,6 +505,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--realtime-s', type=float, default=None,
                    help='length of the real-time jitter run (default 60 s, --quick 5 s)')
     p.add_argument('--core-only', action='store_true', help='only figure (a)')
+    p.add_argument('--executor', action='store_true',
+                   help="only the executor's figures: per-task overhead of Dask against the "
+                        'local pool, a small study on one and on two Dask workers')
+    p.add_argument('--study-machines', type=int, default=None, metavar='N',
+                   help='machines of the --executor study (default 20, --quick 4)')
     p.add_argument('--learning', choices=('none', 'efficient', 'both'), default='both',
                    help="learning figures on the graph: both learners (default; the paper's "
                         'takes several minutes), the efficient one, or none')
@@ -518,6 +528,9 @@ def run(args) -> dict:
     pp_s = args.ping_pong_s or (2.0 if args.quick else 5.0)
     rt_s = args.realtime_s or (5.0 if args.quick else 60.0)
     log = (lambda s: None) if args.json else (lambda s: eprint(f'benchmark: {s}'))
+    if args.executor:
+        from .benchmark_executor import executor_figures
+        return _result(args, None, executor_figures(args.quick, log, args.study_machines))
     figures = {'servo_period_cost': servo_period_cost(
         args.duration_s, repeats=2 if args.quick else 5, progress=log)}
     figures['servo_period_cost'].update(
@@ -557,6 +570,10 @@ def run(args) -> dict:
                                                  'what': 'learning on the graph',
                                                  'status': 'failed',
                                                  'reason': f'{type(exc).__name__}: {exc}'}
+    return _result(args, domain, figures)
+
+
+def _result(args, domain, figures) -> dict:
     from .. import __version__
     return {'schema': SCHEMA, 'quick': bool(args.quick), 'ros_domain_id': domain,
             'machine': {'cpu_count': os.cpu_count(), 'python': platform.python_version(),
