@@ -103,6 +103,8 @@ def test_tiny_study_keeps_each_machine_resumes_and_reports(tmp_path, monkeypatch
             '1000'}
     summ = results['summary']
     assert summ['judged_count'] == 2 and summ['failed'] == []
+    assert summ['calibration_within_table3_band_count'] == sum(
+        r['calibration']['within_table3_band'] for r in results['rows'])
     cell = summ['modes']['feedforward']['cells']['F1000 x']
     peaks = sorted(r['modes']['feedforward']['cells'][0]['peak_above_floor_um']
                    for r in results['rows'])

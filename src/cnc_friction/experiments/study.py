@@ -299,8 +299,12 @@ def summary(collected: Mapping) -> dict:
     """Return the distributions per mode and cell and the machines failing each goal."""
     study, rows = collected['study'], collected['rows']
     ok = [r for r in rows if 'failed' not in r]
+    band = [r['calibration']['within_table3_band'] for r in ok]
     out = {'machine_count': len(rows), 'judged_count': len(ok),
            'failed': [{'name': r['name'], 'reason': r['failed']} for r in rows if 'failed' in r],
+           # None where no judged feed is a Table 3 feed
+           'calibration_within_table3_band_count': (sum(bool(b) for b in band)
+                                                    if None not in band else None),
            'modes': {}}
     varied = sorted({k for r in rows for k in study['machines'][r['index']]['changes']})
     for mode in study['modes']:
@@ -359,6 +363,11 @@ def markdown(collected: Mapping, summ: Mapping, figures: Sequence[str] = ()) -> 
                                                     study['base_changes'].items()) + '`'
                 if study['base_changes'] else '') + '.', '',
              'Goals: ' + '; '.join(f'`{g}`: {t}' for g, t in GOALS.items()) + '.', '']
+    if summ['calibration_within_table3_band_count'] is not None:
+        lines += [f'Calibration: the uncompensated X indicators within +/-{100 * cal.BAND:.0f} '
+                  "% of Table 3's WTFC at every judged feed on "
+                  f"{summ['calibration_within_table3_band_count']} of {summ['judged_count']} "
+                  "machines (a machine unlike the paper's is no fault of the learning).", '']
     for mode, per in summ['modes'].items():
         t, mt = per['trials'], per['machine_time_s']
         lines += [f'## {mode}', '',
