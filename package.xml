@@ -27,6 +27,8 @@
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <!-- cnc-friction view: foxglove-sdk from PyPI (requirements.txt), no rosdep key. -->
+  <!-- a Dask scheduler (experiments/executor.py): dask and distributed from PyPI
+       (requirements.txt), imported only when a Dask scheduler is asked for. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -55,6 +55,16 @@ def test_refusals_before_any_work(tmp_path, monkeypatch):
     assert main(['study', '-q', '--out', str(out), '--vary', 'plant.seed=9:3']) == 2
     assert main(base + ['--modes', 'dob']) == 2
     assert main(base + ['--samples', '0']) == 2
+    files = {'good.json': {'plant.x.friction.coulomb_N': 40.0, 'plant.seed': 7},
+             'unknown.json': {'plant.nope': 1}, 'list.json': [1, 2],
+             'range.json': {'plant.seed': -1}}
+    for name, content in files.items():
+        (tmp_path / name).write_text(json.dumps(content))
+    for name in ('unknown.json', 'list.json', 'range.json'):
+        assert main(['study', '-q', '--out', str(out), '--machines', str(tmp_path / name)]) == 2
+    assert main(base + ['--machines', str(tmp_path / 'good.json')]) == 2   # both: refused
+    assert st.machine_files([str(tmp_path / 'good.json')], MachineConfig()) == [
+        {'name': 'good', 'changes': files['good.json']}]
     monkeypatch.setattr(ex, 'CONNECT_TIMEOUT_S', 1.0)
     assert main(base + ['--scheduler', 'tcp://127.0.0.1:9']) == 1
     assert not out.exists()

@@ -26,8 +26,8 @@ def add_arguments(sub) -> None:
     p.add_argument('--samples', type=int, default=20, help='machines to draw (default 20)')
     p.add_argument('--seed', type=int, default=1, help='seed of the draw (default 1)')
     p.add_argument('--machines', nargs='+', default=[], metavar='FILE',
-                   help='instead of --vary: files of parameter changes (YAML or JSON '
-                        '{name: value}), one machine each')
+                   help='instead of --vary: files of parameter changes (JSON {name: value}), '
+                        'one machine each')
     p.add_argument('--modes', nargs='+', default=list(st.MODES), metavar='MODE',
                    help=f"modes to learn and judge (default: {' '.join(st.MODES)})")
     p.add_argument('--feeds-mm-min', type=float, nargs='+', default=list(st.FEEDS_MM_MIN),

@@ -123,15 +123,13 @@ def draw_machines(base: MachineConfig, varies: Sequence[Vary], samples: int,
 
 
 def machine_files(paths: Sequence[str], base: MachineConfig) -> list[dict]:
-    """Return the machines of files of parameter changes (JSON or YAML: {name: value})."""
-    import yaml
-
+    """Return the machines of files of parameter changes (JSON: {name: value})."""
     machines = []
     for path in paths:
         try:
             with open(path) as f:
-                changes = yaml.safe_load(f)
-        except (OSError, yaml.YAMLError) as exc:
+                changes = json.load(f)
+        except (OSError, ValueError) as exc:
             raise ValueError(f'machine file {path}: {exc}') from None
         if not isinstance(changes, dict) or not changes:
             raise ValueError(f'machine file {path}: expected a mapping of parameter names '
