@@ -389,7 +389,7 @@ def markdown(collected: Mapping, summ: Mapping, figures: Sequence[str] = ()) -> 
         lines.append('')
         for goal, g in per['goals'].items():
             if not g['failing']:
-                lines.append(f'Every judged machine meets `{goal}`.')
+                lines += [f'Every judged machine meets `{goal}`.', '']
                 continue
             worst = {n: by_name[n]['modes'][mode] for n in g['failing']}
             lines.append(f"Machines failing `{goal}` ({len(g['failing'])}): "
