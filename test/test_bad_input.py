@@ -11,6 +11,7 @@ runner's numbers.
 One in-process graph for the module (its own rclpy Context, ROS domain and namespace), so
 the suite stays fast.
 """
+import dataclasses
 import math
 import os
 import re
@@ -19,7 +20,7 @@ import uuid
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from cnc_friction.core import trajectory  # noqa: E402
-from cnc_friction.core.learning import LearningSettings  # noqa: E402
+from cnc_friction.core.learning import LearningSettings, MonitoringSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES, stamps  # noqa: E402
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
@@ -491,3 +492,19 @@ def test_a_min_above_a_max_alone_is_refused(machine):
         client.set_parameters(SUPERVISOR, {'learning.rise_time_s': 0.01,
                                            'learning.monitoring_time_s': 0.015})
     assert _snapshot(client, SUPERVISOR, list(before)) == before
+
+
+def test_monitoring_settings_out_of_range_are_refused_with_the_range(machine):
+    graph, client, tap = machine
+    names = [f'monitoring.{f.name}' for f in dataclasses.fields(MonitoringSettings)]
+    before = _snapshot(client, SUPERVISOR, names)
+    monitor = graph.supervisor._monitors
+    for name, value, words in (('monitoring.window_reversals', 0, '1'),
+                               ('monitoring.reference_reversals', 100, '99'),
+                               ('monitoring.peak_margin', 0.0, '0.01'),
+                               ('monitoring.J_floor_m', -1e-7, '0'),
+                               ('monitoring.band_ratio', 1.0, '1.01')):
+        (ok, reason), = _set(client, SUPERVISOR, [Parameter(name, value=value)], True)
+        assert not ok and name.split('.')[1] in reason and words in reason, (name, reason)
+    assert _snapshot(client, SUPERVISOR, names) == before
+    assert graph.supervisor._monitors is monitor        # the monitor in use was not replaced

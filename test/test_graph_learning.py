@@ -248,6 +248,24 @@ def test_a_learning_after_a_test_circle_gives_learn_offline_functions(machine, t
     assert final['reset_trials'] == 1
 
 
+def test_a_drift_during_a_learning_is_stated_and_learning_stays_necessary(machine):
+    # The friction steps while the learning runs: its functions fit neither state. The
+    # learning ends as it would, says so, and learning is necessary again.
+    m = machine()
+    c = m.client
+    c.set_parameters(SUP, learning_parameter_values(TINY))
+    ok, text = c.start_learning()
+    assert ok, text
+    m.wait_state(lambda s: s['task'] == 'learning' and s['trial_count'] >= 3, 60.0)
+    c.set_plant_parameters({'drift.step_coulomb_scale': 0.7})
+    final = c.wait_learning(120.0)
+    assert final['state'] == 'SUCCEEDED', final
+    assert 'the friction changed during the learning (drift.step_coulomb_scale 1.0 -> 0.7)' \
+        in final['reason'], final['reason']
+    assert final['learning_necessary'] is True
+    assert final['monitoring_reasons'] and 'fit neither state' in final['monitoring_reasons'][0]
+
+
 # ---------------------------------------------------------------------- refusals and cancel
 
 def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):

@@ -40,6 +40,14 @@ def learning_parameter_values(settings: LearningSettings) -> dict:
     return {LEARNING_PREFIX + k: v for k, v in dataclasses.asdict(settings).items()}
 
 
+def friction_change(before: dict | None, after: dict | None) -> str:
+    """Return how the plant's friction parameters differ ('' when equal or not known)."""
+    if not before or not after:
+        return ''
+    return ', '.join(f'{name} {before[name]!r} -> {after[name]!r}' for name in sorted(after)
+                     if name in before and before[name] != after[name])
+
+
 def _um(value_m) -> float | None:
     return None if value_m is None or not math.isfinite(value_m) else value_m * 1e6
 
@@ -61,6 +69,10 @@ class _Learning:
         self.mode = session.mode
         self.path = path                 # where the functions go
         self.checkpoint = checkpoint
+        # The plant's friction when the learning started, and how it differed at its end: a
+        # drift during a learning leaves functions that fit neither state.
+        self.friction_at_start: dict | None = None
+        self.friction_changed = ''
         self.checkpoint_ok = True
         self.keep_checkpoint = False
         self.restore: dict | None = None   # slave parameters before the learning
@@ -193,6 +205,8 @@ class LearningRuns:
                             resumed_trials=resumed, indicators=None, test='', motion_id='',
                             program='', **self._progress_fields(L))
         self._publish_diagnostics()
+        self._get_parameters(self._plant_get, _FRICTION_NAMES,
+                             lambda values, why: setattr(L, 'friction_at_start', values))
         self._prepare(L)
         return None, text
 
@@ -342,6 +356,7 @@ class LearningRuns:
                 os.replace(L.path, aside)
                 self.get_logger().warn(f'refused functions file moved to {aside}')
             save_learned(L.path, learned, L.settings, friction_state, L.mode)
+            L.friction_changed = friction_change(L.friction_at_start, friction_state)
             kept = self._read_kept(L.path, L.mode)   # in use = what a restart loads
         except (OSError, ValueError) as exc:
             self._do(L, L.session.saved(False, f'{L.path} could not be written: {exc}'))
@@ -389,6 +404,11 @@ class LearningRuns:
         self._reset_monitors(keep_references=state != SUCCEEDED)
         if state == SUCCEEDED:
             fields.update(learning_necessary=False, last_J_um=dict.fromkeys(AXES))
+            if L.friction_changed:
+                why = (f'the friction changed during the learning ({L.friction_changed}): the '
+                       'functions fit neither state, learning is necessary again')
+                reason = f'{reason}; {why}' if reason else why
+                fields.update(learning_necessary=True, monitoring_reasons=[why])
         text = (f'learning {L.id} {state} after {L.learner.trial_count} trials '
                 f'({time.monotonic() - L.started:.1f} s)' + (f': {reason}' if reason else ''))
         # One call site per severity: rclpy refuses a site whose severity changes.
@@ -398,3 +418,5 @@ class LearningRuns:
             self.get_logger().info(text)
         self._publish_state(state=state, task='learning', reason=reason, **fields)
         self._publish_diagnostics()
+        if fields.get('learning_necessary'):
+            self._arm_auto_relearn()
