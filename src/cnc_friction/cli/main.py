@@ -25,11 +25,13 @@ examples:
   cnc-friction param set worktable_plant drift.step_coulomb_scale 1.4
   cnc-friction call slave_controller/reset_fault
   cnc-friction view                         live in Foxglove on ws://127.0.0.1:8765
+  cnc-friction trace x.csv --set plant.x.friction.coulomb_N=30   a trace of one axis
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import calibrate, demo as demo_cmd, graph_cmds, learn_cmd, param_cmd, run, view
+    from . import (calibrate, demo as demo_cmd, fit_cmd, graph_cmds, learn_cmd, param_cmd, run,
+                   view)
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -67,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     learn_cmd.add_arguments(sub)
     sub.choices['learn'].set_defaults(func=learn_cmd.cmd_learn)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
+    fit_cmd.add_arguments(sub)
+    sub.choices['trace'].set_defaults(func=fit_cmd.cmd_trace)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
     for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices['run']))
