@@ -44,6 +44,7 @@ class IdimResult:
     cutoff_hz: float
     decimation: int
     covariance: np.ndarray = field(repr=False, default=None)
+    delay_s: float = 0.0
 
     @property
     def coulomb_positive_N(self) -> float:
@@ -74,7 +75,8 @@ class IdimResult:
                         'coulomb_negative_N': neg_std},
                 'relative_force_error': self.relative_force_error,
                 'condition_number': self.condition_number, 'samples': self.samples,
-                'cutoff_hz': self.cutoff_hz, 'decimation': self.decimation}
+                'cutoff_hz': self.cutoff_hz, 'decimation': self.decimation,
+                'delay_s': self.delay_s}
 
 
 def _lowpass(x: np.ndarray, cutoff_hz: float, sample_period_s: float) -> np.ndarray:
@@ -85,13 +87,35 @@ def _lowpass(x: np.ndarray, cutoff_hz: float, sample_period_s: float) -> np.ndar
     return signal.sosfiltfilt(sos, x)
 
 
-def filtered_motion(trace, cutoff_hz: float = CUTOFF_HZ):
-    """Return (velocity, acceleration, force) of ``trace``: filtered, differentiated, full rate."""
+def filtered_motion(trace, cutoff_hz: float = CUTOFF_HZ, delay_s: float = 0.0):
+    """
+    Return (velocity, acceleration, force) of ``trace``: filtered, differentiated, full rate.
+
+    ``delay_s``: how long the recorded force takes to act (a commanded current reaches the
+    motor through the drive's delay and current loop); the force is taken that much later,
+    else the delay shows as a viscous term of -m tau w^2 at a motion of frequency w.
+    """
     ts = trace.sample_period_s
     x = _lowpass(trace.position_m, cutoff_hz, ts)
     v = np.gradient(x, ts)
     a = np.gradient(v, ts)
-    return v, a, _lowpass(trace.force_N, cutoff_hz, ts)
+    f = trace.force_N
+    if delay_s:
+        t = np.arange(len(f)) * ts
+        f = np.interp(t - delay_s, t, f)
+    return v, a, _lowpass(f, cutoff_hz, ts)
+
+
+def drive_delay_s(axis, sample_period_s: float) -> float:
+    """
+    Return the delay of the force behind a commanded current in the emulated drive.
+
+    ``command_delay_periods`` plus half a period of hold, plus the current loop's lag
+    1 / (2 pi f) at low frequency; ``axis`` is an AxisPlantParams.
+    """
+    lag = (1.0 / (2.0 * math.pi * axis.current_loop_bandwidth_hz)
+           if axis.current_loop_bandwidth_hz > 0.0 else 0.0)
+    return (axis.command_delay_periods + 0.5) * sample_period_s + lag
 
 
 def regressor(v: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -118,9 +142,11 @@ def _kept_samples(v: np.ndarray, sample_period_s: float, cutoff_hz: float) -> np
     return keep
 
 
-def idim_ls(traces, cutoff_hz: float = CUTOFF_HZ) -> IdimResult:
+def idim_ls(traces, cutoff_hz: float = CUTOFF_HZ, delay_s: float = 0.0) -> IdimResult:
     """
     Return the IDIM-LS estimate over ``traces`` (core.trace.Trace), stacked.
+
+    ``delay_s``: the drive's delay of the force behind the trace's (commanded) force.
 
     Raises ValueError when too few samples remain or the regressor is rank deficient.
     """
@@ -130,7 +156,7 @@ def idim_ls(traces, cutoff_hz: float = CUTOFF_HZ) -> IdimResult:
     decimation = 1
     for tr in traces:
         ts = tr.sample_period_s
-        v, a, f = filtered_motion(tr, cutoff_hz)
+        v, a, f = filtered_motion(tr, cutoff_hz, delay_s)
         decimation = max(1, int(1.0 / (SAMPLES_PER_CUTOFF * cutoff_hz * ts)))
         keep = _kept_samples(v, ts, cutoff_hz)
         idx = np.arange(0, len(v), decimation)
@@ -158,7 +184,7 @@ def idim_ls(traces, cutoff_hz: float = CUTOFF_HZ) -> IdimResult:
     std = {n: float(math.sqrt(max(0.0, cov[i, i]))) for i, n in enumerate(NAMES)}
     return IdimResult(*[float(t) for t in theta], std,
                       float(np.linalg.norm(r) / np.linalg.norm(y)), cond, int(w.shape[0]),
-                      float(cutoff_hz), decimation, cov)
+                      float(cutoff_hz), decimation, cov, float(delay_s))
 
 
 def idim_force_N(result: IdimResult, trace) -> np.ndarray:
@@ -170,6 +196,10 @@ def idim_force_N(result: IdimResult, trace) -> np.ndarray:
     """
     v, a, _ = filtered_motion(trace, result.cutoff_hz)
     w = regressor(v, a)
+    # The model gives the force that acts; the trace records it a drive's delay earlier.
+    if result.delay_s:
+        t = np.arange(len(v)) * trace.sample_period_s
+        w = np.column_stack([np.interp(t + result.delay_s, t, c) for c in w.T])
     w[np.abs(v) <= MIN_SPEED_FRACTION * float(np.max(np.abs(v))), 2] = 0.0
     return w @ result.theta
 

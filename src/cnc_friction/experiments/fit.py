@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from ..core import runner, trajectory
+from . import calibration
+from ..core import identification, output_error, runner, trajectory
 from ..core.plant import Worktable
 from ..core.record import AXES
 
@@ -112,3 +113,43 @@ def emulator_trace(config: runner.MachineConfig | None = None,
         'position_motor_m': np.asarray(loop.plant.motor_positions_m),
         'force_N': kf * record.get(axis, 'current_command_A'),
     }
+
+
+# ------------------------------------------------------------------------------ the fit
+
+def parallel_map(func, jobs: list, processes: int = 2) -> list:
+    """Return [func(job) for job in jobs] in worker processes: the fit's one use of a pool."""
+    return calibration.map_in_order(func, jobs, processes)
+
+
+def fit_axis(traces, config: runner.MachineConfig | None = None, axis: str = 'x',
+             processes: int = 2, max_iterations: int = 15, progress=None) -> dict:
+    """
+    Fit ``axis`` of the machine ``config`` (the base: what is not fitted) to ``traces``.
+
+    Stage 1, IDIM-LS, then stage 2, the output-error refinement (simulations in
+    ``processes`` worker processes). Returns {'config': the fitted MachineConfig,
+    'stage1': IdimResult, 'stage2': Refinement}.
+    """
+    config = copy.deepcopy(config or runner.MachineConfig())
+    ts = traces[0].sample_period_s
+    if abs(ts - config.controller.sample_period_s) > 1e-9 * ts:
+        raise ValueError(f"the trace is sampled at {ts:g} s, the machine's servo period is "
+                         f'{config.controller.sample_period_s:g} s: give the machine the '
+                         "trace's period (plant.sample_period_s, controller.sample_period_s)")
+    delay = identification.drive_delay_s(config.plant.axis(axis), ts)
+    if progress:
+        progress('stage 1: IDIM-LS', 0, 1)
+    stage1 = identification.idim_ls(traces, delay_s=delay)
+
+    def mapper(func, jobs):
+        return parallel_map(func, jobs, processes) if processes > 1 else \
+            output_error.serial_map(func, jobs)
+
+    def report(evaluations, cost):
+        if progress:
+            progress(f'stage 2: output error, cost {cost:.4g}', evaluations, None)
+
+    stage2 = output_error.refine(config, axis, traces, stage1, mapper, max_iterations, report)
+    fitted = output_error.with_values(config, axis, stage2.values)
+    return {'config': fitted, 'stage1': stage1, 'stage2': stage2}

@@ -1,0 +1,75 @@
+"""The fit's stage 2, output-error refinement: the simulation, the recovery, identifiability."""
+from cnc_friction.core import output_error as oe
+from cnc_friction.core import params
+from cnc_friction.core.runner import MachineConfig, run_motion
+from cnc_friction.core.trace import Trace
+from cnc_friction.experiments import fit
+import numpy as np
+import pytest
+
+SHORT = fit.trace_program((1000.0, 3000.0), 2e-3, 1, dwell_s=0.05)
+TRUE = {'plant.x.friction.coulomb_N': 25.0, 'plant.x.friction.static_N': 33.0,
+        'plant.x.friction.sigma2_Ns_m': 150.0, 'plant.x.friction.stribeck_velocity_m_s': 2e-3}
+
+
+def _trace(config, program=SHORT):
+    c = fit.emulator_trace(config, program, 'x')
+    return Trace('emulated', c['t_s'], c['position_command_m'], c['position_m'], c['force_N'],
+                 1e-3, 1e-7, 'force_N', c['velocity_command_m_s'],
+                 c['acceleration_command_m_s2'], c['position_motor_m'])
+
+
+def test_simulation_is_the_core_runner_sample_for_sample():
+    config = params.replace(MachineConfig(), TRUE)
+    tr = _trace(config)
+    force, position = oe.simulate(config, 'x', oe.TraceData.of(tr))
+    record = run_motion(SHORT, config, 'none')
+    assert np.array_equal(force, config.plant.x.force_constant_N_A
+                          * record.get('x', 'current_command_A'))
+    assert np.array_equal(position, record.get('x', 'position_feedback_m'))
+
+
+def test_refinement_recovers_a_synthetic_machines_friction_within_10_percent():
+    true = params.replace(MachineConfig(), TRUE)
+    tr = _trace(true)
+    out = fit.fit_axis([tr], MachineConfig(), 'x', processes=1, max_iterations=4)
+    f, t = out['config'].plant.x.friction, true.plant.x.friction
+    assert f.coulomb_N == pytest.approx(t.coulomb_N, rel=0.10)
+    assert f.static_N == pytest.approx(t.static_N, rel=0.10)
+    assert f.sigma2_Ns_m == pytest.approx(t.sigma2_Ns_m, rel=0.10)
+    assert out['config'].plant.x.table_mass_kg == pytest.approx(30.0, rel=0.05)
+    s2 = out['stage2']
+    assert s2.cost < s2.cost_start
+    # The other axis and everything not fitted stay the base machine's.
+    assert out['config'].plant.y == MachineConfig().plant.y
+    assert out['config'].controller == MachineConfig().controller
+
+
+def test_simulations_in_worker_processes_give_the_same_residuals():
+    config = MachineConfig()
+    data = oe.TraceData.of(_trace(config))
+    values = oe.physical_values(config.plant.x)
+    jobs = [(config, 'x', {**values, 'friction.sigma0_N_m': s}, data) for s in (3e6, 6e6, 9e6)]
+    serial = oe.serial_map(oe._residual_job, jobs)
+    parallel = fit.parallel_map(oe._residual_job, jobs, 2)
+    assert all(np.array_equal(a, b) for a, b in zip(serial, parallel))
+    assert not np.array_equal(serial[0], serial[2])
+
+
+def test_a_parameter_the_trace_does_not_excite_stays_at_its_default():
+    # No Stribeck drop (Fs = Fc): the Stribeck velocity changes nothing the trace can show.
+    flat = {'plant.x.friction.static_N': 16.5}
+    base = params.replace(MachineConfig(), flat)
+    tr = _trace(base)
+    out = fit.fit_axis([tr], base, 'x', processes=1, max_iterations=2)
+    s2 = out['stage2']
+    assert 'friction.stribeck_velocity_m_s' in s2.not_determined
+    assert out['config'].plant.x.friction.stribeck_velocity_m_s == \
+        base.plant.x.friction.stribeck_velocity_m_s
+    assert any('stribeck_velocity_m_s not determined' in n for n in s2.notes)
+
+
+def test_correlation_length_known_answers():
+    assert oe.correlation_length(np.array([1.0, -1.0] * 50)) == 1.0   # alternating: none
+    r = np.repeat(np.random.default_rng(0).normal(size=200), 10)   # blocks of 10 samples
+    assert 6.0 < oe.correlation_length(r) < 12.0
