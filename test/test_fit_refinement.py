@@ -73,3 +73,22 @@ def test_correlation_length_known_answers():
     assert oe.correlation_length(np.array([1.0, -1.0] * 50)) == 1.0   # alternating: none
     r = np.repeat(np.random.default_rng(0).normal(size=200), 10)   # blocks of 10 samples
     assert 6.0 < oe.correlation_length(r) < 12.0
+
+
+def test_closed_loop_check_known_answers():
+    true = params.replace(MachineConfig(), TRUE)
+    tr = _trace(true)
+    # The machine that made the trace, checked against it: no error at all.
+    own = fit.closed_loop_errors(true, 'x', tr)
+    assert own['force_relative_error'] == 0.0
+    assert own['position_error_relative_error'] == 0.0
+    # The default machine is not that machine: its errors are not zero, and the fitted
+    # twin's force error on an unseen trace (other feeds) is below the default machine's.
+    held = _trace(true, fit.trace_program((1500.0,), 2e-3, 1, dwell_s=0.05))
+    out = fit.fit_axis([tr], MachineConfig(), 'x', processes=1, max_iterations=4)
+    base = fit.closed_loop_errors(MachineConfig(), 'x', held, out['stage1'])
+    twin = fit.closed_loop_errors(out['config'], 'x', held, out['stage1'])
+    assert base['force_relative_error'] > 0.0
+    assert twin['force_relative_error'] < base['force_relative_error']
+    assert twin['force_relative_error'] < twin['idim_force_relative_error']
+    assert twin['idim_force_relative_error'] == base['idim_force_relative_error']

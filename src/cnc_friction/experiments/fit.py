@@ -153,3 +153,27 @@ def fit_axis(traces, config: runner.MachineConfig | None = None, axis: str = 'x'
     stage2 = output_error.refine(config, axis, traces, stage1, mapper, max_iterations, report)
     fitted = output_error.with_values(config, axis, stage2.values)
     return {'config': fitted, 'stage1': stage1, 'stage2': stage2}
+
+
+def closed_loop_errors(config: runner.MachineConfig, axis: str, trace,
+                       stage1: identification.IdimResult | None = None) -> dict:
+    """
+    Return the closed-loop check of ``config`` against one trace: relative errors.
+
+    The axis, with its real sensors, under the trace's position command and the machine's
+    controller (the project's slave, or the gains the user gave as controller.*): the relative
+    error of the force and of the position error against the trace, both low-passed at the
+    IDIM cutoff; and, with ``stage1``, the linear IDIM-LS model's force error on the same file.
+    """
+    data = output_error.TraceData.of(trace)
+    force, position = output_error.simulate(config, axis, data)
+    ts = trace.sample_period_s
+    out = {'file': trace.path,
+           'force_relative_error': identification.filtered_relative_error(
+               force, trace.force_N, ts),
+           'position_error_relative_error': identification.filtered_relative_error(
+               trace.position_command_m - position, trace.position_error_m, ts)}
+    if stage1 is not None:
+        out['idim_force_relative_error'] = identification.filtered_relative_error(
+            identification.idim_force_N(stage1, trace), trace.force_N, ts)
+    return out
