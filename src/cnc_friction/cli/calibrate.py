@@ -4,8 +4,8 @@ from __future__ import annotations
 import os
 import time
 
-from .common import (CliError, dumps, eprint, fmt, machine_config, MM, MS, table, usage_error,
-                     write_json)
+from .common import (add_machine_file_argument, CliError, dumps, eprint, fmt, machine_config, MM,
+                     MS, table, usage_error, write_json)
 
 QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
 
@@ -37,6 +37,7 @@ def add_arguments(p, demo: bool) -> None:
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40'
                         + ('; the demo runs every stage on that machine (the node graph gets '
                            'it as node parameters)' if demo else ''))
+    add_machine_file_argument(p)
     p.add_argument('--json', action='store_true',
                    help='print the result JSON to stdout instead of the table')
     p.add_argument('--quiet', '-q', action='store_true', help='no progress lines on stderr')
@@ -159,7 +160,7 @@ def cmd_calibrate(args, demo: bool = False) -> int:
     from ..experiments import calibration as cal
 
     feeds, radius_m, hand_pulse, tm_s = _settings(args)
-    config = machine_config(args.set)
+    config = machine_config(args.set, machine_file=args.machine_file)
     progress = _progress_printer(args.quiet)
     t0 = time.monotonic()
     try:

@@ -114,17 +114,25 @@ def compensation_modes() -> tuple:
     return next(spec.choices for spec in specs(CompensationParams) if spec.name == 'mode')
 
 
-def machine_config(settings: list | None = None, seed: int | None = None):
+def machine_config(settings: list | None = None, seed: int | None = None,
+                   machine_file: str | None = None):
     """
     Return the default MachineConfig with ``--set name=value`` overrides (dotted names).
 
     Names are those of the config dataclasses, e.g. plant.x.friction.coulomb_N=40 or
     controller.observer.bandwidth_rad_s=300; each is range-checked before anything changes.
+    ``machine_file`` (core/machine_file.py, the same names) applies first, --set on top.
     """
     from ..core import params
     from ..core.runner import MachineConfig
 
     config = MachineConfig()
+    if machine_file:
+        from ..core import machine_file as mf
+        try:
+            config = mf.load(machine_file, config)
+        except ValueError as exc:
+            raise usage_error(f'--machine-file: {exc}') from None
     updates = {}
     for item in settings or []:
         name, sep, value = item.partition('=')
@@ -139,3 +147,10 @@ def machine_config(settings: list | None = None, seed: int | None = None):
         return params.replace(config, updates)
     except ValueError as exc:
         raise usage_error(f'--set: {exc}') from None
+
+
+def add_machine_file_argument(parser) -> None:
+    """Add ``--machine-file`` (a machine file, e.g. from ``cnc-friction fit``) to ``parser``."""
+    parser.add_argument('--machine-file', metavar='YAML',
+                        help='the machine from a machine file (--set names; written by '
+                             '`cnc-friction fit`); --set applies on top')

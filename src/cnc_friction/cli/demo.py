@@ -160,7 +160,7 @@ def cmd_demo(args) -> int:
 
     t0 = time.monotonic()
     # Checked first: a bad --set is refused before any work, calibration skipped or not.
-    config = machine_config(args.set)
+    config = machine_config(args.set, machine_file=args.machine_file)
     if not args.skip_calibration:
         cmd_calibrate(args, demo=True)
         print()

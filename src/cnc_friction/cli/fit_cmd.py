@@ -1,7 +1,8 @@
 """``trace`` and ``fit``: a measured-style trace from the emulator, and the fit of an axis."""
 from __future__ import annotations
 
-from .common import CliError, dumps, eprint, machine_config, MM, usage_error
+from .common import (add_machine_file_argument, CliError, dumps, eprint, machine_config, MM,
+                     usage_error)
 
 
 def add_arguments(sub) -> list:
@@ -23,6 +24,7 @@ def add_arguments(sub) -> list:
     t.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
     t.add_argument('--seed', type=int, help='measurement noise seed (plant.seed)')
+    add_machine_file_argument(t)
     t.add_argument('--json', action='store_true', help='print a JSON summary')
     return [t]
 
@@ -31,7 +33,7 @@ def cmd_trace(args) -> int:
     from ..core import trace as trace_mod
     from ..experiments import fit
 
-    config = machine_config(args.set, args.seed)
+    config = machine_config(args.set, args.seed, args.machine_file)
     try:
         program = fit.trace_program(
             args.feeds_mm_min or fit.TRACE_FEEDS_MM_MIN, args.amplitude_mm * MM, args.periods,
@@ -54,4 +56,80 @@ def cmd_trace(args) -> int:
         eprint(f"{path}: {summary['samples']} samples, {summary['duration_s']:.2f} s, axis "
                f"{args.axis}, feeds {' '.join(f'{f:g}' for f in summary['feeds_mm_min'])} "
                'mm/min')
+    return 0
+
+
+def add_fit_arguments(sub) -> list:
+    f = sub.add_parser('fit', help='fit the emulated axis to measured traces: machine file '
+                                   'and report',
+                       description='Stage 1 IDIM-LS, stage 2 output-error refinement of the '
+                                   "emulator's plant by closed-loop simulation, then the "
+                                   'closed-loop check; the last of several traces is held '
+                                   'out. Writes machine.yaml (for --machine-file), fit.json, '
+                                   'fit_report.md and fit_report.png to --out.')
+    f.add_argument('traces', nargs='+', metavar='TRACE.csv',
+                   help='trace files (docs/usage.md: the columns); the last of several is '
+                        'held out')
+    f.add_argument('--out', default='out/fit', metavar='DIR',
+                   help='directory for the outputs (default: ./out/fit)')
+    f.add_argument('--axis', choices=('x', 'y'), default='x',
+                   help='the axis the traces are of (default x)')
+    f.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                   help='the base machine: what the fit does not change (drive, sensors, the '
+                        'controller that recorded the trace as controller.<axis>.*)')
+    add_machine_file_argument(f)
+    f.add_argument('--processes', type=int, default=2,
+                   help='worker processes for the simulations (default 2)')
+    f.add_argument('--max-iterations', type=int, default=15,
+                   help='refinement evaluations at most (default 15)')
+    f.add_argument('--json', action='store_true', help='print the result JSON to stdout')
+    f.add_argument('--quiet', '-q', action='store_true', help='no progress on stderr')
+    return [f]
+
+
+def cmd_fit(args) -> int:
+    import time
+
+    from .progress import StageProgress
+    from ..core.trace import TraceError
+    from ..experiments import fit_report
+
+    if args.processes < 1 or args.max_iterations < 1:
+        raise usage_error('--processes and --max-iterations must be >= 1')
+    config = machine_config(args.set, machine_file=args.machine_file)
+    bar = StageProgress(quiet=args.quiet)
+    t0 = time.monotonic()
+
+    def progress(text, done, total):
+        bar.update(done, total or max(done, 1), text, stage=text.split(',')[0])
+
+    try:
+        result = fit_report.run_fit(args.traces, config, args.axis, args.processes,
+                                    args.max_iterations, progress)
+    except TraceError as exc:
+        raise CliError(f'refused, nothing written: {exc}', 2) from None
+    except ValueError as exc:
+        raise CliError(f'cannot fit, nothing written: {exc}', 2) from None
+    finally:
+        bar.close()
+    try:
+        paths = fit_report.write_outputs(result, config, args.out)
+    except OSError as exc:
+        raise CliError(f'cannot write to {args.out}: {exc.strerror or exc}') from None
+    wall = time.monotonic() - t0
+    public = {k: v for k, v in result.items() if k != 'config' and not k.startswith('_')}
+    public['outputs'] = paths
+    if args.json:
+        print(dumps(public))
+        return 0
+    for row in public['parameters']:
+        std = '' if row['std'] is None else f" +- {row['std']:.2g}"
+        print(f"{row['name']:40s} {row['value']:12.5g}{std:12s} {row['source']}")
+    for kind, r in [('fitted', r) for r in public['check']['fitted']] + (
+            [('held out', public['check']['held_out'])] if public['check']['held_out'] else []):
+        print(f"{kind:8s} {r['file']}: force error {100 * r['force_relative_error']:.1f} % "
+              f"(IDIM-LS {100 * r['idim_force_relative_error']:.1f} %), position error "
+              f"{100 * r['position_error_relative_error']:.1f} %")
+    print(f"machine file {paths['machine_file']}, report {paths['report']} "
+          f'({wall:.1f} s wall)')
     return 0

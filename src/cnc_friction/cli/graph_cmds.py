@@ -9,7 +9,8 @@ from __future__ import annotations
 import time
 
 from . import graph_link
-from .common import CliError, compensation_modes, dumps, eprint, usage_error
+from .common import (add_machine_file_argument, CliError, compensation_modes, dumps, eprint,
+                     usage_error)
 
 
 def add_arguments(sub) -> None:
@@ -24,6 +25,7 @@ def add_arguments(sub) -> None:
                          'as fast as the graph goes)')
     up.add_argument('--params-file', metavar='YAML', help='ROS parameters file for all nodes')
     up.add_argument('--namespace', default='', help='namespace for the nodes')
+    add_machine_file_argument(up)
 
     m = sub.add_parser('mode', help='set the compensation mode of a running graph')
     m.add_argument('mode', choices=compensation_modes())

@@ -10,7 +10,7 @@ import importlib
 import os
 import time
 
-from .common import CliError, eprint
+from .common import CliError, eprint, machine_config
 
 GRAPH_MODULE = 'cnc_friction.nodes.graph'
 NODE_EXECUTABLES = ('worktable_plant', 'slave_controller', 'learning_supervisor',
@@ -180,9 +180,10 @@ def up_in_process(mod, args) -> int:
     """All four nodes in this process, spun by the graph's thread, until Ctrl-C."""
     clock_mode = 'real_time' if args.realtime else 'lock_step'
     files = [args.params_file] if args.params_file else None
+    overrides = machine_file_parameters(args)
     try:
         graph = mod.bring_up(namespace=_namespace(args.namespace), params_files=files,
-                             clock_mode=clock_mode)
+                             clock_mode=clock_mode, parameter_overrides_by_node=overrides)
     except ValueError as exc:
         raise CliError(f'up: {exc}', 2) from None
     eprint(f'up: graph running in this process ({clock_mode}, namespace '
@@ -202,8 +203,17 @@ def up_in_process(mod, args) -> int:
         graph.shutdown()
 
 
+def machine_file_parameters(args) -> dict | None:
+    """Return the node parameters of ``--machine-file`` (as bring_up takes them), or None."""
+    if not getattr(args, 'machine_file', None):
+        return None
+    from ..nodes.bring_up import machine_config_overrides
+    return machine_config_overrides(machine_config(machine_file=args.machine_file))
+
+
 def start_node_processes(namespace: str = '', params_file: str | None = None,
-                         realtime: bool = False, env=None, quiet: bool = False) -> list:
+                         realtime: bool = False, env=None, quiet: bool = False,
+                         node_parameters: dict | None = None) -> list:
     """(name, process) of the four nodes, one process each (nodes.processes)."""
     from ..nodes.processes import start_node_process
 
@@ -212,6 +222,8 @@ def start_node_processes(namespace: str = '', params_file: str | None = None,
         ros_args = ['--params-file', params_file] if params_file else []
         parameters = {'clock_mode': 'real_time'} if realtime and name == 'worktable_plant' \
             else None
+        if node_parameters and node_parameters.get(name):
+            parameters = {**node_parameters[name], **(parameters or {})}
         if not quiet:
             eprint(f'up: starting {name}')
         try:
@@ -232,7 +244,8 @@ def stop_node_processes(procs: list, timeout_s: float = 5.0) -> None:
 
 
 def up_processes(args) -> int:
-    procs = start_node_processes(args.namespace, args.params_file, args.realtime)
+    procs = start_node_processes(args.namespace, args.params_file, args.realtime,
+                                 node_parameters=machine_file_parameters(args))
     eprint('up: graph running in separate processes; Ctrl-C stops it')
     try:
         while True:

@@ -7,7 +7,7 @@ It works on a running graph, through the learning supervisor's ~/start_learning,
 from __future__ import annotations
 
 from . import graph_link
-from .common import CliError, dumps, eprint, parse_value
+from .common import CliError, dumps, eprint, machine_config, parse_value
 from .progress import PERCENT, StageProgress
 
 
@@ -35,6 +35,10 @@ def add_arguments(sub) -> None:
     p.add_argument('--timeout-s', type=float, default=10.0,
                    help='how long to wait for the graph (default 10 s)')
     p.add_argument('--json', action='store_true', help='print the final state as JSON')
+    p.add_argument('--machine-file', metavar='YAML',
+                   help="set the machine file's parameters (e.g. from `cnc-friction fit`) on "
+                        'the running graph before learning; for the whole machine, nominal '
+                        'model included, start the graph with `up --machine-file`')
 
 
 def _progress_sink(progress: StageProgress):
@@ -48,6 +52,24 @@ def _progress_sink(progress: StageProgress):
         # The state is republished after every trial; off a terminal a line per stage.
         progress.update(frac, 1, text, stage=stage)
     return show
+
+
+def _set_machine(client, path: str) -> None:
+    """Set a machine file's node parameters on the running graph; refuse with the reason."""
+    from ..nodes.bring_up import machine_config_overrides
+    from ..nodes.slave_params import NOMINAL_PREFIX
+
+    overrides = machine_config_overrides(machine_config(machine_file=path))
+    for node, values in overrides.items():
+        # The slave's nominal model is read-only on a running graph (fixed at start-up).
+        values = {k: v for k, v in values.items() if not k.startswith(NOMINAL_PREFIX)}
+        if not values:
+            continue
+        try:
+            client.set_parameters(node, values)
+        except Exception as exc:   # the node's refusal carries the reason
+            raise CliError(f'--machine-file refused by {node}: {exc}', 2) from None
+        eprint(f'{path}: {len(values)} parameters set on {node}')
 
 
 def cmd_learn(args) -> int:
@@ -70,6 +92,8 @@ def cmd_learn(args) -> int:
         if args.mode:
             values['learning.mode'] = args.mode
         values['learning.warm_start'] = not args.fresh
+        if args.machine_file:
+            _set_machine(client, args.machine_file)
         try:
             client.set_parameters('learning_supervisor', values)
         except Exception as exc:   # the supervisor's refusal carries the reason

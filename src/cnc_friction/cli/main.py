@@ -26,6 +26,7 @@ examples:
   cnc-friction call slave_controller/reset_fault
   cnc-friction view                         live in Foxglove on ws://127.0.0.1:8765
   cnc-friction trace x.csv --set plant.x.friction.coulomb_N=30   a trace of one axis
+  cnc-friction fit a.csv b.csv --out out/fit   fit the axis (b.csv held out)
 """
 
 
@@ -70,7 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.choices['learn'].set_defaults(func=learn_cmd.cmd_learn)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
     fit_cmd.add_arguments(sub)
+    fit_cmd.add_fit_arguments(sub)
     sub.choices['trace'].set_defaults(func=fit_cmd.cmd_trace)
+    sub.choices['fit'].set_defaults(func=fit_cmd.cmd_fit)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
     for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices['run']))

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import math
 
-from .common import (CliError, compensation_modes, dumps, eprint, fmt, machine_config, MM, MS,
-                     table, UM, usage_error)
+from .common import (add_machine_file_argument, CliError, compensation_modes, dumps, eprint,
+                     fmt, machine_config, MM, MS, table, UM, usage_error)
 
 SCHEMA = 'cnc_friction.run/1'
 ROWS = (('contour_error_peak_um', 'peak contour error'),
@@ -81,6 +81,7 @@ def add_arguments(sub) -> None:
                        help='override a machine parameter (embedded), e.g. '
                             'plant.x.friction.coulomb_N=40')
         g.add_argument('--seed', type=int, help='measurement noise seed (embedded)')
+        add_machine_file_argument(g)
         where = g.add_mutually_exclusive_group()
         where.add_argument('--embedded', dest='where', action='store_const', const='embedded',
                            help='run on the core runner in this process')
@@ -224,14 +225,15 @@ def reconstructed_tm_s(program, args, record) -> dict:
     from ..core.indicators import reconstructed_monitoring_times_s
 
     if args.mode != 'none' or args.friction_free:
-        record = runner.run_motion(program, machine_config(args.set, args.seed), 'none')
+        config = machine_config(args.set, args.seed, args.machine_file)
+        record = runner.run_motion(program, config, 'none')
     return reconstructed_monitoring_times_s(record)
 
 
 def run_embedded(program, args, functions):
     from ..core import runner
 
-    config = machine_config(args.set, args.seed)
+    config = machine_config(args.set, args.seed, args.machine_file)
     return runner.run_motion(program, config, args.mode, functions,
                              friction_free=args.friction_free)
 
@@ -294,20 +296,23 @@ def cmd_run(args) -> int:
         pulse_functions(args, on_graph=True)
     else:
         pulse_functions(args, on_graph=False)
-    if args.set or args.seed is not None:
-        machine_config(args.set, args.seed)
+    if args.set or args.seed is not None or args.machine_file:
+        machine_config(args.set, args.seed, args.machine_file)
     where = args.where
     client = None
     if where in (None, 'graph'):
-        if where is None and (args.friction_free or args.set or args.seed is not None):
+        if where is None and (args.friction_free or args.set or args.seed is not None
+                              or args.machine_file):
             where = 'embedded'   # options only the embedded machine has
         else:
             client = graph_link.find_graph(args.graph_timeout_s, required=where == 'graph',
                                            namespace=args.namespace)
             where = 'graph' if client is not None else 'embedded'
-    if where == 'graph' and (args.friction_free or args.set or args.seed is not None):
+    if where == 'graph' and (args.friction_free or args.set or args.seed is not None
+                             or args.machine_file):
         graph_link.close(client)
-        raise usage_error('--friction-free, --set and --seed apply to --embedded runs only; '
+        raise usage_error('--friction-free, --set, --seed and --machine-file apply to '
+                          '--embedded runs only; '
                           "set parameters on the graph's nodes instead")
     graph_indicators = None
     try:

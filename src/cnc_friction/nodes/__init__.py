@@ -112,12 +112,40 @@ def init_context(context=None, args=None, domain_id: int | None = None) -> None:
     rclpy.init(args=args, context=context, domain_id=domain_id)
 
 
+def machine_file_overrides(node_class, args=None) -> tuple[list, list | None]:
+    """
+    Return (the arguments without ``--machine-file FILE``, that node's parameter overrides).
+
+    The machine file (core/machine_file.py) becomes this node's parameters as for the
+    one-process graph (bring_up.machine_config_overrides); a bad file exits with its reason.
+    """
+    import sys
+
+    argv = list(sys.argv if args is None else args)
+    if '--machine-file' not in argv:
+        return argv, None
+    i = argv.index('--machine-file')
+    if i + 1 >= len(argv) or ('--ros-args' in argv and i > argv.index('--ros-args')):
+        raise SystemExit('--machine-file needs a file, before --ros-args')
+    path = argv[i + 1]
+    from .bring_up import _overrides, machine_config_overrides, NODE_CLASSES
+    from ..core import machine_file
+    from ..core.runner import MachineConfig
+    try:
+        config = machine_file.load(path, MachineConfig())
+    except ValueError as exc:
+        raise SystemExit(f'--machine-file: {exc}') from None
+    name = next(n for n, c in NODE_CLASSES.items() if c is node_class)
+    return argv[:i] + argv[i + 2:], _overrides(machine_config_overrides(config).get(name))
+
+
 def run_node(node_class, args=None) -> None:
     """Jazzy main(): init, spin, stop on Ctrl-C or external shutdown, destroy, shut down."""
+    args, overrides = machine_file_overrides(node_class, args)
     init_context(args=args)
     node = None
     try:
-        node = node_class()
+        node = node_class(parameter_overrides=overrides) if overrides else node_class()
         executor = make_executor(node.context)
         executor.add_node(node)
         spin(executor, node.context)
