@@ -126,3 +126,17 @@ def test_fit_command_refuses_a_bad_trace_and_writes_nothing(tmp_path, capsys, tr
     err = capsys.readouterr().err
     assert 'nothing written' in err and bad in err and 'row 1' in err and 'column force' in err
     assert not os.path.exists(out)
+
+
+def test_up_gives_the_graph_the_machine_file_as_node_parameters(tmp_path):
+    import argparse
+
+    from cnc_friction.cli.graph_link import machine_file_parameters
+    from cnc_friction.nodes.bring_up import machine_config_overrides
+
+    config = params.replace(MachineConfig(), CHANGES)
+    path = machine_file.write(str(tmp_path / 'm.yaml'), config, MachineConfig())
+    got = machine_file_parameters(argparse.Namespace(machine_file=path))
+    assert got == machine_config_overrides(config)
+    assert got['worktable_plant']['x.backlash_m'] == 2e-6
+    assert machine_file_parameters(argparse.Namespace(machine_file=None)) is None

@@ -452,9 +452,71 @@ def learning_figures(learners, progress) -> dict:
     return out
 
 
+# ------------------------------------------------------------------------------- fit
+
+FIT_GOAL_S = 60.0
+FIT_AMPLITUDE_M = 5.7e-3   # three strokes per feed at 500..3000 mm/min: a 25 s trace
+
+
+def fit_figure(processes: int = 2, progress=None) -> dict:
+    """
+    Time ``cnc-friction fit`` of a 25 s trace at 1 kHz, refinement included.
+
+    The trace is the emulator's (a changed machine, so the fit has something to find),
+    written to and read from a file as a user's would be; the figure is the wall time from
+    reading it to the written outputs, in ``processes`` worker processes.
+    """
+    import tempfile
+
+    from ..core import params
+    from ..core.runner import MachineConfig
+    from ..core.trace import write_trace
+    from ..experiments import fit, fit_report
+
+    true = params.replace(MachineConfig(), {
+        'plant.x.friction.coulomb_N': 25.0, 'plant.x.friction.static_N': 33.0,
+        'plant.x.friction.stribeck_velocity_m_s': 2.0e-3})
+    program = fit.trace_program(fit.TRACE_FEEDS_MM_MIN, FIT_AMPLITUDE_M, 3)
+    with tempfile.TemporaryDirectory(prefix='cnc_friction-fit-') as d:
+        path = write_trace(os.path.join(d, 'trace.csv'), fit.emulator_trace(true, program))
+        if progress:
+            progress(f'fit of a {program.duration_s:.1f} s trace, {processes} processes')
+        load_before = os.getloadavg()[0]
+        cpu0 = _cpu_s()
+        t0 = time.perf_counter()
+        result = fit_report.run_fit([path], MachineConfig(), 'x', processes)
+        fit_report.write_outputs(result, MachineConfig(), os.path.join(d, 'out'))
+        wall = time.perf_counter() - t0
+        cpu = _cpu_s() - cpu0
+    c = result['config'].plant.x.friction
+    return _figure(wall, 's', f'cnc-friction fit of a {program.duration_s:.1f} s trace at '
+                   f'1 kHz, refinement included, {processes} worker processes',
+                   goal=f'<= {FIT_GOAL_S:g} s', samples=len(program),
+                   simulations=result['stage2']['evaluations'], cpu_s=cpu,
+                   load_average_before=load_before, load_average_after=os.getloadavg()[0],
+                   fitted_friction={'coulomb_N': c.coulomb_N, 'static_N': c.static_N,
+                                    'sigma2_Ns_m': c.sigma2_Ns_m},
+                   detail_text=f" ({result['stage2']['evaluations']} simulations, {cpu:.1f} s "
+                               f'CPU in this process and its workers, load average '
+                               f'{load_before:.1f} before)')
+
+
+def _cpu_s() -> float:
+    """User + system CPU time of this process and its finished children (the workers)."""
+    import resource
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 # ----------------------------------------------------------------------------- output
 
 def _print_report(res: dict) -> None:
+    if 'servo_period_cost' not in res['figures']:
+        for key, f in res['figures'].items():
+            print(f"{key}: {f['value']:.1f} {f['unit']}{f.get('detail_text', '')}  - "
+                  f"{f['what']} (goal {f.get('goal', '-')})")
+        return
     a = res['figures']['servo_period_cost']
     prog = a['program']
     print(f'(a) core servo period cost: plant + controller, both axes, '
@@ -500,6 +562,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--realtime-s', type=float, default=None,
                    help='length of the real-time jitter run (default 60 s, --quick 5 s)')
     p.add_argument('--core-only', action='store_true', help='only figure (a)')
+    p.add_argument('--fit', action='store_true',
+                   help='only the fit figure: cnc-friction fit of a 25 s trace at 1 kHz, '
+                        f'refinement included (goal <= {FIT_GOAL_S:g} s on 2 cores)')
     p.add_argument('--learning', choices=('none', 'efficient', 'both'), default='both',
                    help="learning figures on the graph: both learners (default; the paper's "
                         'takes several minutes), the efficient one, or none')
@@ -518,6 +583,9 @@ def run(args) -> dict:
     pp_s = args.ping_pong_s or (2.0 if args.quick else 5.0)
     rt_s = args.realtime_s or (5.0 if args.quick else 60.0)
     log = (lambda s: None) if args.json else (lambda s: eprint(f'benchmark: {s}'))
+    if args.fit:
+        return {'schema': SCHEMA, 'quick': bool(args.quick), 'ros_domain_id': None,
+                'machine': _machine(), 'figures': {'fit_25s_trace': fit_figure(progress=log)}}
     figures = {'servo_period_cost': servo_period_cost(
         args.duration_s, repeats=2 if args.quick else 5, progress=log)}
     figures['servo_period_cost'].update(
@@ -557,11 +625,14 @@ def run(args) -> dict:
                                                  'what': 'learning on the graph',
                                                  'status': 'failed',
                                                  'reason': f'{type(exc).__name__}: {exc}'}
-    from .. import __version__
     return {'schema': SCHEMA, 'quick': bool(args.quick), 'ros_domain_id': domain,
-            'machine': {'cpu_count': os.cpu_count(), 'python': platform.python_version(),
-                        'platform': platform.platform(), 'cnc_friction': __version__},
-            'figures': figures}
+            'machine': _machine(), 'figures': figures}
+
+
+def _machine() -> dict:
+    from .. import __version__
+    return {'cpu_count': os.cpu_count(), 'python': platform.python_version(),
+            'platform': platform.platform(), 'cnc_friction': __version__}
 
 
 def main(argv=None) -> int:
