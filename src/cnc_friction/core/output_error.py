@@ -361,6 +361,10 @@ def refine(config, axis: str, traces, stage1: idim.IdimResult, map_fn=serial_map
     except np.linalg.LinAlgError:
         cov = np.full((len(active), len(active)), np.inf)
     values = values_of(x_start, active, sol.x)
+    for name, v in values.items():
+        # exp(log(p)) is p only to rounding: an unmoved parameter keeps its start exactly.
+        if math.isclose(v, start[name], rel_tol=1e-12):
+            values[name] = start[name]
     std = {}
     determined = []
     for k, i in enumerate(active):

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import calibration
 from ..core import identification, output_error, runner, trajectory
+from ..core import trace as trace_mod
 from ..core.plant import Worktable
 from ..core.record import AXES
 
@@ -177,3 +178,16 @@ def closed_loop_errors(config: runner.MachineConfig, axis: str, trace,
         out['idim_force_relative_error'] = identification.filtered_relative_error(
             identification.idim_force_N(stage1, trace), trace.force_N, ts)
     return out
+
+
+def as_trace(columns: dict, name: str = 'emulated') -> trace_mod.Trace:
+    """Return emulator trace columns as a Trace without a file (what read_trace would give)."""
+    t = trace_mod.Trace(name, columns['t_s'], columns['position_command_m'],
+                        columns['position_m'], columns['force_N'],
+                        float(columns['t_s'][1] - columns['t_s'][0]),
+                        trace_mod.quantisation_step(columns['position_m']), 'force_N',
+                        columns.get('velocity_command_m_s'),
+                        columns.get('acceleration_command_m_s2'),
+                        columns.get('position_motor_m'))
+    t.reversal_count = trace_mod.count_reversals(t.commanded_velocity_m_s())
+    return t
