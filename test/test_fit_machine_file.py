@@ -140,3 +140,25 @@ def test_up_gives_the_graph_the_machine_file_as_node_parameters(tmp_path):
     assert got == machine_config_overrides(config)
     assert got['worktable_plant']['x.backlash_m'] == 2e-6
     assert machine_file_parameters(argparse.Namespace(machine_file=None)) is None
+
+
+def test_learn_sets_the_machine_file_on_the_running_graph_without_the_nominal_model(tmp_path):
+    from cnc_friction.cli.learn_cmd import _set_machine
+    from cnc_friction.nodes.bring_up import machine_config_overrides
+
+    class Client:   # records what learn would send
+        def __init__(self):
+            self.sent = {}
+
+        def set_parameters(self, node, values):
+            self.sent[node] = dict(values)
+
+    config = params.replace(MachineConfig(), CHANGES)
+    path = machine_file.write(str(tmp_path / 'm.yaml'), config, MachineConfig())
+    client = Client()
+    _set_machine(client, path)
+    expected = machine_config_overrides(config)
+    assert client.sent['worktable_plant'] == expected['worktable_plant']
+    assert client.sent['slave_controller'] == {
+        k: v for k, v in expected['slave_controller'].items() if not k.startswith('nominal.')}
+    assert 'gains.x.position.p' in client.sent['slave_controller']
