@@ -212,7 +212,7 @@ def summary_tables(results: dict) -> str:
 def cmd_demo(args) -> int:
     t0 = time.monotonic()
     # Checked first: a bad --set is refused before any work, calibration skipped or not.
-    config = machine_config(args.set)
+    config = machine_config(args.set, machine_file=args.machine_file)
     # So is an unreachable --scheduler; the executor carries the many-run stages.
     with open_executor(args) as executor:
         return _demo(args, config, executor, t0)

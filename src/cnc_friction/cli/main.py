@@ -28,12 +28,14 @@ examples:
   cnc-friction drift --machine core         the drift study: monitoring and relearning
   cnc-friction study --vary plant.x.friction.coulomb_N=x0.5:x2 --samples 20
                                             a fleet: 20 machines learned and judged
+  cnc-friction trace x.csv --set plant.x.friction.coulomb_N=30   a trace of one axis
+  cnc-friction fit a.csv b.csv --out out/fit   fit the axis (b.csv held out)
 """
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import (calibrate, demo as demo_cmd, drift_cmd, graph_cmds, learn_cmd, param_cmd,
-                   run, study_cmd, view)
+    from . import (calibrate, demo as demo_cmd, drift_cmd, fit_cmd, graph_cmds, learn_cmd,
+                   param_cmd, run, study_cmd, view)
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -74,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
     study_cmd.add_arguments(sub)
     sub.choices['study'].set_defaults(func=study_cmd.cmd_study)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
+    fit_cmd.add_arguments(sub)
+    fit_cmd.add_fit_arguments(sub)
+    sub.choices['trace'].set_defaults(func=fit_cmd.cmd_trace)
+    sub.choices['fit'].set_defaults(func=fit_cmd.cmd_fit)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.
     for p in (list(sub.choices.values()) + list(_motion_parsers(sub.choices['run']))

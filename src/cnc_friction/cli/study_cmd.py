@@ -48,7 +48,7 @@ def add_arguments(sub) -> None:
 def _study(args) -> dict:
     """Return the study's plan from the arguments; every refusal before any work."""
     from ..core import params
-    from ..core.compensation import LEARNED_MODES
+    from ..core import modes
     from ..core.learning import LearningSettings
     from ..core.trajectory import PAPER_S_CURVES
     from ..experiments import study as st
@@ -57,10 +57,11 @@ def _study(args) -> dict:
     base_changes = params.differences(base, machine_config())
     if args.samples < 1:
         raise usage_error('--samples must be >= 1')
-    bad = [m for m in args.modes if m not in LEARNED_MODES]
+    learned = modes.learned_modes()
+    bad = [m for m in args.modes if m not in learned]
     if bad or not args.modes:
         raise usage_error(f"--modes: {' '.join(bad) or 'none given'}; learned modes are "
-                          f"{', '.join(LEARNED_MODES)}")
+                          f"{', '.join(learned)}")
     if not args.feeds_mm_min or any(not f > 0 for f in args.feeds_mm_min):
         raise usage_error('--feeds-mm-min: one or more feeds > 0')
     unknown = [c for c in args.curves if c not in PAPER_S_CURVES]
