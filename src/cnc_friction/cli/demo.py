@@ -56,6 +56,8 @@ class DriftStudyProcess:
         env['ROS_DOMAIN_ID'] = str(domain + 1 if domain < 101 else domain - 1)
         command = [sys.executable, '-m', 'cnc_friction.cli.main', 'drift',
                    '--machine', args.machine, '--out', self.out, '--quiet']
+        if getattr(args, 'machine_file', None):
+            command += ['--machine-file', os.path.abspath(args.machine_file)]
         for item in args.set:
             command += ['--set', item]
         self.log_path = os.path.join(self.out, 'progress.log')

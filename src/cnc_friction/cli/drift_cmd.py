@@ -4,7 +4,8 @@ from __future__ import annotations
 import os
 import time
 
-from .common import dumps, eprint, fmt, machine_config, table, usage_error, write_json
+from .common import (add_machine_file_argument, dumps, eprint, fmt, machine_config, table,
+                     usage_error, write_json)
 from .progress import StageProgress
 
 DRIFT_MODES = ('pulse', 'feedforward')
@@ -37,6 +38,7 @@ def add_arguments(sub) -> None:
                         '<out>/drift_tradeoff.json')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
+    add_machine_file_argument(p)
     p.add_argument('--out', default='out', metavar='DIR',
                    help='directory for drift_study.json (default: ./out)')
     p.add_argument('--json', action='store_true', help='print the result JSON to stdout')
@@ -172,7 +174,7 @@ def cmd_tradeoff(args, config) -> int:
 def cmd_drift(args) -> int:
     if args.false_alarm_reversals < 0:
         raise usage_error('--false-alarm-reversals must be >= 0')
-    config = machine_config(args.set)
+    config = machine_config(args.set, machine_file=args.machine_file)
     if args.tradeoff:
         return cmd_tradeoff(args, config)
     progress = StageProgress(args.quiet)
