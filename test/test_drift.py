@@ -68,7 +68,7 @@ def test_detection_verdict_counts_from_where_the_drift_reached_15_percent():
     # A ramp that reached 15 % after 60 reversals of each axis: 65 is in time, and so is a
     # detection before it got there.
     assert drift.detection_verdict(_row(0.7, {'x': 65, 'y': 66}, {'x': 60, 'y': 60}))
-    assert drift.detection_verdict(_row(0.7, {'x': 14, 'y': 13}, {'x': 60, 'y': 60}))
+    assert drift.detection_verdict(_row(0.7, {'x': 42, 'y': 41}, None))   # before 15 %
     assert drift.detection_verdict(_row(1.1, {'x': 30, 'y': 30})) is None   # below 15 %
 
 

@@ -172,7 +172,7 @@ def test_relearning_over_three_anchors_skips_the_fourth():
     assert searched_anchors(anchors, 3) == (0.002, 0.01, 0.12)
     assert searched_anchors(anchors, 2) == (0.002, 0.12)
     assert searched_anchors(anchors, 4) == anchors
-    settings = LearningSettings(relearning_anchors=3)
+    settings = LearningSettings(relearning='rescale', relearning_anchors=3)
     learned, _ = learn_offline(settings, ServoLoop(MachineConfig()), None, None, 'feedforward')
     loop = ServoLoop(MachineConfig())
     relearned, learner = learn_offline(settings, loop, learned, None, 'feedforward')

@@ -142,7 +142,7 @@ def cmd_tradeoff(args, config) -> int:
     from ..core.learning import LearningSettings
     from ..experiments.drift import relearning_tradeoff
     from ..experiments.machine import CoreMachine
-    from ..experiments.paper import relearning_settings
+    from ..core.learning.settings import relearning_for_mode
     progress = StageProgress(args.quiet)
     t0 = time.monotonic()
     out = {'machine': 'core', 'modes': {}}
@@ -155,7 +155,7 @@ def cmd_tradeoff(args, config) -> int:
                 say=lambda text: progress.update(0, 0, text,
                                                  elapsed_s=time.monotonic() - t0))
             out['modes'][mode]['default'] = {
-                k: getattr(relearning_settings(settings, mode), k)
+                k: getattr(relearning_for_mode(settings, mode), k)
                 for k in ('relearning', 'relearning_anchors', 'relearning_duration_first')}
     finally:
         progress.close()

@@ -96,6 +96,10 @@ class Mode:
     functions: tuple[Function, ...] = ()
     # The slave parameters (dotted names, units in them) that change what this mode does.
     parameters: tuple[str, ...] = ()
+    # How its functions are relearned after a friction change: LearningSettings fields and
+    # values (chosen from the relearning trade-off, docs/method-learning.md); (): the
+    # settings' own.
+    relearning: tuple[tuple[str, object], ...] = ()
 
     @property
     def learned(self) -> bool:
@@ -171,6 +175,9 @@ _PULSE_PARAMETERS = ('compensation.rise_time_s', 'compensation.max_amplitude_m_s
 _FEEDFORWARD_PARAMETERS = ('compensation.lookahead_periods', 'compensation.max_feedforward_A')
 _DESIGNED = ('observer.bandwidth_rad_s',)
 
+# Relearning by factors over three anchors (a_min, the one nearest the middle, a_max).
+_FACTORS_AMPLITUDE_FIRST = (('relearning', 'factors'), ('relearning_anchors', 3))
+
 MODES: tuple[Mode, ...] = (
     Mode('none', NONE, 'none (WTFC)', None, 'none', '#d62728', '-'),
     Mode('dob_paper', OBSERVER, "paper's disturbance observer (WDOB)",
@@ -193,12 +200,12 @@ MODES: tuple[Mode, ...] = (
          parameters=('compensation.max_position_amplitude_m',)),
     Mode('feedforward', CURRENT_FEEDFORWARD, 'friction current feed-forward (beyond the paper)',
          'friction current feed-forward', 'feed-fwd', '#17becf', '-', functions=_FEEDFORWARD,
-         parameters=_FEEDFORWARD_PARAMETERS),
+         parameters=_FEEDFORWARD_PARAMETERS, relearning=_FACTORS_AMPLITUDE_FIRST),
     Mode('feedforward_dob', CURRENT_FEEDFORWARD,
          'feed-forward with the observer, learned with it',
          'friction current feed-forward and disturbance observer', None, '#bcbd22', '--',
          observer=OBSERVER_DESIGNED, functions=_FEEDFORWARD,
-         parameters=_FEEDFORWARD_PARAMETERS + _DESIGNED),
+         parameters=_FEEDFORWARD_PARAMETERS + _DESIGNED, relearning=_FACTORS_AMPLITUDE_FIRST),
 )
 
 REFERENCES: tuple[Mode, ...] = (

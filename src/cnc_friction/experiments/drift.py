@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import math
 
 from .machine import indicators_for
-from .paper import monitor_reversal, Progress, RADIUS_M, relearning_settings
+from .paper import monitor_reversal, Progress, RADIUS_M
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -40,6 +40,8 @@ RELEARNING_TRIAL_FRACTION = 0.30    # with at most 30 % of the fresh learning's 
 # The false-alarm circles: (radius m, feed mm/min), the demo's cells and the off-grid ones.
 FALSE_ALARM_CELLS = ((0.025, 1000.0), (0.025, 2000.0), (0.025, 3000.0), (0.010, 1500.0),
                      (0.025, 4000.0), (0.025, 500.0), (0.040, 700.0))
+# Where relearning is judged against the fresh learning: the paper's circles (R = 25 mm).
+JUDGED_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 SUMMARY_KEYS = tuple(f'{a}_tracking_error_abs_peak_um' for a in 'xy') + ('J_x_um', 'J_y_um')
 
 
@@ -122,7 +124,8 @@ class _Monitored:
 
 def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, mode: str,
                drift: Drift, nominal: dict, tm, monitoring: MonitoringSettings | None = None,
-               fresh: bool = True, say: Callable[[str], None] = lambda text: None) -> dict:
+               fresh: bool = True, say: Callable[[str], None] = lambda text: None,
+               judged: 'JudgedCircles | None' = None) -> dict:
     """One drift on one mode: detection, relearning and (``fresh``) a fresh learning."""
     monitoring = monitoring or MonitoringSettings()
     monitor = OnlineMonitor(settings.required_J_m, monitoring)
@@ -148,8 +151,7 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
     detected = run.detected
     # Relearning and the fresh learning on the machine as it is now (a ramp held where it was
     # detected: both learn the same machine).
-    relearned, stats = machine.learn(relearning_settings(settings, mode), initial=learned,
-                                     mode=mode)
+    relearned, stats = machine.learn(settings, initial=learned, mode=mode)
     recovered = run_once(machine, run, learned_pulse_functions(relearned, mode))
     say(f'{mode}, {drift.name}: detected after '
         f"{'-' if detected is None else max(detected['x'], detected['y'])} reversals, "
@@ -164,10 +166,14 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
            'after_relearning': _summary(recovered),
            'relearning_trials': stats['trials'],
            'relearning_machine_time_s': stats['machine_time_s']}
+    if judged is not None:
+        out['after_relearning_cells'] = judged.peaks(machine, mode, relearned)
     if fresh:
         learned_fresh, stats_fresh = machine.learn(settings, mode=mode)
         out['fresh'] = _summary(run_once(machine, run,
                                          learned_pulse_functions(learned_fresh, mode)))
+        if judged is not None:
+            out['fresh_cells'] = judged.peaks(machine, mode, learned_fresh)
         out['fresh_trials'] = stats_fresh['trials']
         out['fresh_machine_time_s'] = stats_fresh['machine_time_s']
         out.update(recovery_verdict(out))
@@ -181,14 +187,44 @@ def run_once(machine, run: _Monitored, functions) -> dict:
     return indicators_for(rec, run.program, run.tm)
 
 
+class JudgedCircles:
+    """The paper's circles (R = 25 mm at four feeds), each over its own reconstructed Tm."""
+
+    def __init__(self, machine, feeds=JUDGED_FEEDS_MM_MIN):
+        self.programs = {f'F{f:g}': circle(RADIUS_M, mm_min_to_m_s(f)) for f in feeds}
+        self.tms = {}
+        for name, program in self.programs.items():
+            rec, _ = machine.run(program, 'none')
+            self.tms[name] = reconstructed_monitoring_times_s(rec)
+
+    def peaks(self, machine, mode: str, functions) -> dict:
+        """Cell name -> the peaks and J of ``functions`` (learned functions) there."""
+        out = {}
+        pulse_functions = learned_pulse_functions(functions, mode)
+        for name, program in self.programs.items():
+            rec, _ = machine.run(program, mode, pulse_functions)
+            out[name] = _summary(indicators_for(rec, program, self.tms[name]))
+        return out
+
+
 def recovery_verdict(row: dict) -> dict:
-    """Relearned peaks against the fresh learning's: the issue's 10 % or 0.3 um, 30 % trials."""
+    """
+    Relearned peaks against the fresh learning's: the issue's 10 % or 0.3 um, 30 % trials.
+
+    Over the paper's circles when the row has them (``*_cells``), else the monitored circle.
+    """
+    if 'fresh_cells' in row:
+        pairs = [(row['fresh_cells'][c], row['after_relearning_cells'][c])
+                 for c in row['fresh_cells']]
+    else:
+        pairs = [(row['fresh'], row['after_relearning'])]
     excess = []
-    for a in 'xy':
-        key = f'{a}_tracking_error_abs_peak_um'
-        fresh, relearned = row['fresh'][key], row['after_relearning'][key]
-        allowed = max(fresh * (1.0 + RECOVERY_FRACTION), fresh + RECOVERY_FLOOR_UM)
-        excess.append(relearned - allowed)
+    for fresh_row, relearned_row in pairs:
+        for a in 'xy':
+            key = f'{a}_tracking_error_abs_peak_um'
+            fresh, relearned = fresh_row[key], relearned_row[key]
+            allowed = max(fresh * (1.0 + RECOVERY_FRACTION), fresh + RECOVERY_FLOOR_UM)
+            excess.append(relearned - allowed)
     fraction = row['relearning_trials'] / row['fresh_trials'] if row['fresh_trials'] else math.nan
     return {'recovery_excess_um': max(excess), 'recovered': max(excess) <= 0.0,
             'relearning_trial_fraction': fraction,
@@ -202,9 +238,11 @@ def detection_verdict(row: dict) -> bool | None:
     d = row['detected_after_reversals']
     if d is None:
         return False
-    # Counted from where the drift reached 15 % (a step: at once; a ramp: later), and a
-    # detection before that is in time too.
-    start = row['reversals_before_15_percent'] or {'x': 0, 'y': 0}
+    # Counted from where the drift reached 15 % (a step: at once; a ramp: later); a ramp
+    # detected before it got there (no such count) is in time too.
+    start = row['reversals_before_15_percent']
+    if start is None:
+        return True
     return min(d[a] - start[a] for a in 'xy') <= DETECTION_LIMIT_REVERSALS
 
 
@@ -270,11 +308,12 @@ def run_drift_study(machine, settings: LearningSettings, learned: dict, config,
     machine.set_plant_parameters(nominal)
     rec, _ = machine.run(program, 'none')
     tm = reconstructed_monitoring_times_s(rec)
+    judged = JudgedCircles(machine)
     rows = []
     for mode in modes:
         for drift in drifts:
             rows.append(drift_case(machine, settings, learned[mode], mode, drift, nominal, tm,
-                                   monitoring, fresh, prog.say))
+                                   monitoring, fresh, prog.say, judged))
             prog.step(f'{mode}, {drift.name} done')
     alarms = []
     for mode in modes:
@@ -375,24 +414,16 @@ def relearning_tradeoff(make_machine: Callable, settings: LearningSettings,
     Trials against recovery: each relearning variant after each friction step, on fresh machines.
 
     ``make_machine()`` gives a machine at the nominal friction (the core runner: this is many
-    learnings). Judged on the monitored circle against a fresh learning on the same drifted
+    learnings). Judged on the paper's circles against a fresh learning on the same drifted
     machine, as the drift study judges.
     """
-    program = circle(RADIUS_M, mm_min_to_m_s(MONITORED_FEED_MM_MIN))
-    machine = make_machine()
-    rec, _ = machine.run(program, 'none')
-    tm = reconstructed_monitoring_times_s(rec)
-
-    def peaks(m, functions):
-        rec, _ = m.run(program, mode, learned_pulse_functions(functions, mode))
-        return _summary(indicators_for(rec, program, tm))
-
+    judged = JudgedCircles(make_machine())
     fresh = {}
     for s in scales:
         m = make_machine()
         m.set_friction_scale(s)
         f, stats = m.learn(settings, mode=mode)
-        fresh[s] = {'peaks': peaks(m, f), 'trials': stats['trials']}
+        fresh[s] = {'peaks': judged.peaks(m, mode, f), 'trials': stats['trials']}
         say(f'{mode}: fresh learning at x{s:g}, {stats["trials"]} trials')
     rows = []
     for name, changes in variants:
@@ -403,12 +434,13 @@ def relearning_tradeoff(make_machine: Callable, settings: LearningSettings,
             f, stats = m.learn(dataclasses.replace(settings, **changes), initial=learned,
                                mode=mode)
             row = {'scale': s, 'relearning_trials': stats['trials'],
-                   'fresh_trials': fresh[s]['trials'], 'after_relearning': peaks(m, f),
-                   'fresh': fresh[s]['peaks']}
+                   'fresh_trials': fresh[s]['trials'],
+                   'after_relearning_cells': judged.peaks(m, mode, f),
+                   'fresh_cells': fresh[s]['peaks']}
             row.update(recovery_verdict(row))
-            row['peak_ratio'] = sum(
-                row['after_relearning'][k] / row['fresh'][k]
-                for k in SUMMARY_KEYS[:2]) / 2.0
+            ratios = [row['after_relearning_cells'][c][k] / row['fresh_cells'][c][k]
+                      for c in row['fresh_cells'] for k in SUMMARY_KEYS[:2]]
+            row['peak_ratio'] = sum(ratios) / len(ratios)
             cases.append(row)
         say(f'{mode}: {name} done')
         rows.append({'variant': name, 'settings': changes, 'cases': cases,

@@ -17,7 +17,6 @@ import time
 
 from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for, machine_changes
-from ..core import modes as mode_table
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -234,22 +233,6 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     return results, records
 
 
-def relearning_settings(settings: LearningSettings, mode: str) -> LearningSettings:
-    """
-    Return the settings a mode's functions are relearned with after a friction change.
-
-    The feed-forward relearns by factors over three anchors: its first learning takes more
-    trials per anchor than the 30 % of it a relearning may, and rescaling its build-up
-    distance by the duration search left it 1.5x worse than a fresh learning on average
-    across friction x0.5..x2 where factors leave it 1.15-1.2x (the drift study's trade-off,
-    docs/method-learning.md). The pulses keep the settings' own (rescale over four anchors,
-    1.16x; factors over three, 1.21x).
-    """
-    if mode_table.mode(mode).feedforward:
-        return dataclasses.replace(settings, relearning='factors', relearning_anchors=3)
-    return settings
-
-
 def monitor_reversal(monitor: OnlineMonitor, axis: str, row: dict) -> bool:
     """Feed one per-reversal indicator row (um) to the monitor; return learning_necessary."""
     return monitor.update(axis, row['direction'], row['reverse_acceleration_m_s2'],
@@ -309,8 +292,8 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
         trace[necessary_at]['event'] = 'learning necessary'
     prog.step(f'{mode}, friction x{friction_step}: learning necessary after {detected} '
               'reversals')
-    relearned, stats = machine.learn(relearning_settings(settings, mode), initial=learned,
-                                     mode=mode)
+    # Relearned as the mode table chooses (learning.relearning 'by_mode').
+    relearned, stats = machine.learn(settings, initial=learned, mode=mode)
     prog.step(f"relearned in {stats['trials']} trials")
     monitor.reset()
     relearned_index = len(trace)

@@ -23,6 +23,7 @@ from ..core.learning import channel_key, default_channels, Learner, LearningSett
 from ..core.learning.checkpoint import checkpoint_path, LearningCheckpoint
 from ..core.learning.session import (Configure, Finish, LearningSession, MotionOutcome,
                                      ReadFrictionState, ResetFault, RunMotion, Save)
+from ..core.learning.settings import relearning_for_mode
 from ..core.persistence import save_learned
 from ..core.plant import WorktableParams
 from ..core.record import AXES
@@ -166,6 +167,8 @@ class LearningRuns:
         kept = self._kept
         initial = (kept.learned if warm and kept is not None and kept.mode == mode
                    and settings.learner == 'efficient' else None)
+        if initial is not None:   # learning.relearning 'by_mode': the mode table's choice
+            settings = relearning_for_mode(settings, mode)
         try:
             learner = Learner(settings, default_channels(settings.per_direction), initial)
         except ValueError as exc:

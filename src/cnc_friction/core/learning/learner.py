@@ -96,7 +96,8 @@ class Learner:
         self._failure: str | None = None
         if settings.learner == 'paper':
             procedure = paper_procedure
-        elif initial is not None and settings.relearning == 'rescale':
+        elif initial is not None and settings.relearning in ('rescale', 'by_mode'):
+            # 'by_mode' unresolved (no mode known here): the plain rescale.
             procedure = rescale_procedure
         elif initial is not None and settings.relearning == 'factors':
             procedure = factors_procedure

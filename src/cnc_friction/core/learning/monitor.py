@@ -48,11 +48,11 @@ class MonitoringSettings:
         0.25, 'relative rise of the peak tracking error over its reference that counts as a '
         'degradation', 0.01, 10.0)
     J_floor_m: float = param(
-        0.1e-6, 'rise of J that never counts as a degradation, whatever the margin: what '
-        "the measurement's resolution moves it by", 0.0, 1e-4)
+        0.3e-6, 'rise of J that never counts as a degradation, whatever the margin: what '
+        "the encoder's luck moves it by on the calibrated drive", 0.0, 1e-4)
     peak_floor_m: float = param(
-        0.5e-6, 'rise of the peak tracking error that never counts as a degradation: half '
-        'a count of the 1 um motor encoder of the calibrated drive', 0.0, 1e-4)
+        1.0e-6, 'rise of the peak tracking error that never counts as a degradation: one '
+        'count of the 1 um motor encoder of the calibrated drive', 0.0, 1e-4)
     band_ratio: float = param(
         1.25, 'reverse accelerations within this factor of a reference share it', 1.01, 10.0)
 

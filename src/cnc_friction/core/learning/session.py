@@ -27,7 +27,7 @@ from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 
 from .learner import Learner
-from .settings import LearningSettings
+from .settings import LearningSettings, relearning_for_mode
 from .trials import evaluate_trial, trial_functions, trial_program
 from .types import default_channels, LearnedFunctions, LearningError, Trial, TrialResult
 from ..compensation import PulseFunctions
@@ -322,6 +322,8 @@ def learn_offline(settings: LearningSettings, loop, initial: LearnedFunctions | 
     an invalid result (a fault; the next trial then starts from rest, as the session has
     it). history: a list to which each (trial, result) told is appended.
     """
+    if initial is not None:
+        settings = relearning_for_mode(settings, mode)
     learner = Learner(settings, channels=default_channels(settings.per_direction),
                       initial=initial)
 

@@ -7,11 +7,13 @@ worktable (SI units) and the reconstruction in docs/method-learning.md.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+import dataclasses
 from dataclasses import dataclass
 import math
 
 import numpy as np
 
+from .. import modes
 from ..params import check_value, param, specs
 
 LEARNERS = ('paper', 'efficient')
@@ -65,10 +67,12 @@ class LearningSettings:
                          'searches with the same outputs and far fewer trials',
                          choices=LEARNERS)
     relearning: str = param(
-        'rescale', "efficient learner with current functions: 'rescale' searches duration "
-        "and amplitude at the four anchors and rescales the functions; 'full' relearns every "
-        "point warm-started; 'factors' searches an amplitude and a duration factor at the "
-        'anchors and scales the functions by them', choices=('rescale', 'factors', 'full'))
+        'by_mode', "efficient learner with current functions: 'by_mode' as the mode table "
+        "says for the learned mode (its choice from the relearning trade-off; 'rescale' where "
+        "it says nothing); 'rescale' searches duration and amplitude at the anchors and "
+        "rescales the functions; 'factors' searches an amplitude and a duration factor at the "
+        "anchors and scales the functions by them; 'full' relearns every point warm-started",
+        choices=('by_mode', 'rescale', 'factors', 'full'))
     relearning_duration_first: bool = param(
         False, "relearning 'factors': search the duration factor before the amplitude factor")
     relearning_anchors: int = param(
@@ -266,3 +270,17 @@ def trial_count_estimate(settings: LearningSettings,
     coarse = settings.coarse_accelerations_m_s2().size * (settings.coarse_iterations + 1)
     fine = settings.expanded_accelerations_m_s2().size * (settings.fine_iterations + 1)
     return int(interval + duration + coarse + fine)
+
+
+def relearning_for_mode(settings: LearningSettings, mode: str) -> LearningSettings:
+    """
+    Return ``settings`` with relearning 'by_mode' made the mode table's choice for ``mode``.
+
+    The mode table (core/modes.py, ``Mode.relearning``) holds what the relearning trade-off
+    chose for each mode; a mode without a choice, or one the table does not know, relearns by
+    'rescale'. Other relearning settings are the user's own and pass unchanged.
+    """
+    if settings.relearning != 'by_mode':
+        return settings
+    choice = dict(modes.mode(mode).relearning) if modes.is_valid(mode) else {}
+    return dataclasses.replace(settings, **{'relearning': 'rescale', **choice})
