@@ -41,7 +41,7 @@
     learning.duration_search_factor: 1.5  # pulse duration learning sweeps Td up to this factor times the measured transition time
     learning.warm_start_bracket_steps: 2  # relearning: initial half-width, in increments, of the sweeps around the current functions' values (widened while the optimum sits on the edge)
     learning.learner: "efficient"  # paper: the paper's grid sweeps; efficient: bracketed searches with the same outputs and far fewer trials
-    learning.relearning: "rescale"  # efficient learner with current functions: 'rescale' searches duration and amplitude at the four anchors and rescales the functions; 'full' relearns every point warm-started; 'factors' searches an amplitude and a duration factor at the anchors and scales the functions by them
+    learning.relearning: "by_mode"  # efficient learner with current functions: 'by_mode' as the mode table says for the learned mode (its choice from the relearning trade-off; 'rescale' where it says nothing); 'rescale' searches duration and amplitude at the anchors and rescales the functions; 'factors' searches an amplitude and a duration factor at the anchors and scales the functions by them; 'full' relearns every point warm-started
     learning.relearning_duration_first: false  # relearning 'factors': search the duration factor before the amplitude factor
     learning.relearning_anchors: 4  # relearning 'rescale': anchors searched; 3 = a_min, the one nearest their geometric middle, a_max; 2 = the ends; the others move with them
     learning.per_direction: false  # learn separate functions for each new direction of motion after the reversal
@@ -57,8 +57,8 @@
     monitoring.reference_reversals: 3  # compensated reversals per axis, direction and reverse acceleration band after the functions were put in use whose median is what they reached there
     monitoring.J_margin: 0.15  # relative rise of J over its reference that counts as a degradation
     monitoring.peak_margin: 0.25  # relative rise of the peak tracking error over its reference that counts as a degradation
-    monitoring.J_floor_m: 1.0e-07  # rise of J that never counts as a degradation, whatever the margin: what the measurement's resolution moves it by
-    monitoring.peak_floor_m: 5.0e-07  # rise of the peak tracking error that never counts as a degradation: half a count of the 1 um motor encoder of the calibrated drive
+    monitoring.J_floor_m: 3.0e-07  # rise of J that never counts as a degradation, whatever the margin: what the encoder's luck moves it by on the calibrated drive
+    monitoring.peak_floor_m: 1.0e-06  # rise of the peak tracking error that never counts as a degradation: one count of the 1 um motor encoder of the calibrated drive
     monitoring.band_ratio: 1.25  # reverse accelerations within this factor of a reference share it
     learning.enable_on_start: false  # switch compensation on with the kept functions at start-up (otherwise they are only loaded into the slave)
     functions_file: ""  # learned functions file; empty = $CNC_FRICTION_HOME (default ~/.cnc_friction)/<namespace or default>/learned_<mode>.json
