@@ -534,8 +534,9 @@ def test_inconsistent_settings_are_refused_with_reasons(changes, words):
 
 
 # -- (8) online monitor ---------------------------------------------------------------------
-# Hand-made reversal sequences (um): references 1.0 um J and 2.0 um peak; default settings
-# (window 5, majority 3, references over 3 reversals, margins 15 % + 0.1 um and 25 % + 0.5 um).
+# Hand-made reversal sequences (um): references 1.0 um J and 2.0 um peak; the default window
+# (5, majority 3) and references (3 reversals), margins 15 % + 0.1 um and 25 % + 0.5 um.
+MON_FLOORS = {'J_floor_m': 0.1e-6, 'peak_floor_m': 0.5e-6}
 A_MON = 0.011     # m/s^2, the R = 25 mm circle at 1000 mm/min
 
 
@@ -544,7 +545,8 @@ def _fed(monitor, axis, direction, J_um, peak_um, a=A_MON):
 
 
 def _referenced(required_J_um=2.0, **settings):
-    monitor = OnlineMonitor(required_J_um * 1e-6, MonitoringSettings(**settings))
+    monitor = OnlineMonitor(required_J_um * 1e-6, MonitoringSettings(**{**MON_FLOORS,
+                                                                        **settings}))
     for _ in range(3):
         for axis in 'xy':
             for direction in (+1, -1):
@@ -614,7 +616,7 @@ def test_online_monitor_references_are_per_reverse_acceleration_band():
 
 
 def test_online_monitor_J_r_counts_only_where_the_learned_functions_met_it():
-    monitor = OnlineMonitor(1.5e-6, MonitoringSettings(J_margin=1.0))   # no degradation
+    monitor = OnlineMonitor(1.5e-6, MonitoringSettings(J_margin=1.0, **MON_FLOORS))
     for _ in range(3):                   # references: J 2.0 um > J_r where the learning left it
         assert not _fed(monitor, 'x', +1, 2.0, 2.0)
         assert not _fed(monitor, 'x', -1, 1.0, 2.0)
