@@ -26,7 +26,8 @@ from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from cnc_friction.testing import (base_program, corrupt_trajectory, MotionTap,  # noqa: E402
                                   plant_state, PROGRAM_CORRUPTIONS, records_equal, STROKE_M)
-from hypothesis import assume, given, HealthCheck, settings  # noqa: E402
+from generated_cases import examples  # noqa: E402
+from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 import pytest  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
@@ -37,22 +38,22 @@ from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 SLAVE, PLANT, SUPERVISOR = 'slave_controller', 'worktable_plant', 'learning_supervisor'
-CASES = settings(max_examples=30, deadline=None, derandomize=True, database=None,
-                 suppress_health_check=[HealthCheck.too_slow])
+# The ci profile's settings (test/generated_cases.py), 30 examples there.
+CASES = settings(max_examples=examples(30))
 BASE = base_program()
 CORE_BASE = run_motion(BASE, MachineConfig(), 'none')
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
 
 
 @pytest.fixture(scope='module')
-def machine(tmp_path_factory):
+def machine(tmp_path_factory, new_domain_id):
     """(graph, client, tap): the four nodes in this process, a client beside them."""
     # Learned-function files (the supervisor looks for them at start-up) stay in the test's
     # own directory.
     old_home = os.environ.get('CNC_FRICTION_HOME')
     os.environ['CNC_FRICTION_HOME'] = str(tmp_path_factory.mktemp('home'))
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=100 + os.getpid() % 50)
+    rclpy.init(context=ctx, domain_id=new_domain_id())
     try:
         with running_graph('/bad' + uuid.uuid4().hex[:8], ctx) as (graph, client):
             yield graph, client, MotionTap(client)
@@ -389,7 +390,7 @@ def _set(client, node, parameters, atomic):
     return [(r.successful, r.reason) for r in response.results]
 
 
-@settings(CASES, max_examples=40)
+@settings(CASES, max_examples=examples(40))
 @given(data=st.data())
 def test_bad_parameters_are_refused_and_nothing_changes(machine, parameter_table, data):
     graph, client, tap = machine

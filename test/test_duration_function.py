@@ -5,6 +5,7 @@ import json
 import math
 
 from cnc_friction.core.duration_function import DurationFunction
+from generated_cases import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -61,7 +62,7 @@ def test_scalar_and_array_paths_agree(duration_function):
     assert isinstance(duration_function(1), float)
 
 
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=examples(200))
 @given(points=st.lists(st.tuples(st.floats(min_value=0.0, max_value=1.0),
                                  st.floats(min_value=1e-4, max_value=0.1)),
                        min_size=2, max_size=8, unique_by=lambda p: p[0]),

@@ -36,8 +36,8 @@ def core_indicators_of(mode, functions=None):
 
 
 @pytest.fixture
-def processes(tmp_path):
-    domain = 60 + os.getpid() % 100
+def processes(tmp_path, domain_id):
+    domain = domain_id
     namespace = '/p' + uuid.uuid4().hex[:10]
     env = process_env(domain)
     procs = {}

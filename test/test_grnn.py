@@ -5,6 +5,7 @@ import json
 import math
 
 from cnc_friction.core.grnn import GRNN, SMOOTHING_BOUNDS, TWO_POINT_SMOOTHING
+from generated_cases import examples
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -146,7 +147,7 @@ query_st = st.one_of(st.floats(min_value=0.0, max_value=1e300, allow_nan=False),
                      st.sampled_from([0.0, -1.0, math.inf, 5e-324, 1e-300]))
 
 
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=examples(200))
 @given(points=st.lists(st.tuples(acceleration_st, amplitude_st), min_size=1, max_size=15),
        smoothing=st.one_of(st.none(), st.floats(min_value=1e-4, max_value=10.0)),
        queries=st.lists(query_st, min_size=1, max_size=10))
@@ -162,7 +163,7 @@ def test_output_lies_within_the_training_amplitudes(points, smoothing, queries):
     assert np.all((out >= lo) & (out <= hi))
 
 
-@settings(max_examples=100, deadline=None, derandomize=True)
+@settings(max_examples=examples(100))
 @given(points=st.lists(st.tuples(acceleration_st, amplitude_st), min_size=2, max_size=12,
                        unique_by=lambda p: p[0]),
        smoothing=st.floats(min_value=1e-3, max_value=2.0))

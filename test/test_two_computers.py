@@ -172,7 +172,7 @@ class Lines:
 
 
 @pytest.fixture
-def two_computers(tmp_path):
+def two_computers(tmp_path, domain_id):
     if shutil.which('ip') is None:
         pytest.skip('iproute2 (ip) is not installed')
     tag = f'{os.getpid() % 100000}{uuid.uuid4().hex[:3]}'
@@ -201,7 +201,7 @@ def two_computers(tmp_path):
         except subprocess.CalledProcessError as exc:
             pytest.skip(f"cannot join two network namespaces here: {' '.join(exc.cmd)}: "
                         f'{exc.stderr.strip()}')
-        env = dict(os.environ, ROS_DOMAIN_ID=str(30 + os.getpid() % 60),
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET', PYTHONUNBUFFERED='1',
                    CNC_FRICTION_HOME=str(tmp_path))
         env.pop('ROS_STATIC_PEERS', None)
