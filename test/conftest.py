@@ -67,6 +67,31 @@ def context(domain_id):
     rclpy.try_shutdown(context=ctx)
 
 
+# -- workers ------------------------------------------------------------------------------------
+# Fixtures that are cheap to build twice: no reason to keep their tests on one worker.
+_CHEAP_SHARED_FIXTURES = {'new_domain_id'}
+
+
+@pytest.hookimpl(tryfirst=True)    # before xdist reads the groups
+def pytest_collection_modifyitems(config, items):
+    """
+    Keep the tests of a module that share a module- or session-wide fixture on one worker.
+
+    Under ``--dist loadgroup`` (scripts/test) the other tests are spread one by one; these
+    go as one group, so their graph or learned functions are built once, not once per
+    worker.
+    """
+    for item in items:
+        info = getattr(item, '_fixtureinfo', None)
+        if info is None or item.get_closest_marker('xdist_group'):
+            continue
+        shared = any(d.scope in ('module', 'session') and d.baseid  # ours, not pytest's
+                     and name not in _CHEAP_SHARED_FIXTURES
+                     for name, defs in info.name2fixturedefs.items() for d in defs)
+        if shared:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 # -- the count of generated cases --------------------------------------------------------------
 EXAMPLES_KEY = 'hypothesis_examples'
 _examples_run = {'tests': 0, 'examples': 0}

@@ -14,7 +14,8 @@ LONG_FACTOR = 20
 
 def register_profiles() -> None:
     """Register ``ci`` and ``long`` and load ``ci`` (``--hypothesis-profile`` loads later)."""
-    common = dict(deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    common = {'deadline': None, 'database': None,
+              'suppress_health_check': [HealthCheck.too_slow]}
     settings.register_profile('ci', max_examples=CI_EXAMPLES, derandomize=True, **common)
     settings.register_profile('long', max_examples=CI_EXAMPLES * LONG_FACTOR,
                               derandomize=False, print_blob=True, **common)

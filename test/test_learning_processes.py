@@ -17,8 +17,8 @@ from cnc_friction.experiments.learning_faults import (  # noqa: E402
     learning_through_killed_processes)
 
 
-def test_learning_resumes_after_the_supervisor_the_plant_and_the_slave_are_killed(tmp_path,
-                                                                                 domain_id):
+def test_learning_resumes_after_the_supervisor_the_plant_and_the_slave_are_killed(
+        tmp_path, domain_id):
     o = learning_through_killed_processes(str(tmp_path), domain_id)
     t1, t2 = o['kept_at_supervisor_kill'], o['kept_at_plant_kill']
     assert t1 >= 12 and t2 >= t1 + 12, (t1, t2)

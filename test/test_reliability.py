@@ -52,6 +52,13 @@ from std_srvs.srv import Trigger  # noqa: E402
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
 LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
+# Wall-time margins, from stalls measured on this 2-core machine under a load of about 7
+# (the suite's two workers and other work): over 184,000 lock-step servo periods in one
+# process the longest gap between two steps was 57 ms (99.99 % under 33 ms), and a 1 kHz
+# sleep loop in a process of its own woke at most 33 ms late in 50,000 periods. A dead
+# plant is caught lock_step_feedback_timeout_s (0.5 s here) plus at most two 0.1 s checks
+# after it goes silent; 2 s leaves over 1.2 s, twenty times the longest stall, for stalls.
+LATE_DETECTION_S = 2.0
 
 
 def _namespace() -> str:
@@ -301,14 +308,27 @@ def impatient(context):
 
 def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
     """
-    A plant that dies in lock step is caught by wall time.
+    A plant that dies in lock step is caught by wall time; a stall of the machine is not.
 
     Lock step never goes stale (the plant waits for the slave), so the slave waits
-    lock_step_feedback_timeout_s, then amplifiers off, ABORTED.
+    lock_step_feedback_timeout_s, then amplifiers off, ABORTED. First the graph's executor
+    is blocked for twice that timeout, as a loaded machine can stall it (0.6 s once ended
+    this motion there): that is no dead plant, and the motion runs on.
     """
     graph, client, tap = impatient
     motion_id = tap.start(LONG_CIRCLE, 'plant-gone')
-    assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
+    assert tap.wait(lambda: graph.slave.servo.k > 500, 30.0)
+    stalled_at_k = []
+
+    def stall():
+        if not stalled_at_k:
+            stalled_at_k.append(graph.slave.servo.k)
+            time.sleep(2 * 0.5)
+
+    timer = graph.slave.create_timer(TS, stall)
+    assert tap.wait(lambda: stalled_at_k and graph.slave.servo.k > stalled_at_k[0] + 1000, 30.0)
+    assert tap.state(motion_id)['state'] == 'EXECUTING', tap.state(motion_id)
+    graph.slave.destroy_timer(timer)
     graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
     silent_at = time.monotonic()
     final = tap.wait_final(motion_id, 5.0)
@@ -318,7 +338,7 @@ def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
     powered = graph.slave.servo.amplifiers_enabled
     last_command = graph.slave._last_command
     assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
-    assert 0.5 <= took_s < 2.0, took_s
+    assert 0.5 <= took_s < LATE_DETECTION_S, took_s
     assert fault['code'] == 'stale_feedback'
     assert not powered and last_command == (0.0, 0.0)
     assert not ok and 'stale' in text, text    # still no feedback: the cause holds
@@ -346,7 +366,7 @@ def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
     _reset_fault(client)
     record, _ = client.run_motion(CIRCLE, mode='none')
     assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
-    assert final['samples_done'] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
+    assert final['samples_done'] == 0 and 0.5 <= took_s < LATE_DETECTION_S, (final, took_s)
     assert fault['code'] == 'stale_feedback' and not moved
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
@@ -541,7 +561,10 @@ def real_time_processes(tmp_path, domain_id):
     # UDP only: processes this test kills must not leave it shared-memory ports.
     env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=str(tmp_path))
     procs = {}
-    # Across processes a Python loop can miss tens of ms, on two loaded cores a few hundred:
+    # Across processes a Python loop can miss tens of ms (measured on this machine under a
+    # load of about 7: a 1 kHz loop woke at most 33 ms late in 50,000 periods, lock-step
+    # servo steps were at most 57 ms apart in 184,000), more on a busier one: the margins
+    # below are at least four times the longest stall seen:
     # the slave takes 250 periods of silence as stale (a stall before the kill must not
     # end the motion it kills into) and 10 mm of following error as a fault (the motion
     # after the restart must not trip on a stall; the plant's 10 ms watchdog lets the
@@ -614,8 +637,6 @@ def _into_the_feed(tap, motion_id, feedback, after_s=0.3) -> bool:
     return bool(feedback) and feedback[-1][0] >= state['start_stamp_ns'] + after_s * 1e9
 
 
-# Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     client, start, procs = real_time_processes
     tap = MotionTap(client)

@@ -243,8 +243,6 @@ def two_computers(tmp_path, domain_id):
         assert not any(ns in _ip('netns', 'list', check=False).stdout for ns in made)
 
 
-# Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_host_and_slave_computers_across_a_link(two_computers):
     node, script, link, procs = two_computers
     slave_ns, slave_if = link['slave']
@@ -252,15 +250,20 @@ def test_host_and_slave_computers_across_a_link(two_computers):
     # The slave computer: both machines' plant and servo loop.
     node('worktable_plant', '/ls', slave_ns)
     node('slave_controller', '/ls', slave_ns)
-    # Seven Python processes on two cores shared with other work miss up to ~100 ms of the
-    # 1 kHz loop at times, which trips the 1 mm following-error limit by itself (the
-    # safety layer doing its job). What is tested here is the cut, so the real-time slave
-    # gets slack: 0.5 s of silence is stale, 10 mm of following error is a fault. The
-    # plant keeps its 10 ms command watchdog: a current held through a stall drives the
-    # table far off (a 0.5 s hold gave 10 mm), no current lets it stop.
+    # Seven Python processes on two cores shared with other work miss tens of ms of the
+    # 1 kHz loop at times (measured under a load of about 7: a 1 kHz loop woke at most
+    # 33 ms late, lock-step servo steps were at most 57 ms apart), which trips the 1 mm
+    # following-error limit and the 50 ms current-saturation limit by themselves (the
+    # safety layer doing its job: after a stall the controller catches up at its current
+    # limit). What is tested here is the cut, so the real-time slave gets slack ten times
+    # the longest stall and more: 0.5 s of silence is stale, 10 mm of following error and
+    # 0.5 s at the current limit are faults. The plant keeps its 10 ms command watchdog: a
+    # current held through a stall drives the table far off (a 0.5 s hold gave 10 mm), no
+    # current lets it stop.
     node('worktable_plant', '/rt', slave_ns, clock_mode='real_time', publish_clock=False)
     node('slave_controller', '/rt', slave_ns, clock_mode='real_time',
-         **{'safety.feedback_stale_periods': 500, 'safety.following_error_limit_m': 0.01})
+         **{'safety.feedback_stale_periods': 500, 'safety.following_error_limit_m': 0.01,
+            'safety.current_saturation_limit_s': 0.5})
     # The host computer: learning supervisor and performance monitor of /ls.
     node('learning_supervisor', '/ls', host_ns)
     node('performance_monitor', '/ls', host_ns)

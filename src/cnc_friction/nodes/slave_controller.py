@@ -95,6 +95,9 @@ class SlaveController(SlaveFaults, Node):
         self.create_timer(CONNECTION_CHECK_PERIOD_S, self._on_connection_check)
         self._checked_stamp = -1       # the staleness check: the newest stamp it saw,
         self._unchanged_checks = 0     # and at how many checks in a row since
+        self._silence_key = None       # lock step: the silence the checks count (its start),
+        self._silent_checks = 0        # how many checks of ours it has lasted,
+        self._silence_checked_at = 0.0  # and when the last counted one ran
         self._lock_step = p['clock_mode'] == 'lock_step'
         if not self._lock_step:
             self.create_timer(self._ts, self._on_staleness_check)
@@ -120,10 +123,7 @@ class SlaveController(SlaveFaults, Node):
     def _on_connection_check(self) -> None:
         if (self._lock_step and self.running and self._sample is not None
                 and self.servo.amplifiers_enabled):
-            silent_s = time.monotonic() - self._silent_since()
-            if silent_s > self.params['lock_step_feedback_timeout_s']:
-                # Lock step never goes stale while the plant lives: it is gone.
-                self._feedback_lost(int(silent_s / self._ts))
+            self._on_lock_step_silence_check(CONNECTION_CHECK_PERIOD_S)
         if self.running and time.monotonic() - self._last_state_pub >= PROGRESS_PERIOD_S:
             # Progress even without samples (waiting for the start, a silent plant): a host
             # takes silence for a slave that is gone.

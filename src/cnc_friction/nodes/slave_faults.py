@@ -42,6 +42,36 @@ class SlaveFaults:
             return
         self._end_of_program()
 
+    def _on_lock_step_silence_check(self, check_period_s: float) -> None:
+        """
+        Lock step: end the motion once the plant has said nothing for the timeout; it is gone.
+
+        Lock step never goes stale while the plant lives (it waits for our command), and
+        the silence counts from the program's arrival at the earliest: an idle plant steps
+        only when asked, so its last sample may be seconds old when a motion starts. Wall
+        time alone would also count our own stalls (a busy machine, a long callback): the
+        check that runs first after one may come before the sample waiting in our queue.
+        Both ended healthy motions on a loaded machine ("no new feedback for 605 servo
+        periods"). So the silence must also have lasted through
+        lock_step_feedback_timeout_s worth of our own checks, ``check_period_s`` apart,
+        where checks that run in a burst after a stall count once: a stall adds one check
+        at most, never a fault by itself.
+        """
+        now = time.monotonic()
+        since = max(self._sample_wall, self._program_wall)
+        if since != self._silence_key:
+            self._silence_key, self._silent_checks, self._silence_checked_at = since, 0, now
+            return
+        if now - self._silence_checked_at < 0.5 * check_period_s:
+            return
+        self._silent_checks += 1
+        self._silence_checked_at = now
+        timeout_s = self.params['lock_step_feedback_timeout_s']
+        silent_s = now - since
+        if silent_s > timeout_s and self._silent_checks >= math.ceil(timeout_s / check_period_s
+                                                                     - 1e-9):
+            self._feedback_lost(int(silent_s / self._ts))
+
     def _on_staleness_check(self) -> None:
         """
         Real time: tell the servo how old the feedback is (the plant does not wait).
