@@ -70,20 +70,38 @@ def context(domain_id):
 # -- workers ------------------------------------------------------------------------------------
 # Fixtures that are cheap to build twice: no reason to keep their tests on one worker.
 _CHEAP_SHARED_FIXTURES = {'new_domain_id'}
+# The modules whose tests took longest (scripts/test --durations=30, two workers), slowest
+# first: they start first, so that no long test is left to run alone at the end. Only the
+# order changes; each module's tests stay together and in their order.
+SLOW_MODULES_FIRST = ('test_demo', 'test_noise_seeds', 'test_learning_processes',
+                      'test_graph_learning', 'test_flake8', 'test_bad_input', 'test_pep257',
+                      'test_learning_plant', 'test_report', 'test_feedforward',
+                      'test_packaging', 'test_reliability', 'test_cli', 'test_param_call',
+                      'test_calibration')
+
+
+def _module_rank(item) -> int:
+    name = item.module.__name__ if getattr(item, 'module', None) else ''
+    return SLOW_MODULES_FIRST.index(name) if name in SLOW_MODULES_FIRST else len(
+        SLOW_MODULES_FIRST)
 
 
 @pytest.hookimpl(tryfirst=True)    # before xdist reads the groups
 def pytest_collection_modifyitems(config, items):
     """
-    Keep the tests of a module that share a module- or session-wide fixture on one worker.
+    Put the slow modules first; keep the tests that share a module-wide fixture together.
 
-    Under ``--dist loadgroup`` (scripts/test) the other tests are spread one by one; these
-    go as one group, so their graph or learned functions are built once, not once per
-    worker.
+    Under ``--dist loadgroup`` (scripts/test) tests are spread one by one, except the tests
+    of a module that share a module- or session-wide fixture of ours: they go to one
+    worker as a group, so their graph or learned functions are built once, not once per
+    worker. A module whose shared fixture is cheap beside its tests says
+    ``SPREAD_OVER_WORKERS = True`` and is spread all the same.
     """
+    items.sort(key=_module_rank)      # stable: the order within a module stays
     for item in items:
         info = getattr(item, '_fixtureinfo', None)
-        if info is None or item.get_closest_marker('xdist_group'):
+        if (info is None or item.get_closest_marker('xdist_group')
+                or getattr(item.module, 'SPREAD_OVER_WORKERS', False)):
             continue
         shared = any(d.scope in ('module', 'session') and d.baseid  # ours, not pytest's
                      and name not in _CHEAP_SHARED_FIXTURES

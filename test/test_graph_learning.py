@@ -48,6 +48,11 @@ SMALL = LearningSettings(n1=1, n2=1, n3=1, coarse_iterations=4, fine_iterations=
                          learner='efficient')
 
 
+# Its module fixtures are core learnings of seconds, its tests a minute each: spread them over
+# the workers (test/conftest.py) rather than keep them on one.
+SPREAD_OVER_WORKERS = True
+
+
 @pytest.fixture(scope='module')
 def tiny_reference():
     """learn_offline on a fresh core ServoLoop: what the graph must reproduce."""

@@ -52,6 +52,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
 LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
+KILL_CIRCLE = trajectory.circle(0.01, trajectory.mm_min_to_m_s(500.0))       # 7.5 s
 # Wall-time margins, from stalls measured on this 2-core machine under a load of about 7
 # (the suite's two workers and other work): over 184,000 lock-step servo periods in one
 # process the longest gap between two steps was 57 ms (99.99 % under 33 ms), and a 1 kHz
@@ -655,8 +656,12 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # Seeing both nodes is not the slave hearing the plant: wait for its first sample.
     assert client.spin_until(lambda: _slave_hears_plant(client), 60.0), client.state()
 
+    # The kills go into a 7.5 s motion, which they end: this client's view of it lags, by
+    # over 1.8 s under a load of 2 beside the suite (the 2.2 s circle had ended before a
+    # kill that this client judged to come 0.3 s into the feed). At 500 mm/min a stall of
+    # the slave must last 1.2 s to put the table 10 mm behind (at 1000 mm/min 0.6 s did).
     # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
-    motion_id = tap.start(CIRCLE, 'plant-killed')
+    motion_id = tap.start(KILL_CIRCLE, 'plant-killed')
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
         tap.state(motion_id)
     killed_at = time.monotonic()
@@ -687,7 +692,7 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # The plant's reset interlock reads the slave's state on a subscription of its own,
     # which may lag ours under load: ask until it has seen the last motion end.
     assert client.spin_until(lambda: _plant_resets(client), 30.0), 'the plant refused resets'
-    motion_id = tap.start(CIRCLE, 'slave-killed')
+    motion_id = tap.start(KILL_CIRCLE, 'slave-killed')
     since, commands_since = len(feedback), len(commands)   # the new plant's stamps only
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
         tap.state(motion_id)
