@@ -657,9 +657,10 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     assert client.spin_until(lambda: _slave_hears_plant(client), 60.0), client.state()
 
     # The kills go into a 7.5 s motion, which they end: this client's view of it lags, by
-    # over 1.8 s under a load of 2 beside the suite (the 2.2 s circle had ended before a
-    # kill that this client judged to come 0.3 s into the feed). At 500 mm/min a stall of
-    # the slave must last 1.2 s to put the table 10 mm behind (at 1000 mm/min 0.6 s did).
+    # over 1.8 s on this machine under a load of about 12 (the 2.2 s circle had ended
+    # before a kill that this client judged to come 0.3 s into the feed). At 500 mm/min a
+    # stall of the slave must last 1.2 s to put the table 10 mm behind (at 1000 mm/min one
+    # of 0.6 s did, under that load).
     # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
     motion_id = tap.start(KILL_CIRCLE, 'plant-killed')
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
