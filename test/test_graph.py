@@ -349,7 +349,12 @@ def test_emergency_stop_aborts_and_the_fault_resets(machine):
 
 
 def test_real_time_stale_feedback_is_a_fault(context):
-    with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph, client):
+    # 200 periods of silence are stale, not the default 5: beside two busy processes a
+    # 1 kHz loop here woke up to 91 ms late, which ended the motion before the plant went
+    # quiet, and then its reset was rightly taken (fresh feedback had come since).
+    late = {'slave_controller': {'safety.feedback_stale_periods': 200}}
+    with running_graph(namespace(), context, 15.0, clock_mode='real_time',
+                       parameter_overrides_by_node=late) as (graph, client):
         program = trajectory.sinusoid(0.05, half_period_s=0.5, axes=('x',), dwell_s=0.05)
         pub = client.node.create_publisher(JointTrajectory, 'slave_controller/joint_trajectory',
                                            PROGRAM_QOS)

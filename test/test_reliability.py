@@ -53,6 +53,7 @@ TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
 LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
 KILL_CIRCLE = trajectory.circle(0.01, trajectory.mm_min_to_m_s(500.0))       # 7.5 s
+SLOW_CIRCLE = trajectory.circle(0.002, trajectory.mm_min_to_m_s(250.0))      # 3 s
 # Wall-time margins, from stalls measured on this 2-core machine under a load of about 7
 # (the suite's two workers and other work): over 184,000 lock-step servo periods in one
 # process the longest gap between two steps was 57 ms (99.99 % under 33 ms), and a 1 kHz
@@ -564,16 +565,17 @@ def real_time_processes(tmp_path, domain_id):
     procs = {}
     # Across processes a Python loop can miss tens of ms (measured on this machine under a
     # load of about 7: a 1 kHz loop woke at most 33 ms late in 50,000 periods, lock-step
-    # servo steps were at most 57 ms apart in 184,000), more on a busier one: the margins
-    # below are at least four times the longest stall seen:
-    # the slave takes 250 periods of silence as stale (a stall before the kill must not
+    # servo steps were at most 57 ms apart in 184,000; beside two busy processes a 1 kHz
+    # loop woke up to 91 ms late), more on a busier one: the margins below are at least
+    # five times the longest stall seen:
+    # the slave takes 500 periods of silence as stale (a stall before the kill must not
     # end the motion it kills into) and 10 mm of following error as a fault (the motion
     # after the restart must not trip on a stall; the plant's 10 ms watchdog lets the
     # table stop meanwhile).
     # A stall also holds a current at its limit for longer than 50 ms: 0.5 s before that
     # faults (the motion after the restart must run clean; the kills are what is tested).
     params = {PLANT: {'clock_mode': 'real_time'},
-              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 250,
+              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 500,
                       'safety.following_error_limit_m': 0.01,
                       'safety.current_saturation_limit_s': 0.5}}
 
@@ -683,10 +685,11 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # service_is_ready() is no proof: a request may go to it alone and be lost. Retry
     # until the new plant answers.
     assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
-    motion_id = tap.start(CIRCLE, 'after-restart')   # no monitor here: the tap's record
+    # Slow, so that a stall must last 2.4 s to put the table 10 mm behind.
+    motion_id = tap.start(SLOW_CIRCLE, 'after-restart')   # no monitor here: the tap's record
     final = tap.wait_final(motion_id, 60.0)
     assert final['state'] == 'SUCCEEDED', final
-    assert len(tap.wait_record(motion_id)) == len(CIRCLE)
+    assert len(tap.wait_record(motion_id)) == len(SLOW_CIRCLE)
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).

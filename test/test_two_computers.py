@@ -37,7 +37,9 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = str(REPO / '.venv' / 'bin' / 'python')
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
-RT_PROGRAM = {'radius_m': 0.005, 'feed_mm_min': 500.0}      # about 4 s of real time
+# About 7.5 s of real time; slow, so that a stall of the slave must last 2.4 s to put the
+# table 10 mm behind (at 500 mm/min a stall beside two busy processes did, in 1.2 s).
+RT_PROGRAM = {'radius_m': 0.005, 'feed_mm_min': 250.0}
 SLAVE_ADDR, HOST_ADDR = '169.254.77.1', '169.254.77.2'
 
 # The host's client: JSON lines out, commands ("cut", "restored") in.
