@@ -52,6 +52,15 @@ from std_srvs.srv import Trigger  # noqa: E402
 TS = 1e-3
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))          # 2153 samples
 LONG_CIRCLE = trajectory.circle(0.025, trajectory.mm_min_to_m_s(1000.0))     # 9693 samples
+KILL_CIRCLE = trajectory.circle(0.01, trajectory.mm_min_to_m_s(500.0))       # 7.5 s
+SLOW_CIRCLE = trajectory.circle(0.002, trajectory.mm_min_to_m_s(250.0))      # 3 s
+# Wall-time margins, from stalls measured on this 2-core machine under a load of about 7
+# (the suite's two workers and other work): over 184,000 lock-step servo periods in one
+# process the longest gap between two steps was 57 ms (99.99 % under 33 ms), and a 1 kHz
+# sleep loop in a process of its own woke at most 33 ms late in 50,000 periods. A dead
+# plant is caught lock_step_feedback_timeout_s (0.5 s here) plus at most two 0.1 s checks
+# after it goes silent; 2 s leaves over 1.2 s, twenty times the longest stall, for stalls.
+LATE_DETECTION_S = 2.0
 
 
 def _namespace() -> str:
@@ -301,14 +310,27 @@ def impatient(context):
 
 def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
     """
-    A plant that dies in lock step is caught by wall time.
+    A plant that dies in lock step is caught by wall time; a stall of the machine is not.
 
     Lock step never goes stale (the plant waits for the slave), so the slave waits
-    lock_step_feedback_timeout_s, then amplifiers off, ABORTED.
+    lock_step_feedback_timeout_s, then amplifiers off, ABORTED. First the graph's executor
+    is blocked for twice that timeout, as a loaded machine can stall it (0.6 s once ended
+    this motion there): that is no dead plant, and the motion runs on.
     """
     graph, client, tap = impatient
     motion_id = tap.start(LONG_CIRCLE, 'plant-gone')
-    assert tap.wait(lambda: graph.slave.servo.k > 2000, 30.0)
+    assert tap.wait(lambda: graph.slave.servo.k > 500, 30.0)
+    stalled_at_k = []
+
+    def stall():
+        if not stalled_at_k:
+            stalled_at_k.append(graph.slave.servo.k)
+            time.sleep(2 * 0.5)
+
+    timer = graph.slave.create_timer(TS, stall)
+    assert tap.wait(lambda: stalled_at_k and graph.slave.servo.k > stalled_at_k[0] + 1000, 30.0)
+    assert tap.state(motion_id)['state'] == 'EXECUTING', tap.state(motion_id)
+    graph.slave.destroy_timer(timer)
     graph.plant._step = lambda ix, iy: None     # the plant takes commands, says nothing
     silent_at = time.monotonic()
     final = tap.wait_final(motion_id, 5.0)
@@ -318,7 +340,7 @@ def test_a_lock_step_plant_that_stops_answering_ends_the_motion(impatient):
     powered = graph.slave.servo.amplifiers_enabled
     last_command = graph.slave._last_command
     assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
-    assert 0.5 <= took_s < 2.0, took_s
+    assert 0.5 <= took_s < LATE_DETECTION_S, took_s
     assert fault['code'] == 'stale_feedback'
     assert not powered and last_command == (0.0, 0.0)
     assert not ok and 'stale' in text, text    # still no feedback: the cause holds
@@ -346,7 +368,7 @@ def test_a_program_waiting_for_a_start_sample_that_never_comes_ends(impatient):
     _reset_fault(client)
     record, _ = client.run_motion(CIRCLE, mode='none')
     assert final['state'] == 'ABORTED' and 'stale_feedback' in final['reason'], final
-    assert final['samples_done'] == 0 and 0.5 <= took_s < 2.0, (final, took_s)
+    assert final['samples_done'] == 0 and 0.5 <= took_s < LATE_DETECTION_S, (final, took_s)
     assert fault['code'] == 'stale_feedback' and not moved
     same, why = records_equal(record, run_motion(CIRCLE, MachineConfig()))
     assert same, why
@@ -541,15 +563,19 @@ def real_time_processes(tmp_path, domain_id):
     # UDP only: processes this test kills must not leave it shared-memory ports.
     env = process_env(domain, udp_only=True, CNC_FRICTION_HOME=str(tmp_path))
     procs = {}
-    # Across processes a Python loop can miss tens of ms, on two loaded cores a few hundred:
-    # the slave takes 250 periods of silence as stale (a stall before the kill must not
+    # Across processes a Python loop can miss tens of ms (measured on this machine under a
+    # load of about 7: a 1 kHz loop woke at most 33 ms late in 50,000 periods, lock-step
+    # servo steps were at most 57 ms apart in 184,000; beside two busy processes a 1 kHz
+    # loop woke up to 91 ms late), more on a busier one: the margins below are at least
+    # five times the longest stall seen:
+    # the slave takes 500 periods of silence as stale (a stall before the kill must not
     # end the motion it kills into) and 10 mm of following error as a fault (the motion
     # after the restart must not trip on a stall; the plant's 10 ms watchdog lets the
     # table stop meanwhile).
     # A stall also holds a current at its limit for longer than 50 ms: 0.5 s before that
     # faults (the motion after the restart must run clean; the kills are what is tested).
     params = {PLANT: {'clock_mode': 'real_time'},
-              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 250,
+              SLAVE: {'clock_mode': 'real_time', 'safety.feedback_stale_periods': 500,
                       'safety.following_error_limit_m': 0.01,
                       'safety.current_saturation_limit_s': 0.5}}
 
@@ -614,8 +640,6 @@ def _into_the_feed(tap, motion_id, feedback, after_s=0.3) -> bool:
     return bool(feedback) and feedback[-1][0] >= state['start_stamp_ns'] + after_s * 1e9
 
 
-# Separate processes on a shared 2-core machine: one rerun absorbs a scheduling stall.
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     client, start, procs = real_time_processes
     tap = MotionTap(client)
@@ -634,8 +658,13 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # Seeing both nodes is not the slave hearing the plant: wait for its first sample.
     assert client.spin_until(lambda: _slave_hears_plant(client), 60.0), client.state()
 
+    # The kills go into a 7.5 s motion, which they end: this client's view of it lags, by
+    # over 1.8 s on this machine under a load of about 12 (the 2.2 s circle had ended
+    # before a kill that this client judged to come 0.3 s into the feed). At 500 mm/min a
+    # stall of the slave must last 1.2 s to put the table 10 mm behind (at 1000 mm/min one
+    # of 0.6 s did, under that load).
     # 1. The plant dies: the slave reports stale feedback and sends zero current at once.
-    motion_id = tap.start(CIRCLE, 'plant-killed')
+    motion_id = tap.start(KILL_CIRCLE, 'plant-killed')
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
         tap.state(motion_id)
     killed_at = time.monotonic()
@@ -656,17 +685,18 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # service_is_ready() is no proof: a request may go to it alone and be lost. Retry
     # until the new plant answers.
     assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
-    motion_id = tap.start(CIRCLE, 'after-restart')   # no monitor here: the tap's record
+    # Slow, so that a stall must last 2.4 s to put the table 10 mm behind.
+    motion_id = tap.start(SLOW_CIRCLE, 'after-restart')   # no monitor here: the tap's record
     final = tap.wait_final(motion_id, 60.0)
     assert final['state'] == 'SUCCEEDED', final
-    assert len(tap.wait_record(motion_id)) == len(CIRCLE)
+    assert len(tap.wait_record(motion_id)) == len(SLOW_CIRCLE)
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table
     # comes to rest (with the last current held it would run on).
     # The plant's reset interlock reads the slave's state on a subscription of its own,
     # which may lag ours under load: ask until it has seen the last motion end.
     assert client.spin_until(lambda: _plant_resets(client), 30.0), 'the plant refused resets'
-    motion_id = tap.start(CIRCLE, 'slave-killed')
+    motion_id = tap.start(KILL_CIRCLE, 'slave-killed')
     since, commands_since = len(feedback), len(commands)   # the new plant's stamps only
     assert tap.wait(lambda: _into_the_feed(tap, motion_id, feedback), 30.0), \
         tap.state(motion_id)
