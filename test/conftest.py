@@ -86,6 +86,12 @@ def _module_rank(item) -> int:
         SLOW_MODULES_FIRST)
 
 
+def pytest_configure(config):
+    config.addinivalue_line(
+        'markers', 'wall_clock: judged in wall time (real-time clock, kills); scripts/test runs '
+        'these alone after the others, so that no other worker loads the machine beside them')
+
+
 @pytest.hookimpl(tryfirst=True)    # before xdist reads the groups
 def pytest_collection_modifyitems(config, items):
     """

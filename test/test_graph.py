@@ -348,6 +348,7 @@ def test_emergency_stop_aborts_and_the_fault_resets(machine):
     assert_same_record(record, core_result(CIRCLE)[0])
 
 
+@pytest.mark.wall_clock
 def test_real_time_stale_feedback_is_a_fault(context):
     # 200 periods of silence are stale, not the default 5: beside two busy processes a
     # 1 kHz loop here woke up to 91 ms late, which ended the motion before the plant went
@@ -553,6 +554,7 @@ def test_a_changed_machine_config_brings_up_the_same_machine(context):
         assert graph.error is None
 
 
+@pytest.mark.wall_clock
 def test_real_time_mode_runs_at_the_servo_period(context):
     with running_graph(namespace(), context, 15.0, clock_mode='real_time') as (graph, client):
         program = trajectory.sinusoid(0.05, half_period_s=0.2, axes=('x',), dwell_s=0.05)

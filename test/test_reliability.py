@@ -452,6 +452,7 @@ def test_a_burst_of_service_calls_during_a_motion_misses_no_servo_period(machine
 
 # --------------------------------------------------------------------------------- real time
 
+@pytest.mark.wall_clock
 def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     """
     Real time, in this process: the slave's commands stop reaching the plant.
@@ -488,6 +489,7 @@ def test_a_silent_slave_gets_zero_current_after_the_command_timeout(context):
     print(f"\nsilent slave: {len(late)} steps at zero current, {final['reason']}")
 
 
+@pytest.mark.wall_clock
 def test_a_reset_drops_the_held_command(context):
     with running_graph(_namespace(), context, clock_mode='real_time') as (graph, client):
         # A long timeout makes the effect deterministic; at 10 ms it depends on timing.
@@ -504,6 +506,7 @@ def test_a_reset_drops_the_held_command(context):
     assert abs(moved) < 1e-7, f'moved {moved * 1e6:.1f} um'
 
 
+@pytest.mark.wall_clock
 def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
     late = {SLAVE: {'safety.feedback_stale_periods': 20}}
     with running_graph(_namespace(), context, clock_mode='real_time',
@@ -521,6 +524,7 @@ def test_stale_feedback_is_detected_when_the_slave_runs_late(context):
     assert final and 'stale_feedback' in state['reason'], state.get('reason')
 
 
+@pytest.mark.wall_clock
 def test_a_real_time_program_whose_feedback_never_comes_ends(context):
     """
     Real time, a slave alone (no plant): a program whose feedback never arrives ends.
@@ -640,6 +644,7 @@ def _into_the_feed(tap, motion_id, feedback, after_s=0.3) -> bool:
     return bool(feedback) and feedback[-1][0] >= state['start_stamp_ns'] + after_s * 1e9
 
 
+@pytest.mark.wall_clock
 def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     client, start, procs = real_time_processes
     tap = MotionTap(client)

@@ -245,6 +245,7 @@ def two_computers(tmp_path, domain_id):
         assert not any(ns in _ip('netns', 'list', check=False).stdout for ns in made)
 
 
+@pytest.mark.wall_clock
 def test_host_and_slave_computers_across_a_link(two_computers):
     node, script, link, procs = two_computers
     slave_ns, slave_if = link['slave']
