@@ -158,3 +158,32 @@ def test_markdown_gives_one_row_per_drift_and_the_counts():
     assert 'Detected in time: 1 of 1' in md
     assert 'False alarms, pulse: 0 of 1000' in md
     assert drift.markdown({}) == []
+
+
+def test_the_demo_runs_the_drift_study_beside_it_in_another_domain(tmp_path, monkeypatch):
+    # The child's command line and environment, and its result read back; the child itself
+    # is a stand-in that writes what cnc-friction drift would.
+    import argparse
+    import subprocess
+    import sys
+
+    from cnc_friction.cli import demo
+    seen = {}
+    real_popen = subprocess.Popen
+
+    def popen(command, env, **kwargs):
+        seen['command'], seen['domain'] = command, env['ROS_DOMAIN_ID']
+        out = command[command.index('--out') + 1]
+        code = ('import json, os, sys; json.dump({"drifts": [], "false_alarms": []}, '
+                f'open(os.path.join({out!r}, "drift_study.json"), "w"))')
+        return real_popen([sys.executable, '-c', code], env=env, **kwargs)
+    monkeypatch.setattr(subprocess, 'Popen', popen)
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    args = argparse.Namespace(out=str(tmp_path), machine='core', set=['plant.seed=3'],
+                              machine_file=None)
+    study = demo.DriftStudyProcess(args).result(quiet=True)
+    assert seen['domain'] == '8'
+    assert seen['command'][1:] == ['-m', 'cnc_friction.cli.main', 'drift', '--machine', 'core',
+                                   '--out', str(tmp_path / 'drift'), '--quiet',
+                                   '--set', 'plant.seed=3']
+    assert study['drifts'] == [] and 'ran_in_parallel' in study
