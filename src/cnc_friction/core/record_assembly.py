@@ -20,9 +20,10 @@ class MotionAssembly:
     """The servo record of one motion as its blocks arrive (rows indexed by k)."""
 
     def __init__(self, motion_id: str, name: str, info: dict, total: int,
-                 sample_period_s: float):
+                 sample_period_s: float, mode: str = ''):
         self.motion_id = motion_id
         self.name = name
+        self.mode = mode                        # the compensation mode the slave ran it in
         self.info = dict(info)
         self.sample_period_s = float(sample_period_s)
         self.total = int(total)                 # samples expected (final: samples done)
@@ -127,7 +128,8 @@ class RecordAssembler:
         info = state.get('program_info') or {}
         self.current = MotionAssembly(str(state.get('motion_id')),
                                       str(state.get('program', info.get('name', ''))), info,
-                                      total, float(state.get('sample_period_s', 1e-3)))
+                                      total, float(state.get('sample_period_s', 1e-3)),
+                                      str(state.get('motion_mode') or ''))
         self._adopt_pending()
 
     def _adopt_pending(self) -> None:

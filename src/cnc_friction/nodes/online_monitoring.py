@@ -48,10 +48,12 @@ class OnlineMonitoring:
             return
         motion_id = str(row.get('motion_id', ''))
         axis = row.get('axis')
+        # The row names the motion's mode (the monitor's); the slave's state, the fallback,
+        # may come later than the row.
+        mode = row.get('motion_mode') or self._motion_modes.get(motion_id)
         # Learning trials are not the machine at work; only compensated motions count.
         if self._learning is not None or motion_id in self._learning_motions \
-                or axis not in AXES \
-                or self._motion_modes.get(motion_id) not in modes.learned_modes():
+                or axis not in AXES or mode not in modes.learned_modes():
             return
         j_um = finite_or_none(row.get('J_um'))
         direction = row.get('direction')

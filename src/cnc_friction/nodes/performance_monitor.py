@@ -161,8 +161,11 @@ class PerformanceMonitor(Node):
                                          level, message, extra)
         self._pub_diag.publish(diagnostics.diagnostic_array([status],
                                                             self.get_clock().now().to_msg()))
+        # The motion's mode goes with each row: the supervisor counts only compensated
+        # motions, and the slave's state that says so may reach it after the row.
         self._pub_reversal.publish(messages.json_message(
-            dict(row, motion_id=asm.motion_id, program=asm.name, axis=rev.axis, level=level)))
+            dict(row, motion_id=asm.motion_id, program=asm.name, axis=rev.axis, level=level,
+                 motion_mode=asm.mode or self._modes.get(asm.motion_id, ''))))
 
     # -- per motion ------------------------------------------------------------------------------
     def _complete(self, asm: MotionAssembly) -> None:
