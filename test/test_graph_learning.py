@@ -261,9 +261,11 @@ def test_a_drift_during_a_learning_is_stated_and_learning_stays_necessary(machin
     c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
-    m.wait_state(lambda s: s['task'] == 'learning' and s['trial_count'] >= 3, 60.0)
+    # The timeouts only guard against a hang: a loaded machine takes minutes for what an idle
+    # one does in 20 s.
+    m.wait_state(lambda s: s['task'] == 'learning' and s['trial_count'] >= 3, 300.0)
     c.set_plant_parameters({'drift.step_coulomb_scale': 0.7})
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(600.0)
     assert final['state'] == 'SUCCEEDED', final
     assert 'the friction changed during the learning (drift.step_coulomb_scale 1.0 -> 0.7)' \
         in final['reason'], final['reason']
