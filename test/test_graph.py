@@ -622,3 +622,32 @@ def test_config_defaults_are_the_core_dataclass_defaults():
     settings = LearningSettings()
     assert monitor['monitoring_time_s'] == settings.monitoring_time_s
     assert 'required_J_um' not in monitor   # J_r is the supervisor's learning.required_J_m
+
+
+def test_a_controls_law_gives_the_core_numbers_and_refuses_bad_values(machine):
+    graph, client = machine
+    slave = 'slave_controller'
+    values = {'compensation.sinumerik.FRICT_COMP_CONST_MAX_mm_min': 90.0,
+              'compensation.sinumerik.FRICT_COMP_TIME_s': 0.012,
+              'compensation.sinumerik.FRICT_COMP_ACCEL3_m_s2': 0.06}
+    client.set_parameters(slave, values)
+    record, ind = client.run_motion(CIRCLE, mode='sinumerik')
+    config = MachineConfig()
+    config.compensation = core_params.replace(
+        config.compensation, {k[len('compensation.'):]: v for k, v in values.items()})
+    core_record, core_ind = core_result(CIRCLE, 'sinumerik', config=config)
+    assert_same_record(record, core_record)
+    assert_same_indicators(ind, core_ind)
+    assert np.abs(record.columns['x.velocity_pulse_m_s']).max() > 0.0
+
+    names = sorted(values) + ['compensation.sinumerik.FRICT_COMP_ACCEL2_m_s2']
+    before = client.get_parameters(slave, names)
+    for bad, words in (({'compensation.sinumerik.FRICT_COMP_ACCEL2_m_s2': 0.07}, 'a1 < a2 < a3'),
+                       ({'compensation.sinumerik.FRICT_COMP_TIME_s': 2.0,
+                         'compensation.sinumerik.FRICT_COMP_CONST_MAX_mm_min': 10.0},
+                        r'FRICT_COMP_TIME_s out of range Min: 0.0005, Max: 1.0'),
+                       ({'compensation.fagor.BAKTIME_ms': 101.0}, 'BAKTIME_ms .*Max: 100.0')):
+        with pytest.raises(ValueError, match=words):
+            client.set_parameters(slave, bad)
+    assert client.get_parameters(slave, names) == before
+    assert graph.slave.params['compensation'].sinumerik.FRICT_COMP_CONST_MAX_mm_min == 90.0

@@ -27,12 +27,18 @@ OLD_SUMMARY = {'none': 'none', 'dob_paper': 'DOB paper', 'dob': 'DOB', 'pulse': 
                'shaped_pulse': 'slow fall', 'decaying_pulse': 'decaying',
                'position_pulse': 'pos. pulse', 'feedforward': 'feed-fwd',
                'friction_free': 'friction-free'}
-# Units a parameter or function name may end in (the project's rule: units in every name).
-UNITS = ('_s', '_m', '_m_s', '_A', '_rad_s', '_periods', '_constants')
+# The controls' laws (issue 20), rows after the old modes.
+CONTROLS = ('sinumerik', 'heidenhain', 'fagor', 'isg')
+# Units a parameter or function name may end in (the project's rule: units in every name);
+# the controls' parameters in the controls' own units, or a switch.
+UNITS = ('_s', '_m', '_m_s', '_A', '_rad_s', '_periods', '_constants', '_mm_min', '_m_s2',
+         '_mm', '_ms', '_0_1um', '_cycles', '_ENABLE', '_exponential')
 
 
 def test_the_predicates_agree_with_the_old_tuples():
-    assert set(modes.names()) == set(OLD_MODES) and len(modes.names()) == len(OLD_MODES)
+    assert set(modes.names()) == set(OLD_MODES + CONTROLS)
+    assert len(modes.names()) == len(OLD_MODES + CONTROLS)
+    assert modes.modes_of_kind(modes.CONTROL_LAW) == CONTROLS
     assert modes.learned_modes() == OLD_LEARNED
     assert modes.modes_of_kind(modes.VELOCITY_PULSE) == OLD_VELOCITY_PULSE
     assert modes.modes_of_kind(modes.CURRENT_FEEDFORWARD) == OLD_FEEDFORWARD
@@ -42,10 +48,11 @@ def test_the_predicates_agree_with_the_old_tuples():
                  if m.observer == modes.OBSERVER_DESIGNED) == OLD_DOB
     assert modes.observer_modes() == ('dob_paper', 'dob', 'feedforward_dob')
     assert [m.name for m in modes.MODES if m.combination] == ['feedforward_dob']
-    assert tuple(m.name for m in modes.REPORT_ROWS) == OLD_REPORT_ORDER
-    assert modes.names() == OLD_REPORT_ORDER[:-1]
+    order = OLD_REPORT_ORDER[:-1] + CONTROLS + OLD_REPORT_ORDER[-1:]
+    assert tuple(m.name for m in modes.REPORT_ROWS) == order
+    assert modes.names() == order[:-1]
     assert {m.name: m.summary_label for m in modes.REPORT_ROWS
-            if m.summary_label is not None} == OLD_SUMMARY
+            if m.summary_label is not None and not m.control_law} == OLD_SUMMARY
 
 
 def test_every_mode_has_a_kind_labels_a_style_and_units_in_its_names():
@@ -114,6 +121,7 @@ def test_the_servo_runs_what_the_table_says():
             m.velocity_pulse, m.position_pulse, m.feedforward), m.name
         assert c.decaying == (m.name == 'decaying_pulse')
         assert (c.fall_time_s is not None) == (m.name == 'shaped_pulse')
+        assert c.law == (m.name if m.name in CONTROLS else None)
 
 
 def test_an_unknown_name_is_refused_with_the_known_ones():

@@ -18,10 +18,10 @@ import math
 
 import numpy as np
 
-from . import modes
+from . import controls, modes
 from .duration_function import DurationFunction
 from .grnn import GRNN
-from .params import param
+from .params import nested, param
 from .reversal import ReversalDetector
 
 DIRECTIONS = (1, -1)
@@ -119,6 +119,21 @@ class CompensationParams:
         'hold, current loop lag; 2.5 from the scan in docs/method-beyond.md)', -10.0, 10.0)
     max_feedforward_A: float = param(2.0, 'feed-forward modes: the friction current swing '
                                      'never exceeds this', 0.0, 100.0)
+    # The controls' laws (modes sinumerik, heidenhain, fagor, isg): the controls' own
+    # parameters, with their names (core/controls.py).
+    sinumerik: controls.SinumerikParams = nested(controls.SinumerikParams)
+    heidenhain: controls.HeidenhainParams = nested(controls.HeidenhainParams)
+    fagor: controls.FagorParams = nested(controls.FagorParams)
+    isg: controls.IsgParams = nested(controls.IsgParams)
+
+
+def compensation_refusal(p: CompensationParams) -> str | None:
+    """Return why the controls' parameters in ``p`` are refused (a1 < a2 < a3, ...), or None."""
+    for control in controls.CONTROL_PARAMS:
+        reason = controls.refusal(control, getattr(p, control))
+        if reason:
+            return 'compensation.' + reason
+    return None
 
 
 @dataclass
@@ -167,9 +182,16 @@ class AxisCompensator:
         m = modes.mode(params.mode)
         self.velocity = m.velocity_pulse
         self.fall_time_s = params.fall_time_s if m.pulse_shape == modes.SLOW_FALL else None
-        self.decaying = m.pulse_shape == modes.DECAYING
+        self.decaying = m.velocity_pulse and m.pulse_shape == modes.DECAYING
         self.position = m.position_pulse
         self.feedforward = m.feedforward
+        # A control's law: its name and parameters; planned over the program at load.
+        self.law = m.name if m.control_law else None
+        self.law_params = getattr(params, m.name) if self.law else None
+        if self.law:
+            controls.check(self.law, self.law_params)
+        self.law_current = m.adds == modes.CURRENT_FEEDFORWARD
+        self.law_pulse_m_s: list = []
         self.feedforward_A: list = []
         self.feedforward_start_A = 0.0   # where the prepared program's feed-forward starts
         self.feedforward_end_A = 0.0     # the value the last prepared program leaves
@@ -196,6 +218,10 @@ class AxisCompensator:
         reversals; it continues from the live detector's history.
         """
         self.feedforward_A = []
+        self.law_pulse_m_s = []
+        if self.law:
+            self._plan_law(np.asarray(position_m, dtype=float))
+            return
         if not self.feedforward:
             self.feedforward_end_A = 0.0   # no friction current issued
             return
@@ -235,6 +261,70 @@ class AxisCompensator:
             self.feedforward_end_A = float(ff[-1])
         self.issue(ff)
 
+    def _plan_law(self, p) -> None:
+        """
+        Plan a control's law over the program (core/controls.py).
+
+        A copy of the detector finds the reversals where the servo loop will see them; the
+        program's look-ahead lets HEIDENHAIN's parabola start before its reversal and ISG's
+        current decay ahead of it. A pulse reaches back no further than the reversal before.
+        """
+        n = p.size
+        det = copy.deepcopy(self.detector)
+        before = det.last_direction
+        found = []            # (index, direction, reverse acceleration)
+        direction = np.zeros(n, dtype=int)
+        for k in range(n):
+            d = det.update(p[k])
+            if d:
+                found.append((k, d, det.reverse_acceleration_m_s2))
+            direction[k] = det.last_direction
+        ts = self.ts
+        if self.law_current:
+            self._plan_isg(p, found, direction, before)
+            return
+        self.feedforward_end_A = 0.0
+        out = np.zeros(n)
+        limit = self.p.max_amplitude_m_s
+        lo = 0
+        for k, d, a in found:
+            t0, t1 = controls.pulse_window_s(self.law, self.law_params, a)
+            first = max(k - 1 + math.ceil(t0 / ts - 1e-9), lo)
+            last = min(k - 1 + math.floor(t1 / ts + 1e-9), n - 1)
+            out[first:] = 0.0   # this reversal's pulse replaces what is left of the last
+            for j in range(first, last + 1):
+                v = controls.pulse_m_s(self.law, self.law_params, a, d, (j - k + 1) * ts)
+                out[j] = min(max(v, -limit), limit)
+            lo = k
+        self.law_pulse_m_s = out.tolist()
+
+    def _plan_isg(self, p, found, direction, before: int) -> None:
+        """Plan ISG's friction current, issued as planned (its look-ahead is its own)."""
+        n = p.size
+        ts = self.ts
+        v = np.zeros(n)
+        v[1:] = np.diff(p) / ts
+        starts = [k for k, _, _ in found]
+        out = np.zeros(n)
+        limit = self.p.max_feedforward_A
+        apex, since = None, None   # None: the friction is built up (moving on as before)
+        first_motion = before == 0
+        nxt = 0
+        for j in range(n):
+            if nxt < len(starts) and starts[nxt] == j:
+                apex, since = float(p[j - 1]) if j > 0 else float(p[0]), j
+                nxt += 1
+            elif first_motion and direction[j] != 0:
+                apex, since = float(p[j - 1]) if j > 0 else float(p[0]), j
+                first_motion = False
+            ahead = starts[nxt] - j if nxt < len(starts) else None
+            travel = math.inf if apex is None else abs(float(p[j]) - apex)
+            i = controls.isg_current_A(self.law_params, v[j], int(direction[j]), travel,
+                                       0 if since is None else j - since, ahead)
+            out[j] = min(max(i, -limit), limit)
+        self.feedforward_A = out.tolist()
+        self.feedforward_end_A = float(out[-1]) if n else 0.0
+
     def issue(self, current_A) -> None:
         """
         Issue a planned current table, ``lookahead_periods`` ahead.
@@ -264,6 +354,8 @@ class AxisCompensator:
     def update(self, k: int, position_command_m: float) -> tuple[float, float]:
         """(velocity pulse m/s, position pulse m) for sample k."""
         direction = self.detector.update(position_command_m)
+        if self.law:
+            return self._update_law(k, direction)
         if direction:
             a = self.detector.reverse_acceleration_m_s2
             amp, dur = 0.0, 0.0
@@ -299,3 +391,18 @@ class AxisCompensator:
         if self.t_s >= self.duration_s:
             self.active = False
         return out
+
+    def _update_law(self, k: int, direction: int) -> tuple[float, float]:
+        """Return a control's planned pulse at sample k; note its reversals for the record."""
+        if direction:
+            a = self.detector.reverse_acceleration_m_s2
+            if self.law_current:
+                amp, dur = abs(controls.isg_table_current_A(self.law_params, 0.0)), 0.0
+            else:
+                t0, t1 = controls.pulse_window_s(self.law, self.law_params, a)
+                amp = max(abs(controls.pulse_m_s(self.law, self.law_params, a, 1, t))
+                          for t in np.linspace(max(t0, 1e-9), t1, 21))
+                dur = t1 - t0
+            self.last_reversal = (k, direction, a, amp, dur)
+        pulse = self.law_pulse_m_s
+        return (pulse[k] if k < len(pulse) else 0.0), 0.0

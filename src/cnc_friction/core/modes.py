@@ -21,15 +21,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 # Kinds: what the compensation adds at the slave. A combination (feedforward_dob) is a kind
-# with the observer on as well (``Mode.combination``); a control's law (issue 20) will be a
-# kind of its own.
+# with the observer on as well (``Mode.combination``). A control's law (core/controls.py) is
+# a kind of its own: it adds a velocity pulse or a current (``Mode.adds``) by the control's
+# own law and parameters, not by learned functions.
 NONE = 'none'                                   # nothing
 OBSERVER = 'observer'                           # only the disturbance observer
 VELOCITY_PULSE = 'velocity pulse'               # a pulse on the velocity command
 POSITION_PULSE = 'position pulse'               # a pulse on the position command
 CURRENT_FEEDFORWARD = 'current feed-forward'    # a friction current on the current command
+CONTROL_LAW = "a control's law"                 # SINUMERIK, HEIDENHAIN, Fagor, ISG
 REFERENCE = 'reference'                         # no mode: a report's reference row
-KINDS = (NONE, OBSERVER, VELOCITY_PULSE, POSITION_PULSE, CURRENT_FEEDFORWARD)
+KINDS = (NONE, OBSERVER, VELOCITY_PULSE, POSITION_PULSE, CURRENT_FEEDFORWARD, CONTROL_LAW)
 
 # The disturbance observer of a mode: off, with the bandwidth of the design rule
 # (controller parameter observer.bandwidth_rad_s, 0 = core/observer_tuning.py), or with
@@ -44,6 +46,8 @@ TRAPEZOID = 'trapezoid'
 SLOW_FALL = 'trapezoid with a slow fall'
 DECAYING = 'decaying'
 RECTANGLE = 'rectangle'
+PARABOLA = 'parabola'
+RECTANGLE_OR_EXPONENTIAL = 'rectangle or exponential'
 
 # The learner's units are those of the velocity pulse: amplitude in m/s, duration in s. A
 # mode's functions are in their own units, the learner's values times these factors.
@@ -96,6 +100,8 @@ class Mode:
     functions: tuple[Function, ...] = ()
     # The slave parameters (dotted names, units in them) that change what this mode does.
     parameters: tuple[str, ...] = ()
+    # A control's law: what it adds (VELOCITY_PULSE or CURRENT_FEEDFORWARD); None otherwise.
+    adds: str | None = None
 
     @property
     def learned(self) -> bool:
@@ -117,6 +123,11 @@ class Mode:
     @property
     def feedforward(self) -> bool:
         return self.kind == CURRENT_FEEDFORWARD
+
+    @property
+    def control_law(self) -> bool:
+        """Return whether the mode is a control's law (core/controls.py; named as the control)."""
+        return self.kind == CONTROL_LAW
 
     @property
     def pulse(self) -> bool:
@@ -199,6 +210,34 @@ MODES: tuple[Mode, ...] = (
          'friction current feed-forward and disturbance observer', None, '#bcbd22', '--',
          observer=OBSERVER_DESIGNED, functions=_FEEDFORWARD,
          parameters=_FEEDFORWARD_PARAMETERS + _DESIGNED),
+)
+
+
+def _control_parameters(control: str) -> tuple[str, ...]:
+    from .controls import CONTROL_PARAMS
+    from .params import specs
+    return tuple(s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}.'))
+
+
+# The four controls' laws (core/controls.py, docs/method-controls.md): named as the controls,
+# their parameters the controls' own under compensation.<name>.
+MODES += (
+    Mode('sinumerik', CONTROL_LAW, "SINUMERIK's law (decaying pulse, 4-segment characteristic)",
+         'SINUMERIK friction compensation (emulated)', 'SINUMERIK', '#393b79', '-.',
+         pulse_shape=DECAYING, adds=VELOCITY_PULSE,
+         parameters=_control_parameters('sinumerik') + ('compensation.max_amplitude_m_s',)),
+    Mode('heidenhain', CONTROL_LAW, "HEIDENHAIN's law (parabola, linear correction)",
+         'HEIDENHAIN reversal compensation (emulated)', 'HEIDENHAIN', '#637939', '--',
+         pulse_shape=PARABOLA, adds=VELOCITY_PULSE,
+         parameters=_control_parameters('heidenhain') + ('compensation.max_amplitude_m_s',)),
+    Mode('fagor', CONTROL_LAW, "Fagor's law (one amplitude, one duration)",
+         'Fagor backlash peak (emulated)', 'Fagor', '#8c6d31', ':',
+         pulse_shape=RECTANGLE_OR_EXPONENTIAL, adds=VELOCITY_PULSE,
+         parameters=_control_parameters('fagor') + ('compensation.max_amplitude_m_s',)),
+    Mode('isg', CONTROL_LAW, "ISG's law (velocity-to-current table)",
+         'ISG friction current table (emulated)', 'ISG', '#843c39', '-',
+         adds=CURRENT_FEEDFORWARD,
+         parameters=_control_parameters('isg') + ('compensation.max_feedforward_A',)),
 )
 
 REFERENCES: tuple[Mode, ...] = (

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from . import CLOCK_MODES
 from .ros_params import declare_pulse_parameters, NodeParameters
-from ..core.compensation import CompensationParams, PulseFunctions
+from ..core.compensation import compensation_refusal, CompensationParams, PulseFunctions
 from ..core.controller import ControllerParams
 from ..core.observer_tuning import observer_bandwidth_rad_s
 from ..core.plant import WorktableParams
@@ -47,6 +47,8 @@ def declare_slave_parameters(p: NodeParameters) -> None:
     """Declare the slave's parameters on ``p`` (before its start())."""
     p.add_dataclass('controller', ControllerParams(), rename=controller_parameter_name)
     p.add_dataclass('compensation', CompensationParams(), prefix='compensation.')
+    # The controls' laws across their parameters: a1 < a2 < a3, ISG's table (core/controls.py).
+    p.add_check(lambda q: compensation_refusal(q.group('compensation')))
     # The observer tuning rule and the stroke check need the plant's nominal data; the
     # controller knows the nominal model only, fixed at start-up.
     p.add_dataclass('nominal', WorktableParams(), prefix=NOMINAL_PREFIX,

@@ -1,0 +1,170 @@
+"""The four controls' laws (core/controls.py): hand-computed cases, refusals, the planning."""
+import dataclasses
+import math
+
+from cnc_friction.core import controls, modes
+from cnc_friction.core.compensation import (AxisCompensator, compensation_refusal,
+                                            CompensationParams)
+from cnc_friction.core.controls import (FagorParams, HeidenhainParams, IsgParams,
+                                        SinumerikParams)
+import numpy as np
+import pytest
+
+TS = 1.0e-3
+
+
+def sinumerik(**kw):
+    base = {'FRICT_COMP_CONST_MAX_mm_min': 60.0, 'FRICT_COMP_CONST_MIN_mm_min': 30.0,
+            'FRICT_COMP_TIME_s': 0.01, 'FRICT_COMP_ACCEL1_m_s2': 0.01,
+            'FRICT_COMP_ACCEL2_m_s2': 0.02, 'FRICT_COMP_ACCEL3_m_s2': 0.04}
+    base.update(kw)
+    return SinumerikParams(**base)
+
+
+@pytest.mark.parametrize('a, dn', [(0.005, 30.0),    # a < a1: 60 * 0.005 / 0.01
+                                   (0.015, 60.0),    # a1 <= a <= a2: dn_max
+                                   (0.03, 45.0),     # halfway from 60 to 30
+                                   (0.05, 30.0)])    # a >= a3: dn_min
+def test_sinumerik_characteristic_in_each_segment(a, dn):
+    assert controls.sinumerik_amplitude_mm_min(sinumerik(), a) == pytest.approx(dn, rel=1e-12)
+    # at the break points themselves: continuous
+    p = sinumerik()
+    for x, v in ((0.01, 60.0), (0.02, 60.0), (0.04, 30.0)):
+        assert controls.sinumerik_amplitude_mm_min(p, x) == pytest.approx(v)
+
+
+def test_sinumerik_pulse_decays_with_its_one_time_constant():
+    p = sinumerik()
+    # 60 mm/min = 1 mm/s; one time constant later 1/e of it, in the new direction
+    assert controls.sinumerik_pulse_m_s(p, 0.015, -1, 0.01) == pytest.approx(-1e-3 / math.e)
+    assert controls.sinumerik_pulse_m_s(p, 0.015, 1, 0.05) == pytest.approx(1e-3 * math.exp(-5))
+    assert controls.sinumerik_pulse_m_s(p, 0.015, 1, 0.0501) == 0.0
+    assert controls.sinumerik_pulse_m_s(p, 0.015, 1, 0.0) == 0.0
+    off = sinumerik(FRICT_COMP_ADAPT_ENABLE=False)
+    assert controls.sinumerik_amplitude_mm_min(off, 0.05) == 60.0
+
+
+def simpson(f, lo, hi, n=2000):
+    x = np.linspace(lo, hi, n + 1)
+    y = np.array([f(t) for t in x])
+    return (hi - lo) / (3 * n) * (y[0] + y[-1] + 4 * y[1:-1:2].sum() + 2 * y[2:-1:2].sum())
+
+
+def test_heidenhain_pulse_area_is_comp_strength():
+    p = HeidenhainParams(compStrength_mm=0.04, compWidth_s=0.04)
+    area = simpson(lambda t: controls.heidenhain_pulse_m_s(p, 0.05, 1, t), -0.02, 0.02)
+    assert area == pytest.approx(0.04e-3, rel=1e-9)      # a parabola: Simpson is exact
+    # maximum 1.5 S / W at the reversal with no offset
+    assert controls.heidenhain_pulse_m_s(p, 0.05, 1, 0.0) == pytest.approx(1.5e-3)
+    # offset 60 mm/min = 1 mm/s at a = 0.1 m/s^2: the maximum 10 ms after the reversal
+    q = dataclasses.replace(p, compTimeOffset_mm_min=60.0)
+    assert controls.heidenhain_centre_s(q, 0.1) == pytest.approx(0.01)
+    assert controls.heidenhain_pulse_m_s(q, 0.1, -1, 0.01) == pytest.approx(-1.5e-3)
+    assert controls.heidenhain_pulse_m_s(q, 0.1, 1, 0.01 + 0.021) == 0.0
+
+
+def test_heidenhain_linear_correction():
+    p = HeidenhainParams(compStrength_mm=0.04, compRefAcc_m_s2=0.05, compFFAdjust_mm=0.02)
+    assert controls.heidenhain_strength_mm(p, 0.05) == pytest.approx(0.04)
+    assert controls.heidenhain_strength_mm(p, 0.025) == pytest.approx(0.05)
+    assert controls.heidenhain_strength_mm(p, 0.0) == pytest.approx(0.06)
+    assert controls.heidenhain_strength_mm(p, 1.0) == 0.0     # never a negative area
+    no_ref = dataclasses.replace(p, compRefAcc_m_s2=0.0)
+    assert controls.heidenhain_strength_mm(no_ref, 0.01) == 0.04
+
+
+def test_fagor_two_shapes():
+    rect = FagorParams(BAKANOUT_mm_min=60.0, BAKTIME_ms=40.0, ACTBAKAN_exponential=False)
+    assert controls.fagor_pulse_m_s(rect, 1, 0.001) == pytest.approx(1e-3)
+    assert controls.fagor_pulse_m_s(rect, -1, 0.04) == pytest.approx(-1e-3)
+    assert controls.fagor_pulse_m_s(rect, 1, 0.041) == 0.0
+    exp = dataclasses.replace(rect, ACTBAKAN_exponential=True)
+    assert controls.fagor_pulse_m_s(exp, 1, 0.04) == pytest.approx(1e-3 / math.e)
+    assert controls.fagor_pulse_m_s(exp, 1, 0.2) == pytest.approx(1e-3 * math.exp(-5))
+    assert controls.fagor_pulse_m_s(exp, 1, 0.201) == 0.0
+
+
+def test_isg_table_build_up_look_ahead_and_delay():
+    p = IsgParams(table_velocities_mm_min=[0.0, 600.0, 1200.0],
+                  table_currents_A=[0.1, 0.2, 0.4], P_COMP_00043_build_up_travel_0_1um=20,
+                  P_COMP_00044_lookahead_cycles=2, P_COMP_00058_delay_cycles=3)
+    assert controls.isg_table_current_A(p, -0.015) == pytest.approx(0.3)   # 900 mm/min
+    assert controls.isg_table_current_A(p, 1.0) == pytest.approx(0.4)      # held beyond
+    # 1 um of the 2 um build-up: half; the new direction's sign
+    assert controls.isg_current_A(p, 0.015, -1, 1e-6, 5, None) == pytest.approx(-0.15)
+    assert controls.isg_current_A(p, 0.015, 1, 1.0, 5, 1) == pytest.approx(0.3 / 3)
+    assert controls.isg_current_A(p, 0.015, 1, 1.0, 2, None) == 0.0        # still delayed
+    assert controls.isg_table_current_A(dataclasses.replace(
+        p, table_velocities_mm_min=[], table_currents_A=[]), 0.01) == 0.0
+
+
+@pytest.mark.parametrize('control, field, value, words', [
+    ('sinumerik', 'FRICT_COMP_TIME_s', 2.0, 'above the maximum 1.0'),
+    ('sinumerik', 'FRICT_COMP_ACCEL2_m_s2', 0.01, 'a1 < a2 < a3'),     # a1 = a2
+    ('sinumerik', 'FRICT_COMP_ACCEL3_m_s2', 0.015, 'a1 < a2 < a3'),    # a2 > a3
+    ('fagor', 'BAKTIME_ms', 150.0, 'above the maximum 100.0'),
+    ('heidenhain', 'compWidth_s', 0.0, 'below the minimum 0.001'),
+    ('isg', 'table_currents_A', [0.1], 'as many currents as velocities'),
+    ('isg', 'table_velocities_mm_min', [0.0, 0.0], 'increasing'),
+])
+def test_refusals_name_the_range(control, field, value, words):
+    base = {'sinumerik': sinumerik(), 'heidenhain': HeidenhainParams(),
+            'fagor': FagorParams(), 'isg': IsgParams()}[control]
+    bad = dataclasses.replace(base, **{field: value})
+    reason = controls.refusal(control, bad)
+    assert reason is not None and words in reason
+    assert controls.refusal(control, base) is None
+    comp = dataclasses.replace(CompensationParams(mode=control), **{control: bad})
+    assert words in compensation_refusal(comp)
+    with pytest.raises(ValueError, match='a1 < a2' if 'a1' in words else '.'):
+        AxisCompensator('x', comp, TS)
+
+
+def reversal_program(a=0.03, n=200, k0=100):
+    # x = -a/2 (t - t0)^2 about t0 between samples: a smooth reversal at a
+    t = (np.arange(n) - k0 + 0.5) * TS
+    return -0.5 * a * t * t
+
+
+def test_the_planned_pulse_is_the_law_at_the_reversal():
+    a = 0.03
+    p = reversal_program(a)
+    comp = CompensationParams(mode='sinumerik', sinumerik=sinumerik())
+    c = AxisCompensator('x', comp, TS)
+    c.reset(p[0])
+    c.prepare(p, np.full(p.size, -a))
+    out = [c.update(k, x)[0] for k, x in enumerate(p)]
+    k = c.last_reversal[0]
+    assert c.last_reversal[1] == -1 and c.last_reversal[2] == pytest.approx(a)
+    assert out[k - 1] == 0.0
+    for j in (0, 5, 20):
+        want = controls.sinumerik_pulse_m_s(comp.sinumerik, a, -1, (j + 1) * TS)
+        assert out[k + j] == pytest.approx(want, rel=1e-12)
+
+
+def test_heidenhain_starts_before_its_reversal():
+    a = 0.03
+    p = reversal_program(a)
+    # -18 mm/min = -0.3 mm/s: the maximum 10 ms before the reversal, the start 30 ms before
+    comp = CompensationParams(mode='heidenhain', heidenhain=HeidenhainParams(
+        compTimeOffset_mm_min=-18.0, compWidth_s=0.04))
+    c = AxisCompensator('x', comp, TS)
+    c.reset(p[0])
+    c.prepare(p, np.full(p.size, -a))
+    out = np.array([c.update(k, x)[0] for k, x in enumerate(p)])
+    k = c.last_reversal[0]
+    # t = (j - k + 1) Ts: the parabola spans -30 ms < t < 10 ms (its ends at zero)
+    assert not out[:k - 31].any() and abs(out[k - 31]) < 1e-15 and out[k - 30] < 0.0
+    assert np.argmin(out) == k - 1 - 10
+    assert out.sum() * TS == pytest.approx(-0.04e-3, rel=2e-3)   # the area, sampled
+
+
+def test_the_laws_are_rows_of_the_mode_table():
+    assert modes.modes_of_kind(modes.CONTROL_LAW) == ('sinumerik', 'heidenhain', 'fagor', 'isg')
+    for name in modes.modes_of_kind(modes.CONTROL_LAW):
+        m = modes.mode(name)
+        assert not m.learned and m.compensates
+        specs = modes.parameter_specs(name)
+        assert any(s.name.startswith(f'compensation.{name}.') for s in specs)
+    assert modes.mode('isg').adds == modes.CURRENT_FEEDFORWARD
+    assert modes.mode('sinumerik').adds == modes.VELOCITY_PULSE
