@@ -2,7 +2,7 @@
 import dataclasses
 import math
 
-from cnc_friction.core import controls, modes
+from cnc_friction.core import controls, controls_fit, modes
 from cnc_friction.core.compensation import (AxisCompensator, compensation_refusal,
                                             CompensationParams)
 from cnc_friction.core.controls import (FagorParams, HeidenhainParams, IsgParams,
@@ -168,3 +168,61 @@ def test_the_laws_are_rows_of_the_mode_table():
         assert any(s.name.startswith(f'compensation.{name}.') for s in specs)
     assert modes.mode('isg').adds == modes.CURRENT_FEEDFORWARD
     assert modes.mode('sinumerik').adds == modes.VELOCITY_PULSE
+
+
+# -- fitted to learned functions (core/controls_fit.py) ----------------------------------
+def test_fit_characteristic_recovers_a_characteristic_through_its_points():
+    cand = np.geomspace(0.001, 0.24, 18)
+    p = sinumerik(FRICT_COMP_ACCEL1_m_s2=float(cand[3]), FRICT_COMP_ACCEL2_m_s2=float(cand[7]),
+                  FRICT_COMP_ACCEL3_m_s2=float(cand[12]))
+    a = np.geomspace(0.0015, 0.2, 30)
+    dn = [controls.sinumerik_amplitude_mm_min(p, x) for x in a]
+    a1, a2, a3, dmax, dmin = controls_fit.fit_characteristic(a, dn, 0.001, 0.24)
+    q = dataclasses.replace(p, FRICT_COMP_ACCEL1_m_s2=a1, FRICT_COMP_ACCEL2_m_s2=a2,
+                            FRICT_COMP_ACCEL3_m_s2=a3, FRICT_COMP_CONST_MAX_mm_min=dmax,
+                            FRICT_COMP_CONST_MIN_mm_min=dmin)
+    assert [controls.sinumerik_amplitude_mm_min(q, x) for x in a] == pytest.approx(dn, abs=1e-9)
+
+
+def law_targets(control, p, grid):
+    t = controls_fit._times(TS)
+    return np.array([[controls.pulse_m_s(control, p, a, 1, t) for a in grid]])
+
+
+def test_a_law_fitted_to_its_own_pulses_comes_back():
+    grid = controls_fit.acceleration_grid(0.002, 0.12)
+    fagor = FagorParams(BAKANOUT_mm_min=60.0, BAKTIME_ms=40.0, ACTBAKAN_exponential=False)
+    got = controls_fit.fit_fagor(law_targets('fagor', fagor, grid), grid, TS)
+    assert got.BAKTIME_ms == 40.0 and not got.ACTBAKAN_exponential
+    assert got.BAKANOUT_mm_min == pytest.approx(60.0, rel=1e-9)
+    tau = float(np.geomspace(0.001, 0.15, 60)[30])        # a time constant of the fit's grid
+    s = sinumerik(FRICT_COMP_ADAPT_ENABLE=False, FRICT_COMP_TIME_s=tau)
+    got, (a_pts, dn_pts) = controls_fit.fit_sinumerik(law_targets('sinumerik', s, grid), grid, TS)
+    assert got.FRICT_COMP_TIME_s == pytest.approx(tau) and dn_pts == pytest.approx(60.0)
+    w = float(np.geomspace(0.005, 0.3, 30)[18])
+    h = HeidenhainParams(compStrength_mm=0.04, compWidth_s=w, compTimeOffset_mm_min=10.0,
+                         compRefAcc_m_s2=0.01, compFFAdjust_mm=0.002)   # S > 0 on the grid
+    got = controls_fit.fit_heidenhain(law_targets('heidenhain', h, grid), grid, TS, 0.01)
+    assert (got.compWidth_s, got.compTimeOffset_mm_min) == pytest.approx((w, 10.0))
+    assert (got.compStrength_mm, got.compFFAdjust_mm) == pytest.approx((0.04, 0.002), abs=1e-9)
+    assert controls_fit.residual('heidenhain', got, law_targets('heidenhain', h, grid), grid,
+                                 TS) < 1e-12
+
+
+def test_isg_from_the_feed_forward():
+    grid = controls_fit.acceleration_grid(0.002, 0.12)
+    swing, build = (lambda a: 0.2), (lambda a: 2.0e-6)
+    p = controls_fit.fit_isg([(swing, build)], grid, 0.025, points=4)
+    # v = sqrt(a R): 0.002 m/s^2 on R = 25 mm is 7.07 mm/s = 424.26 mm/min
+    assert p.table_velocities_mm_min[0] == pytest.approx(424.264, abs=1e-3)
+    assert p.table_currents_A == pytest.approx([0.1] * 4)
+    assert controls.refusal('isg', p) is None
+    r1 = controls_fit.ramp_for_exponential(1.0e-6)
+    assert controls_fit.ramp_for_exponential(3.0e-6) == pytest.approx(3 * r1, rel=1e-9)
+    assert 1.0e-6 < r1 < 6.0e-6 and controls_fit.ramp_for_exponential(0.0) == 0.0
+
+
+def test_the_bracket_search_driver_finds_a_known_minimum():
+    from cnc_friction.experiments.controls import minimise
+    x, v = minimise(lambda x: (x - 3.0) ** 2 + 1.0, 1.0, 0.5, 0.0, 10.0, 0.01)
+    assert x == pytest.approx(3.0, abs=0.02) and v == pytest.approx(1.0, abs=1e-3)

@@ -124,6 +124,12 @@ def machine_config(settings: list | None = None, seed: int | None = None):
     if not updates:
         return config
     try:
-        return params.replace(config, updates)
+        config = params.replace(config, updates)
     except ValueError as exc:
         raise usage_error(f'--set: {exc}') from None
+    from ..core.compensation import compensation_refusal
+    # Across fields: a control's characteristic (a1 < a2 < a3) and ISG's table.
+    reason = compensation_refusal(config.compensation)
+    if reason:
+        raise usage_error(f'--set: {reason}')
+    return config

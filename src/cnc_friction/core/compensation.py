@@ -292,9 +292,10 @@ class AxisCompensator:
             first = max(k - 1 + math.ceil(t0 / ts - 1e-9), lo)
             last = min(k - 1 + math.floor(t1 / ts + 1e-9), n - 1)
             out[first:] = 0.0   # this reversal's pulse replaces what is left of the last
-            for j in range(first, last + 1):
-                v = controls.pulse_m_s(self.law, self.law_params, a, d, (j - k + 1) * ts)
-                out[j] = min(max(v, -limit), limit)
+            if last >= first:
+                t = (np.arange(first, last + 1) - k + 1) * ts
+                v = controls.pulse_m_s(self.law, self.law_params, a, d, t)
+                out[first:last + 1] = np.clip(v, -limit, limit)
             lo = k
         self.law_pulse_m_s = out.tolist()
 
@@ -400,8 +401,8 @@ class AxisCompensator:
                 amp, dur = abs(controls.isg_table_current_A(self.law_params, 0.0)), 0.0
             else:
                 t0, t1 = controls.pulse_window_s(self.law, self.law_params, a)
-                amp = max(abs(controls.pulse_m_s(self.law, self.law_params, a, 1, t))
-                          for t in np.linspace(max(t0, 1e-9), t1, 21))
+                amp = float(np.abs(controls.pulse_m_s(
+                    self.law, self.law_params, a, 1, np.linspace(max(t0, 1e-9), t1, 21))).max())
                 dur = t1 - t0
             self.last_reversal = (k, direction, a, amp, dur)
         pulse = self.law_pulse_m_s

@@ -15,7 +15,8 @@ the program's look-ahead makes possible.
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
+
+import numpy as np
 
 from .params import param, specs
 
@@ -159,13 +160,18 @@ def sinumerik_amplitude_mm_min(p: SinumerikParams, a_m_s2: float) -> float:
     return dn_min
 
 
-def sinumerik_pulse_m_s(p: SinumerikParams, a_m_s2: float, direction: int,
-                        t_s: float) -> float:
+def sinumerik_pulse_m_s(p: SinumerikParams, a_m_s2: float, direction: int, t_s):
     """Return the velocity pulse: dn(a) at the reversal, decaying with MD32540 (reconstructed)."""
+    t = np.asarray(t_s, dtype=float)
     tau = p.FRICT_COMP_TIME_s
-    if t_s <= 0.0 or t_s > DECAY_END_TIME_CONSTANTS * tau:
-        return 0.0
-    return direction * sinumerik_amplitude_mm_min(p, a_m_s2) * MM_MIN * math.exp(-t_s / tau)
+    amp = direction * sinumerik_amplitude_mm_min(p, a_m_s2) * MM_MIN
+    on = (t > 0.0) & (t <= DECAY_END_TIME_CONSTANTS * tau)
+    return _out(np.where(on, amp * np.exp(-np.clip(t, 0.0, None) / tau), 0.0))
+
+
+def _out(v):
+    """Return a float for a scalar time, the array otherwise."""
+    return float(v) if np.ndim(v) == 0 else v
 
 
 # -- HEIDENHAIN --------------------------------------------------------------------------
@@ -185,32 +191,31 @@ def heidenhain_centre_s(p: HeidenhainParams, a_m_s2: float) -> float:
     return p.compTimeOffset_mm_min * MM_MIN / a
 
 
-def heidenhain_pulse_m_s(p: HeidenhainParams, a_m_s2: float, direction: int,
-                         t_s: float) -> float:
+def heidenhain_pulse_m_s(p: HeidenhainParams, a_m_s2: float, direction: int, t_s):
     """Return the parabola of width W and area S(a), its maximum at the offset's time."""
     w = p.compWidth_s
-    x = 2.0 * (t_s - heidenhain_centre_s(p, a_m_s2)) / w
-    if abs(x) >= 1.0:
-        return 0.0
+    x = 2.0 * (np.asarray(t_s, dtype=float) - heidenhain_centre_s(p, a_m_s2)) / w
     height = 1.5 * heidenhain_strength_mm(p, a_m_s2) * MM / w   # area = 2/3 height width
-    return direction * height * (1.0 - x * x)
+    return _out(np.where(np.abs(x) < 1.0, direction * height * (1.0 - x * x), 0.0))
 
 
 # -- Fagor -------------------------------------------------------------------------------
-def fagor_pulse_m_s(p: FagorParams, direction: int, t_s: float) -> float:
+def fagor_pulse_m_s(p: FagorParams, direction: int, t_s):
     """Return BAKANOUT for BAKTIME (rectangle), or BAKANOUT exp(-t / BAKTIME) (exponential)."""
+    t = np.asarray(t_s, dtype=float)
     tau = p.BAKTIME_ms * 1.0e-3
     amp = direction * p.BAKANOUT_mm_min * MM_MIN
-    if t_s <= 0.0 or tau <= 0.0:
-        return 0.0
+    if tau <= 0.0:
+        return _out(np.zeros_like(t))
     if p.ACTBAKAN_exponential:
-        return amp * math.exp(-t_s / tau) if t_s <= DECAY_END_TIME_CONSTANTS * tau else 0.0
-    return amp if t_s <= tau else 0.0
+        on = (t > 0.0) & (t <= DECAY_END_TIME_CONSTANTS * tau)
+        return _out(np.where(on, amp * np.exp(-np.clip(t, 0.0, None) / tau), 0.0))
+    return _out(np.where((t > 0.0) & (t <= tau), amp, 0.0))
 
 
 # -- the velocity pulses: one entry point ------------------------------------------------
-def pulse_m_s(control: str, p, a_m_s2: float, direction: int, t_s: float) -> float:
-    """Return the velocity pulse of a SINUMERIK, HEIDENHAIN or Fagor law."""
+def pulse_m_s(control: str, p, a_m_s2: float, direction: int, t_s):
+    """Return the velocity pulse of a SINUMERIK, HEIDENHAIN or Fagor law (t: scalar or array)."""
     if control == 'sinumerik':
         return sinumerik_pulse_m_s(p, a_m_s2, direction, t_s)
     if control == 'heidenhain':

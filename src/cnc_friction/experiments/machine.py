@@ -7,6 +7,7 @@ Both offer the same few operations, so the paper's experiments are written once
 from __future__ import annotations
 
 import copy
+import dataclasses
 import os
 import time
 
@@ -58,6 +59,12 @@ class CoreMachine:
         return learned, {'learner': settings.learner, 'trials': learned.trial_count,
                          'machine_time_s': learned.machine_time_s,
                          'wall_time_s': time.perf_counter() - t0, 'notes': list(learned.notes)}
+
+    def set_control_parameters(self, control: str, values) -> None:
+        """Give a control's law (core/controls.py) its parameters, as the slave's are set."""
+        for loop in (self.loop, self.free_loop):
+            loop.config.compensation = dataclasses.replace(loop.config.compensation,
+                                                           **{control: copy.deepcopy(values)})
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         drift = copy.deepcopy(self.loop.plant.params.drift)
@@ -157,6 +164,11 @@ class GraphMachine:
         return learned, {'learner': settings.learner, 'trials': learned.trial_count,
                          'machine_time_s': learned.machine_time_s,
                          'wall_time_s': time.perf_counter() - t0, 'notes': list(learned.notes)}
+
+    def set_control_parameters(self, control: str, values) -> None:
+        """Set a control's law's parameters on the slave (compensation.<control>.*)."""
+        self.client.set_parameters('slave_controller', {
+            f'compensation.{control}.{k}': v for k, v in dataclasses.asdict(values).items()})
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         self.client.set_plant_parameters({'drift.step_coulomb_scale': float(coulomb_scale)})
