@@ -226,3 +226,36 @@ def test_the_bracket_search_driver_finds_a_known_minimum():
     from cnc_friction.experiments.controls import minimise
     x, v = minimise(lambda x: (x - 3.0) ** 2 + 1.0, 1.0, 0.5, 0.0, 10.0, 0.01)
     assert x == pytest.approx(3.0, abs=0.02) and v == pytest.approx(1.0, abs=1e-3)
+
+
+# -- cnc-friction export -------------------------------------------------------------------
+def test_export_names_numbers_units_and_flags_the_unverified(tmp_path):
+    from cnc_friction.cli.common import CliError
+    from cnc_friction.cli.export_cmd import export_document
+    import json
+    values = dataclasses.asdict(sinumerik())
+    report = tmp_path / 'report.json'
+    report.write_text(json.dumps({'controls': {
+        'machine': 'core', 'learned': {'sinumerik': values}, 'fitted': {'sinumerik': values},
+        'learning': {'sinumerik': {'trials': 3, 'machine_time_s': 1.5}}},
+        'settings': {'machine_changes': {'plant.seed': 3}}}))
+    doc = export_document('sinumerik', None, str(report))
+    rows = {r['number']: r for r in doc['parameters']}
+    assert doc['how'] == 'learned' and doc['machine'] == {'machine': 'core',
+                                                          'changes': {'plant.seed': 3}}
+    assert rows['MD32520']['name'] == 'FRICT_COMP_CONST_MAX' and rows['MD32520']['value'] == 60.0
+    assert rows['MD32540']['unit'] == 's' and not rows['MD32540']['unit_verified']
+    assert rows['MD32510']['unit_verified'] and set(rows) == {
+        'MD32510', 'MD32520', 'MD32530', 'MD32540', 'MD32550', 'MD32560', 'MD32570'}
+    assert 'FRICT_COMP_TIME' in doc['unverified'] and 'FRICT_COMP_ADAPT_ENABLE' not in doc[
+        'unverified']
+    with pytest.raises(CliError, match='heidenhain was not learned in that run'):
+        export_document('heidenhain', None, str(report))
+    with pytest.raises(CliError, match='feedforward was not learned'):
+        export_document('isg', str(tmp_path / 'none.json'), None)
+    # an exported value outside the control's range is refused, not written
+    values['FRICT_COMP_ACCEL2_m_s2'] = 0.001
+    report.write_text(json.dumps({'controls': {'machine': 'core',
+                                               'learned': {'sinumerik': values}}}))
+    with pytest.raises(CliError, match='values are refused: .*a1 < a2 < a3'):
+        export_document('sinumerik', None, str(report))

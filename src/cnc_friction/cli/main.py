@@ -30,8 +30,8 @@ examples:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import (calibrate, demo as demo_cmd, drift_cmd, graph_cmds, learn_cmd, param_cmd, run,
-                   view)
+    from . import (calibrate, demo as demo_cmd, drift_cmd, export_cmd, graph_cmds, learn_cmd,
+                   param_cmd, run, view)
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -69,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn_cmd.add_arguments(sub)
     sub.choices['learn'].set_defaults(func=learn_cmd.cmd_learn)
     drift_cmd.add_arguments(sub)
+    export_cmd.add_arguments(sub)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
 
     # Each (sub)parser remembers itself so a late usage error can print its usage line.

@@ -272,3 +272,60 @@ def isg_current_A(p: IsgParams, velocity_m_s: float, direction: int, travel_m: f
     if cycles_to_next is not None and cycles_to_next <= n:
         f *= cycles_to_next / (n + 1.0)
     return direction * f * isg_table_current_A(p, velocity_m_s)
+
+
+# -- the parameter lists as the controls name them (cnc-friction export) ------------------
+# field -> (number, the control's name, unit, unit verified): docs/method-controls.md.
+EXPORT = {
+    'sinumerik': {
+        'FRICT_COMP_ADAPT_ENABLE': ('MD32510', 'FRICT_COMP_ADAPT_ENABLE', '-', True),
+        'FRICT_COMP_CONST_MAX_mm_min': ('MD32520', 'FRICT_COMP_CONST_MAX', 'mm/min', False),
+        'FRICT_COMP_CONST_MIN_mm_min': ('MD32530', 'FRICT_COMP_CONST_MIN', 'mm/min', False),
+        'FRICT_COMP_TIME_s': ('MD32540', 'FRICT_COMP_TIME', 's', False),
+        'FRICT_COMP_ACCEL1_m_s2': ('MD32550', 'FRICT_COMP_ACCEL1', 'm/s^2', False),
+        'FRICT_COMP_ACCEL2_m_s2': ('MD32560', 'FRICT_COMP_ACCEL2', 'm/s^2', False),
+        'FRICT_COMP_ACCEL3_m_s2': ('MD32570', 'FRICT_COMP_ACCEL3', 'm/s^2', False),
+    },
+    'heidenhain': {
+        'compStrength_mm': ('', 'MP_compStrength', 'mm', True),
+        'compWidth_s': ('', 'MP_compWidth', 's', False),
+        'compTimeOffset_mm_min': ('', 'MP_compTimeOffset', 'mm/min', True),
+        'compRefAcc_m_s2': ('', 'MP_compRefAcc', 'm/s^2', False),
+        'compFFAdjust_mm': ('', 'MP_compFFAdjust', 'mm', True),
+    },
+    'fagor': {
+        'BAKANOUT_mm_min': ('', 'BAKANOUT', 'mm/min (the control: DAC counts or rpm)', False),
+        'BAKTIME_ms': ('', 'BAKTIME', 'ms', True),
+        'ACTBAKAN_exponential': ('', 'ACTBAKAN bit 0 (exponential)', '-', False),
+    },
+    'isg': {
+        'table_velocities_mm_min': ('P-COMP-00041..62', 'friction table velocities', 'mm/min',
+                                    False),
+        'table_currents_A': ('P-COMP-00041..62', 'friction table currents', 'A', False),
+        'P_COMP_00043_build_up_travel_0_1um': ('P-COMP-00043', 'build-up travel', '0.1 um',
+                                               True),
+        'P_COMP_00044_lookahead_cycles': ('P-COMP-00044', 'look-ahead cycles', 'cycles', True),
+        'P_COMP_00058_delay_cycles': ('P-COMP-00058', 'delay after the reversal', 'cycles',
+                                      True),
+    },
+}
+# What the user must check against the control's own manual, besides each unverified unit.
+EXPORT_NOTES = {
+    'sinumerik': 'MD32490 FRICT_COMP_MODE = 1 and MD32500 FRICT_COMP_ENABLE = 1 select this '
+                 'law; the decay form of the pulse is reconstructed (docs/method-controls.md). '
+                 'The machine data are per axis: the values are for both axes.',
+    'heidenhain': 'parameter names of the MANUALplus 620; TNC 640/620 UNVERIFIED. The '
+                  'relation of compFFAdjust to the acceleration is reconstructed.',
+    'fagor': 'BAKANOUT is emulated as a velocity in mm/min: convert to the DAC counts or rpm '
+             'your axis takes (screw pitch, gear ratio).',
+    'isg': 'the P-COMP number of each table entry is UNVERIFIED; the table is from the '
+           'learned feed-forward at the velocities of circles of the test radius.',
+}
+
+
+def export_rows(control: str, p) -> list[dict]:
+    """Return the control's parameter list: number, name, value, unit, whether verified."""
+    check(control, p)
+    return [{'number': number, 'name': name, 'value': getattr(p, field), 'unit': unit,
+             'unit_verified': verified, 'emulator_parameter': f'compensation.{control}.{field}'}
+            for field, (number, name, unit, verified) in EXPORT[control].items()]

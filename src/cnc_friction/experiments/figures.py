@@ -538,6 +538,9 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
                 (results.get('time_varying') or {}).get('functions_after_relearning'))
     else:
         notes.append('no learned functions in results: learned_functions.png not drawn')
+    if results.get('controls') and functions and functions.get('channels'):
+        from .controls_report import figure as controls_figure
+        attempt('controls_characteristics.png', controls_figure, results['controls'], functions)
     if circles:
         attempt('indicator_bars.png', indicator_bars, circles)
     tv = results.get('time_varying')

@@ -125,6 +125,9 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
              + len(off_grid) * len(OFF_GRID_MODES))
     if compare_paper_learner:
         total += 1
+    if not quick:
+        # the controls' laws carried (experiments/controls.py): 4 learnings, every cell
+        total += 4 + len(feeds) + len(curves) + len(off_grid)
     prog = Progress(total, progress_sink)
     records: dict = {}
     results: dict = {'settings': {'learning': dataclasses.asdict(settings),
@@ -221,6 +224,14 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
             'reverse_acceleration_mm_s2': (f / 60.0) ** 2 / (radius_m * 1e3),
             'modes': run_modes(program, f'off_grid_R{radius_m * 1e3:g}_F{f:g}', OFF_GRID_MODES)})
 
+    if not quick:
+        # Carried to a control (issue 20): fitted and learned, judged in every cell.
+        from .controls import carry_to_controls
+        results['controls'] = carry_to_controls(
+            machine, settings, functions['pulse'], functions[BEYOND_MODE], results,
+            learned.rise_time_s, machine.config.controller.sample_period_s, prog.step)
+        results['controls']['settings'] = {'a_min_m_s2': settings.a_min_m_s2,
+                                           'a_max_m_s2': settings.a_max_m_s2}
     results['time_varying'] = time_varying_case(machine, settings, learned, functions['pulse'],
                                                 friction_step, prog)
     results['learning']['relearn_trials'] = results['time_varying']['relearn_trials']

@@ -13,7 +13,7 @@ import json
 import math
 import os
 
-from . import beyond, circular_test, drift, noise_seeds
+from . import beyond, circular_test, controls_report, drift, noise_seeds
 from . import figures as fig
 from . import paper_tables as paper
 from .paper import PULSE_OPTION_MODES
@@ -379,6 +379,8 @@ FIGURE_CAPTIONS = (
     ('s_curve_tracking_', "tracking error around an S-curve's reversal (paper Figure 11)"),
     ('learned_functions', 'learned pulse duration and amplitude functions (paper Figure 7)'),
     ('indicator_bars', 'the eight indicators per method and feed'),
+    ('controls_characteristics', "the learned A(a), T(a) against each control's law, fitted "
+                                 'and learned (section "Carried to a control")'),
     ('j_trace', 'J per reversal through the friction step, detection and relearning'),
 )
 
@@ -414,6 +416,7 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
                 for line in beyond.markdown(results.get('beyond_' + mode))]
              + noise_seeds.markdown(results.get('noise_seeds'))
              + drift.markdown(results.get('drift_study'))
+             + controls_report.markdown(results.get('controls'))
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
