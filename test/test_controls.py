@@ -259,3 +259,27 @@ def test_export_names_numbers_units_and_flags_the_unverified(tmp_path):
                                                'learned': {'sinumerik': values}}}))
     with pytest.raises(CliError, match='values are refused: .*a1 < a2 < a3'):
         export_document('sinumerik', None, str(report))
+
+
+def test_the_cells_verdicts_from_hand_made_figures():
+    from cnc_friction.experiments.controls import cell_rows, summary
+    keys = ['contour_error_peak_um', 'tracking_error_abs_peak_um']
+
+    def ind(c, t):
+        return {'x_contour_error_peak_um': c, 'x_tracking_error_abs_peak_um': t}
+    carried = {'learned': {'fagor': {}}, 'cells': [
+        {'cell': 'F1000', 'axes': ['x'], 'keys': keys,
+         'modes': {'none': ind(10.0, 8.0), 'pulse': ind(2.0, 2.0),
+                   'fagor fitted': ind(4.0, 3.0), 'fagor learned': ind(3.0, 3.5)}},
+        {'cell': 'S1', 'axes': ['x'], 'keys': keys,
+         'modes': {'none': ind(10.0, 10.0), 'pulse': ind(5.0, 5.0),
+                   'fagor fitted': ind(4.0, 4.0), 'fagor learned': ind(6.0, 5.0)}}]}
+    rows = {(r['cell'], r['mode']): r for r in cell_rows(carried)}
+    r = rows[('F1000', 'fagor learned')]
+    # peak 3.5; reductions 70 % and 56.25 %; loss against pulse max(1.0, 1.5)
+    assert r['peak_um'] == 3.5 and r['min_reduction'] == pytest.approx(0.5625)
+    assert r['worst_peak_loss_um'] == pytest.approx(1.5)
+    s = summary(carried)['fagor']
+    assert s['cells'] == 2 and s['learned_at_least_as_good_cells'] == 1
+    assert s['not_as_good'][0]['cell'] == 'S1'
+    assert s['worst_reduction'] == pytest.approx({'fitted': 0.6, 'learned': 0.4, 'pulse': 0.5})

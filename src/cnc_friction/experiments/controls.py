@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from ..core import controls, controls_fit
-from ..core.indicators import (duration_learning_evaluation_JD_m, evaluation_function_J_m,
-                               monitoring_samples, reconstructed_monitoring_times_s)
+from ..core.indicators import (evaluation_function_J_m, monitoring_samples,
+                               reconstructed_monitoring_times_s)
 from ..core.learning.search import bracket_search
 from ..core.learning.trials import MATCH_SAMPLES, trial_program
 from ..core.learning.types import PulseSetting, Trial
@@ -28,7 +28,6 @@ CONTROLS = modes_of_kind(CONTROL_LAW)
 MAX_EVALUATIONS = 10
 # The controls' trials are judged from this long before the reversal (window_J_m).
 PRE_WINDOW_S = 0.1
-CRITERION = 'J'
 # The radius whose circles carry the feed-forward to ISG's velocity table (the test circles).
 ISG_RADIUS_M = 0.025
 
@@ -136,8 +135,6 @@ def window_J_m(record, program, axis: str, tm_s: float) -> float:
                                       k + monitoring_samples(tm_s, ts)]
     if not e.size or not np.all(np.isfinite(e)):
         return math.inf
-    if CRITERION == 'J_D':
-        return duration_learning_evaluation_JD_m(e)
     return evaluation_function_J_m(e)
 
 
