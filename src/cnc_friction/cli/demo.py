@@ -193,6 +193,17 @@ def summary_tables(results: dict) -> str:
                        + ', '.join(f"{r['own']['within_floor_count']} (seed {r['seed']}, "
                                    f"largest {fmt(r['own']['worst_peak_above_floor_um'])} um)"
                                    for r in seeds['rows']))
+    carried = results.get('controls')
+    if carried:
+        for c, sm in carried.get('summary', {}).items():
+            st, w = carried['learning'][c], sm['worst_reduction']
+            rival = 'feedforward' if 'feedforward' in w else 'pulse'
+            out.append(f"Carried to {c}: learned in {st['trials']} trials, "
+                       f"{fmt(st['machine_time_s'], 1)} s machine time; learned at least as "
+                       f"good as fitted in {sm['learned_at_least_as_good_cells']} of "
+                       f"{sm['cells']} cells; smallest reduction fitted "
+                       f"{fmt(100 * w['fitted'], 0)} %, learned {fmt(100 * w['learned'], 0)} %, "
+                       f"{rival} {fmt(100 * w[rival], 0)} %")
     tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
