@@ -203,7 +203,7 @@ def summary_tables(results: dict) -> str:
                        f"good as fitted in {sm['learned_at_least_as_good_cells']} of "
                        f"{sm['cells']} cells; smallest reduction fitted "
                        f"{fmt(100 * w['fitted'], 0)} %, learned {fmt(100 * w['learned'], 0)} %, "
-                       f"{rival} {fmt(100 * w[rival], 0)} %")
+                       f'{rival} {fmt(100 * w[rival], 0)} %')
     tv = results.get('time_varying')
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
