@@ -34,8 +34,8 @@ examples:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import (calibrate, demo as demo_cmd, drift_cmd, fit_cmd, graph_cmds, learn_cmd,
-                   param_cmd, run, study_cmd, view)
+    from . import (calibrate, demo as demo_cmd, drift_cmd, export_cmd, fit_cmd, graph_cmds,
+                   learn_cmd, param_cmd, run, study_cmd, view)
 
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION, epilog=EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -75,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     drift_cmd.add_arguments(sub)
     study_cmd.add_arguments(sub)
     sub.choices['study'].set_defaults(func=study_cmd.cmd_study)
+    export_cmd.add_arguments(sub)
     nested = param_cmd.add_arguments(sub) + view.add_arguments(sub)
     fit_cmd.add_arguments(sub)
     fit_cmd.add_fit_arguments(sub)
