@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import math
 
 from .machine import indicators_for
-from .paper import monitor_reversal, Progress, RADIUS_M
+from .paper import monitor_reversal, Progress, RADIUS_M, reversals_in_time_order
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -110,11 +110,14 @@ class _Monitored:
         self.reversals = {'x': 0, 'y': 0}
         self.detected: dict | None = None
 
+    def indicators(self, functions) -> dict:
+        """Run the monitored circle once with ``functions``, unmonitored."""
+        rec, _ = self.machine.run(self.program, self.mode, functions)
+        return indicators_for(rec, self.program, self.tm)
+
     def circle(self) -> dict:
-        rec, _ = self.machine.run(self.program, self.mode, self.functions)
-        ind = indicators_for(rec, self.program, self.tm)
-        for _, axis, row in sorted((r['time_s'], a, r) for a in 'xy'
-                                   for r in ind[f'{a}_per_reversal']):
+        ind = self.indicators(self.functions)
+        for axis, row in reversals_in_time_order(ind):
             self.reversals[axis] += 1
             if monitor_reversal(self.monitor, axis, row) and self.detected is None:
                 self.detected = dict(self.reversals)
@@ -152,7 +155,7 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
     # Relearning and the fresh learning on the machine as it is now (a ramp held where it was
     # detected: both learn the same machine).
     relearned, stats = machine.learn(settings, initial=learned, mode=mode)
-    recovered = run_once(machine, run, learned_pulse_functions(relearned, mode))
+    recovered = run.indicators(learned_pulse_functions(relearned, mode))
     say(f'{mode}, {drift.name}: detected after '
         f"{'-' if detected is None else max(detected['x'], detected['y'])} reversals, "
         f"relearned in {stats['trials']} trials")
@@ -170,8 +173,7 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
         out['after_relearning_cells'] = judged.peaks(machine, mode, relearned)
     if fresh:
         learned_fresh, stats_fresh = machine.learn(settings, mode=mode)
-        out['fresh'] = _summary(run_once(machine, run,
-                                         learned_pulse_functions(learned_fresh, mode)))
+        out['fresh'] = _summary(run.indicators(learned_pulse_functions(learned_fresh, mode)))
         if judged is not None:
             out['fresh_cells'] = judged.peaks(machine, mode, learned_fresh)
         out['fresh_trials'] = stats_fresh['trials']
@@ -180,11 +182,6 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
         say(f'{mode}, {drift.name}: fresh learning {stats_fresh["trials"]} trials')
     machine.set_plant_parameters(nominal)
     return out
-
-
-def run_once(machine, run: _Monitored, functions) -> dict:
-    rec, _ = machine.run(run.program, run.mode, functions)
-    return indicators_for(rec, run.program, run.tm)
 
 
 class JudgedCircles:
@@ -275,8 +272,7 @@ def false_alarm_study(machine, settings: LearningSettings, learned: LearnedFunct
             tms[k] = reconstructed_monitoring_times_s(rec)
         rec, _ = machine.run(program, mode, functions)
         ind = indicators_for(rec, program, tms[k])
-        for _, axis, row in sorted((r['time_s'], a, r) for a in 'xy'
-                                   for r in ind[f'{a}_per_reversal']):
+        for axis, row in reversals_in_time_order(ind):
             count += 1
             if monitor_reversal(monitor, axis, row):
                 alarms += 1

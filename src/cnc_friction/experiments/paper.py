@@ -244,6 +244,12 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
     return results, records
 
 
+def reversals_in_time_order(ind: dict) -> list:
+    """Return (axis, per-reversal row) of a motion's indicators, both axes, in time order."""
+    return sorted(((a, r) for a in 'xy' for r in ind[f'{a}_per_reversal']),
+                  key=lambda e: (e[1]['time_s'], e[0]))
+
+
 def monitor_reversal(monitor: OnlineMonitor, axis: str, row: dict) -> bool:
     """Feed one per-reversal indicator row (um) to the monitor; return learning_necessary."""
     return monitor.update(axis, row['direction'], row['reverse_acceleration_m_s2'],
@@ -276,10 +282,8 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
             rec, _ = machine.run(program, mode, fns)
             ind = indicators_for(rec, program, tm)
             last = ind
-            events = sorted((r['time_s'], axis, r) for axis in 'xy'
-                            for r in ind[f'{axis}_per_reversal'])
-            for t, axis, r in events:
-                j = r['J_um']
+            for axis, r in reversals_in_time_order(ind):
+                t, j = r['time_s'], r['J_um']
                 flagged = monitor_reversal(monitor, axis, r)
                 if flagged and necessary_at is None:
                     necessary_at = len(trace)
