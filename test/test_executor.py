@@ -4,7 +4,8 @@ The one executor (experiments/executor.py): local processes and a Dask cluster a
 The cluster is a dask.distributed LocalCluster of two worker processes on 127.0.0.1. Known
 answers: the results of a map in job order whatever the finishing order, a failed job's
 index and reason, the calibration grid and the observer sweep bit for bit against the local
-run, and a map whose worker is killed mid-run completing with every result.
+run, and a map and a fleet study whose worker is killed mid-run completing with every
+result, the killed worker's job rerun.
 """
 import dataclasses
 import json
@@ -168,3 +169,33 @@ def test_a_study_machine_on_the_cluster_bit_for_bit(dask_executor, tmp_path):
                     ('feedforward',), (3000.0,), ('S1',), varies, 5)
     out = st.run_study(str(tmp_path), study, dask_executor)
     assert out['rows'] == [json.loads(json.dumps(st.machine_row((0, study))))]
+
+
+def _study_row_dies_once(job):
+    # Machine 1's first attempt kills its worker mid-study (SIGKILL), after a little work.
+    i, study = job
+    marker = study['test_kill_marker']
+    if i == 1 and not os.path.exists(marker):
+        with open(marker, 'w') as f:
+            f.write(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    plain = {k: v for k, v in study.items() if k != 'test_kill_marker'}
+    return st.machine_row((i, plain))
+
+
+def test_a_study_whose_worker_is_killed_completes_with_every_machine(dask_executor, tmp_path):
+    base = MachineConfig()
+    varies = [st.parse_vary('plant.x.friction.coulomb_N=x0.5:x2', base)]
+    settings = dataclasses.replace(SMALL_LEARNING, coarse_iterations=2, fine_iterations=1)
+    study = st.plan(st.draw_machines(base, varies, 2, seed=5), {}, settings,
+                    ('feedforward',), (3000.0,), ('S1',), varies, 5)
+    marker = str(tmp_path / 'killed')
+    seen = []
+    out = st.run_study(str(tmp_path / 'study'), {**study, 'test_kill_marker': marker},
+                       dask_executor, progress=seen.append, row=_study_row_dies_once)
+    assert os.path.exists(marker)   # the worker did die
+    # Every machine's row, none failed, the killed one's rerun: the row this process computes.
+    assert [r['index'] for r in out['rows']] == [0, 1]
+    assert not any('failed' in r for r in out['rows'])
+    assert out['rows'][1] == json.loads(json.dumps(st.machine_row((1, study))))
+    assert len(seen) == 2 and all('FAILED' not in t for t in seen)

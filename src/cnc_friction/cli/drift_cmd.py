@@ -36,6 +36,13 @@ def add_arguments(sub) -> None:
                         'relearning variant after friction steps x0.5..x2, against fresh '
                         'learnings, on the core runner (about 40 learnings per mode); writes '
                         '<out>/drift_tradeoff.json')
+    p.add_argument('--spread', action='store_true',
+                   help='instead: how reproducible a fresh learning and a circle peak are '
+                        '(fresh learnings with 3 noise seeds, each judged over 5 other noise '
+                        'seeds on the paper\'s circles), on the core runner; writes '
+                        '<out>/drift_spread.json')
+    p.add_argument('--friction-scale', type=float, default=0.7, metavar='K',
+                   help='with --spread: the Coulomb and Stribeck levels times K (default 0.7)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
     add_machine_file_argument(p)
@@ -171,12 +178,50 @@ def cmd_tradeoff(args, config) -> int:
     return 0
 
 
+def cmd_spread(args, config) -> int:
+    import copy
+    from ..core.learning import LearningSettings
+    from ..experiments.learning_spread import learning_spread, markdown
+    from ..experiments.machine import CoreMachine
+    if not (0.05 <= args.friction_scale <= 20.0):
+        raise usage_error('--friction-scale must be within 0.05..20')
+
+    def make_machine(seed):
+        c = copy.deepcopy(config)
+        c.plant.seed = int(seed)
+        return CoreMachine(c)
+    progress = StageProgress(args.quiet)
+    t0 = time.monotonic()
+    out = {'machine': 'core', 'modes': {}}
+    try:
+        for mode in args.modes:
+            out['modes'][mode] = learning_spread(
+                make_machine, LearningSettings(), mode, args.friction_scale,
+                say=lambda text: progress.update(0, 0, text,
+                                                 elapsed_s=time.monotonic() - t0))
+    finally:
+        progress.close()
+    out['wall_time_s'] = time.monotonic() - t0
+    path = write_json(os.path.join(args.out, 'drift_spread.json'), out)
+    if args.json:
+        print(dumps(out))
+    else:
+        for mode, result in out['modes'].items():
+            print(f"{mode}, friction x{result['friction_scale']:g}: peaks mean +- sd over "
+                  f"noise seeds {result['judging_seeds']}")
+            print('\n'.join(markdown(result)) + '\n')
+        eprint(f"{path} ({out['wall_time_s']:.0f} s)")
+    return 0
+
+
 def cmd_drift(args) -> int:
     if args.false_alarm_reversals < 0:
         raise usage_error('--false-alarm-reversals must be >= 0')
     config = machine_config(args.set, machine_file=args.machine_file)
     if args.tradeoff:
         return cmd_tradeoff(args, config)
+    if args.spread:
+        return cmd_spread(args, config)
     progress = StageProgress(args.quiet)
     try:
         study = run_study(config, args.machine, tuple(args.modes), args.false_alarm_reversals,

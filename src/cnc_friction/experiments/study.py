@@ -238,18 +238,21 @@ def prepare(out: str, study: Mapping) -> list[int]:
 
 
 def run_study(out: str, study: Mapping, executor: Executor | None = None,
-              progress: Callable[[str], None] | None = None) -> dict:
+              progress: Callable[[str], None] | None = None,
+              row: Callable[[tuple], dict] | None = None) -> dict:
     """
     Run the machines of ``study`` not yet in ``out``, each row written as it arrives.
 
     Return every row in machine order (the failed ones as {'index', 'name', 'failed'}).
+    ``row``: what computes one machine's row from (index, study); machine_row unless a test
+    puts a fault in its way (a worker killed mid-study).
     """
     todo = prepare(out, study)
     done = len(study['machines']) - len(todo)
     if progress is not None and done:
         progress(f'resuming: {done} of {len(study["machines"])} machines already done')
     jobs = [(i, study) for i in todo]
-    for k, result in or_default(executor).completed(machine_row, jobs):
+    for k, result in or_default(executor).completed(row or machine_row, jobs):
         i = todo[k]
         done += 1
         name = study['machines'][i]['name']
