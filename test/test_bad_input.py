@@ -499,7 +499,7 @@ def test_monitoring_settings_out_of_range_are_refused_with_the_range(machine):
     graph, client, tap = machine
     names = [f'monitoring.{f.name}' for f in dataclasses.fields(MonitoringSettings)]
     before = _snapshot(client, SUPERVISOR, names)
-    monitor = graph.supervisor._monitors
+    monitor = graph.supervisor.monitoring.monitor
     for name, value, words in (('monitoring.window_reversals', 0, '1'),
                                ('monitoring.reference_reversals', 100, '99'),
                                ('monitoring.peak_margin', 0.0, '0.01'),
@@ -508,4 +508,4 @@ def test_monitoring_settings_out_of_range_are_refused_with_the_range(machine):
         (ok, reason), = _set(client, SUPERVISOR, [Parameter(name, value=value)], True)
         assert not ok and name.split('.')[1] in reason and words in reason, (name, reason)
     assert _snapshot(client, SUPERVISOR, names) == before
-    assert graph.supervisor._monitors is monitor        # the monitor in use was not replaced
+    assert graph.supervisor.monitoring.monitor is monitor   # the monitor in use was not replaced

@@ -10,6 +10,7 @@ settings are small so that the whole file stays near a minute and a half.
 import dataclasses
 import json
 import os
+import shutil
 import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -336,6 +337,32 @@ def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
     # The trials' pulses and mode on the slave were put back.
     assert c.spin_until(lambda: m.slave_functions_values() == kept_values, 5.0)
     assert c.state()[SLAVE]['compensation_mode'] == 'none'
+
+
+def test_a_client_gets_the_functions_in_use_without_the_supervisors_files(
+        machine, tiny_reference, tmp_path):
+    # The supervisor's file lies where only the supervisor is told (its functions_file); the
+    # client is given no path and the folder is gone before it asks, as on another computer.
+    folder = tmp_path / 'supervisor_only'
+    path = str(folder / 'learned.json')
+    save_learned(path, tiny_reference[0], TINY, {'x.friction.coulomb_N': 30.0}, 'pulse',
+                 learned_at='elsewhere')
+    kept = load_learned(path)
+    m = machine(overrides={SUP: {'functions_file': path}})
+    c = m.client
+    m.wait_state(lambda s: s.get('functions_learned_at') == 'elsewhere')
+    shutil.rmtree(folder)
+    got = c.kept_functions()
+    assert got.learned.to_dict() == kept.learned.to_dict() == tiny_reference[0].to_dict()
+    assert (got.mode, got.learned_at, got.settings, got.friction_state) == \
+        (kept.mode, kept.learned_at, kept.settings, kept.friction_state)
+    assert c.learned_functions().to_dict() == kept.learned.to_dict()
+    # None in use: the service refuses with the reason, the client says None.
+    c.set_parameters(SUP, {'functions_file': str(tmp_path / 'none_yet.json')})
+    m.wait_state(lambda s: s.get('functions_learned_at') is None)
+    ok, why = c.trigger('get_functions')
+    assert not ok and 'no learned functions in use' in why
+    assert c.learned_functions() is None
 
 
 def test_a_corrupt_functions_file_is_refused_and_left_for_inspection(machine,

@@ -226,9 +226,6 @@ def _make_executor(name: str, context):
 def _graph_executor_name() -> str | None:
     """Return 'single' or 'events': the executor the nodes use (nodes.make_executor), if any."""
     try:
-        import rclpy
-        from rclpy.context import Context
-
         from .. import nodes
     except ImportError:
         return None
@@ -236,14 +233,10 @@ def _graph_executor_name() -> str | None:
     if make is None:
         return None
     # Built once on a throwaway context: the choice may depend on the environment.
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
+    with nodes.ros_context() as ctx:
         ex = make(ctx)
         name = type(ex).__name__
         ex.shutdown()
-    finally:
-        rclpy.try_shutdown(context=ctx)
     return 'events' if 'Events' in name else 'single'
 
 
@@ -320,12 +313,9 @@ def _ping(context, executor, ping_topic: str, pong_topic: str, duration_s: float
 
 
 def ping_pong_same_process(executor_name: str, duration_s: float) -> dict:
-    import rclpy
-    from rclpy.context import Context
+    from ..nodes import ros_context
 
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
+    with ros_context() as ctx:
         ex = _make_executor(executor_name, ctx)
         ping_topic, pong_topic = _topics(f'same_{executor_name}')
         echo = _echo_node(ctx, ping_topic, pong_topic)
@@ -335,27 +325,22 @@ def ping_pong_same_process(executor_name: str, duration_s: float) -> dict:
         echo.destroy_node()
         ex.shutdown()
         return res
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def ping_pong_two_processes(executor_name: str, duration_s: float) -> dict:
-    import rclpy
-    from rclpy.context import Context
+    from ..nodes import ros_context
 
     ping_topic, pong_topic = _topics(f'two_{executor_name}')
     child = subprocess.Popen([sys.executable, '-m', 'cnc_friction.cli.benchmark', '--echo-server',
                               ping_topic, pong_topic, executor_name],
                              stdin=subprocess.PIPE, env=dict(os.environ))
-    ctx = Context()
-    rclpy.init(context=ctx)
     try:
-        ex = _make_executor(executor_name, ctx)
-        res = _ping(ctx, ex, ping_topic, pong_topic, duration_s, discovery_timeout_s=20.0)
-        ex.shutdown()
-        return res
+        with ros_context() as ctx:
+            ex = _make_executor(executor_name, ctx)
+            res = _ping(ctx, ex, ping_topic, pong_topic, duration_s, discovery_timeout_s=20.0)
+            ex.shutdown()
+            return res
     finally:
-        rclpy.try_shutdown(context=ctx)
         try:
             child.stdin.close()   # the echo server exits when its stdin closes
             child.wait(timeout=10)
@@ -368,28 +353,25 @@ def _echo_server(ping_topic: str, pong_topic: str, executor_name: str) -> int:
     """Child side of the two-process ping-pong; runs until stdin closes."""
     import threading
 
-    import rclpy
-    from rclpy.context import Context
+    from ..nodes import ros_context
 
-    ctx = Context()
-    rclpy.init(context=ctx)
-    ex = _make_executor(executor_name, ctx)
-    node = _echo_node(ctx, ping_topic, pong_topic)
-    ex.add_node(node)
-    done = threading.Event()
+    with ros_context() as ctx:
+        ex = _make_executor(executor_name, ctx)
+        node = _echo_node(ctx, ping_topic, pong_topic)
+        ex.add_node(node)
+        done = threading.Event()
 
-    def watch_stdin():
-        sys.stdin.read()
-        done.set()
+        def watch_stdin():
+            sys.stdin.read()
+            done.set()
 
-    threading.Thread(target=watch_stdin, daemon=True).start()
-    try:
-        while not done.is_set() and ctx.ok():
-            ex.spin_once(timeout_sec=0.1)
-    finally:
-        ex.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+        threading.Thread(target=watch_stdin, daemon=True).start()
+        try:
+            while not done.is_set() and ctx.ok():
+                ex.spin_once(timeout_sec=0.1)
+        finally:
+            ex.remove_node(node)
+            node.destroy_node()
     return 0
 
 

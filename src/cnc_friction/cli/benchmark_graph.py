@@ -12,7 +12,7 @@ import statistics
 import threading
 import time
 
-from .graph_link import new_context, start_node_processes, stop_node_processes
+from .graph_link import start_node_processes, stop_node_processes
 
 CIRCLE_RADIUS_M = 0.025
 CIRCLE_FEED_MM_MIN = 1000.0
@@ -44,9 +44,8 @@ def _lockstep_rate(client, program) -> dict:
 def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=None,
                     progress=None) -> dict:
     """Lock-step rates (one process, one process per node) and real-time jitter."""
-    import rclpy
-
     from ..core import trajectory
+    from ..nodes import ros_context
 
     log = progress or (lambda s: None)
     radius_m = 0.005 if quick else 0.025
@@ -58,14 +57,12 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     # One process: the four nodes on the graph's executor thread, the client here.
     key = 'graph_lockstep_one_process'
     log(what[key])
-    ctx = new_context(domain_id)
     try:
-        with mod.running_graph(ns + '_a', ctx, 20.0) as (_, client):
+        with ros_context(domain_id) as ctx, \
+                mod.running_graph(ns + '_a', ctx, 20.0) as (_, client):
             out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
     except Exception as exc:
         out[key] = _failed(what[key], 'samples/s', exc)
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
     # One process per node (the console scripts); the client in this process.
     key = 'graph_lockstep_processes'
@@ -73,34 +70,31 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     from ..nodes.processes import process_env
     env = process_env(domain_id)
     procs = []
-    ctx = new_context(domain_id)
     try:
-        procs = start_node_processes(ns + '_b', env=env, quiet=True)
-        client = mod.GraphClient(ns + '_b', context=ctx)
-        try:
-            if not client.wait_for_graph(30.0):
-                raise TimeoutError('graph processes not ready within 30 s')
-            out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
-        finally:
-            client.close()
+        with ros_context(domain_id) as ctx:
+            procs = start_node_processes(ns + '_b', env=env, quiet=True)
+            client = mod.GraphClient(ns + '_b', context=ctx)
+            try:
+                if not client.wait_for_graph(30.0):
+                    raise TimeoutError('graph processes not ready within 30 s')
+                out[key] = _rate_figure(_lockstep_rate(client, program), what[key], desc)
+            finally:
+                client.close()
     except Exception as exc:
         out[key] = _failed(what[key], 'samples/s', exc)
     finally:
         stop_node_processes(procs)
-        rclpy.try_shutdown(context=ctx)
 
     # Real time in one process: a circle lasting realtime_s, the plant's wall timer at Ts.
     key = 'graph_realtime'
     log(f'{what[key]} ({realtime_s:g} s)')
-    ctx = new_context(domain_id)
     try:
-        with mod.running_graph(ns + '_c', ctx, 20.0,
-                               clock_mode='real_time') as (graph, client):
+        with ros_context(domain_id) as ctx, \
+                mod.running_graph(ns + '_c', ctx, 20.0,
+                                  clock_mode='real_time') as (graph, client):
             out[key] = _realtime(graph, client, circle_of_duration(realtime_s), what[key])
     except Exception as exc:
         out[key] = _failed(what[key], 'us', exc)
-    finally:
-        rclpy.try_shutdown(context=ctx)
     return out
 
 

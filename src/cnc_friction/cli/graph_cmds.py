@@ -140,17 +140,18 @@ def diagnostics_dict(msg, name_filter: str | None = None) -> dict:
 def cmd_watch(args) -> int:
     if args.count < 0 or args.timeout_s < 0:
         raise usage_error('--count and --timeout-s must be >= 0')
+    from ..nodes import ros_context
+    with ros_context() as ctx:
+        return _watch(ctx, args)
+
+
+def _watch(ctx, args) -> int:
     import json
 
-    import rclpy
-    from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from ..nodes import init_context
-    ctx = Context()
-    init_context(ctx)
     node = Node('cnc_friction_watch', context=ctx)
     state = {'n': 0, 'last': time.monotonic()}
 
@@ -179,5 +180,4 @@ def cmd_watch(args) -> int:
     finally:
         ex.remove_node(node)
         node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
     return 0

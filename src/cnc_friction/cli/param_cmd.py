@@ -99,17 +99,16 @@ class Session:
     def __init__(self, timeout_s: float):
         if not timeout_s > 0.0:
             raise usage_error('--timeout-s must be > 0')
-        # The nodes package keeps discovery on this host unless told otherwise, as for
-        # every other command; import it before rclpy initialises the middleware.
-        from .. import nodes  # noqa: F401
-        import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
 
+        from ..nodes import init_context
+
         self.timeout_s = timeout_s
         self.context = Context()
-        rclpy.init(context=self.context)
+        # Discovery on this host unless told otherwise, as for every other command.
+        init_context(self.context)
         self.node = Node(f'cnc_friction_cli_{os.getpid()}', context=self.context,
                          start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)

@@ -349,16 +349,17 @@ def cmd_view(args) -> int:
         raise usage_error('--every must be >= 1')
     if not args.polar_reference_um > 0.0 or args.duration_s < 0.0:
         raise usage_error('--polar-reference-um must be > 0 and --duration-s >= 0')
-    from .. import nodes   # discovery on this host unless told otherwise, before rclpy.init
-    import rclpy
-    from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
-    ctx = Context()
+    from .. import nodes
+
     # Python's own SIGINT handling: Ctrl-C raises KeyboardInterrupt between two spins (rclpy's
     # handler would shut down only its default context, and this loop would not notice).
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    executor = nodes.make_executor(ctx)
+    with nodes.ros_context(signal_handler_options=SignalHandlerOptions.NO) as ctx:
+        return _view(ctx, nodes.make_executor(ctx), args)
+
+
+def _view(ctx, executor, args) -> int:
     try:
         try:
             view = LiveView(ctx, args.namespace, args.port, args.every, args.polar_reference_um)
@@ -388,4 +389,3 @@ def cmd_view(args) -> int:
         return 0
     finally:
         executor.shutdown()
-        rclpy.try_shutdown(context=ctx)

@@ -72,10 +72,28 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
     if mode not in modes.learned_modes():
         raise ValueError(f'mode must be one of {", ".join(modes.learned_modes())}, '
                          f'got {mode!r}')
+    write_atomically(path, _document(learned, mode, learned_at or _dt.datetime.now(
+        _dt.timezone.utc).isoformat(timespec='seconds'), settings, friction_state),
+        prefix='.learned-')
+    return path
+
+
+def dumps_kept(kept: KeptFunctions) -> str:
+    """
+    Return the text of the file ``kept`` was loaded from (or would be saved to).
+
+    The same document, checksum included, so what a reader gets over the wire is checked
+    as a file is (:func:`loads_learned`).
+    """
+    return _document(kept.learned, kept.mode, kept.learned_at, kept.settings,
+                     kept.friction_state)
+
+
+def _document(learned: LearnedFunctions, mode: str, learned_at: str, settings,
+              friction_state: dict) -> str:
     payload = {
         'mode': mode,
-        'learned_at': learned_at or _dt.datetime.now(_dt.timezone.utc).isoformat(
-            timespec='seconds'),
+        'learned_at': learned_at,
         'settings': json_safe(dataclasses.asdict(settings)
                               if dataclasses.is_dataclass(settings) else dict(settings)),
         'friction_state': json_safe(dict(friction_state)),
@@ -84,9 +102,7 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
     body = _canonical(payload)
     document = {'format': FORMAT, 'version': VERSION,
                 'sha256': hashlib.sha256(body.encode()).hexdigest(), 'payload': payload}
-    write_atomically(path, json.dumps(document, indent=1, sort_keys=True, allow_nan=False)
-                     + '\n', prefix='.learned-')
-    return path
+    return json.dumps(document, indent=1, sort_keys=True, allow_nan=False) + '\n'
 
 
 def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
@@ -98,6 +114,15 @@ def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
         raise
     except OSError as error:
         raise PersistenceError(f'{path}: cannot be read ({error})') from error
+    return loads_learned(text, axes, path)
+
+
+def loads_learned(text: str, axes=('x', 'y'), path: str = '') -> KeptFunctions:
+    """
+    Check and read the text of a learned-functions file (``path``: where it came from).
+
+    PersistenceError with the reason when it must not be used.
+    """
     try:
         document = json.loads(text)
     except json.JSONDecodeError as error:

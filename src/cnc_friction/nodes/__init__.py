@@ -16,6 +16,7 @@ states), ``programs.py``, ``tables.py`` and ``diagnostics.py``, their serialized
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -101,15 +102,37 @@ def spin(executor, context, stop: threading.Event | None = None) -> None:
             spin_once(timeout_sec=timeout)
 
 
-def init_context(context=None, args=None, domain_id: int | None = None) -> None:
+def init_context(context=None, args=None, domain_id: int | None = None,
+                 signal_handler_options=None) -> None:
     """
     Call ``rclpy.init``, with discovery on this computer unless the environment says otherwise.
 
     Two computers: README. The middleware reads ROS_AUTOMATIC_DISCOVERY_RANGE when the
-    context initialises, so it is set here, not when this package is imported.
+    context initialises, so it is set here, not when this package is imported; every node
+    and command initialises through here, so all of them agree.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    rclpy.init(args=args, context=context, domain_id=domain_id)
+    rclpy.init(args=args, context=context, domain_id=domain_id,
+               signal_handler_options=signal_handler_options)
+
+
+@contextlib.contextmanager
+def ros_context(domain_id: int | None = None, args=None, signal_handler_options=None):
+    """
+    Yield a fresh rclpy Context initialised by :func:`init_context`; shut down on exit.
+
+    Its own context, not the default one: the default cannot be initialised again once shut
+    down, and a command or test may open several in turn.
+    """
+    from rclpy.context import Context
+
+    context = Context()
+    init_context(context, args=args, domain_id=domain_id,
+                 signal_handler_options=signal_handler_options)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def machine_file_overrides(node_class, args=None) -> tuple[list, list | None]:

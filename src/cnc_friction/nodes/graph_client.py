@@ -31,14 +31,14 @@ from .record_stream import RecordStream
 from .ros_params import mode_value, parameter, pulse_function_values
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
-from ..core.persistence import load_learned, PersistenceError
+from ..core.persistence import KeptFunctions, loads_learned
 from ..core.record import ServoRecord
 from ..core.record_assembly import MotionAssembly
 from ..core.strict_json import null_to_nan
 from ..core.trajectory import MotionProgram
 
 SUPERVISOR_TRIGGERS = ('run_test', 'set_compensation', 'evaluate', 'start_learning',
-                       'cancel_learning', 'enable_compensation')
+                       'cancel_learning', 'enable_compensation', 'get_functions')
 
 
 def _keep_last(table: dict, n: int = 50) -> None:
@@ -364,8 +364,8 @@ class GraphClient:
         Call a Trigger service.
 
         "run_test", "set_compensation", "evaluate", "start_learning", "cancel_learning",
-        "enable_compensation" (supervisor), "get_indicators" (monitor), "emergency_stop",
-        "reset_fault" (slave).
+        "enable_compensation", "get_functions" (supervisor), "get_indicators" (monitor),
+        "emergency_stop", "reset_fault" (slave).
         """
         response = self._call(self._triggers[service], Trigger.Request(), timeout_s)
         return response.success, response.message
@@ -425,24 +425,22 @@ class GraphClient:
                                f'{timeout_s} s')
         return dict(self._states[SUPERVISOR])
 
-    def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
+    def kept_functions(self, timeout_s: float = 5.0) -> KeptFunctions | None:
         """
-        Return the functions the supervisor has in use (None: none).
+        Return the functions the supervisor has in use, with their mode and date (None: none).
 
-        They are read from the file its state names; a file that changed since (another
-        learned_at) is an error.
+        Asked over ``~/get_functions``, never read from a file: the supervisor may run on
+        another computer. The answer is checked as a file is (checksum, version, axes).
         """
-        if not self.spin_until(lambda: SUPERVISOR in self._states, timeout_s):
-            raise TimeoutError(f'no state from {SUPERVISOR}')
-        state = self._states[SUPERVISOR]
-        if not state.get('functions_learned_at'):
-            return None
-        kept = load_learned(state['functions_file'])
-        if kept.learned_at != state['functions_learned_at']:
-            raise PersistenceError(f"{state['functions_file']} was learned at "
-                                   f'{kept.learned_at}, the supervisor uses functions learned '
-                                   f"at {state['functions_learned_at']}")
-        return kept.learned
+        response = self._call(self._triggers['get_functions'], Trigger.Request(), timeout_s)
+        if not response.success:
+            return None   # none in use (the message says why, e.g. a refused file)
+        return loads_learned(response.message, path=f'{SUPERVISOR}/get_functions')
+
+    def learned_functions(self, timeout_s: float = 5.0) -> LearnedFunctions | None:
+        """Return the LearnedFunctions the supervisor has in use (None: none; kept_functions)."""
+        kept = self.kept_functions(timeout_s)
+        return None if kept is None else kept.learned
 
     def evaluate(self, wait: bool = True, timeout_s: float = 300.0) -> dict:
         """

@@ -1,18 +1,19 @@
 """
-The learned functions a host node keeps (a mixin of the learning supervisor).
+The learned functions a host node keeps (a part the learning supervisor holds).
 
-Which file, loading it (a refused file is reported, never used), and pushing it to the
-slave.
+Which file, loading it (a refused file is reported, never used), pushing it to the slave,
+and handing it to a client over ``~/get_functions``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import os
 
 from . import SLAVE
 from .ros_params import mode_value, pulse_function_values
 from ..core.learning import channel_key
 from ..core.learning.trials import learned_pulse_functions
-from ..core.persistence import KeptFunctions, load_learned, PersistenceError
+from ..core.persistence import dumps_kept, KeptFunctions, load_learned, PersistenceError
 from ..core.record import AXES
 
 HOME_ENV = 'CNC_FRICTION_HOME'
@@ -31,26 +32,51 @@ def default_functions_file(namespace: str, mode: str) -> str:
 
 
 class KeptFunctionsFile:
-    """``functions_file`` and the functions in use (``_kept``) of the node."""
+    """
+    ``functions_file`` and the functions in use (``kept``) of the node.
 
-    def _functions_path(self, file_param: str | None = None, mode: str | None = None) -> str:
-        path = self.params['functions_file'] if file_param is None else file_param
-        mode = self.params['learning.mode'] if mode is None else mode
+    Takes the node (namespace, logging), its parameters, its state, its service clients and
+    two questions it cannot answer itself: ``can_push()`` (nothing else is using the slave
+    now) and ``learning_id()`` (the learning running, or None: it will write the file).
+    """
+
+    def __init__(self, node, params, state, calls, can_push: Callable[[], bool],
+                 learning_id: Callable[[], str | None]):
+        self._node = node
+        self._params = params
+        self._state = state
+        self._calls = calls
+        self._can_push = can_push
+        self._learning_id = learning_id
+        self._kept: KeptFunctions | None = None
+        self._push_pending = False
+
+    @property
+    def kept(self) -> KeptFunctions | None:
+        """The functions in use, or None."""
+        return self._kept
+
+    def path(self, file_param: str | None = None, mode: str | None = None) -> str:
+        path = self._params['functions_file'] if file_param is None else file_param
+        mode = self._params['learning.mode'] if mode is None else mode
         if path:
             return os.path.abspath(os.path.expanduser(path))
-        return default_functions_file(self.get_namespace(), mode)
+        return default_functions_file(self._node.get_namespace(), mode)
 
-    def _check_functions_file(self, proposed) -> str | None:
+    def check_file(self, proposed) -> str | None:
+        """Refuse a functions_file that exists but cannot be used (a parameter check)."""
         new_file, new_mode = proposed.value('functions_file'), proposed.value('learning.mode')
-        if new_file == self.params['functions_file'] and new_mode == self.params['learning.mode']:
+        if new_file == self._params['functions_file'] and \
+                new_mode == self._params['learning.mode']:
             return None
-        if self._learning is not None:
-            return (f'learning {self._learning.id} is running; change functions_file and '
+        learning = self._learning_id()
+        if learning is not None:
+            return (f'learning {learning} is running; change functions_file and '
                     'learning.mode after it')
-        if new_file == self.params['functions_file']:
+        if new_file == self._params['functions_file']:
             return None   # a mode change reads the mode's own file; a bad one is reported
         try:
-            self._read_kept(self._functions_path(new_file, new_mode), new_mode)
+            self.read(self.path(new_file, new_mode), new_mode)
         except FileNotFoundError:
             return None   # the next learning writes it
         except Exception as exc:   # PersistenceError, or a file the core did not foresee
@@ -59,47 +85,53 @@ class KeptFunctionsFile:
 
     # -- kept functions ------------------------------------------------------------------------
     @staticmethod
-    def _read_kept(path: str, mode: str) -> KeptFunctions:
+    def read(path: str, mode: str) -> KeptFunctions:
         kept = load_learned(path, AXES)
         if kept.mode != mode:
             raise PersistenceError(f'{path}: learned for mode {kept.mode!r}, learning.mode '
                                    f'is {mode!r}')
         return kept
 
-    def _load_kept(self, startup: bool) -> None:
+    def load(self, startup: bool) -> None:
         """
         Load functions_file.
 
         A good file gives the functions in use (pushed to the slave); a bad one is refused with
         the reason and left where it is.
         """
-        path = self._functions_path()
+        path = self.path()
         refused = ''
         kept = None
         try:
-            kept = self._read_kept(path, self.params['learning.mode'])
+            kept = self.read(path, self._params['learning.mode'])
         except FileNotFoundError:
             pass
         except Exception as exc:   # PersistenceError, or a file the core did not foresee
             refused = str(exc) if isinstance(exc, PersistenceError) else \
                 f'{path}: unusable ({exc!r})'
-            self.get_logger().error(f'learned functions refused, none in use: {refused}')
+            self._node.get_logger().error(f'learned functions refused, none in use: {refused}')
         self._kept = kept
         self._push_pending = kept is not None
-        fields = self._kept_fields(path)
+        fields = self._fields(path)
         fields['functions_refused'] = refused
         if refused and startup:
             fields['reason'] = f'functions file refused: {refused}'
         if kept is not None:
-            self.get_logger().info(f'learned functions in use: {path} (learned '
-                                   f'{kept.learned_at}, {kept.learned.trial_count} trials)')
+            self._node.get_logger().info(f'learned functions in use: {path} (learned '
+                                         f'{kept.learned_at}, {kept.learned.trial_count} '
+                                         'trials)')
         if not startup:
-            self._publish_state(**fields)
-            self._maybe_push_kept()
+            self._state.publish(**fields)
+            self.maybe_push()
         else:
-            self._state.update(fields)
+            self._state.update(**fields)
 
-    def _kept_fields(self, path: str) -> dict:
+    def adopt(self, kept: KeptFunctions, path: str) -> None:
+        """Use ``kept``, just saved to ``path`` by a learning (a refused file is gone)."""
+        self._kept = kept
+        self._state.publish(functions_refused='', **self._fields(path))
+
+    def _fields(self, path: str) -> dict:
         kept = self._kept
         return {'functions_file': path,
                 'functions_mode': kept.mode if kept else None,
@@ -113,7 +145,9 @@ class KeptFunctionsFile:
                 # over the same windows (docs/method-indicators.md).
                 'monitoring_time_anchors': _monitoring_anchors(kept)}
 
-    def _function_values(self, kept: KeptFunctions, enable: bool) -> dict:
+    @staticmethod
+    def values(kept: KeptFunctions, enable: bool) -> dict:
+        """Return the slave parameters that put ``kept`` in (with its mode when ``enable``)."""
         values = pulse_function_values(learned_pulse_functions(kept.learned, kept.mode))
         # The pulse shape the functions were learned with.
         values['compensation.rise_time_s'] = float(kept.learned.rise_time_s)
@@ -121,30 +155,75 @@ class KeptFunctionsFile:
             values.update(mode_value(kept.mode))
         return values
 
-    def _maybe_push_kept(self) -> None:
+    def maybe_push(self) -> None:
         """
         Send kept functions to the slave once it is up.
 
         Compensation stays as it is unless learning.enable_on_start.
         """
-        if not (self._push_pending and self._kept is not None and self._slave_state is not None
-                and self._run is None and self._learning is None
-                and self._slave_atomic.service_is_ready()):
+        if not (self._push_pending and self._kept is not None and self._can_push()
+                and self._calls.ready('slave_atomic')):
             return
         self._push_pending = False
-        kept = self._kept
-        values = self._function_values(kept, self.params['learning.enable_on_start'])
+        values = self.values(self._kept, self._params['learning.enable_on_start'])
+        log = self._node.get_logger()
 
         def done(ok: bool, reason: str) -> None:
             if ok:
-                self.get_logger().info(f'kept functions loaded into {SLAVE}')
+                log.info(f'kept functions loaded into {SLAVE}')
             else:
-                self.get_logger().error(f'kept functions not loaded into {SLAVE}: {reason}')
-                self._publish_state(reason=f'kept functions not loaded into {SLAVE}: {reason}')
+                log.error(f'kept functions not loaded into {SLAVE}: {reason}')
+                self._state.publish(reason=f'kept functions not loaded into {SLAVE}: {reason}')
 
-        reason = self.set_slave_parameters(values, done)
+        reason = self._calls.set_slave_parameters(values, done)
         if reason:
             self._push_pending = True   # tried again by the watchdog
+
+    def enable(self) -> str | None:
+        """
+        Push the functions in use, their rise time and mode to the slave (~/enable_compensation).
+
+        None when sent, else the reason not. The caller checks that the slave is free.
+        """
+        kept = self._kept
+        if kept is None:
+            refused = self._state['functions_refused']
+            return ('no learned functions in use' + (f' ({refused})' if refused else '')
+                    + '; learn them first')
+        log = self._node.get_logger()
+
+        def done(ok: bool, why: str) -> None:
+            if not ok:
+                log.error(f'{SLAVE} refused the learned functions: {why}')
+                self._state.publish(reason=f'{SLAVE} refused the learned functions: {why}')
+
+        reason = self._calls.set_slave_parameters(self.values(kept, True), done)
+        if reason is None:
+            self._push_pending = False
+        return reason
+
+    def on_get_functions(self, request, response):
+        """
+        ~/get_functions: the functions in use, as the text of their file (core persistence).
+
+        A Trigger answering with the file's JSON, as performance_monitor/get_indicators does,
+        rather than a parameter: the functions are a result, not a setting, and a reader on
+        another computer cannot open our files. Checksummed, so the reader checks what it got
+        as a file is checked.
+        """
+        try:
+            kept = self._kept
+            response.success = kept is not None
+            if kept is None:
+                refused = self._state['functions_refused']
+                response.message = ('no learned functions in use'
+                                    + (f' ({refused})' if refused else ''))
+            else:
+                response.message = dumps_kept(kept)
+        except Exception as exc:   # never raise from a service callback
+            response.success = False
+            response.message = f'internal error: {exc}'
+        return response
 
 
 def _monitoring_anchors(kept: KeptFunctions | None) -> dict | None:

@@ -1,11 +1,12 @@
 """
-Pulse characteristic parameter learning on the graph (a mixin of the learning supervisor).
+Pulse characteristic parameter learning on the graph (a part the learning supervisor holds).
 
 The core LearningSession decides every step; this carries its commands out through the
 other nodes and hands their answers back.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 import dataclasses
 import datetime as _dt
 import math
@@ -57,7 +58,7 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
 
 
-class _Learning:
+class Learning:
     """One learning on this node: the core session and what the node needs to run it."""
 
     def __init__(self, learning_id: str, kind: str, session: LearningSession, path: str,
@@ -88,9 +89,53 @@ class _Learning:
 
 
 class LearningRuns:
-    """The learning in flight (``_learning``): its services, its start, every step."""
+    """
+    The learning in flight (``current``): its services, its start, every step.
 
-    def _progress_fields(self, L: _Learning) -> dict:
+    Takes the node (logging), its parameters, its state, its service clients, its motion
+    runner, its kept functions, ``busy_reason()`` and ``slave_state()`` of the node,
+    ``reset_monitoring(keep_references)`` and ``on_finished(necessary)``: what the node does
+    after a learning ended (its policy; necessary: the end itself says learning is necessary
+    again, a friction that changed during it). ``session`` makes learning ids unique across
+    restarts.
+    """
+
+    def __init__(self, node, params, state, calls, runner, kept, *,
+                 busy_reason: Callable[[], str | None],
+                 slave_state: Callable[[], dict | None],
+                 reset_monitoring: Callable[[bool], None], on_finished: Callable[[bool], None],
+                 session: str):
+        self._node = node
+        self._params = params
+        self._state = state
+        self._calls = calls
+        self._runner = runner
+        self._kept = kept
+        self._busy_reason = busy_reason
+        self._slave_state = slave_state
+        self._reset_monitoring = reset_monitoring
+        self._on_finished = on_finished
+        self._session = session
+        self._learnings = 0
+        self._learning: Learning | None = None
+        # Motion ids of learning trials, oldest first (a dict keeps the order of insertion).
+        self._trial_motions: dict[str, None] = {}
+
+    @property
+    def current(self) -> Learning | None:
+        """The learning running, or None."""
+        return self._learning
+
+    def is_trial(self, motion_id: str) -> bool:
+        """Whether the motion was one of our learning trials."""
+        return motion_id in self._trial_motions
+
+    def close(self) -> None:
+        """Close the checkpoint, kept on disk: the node goes, a new supervisor resumes it."""
+        if self._learning is not None:
+            self._learning.checkpoint.close()
+
+    def _progress_fields(self, L: Learning) -> dict:
         progress = L.learner.progress
         a = progress.reverse_acceleration_m_s2
         return {'stage': L.stage if L.stage in ('preparing', 'saving', 'enabling')
@@ -105,17 +150,17 @@ class LearningRuns:
                 'notes': list(progress.notes[-5:])}
 
     # -- learning ---------------------------------------------------------------------------------
-    def _on_start_learning(self, request, response):
+    def on_start_learning(self, request, response):
         try:
-            reason, text = self._start_learning('start_learning',
-                                                warm=self.params['learning.warm_start'])
+            reason, text = self.start('start_learning',
+                                      warm=self._params['learning.warm_start'])
         except Exception as exc:   # never raise from a service callback
             reason, text = f'internal error: {exc}', ''
         response.success = reason is None
         response.message = text if reason is None else reason
         return response
 
-    def _on_cancel_learning(self, request, response):
+    def on_cancel_learning(self, request, response):
         L = self._learning
         if L is None:
             response.success = False
@@ -128,12 +173,12 @@ class LearningRuns:
             response.success = True
             response.message = (f'learning {L.id}: stops after the current trial; the '
                                 'functions in use stay')
-            self.get_logger().info(response.message)
+            self._node.get_logger().info(response.message)
             # Something is always in flight (a parameter set, a motion); what comes back
             # next sees the flag. Once saving has begun the learning completes.
         return response
 
-    def _start_learning(self, trigger: str, warm: bool) -> tuple[str | None, str]:
+    def start(self, trigger: str, warm: bool) -> tuple[str | None, str]:
         """
         Start a learning: return (reason not started or None, message).
 
@@ -141,7 +186,7 @@ class LearningRuns:
         of trials.
         """
         reason = self._busy_reason()
-        slave = self._slave_state
+        slave = self._slave_state()
         if reason is None:
             if slave is None:
                 reason = f'{SLAVE} has not reported its state yet'
@@ -152,19 +197,16 @@ class LearningRuns:
             elif slave.get('state') == EXECUTING:
                 reason = f"a motion ({slave.get('motion_id')}) is running on {SLAVE}"
         if reason is None:
-            for client in (self._plant_params, self._plant_reset, self._plant_get,
-                           self._slave_atomic, self._slave_get):
-                if not client.service_is_ready():
-                    reason = f'service {client.srv_name} is not available'
-                    break
+            reason = self._calls.unavailable('plant_params', 'plant_reset', 'plant_get',
+                                             'slave_atomic', 'slave_get')
         if reason is not None:
             return reason, ''
-        settings = dataclasses.replace(self.params['learning'])
+        settings = dataclasses.replace(self._params['learning'])
         problems = settings.validate()
         if problems:
             return 'inconsistent learning settings: ' + '; '.join(problems), ''
-        mode = self.params['learning.mode']
-        kept = self._kept
+        mode = self._params['learning.mode']
+        kept = self._kept.kept
         initial = (kept.learned if warm and kept is not None and kept.mode == mode
                    and settings.learner == 'efficient' else None)
         if initial is not None:   # learning.relearning 'by_mode': the mode table's choice
@@ -173,12 +215,12 @@ class LearningRuns:
             learner = Learner(settings, default_channels(settings.per_direction), initial)
         except ValueError as exc:
             return str(exc), ''
-        path = self._functions_path()
+        path = self._kept.path()
         checkpoint = LearningCheckpoint(checkpoint_path(path), settings, mode, learner.channels,
                                         initial)
         resumed, why = 0, ''
         try:
-            if self.params['learning.resume']:
+            if self._params['learning.resume']:
                 resumed, why = checkpoint.resume(learner)
             else:
                 checkpoint.start()
@@ -187,33 +229,32 @@ class LearningRuns:
         self._learnings += 1
         lid = f'{self._session}-L{self._learnings}'
         session = LearningSession(
-            learner, settings, mode, reset_trial_faults=self.params['trial_fault_reset'],
+            learner, settings, mode, reset_trial_faults=self._params['trial_fault_reset'],
             slave=SLAVE, plant=PLANT, host=SUPERVISOR,
             on_told=lambda trial, result: self._told(L, trial, result),
-            note=lambda text: self.get_logger().warn(f'learning {lid}: {text}'))
-        L = _Learning(lid, 'relearning' if initial is not None else 'learning', session, path,
-                      checkpoint)
+            note=lambda text: self._node.get_logger().warn(f'learning {lid}: {text}'))
+        L = Learning(lid, 'relearning' if initial is not None else 'learning', session, path,
+                     checkpoint)
         L.resumed = resumed
         self._learning = L
-        self._auto_pending = None
         verb = 'resumed' if resumed else 'started'
         text = (f'{verb} learning {L.id}: {L.kind}, learner {settings.learner}, mode {mode}'
                 + (f', {resumed} trials replayed from {checkpoint.path}' if resumed else '')
                 + (f' ({trigger})' if trigger != 'start_learning' else ''))
-        self.get_logger().info(text + (f'; not resumed: {why}' if why and
-                                       self.params['learning.resume'] and
-                                       why != 'no checkpoint' else ''))
-        self._publish_state(state=EXECUTING, task='learning', reason='', learning_id=L.id,
+        self._node.get_logger().info(text + (f'; not resumed: {why}' if why and
+                                             self._params['learning.resume'] and
+                                             why != 'no checkpoint' else ''))
+        self._state.publish(state=EXECUTING, task='learning', reason='', learning_id=L.id,
                             learning_kind=L.kind, learning_mode=mode, learner=settings.learner,
                             resumed_trials=resumed, indicators=None, test='', motion_id='',
                             program='', **self._progress_fields(L))
-        self._publish_diagnostics()
-        self._get_parameters(self._plant_get, _FRICTION_NAMES,
-                             lambda values, why: setattr(L, 'friction_at_start', values))
+        self._state.publish_diagnostics()
+        self._calls.get_parameters('plant_get', _FRICTION_NAMES,
+                                   lambda values, why: setattr(L, 'friction_at_start', values))
         self._prepare(L)
         return None, text
 
-    def _prepare(self, L: _Learning) -> None:
+    def _prepare(self, L: Learning) -> None:
         """
         Read what the learning changes on the slave, check the plant answers; start the session.
 
@@ -233,8 +274,8 @@ class LearningRuns:
                 return
             tolerance = values.pop('limits.start_tolerance_m')
             L.restore = {n: v for n, v in values.items() if v is not None}
-            why = self._get_parameters(self._plant_get, ['clock_mode'],
-                                       lambda v, r: got_plant(v, r, tolerance))
+            why = self._calls.get_parameters('plant_get', ['clock_mode'],
+                                             lambda v, r: got_plant(v, r, tolerance))
             if why:
                 self._finish_session(L, L.session.stop(why))
 
@@ -246,11 +287,11 @@ class LearningRuns:
                 return
             self._do(L, L.session.start(start_tolerance_m=float(tolerance or 1.0e-6)))
 
-        why = self._get_parameters(self._slave_get, names, got_slave)
+        why = self._calls.get_parameters('slave_get', names, got_slave)
         if why:
             self._finish_session(L, L.session.stop(why))
 
-    def _do(self, L: _Learning, cmd) -> None:
+    def _do(self, L: Learning, cmd) -> None:
         """
         Carry out the session's command on the graph.
 
@@ -259,7 +300,7 @@ class LearningRuns:
         if self._learning is not L:
             return
         S = L.session
-        self._publish_state(**self._progress_fields(L))
+        self._state.publish(**self._progress_fields(L))
         if isinstance(cmd, Finish):
             self._finish_session(L, cmd)
         elif isinstance(cmd, Configure):
@@ -267,15 +308,15 @@ class LearningRuns:
             values.update(mode_value(cmd.mode))
             values['compensation.rise_time_s'] = cmd.rise_time_s
             # No answer is no refusal: the slave is gone, so no trial can run.
-            why = self.set_slave_parameters(values,
-                                            lambda ok, r: self._answer(L, S.configured, ok, r),
-                                            lambda r: self._answer(L, S.configure_lost, r))
+            why = self._calls.set_slave_parameters(
+                values, lambda ok, r: self._answer(L, S.configured, ok, r),
+                lambda r: self._answer(L, S.configure_lost, r))
             if why is not None:
                 self._finish_session(L, S.stop(why))
         elif isinstance(cmd, RunMotion):
             n, program = cmd.trial, cmd.program
             info = {'learning_id': L.id, 'trial': n, 'stage': S.trial.stage}
-            why = self.start_program(program, f'learning trial {n}',
+            why = self._runner.start(program, f'learning trial {n}',
                                      lambda st, rec, r: self._trial_done(L, st, rec, r), info,
                                      reset=cmd.reset, record=True,
                                      timeout_s=60.0 + 20.0 * program.duration_s,
@@ -283,28 +324,29 @@ class LearningRuns:
             if why is not None:
                 self._finish_session(L, S.stop(f'trial {n} could not start: {why}'))
                 return
-            L.run = self._run
-            self._learning_motions[self._run.motion_id] = None
-            while len(self._learning_motions) > 200:   # forget the oldest
-                del self._learning_motions[next(iter(self._learning_motions))]
+            L.run = self._runner.run
+            self._trial_motions[L.run.motion_id] = None
+            while len(self._trial_motions) > 200:   # forget the oldest
+                del self._trial_motions[next(iter(self._trial_motions))]
         elif isinstance(cmd, ResetFault):
-            self._call(self._slave_reset_fault, Trigger.Request(),
-                       lambda r: self._answer(L, S.fault_reset, bool(r.success), r.message),
-                       lambda why: self._answer(L, S.stop, f'{SLAVE}/reset_fault: {why}'))
+            self._calls.call('slave_reset_fault', Trigger.Request(),
+                             lambda r: self._answer(L, S.fault_reset, bool(r.success),
+                                                    r.message),
+                             lambda why: self._answer(L, S.stop, f'{SLAVE}/reset_fault: {why}'))
         elif isinstance(cmd, ReadFrictionState):
-            why = self._get_parameters(self._plant_get, _FRICTION_NAMES,
-                                       lambda v, r: self._answer(L, S.friction_state, v, r))
+            why = self._calls.get_parameters('plant_get', _FRICTION_NAMES,
+                                             lambda v, r: self._answer(L, S.friction_state, v, r))
             if why:
                 self._do(L, S.friction_state(None, why))
         elif isinstance(cmd, Save):
             self._save(L, cmd.learned, cmd.friction_state)
 
-    def _answer(self, L: _Learning, step, *answer) -> None:
+    def _answer(self, L: Learning, step, *answer) -> None:
         """Hand an answer to L's session, unless L is over: then it is for nobody."""
         if self._learning is L:
             self._do(L, step(*answer))
 
-    def _trial_done(self, L: _Learning, state: str, record, reason: str) -> None:
+    def _trial_done(self, L: Learning, state: str, record, reason: str) -> None:
         """Handle the motion's end, as the session understands it."""
         if self._learning is not L:
             return
@@ -322,16 +364,16 @@ class LearningRuns:
             outcome = MotionOutcome.refused(reason)
         self._do(L, L.session.motion_done(outcome))
 
-    def _told(self, L: _Learning, trial, result) -> None:
+    def _told(self, L: Learning, trial, result) -> None:
         if L.checkpoint_ok:
             try:
                 L.checkpoint.append(trial, result)
             except (OSError, ValueError) as exc:
                 L.checkpoint_ok = False   # the learning goes on; only resuming is lost
-                self.get_logger().error(f'checkpoint {L.checkpoint.path} not written, this '
-                                        f'learning cannot be resumed: {exc}')
+                self._node.get_logger().error(f'checkpoint {L.checkpoint.path} not written, '
+                                              f'this learning cannot be resumed: {exc}')
 
-    def _finish_session(self, L: _Learning, fin: Finish) -> None:
+    def _finish_session(self, L: Learning, fin: Finish) -> None:
         """Handle the end of the session: what it says, with where its trials are kept."""
         if self._learning is not L:
             return
@@ -351,23 +393,22 @@ class LearningRuns:
             reason += '; the checkpoint is kept: ~/start_learning replays it without motions'
         self._finish_learning(fin.state, reason)
 
-    def _save(self, L: _Learning, learned, friction_state: dict) -> None:
+    def _save(self, L: Learning, learned, friction_state: dict) -> None:
         try:
             if self._state['functions_refused'] and os.path.exists(L.path):
                 # The refused file is kept for inspection, under another name.
                 aside = f'{L.path}.refused-{_now()}'
                 os.replace(L.path, aside)
-                self.get_logger().warn(f'refused functions file moved to {aside}')
+                self._node.get_logger().warn(f'refused functions file moved to {aside}')
             save_learned(L.path, learned, L.settings, friction_state, L.mode)
             L.friction_changed = friction_change(L.friction_at_start, friction_state)
-            kept = self._read_kept(L.path, L.mode)   # in use = what a restart loads
+            kept = self._kept.read(L.path, L.mode)   # in use = what a restart loads
         except (OSError, ValueError) as exc:
             self._do(L, L.session.saved(False, f'{L.path} could not be written: {exc}'))
             return
         L.session.saved(True)
         L.checkpoint.remove()
-        self._kept = kept
-        self._publish_state(functions_refused='', **self._kept_fields(L.path))
+        self._kept.adopt(kept, L.path)
         L.enabling = True
 
         def enabled(ok: bool, why: str) -> None:
@@ -378,7 +419,7 @@ class LearningRuns:
                                   f'{why}')
 
         # Figure 6: "enable friction compensation".
-        why = self.set_slave_parameters(self._function_values(kept, True), enabled)
+        why = self._calls.set_slave_parameters(self._kept.values(kept, True), enabled)
         if why:
             self._finish_learning(SUCCEEDED, f'saved to {L.path}, but not enabled: {why}')
 
@@ -390,11 +431,13 @@ class LearningRuns:
         if state != SUCCEEDED:
             if L.restore:
                 # Whatever the trials left on the slave goes back: the functions in use stay.
+                log = self._node.get_logger()
+
                 def restored(ok: bool, why: str) -> None:
                     if not ok:
-                        self.get_logger().error(f'{SLAVE} parameters not restored: {why}')
-                if self.set_slave_parameters(L.restore, restored):
-                    self.get_logger().error(f'{SLAVE} parameters not restored: service down')
+                        log.error(f'{SLAVE} parameters not restored: {why}')
+                if self._calls.set_slave_parameters(L.restore, restored):
+                    log.error(f'{SLAVE} parameters not restored: service down')
             if not L.keep_checkpoint:
                 L.checkpoint.remove()
             else:
@@ -404,7 +447,7 @@ class LearningRuns:
         # Monitoring starts over: new functions get new references; after a failed
         # relearning the old functions keep theirs and auto_relearn waits for a new majority
         # of bad reversals rather than retrying after every motion.
-        self._reset_monitors(keep_references=state != SUCCEEDED)
+        self._reset_monitoring(state != SUCCEEDED)
         if state == SUCCEEDED:
             fields.update(learning_necessary=False, last_J_um=dict.fromkeys(AXES))
             if L.friction_changed:
@@ -416,10 +459,9 @@ class LearningRuns:
                 f'({time.monotonic() - L.started:.1f} s)' + (f': {reason}' if reason else ''))
         # One call site per severity: rclpy refuses a site whose severity changes.
         if state == ABORTED:
-            self.get_logger().error(text)
+            self._node.get_logger().error(text)
         else:
-            self.get_logger().info(text)
-        self._publish_state(state=state, task='learning', reason=reason, **fields)
-        self._publish_diagnostics()
-        if fields.get('learning_necessary'):
-            self._arm_auto_relearn()
+            self._node.get_logger().info(text)
+        self._state.publish(state=state, task='learning', reason=reason, **fields)
+        self._state.publish_diagnostics()
+        self._on_finished(bool(fields.get('learning_necessary')))

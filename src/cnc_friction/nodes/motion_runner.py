@@ -1,5 +1,5 @@
 """
-Running one program on the machine from a host node (a mixin of the learning supervisor).
+Running one program on the machine from a host node (a part the learning supervisor holds).
 
 Position the plant, reset it, send the program until the slave takes it, follow the
 slave's states, wait for the record or the monitor's indicators, and time out on a silent
@@ -17,7 +17,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import messages, programs, stamps
-from . import MONITOR, PLANT, PROGRAM_RESEND_S, SLAVE
+from . import MONITOR, PLANT, PROGRAM_QOS, PROGRAM_RESEND_S, SLAVE
 from .messages import ABORTED, EXECUTING, SUCCEEDED
 from .ros_params import parameter
 from ..core.indicators import INDICATOR_KEYS
@@ -64,17 +64,38 @@ class MotionRun:
 
 class MotionRunner:
     """
-    The motion in flight (``_run``) and its steps.
+    The motion in flight (``run``) and its steps.
 
-    The node provides ``_publish_state``, ``_pub_program``, the plant's clients, ``_call`` and
-    the parameters.
+    Takes the node (names, logging, the program publisher), its service clients, its state,
+    its parameters, the latest slave state (``slave_state()``) and ``on_end()``: what the node
+    does once no motion is in flight any more (its policy, called after the motion's own
+    ``on_done``). ``session`` makes motion ids unique across restarts.
     """
 
+    def __init__(self, node, calls, state, params, slave_state: Callable[[], dict | None],
+                 on_end: Callable[[], None], session: str):
+        self._node = node
+        self._calls = calls
+        self._state = state
+        self._params = params
+        self._slave_state = slave_state
+        self._on_end = on_end
+        self._session = session
+        self._counter = 0
+        self._run: MotionRun | None = None
+        self._pub_program = node.create_publisher(JointTrajectory, f'{SLAVE}/joint_trajectory',
+                                                  PROGRAM_QOS)
+
+    @property
+    def run(self) -> MotionRun | None:
+        """The motion in flight, or None."""
+        return self._run
+
     # -- running one program ---------------------------------------------------------------------
-    def start_program(self, program, label: str,
-                      on_done: Callable[[str, object, str], None] | None = None,
-                      info: dict | None = None, reset: bool = True, record: bool = False,
-                      timeout_s: float | None = None, task: str | None = None) -> str | None:
+    def start(self, program, label: str,
+              on_done: Callable[[str, object, str], None] | None = None,
+              info: dict | None = None, reset: bool = True, record: bool = False,
+              timeout_s: float | None = None, task: str | None = None) -> str | None:
         """
         Run ``program`` on the machine; None when started, else the reason not.
 
@@ -92,16 +113,16 @@ class MotionRunner:
         needed = [(self._pub_program.get_subscription_count() > 0,
                    f'{SLAVE} is not listening on joint_trajectory')]
         if reset:
-            needed = [(self._plant_params.service_is_ready(),
+            needed = [(self._calls.ready('plant_params'),
                        f'service {PLANT}/set_parameters is not available'),
-                      (self._plant_reset.service_is_ready(),
+                      (self._calls.ready('plant_reset'),
                        f'service {PLANT}/reset is not available')] + needed
         for ok, reason in needed:
             if not ok:
                 return reason
         self._counter += 1
         # Unique across restarts: the slave ignores a motion id it already has.
-        motion_id = f'{self.get_name()}-{self._session}-{self._counter}'
+        motion_id = f'{self._node.get_name()}-{self._session}-{self._counter}'
         task = task or 'motion'
         run = MotionRun(motion_id, label, program, on_done, task, reset, record, timeout_s)
         run.info = programs.program_info(program, motion_id)
@@ -114,12 +135,12 @@ class MotionRunner:
                   'samples_done': 0, 'samples_total': len(program)}
         if task != 'learning':
             fields.update(state=EXECUTING, task=task, reason='', indicators=None, stage='')
-        self._publish_state(**fields)
+        self._state.publish(**fields)
         if reset:
             start = [float(v) for v in program.start_position_m]
             request = SetParameters.Request(
                 parameters=[parameter('initial_position_m', start).to_parameter_msg()])
-            self._await(self._plant_params, request, self._after_positioning)
+            self._await('plant_params', request, self._after_positioning)
         else:
             run.phase = 'sending'
             # Stamp 0: the next sample the slave has not answered, where the last motion left
@@ -128,7 +149,7 @@ class MotionRunner:
             self._send_program()
         return None
 
-    def _await(self, client, request, then) -> None:
+    def _await(self, service: str, request, then) -> None:
         run = self._run
         run.deadline = math.inf   # the call has its own deadline
 
@@ -144,7 +165,7 @@ class MotionRunner:
             if self._run is run:
                 self._end(ABORTED, None, f'{run.phase}: {reason}')
 
-        self._call(client, request, answered, failed)
+        self._calls.call(service, request, answered, failed)
 
     def _after_positioning(self, response) -> None:
         result = response.results[0]
@@ -152,7 +173,7 @@ class MotionRunner:
             self._end(ABORTED, None, f'{PLANT} refused the start position: {result.reason}')
             return
         self._run.phase = 'resetting'
-        self._await(self._plant_reset, Trigger.Request(), self._after_reset)
+        self._await('plant_reset', Trigger.Request(), self._after_reset)
 
     def _after_reset(self, response) -> None:
         run = self._run
@@ -161,17 +182,17 @@ class MotionRunner:
             now = time.monotonic()
             first = run.reset_retry_until is None
             if first:
-                run.reset_retry_until = now + self.params['service_timeout_s']
+                run.reset_retry_until = now + self._params['service_timeout_s']
             if (running is not None and now < run.reset_retry_until
-                    and running != (self._slave_state or {}).get('executing_motion_id')):
+                    and running != (self._slave_state() or {}).get('executing_motion_id')):
                 # The plant goes by the last state it has of the slave; that of a slave just
                 # restarted may not have reached it yet, so it speaks for the dead one, whose
                 # motion we know has ended: ask again shortly.
                 if first:
-                    self.get_logger().info(
+                    self._node.get_logger().info(
                         f'{PLANT} refused the reset: it still has {SLAVE} executing {running} '
                         f'(a slave restarted?); asking again for up to '
-                        f"{self.params['service_timeout_s']:g} s")
+                        f"{self._params['service_timeout_s']:g} s")
                 run.phase, run.retry_at = 'reset_wait', now + RESET_RETRY_S
                 return
             self._end(ABORTED, None, f'{PLANT} reset failed: {response.message}')
@@ -189,6 +210,14 @@ class MotionRunner:
         run.deadline = time.monotonic() + PROGRAM_RESEND_S
         self._pub_program.publish(run.message)
 
+    def on_slave_state(self, state: dict, completed) -> None:
+        """Follow the slave's state of our motion; ``completed``: a record it completed."""
+        run = self._run
+        if run is not None and str(state.get('motion_id', '')) == run.motion_id:
+            self._run_state(run, state)
+        if completed is not None:
+            self.record_complete(completed)
+
     def _run_state(self, run: MotionRun, state: dict) -> None:
         run.slave_state = state
         run.last_heard = time.monotonic()
@@ -200,14 +229,14 @@ class MotionRunner:
             self._end(ABORTED, None, f"{SLAVE}: {state.get('reason', '')}")
         elif state.get('state') == SUCCEEDED:
             run.phase = 'evaluating'
-            run.deadline = time.monotonic() + self.params['result_timeout_s']
+            run.deadline = time.monotonic() + self._params['result_timeout_s']
             self._maybe_done()
         elif time.monotonic() - run.last_progress > 0.5:
             run.last_progress = time.monotonic()
-            self._publish_state(samples_done=state.get('samples_done'),
+            self._state.publish(samples_done=state.get('samples_done'),
                                 samples_total=state.get('samples_total'))
 
-    def _record_complete(self, assembly) -> None:
+    def record_complete(self, assembly) -> None:
         run = self._run
         if assembly is None or run is None or assembly.motion_id != run.motion_id \
                 or not run.want_record:
@@ -216,7 +245,7 @@ class MotionRunner:
             run.record = assembly.record()
             self._maybe_done()
 
-    def _on_indicators(self, msg: String) -> None:
+    def on_indicators(self, msg: String) -> None:
         try:
             indicators = null_to_nan(messages.read_json(msg))
         except ValueError:
@@ -240,20 +269,19 @@ class MotionRunner:
     def _end(self, state: str, result, reason: str) -> None:
         run, self._run = self._run, None
         if reason:
-            self.get_logger().warn(f'{run.label} ({run.motion_id}) {state}: {reason}')
+            self._node.get_logger().warn(f'{run.label} ({run.motion_id}) {state}: {reason}')
         if run.task == 'motion':
-            self._publish_state(state=state, reason=reason, indicators=summary(result)
+            self._state.publish(state=state, reason=reason, indicators=summary(result)
                                 if isinstance(result, dict) else None)
         if run.on_done is not None:
             try:
                 run.on_done(state, result, reason)
             except Exception as exc:   # a bug in a continuation must not stop the node
-                self.get_logger().error(f'after {run.motion_id}: {exc!r}')
+                self._node.get_logger().error(f'after {run.motion_id}: {exc!r}')
         if self._run is None:
-            self._maybe_push_kept()
-            self._maybe_auto_start()
+            self._on_end()
 
-    def _check_run(self, now: float) -> None:
+    def check(self, now: float) -> None:
         """
         Check the motion in flight (the watchdog's look).
 
@@ -262,14 +290,14 @@ class MotionRunner:
         run = self._run
         if run is not None and run.phase == 'reset_wait' and now >= run.retry_at:
             run.phase = 'resetting'
-            self._await(self._plant_reset, Trigger.Request(), self._after_reset)
+            self._await('plant_reset', Trigger.Request(), self._after_reset)
             return
         if run is not None and run.phase == 'sending' and time.monotonic() > run.deadline \
                 and run.sends < PROGRAM_SENDS:
             self._send_program()
             return
         if run is not None and run.phase == 'executing' \
-                and now - run.last_heard > self.params['slave_timeout_s']:
+                and now - run.last_heard > self._params['slave_timeout_s']:
             run.phase = 'silent'   # the machine is not answering: no verdict on the trial
             self._end(ABORTED, None, f'no word from {SLAVE} for '
                                      f'{now - run.last_heard:.1f} s during the motion (it '

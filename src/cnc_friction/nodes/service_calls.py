@@ -130,35 +130,59 @@ class ServiceCalls:
 
 class ServiceClients:
     """
-    What a node that calls other nodes' services has (a mixin of the learning supervisor).
+    The clients of other nodes' services a node calls, by name, and its calls in flight.
 
-    ``_client_specs`` (attribute -> (type, service)) names the clients, so that one can be
-    renewed; ``_calls`` (ServiceCalls) are the calls in flight; the ``service_timeout_s``
-    parameter bounds each call.
+    By name, so that one can be renewed; calls are asynchronous, with retries (ServiceCall).
+    The deadline of a call is ``timeout_s()``, read at each call: the node's parameter.
     """
 
-    def _renew_client(self, client) -> None:
+    def __init__(self, node, specs: dict, live: Callable[[Callable], Callable],
+                 timeout_s: Callable[[], float]):
+        self._node = node
+        self._specs = dict(specs)        # name -> (service type, service name)
+        self._live = live                # the node's guard against calls after destruction
+        self._timeout_s = timeout_s
+        self._calls = ServiceCalls()
+        self._clients = {name: node.create_client(srv_type, service)
+                         for name, (srv_type, service) in self._specs.items()}
+
+    def ready(self, name: str) -> bool:
+        return self._clients[name].service_is_ready()
+
+    def unavailable(self, *names: str) -> str | None:
+        """Return why the first of the named services cannot be called, or None."""
+        for name in names:
+            if not self.ready(name):
+                return f'service {self._clients[name].srv_name} is not available'
+        return None
+
+    def check(self, now: float) -> None:
+        """Retry or give up the calls that are due; renew the clients that got no answer."""
+        for client in self._calls.check(now):
+            self._renew(client)
+
+    def _renew(self, client) -> None:
         """
         Renew the client of a service whose last call got no answer.
 
         A restarted node has been seen to stay deaf to a client for over a minute (about once in a
         hundred runs of SIGKILL and restart); a new client goes through discovery afresh.
         """
-        for attr, (srv_type, service) in self._client_specs.items():
-            if getattr(self, attr) is client:
-                self.destroy_client(client)
-                setattr(self, attr, self.create_client(srv_type, service))
-                self.get_logger().info(f'no answer from {client.srv_name}: client renewed')
+        for name, (srv_type, service) in self._specs.items():
+            if self._clients[name] is client:
+                self._node.destroy_client(client)
+                self._clients[name] = self._node.create_client(srv_type, service)
+                self._node.get_logger().info(f'no answer from {client.srv_name}: client renewed')
                 return
 
-    def _call(self, client, request, then: Callable, fail: Callable[[str], None]) -> None:
+    def call(self, name: str, request, then: Callable, fail: Callable[[str], None]) -> None:
         """
-        Call client.call_async(request) with retries; then(response) or fail(reason), once.
+        Call the named service with retries; then(response) or fail(reason), once.
 
         A parameter set supersedes one still retried (ServiceCalls.start).
         """
-        self._calls.start(ServiceCall(client, request, self._live(then), self._live(fail),
-                                      self.params['service_timeout_s']),
+        self._calls.start(ServiceCall(self._clients[name], request, self._live(then),
+                                      self._live(fail), self._timeout_s()),
                           supersede=isinstance(request, _PARAMETER_SETS))
 
     def set_slave_parameters(self, values: dict,
@@ -171,18 +195,20 @@ class ServiceClients:
         compensation.mode; ``on_done(successful, reason)``; with ``on_lost``, a set the slave never
         answered goes there instead. None when sent, else the reason not.
         """
-        if not self._slave_atomic.service_is_ready():
+        if not self.ready('slave_atomic'):
             return f'service {SLAVE}/set_parameters_atomically is not available'
         request = SetParametersAtomically.Request(
             parameters=[parameter(n, v).to_parameter_msg() for n, v in values.items()])
         report = on_done if on_done is not None else (lambda ok, reason: None)
-        self._call(self._slave_atomic, request,
-                   lambda r: report(bool(r.result.successful), r.result.reason),
-                   on_lost if on_lost is not None else (lambda reason: report(False, reason)))
+        self.call('slave_atomic', request,
+                  lambda r: report(bool(r.result.successful), r.result.reason),
+                  on_lost if on_lost is not None else (lambda reason: report(False, reason)))
         return None
 
-    def _get_parameters(self, client, names, on_done: Callable[[dict | None, str], None]):
+    def get_parameters(self, name: str, names,
+                       on_done: Callable[[dict | None, str], None]) -> str | None:
         """Asynchronous get_parameters of another node: on_done(values or None, reason)."""
+        client = self._clients[name]
         if not client.service_is_ready():
             return f'service {client.srv_name} is not available'
         names = list(names)
@@ -197,6 +223,6 @@ class ServiceClients:
                 return
             on_done(out, '')
 
-        self._call(client, GetParameters.Request(names=names), got,
-                   lambda reason: on_done(None, reason))
+        self.call(name, GetParameters.Request(names=names), got,
+                  lambda reason: on_done(None, reason))
         return None
