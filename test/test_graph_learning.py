@@ -538,7 +538,7 @@ def test_a_trial_that_ends_in_a_following_error_is_reset_retried_and_never_a_val
     def step_with_a_fault(stamp, fb):
         # Trial 6, its first run: 2 mm of position error at sample 100 (beyond the 1 mm
         # following-error limit), as a stalled axis would show.
-        info = slave._motion.get('program_info') or {}
+        info = slave.status.motion.get('program_info') or {}
         if info.get('trial') == 6 and slave.servo.k == 100 and not injected:
             injected.append(info['learning_id'])
             fb = (fb[0] + 2e-3,) + tuple(fb[1:])

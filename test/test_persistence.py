@@ -5,7 +5,8 @@ from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
 from cnc_friction.core.learning import LearningSettings
 from cnc_friction.core.learning.types import ChannelFunctions, LearnedFunctions
-from cnc_friction.core.persistence import load_learned, PersistenceError, save_learned
+from cnc_friction.core.persistence import (dumps_kept, load_learned, loads_learned,
+                                           PersistenceError, save_learned)
 import pytest
 
 
@@ -78,3 +79,19 @@ def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
 def test_missing_file_is_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_learned(str(tmp_path / 'none.json'))
+
+
+def test_the_text_of_kept_functions_reads_back_as_the_file(tmp_path):
+    # What ~/get_functions sends: the file's own document, checked as the file is.
+    p = str(tmp_path / 'learned.json')
+    save_learned(p, _learned(), LearningSettings(), {'x.friction.coulomb_N': 33.0},
+                 learned_at='2026-12-13T12:00:00+00:00')
+    kept = load_learned(p)
+    text = dumps_kept(kept)
+    assert text == open(p).read()
+    again = loads_learned(text, path='wire')
+    assert (again.mode, again.learned_at, again.settings, again.friction_state) == \
+        (kept.mode, kept.learned_at, kept.settings, kept.friction_state)
+    assert dumps_kept(again) == text and again.path == 'wire'
+    with pytest.raises(PersistenceError, match='wire: checksum mismatch'):
+        loads_learned(text.replace('"trial_count": 159', '"trial_count": 160'), path='wire')

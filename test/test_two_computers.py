@@ -8,7 +8,10 @@ GraphClient in a subprocess). Discovery crosses the link with
 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (multicast routed onto the veth); nothing leaves the
 two namespaces, which the test removes at the end whatever happens.
 
-1. A circle from the host: the indicators are the core runner's (to 1e-9 um).
+1. A circle from the host: the indicators are the core runner's (to 1e-9 um). Then the
+   host's client asks the supervisor for its kept functions (``~/get_functions``): it gets
+   them, checksummed, although the supervisor's file is gone by then and was never named
+   to the client.
 2. Real time: the link is cut while a motion runs. What "stops safely" means here: the
    slave has the whole program (one message) and its feedback is local, so it runs the
    program to its end, which every accepted program reaches at rest, and then commands
@@ -29,6 +32,11 @@ import time
 import uuid
 
 from cnc_friction.core import trajectory
+from cnc_friction.core.duration_function import DurationFunction
+from cnc_friction.core.grnn import GRNN
+from cnc_friction.core.learning import LearningSettings
+from cnc_friction.core.learning.types import ChannelFunctions, LearnedFunctions
+from cnc_friction.core.persistence import dumps_kept, load_learned, save_learned
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.experiments.machine import indicators_for
 from cnc_friction.nodes.processes import process_log, start_node_process, stop_process
@@ -46,6 +54,7 @@ SLAVE_ADDR, HOST_ADDR = '169.254.77.1', '169.254.77.2'
 CLIENT = r"""
 import json, sys, time
 from cnc_friction.core import trajectory
+from cnc_friction.core.persistence import dumps_kept
 from cnc_friction.nodes import messages
 from cnc_friction.nodes.graph import GraphClient
 from cnc_friction.testing import MotionTap
@@ -62,6 +71,9 @@ state = ls.state()["slave_controller"]
 ind = {k: v for k, v in ind.items() if not k.endswith("per_reversal")}
 say(event="circle", indicators=ind, samples=len(record),
     samples_per_s=state.get("samples_per_s"))
+assert sys.stdin.readline().strip() == "functions"
+kept = ls.kept_functions()
+say(event="functions", document=None if kept is None else dumps_kept(kept))
 
 rt = GraphClient("/rt", context=ls.context)
 tap = MotionTap(rt)
@@ -134,6 +146,21 @@ print(json.dumps({"event": "observed", "states": mine, "feedback": feedback[-500
                   "last_command": commands[-1] if commands else None, "gaps": gaps}),
       flush=True)
 """
+
+
+def _learned():
+    """Learned functions as a learning leaves them (made up: what is tested is the transfer)."""
+    ch = {a: ChannelFunctions(
+        duration_function=DurationFunction([0.002, 0.12], [0.09, 0.02]),
+        amplitude_function=GRNN([0.002, 0.01, 0.12], [4e-4, 7e-4, 1.7e-3], smoothing=0.1),
+        interval_accelerations_m_s2=(0.002, 0.12), transition_times_s=(0.1, float('nan')),
+        duration_accelerations_m_s2=(0.002, 0.12), optimal_durations_s=(0.09, 0.02),
+        duration_J_D_m=(1e-6, 2e-6), duration_amplitudes_m_s=(4e-4, 1.7e-3),
+        coarse_accelerations_m_s2=(0.002, 0.12), coarse_amplitudes_m_s=(4e-4, 1.7e-3),
+        coarse_J_m=(1e-6, 1e-6), optimal_accelerations_m_s2=(0.002, 0.01, 0.12),
+        optimal_amplitudes_m_s=(4e-4, 7e-4, 1.7e-3), optimal_J_m=(1e-6, float('nan'), 1e-6))
+        for a in ('x', 'y')}
+    return LearnedFunctions(ch, 0.002, 'efficient', 159, 174.9)
 
 
 def _ip(*args, check=True):
@@ -225,7 +252,7 @@ def two_computers(tmp_path, domain_id):
             procs.append(proc)
             return proc, Lines(proc)
 
-        link = {'slave': (slave_ns, slave_if), 'host': (host_ns, host_if)}
+        link = {'slave': (slave_ns, slave_if), 'host': (host_ns, host_if), 'tmp': tmp_path}
         yield node, script, link, procs
     finally:
         for proc in procs:
@@ -267,8 +294,14 @@ def test_host_and_slave_computers_across_a_link(two_computers):
     node('slave_controller', '/rt', slave_ns, clock_mode='real_time',
          **{'safety.feedback_stale_periods': 500, 'safety.following_error_limit_m': 0.01,
             'safety.current_saturation_limit_s': 0.5})
-    # The host computer: learning supervisor and performance monitor of /ls.
-    node('learning_supervisor', '/ls', host_ns)
+    # The host computer: learning supervisor and performance monitor of /ls. The
+    # supervisor's functions file, in a folder only it is told about.
+    folder = link['tmp'] / 'supervisor_only'
+    functions_file = str(folder / 'learned_pulse.json')
+    save_learned(functions_file, _learned(), LearningSettings(), {'x.friction.coulomb_N': 33.0},
+                 learned_at='2026-12-23T12:00:00+00:00')
+    kept = dumps_kept(load_learned(functions_file))
+    node('learning_supervisor', '/ls', host_ns, functions_file=functions_file)
     node('performance_monitor', '/ls', host_ns)
     observer, observed = script(OBSERVER, slave_ns, '120')
     client, said = script(CLIENT, host_ns, str(RT_PROGRAM['radius_m']),
@@ -287,6 +320,11 @@ def test_host_and_slave_computers_across_a_link(two_computers):
             assert got == pytest.approx(value, abs=1e-9, nan_ok=True), key
         print(f"\ncircle across the link: {circle['samples_per_s']:.0f} samples/s, "
               f"J_x = {circle['indicators']['J_x_um']:.4f} um")
+        # The kept functions through the graph: the file is gone, the client never had it.
+        shutil.rmtree(folder)
+        client.stdin.write('functions\n')
+        client.stdin.flush()
+        assert said.next_event('functions', 30.0)['document'] == kept
 
         # 2. Real time: cut the link while the motion runs.
         executing = said.next_event('executing', 60.0)

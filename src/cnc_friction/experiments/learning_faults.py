@@ -47,7 +47,7 @@ def learning_fault_in_a_trial() -> dict:
         step, injected = slave._step, []
 
         def faulty(stamp, fb):
-            info = slave._motion.get('program_info') or {}
+            info = slave.status.motion.get('program_info') or {}
             if info.get('trial') == 6 and slave.servo.k == 100 and not injected:
                 injected.append(True)
                 fb = (fb[0] + 2e-3,) + tuple(fb[1:])

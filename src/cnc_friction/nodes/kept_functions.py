@@ -53,7 +53,7 @@ class KeptFunctionsFile:
 
     @property
     def kept(self) -> KeptFunctions | None:
-        """The functions in use, or None."""
+        """Return the functions in use, or None."""
         return self._kept
 
     def path(self, file_param: str | None = None, mode: str | None = None) -> str:

@@ -123,7 +123,7 @@ class LearningRuns:
 
     @property
     def current(self) -> Learning | None:
-        """The learning running, or None."""
+        """Return the learning running, or None."""
         return self._learning
 
     def is_trial(self, motion_id: str) -> bool:

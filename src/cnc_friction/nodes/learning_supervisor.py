@@ -1,28 +1,18 @@
 """
 The learning supervisor node: the host computer's side of the open CNC (Figure 6).
 
-* ``~/run_test`` runs the motion of the ``test.*`` parameters; ``~/evaluate`` runs it too
-  and compares J with J_r (the flowchart's first box: is learning necessary?);
-  ``~/set_compensation`` pushes ``set_compensation.mode`` to the slave's ``compensation.mode``.
-* ``~/start_learning`` runs pulse characteristic parameter learning (core ``Learner``, ask /
-  tell) through the graph, trial by trial (learning_run.py); at the end the functions are
-  saved (core ``persistence``), pushed to the slave and compensation is enabled.
-  ``~/cancel_learning`` stops after the current trial; ``~/enable_compensation`` pushes the
-  learned functions and switches the learning mode on.
-* Kept functions (kept_functions.py): ``functions_file`` is loaded at start, and
-  ``~/get_functions`` hands them to a client on any computer; a told trial is appended to
-  a checkpoint beside it, so an interrupted learning resumes where it was.
-* Online monitoring (online_monitoring.py): each reversal's indicators from the performance
-  monitor go into the core ``OnlineMonitor`` while compensation is on; with
-  ``learning.auto_relearn`` relearning starts by itself when it says learning is necessary.
-
-The node holds these parts and wires them; what follows a motion's end or a learning's end
-(kept functions pushed, automatic relearning, monitoring started over) is decided here.
-Progress and outcome: the latched ``~/state`` (JSON) and a ``/diagnostics`` entry
-(supervisor_state.py). Service callbacks return at once and never raise: every call to
-another node is asynchronous and continues in a done-callback (service_calls.py; this rclpy
-cannot run ``async def`` service callbacks). The node holds no learning logic of its own:
-the core decides every trial. Its parameters are declared in supervisor_params.py.
+``~/run_test`` runs the motion of the ``test.*`` parameters; ``~/evaluate`` runs it and
+compares J with J_r (is learning necessary?); ``~/set_compensation`` pushes
+``set_compensation.mode`` to the slave. The node holds its parts and wires them: the motion
+runner (motion_runner.py), the learning (learning_run.py: ``~/start_learning``,
+``~/cancel_learning``, the core ``Learner`` trial by trial through the graph), the kept
+functions (kept_functions.py: ``functions_file``, ``~/enable_compensation``,
+``~/get_functions``), online monitoring and automatic (re)learning (online_monitoring.py),
+the service clients (service_calls.py) and ``~/state`` with its ``/diagnostics`` entry
+(supervisor_state.py). What follows a motion's or a learning's end is decided here. Service
+callbacks return at once and never raise: every call to another node is asynchronous (this
+rclpy cannot run ``async def`` service callbacks). No learning logic of its own: the core
+decides every trial. Parameters: supervisor_params.py.
 """
 from __future__ import annotations
 
@@ -271,11 +261,10 @@ class LearningSupervisor(Node):
     def _set_compensation(self) -> str | None:
         mode = self.params[SET_COMPENSATION_MODE]
         reason = self._busy_reason()
-        if reason is not None:
-            pass
-        elif self._slave_state is None:
+        if reason is None and self._slave_state is None:
             reason = f'{SLAVE} has not reported its state yet'
-        elif modes.mode(mode).learned and not self._slave_state.get('pulse_channels'):
+        elif reason is None and modes.mode(mode).learned and \
+                not self._slave_state.get('pulse_channels'):
             reason = (f'{SLAVE} has no pulse functions (set its pulse.* parameters, or learn '
                       f'them) so mode {mode!r} would apply no pulse')
         if reason is None:

@@ -88,7 +88,7 @@ class MotionRunner:
 
     @property
     def run(self) -> MotionRun | None:
-        """The motion in flight, or None."""
+        """Return the motion in flight, or None."""
         return self._run
 
     # -- running one program ---------------------------------------------------------------------
