@@ -18,10 +18,9 @@ import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.nodes import ros_context  # noqa: E402
 from generated_cases import register_profiles  # noqa: E402
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
 register_profiles()
 
@@ -61,10 +60,8 @@ def new_domain_id():
 @pytest.fixture
 def context(domain_id):
     """Yield a fresh rclpy Context on the test's domain, shut down after the test."""
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+    with ros_context(domain_id) as ctx:
+        yield ctx
 
 
 # -- workers ------------------------------------------------------------------------------------

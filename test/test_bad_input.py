@@ -22,7 +22,8 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.learning import LearningSettings, MonitoringSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES, stamps  # noqa: E402
+from cnc_friction.nodes import (LOCK_STEP_QOS, messages, NODE_NAMES, ros_context,  # noqa: E402
+                                stamps)
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from cnc_friction.testing import (base_program, corrupt_trajectory, MotionTap,  # noqa: E402
@@ -33,8 +34,6 @@ from hypothesis import strategies as st  # noqa: E402
 import pytest  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
@@ -53,13 +52,11 @@ def machine(tmp_path_factory, new_domain_id):
     # own directory.
     old_home = os.environ.get('CNC_FRICTION_HOME')
     os.environ['CNC_FRICTION_HOME'] = str(tmp_path_factory.mktemp('home'))
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=new_domain_id())
     try:
-        with running_graph('/bad' + uuid.uuid4().hex[:8], ctx) as (graph, client):
+        with ros_context(new_domain_id()) as ctx, \
+                running_graph('/bad' + uuid.uuid4().hex[:8], ctx) as (graph, client):
             yield graph, client, MotionTap(client)
     finally:
-        rclpy.try_shutdown(context=ctx)
         if old_home is None:
             os.environ.pop('CNC_FRICTION_HOME', None)
         else:

@@ -198,21 +198,17 @@ def running_graph(monkeypatch):
     # apart from any other graph there.
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE',
                        os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST'))
-    import rclpy
-    from rclpy.context import Context
+    from cnc_friction.nodes import ros_context
 
     ns = f'/test_cli_{os.getpid()}'
-    ctx = Context()   # our own: the default one cannot be re-initialised once shut down
-    rclpy.init(context=ctx)
-    try:
+    # Our own context: the default one cannot be re-initialised once shut down.
+    with ros_context() as ctx:
         graph = mod.bring_up(namespace=ns, context=ctx, parameter_overrides_by_node={
             'worktable_plant': {'publish_clock': False}})
         try:
             yield ns
         finally:
             graph.shutdown()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_graph_run_equals_embedded_and_mode_state(running_graph, capfd):

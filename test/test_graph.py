@@ -28,7 +28,7 @@ from cnc_friction.core.safety import SafetyParams  # noqa: E402
 from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
-from cnc_friction.nodes import messages, programs, tables  # noqa: E402
+from cnc_friction.nodes import messages, programs, ros_context, tables  # noqa: E402
 from cnc_friction.nodes.diagnostics import read_axis_status  # noqa: E402
 from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
                                       GraphClient, machine_config_overrides, NODE_CLASSES,
@@ -92,6 +92,14 @@ def machine(context):
 
 
 # ---------------------------------------------------------------------------- same numbers
+
+def test_ros_context_initialises_its_own_context_and_shuts_it_down(domain_id):
+    with ros_context(domain_id) as ctx:
+        assert ctx.ok() and ctx.get_domain_id() == domain_id
+        # The discovery range is set where the context initialises (nodes.init_context).
+        assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+    assert not ctx.ok()
+
 
 def test_graph_gives_the_core_numbers_in_lock_step(machine):
     graph, client = machine

@@ -16,13 +16,11 @@ from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.compensation import PulseFunctions  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import NODE_NAMES  # noqa: E402
+from cnc_friction.nodes import NODE_NAMES, ros_context  # noqa: E402
 from cnc_friction.nodes.graph import GraphClient  # noqa: E402
 from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
                                           start_node_process, stop_processes)
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CIRCLE = trajectory.circle(0.005, trajectory.mm_min_to_m_s(1000.0))
@@ -59,16 +57,14 @@ def _logs(procs, logs) -> str:
 
 def test_nodes_as_processes_give_the_core_numbers(processes):
     domain, namespace, procs, logs = processes
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    client = GraphClient(namespace, ctx)
-    try:
-        _run(client, procs)
-    except Exception as exc:
-        raise AssertionError(f'{exc}\nnode logs:\n{_logs(procs, logs)}') from exc
-    finally:
-        client.close()
-        rclpy.try_shutdown(context=ctx)
+    with ros_context(domain) as ctx:
+        client = GraphClient(namespace, ctx)
+        try:
+            _run(client, procs)
+        except Exception as exc:
+            raise AssertionError(f'{exc}\nnode logs:\n{_logs(procs, logs)}') from exc
+        finally:
+            client.close()
 
 
 def _run(client, procs):

@@ -10,9 +10,8 @@ import time
 
 from cnc_friction.cli import graph_link
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
+from cnc_friction.nodes import ros_context
 import pytest
-import rclpy
-from rclpy.context import Context
 import websocket
 
 SUBPROTOCOL = 'foxglove.sdk.v1'
@@ -27,14 +26,10 @@ def graph(domain_id):
     if mod is None:
         pytest.skip('no graph module')
     ns = f'/test_view_{os.getpid()}'
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain_id)
-    try:
-        with mod.running_graph(ns, ctx, 30.0, parameter_overrides_by_node={
+    with ros_context(domain_id) as ctx, mod.running_graph(
+            ns, ctx, 30.0, parameter_overrides_by_node={
                 'worktable_plant': {'publish_clock': False}}) as (_, client):
-            yield ns, client
-    finally:
-        rclpy.try_shutdown(context=ctx)
+        yield ns, client
 
 
 @pytest.fixture

@@ -67,7 +67,6 @@ class SlaveController(Node):
             cut_current=lambda: self._send_command(self._sample[0], 0.0, 0.0),
             end_motion=lambda: self._end_of_program(), publish_state=lambda: self._publish_state(),
             after_reset=self._after_fault_reset)
-        self.watch = self.faults.watch
 
         # Lock step publishes and takes serialized messages (cdr.command_cdr, ...):
         # message objects cost more than the servo step.
@@ -180,7 +179,7 @@ class SlaveController(Node):
         self._record.start()
         self._start_ns = msg.stamp_ns
         self._waiting_start = True
-        self.watch.program_arrived(time.monotonic())
+        self.faults.watch.program_arrived(time.monotonic())
         self.status.start(motion_id, program, info, self.params['compensation'].mode,
                           self._start_ns)
         self._try_start()
@@ -235,7 +234,7 @@ class SlaveController(Node):
             # Time went backwards while idle: the plant was restarted.
             self._last_answered_ns = -1
         self._sample = (stamp, fb)
-        self.watch.sample_arrived(time.monotonic())
+        self.faults.watch.sample_arrived(time.monotonic())
         if not self.running:
             fault = self.servo.fault
             if fault is not None and fault.code == STALE_FEEDBACK:
