@@ -22,7 +22,8 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.learning import LearningSettings, MonitoringSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import LOCK_STEP_QOS, messages, NODE_NAMES, stamps  # noqa: E402
+from cnc_friction.nodes import (LOCK_STEP_QOS, messages, NODE_NAMES, ros_context,  # noqa: E402
+                                stamps)
 from cnc_friction.nodes.graph import running_graph  # noqa: E402
 from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
 from cnc_friction.testing import (base_program, corrupt_trajectory, MotionTap,  # noqa: E402
@@ -33,8 +34,6 @@ from hypothesis import strategies as st  # noqa: E402
 import pytest  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
@@ -53,13 +52,11 @@ def machine(tmp_path_factory, new_domain_id):
     # own directory.
     old_home = os.environ.get('CNC_FRICTION_HOME')
     os.environ['CNC_FRICTION_HOME'] = str(tmp_path_factory.mktemp('home'))
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=new_domain_id())
     try:
-        with running_graph('/bad' + uuid.uuid4().hex[:8], ctx) as (graph, client):
+        with ros_context(new_domain_id()) as ctx, \
+                running_graph('/bad' + uuid.uuid4().hex[:8], ctx) as (graph, client):
             yield graph, client, MotionTap(client)
     finally:
-        rclpy.try_shutdown(context=ctx)
         if old_home is None:
             os.environ.pop('CNC_FRICTION_HOME', None)
         else:
@@ -499,7 +496,7 @@ def test_monitoring_settings_out_of_range_are_refused_with_the_range(machine):
     graph, client, tap = machine
     names = [f'monitoring.{f.name}' for f in dataclasses.fields(MonitoringSettings)]
     before = _snapshot(client, SUPERVISOR, names)
-    monitor = graph.supervisor._monitors
+    monitor = graph.supervisor.monitoring.monitor
     for name, value, words in (('monitoring.window_reversals', 0, '1'),
                                ('monitoring.reference_reversals', 100, '99'),
                                ('monitoring.peak_margin', 0.0, '0.01'),
@@ -508,4 +505,4 @@ def test_monitoring_settings_out_of_range_are_refused_with_the_range(machine):
         (ok, reason), = _set(client, SUPERVISOR, [Parameter(name, value=value)], True)
         assert not ok and name.split('.')[1] in reason and words in reason, (name, reason)
     assert _snapshot(client, SUPERVISOR, names) == before
-    assert graph.supervisor._monitors is monitor        # the monitor in use was not replaced
+    assert graph.supervisor.monitoring.monitor is monitor   # the monitor in use was not replaced
