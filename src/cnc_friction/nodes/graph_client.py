@@ -24,27 +24,21 @@ from trajectory_msgs.msg import JointTrajectory
 
 from . import cdr, messages, programs, stamps
 from . import (LATCHED_READER_QOS, make_executor, MONITOR, NODE_NAMES, PLANT, PROGRAM_QOS,
-               PROGRAM_RESEND_S, SLAVE, SUPERVISOR)
+               SLAVE, SUPERVISOR)
 from .bring_up import _context, Graph
-from .messages import ABORTED, EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES, SUCCEEDED
+from .messages import EXECUTING, FINAL_STATES, LEARNING_FINAL_STATES
 from .record_stream import RecordStream
 from .ros_params import mode_value, parameter, pulse_function_values
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
+from ..core.motion import ENDED, Failed, MotionProtocol, Publish, SendReset, Wait
 from ..core.persistence import KeptFunctions, loads_learned
 from ..core.record import ServoRecord
-from ..core.record_assembly import MotionAssembly
 from ..core.strict_json import null_to_nan
 from ..core.trajectory import MotionProgram
 
 SUPERVISOR_TRIGGERS = ('run_test', 'set_compensation', 'evaluate', 'start_learning',
                        'cancel_learning', 'enable_compensation', 'get_functions')
-
-
-def _keep_last(table: dict, n: int = 50) -> None:
-    # The client also sees other hosts' motions; keep only the recent ones.
-    while len(table) > n:
-        del table[next(iter(table))]
 
 
 class GraphClient:
@@ -64,9 +58,7 @@ class GraphClient:
         self._ids = itertools.count(1)
         node = self.node
         self._states: dict[str, dict] = {}
-        self._slave_states: dict[str, dict] = {}      # motion id -> latest state
-        self._indicators: dict[str, dict] = {}        # motion id -> monitor's indicators
-        self._records: dict[str, MotionAssembly] = {}
+        self._motion: MotionProtocol | None = None    # run_motion's, while it runs
         self._stream = RecordStream(node, self._on_slave_state, self._collect)
         node.create_subscription(String, f'{MONITOR}/indicators', self._on_indicators,
                                  LATCHED_READER_QOS)
@@ -121,14 +113,14 @@ class GraphClient:
 
     def _on_slave_state(self, state: dict, completed) -> None:
         self._states[SLAVE] = state
-        self._slave_states[str(state.get('motion_id'))] = state
-        _keep_last(self._slave_states)
+        if self._motion is not None:
+            self._motion.slave_state_seen(time.monotonic(), state)
         self._collect(completed)
 
     def _collect(self, assembly) -> None:
-        if assembly is not None:
-            self._records[assembly.motion_id] = assembly
-            _keep_last(self._records)
+        if assembly is not None and self._motion is not None:
+            # The assembly itself: its record is rebuilt once, when the motion is done.
+            self._motion.record_arrived(time.monotonic(), assembly.motion_id, assembly)
 
     def _on_indicators(self, msg: String) -> None:
         try:
@@ -136,8 +128,8 @@ class GraphClient:
         except ValueError:
             return
         self._states[MONITOR] = ind
-        self._indicators[str(ind.get('motion_id'))] = ind
-        _keep_last(self._indicators)
+        if self._motion is not None:
+            self._motion.indicators_arrived(time.monotonic(), str(ind.get('motion_id')), ind)
 
     # -- spinning ------------------------------------------------------------------------------
     def spin_until(self, predicate, timeout_s: float) -> bool:
@@ -289,69 +281,57 @@ class GraphClient:
         mode / functions: set on the slave first (None: leave as they are); reset: put the
         plant at rest at the program's start with the noise re-seeded, so the motion repeats
         the core runner's ``run_motion`` exactly; contour: override of the monitor's choice
-        ("circle", "path", "axis"). Raises RuntimeError when the slave aborts the motion and
-        TimeoutError when ``timeout_s`` (default 60 s + 20 x the program's duration) passes.
+        ("circle", "path", "axis"). The steps, limits and outcome are core.motion's
+        MotionProtocol's, driven here by spinning. Raises RuntimeError when the slave ends
+        the motion otherwise than SUCCEEDED (or the plant refuses the reset) and TimeoutError
+        when a limit passes (timeout_s, default 60 s + 20 x the program's duration; the
+        slave not taking the program or going silent; the results not arriving).
         """
-        if timeout_s is None:
-            timeout_s = 60.0 + 20.0 * program.duration_s
-        end = time.monotonic() + timeout_s
-        left = lambda: max(0.1, end - time.monotonic())  # noqa: E731
-        self.set_compensation(mode, functions, min(10.0, left()))
-        stamp_ns = 0
-        if reset:
-            stamp_ns = self.reset_plant(program.start_position_m, min(10.0, left()))
         motion_id = f'{self.node.get_name()}-{next(self._ids)}'
+        motion = MotionProtocol(motion_id, program.duration_s, program.start_position_m,
+                                reset=reset, want_record=True, want_indicators=True,
+                                timeout_s=timeout_s, slave=SLAVE, plant=PLANT, monitor=MONITOR)
+        action = motion.start(time.monotonic())
+        left = lambda: max(0.1, motion.deadline - time.monotonic())  # noqa: E731
+        self.set_compensation(mode, functions, min(10.0, left()))
         info = programs.program_info(program, motion_id)
         # The slave clears its controller states too, as the core runner does after a reset.
         info['reset'] = bool(reset)
         if contour is not None:
             info['contour'] = contour
-        # Serialized: as a message object the program costs more than the motion.
-        self.send_program(cdr.program_to_trajectory_cdr(program, info, stamp_ns),
-                          motion_id, min(10.0, left()))
-
-        def final() -> bool:
-            s = self._slave_states.get(motion_id)
-            return s is not None and s.get('state') in FINAL_STATES
-
-        if not self.spin_until(final, left()):
-            raise TimeoutError(f'motion {motion_id} did not finish within {timeout_s} s')
-        state = self._slave_states[motion_id]
-        if state['state'] == ABORTED:
-            raise RuntimeError(f"motion {motion_id} aborted: {state.get('reason', '')}")
-        if state['state'] != SUCCEEDED:
-            raise RuntimeError(f"motion {motion_id} ended {state['state']}: "
-                               f"{state.get('reason', '')}")
-        if not self.spin_until(lambda: motion_id in self._records and
-                               motion_id in self._indicators, left()):
-            missing = 'the sample blocks' if motion_id not in self._records else \
-                "the monitor's indicators"
-            raise TimeoutError(f'motion {motion_id}: {missing} did not arrive')
-        record = self._records.pop(motion_id).record()
-        self._slave_states.pop(motion_id, None)
-        return record, self._indicators.pop(motion_id)
-
-    def send_program(self, msg: JointTrajectory | bytes, motion_id: str,
-                     timeout_s: float = 10.0) -> None:
-        """
-        Publish a program until the slave reports the motion, without waiting for its end.
-
-        The program is a JointTrajectory, or its serialized bytes, whose descriptor names
-        ``motion_id``. A program sent before the slave has discovered this publisher is lost
-        (volatile QoS), and a repeat is harmless (the slave recognises the motion id).
-        TimeoutError when the slave does not listen or take it within ``timeout_s``.
-        """
-        end = time.monotonic() + timeout_s
+        # A program sent before the slave has discovered this publisher is lost (volatile).
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
-                               timeout_s):
+                               min(10.0, left())):
             raise TimeoutError(f'{SLAVE} is not listening on joint_trajectory')
-        while True:
-            self._pub_program.publish(msg)
-            if self.spin_until(lambda: motion_id in self._slave_states,
-                               min(PROGRAM_RESEND_S, max(0.0, end - time.monotonic()))):
-                return
-            if time.monotonic() >= end:
-                raise TimeoutError(f'{SLAVE} did not take program {motion_id}')
+        message = None
+        self._motion = motion      # the subscriptions tell it what they hear
+        try:
+            while True:
+                if isinstance(action, SendReset):
+                    # A refusal raises the plant's RuntimeError: nothing here to retry on.
+                    stamp_ns = self.reset_plant(action.position_m, min(10.0, left()))
+                    action = motion.reset_answered(time.monotonic(), stamp_ns)
+                elif isinstance(action, Publish):
+                    if message is None:
+                        # Serialized: as a message object it costs more than the motion.
+                        message = cdr.program_to_trajectory_cdr(program, info, action.stamp_ns)
+                    self._pub_program.publish(message)
+                    action = motion.tick(time.monotonic())
+                elif isinstance(action, Wait):
+                    if not self.context.ok():
+                        raise TimeoutError(f'motion {motion_id}: the context is shut down')
+                    wait_s = min(action.until - time.monotonic(), 0.05)
+                    self.executor.spin_once(timeout_sec=max(0.0, wait_s))
+                    action = motion.tick(time.monotonic())
+                elif isinstance(action, Failed):
+                    if action.cancel:
+                        self.cancel_motion()
+                    error = RuntimeError if action.kind == ENDED else TimeoutError
+                    raise error(f'motion {motion_id}: {action.reason}')
+                else:
+                    return action.record.record(), action.indicators
+        finally:
+            self._motion = None
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""

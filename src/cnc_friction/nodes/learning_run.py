@@ -318,9 +318,7 @@ class LearningRuns:
             info = {'learning_id': L.id, 'trial': n, 'stage': S.trial.stage}
             why = self._runner.start(program, f'learning trial {n}',
                                      lambda st, rec, r: self._trial_done(L, st, rec, r), info,
-                                     reset=cmd.reset, record=True,
-                                     timeout_s=60.0 + 20.0 * program.duration_s,
-                                     task='learning')
+                                     reset=cmd.reset, record=True, task='learning')
             if why is not None:
                 self._finish_session(L, S.stop(f'trial {n} could not start: {why}'))
                 return
@@ -356,7 +354,7 @@ class LearningRuns:
             outcome = MotionOutcome.succeeded(record)
         elif fault:
             outcome = MotionOutcome.fault(fault.get('code'), fault.get('reason'), reason)
-        elif run is None or run.phase not in ('executing', 'evaluating'):
+        elif run is None or run.lost:
             # The machine did not answer (a node gone, a service down).
             outcome = MotionOutcome.lost(reason)
         else:

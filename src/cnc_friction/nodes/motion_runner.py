@@ -1,14 +1,14 @@
 """
 Running one program on the machine from a host node (a part the learning supervisor holds).
 
-Position the plant, reset it, send the program until the slave takes it, follow the
-slave's states, wait for the record or the monitor's indicators, and time out on a silent
-slave.
+Drives core.motion's MotionProtocol from callbacks and the node's watchdog: the protocol
+decides the steps, the limits and the outcome; this carries them out on the graph
+(positioning and resetting the plant, publishing the program, following the slave's states,
+the record or the monitor's indicators).
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-import math
 import time
 
 from rcl_interfaces.srv import SetParameters
@@ -17,15 +17,14 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from . import messages, programs, stamps
-from . import MONITOR, PLANT, PROGRAM_QOS, PROGRAM_RESEND_S, SLAVE
+from . import MONITOR, PLANT, PROGRAM_QOS, SLAVE
 from .messages import ABORTED, EXECUTING, SUCCEEDED
 from .ros_params import parameter
 from ..core.indicators import INDICATOR_KEYS
+from ..core.motion import (Done, EXECUTING_PHASE, Failed, MotionProtocol, MotionTimes, Publish,
+                           SendReset, Wait)
 from ..core.record import AXES
 from ..core.strict_json import null_to_nan
-
-RESET_RETRY_S = 0.25    # a reset refused on a dead slave's word: asked again after this
-PROGRAM_SENDS = 10
 
 
 def summary(indicators: dict) -> dict:
@@ -36,30 +35,30 @@ def summary(indicators: dict) -> dict:
 
 
 class MotionRun:
-    """One program on its way through the machine."""
+    """One program on its way through the machine: its protocol and what the node needs."""
 
     def __init__(self, motion_id: str, label: str, program, on_done, task: str,
-                 reset: bool, want_record: bool, timeout_s: float | None):
+                 want_record: bool, motion: MotionProtocol):
         self.motion_id = motion_id
         self.label = label
         self.program = program
         self.on_done = on_done
         self.task = task
-        self.reset = reset
         self.want_record = want_record
-        self.timeout_s = timeout_s
+        self.motion = motion
         self.info: dict = {}
         self.message = None
-        self.sends = 0
-        self.phase = 'positioning'
-        self.deadline = 0.0
-        self.slave_state: dict | None = None
-        self.indicators: dict | None = None
-        self.record = None
+        self.step = 'positioning'        # the call in flight, named in its failure
         self.last_progress = 0.0
-        self.last_heard = 0.0            # when the slave last reported this motion
-        self.reset_retry_until = None    # resets refused on a gone slave's word: retried
-        self.retry_at = 0.0              # until then, every RESET_RETRY_S
+
+    @property
+    def slave_state(self) -> dict | None:
+        return self.motion.slave_state
+
+    @property
+    def lost(self) -> bool:
+        """Return whether the run failed without an answer of the machine (no verdict)."""
+        return isinstance(self.motion.end, Failed) and self.motion.end.lost
 
 
 class MotionRunner:
@@ -104,7 +103,7 @@ class MotionRunner:
         record: wait for the record rebuilt from the slave's sample blocks instead of the
         monitor's indicators. ``on_done(state, result, reason)`` is called with SUCCEEDED
         and the indicators (or the ServoRecord), or ABORTED, None and the reason.
-        timeout_s: longest execution (None: as long as it takes).
+        timeout_s: longest motion (None: the protocol's rule from the program's duration).
         task: the task the motion belongs to; None: the motion is a task of its own and its
         outcome is the supervisor's state.
         """
@@ -124,7 +123,14 @@ class MotionRunner:
         # Unique across restarts: the slave ignores a motion id it already has.
         motion_id = f'{self._node.get_name()}-{self._session}-{self._counter}'
         task = task or 'motion'
-        run = MotionRun(motion_id, label, program, on_done, task, reset, record, timeout_s)
+        p = self._params
+        times = MotionTimes(silent_s=p['slave_timeout_s'], result_s=p['result_timeout_s'],
+                            reset_retry_s=p['service_timeout_s'])
+        motion = MotionProtocol(motion_id, program.duration_s, program.start_position_m,
+                                reset=reset, want_record=record, want_indicators=not record,
+                                timeout_s=timeout_s, times=times, slave=SLAVE, plant=PLANT,
+                                monitor=MONITOR)
+        run = MotionRun(motion_id, label, program, on_done, task, record, motion)
         run.info = programs.program_info(program, motion_id)
         # Reset: the plant is put at rest below, so the slave starts afresh too; otherwise
         # integrators and reversal detectors carry over, as in the core's ServoLoop.
@@ -136,114 +142,104 @@ class MotionRunner:
         if task != 'learning':
             fields.update(state=EXECUTING, task=task, reason='', indicators=None, stage='')
         self._state.publish(**fields)
-        if reset:
-            start = [float(v) for v in program.start_position_m]
-            request = SetParameters.Request(
-                parameters=[parameter('initial_position_m', start).to_parameter_msg()])
-            self._await('plant_params', request, self._after_positioning)
-        else:
-            run.phase = 'sending'
-            # Stamp 0: the next sample the slave has not answered, where the last motion left
-            # the machine (the core's ServoLoop.run without a reset).
-            run.message = programs.program_to_trajectory(program, run.info, 0)
-            self._send_program()
+        self._act(run, motion.start(time.monotonic()))
         return None
 
-    def _await(self, service: str, request, then) -> None:
-        run = self._run
-        run.deadline = math.inf   # the call has its own deadline
+    def _act(self, run: MotionRun, action) -> None:
+        """Carry out what the protocol answered (nothing once the run is over)."""
+        if self._run is not run:
+            return
+        if isinstance(action, SendReset):
+            if action.position_m is None:
+                self._reset(run)
+            else:
+                run.step = 'positioning'
+                request = SetParameters.Request(parameters=[parameter(
+                    'initial_position_m', list(action.position_m)).to_parameter_msg()])
+                self._await(run, 'plant_params', request, self._after_positioning)
+        elif isinstance(action, Publish):
+            if run.message is None:
+                run.message = programs.program_to_trajectory(run.program, run.info,
+                                                             action.stamp_ns)
+            self._pub_program.publish(run.message)
+        elif isinstance(action, Done):
+            self._end(SUCCEEDED, action.record if run.want_record else action.indicators, '')
+        elif isinstance(action, Failed):
+            if action.cancel:
+                # The motion may still run: stop it, so the next program is not refused.
+                self._pub_program.publish(JointTrajectory(joint_names=stamps.JOINT_NAMES))
+            self._end(ABORTED, None, action.reason)
+        else:
+            assert isinstance(action, Wait), action
 
+    def _await(self, run: MotionRun, service: str, request, then) -> None:
         def answered(response):
             if self._run is not run:
                 return   # the run ended before the answer came
             try:
-                then(response)
+                then(run, response)
             except Exception as exc:   # an answer we cannot use ends the run, not the node
-                self._end(ABORTED, None, f'{run.phase}: {exc}')
+                self._act(run, run.motion.lost(time.monotonic(), f'{run.step}: {exc}'))
 
         def failed(reason):
             if self._run is run:
-                self._end(ABORTED, None, f'{run.phase}: {reason}')
+                self._act(run, run.motion.lost(time.monotonic(), f'{run.step}: {reason}'))
 
         self._calls.call(service, request, answered, failed)
 
-    def _after_positioning(self, response) -> None:
+    def _after_positioning(self, run: MotionRun, response) -> None:
         result = response.results[0]
         if not result.successful:
-            self._end(ABORTED, None, f'{PLANT} refused the start position: {result.reason}')
+            self._act(run, run.motion.lost(
+                time.monotonic(), f'{PLANT} refused the start position: {result.reason}'))
             return
-        self._run.phase = 'resetting'
-        self._await('plant_reset', Trigger.Request(), self._after_reset)
+        self._reset(run)
 
-    def _after_reset(self, response) -> None:
-        run = self._run
-        if not response.success:
-            running = messages.running_in_reset_refusal(SLAVE, response.message)
-            now = time.monotonic()
-            first = run.reset_retry_until is None
-            if first:
-                run.reset_retry_until = now + self._params['service_timeout_s']
-            if (running is not None and now < run.reset_retry_until
-                    and running != (self._slave_state() or {}).get('executing_motion_id')):
-                # The plant goes by the last state it has of the slave; that of a slave just
-                # restarted may not have reached it yet, so it speaks for the dead one, whose
-                # motion we know has ended: ask again shortly.
-                if first:
-                    self._node.get_logger().info(
-                        f'{PLANT} refused the reset: it still has {SLAVE} executing {running} '
-                        f'(a slave restarted?); asking again for up to '
-                        f"{self._params['service_timeout_s']:g} s")
-                run.phase, run.retry_at = 'reset_wait', now + RESET_RETRY_S
-                return
-            self._end(ABORTED, None, f'{PLANT} reset failed: {response.message}')
+    def _reset(self, run: MotionRun) -> None:
+        run.step = 'resetting'
+        self._await(run, 'plant_reset', Trigger.Request(), self._after_reset)
+
+    def _after_reset(self, run: MotionRun, response) -> None:
+        now = time.monotonic()
+        if response.success:
+            self._act(run, run.motion.reset_answered(
+                now, messages.start_stamp_after_reset(response.message)))
             return
-        stamp_ns = messages.start_stamp_after_reset(response.message)
-        run.phase = 'sending'
-        run.message = programs.program_to_trajectory(run.program, run.info, stamp_ns)
-        self._send_program()
-
-    def _send_program(self) -> None:
-        # Repeated until the slave reports the motion: a program sent before the slave has
-        # discovered our publisher is lost; the slave ignores a repeat of a motion id it has.
-        run = self._run
-        run.sends += 1
-        run.deadline = time.monotonic() + PROGRAM_RESEND_S
-        self._pub_program.publish(run.message)
+        # The plant goes by the last state it has of the slave; that of a slave just
+        # restarted may not have reached it yet, so it speaks for the dead one, whose motion
+        # we know has ended: worth asking again shortly.
+        running = messages.running_in_reset_refusal(SLAVE, response.message)
+        retry = running is not None and \
+            running != (self._slave_state() or {}).get('executing_motion_id')
+        action = run.motion.reset_refused(now, response.message, retry)
+        if isinstance(action, Wait) and run.motion.refusals == 1:
+            self._node.get_logger().info(
+                f'{PLANT} refused the reset: it still has {SLAVE} executing {running} '
+                f'(a slave restarted?); asking again for up to '
+                f"{self._params['service_timeout_s']:g} s")
+        self._act(run, action)
 
     def on_slave_state(self, state: dict, completed) -> None:
         """Follow the slave's state of our motion; ``completed``: a record it completed."""
         run = self._run
-        if run is not None and str(state.get('motion_id', '')) == run.motion_id:
-            self._run_state(run, state)
+        if run is not None:
+            self._act(run, run.motion.slave_state_seen(time.monotonic(), state))
+            if self._run is run and run.motion.phase == EXECUTING_PHASE \
+                    and str(state.get('motion_id', '')) == run.motion_id \
+                    and time.monotonic() - run.last_progress > 0.5:
+                run.last_progress = time.monotonic()
+                self._state.publish(samples_done=state.get('samples_done'),
+                                    samples_total=state.get('samples_total'))
         if completed is not None:
             self.record_complete(completed)
 
-    def _run_state(self, run: MotionRun, state: dict) -> None:
-        run.slave_state = state
-        run.last_heard = time.monotonic()
-        if run.phase == 'sending':
-            run.phase = 'executing'
-            run.deadline = (math.inf if run.timeout_s is None
-                            else time.monotonic() + run.timeout_s)
-        if state.get('state') == ABORTED:
-            self._end(ABORTED, None, f"{SLAVE}: {state.get('reason', '')}")
-        elif state.get('state') == SUCCEEDED:
-            run.phase = 'evaluating'
-            run.deadline = time.monotonic() + self._params['result_timeout_s']
-            self._maybe_done()
-        elif time.monotonic() - run.last_progress > 0.5:
-            run.last_progress = time.monotonic()
-            self._state.publish(samples_done=state.get('samples_done'),
-                                samples_total=state.get('samples_total'))
-
     def record_complete(self, assembly) -> None:
         run = self._run
-        if assembly is None or run is None or assembly.motion_id != run.motion_id \
-                or not run.want_record:
-            return
-        if assembly.final.get('state') == SUCCEEDED:
-            run.record = assembly.record()
-            self._maybe_done()
+        # Only a motion that succeeded has a record to rebuild.
+        if assembly is not None and run is not None and assembly.motion_id == run.motion_id \
+                and run.want_record and assembly.final.get('state') == SUCCEEDED:
+            self._act(run, run.motion.record_arrived(time.monotonic(), assembly.motion_id,
+                                                     assembly.record()))
 
     def on_indicators(self, msg: String) -> None:
         try:
@@ -251,20 +247,9 @@ class MotionRunner:
         except ValueError:
             return
         run = self._run
-        if run is not None and not run.want_record \
-                and indicators.get('motion_id') == run.motion_id:
-            run.indicators = indicators
-            self._maybe_done()
-
-    def _maybe_done(self) -> None:
-        run = self._run
-        if run is None or run.slave_state is None \
-                or run.slave_state.get('state') != SUCCEEDED:
-            return
-        if run.want_record and run.record is not None:
-            self._end(SUCCEEDED, run.record, '')
-        elif not run.want_record and run.indicators is not None:
-            self._end(SUCCEEDED, run.indicators, '')
+        if run is not None:
+            self._act(run, run.motion.indicators_arrived(
+                time.monotonic(), str(indicators.get('motion_id')), indicators))
 
     def _end(self, state: str, result, reason: str) -> None:
         run, self._run = self._run, None
@@ -285,30 +270,8 @@ class MotionRunner:
         """
         Check the motion in flight (the watchdog's look).
 
-        A reset to ask again, a program to resend, a slave gone silent, a deadline passed.
+        The protocol's tick: a reset to ask again, a program to resend, a limit passed.
         """
         run = self._run
-        if run is not None and run.phase == 'reset_wait' and now >= run.retry_at:
-            run.phase = 'resetting'
-            self._await('plant_reset', Trigger.Request(), self._after_reset)
-            return
-        if run is not None and run.phase == 'sending' and time.monotonic() > run.deadline \
-                and run.sends < PROGRAM_SENDS:
-            self._send_program()
-            return
-        if run is not None and run.phase == 'executing' \
-                and now - run.last_heard > self._params['slave_timeout_s']:
-            run.phase = 'silent'   # the machine is not answering: no verdict on the trial
-            self._end(ABORTED, None, f'no word from {SLAVE} for '
-                                     f'{now - run.last_heard:.1f} s during the motion (it '
-                                     'reports every 0.5 s while executing): is it running?')
-            return
-        if run is not None and time.monotonic() > run.deadline:
-            what = {'sending': f'{SLAVE} to take the program',
-                    'executing': f'{SLAVE} to finish the motion',
-                    'evaluating': 'the record' if run.want_record
-                    else f'{MONITOR} indicators'}.get(run.phase, run.phase)
-            if run.phase == 'executing':
-                # The motion may still run: stop it, so the next program is not refused.
-                self._pub_program.publish(JointTrajectory(joint_names=stamps.JOINT_NAMES))
-            self._end(ABORTED, None, f'timed out waiting for {what}')
+        if run is not None:
+            self._act(run, run.motion.tick(now))
