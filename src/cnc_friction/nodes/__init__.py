@@ -62,9 +62,6 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              durability=DurabilityPolicy.VOLATILE)
 
 CLOCK_MODES = ('lock_step', 'real_time')
-# A host resends a program after this long until the slave reports its motion id.
-PROGRAM_RESEND_S = 1.0
-
 # spin_once timeout: how quickly a spin loop notices a stop request.
 SPIN_PERIOD_S = 0.1
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import collections
 from collections.abc import Iterable, Mapping
 import itertools
+import math
 import time
 import uuid
 
@@ -31,7 +32,7 @@ from .record_stream import RecordStream
 from .ros_params import mode_value, parameter, pulse_function_values
 from ..core.compensation import PulseFunctions
 from ..core.learning import LearnedFunctions
-from ..core.motion import ENDED, Failed, MotionProtocol, Publish, SendReset, Wait
+from ..core.motion import ENDED, Failed, MotionProtocol, MotionTimes, Publish, SendReset, Wait
 from ..core.persistence import KeptFunctions, loads_learned
 from ..core.record import ServoRecord
 from ..core.strict_json import null_to_nan
@@ -299,27 +300,60 @@ class GraphClient:
         info['reset'] = bool(reset)
         if contour is not None:
             info['contour'] = contour
-        # A program sent before the slave has discovered this publisher is lost (volatile).
-        if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
-                               min(10.0, left())):
-            raise TimeoutError(f'{SLAVE} is not listening on joint_trajectory')
         message = None
+
+        def publish(stamp_ns: int) -> None:
+            nonlocal message
+            if message is None:
+                # Serialized: as a message object the program costs more than the motion.
+                message = cdr.program_to_trajectory_cdr(program, info, stamp_ns)
+            self._pub_program.publish(message)
+
+        done = self._drive(motion, action, publish, lambda: min(10.0, left()))
+        return done.record.record(), done.indicators
+
+    def send_program(self, msg: JointTrajectory | bytes, motion_id: str,
+                     timeout_s: float = 10.0) -> None:
+        """
+        Publish a program until the slave reports the motion, without waiting for its end.
+
+        The program is a JointTrajectory, or its serialized bytes, whose descriptor names
+        ``motion_id``. A program sent before the slave has discovered this publisher is lost
+        (volatile QoS), and a repeat is harmless (the slave recognises the motion id).
+        TimeoutError when the slave does not listen or take it within ``timeout_s``.
+        """
+        # The protocol's sending step alone: resent until taken, timeout_s the only limit.
+        times = MotionTimes(sends=math.ceil(timeout_s / MotionTimes.resend_s) + 1)
+        motion = MotionProtocol(motion_id, 0.0, reset=False, timeout_s=timeout_s, times=times,
+                                slave=SLAVE, plant=PLANT, monitor=MONITOR)
+        self._drive(motion, motion.start(time.monotonic()),
+                    lambda stamp_ns: self._pub_program.publish(msg), lambda: timeout_s,
+                    taken=True)
+
+    def _drive(self, motion: MotionProtocol, action, publish, reset_timeout_s,
+               taken: bool = False):
+        """
+        Carry out the protocol's actions, spinning, until it is done: its Done.
+
+        publish(stamp_ns) (re)publishes the program. taken: return as soon as the slave has
+        reported the motion. Failed raises: RuntimeError when the slave ended the motion,
+        else TimeoutError. A refused reset raises the plant's RuntimeError (no retry here).
+        """
+        if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
+                               max(0.1, motion.deadline - time.monotonic())):
+            raise TimeoutError(f'{SLAVE} is not listening on joint_trajectory')
         self._motion = motion      # the subscriptions tell it what they hear
         try:
-            while True:
+            while not (taken and motion.taken):
                 if isinstance(action, SendReset):
-                    # A refusal raises the plant's RuntimeError: nothing here to retry on.
-                    stamp_ns = self.reset_plant(action.position_m, min(10.0, left()))
+                    stamp_ns = self.reset_plant(action.position_m, reset_timeout_s())
                     action = motion.reset_answered(time.monotonic(), stamp_ns)
                 elif isinstance(action, Publish):
-                    if message is None:
-                        # Serialized: as a message object it costs more than the motion.
-                        message = cdr.program_to_trajectory_cdr(program, info, action.stamp_ns)
-                    self._pub_program.publish(message)
+                    publish(action.stamp_ns)
                     action = motion.tick(time.monotonic())
                 elif isinstance(action, Wait):
                     if not self.context.ok():
-                        raise TimeoutError(f'motion {motion_id}: the context is shut down')
+                        raise TimeoutError(f'motion {motion.motion_id}: the context is shut down')
                     wait_s = min(action.until - time.monotonic(), 0.05)
                     self.executor.spin_once(timeout_sec=max(0.0, wait_s))
                     action = motion.tick(time.monotonic())
@@ -327,11 +361,12 @@ class GraphClient:
                     if action.cancel:
                         self.cancel_motion()
                     error = RuntimeError if action.kind == ENDED else TimeoutError
-                    raise error(f'motion {motion_id}: {action.reason}')
+                    raise error(f'motion {motion.motion_id}: {action.reason}')
                 else:
-                    return action.record.record(), action.indicators
+                    return action
         finally:
             self._motion = None
+        return None
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""
