@@ -1,5 +1,6 @@
 """The beyond-the-paper verdicts (experiments/beyond.py) on hand-made results."""
 from cnc_friction.experiments.beyond import beyond_summary, cell_checks, markdown
+from cnc_friction.experiments.paper_results import CircleRuns, PaperResults, SCurveRuns
 import pytest
 
 KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um', 'tracking_error_rms_um',
@@ -38,8 +39,8 @@ def test_the_verdicts_say_no_where_they_must():
 def test_summary_counts_and_renders():
     good = _modes(none=(10.0, 10.0, 5.0, 4.0), friction_free=(0.8, 0.8, 0.3, 0.25),
                   feedforward=(1.0, 1.0, 0.4, 0.3), pulse=(3.0, 3.0, 1.2, 1.0))
-    results = {'circle': [{'feed_mm_min': 1000.0, 'modes': good}],
-               's_curve': [{'name': 'S1', 'axis': 'x', 'modes': good}]}
+    results = PaperResults(circle=[CircleRuns.of(0.025, 1000.0, good)],
+                           s_curve=[SCurveRuns.of('S1', good)])
     s = beyond_summary(results)
     assert s['cell_count'] == 3 and s['within_floor_count'] == 3
     assert s['reduced_85_count'] == 3 and s['better_than_count']['pulse'] == 3
@@ -56,7 +57,7 @@ def test_the_floor_s_own_reduction_and_what_85_percent_allows():
     row = cell_checks('F500', 'y', KEYS, modes)
     assert row['floor_min_reduction'] == pytest.approx(1.0 - 1.1 / 8.0)   # 0.8625, the peaks
     assert row['reduction_allows_above_floor_um'] == pytest.approx(0.15 * 8.0 - 1.1)
-    s = beyond_summary({'circle': [{'feed_mm_min': 500.0, 'modes': modes}]})
+    s = beyond_summary(PaperResults(circle=[CircleRuns.of(0.025, 500.0, modes)]))
     why = s['cells'][0]['why']
     assert '85 % asks the peaks within 0.10 um of the floor' in why
     assert 'reduces them by 86 %' in why

@@ -22,6 +22,7 @@ def records():
 def _results():
     # Only what the section reads; the indicators do not matter to it.
     return {'circle': [{'radius_mm': RADIUS_MM, 'feed_mm_min': FEED,
+                        'reverse_acceleration_mm_s2': (FEED / 60.0) ** 2 / RADIUS_MM,
                         'modes': {'none': {}, 'dob': {}, 'pulse': {}}}]}
 
 

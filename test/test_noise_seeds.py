@@ -3,14 +3,14 @@ import copy
 import dataclasses
 import math
 
-from cnc_friction.core.indicators import reconstructed_monitoring_times_s
+from cnc_friction.core.indicators import INDICATOR_KEYS, reconstructed_monitoring_times_s
 from cnc_friction.core.learning.trials import learned_pulse_functions
 from cnc_friction.core.runner import MachineConfig
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
 from cnc_friction.experiments.beyond import cell_checks
 from cnc_friction.experiments.machine import CoreMachine, indicators_for
 from cnc_friction.experiments.noise_seeds import markdown, noise_seed_study, seed_row
-from cnc_friction.experiments.paper import BEYOND_MODE, INDICATOR_KEYS
+from cnc_friction.experiments.paper_results import BEYOND_MODE, PaperResults
 from cnc_friction.testing import SMALL_LEARNING
 import pytest
 
@@ -54,8 +54,8 @@ def test_a_seed_row_gives_the_verdicts_of_beyond_on_the_same_runs():
         max(r['peak_above_floor_um'] for r in direct))
     assert 'relearning' not in row['own']
     # the machine's own seed is the demo's row, not run again
-    demo = {'settings': {'learning': dataclasses.asdict(SMALL_LEARNING)},
-            'learning': {BEYOND_MODE: {'functions': learned.to_dict()}}}
+    demo = PaperResults(settings={'learning': dataclasses.asdict(SMALL_LEARNING)},
+                        learning={BEYOND_MODE: {'functions': learned.to_dict()}})
     study = noise_seed_study(config, demo, seeds=(3,))
     assert study['rows'] == [] and study['demo_seed'] == 3 and markdown(study) == []
     # held functions judged on another seed: the same functions, the other seed's luck; with

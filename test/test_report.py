@@ -15,6 +15,7 @@ from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
 from cnc_friction.core.record import Reversal, ServoRecord
 from cnc_friction.experiments import paper_tables as paper, report
+from cnc_friction.experiments.paper_results import PaperResults
 import numpy as np
 import pytest
 
@@ -255,7 +256,7 @@ def test_pngs_are_real_images(full):
 
 def test_shortfalls_exactly_the_failing_cells(tmp_path):
     results = full_results()
-    assert report.shortfalls(results) == ([], [])
+    assert report.shortfalls(PaperResults.from_dict(results)) == ([], [])
     c500 = results['circle'][0]['modes']
     c3000 = results['circle'][3]['modes']
     s2 = results['s_curve'][1]['modes']
@@ -273,7 +274,7 @@ def test_shortfalls_exactly_the_failing_cells(tmp_path):
     # S4 loses its friction-free run: the floor check is not made there, not failed.
     del results['s_curve'][3]['modes']['friction_free']
 
-    missed, unchecked = report.shortfalls(results)
+    missed, unchecked = report.shortfalls(PaperResults.from_dict(results))
     got = {(m['section'], m['case'], m['axis'], m['indicator'], m['goal']) for m in missed}
     assert got == {
         ('x_circle', 'F500', 'x', 'tracking_error_rms_um', 'reduction'),
@@ -375,13 +376,16 @@ def test_with_records_from_the_core(tmp_path):
 def test_required_J_and_monitoring_time_lookup():
     from cnc_friction.experiments import figures
 
-    assert figures.required_J_um({}) == (pytest.approx(2.0), False)   # the core's default
-    assert figures.required_J_um({'settings': {'learning': {'required_J_m': 3e-6}}}) == (
+    def of(d):
+        return PaperResults.from_dict(d)
+
+    assert figures.required_J_um(of({})) == (pytest.approx(2.0), False)   # the core's default
+    assert figures.required_J_um(of({'settings': {'learning': {'required_J_m': 3e-6}}})) == (
         pytest.approx(3.0), True)
-    assert figures.required_J_um({'flow': {'J_r_um': 0.5},
-                                  'settings': {'required_J_m': 2e-6}}) == (0.5, True)
-    assert figures.monitoring_time_s({'settings': {'a': {'monitoring_time_s': 0.1}}}) == 0.1
-    assert figures.monitoring_time_s({}) == 0.2
+    assert figures.required_J_um(of({'flow': {'J_r_um': 0.5},
+                                     'settings': {'required_J_m': 2e-6}})) == (0.5, True)
+    assert figures.monitoring_time_s(of({'settings': {'a': {'monitoring_time_s': 0.1}}})) == 0.1
+    assert figures.monitoring_time_s(of({})) == 0.2
 
 
 def test_dob_bandwidth_sweep_figure(tmp_path):

@@ -413,9 +413,6 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
 
 # --------------------------------------------------------------------------- learning
 
-LEARNING_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
-
-
 def learning_figures(learners, progress) -> dict:
     """
     Run both learners on the one-process graph in lock step.
@@ -427,21 +424,22 @@ def learning_figures(learners, progress) -> dict:
     from ..core.learning.trials import learned_pulse_functions
     from ..core.trajectory import circle, mm_min_to_m_s
     from ..experiments.machine import GraphMachine
+    from ..experiments.paper_tables import FEEDS_MM_MIN, RADIUS_M
 
     out = {}
     machine = GraphMachine()
     try:
         base = {}
-        for f in LEARNING_FEEDS_MM_MIN:
-            _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), 'none')
+        for f in FEEDS_MM_MIN:
+            _, ind = machine.run(circle(RADIUS_M, mm_min_to_m_s(f)), 'none')
             base[f] = ind
         for name in learners:
             progress(f'learning on the graph, learner {name}')
             learned, stats = machine.learn(LearningSettings(learner=name))
             fns = learned_pulse_functions(learned)
             cells = {}
-            for f in LEARNING_FEEDS_MM_MIN:
-                _, ind = machine.run(circle(0.025, mm_min_to_m_s(f)), 'pulse', fns)
+            for f in FEEDS_MM_MIN:
+                _, ind = machine.run(circle(RADIUS_M, mm_min_to_m_s(f)), 'pulse', fns)
                 cells[f'{f:g}'] = {k: ind[k] for k in ind if k.endswith('_um')
                                    and not k.endswith('per_reversal')}
                 cells[f'{f:g}']['min_reduction_pct'] = min(

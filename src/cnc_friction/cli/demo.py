@@ -107,24 +107,25 @@ class ProgressBar:
 REDUCTION_HEADERS = ['red. %', 'ff red. %']
 
 
-def summary_tables(results: dict) -> str:
+def summary_tables(results) -> str:
+    """Return the terminal's tables of a PaperResults (experiments/paper_results.py)."""
     keys = (('contour_error_peak_um', 'peak contour'), ('tracking_error_abs_peak_um', 'abs peak'),
             ('tracking_error_rms_um', 'RMS'), ('tracking_error_abs_mean_um', 'abs mean'))
-    entries = results.get('circle', []) + results.get('s_curve', [])
+    entries = (results.circle or []) + (results.s_curve or [])
     from ..core.modes import report_row, REPORT_ROWS
 
     # The mode table's summary columns; a mode the run left out (--quick) has no column.
     modes = [m.name for m in REPORT_ROWS if m.summary_label is not None and entries
-             and all(m.name in e['modes'] for e in entries)]
+             and all(m.name in e.modes for e in entries)]
     headers = [report_row(m).summary_label for m in modes] + REDUCTION_HEADERS
     out = []
     for axis in ('x', 'y'):
         rows = []
-        for c in results.get('circle', []):
-            m = c['modes']
+        for c in results.circle or []:
+            m = c.modes
             for k, label in keys:
                 none = m['none'][f'{axis}_{k}']
-                row = [f"{c['feed_mm_min']:g}", label]
+                row = [f'{c.feed_mm_min:g}', label]
                 for mode in modes:
                     row.append(fmt(m[mode][f'{axis}_{k}']))
                 for mode in ('pulse', 'feedforward'):
@@ -136,11 +137,11 @@ def summary_tables(results: dict) -> str:
         out.append(table(['F mm/min', 'indicator'] + headers, rows))
         out.append('')
     rows = []
-    for s in results.get('s_curve', []):
-        m, a = s['modes'], s['axis']
+    for s in results.s_curve or []:
+        m, a = s.modes, s.axis
         for k, label in keys[1:]:
             none = m['none'][f'{a}_{k}']
-            rows.append([s['name'], label]
+            rows.append([s.name, label]
                         + [fmt(m[mode][f'{a}_{k}']) for mode in modes]
                         + [fmt(100.0 * (1.0 - m[mode][f'{a}_{k}'] / none), 0)
                            if none else '-' for mode in ('pulse', 'feedforward')])
@@ -160,7 +161,7 @@ def summary_tables(results: dict) -> str:
             out.append(f"  dob wins {r['text']} {r['indicator']}: dob {fmt(r['dob_um'])} um, "
                        f"pulse {fmt(r['pulse_um'])} um ({r['reason']})")
         out.append('')
-    learn = results.get('learning', {})
+    learn = results.learning or {}
     if learn:
         out.append(f"Learning ({learn.get('learner')}): {learn.get('trials')} trials, "
                    f"{fmt(learn.get('machine_time_s'), 1)} s machine time, "
@@ -170,8 +171,8 @@ def summary_tables(results: dict) -> str:
                        f"{fmt(st['machine_time_s'], 1)} s machine, "
                        f"{fmt(st['wall_time_s'], 1)} s wall")
     out.append('')
-    from ..experiments.paper import PULSE_OPTION_MODES
-    for b in (results.get('beyond'), *(results.get('beyond_' + m) for m in PULSE_OPTION_MODES)):
+    from ..experiments.paper_results import BEYOND_MODE, PULSE_OPTION_MODES
+    for b in (results.beyond.get(m) for m in (BEYOND_MODE, *PULSE_OPTION_MODES)):
         if not b:
             continue
         out.append(f"Beyond the paper, {b['mode']} (learned: "
@@ -189,13 +190,13 @@ def summary_tables(results: dict) -> str:
             out.append(f"  after the friction step: relearned in {rl['relearn_trials']} trials "
                        f"({fmt(100.0 * (rl['fraction'] or 0.0), 0)} %), peaks "
                        f"{fmt(rl['peak_above_floor_um'])} um above the floor")
-        seeds = results.get('noise_seeds')
+        seeds = results.noise_seeds
         if seeds and b['mode'] == seeds['mode']:
             out.append('  other noise seeds (learned and judged on each): within the floor '
                        + ', '.join(f"{r['own']['within_floor_count']} (seed {r['seed']}, "
                                    f"largest {fmt(r['own']['worst_peak_above_floor_um'])} um)"
                                    for r in seeds['rows']))
-    carried = results.get('controls')
+    carried = results.controls
     if carried:
         for c, sm in carried.get('summary', {}).items():
             st, w = carried['learning'][c], sm['worst_reduction']
@@ -206,7 +207,7 @@ def summary_tables(results: dict) -> str:
                        f"{sm['cells']} cells; smallest reduction fitted "
                        f"{fmt(100 * w['fitted'], 0)} %, learned {fmt(100 * w['learned'], 0)} %, "
                        f'{rival} {fmt(100 * w[rival], 0)} %')
-    tv = results.get('time_varying')
+    tv = results.time_varying
     if tv:
         out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
                    f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um "
@@ -215,7 +216,7 @@ def summary_tables(results: dict) -> str:
                    f"reversals, relearned in {tv['relearn_trials']} trials "
                    f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
                    f"{tv['first_trials']}) -> J_x {fmt(tv['after_relearning']['J_x_um'])} um")
-    study = results.get('drift_study')
+    study = results.drift_study
     if study and study.get('drifts'):
         from .drift_cmd import verdict_lines
         out += verdict_lines(study)
@@ -267,17 +268,17 @@ def _demo(args, config, executor, t0) -> int:
         from ..experiments.calibration import dob_bandwidth_sweep
         if not args.quiet:
             eprint('observer bandwidth sweep (core runner, four feeds)')
-        results['dob_bandwidth_sweep'] = dob_bandwidth_sweep(config, executor=executor)
+        results.dob_bandwidth_sweep = dob_bandwidth_sweep(config, executor=executor)
         from ..experiments.noise_seeds import noise_seed_study, SEEDS
         if not args.quiet:
             eprint(f"noise seeds {', '.join(map(str, SEEDS))} (core runner): the best mode "
                    'learned and judged again')
-        results['noise_seeds'] = noise_seed_study(
+        results.noise_seeds = noise_seed_study(
             config, results, executor=executor,
             progress=None if args.quiet else lambda t: eprint('  ' + t))
     if drift_study is not None:
-        results['drift_study'] = drift_study.result(args.quiet)
-    results['settings']['wall_time_s'] = time.monotonic() - t0
+        results.drift_study = drift_study.result(args.quiet)
+    results.settings['wall_time_s'] = time.monotonic() - t0
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))
     if args.bag:

@@ -42,6 +42,7 @@ INDICATOR_KEYS = (
     'tracking_error_rms_um',
     'tracking_error_abs_mean_um',
 )
+PEAK_KEYS = INDICATOR_KEYS[:2]   # the two peaks among them
 CONTOUR_MODES = ('circle', 'path', None)
 # Where the reconstructed Tm is looked for (longer than any friction episode of the
 # paper's motions) and the fraction of the peak below which the error has disappeared.

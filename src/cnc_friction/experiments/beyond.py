@@ -12,24 +12,24 @@ from collections.abc import Mapping
 import math
 
 from .bound import BOUND_MODE
-from .paper import BEYOND_MODE, INDICATOR_KEYS
+from .paper_results import BEYOND_MODE, PaperResults
+from ..core.indicators import INDICATOR_KEYS, PEAK_KEYS
 from ..core.modes import is_report_row, report_row
 
 FLOOR_MARGIN_UM = 1.0
 REQUIRED_REDUCTION = 0.85
 RIVALS = ('pulse', 'dob', 'dob_paper')
-PEAK_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
 
 
-def _cells(results: Mapping):
+def _cells(results: PaperResults):
     """(name, axis, keys, modes) of every compared cell: circles on X and Y, S-curves on X."""
-    for entry in results.get('circle', []):
+    for entry in results.circle or []:
         for axis in ('x', 'y'):
-            yield f"F{entry['feed_mm_min']:g}", axis, INDICATOR_KEYS, entry['modes']
-    for entry in results.get('s_curve', []):
+            yield f'F{entry.feed_mm_min:g}', axis, INDICATOR_KEYS, entry.modes
+    for entry in results.s_curve or []:
         # The S-curves move X alone; their contour error is the resting axis (the same for
         # every method), so it is named in the residual table and not counted.
-        yield entry['name'], entry['axis'], INDICATOR_KEYS[1:], entry['modes']
+        yield entry.name, entry.axis, INDICATOR_KEYS[1:], entry.modes
 
 
 def _value(modes: Mapping, mode: str, key: str) -> float:
@@ -94,7 +94,7 @@ def residual_reason(row: Mapping) -> str:
     return why
 
 
-def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
+def beyond_summary(results: PaperResults, mode: str = BEYOND_MODE) -> dict:
     """Return every cell's checks, the counts, and the time-varying and off-grid figures."""
     rows = [cell_checks(*c, mode=mode) for c in _cells(results)]
     for row in rows:
@@ -107,14 +107,14 @@ def beyond_summary(results: Mapping, mode: str = BEYOND_MODE) -> dict:
                                          for r in rows),
            'better_than_count': {r: sum(row['better_than'].get(r, False) for row in rows)
                                  for r in RIVALS}}
-    off = [cell_checks(f"R{e['radius_mm']:g} F{e['feed_mm_min']:g}", axis, INDICATOR_KEYS[:2],
-                       e['modes'], mode)
-           for e in results.get('off_grid_circle', []) for axis in ('x', 'y')]
+    off = [cell_checks(f'R{e.radius_mm:g} F{e.feed_mm_min:g}', axis, INDICATOR_KEYS[:2],
+                       e.modes, mode)
+           for e in results.off_grid_circle or [] for axis in ('x', 'y')]
     out['off_grid'] = off
-    tv = results.get('time_varying_' + mode)
+    tv = results.time_varying_of.get(mode)
     if isinstance(tv, Mapping):
-        floor = next((e['modes']['friction_free'] for e in results.get('circle', [])
-                      if e['feed_mm_min'] == 1000.0), None)
+        floor = next((e.modes['friction_free'] for e in results.circle or []
+                      if e.feed_mm_min == 1000.0), None)
         rec = tv['after_relearning']
         out['relearning'] = {
             'relearn_trials': tv['relearn_trials'], 'first_trials': tv['first_trials'],

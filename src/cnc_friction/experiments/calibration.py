@@ -22,11 +22,10 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import platform
-import sys
 
-from . import paper_tables
+from . import paper_tables, versions
 from .executor import Executor, or_default
+from .paper_tables import FEEDS_MM_MIN, RADIUS_M
 from ..core import indicators as ind
 from ..core import modes as mode_table
 from ..core import params as core_params
@@ -36,8 +35,6 @@ from ..core.observer_tuning import observer_bandwidth_rad_s, tune_bandwidth
 
 SCHEMA = 'cnc_friction.calibration/1'
 
-FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
-RADIUS_M = 0.025
 # None: the reconstructed monitoring time (core/indicators.py), t3 - t0 of the
 # uncompensated circle at the same feed, used for every mode at that feed.
 MONITORING_TIME_S = None
@@ -132,16 +129,6 @@ def run_case(config: runner.MachineConfig, feed_mm_min: float, radius_m: float, 
 def _job(args):
     # Module-level so a worker process can unpickle it.
     return run_case(*args)
-
-
-def _versions() -> dict:
-    import numpy
-    import scipy
-
-    from .. import __version__
-    return {'cnc_friction': __version__, 'python': platform.python_version(),
-            'numpy': numpy.__version__, 'scipy': scipy.__version__,
-            'platform': sys.platform}
 
 
 def _observer_report(config: runner.MachineConfig) -> dict:
@@ -301,7 +288,7 @@ def run_calibration(config: runner.MachineConfig | None = None,
         'paper': {'table': 'Table 3', 'header_inference': PAPER_TABLE3_HEADER_INFERENCE,
                   'order': list(PAPER_TABLE3_ORDER)},
         'settings': settings,
-        'versions': _versions(),
+        'versions': versions(),
         'feeds': rows,
         'summary': summary,
     })

@@ -13,15 +13,16 @@ copy of the results (report.json); ``markdown(results)`` renders it (report.md).
 from __future__ import annotations
 
 from collections.abc import Mapping
+import dataclasses
 import math
 
 import numpy as np
 
-from .figures import feed_label   # the record names' form of a feed
+from .figure_style import feed_label   # the record names' form of a feed
+from .paper_results import PaperResults
 from ..core.indicators import fit_circle_lsq, iso230_4_circular
 from ..core.modes import in_report_order, is_report_row, report_row
 
-SECTION = 'iso230_4_circular_test'
 TRACE = ('grating-scale feedback (x, y) over the whole programmed revolution, speed ramps '
          'and dwells included; sampled every servo period')
 CENTRE = 'least-squares circle of the trace (ISO 230-4); F about the nominal radius'
@@ -60,18 +61,14 @@ def circle_row(record, name: str, feed_mm_min: float, radius_mm: float, mode: st
     }
 
 
-def _modes(entry: Mapping) -> list:
-    return in_report_order((entry.get('modes') or {}).keys())
-
-
-def circular_test(results: Mapping, records: Mapping) -> dict:
+def circular_test(results: PaperResults, records: Mapping) -> dict:
     """Return the section: one row per circle of ``results`` and mode with a record."""
     rows, missing = [], []
-    for entry in results.get('circle') or []:
-        feed, radius_mm = entry.get('feed_mm_min'), entry.get('radius_mm')
+    for entry in results.circle or []:
+        feed, radius_mm = entry.feed_mm_min, entry.radius_mm
         if feed is None or not radius_mm:
             continue
-        for mode in _modes(entry):
+        for mode in in_report_order(entry.modes.keys()):
             name = f'circle_F{feed_label(feed)}_{mode}'
             if name in records:
                 rows.append(circle_row(records[name], name, feed, radius_mm, mode))
@@ -81,21 +78,21 @@ def circular_test(results: Mapping, records: Mapping) -> dict:
             'trace': TRACE, 'centre': CENTRE, 'rows': rows, 'records_missing': missing}
 
 
-def with_circular_test(results: Mapping, records: Mapping | None) -> dict:
+def with_circular_test(results: PaperResults, records: Mapping | None) -> PaperResults:
     """Return a copy of ``results`` with the circular-test section (when circles ran)."""
-    out = dict(results or {})
-    if out.get('circle'):
-        out[SECTION] = circular_test(out, records or {})
-    return out
+    if not results.circle:
+        return dataclasses.replace(results)
+    return dataclasses.replace(results,
+                               iso230_4_circular_test=circular_test(results, records or {}))
 
 
 def _um(value) -> str:
     return DASH if value is None or not math.isfinite(value) else f'{value:.2f}'
 
 
-def markdown(results: Mapping) -> list:
+def markdown(results: PaperResults) -> list:
     """Return the report.md lines of the section (none when the results have no circles)."""
-    section = results.get(SECTION)
+    section = results.iso230_4_circular_test
     if not section:
         return []
     out = ['## Circular test (ISO 230-4)', '',

@@ -15,9 +15,10 @@ import math
 
 import numpy as np
 
+from .paper_tables import RADIUS_M
 from ..core import controls, controls_fit
-from ..core.indicators import (evaluation_function_J_m, monitoring_samples,
-                               reconstructed_monitoring_times_s)
+from ..core.indicators import (evaluation_function_J_m, INDICATOR_KEYS, monitoring_samples,
+                               PEAK_KEYS, reconstructed_monitoring_times_s)
 from ..core.learning.search import bracket_search
 from ..core.learning.trials import MATCH_SAMPLES, trial_program
 from ..core.learning.types import PulseSetting, Trial
@@ -28,8 +29,6 @@ CONTROLS = modes_of_kind(CONTROL_LAW)
 MAX_EVALUATIONS = 10
 # The controls' trials are judged from this long before the reversal (window_J_m).
 PRE_WINDOW_S = 0.1
-# The radius whose circles carry the feed-forward to ISG's velocity table (the test circles).
-ISG_RADIUS_M = 0.025
 
 
 def anchors(settings) -> tuple[float, ...]:
@@ -57,7 +56,7 @@ def fitted(settings, pulse_functions, feedforward_functions, rise_time_s: float,
         out['fagor'] = controls_fit.fit_fagor(target, grid, ts)
     if feedforward_functions is not None:
         out['isg'] = controls_fit.fit_isg(_pulse_sets(feedforward_functions), grid,
-                                          ISG_RADIUS_M)
+                                          RADIUS_M)   # ISG's table: the test circles'
     for control, p in out.items():
         controls.check(control, p)
     return out
@@ -269,25 +268,23 @@ def values(params) -> dict:
 
 
 # -- judged in every cell ----------------------------------------------------------------
-PEAKS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
 RIVAL = {'sinumerik': 'pulse', 'heidenhain': 'pulse', 'fagor': 'pulse', 'isg': 'feedforward'}
 
 
 def cells(results) -> list:
     """Return (name, program, axes, indicator keys, the paper run's modes) of every cell."""
     from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve
-    from .paper import INDICATOR_KEYS, RADIUS_M
     out = []
-    for e in results.get('circle', []):
-        out.append((f"F{e['feed_mm_min']:g}", circle(RADIUS_M, mm_min_to_m_s(e['feed_mm_min'])),
-                    ('x', 'y'), INDICATOR_KEYS, e['modes']))
-    for e in results.get('s_curve', []):
-        out.append((e['name'], paper_s_curve(e['name'], axis=e['axis']), (e['axis'],),
-                    INDICATOR_KEYS[1:], e['modes']))
-    for e in results.get('off_grid_circle', []):
-        out.append((f"R{e['radius_mm']:g} F{e['feed_mm_min']:g}",
-                    circle(e['radius_mm'] * 1e-3, mm_min_to_m_s(e['feed_mm_min'])),
-                    ('x', 'y'), INDICATOR_KEYS[:2], e['modes']))
+    for e in results.circle or []:
+        out.append((f'F{e.feed_mm_min:g}', circle(RADIUS_M, mm_min_to_m_s(e.feed_mm_min)),
+                    ('x', 'y'), INDICATOR_KEYS, e.modes))
+    for e in results.s_curve or []:
+        out.append((e.name, paper_s_curve(e.name, axis=e.axis), (e.axis,),
+                    INDICATOR_KEYS[1:], e.modes))
+    for e in results.off_grid_circle or []:
+        out.append((f'R{e.radius_mm:g} F{e.feed_mm_min:g}',
+                    circle(e.radius_mm * 1e-3, mm_min_to_m_s(e.feed_mm_min)),
+                    ('x', 'y'), INDICATOR_KEYS[:2], e.modes))
     return out
 
 
@@ -348,14 +345,14 @@ def cell_rows(carried) -> list:
         modes = cell['modes']
         for axis in cell['axes']:
             for mode in modes:
-                peaks = [modes[mode].get(f'{axis}_{k}') for k in PEAKS if k in cell['keys']]
+                peaks = [modes[mode].get(f'{axis}_{k}') for k in PEAK_KEYS if k in cell['keys']]
                 red = [_reduction(modes, mode, axis, k) for k in cell['keys']]
                 control = mode.split(' ')[0]
                 rival = RIVAL.get(control)
                 loss = math.nan
                 if rival in modes and mode != rival:
                     loss = max(modes[mode][f'{axis}_{k}'] - modes[rival][f'{axis}_{k}']
-                               for k in PEAKS if k in cell['keys'])
+                               for k in PEAK_KEYS if k in cell['keys'])
                 rows.append({'cell': cell['cell'], 'axis': axis, 'mode': mode,
                              'peak_um': max(p for p in peaks if p is not None),
                              'min_reduction': min(red) if red else math.nan,

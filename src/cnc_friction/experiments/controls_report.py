@@ -121,7 +121,7 @@ def figure(path: str, carried: Mapping, functions: Mapping) -> str:
     ``functions``: the learned pulse functions as the results keep them. A law's duration is
     its equivalent one: area / peak + Tr, which is T for the trapezoid.
     """
-    from .figures import _figure, _save
+    from .figure_style import new_figure, save_png
     from ..core.learning.trials import learned_pulse_functions
     from ..core.learning.types import LearnedFunctions
     learned = LearnedFunctions.from_dict(functions)
@@ -129,7 +129,7 @@ def figure(path: str, carried: Mapping, functions: Mapping) -> str:
     rise_time_s = learned.rise_time_s
     s = carried.get('settings', {})
     grid = np.geomspace(s.get('a_min_m_s2', 0.002) / 1.5, s.get('a_max_m_s2', 0.12) * 1.5, 60)
-    fig = _figure(9.0, 3.6)
+    fig = new_figure(9.0, 3.6)
     ax_a, ax_t = fig.subplots(1, 2)
     for ch in pulse_functions.channels():
         amp, dur = pulse_functions.amplitude[ch], pulse_functions.duration[ch]
@@ -155,4 +155,4 @@ def figure(path: str, carried: Mapping, functions: Mapping) -> str:
     ax_t.legend(fontsize=6, loc='best')
     fig.suptitle("Learned pulse against each control's law (equivalent duration: area / "
                  'peak + Tr)', fontsize=9)
-    return _save(fig, path)
+    return save_png(fig, path)

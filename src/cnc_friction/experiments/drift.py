@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import math
 
 from .machine import indicators_for
-from .paper import monitor_reversal, Progress, RADIUS_M, reversals_in_time_order
+from .paper import monitor_reversal, Progress, reversals_in_time_order
+from .paper_tables import FEEDS_MM_MIN, RADIUS_M
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -40,8 +41,6 @@ RELEARNING_TRIAL_FRACTION = 0.30    # with at most 30 % of the fresh learning's 
 # The false-alarm circles: (radius m, feed mm/min), the demo's cells and the off-grid ones.
 FALSE_ALARM_CELLS = ((0.025, 1000.0), (0.025, 2000.0), (0.025, 3000.0), (0.010, 1500.0),
                      (0.025, 4000.0), (0.025, 500.0), (0.040, 700.0))
-# Where relearning is judged against the fresh learning: the paper's circles (R = 25 mm).
-JUDGED_FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 SUMMARY_KEYS = tuple(f'{a}_tracking_error_abs_peak_um' for a in 'xy') + ('J_x_um', 'J_y_um')
 
 
@@ -187,7 +186,7 @@ def drift_case(machine, settings: LearningSettings, learned: LearnedFunctions, m
 class JudgedCircles:
     """The paper's circles (R = 25 mm at four feeds), each over its own reconstructed Tm."""
 
-    def __init__(self, machine, feeds=JUDGED_FEEDS_MM_MIN):
+    def __init__(self, machine, feeds=FEEDS_MM_MIN):
         self.programs = {f'F{f:g}': circle(RADIUS_M, mm_min_to_m_s(f)) for f in feeds}
         self.tms = {}
         for name, program in self.programs.items():

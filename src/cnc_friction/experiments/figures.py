@@ -1,9 +1,10 @@
 """
-The report's figures (PNG, 150 dpi), drawn from the experiment results and servo records.
+The report's figures of the runs, drawn from the experiment results and servo records.
 
-Every figure is built on its own matplotlib Figure with the Agg canvas (no pyplot state, so
-repeated reports in one process neither leak nor share settings) under one fixed style, and
-saved without the Software metadata: the same input gives the same bytes.
+The circular-test screen, the tracking error around the reversals (the paper's Figures 9-11)
+and the indicator bars here, the learned and tuned quantities in learning_figures.py, the
+controls' in controls_report.py; all in figure_style.py's one style. ``write_figures`` draws
+every figure the inputs allow.
 
 People read micrometres, milliseconds, mm/s, mm/s^2 and mm/min; the records are SI.
 """
@@ -13,26 +14,17 @@ from collections.abc import Callable, Mapping
 import math
 import os
 
-import matplotlib
+import numpy as np
 
-matplotlib.use('Agg')  # files only; never open a window (headless runs, CI)
+from .figure_style import feed_label, M_TO_UM, new_figure, number, save_png, styled
+from .learning_figures import dob_bandwidth_sweep, j_trace, learned_functions
+from .paper_results import CircleRuns, MODES, PaperResults, SCurveRuns
+from .paper_tables import TABLE3_ORDER
+from ..core.indicators import fit_circle_lsq
+from ..core.learning.settings import LearningSettings
+from ..core.modes import report_row
 
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .paper import MODES  # noqa: E402
-from .paper_tables import TABLE3_ORDER  # noqa: E402
-from ..core.duration_function import DurationFunction  # noqa: E402
-from ..core.grnn import GRNN  # noqa: E402
-from ..core.indicators import fit_circle_lsq  # noqa: E402
-from ..core.learning.settings import LearningSettings  # noqa: E402
-from ..core.modes import report_row  # noqa: E402
-
-DPI = 150
-M_TO_UM = 1e6
-
-MODE_ORDER = MODES   # one order of the compared methods: experiments/paper.py
+MODE_ORDER = MODES   # one order of the compared methods: experiments/paper_results.py
 # Labels, colours and line styles per mode: the mode table's (core/modes.py), so that a mode
 # looks the same in every figure.
 # A circularity-test screen shows few traces.
@@ -44,49 +36,12 @@ INDICATOR_SHORT = {
     'tracking_error_abs_peak_um': '|e| peak',
     'tracking_error_rms_um': 'e RMS',
 }
-CHANNEL_COLORS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b')
-
-# One explicit style: defaults of this matplotlib plus these, nothing from a user rc file.
-STYLE = {
-    'font.family': 'DejaVu Sans',
-    'font.size': 9.0,
-    'axes.titlesize': 10.0,
-    'axes.labelsize': 9.0,
-    'legend.fontsize': 8.0,
-    'xtick.labelsize': 8.0,
-    'ytick.labelsize': 8.0,
-    'axes.grid': True,
-    'grid.alpha': 0.35,
-    'grid.linewidth': 0.6,
-    'lines.linewidth': 1.3,
-    'lines.markersize': 5.0,
-    'savefig.dpi': DPI,
-    'svg.hashsalt': 'cnc_friction',
-    'image.cmap': 'viridis',
-}
-
-DEFAULT_MONITORING_TIME_S = 0.2   # the core's default T_m, used when settings omit it
-# The core's default J_r, used when results omit it.
+# The core's default T_m and J_r, used when the results omit them.
+DEFAULT_MONITORING_TIME_S = LearningSettings().monitoring_time_s
 DEFAULT_REQUIRED_J_UM = LearningSettings().required_J_m * 1e6
 
 
 # ---------------------------------------------------------------------------- helpers
-
-def feed_label(feed_mm_min) -> str:
-    """500.0 -> "500"; a non-integral feed keeps its decimals (file and record names)."""
-    f = float(feed_mm_min)
-    return str(int(round(f))) if abs(f - round(f)) < 1e-9 else f'{f:g}'
-
-
-def number(value) -> float:
-    """Return a plain float; None (JSON null) and non-numbers become NaN."""
-    if value is None or isinstance(value, bool):
-        return math.nan
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return math.nan
-
 
 def find_setting(tree, keys: tuple, default=None):
     """
@@ -105,22 +60,21 @@ def find_setting(tree, keys: tuple, default=None):
     return default
 
 
-def monitoring_time_s(results: Mapping) -> float:
-    value = number(find_setting(results.get('settings') or {}, ('monitoring_time_s',)))
+def monitoring_time_s(results: PaperResults) -> float:
+    value = number(find_setting(results.settings or {}, ('monitoring_time_s',)))
     return value if math.isfinite(value) and value > 0.0 else DEFAULT_MONITORING_TIME_S
 
 
-def entry_monitoring_time_s(entry: Mapping, default_s: float) -> float:
+def entry_monitoring_time_s(entry: CircleRuns | SCurveRuns, default_s: float) -> float:
     """Return the Tm an entry's indicators used (reconstructed from its uncompensated run)."""
-    none = (entry.get('modes') or {}).get('none') or {}
+    none = entry.modes.get('none') or {}
     value = number(none.get('x_monitoring_time_s'))
     return value if math.isfinite(value) and value > 0.0 else default_s
 
 
-def required_J_um(results: Mapping) -> tuple[float, bool]:
+def required_J_um(results: PaperResults) -> tuple[float, bool]:
     """(J_r in um, whether it came from the results rather than the core default)."""
-    tv = results.get('time_varying') or {}
-    for source in (results.get('flow') or {}, tv, results.get('settings') or {}):
+    for source in (results.flow or {}, results.time_varying or {}, results.settings or {}):
         v = number(find_setting(source, ('required_J_um', 'J_r_um')))
         if math.isfinite(v) and v > 0.0:
             return v, True
@@ -128,23 +82,6 @@ def required_J_um(results: Mapping) -> tuple[float, bool]:
         if math.isfinite(v) and v > 0.0:
             return v * M_TO_UM, True
     return DEFAULT_REQUIRED_J_UM, False
-
-
-def _figure(width_in: float, height_in: float, **kwargs) -> Figure:
-    fig = Figure(figsize=(width_in, height_in), dpi=DPI, **kwargs)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: str) -> str:
-    # No Software/creation metadata: identical input must give identical files.
-    fig.savefig(path, dpi=DPI, format='png', metadata={'Software': None})
-    return path
-
-
-def _styled(draw: Callable, *args, **kwargs):
-    with matplotlib.rc_context(STYLE):
-        return draw(*args, **kwargs)
 
 
 def _modes_present(records: Mapping, prefix: str, modes=MODE_ORDER) -> list[tuple[str, object]]:
@@ -177,15 +114,6 @@ def _nice_step(value: float) -> float:
     return 10.0 ** (exponent + 1)
 
 
-def _finite_points(xs, ys) -> tuple[np.ndarray, np.ndarray]:
-    x = np.array([number(v) for v in (xs or [])], dtype=float)
-    y = np.array([number(v) for v in (ys or [])], dtype=float)
-    n = min(x.size, y.size)
-    x, y = x[:n], y[:n]
-    keep = np.isfinite(x) & np.isfinite(y) & (x > 0.0)
-    return x[keep], y[keep]
-
-
 # ---------------------------------------------------------------------------- 1. polar
 
 POLAR_REFERENCE_DIVISIONS = 4.0   # radius of the reference circle on screen, in divisions
@@ -208,7 +136,7 @@ def circle_polar(path: str, feed_mm_min: float, radius_mm: float | None,
     um_per_div = _nice_step(biggest / POLAR_HALF_RANGE_DIVISIONS)
     ref = POLAR_REFERENCE_DIVISIONS
 
-    fig = _figure(6.2, 6.6)
+    fig = new_figure(6.2, 6.6)
     ax = fig.add_axes((0.08, 0.14, 0.84, 0.76), projection='polar')
     full = np.linspace(0.0, 2.0 * math.pi, 721)
     ax.plot(full, np.full_like(full, ref), color='black', linewidth=1.0,
@@ -243,7 +171,7 @@ def circle_polar(path: str, feed_mm_min: float, radius_mm: float | None,
              f'scale: {um_per_div:g} µm per division (radial ticks: r - R in µm); '
              f'r_plot = R_ref + gain (r - R), reference circle = nominal R',
              ha='center', fontsize=8)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 # ---------------------------------------------------------------------------- 2./3. tracking
@@ -272,7 +200,7 @@ def _tracking_panel(ax, mode_records, axis: str, tm_s: float) -> str:
 
 def reversal_tracking(path: str, feed_mm_min: float, mode_records: list, tm_s: float) -> str:
     """Draw the paper's Figures 9-10: tracking error around the X and the Y reversal per mode."""
-    fig = _figure(10.0, 4.2)
+    fig = new_figure(10.0, 4.2)
     axes = fig.subplots(1, 2)
     for ax, axis in zip(axes, ('x', 'y')):
         info = _tracking_panel(ax, mode_records, axis, tm_s)
@@ -281,120 +209,42 @@ def reversal_tracking(path: str, feed_mm_min: float, mode_records: list, tm_s: f
     axes[0].legend(loc='best')
     fig.suptitle(f'Tracking error at the reversals, circle F = {feed_label(feed_mm_min)} mm/min')
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
-def s_curve_tracking(path: str, entry: Mapping, mode_records: list, tm_s: float) -> str:
+def s_curve_tracking(path: str, entry: SCurveRuns, mode_records: list, tm_s: float) -> str:
     """Draw the paper's Figure 11: tracking error around the reversal of one S-curve per mode."""
-    axis = str(entry.get('axis', 'x'))
-    fig = _figure(7.0, 4.2)
+    axis = entry.axis
+    fig = new_figure(7.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
     info = _tracking_panel(ax, mode_records, axis, tm_s)
     ax.legend(loc='best')
-    a, v, d = (number(entry.get(k)) for k in ('acceleration_mm_s2', 'velocity_mm_s',
-                                              'distance_mm'))
-    ax.set_title(f"S-curve {entry.get('name', '?')} on {axis.upper()}: a = {a:g} mm/s², "
+    a, v, d = entry.acceleration_mm_s2, entry.velocity_mm_s, entry.distance_mm
+    ax.set_title(f'S-curve {entry.name} on {axis.upper()}: a = {a:g} mm/s², '
                  f'v = {v:g} mm/s, d = {d:g} mm\n' + (info or 'no reversal recorded'),
                  fontsize=9)
     fig.tight_layout()
-    return _save(fig, path)
-
-
-# ---------------------------------------------------------------------------- 4. functions
-
-def learned_functions(path: str, functions: Mapping, relearned: Mapping | None = None) -> str:
-    """
-    Draw the paper's Figure 7: (a) optimal pulse duration function, (b) amplitude array + GRNN.
-
-    relearned: functions after the time-varying case's relearning, drawn dashed (curves
-    only) so the change the friction step caused can be seen against the first learning.
-    """
-    channels = functions.get('channels') or {}
-    again = (relearned or {}).get('channels') or {}
-    fig = _figure(10.0, 5.6)
-    ax_d, ax_a = fig.subplots(1, 2)
-    all_a = []
-    for ch in sorted(channels):
-        c = channels[ch]
-        for key in ('duration_accelerations_m_s2', 'optimal_accelerations_m_s2',
-                    'coarse_accelerations_m_s2'):
-            all_a.extend(v for v in (number(x) for x in c.get(key) or []) if v > 0.0)
-        for fn in ('duration_function', 'amplitude_function'):
-            all_a.extend(v for v in (number(x) for x in
-                                     (c.get(fn) or {}).get('points_acceleration_m_s2') or [])
-                         if v > 0.0)
-    lo, hi = (min(all_a), max(all_a)) if all_a else (1e-3, 1e-1)
-    grid = np.geomspace(lo / 1.5, hi * 1.5, 300)   # a little beyond the learned range
-
-    for i, ch in enumerate(sorted(channels)):
-        c = channels[ch]
-        color = CHANNEL_COLORS[i % len(CHANNEL_COLORS)]
-        name = f'{ch[0].upper()}{ch[1:]}' if ch else '?'
-        params = c.get('duration_function')
-        if params:
-            df = DurationFunction.from_parameters(dict(params))
-            ax_d.plot(grid * 1e3, np.asarray(df(grid)) * 1e3, color=color,
-                      label=f'{name}: optimal pulse duration function')
-        a, t = _finite_points(c.get('duration_accelerations_m_s2'), c.get('optimal_durations_s'))
-        ax_d.plot(a * 1e3, t * 1e3, 'o', color=color, markerfacecolor='white',
-                  label=f'{name}: duration learning points')
-        params = c.get('amplitude_function')
-        if params:
-            g = GRNN.from_parameters(dict(params))
-            ax_a.plot(grid * 1e3, np.asarray(g(grid)) * 1e3, color=color,
-                      label=f'{name}: GRNN (optimal pulse amplitude function)')
-        a, amp = _finite_points(c.get('optimal_accelerations_m_s2'),
-                                c.get('optimal_amplitudes_m_s'))
-        ax_a.plot(a * 1e3, amp * 1e3, 'o', color=color,
-                  label=f'{name}: optimal pulse amplitude array')
-        a, amp = _finite_points(c.get('coarse_accelerations_m_s2'), c.get('coarse_amplitudes_m_s'))
-        if a.size:
-            ax_a.plot(a * 1e3, amp * 1e3, 'x', color=color, alpha=0.7,
-                      label=f'{name}: coarse amplitude array')
-        r = again.get(ch) or {}
-        if r.get('duration_function'):
-            df = DurationFunction.from_parameters(dict(r['duration_function']))
-            ax_d.plot(grid * 1e3, np.asarray(df(grid)) * 1e3, color=color, linestyle='--',
-                      label=f'{name}: after relearning')
-        if r.get('amplitude_function'):
-            g = GRNN.from_parameters(dict(r['amplitude_function']))
-            ax_a.plot(grid * 1e3, np.asarray(g(grid)) * 1e3, color=color, linestyle='--',
-                      label=f'{name}: after relearning')
-    for ax in (ax_d, ax_a):
-        ax.set_xscale('log')
-        ax.set_xlabel('reverse acceleration (mm/s², log scale)')
-        # Below the axes: the curves span the whole panel, any inside spot hides some.
-        ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=7,
-                  frameon=False)
-    ax_d.set_ylabel('pulse duration (ms)')
-    ax_a.set_ylabel('pulse amplitude (mm/s)')
-    ax_d.set_title('(a) optimal pulse duration function')
-    ax_a.set_title('(b) optimal pulse amplitude array and function')
-    learner = functions.get('learner', '?')
-    fig.suptitle(f'Learned pulse characteristic functions (learner: {learner}, '
-                 f"{functions.get('trial_count', '?')} trials)")
-    fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 # ---------------------------------------------------------------------------- 5. bars
 
-def indicator_bars(path: str, circles: list) -> str:
+def indicator_bars(path: str, circles: list[CircleRuns]) -> str:
     """Draw grouped bars of the eight indicators per method, one panel per circle feed."""
     n = len(circles)
     ncols = 1 if n == 1 else 2
     nrows = int(math.ceil(n / ncols))
-    fig = _figure(6.0 * ncols, 3.4 * nrows + 0.6)
+    fig = new_figure(6.0 * ncols, 3.4 * nrows + 0.6)
     axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
     keys = [f'{axis}_{k}' for axis in ('x', 'y') for k in TABLE3_ORDER]
     labels = [f'{k[0].upper()} {INDICATOR_SHORT[k[2:]]}' for k in keys]
     handles = {}
     for ax, entry in zip(axes, circles):
-        modes = [m for m in MODE_ORDER if m in (entry.get('modes') or {})]
+        modes = [m for m in MODE_ORDER if m in entry.modes]
         width = 0.8 / max(len(modes), 1)
         x = np.arange(len(keys))
         for j, mode in enumerate(modes):
-            vals = [number(entry['modes'][mode].get(k)) for k in keys]
+            vals = [number(entry.modes[mode].get(k)) for k in keys]
             # A missing value draws no bar (NaN height) rather than a misleading zero.
             bars = ax.bar(x - 0.4 + (j + 0.5) * width, vals, width,
                           color=report_row(mode).colour, label=report_row(mode).label)
@@ -402,8 +252,8 @@ def indicator_bars(path: str, circles: list) -> str:
         ax.set_xticks(x)
         ax.set_xticklabels(labels, rotation=35, ha='right')
         ax.set_ylabel('indicator (µm)')
-        ax.set_title(f"circle R = {number(entry.get('radius_mm')):g} mm, "
-                     f"F = {feed_label(entry.get('feed_mm_min', 0))} mm/min")
+        ax.set_title(f'circle R = {entry.radius_mm:g} mm, '
+                     f'F = {feed_label(entry.feed_mm_min)} mm/min')
         ax.grid(axis='x', visible=False)
     for ax in axes[n:]:
         ax.set_visible(False)
@@ -411,75 +261,12 @@ def indicator_bars(path: str, circles: list) -> str:
                [report_row(m).label for m in MODE_ORDER if m in handles],
                loc='upper center', ncol=min(len(handles), 5), frameon=False)
     fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.45 / fig.get_figheight()))
-    return _save(fig, path)
-
-
-# ---------------------------------------------------------------------------- 6. J trace
-
-EVENT_STYLE = {'friction step': ('#d62728', '--'), 'learning necessary': ('#ff7f0e', '-.'),
-               'relearned': ('#2ca02c', ':')}
-
-
-def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> str:
-    """J per reversal through the time-varying case, with J_r and the events marked."""
-    rows = list(time_varying.get('j_trace') or [])
-    idx = np.array([number(r.get('index', i)) for i, r in enumerate(rows)], dtype=float)
-    fig = _figure(8.0, 4.2)
-    ax = fig.add_subplot(1, 1, 1)
-    for key, color, label in (('J_x_um', '#1f77b4', 'J at X reversals'),
-                              ('J_y_um', '#ff7f0e', 'J at Y reversals')):
-        vals = np.array([number(r.get(key)) for r in rows], dtype=float)
-        # Each row carries J of one axis only (null for the other): join an axis' own points.
-        keep = np.isfinite(vals) & np.isfinite(idx)
-        if np.any(keep):
-            ax.plot(idx[keep], vals[keep], marker='.', color=color, label=label)
-    ax.axhline(jr_um, color='black', linewidth=1.0,
-               label=f'J_r = {jr_um:g} µm' + ('' if jr_given else ' (core default)'))
-    seen = set()
-    for i, r in zip(idx, rows):
-        event = str(r.get('event') or '')
-        if not event:
-            continue
-        color, style = EVENT_STYLE.get(event, ('#555555', '--'))
-        ax.axvline(i, color=color, linestyle=style, linewidth=1.2,
-                   label=event if event not in seen else None)
-        seen.add(event)
-    step = time_varying.get('step') or {}
-    scale = number(step.get('step_coulomb_scale'))
-    ax.set_xlabel('reversal number')
-    ax.set_ylabel('evaluation function J (µm)')
-    ax.set_ylim(bottom=0.0)
-    ax.set_title('Online monitoring through a friction step'
-                 + (f' (Coulomb friction x {scale:g})' if math.isfinite(scale) else ''))
-    ax.legend(loc='best')
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-def dob_bandwidth_sweep(path: str, sweep: Mapping) -> str:
-    """Glitch reduction against the observer's bandwidth at each feed, dob and dob_paper marked."""
-    g = [number(v) for v in sweep.get('g_rad_s') or []]
-    fig = _figure(6.4, 4.0)
-    ax = fig.add_subplot(1, 1, 1)
-    for label, row in (sweep.get('by_feed') or {}).items():
-        ax.semilogx(g, [number(v) for v in row['reduction_pct']], marker='o', markersize=3,
-                    label=f'F = {label} mm/min')
-    for key, name, style in (('dob_g_rad_s', 'dob (stated rule)', '-'),
-                             ('dob_paper_g_rad_s', 'dob_paper (calibrated to WDOB)', '--')):
-        v = number(sweep.get(key))
-        if math.isfinite(v):
-            ax.axvline(v, color='#333333', linestyle=style, linewidth=1.0,
-                       label=f'{name}: {v:.0f} rad/s')
-    ax.set_xlabel('observer bandwidth g (rad/s)')
-    ax.set_ylabel('X peak contour error reduction vs none (%)')
-    ax.set_title('Disturbance observer: glitch reduction against bandwidth (R = 25 mm)')
-    ax.legend(loc='upper left')
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 # ---------------------------------------------------------------------------- all
 
-def write_figures(out_dir: str, results: Mapping, records: Mapping,
+def write_figures(out_dir: str, results: PaperResults, records: Mapping,
                   progress: Callable | None = None) -> tuple[dict, list]:
     """
     Draw every figure the inputs allow.
@@ -495,7 +282,7 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
     def attempt(name: str, draw: Callable, *args):
         path = os.path.join(out_dir, name)
         try:
-            _styled(draw, path, *args)
+            styled(draw, path, *args)
         except Exception as exc:  # noqa: BLE001 - keep the report; say what broke
             notes.append(f'figure {name} not drawn: {type(exc).__name__}: {exc}')
             return
@@ -503,14 +290,14 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         if progress is not None:
             progress(f'wrote {path}')
 
-    circles = list(results.get('circle') or [])
+    circles = list(results.circle or [])
     for entry in circles:
-        feed = entry.get('feed_mm_min')
+        feed = entry.feed_mm_min
         prefix = f'circle_F{feed_label(feed)}'
         polar_recs = _modes_present(records, prefix, POLAR_MODES)
         if polar_recs:
             attempt(f'circle_polar_F{feed_label(feed)}.png', circle_polar, feed,
-                    entry.get('radius_mm'), polar_recs)
+                    entry.radius_mm, polar_recs)
         else:
             notes.append(f'no records {prefix}_<mode>: circle_polar_F{feed_label(feed)}.png '
                          'not drawn')
@@ -521,8 +308,8 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         else:
             notes.append(f'no records {prefix}_<mode>: reversal_tracking_F{feed_label(feed)}'
                          '.png not drawn')
-    for entry in results.get('s_curve') or []:
-        name = str(entry.get('name', '?'))
+    for entry in results.s_curve or []:
+        name = entry.name
         recs = _modes_present(records, f's_curve_{name}')
         if recs:
             attempt(f's_curve_tracking_{name}.png', s_curve_tracking, entry, recs,
@@ -530,20 +317,20 @@ def write_figures(out_dir: str, results: Mapping, records: Mapping,
         else:
             notes.append(f'no records s_curve_{name}_<mode>: s_curve_tracking_{name}.png '
                          'not drawn')
-    if results.get('dob_bandwidth_sweep'):
-        attempt('dob_bandwidth_sweep.png', dob_bandwidth_sweep, results['dob_bandwidth_sweep'])
-    functions = (results.get('learning') or {}).get('functions')
+    if results.dob_bandwidth_sweep:
+        attempt('dob_bandwidth_sweep.png', dob_bandwidth_sweep, results.dob_bandwidth_sweep)
+    functions = (results.learning or {}).get('functions')
     if functions and functions.get('channels'):
         attempt('learned_functions.png', learned_functions, functions,
-                (results.get('time_varying') or {}).get('functions_after_relearning'))
+                (results.time_varying or {}).get('functions_after_relearning'))
     else:
         notes.append('no learned functions in results: learned_functions.png not drawn')
-    if results.get('controls') and functions and functions.get('channels'):
+    if results.controls and functions and functions.get('channels'):
         from .controls_report import figure as controls_figure
-        attempt('controls_characteristics.png', controls_figure, results['controls'], functions)
+        attempt('controls_characteristics.png', controls_figure, results.controls, functions)
     if circles:
         attempt('indicator_bars.png', indicator_bars, circles)
-    tv = results.get('time_varying')
+    tv = results.time_varying
     if tv and tv.get('j_trace'):
         jr, given = required_J_um(results)
         attempt('j_trace.png', j_trace, tv, jr, given)

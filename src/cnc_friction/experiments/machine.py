@@ -20,7 +20,7 @@ from ..core.persistence import save_learned
 from ..core.runner import MachineConfig, ServoLoop
 from ..core.trajectory import MotionProgram
 
-MONITORING_TIME_S = 0.2
+MONITORING_TIME_S = LearningSettings().monitoring_time_s   # the core's default T_m
 
 
 def indicators_for(record, program: MotionProgram, monitoring_time_s: float = MONITORING_TIME_S):

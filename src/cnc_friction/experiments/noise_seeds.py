@@ -21,7 +21,9 @@ import copy
 from .beyond import beyond_summary, FLOOR_MARGIN_UM
 from .executor import Executor, or_default
 from .machine import CoreMachine, indicators_for
-from .paper import BEYOND_MODE, FEEDS_MM_MIN, Progress, RADIUS_M, time_varying_case
+from .paper import Progress, time_varying_case
+from .paper_results import BEYOND_MODE, CircleRuns, PaperResults, SCurveRuns
+from .paper_tables import FEEDS_MM_MIN, RADIUS_M
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings
 from ..core.learning.trials import learned_pulse_functions
@@ -32,9 +34,9 @@ SEEDS = (2, 3, 4)
 
 
 def _cells(machine: CoreMachine, functions: Mapping, feeds, curves,
-           modes_of: Mapping | None = None) -> dict:
+           modes_of: Mapping | None = None) -> PaperResults:
     """
-    Results in experiments/paper.py's layout: none, friction-free and each function set.
+    Results as experiments/paper.py's: none, friction-free and each function set.
 
     Each set runs in its mode in ``modes_of`` (name -> mode), else in BEYOND_MODE.
     """
@@ -50,13 +52,13 @@ def _cells(machine: CoreMachine, functions: Mapping, feeds, curves,
                 tm = reconstructed_monitoring_times_s(rec)
             out[name] = indicators_for(rec, program, tm)
         return out
-    return {'circle': [{'feed_mm_min': f, 'modes': modes(circle(RADIUS_M, mm_min_to_m_s(f)))}
-                       for f in feeds],
-            's_curve': [{'name': n, 'axis': 'x', 'modes': modes(paper_s_curve(n, axis='x'))}
-                        for n in curves]}
+    return PaperResults(
+        circle=[CircleRuns.of(RADIUS_M, f, modes(circle(RADIUS_M, mm_min_to_m_s(f))))
+                for f in feeds],
+        s_curve=[SCurveRuns.of(n, modes(paper_s_curve(n, axis='x'))) for n in curves])
 
 
-def _verdict(results: Mapping, name: str) -> dict:
+def _verdict(results: PaperResults, name: str) -> dict:
     """Return beyond.py's counts for the function set ``name`` (own: with its relearning)."""
     s = beyond_summary(results, name)
     worst = max(s['cells'], key=lambda r: r['peak_above_floor_um'])
@@ -87,7 +89,7 @@ def seed_row(config: MachineConfig, seed: int, settings: LearningSettings,
         functions['held'] = held_functions
     results = _cells(machine, functions, feeds, curves)
     if friction_step is not None:
-        results['time_varying_own'] = time_varying_case(
+        results.time_varying_of['own'] = time_varying_case(
             machine, settings, learned, functions['own'], friction_step, Progress(0),
             BEYOND_MODE)
     row = {'seed': int(seed), 'trials': stats['trials'],
@@ -102,21 +104,21 @@ def _job(args):
     return seed_row(*args)
 
 
-def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
+def noise_seed_study(config: MachineConfig | None, demo_results: PaperResults,
                      seeds: Sequence[int] = SEEDS, executor: Executor | None = None,
                      progress: Callable[[str], None] | None = None) -> dict:
     """
     Return the study for ``seeds`` beside the demo's results (its settings and functions).
 
     The demo's learning settings and its learned best-mode functions come from
-    ``demo_results`` (experiments/paper.py's layout); rows in seed order, progress(text)
+    ``demo_results`` (experiments/paper.py's); rows in seed order, progress(text)
     after each; the seeds run on ``executor`` (default two local processes).
     """
     config = copy.deepcopy(config or MachineConfig())
-    settings = LearningSettings(**demo_results['settings']['learning'])
+    settings = LearningSettings(**demo_results.settings['learning'])
     held = learned_pulse_functions(LearnedFunctions.from_dict(
-        demo_results['learning'][BEYOND_MODE]['functions']), BEYOND_MODE)
-    step = demo_results['settings'].get('friction_step_coulomb_scale')
+        demo_results.learning[BEYOND_MODE]['functions']), BEYOND_MODE)
+    step = demo_results.settings.get('friction_step_coulomb_scale')
     # The machine's own seed is the demo's row already (demo --set plant.seed=2).
     jobs = [(config, s, settings, held, FEEDS_MM_MIN, tuple(PAPER_S_CURVES), step)
             for s in seeds if s != config.plant.seed]
@@ -129,7 +131,7 @@ def noise_seed_study(config: MachineConfig | None, demo_results: Mapping,
                      f"{own['cell_count']}, largest {own['worst_peak_above_floor_um']:.2f} um; "
                      f"relearned {_relearning(own.get('relearning'))} um")
     rows = or_default(executor).map(_job, jobs, done)   # in seed order
-    demo = demo_results.get('beyond') or {}
+    demo = demo_results.beyond.get(BEYOND_MODE) or {}
     demo_worst = max(demo.get('cells') or [{'peak_above_floor_um': float('nan')}],
                      key=lambda r: r['peak_above_floor_um'])
     return {'mode': BEYOND_MODE, 'demo_seed': config.plant.seed, 'rows': rows,

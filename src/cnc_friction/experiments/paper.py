@@ -11,38 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import platform
-import sys
 import time
 
+from . import versions
+from .beyond import beyond_summary
 from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for, machine_changes
-from ..core.indicators import reconstructed_monitoring_times_s
+from .paper_results import (BEYOND_MODE, CircleRuns, COMBINED_MODE, FULL_ONLY_MODES, MODES,
+                            OFF_GRID_CIRCLES, OFF_GRID_MODES, PaperResults, PULSE_OPTION_MODES,
+                            SCurveRuns)
+from .paper_tables import FEEDS_MM_MIN, RADIUS_M
+from ..core.indicators import INDICATOR_KEYS, reconstructed_monitoring_times_s
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
 from ..core.trajectory import circle, mm_min_to_m_s, paper_s_curve, PAPER_S_CURVES
-
-FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
-RADIUS_M = 0.025
-# Beyond the paper: the reversal-triggered friction current feed-forward (docs/method-beyond.md).
-BEYOND_MODE = 'feedforward'
-# The feed-forward learned with the observer on, the velocity pulse with a slow fall and the
-# decaying velocity pulse (pulse options beyond the paper): in the full experiments, not
-# --quick (a learning each).
-COMBINED_MODE = 'feedforward_dob'
-SHAPED_MODE = 'shaped_pulse'
-DECAYING_MODE = 'decaying_pulse'
-FULL_ONLY_MODES = (COMBINED_MODE, SHAPED_MODE, DECAYING_MODE)
-# The modes beyond the paper that get a section of their own besides the feed-forward's.
-PULSE_OPTION_MODES = (SHAPED_MODE, DECAYING_MODE)
-MODES = ('none', 'dob_paper', 'dob', 'pulse', SHAPED_MODE, DECAYING_MODE, 'position_pulse',
-         BEYOND_MODE, COMBINED_MODE, 'friction_free')
-# Circles off the learning grid (R, F): between the learning points, and beyond a_min / a_max
-# (0.00178 and 0.178 m/s^2 against 0.002 and 0.12).
-OFF_GRID_CIRCLES = ((0.010, 1500.0), (0.040, 700.0), (0.025, 400.0), (0.025, 4000.0))
-OFF_GRID_MODES = ('none', 'pulse', SHAPED_MODE, BEYOND_MODE, 'friction_free')   # full only
-INDICATOR_KEYS = ('contour_error_peak_um', 'tracking_error_abs_peak_um',
-                  'tracking_error_rms_um', 'tracking_error_abs_mean_um')
 
 RECONSTRUCTIONS = [
     'Reverse acceleration on a circle a = R omega^2 = F^2 / R; estimated online from the '
@@ -84,16 +66,6 @@ def _clean(d: dict) -> dict:
     return out
 
 
-def _versions() -> dict:
-    import numpy
-    import scipy
-
-    from .. import __version__
-    return {'cnc_friction': __version__, 'python': sys.version.split()[0],
-            'numpy': numpy.__version__, 'scipy': scipy.__version__,
-            'platform': platform.platform()}
-
-
 class Progress:
     """Stage counter and a one-line status for people watching a long run."""
 
@@ -114,7 +86,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                           learning_settings: LearningSettings | None = None,
                           friction_step: float = 1.4, progress_sink=None,
                           keep_records: bool = True, compare_paper_learner: bool = False):
-    """Everything the report needs: (results dict, records dict)."""
+    """Everything the report needs: (PaperResults, records dict)."""
     settings = learning_settings or LearningSettings(learner=learner)
     feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
@@ -129,23 +101,23 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
         total += 4 + len(feeds) + len(curves) + len(off_grid)
     prog = Progress(total, progress_sink)
     records: dict = {}
-    results: dict = {'settings': {'learning': dataclasses.asdict(settings),
-                                  'monitoring_time':
-                                      'reconstructed: t3 - t0 of the uncompensated motion',
-                                  'machine': machine.name,
-                                  'quick': quick, 'friction_step_coulomb_scale': friction_step},
-                     'versions': _versions(), 'reconstructions': list(RECONSTRUCTIONS)}
+    results = PaperResults(settings={'learning': dataclasses.asdict(settings),
+                                     'monitoring_time':
+                                         'reconstructed: t3 - t0 of the uncompensated motion',
+                                     'machine': machine.name, 'quick': quick,
+                                     'friction_step_coulomb_scale': friction_step},
+                           versions=versions(), reconstructions=list(RECONSTRUCTIONS))
     changed = machine_changes(getattr(machine, 'config', None))
     if changed:
         # A run on a changed machine says so (cnc-friction demo --set NAME=VALUE).
-        results['settings']['machine_changes'] = changed
+        results.settings['machine_changes'] = changed
 
     # Figure 6: evaluate J, learning is necessary when J > J_r.
     test = circle(RADIUS_M, mm_min_to_m_s(1000.0))
     _, ind0 = machine.run(test, 'none')
     j_r_um = settings.required_J_m * 1e6
     j0 = max(ind0['J_x_um'], ind0['J_y_um'])
-    results['flow'] = {'J_before_um': j0, 'J_r_um': j_r_um, 'learning_necessary': j0 > j_r_um}
+    results.flow = {'J_before_um': j0, 'J_r_um': j_r_um, 'learning_necessary': j0 > j_r_um}
     prog.step(f'evaluated J = {j0:.2f} um against J_r = {j_r_um:.2f} um')
 
     def learning_progress(p):
@@ -154,11 +126,11 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
 
     learned, stats = machine.learn(settings, progress=learning_progress)
     stats['functions'] = learned.to_dict()
-    results['learning'] = stats
+    results.learning = stats
     prog.step(f"learned ({stats['trials']} trials, {stats['machine_time_s']:.0f} s machine time)")
     learned_pos, stats_pos = machine.learn(settings, mode='position_pulse',
                                            progress=learning_progress)
-    results['learning']['position_pulse'] = dict(stats_pos.items())
+    results.learning['position_pulse'] = dict(stats_pos.items())
     prog.step(f"position pulse learned ({stats_pos['trials']} trials)")
     beyond: dict = {}   # mode -> learned functions, beyond the paper
     for mode in (*PULSE_OPTION_MODES, BEYOND_MODE, COMBINED_MODE):
@@ -168,14 +140,14 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
             beyond[mode], stats_m = machine.learn(settings, mode=mode,
                                                   progress=learning_progress)
             stats_m['functions'] = beyond[mode].to_dict()
-            results['learning'][mode] = dict(stats_m.items())
+            results.learning[mode] = dict(stats_m.items())
             prog.step(f"{mode} learned ({stats_m['trials']} trials, "
                       f"{stats_m['machine_time_s']:.0f} s machine time)")
     learned_ff = beyond[BEYOND_MODE]
     if compare_paper_learner:
         paper_settings = dataclasses.replace(settings, learner='paper')
         learned_paper, stats_paper = machine.learn(paper_settings, progress=learning_progress)
-        results['learning']['comparison'] = {'paper': stats_paper}
+        results.learning['comparison'] = {'paper': stats_paper}
         prog.step(f"paper learner: {stats_paper['trials']} trials")
     functions = {'pulse': learned_pulse_functions(learned),
                  'position_pulse': learned_pulse_functions(learned_pos, 'position_pulse')}
@@ -201,46 +173,35 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
             modes[BOUND_MODE] = _clean(indicators_for(rec, program, tm))
         return modes
 
-    results['circle'] = []
-    for f in feeds:
-        program = circle(RADIUS_M, mm_min_to_m_s(f))
-        results['circle'].append({'radius_mm': RADIUS_M * 1e3, 'feed_mm_min': f,
-                                  'reverse_acceleration_mm_s2': (f / 60.0) ** 2 / (RADIUS_M * 1e3),
-                                  'modes': run_modes(program, f'circle_F{f:g}')})
-    results['s_curve'] = []
-    for name in curves:
-        program = paper_s_curve(name, axis='x')
-        c = PAPER_S_CURVES[name]
-        results['s_curve'].append({'name': name, 'axis': 'x',
-                                   **{k: float(v) for k, v in c.items()},
-                                   'modes': run_modes(program, f's_curve_{name}')})
-
-    results['off_grid_circle'] = []
-    for radius_m, f in off_grid:
-        program = circle(radius_m, mm_min_to_m_s(f))
-        results['off_grid_circle'].append({
-            'radius_mm': radius_m * 1e3, 'feed_mm_min': f,
-            'reverse_acceleration_mm_s2': (f / 60.0) ** 2 / (radius_m * 1e3),
-            'modes': run_modes(program, f'off_grid_R{radius_m * 1e3:g}_F{f:g}', OFF_GRID_MODES)})
+    results.circle = [CircleRuns.of(RADIUS_M, f, run_modes(circle(RADIUS_M, mm_min_to_m_s(f)),
+                                                           f'circle_F{f:g}'))
+                      for f in feeds]
+    results.s_curve = [SCurveRuns.of(name, run_modes(paper_s_curve(name, axis='x'),
+                                                     f's_curve_{name}'))
+                       for name in curves]
+    results.off_grid_circle = [
+        CircleRuns.of(radius_m, f, run_modes(circle(radius_m, mm_min_to_m_s(f)),
+                                             f'off_grid_R{radius_m * 1e3:g}_F{f:g}',
+                                             OFF_GRID_MODES))
+        for radius_m, f in off_grid]
 
     if not quick:
         # Carried to a control (issue 20): fitted and learned, judged in every cell.
         from .controls import carry_to_controls
-        results['controls'] = carry_to_controls(
+        results.controls = carry_to_controls(
             machine, settings, functions['pulse'], functions[BEYOND_MODE], results,
             learned.rise_time_s, machine.config.controller.sample_period_s, prog.step)
-        results['controls']['settings'] = {'a_min_m_s2': settings.a_min_m_s2,
-                                           'a_max_m_s2': settings.a_max_m_s2}
-    results['time_varying'] = time_varying_case(machine, settings, learned, functions['pulse'],
-                                                friction_step, prog)
-    results['learning']['relearn_trials'] = results['time_varying']['relearn_trials']
-    results['time_varying_' + BEYOND_MODE] = time_varying_case(
+        results.controls['settings'] = {'a_min_m_s2': settings.a_min_m_s2,
+                                        'a_max_m_s2': settings.a_max_m_s2}
+    results.time_varying = time_varying_case(machine, settings, learned, functions['pulse'],
+                                             friction_step, prog)
+    results.learning['relearn_trials'] = results.time_varying['relearn_trials']
+    results.time_varying_of[BEYOND_MODE] = time_varying_case(
         machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
-    from .beyond import beyond_summary   # it reads this module's names
-    results['beyond'] = beyond_summary(results)
+    results.beyond[BEYOND_MODE] = beyond_summary(results)
     for mode in PULSE_OPTION_MODES:
         if mode in modes:
-            results['beyond_' + mode] = beyond_summary(results, mode)
+            results.beyond[mode] = beyond_summary(results, mode)
     return results, records
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 
+from ..core.trajectory import PAPER_S_CURVES
+
 # The four numbers of each Table 3 cell, in the table's order. The headers were lost: the
 # mapping below is an inference (see TABLE3_HEADER_INFERENCE), not a recovered fact.
 TABLE3_ORDER = (
@@ -29,6 +31,7 @@ TABLE3_HEADER_INFERENCE = (
     'computed as a = F^2 / R, not recovered.')
 
 TABLE3_RADIUS_MM = 25.0
+RADIUS_M = TABLE3_RADIUS_MM / 1e3   # the test circles' radius, every run's
 TABLE3_METHODS = ('WTFC', 'WFC', 'WDOB')   # without compensation, with it, with the observer
 
 # Feed (mm/min) -> method -> four values in TABLE3_ORDER, micrometres (X-axis reversal).
@@ -42,6 +45,8 @@ TABLE3 = {
     3000.0: {'WTFC': (20.09, 7.46, 20.21, 9.66), 'WFC': (5.30, 2.09, 5.29, 2.46),
              'WDOB': (18.95, 5.84, 17.95, 8.15)},
 }
+# The test circles' feeds, mm/min: Table 3's rows, every run's (Sections 5 and beyond).
+FEEDS_MM_MIN = tuple(TABLE3)
 
 # Which run mode stands for which column of the paper.
 METHOD_OF_MODE = {'none': 'WTFC', 'pulse': 'WFC', 'dob': 'WDOB'}
@@ -65,13 +70,8 @@ CLAIMED_MIN_REDUCTION_PCT = {
 }
 CLAIMED_OVERALL_MIN_REDUCTION_PCT = 54.0   # abstract and conclusions: "more than 54%"
 
-# The S-shaped trapezoidal-velocity motions of Section 5 (one axis).
-S_CURVES = {
-    'S1': {'acceleration_mm_s2': 10.0, 'velocity_mm_s': 10.0, 'distance_mm': 30.0},
-    'S2': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 20.0, 'distance_mm': 30.0},
-    'S3': {'acceleration_mm_s2': 20.0, 'velocity_mm_s': 30.0, 'distance_mm': 50.0},
-    'S4': {'acceleration_mm_s2': 30.0, 'velocity_mm_s': 30.0, 'distance_mm': 80.0},
-}
+# The S-shaped trapezoidal-velocity motions of Section 5 (one axis): the core's programs.
+S_CURVES = PAPER_S_CURVES
 
 
 def reverse_acceleration_mm_s2(feed_mm_min: float, radius_mm: float = TABLE3_RADIUS_MM) -> float:

@@ -1,8 +1,9 @@
 """
 The experiment report: report.json, report.md and the figures, from the runner's results.
 
-``write_report(out_dir, results, records)`` renders whatever sections ``results`` holds (a
-quick run may leave some out; the report says which) beside the paper's numbers
+``write_report(out_dir, results, records)`` renders whatever sections ``results`` (a
+PaperResults, experiments/paper_results.py) holds (a quick run may leave some out; the
+report says which) beside the paper's numbers
 (paper_tables.py). Nothing in the output depends on the clock or on dict insertion order,
 so two renderings of the same results are identical.
 """
@@ -16,10 +17,11 @@ import os
 from . import beyond, circular_test, controls_report, drift, noise_seeds
 from . import figures as fig
 from . import paper_tables as paper
-from .paper import PULSE_OPTION_MODES
+from .figure_style import feed_label, number
+from .paper_results import BEYOND_MODE, CircleRuns, PaperResults, PULSE_OPTION_MODES
 from .report_tables import (DASH, INDICATOR_NAME, INDICATORS, markdown_table, mode_value, num,
-                            pct, s_axis, s_curve_section, um, x_circle_section,
-                            y_circle_section)
+                            pct, s_curve_section, um, x_circle_section, y_circle_section)
+from ..core.indicators import PEAK_KEYS
 from ..core.strict_json import json_safe
 
 REPORT_JSON = 'report.json'
@@ -27,7 +29,6 @@ REPORT_MD = 'report.md'
 
 SECTIONS = ('settings', 'versions', 'circle', 's_curve', 'learning', 'time_varying',
             'reconstructions')
-PEAK_INDICATORS = ('contour_error_peak_um', 'tracking_error_abs_peak_um')
 
 # The project's goals for the learned velocity pulse (the "what falls short" section).
 GOAL_MIN_REDUCTION_PCT = 80.0   # pulse against none, every indicator
@@ -37,7 +38,7 @@ GOAL_FLOOR_MARGIN_UM = 1.0      # pulse peaks at most this far above the frictio
 # ---------------------------------------------------------------------------- formatting
 
 def _duration(seconds) -> str:
-    s = fig.number(seconds)
+    s = number(seconds)
     if not math.isfinite(s):
         return DASH
     return f'{s:.1f} s ({s / 60.0:.1f} min)' if s >= 60.0 else f'{s:.2f} s'
@@ -52,27 +53,26 @@ def _plain(value) -> str:
     return str(value)
 
 
-def _feed_case(entry: Mapping) -> tuple[str, str]:
-    label = fig.feed_label(entry.get('feed_mm_min', math.nan))
+def _feed_case(entry: CircleRuns) -> tuple[str, str]:
+    label = feed_label(entry.feed_mm_min)
     return f'F{label}', f'F = {label} mm/min'
 
 
 # ---------------------------------------------------------------------------- shortfalls
 
-def _cases(results: Mapping):
+def _cases(results: PaperResults):
     """(section, case id, case text, axis, entry) for every cell family the goals apply to."""
-    for entry in results.get('circle') or []:
+    for entry in results.circle or []:
         cid, text = _feed_case(entry)
         yield 'x_circle', cid, f'X circle {text}', 'x', entry
-    for entry in results.get('circle') or []:
+    for entry in results.circle or []:
         cid, text = _feed_case(entry)
         yield 'y_circle', cid, f'Y circle {text}', 'y', entry
-    for entry in results.get('s_curve') or []:
-        name = str(entry.get('name', '?'))
-        yield 's_curve', name, f'S-curve {name} ({s_axis(entry).upper()})', s_axis(entry), entry
+    for e in results.s_curve or []:
+        yield 's_curve', e.name, f'S-curve {e.name} ({e.axis.upper()})', e.axis, e
 
 
-def shortfalls(results: Mapping) -> tuple[list, list]:
+def shortfalls(results: PaperResults) -> tuple[list, list]:
     """
     Every cell where a goal is missed, and every cell the goals could not be checked on.
 
@@ -109,7 +109,7 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
             else:
                 unchecked.append(dict(base, goal='better_than_dob_paper', text=f'{where}: '
                                       'pulse against dob_paper (a value missing)'))
-            if key in PEAK_INDICATORS:
+            if key in PEAK_KEYS:
                 if math.isfinite(pulse) and math.isfinite(free):
                     if pulse - free > GOAL_FLOOR_MARGIN_UM:
                         missed.append(dict(base, goal='near_floor', text=(
@@ -121,13 +121,13 @@ def shortfalls(results: Mapping) -> tuple[list, list]:
     return missed, unchecked
 
 
-def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: float) -> str:
+def _dob_win_reason(entry, axis: str, key: str, pulse: float, dob: float) -> str:
     """Why the well-designed observer wins a cell, from the cell's own numbers."""
     free = mode_value(entry, 'friction_free', f'{axis}_{key}')
     if math.isfinite(free) and max(pulse, dob) - free < 0.5:
         return (f'both within 0.5 µm of the friction-free plant ({free:.2f} µm): the '
                 'encoder-noise floor, the difference is not friction')
-    if key in PEAK_INDICATORS:
+    if key in PEAK_KEYS:
         return ('the observer counters the friction step as it builds, at every reversal '
                 "acceleration; the learned pulse's amplitude and duration are a compromise "
                 'of its function of a')
@@ -135,7 +135,7 @@ def _dob_win_reason(entry: Mapping, axis: str, key: str, pulse: float, dob: floa
             'friction over the whole monitoring time, so the tail after the pulse is smaller')
 
 
-def comparisons(results: Mapping) -> dict:
+def comparisons(results: PaperResults) -> dict:
     """
     Return both comparisons, cell by cell.
 
@@ -168,7 +168,7 @@ def comparisons(results: Mapping) -> dict:
     return out
 
 
-def _comparison_section(results: Mapping) -> list:
+def _comparison_section(results: PaperResults) -> list:
     out = ["## Two comparisons: the paper's observer and a well-designed one", '']
     comp = comparisons(results)
     paper_c, honest = comp['paper'], comp['honest']
@@ -202,7 +202,7 @@ def _comparison_section(results: Mapping) -> list:
 
 # ---------------------------------------------------------------------------- sections
 
-def _header(results: Mapping, missing: list) -> list:
+def _header(results: PaperResults, missing: list) -> list:
     out = ['# Friction compensation report', '',
            'Emulation of Feng et al. 2015 (time-varying friction compensation with a learned '
            'trapezoidal velocity pulse). Values in µm unless stated; feeds in mm/min; '
@@ -210,14 +210,14 @@ def _header(results: Mapping, missing: list) -> list:
            'directory); no timestamps are written.', '']
     for name, title in (('settings', 'Settings'), ('versions', 'Versions')):
         out += [f'## {title}', '']
-        data = results.get(name)
+        data = getattr(results, name)
         if isinstance(data, Mapping) and data:
             out += markdown_table(['key', 'value'], [[f'`{k}`', _plain(data[k])]
                                                      for k in sorted(data, key=str)])
         else:
             out.append(f'_Not in this run (section `{name}` missing)._')
         out.append('')
-    flow = results.get('flow')
+    flow = results.flow
     if isinstance(flow, Mapping) and flow:
         necessary = flow.get('learning_necessary')
         out += [f'Figure 6 flow: J on the test circle without compensation = '
@@ -230,14 +230,14 @@ def _header(results: Mapping, missing: list) -> list:
     return out
 
 
-def _learning(results: Mapping) -> list:
+def _learning(results: PaperResults) -> list:
     out = ['## Pulse characteristic parameter learning', '']
-    learning = results.get('learning')
+    learning = results.learning
     if not isinstance(learning, Mapping) or not learning:
         return out + ['_Not in this run (section `learning` missing)._', '']
     # One row per learning run: the pulse, the position pulse, the relearning after the
     # friction step, and any other learner the run compared.
-    tv = results.get('time_varying') if isinstance(results.get('time_varying'), Mapping) else {}
+    tv = results.time_varying if isinstance(results.time_varying, Mapping) else {}
     runs = [('velocity pulse (first learning)', learning)]
     if isinstance(learning.get('position_pulse'), Mapping):
         runs.append(('position pulse', learning['position_pulse']))
@@ -271,8 +271,8 @@ def _learning(results: Mapping) -> list:
         for ch in sorted(functions['channels'], key=str):
             c = functions['channels'][ch] or {}
             amp = c.get('amplitude_function') or {}
-            durs = [fig.number(v) * 1e3 for v in c.get('optimal_durations_s') or []]
-            amps = [fig.number(v) * 1e3 for v in c.get('optimal_amplitudes_m_s') or []]
+            durs = [number(v) * 1e3 for v in c.get('optimal_durations_s') or []]
+            amps = [number(v) * 1e3 for v in c.get('optimal_amplitudes_m_s') or []]
             durs = [d for d in durs if math.isfinite(d)]
             amps = [a for a in amps if math.isfinite(a)]
             rows.append([f'`{ch}`', str(len(durs)),
@@ -281,7 +281,7 @@ def _learning(results: Mapping) -> list:
                          f'{min(amps):.3f} - {max(amps):.3f}' if amps else DASH,
                          num(amp.get('smoothing')), str(amp.get('input_scale', DASH))])
         out += [f"Learned functions (learner `{functions.get('learner', DASH)}`, rise time "
-                f"{fig.number(functions.get('rise_time_s')) * 1e3:g} ms); see "
+                f"{number(functions.get('rise_time_s')) * 1e3:g} ms); see "
                 '`learned_functions.png`:', '']
         out += markdown_table(['channel', 'duration points', 'durations (ms)',
                                'amplitude points', 'amplitudes (mm/s)', 'GRNN smoothing',
@@ -305,9 +305,9 @@ def _key_name(key: str) -> str:
     return f'{key[0].upper()} {INDICATOR_NAME.get(key[2:], key[2:])}'
 
 
-def _time_varying(results: Mapping) -> list:
+def _time_varying(results: PaperResults) -> list:
     out = ['## Time-varying friction: detection and relearning', '']
-    tv = results.get('time_varying')
+    tv = results.time_varying
     if not isinstance(tv, Mapping) or not tv:
         return out + ['_Not in this run (section `time_varying` missing)._', '']
     phases = (('before', 'before the step'), ('after_step', 'after the step, old functions'),
@@ -333,7 +333,7 @@ def _time_varying(results: Mapping) -> list:
     lines.append('learning necessary detected after '
                  + (f'{num(det, 6)} reversals after the step' if det is not None
                     else '— (not detected or not recorded)'))
-    relearn, first = fig.number(tv.get('relearn_trials')), fig.number(tv.get('first_trials'))
+    relearn, first = number(tv.get('relearn_trials')), number(tv.get('first_trials'))
     share = 100.0 * relearn / first if math.isfinite(relearn) and first > 0 else math.nan
     lines.append(f'relearning: {num(relearn, 6)} trials against {num(first, 6)} in the first '
                  f'learning ({pct(share)})')
@@ -351,7 +351,7 @@ def _time_varying(results: Mapping) -> list:
     return out
 
 
-def _shortfall_section(results: Mapping) -> list:
+def _shortfall_section(results: PaperResults) -> list:
     missed, unchecked = shortfalls(results)
     out = ['## What falls short', '',
            f'Goals, per indicator of the reversing (or moving) axis: the velocity pulse '
@@ -359,7 +359,7 @@ def _shortfall_section(results: Mapping) -> list:
            f"pulse is better than the disturbance observer; the pulse's peak contour and peak "
            f'tracking errors are within {GOAL_FLOOR_MARGIN_UM:g} µm of the friction-free plant. '
            'Computed from the values above.', '']
-    if not any(results.get(s) for s in ('circle', 's_curve')):
+    if not (results.circle or results.s_curve):
         return out + ['_Nothing to check: no circle or S-curve results._', '']
     if missed:
         out += [f'{len(missed)} cells miss a goal:', ''] + [f"- {m['text']}" for m in missed]
@@ -398,25 +398,25 @@ def _figure_section(files: Mapping, notes: list) -> list:
     return out
 
 
-def _reconstructions(results: Mapping) -> list:
+def _reconstructions(results: PaperResults) -> list:
     out = ['## Reconstruction choices', '']
-    items = results.get('reconstructions')
+    items = results.reconstructions
     if not items:
         return out + ['_Not in this run (section `reconstructions` missing)._', '']
     return out + [f'- {item}' for item in items] + ['']
 
 
-def render_markdown(results: Mapping, files: Mapping | None = None,
+def render_markdown(results: PaperResults, files: Mapping | None = None,
                     notes: list | None = None) -> str:
-    missing = [s for s in SECTIONS if not results.get(s)]
+    missing = [s for s in SECTIONS if not getattr(results, s)]
     lines = (_header(results, missing) + x_circle_section(results) + y_circle_section(results)
              + s_curve_section(results) + _comparison_section(results) + _learning(results)
-             + _time_varying(results) + beyond.markdown(results.get('beyond'))
+             + _time_varying(results) + beyond.markdown(results.beyond.get(BEYOND_MODE))
              + [line for mode in PULSE_OPTION_MODES
-                for line in beyond.markdown(results.get('beyond_' + mode))]
-             + noise_seeds.markdown(results.get('noise_seeds'))
-             + drift.markdown(results.get('drift_study'))
-             + controls_report.markdown(results.get('controls'))
+                for line in beyond.markdown(results.beyond.get(mode))]
+             + noise_seeds.markdown(results.noise_seeds)
+             + drift.markdown(results.drift_study)
+             + controls_report.markdown(results.controls)
              + _shortfall_section(results) + _figure_section(files or {}, notes or [])
              + _reconstructions(results))
     lines += circular_test.markdown(results)   # ISO 230-4 section, when write_report added it
@@ -425,18 +425,20 @@ def render_markdown(results: Mapping, files: Mapping | None = None,
 
 # ---------------------------------------------------------------------------- entry point
 
-def write_report(out_dir, results: Mapping, records: Mapping | None = None,
-                 progress: Callable | None = None) -> dict:
+def write_report(out_dir, results: PaperResults | Mapping | None,
+                 records: Mapping | None = None, progress: Callable | None = None) -> dict:
     """
     Write report.json, report.md and the figures into out_dir.
 
-    results: the runner's JSON-safe dict (sections may be missing); records: name ->
+    results: the runner's PaperResults, or a dict in report.json's layout (sections may be
+    missing, as in a quick or a hand-built run); records: name ->
     ServoRecord (``circle_F500_pulse``, ``s_curve_S1_dob``, ...). progress(text) is called
     once per file written. Returns {file name: path} for every file written.
     """
     out_dir = os.fspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
-    results = dict(results or {})
+    if not isinstance(results, PaperResults):
+        results = PaperResults.from_dict(results or {})
     results = circular_test.with_circular_test(results, records)   # report.json and .md
     files, notes = fig.write_figures(out_dir, results, records or {}, progress)
 
@@ -449,7 +451,7 @@ def write_report(out_dir, results: Mapping, records: Mapping | None = None,
 
     json_path = os.path.join(out_dir, REPORT_JSON)
     files[REPORT_JSON] = json_path
-    data = json_safe(results)
+    data = json_safe(results.to_dict())
     data['comparisons'] = json_safe(comparisons(results))
     data['report_files'] = sorted(files)
     with open(json_path, 'w', encoding='utf-8') as fh:

@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 import math
 
-from . import figures as fig
 from . import paper_tables as paper
+from .figure_style import feed_label, number
+from .paper_results import CircleRuns, MODES, PaperResults, SCurveRuns
 
-MODES = fig.MODE_ORDER
 INDICATORS = paper.TABLE3_ORDER   # the paper's order, so the run's rows line up with Table 3
 INDICATOR_NAME = {
     'contour_error_peak_um': 'peak contour error',
@@ -30,19 +30,19 @@ DASH = '—'
 
 def um(value) -> str:
     """Return a length in µm with two decimals, a dash if missing."""
-    v = fig.number(value)
+    v = number(value)
     return f'{v:.2f}' if math.isfinite(v) else DASH
 
 
 def pct(value) -> str:
     """Return a percentage with one decimal, a dash if missing."""
-    v = fig.number(value)
+    v = number(value)
     return f'{v:.1f} %' if math.isfinite(v) else DASH
 
 
 def num(value, digits: int = 3) -> str:
     """Return a number to ``digits`` significant digits, a dash if missing."""
-    v = fig.number(value)
+    v = number(value)
     return f'{v:.{digits}g}' if math.isfinite(v) else DASH
 
 
@@ -60,31 +60,22 @@ def markdown_table(header: list, rows: list) -> list:
     return out
 
 
-def _modes_of(entry: Mapping) -> dict:
-    return entry.get('modes') or {}
-
-
-def mode_value(entry: Mapping, mode: str, key: str) -> float:
+def mode_value(entry: CircleRuns | SCurveRuns, mode: str, key: str) -> float:
     """Return a results entry's ``key`` under compensation ``mode`` (NaN if missing)."""
-    return fig.number((_modes_of(entry).get(mode) or {}).get(key))
+    return number((entry.modes.get(mode) or {}).get(key))
 
 
-def _reduction(entry: Mapping, mode: str, key: str) -> float:
+def _reduction(entry: CircleRuns | SCurveRuns, mode: str, key: str) -> float:
     return paper.reduction_pct(mode_value(entry, 'none', key), mode_value(entry, mode, key))
-
-
-def s_axis(entry: Mapping) -> str:
-    """Return the axis an S-curve entry moves."""
-    return str(entry.get('axis', 'x'))
 
 
 # ---------------------------------------------------------------------------- tables
 
-def _mode_cells(entry: Mapping, full_key: str) -> list:
+def _mode_cells(entry: CircleRuns | SCurveRuns, full_key: str) -> list:
     return [um(mode_value(entry, m, full_key)) for m in MODES]
 
 
-def _reductions(entry: Mapping, full_key: str) -> list:
+def _reductions(entry: CircleRuns | SCurveRuns, full_key: str) -> list:
     return [pct(_reduction(entry, m, full_key)) for m in ('pulse', 'dob_paper', 'dob')]
 
 
@@ -108,10 +99,10 @@ def _min_summary(entries: list, axis_of: Callable, claims: Mapping,
     return markdown_table(header, rows)
 
 
-def x_circle_section(results: Mapping) -> list:
+def x_circle_section(results: PaperResults) -> list:
     """Return the lines of the X-axis circles beside the paper's Table 3."""
     out = ["## Circles, X-axis reversal, beside the paper's Table 3", '']
-    circles = list(results.get('circle') or [])
+    circles = list(results.circle or [])
     if not circles:
         return out + ['_Not in this run (section `circle` missing)._', '']
     out += [paper.TABLE3_HEADER_INFERENCE, '',
@@ -127,9 +118,8 @@ def x_circle_section(results: Mapping) -> list:
               'none / WTFC', 'dob_paper / WDOB', 'pulse / WFC', 'pulse red.', 'dob_paper red.',
               'dob red.']
     rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
-        feed = fig.number(entry.get('feed_mm_min'))
-        accel = fig.number(entry.get('reverse_acceleration_mm_s2'))
+    for entry in sorted(circles, key=lambda e: e.feed_mm_min):
+        feed, accel = entry.feed_mm_min, entry.reverse_acceleration_mm_s2
         cells = {m: paper.table3_cell(feed, m) if math.isfinite(feed) else None
                  for m in paper.TABLE3_METHODS}
         for i, key in enumerate(INDICATORS):
@@ -142,7 +132,7 @@ def x_circle_section(results: Mapping) -> list:
                           for m, c in (('none', 'WTFC'), ('dob_paper', 'WDOB'), ('pulse', 'WFC'))]
             else:
                 pv, pr, ratios = [DASH] * 3, [DASH] * 2, [DASH] * 3
-            rows.append([fig.feed_label(feed) if i == 0 else '',
+            rows.append([feed_label(feed) if i == 0 else '',
                          num(accel, 4) if i == 0 else '', INDICATOR_NAME[key]] + pv + pr
                         + _mode_cells(entry, full) + ratios
                         + [pct(_reduction(entry, m, full))
@@ -154,10 +144,10 @@ def x_circle_section(results: Mapping) -> list:
     return out + [paper.CLAIM_ORDER_NOTE, '']
 
 
-def y_circle_section(results: Mapping) -> list:
+def y_circle_section(results: PaperResults) -> list:
     """Return the lines of the Y-axis circles beside the text's claimed reductions."""
     out = ["## Circles, Y-axis reversal (the paper's Table 4 was lost)", '']
-    circles = list(results.get('circle') or [])
+    circles = list(results.circle or [])
     if not circles:
         return out + ['_Not in this run (section `circle` missing)._', '']
     claims = paper.CLAIMED_MIN_REDUCTION_PCT['y_circle']
@@ -166,11 +156,11 @@ def y_circle_section(results: Mapping) -> list:
     header = (['F (mm/min)', 'a (mm/s²)', 'indicator'] + list(MODES)
               + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
     rows = []
-    for entry in sorted(circles, key=lambda e: fig.number(e.get('feed_mm_min'))):
+    for entry in sorted(circles, key=lambda e: e.feed_mm_min):
         for i, key in enumerate(INDICATORS):
             full = f'y_{key}'
-            rows.append([fig.feed_label(entry.get('feed_mm_min', math.nan)) if i == 0 else '',
-                         num(entry.get('reverse_acceleration_mm_s2'), 4) if i == 0 else '',
+            rows.append([feed_label(entry.feed_mm_min) if i == 0 else '',
+                         num(entry.reverse_acceleration_mm_s2, 4) if i == 0 else '',
                          INDICATOR_NAME[key]] + _mode_cells(entry, full)
                         + _reductions(entry, full) + [f'> {claims[key]:g} %'])
     out += markdown_table(header, rows) + ['', 'Smallest reduction over the feeds:', '']
@@ -178,10 +168,10 @@ def y_circle_section(results: Mapping) -> list:
     return out
 
 
-def s_curve_section(results: Mapping) -> list:
+def s_curve_section(results: PaperResults) -> list:
     """Return the lines of the S-curves S1-S4 beside the text's claimed reductions."""
     out = ["## S-curves S1-S4 (the paper's Table 5 was lost)", '']
-    entries = list(results.get('s_curve') or [])
+    entries = list(results.s_curve or [])
     if not entries:
         return out + ['_Not in this run (section `s_curve` missing)._', '']
     claims = paper.CLAIMED_MIN_REDUCTION_PCT['s_curve']
@@ -190,15 +180,14 @@ def s_curve_section(results: Mapping) -> list:
     header = (['motion', 'axis', 'a (mm/s²)', 'v (mm/s)', 'd (mm)', 'indicator'] + list(MODES)
               + ['pulse red.', 'dob_paper red.', 'dob red.', 'paper claim (min red.)'])
     rows = []
-    for entry in sorted(entries, key=lambda e: str(e.get('name', ''))):
-        axis = s_axis(entry)
+    for entry in sorted(entries, key=lambda e: e.name):
+        axis = entry.axis
         for i, key in enumerate(INDICATORS):
             full = f'{axis}_{key}'
-            lead = ([str(entry.get('name', '?')), axis.upper(),
-                     num(entry.get('acceleration_mm_s2')), num(entry.get('velocity_mm_s')),
-                     num(entry.get('distance_mm'))] if i == 0 else [''] * 5)
+            lead = ([entry.name, axis.upper(), num(entry.acceleration_mm_s2),
+                     num(entry.velocity_mm_s), num(entry.distance_mm)] if i == 0 else [''] * 5)
             rows.append(lead + [INDICATOR_NAME[key]] + _mode_cells(entry, full)
                         + _reductions(entry, full) + [f'> {claims[key]:g} %'])
     out += markdown_table(header, rows) + ['', 'Smallest reduction over S1-S4:', '']
-    out += _min_summary(entries, lambda e: s_axis(e), claims) + ['']
+    out += _min_summary(entries, lambda e: e.axis, claims) + ['']
     return out

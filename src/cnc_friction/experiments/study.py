@@ -28,6 +28,7 @@ from .beyond import beyond_summary, FLOOR_MARGIN_UM, REQUIRED_REDUCTION
 from .executor import Executor, JobFailed, LocalExecutor, or_default
 from .machine import CoreMachine
 from .noise_seeds import _cells
+from .paper_tables import FEEDS_MM_MIN
 from ..core import params as core_params
 from ..core import strict_json
 from ..core.learning import LearningSettings
@@ -36,7 +37,6 @@ from ..core.runner import MachineConfig
 
 SCHEMA = 'cnc_friction.study/1'
 MODES = ('pulse', 'feedforward')
-FEEDS_MM_MIN = (500.0, 1000.0, 2000.0, 3000.0)
 CURVES = ('S1', 'S2', 'S3', 'S4')
 GOALS = {'within_floor': f'every peak within the friction-free floor + {FLOOR_MARGIN_UM:g} um',
          'reduced_85': f'every indicator reduced by >= {100 * REQUIRED_REDUCTION:.0f} %'}
