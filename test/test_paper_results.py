@@ -1,6 +1,7 @@
 """The paper experiments' typed results (experiments/paper_results.py) and their one serialiser."""
 from cnc_friction.experiments.paper_results import (BEYOND_MODE, CircleRuns, DECAYING_MODE,
-                                                    PaperResults, SCurveRuns, SHAPED_MODE)
+                                                    PaperResults, SCurveRuns, SHAPED_MODE,
+                                                    TimeVarying)
 import pytest
 
 # The sections paper.py, the demo and the report wrote into report.json before the results
@@ -12,6 +13,10 @@ OLD_KEYS = {'settings', 'versions', 'reconstructions', 'flow', 'learning', 'circ
             'noise_seeds', 'drift_study', 'iso230_4_circular_test'}
 CIRCLE_KEYS = {'radius_mm', 'feed_mm_min', 'reverse_acceleration_mm_s2', 'modes'}
 S_CURVE_KEYS = {'name', 'axis', 'acceleration_mm_s2', 'velocity_mm_s', 'distance_mm', 'modes'}
+TIME_VARYING_KEYS = {'before', 'after_step', 'after_step_none', 'after_relearning', 'mode',
+                     'relearn_trials', 'first_trials', 'relearn_machine_time_s',
+                     'relearn_wall_time_s', 'detected_after_reversals', 'step',
+                     'functions_after_relearning', 'j_trace'}
 
 
 def _modes():
@@ -20,9 +25,12 @@ def _modes():
 
 
 def _time_varying(mode):
-    return {'before': {'J_x_um': 1.0}, 'after_step': {'J_x_um': 3.0}, 'mode': mode,
-            'relearn_trials': 12, 'first_trials': 57, 'detected_after_reversals': None,
-            'j_trace': [{'index': 0, 'J_x_um': 1.0, 'J_y_um': None, 'event': 'friction step'}]}
+    return TimeVarying(
+        before={'J_x_um': 1.0}, after_step={'J_x_um': 3.0}, after_step_none={'J_x_um': 9.0},
+        after_relearning={'J_x_um': 1.1}, mode=mode, relearn_trials=12, first_trials=57,
+        relearn_machine_time_s=30.5, relearn_wall_time_s=9.0, detected_after_reversals=None,
+        step={'step_coulomb_scale': 1.4}, functions_after_relearning={'channels': {}},
+        j_trace=[{'index': 0, 'J_x_um': 1.0, 'J_y_um': None, 'event': 'friction step'}])
 
 
 def _full() -> PaperResults:
@@ -54,6 +62,8 @@ def test_to_dict_has_exactly_the_old_keys():
     assert set(d['s_curve'][0]) == S_CURVE_KEYS
     assert d['beyond']['mode'] == BEYOND_MODE and d['beyond_shaped_pulse']['mode'] == SHAPED_MODE
     assert d['time_varying_feedforward']['mode'] == BEYOND_MODE
+    assert set(d['time_varying']) == set(d['time_varying_feedforward']) == TIME_VARYING_KEYS
+    assert d['time_varying']['detected_after_reversals'] is None   # kept: not detected
     # the values as paper.py wrote them
     assert d['circle'][1] == {'radius_mm': 25.0, 'feed_mm_min': 1000.0,
                               'reverse_acceleration_mm_s2': (1000.0 / 60.0) ** 2 / 25.0,

@@ -109,7 +109,8 @@ def full_results() -> dict:
                          'relearn_machine_time_s': 30.5, 'relearn_wall_time_s': 9.0,
                          'functions_after_relearning': relearned,
                          'first_trials': 57, 'detected_after_reversals': 3,
-                         'step': {'step_coulomb_scale': 1.4}, 'j_trace': trace},
+                         'step': {'step_coulomb_scale': 1.4}, 'j_trace': trace,
+                         'mode': 'pulse'},
         'reconstructions': list(RECONSTRUCTIONS),
     }
 

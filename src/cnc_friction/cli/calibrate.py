@@ -7,8 +7,7 @@ import time
 from .common import (add_machine_file_argument, CliError, dumps, eprint, fmt, machine_config, MM,
                      MS, table, usage_error, write_json)
 from ..core.modes import report_row
-
-QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)
+from ..experiments.paper_tables import QUICK_FEEDS_MM_MIN
 
 
 def add_arguments(p, demo: bool) -> None:

@@ -209,13 +209,13 @@ def summary_tables(results) -> str:
                        f'{rival} {fmt(100 * w[rival], 0)} %')
     tv = results.time_varying
     if tv:
-        out.append(f"Time-varying friction x{tv['step']['step_coulomb_scale']:g}: J_x "
-                   f"{fmt(tv['before']['J_x_um'])} -> {fmt(tv['after_step']['J_x_um'])} um "
+        out.append(f"Time-varying friction x{tv.step['step_coulomb_scale']:g}: J_x "
+                   f"{fmt(tv.before['J_x_um'])} -> {fmt(tv.after_step['J_x_um'])} um "
                    'with the '
-                   f"old functions, learning necessary after {tv['detected_after_reversals']} "
-                   f"reversals, relearned in {tv['relearn_trials']} trials "
-                   f"({fmt(100.0 * tv['relearn_trials'] / max(1, tv['first_trials']), 0)} % of "
-                   f"{tv['first_trials']}) -> J_x {fmt(tv['after_relearning']['J_x_um'])} um")
+                   f'old functions, learning necessary after {tv.detected_after_reversals} '
+                   f'reversals, relearned in {tv.relearn_trials} trials '
+                   f'({fmt(100.0 * tv.relearn_trials / max(1, tv.first_trials), 0)} % of '
+                   f"{tv.first_trials}) -> J_x {fmt(tv.after_relearning['J_x_um'])} um")
     study = results.drift_study
     if study and study.get('drifts'):
         from .drift_cmd import verdict_lines

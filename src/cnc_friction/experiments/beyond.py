@@ -112,13 +112,13 @@ def beyond_summary(results: PaperResults, mode: str = BEYOND_MODE) -> dict:
            for e in results.off_grid_circle or [] for axis in ('x', 'y')]
     out['off_grid'] = off
     tv = results.time_varying_of.get(mode)
-    if isinstance(tv, Mapping):
+    if tv is not None:
         floor = next((e.modes['friction_free'] for e in results.circle or []
                       if e.feed_mm_min == 1000.0), None)
-        rec = tv['after_relearning']
+        rec = tv.after_relearning
         out['relearning'] = {
-            'relearn_trials': tv['relearn_trials'], 'first_trials': tv['first_trials'],
-            'fraction': tv['relearn_trials'] / tv['first_trials'] if tv['first_trials'] else None,
+            'relearn_trials': tv.relearn_trials, 'first_trials': tv.first_trials,
+            'fraction': tv.relearn_trials / tv.first_trials if tv.first_trials else None,
             'peak_above_floor_um': (None if floor is None else max(
                 rec[f'{a}_{k}'] - floor[f'{a}_{k}'] for a in 'xy' for k in PEAK_KEYS))}
     return out

@@ -74,7 +74,8 @@ def entry_monitoring_time_s(entry: CircleRuns | SCurveRuns, default_s: float) ->
 
 def required_J_um(results: PaperResults) -> tuple[float, bool]:
     """(J_r in um, whether it came from the results rather than the core default)."""
-    for source in (results.flow or {}, results.time_varying or {}, results.settings or {}):
+    tv = results.time_varying.to_dict() if results.time_varying is not None else {}
+    for source in (results.flow or {}, tv, results.settings or {}):
         v = number(find_setting(source, ('required_J_um', 'J_r_um')))
         if math.isfinite(v) and v > 0.0:
             return v, True
@@ -319,10 +320,11 @@ def write_figures(out_dir: str, results: PaperResults, records: Mapping,
                          'not drawn')
     if results.dob_bandwidth_sweep:
         attempt('dob_bandwidth_sweep.png', dob_bandwidth_sweep, results.dob_bandwidth_sweep)
+    tv = results.time_varying
     functions = (results.learning or {}).get('functions')
     if functions and functions.get('channels'):
         attempt('learned_functions.png', learned_functions, functions,
-                (results.time_varying or {}).get('functions_after_relearning'))
+                tv.functions_after_relearning if tv is not None else None)
     else:
         notes.append('no learned functions in results: learned_functions.png not drawn')
     if results.controls and functions and functions.get('channels'):
@@ -330,8 +332,7 @@ def write_figures(out_dir: str, results: PaperResults, records: Mapping,
         attempt('controls_characteristics.png', controls_figure, results.controls, functions)
     if circles:
         attempt('indicator_bars.png', indicator_bars, circles)
-    tv = results.time_varying
-    if tv and tv.get('j_trace'):
+    if tv is not None and tv.j_trace:
         jr, given = required_J_um(results)
         attempt('j_trace.png', j_trace, tv, jr, given)
     else:

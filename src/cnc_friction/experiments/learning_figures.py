@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from .figure_style import new_figure, number, save_png
+from .paper_results import TimeVarying
 from ..core.duration_function import DurationFunction
 from ..core.grnn import GRNN
 
@@ -110,9 +111,9 @@ EVENT_STYLE = {'friction step': ('#d62728', '--'), 'learning necessary': ('#ff7f
                'relearned': ('#2ca02c', ':')}
 
 
-def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> str:
+def j_trace(path: str, time_varying: TimeVarying, jr_um: float, jr_given: bool) -> str:
     """J per reversal through the time-varying case, with J_r and the events marked."""
-    rows = list(time_varying.get('j_trace') or [])
+    rows = list(time_varying.j_trace)
     idx = np.array([number(r.get('index', i)) for i, r in enumerate(rows)], dtype=float)
     fig = new_figure(8.0, 4.2)
     ax = fig.add_subplot(1, 1, 1)
@@ -134,7 +135,7 @@ def j_trace(path: str, time_varying: Mapping, jr_um: float, jr_given: bool) -> s
         ax.axvline(i, color=color, linestyle=style, linewidth=1.2,
                    label=event if event not in seen else None)
         seen.add(event)
-    step = time_varying.get('step') or {}
+    step = time_varying.step
     scale = number(step.get('step_coulomb_scale'))
     ax.set_xlabel('reversal number')
     ax.set_ylabel('evaluation function J (µm)')

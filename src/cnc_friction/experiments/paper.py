@@ -19,8 +19,8 @@ from .bound import BOUND_MODE, friction_model_bound
 from .machine import indicators_for, machine_changes
 from .paper_results import (BEYOND_MODE, CircleRuns, COMBINED_MODE, FULL_ONLY_MODES, MODES,
                             OFF_GRID_CIRCLES, OFF_GRID_MODES, PaperResults, PULSE_OPTION_MODES,
-                            SCurveRuns)
-from .paper_tables import FEEDS_MM_MIN, RADIUS_M
+                            SCurveRuns, TimeVarying)
+from .paper_tables import FEEDS_MM_MIN, QUICK_FEEDS_MM_MIN, RADIUS_M
 from ..core.indicators import INDICATOR_KEYS, reconstructed_monitoring_times_s
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions
@@ -88,7 +88,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                           keep_records: bool = True, compare_paper_learner: bool = False):
     """Everything the report needs: (PaperResults, records dict)."""
     settings = learning_settings or LearningSettings(learner=learner)
-    feeds = (1000.0, 3000.0) if quick else FEEDS_MM_MIN
+    feeds = QUICK_FEEDS_MM_MIN if quick else FEEDS_MM_MIN
     curves = ('S2',) if quick else tuple(PAPER_S_CURVES)
     off_grid = () if quick else OFF_GRID_CIRCLES
     modes = tuple(m for m in MODES if not (quick and m in FULL_ONLY_MODES))
@@ -195,7 +195,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
                                         'a_max_m_s2': settings.a_max_m_s2}
     results.time_varying = time_varying_case(machine, settings, learned, functions['pulse'],
                                              friction_step, prog)
-    results.learning['relearn_trials'] = results.time_varying['relearn_trials']
+    results.learning['relearn_trials'] = results.time_varying.relearn_trials
     results.time_varying_of[BEYOND_MODE] = time_varying_case(
         machine, settings, learned_ff, functions[BEYOND_MODE], friction_step, prog, BEYOND_MODE)
     results.beyond[BEYOND_MODE] = beyond_summary(results)
@@ -218,7 +218,7 @@ def monitor_reversal(monitor: OnlineMonitor, axis: str, row: dict) -> bool:
 
 
 def time_varying_case(machine, settings, learned, functions, friction_step, prog,
-                      mode='pulse'):
+                      mode='pulse') -> TimeVarying:
     """
     Run compensated circles while the friction steps up.
 
@@ -279,13 +279,14 @@ def time_varying_case(machine, settings, learned, functions, friction_step, prog
     machine.set_friction_scale(1.0)
     prog.step('friction restored')
     keys = [f'{a}_{k}' for a in 'xy' for k in INDICATOR_KEYS] + ['J_x_um', 'J_y_um']
-    return {'before': {k: before[k] for k in keys}, 'after_step': {k: after[k] for k in keys},
-            'after_step_none': {k: after_none[k] for k in keys},
-            'after_relearning': {k: recovered[k] for k in keys},
-            'mode': mode, 'relearn_trials': stats['trials'], 'first_trials': learned.trial_count,
-            'relearn_machine_time_s': stats['machine_time_s'],
-            'relearn_wall_time_s': stats['wall_time_s'],
-            'detected_after_reversals': detected,
-            'step': {'step_coulomb_scale': friction_step},
-            'functions_after_relearning': relearned.to_dict(),
-            'j_trace': trace}
+    return TimeVarying(before={k: before[k] for k in keys},
+                       after_step={k: after[k] for k in keys},
+                       after_step_none={k: after_none[k] for k in keys},
+                       after_relearning={k: recovered[k] for k in keys},
+                       mode=mode, relearn_trials=stats['trials'],
+                       first_trials=learned.trial_count,
+                       relearn_machine_time_s=stats['machine_time_s'],
+                       relearn_wall_time_s=stats['wall_time_s'],
+                       detected_after_reversals=detected,
+                       step={'step_coulomb_scale': friction_step},
+                       functions_after_relearning=relearned.to_dict(), j_trace=trace)

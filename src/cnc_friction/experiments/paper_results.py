@@ -37,8 +37,19 @@ def _shallow(obj) -> dict:
     return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
 
 
+class _Section:
+    """A flat section: its dict is its fields, in their order (values as they are)."""
+
+    def to_dict(self) -> dict:
+        return _shallow(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping):
+        return cls(**d)
+
+
 @dataclasses.dataclass
-class CircleRuns:
+class CircleRuns(_Section):
     """One circle's runs: the circle and each mode's indicators (mode -> indicator dict)."""
 
     radius_mm: float
@@ -52,16 +63,9 @@ class CircleRuns:
         return cls(radius_m * 1e3, feed_mm_min, (feed_mm_min / 60.0) ** 2 / (radius_m * 1e3),
                    modes)
 
-    def to_dict(self) -> dict:
-        return _shallow(self)
-
-    @classmethod
-    def from_dict(cls, d: Mapping) -> 'CircleRuns':
-        return cls(**d)
-
 
 @dataclasses.dataclass
-class SCurveRuns:
+class SCurveRuns(_Section):
     """One S-curve's runs: the paper's motion (Section 5) and each mode's indicators."""
 
     name: str
@@ -77,12 +81,30 @@ class SCurveRuns:
         return cls(name, axis, **{k: float(v) for k, v in PAPER_S_CURVES[name].items()},
                    modes=modes)
 
-    def to_dict(self) -> dict:
-        return _shallow(self)
 
-    @classmethod
-    def from_dict(cls, d: Mapping) -> 'SCurveRuns':
-        return cls(**d)
+@dataclasses.dataclass
+class TimeVarying(_Section):
+    """
+    The time-varying case of one function set (paper.time_varying_case).
+
+    Indicators (the eight and J per axis) before the friction step, after it with the old
+    functions and with none, and after relearning; how soon online monitoring called for
+    learning, what relearning cost, the relearned functions and J per reversal.
+    """
+
+    before: dict
+    after_step: dict
+    after_step_none: dict
+    after_relearning: dict
+    mode: str
+    relearn_trials: int
+    first_trials: int
+    relearn_machine_time_s: float
+    relearn_wall_time_s: float
+    detected_after_reversals: int | None   # None: not detected
+    step: dict
+    functions_after_relearning: dict
+    j_trace: list
 
 
 # Keys of the sections kept per function set (time_varying_<set>) and per mode (beyond_<mode>).
@@ -96,8 +118,9 @@ class PaperResults:
     """
     Every section of the paper experiments' results; None where the run has none.
 
-    The nested values stay the JSON-safe dicts their own modules write (indicators, learning
-    statistics, the controls, the summaries beyond the paper, the demo's added studies).
+    Below the cases and the time-varying cases, the values stay the JSON-safe dicts their own
+    modules write (indicators, learning statistics, the controls, the summaries beyond the
+    paper, the demo's added studies).
     """
 
     settings: dict | None = None
@@ -109,9 +132,9 @@ class PaperResults:
     s_curve: list[SCurveRuns] | None = None
     off_grid_circle: list[CircleRuns] | None = None
     controls: dict | None = None
-    time_varying: dict | None = None   # the velocity pulse's: the paper's case
+    time_varying: TimeVarying | None = None   # the velocity pulse's: the paper's case
     # Other function sets' time-varying cases, by name (BEYOND_MODE; noise_seeds.py's 'own').
-    time_varying_of: dict[str, dict] = dataclasses.field(default_factory=dict)
+    time_varying_of: dict[str, TimeVarying] = dataclasses.field(default_factory=dict)
     # beyond.py's summary per mode: BEYOND_MODE's is the section 'beyond'.
     beyond: dict[str, dict] = dataclasses.field(default_factory=dict)
     # Added by the demo (cli/demo.py) and the report (circular_test.py).
@@ -125,10 +148,12 @@ class PaperResults:
         out = {}
         for name, value in _shallow(self).items():
             if name == 'time_varying_of':
-                out.update({_TIME_VARYING_PREFIX + k: v for k, v in value.items()})
+                out.update({_TIME_VARYING_PREFIX + k: v.to_dict() for k, v in value.items()})
             elif name == 'beyond':
                 out.update({('beyond' if k == BEYOND_MODE else _BEYOND_PREFIX + k): v
                             for k, v in value.items()})
+            elif name == 'time_varying' and value is not None:
+                out[name] = value.to_dict()
             elif value is not None:
                 out[name] = [c.to_dict() for c in value] if name in _CASES else value
         return out
@@ -143,10 +168,13 @@ class PaperResults:
                 kwargs[key] = [_CASES[key].from_dict(c) for c in value]
             elif key == 'beyond':
                 kwargs['beyond'][BEYOND_MODE] = value
+            elif key == 'time_varying':
+                kwargs[key] = TimeVarying.from_dict(value)
             elif key in names:
                 kwargs[key] = value
             elif key.startswith(_TIME_VARYING_PREFIX):
-                kwargs['time_varying_of'][key[len(_TIME_VARYING_PREFIX):]] = value
+                kwargs['time_varying_of'][key[len(_TIME_VARYING_PREFIX):]] = (
+                    TimeVarying.from_dict(value))
             elif key.startswith(_BEYOND_PREFIX):
                 kwargs['beyond'][key[len(_BEYOND_PREFIX):]] = value
             elif key not in ('comparisons', 'report_files'):   # the report's, made anew

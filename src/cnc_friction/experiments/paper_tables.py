@@ -47,6 +47,7 @@ TABLE3 = {
 }
 # The test circles' feeds, mm/min: Table 3's rows, every run's (Sections 5 and beyond).
 FEEDS_MM_MIN = tuple(TABLE3)
+QUICK_FEEDS_MM_MIN = (1000.0, 3000.0)   # a --quick run's two (demo, calibrate)
 
 # Which run mode stands for which column of the paper.
 METHOD_OF_MODE = {'none': 'WTFC', 'pulse': 'WFC', 'dob': 'WDOB'}

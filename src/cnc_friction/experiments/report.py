@@ -237,15 +237,15 @@ def _learning(results: PaperResults) -> list:
         return out + ['_Not in this run (section `learning` missing)._', '']
     # One row per learning run: the pulse, the position pulse, the relearning after the
     # friction step, and any other learner the run compared.
-    tv = results.time_varying if isinstance(results.time_varying, Mapping) else {}
+    tv = results.time_varying
     runs = [('velocity pulse (first learning)', learning)]
     if isinstance(learning.get('position_pulse'), Mapping):
         runs.append(('position pulse', learning['position_pulse']))
-    if tv.get('relearn_trials') is not None:
+    if tv is not None:
         runs.append(('relearning after the friction step',
-                     {'learner': learning.get('learner'), 'trials': tv.get('relearn_trials'),
-                      'machine_time_s': tv.get('relearn_machine_time_s'),
-                      'wall_time_s': tv.get('relearn_wall_time_s')}))
+                     {'learner': learning.get('learner'), 'trials': tv.relearn_trials,
+                      'machine_time_s': tv.relearn_machine_time_s,
+                      'wall_time_s': tv.relearn_wall_time_s}))
     comparison = learning.get('comparison')
     comparison = comparison if isinstance(comparison, Mapping) else {}
     for name in sorted(comparison, key=str):
@@ -308,20 +308,17 @@ def _key_name(key: str) -> str:
 def _time_varying(results: PaperResults) -> list:
     out = ['## Time-varying friction: detection and relearning', '']
     tv = results.time_varying
-    if not isinstance(tv, Mapping) or not tv:
+    if tv is None:
         return out + ['_Not in this run (section `time_varying` missing)._', '']
-    phases = (('before', 'before the step'), ('after_step', 'after the step, old functions'),
-              ('after_step_none', 'after the step, no compensation'),
-              ('after_relearning', 'after relearning'))
-    phases = tuple(p for p in phases if p[0] != 'after_step_none' or p[0] in tv)
+    phases = ((tv.before, 'before the step'), (tv.after_step, 'after the step, old functions'),
+              (tv.after_step_none, 'after the step, no compensation'),
+              (tv.after_relearning, 'after relearning'))
     keys = ['J_x_um', 'J_y_um'] + [f'{a}_{k}' for a in ('x', 'y') for k in INDICATORS]
-    present = [k for k in keys if any(isinstance(tv.get(p), Mapping) and k in tv[p]
-                                      for p, _ in phases)]
+    present = [k for k in keys if any(k in p for p, _ in phases)]
     if present:
-        rows = [[_key_name(k)] + [um((tv.get(p) or {}).get(k)) for p, _ in phases]
-                for k in present]
+        rows = [[_key_name(k)] + [um(p.get(k)) for p, _ in phases] for k in present]
         out += markdown_table(['value (µm)'] + [t for _, t in phases], rows) + ['']
-    step = tv.get('step') or {}
+    step = tv.step
     jr, given = fig.required_J_um(results)
     lines = []
     if step:
@@ -329,24 +326,19 @@ def _time_varying(results: PaperResults) -> list:
                                                    for k in sorted(step, key=str)))
     lines.append(f'required performance J_r = {jr:g} µm'
                  + ('' if given else ' (not in the results: the core default)'))
-    det = tv.get('detected_after_reversals')
+    det = tv.detected_after_reversals
     lines.append('learning necessary detected after '
                  + (f'{num(det, 6)} reversals after the step' if det is not None
                     else '— (not detected or not recorded)'))
-    relearn, first = number(tv.get('relearn_trials')), number(tv.get('first_trials'))
+    relearn, first = number(tv.relearn_trials), number(tv.first_trials)
     share = 100.0 * relearn / first if math.isfinite(relearn) and first > 0 else math.nan
     lines.append(f'relearning: {num(relearn, 6)} trials against {num(first, 6)} in the first '
                  f'learning ({pct(share)})')
-    lines.append(f"relearning machine time {_duration(tv.get('relearn_machine_time_s'))}, "
-                 f"wall time {_duration(tv.get('relearn_wall_time_s'))}")
-    if tv.get('functions_after_relearning'):
+    lines.append(f'relearning machine time {_duration(tv.relearn_machine_time_s)}, '
+                 f'wall time {_duration(tv.relearn_wall_time_s)}')
+    if tv.functions_after_relearning:
         lines.append('the relearned functions are drawn dashed in `learned_functions.png`')
-    known = {'before', 'after_step', 'after_step_none', 'after_relearning', 'relearn_trials',
-             'first_trials', 'detected_after_reversals', 'step', 'j_trace',
-             'relearn_machine_time_s', 'relearn_wall_time_s', 'functions_after_relearning'}
-    for k in sorted((k for k in tv if k not in known), key=str):
-        if not isinstance(tv[k], (Mapping, list, tuple)):   # big containers stay in the JSON
-            lines.append(f'`{k}` = {_plain(tv[k])}')
+    lines.append(f'`mode` = {_plain(tv.mode)}')
     out += [f'- {line}' for line in lines] + ['']
     return out
 
