@@ -140,7 +140,7 @@ def transition_time_s(e_m, sample_period_s: float) -> float:
     return float(int(np.argmax(a)) * sample_period_s)
 
 
-def decay_time_s(e_m, sample_period_s: float, fraction: float = 0.1) -> float:
+def decay_time_s(e_m, sample_period_s: float, fraction: float = TM_DECAY_FRACTION) -> float:
     """
     Time from the reversal sample to the last sample where |e| > fraction * max|e|.
 
@@ -210,7 +210,7 @@ def _nan_axis_result() -> dict:
 
 
 def axis_indicators(record: ServoRecord, axis: str, monitoring_time_s: float,
-                    contour_error_m=None, decay_fraction: float = 0.1) -> dict:
+                    contour_error_m=None, decay_fraction: float = TM_DECAY_FRACTION) -> dict:
     """
     Return the indicators of the reversals of one axis, pooled and per reversal, in micrometres.
 
@@ -357,7 +357,7 @@ def _single_axis_contour_m(record: ServoRecord, axis: str) -> np.ndarray:
 
 def motion_indicators(record: ServoRecord, monitoring_time_s, contour='circle',
                       center_m=None, radius_m=None, window_samples: int = 200,
-                      decay_fraction: float = 0.1) -> dict:
+                      decay_fraction: float = TM_DECAY_FRACTION) -> dict:
     """
     Return the eight friction compensation performance indicators of one motion, in micrometres.
 
