@@ -228,7 +228,7 @@ def s_curve_tracking(path: str, entry: SCurveRuns, mode_records: list, tm_s: flo
     return save_png(fig, path)
 
 
-# ---------------------------------------------------------------------------- 5. bars
+# ---------------------------------------------------------------------------- 4. bars
 
 def indicator_bars(path: str, circles: list[CircleRuns]) -> str:
     """Draw grouped bars of the eight indicators per method, one panel per circle feed."""

@@ -19,7 +19,7 @@ from ..core.grnn import GRNN
 CHANNEL_COLORS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b')
 
 
-def finite_points(xs, ys) -> tuple[np.ndarray, np.ndarray]:
+def _finite_points(xs, ys) -> tuple[np.ndarray, np.ndarray]:
     x = np.array([number(v) for v in (xs or [])], dtype=float)
     y = np.array([number(v) for v in (ys or [])], dtype=float)
     n = min(x.size, y.size)
@@ -28,7 +28,7 @@ def finite_points(xs, ys) -> tuple[np.ndarray, np.ndarray]:
     return x[keep], y[keep]
 
 
-# ---------------------------------------------------------------------------- 4. functions
+# ---------------------------------------------------------------------------- functions
 
 def learned_functions(path: str, functions: Mapping, relearned: Mapping | None = None) -> str:
     """
@@ -63,7 +63,7 @@ def learned_functions(path: str, functions: Mapping, relearned: Mapping | None =
             df = DurationFunction.from_parameters(dict(params))
             ax_d.plot(grid * 1e3, np.asarray(df(grid)) * 1e3, color=color,
                       label=f'{name}: optimal pulse duration function')
-        a, t = finite_points(c.get('duration_accelerations_m_s2'), c.get('optimal_durations_s'))
+        a, t = _finite_points(c.get('duration_accelerations_m_s2'), c.get('optimal_durations_s'))
         ax_d.plot(a * 1e3, t * 1e3, 'o', color=color, markerfacecolor='white',
                   label=f'{name}: duration learning points')
         params = c.get('amplitude_function')
@@ -71,11 +71,11 @@ def learned_functions(path: str, functions: Mapping, relearned: Mapping | None =
             g = GRNN.from_parameters(dict(params))
             ax_a.plot(grid * 1e3, np.asarray(g(grid)) * 1e3, color=color,
                       label=f'{name}: GRNN (optimal pulse amplitude function)')
-        a, amp = finite_points(c.get('optimal_accelerations_m_s2'),
-                               c.get('optimal_amplitudes_m_s'))
+        a, amp = _finite_points(c.get('optimal_accelerations_m_s2'),
+                                c.get('optimal_amplitudes_m_s'))
         ax_a.plot(a * 1e3, amp * 1e3, 'o', color=color,
                   label=f'{name}: optimal pulse amplitude array')
-        a, amp = finite_points(c.get('coarse_accelerations_m_s2'), c.get('coarse_amplitudes_m_s'))
+        a, amp = _finite_points(c.get('coarse_accelerations_m_s2'), c.get('coarse_amplitudes_m_s'))
         if a.size:
             ax_a.plot(a * 1e3, amp * 1e3, 'x', color=color, alpha=0.7,
                       label=f'{name}: coarse amplitude array')
@@ -105,7 +105,7 @@ def learned_functions(path: str, functions: Mapping, relearned: Mapping | None =
     return save_png(fig, path)
 
 
-# ---------------------------------------------------------------------------- 6. J trace
+# ---------------------------------------------------------------------------- J trace
 
 EVENT_STYLE = {'friction step': ('#d62728', '--'), 'learning necessary': ('#ff7f0e', '-.'),
                'relearned': ('#2ca02c', ':')}
