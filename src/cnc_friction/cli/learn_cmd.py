@@ -2,7 +2,9 @@
 ``learn``: start, follow and cancel pulse characteristic parameter learning.
 
 It works on a running graph, through the learning supervisor's ~/start_learning,
-~/cancel_learning and latched ~/state.
+~/cancel_learning and latched ~/state; with ``--machine core`` on the core runner of the
+machine (``--machine-file``, e.g. a twin from ``cnc-friction fit``), without ROS, writing the
+learned functions to ``--out``.
 """
 from __future__ import annotations
 
@@ -38,7 +40,14 @@ def add_arguments(sub) -> None:
     p.add_argument('--machine-file', metavar='YAML',
                    help="set the machine file's parameters (e.g. from `cnc-friction fit`) on "
                         'the running graph before learning; for the whole machine, nominal '
-                        'model included, start the graph with `up --machine-file`')
+                        'model included, start the graph with `up --machine-file`; with '
+                        '--machine core, the machine learned on')
+    p.add_argument('--machine', choices=('graph', 'core'), default='graph',
+                   help='graph: the running graph (default); core: the core runner in this '
+                        'process, no ROS, learns from scratch and writes the functions file')
+    p.add_argument('--out', metavar='DIR', default='out',
+                   help='--machine core: the directory for learned_<mode>.json '
+                        '(default: ./out)')
 
 
 def _progress_sink(progress: StageProgress):
@@ -72,7 +81,78 @@ def _set_machine(client, path: str) -> None:
         eprint(f'{path}: {len(values)} parameters set on {node}')
 
 
+def _learning_settings(args):
+    """Return the learning settings of --set and --learner; refuse with name and reason."""
+    from ..core import params
+    from ..core.learning import LearningSettings
+
+    values = {}
+    for item in args.set:
+        name, sep, text = item.partition('=')
+        if not sep:
+            raise CliError(f'--set needs NAME=VALUE, got {item!r}', 2)
+        values[name.strip()] = parse_value(text)
+    if args.learner:
+        values['learner'] = args.learner
+    try:
+        settings = params.replace(LearningSettings(), values)
+    except ValueError as exc:
+        raise CliError(f'--set: {exc}', 2) from None
+    problems = settings.validate()
+    if problems:
+        raise CliError(f"--set: {'; '.join(problems)}", 2)
+    return settings
+
+
+def cmd_learn_core(args) -> int:
+    """Learn on the core runner of the machine file's machine; write learned_<mode>.json."""
+    import os
+    import time
+
+    from ..experiments import fit_twin
+
+    if args.cancel:
+        raise CliError('--cancel is for a running graph; a core learning ends with its '
+                       'command', 2)
+    config = machine_config(machine_file=args.machine_file)
+    settings = _learning_settings(args)
+    mode = args.mode or 'pulse'
+    path = os.path.join(args.out, f'learned_{mode}.json')
+    progress = StageProgress(bar_format=PERCENT)
+    t0 = time.monotonic()
+
+    def show(p):
+        a = p.reverse_acceleration_m_s2 * 1e3
+        a = f'{a:.3g}' if a == a else '-'   # nan once finished
+        progress.update(p.fraction_done, 1, f'{p.stage} a = {a} mm/s^2  trial '
+                        f'{p.trial_count}', stage=p.stage)
+
+    try:
+        learned, stats = fit_twin.learn_on(config, mode, settings, show)
+    finally:
+        progress.close()
+    try:
+        fit_twin.save(path, learned, settings, config, mode)
+    except OSError as exc:
+        raise CliError(f'cannot write {path}: {exc.strerror or exc}') from None
+    summary = {'machine': 'core', 'machine_file': args.machine_file, 'mode': mode,
+               'learner': settings.learner, 'trials': stats['trials'],
+               'machine_time_s': stats['machine_time_s'],
+               'wall_time_s': time.monotonic() - t0, 'functions_file': path,
+               'notes': stats['notes']}
+    if args.json:
+        print(dumps(summary))
+    else:
+        print(f"learned {mode} on the core runner ({args.machine_file or 'default machine'}): "
+              f"{settings.learner} learner, {stats['trials']} trials, "
+              f"{stats['machine_time_s']:.1f} s machine time, "
+              f"{summary['wall_time_s']:.1f} s wall; functions in {path}")
+    return 0
+
+
 def cmd_learn(args) -> int:
+    if args.machine == 'core':
+        return cmd_learn_core(args)
     client = graph_link.find_graph(args.timeout_s, required=True, namespace=args.namespace)
     try:
         if args.cancel:

@@ -347,11 +347,15 @@ def refine(config, axis: str, traces, stage1: idim.IdimResult, map_fn=serial_map
                                 for r, (_, h) in zip(rs, points)])
 
     free0 = x_start[active]
-    sol = optimize.least_squares(fun, free0, jac=jac_fn, bounds=(lo[active], hi[active]),
-                                 method='trf', x_scale=1.0, max_nfev=max_iterations,
-                                 ftol=1e-3, xtol=1e-3, gtol=1e-6)
-    r = fun(sol.x)
-    j_final = sol.jac
+    if active:
+        sol = optimize.least_squares(fun, free0, jac=jac_fn, bounds=(lo[active], hi[active]),
+                                     method='trf', x_scale=1.0, max_nfev=max_iterations,
+                                     ftol=1e-3, xtol=1e-3, gtol=1e-6)
+        free, r, j_final = sol.x, fun(sol.x), sol.jac
+    else:
+        # The trace determines none of them (e.g. it is of the base machine itself): nothing
+        # to refine, and least_squares takes no empty problem.
+        free, r, j_final = free0, r0, np.zeros((r0.size, 0))
     dof = max(1, r.size - len(active))
     # Residual samples are correlated (low-passed, and a reversal's error lasts): the
     # variance is scaled by the residual's correlation length, counted in samples.
@@ -360,7 +364,7 @@ def refine(config, axis: str, traces, stage1: idim.IdimResult, map_fn=serial_map
         cov = s2 * np.linalg.inv(j_final.T @ j_final)
     except np.linalg.LinAlgError:
         cov = np.full((len(active), len(active)), np.inf)
-    values = values_of(x_start, active, sol.x)
+    values = values_of(x_start, active, free)
     for name, v in values.items():
         # exp(log(p)) is p only to rounding: an unmoved parameter keeps its start exactly.
         if math.isclose(v, start[name], rel_tol=1e-12):

@@ -37,6 +37,9 @@ class KeptFunctions:
     friction_state: dict      # the plant's friction parameters when learned
     learned_at: str           # ISO 8601, UTC
     path: str = ''
+    # The machine learned on, as its differences from the default machine (--set names);
+    # None when the file does not say (the graph's files: their plant is not known whole).
+    machine: dict | None = None
 
 
 def _canonical(payload: dict) -> str:
@@ -67,8 +70,14 @@ def write_atomically(path: str, text: str, prefix: str = '.tmp-') -> None:
 
 
 def save_learned(path: str, learned: LearnedFunctions, settings, friction_state: dict,
-                 mode: str = 'pulse', learned_at: str | None = None) -> str:
-    """Write atomically; returns the path written."""
+                 mode: str = 'pulse', learned_at: str | None = None,
+                 machine: dict | None = None) -> str:
+    """
+    Write atomically; returns the path written.
+
+    ``machine``: the machine learned on, as --set names and values (its differences from
+    the default machine), so that a reader can refuse functions of another machine.
+    """
     if mode not in modes.learned_modes():
         raise ValueError(f'mode must be one of {", ".join(modes.learned_modes())}, '
                          f'got {mode!r}')
@@ -81,6 +90,8 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
         'friction_state': json_safe(dict(friction_state)),
         'functions': json_safe(learned.to_dict()),
     }
+    if machine is not None:
+        payload['machine'] = json_safe(dict(machine))
     body = _canonical(payload)
     document = {'format': FORMAT, 'version': VERSION,
                 'sha256': hashlib.sha256(body.encode()).hexdigest(), 'payload': payload}
@@ -129,4 +140,6 @@ def load_learned(path: str, axes=('x', 'y')) -> KeptFunctions:
         raise PersistenceError(f'{path}: unknown compensation mode {mode!r}')
     return KeptFunctions(learned, mode, dict(payload.get('settings', {})),
                          dict(payload.get('friction_state', {})),
-                         str(payload.get('learned_at', '')), path)
+                         str(payload.get('learned_at', '')), path,
+                         dict(payload['machine']) if isinstance(payload.get('machine'), dict)
+                         else None)
