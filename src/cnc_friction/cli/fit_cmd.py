@@ -82,9 +82,81 @@ def add_fit_arguments(sub) -> list:
                    help='worker processes for the simulations (default 2)')
     f.add_argument('--max-iterations', type=int, default=15,
                    help='refinement evaluations at most (default 15)')
+    f.add_argument('--learn', action='store_true',
+                   help='then learn the pulse and the feed-forward on the fitted twin (core '
+                        'runner), write learned_pulse.json and learned_feedforward.json, and '
+                        "report the predicted reversal peaks ('learned on the twin')")
+    f.add_argument('--functions', nargs='+', metavar='FILE',
+                   help='instead of --learn: learned-functions files (`cnc-friction learn '
+                        '--machine core --machine-file OUT/machine.yaml`); refused unless '
+                        'learned on the machine this fit gives')
+    f.add_argument('--feeds-mm-min', type=float, nargs='+', metavar='F',
+                   help='with --learn/--functions: the feeds of the predictions (default: '
+                        "the feeds of the traces' strokes)")
+    f.add_argument('--learning', action='append', default=[], metavar='NAME=VALUE',
+                   help='with --learn: a learning setting, e.g. --learning coarse_iterations=8')
     f.add_argument('--json', action='store_true', help='print the result JSON to stdout')
     f.add_argument('--quiet', '-q', action='store_true', help='no progress on stderr')
     return [f]
+
+
+def _twin_arguments(args):
+    """
+    Return (learning settings, {mode: KeptFunctions}) of --learn/--functions, all checked.
+
+    Every refusal here comes before the fit, so a refused run writes nothing.
+    """
+    import math
+
+    from .common import parse_value
+    from ..core import params
+    from ..core.learning import LearningSettings
+    from ..core.persistence import load_learned, PersistenceError
+    from ..experiments import fit_twin
+
+    if args.learn and args.functions:
+        raise usage_error('give --learn or --functions, not both')
+    if (args.feeds_mm_min or args.learning) and not (args.learn or args.functions):
+        raise usage_error('--feeds-mm-min and --learning go with --learn or --functions')
+    if args.learning and not args.learn:
+        raise usage_error('--learning goes with --learn (a functions file has its settings)')
+    if args.feeds_mm_min and any(not (math.isfinite(f) and f > 0) for f in args.feeds_mm_min):
+        raise usage_error('--feeds-mm-min: feeds must be finite and > 0 mm/min')
+    updates = {}
+    for item in args.learning:
+        name, sep, value = item.partition('=')
+        if not sep:
+            raise usage_error(f'--learning expects NAME=VALUE, got {item!r}')
+        updates[name.strip()] = parse_value(value.strip())
+    try:
+        settings = params.replace(LearningSettings(), updates)
+    except ValueError as exc:
+        raise usage_error(f'--learning: {exc}') from None
+    problems = settings.validate()
+    if problems:
+        raise usage_error(f"--learning: {'; '.join(problems)}")
+    kept = {}
+    for path in args.functions or ():
+        try:
+            k = load_learned(path)
+        except FileNotFoundError:
+            raise CliError(f'refused, nothing written: --functions {path}: no such file',
+                           2) from None
+        except PersistenceError as exc:
+            raise CliError(f'refused, nothing written: --functions {exc}', 2) from None
+        reason = fit_twin.check_axis(k, args.axis)
+        if reason:
+            raise CliError(f'refused, nothing written: --functions {reason}', 2)
+        if k.mode in kept:
+            raise CliError(f'refused, nothing written: --functions: two files of mode '
+                           f'{k.mode} ({kept[k.mode].path}, {path})', 2)
+        kept[k.mode] = k
+    if kept:
+        try:   # the range of the predictions' 'within the learned range'
+            settings = params.replace(LearningSettings(), next(iter(kept.values())).settings)
+        except ValueError:
+            settings = LearningSettings()
+    return settings, kept
 
 
 def cmd_fit(args) -> int:
@@ -97,6 +169,7 @@ def cmd_fit(args) -> int:
     if args.processes < 1 or args.max_iterations < 1:
         raise usage_error('--processes and --max-iterations must be >= 1')
     config = machine_config(args.set, machine_file=args.machine_file)
+    settings, kept = _twin_arguments(args)
     bar = StageProgress(quiet=args.quiet)
     t0 = time.monotonic()
 
@@ -112,6 +185,8 @@ def cmd_fit(args) -> int:
         raise CliError(f'cannot fit, nothing written: {exc}', 2) from None
     finally:
         bar.close()
+    if args.learn or kept:
+        _learned_on_twin(args, result, config, settings, kept)
     try:
         paths = fit_report.write_outputs(result, config, args.out)
     except OSError as exc:
@@ -130,6 +205,41 @@ def cmd_fit(args) -> int:
         print(f"{kind:8s} {r['file']}: force error {100 * r['force_relative_error']:.1f} % "
               f"(IDIM-LS {100 * r['idim_force_relative_error']:.1f} %), position error "
               f"{100 * r['position_error_relative_error']:.1f} %")
+    twin = public.get('learned_on_twin')
+    if twin:
+        modes = list(twin['functions'])
+        print(f'learned on the twin: peak {args.axis} contour error (um), circles R = '
+              f"{twin['radius_m'] * 1e3:g} mm: feed mm/min  none  " + '  '.join(modes))
+        for r in twin['rows']:
+            print(f"  {r['feed_mm_min']:8g}  {r['none_um']:6.2f}  "
+                  + '  '.join(f"{r[f'{m}_um']:6.2f}" for m in modes))
+        print('drive settings the twin assumed, to check against your drive: '
+              + ', '.join(f"{d['name']}" for d in twin['drive_settings']
+                          if not d['source'].startswith('agrees')) + ' (the report)')
     print(f"machine file {paths['machine_file']}, report {paths['report']} "
           f'({wall:.1f} s wall)')
     return 0
+
+
+def _learned_on_twin(args, result, base, settings, kept) -> None:
+    """Learn on the twin (or check the given files against it) and add the report section."""
+    from ..experiments import fit_report, fit_twin
+
+    twin = result['config']
+    if kept:
+        for k in kept.values():
+            reason = fit_twin.check_functions(k, twin, args.axis)
+            if reason:
+                raise CliError(f'refused, nothing written: --functions {reason}', 2)
+        learned = {m: (k.learned, None) for m, k in kept.items()}
+        files = {m: k.path for m, k in kept.items()}
+    else:
+        if not args.quiet:
+            eprint(f"learning {' and '.join(fit_twin.TWIN_MODES)} on the twin "
+                   f'({args.processes} processes)')
+        learned = fit_twin.learn_modes(twin, fit_twin.TWIN_MODES, settings, args.processes)
+        files = {m: fit_report.learned_file(args.out, m) for m in learned}
+    if not args.quiet:
+        eprint('predicting the reversal peaks on the twin')
+    fit_report.add_twin(result, base, learned, files, args.feeds_mm_min, settings,
+                        args.processes)

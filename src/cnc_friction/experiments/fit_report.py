@@ -19,7 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 import numpy as np  # noqa: E402
 
-from . import fit  # noqa: E402
+from . import fit, fit_twin  # noqa: E402
 from .calibration import _clean  # noqa: E402
 from ..core import identification as idim  # noqa: E402
 from ..core import machine_file, output_error, runner, trace as trace_mod  # noqa: E402
@@ -110,8 +110,35 @@ def run_fit(paths, config: runner.MachineConfig | None = None, axis: str = 'x',
     return result
 
 
+def learned_file(out_dir: str, mode: str) -> str:
+    """Return where ``fit --learn`` keeps the functions of ``mode`` learned on the twin."""
+    return os.path.join(out_dir, f'learned_{mode}.json')
+
+
+def add_twin(result: dict, base: runner.MachineConfig, learned: dict, files: dict,
+             feeds_mm_min=None, settings=None, processes: int = 2) -> dict:
+    """
+    Add the section 'learned on the twin' to ``result`` (and return it).
+
+    ``learned``: {mode: (LearnedFunctions, stats)}, stats None for functions read from a
+    file; ``files``: {mode: path}. The functions learned here are written by write_outputs.
+    """
+    fitted_traces, held = result['_traces']
+    traces = fitted_traces + ([held] if held is not None else [])
+    section = fit_twin.twin_section(result['config'], base, result['axis'], traces, learned,
+                                    files, feeds_mm_min, settings, processes)
+    result['learned_on_twin'] = _clean(section)
+    result['_learned'] = {m: (f, files[m], settings) for m, (f, stats) in learned.items()
+                          if stats is not None}
+    return result
+
+
 def write_outputs(result: dict, base: runner.MachineConfig, out_dir: str) -> dict:
-    """Write machine.yaml, fit.json, fit_report.md and fit_report.png; return their paths."""
+    """
+    Write machine.yaml, fit.json, fit_report.md and fit_report.png; return their paths.
+
+    With functions learned on the twin (add_twin), learned_<mode>.json too.
+    """
     from ..core import strict_json
 
     os.makedirs(out_dir, exist_ok=True)
@@ -119,6 +146,9 @@ def write_outputs(result: dict, base: runner.MachineConfig, out_dir: str) -> dic
              'json': os.path.join(out_dir, 'fit.json'),
              'report': os.path.join(out_dir, 'fit_report.md'),
              'figure': os.path.join(out_dir, 'fit_report.png')}
+    for mode, (functions, path, settings) in result.get('_learned', {}).items():
+        paths[f'learned_{mode}'] = fit_twin.save(path, functions, settings, result['config'],
+                                                 mode)
     notes = [f"fitted to {', '.join(t['file'] for t in result['traces'])} "
              f"(axis {result['axis']})"] + [f'not determined: {n}' for n in
                                             result['stage2']['not_determined']]
@@ -185,7 +215,61 @@ def markdown(result: dict) -> str:
     lines += ['', 'Relative errors of the signals low-passed at the IDIM cutoff '
               '(docs/method-fit.md).', '',
               f"![fit]({os.path.basename(result.get('outputs', {}).get('figure', ''))})", '']
+    if result.get('learned_on_twin'):
+        lines += twin_markdown(result['learned_on_twin'], result['axis'])
     return '\n'.join(lines)
+
+
+def _value(row) -> str:
+    v, name = row['value'], row['name']
+    if isinstance(v, str):
+        return v
+    # The --set names carry SI units; the gains' units are those of docs/usage.md "fit".
+    for suffix, unit in (('_hz', 'Hz'), ('_Nm_A', 'N m/A'), ('_A', 'A'),
+                         ('position.p', '1/s'), ('velocity.p', 'A/(m/s)'),
+                         ('velocity.i', 'A/m'), ('_per_rev', 'counts/rev'),
+                         ('_periods', 'servo period(s)'), ('_bits', 'bits')):
+        if name.endswith(suffix):
+            return f'{v:.5g} {unit}'
+    if name.endswith('sample_period_s'):
+        return f'{v * 1e3:g} ms'
+    if name.endswith('_m'):
+        return f'{v * 1e6:.4g} um' if v < 1e-3 else f'{v * 1e3:.4g} mm'
+    return f'{v:g}'
+
+
+def twin_markdown(section: dict, axis: str) -> list:
+    """Return the report's lines of the section 'learned on the twin'."""
+    modes = list(section['functions'])
+    lines = ['## Learned on the twin', '',
+             f'The compensation learned on the fitted twin, and what it predicts for your axis: '
+             f"circles R = {section['radius_m'] * 1e3:g} mm at the feeds of "
+             + ("the traces' strokes" if section['feeds_from'] == 'traces'
+                else '--feeds-mm-min')
+             + f', run on the twin; the peak {axis} contour error at the reversals (um), '
+             'without compensation and with each learned function. A prediction as good as the '
+             'twin: check the drive settings below.', '']
+    for m, f in section['functions'].items():
+        how = 'learned here' if f['learned_here'] else 'read'
+        lines.append(f"- {m}: `{f['file']}` ({how}; {f['learner']} learner, {f['trials']} "
+                     f"trials, {f['machine_time_s']:.1f} s machine time)")
+    lines += ['', '| feed (mm/min) | reverse acceleration (mm/s^2) | none (um) | '
+              + ' | '.join(f'{m} (um)' for m in modes) + ' |',
+              '| ---: | ---: | ---: | ' + ' | '.join('---:' for _ in modes) + ' |']
+    for r in section['rows']:
+        a = f"{r['reverse_acceleration_m_s2'] * 1e3:.4g}" + (
+            '' if r['within_learned_range'] else ' (outside the learned range)')
+        lines.append(f"| {r['feed_mm_min']:g} | {a} | {r['none_um']:.2f} | "
+                     + ' | '.join(f"{r[f'{m}_um']:.2f}" for m in modes) + ' |')
+    lines += ['', '### Drive settings to check against your drive', '',
+              'The emulated drive the twin assumed rather than identified from the trace: '
+              "set each to your drive's value (`--set`) and fit again where it differs.", '',
+              '| setting | value used | from | the trace says | why it matters |',
+              '| --- | ---: | --- | --- | --- |']
+    for row in section['drive_settings']:
+        lines.append(f"| `{row['name']}` | {_value(row)} | {row['source']} | "
+                     f"{row['trace_says'] or '-'} | {row['why']} |")
+    return lines + ['']
 
 
 def figure(result: dict, path: str) -> str:

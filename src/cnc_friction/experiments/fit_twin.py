@@ -87,6 +87,14 @@ def _close(a, b) -> bool:
     return a == b
 
 
+def check_axis(kept: KeptFunctions, axis: str) -> str | None:
+    """Return why ``kept`` holds no functions for ``axis`` (None: it does)."""
+    axes = sorted({channel_axis_direction(ch)[0] for ch in kept.learned.channels})
+    if axis not in axes:
+        return f'{kept.path}: learned for axes {axes}, not for the fitted axis {axis}'
+    return None
+
+
 def check_functions(kept: KeptFunctions, config: MachineConfig, axis: str) -> str | None:
     """
     Return why ``kept`` must not be taken as learned on ``config`` (None: it may).
@@ -95,9 +103,9 @@ def check_functions(kept: KeptFunctions, config: MachineConfig, axis: str) -> st
     none, its friction state) must be ``config``'s: functions learned on another machine
     predict nothing about this one.
     """
-    axes = sorted({channel_axis_direction(ch)[0] for ch in kept.learned.channels})
-    if axis not in axes:
-        return f'{kept.path}: learned for axes {axes}, not for the fitted axis {axis}'
+    reason = check_axis(kept, axis)
+    if reason:
+        return reason
     if kept.machine is not None:
         mine = machine_changes(config)
         keys = sorted(set(mine) | set(kept.machine))
@@ -156,7 +164,7 @@ def stroke_feeds_mm_min(traces) -> list:
         group.append(f)
     if group:
         feeds.append(float(np.median(group)))
-    return [round(f, 1) for f in feeds]
+    return [float(round(f)) for f in feeds]   # a control's feeds are whole mm/min
 
 
 def _peak_job(job):
