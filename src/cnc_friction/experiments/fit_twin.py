@@ -167,7 +167,13 @@ def stroke_feeds_mm_min(traces) -> list:
     return [float(round(f)) for f in feeds]   # a control's feeds are whole mm/min
 
 
-def _peak_job(job):
+def peak_job(job) -> float:
+    """
+    Return the peak ``axis`` contour error (um) of one circle; for the worker processes.
+
+    ``job`` = (machine changes, feed mm/min, mode, LearnedFunctions as dict or None, axis,
+    radius m).
+    """
     changes, feed, mode, functions, axis, radius = job
     config = config_of(changes)
     program = circle_program(feed, radius, config.controller.sample_period_s)
@@ -199,9 +205,9 @@ def predicted_peaks(config: MachineConfig, axis: str, feeds_mm_min, learned: dic
             for m, fn in columns]
     if processes > 1 and len(jobs) > 1:
         with LocalExecutor(min(processes, len(jobs))) as executor:
-            peaks = executor.map(_peak_job, jobs)
+            peaks = executor.map(peak_job, jobs)
     else:
-        peaks = [_peak_job(j) for j in jobs]
+        peaks = [peak_job(j) for j in jobs]
     rows = []
     for i, f in enumerate(feeds_mm_min):
         a = (float(f) / 60e3) ** 2 / radius_m
