@@ -48,14 +48,15 @@ def test_the_twin_of_the_default_machine_learns_what_the_default_machine_learns(
 
 def test_fit_learn_reports_the_twin_section_and_functions_files_are_checked(tmp_path,
                                                                             capsys):
-    trace = _trace(str(tmp_path / 'a.csv'))
+    # Two feeds: the circles at low feeds are the long runs.
+    trace = _trace(str(tmp_path / 'a.csv'), feeds=(2000.0, 3000.0))
     out = str(tmp_path / 'fit')
     argv = ['fit', trace, '--max-iterations', '1', '--processes', '1', '--json', '-q']
     assert main(argv + ['--out', out, '--learn'] + SHORT_ARGS) == 0
     result = json.loads(capsys.readouterr().out)
     twin = result['learned_on_twin']
     assert twin['feeds_from'] == 'traces' and twin['radius_m'] == 0.025
-    assert [r['feed_mm_min'] for r in twin['rows']] == [500.0, 1000.0, 2000.0, 3000.0]
+    assert [r['feed_mm_min'] for r in twin['rows']] == [2000.0, 3000.0]
     for r in twin['rows']:
         assert set(r) == {'feed_mm_min', 'reverse_acceleration_m_s2', 'within_learned_range',
                           'none_um', 'pulse_um', 'feedforward_um'}
@@ -120,7 +121,7 @@ def test_functions_of_another_axis_or_without_a_machine_are_refused(tmp_path, ca
     # fit refuses, before fitting, a file that is no functions file; nothing written.
     bad = str(tmp_path / 'bad.json')
     open(bad, 'w').write('{"format": "something else"}')
-    trace = _trace(str(tmp_path / 'a.csv'))
+    trace = _trace(str(tmp_path / 'a.csv'), feeds=(2000.0, 3000.0))
     out = str(tmp_path / 'fit')
     for extra, why in ((['--functions', bad], 'not a cnc_friction learned-functions file'),
                        (['--functions', str(tmp_path / 'none.json')], 'no such file'),
