@@ -32,6 +32,8 @@ def test_the_twin_of_the_default_machine_learns_what_the_default_machine_learns(
     # Known answer: the twin fitted from a trace of the default machine, its pulse learned,
     # applied on the default machine, leaves peaks within 0.5 um (the criterion) of
     # the pulse learned on the default machine itself, at circles no trace or learning ran.
+    # (With this short learning's coarse grid both learnings pick the same points: the
+    # difference measured is 0.0 um at 1250 and 2250 mm/min.)
     result = fit_validation.run_learning_comparison(
         given=[('default', {})], amplitude_m=2e-3, periods=1, max_iterations=2,
         learning=params.replace(LearningSettings(), SHORT), feeds_mm_min=(1250.0,))
@@ -42,6 +44,7 @@ def test_the_twin_of_the_default_machine_learns_what_the_default_machine_learns(
     assert at['peak_true_pulse_um'] < 0.5 * at['peak_none_um']
     assert abs(at['difference_um']) <= 0.5 and row['within_0_5_um']
     assert result['summary'] == {'machines': 1, 'within_0_5_um': 1,
+                                 'twin_not_worse_by_0_5_um': 1,
                                  'twin_below_idim': int(row['twin_below_idim']),
                                  'peak_within_10_pct': int(row['peak_within_10_pct'])}
 

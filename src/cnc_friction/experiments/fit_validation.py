@@ -203,6 +203,10 @@ def run_learning_comparison(selection=None, amplitude_m: float = fit.TRACE_AMPLI
                    'machines': rows,
                    'summary': {'machines': len(rows),
                                'within_0_5_um': sum(r['within_0_5_um'] for r in rows),
+                               # One-sided: the twin's pulse no more than 0.5 um worse.
+                               'twin_not_worse_by_0_5_um': sum(
+                                   max(a['difference_um'] for a in r['pulse_on_true_machine'])
+                                   <= WITHIN_UM for r in rows),
                                'twin_below_idim': sum(r['twin_below_idim'] for r in rows),
                                'peak_within_10_pct': sum(r['peak_within_10_pct']
                                                          for r in rows)}})
@@ -253,7 +257,8 @@ def comparison_markdown(result: dict) -> str:
                      f"{'yes' if r['within_0_5_um'] else 'no'} |")
     s = result['summary']
     lines.append('')
-    lines.append(f"Within 0.5 um in {s['within_0_5_um']} of {s['machines']} machines.")
+    lines.append(f"Within 0.5 um in {s['within_0_5_um']} of {s['machines']} machines; the "
+                 f"twin's pulse no more than 0.5 um worse in {s['twin_not_worse_by_0_5_um']}.")
     return '\n'.join(lines)
 
 
