@@ -92,3 +92,23 @@ def test_closed_loop_check_known_answers():
     assert twin['force_relative_error'] < base['force_relative_error']
     assert twin['force_relative_error'] < twin['idim_force_relative_error']
     assert twin['idim_force_relative_error'] == base['idim_force_relative_error']
+
+
+
+def test_a_trace_that_determines_nothing_keeps_the_base_machine(tmp_path):
+    # `cnc-friction trace a.csv --amplitude-mm 2 --periods 1` of the default machine, fitted
+    # from the default machine: no refined parameter's change stands above the simulation
+    # noise. Stage 2 has nothing to move and keeps the base values (it used to fail in
+    # least_squares with an empty problem).
+    from cnc_friction.core.trace import write_trace
+    from cnc_friction.experiments import fit_report
+
+    base = MachineConfig()
+    path = write_trace(str(tmp_path / 'a.csv'), fit.emulator_trace(
+        base, fit.trace_program(fit.TRACE_FEEDS_MM_MIN, 2e-3, 1)))
+    result = fit_report.run_fit([path], base, 'x', processes=1, max_iterations=3)
+    s2 = result['stage2']
+    assert s2['determined'] == [] and set(s2['not_determined']) == set(oe.REFINED)
+    kept = oe.physical_values(base.plant.x)
+    assert {n: s2['values'][n] for n in oe.REFINED} == {n: kept[n] for n in oe.REFINED}
+    assert s2['cost'] == s2['cost_start']
