@@ -94,7 +94,6 @@ def test_closed_loop_check_known_answers():
     assert twin['idim_force_relative_error'] == base['idim_force_relative_error']
 
 
-
 def test_a_trace_that_determines_nothing_keeps_the_base_machine(tmp_path):
     # `cnc-friction trace a.csv --amplitude-mm 2 --periods 1` of the default machine, fitted
     # from the default machine: no refined parameter's change stands above the simulation
