@@ -30,6 +30,9 @@ examples:
                                             a fleet: 20 machines learned and judged
   cnc-friction trace x.csv --set plant.x.friction.coulomb_N=30   a trace of one axis
   cnc-friction fit a.csv b.csv --out out/fit   fit the axis (b.csv held out)
+  cnc-friction fit a.csv --learn               and learn the compensation on the twin
+  cnc-friction learn --machine core --machine-file out/fit/machine.yaml
+                                            learn on the core runner, no ROS
 """
 
 
