@@ -39,6 +39,9 @@ from rclpy.task import Future  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 SUP = 'learning_supervisor'
+# A learning's hang guard, never a timing check: lock step judges in the graph's own time, and
+# a loaded 2-core machine was seen to take over 120 s for a 70-trial learning.
+LEARNING_HANG_S = 900.0
 SLAVE = 'slave_controller'
 # A small setting with coarse duration learning and short trial motions: 70 trials of 0.64-0.7 s.
 # Every motion ends within 0.1 um of its end point, far inside the slave's start tolerance,
@@ -173,7 +176,7 @@ def test_graph_learning_gives_learn_offline_functions_and_survives_a_restart(
     with pytest.raises(ValueError, match='is running'):
         c.set_parameters(SUP, {'learning.mode': 'position_pulse'})
     progress = []
-    final = c.wait_learning(120.0, progress.append)
+    final = c.wait_learning(LEARNING_HANG_S, progress.append)
     assert final['state'] == 'SUCCEEDED', final
     learned = c.learned_functions()
     reference, ref_learner = tiny_reference
@@ -241,7 +244,7 @@ def test_a_learning_after_a_test_circle_gives_learn_offline_functions(machine, t
     c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(LEARNING_HANG_S)
     assert final['state'] == 'SUCCEEDED', final
     # The core machine after the same motion: a reset puts it at rest, so the learning is the
     # fresh machine's.
@@ -328,7 +331,7 @@ def test_refusals_and_cancel_keep_the_functions_in_use(machine, tiny_reference):
     m.wait_state(lambda s: s.get('trial_count', 0) >= 2)
     ok, text = c.cancel_learning()
     assert ok and 'after the current trial' in text
-    final = c.wait_learning(30.0)
+    final = c.wait_learning(120.0)
     assert final['state'] == 'CANCELED', final
     assert final['trial_count'] <= 4
     assert final['functions_learned_at'] == 'earlier'
@@ -444,7 +447,7 @@ def test_online_monitoring_finds_learning_necessary_and_relearns(machine, small_
     c.set_parameters(SUP, {'learning.auto_relearn': True})
     state = m.wait_state(lambda s: s['task'] == 'learning', 5.0)
     assert state['learning_kind'] == 'relearning'
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(LEARNING_HANG_S)
     assert final['state'] == 'SUCCEEDED', final
     assert final['learning_necessary'] is False
     assert final['functions_learned_at'] != 'offline'
@@ -491,7 +494,7 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     m.graph.executor.remove_node(m.graph.plant)
     ok, text = c.start_learning()
     assert ok, text
-    stopped = c.wait_learning(30.0, learning_id=c._learning_id)
+    stopped = c.wait_learning(120.0, learning_id=c._learning_id)
     assert stopped['state'] == 'ABORTED' and stopped['stage'] == 'failed', stopped
     assert 'no answer from worktable_plant/get_parameters' in stopped['reason'], stopped
     assert 'resumes from there' in stopped['reason'] and stopped['trial_count'] == told
@@ -504,7 +507,7 @@ def test_learning_resumes_from_its_checkpoint_after_a_supervisor_restart(machine
     assert text.startswith('resumed learning') and f'{told} trials replayed' in text, text
     state = m.state()
     assert state['resumed_trials'] == told and state['trial_count'] == told
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(LEARNING_HANG_S)
     assert final['state'] == 'SUCCEEDED', final
     learned = c.learned_functions()
     # No completed trial is repeated: the resumed learning's motions are trials told + 1 on.
@@ -548,7 +551,7 @@ def test_a_trial_that_ends_in_a_following_error_is_reset_retried_and_never_a_val
     c.set_parameters(SUP, learning_parameter_values(TINY))
     ok, text = c.start_learning()
     assert ok, text
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(LEARNING_HANG_S)
     assert final['state'] == 'SUCCEEDED', final
     assert injected
     # Trial 6 ended ABORTED, the only one; trial 7 (its retry) and the rest ran.
@@ -577,7 +580,7 @@ def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine
     m.wait_state(lambda s: s.get('trial_count', 0) >= 10, 60.0)
     ok, text = c.trigger('emergency_stop')
     assert ok, text
-    final = c.wait_learning(30.0)
+    final = c.wait_learning(120.0)
     told = final['trial_count']
     assert final['state'] == 'ABORTED' and 'emergency_stop' in final['reason'], final
     assert 'resumes' in final['reason'] and f'after {told} trials' in final['reason'], final
@@ -592,7 +595,7 @@ def test_an_emergency_stop_stops_learning_and_it_resumes_after_the_reset(machine
     assert c.spin_until(lambda: answers.append(c.start_learning()) or answers[-1][0], 10.0), \
         answers[-1]
     assert f'{told} trials replayed' in answers[-1][1], answers[-1]
-    final = c.wait_learning(120.0)
+    final = c.wait_learning(LEARNING_HANG_S)
     assert final['state'] == 'SUCCEEDED', final
     # The stopped trial runs again; no completed one does.
     numbers = sorted(n for lid, n, st, _ in ended.values() if lid == final['learning_id'])
