@@ -333,11 +333,10 @@ class GraphClient:
     def _drive(self, motion: MotionProtocol, action, publish, reset_timeout_s,
                taken: bool = False):
         """
-        Carry out the protocol's actions, spinning, until it is done: its Done.
+        Carry out the protocol's actions, spinning, until its Done (taken: the slave's report).
 
-        publish(stamp_ns) (re)publishes the program. taken: return as soon as the slave has
-        reported the motion. Failed raises: RuntimeError when the slave ended the motion,
-        else TimeoutError. A refused reset raises the plant's RuntimeError (no retry here).
+        Failed raises RuntimeError when the slave ended the motion, else TimeoutError; a
+        refused reset, the plant's RuntimeError (no retry here).
         """
         if not self.spin_until(lambda: self._pub_program.get_subscription_count() > 0,
                                max(0.1, motion.deadline - time.monotonic())):
@@ -366,7 +365,6 @@ class GraphClient:
                     return action
         finally:
             self._motion = None
-        return None
 
     def cancel_motion(self) -> None:
         """Stop the running motion (an empty trajectory: the slave aborts it)."""
