@@ -212,38 +212,6 @@ def run_learning_comparison(selection=None, amplitude_m: float = fit.TRACE_AMPLI
                                                          for r in rows)}})
 
 
-def _seed_job(job) -> dict:
-    seed, learning = job
-    learned, _ = fit_twin.learn_on(params.replace(runner.MachineConfig(), {'plant.seed': seed}),
-                                   COMPARE_MODE, LearningSettings(**learning))
-    return learned.to_dict()
-
-
-def learning_spread(seeds=(1, 2, 3), learning: LearningSettings | None = None,
-                    feeds_mm_min=COMPARE_FEEDS_MM_MIN, processes: int = 2) -> dict:
-    """
-    Return how far the learning itself scatters: the yardstick of the 0.5 um criterion.
-
-    The pulse learned on the default machine with each measurement noise seed of ``seeds``
-    (nothing else differs), every one applied on the machine of the first seed: its peaks at
-    ``feeds_mm_min`` and their range.
-    """
-    learning = learning or LearningSettings()
-    plain = dataclasses.asdict(learning)
-    with LocalExecutor(processes) as executor:
-        functions = executor.map(_seed_job, [(s, plain) for s in seeds])
-        on = {'plant.seed': seeds[0]}
-        peaks = executor.map(fit_twin.peak_job, [(on, float(f), COMPARE_MODE, fns, 'x', RADIUS_M)
-                                                 for fns in functions for f in feeds_mm_min])
-    n = len(feeds_mm_min)
-    rows = [{'learned_with_seed': s, 'peaks_um': peaks[i * n:(i + 1) * n]}
-            for i, s in enumerate(seeds)]
-    return {'applied_with_seed': seeds[0], 'feeds_mm_min': list(feeds_mm_min), 'rows': rows,
-            'range_um': [max(r['peaks_um'][j] for r in rows) - min(r['peaks_um'][j]
-                                                                   for r in rows)
-                         for j in range(n)]}
-
-
 def comparison_markdown(result: dict) -> str:
     """Return the comparison's table (docs/method-fit.md): one row per machine."""
     feeds = result['feeds_mm_min']
@@ -283,9 +251,6 @@ def main(argv=None) -> int:
                     help='refinement evaluations per fit (default 8, as in the docs table)')
     ap.add_argument('--amplitude-mm', type=float, default=2.0,
                     help='trace stroke amplitude (default 2 mm)')
-    ap.add_argument('--seed-spread', type=int, metavar='N',
-                    help='only the yardstick: the pulse learned on the default machine with '
-                         'noise seeds 1..N, each applied on seed 1')
     ap.add_argument('--out', default='out/fit_validation.json', metavar='FILE',
                     help='the JSON result (the table beside it as .md)')
     args = ap.parse_args(argv)
@@ -300,16 +265,6 @@ def main(argv=None) -> int:
               flush=True)
 
     selection = list(range(args.machines))
-    if args.seed_spread:
-        spread = learning_spread(tuple(range(1, args.seed_spread + 1)),
-                                 processes=args.processes)
-        for r in spread['rows']:
-            print(f"learned with seed {r['learned_with_seed']}: peaks "
-                  + ', '.join(f'{p:.2f}' for p in r['peaks_um']) + ' um at '
-                  + ', '.join(f'{f:g}' for f in spread['feeds_mm_min']) + ' mm/min')
-        print('range ' + ', '.join(f'{x:.2f}' for x in spread['range_um'])
-              + f' um ({time.monotonic() - t0:.0f} s wall)')
-        return 0
     if args.learn:
         result = run_learning_comparison(selection, args.amplitude_mm * 1e-3, 1,
                                          args.max_iterations, processes=args.processes,
