@@ -19,15 +19,16 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import running_graph  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.learning import LearningSettings, MonitoringSettings  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import (LOCK_STEP_QOS, messages, NODE_NAMES, ros_context,  # noqa: E402
-                                stamps)
-from cnc_friction.nodes.graph import running_graph  # noqa: E402
-from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
-from cnc_friction.testing import (base_program, corrupt_trajectory, MotionTap,  # noqa: E402
-                                  plant_state, PROGRAM_CORRUPTIONS, records_equal, STROKE_M)
+from cnc_friction.nodes import LOCK_STEP_QOS, NODE_NAMES, ros_context  # noqa: E402
+from cnc_friction.nodes.host.learning_run import learning_parameter_values  # noqa: E402
+from cnc_friction.nodes.protocol import messages, stamps  # noqa: E402
+from cnc_friction.reliability.harness import (base_program, corrupt_trajectory,  # noqa: E402
+                                              MotionTap, plant_state, PROGRAM_CORRUPTIONS,
+                                              records_equal, STROKE_M)
 from generated_cases import examples  # noqa: E402
 from hypothesis import assume, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

@@ -4,8 +4,8 @@ import json
 from cnc_friction.core.indicators import iso230_4_circular
 from cnc_friction.core.runner import MachineConfig, run_motion
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s
-from cnc_friction.experiments import circular_test
-from cnc_friction.experiments.report import write_report
+from cnc_friction.report import circular_test
+from cnc_friction.report.report import write_report
 import pytest
 
 RADIUS_MM = 5.0

@@ -1,7 +1,7 @@
 """The contour rule (core.contour): one choice for the core runner and the monitor node."""
 from cnc_friction.core import trajectory
 from cnc_friction.core.contour import contour_label, contour_of
-from cnc_friction.nodes import programs
+from cnc_friction.nodes.protocol import programs
 
 
 def test_each_motion_gets_its_contour():

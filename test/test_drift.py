@@ -1,12 +1,12 @@
 """The drift study's pieces (experiments/drift.py) and the plant's per-direction friction."""
 import dataclasses
 
+from cnc_friction.client.machine import CoreMachine
 from cnc_friction.core.friction import LuGreParams, model_friction_along_N
 from cnc_friction.core.learning import LearningSettings, MonitoringSettings, OnlineMonitor
 from cnc_friction.core.plant import AxisPlantParams
 from cnc_friction.core.runner import MachineConfig
 from cnc_friction.experiments import drift
-from cnc_friction.experiments.machine import CoreMachine
 import pytest
 
 

@@ -20,7 +20,7 @@ from cnc_friction.core.runner import MachineConfig
 from cnc_friction.experiments import calibration as cal
 from cnc_friction.experiments import executor as ex
 from cnc_friction.experiments import study as st
-from cnc_friction.testing import SMALL_LEARNING
+from cnc_friction.reliability.harness import SMALL_LEARNING
 import pytest
 
 # A generous bound on each cluster map, against a hang only (never a timing check).

@@ -65,7 +65,7 @@ def test_commands_take_the_machine_file_and_refuse_a_bad_one(tmp_path, capsys):
 
 def test_node_scripts_translate_the_machine_file_to_node_parameters(tmp_path):
     from cnc_friction.nodes import machine_file_overrides
-    from cnc_friction.nodes.bring_up import machine_config_overrides
+    from cnc_friction.nodes.launch.bring_up import machine_config_overrides
     from cnc_friction.nodes.slave_controller import SlaveController
     from cnc_friction.nodes.worktable_plant import WorktablePlant
 
@@ -132,7 +132,7 @@ def test_up_gives_the_graph_the_machine_file_as_node_parameters(tmp_path):
     import argparse
 
     from cnc_friction.cli.graph_link import machine_file_parameters
-    from cnc_friction.nodes.bring_up import machine_config_overrides
+    from cnc_friction.nodes.launch.bring_up import machine_config_overrides
 
     config = params.replace(MachineConfig(), CHANGES)
     path = machine_file.write(str(tmp_path / 'm.yaml'), config, MachineConfig())
@@ -144,7 +144,7 @@ def test_up_gives_the_graph_the_machine_file_as_node_parameters(tmp_path):
 
 def test_learn_sets_the_machine_file_on_the_running_graph_without_the_nominal_model(tmp_path):
     from cnc_friction.cli.learn_cmd import _set_machine
-    from cnc_friction.nodes.bring_up import machine_config_overrides
+    from cnc_friction.nodes.launch.bring_up import machine_config_overrides
 
     class Client:   # records what learn would send
         def __init__(self):

@@ -100,7 +100,7 @@ def test_a_trace_that_determines_nothing_keeps_the_base_machine(tmp_path):
     # noise. Stage 2 has nothing to move and keeps the base values (it used to fail in
     # least_squares with an empty problem).
     from cnc_friction.core.trace import write_trace
-    from cnc_friction.experiments import fit_report
+    from cnc_friction.report import fit_report
 
     base = MachineConfig()
     path = write_trace(str(tmp_path / 'a.csv'), fit.emulator_trace(

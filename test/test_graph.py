@@ -15,6 +15,9 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
+                                       GraphClient, machine_config_overrides, NODE_CLASSES,
+                                       running_graph)
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import params as core_params  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
@@ -28,13 +31,11 @@ from cnc_friction.core.safety import SafetyParams  # noqa: E402
 from cnc_friction.core.strict_json import null_to_nan  # noqa: E402
 from cnc_friction.core.validation import MotionLimits  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS, PROGRAM_QOS  # noqa: E402
-from cnc_friction.nodes import messages, programs, ros_context, tables  # noqa: E402
-from cnc_friction.nodes.diagnostics import read_axis_status  # noqa: E402
-from cnc_friction.nodes.graph import (bring_up, config_yaml, default_parameters,  # noqa: E402
-                                      GraphClient, machine_config_overrides, NODE_CLASSES,
-                                      running_graph)
-from cnc_friction.nodes.slave_params import (controller_parameter_name,  # noqa: E402
-                                             limits_field, nominal_field, NOMINAL_PREFIX)
+from cnc_friction.nodes import ros_context  # noqa: E402
+from cnc_friction.nodes.params.slave_params import (controller_parameter_name,  # noqa: E402
+                                                    limits_field, nominal_field, NOMINAL_PREFIX)
+from cnc_friction.nodes.protocol import messages, programs, tables  # noqa: E402
+from cnc_friction.nodes.protocol.diagnostics import read_axis_status  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
@@ -595,7 +596,7 @@ def _same(a, b):
 def test_config_files_hold_the_defaults(name, context):
     from_file = _yaml_parameters(name)
     declared = {k: v for k, (v, _) in default_parameters(name, context).items()}
-    assert list(from_file) == list(declared), 'regenerate: python -m cnc_friction.nodes.graph ' \
+    assert list(from_file) == list(declared), 'regenerate: python -m cnc_friction.client.graph ' \
                                               '--write-config config'
     for key, value in declared.items():
         assert _same(from_file[key], value), (key, from_file[key], value)

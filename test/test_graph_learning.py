@@ -15,6 +15,7 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import bring_up, GraphClient  # noqa: E402
 from cnc_friction.core.learning import Learner, LearningSettings  # noqa: E402
 from cnc_friction.core.learning.checkpoint import (checkpoint_path,  # noqa: E402
                                                    LearningCheckpoint, result_from_dict,
@@ -27,12 +28,11 @@ from cnc_friction.core.learning.trials import (evaluate_trial,  # noqa: E402
 from cnc_friction.core.persistence import load_learned, save_learned  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, ServoLoop  # noqa: E402
 from cnc_friction.nodes import DIAGNOSTICS_QOS, LATCHED_READER_QOS  # noqa: E402
-from cnc_friction.nodes.graph import bring_up, GraphClient  # noqa: E402
-from cnc_friction.nodes.kept_functions import default_functions_file  # noqa: E402
-from cnc_friction.nodes.learning_run import learning_parameter_values  # noqa: E402
-from cnc_friction.nodes.ros_params import pulse_function_values  # noqa: E402
-from cnc_friction.testing import (circle_mm, SMALL_LEARNING,  # noqa: E402
-                                  watch_learning_trials)
+from cnc_friction.nodes.host.kept_functions import default_functions_file  # noqa: E402
+from cnc_friction.nodes.host.learning_run import learning_parameter_values  # noqa: E402
+from cnc_friction.nodes.params.ros_params import pulse_function_values  # noqa: E402
+from cnc_friction.reliability.harness import (circle_mm, SMALL_LEARNING,  # noqa: E402
+                                              watch_learning_trials)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import pytest  # noqa: E402
 from rclpy.task import Future  # noqa: E402
@@ -660,7 +660,7 @@ def test_a_later_parameter_set_supersedes_one_still_retried():
     # The learning that lost its slave restores the slave's parameters; nothing answers, so
     # the restore is retried. A new learning sets its trial's parameters (on the restarted
     # slave): the restore is not sent again, so it cannot land after the trial's set.
-    from cnc_friction.nodes.service_calls import ServiceCall, ServiceCalls
+    from cnc_friction.nodes.host.service_calls import ServiceCall, ServiceCalls
     server, calls, told = _Server(), ServiceCalls(), []
     restore = ServiceCall(server, 'restore', lambda r: told.append(('restore', r)),
                           lambda why: told.append(('restore failed', why)), timeout_s=3.0)

@@ -12,14 +12,14 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import GraphClient  # noqa: E402
 from cnc_friction.core import indicators as core_indicators  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.compensation import PulseFunctions  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.nodes import NODE_NAMES, ros_context  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient  # noqa: E402
-from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
-                                          start_node_process, stop_processes)
+from cnc_friction.nodes.launch.processes import (process_env, process_log,  # noqa: E402
+                                                 start_node_process, stop_processes)
 import pytest  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

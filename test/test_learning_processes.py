@@ -13,7 +13,7 @@ import os
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from cnc_friction.experiments.learning_faults import (  # noqa: E402
+from cnc_friction.reliability.learning_faults import (  # noqa: E402
     learning_through_killed_processes)
 
 

@@ -10,7 +10,7 @@ from cnc_friction.core.learning.session import (Configure, Finish, learn_offline
                                                 MotionOutcome, ReadFrictionState, ResetFault,
                                                 RunMotion, Save)
 from cnc_friction.core.runner import MachineConfig, ServoLoop
-from cnc_friction.testing import SMALL_LEARNING
+from cnc_friction.reliability.harness import SMALL_LEARNING
 import pytest
 
 

@@ -1,7 +1,6 @@
 """The learning-spread study's arithmetic, on a stub machine with known peaks."""
-import pytest
-
 from cnc_friction.experiments import learning_spread as ls
+import pytest
 
 
 class _Judged:

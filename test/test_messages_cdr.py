@@ -12,10 +12,11 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import running_graph  # noqa: E402
 from cnc_friction.core import trajectory, validation  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
-from cnc_friction.nodes import cdr, LOCK_STEP_QOS, PROGRAM_QOS, programs, stamps  # noqa: E402
-from cnc_friction.nodes.graph import running_graph  # noqa: E402
+from cnc_friction.nodes import LOCK_STEP_QOS, PROGRAM_QOS  # noqa: E402
+from cnc_friction.nodes.protocol import cdr, programs, stamps  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402

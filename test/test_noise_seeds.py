@@ -3,15 +3,15 @@ import copy
 import dataclasses
 import math
 
+from cnc_friction.client.machine import CoreMachine, indicators_for
 from cnc_friction.core.indicators import INDICATOR_KEYS, reconstructed_monitoring_times_s
 from cnc_friction.core.learning.trials import learned_pulse_functions
 from cnc_friction.core.runner import MachineConfig
 from cnc_friction.core.trajectory import circle, mm_min_to_m_s, paper_s_curve
 from cnc_friction.experiments.beyond import cell_checks
-from cnc_friction.experiments.machine import CoreMachine, indicators_for
 from cnc_friction.experiments.noise_seeds import markdown, noise_seed_study, seed_row
 from cnc_friction.experiments.paper_results import BEYOND_MODE, PaperResults
-from cnc_friction.testing import SMALL_LEARNING
+from cnc_friction.reliability.harness import SMALL_LEARNING
 import pytest
 
 FEEDS, CURVES = (1000.0,), ('S1',)

@@ -24,21 +24,21 @@ import uuid
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+from cnc_friction.client.graph import GraphClient, running_graph  # noqa: E402
+from cnc_friction.client.machine import indicators_for  # noqa: E402
 from cnc_friction.core import trajectory  # noqa: E402
 from cnc_friction.core.friction import LuGreParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
-from cnc_friction.experiments.machine import indicators_for  # noqa: E402
-from cnc_friction.nodes import (  # noqa: E402
-    DIAGNOSTICS_QOS, LOCK_STEP_QOS, make_executor, messages, NODE_NAMES, PLANT, SLAVE,
-    stamps, SUPERVISOR)
-from cnc_friction.nodes.bring_up import Graph  # noqa: E402
-from cnc_friction.nodes.graph import GraphClient, running_graph  # noqa: E402
-from cnc_friction.nodes.processes import (process_env, process_log,  # noqa: E402
-                                          start_node_process, stop_process)
+from cnc_friction.nodes import (DIAGNOSTICS_QOS, LOCK_STEP_QOS, make_executor,  # noqa: E402
+                                NODE_NAMES, PLANT, SLAVE, SUPERVISOR)
+from cnc_friction.nodes.launch.bring_up import Graph  # noqa: E402
+from cnc_friction.nodes.launch.processes import (process_env, process_log,  # noqa: E402
+                                                 start_node_process, stop_process)
+from cnc_friction.nodes.protocol import messages, stamps  # noqa: E402
 from cnc_friction.nodes.slave_controller import SlaveController  # noqa: E402
-from cnc_friction.testing import (commanded_rows, MotionTap, plant_state,  # noqa: E402
-                                  records_equal, stop_rows, until_accepted)
+from cnc_friction.reliability.harness import (commanded_rows, MotionTap, plant_state,  # noqa: E402
+                                              records_equal, stop_rows, until_accepted)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -14,8 +14,9 @@ import math
 from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
 from cnc_friction.core.record import Reversal, ServoRecord
-from cnc_friction.experiments import paper_tables as paper, report
+from cnc_friction.experiments import paper_tables as paper
 from cnc_friction.experiments.paper_results import PaperResults
+from cnc_friction.report import report
 import numpy as np
 import pytest
 
@@ -375,7 +376,7 @@ def test_with_records_from_the_core(tmp_path):
 
 
 def test_required_J_and_monitoring_time_lookup():
-    from cnc_friction.experiments import figures
+    from cnc_friction.report import figures
 
     def of(d):
         return PaperResults.from_dict(d)

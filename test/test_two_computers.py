@@ -31,6 +31,7 @@ import threading
 import time
 import uuid
 
+from cnc_friction.client.machine import indicators_for
 from cnc_friction.core import trajectory
 from cnc_friction.core.duration_function import DurationFunction
 from cnc_friction.core.grnn import GRNN
@@ -38,8 +39,7 @@ from cnc_friction.core.learning import LearningSettings
 from cnc_friction.core.learning.types import ChannelFunctions, LearnedFunctions
 from cnc_friction.core.persistence import dumps_kept, load_learned, save_learned
 from cnc_friction.core.runner import MachineConfig, run_motion
-from cnc_friction.experiments.machine import indicators_for
-from cnc_friction.nodes.processes import process_log, start_node_process, stop_process
+from cnc_friction.nodes.launch.processes import process_log, start_node_process, stop_process
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -56,8 +56,8 @@ import json, sys, time
 from cnc_friction.core import trajectory
 from cnc_friction.core.persistence import dumps_kept
 from cnc_friction.nodes import messages
-from cnc_friction.nodes.graph import GraphClient
-from cnc_friction.testing import MotionTap
+from cnc_friction.client.graph import GraphClient
+from cnc_friction.reliability.harness import MotionTap
 
 def say(**kw):
     print(messages.to_json(kw), flush=True)

@@ -6,7 +6,7 @@ Speed figures: ``python -m cnc_friction.cli.benchmark [--quick] [--out FILE]``.
     without it, mean and p99 per step;
 (b) middleware and graph figures: bare rclpy ping-pong (JointState publish -> callback ->
     publish back), graph lock-step rate in one process and across processes, real-time
-    period jitter. The graph ones need cnc_friction.nodes.graph; without it they are
+    period jitter. The graph ones need cnc_friction.client.graph; without it they are
     reported as not available.
 
 Speed goals are checked here, not in timed tests (timing tests flake on shared machines).
@@ -387,7 +387,7 @@ def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
         'graph_realtime': 'real-time mode: servo period jitter p99 and share of missed periods',
     }
     if mod is None:
-        return {k: _unavailable(w, 'cnc_friction.nodes.graph not available yet')
+        return {k: _unavailable(w, 'cnc_friction.client.graph not available yet')
                 for k, w in what.items()}
     from .benchmark_graph import benchmark_graph
     return benchmark_graph(mod, what, quick=quick, realtime_s=realtime_s, progress=progress)
@@ -402,10 +402,10 @@ def learning_figures(learners, progress) -> dict:
     The figures: trials, simulated machine time, wall time, and the final indicators on the
     circles R = 25 mm (Tables 3 and 4).
     """
+    from ..client.machine import GraphMachine
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions
     from ..core.trajectory import circle, mm_min_to_m_s
-    from ..experiments.machine import GraphMachine
     from ..experiments.paper_tables import FEEDS_MM_MIN, RADIUS_M
 
     out = {}
@@ -465,7 +465,8 @@ def fit_figure(processes: int = 2, progress=None) -> dict:
     from ..core import params
     from ..core.runner import MachineConfig
     from ..core.trace import write_trace
-    from ..experiments import fit, fit_report
+    from ..experiments import fit
+    from ..report import fit_report
 
     true = params.replace(MachineConfig(), {
         'plant.x.friction.coulomb_N': 25.0, 'plant.x.friction.static_N': 33.0,

@@ -46,7 +46,7 @@ def _cluster(n_workers: int):
 def _small_study(machines: int) -> dict:
     from ..core.runner import MachineConfig
     from ..experiments import study as st
-    from ..testing import SMALL_LEARNING
+    from ..reliability.harness import SMALL_LEARNING
 
     base = MachineConfig()
     varies = [st.parse_vary(v, base) for v in STUDY_VARY]

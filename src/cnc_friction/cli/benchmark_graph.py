@@ -67,7 +67,7 @@ def benchmark_graph(mod, what: dict, quick: bool, realtime_s: float, domain_id=N
     # One process per node (the console scripts); the client in this process.
     key = 'graph_lockstep_processes'
     log(what[key])
-    from ..nodes.processes import process_env
+    from ..nodes.launch.processes import process_env
     env = process_env(domain_id)
     procs = []
     try:

@@ -149,7 +149,7 @@ def summary_tables(results) -> str:
         out.append('S-curves on X (um)')
         out.append(table(['motion', 'indicator'] + headers, rows))
         out.append('')
-    from ..experiments.report import comparisons
+    from ..report.report import comparisons
     comp = comparisons(results)
     if comp['paper']['cells']:
         p, h = comp['paper'], comp['honest']
@@ -234,7 +234,7 @@ def cmd_demo(args) -> int:
 
 def _demo(args, config, executor, t0) -> int:
     from ..experiments.paper import run_paper_experiments
-    from ..experiments.report import write_report
+    from ..report.report import write_report
 
     if not args.skip_calibration:
         cmd_calibrate(args, demo=True, executor=executor)
@@ -248,10 +248,10 @@ def _demo(args, config, executor, t0) -> int:
     # domain), on the second core while this one runs the paper's experiments.
     drift_study = None if args.quick else DriftStudyProcess(args)
     if args.machine == 'graph':
-        from ..experiments.machine import GraphMachine
+        from ..client.machine import GraphMachine
         machine = GraphMachine(functions_dir=os.path.join(args.out, 'learned'), config=config)
     else:
-        from ..experiments.machine import CoreMachine
+        from ..client.machine import CoreMachine
         machine = CoreMachine(config)
     try:
         results, records = run_paper_experiments(
@@ -282,7 +282,7 @@ def _demo(args, config, executor, t0) -> int:
     write_report(args.out, results, records,
                  progress=None if args.quiet else lambda t: eprint(t))
     if args.bag:
-        from ..experiments.bag import write_bag
+        from ..report.bag import write_bag
         write_bag(os.path.join(args.out, 'bag'), records,
                   progress=None if args.quiet else lambda t: eprint(t))
     print(summary_tables(results))

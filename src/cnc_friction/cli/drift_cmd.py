@@ -39,7 +39,7 @@ def add_arguments(sub) -> None:
     p.add_argument('--spread', action='store_true',
                    help='instead: how reproducible a fresh learning and a circle peak are '
                         '(fresh learnings with 3 noise seeds, each judged over 5 other noise '
-                        'seeds on the paper\'s circles), on the core runner; writes '
+                        "seeds on the paper's circles), on the core runner; writes "
                         '<out>/drift_spread.json')
     p.add_argument('--friction-scale', type=float, default=0.7, metavar='K',
                    help='with --spread: the Coulomb and Stribeck levels times K (default 0.7)')
@@ -63,10 +63,10 @@ def run_study(config, machine_name: str, modes, false_alarm_reversals: int, fres
     from ..core.learning import LearningSettings
     from ..experiments.drift import run_drift_study
     if machine_name == 'graph':
-        from ..experiments.machine import GraphMachine
+        from ..client.machine import GraphMachine
         machine = GraphMachine(functions_dir=functions_dir, config=config)
     else:
-        from ..experiments.machine import CoreMachine
+        from ..client.machine import CoreMachine
         machine = CoreMachine(config)
     settings = LearningSettings()
     t0 = time.monotonic()
@@ -146,10 +146,10 @@ def tradeoff_table(result: dict) -> str:
 
 
 def cmd_tradeoff(args, config) -> int:
+    from ..client.machine import CoreMachine
     from ..core.learning import LearningSettings
-    from ..experiments.drift import relearning_tradeoff
-    from ..experiments.machine import CoreMachine
     from ..core.learning.settings import relearning_for_mode
+    from ..experiments.drift import relearning_tradeoff
     progress = StageProgress(args.quiet)
     t0 = time.monotonic()
     out = {'machine': 'core', 'modes': {}}
@@ -180,9 +180,9 @@ def cmd_tradeoff(args, config) -> int:
 
 def cmd_spread(args, config) -> int:
     import copy
+    from ..client.machine import CoreMachine
     from ..core.learning import LearningSettings
     from ..experiments.learning_spread import learning_spread, markdown
-    from ..experiments.machine import CoreMachine
     if not (0.05 <= args.friction_scale <= 20.0):
         raise usage_error('--friction-scale must be within 0.05..20')
 

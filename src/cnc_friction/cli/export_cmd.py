@@ -55,7 +55,7 @@ def _fitted(path: str | None, control: str) -> dict:
     from ..core.learning.trials import learned_pulse_functions
     from ..core.persistence import load_learned, PersistenceError
     from ..experiments.controls import fitted
-    from ..nodes.kept_functions import default_functions_file
+    from ..nodes.host.kept_functions import default_functions_file
     mode = FITTED_FROM[control]
     path = path or default_functions_file('', mode)
     try:

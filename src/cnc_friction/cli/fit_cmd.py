@@ -164,7 +164,7 @@ def cmd_fit(args) -> int:
 
     from .progress import StageProgress
     from ..core.trace import TraceError
-    from ..experiments import fit_report
+    from ..report import fit_report
 
     if args.processes < 1 or args.max_iterations < 1:
         raise usage_error('--processes and --max-iterations must be >= 1')
@@ -223,7 +223,8 @@ def cmd_fit(args) -> int:
 
 def _learned_on_twin(args, result, base, settings, kept) -> None:
     """Learn on the twin (or check the given files against it) and add the report section."""
-    from ..experiments import fit_report, fit_twin
+    from ..experiments import fit_twin
+    from ..report import fit_report
 
     twin = result['config']
     if kept:

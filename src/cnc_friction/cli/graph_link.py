@@ -1,5 +1,5 @@
 """
-The CLI's only door to the node graph (cnc_friction.nodes.graph), guarded.
+The CLI's only door to the node graph (cnc_friction.client.graph), guarded.
 
 Everything here imports the graph module lazily and tolerates its absence, so the
 embedded commands work on a checkout without nodes and start without rclpy.
@@ -12,7 +12,7 @@ import time
 
 from .common import CliError, eprint, machine_config
 
-GRAPH_MODULE = 'cnc_friction.nodes.graph'
+GRAPH_MODULE = 'cnc_friction.client.graph'
 NODE_EXECUTABLES = ('worktable_plant', 'slave_controller', 'learning_supervisor',
                     'performance_monitor')
 # Auto-detection only looks for the slave's node this long before running embedded, so a
@@ -21,7 +21,7 @@ PRESENCE_CHECK_S = 1.0
 
 
 def graph_module():
-    """cnc_friction.nodes.graph, or None when it does not exist (yet)."""
+    """cnc_friction.client.graph, or None when it does not exist (yet)."""
     try:
         return importlib.import_module(GRAPH_MODULE)
     except ModuleNotFoundError as exc:
@@ -207,7 +207,7 @@ def machine_file_parameters(args) -> dict | None:
     """Return the node parameters of ``--machine-file`` (as bring_up takes them), or None."""
     if not getattr(args, 'machine_file', None):
         return None
-    from ..nodes.bring_up import machine_config_overrides
+    from ..nodes.launch.bring_up import machine_config_overrides
     return machine_config_overrides(machine_config(machine_file=args.machine_file))
 
 
@@ -215,7 +215,7 @@ def start_node_processes(namespace: str = '', params_file: str | None = None,
                          realtime: bool = False, env=None, quiet: bool = False,
                          node_parameters: dict | None = None) -> list:
     """(name, process) of the four nodes, one process each (nodes.processes)."""
-    from ..nodes.processes import start_node_process
+    from ..nodes.launch.processes import start_node_process
 
     procs = []
     for name in NODE_EXECUTABLES:
@@ -238,7 +238,7 @@ def start_node_processes(namespace: str = '', params_file: str | None = None,
 
 def stop_node_processes(procs: list, timeout_s: float = 5.0) -> None:
     """SIGINT (the nodes' clean shutdown), then kill what is left after ``timeout_s``."""
-    from ..nodes.processes import stop_processes
+    from ..nodes.launch.processes import stop_processes
 
     stop_processes([p for _, p in procs], timeout_s=timeout_s)
 

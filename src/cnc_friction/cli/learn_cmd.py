@@ -65,8 +65,8 @@ def _progress_sink(progress: StageProgress):
 
 def _set_machine(client, path: str) -> None:
     """Set a machine file's node parameters on the running graph; refuse with the reason."""
-    from ..nodes.bring_up import machine_config_overrides
-    from ..nodes.slave_params import NOMINAL_PREFIX
+    from ..nodes.launch.bring_up import machine_config_overrides
+    from ..nodes.params.slave_params import NOMINAL_PREFIX
 
     overrides = machine_config_overrides(machine_config(machine_file=path))
     for node, values in overrides.items():

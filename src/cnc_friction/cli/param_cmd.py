@@ -200,7 +200,7 @@ def parse_value(text: str):
 
 def yaml_value(value) -> str:
     """Return one value as a params file holds it (nodes.config_files.yaml_value)."""
-    from ..nodes.config_files import yaml_value as config_yaml_value
+    from ..nodes.launch.config_files import yaml_value as config_yaml_value
     try:
         return config_yaml_value(value)
     except TypeError:

@@ -98,7 +98,7 @@ class LiveView:
 
         from .. import nodes
         from ..core.record_assembly import SAMPLE_COLUMNS
-        from ..nodes import messages, tables
+        from ..nodes.protocol import messages, tables
 
         self._messages = messages
         self._tables = tables

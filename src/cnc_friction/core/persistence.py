@@ -82,7 +82,7 @@ def save_learned(path: str, learned: LearnedFunctions, settings, friction_state:
         raise ValueError(f'mode must be one of {", ".join(modes.learned_modes())}, '
                          f'got {mode!r}')
     write_atomically(path, _document(learned, mode, learned_at or _dt.datetime.now(
-        _dt.timezone.utc).isoformat(timespec='seconds'), settings, friction_state),
+        _dt.timezone.utc).isoformat(timespec='seconds'), settings, friction_state, machine),
         prefix='.learned-')
     return path
 
@@ -95,11 +95,11 @@ def dumps_kept(kept: KeptFunctions) -> str:
     as a file is (:func:`loads_learned`).
     """
     return _document(kept.learned, kept.mode, kept.learned_at, kept.settings,
-                     kept.friction_state)
+                     kept.friction_state, kept.machine)
 
 
 def _document(learned: LearnedFunctions, mode: str, learned_at: str, settings,
-              friction_state: dict) -> str:
+              friction_state: dict, machine: dict | None = None) -> str:
     payload = {
         'mode': mode,
         'learned_at': learned_at,

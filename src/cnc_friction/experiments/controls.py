@@ -296,7 +296,7 @@ def carry_to_controls(machine, settings, pulse_functions, feedforward_functions,
     ``results`` holds the paper run's cells (none, pulse, feedforward already judged there);
     the control's runs are judged over the same Tm (from an uncompensated run of the cell).
     """
-    from .machine import indicators_for
+    from ..client.machine import indicators_for
     say = progress or (lambda text: None)
     fit = fitted(settings, pulse_functions, feedforward_functions, rise_time_s, ts)
     out = {'machine': machine.name, 'fitted': {c: values(p) for c, p in fit.items()},

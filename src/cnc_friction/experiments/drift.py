@@ -23,9 +23,9 @@ import dataclasses
 from dataclasses import dataclass
 import math
 
-from .machine import indicators_for
 from .paper import monitor_reversal, Progress, reversals_in_time_order
 from .paper_tables import FEEDS_MM_MIN, RADIUS_M
+from ..client.machine import indicators_for
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings, MonitoringSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions

@@ -17,7 +17,7 @@ import numpy as np
 
 from .calibration import circle_program, RADIUS_M
 from .executor import LocalExecutor
-from .machine import CoreMachine, indicators_for, machine_changes
+from ..client.machine import CoreMachine, indicators_for, machine_changes
 from ..core import identification, params
 from ..core.learning import LearningSettings
 from ..core.learning.trials import channel_axis_direction, learned_pulse_functions

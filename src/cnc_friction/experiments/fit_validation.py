@@ -22,7 +22,7 @@ import dataclasses
 from . import fit, fit_twin
 from .calibration import _clean, circle_program, RADIUS_M
 from .executor import LocalExecutor
-from .machine import machine_changes
+from ..client.machine import machine_changes
 from ..core import indicators as ind
 from ..core import params, runner
 from ..core.learning import LearningSettings

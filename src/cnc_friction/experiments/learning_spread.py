@@ -93,8 +93,8 @@ def learning_spread(make_machine: Callable, settings: LearningSettings, mode: st
 def markdown(result: dict) -> list:
     """Lines of a table: one row per learning, a column per cell and axis (mean +- sd, um)."""
     cells = list(result['learnings'][0]['cells'])
-    head = ['learning noise seed', 'trials'] + [f'{c} {k[0]} (um)' for c in cells
-                                               for k in PEAK_KEYS]
+    head = ['learning noise seed', 'trials'] + [
+        f'{c} {k[0]} (um)' for c in cells for k in PEAK_KEYS]
     out = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for ln in result['learnings']:
         vals = [f"{ln['cells'][c][k]['mean_um']:.2f} +- {ln['cells'][c][k]['sd_um']:.2f}"

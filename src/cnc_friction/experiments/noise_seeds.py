@@ -20,10 +20,10 @@ import copy
 
 from .beyond import beyond_summary, FLOOR_MARGIN_UM
 from .executor import Executor, or_default
-from .machine import CoreMachine, indicators_for
 from .paper import Progress, time_varying_case
 from .paper_results import BEYOND_MODE, CircleRuns, PaperResults, SCurveRuns
 from .paper_tables import FEEDS_MM_MIN, RADIUS_M
+from ..client.machine import CoreMachine, indicators_for
 from ..core.indicators import reconstructed_monitoring_times_s
 from ..core.learning import LearnedFunctions, LearningSettings
 from ..core.learning.trials import learned_pulse_functions

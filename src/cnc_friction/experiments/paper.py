@@ -16,11 +16,11 @@ import time
 from . import versions
 from .beyond import beyond_summary
 from .bound import BOUND_MODE, friction_model_bound
-from .machine import indicators_for, machine_changes
 from .paper_results import (BEYOND_MODE, CircleRuns, COMBINED_MODE, FULL_ONLY_MODES, MODES,
                             OFF_GRID_CIRCLES, OFF_GRID_MODES, PaperResults, PULSE_OPTION_MODES,
                             SCurveRuns, TimeVarying)
 from .paper_tables import FEEDS_MM_MIN, QUICK_FEEDS_MM_MIN, RADIUS_M
+from ..client.machine import indicators_for, machine_changes
 from ..core.indicators import INDICATOR_KEYS, reconstructed_monitoring_times_s
 from ..core.learning import LearningSettings, OnlineMonitor
 from ..core.learning.trials import learned_pulse_functions

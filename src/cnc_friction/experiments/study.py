@@ -26,9 +26,9 @@ import numpy as np
 from . import calibration as cal
 from .beyond import beyond_summary, FLOOR_MARGIN_UM, REQUIRED_REDUCTION
 from .executor import Executor, JobFailed, LocalExecutor, or_default
-from .machine import CoreMachine
 from .noise_seeds import _cells
 from .paper_tables import FEEDS_MM_MIN
+from ..client.machine import CoreMachine
 from ..core import params as core_params
 from ..core import strict_json
 from ..core.learning import LearningSettings

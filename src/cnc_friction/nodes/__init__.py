@@ -148,7 +148,7 @@ def machine_file_overrides(node_class, args=None) -> tuple[list, list | None]:
     if i + 1 >= len(argv) or ('--ros-args' in argv and i > argv.index('--ros-args')):
         raise SystemExit('--machine-file needs a file, before --ros-args')
     path = argv[i + 1]
-    from .bring_up import _overrides, machine_config_overrides, NODE_CLASSES
+    from .launch.bring_up import _overrides, machine_config_overrides, NODE_CLASSES
     from ..core import machine_file
     from ..core.runner import MachineConfig
     try:

@@ -25,19 +25,19 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from . import LATCHED_READER_QOS, MONITOR, PLANT, run_node, SLAVE, STREAM_QOS, SUPERVISOR
-from .diagnostics import DIAGNOSTICS_PERIOD_S
 # experiments/ imports default_functions_file and learning_parameter_values from here.
-from .kept_functions import default_functions_file, KeptFunctionsFile  # noqa: F401
-from .learning_run import learning_parameter_values, LearningRuns  # noqa: F401
-from .messages import EXECUTING, SUCCEEDED
-from .motion_runner import MotionRunner, summary
-from .online_monitoring import AutomaticLearning, OnlineMonitoring
-from .record_stream import RecordStream
-from .ros_params import MODE_PARAMETER, mode_value, NodeParameters
-from .service_calls import ServiceClients
-from .supervisor_params import (declare_supervisor_parameters, MONITORING_PREFIX,
-                                SET_COMPENSATION_MODE, test_motion_program)
-from .supervisor_state import SupervisorState
+from .host.kept_functions import default_functions_file, KeptFunctionsFile  # noqa: F401
+from .host.learning_run import learning_parameter_values, LearningRuns  # noqa: F401
+from .host.motion_runner import MotionRunner, summary
+from .host.online_monitoring import AutomaticLearning, OnlineMonitoring
+from .host.service_calls import ServiceClients
+from .host.supervisor_state import SupervisorState
+from .params.ros_params import MODE_PARAMETER, mode_value, NodeParameters
+from .params.supervisor_params import (declare_supervisor_parameters, MONITORING_PREFIX,
+                                       SET_COMPENSATION_MODE, test_motion_program)
+from .protocol.diagnostics import DIAGNOSTICS_PERIOD_S
+from .protocol.messages import EXECUTING, SUCCEEDED
+from .protocol.record_stream import RecordStream
 from ..core import modes
 from ..core.learning.monitor import learning_necessary
 from ..core.record import AXES

@@ -22,12 +22,12 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from . import diagnostics, messages
 from . import DIAGNOSTICS_QOS, LATCHED_QOS, LATCHED_READER_QOS, MONITOR, STREAM_QOS, SUPERVISOR
 from . import run_node
-from .messages import SUCCEEDED
-from .record_stream import RecordStream
-from .ros_params import NodeParameters
+from .params.ros_params import NodeParameters
+from .protocol import diagnostics, messages
+from .protocol.messages import SUCCEEDED
+from .protocol.record_stream import RecordStream
 from ..core import indicators as core_indicators
 from ..core.contour import contour_label, contour_of, window_bounds
 from ..core.learning import LearningSettings

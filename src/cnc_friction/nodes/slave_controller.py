@@ -22,15 +22,15 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from . import cdr, programs
 from . import LOCK_STEP_QOS, PROGRAM_QOS, run_node, SLAVE
-from .diagnostics import DIAGNOSTICS_PERIOD_S
-from .messages import ABORTED, SUCCEEDED
-from .record_stream import RecordSender
-from .ros_params import NodeParameters, pulse_functions_from_values
-from .slave_faults import SlaveFaults
-from .slave_params import declare_slave_parameters, motion_limits, new_servo, SERVO_GROUPS
-from .slave_status import MotionStatus, SlaveReport
+from .params.ros_params import NodeParameters, pulse_functions_from_values
+from .params.slave_params import declare_slave_parameters, motion_limits, new_servo, SERVO_GROUPS
+from .protocol import cdr, programs
+from .protocol.diagnostics import DIAGNOSTICS_PERIOD_S
+from .protocol.messages import ABORTED, SUCCEEDED
+from .protocol.record_stream import RecordSender
+from .slave.slave_faults import SlaveFaults
+from .slave.slave_status import MotionStatus, SlaveReport
 from ..core.safety import STALE_FEEDBACK
 from ..core.validation import validate_program
 

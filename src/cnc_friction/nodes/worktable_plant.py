@@ -31,9 +31,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from . import cdr, messages, stamps
 from . import CLOCK_MODES, CLOCK_QOS, LATCHED_READER_QOS, LOCK_STEP_QOS, PLANT, run_node, SLAVE
-from .ros_params import NodeParameters
+from .params.ros_params import NodeParameters
+from .protocol import cdr, messages, stamps
 from ..core.plant import Worktable, WorktableParams
 
 

@@ -1,0 +1,1 @@
+"""Driving the machine: GraphClient, and CoreMachine / GraphMachine for the experiments."""

@@ -1,0 +1,1 @@
+"""The learning supervisor's held parts (the host side)."""

@@ -1,0 +1,1 @@
+"""Starting the nodes: one process (lock step) or one each."""

@@ -1,0 +1,1 @@
+"""The nodes' parameters: declared, described, ranged; params files."""

@@ -1,0 +1,1 @@
+"""What the nodes exchange: messages, tables, CDR, stamps, diagnostics."""

@@ -1,0 +1,1 @@
+"""The slave controller's held parts."""

@@ -1,0 +1,1 @@
+"""The reliability scenarios (faults, refusals, soak) and their harness."""

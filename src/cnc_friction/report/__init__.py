@@ -1,0 +1,1 @@
+"""The report: report.md, its tables and figures, the bag."""
