@@ -51,3 +51,28 @@ def test_the_judging_machine_gets_its_seed_back(monkeypatch):
     ls.judged_peaks_over_seeds(m, _Judged(m), 'pulse', {'learning_seed': 1}, (3, 4),
                                restore_seed=7)
     assert m.seed == 7
+
+
+def test_drift_spread_command_writes_each_mode_and_refuses_a_bad_scale(monkeypatch, tmp_path,
+                                                                       capsys):
+    import json
+
+    from cnc_friction.cli.main import main
+    seen = []
+
+    def fake(make_machine, settings, mode, scale, say):
+        seen.append((mode, scale, make_machine(4).config.plant.seed))
+        say(f'{mode} done')
+        return {'mode': mode, 'friction_scale': scale, 'judging_seeds': [11],
+                'learnings': [{'learning_seed': 1, 'trials': 9, 'cells': {'F1000': {
+                    k: {'mean_um': 1.0, 'sd_um': 0.0} for k in ls.PEAK_KEYS}}}],
+                'spread': {'F1000': {k: {'ratio': 1.0} for k in ls.PEAK_KEYS}}}
+    monkeypatch.setattr(ls, 'learning_spread', fake)
+    out = tmp_path / 'out'
+    assert main(['drift', '--spread', '--friction-scale', '0', '-q', '--out', str(out)]) == 2
+    assert not out.exists() and seen == []
+    assert main(['drift', '--spread', '--friction-scale', '0.5', '-q', '--out', str(out)]) == 0
+    assert seen == [('pulse', 0.5, 4), ('feedforward', 0.5, 4)]
+    written = json.loads((out / 'drift_spread.json').read_text())
+    assert list(written['modes']) == ['pulse', 'feedforward']
+    assert '| 1 | 9 | 1.00 +- 0.00 | 1.00 +- 0.00 |' in capsys.readouterr().out

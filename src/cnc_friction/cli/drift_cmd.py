@@ -145,37 +145,49 @@ def tradeoff_table(result: dict) -> str:
                      'worst excess (um)'], rows))
 
 
-def cmd_tradeoff(args, config) -> int:
-    from ..client.machine import CoreMachine
-    from ..core.learning import LearningSettings
-    from ..core.learning.settings import relearning_for_mode
-    from ..experiments.drift import relearning_tradeoff
+def _per_mode(args, file_name: str, study, render) -> int:
+    """
+    Run ``study(mode, say)`` for each of ``args.modes`` on the core runner, write and print it.
+
+    The trade-off and the spread share this: one JSON of every mode, one rendering per mode.
+    """
     progress = StageProgress(args.quiet)
     t0 = time.monotonic()
     out = {'machine': 'core', 'modes': {}}
     try:
         for mode in args.modes:
-            settings = LearningSettings()
-            learned, _ = CoreMachine(config).learn(settings, mode=mode)
-            out['modes'][mode] = relearning_tradeoff(
-                lambda: CoreMachine(config), settings, learned, mode,
-                say=lambda text: progress.update(0, 0, text,
-                                                 elapsed_s=time.monotonic() - t0))
-            out['modes'][mode]['default'] = {
-                k: getattr(relearning_for_mode(settings, mode), k)
-                for k in ('relearning', 'relearning_anchors', 'relearning_duration_first')}
+            out['modes'][mode] = study(mode, lambda text: progress.update(
+                0, 0, text, elapsed_s=time.monotonic() - t0))
     finally:
         progress.close()
     out['wall_time_s'] = time.monotonic() - t0
-    path = write_json(os.path.join(args.out, 'drift_tradeoff.json'), out)
+    path = write_json(os.path.join(args.out, file_name), out)
     if args.json:
         print(dumps(out))
     else:
-        for mode, result in out['modes'].items():
-            print(tradeoff_table(result))
-            print(f"default for {mode}: {result['default']}\n")
+        for result in out['modes'].values():
+            print(render(result))
         eprint(f"{path} ({out['wall_time_s']:.0f} s)")
     return 0
+
+
+def cmd_tradeoff(args, config) -> int:
+    from ..client.machine import CoreMachine
+    from ..core.learning import LearningSettings
+    from ..core.learning.settings import relearning_for_mode
+    from ..experiments.drift import relearning_tradeoff
+
+    def study(mode, say):
+        settings = LearningSettings()
+        learned, _ = CoreMachine(config).learn(settings, mode=mode)
+        result = relearning_tradeoff(lambda: CoreMachine(config), settings, learned, mode,
+                                     say=say)
+        result['default'] = {
+            k: getattr(relearning_for_mode(settings, mode), k)
+            for k in ('relearning', 'relearning_anchors', 'relearning_duration_first')}
+        return result
+    return _per_mode(args, 'drift_tradeoff.json', study, lambda result: (
+        f"{tradeoff_table(result)}\ndefault for {result['mode']}: {result['default']}\n"))
 
 
 def cmd_spread(args, config) -> int:
@@ -190,28 +202,13 @@ def cmd_spread(args, config) -> int:
         c = copy.deepcopy(config)
         c.plant.seed = int(seed)
         return CoreMachine(c)
-    progress = StageProgress(args.quiet)
-    t0 = time.monotonic()
-    out = {'machine': 'core', 'modes': {}}
-    try:
-        for mode in args.modes:
-            out['modes'][mode] = learning_spread(
-                make_machine, LearningSettings(), mode, args.friction_scale,
-                say=lambda text: progress.update(0, 0, text,
-                                                 elapsed_s=time.monotonic() - t0))
-    finally:
-        progress.close()
-    out['wall_time_s'] = time.monotonic() - t0
-    path = write_json(os.path.join(args.out, 'drift_spread.json'), out)
-    if args.json:
-        print(dumps(out))
-    else:
-        for mode, result in out['modes'].items():
-            print(f"{mode}, friction x{result['friction_scale']:g}: peaks mean +- sd over "
-                  f"noise seeds {result['judging_seeds']}")
-            print('\n'.join(markdown(result)) + '\n')
-        eprint(f"{path} ({out['wall_time_s']:.0f} s)")
-    return 0
+    return _per_mode(
+        args, 'drift_spread.json',
+        lambda mode, say: learning_spread(make_machine, LearningSettings(), mode,
+                                          args.friction_scale, say=say),
+        lambda result: (f"{result['mode']}, friction x{result['friction_scale']:g}: peaks mean "
+                        f"+- sd over noise seeds {result['judging_seeds']}\n"
+                        + '\n'.join(markdown(result)) + '\n'))
 
 
 def cmd_drift(args) -> int:
