@@ -1,4 +1,4 @@
-"""Known-answer tests for the motion programs (core/trajectory.py)."""
+"""Known-answer tests for the motion programs (core/trajectory.py and the modules it imports)."""
 import math
 
 from cnc_friction.core import trajectory as tr

@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .record import AXES
 # The program type, its argument check, sample grid and time tolerance: one definition each,
-# in trajectory.
-from .trajectory import (_check_positive, _sample_times_s, _time_tolerance_s,
-                         DEFAULT_SAMPLE_PERIOD_S, MotionProgram)
+# in program.
+from .program import (_check_positive, _sample_times_s, _time_tolerance_s,
+                      DEFAULT_SAMPLE_PERIOD_S, MotionProgram)
+from .record import AXES
 
 
 def _points_array(value, name: str, m: int) -> np.ndarray:
