@@ -46,7 +46,7 @@ def _unavailable(what: str, reason: str) -> dict:
 # ------------------------------------------------------------------- (b) graph
 
 def graph_figures(quick: bool, realtime_s: float, progress=None) -> dict:
-    """Lock-step rates and real-time jitter through nodes/graph.py, when it exists."""
+    """Lock-step rates and real-time jitter through client/graph.py, when it exists."""
     from . import graph_link
 
     mod = graph_link.graph_module()

@@ -23,7 +23,7 @@ import math
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-# experiments/reliability.py sends programs through this module.
+# reliability/reliability.py sends programs through this module.
 from .programs import program_info, program_to_trajectory  # noqa: F401
 from .stamps import JOINT_NAMES, ns_to_time, time_to_ns
 from ...core import strict_json
