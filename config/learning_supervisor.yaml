@@ -5,7 +5,7 @@
 # MonitoringSettings under monitoring.), and functions_file (empty:
 # $CNC_FRICTION_HOME or ~/.cnc_friction, then <namespace or
 # default>/learned_<learning.mode>.json).
-# Generated: python -m cnc_friction.nodes.graph --write-config config
+# Generated: python -m cnc_friction.client.graph --write-config config
 # '/**/' matches the node in any namespace (-r __ns:=/cnc1).
 /**/learning_supervisor:
   ros__parameters:

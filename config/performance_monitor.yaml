@@ -1,5 +1,5 @@
 # The performance monitor: monitoring time and required performance J_r.
-# Generated: python -m cnc_friction.nodes.graph --write-config config
+# Generated: python -m cnc_friction.client.graph --write-config config
 # '/**/' matches the node in any namespace (-r __ns:=/cnc1).
 /**/performance_monitor:
   ros__parameters:

@@ -3,7 +3,7 @@
 # and the pulse functions (pulse.<channel>.amplitude.* / .duration.*; empty arrays:
 # no function for that channel; channels x, y for both directions, x_pos / x_neg /
 # y_pos / y_neg for one new direction of motion).
-# Generated: python -m cnc_friction.nodes.graph --write-config config
+# Generated: python -m cnc_friction.client.graph --write-config config
 # '/**/' matches the node in any namespace (-r __ns:=/cnc1).
 /**/slave_controller:
   ros__parameters:

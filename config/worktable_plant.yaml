@@ -1,6 +1,6 @@
 # The worktable plant: core WorktableParams (the dataclass's dotted names) and the
 # node's own settings. Read-only entries are structural: settable here, at start-up.
-# Generated: python -m cnc_friction.nodes.graph --write-config config
+# Generated: python -m cnc_friction.client.graph --write-config config
 # '/**/' matches the node in any namespace (-r __ns:=/cnc1).
 /**/worktable_plant:
   ros__parameters:

@@ -55,7 +55,7 @@ CLIENT = r"""
 import json, sys, time
 from cnc_friction.core import trajectory
 from cnc_friction.core.persistence import dumps_kept
-from cnc_friction.nodes import messages
+from cnc_friction.nodes.protocol import messages
 from cnc_friction.client.graph import GraphClient
 from cnc_friction.reliability.harness import MotionTap
 
@@ -106,7 +106,8 @@ import json, sys, time
 import rclpy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
-from cnc_friction.nodes import LATCHED_READER_QOS, LOCK_STEP_QOS, messages
+from cnc_friction.nodes import LATCHED_READER_QOS, LOCK_STEP_QOS
+from cnc_friction.nodes.protocol import messages
 
 rclpy.init()
 node = rclpy.create_node("observer", namespace="/rt")
