@@ -175,6 +175,14 @@ def _on_axes(start, axes, q, dq, ddq):
     return position, velocity, acceleration
 
 
+def _check_axes(axes) -> tuple:
+    """Return ``axes`` as a tuple of distinct axis names, or refuse them."""
+    axes = tuple(axes)
+    if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
+        raise ValueError(f'axes must be distinct names from {AXES}, got {axes!r}')
+    return axes
+
+
 def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
              axes=('x', 'y'), start_m=(0.0, 0.0), direction: int = +1, dwell_s: float = 0.1,
              sample_period_s: float = DEFAULT_SAMPLE_PERIOD_S, periods: int = 1) -> MotionProgram:
@@ -193,9 +201,7 @@ def sinusoid(reverse_acceleration_m_s2: float, half_period_s: float = 0.6,
     dwell_s = _check_non_negative(dwell_s, 'dwell_s')
     ts = _check_positive(sample_period_s, 'sample_period_s')
     start = _check_point(start_m, 'start_m')
-    axes = tuple(axes)
-    if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
-        raise ValueError(f'axes must be distinct names from {AXES}, got {axes!r}')
+    axes = _check_axes(axes)
     if direction not in (1, -1):
         raise ValueError(f'direction must be +1 or -1, got {direction!r}')
     if isinstance(periods, bool) or int(periods) != periods or periods < 1:
@@ -259,9 +265,7 @@ def reversal_motion(reverse_acceleration_m_s2: float, approach_s: float = 0.25,
     dwell_s = _check_non_negative(dwell_s, 'dwell_s')
     ts = _check_positive(sample_period_s, 'sample_period_s')
     start = _check_point(start_m, 'start_m')
-    axes = tuple(axes)
-    if not axes or any(ax not in AXES for ax in axes) or len(set(axes)) != len(axes):
-        raise ValueError(f'axes must be distinct names from {AXES}, got {axes!r}')
+    axes = _check_axes(axes)
     if isinstance(reversals, bool) or int(reversals) != reversals or reversals < 1 \
             or reversals % 2 == 0:
         # An odd count brings the axis back to its start, so trials do not walk the table.
