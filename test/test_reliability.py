@@ -26,7 +26,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 from cnc_friction.client.graph import GraphClient, running_graph  # noqa: E402
 from cnc_friction.client.machine import indicators_for  # noqa: E402
-from cnc_friction.core import trajectory  # noqa: E402
+from cnc_friction.core import safety, trajectory  # noqa: E402
 from cnc_friction.core.friction import LuGreParams  # noqa: E402
 from cnc_friction.core.runner import MachineConfig, run_motion  # noqa: E402
 from cnc_friction.core.safety import ControlledStop, SafetyParams  # noqa: E402
@@ -627,6 +627,12 @@ def _plant_resets(client) -> bool:
         return False
 
 
+def _stall_fault(reason: str) -> bool:
+    """Return whether a motion's end reason is a fault a stall of the computer can cause."""
+    return any(f'fault {code}' in reason
+               for code in (safety.STALE_FEEDBACK, safety.CURRENT_SATURATION))
+
+
 def _slave_hears_plant(client) -> bool:
     return client.state(0.0).get(SLAVE, {}).get('stamp_ns') is not None
 
@@ -690,10 +696,18 @@ def test_real_time_processes_killed_mid_motion_fail_safe(real_time_processes):
     # service_is_ready() is no proof: a request may go to it alone and be lost. Retry
     # until the new plant answers.
     assert client.spin_until(lambda: _answers(client, PLANT), 60.0)
-    # Slow, so that a stall must last 2.4 s to put the table 10 mm behind.
-    motion_id = tap.start(SLOW_CIRCLE, 'after-restart')   # no monitor here: the tap's record
-    final = tap.wait_final(motion_id, 60.0)
-    assert final['state'] == 'SUCCEEDED', final
+    # Slow, so that a stall must last 2.4 s to put the table 10 mm behind. A stall of a loaded
+    # machine can still fault it (0.5 s without feedback, or of a saturated current): that is
+    # the slave doing its job, not what is tested here, so such a fault gets a reset and
+    # another try; any other end fails at once.
+    for attempt in range(3):
+        motion_id = tap.start(SLOW_CIRCLE, f'after-restart-{attempt}')   # the tap's record
+        final = tap.wait_final(motion_id, 60.0)
+        if final['state'] == 'SUCCEEDED' or not _stall_fault(final.get('reason', '')):
+            break
+        print(f'\nafter-restart try {attempt}: {final["reason"]}')
+        assert client.spin_until(lambda: client.trigger('reset_fault')[0], 30.0)
+    assert final['state'] == 'SUCCEEDED', (final.get('reason'), final)
     assert len(tap.wait_record(motion_id)) == len(SLOW_CIRCLE)
 
     # 2. The slave dies mid-motion: the plant's watchdog removes the current, the table

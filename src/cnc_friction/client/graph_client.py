@@ -189,9 +189,13 @@ class GraphClient:
             if MONITOR in nodes and not (self._triggers['get_indicators'].service_is_ready()
                                          and self.node.count_subscribers(samples_topic) >= 2):
                 return False
-            if SUPERVISOR in nodes and not (self._triggers['run_test'].service_is_ready() and
-                                            self._states.get(SUPERVISOR, {}).get('slave_seen')):
-                return False
+            if SUPERVISOR in nodes:
+                # The supervisor's own view: discovery between two processes may lag ours.
+                state = self._states.get(SUPERVISOR, {})
+                peers = state.get('peers_ready', {})
+                if not (self._triggers['run_test'].service_is_ready() and state.get('slave_seen')
+                        and all(peers.get(n) for n in (PLANT, SLAVE) if n in nodes)):
+                    return False
             return True
 
         return self.spin_until(ready, timeout_s)

@@ -189,6 +189,11 @@ class LearningSupervisor(Node):
             self.auto.maybe_start()
 
     def _on_watchdog(self) -> None:
+        peers = self.calls.peers_ready()
+        if peers != self.state['peers_ready']:
+            # wait_for_graph waits for these too: a client seeing the plant's services is no
+            # proof that this process does (discovery between two processes may lag)
+            self.state.publish(peers_ready=peers)
         self.kept.maybe_push()
         self.auto.maybe_start()
         self.calls.check(time.monotonic())

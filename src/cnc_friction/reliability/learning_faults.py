@@ -276,6 +276,7 @@ def learning_through_killed_processes(work_dir: str, domain_id: int | None = Non
         out['kept_at_supervisor_kill'] = told1
         start(SUPERVISOR)
         wait(lambda: state().get('learning_id') != ids[0] and state().get('slave_seen')
+             and state().get('peers_ready', {}).get(PLANT)
              and state().get('state') == 'IDLE', 60.0, 'the new supervisor')
         client.set_parameters(SUPERVISOR, _small_learning_values(), timeout_s=30.0)
         out['resume_after_supervisor'] = resume(60.0)

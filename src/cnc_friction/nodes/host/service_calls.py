@@ -149,6 +149,14 @@ class ServiceClients:
     def ready(self, name: str) -> bool:
         return self._clients[name].service_is_ready()
 
+    def peers_ready(self) -> dict[str, bool]:
+        """Return, per node called, whether every one of its services called is ready."""
+        peers: dict[str, bool] = {}
+        for name, (_, service) in self._specs.items():
+            peer = service.split('/')[0]
+            peers[peer] = peers.get(peer, True) and self.ready(name)
+        return peers
+
     def unavailable(self, *names: str) -> str | None:
         """Return why the first of the named services cannot be called, or None."""
         for name in names:

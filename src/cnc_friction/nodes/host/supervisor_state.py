@@ -19,7 +19,7 @@ from ...core.record import AXES
 def initial_state(required_J_m: float) -> dict:
     """Return the state's fields before anything happened (docs/architecture.md)."""
     return {'state': IDLE, 'task': '', 'test': '', 'motion_id': '', 'program': '',
-            'reason': '', 'slave_seen': False, 'stage': '',
+            'reason': '', 'slave_seen': False, 'peers_ready': {}, 'stage': '',
             'learning_id': '', 'learning_kind': '', 'learning_mode': '',
             'learner': '', 'reverse_acceleration_m_s2': None, 'trial_count': 0,
             'expected_trials': None, 'fraction_done': None, 'best_J_um': {},
