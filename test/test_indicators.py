@@ -260,6 +260,68 @@ def test_path_contour_standstill_segments():
     np.testing.assert_allclose(c[345:], 1 * UM, atol=1e-15)
 
 
+def _path_contour_brute_m(xr, yr, xa, ya, w):
+    """Every segment of every window measured: the reference the search must equal exactly."""
+    ref, act = np.column_stack([xr, yr]), np.column_stack([xa, ya])
+    n = len(ref)
+    d = ref[1:] - ref[:-1]
+    l2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]
+    length = np.sqrt(l2)
+    unit = np.where(length[:, None] > 0.0, d / np.where(length > 0.0, length, 1.0)[:, None], 0.0)
+    padded = np.vstack([np.zeros((1, 2)), unit, np.zeros((1, 2))])
+    vertex_tangent = padded[:-1] + padded[1:]
+    out = np.full(n, np.nan)
+    for k in range(n):
+        j = np.arange(max(0, min(k - w, n - 2)), min(k + w, n - 2) + 1)
+        pa = act[k] - ref[j]
+        valid = l2[j] > 0.0
+        t = np.clip((pa[:, 0] * d[j, 0] + pa[:, 1] * d[j, 1]) / np.where(valid, l2[j], 1.0),
+                    0.0, 1.0)
+        diff = act[k] - (ref[j] + t[:, None] * d[j])
+        dist2 = np.where(valid, diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1], np.inf)
+        b = int(np.argmin(dist2))   # the lowest segment on a tie
+        if not np.isfinite(dist2[b]):
+            continue
+        tangent = d[j[b]]
+        if t[b] <= 0.0 or t[b] >= 1.0:
+            vt = vertex_tangent[j[b] + 1 if t[b] >= 1.0 else j[b]]
+            if math.hypot(vt[0], vt[1]) > 1e-12:
+                tangent = vt
+        cross = tangent[0] * diff[b, 1] - tangent[1] * diff[b, 0]
+        dist = math.sqrt(dist2[b])
+        out[k] = -dist if cross > 0.0 else dist
+    return out
+
+
+@pytest.mark.parametrize('case', range(12))
+def test_path_contour_search_equals_measuring_every_segment(case):
+    # Bit for bit: rough random paths (long segments, so many candidates), repeated points and
+    # ties (rounded), NaN samples, standstill, windows from 0 to beyond the path.
+    rng = np.random.default_rng(case)
+    n = int(rng.integers(2, 400))
+    step = rng.normal(size=(n, 2)) * (rng.random((n, 1)) < 0.7) * 1e-4
+    ref = np.cumsum(step, axis=0)
+    if case % 3 == 0:
+        ref = np.round(ref, 4)
+    if case == 5:
+        ref[:] = 0.0
+    act = ref + rng.normal(size=(n, 2)) * 1e-5 * (case % 4)
+    if case % 4 == 1:
+        act[rng.integers(0, n, 3)] = np.nan
+    w = [0, 3, 16, 17, 40, 200, 1000][case % 7]
+    expected = _path_contour_brute_m(ref[:, 0], ref[:, 1], act[:, 0], act[:, 1], w)
+    got = contour_error_path_m(ref[:, 0], ref[:, 1], act[:, 0], act[:, 1], w)
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_path_contour_search_equals_measuring_every_segment_on_a_circle():
+    _, _, xr, yr, xa, ya, _ = _circle_traces(1501, +1)
+    lag = np.roll(np.column_stack([xa, ya]), 3, axis=0)   # the feedback a few samples behind
+    expected = _path_contour_brute_m(xr, yr, lag[:, 0], lag[:, 1], 200)
+    np.testing.assert_array_equal(contour_error_path_m(xr, yr, lag[:, 0], lag[:, 1], 200),
+                                  expected)
+
+
 # ------------------------------------------------------------------ motion indicators
 
 def _circle_record(bump_um=5.0):
