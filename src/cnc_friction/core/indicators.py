@@ -348,8 +348,10 @@ class PathGeometry:
 
     def candidates(self, act: np.ndarray, w: int):
         """
-        Return (sample, segment) pairs grouped by sample in order: every segment that can be
-        nearest, at least one per sample listed; a sample not listed has none (NaN).
+        Return (sample, segment) pairs, grouped by sample in order.
+
+        Every segment that can be nearest, at least one per sample listed; a sample not listed
+        has none (NaN).
         """
         n = act.shape[0]
         last = n - 2
@@ -386,7 +388,7 @@ class PathGeometry:
         return kk[keep], jj[keep]
 
     def signed_distance_m(self, act: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """The nearest candidate of each sample (the lowest segment on a tie), signed; NaN none."""
+        """Return the signed distance to each sample's nearest candidate (lowest on a tie)."""
         out = np.full(act.shape[0], np.nan)
         if k.size == 0:
             return out
