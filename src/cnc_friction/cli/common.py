@@ -102,6 +102,37 @@ def parse_value(text: str):
     return text
 
 
+def assignments(items, option: str) -> dict:
+    """Return {name: value} of ``option``'s ``NAME=VALUE`` items (values read by parse_value)."""
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition('=')
+        if not sep or not name.strip():
+            raise usage_error(f'{option} expects NAME=VALUE, got {item!r}')
+        out[name.strip()] = parse_value(value.strip())
+    return out
+
+
+def learning_settings(items, option: str = '--learning', **fixed):
+    """
+    Return the learning settings of ``option``'s ``NAME=VALUE`` items, ``fixed`` on top.
+
+    On the defaults; each value range-checked and the whole set validated: a refusal names
+    the option and the reason.
+    """
+    from ..core import params
+    from ..core.learning import LearningSettings
+
+    try:
+        settings = params.replace(LearningSettings(), dict(assignments(items, option), **fixed))
+    except ValueError as exc:
+        raise usage_error(f'{option}: {exc}') from None
+    problems = settings.validate()
+    if problems:
+        raise usage_error(f"{option}: {'; '.join(problems)}")
+    return settings
+
+
 def machine_config(settings: list | None = None, seed: int | None = None,
                    machine_file: str | None = None):
     """
@@ -121,12 +152,7 @@ def machine_config(settings: list | None = None, seed: int | None = None,
             config = mf.load(machine_file, config)
         except ValueError as exc:
             raise usage_error(f'--machine-file: {exc}') from None
-    updates = {}
-    for item in settings or []:
-        name, sep, value = item.partition('=')
-        if not sep or not name.strip():
-            raise usage_error(f'--set expects NAME=VALUE, got {item!r}')
-        updates[name.strip()] = parse_value(value.strip())
+    updates = assignments(settings, '--set')
     if seed is not None:
         updates['plant.seed'] = seed
     if not updates:

@@ -108,7 +108,7 @@ def _twin_arguments(args):
     """
     import math
 
-    from .common import parse_value
+    from .common import learning_settings
     from ..core import params
     from ..core.learning import LearningSettings
     from ..core.persistence import load_learned, PersistenceError
@@ -122,19 +122,7 @@ def _twin_arguments(args):
         raise usage_error('--learning goes with --learn (a functions file has its settings)')
     if args.feeds_mm_min and any(not (math.isfinite(f) and f > 0) for f in args.feeds_mm_min):
         raise usage_error('--feeds-mm-min: feeds must be finite and > 0 mm/min')
-    updates = {}
-    for item in args.learning:
-        name, sep, value = item.partition('=')
-        if not sep:
-            raise usage_error(f'--learning expects NAME=VALUE, got {item!r}')
-        updates[name.strip()] = parse_value(value.strip())
-    try:
-        settings = params.replace(LearningSettings(), updates)
-    except ValueError as exc:
-        raise usage_error(f'--learning: {exc}') from None
-    problems = settings.validate()
-    if problems:
-        raise usage_error(f"--learning: {'; '.join(problems)}")
+    settings = learning_settings(args.learning)
     kept = {}
     for path in args.functions or ():
         try:

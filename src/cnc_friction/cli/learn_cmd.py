@@ -9,7 +9,7 @@ learned functions to ``--out``.
 from __future__ import annotations
 
 from . import graph_link
-from .common import CliError, dumps, eprint, machine_config, parse_value
+from .common import assignments, CliError, dumps, eprint, learning_settings, machine_config
 from .progress import PERCENT, StageProgress
 
 
@@ -83,25 +83,8 @@ def _set_machine(client, path: str) -> None:
 
 def _learning_settings(args):
     """Return the learning settings of --set and --learner; refuse with name and reason."""
-    from ..core import params
-    from ..core.learning import LearningSettings
-
-    values = {}
-    for item in args.set:
-        name, sep, text = item.partition('=')
-        if not sep:
-            raise CliError(f'--set needs NAME=VALUE, got {item!r}', 2)
-        values[name.strip()] = parse_value(text)
-    if args.learner:
-        values['learner'] = args.learner
-    try:
-        settings = params.replace(LearningSettings(), values)
-    except ValueError as exc:
-        raise CliError(f'--set: {exc}', 2) from None
-    problems = settings.validate()
-    if problems:
-        raise CliError(f"--set: {'; '.join(problems)}", 2)
-    return settings
+    return learning_settings(args.set, '--set',
+                             **({'learner': args.learner} if args.learner else {}))
 
 
 def cmd_learn_core(args) -> int:
@@ -161,12 +144,8 @@ def cmd_learn(args) -> int:
                 raise CliError(f'cancel refused: {why}')
             print(why)
             return 0
-        values = {}
-        for item in args.set:
-            name, sep, text = item.partition('=')
-            if not sep:
-                raise CliError(f'--set needs NAME=VALUE, got {item!r}', 2)
-            values[f'learning.{name.strip()}'] = parse_value(text)
+        values = {f'learning.{name}': value
+                  for name, value in assignments(args.set, '--set').items()}
         if args.learner:
             values['learning.learner'] = args.learner
         if args.mode:

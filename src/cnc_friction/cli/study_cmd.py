@@ -5,7 +5,7 @@ import os
 import time
 
 from .calibrate import add_executor_arguments, open_executor
-from .common import eprint, machine_config, parse_value, usage_error
+from .common import eprint, learning_settings, machine_config, usage_error
 
 
 def add_arguments(sub) -> None:
@@ -49,7 +49,6 @@ def _study(args) -> dict:
     """Return the study's plan from the arguments; every refusal before any work."""
     from ..core import params
     from ..core import modes
-    from ..core.learning import LearningSettings
     from ..core.trajectory import PAPER_S_CURVES
     from ..experiments import study as st
 
@@ -68,14 +67,8 @@ def _study(args) -> dict:
     if unknown:
         raise usage_error(f"--curves: unknown {', '.join(unknown)}; the paper's are "
                           f"{', '.join(PAPER_S_CURVES)}")
-    updates = {}
-    for item in args.learning:
-        name, sep, value = item.partition('=')
-        if not sep:
-            raise usage_error(f'--learning expects NAME=VALUE, got {item!r}')
-        updates[name.strip()] = parse_value(value.strip())
+    settings = learning_settings(args.learning)
     try:
-        settings = params.replace(LearningSettings(), updates)
         if args.machines:
             if args.vary:
                 raise ValueError('give --vary or --machines, not both')
