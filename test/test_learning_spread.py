@@ -53,6 +53,23 @@ def test_the_judging_machine_gets_its_seed_back(monkeypatch):
     assert m.seed == 7
 
 
+def test_one_seed_rule_for_both_studies_and_it_restores_after_a_failure():
+    # judged_peaks_over_seeds and drift.false_alarm_study set and restore the seed through
+    # drift.seed_restored: the seed comes back however the block ends.
+    from cnc_friction.experiments import drift
+    assert ls.seed_restored is drift.seed_restored
+    m = _Machine(7)
+    with pytest.raises(RuntimeError):
+        with drift.seed_restored(m, 7) as set_seed:
+            set_seed(3)
+            assert m.seed == 3
+            raise RuntimeError('a judging failed')
+    assert m.seed == 7
+    with drift.seed_restored(m, None) as set_seed:
+        set_seed(5)
+    assert m.seed == 5   # None: left as the block set it
+
+
 def test_drift_spread_command_writes_each_mode_and_refuses_a_bad_scale(monkeypatch, tmp_path,
                                                                        capsys):
     import json

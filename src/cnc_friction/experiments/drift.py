@@ -19,6 +19,7 @@ docs/method-learning.md ("Online monitoring", "The drift study") says what is ju
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 import dataclasses
 from dataclasses import dataclass
 import math
@@ -242,6 +243,21 @@ def detection_verdict(row: dict) -> bool | None:
     return min(d[a] - start[a] for a in 'xy') <= DETECTION_LIMIT_REVERSALS
 
 
+@contextmanager
+def seed_restored(machine, restore_seed: int | None):
+    """
+    Within the block, ``set_seed(seed)`` (yielded) sets the plant's noise seed of ``machine``.
+
+    Afterwards, however the block ends, the seed is ``restore_seed`` again (None: left as the
+    block set it).
+    """
+    try:
+        yield lambda seed: machine.set_plant_parameters({'seed': int(seed)})
+    finally:
+        if restore_seed is not None:
+            machine.set_plant_parameters({'seed': int(restore_seed)})
+
+
 def false_alarm_study(machine, settings: LearningSettings, learned: LearnedFunctions,
                       mode: str, reversals: int, base_seed: int = 1000,
                       monitoring: MonitoringSettings | None = None,
@@ -262,27 +278,26 @@ def false_alarm_study(machine, settings: LearningSettings, learned: LearnedFunct
     count = alarms = circles = 0
     per_cell = {f'R{r * 1e3:g}_F{f:g}': 0 for r, f in cells}
     alarm_reasons: list = []
-    while count < reversals:
-        k = circles % len(cells)
-        program, name = programs[k], f'R{cells[k][0] * 1e3:g}_F{cells[k][1]:g}'
-        machine.set_plant_parameters({'seed': base_seed + circles})
-        if k not in tms:
-            rec, _ = machine.run(program, 'none')
-            tms[k] = reconstructed_monitoring_times_s(rec)
-        rec, _ = machine.run(program, mode, functions)
-        ind = indicators_for(rec, program, tms[k])
-        for axis, row in reversals_in_time_order(ind):
-            count += 1
-            if monitor_reversal(monitor, axis, row):
-                alarms += 1
-                per_cell[name] += 1
-                alarm_reasons.extend(monitor.reasons())
-                monitor.clear_recent()
-        circles += 1
-        if circles % len(cells) == 0:
-            say(f'{mode}: {count} reversals without drift, {alarms} false alarms')
-    if restore_seed is not None:
-        machine.set_plant_parameters({'seed': restore_seed})
+    with seed_restored(machine, restore_seed) as set_seed:
+        while count < reversals:
+            k = circles % len(cells)
+            program, name = programs[k], f'R{cells[k][0] * 1e3:g}_F{cells[k][1]:g}'
+            set_seed(base_seed + circles)
+            if k not in tms:
+                rec, _ = machine.run(program, 'none')
+                tms[k] = reconstructed_monitoring_times_s(rec)
+            rec, _ = machine.run(program, mode, functions)
+            ind = indicators_for(rec, program, tms[k])
+            for axis, row in reversals_in_time_order(ind):
+                count += 1
+                if monitor_reversal(monitor, axis, row):
+                    alarms += 1
+                    per_cell[name] += 1
+                    alarm_reasons.extend(monitor.reasons())
+                    monitor.clear_recent()
+            circles += 1
+            if circles % len(cells) == 0:
+                say(f'{mode}: {count} reversals without drift, {alarms} false alarms')
     return {'mode': mode, 'reversals': count, 'circles': circles, 'false_alarms': alarms,
             'false_alarms_per_cell': per_cell, 'reasons': alarm_reasons[:10]}
 

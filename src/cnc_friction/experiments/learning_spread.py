@@ -14,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import statistics
 
-from .drift import JudgedCircles, SUMMARY_KEYS
+from .drift import JudgedCircles, seed_restored, SUMMARY_KEYS
 from ..core.learning import LearningSettings
 
 LEARNING_SEEDS = (1, 2, 3)          # the plant's noise seed while learning
@@ -30,14 +30,12 @@ def judged_peaks_over_seeds(machine, judged: JudgedCircles, mode: str, functions
     The machine's noise seed is restored to ``restore_seed`` afterwards.
     """
     out: dict = {}
-    try:
+    with seed_restored(machine, restore_seed) as set_seed:
         for seed in seeds:
-            machine.set_plant_parameters({'seed': int(seed)})
+            set_seed(seed)
             for cell, row in judged.peaks(machine, mode, functions).items():
                 for k in PEAK_KEYS:
                     out.setdefault(cell, {}).setdefault(k, []).append(row[k])
-    finally:
-        machine.set_plant_parameters({'seed': int(restore_seed)})
     return out
 
 
