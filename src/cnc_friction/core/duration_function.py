@@ -13,7 +13,8 @@ import bisect
 
 import numpy as np
 
-from .grnn import _as_points  # one validator for the learned points of both functions
+# One validator for the learned points, the queries and the parameters of both functions.
+from .grnn import _as_points, _check_parameters, _query
 
 _PARAMETER_KEYS = ('points_acceleration_m_s2', 'points_duration_s')
 
@@ -61,11 +62,7 @@ class DurationFunction:
 
     def __call__(self, acceleration_m_s2):
         """Optimal pulse duration (s): float for a scalar query, array (same shape) else."""
-        if isinstance(acceleration_m_s2, float):
-            return self._scalar(acceleration_m_s2)
-        if np.ndim(acceleration_m_s2) == 0:
-            return self._scalar(float(acceleration_m_s2))
-        return self._array(np.asarray(acceleration_m_s2, dtype=float))
+        return _query(acceleration_m_s2, self._scalar, self._array)
 
     def _scalar(self, a: float) -> float:
         if a != a:
@@ -104,13 +101,5 @@ class DurationFunction:
     @classmethod
     def from_parameters(cls, parameters: dict) -> 'DurationFunction':
         """Rebuild from to_parameters() output; ValueError with the reason on bad input."""
-        if not isinstance(parameters, dict):
-            raise ValueError('DurationFunction parameters must be a dict, got '
-                             f'{type(parameters).__name__}')
-        missing = [k for k in _PARAMETER_KEYS if k not in parameters]
-        if missing:
-            raise ValueError(f'DurationFunction parameters miss keys {missing}')
-        unknown = sorted(str(k) for k in parameters if k not in _PARAMETER_KEYS)
-        if unknown:
-            raise ValueError(f'DurationFunction parameters have unknown keys {unknown}')
+        _check_parameters(parameters, _PARAMETER_KEYS, 'DurationFunction')
         return cls(parameters['points_acceleration_m_s2'], parameters['points_duration_s'])

@@ -56,6 +56,27 @@ def _as_points(values: Any, name: str) -> np.ndarray:
     return arr
 
 
+def _query(acceleration_m_s2, scalar, array):
+    """Answer a query of a function of the reverse acceleration: scalar(float), else array."""
+    if isinstance(acceleration_m_s2, float):  # np.float64 is a float too
+        return scalar(acceleration_m_s2)
+    if np.ndim(acceleration_m_s2) == 0:
+        return scalar(float(acceleration_m_s2))
+    return array(np.asarray(acceleration_m_s2, dtype=float))
+
+
+def _check_parameters(parameters: Any, keys: tuple, owner: str) -> None:
+    """Refuse (ValueError) a from_parameters input that is no dict, or misses or adds keys."""
+    if not isinstance(parameters, dict):
+        raise ValueError(f'{owner} parameters must be a dict, got {type(parameters).__name__}')
+    missing = [k for k in keys if k not in parameters]
+    if missing:
+        raise ValueError(f'{owner} parameters miss keys {missing}')
+    unknown = sorted(str(k) for k in parameters if k not in keys)
+    if unknown:
+        raise ValueError(f'{owner} parameters have unknown keys {unknown}')
+
+
 def _check_input_scale(input_scale: Any) -> str:
     if not isinstance(input_scale, str) or input_scale not in INPUT_SCALES:
         raise ValueError(f'input_scale must be one of {INPUT_SCALES}, got {input_scale!r}')
@@ -204,11 +225,7 @@ class GRNN:
     # -- evaluation -----------------------------------------------------------------------
     def __call__(self, acceleration_m_s2):
         """Optimal pulse amplitude (m/s): float for a scalar query, array (same shape) else."""
-        if isinstance(acceleration_m_s2, float):  # np.float64 is a float too
-            return self._scalar(acceleration_m_s2)
-        if np.ndim(acceleration_m_s2) == 0:
-            return self._scalar(float(acceleration_m_s2))
-        return self._array(np.asarray(acceleration_m_s2, dtype=float))
+        return _query(acceleration_m_s2, self._scalar, self._array)
 
     def _scalar(self, a: float) -> float:
         # Plain Python: called once per axis reversal in the 1 kHz servo loop, where numpy's
@@ -345,14 +362,7 @@ class GRNN:
         smoothing may be None (choose by LOO again); unknown keys are refused so that a
         misspelt key in a parameter file is not silently ignored.
         """
-        if not isinstance(parameters, dict):
-            raise ValueError(f'GRNN parameters must be a dict, got {type(parameters).__name__}')
-        missing = [k for k in _PARAMETER_KEYS if k not in parameters]
-        if missing:
-            raise ValueError(f'GRNN parameters miss keys {missing}')
-        unknown = sorted(str(k) for k in parameters if k not in _PARAMETER_KEYS)
-        if unknown:
-            raise ValueError(f'GRNN parameters have unknown keys {unknown}')
+        _check_parameters(parameters, _PARAMETER_KEYS, 'GRNN')
         smoothing = parameters['smoothing']
         if smoothing is not None:
             smoothing = _check_smoothing(smoothing)
