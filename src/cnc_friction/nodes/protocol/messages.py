@@ -46,13 +46,19 @@ def _axis_order(names) -> tuple[int, int] | None:
     return None
 
 
-def joint_state_sample(stamp_ns: int, px: float, vx: float, py: float, vy: float,
-                       msg: JointState | None = None) -> JointState:
-    """Feedback sample; pass ``msg`` to refill one message object (saves time in lock step)."""
+def _stamped(stamp_ns: int, msg: JointState | None) -> JointState:
+    """Return ``msg`` (a new JointState of the two axes if None) stamped ``stamp_ns``."""
     if msg is None:
         msg = JointState()
         msg.name = JOINT_NAMES
     msg.header.stamp = ns_to_time(stamp_ns)
+    return msg
+
+
+def joint_state_sample(stamp_ns: int, px: float, vx: float, py: float, vy: float,
+                       msg: JointState | None = None) -> JointState:
+    """Feedback sample; pass ``msg`` to refill one message object (saves time in lock step)."""
+    msg = _stamped(stamp_ns, msg)
     msg.position = array.array('d', (px, py))
     msg.velocity = array.array('d', (vx, vy))
     return msg
@@ -72,10 +78,7 @@ def read_joint_state_sample(msg: JointState) -> tuple[int, tuple[float, float, f
 
 def current_command(stamp_ns: int, ix: float, iy: float,
                     msg: JointState | None = None) -> JointState:
-    if msg is None:
-        msg = JointState()
-        msg.name = JOINT_NAMES
-    msg.header.stamp = ns_to_time(stamp_ns)
+    msg = _stamped(stamp_ns, msg)
     msg.effort = array.array('d', (ix, iy))
     return msg
 
