@@ -10,6 +10,7 @@ so two renderings of the same results are identical.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+import functools
 import json
 import math
 import os
@@ -74,6 +75,16 @@ def _cases(results: PaperResults):
         yield 's_curve', e.name, f'S-curve {e.name} ({e.axis.upper()})', e.axis, e
 
 
+def _judge(missed: list, unchecked: list, base: dict, where: str, goal: str, values,
+           met: Callable[[], bool], miss: Callable[[], str], missing: str) -> None:
+    """Judge one goal of a cell: met() or missed (miss() says why); unchecked if not all finite."""
+    if all(math.isfinite(v) for v in values):
+        if not met():
+            missed.append(dict(base, goal=goal, text=f'{where}: {miss()}'))
+    else:
+        unchecked.append(dict(base, goal=goal, text=f'{where}: {missing}'))
+
+
 def shortfalls(results: PaperResults) -> tuple[list, list]:
     """
     Every cell where a goal is missed, and every cell the goals could not be checked on.
@@ -94,32 +105,20 @@ def shortfalls(results: PaperResults) -> tuple[list, list]:
             base = {'section': section, 'case': cid, 'axis': axis, 'indicator': key}
             where = f'{text}, {INDICATOR_NAME[key]}'
             red = paper.reduction_pct(none, pulse)
-            if math.isfinite(red):
-                if red < GOAL_MIN_REDUCTION_PCT:
-                    missed.append(dict(base, goal='reduction', text=(
-                        f'{where}: pulse reduces it by {red:.1f} % '
-                        f'(< {GOAL_MIN_REDUCTION_PCT:g} %; none {none:.2f} µm, '
-                        f'pulse {pulse:.2f} µm)')))
-            else:
-                unchecked.append(dict(base, goal='reduction', text=f'{where}: reduction '
-                                      '(pulse or none missing)'))
-            if math.isfinite(pulse) and math.isfinite(dob):
-                if not pulse < dob:
-                    missed.append(dict(base, goal='better_than_dob_paper', text=(
-                        f'{where}: pulse {pulse:.2f} µm is not better than dob_paper '
-                        f'{dob:.2f} µm')))
-            else:
-                unchecked.append(dict(base, goal='better_than_dob_paper', text=f'{where}: '
-                                      'pulse against dob_paper (a value missing)'))
+            judge = functools.partial(_judge, missed, unchecked, base, where)
+            judge('reduction', (red,), lambda: not red < GOAL_MIN_REDUCTION_PCT,
+                  lambda: (f'pulse reduces it by {red:.1f} % (< {GOAL_MIN_REDUCTION_PCT:g} %; '
+                           f'none {none:.2f} µm, pulse {pulse:.2f} µm)'),
+                  'reduction (pulse or none missing)')
+            judge('better_than_dob_paper', (pulse, dob), lambda: pulse < dob,
+                  lambda: f'pulse {pulse:.2f} µm is not better than dob_paper {dob:.2f} µm',
+                  'pulse against dob_paper (a value missing)')
             if key in PEAK_KEYS:
-                if math.isfinite(pulse) and math.isfinite(free):
-                    if pulse - free > GOAL_FLOOR_MARGIN_UM:
-                        missed.append(dict(base, goal='near_floor', text=(
-                            f'{where}: pulse {pulse:.2f} µm is {pulse - free:.2f} µm above '
-                            f'the friction-free {free:.2f} µm (> {GOAL_FLOOR_MARGIN_UM:g} µm)')))
-                else:
-                    unchecked.append(dict(base, goal='near_floor', text=f'{where}: pulse '
-                                          'against the friction-free floor (a value missing)'))
+                judge('near_floor', (pulse, free),
+                      lambda: not pulse - free > GOAL_FLOOR_MARGIN_UM,
+                      lambda: (f'pulse {pulse:.2f} µm is {pulse - free:.2f} µm above the '
+                               f'friction-free {free:.2f} µm (> {GOAL_FLOOR_MARGIN_UM:g} µm)'),
+                      'pulse against the friction-free floor (a value missing)')
     return missed, unchecked
 
 
