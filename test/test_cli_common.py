@@ -1,4 +1,4 @@
-"""The subcommands' shared NAME=VALUE parsing (cli/common.py): one rule for --set and --learning."""
+"""The subcommands' shared NAME=VALUE parsing (cli/common.py): one rule, --set and --learning."""
 from cnc_friction.cli.common import assignments, CliError, learning_settings
 from cnc_friction.core.learning import LearningSettings
 import pytest
