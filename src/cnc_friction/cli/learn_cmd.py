@@ -8,6 +8,8 @@ learned functions to ``--out``.
 """
 from __future__ import annotations
 
+import math
+
 from . import graph_link
 from .common import assignments, CliError, dumps, eprint, learning_settings, machine_config
 from .progress import PERCENT, StageProgress
@@ -50,17 +52,24 @@ def add_arguments(sub) -> None:
                         '(default: ./out)')
 
 
+def _progress_bar(progress: StageProgress):
+    """Return show(p): a LearningProgress as a bar (off a terminal, a line per stage)."""
+    def show(p) -> None:
+        a = p.reverse_acceleration_m_s2 * 1e3
+        a = f'{a:.3g}' if math.isfinite(a) else '-'   # nan: no trial asked (finished)
+        frac = p.fraction_done if math.isfinite(p.fraction_done) else 0.0
+        progress.update(frac, 1, f'{p.stage} a = {a} mm/s^2  trial {p.trial_count}',
+                        stage=p.stage)
+    return show
+
+
 def _progress_sink(progress: StageProgress):
     """on_progress for wait_learning: the supervisor's state as a bar (a line per stage)."""
-    def show(state: dict) -> None:
-        frac = state.get('fraction_done') or 0.0
-        a = state.get('reverse_acceleration_m_s2')
-        stage = state.get('stage', '')
-        text = (f"{stage} a = {'-' if a is None else f'{a * 1e3:.3g}'} mm/s^2  "
-                f"trial {state.get('trial_count', 0)}")
-        # The state is republished after every trial; off a terminal a line per stage.
-        progress.update(frac, 1, text, stage=stage)
-    return show
+    from ..core.learning import LearningProgress
+
+    show = _progress_bar(progress)
+    # The state is republished after every trial; its progress fields are the learner's.
+    return lambda state: show(LearningProgress.from_dict(state))
 
 
 def _set_machine(client, path: str) -> None:
@@ -103,15 +112,8 @@ def cmd_learn_core(args) -> int:
     path = os.path.join(args.out, f'learned_{mode}.json')
     progress = StageProgress(bar_format=PERCENT)
     t0 = time.monotonic()
-
-    def show(p):
-        a = p.reverse_acceleration_m_s2 * 1e3
-        a = f'{a:.3g}' if a == a else '-'   # nan once finished
-        progress.update(p.fraction_done, 1, f'{p.stage} a = {a} mm/s^2  trial '
-                        f'{p.trial_count}', stage=p.stage)
-
     try:
-        learned, stats = fit_twin.learn_on(config, mode, settings, show)
+        learned, stats = fit_twin.learn_on(config, mode, settings, _progress_bar(progress))
     finally:
         progress.close()
     try:

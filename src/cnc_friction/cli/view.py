@@ -260,13 +260,15 @@ class LiveView:
         s = self._json(msg)
         if s is None:
             return
-        frac = finite_or_none(s.get('fraction_done'))
-        a = finite_or_none(s.get('reverse_acceleration_m_s2'))
+        from ..core.learning import LearningProgress
+        p = LearningProgress.from_dict(s)
+        frac = finite_or_none(p.fraction_done)
+        a = finite_or_none(p.reverse_acceleration_m_s2)
         last = s.get('last_J_um') or {}
         out = {'state': str(s.get('state', '')), 'task': str(s.get('task', '')),
-               'stage': str(s.get('stage', '')), 'learning_id': str(s.get('learning_id') or ''),
+               'stage': str(p.stage), 'learning_id': str(s.get('learning_id') or ''),
                'fraction_done': frac, 'percent_done': None if frac is None else 100.0 * frac,
-               'trial_count': s.get('trial_count'), 'expected_trials': s.get('expected_trials'),
+               'trial_count': p.trial_count, 'expected_trials': p.expected_trials,
                'reverse_acceleration_mm_s2': None if a is None else a * MM,
                'last_J_x_um': finite_or_none(last.get('x')),
                'last_J_y_um': finite_or_none(last.get('y'))}

@@ -43,11 +43,7 @@ SUPERVISOR_TRIGGERS = ('run_test', 'set_compensation', 'evaluate', 'start_learni
 
 
 class GraphClient:
-    """
-    A synchronous host-side client of one machine's graph (its own node).
-
-    Methods spin the client's executor until their answer arrives or the timeout passes.
-    """
+    """A synchronous host-side client of one machine's graph (its own node; the module's)."""
 
     def __init__(self, namespace: str = '', context: Context | None = None,
                  name: str | None = None):
@@ -101,8 +97,7 @@ class GraphClient:
         """
         Return ``field`` of the first state after number ``since`` that shows ``task`` EXECUTING.
 
-        The state is the supervisor's; ``task`` is the task a trigger just started. None if none
-        came in time.
+        The supervisor's state; ``task``: what a trigger just started. None if none came in time.
         """
         def found():
             return next((s.get(field) for n, s in self._supervisor_log

@@ -14,7 +14,7 @@ import time
 from ..core import params
 from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
-from ..core.learning import LearningSettings
+from ..core.learning import LearningProgress, LearningSettings
 from ..core.learning.session import learn_offline
 from ..core.persistence import save_learned
 from ..core.runner import MachineConfig, ServoLoop
@@ -157,7 +157,7 @@ class GraphMachine:
         if not ok:
             raise RuntimeError(f'learning refused: {why}')
         state = self.client.wait_learning(timeout_s=3600.0, on_progress=(
-            None if progress is None else lambda s: progress(_Progress.from_state(s))))
+            None if progress is None else lambda s: progress(LearningProgress.from_dict(s))))
         if state.get('state') != 'SUCCEEDED':
             raise RuntimeError(f"learning ended {state.get('state')}: {state.get('reason')}")
         learned = self.client.learned_functions()
@@ -180,17 +180,3 @@ class GraphMachine:
         self.client.close()
         if self._graph is not None:
             self._graph.shutdown()
-
-
-class _Progress:
-    """The learner's progress fields as the supervisor's state reports them."""
-
-    def __init__(self, stage, a, trials, fraction):
-        self.stage, self.reverse_acceleration_m_s2 = stage, a
-        self.trial_count, self.fraction_done = trials, fraction
-
-    @classmethod
-    def from_state(cls, s: dict):
-        a = s.get('reverse_acceleration_m_s2')
-        return cls(s.get('stage', ''), float('nan') if a is None else a,
-                   s.get('trial_count', 0), s.get('fraction_done', 0.0) or 0.0)

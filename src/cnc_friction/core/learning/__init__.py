@@ -9,10 +9,11 @@ docs/method-learning.md.
 """
 from .learner import Learner
 from .monitor import MonitoringSettings, OnlineMonitor
+from .progress import LearningProgress
 from .search import bracket_search, profile_search, SearchOutcome, window_sweep
 from .settings import expand_accelerations, LEARNERS, LearningSettings, trial_count_estimate
 from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
-                    LearnedFunctions, LearningError, LearningProgress, parse_channel_key,
+                    LearnedFunctions, LearningError, parse_channel_key,
                     PulseSetting, STAGES, Trial, TrialResult)
 
 __all__ = [

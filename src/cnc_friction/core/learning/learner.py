@@ -19,11 +19,12 @@ import numpy as np
 
 from .efficient import efficient_procedure
 from .paper import paper_procedure
+from .progress import LearningProgress
 from .relearning import factors_procedure, rescale_procedure
 from .search import SearchOutcome
 from .settings import LearningSettings
 from .types import (Channel, channel_key, ChannelFunctions, ChannelResult, default_channels,
-                    LearnedFunctions, LearningError, LearningProgress, Trial, TrialResult)
+                    LearnedFunctions, LearningError, Trial, TrialResult)
 from ..duration_function import DurationFunction
 from ..grnn import GRNN
 from ..indicators import monitoring_time_at_s
@@ -151,7 +152,8 @@ class Learner:
             stage=trial.stage if trial else self._stage, reverse_acceleration_m_s2=(
                 trial.reverse_acceleration_m_s2 if trial else math.nan),
             trial_count=self.trial_count, machine_time_s=self.machine_time_s,
-            best_J_m=dict(self._best), fraction_done=fraction, notes=tuple(self.notes))
+            best_J_m=dict(self._best), fraction_done=fraction, notes=tuple(self.notes),
+            expected_trials=int(self.expected_total_trials))
 
     def result(self) -> LearnedFunctions:
         if self._failure is not None:

@@ -100,17 +100,6 @@ class TrialResult:
     reason: str = ''
 
 
-@dataclass(frozen=True)
-class LearningProgress:
-    stage: str                          # one of STAGES, or "finished" / "failed"
-    reverse_acceleration_m_s2: float    # of the trial asked for (nan when none)
-    trial_count: int                    # trials told so far, retries included
-    machine_time_s: float
-    best_J_m: Mapping[Channel, float]   # best at this acceleration (J_D in duration learning)
-    fraction_done: float                # estimate in [0, 1]
-    notes: tuple[str, ...] = ()
-
-
 def _floats(values) -> tuple[float, ...]:
     return tuple(math.nan if v is None else float(v) for v in values)
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 from collections.abc import Callable
 import dataclasses
 import datetime as _dt
-import math
 import os
 import time
 
@@ -21,7 +20,7 @@ from ..params.ros_params import MODE_PARAMETER, mode_value, pulse_function_value
 from ..params.supervisor_params import LEARNING_PREFIX
 from ..protocol.messages import ABORTED, CANCELED, EXECUTING, SUCCEEDED
 from ...core import params as core_params
-from ...core.learning import channel_key, default_channels, Learner, LearningSettings
+from ...core.learning import default_channels, Learner, LearningSettings
 from ...core.learning.checkpoint import checkpoint_path, LearningCheckpoint
 from ...core.learning.session import (Configure, Finish, LearningSession, MotionOutcome,
                                       ReadFrictionState, ResetFault, RunMotion, Save)
@@ -48,10 +47,6 @@ def friction_change(before: dict | None, after: dict | None) -> str:
         return ''
     return ', '.join(f'{name} {before[name]!r} -> {after[name]!r}' for name in sorted(after)
                      if name in before and before[name] != after[name])
-
-
-def _um(value_m) -> float | None:
-    return None if value_m is None or not math.isfinite(value_m) else value_m * 1e6
 
 
 def _now() -> str:
@@ -135,19 +130,13 @@ class LearningRuns:
         if self._learning is not None:
             self._learning.checkpoint.close()
 
-    def _progress_fields(self, L: Learning) -> dict:
+    def _progress_fields(self, L: Learning, stage: str | None = None) -> dict:
+        """Return the state's fields of the learner's progress (LearningProgress.to_dict)."""
         progress = L.learner.progress
-        a = progress.reverse_acceleration_m_s2
-        return {'stage': L.stage if L.stage in ('preparing', 'saving', 'enabling')
-                else progress.stage,
-                'reverse_acceleration_m_s2': a if math.isfinite(a) else None,
-                'trial_count': progress.trial_count,
-                'expected_trials': int(L.learner.expected_total_trials),
-                'fraction_done': progress.fraction_done,
-                'best_J_um': {channel_key(ch): _um(v) for ch, v in progress.best_J_m.items()},
-                'machine_time_s': progress.machine_time_s,
-                'reset_trials': L.session.reset_trials,
-                'notes': list(progress.notes[-5:])}
+        if stage is None:
+            stage = L.stage if L.stage in ('preparing', 'saving', 'enabling') else progress.stage
+        return dataclasses.replace(progress, stage=stage, reset_trials=L.session.reset_trials,
+                                   notes=progress.notes[-5:]).to_dict()
 
     # -- learning ---------------------------------------------------------------------------------
     def on_start_learning(self, request, response):
@@ -440,8 +429,8 @@ class LearningRuns:
                 L.checkpoint.remove()
             else:
                 L.checkpoint.close()
-        fields = self._progress_fields(L)
-        fields['stage'] = {SUCCEEDED: 'finished', CANCELED: 'canceled'}.get(state, 'failed')
+        fields = self._progress_fields(
+            L, {SUCCEEDED: 'finished', CANCELED: 'canceled'}.get(state, 'failed'))
         # Monitoring starts over: new functions get new references; after a failed
         # relearning the old functions keep theirs and auto_relearn waits for a new majority
         # of bad reversals rather than retrying after every motion.
