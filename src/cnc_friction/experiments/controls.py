@@ -289,12 +289,14 @@ def cells(results) -> list:
 
 
 def carry_to_controls(machine, settings, pulse_functions, feedforward_functions,
-                      results, rise_time_s: float, ts: float, progress=None) -> dict:
+                      results, rise_time_s: float, ts: float, progress=None,
+                      only=None) -> dict:
     """
     Fit and learn every control's values, then run every cell with both (issue 20).
 
     ``results`` holds the paper run's cells (none, pulse, feedforward already judged there);
     the control's runs are judged over the same Tm (from an uncompensated run of the cell).
+    ``only``: the controls to carry (default all).
     """
     from ..client.machine import indicators_for
     say = progress or (lambda text: None)
@@ -303,7 +305,7 @@ def carry_to_controls(machine, settings, pulse_functions, feedforward_functions,
            'learned': {}, 'learning': {}, 'cells': []}
     learned = {}
     for c in CONTROLS:
-        if c not in fit:
+        if c not in fit or (only and c not in only):
             continue
         learned[c], stats = learn(machine, c, settings, fit[c])
         out['learned'][c] = values(learned[c])
