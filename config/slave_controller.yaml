@@ -63,6 +63,17 @@
     compensation.isg.P_COMP_00043_build_up_travel_0_1um: 20  # P-COMP-00043: travel over which the current builds up after a reversal (0.1 um units)
     compensation.isg.P_COMP_00044_lookahead_cycles: 2  # P-COMP-00044: cycles before a reversal over which the current decays
     compensation.isg.P_COMP_00058_delay_cycles: 0  # P-COMP-00058: cycles after a reversal before the build-up starts
+    compensation.per_axis_machine_data: false  # SINUMERIK and Fagor (machine data per axis): the Y axis takes its own set, compensation.sinumerik_y / fagor_y (false: both axes take compensation.sinumerik / fagor)
+    compensation.sinumerik_y.FRICT_COMP_ADAPT_ENABLE: true  # MD32510: the amplitude follows the adaptation characteristic over the reverse acceleration (false: dn_max at every acceleration)
+    compensation.sinumerik_y.FRICT_COMP_CONST_MAX_mm_min: 60.0  # MD32520 dn_max: injection amplitude on the speed setpoint, the characteristic's maximum (mm/min UNVERIFIED)
+    compensation.sinumerik_y.FRICT_COMP_CONST_MIN_mm_min: 30.0  # MD32530 dn_min: the amplitude at a >= a3 (mm/min UNVERIFIED)
+    compensation.sinumerik_y.FRICT_COMP_TIME_s: 0.015  # MD32540: time constant of the injected pulse, one for every acceleration (s UNVERIFIED; the decay form is reconstructed, docs/method-controls.md)
+    compensation.sinumerik_y.FRICT_COMP_ACCEL1_m_s2: 0.005  # MD32550 a1: below it the amplitude rises linearly from 0 to dn_max (m/s^2 UNVERIFIED)
+    compensation.sinumerik_y.FRICT_COMP_ACCEL2_m_s2: 0.02  # MD32560 a2: the end of the constant dn_max (m/s^2 UNVERIFIED)
+    compensation.sinumerik_y.FRICT_COMP_ACCEL3_m_s2: 0.08  # MD32570 a3: from here on dn_min, straight from dn_max between a2 and a3 (m/s^2 UNVERIFIED)
+    compensation.fagor_y.BAKANOUT_mm_min: 60.0  # BAKANOUT: amplitude of the extra velocity command pulse (the control takes DAC counts or rpm: mm/min here, UNVERIFIED conversion)
+    compensation.fagor_y.BAKTIME_ms: 40.0  # BAKTIME: duration of the pulse (ms)
+    compensation.fagor_y.ACTBAKAN_exponential: true  # ACTBAKAN bit 0: exponential pulse (true) or rectangular (false); which bit value means which is UNVERIFIED
     nominal.x.table_mass_kg: 30.0  # moving mass on the table side (nominal plant model) [read-only]
     nominal.x.rotor_inertia_kg_m2: 0.00015  # rotor plus screw inertia (nominal plant model) [read-only]
     nominal.x.screw_lead_m: 0.01  # ball-screw lead (travel per revolution) (nominal plant model) [read-only]

@@ -12,6 +12,7 @@ import os
 import time
 
 from ..core import params
+from ..core.compensation import control_fields
 from ..core.contour import contour_of
 from ..core.indicators import motion_indicators
 from ..core.learning import LearningSettings
@@ -62,9 +63,10 @@ class CoreMachine:
 
     def set_control_parameters(self, control: str, values) -> None:
         """Give a control's law (core/controls.py) its parameters, as the slave's are set."""
+        fields = control_fields(control, values)
         for loop in (self.loop, self.free_loop):
             loop.config.compensation = dataclasses.replace(loop.config.compensation,
-                                                           **{control: copy.deepcopy(values)})
+                                                           **copy.deepcopy(fields))
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         drift = copy.deepcopy(self.loop.plant.params.drift)
@@ -166,9 +168,15 @@ class GraphMachine:
                          'wall_time_s': time.perf_counter() - t0, 'notes': list(learned.notes)}
 
     def set_control_parameters(self, control: str, values) -> None:
-        """Set a control's law's parameters on the slave (compensation.<control>.*)."""
-        self.client.set_parameters('slave_controller', {
-            f'compensation.{control}.{k}': v for k, v in dataclasses.asdict(values).items()})
+        """Set a control's law's parameters on the slave (compensation.<control>.*, _y.*)."""
+        flat = {}
+        for field, v in control_fields(control, values).items():
+            if isinstance(v, bool):
+                flat[f'compensation.{field}'] = v
+            else:
+                flat.update({f'compensation.{field}.{k}': x
+                             for k, x in dataclasses.asdict(v).items()})
+        self.client.set_parameters('slave_controller', flat)
 
     def set_friction_scale(self, coulomb_scale: float) -> None:
         self.client.set_plant_parameters({'drift.step_coulomb_scale': float(coulomb_scale)})

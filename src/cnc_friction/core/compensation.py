@@ -125,6 +125,14 @@ class CompensationParams:
     heidenhain: controls.HeidenhainParams = nested(controls.HeidenhainParams)
     fagor: controls.FagorParams = nested(controls.FagorParams)
     isg: controls.IsgParams = nested(controls.IsgParams)
+    # The Y axis's own set of the controls whose machine data are per axis
+    # (controls.PER_AXIS_CONTROLS), used when per_axis_machine_data is on.
+    per_axis_machine_data: bool = param(
+        False, 'SINUMERIK and Fagor (machine data per axis): the Y axis takes its own set, '
+        'compensation.sinumerik_y / fagor_y (false: both axes take compensation.sinumerik / '
+        'fagor)')
+    sinumerik_y: controls.SinumerikParams = nested(controls.SinumerikParams)
+    fagor_y: controls.FagorParams = nested(controls.FagorParams)
 
 
 def compensation_refusal(p: CompensationParams) -> str | None:
@@ -133,7 +141,34 @@ def compensation_refusal(p: CompensationParams) -> str | None:
         reason = controls.refusal(control, getattr(p, control))
         if reason:
             return 'compensation.' + reason
+    for control in controls.PER_AXIS_CONTROLS:
+        reason = controls.refusal(control, getattr(p, f'{control}_y'))
+        if reason:
+            return 'compensation.' + reason.replace(control, f'{control}_y', 1)
     return None
+
+
+def control_fields(control: str, values) -> dict:
+    """
+    Return the CompensationParams fields that give ``control`` its ``values``.
+
+    ``values``: one set for both axes, or {'x': .., 'y': ..} for a control whose machine
+    data are per axis (then per_axis_machine_data is switched on).
+    """
+    sets = controls.axis_sets(control, values)
+    if 'both' in sets:
+        out = {control: sets['both']}
+        if control in controls.PER_AXIS_CONTROLS:
+            out[f'{control}_y'] = sets['both']
+        return out
+    return {control: sets['x'], f'{control}_y': sets['y'], 'per_axis_machine_data': True}
+
+
+def law_params_of(p: CompensationParams, control: str, axis: str):
+    """Return the set of ``control``'s parameters that ``axis`` uses."""
+    if p.per_axis_machine_data and control in controls.PER_AXIS_CONTROLS:
+        return getattr(p, controls.emulator_section(control, axis))
+    return getattr(p, control)
 
 
 @dataclass
@@ -187,7 +222,7 @@ class AxisCompensator:
         self.feedforward = m.feedforward
         # A control's law: its name and parameters; planned over the program at load.
         self.law = m.name if m.control_law else None
-        self.law_params = getattr(params, m.name) if self.law else None
+        self.law_params = law_params_of(params, m.name, axis) if self.law else None
         if self.law:
             controls.check(self.law, self.law_params)
         self.law_current = m.adds == modes.CURRENT_FEEDFORWARD

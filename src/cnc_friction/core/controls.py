@@ -108,6 +108,12 @@ class IsgParams:
 
 CONTROL_PARAMS = {'sinumerik': SinumerikParams, 'heidenhain': HeidenhainParams,
                   'fagor': FagorParams, 'isg': IsgParams}
+# The controls whose reversal compensation is axis machine data, one set per axis: SINUMERIK's
+# MD32490-32580 (MD3xxxx: axis-specific machine data) and Fagor's axis parameters BAKANOUT,
+# BAKTIME, ACTBAKAN. HEIDENHAIN's MP_comp* and ISG's P-COMP-* are kept as one set here: that
+# they are per axis is not in the sources read (docs/method-controls.md).
+PER_AXIS_CONTROLS = ('sinumerik', 'fagor')
+AXES = ('x', 'y')
 VELOCITY_LAWS = ('sinumerik', 'heidenhain', 'fagor')   # the others add a current
 
 
@@ -313,19 +319,48 @@ EXPORT = {
 EXPORT_NOTES = {
     'sinumerik': 'MD32490 FRICT_COMP_MODE = 1 and MD32500 FRICT_COMP_ENABLE = 1 select this '
                  'law; the decay form of the pulse is reconstructed (docs/method-controls.md). '
-                 'The machine data are per axis: the values are for both axes.',
+                 'The machine data are per axis: enter each axis its own list.',
     'heidenhain': 'parameter names of the MANUALplus 620; TNC 640/620 UNVERIFIED. The '
                   'relation of compFFAdjust to the acceleration is reconstructed.',
     'fagor': 'BAKANOUT is emulated as a velocity in mm/min: convert to the DAC counts or rpm '
-             'your axis takes (screw pitch, gear ratio).',
+             'your axis takes (screw pitch, gear ratio). The parameters are per axis: enter '
+             'each axis its own list.',
     'isg': 'the P-COMP number of each table entry is UNVERIFIED; the table is from the '
            'learned feed-forward at the velocities of circles of the test radius.',
 }
 
 
+def axis_sets(control: str, p) -> dict:
+    """
+    Return {axis: parameters}: a per-axis control's {'x': .., 'y': ..} as given, else one set.
+
+    The one set of a control kept for both axes is under the key 'both'.
+    """
+    if isinstance(p, dict):
+        if control not in PER_AXIS_CONTROLS or set(p) != set(AXES):
+            raise ValueError(f'{control}: per-axis values need the axes {AXES} and a control '
+                             f'whose machine data are per axis ({", ".join(PER_AXIS_CONTROLS)})')
+        return {a: p[a] for a in AXES}
+    return {'both': p}
+
+
+def emulator_section(control: str, axis: str) -> str:
+    """Return where the slave keeps ``control``'s set for ``axis`` (compensation.<section>)."""
+    return f'{control}_y' if axis == 'y' else control
+
+
 def export_rows(control: str, p) -> list[dict]:
-    """Return the control's parameter list: number, name, value, unit, whether verified."""
-    check(control, p)
-    return [{'number': number, 'name': name, 'value': getattr(p, field), 'unit': unit,
-             'unit_verified': verified, 'emulator_parameter': f'compensation.{control}.{field}'}
-            for field, (number, name, unit, verified) in EXPORT[control].items()]
+    """
+    Return the control's parameter list: axis, number, name, value, unit, whether verified.
+
+    ``p``: one set (axis 'both'), or {'x': .., 'y': ..} for a control with per-axis data.
+    """
+    rows = []
+    for axis, q in axis_sets(control, p).items():
+        check(control, q)
+        section = emulator_section(control, axis)
+        rows += [{'axis': axis, 'number': number, 'name': name, 'value': getattr(q, field),
+                  'unit': unit, 'unit_verified': verified,
+                  'emulator_parameter': f'compensation.{section}.{field}'}
+                 for field, (number, name, unit, verified) in EXPORT[control].items()]
+    return rows

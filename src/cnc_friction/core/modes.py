@@ -221,9 +221,13 @@ MODES: tuple[Mode, ...] = (
 
 
 def _control_parameters(control: str) -> tuple[str, ...]:
-    from .controls import CONTROL_PARAMS
+    from .controls import CONTROL_PARAMS, PER_AXIS_CONTROLS
     from .params import specs
-    return tuple(s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}.'))
+    names = tuple(s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}.'))
+    if control in PER_AXIS_CONTROLS:   # the Y axis's own set
+        names += ('compensation.per_axis_machine_data',) + tuple(
+            s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}_y.'))
+    return names
 
 
 # The four controls' laws (core/controls.py, docs/method-controls.md): named as the controls,
