@@ -283,3 +283,168 @@ def test_the_cells_verdicts_from_hand_made_figures():
     assert s['cells'] == 2 and s['learned_at_least_as_good_cells'] == 1
     assert s['not_as_good'][0]['cell'] == 'S1'
     assert s['worst_reduction'] == pytest.approx({'fitted': 0.6, 'learned': 0.4, 'pulse': 0.5})
+
+
+# -- per-axis machine data (SINUMERIK, Fagor), the learnings' parts ------------------------
+def test_a_per_axis_control_gives_the_y_axis_its_own_set():
+    from cnc_friction.core.compensation import control_fields, law_params_of
+    x, y = sinumerik(), sinumerik(FRICT_COMP_TIME_s=0.02)
+    comp = CompensationParams(mode='sinumerik', **control_fields('sinumerik', {'x': x, 'y': y}))
+    assert comp.per_axis_machine_data
+    assert law_params_of(comp, 'sinumerik', 'x') == x and law_params_of(comp, 'sinumerik',
+                                                                        'y') == y
+    # the planned pulse of Y is Y's law: at a = 0.03 halfway from 60 to 30 mm/min, 45 mm/min
+    # = 0.75 mm/s, decaying with Y's 20 ms (X's 10 ms would leave 0.75 exp(-2))
+    a, p = 0.03, reversal_program(0.03)
+    c = AxisCompensator('y', comp, TS)
+    c.reset(p[0])
+    c.prepare(p, np.full(p.size, -a))
+    out = [c.update(k, v)[0] for k, v in enumerate(p)]
+    k = c.last_reversal[0]
+    assert out[k + 19] == pytest.approx(-0.75e-3 * math.exp(-1.0), rel=1e-12)
+    # off: both axes take compensation.sinumerik; one set sets both sections
+    off = dataclasses.replace(comp, per_axis_machine_data=False)
+    assert law_params_of(off, 'sinumerik', 'y') == x
+    assert control_fields('sinumerik', x) == {'sinumerik': x, 'sinumerik_y': x}
+    assert control_fields('heidenhain', HeidenhainParams()) == {'heidenhain': HeidenhainParams()}
+    # Y's set refused by name; a per-axis set for a control kept as one set refused
+    bad = dataclasses.replace(comp, sinumerik_y=sinumerik(FRICT_COMP_ACCEL2_m_s2=0.01))
+    assert 'compensation.sinumerik_y' in compensation_refusal(bad)
+    with pytest.raises(ValueError, match='per-axis values need'):
+        control_fields('heidenhain', {'x': HeidenhainParams(), 'y': HeidenhainParams()})
+
+
+def test_minimise_axes_finds_each_axis_minimum_in_the_same_trials():
+    from cnc_friction.experiments.controls import minimise, minimise_axes
+    calls = []
+
+    def criterion(v):
+        calls.append(dict(v))
+        return {'x': (v['x'] - 3.0) ** 2 + 1.0, 'y': (v['y'] - 7.0) ** 2}
+    got = minimise_axes(criterion, {'x': 1.0, 'y': 5.0}, {'x': 0.5, 'y': 0.5}, 0.0, 10.0,
+                        {'x': 0.01, 'y': 0.01})
+    assert got['x'][0] == pytest.approx(3.0, abs=0.02) and got['x'][1] == pytest.approx(
+        1.0, abs=1e-3)
+    assert got['y'][0] == pytest.approx(7.0, abs=0.02)
+    alone = []
+    for f, c in ((lambda x: (x - 3.0) ** 2 + 1.0, 1.0), (lambda x: (x - 7.0) ** 2, 5.0)):
+        n = [0]
+
+        def counted(x, f=f, n=n):
+            n[0] += 1
+            return f(x)
+        minimise(counted, c, 0.5, 0.0, 10.0, 0.01)
+        alone.append(n[0])
+    assert len(calls) == max(alone)   # one trial judges both axes
+
+
+def test_the_characteristic_through_the_points_has_no_spike_between_anchors():
+    from cnc_friction.experiments.controls import characteristic_through
+    a = np.array([0.002, 0.01, 0.04, 0.12])
+    dn = [85.2, 105.7, 105.5, 106.6]   # a learning's points (mm/min)
+    a1, a2, a3, dmax, dmin = characteristic_through(a, dn)
+    q = sinumerik(FRICT_COMP_ACCEL1_m_s2=a1, FRICT_COMP_ACCEL2_m_s2=a2,
+                  FRICT_COMP_ACCEL3_m_s2=a3, FRICT_COMP_CONST_MAX_mm_min=dmax,
+                  FRICT_COMP_CONST_MIN_mm_min=dmin)
+    between = np.geomspace(0.002, 0.12, 200)
+    assert max(controls.sinumerik_amplitude_mm_min(q, x) for x in between) <= max(dn) + 1.0
+    # flat points: the characteristic is flat over the anchors' range
+    a1, a2, a3, dmax, dmin = characteristic_through(a, [50.0] * 4)
+    q = sinumerik(FRICT_COMP_ACCEL1_m_s2=a1, FRICT_COMP_ACCEL2_m_s2=a2,
+                  FRICT_COMP_ACCEL3_m_s2=a3, FRICT_COMP_CONST_MAX_mm_min=dmax,
+                  FRICT_COMP_CONST_MIN_mm_min=dmin)
+    assert [controls.sinumerik_amplitude_mm_min(q, x) for x in between] == pytest.approx(
+        [50.0] * 200, abs=1e-6)
+
+
+def test_the_trials_are_judged_from_where_the_law_starts():
+    from types import SimpleNamespace
+    from cnc_friction.experiments.controls import lead_s, window_J_m
+    # W = 100 ms, offset 0: half the parabola, 50 ms, before the reversal
+    assert lead_s('heidenhain', HeidenhainParams(compWidth_s=0.1), 0.01, TS) == pytest.approx(0.05)
+    # offset 60 mm/min = 1 mm/s at 0.01 m/s^2: the maximum 100 ms after, the start 50 ms after
+    assert lead_s('heidenhain', HeidenhainParams(compWidth_s=0.1, compTimeOffset_mm_min=60.0),
+                  0.01, TS) == 0.0
+    assert lead_s('isg', IsgParams(P_COMP_00044_lookahead_cycles=3), 0.01, TS) == 0.003
+    assert lead_s('sinumerik', sinumerik(), 0.01, TS) == 0.0
+    e = np.zeros(100)
+    e[40:50] = 2.0      # 10 samples before the reversal at k = 50
+    e[50:54] = 1.0      # 4 samples from it
+    rec = SimpleNamespace(sample_period_s=TS, tracking_error_m=lambda axis: e,
+                          reversals_of=lambda axis: [SimpleNamespace(time_s=0.05, index=50)])
+    prog = SimpleNamespace(metadata={'reversal_times_s': [[0.05]]})
+    # from the reversal over Tm = 10 ms, as the cells: sqrt(4 / 10)
+    assert window_J_m(rec, prog, 'x', 0.01) == pytest.approx(math.sqrt(0.4))
+    # from 10 ms before: sqrt((10 * 4 + 4) / 20)
+    assert window_J_m(rec, prog, 'x', 0.01, 0.01) == pytest.approx(math.sqrt(44 / 20))
+
+
+def test_fitted_per_axis_follows_each_axis_learned_pulse():
+    from cnc_friction.core.compensation import PulseFunctions
+    from cnc_friction.core.learning import LearningSettings
+    from cnc_friction.experiments.controls import fitted
+    f = PulseFunctions.constant(1.0e-3, 0.04, axes=('x',))
+    g = PulseFunctions.constant(2.0e-3, 0.04, axes=('y',))
+    f.amplitude.update(g.amplitude)
+    f.duration.update(g.duration)
+    got = fitted(LearningSettings(), f, None, 0.002, TS)
+    # the laws are linear in their amplitudes: Y's twice X's, the times the same
+    sx, sy = got['sinumerik']['x'], got['sinumerik']['y']
+    assert sy.FRICT_COMP_TIME_s == sx.FRICT_COMP_TIME_s
+    assert sy.FRICT_COMP_CONST_MAX_mm_min == pytest.approx(2 * sx.FRICT_COMP_CONST_MAX_mm_min)
+    fx, fy = got['fagor']['x'], got['fagor']['y']
+    assert fy.BAKTIME_ms == fx.BAKTIME_ms and fy.BAKANOUT_mm_min == pytest.approx(
+        2 * fx.BAKANOUT_mm_min)
+    assert isinstance(got['heidenhain'], HeidenhainParams)   # one set for both axes
+
+
+class _QuadraticTrials:
+    """Stands in for ControlTrials: J per axis from known best areas and time constants."""
+
+    def __init__(self, best_tau, best_area):
+        from cnc_friction.core.learning import LearningSettings
+        self.settings = LearningSettings()
+        self.best_tau, self.best_area, self.calls = best_tau, best_area, 0
+
+    def J_axes(self, params, accelerations):
+        self.calls += len(accelerations)
+        out = {}
+        for axis, p in params.items():
+            area = p.FRICT_COMP_CONST_MAX_mm_min * p.FRICT_COMP_TIME_s
+            out[axis] = sum(1.0 + (area / self.best_area[axis] - 1.0) ** 2
+                            + (p.FRICT_COMP_TIME_s / self.best_tau[axis] - 1.0) ** 2
+                            for _ in accelerations)
+        return out
+
+
+def test_sinumerik_learns_one_time_constant_per_axis_and_dn_under_it():
+    from cnc_friction.experiments.controls import learn_sinumerik
+    trials = _QuadraticTrials({'x': 0.03, 'y': 0.045}, {'x': 3.0, 'y': 3.0})   # dn tau
+    start = sinumerik(FRICT_COMP_TIME_s=0.04, FRICT_COMP_ACCEL1_m_s2=0.002,
+                      FRICT_COMP_ACCEL2_m_s2=0.01, FRICT_COMP_ACCEL3_m_s2=0.04)
+    got, stats = learn_sinumerik(trials, {'x': start, 'y': start})
+    assert got['x'].FRICT_COMP_TIME_s == pytest.approx(0.03, rel=0.05)
+    assert got['y'].FRICT_COMP_TIME_s == pytest.approx(0.045, rel=0.05)
+    for axis, tau in (('x', 0.03), ('y', 0.045)):
+        for point in stats['anchor_points'][axis]:   # dn learned under the one constant
+            assert point['dn_mm_min'] * got[axis].FRICT_COMP_TIME_s == pytest.approx(
+                3.0, rel=0.05)
+    assert trials.calls <= 120   # the trials' bound: at most 10 per search
+
+
+def test_export_per_axis_lists(tmp_path):
+    from cnc_friction.cli.export_cmd import export_document
+    import json
+    x, y = dataclasses.asdict(sinumerik()), dataclasses.asdict(sinumerik(FRICT_COMP_TIME_s=0.02))
+    report = tmp_path / 'report.json'
+    report.write_text(json.dumps({'controls': {'machine': 'core', 'learned': {
+        'sinumerik': {'x': x, 'y': y}, 'heidenhain': dataclasses.asdict(HeidenhainParams())}}}))
+    doc = export_document('sinumerik', None, str(report))
+    rows = {(r['axis'], r['number']): r for r in doc['parameters']}
+    assert len(doc['parameters']) == 14 and {a for a, _ in rows} == {'x', 'y'}
+    assert rows[('x', 'MD32540')]['value'] == 0.01 and rows[('y', 'MD32540')]['value'] == 0.02
+    assert rows[('y', 'MD32540')]['emulator_parameter'] == 'compensation.sinumerik_y.' \
+        'FRICT_COMP_TIME_s'
+    assert doc['unverified'].count('FRICT_COMP_TIME') == 1
+    doc = export_document('heidenhain', None, str(report))
+    assert {r['axis'] for r in doc['parameters']} == {'both'}

@@ -54,7 +54,7 @@ def _fitted(path: str | None, control: str) -> dict:
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions
     from ..core.persistence import load_learned, PersistenceError
-    from ..experiments.controls import fitted
+    from ..experiments.controls import fitted, values
     from ..nodes.host.kept_functions import default_functions_file
     mode = FITTED_FROM[control]
     path = path or default_functions_file('', mode)
@@ -74,9 +74,8 @@ def _fitted(path: str | None, control: str) -> dict:
     functions = learned_pulse_functions(kept.learned, mode)
     pulse = functions if mode == 'pulse' else None
     ff = functions if mode == 'feedforward' else None
-    values = fitted(settings, pulse, ff, kept.learned.rise_time_s, 1.0e-3)[control]
-    from dataclasses import asdict
-    return {'values': asdict(values), 'how': 'fitted', 'fitted_to': os.path.abspath(path),
+    fit = fitted(settings, pulse, ff, kept.learned.rise_time_s, 1.0e-3)[control]
+    return {'values': values(fit), 'how': 'fitted', 'fitted_to': os.path.abspath(path),
             'machine': {'friction_state': kept.friction_state, 'learned_at': kept.learned_at},
             'source': os.path.abspath(path)}
 
@@ -84,15 +83,17 @@ def _fitted(path: str | None, control: str) -> dict:
 def export_document(control: str, functions: str | None, machine_file: str | None) -> dict:
     """Return the export of ``control`` as a JSON-ready dict (CliError when nothing learned)."""
     from ..core import controls
+    from ..experiments.controls import params_from_values
     got = _from_report(machine_file, control) if machine_file else _fitted(functions, control)
     try:
-        p = controls.CONTROL_PARAMS[control](**got['values'])
-        rows = controls.export_rows(control, p)
+        # one list, or one per axis where the control keeps machine data per axis
+        rows = controls.export_rows(control, params_from_values(control, got['values']))
     except (TypeError, ValueError) as exc:
         raise CliError(f"{got['source']}: the {control} values are refused: {exc}") from None
     return {'control': control, 'how': got['how'], 'source': got['source'],
             'machine': got['machine'], 'parameters': rows,
-            'unverified': [r['name'] for r in rows if not r['unit_verified']],
+            'unverified': list(dict.fromkeys(r['name'] for r in rows
+                                             if not r['unit_verified'])),
             'note': controls.EXPORT_NOTES[control],
             **({'learning': got['learning']} if got.get('learning') else {})}
 
@@ -116,8 +117,8 @@ def cmd_export(args) -> int:
         return 0
     print(f"{args.control}: {doc['how']} ({doc['source']}); machine: "
           f"{json.dumps(doc['machine'], sort_keys=True)}")
-    print(table(['number', 'name', 'value', 'unit'],
-                [[r['number'] or '-', r['name'], _value(r['value']),
+    print(table(['axis', 'number', 'name', 'value', 'unit'],
+                [[r['axis'], r['number'] or '-', r['name'], _value(r['value']),
                   r['unit'] + ('' if r['unit_verified'] else
                                '  UNVERIFIED: check against your manual')]
                  for r in doc['parameters']]))

@@ -1,6 +1,7 @@
 """
-The controls' comparison alone, on the core runner (issue 20): what the demo's "Carried to a
-control" measures, without the rest of the demo.
+The controls' comparison alone, on the core runner (issue 20).
+
+What the demo's "Carried to a control" measures, without the rest of the demo:
 
     python -m cnc_friction.experiments.controls_run --out controls.json
     python -m cnc_friction.experiments.controls_run --from-report out/report.json --out c.json
@@ -104,7 +105,7 @@ def summary_lines(carried: dict) -> list:
                    f"learned >= fitted in {s['learned_at_least_as_good_cells']} of "
                    f"{s['cells']} cells; smallest reduction fitted {100 * w['fitted']:.1f} %, "
                    f"learned {100 * w['learned']:.1f} %, {RIVAL[c]} "
-                   f"{100 * w[RIVAL[c]]:.1f} %")
+                   f'{100 * w[RIVAL[c]]:.1f} %')
         for b in s['not_as_good']:
             out.append(f"    learned < fitted: {b['cell']} {b['axis']} "
                        f"{b['learned_peak_um']:.2f} um against {b['fitted_peak_um']:.2f} um")

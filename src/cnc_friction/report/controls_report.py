@@ -12,13 +12,13 @@ from ..experiments.controls import cell_rows, RIVAL
 
 # Why each structure loses against the free functions A(a), T(a) (what it cannot hold).
 WHY = {
-    'sinumerik': 'one time constant for every acceleration (the learned duration T(a) varies); '
-                 'the amplitude only through four straight segments; a step at the reversal '
-                 'decaying, not a trapezoid',
+    'sinumerik': 'one time constant for every acceleration, per axis (the learned duration '
+                 'T(a) varies); the amplitude only through four straight segments; a step at '
+                 'the reversal decaying, not a trapezoid',
     'heidenhain': 'one width for every acceleration; the time offset is a velocity, so the '
                   'time of the maximum (offset / a) changes as 1/a; the area only linear in a; '
                   'half the parabola acts before the reversal at offset 0',
-    'fagor': 'one amplitude and one duration for every acceleration',
+    'fagor': 'one amplitude and one duration for every acceleration (per axis)',
     'isg': 'a current by velocity, not by reverse acceleration: on other radii the same '
            'velocity has another acceleration; a linear build-up over travel',
 }
@@ -28,13 +28,24 @@ def _f(v, digits=2) -> str:
     return '-' if v is None or not math.isfinite(v) else f'{v:.{digits}f}'
 
 
+def _by_axis(values) -> dict:
+    """Return {axis: values}: a per-axis control's {'x', 'y'}, else {'both': values}."""
+    if isinstance(values, Mapping) and set(values) == set(controls.AXES):
+        return dict(values)
+    return {'both': values or {}}
+
+
 def _values_table(carried: Mapping) -> list:
-    out = ['| control | parameter | fitted | learned | unit |', '|---|---|---|---|---|']
+    out = ['| control | axis | parameter | fitted | learned | unit |',
+           '|---|---|---|---|---|---|']
     for c, fitted in carried.get('fitted', {}).items():
-        learned = carried.get('learned', {}).get(c, {})
-        for name, v in fitted.items():
-            unit = controls.EXPORT[c][name][2]
-            out.append(f'| {c} | {name} | {_plain(v)} | {_plain(learned.get(name))} | {unit} |')
+        learned = _by_axis(carried.get('learned', {}).get(c, {}))
+        for axis, fit in _by_axis(fitted).items():
+            got = learned.get(axis, learned.get('both', {}))
+            for name, v in fit.items():
+                unit = controls.EXPORT[c][name][2]
+                out.append(f'| {c} | {axis} | {name} | {_plain(v)} | {_plain(got.get(name))} '
+                           f'| {unit} |')
     return out
 
 
@@ -144,10 +155,14 @@ def figure(path: str, carried: Mapping, functions: Mapping) -> str:
             values = carried.get(how, {}).get(c)
             if values is None:
                 continue
-            peak, eq = law_characteristic(c, values, grid)
-            label = f'{row.summary_label} {how}'
-            ax_a.plot(grid * 1e3, peak * 1e3, style, color=row.colour, label=label)
-            ax_t.plot(grid * 1e3, (eq + rise_time_s) * 1e3, style, color=row.colour, label=label)
+            for axis, v in _by_axis(values).items():
+                peak, eq = law_characteristic(c, v, grid)
+                label = f'{row.summary_label} {how}' + ('' if axis == 'both' else f' {axis}')
+                alpha = 0.5 if axis == 'y' else 1.0
+                ax_a.plot(grid * 1e3, peak * 1e3, style, color=row.colour, label=label,
+                          alpha=alpha)
+                ax_t.plot(grid * 1e3, (eq + rise_time_s) * 1e3, style, color=row.colour,
+                          label=label, alpha=alpha)
     for ax, what in ((ax_a, 'amplitude (mm/s)'), (ax_t, 'duration (ms)')):
         ax.set_xscale('log')
         ax.set_xlabel('reverse acceleration (mm/s^2)')
