@@ -667,3 +667,19 @@ def test_a_controls_law_gives_the_core_numbers_and_refuses_bad_values(machine):
             client.set_parameters(slave, bad)
     assert client.get_parameters(slave, names) == before
     assert graph.slave.params['compensation'].sinumerik.FRICT_COMP_CONST_MAX_mm_min == 90.0
+
+    # per-axis machine data: Y its own set, as on the core
+    per_axis = {'compensation.per_axis_machine_data': True,
+                'compensation.sinumerik_y.FRICT_COMP_TIME_s': 0.03}
+    with pytest.raises(ValueError, match='a1 < a2 < a3'):
+        client.set_parameters(slave, {'compensation.sinumerik_y.FRICT_COMP_ACCEL2_m_s2': 0.2})
+    client.set_parameters(slave, per_axis)
+    try:
+        record, ind = client.run_motion(CIRCLE, mode='sinumerik')
+        config.compensation = core_params.replace(
+            config.compensation, {k[len('compensation.'):]: v for k, v in per_axis.items()})
+        core_record, core_ind = core_result(CIRCLE, 'sinumerik', config=config)
+        assert_same_record(record, core_record)
+        assert_same_indicators(ind, core_ind)
+    finally:
+        client.set_parameters(slave, {'compensation.per_axis_machine_data': False})
