@@ -63,7 +63,7 @@
     compensation.isg.P_COMP_00043_build_up_travel_0_1um: 20  # P-COMP-00043: travel over which the current builds up after a reversal (0.1 um units)
     compensation.isg.P_COMP_00044_lookahead_cycles: 2  # P-COMP-00044: cycles before a reversal over which the current decays
     compensation.isg.P_COMP_00058_delay_cycles: 0  # P-COMP-00058: cycles after a reversal before the build-up starts
-    compensation.per_axis_machine_data: false  # SINUMERIK and Fagor (machine data per axis): the Y axis takes its own set, compensation.sinumerik_y / fagor_y (false: both axes take compensation.sinumerik / fagor)
+    compensation.per_axis_machine_data_ENABLE: false  # SINUMERIK and Fagor (machine data per axis): the Y axis takes its own set, compensation.sinumerik_y / fagor_y (false: both axes take compensation.sinumerik / fagor)
     compensation.sinumerik_y.FRICT_COMP_ADAPT_ENABLE: true  # MD32510: the amplitude follows the adaptation characteristic over the reverse acceleration (false: dn_max at every acceleration)
     compensation.sinumerik_y.FRICT_COMP_CONST_MAX_mm_min: 60.0  # MD32520 dn_max: injection amplitude on the speed setpoint, the characteristic's maximum (mm/min UNVERIFIED)
     compensation.sinumerik_y.FRICT_COMP_CONST_MIN_mm_min: 30.0  # MD32530 dn_min: the amplitude at a >= a3 (mm/min UNVERIFIED)

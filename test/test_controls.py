@@ -290,7 +290,7 @@ def test_a_per_axis_control_gives_the_y_axis_its_own_set():
     from cnc_friction.core.compensation import control_fields, law_params_of
     x, y = sinumerik(), sinumerik(FRICT_COMP_TIME_s=0.02)
     comp = CompensationParams(mode='sinumerik', **control_fields('sinumerik', {'x': x, 'y': y}))
-    assert comp.per_axis_machine_data
+    assert comp.per_axis_machine_data_ENABLE
     assert law_params_of(comp, 'sinumerik', 'x') == x and law_params_of(comp, 'sinumerik',
                                                                         'y') == y
     # the planned pulse of Y is Y's law: at a = 0.03 halfway from 60 to 30 mm/min, 45 mm/min
@@ -303,7 +303,7 @@ def test_a_per_axis_control_gives_the_y_axis_its_own_set():
     k = c.last_reversal[0]
     assert out[k + 19] == pytest.approx(-0.75e-3 * math.exp(-1.0), rel=1e-12)
     # off: both axes take compensation.sinumerik; one set sets both sections
-    off = dataclasses.replace(comp, per_axis_machine_data=False)
+    off = dataclasses.replace(comp, per_axis_machine_data_ENABLE=False)
     assert law_params_of(off, 'sinumerik', 'y') == x
     assert control_fields('sinumerik', x) == {'sinumerik': x, 'sinumerik_y': x}
     assert control_fields('heidenhain', HeidenhainParams()) == {'heidenhain': HeidenhainParams()}

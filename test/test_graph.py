@@ -669,7 +669,7 @@ def test_a_controls_law_gives_the_core_numbers_and_refuses_bad_values(machine):
     assert graph.slave.params['compensation'].sinumerik.FRICT_COMP_CONST_MAX_mm_min == 90.0
 
     # per-axis machine data: Y its own set, as on the core
-    per_axis = {'compensation.per_axis_machine_data': True,
+    per_axis = {'compensation.per_axis_machine_data_ENABLE': True,
                 'compensation.sinumerik_y.FRICT_COMP_TIME_s': 0.03}
     with pytest.raises(ValueError, match='a1 < a2 < a3'):
         client.set_parameters(slave, {'compensation.sinumerik_y.FRICT_COMP_ACCEL2_m_s2': 0.2})
@@ -682,4 +682,4 @@ def test_a_controls_law_gives_the_core_numbers_and_refuses_bad_values(machine):
         assert_same_record(record, core_record)
         assert_same_indicators(ind, core_ind)
     finally:
-        client.set_parameters(slave, {'compensation.per_axis_machine_data': False})
+        client.set_parameters(slave, {'compensation.per_axis_machine_data_ENABLE': False})

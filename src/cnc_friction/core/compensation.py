@@ -126,8 +126,8 @@ class CompensationParams:
     fagor: controls.FagorParams = nested(controls.FagorParams)
     isg: controls.IsgParams = nested(controls.IsgParams)
     # The Y axis's own set of the controls whose machine data are per axis
-    # (controls.PER_AXIS_CONTROLS), used when per_axis_machine_data is on.
-    per_axis_machine_data: bool = param(
+    # (controls.PER_AXIS_CONTROLS), used when per_axis_machine_data_ENABLE is on.
+    per_axis_machine_data_ENABLE: bool = param(
         False, 'SINUMERIK and Fagor (machine data per axis): the Y axis takes its own set, '
         'compensation.sinumerik_y / fagor_y (false: both axes take compensation.sinumerik / '
         'fagor)')
@@ -153,7 +153,7 @@ def control_fields(control: str, values) -> dict:
     Return the CompensationParams fields that give ``control`` its ``values``.
 
     ``values``: one set for both axes, or {'x': .., 'y': ..} for a control whose machine
-    data are per axis (then per_axis_machine_data is switched on).
+    data are per axis (then per_axis_machine_data_ENABLE is switched on).
     """
     sets = controls.axis_sets(control, values)
     if 'both' in sets:
@@ -161,12 +161,12 @@ def control_fields(control: str, values) -> dict:
         if control in controls.PER_AXIS_CONTROLS:
             out[f'{control}_y'] = sets['both']
         return out
-    return {control: sets['x'], f'{control}_y': sets['y'], 'per_axis_machine_data': True}
+    return {control: sets['x'], f'{control}_y': sets['y'], 'per_axis_machine_data_ENABLE': True}
 
 
 def law_params_of(p: CompensationParams, control: str, axis: str):
     """Return the set of ``control``'s parameters that ``axis`` uses."""
-    if p.per_axis_machine_data and control in controls.PER_AXIS_CONTROLS:
+    if p.per_axis_machine_data_ENABLE and control in controls.PER_AXIS_CONTROLS:
         return getattr(p, controls.emulator_section(control, axis))
     return getattr(p, control)
 

@@ -225,7 +225,7 @@ def _control_parameters(control: str) -> tuple[str, ...]:
     from .params import specs
     names = tuple(s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}.'))
     if control in PER_AXIS_CONTROLS:   # the Y axis's own set
-        names += ('compensation.per_axis_machine_data',) + tuple(
+        names += ('compensation.per_axis_machine_data_ENABLE',) + tuple(
             s.name for s in specs(CONTROL_PARAMS[control], f'compensation.{control}_y.'))
     return names
 
