@@ -448,3 +448,27 @@ def test_export_per_axis_lists(tmp_path):
     assert doc['unverified'].count('FRICT_COMP_TIME') == 1
     doc = export_document('heidenhain', None, str(report))
     assert {r['axis'] for r in doc['parameters']} == {'both'}
+
+
+def test_the_report_and_the_summary_lines_show_per_axis_values():
+    from cnc_friction.experiments.controls import params_from_values, values
+    from cnc_friction.experiments.controls_run import summary_lines
+    from cnc_friction.report.controls_report import _values_table
+    x, y = sinumerik(), sinumerik(FRICT_COMP_TIME_s=0.02)
+    both = values({'x': x, 'y': y})
+    assert params_from_values('sinumerik', both) == {'x': x, 'y': y}
+    assert params_from_values('fagor', values(FagorParams())) == FagorParams()
+    fagor = dataclasses.asdict(FagorParams())
+    rows = _values_table({'fitted': {'sinumerik': both, 'fagor': fagor},
+                          'learned': {'sinumerik': both, 'fagor': fagor}})
+    assert '| sinumerik | y | FRICT_COMP_TIME_s | 0.02 | 0.02 | s |' in rows
+    assert '| fagor | both | BAKTIME_ms | 40 | 40 | ms |' in rows
+    lines = summary_lines({'summary': {'fagor': {
+        'learned_at_least_as_good_cells': 1, 'cells': 2,
+        'not_as_good': [{'cell': 'S1', 'axis': 'x', 'learned_peak_um': 6.0,
+                         'fitted_peak_um': 4.0}],
+        'worst_reduction': {'fitted': 0.6, 'learned': 0.4, 'pulse': 0.5}}},
+        'learning': {'fagor': {'trials': 7, 'machine_time_s': 5.25}}})
+    assert lines == ['fagor: 7 trials, 5.2 s machine time; learned >= fitted in 1 of 2 cells; '
+                     'smallest reduction fitted 60.0 %, learned 40.0 %, pulse 50.0 %',
+                     '    learned < fitted: S1 x 6.00 um against 4.00 um']
