@@ -7,7 +7,8 @@ What the demo's "Carried to a control" measures, without the rest of the demo:
     python -m cnc_friction.experiments.controls_run --from-report out/report.json --out c.json
 
 It learns the pulse and the feed-forward as the demo does (the same first learnings, the same
-numbers), runs every cell with none, pulse and feedforward, then carry_to_controls. With
+numbers), runs every cell with none, pulse and feedforward, then carry_to_controls
+(``--set NAME=VALUE``: another machine, as the demo's --set). With
 --from-report it takes the learned functions and those cells from a demo's report.json and
 only carries; the JSON this module writes serves as such a report too (it keeps the learned
 functions and the cells), so a second run skips to the controls. The JSON has the report's
@@ -58,15 +59,20 @@ def paper_cells(machine, functions: dict, say) -> PaperResults:
     return results
 
 
-def run(from_report: str | None = None, say=lambda text: None, only=None) -> dict:
-    """Return the paper results' layout with 'controls' carried on the core (``only``: those)."""
+def run(from_report: str | None = None, say=lambda text: None, only=None,
+        config=None) -> dict:
+    """
+    Return the paper results' layout with 'controls' carried on the core (``only``: those).
+
+    ``config``: the machine (MachineConfig; default the default machine).
+    """
     from .controls import carry_to_controls
     from ..client.machine import CoreMachine
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions
     from ..core.learning.types import LearnedFunctions
     t0 = time.perf_counter()
-    machine = CoreMachine()
+    machine = CoreMachine(config)
     settings = LearningSettings(learner='efficient')
     if from_report:
         with open(from_report) as f:
@@ -90,7 +96,9 @@ def run(from_report: str | None = None, say=lambda text: None, only=None) -> dic
     carried['settings'] = {'a_min_m_s2': settings.a_min_m_s2,
                            'a_max_m_s2': settings.a_max_m_s2}
     results.controls = carried
+    from ..client.machine import machine_changes
     results.settings = {'machine': 'core', 'from_report': from_report,
+                        'machine_changes': machine_changes(machine.config),
                         'wall_time_s': time.perf_counter() - t0}
     return results.to_dict()
 
@@ -119,11 +127,15 @@ def main(argv=None) -> int:
     ap.add_argument('--out', metavar='FILE', help='write the JSON here')
     ap.add_argument('--control', action='append', choices=CONTROLS,
                     help='carry only this control (repeatable; default all)')
+    ap.add_argument('--set', action='append', metavar='NAME=VALUE',
+                    help='a machine parameter, as the demo takes it (e.g. plant.seed=2)')
     args = ap.parse_args(argv)
+    from ..cli.common import machine_config
+    config = machine_config(args.set)
     t0 = time.perf_counter()
     doc = run(args.from_report, lambda text: print(
         f'[{time.perf_counter() - t0:6.0f} s] {text}', file=sys.stderr, flush=True),
-        args.control)
+        args.control, config)
     if args.out:
         from ..cli.common import dumps
         with open(args.out, 'w') as f:
