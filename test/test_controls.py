@@ -262,7 +262,7 @@ def test_export_names_numbers_units_and_flags_the_unverified(tmp_path):
 
 
 def test_the_cells_verdicts_from_hand_made_figures():
-    from cnc_friction.experiments.controls import cell_rows, summary
+    from cnc_friction.experiments.controls_carried import cell_rows, summary
     keys = ['contour_error_peak_um', 'tracking_error_abs_peak_um']
 
     def ind(c, t):

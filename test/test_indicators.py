@@ -1,11 +1,10 @@
 """Known-answer tests of the friction compensation performance indicators (core/indicators.py)."""
 import math
 
+from cnc_friction.core.contour import contour_error_circle_m, contour_error_path_m
 from cnc_friction.core.indicators import (
     axis_indicators,
     bidirectional_G_um,
-    contour_error_circle_m,
-    contour_error_path_m,
     decay_time_s,
     duration_learning_evaluation_JD_m,
     evaluation_function_J_m,

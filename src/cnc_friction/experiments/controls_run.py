@@ -66,7 +66,7 @@ def run(from_report: str | None = None, say=lambda text: None, only=None,
 
     ``config``: the machine (MachineConfig; default the default machine).
     """
-    from .controls import carry_to_controls
+    from .controls_carried import carry_to_controls
     from ..client.machine import CoreMachine
     from ..core.learning import LearningSettings
     from ..core.learning.trials import learned_pulse_functions
@@ -105,7 +105,7 @@ def run(from_report: str | None = None, say=lambda text: None, only=None,
 
 def summary_lines(carried: dict) -> list:
     """Return one line per control: learning cost, cells learned >= fitted, reductions."""
-    from .controls import RIVAL
+    from .controls_carried import RIVAL
     out = []
     for c, s in carried['summary'].items():
         st, w = carried['learning'][c], s['worst_reduction']

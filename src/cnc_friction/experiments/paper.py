@@ -187,7 +187,7 @@ def run_paper_experiments(machine, quick: bool = False, learner: str = 'efficien
 
     if not quick:
         # Carried to a control (issue 20): fitted and learned, judged in every cell.
-        from .controls import carry_to_controls
+        from .controls_carried import carry_to_controls
         results.controls = carry_to_controls(
             machine, settings, functions['pulse'], functions[BEYOND_MODE], results,
             learned.rise_time_s, machine.config.controller.sample_period_s, prog.step)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core import controls
 from ..core.modes import mode as mode_row
-from ..experiments.controls import cell_rows, RIVAL
+from ..experiments.controls_carried import cell_rows, RIVAL
 
 # Why each structure loses against the free functions A(a), T(a) (what it cannot hold).
 WHY = {
