@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from .search import bracket_search
+from .search import bracket_search, probe_search
 from .types import PulseSetting
 
 
@@ -66,7 +66,9 @@ def rescale_procedure(L):
 
     every_anchor = anchors
     anchors = searched_anchors(anchors, s.relearning_anchors)
-    # 1. the optimal durations at the anchors, with the current amplitudes
+    # 1. the optimal durations at the anchors, with the current amplitudes: at the first
+    # anchor from a coarse probe, at the others from the duration the previous one moved to
+    duration_ratio: dict = {}   # ch -> new / current duration at the last anchor searched
     for i, a in enumerate(anchors):
         L.expected_total_trials = L.trial_count + (len(anchors) - i) * 5 + len(anchors) * 4
         searches = {}
@@ -74,14 +76,28 @@ def rescale_procedure(L):
             old = L.initial_functions(ch)
             amplitude = current_amplitude(ch, a)
             duration_s = float(old.duration_function(a))
-            searches[ch] = bracket_search(
-                lambda t, A=amplitude: PulseSetting(A, t, rise_s), duration_s,
-                s.duration_increment_s, s.initial_duration_s,
-                max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s),
-                0.5 * s.duration_increment_s)
+            make = lambda t, A=amplitude: PulseSetting(A, t, rise_s)  # noqa: E731
+            lower = s.initial_duration_s
+            upper = max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s)
+            # To the first learning's resolution, its grid's increment: J_D's noise cannot
+            # tell finer durations apart.
+            tolerance = s.duration_increment_s
+            if ch in duration_ratio:
+                centre = duration_s * duration_ratio[ch]
+                searches[ch] = bracket_search(
+                    make, centre, max(tolerance, RELEARNING_DURATION_STEP * centre), lower,
+                    upper, tolerance, RELEARNING_MAX_TRIALS['duration'])
+            else:
+                searches[ch] = probe_search(
+                    make, [duration_s * k for k in RELEARNING_DURATION_PROBES], lower, upper,
+                    tolerance, RELEARNING_MAX_TRIALS['probe'])
         outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m',
                                          'relearning: duration at the current amplitude')
         L.add_points('duration', a, outcomes)
+        for ch, outcome in outcomes.items():
+            current = float(L.initial_functions(ch).duration_function(a))
+            if outcome.best is not None and current > 0.0:
+                duration_ratio[ch] = outcome.best.duration_s / current
     for ch in L.active:
         old = L.initial_functions(ch)
         pts = L.points[ch].duration
@@ -96,7 +112,10 @@ def rescale_procedure(L):
         pts.sort()
     L.build_duration_functions()
 
-    # 2. the amplitudes at the anchors, at the new durations
+    # 2. the amplitudes at the anchors, at the new durations; the first step is the first
+    # learning's coarse increment, as its coarse learning stage starts: J is as flat near its
+    # optimum as J_D (0.74 um at both 0.44 and 0.46 mm/s on X at a_min after x0.7), and a
+    # parabola through points that far apart finds its vertex whatever one trial's noise
     ratios: dict = {ch: [] for ch in L.active}
     for i, a in enumerate(anchors):
         L.expected_total_trials = L.trial_count + (len(anchors) - i) * 4
@@ -105,7 +124,8 @@ def rescale_procedure(L):
             d = L.duration_functions[ch](a)
             searches[ch] = bracket_search(lambda A, d=d: PulseSetting(A, d, rise_s),
                                           min(current_amplitude(ch, a), a_max_pulse),
-                                          fine_step, 0.0, a_max_pulse, 0.5 * fine_step)
+                                          s.coarse_amplitude_increment_m_s, 0.0, a_max_pulse,
+                                          0.5 * fine_step, RELEARNING_MAX_TRIALS['amplitude'])
         outcomes = yield from L.lockstep(a, 'coarse_learning_stage', searches, 'J_m',
                                          'relearning: amplitude at the new duration')
         L.add_points('coarse', a, outcomes)
@@ -225,3 +245,17 @@ RELEARNING_FACTOR_STEP = 0.1
 RELEARNING_FACTOR_TOLERANCE = 0.02
 RELEARNING_FACTOR_MIN = 0.2
 RELEARNING_FACTOR_MAX = 4.0
+
+# Relearning's duration search (rescale). The first anchor probes the current duration and
+# the durations a friction change of about x0.5 and x2 calls for (the drift study: the J_D
+# optimum moves by about x0.65 and x1.5), so the search starts in the right part of the
+# J_D valley whichever way the friction went; one increment of 4 ms there changes J_D by
+# about as much as one trial's noise (0.3-0.5 um on the worktable's X at a_min), which
+# sent the search warm-started with that step the wrong way. The other anchors start where
+# the previous one's relative move puts them, with a step of 15 % of that duration.
+RELEARNING_DURATION_PROBES = (1.0, 1.5, 2.0 / 3.0)
+RELEARNING_DURATION_STEP = 0.15
+# At most this many trials per search, so that relearning keeps within 30 % of a fresh
+# learning's trials (160-180 on the worktable): the last refining trials of a search in
+# noise move its result least.
+RELEARNING_MAX_TRIALS = {'probe': 8, 'duration': 6, 'amplitude': 7}
