@@ -76,3 +76,70 @@ def test_drift_spread_command_writes_each_mode_and_refuses_a_bad_scale(monkeypat
     written = json.loads((out / 'drift_spread.json').read_text())
     assert list(written['modes']) == ['pulse', 'feedforward']
     assert '| 1 | 9 | 1.00 +- 0.00 | 1.00 +- 0.00 |' in capsys.readouterr().out
+
+
+class _Relearning(_Machine):
+    """A relearning's peaks: the functions in use plus 0.5 um per relearning noise seed."""
+
+    def learn(self, settings, mode, initial=None):
+        if initial is None:
+            return super().learn(settings, mode)
+        return {'learning_seed': initial['learning_seed'] + 0.5 * self.seed}, {'trials': 30}
+
+
+def test_recovery_compares_the_relearnings_mean_with_the_fresh_learnings_mean(monkeypatch):
+    from cnc_friction.core.learning import LearningSettings
+    monkeypatch.setattr(ls, 'JudgedCircles', _Judged)
+    r = ls.relearning_recovery(_Relearning, LearningSettings(), {'learning_seed': 1.0},
+                               'pulse', 0.7, relearning_seeds=(1, 2), learning_seeds=(1, 2),
+                               judging_seeds=(10, 20))
+    x = r['cells']['F1000']['x_tracking_error_abs_peak_um']
+    # fresh: seeds 1, 2 -> means 2.5, 3.5 (mean 3.0); relearned: 1 + 0.5 s + 1.5 -> 3.0, 3.5
+    assert x['fresh_mean_um'] == pytest.approx(3.0)
+    assert x['fresh_largest_mean_um'] == pytest.approx(3.5)
+    assert x['relearned_mean_um'] == pytest.approx(3.25)
+    assert x['ratio'] == pytest.approx(3.25 / 3.0)
+    assert x['recovered'] and x['excess_um'] == pytest.approx(3.25 - 3.3)
+    y = r['cells']['F1000']['y_tracking_error_abs_peak_um']   # 6.5 against 6.0 * 1.1 = 6.6
+    assert y['recovered']
+    assert r['relearning_trials'] == [30, 30]
+    assert r['largest_trial_fraction'] == pytest.approx(30 / 101.5)
+    assert (r['recovered_cells'], r['cell_count']) == (2, 2)
+    assert r['relearning']['relearning'] == 'rescale'      # the mode table's, for the pulse
+    assert any('| F1000 x | 3.25 | 3.00 | 3.50 | 1.08 | yes |' == line
+               for line in ls.recovery_markdown(r))
+
+
+def test_drift_recovery_command_runs_each_mode_and_step(monkeypatch, tmp_path, capsys):
+    import json
+
+    from cnc_friction.cli.main import main
+    from cnc_friction.client import machine as machine_mod
+    seen = []
+
+    class _Core:
+        def __init__(self, config):
+            self.config = config
+
+        def learn(self, settings, mode):
+            return {'nominal': mode}, {'trials': 1}
+
+    def fake(make_machine, settings, learned, mode, scale, say):
+        seen.append((mode, scale, learned, make_machine(5).config.plant.seed))
+        return {'mode': mode, 'friction_scale': scale, 'relearning': {}, 'cells': {},
+                'relearning_trials': [1], 'fresh_mean_trials': 4.0,
+                'largest_trial_fraction': 0.25, 'recovered_cells': 0, 'cell_count': 0,
+                'mean_ratio': 1.0, 'worst_excess_um': 0.0}
+    monkeypatch.setattr(machine_mod, 'CoreMachine', _Core)
+    monkeypatch.setattr(ls, 'relearning_recovery', fake)
+    out = tmp_path / 'out'
+    assert main(['drift', '--recovery', '--friction-scales', '0.7', '30', '-q',
+                 '--out', str(out)]) == 2
+    assert seen == []
+    assert main(['drift', '--recovery', '--modes', 'pulse', '--friction-scales', '0.7', '1.4',
+                 '-q', '--out', str(out)]) == 0
+    assert seen == [('pulse', 0.7, {'nominal': 'pulse'}, 5),
+                    ('pulse', 1.4, {'nominal': 'pulse'}, 5)]
+    written = json.loads((out / 'drift_recovery.json').read_text())
+    assert [s['friction_scale'] for s in written['modes']['pulse']['steps']] == [0.7, 1.4]
+    assert 'pulse, friction x1.4' in capsys.readouterr().out
