@@ -17,6 +17,7 @@ from cnc_friction.core.learning import (ChannelResult, Learner, LearningSettings
                                         PulseSetting, TrialResult)
 from cnc_friction.core.learning.relearning import RELEARNING_DURATION_PROBES
 from cnc_friction.core.learning.search import bracket_search, probe_search
+import numpy as np
 import pytest
 from test_learning import run, settings as synthetic_settings, Synthetic
 
@@ -148,12 +149,28 @@ def test_a_fresh_learning_is_trial_for_trial_what_it_was_before_the_probe():
                                   (1.4, 120, '4093ca65b36ddaa1')):
         fresh = run(Learner(s), Synthetic(s, scale=scale))
         assert (fresh.trial_count, _sequence_digest(fresh)) == (trials, digest)
-    # The relearnings that do not probe (factors, full) are unchanged too.
+    # The relearning that does not probe (full: every point warm-started) is unchanged too.
     first = run(Learner(s), Synthetic(s)).result()
-    for changes, trials, digest in (
-            ({'relearning': 'factors', 'relearning_anchors': 3}, 35, '65bfa7bdbf2bec78'),
-            ({'relearning': 'full'}, 97, '6755f6b76d1905a6')):
-        s2 = dataclasses.replace(s, **changes)
-        again = run(Learner(s2, initial=first), Synthetic(s2, scale=1.4))
-        assert (again.trial_count, _sequence_digest(again)) == (trials, digest)
+    s2 = dataclasses.replace(s, relearning='full')
+    again = run(Learner(s2, initial=first), Synthetic(s2, scale=1.4))
+    assert (again.trial_count, _sequence_digest(again)) == (97, '6755f6b76d1905a6')
+
+
+def test_factors_relearning_probes_its_first_anchor_then_warm_starts_the_others():
+    s = dataclasses.replace(synthetic_settings(), learner='efficient', relearning='factors',
+                            relearning_anchors=3)
+    first = run(Learner(s), Synthetic(s)).result()
+    again = run(Learner(s, initial=first), Synthetic(s, scale=1.4))
+    by_stage = {}
+    for t, _ in again.history:
+        by_stage.setdefault((t.stage, t.reverse_acceleration_m_s2), []).append(t)
+    # the amplitude factor at a_min: the probes x1, x1.5, x2/3 of the current amplitude first
+    f = first.channels['x']
+    old = float(np.interp(s.a_min_m_s2, f.optimal_accelerations_m_s2, f.optimal_amplitudes_m_s))
+    at_a_min = by_stage[('coarse_learning_stage', s.a_min_m_s2)]
+    assert [t.pulses['x'].amplitude_m_s for t in at_a_min[:3]] == pytest.approx(
+        [old * k for k in RELEARNING_DURATION_PROBES], rel=1e-9)
+    # the other anchors start at the factor the previous one found: no probes there
+    later = [t for t, _ in again.history if t.reverse_acceleration_m_s2 != s.a_min_m_s2]
+    assert len(later) < 2 * len(at_a_min) + 2 * 8
     assert not math.isnan(first.channels['x'].optimal_durations_s[0])

@@ -168,8 +168,11 @@ def factors_procedure(L):
     Relearning by two factors per searched anchor, criterion J (settings.relearning 'factors').
 
     1. the amplitude factor k_A at the current duration, 2. the duration factor k_D at the
-    new amplitude; each anchor's search starts at the factor the previous anchor found. The
-    whole amplitude array and duration function are then scaled by k_A(a) and k_D(a),
+    new amplitude; each anchor's search starts at the factor the previous anchor found, the
+    first anchor's from the probes x1, x1.5, x2/3 (probe_search, as the rescale's first
+    duration): J is flat near the feed-forward's optimum, and a first step of 10 % there
+    reads one trial's noise as the way to go. The whole amplitude array and duration
+    function are then scaled by k_A(a) and k_D(a),
     interpolated in log a between the anchors. A friction level scales what the compensation
     must supply (the pulse's charge A Td, the feed-forward's swing and build-up) about
     uniformly in a, so a factor found at a few anchors carries to the rest.
@@ -201,6 +204,9 @@ def factors_procedure(L):
         else:
             make = (lambda k, A=min(k_a * amplitude, a_max_pulse), d=duration_s:
                     PulseSetting(A, k * d, rise_s))
+        if not done:
+            return probe_search(make, RELEARNING_DURATION_PROBES, RELEARNING_FACTOR_MIN,
+                                RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
         return bracket_search(make, start, RELEARNING_FACTOR_STEP, RELEARNING_FACTOR_MIN,
                               RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
 
