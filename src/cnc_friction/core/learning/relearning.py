@@ -206,9 +206,11 @@ def factors_procedure(L):
                     PulseSetting(A, k * d, rise_s))
         if not done:
             return probe_search(make, RELEARNING_DURATION_PROBES, RELEARNING_FACTOR_MIN,
-                                RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
+                                RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE,
+                                RELEARNING_MAX_TRIALS['factor'])
         return bracket_search(make, start, RELEARNING_FACTOR_STEP, RELEARNING_FACTOR_MIN,
-                              RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
+                              RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE,
+                              RELEARNING_MAX_TRIALS['factor'])
 
     order = (('A', 'coarse_learning_stage', 'relearning: amplitude factor'),
              ('D', 'pulse_duration_learning', 'relearning: duration factor'))
@@ -264,4 +266,4 @@ RELEARNING_DURATION_STEP = 0.15
 # At most this many trials per search, so that relearning keeps within 30 % of a fresh
 # learning's trials (160-180 on the worktable): the last refining trials of a search in
 # noise move its result least.
-RELEARNING_MAX_TRIALS = {'probe': 8, 'duration': 6, 'amplitude': 7}
+RELEARNING_MAX_TRIALS = {'probe': 8, 'duration': 6, 'amplitude': 7, 'factor': 9}
