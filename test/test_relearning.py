@@ -170,7 +170,13 @@ def test_factors_relearning_probes_its_first_anchor_then_warm_starts_the_others(
     at_a_min = by_stage[('coarse_learning_stage', s.a_min_m_s2)]
     assert [t.pulses['x'].amplitude_m_s for t in at_a_min[:3]] == pytest.approx(
         [old * k for k in RELEARNING_DURATION_PROBES], rel=1e-9)
-    # the other anchors start at the factor the previous one found: no probes there
-    later = [t for t, _ in again.history if t.reverse_acceleration_m_s2 != s.a_min_m_s2]
-    assert len(later) < 2 * len(at_a_min) + 2 * 8
+    # the next anchor starts at the factor a_min found (its smallest J), not at a probe
+    best = min((r.per_channel['x'].J_m, t.pulses['x'].amplitude_m_s) for t, r in again.history
+               if t.stage == 'coarse_learning_stage' and t.reverse_acceleration_m_s2 ==
+               s.a_min_m_s2 and t.pulses['x'] is not None)[1]
+    a_next = sorted({a for stage, a in by_stage if a != s.a_min_m_s2})[0]
+    old_next = float(np.interp(a_next, f.optimal_accelerations_m_s2, f.optimal_amplitudes_m_s))
+    first_next = by_stage[('coarse_learning_stage', a_next)][0].pulses['x'].amplitude_m_s
+    assert first_next == pytest.approx(min(best / old * old_next, s.max_amplitude_m_s),
+                                       rel=1e-9)
     assert not math.isnan(first.channels['x'].optimal_durations_s[0])
