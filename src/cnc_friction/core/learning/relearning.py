@@ -7,11 +7,14 @@ On the simulated worktable a change of the friction level moves mostly the optim
 durations (A Td tracks the charge the velocity integral needs) and the amplitudes only by a
 few per cent, smoothly in the reverse acceleration. So relearning searches, at the four
 anchors a_min, a_1, a_2, a_max only:
-  1. the duration, with the current amplitude, criterion J_D (as pulse duration learning),
-     warm-started at the current duration function: the new optimal duration function;
-  2. the amplitude at that duration, criterion J, warm-started at the current amplitude;
+  1. the duration, with the current amplitude, criterion J_D (as pulse duration learning):
+     at the first anchor from a coarse probe of the current duration and 1.5 and 1/1.5
+     times it, at the others from the current duration moved as the previous anchor's
+     moved: the new optimal duration function;
+  2. the amplitude at that duration, criterion J, from the current amplitude with the
+     coarse increment as the first step;
 and scales the whole optimal pulse amplitude array by the anchors' amplitude ratios
-(interpolated in log a) before the GRNN is fitted again. About 8-10 trials per anchor.
+(interpolated in log a) before the GRNN is fitted again. About 10-12 trials per anchor.
 
 With settings.relearning_anchors = 3 (or 2) only a_min, the anchor nearest their geometric
 middle and a_max (or the ends) are searched; the other anchors' durations move by the ratio
