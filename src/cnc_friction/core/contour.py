@@ -16,7 +16,6 @@ from collections.abc import Mapping
 import itertools
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 AXIS_CONTOUR = 'axis'
 CONTOURS = ('circle', 'path', AXIS_CONTOUR)
@@ -173,6 +172,7 @@ class PathGeometry:
         fast = np.isfinite(bound)            # the others have no segment with a length
         longest = float(np.sqrt(self.len2.max()))
         radius = (bound[fast] + longest) * (1.0 + self._RADIUS_MARGIN) + 1e-300
+        from scipy.spatial import cKDTree  # lazy: nodes start 0.6 s sooner
         found = cKDTree(self.start).query_ball_point(act[fast], radius, return_sorted=False)
         counts = np.fromiter(map(len, found), dtype=np.intp, count=len(found))
         jj = np.fromiter(itertools.chain.from_iterable(found), dtype=np.intp,

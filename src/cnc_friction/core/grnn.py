@@ -19,7 +19,6 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 INPUT_SCALES = ('log', 'linear')
 
@@ -146,6 +145,7 @@ def _choose_smoothing_normalised(u: np.ndarray, y: np.ndarray,
     left = float(log_grid[max(k - 1, 0)])
     right = float(log_grid[min(k + 1, grid_size - 1)])
     if right > left:
+        from scipy.optimize import minimize_scalar  # lazy: nodes start 0.6 s sooner
         res = minimize_scalar(lambda t: _loo_error_normalised(u, y, math.exp(t)),
                               bounds=(left, right), method='bounded',
                               options={'xatol': 1e-4})

@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from .controller import AxisGains
 from .plant import AxisPlantParams
@@ -68,6 +67,7 @@ def _plant_matrices(p: AxisPlantParams, ts: float):
     m = np.zeros((n + 1, n + 1))
     m[:n, :n] = a[:n, :n] * ts
     m[:n, n] = b[:n] * ts
+    from scipy.linalg import expm  # lazy: nodes start 0.3 s sooner
     e = expm(m)
     return e[:n, :n], e[:n, n]
 

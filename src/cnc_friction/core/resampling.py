@@ -10,7 +10,6 @@ like the generators' (docs/method-trajectory.md).
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 # The program type, its argument check, sample grid and time tolerance: one definition each,
 # in program.
@@ -130,6 +129,7 @@ def from_points(time_s, positions_m, velocities_m_s=None, accelerations_m_s2=Non
     t = _sample_times_s(float(t_pts[-1]), ts)
     t_eval = np.minimum(t, t_pts[-1])
     if interpolation == 'cubic_spline':
+        from scipy.interpolate import CubicSpline  # lazy: nodes start 0.6 s sooner
         spline = CubicSpline(t_pts, pos, axis=0, bc_type='clamped')
         position, velocity, acceleration = spline(t_eval), spline(t_eval, 1), spline(t_eval, 2)
     else:

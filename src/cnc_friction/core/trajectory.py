@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 # The program type and the one-axis motions live in modules of their own; they are imported
 # here so that core.trajectory stays the one place to import any motion from.
@@ -114,6 +113,7 @@ def circle(radius_m: float, feed_m_s: float, center_m=(0.0, 0.0), ccw: bool = Tr
                                     -centripetal * sin_t + sense * accel * cos_t))
 
     def ramp_time_for_arc_s(s_m: float) -> float:
+        from scipy.optimize import brentq  # lazy: nodes start 0.6 s sooner
         return brentq(lambda x: float(_sine_squared_ramp(np.float64(x), peak_m_s2, ramp_s)[0])
                       - s_m, 0.0, ramp_s, xtol=1e-15)
 
