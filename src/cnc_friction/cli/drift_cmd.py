@@ -41,16 +41,8 @@ def add_arguments(sub) -> None:
                         '(fresh learnings with 3 noise seeds, each judged over 5 other noise '
                         "seeds on the paper's circles), on the core runner; writes "
                         '<out>/drift_spread.json')
-    p.add_argument('--recovery', action='store_true',
-                   help='instead: relearnings (noise seeds 1-3) from the functions learned on '
-                        'the nominal machine against fresh learnings (noise seeds 1-3) after '
-                        "each friction step of --friction-scales, all judged on the paper's "
-                        'circles over noise seeds 11-15, on the core runner; writes '
-                        '<out>/drift_recovery.json')
     p.add_argument('--friction-scale', type=float, default=0.7, metavar='K',
                    help='with --spread: the Coulomb and Stribeck levels times K (default 0.7)')
-    p.add_argument('--friction-scales', type=float, nargs='+', default=[0.7, 1.4], metavar='K',
-                   help='with --recovery: the friction steps (default 0.7 1.4)')
     p.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
                    help='override a machine parameter, e.g. plant.x.friction.coulomb_N=40')
     add_machine_file_argument(p)
@@ -219,30 +211,6 @@ def cmd_spread(args, config) -> int:
                         + '\n'.join(markdown(result)) + '\n'))
 
 
-def cmd_recovery(args, config) -> int:
-    import copy
-    from ..client.machine import CoreMachine
-    from ..core.learning import LearningSettings
-    from ..experiments.learning_spread import recovery_markdown, relearning_recovery
-    if not all(0.05 <= k <= 20.0 for k in args.friction_scales):
-        raise usage_error('--friction-scales must be within 0.05..20')
-
-    def make_machine(seed):
-        c = copy.deepcopy(config)
-        c.plant.seed = int(seed)
-        return CoreMachine(c)
-
-    def study(mode, say):
-        settings = LearningSettings()
-        learned, _ = CoreMachine(config).learn(settings, mode=mode)
-        return {'mode': mode, 'steps': [
-            relearning_recovery(make_machine, settings, learned, mode, k, say=say)
-            for k in args.friction_scales]}
-    return _per_mode(args, 'drift_recovery.json', study, lambda result: '\n'.join(
-        f"{result['mode']}, friction x{r['friction_scale']:g}, relearning {r['relearning']}:\n"
-        + '\n'.join(recovery_markdown(r)) + '\n' for r in result['steps']))
-
-
 def cmd_drift(args) -> int:
     if args.false_alarm_reversals < 0:
         raise usage_error('--false-alarm-reversals must be >= 0')
@@ -251,8 +219,6 @@ def cmd_drift(args) -> int:
         return cmd_tradeoff(args, config)
     if args.spread:
         return cmd_spread(args, config)
-    if args.recovery:
-        return cmd_recovery(args, config)
     progress = StageProgress(args.quiet)
     try:
         study = run_study(config, args.machine, tuple(args.modes), args.false_alarm_reversals,

@@ -16,7 +16,6 @@ import statistics
 
 from .drift import JudgedCircles, seed_restored, SUMMARY_KEYS
 from ..core.learning import LearningSettings
-from ..core.learning.settings import relearning_for_mode
 
 LEARNING_SEEDS = (1, 2, 3)          # the plant's noise seed while learning
 JUDGING_SEEDS = (11, 12, 13, 14, 15)
@@ -101,84 +100,4 @@ def markdown(result: dict) -> list:
         out.append(f"| {ln['learning_seed']} | {ln['trials']} | " + ' | '.join(vals) + ' |')
     ratio = [f"{result['spread'][c][k]['ratio']:.2f}" for c in cells for k in PEAK_KEYS]
     out.append('| largest / smallest mean | | ' + ' | '.join(ratio) + ' |')
-    return out
-
-
-def relearning_recovery(make_machine: Callable, settings: LearningSettings, learned, mode: str,
-                        friction_scale: float, relearning_seeds=LEARNING_SEEDS,
-                        learning_seeds=LEARNING_SEEDS, judging_seeds=JUDGING_SEEDS,
-                        say: Callable[[str], None] = lambda text: None) -> dict:
-    """
-    Relearnings after a friction step against fresh learnings, all judged over noise seeds.
-
-    ``learned``: the functions in use before the step (learned on the nominal machine). The
-    fresh learnings are ``learning_spread``'s (noise seeds ``learning_seeds``); each
-    relearning starts from ``learned`` on a machine with noise seed ``relearning_seeds[i]``
-    and friction times ``friction_scale``. Every learning is judged on the paper's circles
-    over ``judging_seeds`` by the same judging machine. Per cell and axis: the relearnings'
-    mean peak against the mean of the fresh learnings' means, the ratio, and the issue's
-    verdict (within 10 % or 0.3 um of it), beside the largest fresh mean (what a second fresh
-    learning can reach); and the relearnings' trials against the fresh learnings' mean.
-    """
-    from .drift import RECOVERY_FLOOR_UM, RECOVERY_FRACTION
-    fresh = learning_spread(make_machine, settings, mode, friction_scale, learning_seeds,
-                            judging_seeds, say)
-    judge_machine = make_machine(learning_seeds[0])
-    judge_machine.set_friction_scale(friction_scale)
-    judged = JudgedCircles(judge_machine)
-    relearnings = []
-    for seed in relearning_seeds:
-        m = make_machine(seed)
-        m.set_friction_scale(friction_scale)
-        functions, stats = m.learn(settings, initial=learned, mode=mode)
-        peaks = judged_peaks_over_seeds(judge_machine, judged, mode, functions, judging_seeds,
-                                        restore_seed=learning_seeds[0])
-        relearnings.append({'relearning_seed': seed, 'trials': stats['trials'],
-                            'cells': {c: {k: _stats(v) for k, v in row.items()}
-                                      for c, row in peaks.items()}})
-        say(f'{mode} x{friction_scale:g}: relearning with noise seed {seed}, '
-            f"{stats['trials']} trials")
-    cells = {}
-    excess = []
-    for cell in fresh['spread']:
-        for k in PEAK_KEYS:
-            fresh_means = [ln['cells'][cell][k]['mean_um'] for ln in fresh['learnings']]
-            fresh_mean = statistics.fmean(fresh_means)
-            relearned = statistics.fmean(r['cells'][cell][k]['mean_um'] for r in relearnings)
-            allowed = max(fresh_mean * (1.0 + RECOVERY_FRACTION), fresh_mean + RECOVERY_FLOOR_UM)
-            excess.append(relearned - allowed)
-            cells.setdefault(cell, {})[k] = {
-                'relearned_mean_um': relearned, 'fresh_mean_um': fresh_mean,
-                'fresh_largest_mean_um': max(fresh_means), 'ratio': relearned / fresh_mean,
-                'excess_um': relearned - allowed, 'recovered': relearned <= allowed}
-    fresh_trials = statistics.fmean(ln['trials'] for ln in fresh['learnings'])
-    trials = [r['trials'] for r in relearnings]
-    chosen = relearning_for_mode(settings, mode)   # what learn_offline relearns by
-    return {'mode': mode, 'friction_scale': friction_scale,
-            'relearning': {k: getattr(chosen, k) for k in (
-                'relearning', 'relearning_anchors', 'relearning_duration_first')},
-            'fresh': fresh, 'relearnings': relearnings, 'cells': cells,
-            'fresh_mean_trials': fresh_trials, 'relearning_trials': trials,
-            'largest_trial_fraction': max(trials) / fresh_trials,
-            'recovered_cells': sum(v['recovered'] for row in cells.values()
-                                   for v in row.values()),
-            'cell_count': len(excess), 'worst_excess_um': max(excess),
-            'mean_ratio': statistics.fmean(v['ratio'] for row in cells.values()
-                                           for v in row.values())}
-
-
-def recovery_markdown(result: dict) -> list:
-    """Lines of a table: per cell and axis, relearned and fresh mean peaks, ratio, verdict."""
-    out = ['| cell | relearned (um) | fresh, mean of the learnings (um) | largest fresh (um) '
-           '| relearned / fresh | within 10 % or 0.3 um |', '|---|---|---|---|---|---|']
-    for cell, row in result['cells'].items():
-        for k, v in row.items():
-            out.append(f"| {cell} {k[0]} | {v['relearned_mean_um']:.2f} | "
-                       f"{v['fresh_mean_um']:.2f} | {v['fresh_largest_mean_um']:.2f} | "
-                       f"{v['ratio']:.2f} | {'yes' if v['recovered'] else 'no'} |")
-    out.append(f"Trials: relearning {result['relearning_trials']} against "
-               f"{result['fresh_mean_trials']:.1f} for a fresh learning (at most "
-               f"{100 * result['largest_trial_fraction']:.0f} %); recovered "
-               f"{result['recovered_cells']} of {result['cell_count']} cells, mean ratio "
-               f"{result['mean_ratio']:.2f}, worst excess {result['worst_excess_um']:+.2f} um.")
     return out

@@ -7,14 +7,11 @@ On the simulated worktable a change of the friction level moves mostly the optim
 durations (A Td tracks the charge the velocity integral needs) and the amplitudes only by a
 few per cent, smoothly in the reverse acceleration. So relearning searches, at the four
 anchors a_min, a_1, a_2, a_max only:
-  1. the duration, with the current amplitude, criterion J_D (as pulse duration learning):
-     at the first anchor from a coarse probe of the current duration and 1.5 and 1/1.5
-     times it, at the others from the current duration moved as the previous anchor's
-     moved: the new optimal duration function;
-  2. the amplitude at that duration, criterion J, from the current amplitude with the
-     coarse increment as the first step;
+  1. the duration, with the current amplitude, criterion J_D (as pulse duration learning),
+     warm-started at the current duration function: the new optimal duration function;
+  2. the amplitude at that duration, criterion J, warm-started at the current amplitude;
 and scales the whole optimal pulse amplitude array by the anchors' amplitude ratios
-(interpolated in log a) before the GRNN is fitted again. About 10-12 trials per anchor.
+(interpolated in log a) before the GRNN is fitted again. About 8-10 trials per anchor.
 
 With settings.relearning_anchors = 3 (or 2) only a_min, the anchor nearest their geometric
 middle and a_max (or the ends) are searched; the other anchors' durations move by the ratio
@@ -28,7 +25,7 @@ import math
 
 import numpy as np
 
-from .search import bracket_search, probe_search
+from .search import bracket_search
 from .types import PulseSetting
 
 
@@ -69,9 +66,7 @@ def rescale_procedure(L):
 
     every_anchor = anchors
     anchors = searched_anchors(anchors, s.relearning_anchors)
-    # 1. the optimal durations at the anchors, with the current amplitudes: at the first
-    # anchor from a coarse probe, at the others from the duration the previous one moved to
-    duration_ratio: dict = {}   # ch -> new / current duration at the last anchor searched
+    # 1. the optimal durations at the anchors, with the current amplitudes
     for i, a in enumerate(anchors):
         L.expected_total_trials = L.trial_count + (len(anchors) - i) * 5 + len(anchors) * 4
         searches = {}
@@ -79,28 +74,14 @@ def rescale_procedure(L):
             old = L.initial_functions(ch)
             amplitude = current_amplitude(ch, a)
             duration_s = float(old.duration_function(a))
-            make = lambda t, A=amplitude: PulseSetting(A, t, rise_s)  # noqa: E731
-            lower = s.initial_duration_s
-            upper = max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s)
-            # To the first learning's resolution, its grid's increment: J_D's noise cannot
-            # tell finer durations apart.
-            tolerance = s.duration_increment_s
-            if ch in duration_ratio:
-                centre = duration_s * duration_ratio[ch]
-                searches[ch] = bracket_search(
-                    make, centre, max(tolerance, RELEARNING_DURATION_STEP * centre), lower,
-                    upper, tolerance, RELEARNING_MAX_TRIALS['duration'])
-            else:
-                searches[ch] = probe_search(
-                    make, [duration_s * k for k in RELEARNING_DURATION_PROBES], lower, upper,
-                    tolerance, RELEARNING_MAX_TRIALS['probe'])
+            searches[ch] = bracket_search(
+                lambda t, A=amplitude: PulseSetting(A, t, rise_s), duration_s,
+                s.duration_increment_s, s.initial_duration_s,
+                max(4.0 * duration_s, s.initial_duration_s + s.duration_increment_s),
+                0.5 * s.duration_increment_s)
         outcomes = yield from L.lockstep(a, 'pulse_duration_learning', searches, 'J_D_m',
                                          'relearning: duration at the current amplitude')
         L.add_points('duration', a, outcomes)
-        for ch, outcome in outcomes.items():
-            current = float(L.initial_functions(ch).duration_function(a))
-            if outcome.best is not None and current > 0.0:
-                duration_ratio[ch] = outcome.best.duration_s / current
     for ch in L.active:
         old = L.initial_functions(ch)
         pts = L.points[ch].duration
@@ -115,10 +96,7 @@ def rescale_procedure(L):
         pts.sort()
     L.build_duration_functions()
 
-    # 2. the amplitudes at the anchors, at the new durations; the first step is the first
-    # learning's coarse increment, as its coarse learning stage starts: J is as flat near its
-    # optimum as J_D (0.74 um at both 0.44 and 0.46 mm/s on X at a_min after x0.7), and a
-    # parabola through points that far apart finds its vertex whatever one trial's noise
+    # 2. the amplitudes at the anchors, at the new durations
     ratios: dict = {ch: [] for ch in L.active}
     for i, a in enumerate(anchors):
         L.expected_total_trials = L.trial_count + (len(anchors) - i) * 4
@@ -127,8 +105,7 @@ def rescale_procedure(L):
             d = L.duration_functions[ch](a)
             searches[ch] = bracket_search(lambda A, d=d: PulseSetting(A, d, rise_s),
                                           min(current_amplitude(ch, a), a_max_pulse),
-                                          s.coarse_amplitude_increment_m_s, 0.0, a_max_pulse,
-                                          0.5 * fine_step, RELEARNING_MAX_TRIALS['amplitude'])
+                                          fine_step, 0.0, a_max_pulse, 0.5 * fine_step)
         outcomes = yield from L.lockstep(a, 'coarse_learning_stage', searches, 'J_m',
                                          'relearning: amplitude at the new duration')
         L.add_points('coarse', a, outcomes)
@@ -171,11 +148,8 @@ def factors_procedure(L):
     Relearning by two factors per searched anchor, criterion J (settings.relearning 'factors').
 
     1. the amplitude factor k_A at the current duration, 2. the duration factor k_D at the
-    new amplitude; each anchor's search starts at the factor the previous anchor found, the
-    first anchor's from the probes x1, x1.5, x2/3 (probe_search, as the rescale's first
-    duration): J is flat near the feed-forward's optimum, and a first step of 10 % there
-    reads one trial's noise as the way to go. The whole amplitude array and duration
-    function are then scaled by k_A(a) and k_D(a),
+    new amplitude; each anchor's search starts at the factor the previous anchor found. The
+    whole amplitude array and duration function are then scaled by k_A(a) and k_D(a),
     interpolated in log a between the anchors. A friction level scales what the compensation
     must supply (the pulse's charge A Td, the feed-forward's swing and build-up) about
     uniformly in a, so a factor found at a few anchors carries to the rest.
@@ -207,13 +181,8 @@ def factors_procedure(L):
         else:
             make = (lambda k, A=min(k_a * amplitude, a_max_pulse), d=duration_s:
                     PulseSetting(A, k * d, rise_s))
-        if not done:
-            return probe_search(make, RELEARNING_DURATION_PROBES, RELEARNING_FACTOR_MIN,
-                                RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE,
-                                RELEARNING_MAX_TRIALS['factor'])
         return bracket_search(make, start, RELEARNING_FACTOR_STEP, RELEARNING_FACTOR_MIN,
-                              RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE,
-                              RELEARNING_MAX_TRIALS['factor'])
+                              RELEARNING_FACTOR_MAX, RELEARNING_FACTOR_TOLERANCE)
 
     order = (('A', 'coarse_learning_stage', 'relearning: amplitude factor'),
              ('D', 'pulse_duration_learning', 'relearning: duration factor'))
@@ -256,17 +225,3 @@ RELEARNING_FACTOR_STEP = 0.1
 RELEARNING_FACTOR_TOLERANCE = 0.02
 RELEARNING_FACTOR_MIN = 0.2
 RELEARNING_FACTOR_MAX = 4.0
-
-# Relearning's duration search (rescale). The first anchor probes the current duration and
-# the durations a friction change of about x0.5 and x2 calls for (the drift study: the J_D
-# optimum moves by about x0.65 and x1.5), so the search starts in the right part of the
-# J_D valley whichever way the friction went; one increment of 4 ms there changes J_D by
-# about as much as one trial's noise (0.3-0.5 um on the worktable's X at a_min), which
-# sent the search warm-started with that step the wrong way. The other anchors start where
-# the previous one's relative move puts them, with a step of 15 % of that duration.
-RELEARNING_DURATION_PROBES = (1.0, 1.5, 2.0 / 3.0)
-RELEARNING_DURATION_STEP = 0.15
-# At most this many trials per search, so that relearning keeps within 30 % of a fresh
-# learning's trials (160-180 on the worktable): the last refining trials of a search in
-# noise move its result least.
-RELEARNING_MAX_TRIALS = {'probe': 8, 'duration': 6, 'amplitude': 7, 'factor': 9}

@@ -232,7 +232,10 @@ def bracket_search(make: Callable[[float], PulseSetting], center: float, step: f
     """
     book = _Book()
     lower, upper = float(lower), float(upper)
-    value = _bounded(book, make, lower, upper)
+
+    def value(x):
+        x = min(max(float(x), lower), upper)
+        return (yield from book.evaluate(x, make(x))), x
 
     f_b, b = yield from value(center)
     step = max(float(step), tolerance)
@@ -250,62 +253,7 @@ def bracket_search(make: Callable[[float], PulseSetting], center: float, step: f
         direction = -1.0 if (a < b and f_a < f_b) else 0.0
         if direction < 0:
             c, f_c, b, f_b = b, f_b, a, f_a
-    bracket = yield from _expand(value, (a, f_a, b, f_b, c, f_c), direction, step,
-                                 lower, upper)
-    yield from _refine(book, value, bracket, tolerance, max_evaluations)
-    return book.outcome()
-
-
-def probe_search(make: Callable[[float], PulseSetting], probes: Sequence[float],
-                 lower: float, upper: float, tolerance: float,
-                 max_evaluations: int = 40) -> SearchGen:
-    """
-    Bounded 1-D minimisation from a coarse probe, then bracket_search's steps.
-
-    The probes (in the order given) are tried first; the best of them and its neighbours
-    among them are the bracket, expanded outward (doubling the probes' spacing) while the
-    best lies on the outermost probe, then refined as bracket_search refines. Why: a search
-    warm-started with a step of one increment compares two criterion values a few per cent
-    apart, which one trial's noise can reverse; probes spread wider compare values far
-    apart, so where the minimum moved is read the same way whatever the noise.
-    """
-    book = _Book()
-    lower, upper = float(lower), float(upper)
-    value = _bounded(book, make, lower, upper)
-    points = {}
-    for x in probes:
-        f_x, x = yield from value(x)
-        points[x] = f_x
-    xs = sorted(points)
-    # the first of equal minima in probe order wins, as the book keeps it
-    k = xs.index(book.best_key) if book.best_key in points else \
-        min(range(len(xs)), key=lambda i: points[xs[i]])
-    b, f_b = xs[k], points[xs[k]]
-    a, f_a = (xs[k - 1], points[xs[k - 1]]) if k > 0 else (b, f_b)
-    c, f_c = (xs[k + 1], points[xs[k + 1]]) if k + 1 < len(xs) else (b, f_b)
-    direction, width = 0.0, 0.0
-    if len(xs) > 1 and k == 0 and b > lower:
-        direction, width = -1.0, c - b
-    elif len(xs) > 1 and k == len(xs) - 1 and b < upper:
-        direction, width = +1.0, b - a
-    # _expand doubles the width before each step: the first step outward is the spacing
-    bracket = yield from _expand(value, (a, f_a, b, f_b, c, f_c), direction, 0.5 * width,
-                                 lower, upper)
-    yield from _refine(book, value, bracket, tolerance, max_evaluations)
-    return book.outcome()
-
-
-def _bounded(book: _Book, make, lower: float, upper: float):
-    """Return value(x): the criterion at x clipped into [lower, upper], and that x."""
-    def value(x):
-        x = min(max(float(x), lower), upper)
-        return (yield from book.evaluate(x, make(x))), x
-    return value
-
-
-def _expand(value, bracket, direction: float, width: float, lower: float, upper: float):
-    """Generate the downhill expansion, doubling, up to the bounds; return the bracket."""
-    a, f_a, b, f_b, c, f_c = bracket
+    width = step
     while direction != 0.0:
         width *= _BRACKET_GROWTH
         if direction > 0:
@@ -328,12 +276,7 @@ def _expand(value, bracket, direction: float, width: float, lower: float, upper:
             else:
                 a, f_a = n, f_n
                 break
-    return a, f_a, b, f_b, c, f_c
-
-
-def _refine(book: _Book, value, bracket, tolerance: float, max_evaluations: int):
-    """Generate the parabolic / golden-section refinement of a bracket a <= b <= c."""
-    a, f_a, b, f_b, c, f_c = bracket
+    # -- refine
     previous_vertex = None
     while max(b - a, c - b) > tolerance and len(book.evaluations) < max_evaluations:
         vertex = _parabola_vertex(a, f_a, b, f_b, c, f_c)
@@ -362,6 +305,7 @@ def _refine(book: _Book, value, bracket, tolerance: float, max_evaluations: int)
             a, f_a = u, f_u
         else:
             c, f_c = u, f_u
+    return book.outcome()
 
 
 def _parabola_vertex(a, fa, b, fb, c, fc):
