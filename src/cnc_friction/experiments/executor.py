@@ -237,8 +237,14 @@ class DaskExecutor(Executor):
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             try:
-                for fut in as_completed(futures, loop=self.client.loop, timeout=timeout_s):
+                running = as_completed(futures, loop=self.client.loop, timeout=timeout_s)
+                for fut in running:
                     i = index[fut.key]
+                    if fut.status in ('lost', 'pending'):
+                        # Its result died with a killed worker after it finished: the
+                        # scheduler computes it again elsewhere; wait for that run.
+                        running.add(fut)
+                        continue
                     if fut.status == 'finished':
                         yield i, fut.result()
                     elif fut.status == 'error':
