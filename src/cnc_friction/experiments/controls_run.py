@@ -3,8 +3,8 @@ The controls' comparison alone, on the core runner (issue 20).
 
 What the demo's "Carried to a control" measures, without the rest of the demo:
 
-    python -m cnc_friction.experiments.controls_run --out controls.json
-    python -m cnc_friction.experiments.controls_run --from-report out/report.json --out c.json
+    python -m cnc_friction.cli.controls_run --out controls.json
+    python -m cnc_friction.cli.controls_run --from-report out/report.json --out c.json
 
 It learns the pulse and the feed-forward as the demo does (the same first learnings, the same
 numbers), runs every cell with none, pulse and feedforward, then carry_to_controls
@@ -17,21 +17,14 @@ reads it.
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 
-from .controls import CONTROLS
+from .paper import _clean
 from .paper_results import BEYOND_MODE, CircleRuns, OFF_GRID_CIRCLES, PaperResults, SCurveRuns
 from .paper_tables import FEEDS_MM_MIN, RADIUS_M
 
 CELL_MODES = ('none', 'pulse', BEYOND_MODE)   # what the controls are compared with
-
-
-def _clean(ind: dict) -> dict:
-    from .paper import _clean as clean
-    return clean(ind)
 
 
 def paper_cells(machine, functions: dict, say) -> PaperResults:
@@ -118,32 +111,3 @@ def summary_lines(carried: dict) -> list:
             out.append(f"    learned < fitted: {b['cell']} {b['axis']} "
                        f"{b['learned_peak_um']:.2f} um against {b['fitted_peak_um']:.2f} um")
     return out
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--from-report', metavar='FILE',
-                    help="a demo's report.json: its learned functions and cells")
-    ap.add_argument('--out', metavar='FILE', help='write the JSON here')
-    ap.add_argument('--control', action='append', choices=CONTROLS,
-                    help='carry only this control (repeatable; default all)')
-    ap.add_argument('--set', action='append', metavar='NAME=VALUE',
-                    help='a machine parameter, as the demo takes it (e.g. plant.seed=2)')
-    args = ap.parse_args(argv)
-    from ..cli.common import machine_config
-    config = machine_config(args.set)
-    t0 = time.perf_counter()
-    doc = run(args.from_report, lambda text: print(
-        f'[{time.perf_counter() - t0:6.0f} s] {text}', file=sys.stderr, flush=True),
-        args.control, config)
-    if args.out:
-        from ..cli.common import dumps
-        with open(args.out, 'w') as f:
-            f.write(dumps(doc) + '\n')
-    print('\n'.join(summary_lines(doc['controls'])))
-    print(f"wall time {doc['settings']['wall_time_s']:.0f} s")
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
